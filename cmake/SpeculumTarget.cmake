@@ -1,0 +1,16 @@
+# Warnings are errors per target, PRIVATE, so consumers of our headers are not forced into them.
+function(speculum_warnings target)
+    target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Werror -Wshadow
+                                             -Wnon-virtual-dtor -Wno-missing-field-initializers)
+endfunction()
+
+# One library per module folder: public headers under <module>/include/speculum/<module>/,
+# sources in <module>/src/, target speculum_<name> aliased speculum::<name>.
+function(speculum_module name)
+    cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
+    add_library(speculum_${name} STATIC ${ARG_SOURCES})
+    add_library(speculum::${name} ALIAS speculum_${name})
+    target_include_directories(speculum_${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+    target_link_libraries(speculum_${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
+    speculum_warnings(speculum_${name})
+endfunction()

@@ -1,0 +1,46 @@
+#pragma once
+// 8-bit RGBA and float RGB images on the CPU, and file I/O through OpenImageIO.
+
+#include "speculum/common/expected.h"
+
+#include <cstdint>
+#include <filesystem>
+#include <vector>
+
+namespace speculum {
+
+// Rows top to bottom (file order). GL readbacks are flipped into this order on the node.
+struct ImageRGBA8 {
+    int width = 0;
+    int height = 0;
+    std::vector<std::uint8_t> pixels; // width*height*4
+    std::uint8_t* at(int x, int y) { return &pixels[(static_cast<size_t>(y) * width + x) * 4]; }
+    const std::uint8_t* at(int x, int y) const {
+        return &pixels[(static_cast<size_t>(y) * width + x) * 4];
+    }
+};
+
+struct ImageRGBF {
+    int width = 0;
+    int height = 0;
+    std::vector<float> pixels; // width*height*3, linear
+};
+
+Status writeImage(const ImageRGBA8& image, const std::filesystem::path& file); // .png/.exr/...
+Expected<ImageRGBA8> readImageRGBA8(const std::filesystem::path& file);
+Expected<ImageRGBF> readImageRGBF(const std::filesystem::path& file); // HDR probes
+
+struct ImageDiff {
+    int width = 0, height = 0;
+    int maxChannelDiff = 0;
+    double meanAbsDiff = 0.0;    // over all channels of all pixels
+    long pixelsOverThreshold = 0; // pixels whose max channel diff exceeds `threshold`
+    ImageRGBA8 diffImage;         // |a-b| amplified x8, alpha 255
+};
+// Contract: same size.
+ImageDiff compareImages(const ImageRGBA8& a, const ImageRGBA8& b, int threshold);
+// Fraction of pixels that differ from the image's most common colour by more than 8 levels:
+// what "not blank" means in tests.
+double nonUniformFraction(const ImageRGBA8& image);
+
+} // namespace speculum

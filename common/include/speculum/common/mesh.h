@@ -1,0 +1,42 @@
+#pragma once
+// Triangle meshes on the CPU: procedural shapes and OBJ files (tinyobjloader). Every mesh has
+// per-vertex normals (computed, area-weighted, when the file has none) and texture coordinates.
+
+#include "speculum/common/expected.h"
+#include "speculum/common/scene.h"
+
+#include <glm/glm.hpp>
+
+#include <cstdint>
+#include <vector>
+
+namespace speculum {
+
+struct Vertex {
+    glm::vec3 position;
+    glm::vec3 normal;
+    glm::vec2 uv;
+};
+
+struct Mesh {
+    std::vector<Vertex> vertices;
+    std::vector<std::uint32_t> indices; // triangles, counter-clockwise from outside
+    glm::vec3 boundsMin{0.0f};
+    glm::vec3 boundsMax{0.0f};
+    void computeBounds();
+};
+
+Mesh makeSphere(float radius, int segments, int rings);
+Mesh makeDisk(float radius, float thickness, int segments); // axis +Y, centred at origin
+Mesh makeTorus(float majorRadius, float minorRadius, int segments, int rings);
+Mesh makeBox(glm::vec3 size, bool inward); // inward: a room seen from inside
+Mesh makeFloor(glm::vec2 size);            // plane y = 0, normal +Y
+
+// OBJ via tinyobjloader: quads and n-gons triangulated, missing normals computed (smooth,
+// area-weighted; degenerate triangles contribute nothing), missing UVs set to zero.
+Expected<Mesh> loadObj(const std::filesystem::path& file);
+
+// Builds the mesh a spec asks for (procedural or file).
+Expected<Mesh> buildMesh(const MeshSpec& spec);
+
+} // namespace speculum

@@ -1,0 +1,98 @@
+#pragma once
+// The display wall: projector grid, screen geometry, viewer eye, cluster settings.
+// Everything a node needs to derive its own frustum comes from here; no hand-typed matrices.
+//
+// Coordinates: "rig space" is the wall's own frame (metres). The camera path moves the whole
+// rig (screen + eye) through the scene; see frustum.h.
+
+#include "speculum/common/expected.h"
+
+#include <glm/glm.hpp>
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace speculum {
+
+enum class ScreenType { Planar, Dome };
+
+struct PlanarScreen {
+    glm::dvec3 center{0.0, 0.0, 0.0}; // rig space, metres
+    glm::dvec3 normal{0.0, 0.0, 1.0}; // towards the viewer
+    glm::dvec3 up{0.0, 1.0, 0.0};     // projected onto the plane
+    double width = 2.868;             // metres across all columns
+    double height = 1.460;            // metres across all rows
+};
+
+// Filled in by the dome issue; parsed and validated already so configs can carry it.
+struct DomeScreen {
+    glm::dvec3 center{0.0, 0.0, 0.0};
+    double radius = 2.0;
+    glm::dvec3 zenith{0.0, 1.0, 0.0};
+    glm::dvec3 forward{0.0, 0.0, -1.0};
+};
+
+// A rectangle of wall pixels: x right, y down from the wall's top-left corner.
+struct PixelRect {
+    int x = 0;
+    int y = 0;
+    int width = 0;
+    int height = 0;
+};
+
+struct ProjectorConfig {
+    int id = 0;
+    int column = 0;
+    int row = 0;
+    std::string host = "127.0.0.1"; // where the node is expected to run (informational)
+    std::string calibration;        // per-projector calibration file, empty = nominal
+};
+
+struct ClusterConfig {
+    std::string listenAddress = "127.0.0.1";
+    int port = 7600;
+    std::filesystem::path secretFile = "cluster.secret"; // relative to the wall file
+    int joinTimeoutMs = 30000;  // how long the master waits for all nodes
+    int frameTimeoutMs = 60000; // how long a frame may take before a node is declared lost
+};
+
+struct WallConfig {
+    std::string name = "paper-3x2-planar";
+    int columns = 3;
+    int rows = 2;
+    int tileWidth = 1024;
+    int tileHeight = 768;
+    int overlapX = 102; // pixels shared by horizontally neighbouring tiles
+    int overlapY = 76;  // pixels shared by vertically neighbouring tiles
+    ScreenType screenType = ScreenType::Planar;
+    PlanarScreen planar;
+    DomeScreen dome;
+    glm::dvec3 eye{0.0, 0.0, 2.5}; // viewer eye, rig space
+    double nearPlane = 0.05;
+    double farPlane = 500.0;
+    ClusterConfig cluster;
+    std::vector<ProjectorConfig> projectors; // one per tile, ordered by id
+    std::filesystem::path sourceFile;        // where it was loaded from (for relative paths)
+
+    int nodeCount() const { return columns * rows; }
+    int totalWidth() const { return columns * tileWidth - (columns - 1) * overlapX; }
+    int totalHeight() const { return rows * tileHeight - (rows - 1) * overlapY; }
+    // Wall-pixel rectangle of tile `id` (row-major, top-left first).
+    PixelRect tileRect(int id) const;
+    // The same wall with every pixel size divided by `divisor` (tests at reduced resolution).
+    WallConfig scaledDown(int divisor) const;
+    std::filesystem::path resolve(const std::filesystem::path& p) const;
+};
+
+// The paper's wall: 3x2 projectors of 1024x768, ~10% overlap, 2868x1460, planar screen.
+WallConfig defaultWall();
+
+// Parse and validate; errors name the offending key, e.g. "wall.overlap_x".
+Expected<WallConfig> parseWallConfig(const std::string& tomlText, const std::string& origin);
+Expected<WallConfig> loadWallConfig(const std::filesystem::path& file);
+// Canonical TOML for a config (the master sends this to nodes).
+std::string wallConfigToToml(const WallConfig& wall);
+
+} // namespace speculum

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Installs every build and runtime dependency of Speculum from Debian 12's own packages.
+# Idempotent: packages already present are left alone, so re-running it is cheap.
+set -euo pipefail
+
+PACKAGES=(
+    build-essential cmake ninja-build pkg-config git
+    libglfw3-dev libglm-dev libegl-dev libegl-mesa0 libgl1-mesa-dri libgbm1 libepoxy-dev mesa-utils
+    libopencv-dev libopencv-contrib-dev
+    libopenimageio-dev openimageio-tools
+    libusb-1.0-0-dev
+    libasio-dev
+    libflatbuffers-dev flatbuffers-compiler
+    libtomlplusplus-dev libcli11-dev libspdlog-dev libtinyobjloader-dev
+    libssl-dev
+    libgtest-dev libgmock-dev libbenchmark-dev
+    clang-format clang-tidy
+    procps
+)
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+        missing+=("$p")
+    fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+    echo "install-deps: all ${#PACKAGES[@]} packages already installed"
+    exit 0
+fi
+
+echo "install-deps: installing ${#missing[@]} packages: ${missing[*]}"
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

@@ -1,0 +1,163 @@
+#pragma once
+// Protocol messages as plain C++ values. On the wire each is a FlatBuffers table (schema in
+// protocol/schema/speculum.fbs) behind a fixed frame header; see wire.h.
+//
+// Session, in order:
+//   master -> node  CHALLENGE  (server nonce)
+//   node -> master  HELLO      (version, node id, GL caps, client nonce, HMAC over server nonce)
+//   master -> node  CONFIG     (wall TOML, scene hash and size, HMAC over client nonce) or ERROR
+//   node -> master  SCENE_REQUEST (need the bytes, or already cached under that hash)
+//   master -> node  SCENE_CHUNK*  (only if needed)
+//   node -> master  SCENE_READY
+//   per frame: master -> node FRAME; node -> master FRAME_DONE [+ TILE]; master -> node SWAP
+//   either side     ERROR / BYE
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <variant>
+#include <vector>
+
+namespace speculum::protocol {
+
+constexpr std::uint32_t kProtocolVersion = 1;
+
+using Digest = std::array<std::uint8_t, 32>; // SHA-256 / HMAC-SHA-256
+using Nonce = std::array<std::uint8_t, 32>;
+
+enum class MessageType : std::uint16_t {
+    Challenge = 1,
+    Hello = 2,
+    Config = 3,
+    SceneRequest = 4,
+    SceneChunk = 5,
+    SceneReady = 6,
+    Frame = 7,
+    FrameDone = 8,
+    Tile = 9,
+    Swap = 10,
+    Error = 11,
+    Bye = 12,
+};
+const char* messageTypeName(MessageType type);
+
+struct ChallengeMsg {
+    Nonce serverNonce{};
+    std::string clusterName;
+};
+
+struct GlCaps {
+    std::string vendor;
+    std::string renderer;
+    std::string version;
+    std::int32_t maxTextureSize = 0;
+    std::int32_t maxCubeMapSize = 0;
+    bool layeredRendering = false; // gl_Layer from the vertex shader
+    bool imageLoadStore = false;
+    bool timerQuery = false;
+};
+
+struct HelloMsg {
+    std::uint32_t protocolVersion = kProtocolVersion;
+    std::int32_t nodeId = -1;
+    GlCaps caps;
+    Nonce clientNonce{};
+    Digest mac{}; // HMAC(secret, "speculum-hello" | serverNonce | nodeId)
+};
+
+struct ConfigMsg {
+    std::int32_t nodeId = -1;
+    std::string wallToml;
+    Digest sceneHash{}; // SHA-256 of the scene bundle bytes
+    std::uint64_t sceneSize = 0;
+    Digest mac{}; // HMAC(secret, "speculum-config" | clientNonce | nodeId): proves the master
+};
+
+struct SceneRequestMsg {
+    bool needScene = true; // false: the node has the bundle with that hash cached
+};
+
+struct SceneChunkMsg {
+    Digest sceneHash{};
+    std::uint64_t offset = 0;
+    std::uint64_t totalSize = 0;
+    std::vector<std::uint8_t> data;
+};
+
+struct SceneReadyMsg {
+    Digest sceneHash{};
+    std::uint32_t objectCount = 0;
+    std::uint64_t loadMicros = 0;
+};
+
+struct CameraMsg {
+    std::array<double, 3> position{};
+    double yawDeg = 0.0;
+    double pitchDeg = 0.0;
+    double rollDeg = 0.0;
+};
+
+struct ObjectTransformMsg {
+    std::uint32_t objectIndex = 0;
+    std::array<double, 16> matrix{}; // column-major model matrix
+};
+
+struct FrameMsg {
+    std::uint64_t frameNumber = 0;
+    double timeSec = 0.0;
+    CameraMsg camera;
+    std::vector<ObjectTransformMsg> transforms; // only the objects that move
+    bool captureTile = false;                   // node replies with TILE after FRAME_DONE
+};
+
+struct PassTimingMsg {
+    std::string name;
+    std::uint64_t micros = 0; // GPU time (timer query) where available, else CPU
+    std::string note;         // e.g. why a pass did not run
+};
+
+struct FrameDoneMsg {
+    std::uint64_t frameNumber = 0;
+    std::uint64_t renderMicros = 0; // CPU wall time from FRAME received to FRAME_DONE sent
+    std::vector<PassTimingMsg> passes;
+};
+
+struct TileMsg {
+    std::uint64_t frameNumber = 0;
+    std::uint32_t width = 0;
+    std::uint32_t height = 0;
+    std::vector<std::uint8_t> rgba; // width*height*4, rows top to bottom
+};
+
+struct SwapMsg {
+    std::uint64_t frameNumber = 0;
+};
+
+enum class ErrorCode : std::uint32_t {
+    Unknown = 0,
+    BadMessage = 1,
+    AuthFailed = 2,
+    VersionMismatch = 3,
+    BadNodeId = 4,
+    DuplicateNode = 5,
+    SceneInvalid = 6,
+    RenderFailed = 7,
+    Timeout = 8,
+};
+
+struct ErrorMsg {
+    ErrorCode code = ErrorCode::Unknown;
+    std::string message;
+};
+
+struct ByeMsg {
+    std::string reason;
+};
+
+using Message = std::variant<ChallengeMsg, HelloMsg, ConfigMsg, SceneRequestMsg, SceneChunkMsg,
+                             SceneReadyMsg, FrameMsg, FrameDoneMsg, TileMsg, SwapMsg, ErrorMsg,
+                             ByeMsg>;
+
+MessageType typeOf(const Message& message);
+
+} // namespace speculum::protocol

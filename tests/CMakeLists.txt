@@ -1,0 +1,32 @@
+# Every tests/*Test.cpp is one GoogleTest executable. Names ending in GLTest need a GL context
+# (EGL surfaceless on llvmpipe) and carry the CTest label "gl"; the rest run anywhere.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+file(GLOB SPECULUM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*Test.cpp)
+add_library(speculum_testsupport STATIC ${CMAKE_CURRENT_SOURCE_DIR}/support/test_support.cpp)
+target_include_directories(speculum_testsupport PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_link_libraries(speculum_testsupport PUBLIC speculum::common GTest::gtest)
+target_compile_definitions(speculum_testsupport PUBLIC
+    SPECULUM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    SPECULUM_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    SPECULUM_NODE_EXE="$<TARGET_FILE:speculum-node>"
+    SPECULUM_MASTER_EXE="$<TARGET_FILE:speculum-master>")
+
+foreach(src ${SPECULUM_TEST_SOURCES})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE speculum_testsupport speculum::common speculum::protocol
+        speculum::calibration speculum::node speculum::master GTest::gtest_main Threads::Threads)
+    speculum_warnings(${name})
+    add_dependencies(${name} speculum-node speculum-master)
+    if(name MATCHES "GLTest$")
+        set(labels gl)
+    else()
+        set(labels cpu)
+    endif()
+    gtest_discover_tests(${name}
+        WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+        PROPERTIES LABELS "${labels}" ENVIRONMENT "LP_NUM_THREADS=2"
+        DISCOVERY_TIMEOUT 60)
+endforeach()
