@@ -15,7 +15,7 @@ PACKAGES=(
     libssl-dev
     libgtest-dev libgmock-dev libbenchmark-dev
     clang-format clang-tidy
-    procps
+    procps openssl
 )
 
 missing=()

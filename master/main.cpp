@@ -1,1 +1,52 @@
-int main() { return 0; }
+// speculum-master: drives the cluster. Thin: options -> speculum::master.
+#include "speculum/master/master.h"
+
+#include <CLI/CLI.hpp>
+
+#include "speculum/common/wall.h"
+
+#include <csignal>
+#include <iostream>
+
+int main(int argc, char** argv) {
+    CLI::App app{"Speculum master: sends the scene and camera to the renderer nodes"};
+    speculum::master::MasterOptions opt;
+    app.add_option("--wall", opt.wallFile, "Wall config (TOML); default: the built-in paper wall");
+    app.add_option("--scene", opt.sceneFile, "Scene (TOML); default: the built-in scene");
+    app.add_option("--frames", opt.frames, "Frames to render along the camera path")
+        ->check(CLI::Range(1, 1000000));
+    app.add_option("--scale", opt.scaleDivisor, "Divide every pixel size (reduced resolution)")
+        ->check(CLI::Range(1, 64));
+    app.add_option("--out", opt.outDir, "Output folder for tiles, wall.png and stats");
+    bool noCapture = false;
+    app.add_flag("--no-capture", noCapture, "Do not fetch tiles or write wall.png");
+    app.add_option("--port", opt.portOverride, "Listen on this port (0: any free port)")
+        ->check(CLI::Range(0, 65535));
+    app.add_option("--port-file", opt.portFile, "Write the listening port to this file");
+    std::string query;
+    app.add_option("--query", query,
+                   "Print a fact of the wall config and exit: 'nodes' or 'secret-file' (scripts)")
+        ->check(CLI::IsMember({"nodes", "secret-file"}));
+    CLI11_PARSE(app, argc, argv);
+    if (!query.empty()) {
+        auto wall = opt.wallFile.empty()
+                        ? speculum::Expected<speculum::WallConfig>(speculum::defaultWall())
+                        : speculum::loadWallConfig(opt.wallFile);
+        if (!wall) {
+            std::cerr << wall.error().message << "\n";
+            return 1;
+        }
+        if (query == "nodes") {
+            std::cout << wall->nodeCount() << "\n";
+        } else {
+            std::cout << std::filesystem::absolute(wall->resolve(wall->cluster.secretFile)).string()
+                      << "\n";
+        }
+        return 0;
+    }
+    opt.captureLastFrame = !noCapture;
+    std::signal(SIGINT, [](int) { speculum::master::requestStop(); });
+    std::signal(SIGTERM, [](int) { speculum::master::requestStop(); });
+    std::signal(SIGPIPE, SIG_IGN);
+    return speculum::master::runMaster(opt);
+}

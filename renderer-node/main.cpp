@@ -1,1 +1,82 @@
-int main() { return 0; }
+// speculum-node: one renderer node (one projector). Thin: options -> speculum::node.
+#include "speculum/common/wall.h"
+#include "speculum/node/node.h"
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+int main(int argc, char** argv) {
+    CLI::App app{"Speculum renderer node: renders one tile of the wall for the master"};
+    speculum::node::NodeOptions opt;
+    std::filesystem::path wallFile;
+    std::string master = "";
+    app.add_option("--id", opt.nodeId, "This node's projector id (0-based, row-major)")
+        ->check(CLI::Range(0, 255));
+    app.add_option("--wall", wallFile,
+                   "Wall config (TOML) naming the cluster secret file and the master's address; "
+                   "default: the built-in paper wall");
+    app.add_option("--master", master, "Master host[:port], overriding the wall config");
+    app.add_option("--cache-dir", opt.cacheDir, "Keep received scenes here by content hash");
+    app.add_option("--write-tiles", opt.writeTilesDir, "Also write captured tiles here (PNG)");
+    int connectTimeoutMs = 30000;
+    app.add_option("--connect-timeout-ms", connectTimeoutMs, "Give up connecting after this");
+    app.add_flag("--window", opt.window, "Render to a GLFW window instead of headless EGL");
+    app.add_option("--monitor", opt.windowOptions.monitor, "Monitor index for --window");
+    app.add_flag("--fullscreen", opt.windowOptions.fullscreen, "Full screen on that monitor");
+
+    speculum::node::OfflineRender offline;
+    bool reference = false;
+    int tile = -1;
+    app.add_flag("--render-reference", reference,
+                 "No master: render the whole wall through one frustum (or --tile) to --out");
+    app.add_option("--tile", tile, "With --render-reference: render this tile instead");
+    app.add_option("--scene", offline.sceneFile, "With --render-reference: scene file");
+    app.add_option("--scale", offline.scaleDivisor, "With --render-reference: divide pixel sizes")
+        ->check(CLI::Range(1, 64));
+    app.add_option("--frame", offline.frame, "With --render-reference: frame number");
+    app.add_option("--out", offline.output, "With --render-reference: output image");
+    CLI11_PARSE(app, argc, argv);
+
+    if (reference) {
+        offline.wallFile = wallFile;
+        offline.tileId = tile;
+        if (offline.output.empty()) {
+            spdlog::error("--render-reference needs --out FILE");
+            return 1;
+        }
+        if (auto s = speculum::node::renderOffline(offline); !s) {
+            spdlog::error("{}", s.error().message);
+            return 1;
+        }
+        return 0;
+    }
+
+    auto wall = wallFile.empty() ? speculum::Expected<speculum::WallConfig>(speculum::defaultWall())
+                                 : speculum::loadWallConfig(wallFile);
+    if (!wall) {
+        spdlog::error("{}", wall.error().message);
+        return 1;
+    }
+    opt.secretFile = wall->resolve(wall->cluster.secretFile);
+    opt.masterHost = wall->cluster.listenAddress == "0.0.0.0" ? "127.0.0.1"
+                                                               : wall->cluster.listenAddress;
+    opt.masterPort = wall->cluster.port;
+    if (!master.empty()) {
+        auto colon = master.rfind(':');
+        if (colon != std::string::npos) {
+            try {
+                opt.masterPort = std::stoi(master.substr(colon + 1));
+            } catch (const std::exception&) {
+                spdlog::error("--master {}: the port is not a number", master);
+                return 1;
+            }
+            opt.masterHost = master.substr(0, colon);
+        } else {
+            opt.masterHost = master;
+        }
+    }
+    opt.connectTimeout = std::chrono::milliseconds(connectTimeoutMs);
+    opt.windowOptions.width = wall->tileWidth;
+    opt.windowOptions.height = wall->tileHeight;
+    return speculum::node::runNode(opt);
+}

@@ -1,6 +1,6 @@
 #pragma once
 // Triangle meshes on the CPU: procedural shapes and OBJ files (tinyobjloader). Every mesh has
-// per-vertex normals (computed, area-weighted, when the file has none) and texture coordinates.
+// per-vertex normals (computed, angle-weighted, when the file has none) and texture coordinates.
 
 #include "speculum/common/expected.h"
 #include "speculum/common/scene.h"
@@ -33,8 +33,10 @@ Mesh makeBox(glm::vec3 size, bool inward); // inward: a room seen from inside
 Mesh makeFloor(glm::vec2 size);            // plane y = 0, normal +Y
 
 // OBJ via tinyobjloader: quads and n-gons triangulated, missing normals computed (smooth,
-// area-weighted; degenerate triangles contribute nothing), missing UVs set to zero.
+// angle-weighted; degenerate triangles contribute nothing), missing UVs set to zero.
 Expected<Mesh> loadObj(const std::filesystem::path& file);
+// Recomputes smooth, angle-weighted normals, welding vertices at equal positions.
+void computeSmoothNormals(Mesh& mesh);
 
 // Builds the mesh a spec asks for (procedural or file).
 Expected<Mesh> buildMesh(const MeshSpec& spec);

@@ -8,6 +8,7 @@
 #include <glm/glm.hpp>
 
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -93,8 +94,13 @@ struct Scene {
     // Camera at time t: piecewise linear (Catmull-Rom would overshoot into walls), clamped.
     CameraPose cameraAt(double timeSec) const;
     const Material* findMaterial(const std::string& name) const;
-    // Files the scene references (meshes, textures, probe): what a bundle must carry.
-    std::vector<std::filesystem::path> referencedFiles() const;
+    // Every file the scene references (meshes, textures, probe) as written in the scene file
+    // and as resolved: what a scene bundle must carry to a node on another machine.
+    struct FileRef {
+        std::string raw;
+        std::filesystem::path resolved;
+    };
+    std::vector<FileRef> files;
 };
 
 // The built-in default scene: procedural only, needs no assets.
@@ -102,9 +108,15 @@ Scene defaultScene();
 // The default scene as TOML text (also what `--write-default-scene` prints).
 std::string defaultSceneToml();
 
+// Maps a file path as written in the scene file to the file to open. The default resolves
+// "$ASSETS/..." against the assets folder and relative paths against the scene's folder; a node
+// passes one that points into its scene cache instead.
+using PathResolver = std::function<std::filesystem::path(const std::string& raw)>;
+
 // Parse and validate; relative paths resolve against `baseDir`. Errors name the key.
 Expected<Scene> parseScene(const std::string& tomlText, const std::string& origin,
-                           const std::filesystem::path& baseDir);
+                           const std::filesystem::path& baseDir,
+                           const PathResolver& resolver = {});
 Expected<Scene> loadScene(const std::filesystem::path& file);
 
 } // namespace speculum

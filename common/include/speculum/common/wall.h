@@ -24,6 +24,7 @@ struct PlanarScreen {
     glm::dvec3 up{0.0, 1.0, 0.0};     // projected onto the plane
     double width = 2.868;             // metres across all columns
     double height = 1.460;            // metres across all rows
+    friend bool operator==(const PlanarScreen&, const PlanarScreen&) = default;
 };
 
 // Filled in by the dome issue; parsed and validated already so configs can carry it.
@@ -32,6 +33,7 @@ struct DomeScreen {
     double radius = 2.0;
     glm::dvec3 zenith{0.0, 1.0, 0.0};
     glm::dvec3 forward{0.0, 0.0, -1.0};
+    friend bool operator==(const DomeScreen&, const DomeScreen&) = default;
 };
 
 // A rectangle of wall pixels: x right, y down from the wall's top-left corner.
@@ -40,6 +42,7 @@ struct PixelRect {
     int y = 0;
     int width = 0;
     int height = 0;
+    friend bool operator==(const PixelRect&, const PixelRect&) = default;
 };
 
 struct ProjectorConfig {
@@ -48,6 +51,7 @@ struct ProjectorConfig {
     int row = 0;
     std::string host = "127.0.0.1"; // where the node is expected to run (informational)
     std::string calibration;        // per-projector calibration file, empty = nominal
+    friend bool operator==(const ProjectorConfig&, const ProjectorConfig&) = default;
 };
 
 struct ClusterConfig {
@@ -56,6 +60,7 @@ struct ClusterConfig {
     std::filesystem::path secretFile = "cluster.secret"; // relative to the wall file
     int joinTimeoutMs = 30000;  // how long the master waits for all nodes
     int frameTimeoutMs = 60000; // how long a frame may take before a node is declared lost
+    friend bool operator==(const ClusterConfig&, const ClusterConfig&) = default;
 };
 
 struct WallConfig {
@@ -84,6 +89,8 @@ struct WallConfig {
     // The same wall with every pixel size divided by `divisor` (tests at reduced resolution).
     WallConfig scaledDown(int divisor) const;
     std::filesystem::path resolve(const std::filesystem::path& p) const;
+    // Member-wise, sourceFile included: compare a loaded config to another with sourceFile cleared.
+    friend bool operator==(const WallConfig&, const WallConfig&) = default;
 };
 
 // The paper's wall: 3x2 projectors of 1024x768, ~10% overlap, 2868x1460, planar screen.

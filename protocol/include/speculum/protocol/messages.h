@@ -18,6 +18,7 @@
 #include <variant>
 #include <vector>
 
+// Equality is field by field (defaulted), used by tests and by callers that compare replies.
 namespace speculum::protocol {
 
 constexpr std::uint32_t kProtocolVersion = 1;
@@ -44,6 +45,8 @@ const char* messageTypeName(MessageType type);
 struct ChallengeMsg {
     Nonce serverNonce{};
     std::string clusterName;
+
+    friend bool operator==(const ChallengeMsg&, const ChallengeMsg&) = default;
 };
 
 struct GlCaps {
@@ -55,6 +58,8 @@ struct GlCaps {
     bool layeredRendering = false; // gl_Layer from the vertex shader
     bool imageLoadStore = false;
     bool timerQuery = false;
+
+    friend bool operator==(const GlCaps&, const GlCaps&) = default;
 };
 
 struct HelloMsg {
@@ -63,6 +68,8 @@ struct HelloMsg {
     GlCaps caps;
     Nonce clientNonce{};
     Digest mac{}; // HMAC(secret, "speculum-hello" | serverNonce | nodeId)
+
+    friend bool operator==(const HelloMsg&, const HelloMsg&) = default;
 };
 
 struct ConfigMsg {
@@ -71,10 +78,14 @@ struct ConfigMsg {
     Digest sceneHash{}; // SHA-256 of the scene bundle bytes
     std::uint64_t sceneSize = 0;
     Digest mac{}; // HMAC(secret, "speculum-config" | clientNonce | nodeId): proves the master
+
+    friend bool operator==(const ConfigMsg&, const ConfigMsg&) = default;
 };
 
 struct SceneRequestMsg {
     bool needScene = true; // false: the node has the bundle with that hash cached
+
+    friend bool operator==(const SceneRequestMsg&, const SceneRequestMsg&) = default;
 };
 
 struct SceneChunkMsg {
@@ -82,12 +93,16 @@ struct SceneChunkMsg {
     std::uint64_t offset = 0;
     std::uint64_t totalSize = 0;
     std::vector<std::uint8_t> data;
+
+    friend bool operator==(const SceneChunkMsg&, const SceneChunkMsg&) = default;
 };
 
 struct SceneReadyMsg {
     Digest sceneHash{};
     std::uint32_t objectCount = 0;
     std::uint64_t loadMicros = 0;
+
+    friend bool operator==(const SceneReadyMsg&, const SceneReadyMsg&) = default;
 };
 
 struct CameraMsg {
@@ -95,11 +110,15 @@ struct CameraMsg {
     double yawDeg = 0.0;
     double pitchDeg = 0.0;
     double rollDeg = 0.0;
+
+    friend bool operator==(const CameraMsg&, const CameraMsg&) = default;
 };
 
 struct ObjectTransformMsg {
     std::uint32_t objectIndex = 0;
     std::array<double, 16> matrix{}; // column-major model matrix
+
+    friend bool operator==(const ObjectTransformMsg&, const ObjectTransformMsg&) = default;
 };
 
 struct FrameMsg {
@@ -108,18 +127,24 @@ struct FrameMsg {
     CameraMsg camera;
     std::vector<ObjectTransformMsg> transforms; // only the objects that move
     bool captureTile = false;                   // node replies with TILE after FRAME_DONE
+
+    friend bool operator==(const FrameMsg&, const FrameMsg&) = default;
 };
 
 struct PassTimingMsg {
     std::string name;
     std::uint64_t micros = 0; // GPU time (timer query) where available, else CPU
     std::string note;         // e.g. why a pass did not run
+
+    friend bool operator==(const PassTimingMsg&, const PassTimingMsg&) = default;
 };
 
 struct FrameDoneMsg {
     std::uint64_t frameNumber = 0;
     std::uint64_t renderMicros = 0; // CPU wall time from FRAME received to FRAME_DONE sent
     std::vector<PassTimingMsg> passes;
+
+    friend bool operator==(const FrameDoneMsg&, const FrameDoneMsg&) = default;
 };
 
 struct TileMsg {
@@ -127,10 +152,14 @@ struct TileMsg {
     std::uint32_t width = 0;
     std::uint32_t height = 0;
     std::vector<std::uint8_t> rgba; // width*height*4, rows top to bottom
+
+    friend bool operator==(const TileMsg&, const TileMsg&) = default;
 };
 
 struct SwapMsg {
     std::uint64_t frameNumber = 0;
+
+    friend bool operator==(const SwapMsg&, const SwapMsg&) = default;
 };
 
 enum class ErrorCode : std::uint32_t {
@@ -148,15 +177,19 @@ enum class ErrorCode : std::uint32_t {
 struct ErrorMsg {
     ErrorCode code = ErrorCode::Unknown;
     std::string message;
+
+    friend bool operator==(const ErrorMsg&, const ErrorMsg&) = default;
 };
 
 struct ByeMsg {
     std::string reason;
+
+    friend bool operator==(const ByeMsg&, const ByeMsg&) = default;
 };
 
-using Message = std::variant<ChallengeMsg, HelloMsg, ConfigMsg, SceneRequestMsg, SceneChunkMsg,
-                             SceneReadyMsg, FrameMsg, FrameDoneMsg, TileMsg, SwapMsg, ErrorMsg,
-                             ByeMsg>;
+using Message =
+    std::variant<ChallengeMsg, HelloMsg, ConfigMsg, SceneRequestMsg, SceneChunkMsg, SceneReadyMsg,
+                 FrameMsg, FrameDoneMsg, TileMsg, SwapMsg, ErrorMsg, ByeMsg>;
 
 MessageType typeOf(const Message& message);
 

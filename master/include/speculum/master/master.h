@@ -1,0 +1,35 @@
+#pragma once
+// The master: loads wall + scene, admits the nodes that prove the cluster secret, uploads the
+// scene, then drives frames along the camera path behind a swap barrier and collects stats.
+//
+// Threads: the master's main thread owns all cluster state and does every send; one reader
+// thread per connection only turns received bytes into events on a queue (EventQueue). So no
+// cluster state is shared between threads, and a node that stalls or dies cannot block the
+// others: the main thread waits on the queue with the frame deadline.
+
+#include "speculum/common/expected.h"
+#include "speculum/master/stats.h"
+
+#include <filesystem>
+#include <string>
+
+namespace speculum::master {
+
+struct MasterOptions {
+    std::filesystem::path wallFile;  // empty = built-in paper wall
+    std::filesystem::path sceneFile; // empty = built-in default scene
+    int frames = 10;
+    int scaleDivisor = 1; // divide every pixel size (reduced-resolution runs, tests)
+    std::filesystem::path outDir = "out";
+    bool captureLastFrame = true; // tiles + stitched wall of the last frame
+    int portOverride = -1;        // -1: the wall config's port; 0: ephemeral
+    std::filesystem::path portFile; // write the listening port here (tests, scripts)
+};
+
+// Runs the whole session; returns the process exit code. `stats` receives what was measured.
+int runMaster(const MasterOptions& options, RunStats* stats = nullptr);
+
+// Asks a running runMaster to stop at the next opportunity (signal handlers call this).
+void requestStop();
+
+} // namespace speculum::master

@@ -1,0 +1,37 @@
+#pragma once
+// What the master measures per frame and node, and the tables it prints.
+
+#include <cstdint>
+#include <ostream>
+#include <string>
+#include <vector>
+
+namespace speculum::master {
+
+struct NodeFrameStats {
+    double renderMs = 0.0; // node's own time from FRAME received to FRAME_DONE sent
+    double waitMs = 0.0;   // from its FRAME_DONE arriving to the barrier's release
+    std::vector<std::pair<std::string, double>> passMs; // GPU pass times the node reported
+};
+
+struct FrameStats {
+    std::uint64_t frame = 0;
+    double frameMs = 0.0; // FRAME sent to barrier release
+    std::vector<NodeFrameStats> nodes;
+};
+
+struct RunStats {
+    int nodeCount = 0;
+    int tileWidth = 0;
+    int tileHeight = 0;
+    std::uint64_t sceneBytes = 0;
+    std::vector<FrameStats> frames;
+};
+
+double median(std::vector<double> values);
+// Per-frame table (per node render/wait ms, frame ms, cluster fps) and a median summary.
+void printTable(const RunStats& stats, std::ostream& out);
+// One row per frame, node and pass, for plotting.
+void writeCsv(const RunStats& stats, std::ostream& out);
+
+} // namespace speculum::master

@@ -1,0 +1,36 @@
+#pragma once
+// Shared-secret authentication. Both sides hold the same secret file; each proves it to the other
+// by a MAC over the other side's fresh nonce (see the session in messages.h), so a recorded
+// session cannot be replayed and the secret never crosses the wire.
+
+#include "speculum/common/expected.h"
+#include "speculum/protocol/messages.h"
+
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <span>
+#include <string>
+
+namespace speculum::protocol {
+
+// Shorter secrets are refused: they are guessable offline from one captured HELLO.
+constexpr std::size_t kMinSecretBytes = 16;
+
+Digest sha256(std::span<const std::uint8_t> bytes);
+Digest hmacSha256(const std::string& secret, std::span<const std::uint8_t> bytes);
+// From the OpenSSL CSPRNG; a failing CSPRNG is not something to carry on from (throws).
+Nonce randomNonce();
+// Constant time, so a MAC check does not leak how many leading bytes matched.
+bool digestEqual(const Digest& a, const Digest& b);
+
+// Reads the secret and strips trailing whitespace (editors add a newline). Fails on a missing or
+// unreadable file, an empty secret and one shorter than kMinSecretBytes.
+Expected<std::string> readSecretFile(const std::filesystem::path& path);
+
+// HMAC(secret, "speculum-hello" | serverNonce | nodeId as 4 little-endian bytes).
+Digest helloMac(const std::string& secret, const Nonce& serverNonce, std::int32_t nodeId);
+// HMAC(secret, "speculum-config" | clientNonce | nodeId as 4 little-endian bytes).
+Digest configMac(const std::string& secret, const Nonce& clientNonce, std::int32_t nodeId);
+
+} // namespace speculum::protocol

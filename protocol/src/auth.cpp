@@ -1,0 +1,99 @@
+#include "speculum/protocol/auth.h"
+
+#include <openssl/crypto.h>
+#include <openssl/evp.h>
+#include <openssl/hmac.h>
+#include <openssl/rand.h>
+#include <openssl/sha.h>
+
+#include <fstream>
+#include <iterator>
+#include <string_view>
+#include <system_error>
+#include <vector>
+
+namespace speculum::protocol {
+
+namespace {
+
+Digest domainMac(const std::string& secret, std::string_view domain, const Nonce& nonce,
+                 std::int32_t nodeId) {
+    std::vector<std::uint8_t> data(domain.begin(), domain.end());
+    data.insert(data.end(), nonce.begin(), nonce.end());
+    const auto id = static_cast<std::uint32_t>(nodeId);
+    for (int i = 0; i < 4; ++i) {
+        data.push_back(static_cast<std::uint8_t>(id >> (8 * i)));
+    }
+    return hmacSha256(secret, data);
+}
+
+} // namespace
+
+Digest sha256(std::span<const std::uint8_t> bytes) {
+    Digest out{};
+    SPECULUM_CHECK(SHA256(bytes.data(), bytes.size(), out.data()) != nullptr) << "SHA256 failed";
+    return out;
+}
+
+Digest hmacSha256(const std::string& secret, std::span<const std::uint8_t> bytes) {
+    Digest out{};
+    unsigned int length = 0;
+    // A one-byte dummy keeps the key pointer non-null for an empty secret.
+    static const unsigned char kEmpty = 0;
+    const void* key = secret.empty() ? static_cast<const void*>(&kEmpty) : secret.data();
+    const unsigned char* result = HMAC(EVP_sha256(), key, static_cast<int>(secret.size()),
+                                       bytes.data(), bytes.size(), out.data(), &length);
+    SPECULUM_CHECK(result != nullptr && length == out.size()) << "HMAC-SHA-256 failed";
+    return out;
+}
+
+Nonce randomNonce() {
+    Nonce nonce{};
+    SPECULUM_CHECK(RAND_bytes(nonce.data(), static_cast<int>(nonce.size())) == 1)
+        << "RAND_bytes failed";
+    return nonce;
+}
+
+bool digestEqual(const Digest& a, const Digest& b) {
+    return CRYPTO_memcmp(a.data(), b.data(), a.size()) == 0;
+}
+
+Expected<std::string> readSecretFile(const std::filesystem::path& path) {
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) {
+        return makeError("readSecretFile: secret file " + path.string() +
+                         " does not exist or is not a regular file");
+    }
+    std::ifstream in(path, std::ios::binary);
+    if (!in) {
+        return makeError("readSecretFile: cannot open secret file " + path.string());
+    }
+    std::string secret((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (in.bad()) {
+        return makeError("readSecretFile: error reading secret file " + path.string());
+    }
+    while (!secret.empty() &&
+           (secret.back() == '\n' || secret.back() == '\r' || secret.back() == ' ' ||
+            secret.back() == '\t' || secret.back() == '\v' || secret.back() == '\f')) {
+        secret.pop_back();
+    }
+    if (secret.empty()) {
+        return makeError("readSecretFile: secret file " + path.string() + " is empty");
+    }
+    if (secret.size() < kMinSecretBytes) {
+        return makeError("readSecretFile: secret in " + path.string() + " has " +
+                         std::to_string(secret.size()) + " bytes, at least " +
+                         std::to_string(kMinSecretBytes) + " are required");
+    }
+    return secret;
+}
+
+Digest helloMac(const std::string& secret, const Nonce& serverNonce, std::int32_t nodeId) {
+    return domainMac(secret, "speculum-hello", serverNonce, nodeId);
+}
+
+Digest configMac(const std::string& secret, const Nonce& clientNonce, std::int32_t nodeId) {
+    return domainMac(secret, "speculum-config", clientNonce, nodeId);
+}
+
+} // namespace speculum::protocol

@@ -1,0 +1,420 @@
+#include "speculum/protocol/channel.h"
+
+#include "speculum/protocol/wire.h"
+
+#include <asio.hpp>
+
+#include <algorithm>
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace speculum::protocol {
+
+Channel::~Channel() = default;
+
+namespace {
+
+using asio::ip::tcp;
+using Clock = std::chrono::steady_clock;
+
+// ---- loopback ----
+
+struct LoopbackShared {
+    std::mutex mutex;
+    std::condition_variable cv;
+    std::deque<std::vector<std::uint8_t>> inbox[2];
+    bool closed[2] = {false, false};
+};
+
+class LoopbackChannel final : public Channel {
+public:
+    LoopbackChannel(std::shared_ptr<LoopbackShared> shared, int side)
+        : mShared(std::move(shared)), mSide(side) {}
+    ~LoopbackChannel() override { close(); }
+
+    Status send(const Message& message) override {
+        auto frame = tryEncodeMessage(message);
+        if (!frame) {
+            return makeError("LoopbackChannel::send to " + peer() + ": " + frame.error().message);
+        }
+        const std::size_t size = frame->size();
+        {
+            std::lock_guard lock(mShared->mutex);
+            if (mShared->closed[mSide]) {
+                return makeError("LoopbackChannel::send to " + peer() + ": channel closed locally");
+            }
+            if (mShared->closed[1 - mSide]) {
+                return makeError("LoopbackChannel::send to " + peer() + ": closed by peer");
+            }
+            mShared->inbox[1 - mSide].push_back(std::move(frame).value());
+        }
+        mShared->cv.notify_all();
+        mBytesSent += size;
+        return {};
+    }
+
+    Expected<Message> receive() override {
+        std::vector<std::uint8_t> frame;
+        {
+            std::unique_lock lock(mShared->mutex);
+            auto& inbox = mShared->inbox[mSide];
+            mShared->cv.wait(lock, [&] {
+                return mShared->closed[mSide] || !inbox.empty() || mShared->closed[1 - mSide];
+            });
+            if (mShared->closed[mSide]) {
+                return makeError("LoopbackChannel::receive from " + peer() +
+                                 ": channel closed locally");
+            }
+            if (inbox.empty()) {
+                return makeError("LoopbackChannel::receive from " + peer() + ": closed by peer");
+            }
+            frame = std::move(inbox.front());
+            inbox.pop_front();
+        }
+        mBytesReceived += frame.size();
+        auto message = decodeMessage(frame);
+        if (!message) {
+            close();
+            return makeError("LoopbackChannel::receive from " + peer() +
+                             ": bad frame, closing: " + message.error().message);
+        }
+        return message;
+    }
+
+    void close() override {
+        {
+            std::lock_guard lock(mShared->mutex);
+            mShared->closed[mSide] = true;
+        }
+        mShared->cv.notify_all();
+    }
+
+    std::string peer() const override { return mSide == 0 ? "loopback:b" : "loopback:a"; }
+    std::uint64_t bytesSent() const override { return mBytesSent; }
+    std::uint64_t bytesReceived() const override { return mBytesReceived; }
+
+private:
+    std::shared_ptr<LoopbackShared> mShared;
+    int mSide;
+    std::atomic<std::uint64_t> mBytesSent{0};
+    std::atomic<std::uint64_t> mBytesReceived{0};
+};
+
+// ---- TCP ----
+
+std::string endpointText(const tcp::endpoint& endpoint) {
+    const auto address = endpoint.address();
+    const std::string host =
+        address.is_v6() ? "[" + address.to_string() + "]" : address.to_string();
+    return host + ":" + std::to_string(endpoint.port());
+}
+
+bool isPeerGone(const asio::error_code& ec) {
+    return ec == asio::error::eof || ec == asio::error::connection_reset ||
+           ec == asio::error::broken_pipe || ec == asio::error::connection_aborted;
+}
+
+// Sockets are used with blocking reads and writes; each channel owns its io_context so a
+// channel's lifetime does not depend on the listener or connector that made it.
+class TcpChannel final : public Channel {
+public:
+    TcpChannel(std::unique_ptr<asio::io_context> io, tcp::socket socket)
+        : mIo(std::move(io)), mSocket(std::move(socket)) {
+        asio::error_code ec;
+        const auto remote = mSocket.remote_endpoint(ec);
+        mPeer = ec ? std::string("unknown peer") : endpointText(remote);
+        mSocket.set_option(tcp::no_delay(true), ec);
+    }
+    ~TcpChannel() override {
+        close();
+        asio::error_code ec;
+        mSocket.close(ec);
+    }
+
+    Status send(const Message& message) override {
+        auto frame = tryEncodeMessage(message);
+        if (!frame) {
+            return makeError("TcpChannel::send to " + mPeer + ": " + frame.error().message);
+        }
+        std::lock_guard lock(mSendMutex);
+        if (mClosed) {
+            return makeError("TcpChannel::send to " + mPeer + ": channel closed locally");
+        }
+        asio::error_code ec;
+        const std::size_t written = asio::write(mSocket, asio::buffer(*frame), ec);
+        mBytesSent += written;
+        if (ec) {
+            const bool wasClosed = mClosed;
+            close();
+            if (wasClosed) {
+                return makeError("TcpChannel::send to " + mPeer + ": channel closed locally");
+            }
+            return makeError("TcpChannel::send to " + mPeer + ": " +
+                             (isPeerGone(ec) ? "closed by peer (" + ec.message() + ")"
+                                             : "socket error: " + ec.message()));
+        }
+        return {};
+    }
+
+    Expected<Message> receive() override {
+        std::array<std::uint8_t, kFrameHeaderBytes> head{};
+        if (auto s = readExact(head.data(), head.size(), "frame header", true); !s) {
+            return s.error();
+        }
+        auto header = parseHeader(head);
+        if (!header) {
+            return badFrame(header.error().message);
+        }
+        // Safe to allocate: parseHeader bounded the length by the per-type limit.
+        std::vector<std::uint8_t> payload(header->payloadLength);
+        if (auto s = readExact(payload.data(), payload.size(),
+                               std::string(messageTypeName(header->type)) + " payload", false);
+            !s) {
+            return s.error();
+        }
+        auto message = decodeFrame(*header, payload);
+        if (!message) {
+            return badFrame(message.error().message);
+        }
+        return message;
+    }
+
+    void close() override {
+        std::lock_guard lock(mCloseMutex);
+        if (mClosed.exchange(true)) {
+            return;
+        }
+        // shutdown, not close: the descriptor stays valid for a thread blocked in read or write,
+        // which then returns instead of racing a reused descriptor number.
+        asio::error_code ec;
+        mSocket.shutdown(tcp::socket::shutdown_both, ec);
+    }
+
+    std::string peer() const override { return mPeer; }
+    std::uint64_t bytesSent() const override { return mBytesSent; }
+    std::uint64_t bytesReceived() const override { return mBytesReceived; }
+
+private:
+    Status readExact(std::uint8_t* data, std::size_t size, const std::string& what,
+                     bool atFrameStart) {
+        if (mClosed) {
+            return makeError("TcpChannel::receive from " + mPeer + ": channel closed locally");
+        }
+        asio::error_code ec;
+        const std::size_t got = asio::read(mSocket, asio::buffer(data, size), ec);
+        mBytesReceived += got;
+        if (!ec) {
+            return {};
+        }
+        const bool wasClosed = mClosed;
+        close();
+        if (wasClosed) {
+            return makeError("TcpChannel::receive from " + mPeer + ": channel closed locally");
+        }
+        std::string reason;
+        if (isPeerGone(ec)) {
+            reason = "closed by peer";
+            if (got > 0 || !atFrameStart) {
+                reason += " mid-frame, after " + std::to_string(got) + " of " +
+                          std::to_string(size) + " bytes of the " + what;
+            }
+            if (ec != asio::error::eof) {
+                reason += " (" + ec.message() + ")";
+            }
+        } else {
+            reason = "socket error reading the " + what + ": " + ec.message();
+        }
+        return makeError("TcpChannel::receive from " + mPeer + ": " + reason);
+    }
+
+    Error badFrame(const std::string& reason) {
+        close();
+        return makeError("TcpChannel::receive from " + mPeer + ": bad frame, closing: " + reason);
+    }
+
+    std::unique_ptr<asio::io_context> mIo; // before mSocket: the socket must die first
+    tcp::socket mSocket;
+    std::string mPeer;
+    std::mutex mSendMutex;
+    std::mutex mCloseMutex;
+    std::atomic<bool> mClosed{false};
+    std::atomic<std::uint64_t> mBytesSent{0};
+    std::atomic<std::uint64_t> mBytesReceived{0};
+};
+
+// Runs `io` until `done` or `deadline`; on timeout cancels through `cancel` and drains, so the
+// handler (which references the caller's stack) has run before this returns.
+template <typename Cancel>
+bool runUntil(asio::io_context& io, const bool& done, Clock::time_point deadline, Cancel cancel) {
+    io.restart();
+    const auto remaining = deadline - Clock::now();
+    if (remaining > Clock::duration::zero()) {
+        io.run_for(remaining);
+    }
+    if (done) {
+        return true;
+    }
+    cancel();
+    io.restart();
+    io.run();
+    return false;
+}
+
+std::string msText(std::chrono::milliseconds ms) {
+    return std::to_string(ms.count()) + " ms";
+}
+
+} // namespace
+
+std::pair<std::unique_ptr<Channel>, std::unique_ptr<Channel>> makeLoopbackPair() {
+    auto shared = std::make_shared<LoopbackShared>();
+    return {std::make_unique<LoopbackChannel>(shared, 0),
+            std::make_unique<LoopbackChannel>(shared, 1)};
+}
+
+struct TcpListener::Impl {
+    asio::io_context io;
+    tcp::acceptor acceptor{io};
+    std::string address;
+    int port = 0;
+};
+
+TcpListener::TcpListener(std::unique_ptr<Impl> impl) : mImpl(std::move(impl)) {}
+TcpListener::TcpListener(TcpListener&& other) noexcept = default;
+TcpListener& TcpListener::operator=(TcpListener&& other) noexcept = default;
+TcpListener::~TcpListener() {
+    if (mImpl) {
+        close();
+    }
+}
+
+Expected<TcpListener> TcpListener::listen(const std::string& address, int port) {
+    const std::string where = address + ":" + std::to_string(port);
+    if (port < 0 || port > 65535) {
+        return makeError("TcpListener::listen: port " + std::to_string(port) +
+                         " out of range 0..65535");
+    }
+    auto impl = std::make_unique<Impl>();
+    asio::error_code ec;
+    const auto ip = asio::ip::make_address(address, ec);
+    if (ec) {
+        return makeError("TcpListener::listen: '" + address +
+                         "' is not an IP address: " + ec.message());
+    }
+    const tcp::endpoint endpoint(ip, static_cast<unsigned short>(port));
+    auto fail = [&](const char* step) {
+        return makeError("TcpListener::listen on " + where + ": " + step + ": " + ec.message());
+    };
+    if (impl->acceptor.open(endpoint.protocol(), ec); ec) {
+        return fail("open");
+    }
+    if (impl->acceptor.set_option(tcp::acceptor::reuse_address(true), ec); ec) {
+        return fail("SO_REUSEADDR");
+    }
+    if (impl->acceptor.bind(endpoint, ec); ec) {
+        return fail("bind");
+    }
+    if (impl->acceptor.listen(asio::socket_base::max_listen_connections, ec); ec) {
+        return fail("listen");
+    }
+    impl->address = address;
+    impl->port = impl->acceptor.local_endpoint(ec).port();
+    if (ec) {
+        return fail("local_endpoint");
+    }
+    return TcpListener(std::move(impl));
+}
+
+int TcpListener::port() const {
+    return mImpl ? mImpl->port : 0;
+}
+
+Expected<std::unique_ptr<Channel>> TcpListener::accept(std::chrono::milliseconds timeout) {
+    if (!mImpl || !mImpl->acceptor.is_open()) {
+        return makeError("TcpListener::accept: listener is closed");
+    }
+    const std::string where = mImpl->address + ":" + std::to_string(mImpl->port);
+    auto channelIo = std::make_unique<asio::io_context>();
+    tcp::socket socket(*channelIo);
+    bool done = false;
+    asio::error_code result;
+    mImpl->acceptor.async_accept(socket, [&](const asio::error_code& ec) {
+        done = true;
+        result = ec;
+    });
+    const bool inTime = runUntil(mImpl->io, done, Clock::now() + timeout, [this] {
+        asio::error_code ignored;
+        mImpl->acceptor.cancel(ignored);
+    });
+    if (!inTime) {
+        return makeError("TcpListener::accept on " + where + ": no connection within " +
+                         msText(timeout));
+    }
+    if (result) {
+        return makeError("TcpListener::accept on " + where + ": " + result.message());
+    }
+    return std::unique_ptr<Channel>(
+        std::make_unique<TcpChannel>(std::move(channelIo), std::move(socket)));
+}
+
+void TcpListener::close() {
+    if (!mImpl) {
+        return;
+    }
+    asio::error_code ec;
+    mImpl->acceptor.close(ec);
+}
+
+Expected<std::unique_ptr<Channel>> connectTcp(const std::string& host, int port,
+                                              std::chrono::milliseconds timeout) {
+    const std::string where = host + ":" + std::to_string(port);
+    if (port <= 0 || port > 65535) {
+        return makeError("connectTcp: port " + std::to_string(port) + " of " + where +
+                         " out of range 1..65535");
+    }
+    const auto deadline = Clock::now() + timeout;
+    const auto retryInterval = std::chrono::milliseconds(100);
+    std::string lastError = "no attempt made";
+    int attempts = 0;
+    for (;;) {
+        ++attempts;
+        auto io = std::make_unique<asio::io_context>();
+        tcp::resolver resolver(*io);
+        asio::error_code ec;
+        const auto endpoints = resolver.resolve(host, std::to_string(port), ec);
+        if (ec) {
+            lastError = "resolve: " + ec.message();
+        } else {
+            tcp::socket socket(*io);
+            bool done = false;
+            asio::error_code result;
+            asio::async_connect(socket, endpoints,
+                                [&](const asio::error_code& connectEc, const tcp::endpoint&) {
+                                    done = true;
+                                    result = connectEc;
+                                });
+            const bool inTime = runUntil(*io, done, deadline, [&socket] {
+                asio::error_code ignored;
+                socket.close(ignored);
+            });
+            if (inTime && !result) {
+                return std::unique_ptr<Channel>(
+                    std::make_unique<TcpChannel>(std::move(io), std::move(socket)));
+            }
+            lastError = inTime ? result.message() : "attempt timed out";
+        }
+        const auto now = Clock::now();
+        if (now + retryInterval >= deadline) {
+            break;
+        }
+        std::this_thread::sleep_for(retryInterval);
+    }
+    return makeError("connectTcp: could not connect to " + where + " within " + msText(timeout) +
+                     " (" + std::to_string(attempts) + " attempts, last: " + lastError + ")");
+}
+
+} // namespace speculum::protocol

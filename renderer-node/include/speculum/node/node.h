@@ -1,0 +1,44 @@
+#pragma once
+// A renderer node's session with the master: connect, authenticate, receive the wall config and
+// the scene (or find it in the local cache), then render frames in lockstep with the swap
+// barrier. Single-threaded: the node's main thread owns the socket, the GL context and the
+// renderer; it blocks on the socket between frames.
+
+#include "speculum/common/expected.h"
+#include "speculum/node/gl_context.h"
+
+#include <chrono>
+#include <filesystem>
+#include <optional>
+#include <string>
+
+namespace speculum::node {
+
+struct NodeOptions {
+    std::string masterHost = "127.0.0.1";
+    int masterPort = 7600;
+    int nodeId = 0;
+    std::filesystem::path secretFile;  // from the local wall config, never the secret itself
+    std::filesystem::path cacheDir;    // scene bundles by content hash; empty = no cache
+    std::filesystem::path writeTilesDir; // also write each captured tile here, if set
+    std::chrono::milliseconds connectTimeout{30000};
+    bool window = false;
+    WindowOptions windowOptions;
+};
+
+// Runs the whole session; returns the process exit code (0 after the master's BYE).
+int runNode(const NodeOptions& options);
+
+// Renders without a master: the tile `tileId` of the wall, or the whole wall through one
+// frustum when tileId < 0 (the single-render reference the stitched wall must equal).
+struct OfflineRender {
+    std::filesystem::path wallFile;  // empty = built-in wall
+    std::filesystem::path sceneFile; // empty = built-in scene
+    int scaleDivisor = 1;
+    int tileId = -1;
+    int frame = 0; // time = frame / scene fps, like the master's frame numbering
+    std::filesystem::path output;
+};
+Status renderOffline(const OfflineRender& request);
+
+} // namespace speculum::node

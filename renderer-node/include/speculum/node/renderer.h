@@ -1,0 +1,71 @@
+#pragma once
+// Draws one view of a scene into an offscreen framebuffer: sky (procedural or HDR probe),
+// depth-tested opaque objects with Lambert shading + sky ambient + sun, mirrors reflecting the
+// sky (the dynamic environment map replaces that in the region-method issue).
+// Needs a current GL context (GlContext) on the calling thread.
+
+#include "speculum/common/expected.h"
+#include "speculum/common/frustum.h"
+#include "speculum/common/image.h"
+#include "speculum/common/mesh.h"
+#include "speculum/common/scene.h"
+
+#include <glm/glm.hpp>
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace speculum::node {
+
+struct PassTiming {
+    std::string name;
+    std::uint64_t gpuMicros = 0; // GL timer query (GL_TIME_ELAPSED)
+    std::uint64_t cpuMicros = 0;
+    std::string note;            // why a pass was skipped, if it was
+    bool ran = true;
+};
+
+struct RenderStats {
+    std::vector<PassTiming> passes;
+    std::uint64_t drawCalls = 0;
+    std::uint64_t triangles = 0;
+};
+
+class Renderer {
+public:
+    ~Renderer();
+    Renderer(const Renderer&) = delete;
+    Renderer& operator=(const Renderer&) = delete;
+
+    // Builds meshes (procedural / OBJ), uploads them, loads textures and the probe. Errors name
+    // the object or file that failed.
+    static Expected<std::unique_ptr<Renderer>> create(const Scene& scene);
+
+    // Objects in scene order; `index` below counts in this order.
+    std::size_t objectCount() const;
+    // Overrides object `index`'s model matrix (animation from the master).
+    void setModelMatrix(std::size_t index, const glm::dmat4& model);
+    // Replaces object `index`'s mesh (dynamic geometry; tests feed degenerate meshes).
+    void setMesh(std::size_t index, const Mesh& mesh);
+
+    // Renders the view into the internal framebuffer (resized to width x height as needed):
+    // opaque pass (depth LESS, no culling), then the sky where the depth is still clear (LEQUAL
+    // at the far plane). Waits for the GPU (glFinish) so the pass timings are final;
+    // stats.passes are "opaque" then "sky", in the order they ran.
+    RenderStats render(const Frustum& frustum, int width, int height);
+
+    // Pixels of the last render, rows top to bottom.
+    ImageRGBA8 readback();
+
+    // Copies the last render to the default framebuffer (window mode), 1:1.
+    void present(int windowWidth, int windowHeight);
+
+private:
+    Renderer();
+    struct Impl;
+    std::unique_ptr<Impl> mImpl;
+};
+
+} // namespace speculum::node

@@ -1,0 +1,359 @@
+#include "speculum/node/node.h"
+
+#include "speculum/common/frustum.h"
+#include "speculum/common/scene.h"
+#include "speculum/common/wall.h"
+#include "speculum/node/renderer.h"
+#include "speculum/protocol/auth.h"
+#include "speculum/protocol/channel.h"
+#include "speculum/protocol/scene_bundle.h"
+
+#include <spdlog/spdlog.h>
+
+#include <fstream>
+
+namespace speculum::node {
+
+namespace {
+
+using namespace speculum::protocol;
+using Clock = std::chrono::steady_clock;
+
+std::uint64_t microsSince(Clock::time_point t0) {
+    return static_cast<std::uint64_t>(
+        std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count());
+}
+
+// Everything one session holds; lives on the node's main thread.
+class NodeSession {
+public:
+    NodeSession(const NodeOptions& options, GlContext& gl, Channel& channel, std::string secret)
+        : mOptions(options), mGl(gl), mChannel(channel), mSecret(std::move(secret)) {}
+
+    int run() {
+        if (auto s = handshake(); !s) {
+            return fail(s.error().message, ErrorCode::AuthFailed, 2);
+        }
+        if (auto s = receiveScene(); !s) {
+            return fail(s.error().message, ErrorCode::SceneInvalid, 3);
+        }
+        return frameLoop();
+    }
+
+private:
+    int fail(const std::string& why, ErrorCode code, int exitCode) {
+        spdlog::error("node {}: {}", mOptions.nodeId, why);
+        (void)mChannel.send(ErrorMsg{code, why});
+        mChannel.close();
+        return exitCode;
+    }
+
+    template <typename T> Expected<T> expect(const char* what) {
+        auto msg = mChannel.receive();
+        if (!msg) {
+            return makeError(std::string("NodeSession::") + what + ": " + msg.error().message);
+        }
+        if (auto* err = std::get_if<ErrorMsg>(&msg.value())) {
+            return makeError(std::string("NodeSession::") + what + ": the master refused: " +
+                             err->message);
+        }
+        if (auto* t = std::get_if<T>(&msg.value())) {
+            return std::move(*t);
+        }
+        return makeError(std::string("NodeSession::") + what + ": unexpected " +
+                         messageTypeName(typeOf(msg.value())) + " message");
+    }
+
+    Status handshake() {
+        auto challenge = expect<ChallengeMsg>("handshake");
+        if (!challenge) {
+            return challenge.error();
+        }
+        HelloMsg hello;
+        hello.nodeId = mOptions.nodeId;
+        hello.caps = mGl.caps();
+        hello.clientNonce = randomNonce();
+        hello.mac = helloMac(mSecret, challenge->serverNonce, mOptions.nodeId);
+        if (auto s = mChannel.send(hello); !s) {
+            return s;
+        }
+        auto config = expect<ConfigMsg>("handshake");
+        if (!config) {
+            return config.error();
+        }
+        // The master proves it holds the secret too, so a node never renders for an impostor.
+        if (!digestEqual(config->mac, configMac(mSecret, hello.clientNonce, mOptions.nodeId))) {
+            return makeError("NodeSession::handshake: the master at " + mChannel.peer() +
+                             " failed to prove the cluster secret");
+        }
+        if (config->nodeId != mOptions.nodeId) {
+            return makeError("NodeSession::handshake: master assigned node id " +
+                             std::to_string(config->nodeId));
+        }
+        auto wall = parseWallConfig(config->wallToml, "wall config from master");
+        if (!wall) {
+            return wall.error();
+        }
+        mWall = std::move(wall.value());
+        if (mOptions.nodeId >= mWall.nodeCount()) {
+            return makeError("NodeSession::handshake: node id " + std::to_string(mOptions.nodeId) +
+                             " outside the wall's " + std::to_string(mWall.nodeCount()) + " tiles");
+        }
+        mSceneHash = config->sceneHash;
+        mSceneSize = config->sceneSize;
+        spdlog::info("node {}: joined cluster '{}' at {} ({}x{} tile)", mOptions.nodeId,
+                     challenge->clusterName, mChannel.peer(), mWall.tileWidth, mWall.tileHeight);
+        return {};
+    }
+
+    Status receiveScene() {
+        auto t0 = Clock::now();
+        std::vector<std::uint8_t> bytes;
+        std::filesystem::path cached;
+        if (!mOptions.cacheDir.empty()) {
+            cached = mOptions.cacheDir / (digestHex(mSceneHash) + ".bundle");
+            std::ifstream in(cached, std::ios::binary);
+            if (in) {
+                bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+                if (!digestEqual(sha256(bytes), mSceneHash)) {
+                    spdlog::warn("node {}: cached bundle {} is corrupt, fetching again",
+                                 mOptions.nodeId, cached.string());
+                    bytes.clear();
+                }
+            }
+        }
+        bool need = bytes.empty();
+        if (auto s = mChannel.send(SceneRequestMsg{need}); !s) {
+            return s;
+        }
+        if (need) {
+            bytes.reserve(static_cast<size_t>(std::min<std::uint64_t>(mSceneSize, 1ull << 30)));
+            while (bytes.size() < mSceneSize) {
+                auto chunk = expect<SceneChunkMsg>("receiveScene");
+                if (!chunk) {
+                    return chunk.error();
+                }
+                if (chunk->offset != bytes.size() || chunk->totalSize != mSceneSize ||
+                    chunk->sceneHash != mSceneHash || chunk->data.empty()) {
+                    return makeError("NodeSession::receiveScene: chunk at offset " +
+                                     std::to_string(chunk->offset) + " does not continue the " +
+                                     std::to_string(mSceneSize) + "-byte scene at " +
+                                     std::to_string(bytes.size()));
+                }
+                bytes.insert(bytes.end(), chunk->data.begin(), chunk->data.end());
+            }
+            if (bytes.size() != mSceneSize || !digestEqual(sha256(bytes), mSceneHash)) {
+                return makeError("NodeSession::receiveScene: scene bytes do not match the hash "
+                                 "the master announced");
+            }
+            if (!cached.empty()) {
+                std::filesystem::create_directories(mOptions.cacheDir);
+                std::ofstream out(cached, std::ios::binary | std::ios::trunc);
+                out.write(reinterpret_cast<const char*>(bytes.data()),
+                          static_cast<std::streamsize>(bytes.size()));
+            }
+        }
+        auto bundle = decodeSceneBundle(bytes);
+        if (!bundle) {
+            return bundle.error();
+        }
+        std::filesystem::path dir =
+            (mOptions.cacheDir.empty() ? std::filesystem::temp_directory_path() /
+                                             ("speculum-node-" + std::to_string(mOptions.nodeId))
+                                       : mOptions.cacheDir) /
+            digestHex(mSceneHash);
+        auto scene = unpackSceneBundle(bundle.value(), dir);
+        if (!scene) {
+            return scene.error();
+        }
+        mScene = std::move(scene.value());
+        auto renderer = Renderer::create(mScene);
+        if (!renderer) {
+            return renderer.error();
+        }
+        mRenderer = std::move(renderer.value());
+        SceneReadyMsg ready;
+        ready.sceneHash = mSceneHash;
+        ready.objectCount = static_cast<std::uint32_t>(mScene.objects.size());
+        ready.loadMicros = microsSince(t0);
+        spdlog::info("node {}: scene '{}' ready ({} objects, {} from {}, {:.1f} ms)",
+                     mOptions.nodeId, mScene.name, mScene.objects.size(),
+                     need ? "uploaded" : "cached", need ? "master" : cached.string(),
+                     static_cast<double>(ready.loadMicros) / 1000.0);
+        return mChannel.send(ready);
+    }
+
+    int frameLoop() {
+        for (;;) {
+            auto msg = mChannel.receive();
+            if (!msg) {
+                spdlog::error("node {}: lost the master: {}", mOptions.nodeId,
+                              msg.error().message);
+                return 4;
+            }
+            if (auto* frame = std::get_if<FrameMsg>(&msg.value())) {
+                if (auto s = renderFrame(*frame); !s) {
+                    return fail(s.error().message, ErrorCode::RenderFailed, 5);
+                }
+            } else if (auto* swap = std::get_if<SwapMsg>(&msg.value())) {
+                if (swap->frameNumber != mLastRendered) {
+                    return fail("SWAP for frame " + std::to_string(swap->frameNumber) +
+                                    " but frame " + std::to_string(mLastRendered) + " was rendered",
+                                ErrorCode::BadMessage, 6);
+                }
+                // The barrier released: every node finished this frame, so show it now.
+                if (mGl.hasWindow()) {
+                    mRenderer->present(mWall.tileWidth, mWall.tileHeight);
+                    mGl.swapBuffers();
+                    if (!mGl.windowOpen()) {
+                        (void)mChannel.send(ByeMsg{"window closed by the user"});
+                        return 0;
+                    }
+                }
+            } else if (auto* bye = std::get_if<ByeMsg>(&msg.value())) {
+                spdlog::info("node {}: master said bye: {}", mOptions.nodeId, bye->reason);
+                mChannel.close();
+                return 0;
+            } else if (auto* err = std::get_if<ErrorMsg>(&msg.value())) {
+                spdlog::error("node {}: master error: {}", mOptions.nodeId, err->message);
+                mChannel.close();
+                return 7;
+            } else {
+                return fail(std::string("unexpected ") + messageTypeName(typeOf(msg.value())) +
+                                " message during frames",
+                            ErrorCode::BadMessage, 6);
+            }
+        }
+    }
+
+    Status renderFrame(const FrameMsg& frame) {
+        auto t0 = Clock::now();
+        for (const ObjectTransformMsg& t : frame.transforms) {
+            if (t.objectIndex >= mScene.objects.size()) {
+                return makeError("NodeSession::renderFrame: transform for object " +
+                                 std::to_string(t.objectIndex) + " of " +
+                                 std::to_string(mScene.objects.size()));
+            }
+            glm::dmat4 m;
+            for (int c = 0; c < 4; ++c) {
+                for (int r = 0; r < 4; ++r) {
+                    m[c][r] = t.matrix[static_cast<size_t>(c * 4 + r)];
+                }
+            }
+            mRenderer->setModelMatrix(t.objectIndex, m);
+        }
+        CameraPose pose;
+        pose.position = {frame.camera.position[0], frame.camera.position[1],
+                         frame.camera.position[2]};
+        pose.yawDeg = frame.camera.yawDeg;
+        pose.pitchDeg = frame.camera.pitchDeg;
+        pose.rollDeg = frame.camera.rollDeg;
+        Frustum frustum = tileFrustum(mWall, mOptions.nodeId, pose);
+        RenderStats stats = mRenderer->render(frustum, mWall.tileWidth, mWall.tileHeight);
+
+        FrameDoneMsg done;
+        done.frameNumber = frame.frameNumber;
+        for (const PassTiming& p : stats.passes) {
+            done.passes.push_back({p.name, p.ran ? p.gpuMicros : 0, p.note});
+        }
+        std::optional<TileMsg> tile;
+        if (frame.captureTile) {
+            auto r0 = Clock::now();
+            ImageRGBA8 image = mRenderer->readback();
+            done.passes.push_back({"readback", microsSince(r0), ""});
+            if (!mOptions.writeTilesDir.empty()) {
+                auto file = mOptions.writeTilesDir /
+                            ("node" + std::to_string(mOptions.nodeId) + ".png");
+                if (auto s = writeImage(image, file); !s) {
+                    spdlog::warn("node {}: {}", mOptions.nodeId, s.error().message);
+                }
+            }
+            tile = TileMsg{frame.frameNumber, static_cast<std::uint32_t>(image.width),
+                           static_cast<std::uint32_t>(image.height), std::move(image.pixels)};
+        }
+        done.renderMicros = microsSince(t0);
+        mLastRendered = frame.frameNumber;
+        if (auto s = mChannel.send(done); !s) {
+            return s;
+        }
+        if (tile) {
+            return mChannel.send(*tile);
+        }
+        return {};
+    }
+
+    const NodeOptions& mOptions;
+    GlContext& mGl;
+    Channel& mChannel;
+    std::string mSecret;
+    WallConfig mWall;
+    Scene mScene;
+    Digest mSceneHash{};
+    std::uint64_t mSceneSize = 0;
+    std::unique_ptr<Renderer> mRenderer;
+    std::uint64_t mLastRendered = ~0ull;
+};
+
+} // namespace
+
+int runNode(const NodeOptions& options) {
+    auto secret = readSecretFile(options.secretFile);
+    if (!secret) {
+        spdlog::error("node {}: {}", options.nodeId, secret.error().message);
+        return 2;
+    }
+    auto gl = options.window ? GlContext::createWindow(options.windowOptions)
+                             : GlContext::createHeadless();
+    if (!gl) {
+        spdlog::error("node {}: {}", options.nodeId, gl.error().message);
+        return 8;
+    }
+    auto caps = gl.value()->caps();
+    spdlog::info("node {}: GL {} on {}", options.nodeId, caps.version, caps.renderer);
+    auto channel = connectTcp(options.masterHost, options.masterPort, options.connectTimeout);
+    if (!channel) {
+        spdlog::error("node {}: {}", options.nodeId, channel.error().message);
+        return 9;
+    }
+    NodeSession session(options, *gl.value(), *channel.value(), std::move(secret.value()));
+    return session.run();
+}
+
+Status renderOffline(const OfflineRender& request) {
+    auto wall = request.wallFile.empty() ? Expected<WallConfig>(defaultWall())
+                                         : loadWallConfig(request.wallFile);
+    if (!wall) {
+        return wall.error();
+    }
+    WallConfig w = request.scaleDivisor > 1 ? wall->scaledDown(request.scaleDivisor) : *wall;
+    auto scene =
+        request.sceneFile.empty() ? Expected<Scene>(defaultScene()) : loadScene(request.sceneFile);
+    if (!scene) {
+        return scene.error();
+    }
+    if (request.tileId >= w.nodeCount()) {
+        return makeError("renderOffline: tile " + std::to_string(request.tileId) +
+                         " outside the wall's " + std::to_string(w.nodeCount()) + " tiles");
+    }
+    auto gl = GlContext::createHeadless();
+    if (!gl) {
+        return gl.error();
+    }
+    auto renderer = Renderer::create(*scene);
+    if (!renderer) {
+        return renderer.error();
+    }
+    double t = request.frame / scene->fps;
+    for (size_t i = 0; i < scene->objects.size(); ++i) {
+        renderer.value()->setModelMatrix(i, scene->objects[i].modelAt(t));
+    }
+    CameraPose pose = scene->cameraAt(t);
+    bool whole = request.tileId < 0;
+    Frustum f = whole ? wallFrustum(w, pose) : tileFrustum(w, request.tileId, pose);
+    int width = whole ? w.totalWidth() : w.tileWidth;
+    int height = whole ? w.totalHeight() : w.tileHeight;
+    (void)renderer.value()->render(f, width, height);
+    return writeImage(renderer.value()->readback(), request.output);
+}
+
+} // namespace speculum::node

@@ -1,0 +1,594 @@
+// epoxy first (see gl_context.cpp).
+#include <epoxy/gl.h>
+
+#include "speculum/node/renderer.h"
+
+#include "speculum/common/check.h"
+#include "speculum/common/mesh.h"
+#include "speculum/shaders/shaders.h"
+
+#include <spdlog/spdlog.h>
+
+#include <glm/gtc/type_ptr.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <cstddef>
+#include <cstring>
+#include <numbers>
+
+namespace speculum::node {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::uint64_t microsSince(Clock::time_point start) {
+    return static_cast<std::uint64_t>(
+        std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - start).count());
+}
+
+// std140 image of the `Frame` block in shaders/glsl/frame.glsl.
+struct FrameBlock {
+    glm::mat4 invViewProjRot;
+    glm::vec4 zenith;
+    glm::vec4 horizon;
+    glm::vec4 ground;
+    glm::vec4 sunDirection;
+    glm::vec4 sunColor;
+    glm::vec4 probe;
+    glm::vec4 pixel;
+};
+static_assert(sizeof(FrameBlock) == 64 + 7 * 16, "FrameBlock must match std140 Frame");
+
+// Explicit uniform locations of mesh.vert / mesh.frag.
+enum MeshUniform : GLint {
+    kUniformMvp = 0,
+    kUniformModelRelative = 1,
+    kUniformNormalMatrix = 2,
+    kUniformCheckerOffset = 3,
+    kUniformMaterialType = 4,
+    kUniformColor = 5,
+    kUniformColor2 = 6,
+    kUniformCheckerScale = 7,
+    kUniformHasTexture = 8,
+};
+constexpr GLuint kFrameBinding = 0;
+constexpr GLuint kProbeUnit = 1;
+constexpr GLuint kDiffuseUnit = 2;
+
+std::string shaderLog(GLuint shader) {
+    GLint length = 0;
+    glGetShaderiv(shader, GL_INFO_LOG_LENGTH, &length);
+    std::string log(static_cast<std::size_t>(std::max(length, 1)), '\0');
+    glGetShaderInfoLog(shader, length, nullptr, log.data());
+    return log;
+}
+
+std::string programLog(GLuint program) {
+    GLint length = 0;
+    glGetProgramiv(program, GL_INFO_LOG_LENGTH, &length);
+    std::string log(static_cast<std::size_t>(std::max(length, 1)), '\0');
+    glGetProgramInfoLog(program, length, nullptr, log.data());
+    return log;
+}
+
+Expected<GLuint> compileShader(GLenum stage, std::string_view name) {
+    std::string_view source = shaders::shaderSource(name);
+    GLuint shader = glCreateShader(stage);
+    const GLchar* text = source.data();
+    auto length = static_cast<GLint>(source.size());
+    glShaderSource(shader, 1, &text, &length);
+    glCompileShader(shader);
+    GLint ok = GL_FALSE;
+    glGetShaderiv(shader, GL_COMPILE_STATUS, &ok);
+    if (!ok) {
+        std::string log = shaderLog(shader);
+        glDeleteShader(shader);
+        return makeError("Renderer::create: compiling " + std::string(name) + " failed:\n" + log);
+    }
+    return shader;
+}
+
+Expected<GLuint> linkProgram(std::string_view vertName, std::string_view fragName) {
+    auto vert = compileShader(GL_VERTEX_SHADER, vertName);
+    if (!vert) {
+        return vert.error();
+    }
+    auto frag = compileShader(GL_FRAGMENT_SHADER, fragName);
+    if (!frag) {
+        glDeleteShader(*vert);
+        return frag.error();
+    }
+    GLuint program = glCreateProgram();
+    glAttachShader(program, *vert);
+    glAttachShader(program, *frag);
+    glLinkProgram(program);
+    glDeleteShader(*vert);
+    glDeleteShader(*frag);
+    GLint ok = GL_FALSE;
+    glGetProgramiv(program, GL_LINK_STATUS, &ok);
+    if (!ok) {
+        std::string log = programLog(program);
+        glDeleteProgram(program);
+        return makeError("Renderer::create: linking " + std::string(vertName) + " + " +
+                         std::string(fragName) + " failed:\n" + log);
+    }
+    return program;
+}
+
+// Positive remainder: the checker's phase for an object origin anywhere, even at -1e5.
+double positiveMod(double x, double period) {
+    double r = std::fmod(x, period);
+    return r < 0.0 ? r + period : r;
+}
+
+struct GpuMesh {
+    GLuint vao = 0;
+    GLuint vbo = 0;
+    GLuint ibo = 0;
+    GLsizei indexCount = 0;
+};
+
+struct GpuMaterial {
+    MaterialType type = MaterialType::Diffuse;
+    glm::vec3 color{0.8f};
+    glm::vec3 color2{0.2f};
+    float checkerScale = 1.0f;
+    GLuint texture = 0;
+};
+
+struct GpuObject {
+    std::string name;
+    GpuMesh mesh;
+    std::size_t material = 0;
+    glm::dmat4 model{1.0};
+};
+
+void releaseMesh(GpuMesh& m) {
+    if (m.vao) {
+        glDeleteVertexArrays(1, &m.vao);
+    }
+    if (m.vbo) {
+        glDeleteBuffers(1, &m.vbo);
+    }
+    if (m.ibo) {
+        glDeleteBuffers(1, &m.ibo);
+    }
+    m = GpuMesh{};
+}
+
+GpuMesh uploadMesh(const Mesh& mesh) {
+    GpuMesh g;
+    g.indexCount = static_cast<GLsizei>(mesh.indices.size());
+    if (mesh.vertices.empty() || mesh.indices.empty()) {
+        return g; // nothing to draw; render() skips it
+    }
+    glCreateBuffers(1, &g.vbo);
+    glNamedBufferStorage(g.vbo, static_cast<GLsizeiptr>(mesh.vertices.size() * sizeof(Vertex)),
+                         mesh.vertices.data(), 0);
+    glCreateBuffers(1, &g.ibo);
+    glNamedBufferStorage(g.ibo,
+                         static_cast<GLsizeiptr>(mesh.indices.size() * sizeof(std::uint32_t)),
+                         mesh.indices.data(), 0);
+    glCreateVertexArrays(1, &g.vao);
+    glVertexArrayVertexBuffer(g.vao, 0, g.vbo, 0, sizeof(Vertex));
+    glVertexArrayElementBuffer(g.vao, g.ibo);
+    const GLuint offsets[3] = {offsetof(Vertex, position), offsetof(Vertex, normal),
+                               offsetof(Vertex, uv)};
+    const GLint sizes[3] = {3, 3, 2};
+    for (GLuint a = 0; a < 3; ++a) {
+        glEnableVertexArrayAttrib(g.vao, a);
+        glVertexArrayAttribFormat(g.vao, a, sizes[a], GL_FLOAT, GL_FALSE, offsets[a]);
+        glVertexArrayAttribBinding(g.vao, a, 0);
+    }
+    return g;
+}
+
+// sRGB-encoded 8-bit texture, rows flipped so GL's t = 0 is the image's bottom row (OBJ UVs).
+GLuint uploadDiffuseTexture(const ImageRGBA8& image) {
+    GLuint tex = 0;
+    glCreateTextures(GL_TEXTURE_2D, 1, &tex);
+    int levels = 1;
+    for (int s = std::max(image.width, image.height); s > 1; s /= 2) {
+        ++levels;
+    }
+    glTextureStorage2D(tex, levels, GL_SRGB8_ALPHA8, image.width, image.height);
+    std::vector<std::uint8_t> flipped(image.pixels.size());
+    const std::size_t row = static_cast<std::size_t>(image.width) * 4;
+    for (int y = 0; y < image.height; ++y) {
+        std::memcpy(&flipped[static_cast<std::size_t>(y) * row],
+                    &image.pixels[static_cast<std::size_t>(image.height - 1 - y) * row], row);
+    }
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    glTextureSubImage2D(tex, 0, 0, 0, image.width, image.height, GL_RGBA, GL_UNSIGNED_BYTE,
+                        flipped.data());
+    glGenerateTextureMipmap(tex);
+    glTextureParameteri(tex, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
+    glTextureParameteri(tex, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTextureParameteri(tex, GL_TEXTURE_WRAP_S, GL_REPEAT);
+    glTextureParameteri(tex, GL_TEXTURE_WRAP_T, GL_REPEAT);
+    return tex;
+}
+
+// Linear float lat-long probe, row 0 = zenith. No mipmaps: the lookup uses LOD 0 anyway.
+GLuint uploadProbe(const ImageRGBF& image) {
+    GLuint tex = 0;
+    glCreateTextures(GL_TEXTURE_2D, 1, &tex);
+    glTextureStorage2D(tex, 1, GL_RGB32F, image.width, image.height);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    glTextureSubImage2D(tex, 0, 0, 0, image.width, image.height, GL_RGB, GL_FLOAT,
+                        image.pixels.data());
+    glTextureParameteri(tex, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glTextureParameteri(tex, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTextureParameteri(tex, GL_TEXTURE_WRAP_S, GL_REPEAT);        // longitude wraps
+    glTextureParameteri(tex, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE); // poles do not
+    return tex;
+}
+
+} // namespace
+
+struct Renderer::Impl {
+    Sky sky;
+    std::vector<GpuMaterial> materials;
+    std::vector<GpuObject> objects;
+
+    GLuint skyProgram = 0;
+    GLuint meshProgram = 0;
+    GLuint emptyVao = 0; // the sky's full-screen triangle comes from gl_VertexID
+    GLuint frameUbo = 0;
+    GLuint probeTexture = 0;
+    GLuint blackTexture = 0; // bound to unused samplers so no unit is ever incomplete
+
+    GLuint fbo = 0;
+    GLuint colorTexture = 0;
+    GLuint depthStencil = 0;
+    int fbWidth = 0;
+    int fbHeight = 0;
+    bool rendered = false;
+
+    // One query object per pass, only ever used for GL_TIME_ELAPSED: reusing a name with another
+    // query type fails and silently returns the old result.
+    GLuint skyQuery = 0;
+    GLuint opaqueQuery = 0;
+
+    ~Impl() {
+        for (auto& o : objects) {
+            releaseMesh(o.mesh);
+        }
+        for (auto& m : materials) {
+            if (m.texture) {
+                glDeleteTextures(1, &m.texture);
+            }
+        }
+        releaseFramebuffer();
+        GLuint textures[2] = {probeTexture, blackTexture};
+        glDeleteTextures(2, textures);
+        GLuint queries[2] = {skyQuery, opaqueQuery};
+        glDeleteQueries(2, queries);
+        glDeleteBuffers(1, &frameUbo);
+        glDeleteVertexArrays(1, &emptyVao);
+        glDeleteProgram(skyProgram);
+        glDeleteProgram(meshProgram);
+    }
+
+    void releaseFramebuffer() {
+        if (fbo) {
+            glDeleteFramebuffers(1, &fbo);
+            glDeleteTextures(1, &colorTexture);
+            glDeleteRenderbuffers(1, &depthStencil);
+        }
+        fbo = colorTexture = depthStencil = 0;
+        fbWidth = fbHeight = 0;
+    }
+
+    void ensureFramebuffer(int width, int height) {
+        if (fbo && width == fbWidth && height == fbHeight) {
+            return;
+        }
+        releaseFramebuffer();
+        glCreateTextures(GL_TEXTURE_2D, 1, &colorTexture);
+        // Plain RGBA8 (not SRGB8): the shader writes sRGB-encoded values itself.
+        glTextureStorage2D(colorTexture, 1, GL_RGBA8, width, height);
+        glTextureParameteri(colorTexture, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+        glTextureParameteri(colorTexture, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+        glCreateRenderbuffers(1, &depthStencil);
+        // Stencil kept: the region method marks reflected cube-map texels with it.
+        glNamedRenderbufferStorage(depthStencil, GL_DEPTH24_STENCIL8, width, height);
+        glCreateFramebuffers(1, &fbo);
+        glNamedFramebufferTexture(fbo, GL_COLOR_ATTACHMENT0, colorTexture, 0);
+        glNamedFramebufferRenderbuffer(fbo, GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
+                                       depthStencil);
+        GLenum status = glCheckNamedFramebufferStatus(fbo, GL_FRAMEBUFFER);
+        SPECULUM_CHECK(status == GL_FRAMEBUFFER_COMPLETE)
+            << "Renderer::render: framebuffer " << width << "x" << height
+            << " incomplete, status 0x" << std::hex << status;
+        fbWidth = width;
+        fbHeight = height;
+    }
+
+    void updateFrame(const Frustum& frustum, int height) {
+        FrameBlock f{};
+        f.invViewProjRot = glm::mat4(glm::inverse(frustum.projection * frustum.viewRotation));
+        f.zenith = glm::vec4(sky.zenith, 0.0f);
+        f.horizon = glm::vec4(sky.horizon, 0.0f);
+        f.ground = glm::vec4(sky.ground, 0.0f);
+        // Angular size of a pixel at the view centre: drives the checker filter and the sun's
+        // antialiased rim. Tiles and the whole wall share it (same pixels per metre of screen).
+        const double pixelAngle = (frustum.top - frustum.bottom) / frustum.nearPlane / height;
+        const double radius = glm::radians(static_cast<double>(sky.sunSizeDeg)) * 0.5;
+        glm::dvec3 sunDir = glm::dvec3(sky.sunDirection);
+        sunDir = glm::length(sunDir) > 0.0 ? glm::normalize(sunDir) : glm::dvec3(0.0, 1.0, 0.0);
+        f.sunDirection = glm::vec4(glm::vec3(sunDir), static_cast<float>(std::cos(radius)));
+        f.sunColor =
+            glm::vec4(sky.sunColor, static_cast<float>(std::cos(radius + 1.5 * pixelAngle)));
+        f.probe = glm::vec4(sky.exposure, glm::radians(sky.rotationDeg),
+                            probeTexture != 0 ? 1.0f : 0.0f, 0.0f);
+        f.pixel = glm::vec4(static_cast<float>(pixelAngle), 0.0f, 0.0f, 0.0f);
+        glNamedBufferSubData(frameUbo, 0, sizeof(FrameBlock), &f);
+    }
+
+    void drawObjects(const Frustum& frustum, RenderStats& stats) {
+        glUseProgram(meshProgram);
+        const glm::dmat4 viewProjRot = frustum.projection * frustum.viewRotation;
+        for (const auto& o : objects) {
+            if (o.mesh.indexCount == 0) {
+                continue;
+            }
+            // Eye subtracted in double before anything becomes float (large world coordinates).
+            glm::dmat4 rel = o.model;
+            rel[3] -= glm::dvec4(frustum.eyeWorld, 0.0);
+            const glm::mat4 mvp(viewProjRot * rel);
+            const glm::mat4 relF(rel);
+            glm::dmat3 linear(o.model);
+            // A singular model (zero scale) has no inverse; its normals are then meaningless
+            // anyway and the shader falls back to the face normal.
+            glm::dmat3 normalMatrix = std::abs(glm::determinant(linear)) > 1e-300
+                                          ? glm::transpose(glm::inverse(linear))
+                                          : linear;
+            const glm::mat3 normalF(normalMatrix);
+            const GpuMaterial& mat = materials[o.material];
+            const double period = 2.0 / static_cast<double>(mat.checkerScale);
+            const glm::vec3 checkerOffset(positiveMod(o.model[3].x, period),
+                                          positiveMod(o.model[3].y, period),
+                                          positiveMod(o.model[3].z, period));
+            glUniformMatrix4fv(kUniformMvp, 1, GL_FALSE, glm::value_ptr(mvp));
+            glUniformMatrix4fv(kUniformModelRelative, 1, GL_FALSE, glm::value_ptr(relF));
+            glUniformMatrix3fv(kUniformNormalMatrix, 1, GL_FALSE, glm::value_ptr(normalF));
+            glUniform3fv(kUniformCheckerOffset, 1, glm::value_ptr(checkerOffset));
+            glUniform1i(kUniformMaterialType, static_cast<GLint>(mat.type));
+            glUniform3fv(kUniformColor, 1, glm::value_ptr(mat.color));
+            glUniform3fv(kUniformColor2, 1, glm::value_ptr(mat.color2));
+            glUniform1f(kUniformCheckerScale, mat.checkerScale);
+            glUniform1i(kUniformHasTexture, mat.texture != 0 ? 1 : 0);
+            glBindTextureUnit(kDiffuseUnit, mat.texture != 0 ? mat.texture : blackTexture);
+            glBindVertexArray(o.mesh.vao);
+            glDrawElements(GL_TRIANGLES, o.mesh.indexCount, GL_UNSIGNED_INT, nullptr);
+            ++stats.drawCalls;
+            stats.triangles += static_cast<std::uint64_t>(o.mesh.indexCount / 3);
+        }
+        glBindVertexArray(0);
+    }
+};
+
+static_assert(static_cast<int>(MaterialType::Diffuse) == 0 &&
+                  static_cast<int>(MaterialType::Checker) == 1 &&
+                  static_cast<int>(MaterialType::Mirror) == 2,
+              "mesh.frag's uMaterialType codes");
+
+Renderer::Renderer() : mImpl(std::make_unique<Impl>()) {}
+Renderer::~Renderer() = default;
+
+Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene) {
+    std::unique_ptr<Renderer> r(new Renderer());
+    Impl& d = *r->mImpl;
+    d.sky = scene.sky;
+
+    auto sky = linkProgram("sky.vert", "sky.frag");
+    if (!sky) {
+        return sky.error();
+    }
+    d.skyProgram = *sky;
+    auto mesh = linkProgram("mesh.vert", "mesh.frag");
+    if (!mesh) {
+        return mesh.error();
+    }
+    d.meshProgram = *mesh;
+
+    glCreateVertexArrays(1, &d.emptyVao);
+    glCreateBuffers(1, &d.frameUbo);
+    glNamedBufferStorage(d.frameUbo, sizeof(FrameBlock), nullptr, GL_DYNAMIC_STORAGE_BIT);
+    glCreateQueries(GL_TIME_ELAPSED, 1, &d.skyQuery);
+    glCreateQueries(GL_TIME_ELAPSED, 1, &d.opaqueQuery);
+    glCreateTextures(GL_TEXTURE_2D, 1, &d.blackTexture);
+    glTextureStorage2D(d.blackTexture, 1, GL_RGBA8, 1, 1);
+    const std::uint8_t black[4] = {0, 0, 0, 255};
+    glTextureSubImage2D(d.blackTexture, 0, 0, 0, 1, 1, GL_RGBA, GL_UNSIGNED_BYTE, black);
+
+    if (scene.sky.type == SkyType::Probe) {
+        auto probe = readImageRGBF(scene.sky.probe);
+        if (!probe) {
+            return makeError("Renderer::create: sky probe '" + scene.sky.probe.string() +
+                             "': " + probe.error().message);
+        }
+        d.probeTexture = uploadProbe(*probe);
+    }
+
+    for (const Material& m : scene.materials) {
+        GpuMaterial g;
+        g.type = m.type;
+        g.color = m.color;
+        g.color2 = m.color2;
+        SPECULUM_CHECK(m.checkerScale > 0.0f && std::isfinite(m.checkerScale))
+            << "Renderer::create: material '" << m.name << "' checker scale " << m.checkerScale;
+        g.checkerScale = m.checkerScale;
+        if (!m.texture.empty()) {
+            auto image = readImageRGBA8(m.texture);
+            if (!image) {
+                return makeError("Renderer::create: texture of material '" + m.name + "' ('" +
+                                 m.texture.string() + "'): " + image.error().message);
+            }
+            g.texture = uploadDiffuseTexture(*image);
+        }
+        d.materials.push_back(g);
+    }
+
+    for (const SceneObject& obj : scene.objects) {
+        std::size_t material = d.materials.size();
+        for (std::size_t i = 0; i < scene.materials.size(); ++i) {
+            if (scene.materials[i].name == obj.material) {
+                material = i;
+                break;
+            }
+        }
+        if (material == d.materials.size()) {
+            return makeError("Renderer::create: object '" + obj.name + "' uses unknown material '" +
+                             obj.material + "'");
+        }
+        auto built = buildMesh(obj.mesh);
+        if (!built) {
+            return makeError("Renderer::create: object '" + obj.name +
+                             "': " + built.error().message);
+        }
+        GpuObject g;
+        g.name = obj.name;
+        g.mesh = uploadMesh(*built);
+        g.material = material;
+        g.model = obj.modelAt(0.0);
+        d.objects.push_back(std::move(g));
+    }
+
+    if (GLenum err = glGetError(); err != GL_NO_ERROR) {
+        return makeError("Renderer::create: GL error 0x" + std::to_string(err) +
+                         " while uploading the scene");
+    }
+    spdlog::debug("Renderer: {} objects, {} materials uploaded", d.objects.size(),
+                  d.materials.size());
+    return r;
+}
+
+std::size_t Renderer::objectCount() const { return mImpl->objects.size(); }
+
+void Renderer::setModelMatrix(std::size_t index, const glm::dmat4& model) {
+    SPECULUM_CHECK(index < mImpl->objects.size())
+        << "Renderer::setModelMatrix: object " << index << " of " << mImpl->objects.size();
+    mImpl->objects[index].model = model;
+}
+
+void Renderer::setMesh(std::size_t index, const Mesh& mesh) {
+    SPECULUM_CHECK(index < mImpl->objects.size())
+        << "Renderer::setMesh: object " << index << " of " << mImpl->objects.size();
+    releaseMesh(mImpl->objects[index].mesh);
+    mImpl->objects[index].mesh = uploadMesh(mesh);
+}
+
+RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
+    SPECULUM_CHECK(width > 0 && height > 0)
+        << "Renderer::render: size " << width << "x" << height;
+    Impl& d = *mImpl;
+    RenderStats stats;
+    d.ensureFramebuffer(width, height);
+
+    glBindFramebuffer(GL_FRAMEBUFFER, d.fbo);
+    glViewport(0, 0, width, height);
+    glDisable(GL_SCISSOR_TEST);
+    glDisable(GL_STENCIL_TEST);
+    glDisable(GL_BLEND);
+    glDisable(GL_CULL_FACE); // OBJs with inconsistent winding; the shader lights both sides
+    glDisable(GL_FRAMEBUFFER_SRGB);
+    glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+    glDepthMask(GL_TRUE);
+    glStencilMask(0xFF);
+    glClearColor(0.0f, 0.0f, 0.0f, 1.0f);
+    glClearDepth(1.0);
+    glClearStencil(0);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
+
+    d.updateFrame(frustum, height);
+    glBindBufferBase(GL_UNIFORM_BUFFER, kFrameBinding, d.frameUbo);
+    glBindTextureUnit(kProbeUnit, d.probeTexture != 0 ? d.probeTexture : d.blackTexture);
+
+    // Opaque first, then the sky only where nothing was drawn (depth still at the clear value):
+    // early depth testing skips the sky shader under objects, which cover most of a typical
+    // frame. On llvmpipe that is most of the sky pass's cost.
+    auto opaqueStart = Clock::now();
+    glBeginQuery(GL_TIME_ELAPSED, d.opaqueQuery);
+    glEnable(GL_DEPTH_TEST);
+    glDepthFunc(GL_LESS);
+    glDepthMask(GL_TRUE);
+    d.drawObjects(frustum, stats);
+    glEndQuery(GL_TIME_ELAPSED);
+    PassTiming opaquePass{"opaque"};
+    opaquePass.cpuMicros = microsSince(opaqueStart);
+
+    auto skyStart = Clock::now();
+    glBeginQuery(GL_TIME_ELAPSED, d.skyQuery);
+    // sky.vert puts the triangle at depth 1.0 exactly, equal to the cleared depth.
+    glDepthFunc(GL_LEQUAL);
+    glDepthMask(GL_FALSE);
+    glUseProgram(d.skyProgram);
+    glBindVertexArray(d.emptyVao);
+    glDrawArrays(GL_TRIANGLES, 0, 3);
+    ++stats.drawCalls;
+    stats.triangles += 1;
+    glBindVertexArray(0);
+    glDepthMask(GL_TRUE);
+    glDepthFunc(GL_LESS);
+    glEndQuery(GL_TIME_ELAPSED);
+    PassTiming skyPass{"sky"};
+    skyPass.cpuMicros = microsSince(skyStart);
+
+    // Results are only read once the work is done, so reading them never stalls mid-frame.
+    glFinish();
+    GLuint64 ns = 0;
+    glGetQueryObjectui64v(d.opaqueQuery, GL_QUERY_RESULT, &ns);
+    opaquePass.gpuMicros = ns / 1000;
+    ns = 0;
+    glGetQueryObjectui64v(d.skyQuery, GL_QUERY_RESULT, &ns);
+    skyPass.gpuMicros = ns / 1000;
+    stats.passes.push_back(std::move(opaquePass));
+    stats.passes.push_back(std::move(skyPass));
+    d.rendered = true;
+    return stats;
+}
+
+ImageRGBA8 Renderer::readback() {
+    Impl& d = *mImpl;
+    SPECULUM_CHECK(d.rendered) << "Renderer::readback: nothing rendered yet";
+    ImageRGBA8 image;
+    image.width = d.fbWidth;
+    image.height = d.fbHeight;
+    const std::size_t row = static_cast<std::size_t>(d.fbWidth) * 4;
+    std::vector<std::uint8_t> bottomUp(row * static_cast<std::size_t>(d.fbHeight));
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, d.fbo);
+    glReadBuffer(GL_COLOR_ATTACHMENT0);
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glReadPixels(0, 0, d.fbWidth, d.fbHeight, GL_RGBA, GL_UNSIGNED_BYTE, bottomUp.data());
+    image.pixels.resize(bottomUp.size());
+    // GL's row 0 is the bottom; images here go top to bottom.
+    for (int y = 0; y < d.fbHeight; ++y) {
+        std::memcpy(&image.pixels[static_cast<std::size_t>(y) * row],
+                    &bottomUp[static_cast<std::size_t>(d.fbHeight - 1 - y) * row], row);
+    }
+    return image;
+}
+
+void Renderer::present(int windowWidth, int windowHeight) {
+    Impl& d = *mImpl;
+    if (!d.rendered) {
+        return;
+    }
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, d.fbo);
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
+    glDisable(GL_SCISSOR_TEST);
+    glClearColor(0.0f, 0.0f, 0.0f, 1.0f);
+    glClear(GL_COLOR_BUFFER_BIT);
+    // 1:1, top-left aligned: the projector's pixel grid is the render's; never scale.
+    const int w = std::min(windowWidth, d.fbWidth);
+    const int h = std::min(windowHeight, d.fbHeight);
+    glBlitFramebuffer(0, d.fbHeight - h, w, d.fbHeight, 0, windowHeight - h, w, windowHeight,
+                      GL_COLOR_BUFFER_BIT, GL_NEAREST);
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+}
+
+} // namespace speculum::node

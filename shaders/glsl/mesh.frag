@@ -1,0 +1,71 @@
+#version 450 core
+#include "sky.glsl"
+#include "output.glsl"
+
+in vec3 vRelPos;
+in vec3 vNormal;
+in vec2 vUv;
+in vec3 vCheckerPos;
+
+layout(location = 4) uniform int uMaterialType; // 0 diffuse, 1 checker, 2 mirror
+layout(location = 5) uniform vec3 uColor;
+layout(location = 6) uniform vec3 uColor2;
+layout(location = 7) uniform float uCheckerScale; // squares per metre
+layout(location = 8) uniform int uHasTexture;
+layout(binding = 2) uniform sampler2D uDiffuseMap; // sRGB texture, sampled linear
+
+layout(location = 0) out vec4 outColor;
+
+// Fraction of colour 2 in a box-filtered checker (squares of size 1 in `p`) over a footprint
+// `w` squares wide: antialiased without screen-space derivatives, so a tile and the whole-wall
+// render (whose 2x2 pixel quads are aligned differently) shade a pixel identically.
+float checkerFiltered(vec2 p, float w) {
+    vec2 a = abs(fract((p - 0.5 * w) * 0.5) - 0.5);
+    vec2 b = abs(fract((p + 0.5 * w) * 0.5) - 0.5);
+    vec2 i = 2.0 * (a - b) / w;
+    return 0.5 - 0.5 * i.x * i.y;
+}
+
+void main() {
+    vec3 toEye = -vRelPos;
+    float dist = length(toEye);
+    vec3 v = dist > 0.0 ? toEye / dist : vec3(0.0, 0.0, 1.0);
+
+    // Geometric normal of the triangle, turned towards the viewer. It is the fallback for a
+    // degenerate (zero) shading normal and decides which side of the surface we see, so OBJs
+    // with inconsistent winding or normals light correctly from both sides (no culling).
+    vec3 ng = cross(dFdx(vRelPos), dFdy(vRelPos));
+    float ngLen = length(ng);
+    ng = ngLen > 1e-20 ? ng / ngLen : v; // zero area: only the view vector is left
+    if (dot(ng, v) < 0.0) {
+        ng = -ng;
+    }
+    float nLen = length(vNormal);
+    vec3 n = nLen > 1e-8 ? vNormal / nLen : ng;
+    if (dot(n, ng) < 0.0) {
+        n = -n;
+    }
+
+    vec3 sunDir = uSunDirection.xyz;
+    vec3 color;
+    if (uMaterialType == 2) {
+        // Perfect mirror of the sky (the region method replaces this with a dynamic cube map).
+        color = uColor * skyRadiance(reflect(-v, n));
+    } else {
+        vec3 albedo = uColor;
+        if (uMaterialType == 1) {
+            // Footprint of one pixel on the surface, in squares, widened at grazing angles.
+            float w = dist * uPixel.x * uCheckerScale / max(abs(dot(n, v)), 0.05);
+            float t = checkerFiltered(vCheckerPos.xz * uCheckerScale, max(w, 1e-3));
+            albedo = mix(uColor, uColor2, t);
+        }
+        if (uHasTexture != 0) {
+            albedo *= texture(uDiffuseMap, vUv).rgb;
+        }
+        float lambert = max(dot(n, sunDir), 0.0);
+        // Hemispherical ambient: the sky above, the ground below.
+        vec3 ambient = mix(uGround.rgb, uZenith.rgb, 0.5 + 0.5 * n.y);
+        color = albedo * (uSunColor.rgb * lambert + 0.6 * ambient);
+    }
+    outColor = displayColor(color);
+}

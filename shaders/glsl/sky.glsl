@@ -1,0 +1,42 @@
+// The sky, seen along a world-space direction: one function for the sky pass and for mirrors,
+// so a mirror shows exactly the sky behind it. Linear radiance, before tone mapping.
+// The procedural branch is ported to C++ in tests/RendererGLTest.cpp; change both together.
+#include "frame.glsl"
+
+layout(binding = 1) uniform sampler2D uProbeMap; // lat-long, row 0 = zenith
+
+const float kPi = 3.14159265358979;
+// The disk is much brighter than the sky so it saturates after tone mapping, as a sun should.
+const float kSunDiskIntensity = 12.0;
+
+vec3 proceduralSky(vec3 dir) {
+    float y = dir.y;
+    vec3 color;
+    if (y >= 0.0) {
+        // sqrt: the horizon band stays thin and the blue builds up quickly above it.
+        color = mix(uHorizon.rgb, uZenith.rgb, sqrt(y));
+    } else {
+        // The ground takes over within ~15 degrees below the horizon.
+        color = mix(uHorizon.rgb, uGround.rgb, clamp(-y * 4.0, 0.0, 1.0));
+    }
+    float c = dot(dir, uSunDirection.xyz);
+    // Soft glow around the sun (smooth, so CPU ports match) plus the disk, antialiased over a
+    // thin band inside its rim.
+    color += uSunColor.rgb * (0.35 * pow(max(c, 0.0), 200.0));
+    color += uSunColor.rgb * (kSunDiskIntensity * smoothstep(uSunColor.w, uSunDirection.w, c));
+    return color;
+}
+
+vec3 probeSky(vec3 dir) {
+    // Longitude 0 looks down -Z (the default camera direction), growing towards +X.
+    float phi = atan(dir.x, -dir.z) + uProbe.y;
+    float u = phi / (2.0 * kPi) + 0.5;
+    float v = acos(clamp(dir.y, -1.0, 1.0)) / kPi;
+    // Explicit LOD: atan's wrap at the back would give huge derivatives and a seam of blur.
+    return textureLod(uProbeMap, vec2(u, v), 0.0).rgb * uProbe.x;
+}
+
+vec3 skyRadiance(vec3 dir) {
+    dir = normalize(dir);
+    return uProbe.z > 0.5 ? probeSky(dir) : proceduralSky(dir);
+}

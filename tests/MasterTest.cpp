@@ -1,0 +1,261 @@
+// The master against in-process fake nodes speaking the real protocol over real TCP sockets:
+// admission (secret, ids), scene upload and cache skip (bytes on the wire), the swap barrier,
+// and a node that disconnects mid-frame. No GL needed.
+#include "speculum/master/master.h"
+
+#include "speculum/common/wall.h"
+#include "speculum/protocol/auth.h"
+#include "speculum/protocol/channel.h"
+#include "speculum/protocol/scene_bundle.h"
+#include "test_support.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <fstream>
+#include <future>
+#include <thread>
+
+using namespace speculum;
+using namespace speculum::protocol;
+using namespace std::chrono_literals;
+
+namespace {
+
+const std::string kSecret = "0123456789abcdef0123456789abcdef";
+
+struct Rig {
+    std::filesystem::path dir;
+    std::filesystem::path wallFile;
+    std::filesystem::path portFile;
+};
+
+Rig makeSetup(const std::string& name, int joinTimeoutMs = 10000, int frameTimeoutMs = 10000) {
+    Rig s;
+    s.dir = test::outputDir("MasterTest-" + name);
+    std::filesystem::remove_all(s.dir / "out");
+    std::ofstream(s.dir / "cluster.secret") << kSecret << "\n";
+    WallConfig wall = defaultWall().scaledDown(16);
+    wall.cluster.secretFile = s.dir / "cluster.secret";
+    wall.cluster.joinTimeoutMs = joinTimeoutMs;
+    wall.cluster.frameTimeoutMs = frameTimeoutMs;
+    s.wallFile = s.dir / "wall.toml";
+    std::ofstream(s.wallFile) << wallConfigToToml(wall);
+    s.portFile = s.dir / "port";
+    std::filesystem::remove(s.portFile);
+    return s;
+}
+
+int waitForPort(const std::filesystem::path& portFile) {
+    for (int i = 0; i < 200; ++i) {
+        std::ifstream in(portFile);
+        int port = 0;
+        if (in >> port && port > 0) {
+            return port;
+        }
+        std::this_thread::sleep_for(20ms);
+    }
+    return -1;
+}
+
+enum class Behaviour { Good, HasSceneCached, WrongSecret, DisconnectOnFrame2 };
+
+struct FakeResult {
+    bool joined = false;
+    int framesRendered = 0;
+    int swaps = 0;
+    bool swapBeforeAllDone = false;
+    std::string error;
+    std::uint64_t bytesReceived = 0;
+    bool gotBye = false;
+};
+
+FakeResult fakeNode(int port, int id, Behaviour behaviour) {
+    FakeResult r;
+    auto ch = connectTcp("127.0.0.1", port, 5000ms);
+    if (!ch) {
+        r.error = ch.error().message;
+        return r;
+    }
+    Channel& c = *ch.value();
+    auto challenge = c.receive();
+    if (!challenge || !std::holds_alternative<ChallengeMsg>(challenge.value())) {
+        r.error = "no challenge";
+        return r;
+    }
+    HelloMsg hello;
+    hello.nodeId = id;
+    hello.clientNonce = randomNonce();
+    std::string secret = behaviour == Behaviour::WrongSecret ? std::string(32, 'x') : kSecret;
+    hello.mac = helloMac(secret, std::get<ChallengeMsg>(challenge.value()).serverNonce, id);
+    (void)c.send(hello);
+    auto config = c.receive();
+    if (!config) {
+        r.error = config.error().message;
+        return r;
+    }
+    if (auto* err = std::get_if<ErrorMsg>(&config.value())) {
+        r.error = err->message;
+        return r;
+    }
+    auto& cfg = std::get<ConfigMsg>(config.value());
+    if (!digestEqual(cfg.mac, configMac(kSecret, hello.clientNonce, id))) {
+        r.error = "master MAC wrong";
+        return r;
+    }
+    bool need = behaviour != Behaviour::HasSceneCached;
+    (void)c.send(SceneRequestMsg{need});
+    std::vector<std::uint8_t> bytes;
+    while (need && bytes.size() < cfg.sceneSize) {
+        auto m = c.receive();
+        if (!m) {
+            r.error = m.error().message;
+            return r;
+        }
+        auto& chunk = std::get<SceneChunkMsg>(m.value());
+        bytes.insert(bytes.end(), chunk.data.begin(), chunk.data.end());
+    }
+    if (need && sha256(bytes) != cfg.sceneHash) {
+        r.error = "scene hash mismatch";
+        return r;
+    }
+    (void)c.send(SceneReadyMsg{cfg.sceneHash, 1, 1});
+    r.joined = true;
+    for (;;) {
+        auto m = c.receive();
+        if (!m) {
+            r.error = m.error().message;
+            break;
+        }
+        if (auto* f = std::get_if<FrameMsg>(&m.value())) {
+            if (behaviour == Behaviour::DisconnectOnFrame2 && f->frameNumber == 2) {
+                c.close(); // dies mid-frame: FRAME received, no FRAME_DONE ever
+                break;
+            }
+            // Node 0 is slow: the barrier must hold every other node until it is done.
+            std::this_thread::sleep_for(id == 0 ? 30ms : 1ms);
+            ++r.framesRendered;
+            FrameDoneMsg done{f->frameNumber, 1000, {{"opaque", 900, ""}}};
+            (void)c.send(done);
+            if (f->captureTile) {
+                TileMsg tile{f->frameNumber, 64, 48, std::vector<std::uint8_t>(64 * 48 * 4, 128)};
+                (void)c.send(tile);
+            }
+        } else if (std::holds_alternative<SwapMsg>(m.value())) {
+            ++r.swaps;
+        } else if (std::holds_alternative<ByeMsg>(m.value())) {
+            r.gotBye = true;
+            break;
+        }
+    }
+    r.bytesReceived = c.bytesReceived();
+    return r;
+}
+
+} // namespace
+
+TEST(MasterTest, SixNodesRenderFramesBehindTheBarrier) {
+    Rig s = makeSetup("good");
+    master::MasterOptions opt;
+    opt.wallFile = s.wallFile;
+    opt.frames = 5;
+    opt.scaleDivisor = 1; // the wall file is already 1/16 scale: 64x48 tiles
+    opt.outDir = s.dir / "out";
+    opt.portOverride = 0;
+    opt.portFile = s.portFile;
+    master::RunStats stats;
+    auto masterRun = std::async(std::launch::async, [&] { return master::runMaster(opt, &stats); });
+    int port = waitForPort(s.portFile);
+    ASSERT_GT(port, 0);
+    std::vector<std::future<FakeResult>> nodes;
+    for (int id = 0; id < 6; ++id) {
+        nodes.push_back(std::async(std::launch::async, [=] {
+            return fakeNode(port, id, id == 5 ? Behaviour::HasSceneCached : Behaviour::Good);
+        }));
+    }
+    EXPECT_EQ(masterRun.get(), 0);
+    std::vector<FakeResult> results;
+    for (auto& n : nodes) {
+        results.push_back(n.get());
+    }
+    for (int id = 0; id < 6; ++id) {
+        EXPECT_TRUE(results[id].joined) << "node " << id << ": " << results[id].error;
+        EXPECT_EQ(results[id].framesRendered, 5);
+        EXPECT_EQ(results[id].swaps, 5);
+        EXPECT_TRUE(results[id].gotBye);
+    }
+    // The cached node received no scene bytes: exactly the scene size less on the wire.
+    auto bundle = encodeSceneBundle(makeSceneBundle({}).value());
+    EXPECT_GT(results[0].bytesReceived, results[5].bytesReceived + bundle.size());
+    ASSERT_EQ(stats.frames.size(), 5u);
+    for (const auto& f : stats.frames) {
+        // Node 0 sleeps 30 ms per frame, the others 1 ms: they must wait at the barrier for it.
+        EXPECT_GE(f.frameMs, 29.0);
+        EXPECT_GT(f.nodes[1].waitMs, 20.0);
+        EXPECT_LT(f.nodes[0].waitMs, 10.0);
+    }
+    EXPECT_TRUE(std::filesystem::exists(opt.outDir / "wall.png"));
+    EXPECT_TRUE(std::filesystem::exists(opt.outDir / "stats.txt"));
+    EXPECT_TRUE(std::filesystem::exists(opt.outDir / "tiles" / "node3.png"));
+}
+
+TEST(MasterTest, WrongSecretIsRejectedWithAClearMessage) {
+    Rig s = makeSetup("secret", 1500);
+    master::MasterOptions opt;
+    opt.wallFile = s.wallFile;
+    opt.frames = 1;
+    opt.outDir = s.dir / "out";
+    opt.portOverride = 0;
+    opt.portFile = s.portFile;
+    auto masterRun = std::async(std::launch::async, [&] { return master::runMaster(opt); });
+    int port = waitForPort(s.portFile);
+    ASSERT_GT(port, 0);
+    FakeResult r = fakeNode(port, 0, Behaviour::WrongSecret);
+    EXPECT_FALSE(r.joined);
+    EXPECT_NE(r.error.find("secret"), std::string::npos) << r.error;
+    // Nobody else comes: the join times out naming the missing nodes, it does not hang.
+    EXPECT_EQ(masterRun.get(), 2);
+}
+
+TEST(MasterTest, NodeThatDisconnectsMidFrameIsReportedNotWaitedFor) {
+    Rig s = makeSetup("disconnect", 10000, 60000);
+    master::MasterOptions opt;
+    opt.wallFile = s.wallFile;
+    opt.frames = 50;
+    opt.outDir = s.dir / "out";
+    opt.portOverride = 0;
+    opt.portFile = s.portFile;
+    master::RunStats stats;
+    auto t0 = std::chrono::steady_clock::now();
+    auto masterRun = std::async(std::launch::async, [&] { return master::runMaster(opt, &stats); });
+    int port = waitForPort(s.portFile);
+    ASSERT_GT(port, 0);
+    std::vector<std::future<FakeResult>> nodes;
+    for (int id = 0; id < 6; ++id) {
+        nodes.push_back(std::async(std::launch::async, [=] {
+            return fakeNode(port, id, id == 3 ? Behaviour::DisconnectOnFrame2 : Behaviour::Good);
+        }));
+    }
+    EXPECT_EQ(masterRun.get(), 3);
+    double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    // The frame timeout is 60 s: finishing well before it proves the loss was detected, not
+    // timed out.
+    EXPECT_LT(seconds, 20.0);
+    EXPECT_EQ(stats.frames.size(), 2u); // frames 0 and 1 completed
+    for (int id = 0; id < 6; ++id) {
+        FakeResult r = nodes[id].get();
+        if (id != 3) {
+            EXPECT_TRUE(r.gotBye) << "node " << id << " was not told the run ended";
+        }
+    }
+}
+
+TEST(MasterTest, MissingSecretFileIsAClearError) {
+    Rig s = makeSetup("nosecret");
+    std::filesystem::remove(s.dir / "cluster.secret");
+    master::MasterOptions opt;
+    opt.wallFile = s.wallFile;
+    opt.outDir = s.dir / "out";
+    opt.portOverride = 0;
+    EXPECT_EQ(master::runMaster(opt), 1);
+}
