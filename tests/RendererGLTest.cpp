@@ -188,8 +188,8 @@ TEST_F(RendererGLTest, DefaultSceneTileIsNotBlankAndLooksRight) {
     for (int x : {5, upImage.width / 2, upImage.width - 5}) {
         for (int y : {0, 10}) {
             glm::dvec3 d = pixelDirection(uf, x, y, upImage.width, upImage.height);
-            glm::dvec3 e = proceduralSky(scene.sky, d, std::cos(radius),
-                                         std::cos(radius + 1.5 * pixelAngle));
+            glm::dvec3 e =
+                proceduralSky(scene.sky, d, std::cos(radius), std::cos(radius + 1.5 * pixelAngle));
             const std::uint8_t* p = upImage.at(x, y);
             for (int ch = 0; ch < 3; ++ch) {
                 EXPECT_NEAR(p[ch], displayByte(e[ch]), 3)
@@ -230,8 +230,8 @@ TEST_F(RendererGLTest, SkyMatchesCpuFormulaEverywhere) {
                 continue;
             }
             sunPixels += angle < radius ? 1 : 0;
-            glm::dvec3 e = proceduralSky(scene.sky, d, std::cos(radius),
-                                         std::cos(radius + 1.5 * pixelAngle));
+            glm::dvec3 e =
+                proceduralSky(scene.sky, d, std::cos(radius), std::cos(radius + 1.5 * pixelAngle));
             const std::uint8_t* p = img.at(x, y);
             ++compared;
             for (int ch = 0; ch < 3; ++ch) {
@@ -360,13 +360,16 @@ TEST_F(RendererGLTest, ReportsPassTimings) {
     EXPECT_EQ(stats.passes[1].name, "sky");
     for (const auto& p : stats.passes) {
         EXPECT_TRUE(p.ran);
-        // Each pass shades a large part of a 512x384 tile on a CPU rasteriser: microseconds at
-        // the very least, so 0 means the query was not read.
+        // Any elapsed time reads as >= 1 us (rounded up), so 0 means the query was not read.
+        // llvmpipe's GL_TIME_ELAPSED covers only a small part of the work (measured: 1 us to
+        // 9 ms for passes of a ~30 ms frame), so the values themselves are not checked.
         EXPECT_GT(p.gpuMicros, 0u) << p.name;
+        EXPECT_GT(p.cpuMicros, 0u) << p.name;
         std::printf("pass %s: gpu %llu us, cpu %llu us\n", p.name.c_str(),
                     static_cast<unsigned long long>(p.gpuMicros),
                     static_cast<unsigned long long>(p.cpuMicros));
     }
+    EXPECT_GE(stats.totalCpuMicros, stats.passes[0].cpuMicros + stats.passes[1].cpuMicros);
     // Sky triangle plus one draw per object.
     EXPECT_EQ(stats.drawCalls, scene.objects.size() + 1);
     EXPECT_GT(stats.triangles, 1000u);
@@ -385,19 +388,18 @@ TEST_F(RendererGLTest, FullTileTiming) {
     Frustum f = tileFrustum(wall, 1, scene.cameraAt(0.0));
     renderer->render(f, wall.tileWidth, wall.tileHeight); // warm-up: shader JIT, allocation
     const int frames = 10;
-    double total = 0.0, sky = 0.0, opaque = 0.0;
+    double total = 0.0, best = 1e30, sky = 0.0, opaque = 0.0;
     for (int i = 0; i < frames; ++i) {
-        auto t0 = std::chrono::steady_clock::now();
         auto stats = renderer->render(f, wall.tileWidth, wall.tileHeight);
-        total += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
-                     .count();
+        total += stats.totalCpuMicros / 1000.0;
+        best = std::min(best, stats.totalCpuMicros / 1000.0);
         opaque += stats.passes[0].gpuMicros / 1000.0;
         sky += stats.passes[1].gpuMicros / 1000.0;
     }
     const char* threads = std::getenv("LP_NUM_THREADS");
-    std::printf("1024x768 default scene, LP_NUM_THREADS=%s: render %.2f ms (sky %.2f, opaque "
-                "%.2f GPU ms)\n",
-                threads ? threads : "unset", total / frames, sky / frames, opaque / frames);
+    std::printf("1024x768 default scene, LP_NUM_THREADS=%s: render mean %.2f ms, best "
+                "%.2f ms (GL_TIME_ELAPSED: opaque %.2f ms, sky %.2f ms)\n",
+                threads ? threads : "unset", total / frames, best, opaque / frames, sky / frames);
     (void)writeImage(renderer->readback(), test::outputDir("RendererGLTest") / "tile-1024.png");
 
     // The sky alone over the full tile, for comparison.
@@ -409,10 +411,10 @@ TEST_F(RendererGLTest, FullTileTiming) {
     for (int i = 0; i < frames; ++i) {
         skyOnly->render(f, wall.tileWidth, wall.tileHeight);
     }
-    std::printf("1024x768 sky only: %.2f ms\n",
-                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
-                        .count() /
-                    frames);
+    std::printf(
+        "1024x768 sky only: %.2f ms\n",
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() /
+            frames);
 }
 
 } // namespace

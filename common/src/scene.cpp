@@ -162,17 +162,17 @@ spin_deg_per_s = [0.0, 45.0, 0.0]
 [[object]]
 name = "blue_box"
 mesh = "box"
-size = [0.8, 0.8, 0.8]
+size = [0.7, 0.7, 0.7]
 material = "blue"
-position = [1.1, 0.4, 1.2]
+position = [-0.9, 0.35, 1.0]
 rotation_deg = [0.0, 30.0, 0.0]
 
 [[object]]
 name = "back_wall"
 mesh = "box"
-size = [14.0, 5.0, 0.3]
+size = [16.0, 2.2, 0.3]
 material = "room"
-position = [0.0, 2.5, -7.0]
+position = [0.0, 1.1, -9.0]
 
 # The viewer's eye walks slowly towards the mirror ball and a little to the side.
 [[camera]]

@@ -21,30 +21,46 @@ namespace {
 
 const char* eglErrorName(EGLint code) {
     switch (code) {
-    case EGL_SUCCESS: return "EGL_SUCCESS";
-    case EGL_NOT_INITIALIZED: return "EGL_NOT_INITIALIZED";
-    case EGL_BAD_ACCESS: return "EGL_BAD_ACCESS";
-    case EGL_BAD_ALLOC: return "EGL_BAD_ALLOC";
-    case EGL_BAD_ATTRIBUTE: return "EGL_BAD_ATTRIBUTE";
-    case EGL_BAD_CONFIG: return "EGL_BAD_CONFIG";
-    case EGL_BAD_CONTEXT: return "EGL_BAD_CONTEXT";
-    case EGL_BAD_CURRENT_SURFACE: return "EGL_BAD_CURRENT_SURFACE";
-    case EGL_BAD_DISPLAY: return "EGL_BAD_DISPLAY";
-    case EGL_BAD_MATCH: return "EGL_BAD_MATCH";
-    case EGL_BAD_NATIVE_PIXMAP: return "EGL_BAD_NATIVE_PIXMAP";
-    case EGL_BAD_NATIVE_WINDOW: return "EGL_BAD_NATIVE_WINDOW";
-    case EGL_BAD_PARAMETER: return "EGL_BAD_PARAMETER";
-    case EGL_BAD_SURFACE: return "EGL_BAD_SURFACE";
-    case EGL_CONTEXT_LOST: return "EGL_CONTEXT_LOST";
-    default: return "unknown EGL error";
+    case EGL_SUCCESS:
+        return "EGL_SUCCESS";
+    case EGL_NOT_INITIALIZED:
+        return "EGL_NOT_INITIALIZED";
+    case EGL_BAD_ACCESS:
+        return "EGL_BAD_ACCESS";
+    case EGL_BAD_ALLOC:
+        return "EGL_BAD_ALLOC";
+    case EGL_BAD_ATTRIBUTE:
+        return "EGL_BAD_ATTRIBUTE";
+    case EGL_BAD_CONFIG:
+        return "EGL_BAD_CONFIG";
+    case EGL_BAD_CONTEXT:
+        return "EGL_BAD_CONTEXT";
+    case EGL_BAD_CURRENT_SURFACE:
+        return "EGL_BAD_CURRENT_SURFACE";
+    case EGL_BAD_DISPLAY:
+        return "EGL_BAD_DISPLAY";
+    case EGL_BAD_MATCH:
+        return "EGL_BAD_MATCH";
+    case EGL_BAD_NATIVE_PIXMAP:
+        return "EGL_BAD_NATIVE_PIXMAP";
+    case EGL_BAD_NATIVE_WINDOW:
+        return "EGL_BAD_NATIVE_WINDOW";
+    case EGL_BAD_PARAMETER:
+        return "EGL_BAD_PARAMETER";
+    case EGL_BAD_SURFACE:
+        return "EGL_BAD_SURFACE";
+    case EGL_CONTEXT_LOST:
+        return "EGL_CONTEXT_LOST";
+    default:
+        return "unknown EGL error";
     }
 }
 
 Error eglFailure(const char* where, const char* call) {
     EGLint code = eglGetError();
     std::ostringstream msg;
-    msg << where << ": " << call << " failed: " << eglErrorName(code) << " (0x" << std::hex
-        << code << ")";
+    msg << where << ": " << call << " failed: " << eglErrorName(code) << " (0x" << std::hex << code
+        << ")";
     return makeError(msg.str());
 }
 
@@ -63,7 +79,8 @@ void GLAPIENTRY onGlDebugMessage(GLenum source, GLenum type, GLuint id, GLenum s
                                  GLsizei length, const GLchar* message, const void* user) {
     (void)source;
     (void)user;
-    std::string text(message, length >= 0 ? static_cast<std::size_t>(length) : std::strlen(message));
+    std::string text(message,
+                     length >= 0 ? static_cast<std::size_t>(length) : std::strlen(message));
     if (type == GL_DEBUG_TYPE_ERROR) {
         spdlog::error("GL error {}: {}", id, text);
     } else if (severity == GL_DEBUG_SEVERITY_HIGH || severity == GL_DEBUG_SEVERITY_MEDIUM) {
@@ -227,10 +244,17 @@ Expected<std::unique_ptr<GlContext>> GlContext::createHeadless() {
     EGLConfig config = EGL_NO_CONFIG_KHR;
     if (!epoxy_has_egl_extension(display, "EGL_KHR_no_config_context")) {
         // Older drivers want a config even though we never render to an EGL surface.
-        const EGLint configAttribs[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RENDERABLE_TYPE,
-                                        EGL_OPENGL_BIT,   EGL_RED_SIZE,    8,
-                                        EGL_GREEN_SIZE,   8,               EGL_BLUE_SIZE,
-                                        8,                EGL_NONE};
+        const EGLint configAttribs[] = {EGL_SURFACE_TYPE,
+                                        EGL_PBUFFER_BIT,
+                                        EGL_RENDERABLE_TYPE,
+                                        EGL_OPENGL_BIT,
+                                        EGL_RED_SIZE,
+                                        8,
+                                        EGL_GREEN_SIZE,
+                                        8,
+                                        EGL_BLUE_SIZE,
+                                        8,
+                                        EGL_NONE};
         EGLint count = 0;
         if (!eglChooseConfig(display, configAttribs, &config, 1, &count) || count < 1) {
             return fail(eglFailure(kWhere, "eglChooseConfig (no EGL_KHR_no_config_context)"));
@@ -274,8 +298,8 @@ Expected<std::unique_ptr<GlContext>> GlContext::createHeadless() {
             eglDestroySurface(display, surface);
         }
         eglDestroyContext(display, context);
-        return fail(makeError(std::string(kWhere) + ": need OpenGL 4.5, the driver gives " +
-                              version));
+        return fail(
+            makeError(std::string(kWhere) + ": need OpenGL 4.5, the driver gives " + version));
     }
     installDebugOutput();
     auto ctx = std::make_unique<HeadlessContext>(display, context, surface);
@@ -292,8 +316,8 @@ Expected<std::unique_ptr<GlContext>> GlContext::createWindow(const WindowOptions
     if (gGlfwUsers == 0 && !glfwInit()) {
         const char* description = nullptr;
         glfwGetError(&description);
-        return makeError(std::string(kWhere) + ": glfwInit failed: " +
-                         (description ? description : "no display?"));
+        return makeError(std::string(kWhere) +
+                         ": glfwInit failed: " + (description ? description : "no display?"));
     }
     ++gGlfwUsers;
     auto fail = [&](std::string message) {

@@ -467,7 +467,9 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene) {
     return r;
 }
 
-std::size_t Renderer::objectCount() const { return mImpl->objects.size(); }
+std::size_t Renderer::objectCount() const {
+    return mImpl->objects.size();
+}
 
 void Renderer::setModelMatrix(std::size_t index, const glm::dmat4& model) {
     SPECULUM_CHECK(index < mImpl->objects.size())
@@ -483,9 +485,9 @@ void Renderer::setMesh(std::size_t index, const Mesh& mesh) {
 }
 
 RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
-    SPECULUM_CHECK(width > 0 && height > 0)
-        << "Renderer::render: size " << width << "x" << height;
+    SPECULUM_CHECK(width > 0 && height > 0) << "Renderer::render: size " << width << "x" << height;
     Impl& d = *mImpl;
+    const auto renderStart = Clock::now();
     RenderStats stats;
     d.ensureFramebuffer(width, height);
 
@@ -541,14 +543,16 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     // Results are only read once the work is done, so reading them never stalls mid-frame.
     glFinish();
     GLuint64 ns = 0;
+    // Rounded up: a pass that took any time at all never reads as 0 ("did not run").
     glGetQueryObjectui64v(d.opaqueQuery, GL_QUERY_RESULT, &ns);
-    opaquePass.gpuMicros = ns / 1000;
+    opaquePass.gpuMicros = (ns + 999) / 1000;
     ns = 0;
     glGetQueryObjectui64v(d.skyQuery, GL_QUERY_RESULT, &ns);
-    skyPass.gpuMicros = ns / 1000;
+    skyPass.gpuMicros = (ns + 999) / 1000;
     stats.passes.push_back(std::move(opaquePass));
     stats.passes.push_back(std::move(skyPass));
     d.rendered = true;
+    stats.totalCpuMicros = microsSince(renderStart);
     return stats;
 }
 

@@ -22,7 +22,9 @@ std::string_view shaderSource(std::string_view name) {
     return shader->source;
 }
 
-bool hasShader(std::string_view name) { return find(name) != nullptr; }
+bool hasShader(std::string_view name) {
+    return find(name) != nullptr;
+}
 
 std::vector<std::string_view> shaderNames() {
     std::vector<std::string_view> names;

@@ -23,7 +23,7 @@ struct PassTiming {
     std::string name;
     std::uint64_t gpuMicros = 0; // GL timer query (GL_TIME_ELAPSED)
     std::uint64_t cpuMicros = 0;
-    std::string note;            // why a pass was skipped, if it was
+    std::string note; // why a pass was skipped, if it was
     bool ran = true;
 };
 
@@ -31,6 +31,10 @@ struct RenderStats {
     std::vector<PassTiming> passes;
     std::uint64_t drawCalls = 0;
     std::uint64_t triangles = 0;
+    // Wall time of the whole render() call, glFinish included: what the frame really cost. On
+    // llvmpipe the rasterisation happens at the flush, so neither the per-pass CPU times
+    // (submission only) nor its GL_TIME_ELAPSED results (a small part of the work) show it.
+    std::uint64_t totalCpuMicros = 0;
 };
 
 class Renderer {

@@ -1,0 +1,171 @@
+// End to end: speculum-master and six speculum-node processes on localhost, real sockets,
+// 10 frames of the default scene at 1/4 resolution. The stitched wall must not be blank and
+// must equal a single render of the whole wall frustum (speculum-node --render-reference).
+#include "speculum/common/image.h"
+#include "speculum/common/wall.h"
+#include "test_support.h"
+
+#include <gtest/gtest.h>
+
+#include <csignal>
+#include <fcntl.h>
+#include <fstream>
+#include <iostream>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <thread>
+
+extern char** environ;
+
+using namespace speculum;
+using namespace std::chrono_literals;
+
+namespace {
+
+pid_t spawn(const std::vector<std::string>& args, const std::filesystem::path& log,
+            const std::vector<std::string>& extraEnv = {}) {
+    std::vector<char*> argv;
+    for (const auto& a : args) {
+        argv.push_back(const_cast<char*>(a.c_str()));
+    }
+    argv.push_back(nullptr);
+    std::vector<std::string> envStrings;
+    for (char** e = environ; *e; ++e) {
+        envStrings.emplace_back(*e);
+    }
+    envStrings.insert(envStrings.end(), extraEnv.begin(), extraEnv.end());
+    std::vector<char*> envp;
+    for (auto& e : envStrings) {
+        envp.push_back(e.data());
+    }
+    envp.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&actions, 1, 2);
+    pid_t pid = -1;
+    int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), envp.data());
+    posix_spawn_file_actions_destroy(&actions);
+    return rc == 0 ? pid : -1;
+}
+
+// Waits up to `timeout`; kills the process if it is still running then. Returns the exit code,
+// or -1 if it had to be killed.
+int waitFor(pid_t pid, std::chrono::seconds timeout) {
+    auto deadline = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+        int status = 0;
+        pid_t r = waitpid(pid, &status, WNOHANG);
+        if (r == pid) {
+            return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+        }
+        if (std::chrono::steady_clock::now() > deadline) {
+            kill(pid, SIGKILL);
+            waitpid(pid, &status, 0);
+            return -1;
+        }
+        std::this_thread::sleep_for(20ms);
+    }
+}
+
+std::string slurp(const std::filesystem::path& p) {
+    std::ifstream in(p);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+} // namespace
+
+TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
+    auto dir = test::outputDir("ClusterGLTest");
+    std::filesystem::remove_all(dir / "out");
+    std::ofstream(dir / "cluster.secret") << "cluster-gl-test-secret-0123456789\n";
+    WallConfig wall = defaultWall();
+    wall.cluster.secretFile = dir / "cluster.secret";
+    wall.cluster.joinTimeoutMs = 60000;
+    wall.cluster.frameTimeoutMs = 60000;
+    auto wallFile = dir / "wall.toml";
+    std::ofstream(wallFile) << wallConfigToToml(wall);
+    auto portFile = dir / "port";
+    std::filesystem::remove(portFile);
+
+    pid_t master = spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--frames", "10",
+                          "--scale", "4", "--out", (dir / "out").string(), "--port", "0",
+                          "--port-file", portFile.string()},
+                         dir / "master.log");
+    ASSERT_GT(master, 0);
+    int port = 0;
+    for (int i = 0; i < 500 && port == 0; ++i) {
+        std::ifstream in(portFile);
+        in >> port;
+        std::this_thread::sleep_for(20ms);
+    }
+    ASSERT_GT(port, 0) << slurp(dir / "master.log");
+    std::vector<pid_t> nodes;
+    for (int id = 0; id < 6; ++id) {
+        nodes.push_back(spawn({SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall",
+                               wallFile.string(), "--master", "127.0.0.1:" + std::to_string(port)},
+                              dir / ("node" + std::to_string(id) + ".log"), {"LP_NUM_THREADS=1"}));
+        ASSERT_GT(nodes.back(), 0);
+    }
+    int masterRc = waitFor(master, 240s);
+    std::string log = slurp(dir / "master.log");
+    EXPECT_EQ(masterRc, 0) << log;
+    for (int id = 0; id < 6; ++id) {
+        // After the master's BYE every node exits 0 by itself: no orphans.
+        EXPECT_EQ(waitFor(nodes[static_cast<size_t>(id)], 30s), 0)
+            << slurp(dir / ("node" + std::to_string(id) + ".log"));
+    }
+    EXPECT_NE(log.find("median"), std::string::npos) << "no stats table printed";
+
+    auto stitched = readImageRGBA8(dir / "out" / "wall.png");
+    ASSERT_TRUE(stitched) << stitched.error().message;
+    EXPECT_EQ(stitched->width, 716);
+    EXPECT_EQ(stitched->height, 365);
+    EXPECT_GT(nonUniformFraction(stitched.value()), 0.3) << "the wall image is nearly blank";
+
+    pid_t ref = spawn({SPECULUM_NODE_EXE, "--render-reference", "--wall", wallFile.string(),
+                       "--scale", "4", "--frame", "9", "--out", (dir / "reference.png").string()},
+                      dir / "reference.log");
+    ASSERT_EQ(waitFor(ref, 120s), 0) << slurp(dir / "reference.log");
+    auto reference = readImageRGBA8(dir / "reference.png");
+    ASSERT_TRUE(reference) << reference.error().message;
+    // Tiles and reference come from different projection matrices, so float rounding can flip
+    // the coverage of pixels exactly on a silhouette edge (~1e-7 relative in clip space): allow
+    // up to 50 such pixels of the 261k (1 seen here), and a tiny mean difference. Any real seam or
+    // misplaced tile changes whole rows or columns (thousands of pixels) and fails.
+    auto match = test::imagesMatch(stitched.value(), reference.value(), {8, 50, 0.05},
+                                   "cluster-wall-vs-reference");
+    EXPECT_TRUE(match);
+    std::cout << match.message() << "\n";
+}
+
+TEST(ClusterGLTest, MasterNamesMissingNodesWhenTheyNeverCome) {
+    auto dir = test::outputDir("ClusterGLTest-missing");
+    std::ofstream(dir / "cluster.secret") << "cluster-gl-test-secret-0123456789\n";
+    WallConfig wall = defaultWall();
+    wall.cluster.secretFile = dir / "cluster.secret";
+    wall.cluster.joinTimeoutMs = 3000;
+    auto wallFile = dir / "wall.toml";
+    std::ofstream(wallFile) << wallConfigToToml(wall);
+    auto portFile = dir / "port";
+    std::filesystem::remove(portFile);
+    pid_t master = spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--scale", "8",
+                          "--out", (dir / "out").string(), "--port", "0", "--port-file",
+                          portFile.string()},
+                         dir / "master.log");
+    int port = 0;
+    for (int i = 0; i < 500 && port == 0; ++i) {
+        std::ifstream in(portFile);
+        in >> port;
+        std::this_thread::sleep_for(20ms);
+    }
+    ASSERT_GT(port, 0);
+    pid_t node = spawn({SPECULUM_NODE_EXE, "--id", "2", "--wall", wallFile.string(), "--master",
+                        "127.0.0.1:" + std::to_string(port)},
+                       dir / "node2.log", {"LP_NUM_THREADS=1"});
+    EXPECT_EQ(waitFor(master, 60s), 2);
+    std::string log = slurp(dir / "master.log");
+    EXPECT_NE(log.find("never connected: 0, 1, 3, 4, 5"), std::string::npos) << log;
+    // The node that did come is told to go and exits instead of lingering.
+    EXPECT_GE(waitFor(node, 30s), 0);
+}
