@@ -19,7 +19,10 @@ foreach(src ${SPECULUM_TEST_SOURCES})
     target_link_libraries(${name} PRIVATE speculum_testsupport speculum::common speculum::protocol
         speculum::calibration speculum::node speculum::master GTest::gtest_main Threads::Threads)
     speculum_warnings(${name})
-    add_dependencies(${name} speculum-node speculum-master)
+    if(name MATCHES "^Cluster")
+        # Spawns the real executables.
+        add_dependencies(${name} speculum-node speculum-master)
+    endif()
     if(name MATCHES "GLTest$")
         set(labels gl)
     else()

@@ -19,6 +19,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <string>
 
 namespace speculum {
@@ -373,6 +374,49 @@ TEST_F(RendererGLTest, ReportsPassTimings) {
     // Sky triangle plus one draw per object.
     EXPECT_EQ(stats.drawCalls, scene.objects.size() + 1);
     EXPECT_GT(stats.triangles, 1000u);
+}
+
+// HDR probe sky and an OBJ from the shared assets (skipped without them): the teapot's winding is
+// inconsistent and it has no normals, so this exercises two-sided lighting and the probe path.
+TEST_F(RendererGLTest, ProbeSkyAndObjMesh) {
+    auto assets = test::sharedAssets();
+    if (assets.empty() || !std::filesystem::exists(assets / "probes" / "uffizi.hdr") ||
+        !std::filesystem::exists(assets / "meshes" / "teapot.obj")) {
+        GTEST_SKIP() << "shared assets not available";
+    }
+    Scene scene = defaultScene();
+    scene.sky.type = SkyType::Probe;
+    scene.sky.probe = assets / "probes" / "uffizi.hdr";
+    scene.sky.exposure = 1.0f;
+    for (auto& o : scene.objects) {
+        if (o.name == "red_ball") {
+            o.mesh = MeshSpec{};
+            o.mesh.kind = MeshKind::File;
+            o.mesh.file = assets / "meshes" / "teapot.obj";
+            o.transform.scale = glm::dvec3(0.35);
+            o.transform.position.y = 0.0;
+        }
+        if (o.name == "back_wall") {
+            o.transform.position.y = -10.0; // out of sight: let the probe show
+        }
+    }
+    auto renderer = makeRenderer(scene);
+    ASSERT_TRUE(renderer);
+    WallConfig wall = defaultWall().scaledDown(4);
+    CameraPose camera = scene.cameraAt(0.0);
+    renderer->render(wallFrustum(wall, camera), wall.totalWidth(), wall.totalHeight());
+    ImageRGBA8 img = renderer->readback();
+    (void)writeImage(img, test::outputDir("RendererGLTest") / "probe-teapot.png");
+    EXPECT_GT(nonUniformFraction(img), 0.2); // same reasoning as for the default scene
+    EXPECT_EQ(suspiciousPixels(img), 0);
+
+    // Missing files are reported with the file's name, not a crash.
+    Scene broken = scene;
+    broken.sky.probe = assets / "probes" / "no-such-probe.hdr";
+    auto failed = Renderer::create(broken);
+    ASSERT_FALSE(failed.ok());
+    EXPECT_NE(failed.error().message.find("no-such-probe.hdr"), std::string::npos)
+        << failed.error().message;
 }
 
 // Not a pass/fail check: the number quoted for a full-size tile. Enable with
