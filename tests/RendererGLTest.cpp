@@ -96,15 +96,16 @@ glm::ivec2 projectToPixel(const Frustum& f, const glm::dvec3& world, int width, 
 }
 
 // Pixels a NaN could have produced: magenta is what output.glsl writes for non-finite colours,
-// pure black is what a NaN turns into where it slips past that check.
-long suspiciousPixels(const ImageRGBA8& img) {
+// pure black is what a NaN turns into where it slips past that check (nothing in the procedural
+// scenes is black: the sky and the ambient light never reach zero).
+long suspiciousPixels(const ImageRGBA8& img, bool countBlack = true) {
     long n = 0;
     for (int y = 0; y < img.height; ++y) {
         for (int x = 0; x < img.width; ++x) {
             const std::uint8_t* p = img.at(x, y);
             bool magenta = p[0] == 255 && p[1] == 0 && p[2] == 255;
             bool black = p[0] == 0 && p[1] == 0 && p[2] == 0;
-            n += (magenta || black) ? 1 : 0;
+            n += (magenta || (countBlack && black)) ? 1 : 0;
         }
     }
     return n;
@@ -408,7 +409,20 @@ TEST_F(RendererGLTest, ProbeSkyAndObjMesh) {
     ImageRGBA8 img = renderer->readback();
     (void)writeImage(img, test::outputDir("RendererGLTest") / "probe-teapot.png");
     EXPECT_GT(nonUniformFraction(img), 0.2); // same reasoning as for the default scene
-    EXPECT_EQ(suspiciousPixels(img), 0);
+    // The probe itself has black texels (RGBE zero in dark doorways) that the mirror shows, so
+    // only magenta counts here.
+    EXPECT_EQ(suspiciousPixels(img, false), 0);
+    auto probe = readImageRGBF(scene.sky.probe);
+    ASSERT_TRUE(probe.ok());
+    long zeroTexels = 0;
+    for (std::size_t i = 0; i + 2 < probe->pixels.size(); i += 3) {
+        zeroTexels +=
+            probe->pixels[i] == 0.0f && probe->pixels[i + 1] == 0.0f && probe->pixels[i + 2] == 0.0f
+                ? 1
+                : 0;
+    }
+    std::printf("probe: %ld black texels, %ld black pixels rendered\n", zeroTexels,
+                suspiciousPixels(img) - suspiciousPixels(img, false));
 
     // Missing files are reported with the file's name, not a crash.
     Scene broken = scene;
