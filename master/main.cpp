@@ -23,6 +23,18 @@ int main(int argc, char** argv) {
     app.add_option("--port", opt.portOverride, "Listen on this port (0: any free port)")
         ->check(CLI::Range(0, 65535));
     app.add_option("--port-file", opt.portFile, "Write the listening port to this file");
+    std::string region = "texel";
+    int envRes = 256;
+    app.add_option("--region", region,
+                   "Environment-map region granularity: texel, block8, block16, block64, "
+                   "face_box, whole_face, or full (no region: all six faces, strategy 3)")
+        ->check(CLI::IsMember({"texel", "block8", "block16", "block64", "face_box", "whole_face",
+                               "full"}));
+    app.add_option("--env-res", envRes, "Cube environment map face size in texels")
+        ->check(CLI::Range(16, 4096));
+    bool forceEnv = false;
+    app.add_flag("--force-env-update", forceEnv,
+                 "Redo region and map every frame even if nothing changed (benchmarking)");
     std::string query;
     app.add_option("--query", query,
                    "Print a fact of the wall config and exit: 'nodes' or 'secret-file' (scripts)")
@@ -45,6 +57,9 @@ int main(int argc, char** argv) {
         return 0;
     }
     opt.captureLastFrame = !noCapture;
+    opt.renderToml = "[render]\nregion = \"" + region + "\"\nenv_resolution = " +
+                     std::to_string(envRes) + "\nforce_env_update = " +
+                     (forceEnv ? "true" : "false") + "\n";
     std::signal(SIGINT, [](int) { speculum::master::requestStop(); });
     std::signal(SIGTERM, [](int) { speculum::master::requestStop(); });
     std::signal(SIGPIPE, SIG_IGN);

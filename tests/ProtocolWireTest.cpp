@@ -49,6 +49,7 @@ std::vector<Message> sampleMessages() {
     config.sceneHash = pattern(0x70);
     config.sceneSize = 123456789012ull;
     config.mac = pattern(0x90);
+    config.renderToml = "[render]\nregion = \"texel\"\nenv_resolution = 256\n";
     out.push_back(config);
     out.push_back(SceneRequestMsg{false});
     out.push_back(SceneRequestMsg{true});
@@ -75,6 +76,11 @@ std::vector<Message> sampleMessages() {
     done.frameNumber = 77;
     done.renderMicros = 16000;
     done.passes = {{"shadow", 1200, ""}, {"main", 9000, "timer query"}, {"", 0, "skipped"}};
+    done.metrics = {{"env.e", 0.3125},
+                    {"env.faces_skipped", 2.0},
+                    {"env.shaded_texels", 98304.0},
+                    {"", -0.0},
+                    {"tiny", std::numeric_limits<double>::denorm_min()}};
     out.push_back(done);
     TileMsg tile;
     tile.frameNumber = 77;
@@ -205,6 +211,10 @@ TEST(ProtocolWire, MaxSizeMessagesRoundTrip) {
     ConfigMsg config;
     config.wallToml = std::string(kMaxWallTomlChars, 't');
     big.push_back(config);
+    // Separate: a max wallToml plus a max renderToml do not fit the CONFIG payload limit.
+    ConfigMsg render;
+    render.renderToml = std::string(kMaxRenderTomlChars, 'r');
+    big.push_back(render);
     SceneChunkMsg chunk;
     chunk.data.assign(kSceneChunkBytes, 0x5A);
     chunk.offset = kMaxSceneBytes - kSceneChunkBytes;
@@ -219,7 +229,11 @@ TEST(ProtocolWire, MaxSizeMessagesRoundTrip) {
     big.push_back(frame);
     FrameDoneMsg done;
     done.passes.resize(kMaxFramePasses, PassTimingMsg{"pass", 1, "note"});
+    done.metrics.resize(kMaxFrameMetrics, MetricMsg{"env.metric", 0.5});
     big.push_back(done);
+    FrameDoneMsg longName;
+    longName.metrics = {{std::string(kMaxStringChars, 'm'), 1.0}};
+    big.push_back(longName);
     TileMsg tile{1, 1024, 1024, Bytes(1024 * 1024 * 4, 0x7F)};
     big.push_back(tile);
     for (const Message& original : big) {
@@ -244,6 +258,28 @@ TEST(ProtocolWire, EncodeRefusesMessagesOverTheLimits) {
     FrameDoneMsg done;
     done.passes.resize(kMaxFramePasses + 1);
     EXPECT_ERROR_HAS(validateMessage(done).error().message, "65 passes");
+    FrameDoneMsg manyMetrics;
+    manyMetrics.metrics.resize(kMaxFrameMetrics + 1);
+    EXPECT_ERROR_HAS(validateMessage(manyMetrics).error().message, "65 metrics, limit 64");
+    EXPECT_ERROR_HAS(tryEncodeMessage(manyMetrics).error().message, "65 metrics");
+    for (double bad :
+         {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+          -std::numeric_limits<double>::infinity()}) {
+        FrameDoneMsg nanMetric;
+        nanMetric.metrics = {{"env.e", 0.5}, {"env.shaded_texels", bad}};
+        const std::string error = tryEncodeMessage(nanMetric).error().message;
+        EXPECT_ERROR_HAS(error, "FRAME_DONE metric 'env.shaded_texels' is not finite");
+        EXPECT_ERROR_HAS(validateMessage(nanMetric).error().message, "env.shaded_texels");
+    }
+    FrameDoneMsg longMetricName;
+    longMetricName.metrics = {{std::string(kMaxStringChars + 1, 'm'), 1.0}};
+    EXPECT_ERROR_HAS(validateMessage(longMetricName).error().message,
+                     "FRAME_DONE metric name has 4097 chars");
+    ConfigMsg bigRender;
+    bigRender.renderToml = std::string(kMaxRenderTomlChars + 1, 'r');
+    EXPECT_ERROR_HAS(tryEncodeMessage(bigRender).error().message,
+                     "CONFIG renderToml has 16385 chars, limit 16384");
+    EXPECT_ERROR_HAS(validateMessage(bigRender).error().message, "CONFIG renderToml");
     // Each string within its limit, but 64 of them do not fit the 64 KiB FRAME_DONE payload.
     FrameDoneMsg fat;
     fat.passes.resize(kMaxFramePasses, PassTimingMsg{std::string(kMaxStringChars, 'n'), 0, ""});
@@ -411,6 +447,87 @@ TEST(ProtocolWire, NonFiniteDoublesInFrameAreRejected) {
             EXPECT_ERROR_HAS(error, "not finite");
         }
     }
+}
+
+TEST(ProtocolWire, NonFiniteMetricInFrameDoneIsRejected) {
+    FrameDoneMsg done;
+    done.metrics = {{"env.e", 0.4375}, {"env.faces_skipped", 3.0}};
+    const Bytes good = encodeMessage(done);
+    ASSERT_TRUE(decodeMessage(good));
+    for (double bad :
+         {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+          -std::numeric_limits<double>::infinity()}) {
+        Bytes f = good;
+        patchPayload(f, doubleBytes(0.4375), doubleBytes(bad));
+        const std::string error = decodeError(f);
+        EXPECT_ERROR_HAS(error, "FRAME_DONE metric 'env.e' is not finite");
+    }
+}
+
+// A payload holding one table whose only field, at vtable slot `slot`, is an offset to `object`
+// (a position-independent blob placed right after the table, 4-aligned). Lets a test send what
+// encodeMessage refuses to write.
+Bytes payloadWithOneOffsetField(std::uint16_t slot, const Bytes& object) {
+    const std::uint16_t vtableBytes = static_cast<std::uint16_t>(4 + 2 * (slot + 1));
+    const std::uint32_t table = 4 + ((vtableBytes + 3u) & ~3u);
+    Bytes out = le32(table); // root offset
+    auto put16 = [&out](std::uint16_t v) {
+        out.push_back(static_cast<std::uint8_t>(v));
+        out.push_back(static_cast<std::uint8_t>(v >> 8));
+    };
+    put16(vtableBytes);
+    put16(8); // table: soffset to the vtable, then the one field
+    for (std::uint16_t i = 0; i < slot; ++i) {
+        put16(0);
+    }
+    put16(4);
+    out.resize(table, 0);
+    out = concat(out, le32(table - 4)); // soffset: vtable = table - 4
+    out = concat(out, le32(4));         // the field: object starts right after it
+    return concat(out, object);
+}
+
+// A frame with a valid header and CRC around `payload`.
+Bytes frameOf(MessageType type, const Bytes& payload) {
+    FrameHeader h;
+    h.type = type;
+    h.payloadLength = static_cast<std::uint32_t>(payload.size());
+    h.payloadCrc = crc32(payload);
+    const auto head = encodeHeader(h);
+    return concat(Bytes(head.begin(), head.end()), payload);
+}
+
+Bytes flatString(std::size_t chars, char fill) {
+    Bytes out = le32(static_cast<std::uint32_t>(chars));
+    out.resize(out.size() + chars, static_cast<std::uint8_t>(fill));
+    out.push_back(0); // NUL terminator
+    return out;
+}
+
+TEST(ProtocolWire, OverLimitNewFieldsAreRejectedOnDecode) {
+    // FRAME_DONE slot 3 = metrics: 65 offsets, all to one empty Metric table.
+    const std::uint32_t count = kMaxFrameMetrics + 1;
+    const std::uint32_t metricTable = 4 + 4 * count + 4; // after length, elements and its vtable
+    Bytes metrics = le32(count);
+    for (std::uint32_t i = 0; i < count; ++i) {
+        metrics = concat(metrics, le32(metricTable - (4 + 4 * i)));
+    }
+    metrics = concat(metrics, {4, 0, 4, 0}); // Metric vtable: 4 bytes, table of 4 bytes, no fields
+    metrics = concat(metrics, le32(4));      // Metric table: soffset to the vtable
+    EXPECT_ERROR_HAS(
+        decodeError(frameOf(MessageType::FrameDone, payloadWithOneOffsetField(3, metrics))),
+        "FRAME_DONE has 65 metrics, limit 64");
+
+    // CONFIG slot 5 = render_toml: one char over the limit.
+    EXPECT_ERROR_HAS(
+        decodeError(frameOf(MessageType::Config, payloadWithOneOffsetField(
+                                                     5, flatString(kMaxRenderTomlChars + 1, 'r')))),
+        "CONFIG renderToml has 16385 chars, limit 16384");
+    // Control: at the limit it gets past renderToml and stops at the (absent) scene hash.
+    EXPECT_ERROR_HAS(
+        decodeError(frameOf(MessageType::Config,
+                            payloadWithOneOffsetField(5, flatString(kMaxRenderTomlChars, 'r')))),
+        "CONFIG sceneHash has 0 bytes");
 }
 
 TEST(ProtocolWire, SemanticChecksRunOnDecode) {

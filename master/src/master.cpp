@@ -331,6 +331,7 @@ private:
             config.wallToml = wallConfigToToml(mWall);
             config.sceneHash = mSceneHash;
             config.sceneSize = mBundle.size();
+            config.renderToml = mOptions.renderToml;
             config.mac = configMac(mSecret, hello->clientNonce, c.nodeId);
             if (auto s = c.channel->send(config); !s) {
                 closeConnection(c);
@@ -470,6 +471,12 @@ private:
                 fs.nodes[idx].renderMs = static_cast<double>(d->renderMicros) / 1000.0;
                 for (const PassTimingMsg& p : d->passes) {
                     fs.nodes[idx].passMs.emplace_back(p.name, static_cast<double>(p.micros) / 1000.0);
+                    if (!p.note.empty()) {
+                        fs.nodes[idx].notes.emplace_back(p.name, p.note);
+                    }
+                }
+                for (const MetricMsg& metric : d->metrics) {
+                    fs.nodes[idx].metrics.emplace_back(metric.name, metric.value);
                 }
                 --remaining;
             } else if (auto* tile = std::get_if<TileMsg>(&m);

@@ -68,6 +68,8 @@ std::uint32_t getU32(const std::uint8_t* in) {
 
 // ---- limits shared by encode and decode; returns the bare reason ----
 
+static_assert(kMaxRenderTomlChars == kMaxStringChars * 4);
+
 Status checkString(const std::string& value, std::size_t limit, const char* what) {
     if (value.size() > limit) {
         return makeError(cat(what, " has ", value.size(), " chars, limit ", limit));
@@ -97,7 +99,10 @@ Status checkLimits(const HelloMsg& m) {
 }
 
 Status checkLimits(const ConfigMsg& m) {
-    return checkString(m.wallToml, kMaxWallTomlChars, "CONFIG wallToml");
+    if (auto s = checkString(m.wallToml, kMaxWallTomlChars, "CONFIG wallToml"); !s) {
+        return s;
+    }
+    return checkString(m.renderToml, kMaxRenderTomlChars, "CONFIG renderToml");
 }
 
 Status checkLimits(const SceneRequestMsg&) {
@@ -171,6 +176,19 @@ Status checkLimits(const FrameDoneMsg& m) {
             return s;
         }
     }
+    if (m.metrics.size() > kMaxFrameMetrics) {
+        return makeError(
+            cat("FRAME_DONE has ", m.metrics.size(), " metrics, limit ", kMaxFrameMetrics));
+    }
+    for (const auto& metric : m.metrics) {
+        if (auto s = checkString(metric.name, kMaxStringChars, "FRAME_DONE metric name"); !s) {
+            return s;
+        }
+        // The name is within its limit here, so it can go into the message.
+        if (auto s = checkFinite(metric.value, cat("FRAME_DONE metric '", metric.name, "'")); !s) {
+            return s;
+        }
+    }
     return {};
 }
 
@@ -237,7 +255,8 @@ void build(Builder& fbb, const ConfigMsg& m) {
     auto toml = fbb.CreateString(m.wallToml);
     auto hash = bytesVector(fbb, m.sceneHash);
     auto mac = bytesVector(fbb, m.mac);
-    fbb.Finish(fb::CreateConfig(fbb, m.nodeId, toml, hash, m.sceneSize, mac));
+    auto render = fbb.CreateString(m.renderToml);
+    fbb.Finish(fb::CreateConfig(fbb, m.nodeId, toml, hash, m.sceneSize, mac, render));
 }
 
 void build(Builder& fbb, const SceneRequestMsg& m) {
@@ -279,7 +298,14 @@ void build(Builder& fbb, const FrameDoneMsg& m) {
         passes.push_back(fb::CreatePassTiming(fbb, name, p.micros, note));
     }
     auto passesVec = fbb.CreateVector(passes);
-    fbb.Finish(fb::CreateFrameDone(fbb, m.frameNumber, m.renderMicros, passesVec));
+    std::vector<flatbuffers::Offset<fb::Metric>> metrics;
+    metrics.reserve(m.metrics.size());
+    for (const auto& metric : m.metrics) {
+        auto name = fbb.CreateString(metric.name);
+        metrics.push_back(fb::CreateMetric(fbb, name, metric.value));
+    }
+    auto metricsVec = fbb.CreateVector(metrics);
+    fbb.Finish(fb::CreateFrameDone(fbb, m.frameNumber, m.renderMicros, passesVec, metricsVec));
 }
 
 void build(Builder& fbb, const TileMsg& m) {
@@ -379,6 +405,9 @@ Expected<Message> convert(const fb::Config& t) {
     ConfigMsg m;
     m.nodeId = t.node_id();
     SPECULUM_TRY(copyString(t.wall_toml(), kMaxWallTomlChars, m.wallToml, "CONFIG wallToml"));
+    // Absent in a CONFIG from a sender built before the field existed: decodes as empty.
+    SPECULUM_TRY(
+        copyString(t.render_toml(), kMaxRenderTomlChars, m.renderToml, "CONFIG renderToml"));
     SPECULUM_TRY(copyFixed(t.scene_hash(), m.sceneHash, "CONFIG sceneHash"));
     m.sceneSize = t.scene_size();
     SPECULUM_TRY(copyFixed(t.mac(), m.mac, "CONFIG mac"));
@@ -458,6 +487,20 @@ Expected<Message> convert(const fb::FrameDone& t) {
             SPECULUM_TRY(
                 copyString(src->note(), kMaxStringChars, m.passes[i].note, "FRAME_DONE pass note"));
             m.passes[i].micros = src->micros();
+        }
+    }
+    // Absent in a FRAME_DONE from a sender built before the field existed: decodes as empty.
+    if (const auto* metrics = t.metrics()) {
+        if (metrics->size() > kMaxFrameMetrics) {
+            return makeError(
+                cat("FRAME_DONE has ", metrics->size(), " metrics, limit ", kMaxFrameMetrics));
+        }
+        m.metrics.resize(metrics->size());
+        for (flatbuffers::uoffset_t i = 0; i < metrics->size(); ++i) {
+            const fb::Metric* src = metrics->Get(i);
+            SPECULUM_TRY(copyString(src->name(), kMaxStringChars, m.metrics[i].name,
+                                    "FRAME_DONE metric name"));
+            m.metrics[i].value = src->value(); // finiteness is checked with the other limits
         }
     }
     return Message{std::move(m)};

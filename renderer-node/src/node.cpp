@@ -99,6 +99,11 @@ private:
             return makeError("NodeSession::handshake: node id " + std::to_string(mOptions.nodeId) +
                              " outside the wall's " + std::to_string(mWall.nodeCount()) + " tiles");
         }
+        auto settings = parseRenderSettings(config->renderToml);
+        if (!settings) {
+            return settings.error();
+        }
+        mSettings = settings.value();
         mSceneHash = config->sceneHash;
         mSceneSize = config->sceneSize;
         spdlog::info("node {}: joined cluster '{}' at {} ({}x{} tile)", mOptions.nodeId,
@@ -167,7 +172,7 @@ private:
             return scene.error();
         }
         mScene = std::move(scene.value());
-        auto renderer = Renderer::create(mScene);
+        auto renderer = Renderer::create(mScene, mSettings);
         if (!renderer) {
             return renderer.error();
         }
@@ -254,8 +259,22 @@ private:
         FrameDoneMsg done;
         done.frameNumber = frame.frameNumber;
         for (const PassTiming& p : stats.passes) {
-            done.passes.push_back({p.name, p.ran ? p.gpuMicros : 0, p.note});
+            done.passes.push_back({p.name, p.ran ? p.cpuMicros : 0, p.note});
         }
+        // Environment-map figures, summed over the mirrors this tile shows.
+        double e = 0.0;
+        double skipped = 0.0, marked = 0.0, shaded = 0.0;
+        for (const EnvStats& env : stats.env) {
+            e += env.e;
+            skipped += env.facesSkipped;
+            marked += static_cast<double>(env.markedTexels);
+            shaded += static_cast<double>(env.shadedTexels);
+        }
+        done.metrics.push_back({"env.mirrors", static_cast<double>(stats.env.size())});
+        done.metrics.push_back({"env.e", e});
+        done.metrics.push_back({"env.faces_skipped", skipped});
+        done.metrics.push_back({"env.marked_texels", marked});
+        done.metrics.push_back({"env.shaded_texels", shaded});
         std::optional<TileMsg> tile;
         if (frame.captureTile) {
             auto r0 = Clock::now();
@@ -287,6 +306,7 @@ private:
     Channel& mChannel;
     std::string mSecret;
     WallConfig mWall;
+    RenderSettings mSettings;
     Scene mScene;
     Digest mSceneHash{};
     std::uint64_t mSceneSize = 0;
@@ -339,7 +359,7 @@ Status renderOffline(const OfflineRender& request) {
     if (!gl) {
         return gl.error();
     }
-    auto renderer = Renderer::create(*scene);
+    auto renderer = Renderer::create(*scene, request.settings);
     if (!renderer) {
         return renderer.error();
     }

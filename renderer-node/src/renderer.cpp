@@ -7,8 +7,11 @@
 #include "speculum/common/mesh.h"
 #include "speculum/shaders/shaders.h"
 
+#include "env_map.h"
+
 #include <spdlog/spdlog.h>
 
+#include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/type_ptr.hpp>
 
 #include <chrono>
@@ -52,7 +55,11 @@ enum MeshUniform : GLint {
     kUniformColor2 = 6,
     kUniformCheckerScale = 7,
     kUniformHasTexture = 8,
+    kUniformMode = 9,
+    kUniformMirrorSlot = 10,
 };
+constexpr GLint kSkyUniformLinear = 0;
+constexpr GLuint kEnvUnit = 3;
 constexpr GLuint kFrameBinding = 0;
 constexpr GLuint kProbeUnit = 1;
 constexpr GLuint kDiffuseUnit = 2;
@@ -117,6 +124,25 @@ Expected<GLuint> linkProgram(std::string_view vertName, std::string_view fragNam
     return program;
 }
 
+Expected<GLuint> linkCompute(std::string_view name) {
+    auto comp = compileShader(GL_COMPUTE_SHADER, name);
+    if (!comp) {
+        return comp.error();
+    }
+    GLuint program = glCreateProgram();
+    glAttachShader(program, *comp);
+    glLinkProgram(program);
+    glDeleteShader(*comp);
+    GLint ok = GL_FALSE;
+    glGetProgramiv(program, GL_LINK_STATUS, &ok);
+    if (!ok) {
+        std::string log = programLog(program);
+        glDeleteProgram(program);
+        return makeError("Renderer::create: linking " + std::string(name) + " failed:\n" + log);
+    }
+    return program;
+}
+
 // Positive remainder: the checker's phase for an object origin anywhere, even at -1e5.
 double positiveMod(double x, double period) {
     double r = std::fmod(x, period);
@@ -143,6 +169,16 @@ struct GpuObject {
     GpuMesh mesh;
     std::size_t material = 0;
     glm::dmat4 model{1.0};
+    glm::dvec3 boundsCenter{0.0}; // object space
+    double boundsRadius = 0.0;    // object space
+    int mirrorSlot = 0;           // 1-based index of its environment map; 0: none
+};
+
+// Which objects a draw includes and how it shades them.
+struct DrawOptions {
+    int mode = 0;                               // mesh.frag uMode
+    std::size_t exclude = static_cast<std::size_t>(-1); // the mirror whose map is being made
+    const std::vector<EnvProbe*>* probes = nullptr;     // bound for mirrors in mode 0
 };
 
 void releaseMesh(GpuMesh& m) {
@@ -230,8 +266,13 @@ GLuint uploadProbe(const ImageRGBF& image) {
 
 struct Renderer::Impl {
     Sky sky;
+    RenderSettings settings;
     std::vector<GpuMaterial> materials;
     std::vector<GpuObject> objects;
+    std::vector<std::unique_ptr<EnvProbe>> probes; // one per mirror object
+    std::vector<EnvProbe*> probeBySlot;            // index slot - 1
+    EnvPrograms envPrograms;
+    GLuint reflectionTexture = 0; // region pass: RGBA32F reflection vector + mirror slot
 
     GLuint skyProgram = 0;
     GLuint meshProgram = 0;
@@ -247,10 +288,6 @@ struct Renderer::Impl {
     int fbHeight = 0;
     bool rendered = false;
 
-    // One query object per pass, only ever used for GL_TIME_ELAPSED: reusing a name with another
-    // query type fails and silently returns the old result.
-    GLuint skyQuery = 0;
-    GLuint opaqueQuery = 0;
 
     ~Impl() {
         for (auto& o : objects) {
@@ -261,11 +298,13 @@ struct Renderer::Impl {
                 glDeleteTextures(1, &m.texture);
             }
         }
+        probes.clear();
         releaseFramebuffer();
+        glDeleteProgram(envPrograms.mark);
+        glDeleteProgram(envPrograms.dilate);
+        glDeleteProgram(envPrograms.stencil);
         GLuint textures[2] = {probeTexture, blackTexture};
         glDeleteTextures(2, textures);
-        GLuint queries[2] = {skyQuery, opaqueQuery};
-        glDeleteQueries(2, queries);
         glDeleteBuffers(1, &frameUbo);
         glDeleteVertexArrays(1, &emptyVao);
         glDeleteProgram(skyProgram);
@@ -276,9 +315,10 @@ struct Renderer::Impl {
         if (fbo) {
             glDeleteFramebuffers(1, &fbo);
             glDeleteTextures(1, &colorTexture);
+            glDeleteTextures(1, &reflectionTexture);
             glDeleteRenderbuffers(1, &depthStencil);
         }
-        fbo = colorTexture = depthStencil = 0;
+        fbo = colorTexture = depthStencil = reflectionTexture = 0;
         fbWidth = fbHeight = 0;
     }
 
@@ -292,11 +332,16 @@ struct Renderer::Impl {
         glTextureStorage2D(colorTexture, 1, GL_RGBA8, width, height);
         glTextureParameteri(colorTexture, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
         glTextureParameteri(colorTexture, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+        glCreateTextures(GL_TEXTURE_2D, 1, &reflectionTexture);
+        // Full float: the region pass must hand the mark pass the very reflection vector the
+        // shading pass will compute.
+        glTextureStorage2D(reflectionTexture, 1, GL_RGBA32F, width, height);
         glCreateRenderbuffers(1, &depthStencil);
         // Stencil kept: the region method marks reflected cube-map texels with it.
         glNamedRenderbufferStorage(depthStencil, GL_DEPTH24_STENCIL8, width, height);
         glCreateFramebuffers(1, &fbo);
         glNamedFramebufferTexture(fbo, GL_COLOR_ATTACHMENT0, colorTexture, 0);
+        glNamedFramebufferTexture(fbo, GL_COLOR_ATTACHMENT1, reflectionTexture, 0);
         glNamedFramebufferRenderbuffer(fbo, GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
                                        depthStencil);
         GLenum status = glCheckNamedFramebufferStatus(fbo, GL_FRAMEBUFFER);
@@ -328,13 +373,30 @@ struct Renderer::Impl {
         glNamedBufferSubData(frameUbo, 0, sizeof(FrameBlock), &f);
     }
 
-    void drawObjects(const Frustum& frustum, RenderStats& stats) {
+    void drawSky(RenderStats& stats, bool linear);
+
+    void drawObjects(const Frustum& frustum, RenderStats& stats, const DrawOptions& opt = {}) {
         glUseProgram(meshProgram);
+        glUniform1i(kUniformMode, opt.mode);
         const glm::dmat4 viewProjRot = frustum.projection * frustum.viewRotation;
-        for (const auto& o : objects) {
-            if (o.mesh.indexCount == 0) {
+        for (std::size_t i = 0; i < objects.size(); ++i) {
+            const GpuObject& o = objects[i];
+            if (o.mesh.indexCount == 0 || i == opt.exclude) {
                 continue;
             }
+            // The mirror's map is bound only where it exists and is wanted: in the region pass
+            // the slot tags its pixels; inside another map the mirror shows the sky (one bounce).
+            int slot = 0;
+            if (o.mirrorSlot > 0 && opt.mode == 1) {
+                slot = o.mirrorSlot;
+            } else if (o.mirrorSlot > 0 && opt.mode == 0 && opt.probes) {
+                EnvProbe* p = (*opt.probes)[static_cast<std::size_t>(o.mirrorSlot - 1)];
+                if (p && p->hasMap()) {
+                    slot = o.mirrorSlot;
+                    glBindTextureUnit(kEnvUnit, p->cubeTexture());
+                }
+            }
+            glUniform1i(kUniformMirrorSlot, slot);
             // Eye subtracted in double before anything becomes float (large world coordinates).
             glm::dmat4 rel = o.model;
             rel[3] -= glm::dvec4(frustum.eyeWorld, 0.0);
@@ -371,6 +433,21 @@ struct Renderer::Impl {
     }
 };
 
+void Renderer::Impl::drawSky(RenderStats& stats, bool linear) {
+    // sky.vert puts the triangle at depth 1.0 exactly, equal to the cleared depth.
+    glDepthFunc(GL_LEQUAL);
+    glDepthMask(GL_FALSE);
+    glUseProgram(skyProgram);
+    glUniform1i(kSkyUniformLinear, linear ? 1 : 0);
+    glBindVertexArray(emptyVao);
+    glDrawArrays(GL_TRIANGLES, 0, 3);
+    ++stats.drawCalls;
+    stats.triangles += 1;
+    glBindVertexArray(0);
+    glDepthMask(GL_TRUE);
+    glDepthFunc(GL_LESS);
+}
+
 static_assert(static_cast<int>(MaterialType::Diffuse) == 0 &&
                   static_cast<int>(MaterialType::Checker) == 1 &&
                   static_cast<int>(MaterialType::Mirror) == 2,
@@ -379,10 +456,32 @@ static_assert(static_cast<int>(MaterialType::Diffuse) == 0 &&
 Renderer::Renderer() : mImpl(std::make_unique<Impl>()) {}
 Renderer::~Renderer() = default;
 
-Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene) {
+Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
+                                                     const RenderSettings& settings) {
     std::unique_ptr<Renderer> r(new Renderer());
     Impl& d = *r->mImpl;
     d.sky = scene.sky;
+    d.settings = settings;
+    GLint maxCube = 0;
+    glGetIntegerv(GL_MAX_CUBE_MAP_TEXTURE_SIZE, &maxCube);
+    if (settings.envResolution < 1 || settings.envResolution > maxCube) {
+        return makeError("Renderer::create: env_resolution " +
+                         std::to_string(settings.envResolution) + " outside 1.." +
+                         std::to_string(maxCube) + " (GL_MAX_CUBE_MAP_TEXTURE_SIZE)");
+    }
+    for (auto [name, program] : {std::pair{"region_mark.comp", &d.envPrograms.mark},
+                                 std::pair{"region_dilate.comp", &d.envPrograms.dilate}}) {
+        auto p = linkCompute(name);
+        if (!p) {
+            return p.error();
+        }
+        *program = *p;
+    }
+    auto stencil = linkProgram("region_stencil.vert", "region_stencil.frag");
+    if (!stencil) {
+        return stencil.error();
+    }
+    d.envPrograms.stencil = *stencil;
 
     auto sky = linkProgram("sky.vert", "sky.frag");
     if (!sky) {
@@ -396,10 +495,9 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene) {
     d.meshProgram = *mesh;
 
     glCreateVertexArrays(1, &d.emptyVao);
+    d.envPrograms.emptyVao = d.emptyVao;
     glCreateBuffers(1, &d.frameUbo);
     glNamedBufferStorage(d.frameUbo, sizeof(FrameBlock), nullptr, GL_DYNAMIC_STORAGE_BIT);
-    glCreateQueries(GL_TIME_ELAPSED, 1, &d.skyQuery);
-    glCreateQueries(GL_TIME_ELAPSED, 1, &d.opaqueQuery);
     glCreateTextures(GL_TEXTURE_2D, 1, &d.blackTexture);
     glTextureStorage2D(d.blackTexture, 1, GL_RGBA8, 1, 1);
     const std::uint8_t black[4] = {0, 0, 0, 255};
@@ -455,6 +553,17 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene) {
         g.mesh = uploadMesh(*built);
         g.material = material;
         g.model = obj.modelAt(0.0);
+        g.boundsCenter = 0.5 * (glm::dvec3(built->boundsMin) + glm::dvec3(built->boundsMax));
+        for (const Vertex& v : built->vertices) {
+            g.boundsRadius = std::max(g.boundsRadius,
+                                      glm::length(glm::dvec3(v.position) - g.boundsCenter));
+        }
+        if (d.materials[material].type == MaterialType::Mirror) {
+            g.mirrorSlot = static_cast<int>(d.probes.size()) + 1;
+            d.probes.push_back(std::make_unique<EnvProbe>(d.objects.size(), g.mirrorSlot,
+                                                          obj.name, settings));
+            d.probeBySlot.push_back(d.probes.back().get());
+        }
         d.objects.push_back(std::move(g));
     }
 
@@ -484,6 +593,63 @@ void Renderer::setMesh(std::size_t index, const Mesh& mesh) {
     mImpl->objects[index].mesh = uploadMesh(mesh);
 }
 
+namespace {
+
+// FNV-1a over raw bytes: the update policy's keys. A change anywhere changes the key; equal
+// inputs (a static scene) give equal keys, so nothing is redone.
+struct KeyHasher {
+    std::uint64_t h = 1469598103934665603ull;
+    void add(const void* data, std::size_t n) {
+        const auto* b = static_cast<const std::uint8_t*>(data);
+        for (std::size_t i = 0; i < n; ++i) {
+            h = (h ^ b[i]) * 1099511628211ull;
+        }
+    }
+    void add(const glm::dmat4& m) { add(&m[0][0], sizeof(m)); }
+};
+
+// Bounding sphere against the six planes of a (camera-relative) clip transform.
+bool sphereVisible(const glm::dmat4& viewProjRot, const glm::dvec3& centerRel, double radius) {
+    const glm::dmat4 t = glm::transpose(viewProjRot);
+    const glm::dvec4 planes[6] = {t[3] + t[0], t[3] - t[0], t[3] + t[1],
+                                  t[3] - t[1], t[3] + t[2], t[3] - t[2]};
+    for (const glm::dvec4& p : planes) {
+        double len = glm::length(glm::dvec3(p));
+        if (glm::dot(glm::dvec3(p), centerRel) + p.w < -radius * len) {
+            return false;
+        }
+    }
+    return true;
+}
+
+// Per-pass time: CPU wall time up to glFinish. On llvmpipe the timer queries cover only part of
+// the rasterisation, this is exact; on a real GPU it serialises the passes, which is what a
+// per-pass breakdown wants.
+class PassClock {
+public:
+    explicit PassClock(std::string name) : mName(std::move(name)), mStart(Clock::now()) {}
+    PassTiming finish() {
+        glFinish();
+        PassTiming p{mName};
+        p.cpuMicros = microsSince(mStart);
+        p.gpuMicros = std::max<std::uint64_t>(p.cpuMicros, 1);
+        return p;
+    }
+
+private:
+    std::string mName;
+    Clock::time_point mStart;
+};
+
+PassTiming skipped(const std::string& name, const std::string& why) {
+    PassTiming p{name};
+    p.ran = false;
+    p.note = why;
+    return p;
+}
+
+} // namespace
+
 RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     SPECULUM_CHECK(width > 0 && height > 0) << "Renderer::render: size " << width << "x" << height;
     Impl& d = *mImpl;
@@ -491,8 +657,7 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     RenderStats stats;
     d.ensureFramebuffer(width, height);
 
-    glBindFramebuffer(GL_FRAMEBUFFER, d.fbo);
-    glViewport(0, 0, width, height);
+    glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS);
     glDisable(GL_SCISSOR_TEST);
     glDisable(GL_STENCIL_TEST);
     glDisable(GL_BLEND);
@@ -501,59 +666,138 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
     glDepthMask(GL_TRUE);
     glStencilMask(0xFF);
-    glClearColor(0.0f, 0.0f, 0.0f, 1.0f);
-    glClearDepth(1.0);
-    glClearStencil(0);
-    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
-
-    d.updateFrame(frustum, height);
     glBindBufferBase(GL_UNIFORM_BUFFER, kFrameBinding, d.frameUbo);
     glBindTextureUnit(kProbeUnit, d.probeTexture != 0 ? d.probeTexture : d.blackTexture);
 
-    // Opaque first, then the sky only where nothing was drawn (depth still at the clear value):
-    // early depth testing skips the sky shader under objects, which cover most of a typical
-    // frame. On llvmpipe that is most of the sky pass's cost.
-    auto opaqueStart = Clock::now();
-    glBeginQuery(GL_TIME_ELAPSED, d.opaqueQuery);
+    // Which mirrors this tile shows, and what changed since their region and map were made.
+    const glm::dmat4 viewProjRot = frustum.projection * frustum.viewRotation;
+    KeyHasher everything;
+    for (const GpuObject& o : d.objects) {
+        everything.add(o.model);
+    }
+    KeyHasher viewKey = everything;
+    viewKey.add(frustum.projection);
+    viewKey.add(frustum.view);
+    std::vector<EnvProbe*> visible;
+    std::vector<EnvProbe*> regionNeeded;
+    for (const auto& probe : d.probes) {
+        const GpuObject& o = d.objects[probe->object()];
+        glm::dvec3 c = glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0)) - frustum.eyeWorld;
+        double scale = std::max({glm::length(glm::dvec3(o.model[0])),
+                                 glm::length(glm::dvec3(o.model[1])),
+                                 glm::length(glm::dvec3(o.model[2]))});
+        if (o.mesh.indexCount == 0 || !sphereVisible(viewProjRot, c, o.boundsRadius * scale)) {
+            continue;
+        }
+        visible.push_back(probe.get());
+        if (probe->regionWanted(viewKey.h, d.settings.forceEnvUpdate)) {
+            regionNeeded.push_back(probe.get());
+        }
+    }
+    stats.env.resize(visible.size());
+
+    glBindFramebuffer(GL_FRAMEBUFFER, d.fbo);
+    glViewport(0, 0, width, height);
+    glClearDepth(1.0);
+    glClearStencil(0);
+    glClear(GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
+    d.updateFrame(frustum, height);
+
+    // Region pass (paper steps 1-3): the tile's front surfaces with each mirror's reflection
+    // vector, depth-tested against the whole scene so hidden mirror pixels mark nothing.
+    if (visible.empty()) {
+        stats.passes.push_back(skipped("region", d.probes.empty() ? "scene has no mirror"
+                                                                  : "no mirror in this tile"));
+    } else if (regionNeeded.empty()) {
+        stats.passes.push_back(skipped(
+            "region", d.settings.region == RegionMode::Full ? "region mode full: whole map"
+                                                            : "view and objects unchanged"));
+    } else {
+        PassClock clock("region");
+        const GLenum buffers[2] = {GL_NONE, GL_COLOR_ATTACHMENT1};
+        glNamedFramebufferDrawBuffers(d.fbo, 2, buffers);
+        const float zero[4] = {0, 0, 0, 0};
+        glClearBufferfv(GL_COLOR, 1, zero);
+        glEnable(GL_DEPTH_TEST);
+        glDepthFunc(GL_LESS);
+        d.drawObjects(frustum, stats, DrawOptions{1});
+        glMemoryBarrier(GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT);
+        for (EnvProbe* p : regionNeeded) {
+            auto it = std::find(visible.begin(), visible.end(), p);
+            p->identifyRegion(d.envPrograms, d.reflectionTexture, viewKey.h,
+                              stats.env[static_cast<std::size_t>(it - visible.begin())]);
+        }
+        stats.passes.push_back(clock.finish());
+    }
+
+    // Generation (step 4): only faces and texels in the region, only when something changed.
+    bool anyGenerated = false;
+    PassClock envClock("env");
+    for (std::size_t i = 0; i < visible.size(); ++i) {
+        EnvProbe* p = visible[i];
+        const GpuObject& o = d.objects[p->object()];
+        KeyHasher envKey = everything;
+        if (!p->mapWanted(envKey.h, d.settings.forceEnvUpdate)) {
+            continue;
+        }
+        const glm::dvec3 center = glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0));
+        RenderStats envDraw;
+        p->generate(d.envPrograms, center, frustum.nearPlane, frustum.farPlane, envKey.h,
+                    [&](const Frustum& face) {
+                        d.updateFrame(face, d.settings.envResolution);
+                        glEnable(GL_DEPTH_TEST);
+                        glDepthFunc(GL_LESS);
+                        DrawOptions opt{2, p->object(), nullptr};
+                        d.drawObjects(face, envDraw, opt);
+                        d.drawSky(envDraw, true);
+                    },
+                    stats.env[i]);
+        anyGenerated = true;
+    }
+    if (anyGenerated) {
+        stats.passes.push_back(envClock.finish());
+    } else {
+        stats.passes.push_back(skipped(
+            "env", visible.empty() ? (d.probes.empty() ? "scene has no mirror"
+                                                       : "no mirror in this tile")
+                                   : "region and environment unchanged"));
+    }
+    for (std::size_t i = 0; i < visible.size(); ++i) {
+        visible[i]->fillStats(stats.env[i]);
+    }
+
+    // Main pass: opaque first, then the sky only where nothing was drawn (depth still at the
+    // clear value): early depth testing skips the sky shader under objects.
+    glBindFramebuffer(GL_FRAMEBUFFER, d.fbo);
+    glViewport(0, 0, width, height);
+    const GLenum mainBuffers[2] = {GL_COLOR_ATTACHMENT0, GL_NONE};
+    glNamedFramebufferDrawBuffers(d.fbo, 2, mainBuffers);
+    glDisable(GL_SCISSOR_TEST);
+    glDisable(GL_STENCIL_TEST);
+    glClearColor(0.0f, 0.0f, 0.0f, 1.0f);
+    // Depth is cleared and the scene redrawn with the region pass's exact order and depth
+    // function: where two surfaces meet at equal depth (a mirror through the floor), the same
+    // one wins in both passes. Reusing the region pass's depth with LEQUAL let the mirror win
+    // there in the main pass only, sampling texels nobody marked.
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    d.updateFrame(frustum, height);
+    PassClock opaqueClock("opaque");
     glEnable(GL_DEPTH_TEST);
     glDepthFunc(GL_LESS);
     glDepthMask(GL_TRUE);
-    d.drawObjects(frustum, stats);
-    glEndQuery(GL_TIME_ELAPSED);
-    PassTiming opaquePass{"opaque"};
-    opaquePass.cpuMicros = microsSince(opaqueStart);
+    d.drawObjects(frustum, stats, DrawOptions{0, static_cast<std::size_t>(-1), &d.probeBySlot});
+    stats.passes.push_back(opaqueClock.finish());
 
-    auto skyStart = Clock::now();
-    glBeginQuery(GL_TIME_ELAPSED, d.skyQuery);
-    // sky.vert puts the triangle at depth 1.0 exactly, equal to the cleared depth.
-    glDepthFunc(GL_LEQUAL);
-    glDepthMask(GL_FALSE);
-    glUseProgram(d.skyProgram);
-    glBindVertexArray(d.emptyVao);
-    glDrawArrays(GL_TRIANGLES, 0, 3);
-    ++stats.drawCalls;
-    stats.triangles += 1;
-    glBindVertexArray(0);
-    glDepthMask(GL_TRUE);
-    glDepthFunc(GL_LESS);
-    glEndQuery(GL_TIME_ELAPSED);
-    PassTiming skyPass{"sky"};
-    skyPass.cpuMicros = microsSince(skyStart);
-
-    // Results are only read once the work is done, so reading them never stalls mid-frame.
-    glFinish();
-    GLuint64 ns = 0;
-    // Rounded up: a pass that took any time at all never reads as 0 ("did not run").
-    glGetQueryObjectui64v(d.opaqueQuery, GL_QUERY_RESULT, &ns);
-    opaquePass.gpuMicros = (ns + 999) / 1000;
-    ns = 0;
-    glGetQueryObjectui64v(d.skyQuery, GL_QUERY_RESULT, &ns);
-    skyPass.gpuMicros = (ns + 999) / 1000;
-    stats.passes.push_back(std::move(opaquePass));
-    stats.passes.push_back(std::move(skyPass));
+    PassClock skyClock("sky");
+    d.drawSky(stats, false);
+    stats.passes.push_back(skyClock.finish());
     d.rendered = true;
     stats.totalCpuMicros = microsSince(renderStart);
     return stats;
+}
+
+const RenderSettings& Renderer::settings() const {
+    return mImpl->settings;
 }
 
 ImageRGBA8 Renderer::readback() {

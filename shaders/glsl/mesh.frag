@@ -1,6 +1,7 @@
 #version 450 core
 #include "sky.glsl"
 #include "output.glsl"
+#include "mirror.glsl"
 
 in vec3 vRelPos;
 in vec3 vNormal;
@@ -13,8 +14,14 @@ layout(location = 6) uniform vec3 uColor2;
 layout(location = 7) uniform float uCheckerScale; // squares per metre
 layout(location = 8) uniform int uHasTexture;
 layout(binding = 2) uniform sampler2D uDiffuseMap; // sRGB texture, sampled linear
+layout(binding = 3) uniform samplerCube uEnvMap;   // this mirror's environment (linear)
+// 0: display colour; 1: region pass (reflection vector + mirror slot to attachment 1, nothing
+// shaded); 2: linear radiance (rendering an environment map).
+layout(location = 9) uniform int uMode;
+layout(location = 10) uniform int uMirrorSlot; // 1-based slot of this mirror's map, 0: none
 
 layout(location = 0) out vec4 outColor;
+layout(location = 1) out vec4 outReflection;
 
 // Fraction of colour 2 in a box-filtered checker (squares of size 1 in `p`) over a footprint
 // `w` squares wide: antialiased without screen-space derivatives, so a tile and the whole-wall
@@ -46,11 +53,22 @@ void main() {
         n = -n;
     }
 
+    if (uMode == 1) {
+        // Region pass: only the front surface survives the depth test, so hidden mirror pixels
+        // and pixels covered by other objects end with slot 0 and mark nothing.
+        bool mirror = uMaterialType == 2 && uMirrorSlot > 0;
+        outReflection = mirror ? vec4(mirrorReflection(v, n), float(uMirrorSlot)) : vec4(0.0);
+        outColor = vec4(0.0);
+        return;
+    }
+
     vec3 sunDir = uSunDirection.xyz;
     vec3 color;
     if (uMaterialType == 2) {
-        // Perfect mirror of the sky (the region method replaces this with a dynamic cube map).
-        color = uColor * skyRadiance(reflect(-v, n));
+        vec3 r = mirrorReflection(v, n);
+        // With a dynamic map, the scene around the mirror; without one (mirrors seen inside
+        // another mirror's map) the sky: one bounce.
+        color = uColor * (uMirrorSlot > 0 ? textureLod(uEnvMap, r, 0.0).rgb : skyRadiance(r));
     } else {
         vec3 albedo = uColor;
         if (uMaterialType == 1) {
@@ -67,5 +85,6 @@ void main() {
         vec3 ambient = mix(uGround.rgb, uZenith.rgb, 0.5 + 0.5 * n.y);
         color = albedo * (uSunColor.rgb * lambert + 0.6 * ambient);
     }
-    outColor = displayColor(color);
+    outColor = uMode == 2 ? vec4(max(color, 0.0), 1.0) : displayColor(color);
+    outReflection = vec4(0.0);
 }

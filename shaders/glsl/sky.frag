@@ -3,11 +3,15 @@
 #include "output.glsl"
 
 noperspective in vec2 vNdc;
+layout(location = 0) uniform int uLinear; // 1: linear radiance (environment maps)
 layout(location = 0) out vec4 outColor;
+layout(location = 1) out vec4 outReflection;
 
 void main() {
     // A point on the far plane, relative to the eye, in world orientation: its direction is the
     // view ray whatever the frustum's asymmetry.
     vec4 p = uInvViewProjRot * vec4(vNdc, 1.0, 1.0);
-    outColor = displayColor(skyRadiance(p.xyz / p.w));
+    vec3 radiance = skyRadiance(p.xyz / p.w);
+    outColor = uLinear == 1 ? vec4(radiance, 1.0) : displayColor(radiance);
+    outReflection = vec4(0.0);
 }

@@ -24,6 +24,7 @@ struct MasterOptions {
     bool captureLastFrame = true; // tiles + stitched wall of the last frame
     int portOverride = -1;        // -1: the wall config's port; 0: ephemeral
     std::filesystem::path portFile; // write the listening port here (tests, scripts)
+    std::string renderToml;         // [render] settings sent to every node (region, env res)
 };
 
 // Runs the whole session; returns the process exit code. `stats` receives what was measured.

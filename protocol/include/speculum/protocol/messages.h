@@ -13,6 +13,7 @@
 //   either side     ERROR / BYE
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <variant>
@@ -22,6 +23,10 @@
 namespace speculum::protocol {
 
 constexpr std::uint32_t kProtocolVersion = 1;
+
+// Limits on the fields added after the first release; the others live in wire.h.
+constexpr std::size_t kMaxFrameMetrics = 64;          // FrameDoneMsg::metrics
+constexpr std::size_t kMaxRenderTomlChars = 4 * 4096; // ConfigMsg::renderToml (16 KiB)
 
 using Digest = std::array<std::uint8_t, 32>; // SHA-256 / HMAC-SHA-256
 using Nonce = std::array<std::uint8_t, 32>;
@@ -78,6 +83,7 @@ struct ConfigMsg {
     Digest sceneHash{}; // SHA-256 of the scene bundle bytes
     std::uint64_t sceneSize = 0;
     Digest mac{}; // HMAC(secret, "speculum-config" | clientNonce | nodeId): proves the master
+    std::string renderToml; // render settings for this node (a small TOML document), may be empty
 
     friend bool operator==(const ConfigMsg&, const ConfigMsg&) = default;
 };
@@ -139,10 +145,20 @@ struct PassTimingMsg {
     friend bool operator==(const PassTimingMsg&, const PassTimingMsg&) = default;
 };
 
+// A per-frame number a node reports besides pass times, e.g. "env.e" (marked fraction of the
+// cube map), "env.faces_skipped", "env.shaded_texels". Always finite.
+struct MetricMsg {
+    std::string name;
+    double value = 0.0;
+
+    friend bool operator==(const MetricMsg&, const MetricMsg&) = default;
+};
+
 struct FrameDoneMsg {
     std::uint64_t frameNumber = 0;
     std::uint64_t renderMicros = 0; // CPU wall time from FRAME received to FRAME_DONE sent
     std::vector<PassTimingMsg> passes;
+    std::vector<MetricMsg> metrics;
 
     friend bool operator==(const FrameDoneMsg&, const FrameDoneMsg&) = default;
 };

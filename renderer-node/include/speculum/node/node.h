@@ -6,6 +6,7 @@
 
 #include "speculum/common/expected.h"
 #include "speculum/node/gl_context.h"
+#include "speculum/node/renderer.h"
 
 #include <chrono>
 #include <filesystem>
@@ -37,6 +38,7 @@ struct OfflineRender {
     int scaleDivisor = 1;
     int tileId = -1;
     int frame = 0; // time = frame / scene fps, like the master's frame numbering
+    RenderSettings settings;
     std::filesystem::path output;
 };
 Status renderOffline(const OfflineRender& request);

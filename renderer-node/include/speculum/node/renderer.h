@@ -19,6 +19,36 @@
 
 namespace speculum::node {
 
+// How finely each node identifies the environment-map region its tile samples (the paper's
+// method and its coarser variants). Full = no region at all: every face rendered whole (the
+// paper's strategy 3, and the reference the region map must equal pixel for pixel).
+enum class RegionMode { Texel, Block8, Block16, Block64, FaceBox, WholeFace, Full };
+const char* regionModeName(RegionMode mode);
+Expected<RegionMode> parseRegionMode(const std::string& name);
+
+struct RenderSettings {
+    RegionMode region = RegionMode::Texel;
+    int envResolution = 256; // cube face size in texels
+    // Re-identify the region and regenerate the map every frame even when nothing changed
+    // (benchmarks measure the passes this way).
+    bool forceEnvUpdate = false;
+};
+// Parses a [render] TOML table: region = "texel" | "block8" | "block16" | "block64" |
+// "face_box" | "whole_face" | "full", env_resolution = 16..4096.
+Expected<RenderSettings> parseRenderSettings(const std::string& toml);
+std::string renderSettingsToToml(const RenderSettings& settings);
+
+struct EnvStats {
+    std::string object;
+    int resolution = 0;
+    double e = 0.0;               // region texels / (6 res^2) for the chosen granularity
+    int facesSkipped = 0;         // faces with no region texel: not rendered at all
+    std::uint64_t markedTexels = 0; // texels in the (texel-granularity) region
+    std::uint64_t shadedTexels = 0; // environment fragments actually shaded (occlusion query)
+    bool regionUpdated = false;
+    bool mapUpdated = false;
+};
+
 struct PassTiming {
     std::string name;
     std::uint64_t gpuMicros = 0; // GL timer query (GL_TIME_ELAPSED)
@@ -29,6 +59,7 @@ struct PassTiming {
 
 struct RenderStats {
     std::vector<PassTiming> passes;
+    std::vector<EnvStats> env; // one per mirror visible in this view
     std::uint64_t drawCalls = 0;
     std::uint64_t triangles = 0;
     // Wall time of the whole render() call, glFinish included: what the frame really cost. On
@@ -45,7 +76,9 @@ public:
 
     // Builds meshes (procedural / OBJ), uploads them, loads textures and the probe. Errors name
     // the object or file that failed.
-    static Expected<std::unique_ptr<Renderer>> create(const Scene& scene);
+    static Expected<std::unique_ptr<Renderer>> create(const Scene& scene,
+                                                      const RenderSettings& settings = {});
+    const RenderSettings& settings() const;
 
     // Objects in scene order; `index` below counts in this order.
     std::size_t objectCount() const;

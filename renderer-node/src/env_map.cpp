@@ -1,0 +1,314 @@
+#include <epoxy/gl.h>
+
+#include "env_map.h"
+
+#include "speculum/common/check.h"
+
+#include <glm/gtc/matrix_transform.hpp>
+
+#include <algorithm>
+
+namespace speculum::node {
+
+namespace {
+constexpr GLuint kMarksUnit = 1;
+constexpr GLuint kRegionUnit = 2;
+constexpr GLuint kBlocksUnit = 3;
+constexpr GLuint kReflectionUnit = 0;
+constexpr GLuint kBoundsBinding = 0;
+constexpr GLuint kCountsBinding = 1;
+
+int blockSizeOf(RegionMode mode) {
+    switch (mode) {
+    case RegionMode::Block8:
+        return 8;
+    case RegionMode::Block16:
+        return 16;
+    case RegionMode::Block64:
+        return 64;
+    default:
+        return 0;
+    }
+}
+
+GLuint makeMaskArray(int width, int height, GLenum format) {
+    GLuint tex = 0;
+    glCreateTextures(GL_TEXTURE_2D_ARRAY, 1, &tex);
+    glTextureStorage3D(tex, 1, format, width, height, 6);
+    return tex;
+}
+
+void clearMask(GLuint tex, GLenum format) {
+    const std::uint32_t zero = 0;
+    glClearTexImage(tex, 0, GL_RED_INTEGER,
+                    format == GL_R8UI ? GL_UNSIGNED_BYTE : GL_UNSIGNED_INT, &zero);
+}
+} // namespace
+
+Frustum cubeFaceFrustum(int face, const glm::dvec3& center, double nearPlane, double farPlane) {
+    SPECULUM_CHECK(face >= 0 && face < 6) << "cubeFaceFrustum: face " << face;
+    // GL's cube-map convention: these forward/up pairs put texel row 0 (t = 0) at the bottom of
+    // the framebuffer for each face (spec table 8.19 read backwards).
+    static const glm::dvec3 forward[6] = {{1, 0, 0},  {-1, 0, 0}, {0, 1, 0},
+                                          {0, -1, 0}, {0, 0, 1},  {0, 0, -1}};
+    static const glm::dvec3 up[6] = {{0, -1, 0}, {0, -1, 0}, {0, 0, 1},
+                                     {0, 0, -1}, {0, -1, 0}, {0, -1, 0}};
+    Frustum f;
+    f.viewRotation = glm::lookAt(glm::dvec3(0.0), forward[face], up[face]);
+    f.eyeWorld = center;
+    f.view = f.viewRotation * glm::translate(glm::dmat4(1.0), -center);
+    f.left = f.bottom = -nearPlane;
+    f.right = f.top = nearPlane;
+    f.nearPlane = nearPlane;
+    f.farPlane = farPlane;
+    f.projection = glm::frustum(f.left, f.right, f.bottom, f.top, nearPlane, farPlane);
+    return f;
+}
+
+EnvProbe::EnvProbe(std::size_t object, int slot, std::string name, const RenderSettings& settings)
+    : mObject(object), mSlot(slot), mName(std::move(name)), mSettings(settings),
+      mRes(settings.envResolution), mBlock(blockSizeOf(settings.region)) {
+    SPECULUM_CHECK(mRes >= 1 && mRes <= 8192) << "EnvProbe: resolution " << mRes;
+    glCreateTextures(GL_TEXTURE_CUBE_MAP, 1, &mCube);
+    // Half float: radiance above 1 (the sun) survives to the mirror's tone mapping.
+    glTextureStorage2D(mCube, 1, GL_RGBA16F, mRes, mRes);
+    glTextureParameteri(mCube, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glTextureParameteri(mCube, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTextureParameteri(mCube, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTextureParameteri(mCube, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    // Texels outside the region are never read with a non-zero weight; zero (not garbage, which
+    // could be NaN and poison a 0-weight tap) keeps that harmless.
+    const float zero[4] = {0, 0, 0, 0};
+    glClearTexImage(mCube, 0, GL_RGBA, GL_FLOAT, zero);
+    glCreateRenderbuffers(1, &mDepthStencil);
+    glNamedRenderbufferStorage(mDepthStencil, GL_DEPTH24_STENCIL8, mRes, mRes);
+    glCreateFramebuffers(1, &mFbo);
+    glNamedFramebufferRenderbuffer(mFbo, GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
+                                   mDepthStencil);
+    mMarks = makeMaskArray(mRes, mRes, GL_R8UI);
+    mRegion = makeMaskArray(mRes, mRes, GL_R8UI);
+    int blocks = mBlock > 0 ? (mRes + mBlock - 1) / mBlock : 1;
+    mBlocks = makeMaskArray(blocks, blocks, GL_R32UI);
+    glCreateBuffers(1, &mBounds);
+    glNamedBufferStorage(mBounds, 6 * 5 * sizeof(std::uint32_t), nullptr,
+                         GL_DYNAMIC_STORAGE_BIT | GL_MAP_READ_BIT);
+    glCreateBuffers(1, &mCounts);
+    glNamedBufferStorage(mCounts, 12 * sizeof(std::uint32_t), nullptr,
+                         GL_DYNAMIC_STORAGE_BIT | GL_MAP_READ_BIT);
+    glCreateQueries(GL_SAMPLES_PASSED, 1, &mSamplesQuery);
+}
+
+EnvProbe::~EnvProbe() {
+    glDeleteQueries(1, &mSamplesQuery);
+    GLuint buffers[2] = {mBounds, mCounts};
+    glDeleteBuffers(2, buffers);
+    GLuint textures[4] = {mCube, mMarks, mRegion, mBlocks};
+    glDeleteTextures(4, textures);
+    glDeleteRenderbuffers(1, &mDepthStencil);
+    glDeleteFramebuffers(1, &mFbo);
+}
+
+bool EnvProbe::regionWanted(std::uint64_t regionKey, bool force) const {
+    if (mSettings.region == RegionMode::Full) {
+        return false; // the whole map: no region to identify
+    }
+    return force || !mHaveRegion || regionKey != mRegionKey;
+}
+
+void EnvProbe::identifyRegion(const EnvPrograms& programs, GLuint reflectionTexture,
+                              std::uint64_t regionKey, EnvStats& stats) {
+    clearMask(mMarks, GL_R8UI);
+    clearMask(mRegion, GL_R8UI);
+    clearMask(mBlocks, GL_R32UI);
+    std::uint32_t bounds[6 * 5];
+    for (int f = 0; f < 6; ++f) {
+        bounds[f * 5 + 0] = bounds[f * 5 + 1] = 0xFFFFFFFFu;
+        bounds[f * 5 + 2] = bounds[f * 5 + 3] = bounds[f * 5 + 4] = 0;
+    }
+    glNamedBufferSubData(mBounds, 0, sizeof(bounds), bounds);
+    const std::uint32_t zeros[12] = {};
+    glNamedBufferSubData(mCounts, 0, sizeof(zeros), zeros);
+
+    GLint width = 0, height = 0;
+    glGetTextureLevelParameteriv(reflectionTexture, 0, GL_TEXTURE_WIDTH, &width);
+    glGetTextureLevelParameteriv(reflectionTexture, 0, GL_TEXTURE_HEIGHT, &height);
+    glUseProgram(programs.mark);
+    glBindImageTexture(kReflectionUnit, reflectionTexture, 0, GL_FALSE, 0, GL_READ_ONLY,
+                       GL_RGBA32F);
+    glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_WRITE_ONLY, GL_R8UI);
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kBoundsBinding, mBounds);
+    glUniform1i(0, mSlot);
+    glUniform1i(1, mRes);
+    glDispatchCompute(static_cast<GLuint>((width + 7) / 8), static_cast<GLuint>((height + 7) / 8),
+                      1);
+    glMemoryBarrier(GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_BUFFER_UPDATE_BARRIER_BIT |
+                    GL_SHADER_STORAGE_BARRIER_BIT);
+    glGetNamedBufferSubData(mBounds, 0, sizeof(bounds), bounds);
+
+    glUseProgram(programs.dilate);
+    glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
+    glBindImageTexture(kRegionUnit, mRegion, 0, GL_TRUE, 0, GL_WRITE_ONLY, GL_R8UI);
+    glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_READ_WRITE, GL_R32UI);
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kCountsBinding, mCounts);
+    glUniform1i(1, mRes);
+    glUniform1i(3, mBlock);
+    for (int f = 0; f < 6; ++f) {
+        mFaceOn[static_cast<size_t>(f)] = bounds[f * 5 + 4] > 0;
+        if (!mFaceOn[static_cast<size_t>(f)]) {
+            continue;
+        }
+        // Marks widen by one texel in the dilation, so the bounds do too.
+        glm::ivec4 r(std::max(0, int(bounds[f * 5 + 0]) - 1), std::max(0, int(bounds[f * 5 + 1]) - 1),
+                     std::min(mRes - 1, int(bounds[f * 5 + 2]) + 1),
+                     std::min(mRes - 1, int(bounds[f * 5 + 3]) + 1));
+        mRect[static_cast<size_t>(f)] = r;
+        glUniform1i(0, f);
+        glUniform4i(2, r.x, r.y, r.z, r.w);
+        glDispatchCompute(static_cast<GLuint>((r.z - r.x + 8) / 8),
+                          static_cast<GLuint>((r.w - r.y + 8) / 8), 1);
+    }
+    glMemoryBarrier(GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_BUFFER_UPDATE_BARRIER_BIT |
+                    GL_SHADER_STORAGE_BARRIER_BIT);
+    std::uint32_t counts[12];
+    glGetNamedBufferSubData(mCounts, 0, sizeof(counts), counts);
+    for (size_t f = 0; f < 6; ++f) {
+        mRegionTexels[f] = counts[f];
+        mRegionBlocks[f] = counts[6 + f];
+        mFaceOn[f] = mFaceOn[f] && counts[f] > 0;
+        if (mFaceOn[f] && mBlock > 0) {
+            // The stencil covers whole blocks: so must the scissor.
+            glm::ivec4& r = mRect[f];
+            r.x = r.x / mBlock * mBlock;
+            r.y = r.y / mBlock * mBlock;
+            r.z = std::min(mRes - 1, (r.z / mBlock + 1) * mBlock - 1);
+            r.w = std::min(mRes - 1, (r.w / mBlock + 1) * mBlock - 1);
+        }
+        if (mFaceOn[f] && mSettings.region == RegionMode::WholeFace) {
+            mRect[f] = glm::ivec4(0, 0, mRes - 1, mRes - 1);
+        }
+    }
+    glUseProgram(0);
+    computeCoverage();
+    mHaveRegion = true;
+    mRegionKey = regionKey;
+    ++mRegionVersion;
+    stats.regionUpdated = true;
+}
+
+void EnvProbe::computeCoverage() {
+    const double total = 6.0 * mRes * mRes;
+    double covered = 0.0;
+    for (size_t f = 0; f < 6; ++f) {
+        if (!mFaceOn[f]) {
+            continue;
+        }
+        const glm::ivec4& r = mRect[f];
+        switch (mSettings.region) {
+        case RegionMode::Texel:
+            covered += mRegionTexels[f];
+            break;
+        case RegionMode::Block8:
+        case RegionMode::Block16:
+        case RegionMode::Block64:
+            covered += static_cast<double>(mRegionBlocks[f]) * mBlock * mBlock;
+            break;
+        default:
+            covered += static_cast<double>(r.z - r.x + 1) * (r.w - r.y + 1);
+        }
+    }
+    mE = std::min(1.0, covered / total);
+}
+
+bool EnvProbe::mapWanted(std::uint64_t envKey, bool force) const {
+    return force || !mHaveMap || envKey != mEnvKey || mMapRegionVersion != mRegionVersion;
+}
+
+void EnvProbe::generate(const EnvPrograms& programs, const glm::dvec3& center, double nearPlane,
+                        double farPlane, std::uint64_t envKey,
+                        const std::function<void(const Frustum&)>& drawEnvironment,
+                        EnvStats& stats) {
+    const bool full = mSettings.region == RegionMode::Full;
+    const bool stencil = !full && mSettings.region != RegionMode::FaceBox &&
+                         mSettings.region != RegionMode::WholeFace;
+    if (full) {
+        mFaceOn.fill(true);
+        mRect.fill(glm::ivec4(0, 0, mRes - 1, mRes - 1));
+        mE = 1.0;
+    }
+    glBindFramebuffer(GL_FRAMEBUFFER, mFbo);
+    glViewport(0, 0, mRes, mRes);
+    const GLenum drawBuffers[2] = {GL_COLOR_ATTACHMENT0, GL_NONE};
+    glNamedFramebufferDrawBuffers(mFbo, 2, drawBuffers);
+    mShadedTexels = 0;
+    for (int f = 0; f < 6; ++f) {
+        if (!mFaceOn[static_cast<size_t>(f)]) {
+            continue; // step 3: a face nothing samples is not rendered at all
+        }
+        glNamedFramebufferTextureLayer(mFbo, GL_COLOR_ATTACHMENT0, mCube, 0, f);
+        const glm::ivec4& r = mRect[static_cast<size_t>(f)];
+        glEnable(GL_SCISSOR_TEST);
+        glScissor(r.x, r.y, r.z - r.x + 1, r.w - r.y + 1);
+        glDepthMask(GL_TRUE);
+        glStencilMask(0xFF);
+        glClearDepth(1.0);
+        glClearStencil(0);
+        glClear(GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
+        if (stencil) {
+            glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+            glDepthMask(GL_FALSE);
+            glDisable(GL_DEPTH_TEST);
+            glEnable(GL_STENCIL_TEST);
+            glStencilFunc(GL_ALWAYS, 1, 0xFF);
+            glStencilOp(GL_KEEP, GL_KEEP, GL_REPLACE);
+            glUseProgram(programs.stencil);
+            glBindImageTexture(kRegionUnit, mRegion, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
+            glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R32UI);
+            glUniform1i(0, f);
+            glUniform1i(1, mBlock);
+            glBindVertexArray(programs.emptyVao);
+            glDrawArrays(GL_TRIANGLES, 0, 3);
+            glBindVertexArray(0);
+            glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+            glDepthMask(GL_TRUE);
+            glStencilFunc(GL_EQUAL, 1, 0xFF);
+            glStencilOp(GL_KEEP, GL_KEEP, GL_KEEP);
+        } else {
+            glDisable(GL_STENCIL_TEST);
+        }
+        glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery);
+        drawEnvironment(cubeFaceFrustum(f, center, nearPlane, farPlane));
+        glEndQuery(GL_SAMPLES_PASSED);
+        GLuint64 samples = 0;
+        glGetQueryObjectui64v(mSamplesQuery, GL_QUERY_RESULT, &samples);
+        mShadedTexels += samples;
+        glBindFramebuffer(GL_FRAMEBUFFER, mFbo);
+        glViewport(0, 0, mRes, mRes);
+    }
+    glDisable(GL_STENCIL_TEST);
+    glDisable(GL_SCISSOR_TEST);
+    glStencilFunc(GL_ALWAYS, 0, 0xFF);
+    glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT);
+    mHaveMap = true;
+    mEnvKey = envKey;
+    mMapRegionVersion = mRegionVersion;
+    stats.mapUpdated = true;
+}
+
+void EnvProbe::fillStats(EnvStats& stats) const {
+    stats.object = mName;
+    stats.resolution = mRes;
+    stats.e = mE;
+    int on = 0;
+    std::uint64_t marked = 0;
+    for (size_t f = 0; f < 6; ++f) {
+        on += mFaceOn[f];
+        marked += mFaceOn[f] ? mRegionTexels[f] : 0;
+    }
+    stats.facesSkipped = 6 - on;
+    stats.markedTexels = mSettings.region == RegionMode::Full
+                             ? static_cast<std::uint64_t>(6) * mRes * mRes
+                             : marked;
+    stats.shadedTexels = mShadedTexels;
+}
+
+} // namespace speculum::node

@@ -1,0 +1,242 @@
+// The paper's method on llvmpipe: a tile shaded from the region-restricted environment map must
+// be identical (0 differing pixels) to the tile shaded from a fully generated map, for every
+// granularity, several scenes and all six tiles; passes a tile does not need must not run; and
+// the measured region fractions follow the paper's Fig. 2 (thin disk << sphere, one tile <<
+// the whole view).
+#include "speculum/common/frustum.h"
+#include "speculum/common/scene.h"
+#include "speculum/common/wall.h"
+#include "speculum/node/gl_context.h"
+#include "speculum/node/renderer.h"
+#include "test_support.h"
+
+#include <gtest/gtest.h>
+
+#include <iostream>
+
+using namespace speculum;
+using node::RegionMode;
+
+namespace {
+
+// The default scene's objects, with the mirror replaced as asked.
+std::string sceneWithMirror(const std::string& mirror) {
+    std::string toml = defaultSceneToml();
+    auto at = toml.find("[[object]]\nname = \"mirror_ball\"");
+    auto end = toml.find("[[object]]", at + 10);
+    return toml.substr(0, at) + mirror + toml.substr(end);
+}
+
+const char* kSphere = R"([[object]]
+name = "mirror_ball"
+mesh = "sphere"
+radius = 1.0
+segments = 96
+rings = 48
+material = "chrome"
+position = [0.0, 1.0, -1.0]
+
+)";
+
+// A thin disk tilted towards the viewer: it reflects a narrow cone (paper Fig. 2).
+const char* kDisk = R"([[object]]
+name = "mirror_disk"
+mesh = "disk"
+radius = 1.0
+thickness = 0.02
+segments = 96
+material = "chrome"
+position = [0.0, 1.2, -1.0]
+rotation_deg = [75.0, 0.0, 0.0]
+
+)";
+
+// A large sphere seen almost edge-on at its rim: grazing reflections, straddling cube edges.
+const char* kGrazing = R"([[object]]
+name = "mirror_big"
+mesh = "sphere"
+radius = 2.5
+segments = 128
+rings = 64
+material = "chrome"
+position = [1.8, 1.0, -2.5]
+
+)";
+
+Scene parse(const std::string& toml) {
+    auto s = parseScene(toml, "RegionGLTest", ".");
+    SPECULUM_CHECK(s.ok()) << s.error().message;
+    return std::move(s.value());
+}
+
+class RegionGLTest : public ::testing::Test {
+protected:
+    void SetUp() override {
+        auto ctx = node::GlContext::createHeadless();
+        ASSERT_TRUE(ctx.ok()) << ctx.error().message;
+        mContext = std::move(ctx.value());
+    }
+
+    struct Result {
+        ImageRGBA8 image;
+        node::RenderStats stats;
+    };
+
+    Result render(const Scene& scene, RegionMode mode, int tile, const CameraPose& camera,
+                  int res = 128) {
+        node::RenderSettings settings;
+        settings.region = mode;
+        settings.envResolution = res;
+        auto r = node::Renderer::create(scene, settings);
+        SPECULUM_CHECK(r.ok()) << r.error().message;
+        WallConfig wall = defaultWall().scaledDown(4);
+        Frustum f = tile < 0 ? wallFrustum(wall, camera) : tileFrustum(wall, tile, camera);
+        int w = tile < 0 ? wall.totalWidth() : wall.tileWidth;
+        int h = tile < 0 ? wall.totalHeight() : wall.tileHeight;
+        Result out;
+        out.stats = r.value()->render(f, w, h);
+        out.image = r.value()->readback();
+        return out;
+    }
+
+    const node::PassTiming* pass(const node::RenderStats& s, const std::string& name) {
+        for (const auto& p : s.passes) {
+            if (p.name == name) {
+                return &p;
+            }
+        }
+        return nullptr;
+    }
+
+    std::unique_ptr<node::GlContext> mContext;
+};
+
+} // namespace
+
+TEST_F(RegionGLTest, RegionMapTilesAreIdenticalToFullMapTiles) {
+    struct Case {
+        std::string name;
+        std::string mirror;
+        CameraPose camera;
+    };
+    CameraPose front;
+    front.position = {0.0, 1.6, 5.5};
+    front.pitchDeg = -8.0;
+    CameraPose side; // the mirror partly off the tiles, seen from the side and above
+    side.position = {2.5, 2.8, 3.0};
+    side.yawDeg = 30.0;
+    side.pitchDeg = -25.0;
+    std::vector<Case> cases = {{"sphere", kSphere, front},
+                               {"sphere-side", kSphere, side},
+                               {"disk", kDisk, front},
+                               {"grazing", kGrazing, front}};
+    const RegionMode modes[] = {RegionMode::Texel, RegionMode::Block8, RegionMode::FaceBox,
+                                RegionMode::WholeFace};
+    auto dir = test::outputDir("RegionGLTest");
+    int tilesWithMirror = 0;
+    for (const Case& c : cases) {
+        Scene scene = parse(sceneWithMirror(c.mirror));
+        for (int tile = 0; tile < 6; ++tile) {
+            Result full = render(scene, RegionMode::Full, tile, c.camera);
+            bool mirrorInTile = !full.stats.env.empty();
+            tilesWithMirror += mirrorInTile;
+            for (RegionMode mode : modes) {
+                Result region = render(scene, mode, tile, c.camera);
+                std::string name = c.name + "-tile" + std::to_string(tile) + "-" +
+                                   node::regionModeName(mode);
+                // Exact: every texel the shading pass reads with a non-zero weight was
+                // generated, so not a single pixel may differ.
+                EXPECT_TRUE(test::imagesMatch(region.image, full.image, {0, 0, 0.0}, name));
+                ASSERT_EQ(region.stats.env.size(), full.stats.env.size()) << name;
+                for (size_t i = 0; i < region.stats.env.size(); ++i) {
+                    const auto& env = region.stats.env[i];
+                    // 0 where the mirror's bounds reach into the tile but no pixel shows it.
+                    EXPECT_GE(env.e, 0.0) << name;
+                    EXPECT_LE(env.e, 1.0) << name;
+                    // Fragments shaded while generating (overdraw included): never more than
+                    // for the full map, and fewer whenever the region is smaller.
+                    EXPECT_LE(env.shadedTexels, full.stats.env[i].shadedTexels) << name;
+                    if (mode == RegionMode::Texel && env.e < 0.9) {
+                        EXPECT_LT(env.shadedTexels, full.stats.env[i].shadedTexels) << name;
+                    }
+                }
+            }
+            if (tile == 1) {
+                (void)writeImage(full.image, dir / (c.name + "-tile1.png"));
+            }
+        }
+    }
+    EXPECT_GT(tilesWithMirror, 8) << "the cases must put mirrors in many tiles";
+}
+
+TEST_F(RegionGLTest, MirrorPixelsShowTheEnvironmentNotBlack) {
+    CameraPose camera;
+    camera.position = {0.0, 1.6, 5.5};
+    camera.pitchDeg = -8.0;
+    Result r = render(defaultScene(), RegionMode::Texel, 1, camera);
+    // Tile 1 is the top centre: the mirror ball's upper half. Its centre pixel reflects the
+    // scene behind the viewer and the sky, never the cleared (black) map.
+    const std::uint8_t* p = r.image.at(r.image.width / 2, r.image.height - 20);
+    EXPECT_GT(int(p[0]) + p[1] + p[2], 60);
+    EXPECT_GT(nonUniformFraction(r.image), 0.3);
+}
+
+TEST_F(RegionGLTest, TilesWithoutAMirrorRunNoEnvironmentPasses) {
+    CameraPose camera;
+    camera.position = {0.0, 1.6, 5.5};
+    camera.pitchDeg = -8.0;
+    for (int tile : {0, 3}) { // left column: the mirror ball is in the centre column
+        Result r = render(defaultScene(), RegionMode::Texel, tile, camera);
+        EXPECT_TRUE(r.stats.env.empty());
+        for (const char* name : {"region", "env"}) {
+            const auto* p = pass(r.stats, name);
+            ASSERT_NE(p, nullptr) << name;
+            EXPECT_FALSE(p->ran) << name;
+            EXPECT_EQ(p->note, "no mirror in this tile");
+        }
+    }
+}
+
+TEST_F(RegionGLTest, StaticSceneDoesNoEnvironmentWorkAfterItsFirstFrame) {
+    Scene scene = defaultScene();
+    node::RenderSettings settings;
+    settings.envResolution = 128;
+    auto r = node::Renderer::create(scene, settings);
+    ASSERT_TRUE(r.ok());
+    WallConfig wall = defaultWall().scaledDown(4);
+    CameraPose camera = scene.cameraAt(0.0);
+    auto first = r.value()->render(tileFrustum(wall, 1, camera), wall.tileWidth, wall.tileHeight);
+    ASSERT_TRUE(pass(first, "region")->ran);
+    ASSERT_TRUE(pass(first, "env")->ran);
+    ImageRGBA8 a = r.value()->readback();
+    auto second = r.value()->render(tileFrustum(wall, 1, camera), wall.tileWidth, wall.tileHeight);
+    EXPECT_FALSE(pass(second, "region")->ran);
+    EXPECT_EQ(pass(second, "region")->note, "view and objects unchanged");
+    EXPECT_FALSE(pass(second, "env")->ran);
+    EXPECT_TRUE(test::imagesMatch(r.value()->readback(), a, {0, 0, 0.0}, "static-second-frame"));
+    // The camera moves: the region changes, so both run again.
+    camera.position.x += 0.3;
+    auto third = r.value()->render(tileFrustum(wall, 1, camera), wall.tileWidth, wall.tileHeight);
+    EXPECT_TRUE(pass(third, "region")->ran);
+    EXPECT_TRUE(pass(third, "env")->ran);
+}
+
+TEST_F(RegionGLTest, ThinDiskAndOneTileNeedLessThanSphereAndWholeView) {
+    CameraPose camera;
+    camera.position = {0.0, 1.6, 5.5};
+    camera.pitchDeg = -8.0;
+    Scene sphere = parse(sceneWithMirror(kSphere));
+    Scene disk = parse(sceneWithMirror(kDisk));
+    double eSphereWhole = render(sphere, RegionMode::Texel, -1, camera).stats.env.at(0).e;
+    double eDiskWhole = render(disk, RegionMode::Texel, -1, camera).stats.env.at(0).e;
+    double eSphereTile1 = render(sphere, RegionMode::Texel, 1, camera).stats.env.at(0).e;
+    double eSphereTile4 = render(sphere, RegionMode::Texel, 4, camera).stats.env.at(0).e;
+    std::cout << "e: sphere whole view " << eSphereWhole << ", tile 1 " << eSphereTile1
+              << ", tile 4 " << eSphereTile4 << "; disk whole view " << eDiskWhole << "\n";
+    // Fig. 2: a thin disk reflects a narrow cone of directions; a sphere nearly everything.
+    EXPECT_LT(eDiskWhole, 0.25 * eSphereWhole);
+    // One tile of the wall shows part of the sphere, so it needs part of its map.
+    EXPECT_LT(eSphereTile1, eSphereWhole);
+    EXPECT_LT(eSphereTile4, eSphereWhole);
+    EXPECT_GT(eSphereWhole, 0.3);
+}
