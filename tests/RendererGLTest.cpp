@@ -357,23 +357,26 @@ TEST_F(RendererGLTest, ReportsPassTimings) {
     WallConfig wall = defaultWall().scaledDown(2);
     Frustum f = tileFrustum(wall, 1, scene.cameraAt(0.0));
     auto stats = renderer->render(f, wall.tileWidth, wall.tileHeight);
-    ASSERT_EQ(stats.passes.size(), 2u);
-    EXPECT_EQ(stats.passes[0].name, "opaque");
-    EXPECT_EQ(stats.passes[1].name, "sky");
+    // Execution order: region identification, environment generation, opaque, sky.
+    ASSERT_EQ(stats.passes.size(), 4u);
+    EXPECT_EQ(stats.passes[0].name, "region");
+    EXPECT_EQ(stats.passes[1].name, "env");
+    EXPECT_EQ(stats.passes[2].name, "opaque");
+    EXPECT_EQ(stats.passes[3].name, "sky");
     for (const auto& p : stats.passes) {
-        EXPECT_TRUE(p.ran);
-        // Any elapsed time reads as >= 1 us (rounded up), so 0 means the query was not read.
-        // llvmpipe's GL_TIME_ELAPSED covers only a small part of the work (measured: 1 us to
-        // 9 ms for passes of a ~30 ms frame), so the values themselves are not checked.
+        // Tile 1 shows the mirror ball: every pass runs on the first frame.
+        EXPECT_TRUE(p.ran) << p.name << ": " << p.note;
+        // Pass times are CPU time to glFinish (llvmpipe's GL_TIME_ELAPSED covers only a small
+        // part of the work, 1 us to 9 ms of a ~30 ms frame); any pass that ran reads >= 1 us.
         EXPECT_GT(p.gpuMicros, 0u) << p.name;
         EXPECT_GT(p.cpuMicros, 0u) << p.name;
         std::printf("pass %s: gpu %llu us, cpu %llu us\n", p.name.c_str(),
                     static_cast<unsigned long long>(p.gpuMicros),
                     static_cast<unsigned long long>(p.cpuMicros));
     }
-    EXPECT_GE(stats.totalCpuMicros, stats.passes[0].cpuMicros + stats.passes[1].cpuMicros);
-    // Sky triangle plus one draw per object.
-    EXPECT_EQ(stats.drawCalls, scene.objects.size() + 1);
+    EXPECT_GE(stats.totalCpuMicros, stats.passes[2].cpuMicros + stats.passes[3].cpuMicros);
+    // Region pass: one draw per object; main pass: one per object plus the sky triangle.
+    EXPECT_EQ(stats.drawCalls, 2 * scene.objects.size() + 1);
     EXPECT_GT(stats.triangles, 1000u);
 }
 
@@ -451,8 +454,8 @@ TEST_F(RendererGLTest, FullTileTiming) {
         auto stats = renderer->render(f, wall.tileWidth, wall.tileHeight);
         total += stats.totalCpuMicros / 1000.0;
         best = std::min(best, stats.totalCpuMicros / 1000.0);
-        opaque += stats.passes[0].gpuMicros / 1000.0;
-        sky += stats.passes[1].gpuMicros / 1000.0;
+        opaque += stats.passes[2].gpuMicros / 1000.0;
+        sky += stats.passes[3].gpuMicros / 1000.0;
     }
     const char* threads = std::getenv("LP_NUM_THREADS");
     std::printf("1024x768 default scene, LP_NUM_THREADS=%s: render mean %.2f ms, best "
