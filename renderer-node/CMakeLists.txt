@@ -8,3 +8,9 @@ speculum_module(node
 add_executable(speculum-node main.cpp)
 target_link_libraries(speculum-node PRIVATE speculum::node CLI11::CLI11 spdlog::spdlog)
 speculum_warnings(speculum-node)
+
+if(SPECULUM_WITH_BENCHMARKS)
+    add_executable(speculum-bench-region bench/region_bench.cpp)
+    target_link_libraries(speculum-bench-region PRIVATE speculum::node CLI11::CLI11 spdlog::spdlog)
+    speculum_warnings(speculum-bench-region)
+endif()

@@ -12,11 +12,13 @@ namespace speculum::node {
 
 namespace {
 constexpr GLuint kMarksUnit = 1;
-constexpr GLuint kRegionUnit = 2;
+constexpr GLuint kCoarseUnit = 2;
 constexpr GLuint kBlocksUnit = 3;
-constexpr GLuint kReflectionUnit = 0;
-constexpr GLuint kBoundsBinding = 0;
-constexpr GLuint kCountsBinding = 1;
+// Bounds cells of region_mark.frag: coarse enough that reading them back is ~100 bytes, fine
+// enough that the scissor hugs the region.
+constexpr int kCoarseCell = 16;
+constexpr GLint kMarkUniformSize = 20;
+constexpr GLint kMarkUniformBlock = 21;
 
 int blockSizeOf(RegionMode mode) {
     switch (mode) {
@@ -38,10 +40,9 @@ GLuint makeMaskArray(int width, int height, GLenum format) {
     return tex;
 }
 
-void clearMask(GLuint tex, GLenum format) {
-    const std::uint32_t zero = 0;
-    glClearTexImage(tex, 0, GL_RED_INTEGER,
-                    format == GL_R8UI ? GL_UNSIGNED_BYTE : GL_UNSIGNED_INT, &zero);
+void clearMask(GLuint tex) {
+    const std::uint8_t zero = 0;
+    glClearTexImage(tex, 0, GL_RED_INTEGER, GL_UNSIGNED_BYTE, &zero);
 }
 } // namespace
 
@@ -86,23 +87,16 @@ EnvProbe::EnvProbe(std::size_t object, int slot, std::string name, const RenderS
     glNamedFramebufferRenderbuffer(mFbo, GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
                                    mDepthStencil);
     mMarks = makeMaskArray(mRes, mRes, GL_R8UI);
-    mRegion = makeMaskArray(mRes, mRes, GL_R8UI);
+    mCoarseSize = (mRes + kCoarseCell - 1) / kCoarseCell;
+    mCoarse = makeMaskArray(mCoarseSize, mCoarseSize, GL_R8UI);
     int blocks = mBlock > 0 ? (mRes + mBlock - 1) / mBlock : 1;
-    mBlocks = makeMaskArray(blocks, blocks, GL_R32UI);
-    glCreateBuffers(1, &mBounds);
-    glNamedBufferStorage(mBounds, 6 * 5 * sizeof(std::uint32_t), nullptr,
-                         GL_DYNAMIC_STORAGE_BIT | GL_MAP_READ_BIT);
-    glCreateBuffers(1, &mCounts);
-    glNamedBufferStorage(mCounts, 12 * sizeof(std::uint32_t), nullptr,
-                         GL_DYNAMIC_STORAGE_BIT | GL_MAP_READ_BIT);
+    mBlocks = makeMaskArray(blocks, blocks, GL_R8UI);
     glCreateQueries(GL_SAMPLES_PASSED, 1, &mSamplesQuery);
 }
 
 EnvProbe::~EnvProbe() {
     glDeleteQueries(1, &mSamplesQuery);
-    GLuint buffers[2] = {mBounds, mCounts};
-    glDeleteBuffers(2, buffers);
-    GLuint textures[4] = {mCube, mMarks, mRegion, mBlocks};
+    GLuint textures[4] = {mCube, mMarks, mCoarse, mBlocks};
     glDeleteTextures(4, textures);
     glDeleteRenderbuffers(1, &mDepthStencil);
     glDeleteFramebuffers(1, &mFbo);
@@ -115,80 +109,45 @@ bool EnvProbe::regionWanted(std::uint64_t regionKey, bool force) const {
     return force || !mHaveRegion || regionKey != mRegionKey;
 }
 
-void EnvProbe::identifyRegion(const EnvPrograms& programs, GLuint reflectionTexture,
-                              std::uint64_t regionKey, EnvStats& stats) {
-    clearMask(mMarks, GL_R8UI);
-    clearMask(mRegion, GL_R8UI);
-    clearMask(mBlocks, GL_R32UI);
-    std::uint32_t bounds[6 * 5];
-    for (int f = 0; f < 6; ++f) {
-        bounds[f * 5 + 0] = bounds[f * 5 + 1] = 0xFFFFFFFFu;
-        bounds[f * 5 + 2] = bounds[f * 5 + 3] = bounds[f * 5 + 4] = 0;
-    }
-    glNamedBufferSubData(mBounds, 0, sizeof(bounds), bounds);
-    const std::uint32_t zeros[12] = {};
-    glNamedBufferSubData(mCounts, 0, sizeof(zeros), zeros);
-
-    GLint width = 0, height = 0;
-    glGetTextureLevelParameteriv(reflectionTexture, 0, GL_TEXTURE_WIDTH, &width);
-    glGetTextureLevelParameteriv(reflectionTexture, 0, GL_TEXTURE_HEIGHT, &height);
+void EnvProbe::beginMarking(const EnvPrograms& programs) {
+    clearMask(mMarks);
+    clearMask(mCoarse);
+    clearMask(mBlocks);
     glUseProgram(programs.mark);
-    glBindImageTexture(kReflectionUnit, reflectionTexture, 0, GL_FALSE, 0, GL_READ_ONLY,
-                       GL_RGBA32F);
     glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_WRITE_ONLY, GL_R8UI);
-    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kBoundsBinding, mBounds);
-    glUniform1i(0, mSlot);
-    glUniform1i(1, mRes);
-    glDispatchCompute(static_cast<GLuint>((width + 7) / 8), static_cast<GLuint>((height + 7) / 8),
-                      1);
-    glMemoryBarrier(GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_BUFFER_UPDATE_BARRIER_BIT |
-                    GL_SHADER_STORAGE_BARRIER_BIT);
-    glGetNamedBufferSubData(mBounds, 0, sizeof(bounds), bounds);
+    glBindImageTexture(kCoarseUnit, mCoarse, 0, GL_TRUE, 0, GL_WRITE_ONLY, GL_R8UI);
+    glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_WRITE_ONLY, GL_R8UI);
+    glUniform1i(kMarkUniformSize, mRes);
+    glUniform1i(kMarkUniformBlock, mBlock);
+}
 
-    glUseProgram(programs.dilate);
-    glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
-    glBindImageTexture(kRegionUnit, mRegion, 0, GL_TRUE, 0, GL_WRITE_ONLY, GL_R8UI);
-    glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_READ_WRITE, GL_R32UI);
-    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kCountsBinding, mCounts);
-    glUniform1i(1, mRes);
-    glUniform1i(3, mBlock);
-    for (int f = 0; f < 6; ++f) {
-        mFaceOn[static_cast<size_t>(f)] = bounds[f * 5 + 4] > 0;
-        if (!mFaceOn[static_cast<size_t>(f)]) {
-            continue;
-        }
-        // Marks widen by one texel in the dilation, so the bounds do too.
-        glm::ivec4 r(std::max(0, int(bounds[f * 5 + 0]) - 1), std::max(0, int(bounds[f * 5 + 1]) - 1),
-                     std::min(mRes - 1, int(bounds[f * 5 + 2]) + 1),
-                     std::min(mRes - 1, int(bounds[f * 5 + 3]) + 1));
-        mRect[static_cast<size_t>(f)] = r;
-        glUniform1i(0, f);
-        glUniform4i(2, r.x, r.y, r.z, r.w);
-        glDispatchCompute(static_cast<GLuint>((r.z - r.x + 8) / 8),
-                          static_cast<GLuint>((r.w - r.y + 8) / 8), 1);
-    }
-    glMemoryBarrier(GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_BUFFER_UPDATE_BARRIER_BIT |
-                    GL_SHADER_STORAGE_BARRIER_BIT);
-    std::uint32_t counts[12];
-    glGetNamedBufferSubData(mCounts, 0, sizeof(counts), counts);
+void EnvProbe::endMarking(std::uint64_t regionKey, EnvStats& stats) {
+    glMemoryBarrier(GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_TEXTURE_UPDATE_BARRIER_BIT);
+    std::vector<std::uint8_t> cells(static_cast<size_t>(mCoarseSize) * mCoarseSize * 6);
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glGetTextureImage(mCoarse, 0, GL_RED_INTEGER, GL_UNSIGNED_BYTE,
+                      static_cast<GLsizei>(cells.size()), cells.data());
     for (size_t f = 0; f < 6; ++f) {
-        mRegionTexels[f] = counts[f];
-        mRegionBlocks[f] = counts[6 + f];
-        mFaceOn[f] = mFaceOn[f] && counts[f] > 0;
-        if (mFaceOn[f] && mBlock > 0) {
-            // The stencil covers whole blocks: so must the scissor.
-            glm::ivec4& r = mRect[f];
-            r.x = r.x / mBlock * mBlock;
-            r.y = r.y / mBlock * mBlock;
-            r.z = std::min(mRes - 1, (r.z / mBlock + 1) * mBlock - 1);
-            r.w = std::min(mRes - 1, (r.w / mBlock + 1) * mBlock - 1);
+        glm::ivec4 r(mCoarseSize, mCoarseSize, -1, -1);
+        for (int y = 0; y < mCoarseSize; ++y) {
+            for (int x = 0; x < mCoarseSize; ++x) {
+                if (cells[(f * mCoarseSize + y) * mCoarseSize + x]) {
+                    r = glm::ivec4(std::min(r.x, x), std::min(r.y, y), std::max(r.z, x),
+                                   std::max(r.w, y));
+                }
+            }
         }
+        mFaceOn[f] = r.z >= 0;
+        // Cells to texels; the cells already include the one-texel widening.
+        mRect[f] = mFaceOn[f] ? glm::ivec4(r.x * kCoarseCell, r.y * kCoarseCell,
+                                           std::min(mRes - 1, (r.z + 1) * kCoarseCell - 1),
+                                           std::min(mRes - 1, (r.w + 1) * kCoarseCell - 1))
+                              : glm::ivec4(0);
         if (mFaceOn[f] && mSettings.region == RegionMode::WholeFace) {
             mRect[f] = glm::ivec4(0, 0, mRes - 1, mRes - 1);
         }
+        mRegionTexels[f] = 0;
     }
-    glUseProgram(0);
-    computeCoverage();
     mHaveRegion = true;
     mRegionKey = regionKey;
     ++mRegionVersion;
@@ -205,12 +164,10 @@ void EnvProbe::computeCoverage() {
         const glm::ivec4& r = mRect[f];
         switch (mSettings.region) {
         case RegionMode::Texel:
-            covered += mRegionTexels[f];
-            break;
         case RegionMode::Block8:
         case RegionMode::Block16:
         case RegionMode::Block64:
-            covered += static_cast<double>(mRegionBlocks[f]) * mBlock * mBlock;
+            covered += static_cast<double>(mRegionTexels[f]); // stencil texels set
             break;
         default:
             covered += static_cast<double>(r.z - r.x + 1) * (r.w - r.y + 1);
@@ -261,13 +218,19 @@ void EnvProbe::generate(const EnvPrograms& programs, const glm::dvec3& center, d
             glStencilFunc(GL_ALWAYS, 1, 0xFF);
             glStencilOp(GL_KEEP, GL_KEEP, GL_REPLACE);
             glUseProgram(programs.stencil);
-            glBindImageTexture(kRegionUnit, mRegion, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
-            glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R32UI);
+            glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
+            glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
             glUniform1i(0, f);
             glUniform1i(1, mBlock);
+            glUniform1i(2, mRes);
             glBindVertexArray(programs.emptyVao);
+            glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery);
             glDrawArrays(GL_TRIANGLES, 0, 3);
+            glEndQuery(GL_SAMPLES_PASSED);
             glBindVertexArray(0);
+            GLuint64 texels = 0;
+            glGetQueryObjectui64v(mSamplesQuery, GL_QUERY_RESULT, &texels);
+            mRegionTexels[static_cast<size_t>(f)] = texels;
             glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
             glDepthMask(GL_TRUE);
             glStencilFunc(GL_EQUAL, 1, 0xFF);
@@ -288,6 +251,7 @@ void EnvProbe::generate(const EnvPrograms& programs, const glm::dvec3& center, d
     glDisable(GL_SCISSOR_TEST);
     glStencilFunc(GL_ALWAYS, 0, 0xFF);
     glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT);
+    computeCoverage();
     mHaveMap = true;
     mEnvKey = envKey;
     mMapRegionVersion = mRegionVersion;

@@ -4,16 +4,17 @@
 // renderer; every call needs the node's GL context current on the calling thread.
 //
 // Per frame, for a mirror visible in the tile:
-//   region pass  the renderer draws the tile once with mesh.frag in mode 1 (reflection vector +
-//                mirror slot into an RGBA32F attachment, depth-tested against the whole scene);
-//                identifyRegion() then marks the nearest cube texel of every such pixel
-//                (region_mark.comp), widens the marks to the bilinear footprint across face
-//                edges (region_dilate.comp, over each face's marked bounds only) and reads
-//                back per-face bounds and counts (steps 2 and 3: faces with no mark are culled);
-//   generation   generate() renders the environment only into surviving faces, with a scissor
-//                to the marked bounds and the stencil test EQUAL 1 after a cheap stencil set-up
-//                (region_stencil.frag); the environment shader has no discard, so texels outside
-//                the region cost no fragment shading (step 4);
+//   region pass  the renderer lays down the tile's depth (whole scene, no colour), then calls
+//                beginMarking() and draws the mirror again with region_mark.frag, depth test
+//                EQUAL and early fragment tests: each visible mirror fragment marks the nearest
+//                cube texel of its reflection vector, plus 16x16-texel bounds cells (and k x k
+//                blocks) touched by the one-texel widening; endMarking() reads the tiny bounds
+//                image back: faces with no mark are culled (steps 2 and 3);
+//   generation   generate() sets the stencil of each surviving face inside its bounds with
+//                region_stencil.frag, which widens the marks to the bilinear footprint across
+//                face edges (a 3x3 gather per cube texel), then renders the environment with
+//                stencil EQUAL 1; the environment shader has no discard, so texels outside the
+//                region cost no fragment shading (step 4);
 //   shading      the renderer samples the map as usual (step 5).
 // Update policy (step 6): the region is re-identified only when its key (view, every object's
 // transform, settings) changes, the map regenerated only when the region or the environment
@@ -33,8 +34,7 @@
 namespace speculum::node {
 
 struct EnvPrograms {
-    GLuint mark = 0;
-    GLuint dilate = 0;
+    GLuint mark = 0; // mesh.vert + region_mark.frag
     GLuint stencil = 0;
     GLuint emptyVao = 0; // core profile draws need a VAO even for gl_VertexID-only triangles
 };
@@ -52,9 +52,10 @@ public:
     bool hasMap() const { return mHaveMap; }
 
     bool regionWanted(std::uint64_t regionKey, bool force) const;
-    // Region of this frame from the reflection attachment (step 2-3). Updates the stats.
-    void identifyRegion(const EnvPrograms& programs, GLuint reflectionTexture,
-                        std::uint64_t regionKey, EnvStats& stats);
+    // Clears the marks and binds them for region_mark.frag (bound as programs.mark).
+    void beginMarking(const EnvPrograms& programs);
+    // After the mirror's marking draw: bounds, culled faces (steps 2-3). Updates the stats.
+    void endMarking(std::uint64_t regionKey, EnvStats& stats);
     bool mapWanted(std::uint64_t envKey, bool force) const;
     // Renders the environment into the region (step 4). `drawEnvironment` draws everything but
     // this mirror, plus the sky, in linear radiance, for the given face frustum.
@@ -76,12 +77,11 @@ private:
     GLuint mCube = 0;
     GLuint mDepthStencil = 0;
     GLuint mFbo = 0;
-    GLuint mMarks = 0;
-    GLuint mRegion = 0;
-    GLuint mBlocks = 0;
-    GLuint mBounds = 0;
-    GLuint mCounts = 0;
+    GLuint mMarks = 0;  // nearest-texel marks, res x res x 6
+    GLuint mCoarse = 0; // 16x16-texel cells touched by the widened marks: the bounds
+    GLuint mBlocks = 0; // k x k blocks touched (block granularities)
     GLuint mSamplesQuery = 0;
+    int mCoarseSize = 0;
 
     bool mHaveRegion = false;
     bool mHaveMap = false;
@@ -93,8 +93,7 @@ private:
     // Result of the last region identification.
     std::array<bool, 6> mFaceOn{};
     std::array<glm::ivec4, 6> mRect{}; // x0, y0, x1, y1 inclusive
-    std::array<std::uint32_t, 6> mRegionTexels{};
-    std::array<std::uint32_t, 6> mRegionBlocks{};
+    std::array<std::uint64_t, 6> mRegionTexels{}; // stencil texels set, per face
     double mE = 1.0;
     std::uint64_t mShadedTexels = 0;
 };

@@ -80,6 +80,13 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
                 return makeError("parseRenderSettings: render.force_env_update must be a boolean");
             }
             s.forceEnvUpdate = *v;
+        } else if (k == "env_shader_cost") {
+            auto v = node.value<std::int64_t>();
+            if (!v || *v < 0 || *v > 100000) {
+                return makeError("parseRenderSettings: render.env_shader_cost must be an integer "
+                                 "in 0..100000");
+            }
+            s.envShaderCost = static_cast<int>(*v);
         } else {
             return makeError("parseRenderSettings: unknown key 'render." + k + "'");
         }
@@ -91,7 +98,8 @@ std::string renderSettingsToToml(const RenderSettings& settings) {
     std::ostringstream out;
     out << "[render]\nregion = \"" << regionModeName(settings.region) << "\"\n"
         << "env_resolution = " << settings.envResolution << "\n"
-        << "force_env_update = " << (settings.forceEnvUpdate ? "true" : "false") << "\n";
+        << "force_env_update = " << (settings.forceEnvUpdate ? "true" : "false") << "\n"
+        << "env_shader_cost = " << settings.envShaderCost << "\n";
     return out.str();
 }
 

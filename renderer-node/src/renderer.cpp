@@ -57,8 +57,10 @@ enum MeshUniform : GLint {
     kUniformHasTexture = 8,
     kUniformMode = 9,
     kUniformMirrorSlot = 10,
+    kUniformEnvCost = 11,
 };
 constexpr GLint kSkyUniformLinear = 0;
+constexpr GLint kSkyUniformEnvCost = 1;
 constexpr GLuint kEnvUnit = 3;
 constexpr GLuint kFrameBinding = 0;
 constexpr GLuint kProbeUnit = 1;
@@ -124,25 +126,6 @@ Expected<GLuint> linkProgram(std::string_view vertName, std::string_view fragNam
     return program;
 }
 
-Expected<GLuint> linkCompute(std::string_view name) {
-    auto comp = compileShader(GL_COMPUTE_SHADER, name);
-    if (!comp) {
-        return comp.error();
-    }
-    GLuint program = glCreateProgram();
-    glAttachShader(program, *comp);
-    glLinkProgram(program);
-    glDeleteShader(*comp);
-    GLint ok = GL_FALSE;
-    glGetProgramiv(program, GL_LINK_STATUS, &ok);
-    if (!ok) {
-        std::string log = programLog(program);
-        glDeleteProgram(program);
-        return makeError("Renderer::create: linking " + std::string(name) + " failed:\n" + log);
-    }
-    return program;
-}
-
 // Positive remainder: the checker's phase for an object origin anywhere, even at -1e5.
 double positiveMod(double x, double period) {
     double r = std::fmod(x, period);
@@ -179,6 +162,8 @@ struct DrawOptions {
     int mode = 0;                               // mesh.frag uMode
     std::size_t exclude = static_cast<std::size_t>(-1); // the mirror whose map is being made
     const std::vector<EnvProbe*>* probes = nullptr;     // bound for mirrors in mode 0
+    GLuint program = 0;                                 // another fragment stage over mesh.vert
+    std::size_t only = static_cast<std::size_t>(-1);    // draw just this object
 };
 
 void releaseMesh(GpuMesh& m) {
@@ -272,7 +257,6 @@ struct Renderer::Impl {
     std::vector<std::unique_ptr<EnvProbe>> probes; // one per mirror object
     std::vector<EnvProbe*> probeBySlot;            // index slot - 1
     EnvPrograms envPrograms;
-    GLuint reflectionTexture = 0; // region pass: RGBA32F reflection vector + mirror slot
 
     GLuint skyProgram = 0;
     GLuint meshProgram = 0;
@@ -301,7 +285,6 @@ struct Renderer::Impl {
         probes.clear();
         releaseFramebuffer();
         glDeleteProgram(envPrograms.mark);
-        glDeleteProgram(envPrograms.dilate);
         glDeleteProgram(envPrograms.stencil);
         GLuint textures[2] = {probeTexture, blackTexture};
         glDeleteTextures(2, textures);
@@ -315,10 +298,9 @@ struct Renderer::Impl {
         if (fbo) {
             glDeleteFramebuffers(1, &fbo);
             glDeleteTextures(1, &colorTexture);
-            glDeleteTextures(1, &reflectionTexture);
             glDeleteRenderbuffers(1, &depthStencil);
         }
-        fbo = colorTexture = depthStencil = reflectionTexture = 0;
+        fbo = colorTexture = depthStencil = 0;
         fbWidth = fbHeight = 0;
     }
 
@@ -332,16 +314,11 @@ struct Renderer::Impl {
         glTextureStorage2D(colorTexture, 1, GL_RGBA8, width, height);
         glTextureParameteri(colorTexture, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
         glTextureParameteri(colorTexture, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-        glCreateTextures(GL_TEXTURE_2D, 1, &reflectionTexture);
-        // Full float: the region pass must hand the mark pass the very reflection vector the
-        // shading pass will compute.
-        glTextureStorage2D(reflectionTexture, 1, GL_RGBA32F, width, height);
         glCreateRenderbuffers(1, &depthStencil);
         // Stencil kept: the region method marks reflected cube-map texels with it.
         glNamedRenderbufferStorage(depthStencil, GL_DEPTH24_STENCIL8, width, height);
         glCreateFramebuffers(1, &fbo);
         glNamedFramebufferTexture(fbo, GL_COLOR_ATTACHMENT0, colorTexture, 0);
-        glNamedFramebufferTexture(fbo, GL_COLOR_ATTACHMENT1, reflectionTexture, 0);
         glNamedFramebufferRenderbuffer(fbo, GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
                                        depthStencil);
         GLenum status = glCheckNamedFramebufferStatus(fbo, GL_FRAMEBUFFER);
@@ -376,27 +353,31 @@ struct Renderer::Impl {
     void drawSky(RenderStats& stats, bool linear);
 
     void drawObjects(const Frustum& frustum, RenderStats& stats, const DrawOptions& opt = {}) {
-        glUseProgram(meshProgram);
-        glUniform1i(kUniformMode, opt.mode);
+        // Another program shares only mesh.vert's uniforms (locations 0-3).
+        const bool meshFragment = opt.program == 0;
+        glUseProgram(meshFragment ? meshProgram : opt.program);
+        if (meshFragment) {
+            glUniform1i(kUniformMode, opt.mode);
+            glUniform1i(kUniformEnvCost, settings.envShaderCost);
+        }
         const glm::dmat4 viewProjRot = frustum.projection * frustum.viewRotation;
         for (std::size_t i = 0; i < objects.size(); ++i) {
             const GpuObject& o = objects[i];
-            if (o.mesh.indexCount == 0 || i == opt.exclude) {
+            if (o.mesh.indexCount == 0 || i == opt.exclude ||
+                (opt.only != static_cast<std::size_t>(-1) && i != opt.only)) {
                 continue;
             }
             // The mirror's map is bound only where it exists and is wanted: in the region pass
             // the slot tags its pixels; inside another map the mirror shows the sky (one bounce).
             int slot = 0;
-            if (o.mirrorSlot > 0 && opt.mode == 1) {
-                slot = o.mirrorSlot;
-            } else if (o.mirrorSlot > 0 && opt.mode == 0 && opt.probes) {
+            if (o.mirrorSlot > 0 && opt.mode == 0 && opt.probes) {
                 EnvProbe* p = (*opt.probes)[static_cast<std::size_t>(o.mirrorSlot - 1)];
                 if (p && p->hasMap()) {
                     slot = o.mirrorSlot;
                     glBindTextureUnit(kEnvUnit, p->cubeTexture());
                 }
             }
-            glUniform1i(kUniformMirrorSlot, slot);
+            // (set with the material uniforms below)
             // Eye subtracted in double before anything becomes float (large world coordinates).
             glm::dmat4 rel = o.model;
             rel[3] -= glm::dvec4(frustum.eyeWorld, 0.0);
@@ -418,6 +399,14 @@ struct Renderer::Impl {
             glUniformMatrix4fv(kUniformModelRelative, 1, GL_FALSE, glm::value_ptr(relF));
             glUniformMatrix3fv(kUniformNormalMatrix, 1, GL_FALSE, glm::value_ptr(normalF));
             glUniform3fv(kUniformCheckerOffset, 1, glm::value_ptr(checkerOffset));
+            if (!meshFragment) {
+                glBindVertexArray(o.mesh.vao);
+                glDrawElements(GL_TRIANGLES, o.mesh.indexCount, GL_UNSIGNED_INT, nullptr);
+                ++stats.drawCalls;
+                stats.triangles += static_cast<std::uint64_t>(o.mesh.indexCount / 3);
+                continue;
+            }
+            glUniform1i(kUniformMirrorSlot, slot);
             glUniform1i(kUniformMaterialType, static_cast<GLint>(mat.type));
             glUniform3fv(kUniformColor, 1, glm::value_ptr(mat.color));
             glUniform3fv(kUniformColor2, 1, glm::value_ptr(mat.color2));
@@ -439,6 +428,7 @@ void Renderer::Impl::drawSky(RenderStats& stats, bool linear) {
     glDepthMask(GL_FALSE);
     glUseProgram(skyProgram);
     glUniform1i(kSkyUniformLinear, linear ? 1 : 0);
+    glUniform1i(kSkyUniformEnvCost, settings.envShaderCost);
     glBindVertexArray(emptyVao);
     glDrawArrays(GL_TRIANGLES, 0, 3);
     ++stats.drawCalls;
@@ -469,14 +459,11 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
                          std::to_string(settings.envResolution) + " outside 1.." +
                          std::to_string(maxCube) + " (GL_MAX_CUBE_MAP_TEXTURE_SIZE)");
     }
-    for (auto [name, program] : {std::pair{"region_mark.comp", &d.envPrograms.mark},
-                                 std::pair{"region_dilate.comp", &d.envPrograms.dilate}}) {
-        auto p = linkCompute(name);
-        if (!p) {
-            return p.error();
-        }
-        *program = *p;
+    auto mark = linkProgram("mesh.vert", "region_mark.frag");
+    if (!mark) {
+        return mark.error();
     }
+    d.envPrograms.mark = *mark;
     auto stencil = linkProgram("region_stencil.vert", "region_stencil.frag");
     if (!stencil) {
         return stencil.error();
@@ -714,19 +701,25 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
                                                             : "view and objects unchanged"));
     } else {
         PassClock clock("region");
-        const GLenum buffers[2] = {GL_NONE, GL_COLOR_ATTACHMENT1};
+        const GLenum buffers[2] = {GL_NONE, GL_NONE};
         glNamedFramebufferDrawBuffers(d.fbo, 2, buffers);
-        const float zero[4] = {0, 0, 0, 0};
-        glClearBufferfv(GL_COLOR, 1, zero);
         glEnable(GL_DEPTH_TEST);
         glDepthFunc(GL_LESS);
         d.drawObjects(frustum, stats, DrawOptions{1});
-        glMemoryBarrier(GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT);
+        // Each mirror again, marking: EQUAL passes exactly its front-most fragments.
+        glDepthFunc(GL_EQUAL);
+        glDepthMask(GL_FALSE);
         for (EnvProbe* p : regionNeeded) {
             auto it = std::find(visible.begin(), visible.end(), p);
-            p->identifyRegion(d.envPrograms, d.reflectionTexture, viewKey.h,
-                              stats.env[static_cast<std::size_t>(it - visible.begin())]);
+            p->beginMarking(d.envPrograms);
+            DrawOptions mark;
+            mark.program = d.envPrograms.mark;
+            mark.only = p->object();
+            d.drawObjects(frustum, stats, mark);
+            p->endMarking(viewKey.h, stats.env[static_cast<std::size_t>(it - visible.begin())]);
         }
+        glDepthMask(GL_TRUE);
+        glDepthFunc(GL_LESS);
         stats.passes.push_back(clock.finish());
     }
 

@@ -12,3 +12,14 @@ layout(std140, binding = 0) uniform Frame {
     vec4 uProbe;        // x = exposure, y = rotation (radians), z = 1 when a probe is bound
     vec4 uPixel;        // x = angular size of one pixel at the view centre (radians)
 };
+
+// Stand-in for an expensive environment shader (benchmarks): `iterations` rounds of arithmetic
+// whose result is folded in far below half-float resolution, so the image does not change but
+// the compiler cannot drop the work.
+vec3 extraShaderWork(vec3 color, vec3 seed, int iterations) {
+    float acc = 0.0;
+    for (int i = 0; i < iterations; ++i) {
+        acc += sin(float(i) * 0.37 + dot(seed, vec3(1.3, 2.1, 0.7)) + acc * 1e-3);
+    }
+    return color + vec3(acc * 1e-30);
+}

@@ -2,6 +2,7 @@
 #include "sky.glsl"
 #include "output.glsl"
 #include "mirror.glsl"
+#include "surface.glsl"
 
 in vec3 vRelPos;
 in vec3 vNormal;
@@ -15,13 +16,13 @@ layout(location = 7) uniform float uCheckerScale; // squares per metre
 layout(location = 8) uniform int uHasTexture;
 layout(binding = 2) uniform sampler2D uDiffuseMap; // sRGB texture, sampled linear
 layout(binding = 3) uniform samplerCube uEnvMap;   // this mirror's environment (linear)
-// 0: display colour; 1: region pass (reflection vector + mirror slot to attachment 1, nothing
-// shaded); 2: linear radiance (rendering an environment map).
+// 0: display colour; 1: depth pre-pass of the region pass (nothing shaded); 2: linear radiance
+// (rendering an environment map).
 layout(location = 9) uniform int uMode;
 layout(location = 10) uniform int uMirrorSlot; // 1-based slot of this mirror's map, 0: none
+layout(location = 11) uniform int uEnvCost;    // extra work per fragment in mode 2
 
 layout(location = 0) out vec4 outColor;
-layout(location = 1) out vec4 outReflection;
 
 // Fraction of colour 2 in a box-filtered checker (squares of size 1 in `p`) over a footprint
 // `w` squares wide: antialiased without screen-space derivatives, so a tile and the whole-wall
@@ -34,30 +35,12 @@ float checkerFiltered(vec2 p, float w) {
 }
 
 void main() {
-    vec3 toEye = -vRelPos;
-    float dist = length(toEye);
-    vec3 v = dist > 0.0 ? toEye / dist : vec3(0.0, 0.0, 1.0);
-
-    // Geometric normal of the triangle, turned towards the viewer. It is the fallback for a
-    // degenerate (zero) shading normal and decides which side of the surface we see, so OBJs
-    // with inconsistent winding or normals light correctly from both sides (no culling).
-    vec3 ng = cross(dFdx(vRelPos), dFdy(vRelPos));
-    float ngLen = length(ng);
-    ng = ngLen > 1e-20 ? ng / ngLen : v; // zero area: only the view vector is left
-    if (dot(ng, v) < 0.0) {
-        ng = -ng;
-    }
-    float nLen = length(vNormal);
-    vec3 n = nLen > 1e-8 ? vNormal / nLen : ng;
-    if (dot(n, ng) < 0.0) {
-        n = -n;
-    }
+    vec3 v, n;
+    float dist;
+    surfaceFrame(vRelPos, vNormal, v, n, dist);
 
     if (uMode == 1) {
-        // Region pass: only the front surface survives the depth test, so hidden mirror pixels
-        // and pixels covered by other objects end with slot 0 and mark nothing.
-        bool mirror = uMaterialType == 2 && uMirrorSlot > 0;
-        outReflection = mirror ? vec4(mirrorReflection(v, n), float(uMirrorSlot)) : vec4(0.0);
+        // Depth pre-pass of the region pass: no colour is written.
         outColor = vec4(0.0);
         return;
     }
@@ -85,6 +68,8 @@ void main() {
         vec3 ambient = mix(uGround.rgb, uZenith.rgb, 0.5 + 0.5 * n.y);
         color = albedo * (uSunColor.rgb * lambert + 0.6 * ambient);
     }
+    if (uMode == 2) {
+        color = extraShaderWork(color, vRelPos, uEnvCost);
+    }
     outColor = uMode == 2 ? vec4(max(color, 0.0), 1.0) : displayColor(color);
-    outReflection = vec4(0.0);
 }

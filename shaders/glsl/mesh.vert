@@ -10,6 +10,10 @@ layout(location = 1) uniform mat4 uModelRelative; // model with the eye subtract
 layout(location = 2) uniform mat3 uNormalMatrix;  // inverse transpose of the model's 3x3
 layout(location = 3) uniform vec3 uCheckerOffset; // object origin mod the checker period
 
+// The region pass draws mirrors with another fragment shader and depth test EQUAL against this
+// program's depth: positions must come out bit-identical in both programs.
+invariant gl_Position;
+
 out vec3 vRelPos;     // eye-relative world position (eye at origin)
 out vec3 vNormal;     // world normal, unnormalised
 out vec2 vUv;

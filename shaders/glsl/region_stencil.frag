@@ -1,18 +1,36 @@
 #version 450 core
-// Paper step 2's stencil: texels outside the region are discarded, the rest write stencil 1.
-// The discard is fine here (this shader is trivial); the expensive environment shader that runs
-// next has no discard, so its early stencil test skips every texel outside the region.
-layout(binding = 2, r8ui) uniform readonly uimage2DArray uRegion;
-layout(binding = 3, r32ui) uniform readonly uimage2DArray uBlocks;
+// Stencil set-up for one cube face (paper step 2's stencil), fused with the widening of the
+// marks: a texel is in the region if any texel of its 3x3 neighbourhood (wrapped across face
+// edges) was marked, because a GL_LINEAR seamless lookup reads within one texel of the nearest
+// one, and across an edge it reads the neighbour face. Texels outside the region are discarded,
+// the rest write stencil 1 (an occlusion query around this draw counts them). The discard is
+// fine here, this shader is trivial; the expensive environment shader that runs next has no
+// discard, so its early stencil test skips every texel outside the region.
+#include "cube.glsl"
+
+layout(binding = 1, r8ui) uniform readonly uimage2DArray uMarks;
+layout(binding = 3, r8ui) uniform readonly uimage2DArray uBlocks;
 layout(location = 0) uniform int uFace;
 layout(location = 1) uniform int uBlockSize; // 0: per texel
+layout(location = 2) uniform int uSize;
 layout(location = 0) out vec4 outColor;
 
 void main() {
     ivec2 t = ivec2(gl_FragCoord.xy);
-    uint on = uBlockSize > 0 ? imageLoad(uBlocks, ivec3(t / uBlockSize, uFace)).r
-                             : imageLoad(uRegion, ivec3(t, uFace)).r;
-    if (on == 0u) {
+    bool on = false;
+    if (uBlockSize > 0) {
+        on = imageLoad(uBlocks, ivec3(t / uBlockSize, uFace)).r != 0u;
+    } else {
+        bool inner = all(greaterThan(t, ivec2(0))) && all(lessThan(t, ivec2(uSize - 1)));
+        for (int dy = -1; dy <= 1 && !on; ++dy) {
+            for (int dx = -1; dx <= 1 && !on; ++dx) {
+                ivec3 q = inner ? ivec3(t + ivec2(dx, dy), uFace)
+                                : cubeWrapTexel(uFace, t + ivec2(dx, dy), uSize);
+                on = imageLoad(uMarks, q).r != 0u;
+            }
+        }
+    }
+    if (!on) {
         discard;
     }
     outColor = vec4(0.0);

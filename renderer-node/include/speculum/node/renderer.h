@@ -32,6 +32,9 @@ struct RenderSettings {
     // Re-identify the region and regenerate the map every frame even when nothing changed
     // (benchmarks measure the passes this way).
     bool forceEnvUpdate = false;
+    // Extra work per environment-map fragment (loop iterations), standing in for an expensive
+    // environment shader (the paper's setting); 0 = the scene's own shading.
+    int envShaderCost = 0;
 };
 // Parses a [render] TOML table: region = "texel" | "block8" | "block16" | "block64" |
 // "face_box" | "whole_face" | "full", env_resolution = 16..4096.
