@@ -114,9 +114,9 @@ void EnvProbe::beginMarking(const EnvPrograms& programs) {
     clearMask(mCoarse);
     clearMask(mBlocks);
     glUseProgram(programs.mark);
-    glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_WRITE_ONLY, GL_R8UI);
-    glBindImageTexture(kCoarseUnit, mCoarse, 0, GL_TRUE, 0, GL_WRITE_ONLY, GL_R8UI);
-    glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_WRITE_ONLY, GL_R8UI);
+    glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
+    glBindImageTexture(kCoarseUnit, mCoarse, 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
+    glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
     glUniform1i(kMarkUniformSize, mRes);
     glUniform1i(kMarkUniformBlock, mBlock);
 }
@@ -219,6 +219,7 @@ void EnvProbe::generate(const EnvPrograms& programs, const glm::dvec3& center, d
             glStencilOp(GL_KEEP, GL_KEEP, GL_REPLACE);
             glUseProgram(programs.stencil);
             glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
+            glBindImageTexture(kCoarseUnit, mCoarse, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
             glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
             glUniform1i(0, f);
             glUniform1i(1, mBlock);

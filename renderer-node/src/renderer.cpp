@@ -158,12 +158,15 @@ struct GpuObject {
 };
 
 // Which objects a draw includes and how it shades them.
+enum class DrawFilter { All, Mirrors, NonMirrors };
+
 struct DrawOptions {
     int mode = 0;                               // mesh.frag uMode
     std::size_t exclude = static_cast<std::size_t>(-1); // the mirror whose map is being made
     const std::vector<EnvProbe*>* probes = nullptr;     // bound for mirrors in mode 0
     GLuint program = 0;                                 // another fragment stage over mesh.vert
     std::size_t only = static_cast<std::size_t>(-1);    // draw just this object
+    DrawFilter filter = DrawFilter::All;
 };
 
 void releaseMesh(GpuMesh& m) {
@@ -364,7 +367,9 @@ struct Renderer::Impl {
         for (std::size_t i = 0; i < objects.size(); ++i) {
             const GpuObject& o = objects[i];
             if (o.mesh.indexCount == 0 || i == opt.exclude ||
-                (opt.only != static_cast<std::size_t>(-1) && i != opt.only)) {
+                (opt.only != static_cast<std::size_t>(-1) && i != opt.only) ||
+                (opt.filter == DrawFilter::Mirrors && o.mirrorSlot == 0) ||
+                (opt.filter == DrawFilter::NonMirrors && o.mirrorSlot != 0)) {
                 continue;
             }
             // The mirror's map is bound only where it exists and is wanted: in the region pass
@@ -662,7 +667,7 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     for (const GpuObject& o : d.objects) {
         everything.add(o.model);
     }
-    KeyHasher viewKey = everything;
+    KeyHasher viewKey = everything; // the region also depends on what occludes the mirror
     viewKey.add(frustum.projection);
     viewKey.add(frustum.view);
     std::vector<EnvProbe*> visible;
@@ -683,15 +688,40 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     }
     stats.env.resize(visible.size());
 
-    glBindFramebuffer(GL_FRAMEBUFFER, d.fbo);
-    glViewport(0, 0, width, height);
+    auto bindMain = [&] {
+        glBindFramebuffer(GL_FRAMEBUFFER, d.fbo);
+        glViewport(0, 0, width, height);
+        const GLenum mainBuffers[1] = {GL_COLOR_ATTACHMENT0};
+        glNamedFramebufferDrawBuffers(d.fbo, 1, mainBuffers);
+        glDisable(GL_SCISSOR_TEST);
+        glDisable(GL_STENCIL_TEST);
+        glBindBufferBase(GL_UNIFORM_BUFFER, kFrameBinding, d.frameUbo);
+        d.updateFrame(frustum, height);
+    };
+    bindMain();
+    glClearColor(0.0f, 0.0f, 0.0f, 1.0f);
     glClearDepth(1.0);
     glClearStencil(0);
-    glClear(GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
-    d.updateFrame(frustum, height);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
 
-    // Region pass (paper steps 1-3): the tile's front surfaces with each mirror's reflection
-    // vector, depth-tested against the whole scene so hidden mirror pixels mark nothing.
+    // Opaque pass: everything but the mirrors, shaded; then the mirrors' depth only. The
+    // depth buffer is then the tile's final visibility, which the region pass tests against.
+    PassClock opaqueClock("opaque");
+    glEnable(GL_DEPTH_TEST);
+    glDepthFunc(GL_LESS);
+    glDepthMask(GL_TRUE);
+    DrawOptions nonMirrors;
+    nonMirrors.filter = DrawFilter::NonMirrors;
+    d.drawObjects(frustum, stats, nonMirrors);
+    DrawOptions mirrorDepth;
+    mirrorDepth.mode = 1;
+    mirrorDepth.filter = DrawFilter::Mirrors;
+    d.drawObjects(frustum, stats, mirrorDepth);
+    stats.passes.push_back(opaqueClock.finish());
+
+    // Region pass (paper steps 1-3): each visible mirror drawn again with depth test EQUAL and
+    // early fragment tests, so exactly its front-most fragments mark the texels they reflect.
+    // Only mirror pixels cost anything here: the depth came free with the opaque pass.
     if (visible.empty()) {
         stats.passes.push_back(skipped("region", d.probes.empty() ? "scene has no mirror"
                                                                   : "no mirror in this tile"));
@@ -701,12 +731,8 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
                                                             : "view and objects unchanged"));
     } else {
         PassClock clock("region");
-        const GLenum buffers[2] = {GL_NONE, GL_NONE};
-        glNamedFramebufferDrawBuffers(d.fbo, 2, buffers);
-        glEnable(GL_DEPTH_TEST);
-        glDepthFunc(GL_LESS);
-        d.drawObjects(frustum, stats, DrawOptions{1});
-        // Each mirror again, marking: EQUAL passes exactly its front-most fragments.
+        const GLenum none[1] = {GL_NONE};
+        glNamedFramebufferDrawBuffers(d.fbo, 1, none);
         glDepthFunc(GL_EQUAL);
         glDepthMask(GL_FALSE);
         for (EnvProbe* p : regionNeeded) {
@@ -729,13 +755,12 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     for (std::size_t i = 0; i < visible.size(); ++i) {
         EnvProbe* p = visible[i];
         const GpuObject& o = d.objects[p->object()];
-        KeyHasher envKey = everything;
-        if (!p->mapWanted(envKey.h, d.settings.forceEnvUpdate)) {
+        if (!p->mapWanted(everything.h, d.settings.forceEnvUpdate)) {
             continue;
         }
         const glm::dvec3 center = glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0));
         RenderStats envDraw;
-        p->generate(d.envPrograms, center, frustum.nearPlane, frustum.farPlane, envKey.h,
+        p->generate(d.envPrograms, center, frustum.nearPlane, frustum.farPlane, everything.h,
                     [&](const Frustum& face) {
                         d.updateFrame(face, d.settings.envResolution);
                         glEnable(GL_DEPTH_TEST);
@@ -759,28 +784,26 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
         visible[i]->fillStats(stats.env[i]);
     }
 
-    // Main pass: opaque first, then the sky only where nothing was drawn (depth still at the
-    // clear value): early depth testing skips the sky shader under objects.
-    glBindFramebuffer(GL_FRAMEBUFFER, d.fbo);
-    glViewport(0, 0, width, height);
-    const GLenum mainBuffers[2] = {GL_COLOR_ATTACHMENT0, GL_NONE};
-    glNamedFramebufferDrawBuffers(d.fbo, 2, mainBuffers);
-    glDisable(GL_SCISSOR_TEST);
-    glDisable(GL_STENCIL_TEST);
-    glClearColor(0.0f, 0.0f, 0.0f, 1.0f);
-    // Depth is cleared and the scene redrawn with the region pass's exact order and depth
-    // function: where two surfaces meet at equal depth (a mirror through the floor), the same
-    // one wins in both passes. Reusing the region pass's depth with LEQUAL let the mirror win
-    // there in the main pass only, sampling texels nobody marked.
-    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
-    d.updateFrame(frustum, height);
-    PassClock opaqueClock("opaque");
-    glEnable(GL_DEPTH_TEST);
-    glDepthFunc(GL_LESS);
-    glDepthMask(GL_TRUE);
-    d.drawObjects(frustum, stats, DrawOptions{0, static_cast<std::size_t>(-1), &d.probeBySlot});
-    stats.passes.push_back(opaqueClock.finish());
+    // Mirrors, shaded from their maps (step 5), where they won the depth test.
+    bindMain();
+    if (visible.empty()) {
+        stats.passes.push_back(skipped("mirror", d.probes.empty() ? "scene has no mirror"
+                                                                  : "no mirror in this tile"));
+    } else {
+        PassClock mirrorClock("mirror");
+        glEnable(GL_DEPTH_TEST);
+        glDepthFunc(GL_LEQUAL);
+        glDepthMask(GL_FALSE);
+        DrawOptions mirrors{0, static_cast<std::size_t>(-1), &d.probeBySlot};
+        mirrors.filter = DrawFilter::Mirrors;
+        d.drawObjects(frustum, stats, mirrors);
+        glDepthMask(GL_TRUE);
+        glDepthFunc(GL_LESS);
+        stats.passes.push_back(mirrorClock.finish());
+    }
 
+    // The sky only where nothing was drawn (depth still at the clear value): early depth
+    // testing skips the sky shader under objects.
     PassClock skyClock("sky");
     d.drawSky(stats, false);
     stats.passes.push_back(skyClock.finish());

@@ -35,15 +35,14 @@ float checkerFiltered(vec2 p, float w) {
 }
 
 void main() {
-    vec3 v, n;
-    float dist;
-    surfaceFrame(vRelPos, vNormal, v, n, dist);
-
     if (uMode == 1) {
-        // Depth pre-pass of the region pass: no colour is written.
+        // Depth pre-pass of the region pass: nothing to shade.
         outColor = vec4(0.0);
         return;
     }
+    vec3 v, n;
+    float dist;
+    surfaceFrame(vRelPos, vNormal, v, n, dist);
 
     vec3 sunDir = uSunDirection.xyz;
     vec3 color;

@@ -15,18 +15,35 @@ in vec3 vNormal;
 in vec2 vUv;
 in vec3 vCheckerPos;
 
-layout(binding = 1, r8ui) uniform writeonly uimage2DArray uMarks;  // res x res x 6
-layout(binding = 2, r8ui) uniform writeonly uimage2DArray uCoarse; // res/16 x res/16 x 6
-layout(binding = 3, r8ui) uniform writeonly uimage2DArray uBlocks; // res/k x res/k x 6
+layout(binding = 1, r8ui) uniform uimage2DArray uMarks;  // res x res x 6
+layout(binding = 2, r8ui) uniform uimage2DArray uCoarse; // res/16 x res/16 x 6
+layout(binding = 3, r8ui) uniform uimage2DArray uBlocks; // res/k x res/k x 6
 layout(location = 20) uniform int uSize;
 layout(location = 21) uniform int uBlockSize; // 0: texel granularity
 
 const int kCoarse = 16; // texels per bounds cell (see env_map.cpp)
 
+// Neighbouring pixels mostly hit the same texel: a load is cheaper than a store on llvmpipe,
+// so a store happens only for a texel not marked yet. (Racing fragments may both store 1:
+// harmless.)
+void markOnce(ivec3 p, int which) {
+    if (which == 0) {
+        if (imageLoad(uMarks, p).r == 0u) {
+            imageStore(uMarks, p, uvec4(1u));
+        }
+    } else if (which == 1) {
+        if (imageLoad(uCoarse, p).r == 0u) {
+            imageStore(uCoarse, p, uvec4(1u));
+        }
+    } else if (imageLoad(uBlocks, p).r == 0u) {
+        imageStore(uBlocks, p, uvec4(1u));
+    }
+}
+
 void flagCells(ivec3 t) {
-    imageStore(uCoarse, ivec3(t.xy / kCoarse, t.z), uvec4(1u));
+    markOnce(ivec3(t.xy / kCoarse, t.z), 1);
     if (uBlockSize > 0) {
-        imageStore(uBlocks, ivec3(t.xy / uBlockSize, t.z), uvec4(1u));
+        markOnce(ivec3(t.xy / uBlockSize, t.z), 2);
     }
 }
 
@@ -38,7 +55,7 @@ void main() {
     vec2 st;
     cubeSelect(mirrorReflection(v, n), face, st);
     ivec2 t = clamp(ivec2(floor(st * float(uSize))), ivec2(0), ivec2(uSize - 1));
-    imageStore(uMarks, ivec3(t, face), uvec4(1u));
+    markOnce(ivec3(t, face), 0);
     // The 3x3 neighbourhood the dilation will add touches at most the cells of its four
     // corners (cells are at least 8 texels wide), wrapped across face edges where it leaves
     // the face. Only fragments near a cell border pay for more than one store.

@@ -9,6 +9,7 @@
 #include "cube.glsl"
 
 layout(binding = 1, r8ui) uniform readonly uimage2DArray uMarks;
+layout(binding = 2, r8ui) uniform readonly uimage2DArray uCoarse; // 16x16 cells touched
 layout(binding = 3, r8ui) uniform readonly uimage2DArray uBlocks;
 layout(location = 0) uniform int uFace;
 layout(location = 1) uniform int uBlockSize; // 0: per texel
@@ -20,7 +21,10 @@ void main() {
     bool on = false;
     if (uBlockSize > 0) {
         on = imageLoad(uBlocks, ivec3(t / uBlockSize, uFace)).r != 0u;
-    } else {
+    } else if (imageLoad(uCoarse, ivec3(t / 16, uFace)).r != 0u) {
+        // (A cell without a flag holds no texel of the widened region: one load decides.)
+        // The texel itself first: inside the region most texels are marked directly.
+        on = imageLoad(uMarks, ivec3(t, uFace)).r != 0u;
         bool inner = all(greaterThan(t, ivec2(0))) && all(lessThan(t, ivec2(uSize - 1)));
         for (int dy = -1; dy <= 1 && !on; ++dy) {
             for (int dx = -1; dx <= 1 && !on; ++dx) {
