@@ -5,7 +5,7 @@
 # Debian 12 machine (packages, build, cluster secret) first.
 #
 #   deploy/simulate.sh [--frames N] [--scale S] [--scene FILE] [--wall FILE] [--out DIR]
-#                      [--no-install] [--threads-per-node T]
+#                      [--region MODE] [--env-res N] [--no-install] [--threads-per-node T]
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -17,6 +17,7 @@ OUT="$ROOT/out"
 BUILD="${SPECULUM_BUILD_DIR:-$ROOT/build}"
 INSTALL=1
 THREADS=1 # llvmpipe threads per node: six nodes share this machine's cores
+MASTER_ARGS=()
 
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -25,9 +26,11 @@ while [ $# -gt 0 ]; do
         --scene) SCENE="$(realpath "$2")"; shift 2 ;;
         --wall) WALL="$(realpath "$2")"; shift 2 ;;
         --out) OUT="$(realpath -m "$2")"; shift 2 ;;
+        --region) MASTER_ARGS+=(--region "$2"); shift 2 ;;
+        --env-res) MASTER_ARGS+=(--env-res "$2"); shift 2 ;;
         --no-install) INSTALL=0; shift ;;
         --threads-per-node) THREADS="$2"; shift 2 ;;
-        -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
         *) echo "simulate.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -63,7 +66,7 @@ trap 'echo "simulate.sh: interrupted, stopping the cluster" >&2; exit 130' INT T
 SCENE_ARGS=()
 [ -n "$SCENE" ] && SCENE_ARGS=(--scene "$SCENE")
 "$MASTER_EXE" --wall "$WALL" "${SCENE_ARGS[@]}" --frames "$FRAMES" \
-    --scale "$SCALE" --out "$OUT" --port 0 --port-file "$PORT_FILE" &
+    --scale "$SCALE" --out "$OUT" --port 0 --port-file "$PORT_FILE" "${MASTER_ARGS[@]}" &
 MASTER=$!
 PIDS+=("$MASTER")
 for _ in $(seq 100); do [ -s "$PORT_FILE" ] && break; kill -0 "$MASTER" 2>/dev/null || break; sleep 0.1; done
