@@ -357,12 +357,14 @@ TEST_F(RendererGLTest, ReportsPassTimings) {
     WallConfig wall = defaultWall().scaledDown(2);
     Frustum f = tileFrustum(wall, 1, scene.cameraAt(0.0));
     auto stats = renderer->render(f, wall.tileWidth, wall.tileHeight);
-    // Execution order: region identification, environment generation, opaque, sky.
-    ASSERT_EQ(stats.passes.size(), 4u);
-    EXPECT_EQ(stats.passes[0].name, "region");
-    EXPECT_EQ(stats.passes[1].name, "env");
-    EXPECT_EQ(stats.passes[2].name, "opaque");
-    EXPECT_EQ(stats.passes[3].name, "sky");
+    // Execution order: opaque (+ mirror depth), region identification, environment
+    // generation, mirrors, sky.
+    ASSERT_EQ(stats.passes.size(), 5u);
+    EXPECT_EQ(stats.passes[0].name, "opaque");
+    EXPECT_EQ(stats.passes[1].name, "region");
+    EXPECT_EQ(stats.passes[2].name, "env");
+    EXPECT_EQ(stats.passes[3].name, "mirror");
+    EXPECT_EQ(stats.passes[4].name, "sky");
     for (const auto& p : stats.passes) {
         // Tile 1 shows the mirror ball: every pass runs on the first frame.
         EXPECT_TRUE(p.ran) << p.name << ": " << p.note;
@@ -374,9 +376,10 @@ TEST_F(RendererGLTest, ReportsPassTimings) {
                     static_cast<unsigned long long>(p.gpuMicros),
                     static_cast<unsigned long long>(p.cpuMicros));
     }
-    EXPECT_GE(stats.totalCpuMicros, stats.passes[2].cpuMicros + stats.passes[3].cpuMicros);
-    // Region pass: one draw per object; main pass: one per object plus the sky triangle.
-    EXPECT_EQ(stats.drawCalls, 2 * scene.objects.size() + 1);
+    EXPECT_GE(stats.totalCpuMicros, stats.passes[0].cpuMicros + stats.passes[4].cpuMicros);
+    // One draw per object, plus the mirror's depth, marking and shading draws, plus the sky
+    // triangle (environment-map draws are not counted in the tile's stats).
+    EXPECT_EQ(stats.drawCalls, scene.objects.size() + 3);
     EXPECT_GT(stats.triangles, 1000u);
 }
 
@@ -454,8 +457,8 @@ TEST_F(RendererGLTest, FullTileTiming) {
         auto stats = renderer->render(f, wall.tileWidth, wall.tileHeight);
         total += stats.totalCpuMicros / 1000.0;
         best = std::min(best, stats.totalCpuMicros / 1000.0);
-        opaque += stats.passes[2].gpuMicros / 1000.0;
-        sky += stats.passes[3].gpuMicros / 1000.0;
+        opaque += stats.passes[0].gpuMicros / 1000.0;
+        sky += stats.passes[4].gpuMicros / 1000.0;
     }
     const char* threads = std::getenv("LP_NUM_THREADS");
     std::printf("1024x768 default scene, LP_NUM_THREADS=%s: render mean %.2f ms, best "
