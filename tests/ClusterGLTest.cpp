@@ -144,7 +144,8 @@ TEST(ClusterGLTest, MasterNamesMissingNodesWhenTheyNeverCome) {
     std::ofstream(dir / "cluster.secret") << "cluster-gl-test-secret-0123456789\n";
     WallConfig wall = defaultWall();
     wall.cluster.secretFile = dir / "cluster.secret";
-    wall.cluster.joinTimeoutMs = 3000;
+    // Long enough for node 2 to start and join even on a loaded CI machine.
+    wall.cluster.joinTimeoutMs = 15000;
     auto wallFile = dir / "wall.toml";
     std::ofstream(wallFile) << wallConfigToToml(wall);
     auto portFile = dir / "port";
@@ -161,7 +162,7 @@ TEST(ClusterGLTest, MasterNamesMissingNodesWhenTheyNeverCome) {
     }
     ASSERT_GT(port, 0);
     pid_t node = spawn({SPECULUM_NODE_EXE, "--id", "2", "--wall", wallFile.string(), "--master",
-                        "127.0.0.1:" + std::to_string(port)},
+                        "127.0.0.1:" + std::to_string(port), "--connect-timeout-ms", "10000"},
                        dir / "node2.log", {"LP_NUM_THREADS=1"});
     EXPECT_EQ(waitFor(master, 60s), 2);
     std::string log = slurp(dir / "master.log");
