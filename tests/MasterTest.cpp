@@ -99,7 +99,7 @@ FakeResult fakeNode(int port, int id, Behaviour behaviour) {
         return r;
     }
     auto& cfg = std::get<ConfigMsg>(config.value());
-    if (!digestEqual(cfg.mac, configMac(kSecret, hello.clientNonce, id))) {
+    if (!digestEqual(cfg.mac, configMac(kSecret, hello.clientNonce, cfg))) {
         r.error = "master MAC wrong";
         return r;
     }

@@ -122,3 +122,31 @@ TEST(ProtocolAuth, ReadSecretFileErrors) {
 
 } // namespace
 } // namespace speculum::protocol
+
+namespace speculum::protocol {
+TEST(ProtocolAuth, ConfigMacBindsTheConfigContent) {
+    const std::string secret = "0123456789abcdef0123456789abcdef";
+    Nonce nonce{};
+    nonce[3] = 7;
+    ConfigMsg config;
+    config.nodeId = 2;
+    config.wallToml = "[wall]\ncolumns = 3\n";
+    config.renderToml = "[render]\nregion = \"texel\"\n";
+    config.sceneSize = 1804;
+    Digest mac = configMac(secret, nonce, config);
+    EXPECT_EQ(mac, configMac(secret, nonce, config));
+    ConfigMsg altered = config;
+    altered.wallToml = "[wall]\ncolumns = 4\n";
+    EXPECT_NE(mac, configMac(secret, nonce, altered));
+    altered = config;
+    altered.renderToml = "[render]\nregion = \"full\"\n";
+    EXPECT_NE(mac, configMac(secret, nonce, altered));
+    altered = config;
+    altered.sceneHash[0] ^= 1;
+    EXPECT_NE(mac, configMac(secret, nonce, altered));
+    altered = config;
+    altered.nodeId = 3;
+    EXPECT_NE(mac, configMac(secret, nonce, altered));
+    EXPECT_NE(mac, configMac("another-secret-0123456789", nonce, config));
+}
+} // namespace speculum::protocol

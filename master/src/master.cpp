@@ -332,7 +332,7 @@ private:
             config.sceneHash = mSceneHash;
             config.sceneSize = mBundle.size();
             config.renderToml = mOptions.renderToml;
-            config.mac = configMac(mSecret, hello->clientNonce, c.nodeId);
+            config.mac = configMac(mSecret, hello->clientNonce, config);
             if (auto s = c.channel->send(config); !s) {
                 closeConnection(c);
                 return;

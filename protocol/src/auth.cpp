@@ -96,4 +96,27 @@ Digest configMac(const std::string& secret, const Nonce& clientNonce, std::int32
     return domainMac(secret, "speculum-config", clientNonce, nodeId);
 }
 
+Digest configMac(const std::string& secret, const Nonce& clientNonce, const ConfigMsg& config) {
+    std::vector<std::uint8_t> content;
+    auto appendString = [&](const std::string& s) {
+        // Length-prefixed, so moving bytes between the two strings changes the digest.
+        for (int i = 0; i < 8; ++i) {
+            content.push_back(static_cast<std::uint8_t>(static_cast<std::uint64_t>(s.size()) >>
+                                                        (8 * i)));
+        }
+        content.insert(content.end(), s.begin(), s.end());
+    };
+    appendString(config.wallToml);
+    appendString(config.renderToml);
+    content.insert(content.end(), config.sceneHash.begin(), config.sceneHash.end());
+    for (int i = 0; i < 8; ++i) {
+        content.push_back(static_cast<std::uint8_t>(config.sceneSize >> (8 * i)));
+    }
+    Digest contentDigest = sha256(content);
+    Digest base = configMac(secret, clientNonce, config.nodeId);
+    std::vector<std::uint8_t> bound(base.begin(), base.end());
+    bound.insert(bound.end(), contentDigest.begin(), contentDigest.end());
+    return hmacSha256(secret, bound);
+}
+
 } // namespace speculum::protocol

@@ -82,9 +82,9 @@ private:
             return config.error();
         }
         // The master proves it holds the secret too, so a node never renders for an impostor.
-        if (!digestEqual(config->mac, configMac(mSecret, hello.clientNonce, mOptions.nodeId))) {
+        if (!digestEqual(config->mac, configMac(mSecret, hello.clientNonce, config.value()))) {
             return makeError("NodeSession::handshake: the master at " + mChannel.peer() +
-                             " failed to prove the cluster secret");
+                             " failed to prove the cluster secret (or its CONFIG was altered)");
         }
         if (config->nodeId != mOptions.nodeId) {
             return makeError("NodeSession::handshake: master assigned node id " +

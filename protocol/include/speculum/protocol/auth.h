@@ -32,5 +32,9 @@ Expected<std::string> readSecretFile(const std::filesystem::path& path);
 Digest helloMac(const std::string& secret, const Nonce& serverNonce, std::int32_t nodeId);
 // HMAC(secret, "speculum-config" | clientNonce | nodeId as 4 little-endian bytes).
 Digest configMac(const std::string& secret, const Nonce& clientNonce, std::int32_t nodeId);
+// The same bound to what the CONFIG carries: HMAC(secret, configMac(...) | SHA-256 of the wall
+// TOML, render TOML, scene hash and size). A man in the middle can then neither impersonate
+// the master nor alter the wall, the render settings or the scene it announces.
+Digest configMac(const std::string& secret, const Nonce& clientNonce, const ConfigMsg& config);
 
 } // namespace speculum::protocol
