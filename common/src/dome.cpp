@@ -52,6 +52,9 @@ constexpr double kMinMeanLength = 1e-6;
 // undefined; use the dome's right instead. Any orthonormal frame bounds the points correctly,
 // so this only picks the image roll.
 constexpr double kPoleCross = 1e-6;
+// A horizontal part shorter than this, relative to the direction's length, is the rounding of
+// the dot products with the frame (~3e-16 each): the direction is the pole and has no azimuth.
+constexpr double kPoleHorizontal = 1e-15;
 // Extents below this on the unit plane would make offAxisFrustum reject the rectangle (its
 // kMinEdgeLength); say why here instead.
 constexpr double kMinExtent = 1e-12;
@@ -100,7 +103,9 @@ DomeModel makeDomeModel(const DomeScreen& screen) {
     return d;
 }
 
-DomeModel makeDomeModel(const WallConfig& wall) { return makeDomeModel(wall.dome); }
+DomeModel makeDomeModel(const WallConfig& wall) {
+    return makeDomeModel(wall.dome);
+}
 
 std::optional<glm::dvec3> DomeModel::intersectFromInside(const glm::dvec3& origin,
                                                          const glm::dvec3& dir) const {
@@ -166,7 +171,7 @@ DomeCoord DomeModel::toDomeCoord(const glm::dvec3& direction) const {
     // atan2 rather than asin(up / |d|): asin's derivative blows up at 1, so near the zenith it
     // turns rounding in |d| into ~1e-8 rad of elevation error.
     c.elevation = std::atan2(up, h);
-    if (h == 0.0) {
+    if (h <= kPoleHorizontal * glm::length(direction)) {
         c.azimuth = 0.0; // the pole: every azimuth names this direction
     } else {
         c.azimuth = std::atan2(y, x);
@@ -234,8 +239,8 @@ Frustum domeTileFrustum(const WallConfig& wall, const DomeModel& dome,
         const glm::dvec3 v = patchPoints[i] - eye;
         const double depth = glm::dot(v, axis);
         SPECULUM_CHECK(depth > kMinFrontCos * glm::length(v))
-            << "domeTileFrustum: patch point " << i << " is " << glm::degrees(std::acos(
-                   std::clamp(depth / glm::length(v), -1.0, 1.0)))
+            << "domeTileFrustum: patch point " << i << " is "
+            << glm::degrees(std::acos(std::clamp(depth / glm::length(v), -1.0, 1.0)))
             << " deg from the patch's mean direction; it must be in front of the eye (< 90 deg)";
         const double x = glm::dot(v, right) / depth;
         const double y = glm::dot(v, up) / depth;

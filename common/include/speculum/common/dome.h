@@ -50,7 +50,9 @@ struct DomeModel {
         return domeDirection(c.azimuth, c.elevation);
     }
     // Coordinates of a non-zero direction from the centre (any length). Finite everywhere;
-    // at the zenith (and nadir) the azimuth is defined as 0.
+    // at the zenith (and nadir) the azimuth is defined as 0, "at" meaning a horizontal part
+    // below 1e-15 of the length (rounding noise). Near the pole the azimuth is ill-conditioned
+    // (error ~1e-16 / cos(elevation)); the direction it names is not.
     DomeCoord toDomeCoord(const glm::dvec3& direction) const;
     // Point on the sphere.
     glm::dvec3 pointAt(const DomeCoord& c) const { return center + radius * domeDirection(c); }
