@@ -11,6 +11,7 @@ speculum_warnings(speculum-node)
 
 if(SPECULUM_WITH_BENCHMARKS)
     add_executable(speculum-bench-region bench/region_bench.cpp)
-    target_link_libraries(speculum-bench-region PRIVATE speculum::node CLI11::CLI11 spdlog::spdlog)
+    target_link_libraries(speculum-bench-region PRIVATE speculum::node CLI11::CLI11 spdlog::spdlog
+                                                        PkgConfig::EPOXY)
     speculum_warnings(speculum-bench-region)
 endif()

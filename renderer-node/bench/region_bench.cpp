@@ -2,6 +2,7 @@
 // this machine's GL (llvmpipe in CI). Not a test: it prints a table (and writes it as Markdown
 // and CSV with --out). All timings are medians over --runs renders in one process, CPU time to
 // glFinish per pass, with the region and map forced to be redone each run.
+#include "speculum/calibration/warp_lut.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
@@ -11,7 +12,10 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
+#include <epoxy/gl.h>
+
 #include <algorithm>
+#include <chrono>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -78,6 +82,9 @@ int main(int argc, char** argv) {
                    "Environment shader cost(s): 0 = the scene's own (cheap) shader, N = N extra "
                    "loop iterations per environment fragment (an expensive shader)");
     app.add_option("--out", out, "Write <out>.md and <out>.csv");
+    bool warp = false;
+    app.add_flag("--warp", warp,
+                 "Instead: time the warp pass against a plain full-screen copy at tile size");
     CLI11_PARSE(app, argc, argv);
     spdlog::set_level(spdlog::level::warn);
 
@@ -87,6 +94,54 @@ int main(int argc, char** argv) {
         return 1;
     }
     WallConfig wall = defaultWall().scaledDown(scale);
+    if (warp) {
+        // A non-identity table (a 1.5 px shift and a slight zoom): every pixel fetches through
+        // the table, as a calibrated projector's would.
+        calibration::WarpLut lut = calibration::WarpLut::identity(wall.tileWidth, wall.tileHeight);
+        for (int y = 0; y < lut.height; ++y) {
+            for (int x = 0; x < lut.width; ++x) {
+                float* p = lut.at(x, y);
+                p[0] = 0.5f + (p[0] - 0.5f) * 0.98f + 1.5f / lut.width;
+                p[1] = 0.5f + (p[1] - 0.5f) * 0.98f;
+            }
+        }
+        auto r = node::Renderer::create(defaultScene());
+        if (!r) {
+            std::cerr << r.error().message << "\n";
+            return 1;
+        }
+        Frustum f = tileFrustum(wall, 0, defaultScene().cameraAt(0.0));
+        r.value()->setWarp(lut);
+        std::vector<double> warpMs, copyMs;
+        GLuint dst = 0, dstTex = 0;
+        glCreateTextures(GL_TEXTURE_2D, 1, &dstTex);
+        glTextureStorage2D(dstTex, 1, GL_RGBA8, wall.tileWidth, wall.tileHeight);
+        glCreateFramebuffers(1, &dst);
+        glNamedFramebufferTexture(dst, GL_COLOR_ATTACHMENT0, dstTex, 0);
+        for (int i = 0; i <= runs; ++i) {
+            auto s = r.value()->render(f, wall.tileWidth, wall.tileHeight);
+            // A plain copy of the same size, the PA99-less baseline: blit tile -> texture.
+            GLint src = 0;
+            glGetIntegerv(GL_FRAMEBUFFER_BINDING, &src);
+            glFinish();
+            auto t0 = std::chrono::steady_clock::now();
+            glBlitNamedFramebuffer(static_cast<GLuint>(src), dst, 0, 0, wall.tileWidth,
+                                   wall.tileHeight, 0, 0, wall.tileWidth, wall.tileHeight,
+                                   GL_COLOR_BUFFER_BIT, GL_NEAREST);
+            glFinish();
+            double copy = std::chrono::duration<double, std::milli>(
+                              std::chrono::steady_clock::now() - t0)
+                              .count();
+            if (i > 0) { // the first run compiles shaders
+                warpMs.push_back(passMs(s, "warp"));
+                copyMs.push_back(copy);
+            }
+        }
+        std::cout << "warp pass " << wall.tileWidth << "x" << wall.tileHeight << ": median "
+                  << median(warpMs) << " ms; plain full-screen copy: median " << median(copyMs)
+                  << " ms (" << runs << " runs)\n";
+        return 0;
+    }
     std::vector<std::pair<std::string, Scene>> scenes;
     scenes.emplace_back("sphere", defaultScene());
     auto disk = parseScene(sceneWithDisk(), "disk scene", ".");

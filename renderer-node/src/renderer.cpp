@@ -260,6 +260,15 @@ struct Renderer::Impl {
     std::vector<std::unique_ptr<EnvProbe>> probes; // one per mirror object
     std::vector<EnvProbe*> probeBySlot;            // index slot - 1
     EnvPrograms envPrograms;
+    // Warp stage: table, program, output framebuffer (projector resolution).
+    GLuint warpProgram = 0;
+    GLuint warpLut = 0;
+    GLuint warpFbo = 0;
+    GLuint warpColor = 0;
+    GLuint linearSampler = 0;
+    int warpWidth = 0;
+    int warpHeight = 0;
+    bool warpRendered = false;
 
     GLuint skyProgram = 0;
     GLuint meshProgram = 0;
@@ -287,6 +296,9 @@ struct Renderer::Impl {
         }
         probes.clear();
         releaseFramebuffer();
+        releaseWarp();
+        glDeleteProgram(warpProgram);
+        glDeleteSamplers(1, &linearSampler);
         glDeleteProgram(envPrograms.mark);
         glDeleteProgram(envPrograms.stencil);
         GLuint textures[2] = {probeTexture, blackTexture};
@@ -295,6 +307,36 @@ struct Renderer::Impl {
         glDeleteVertexArrays(1, &emptyVao);
         glDeleteProgram(skyProgram);
         glDeleteProgram(meshProgram);
+    }
+
+    void releaseWarp() {
+        if (warpFbo) {
+            glDeleteFramebuffers(1, &warpFbo);
+            glDeleteTextures(1, &warpColor);
+            glDeleteTextures(1, &warpLut);
+        }
+        warpFbo = warpColor = warpLut = 0;
+        warpWidth = warpHeight = 0;
+        warpRendered = false;
+    }
+
+    ImageRGBA8 readPixels(GLuint framebuffer, int w, int h) {
+        ImageRGBA8 image;
+        image.width = w;
+        image.height = h;
+        const std::size_t row = static_cast<std::size_t>(w) * 4;
+        std::vector<std::uint8_t> bottomUp(row * static_cast<std::size_t>(h));
+        glBindFramebuffer(GL_READ_FRAMEBUFFER, framebuffer);
+        glReadBuffer(GL_COLOR_ATTACHMENT0);
+        glPixelStorei(GL_PACK_ALIGNMENT, 1);
+        glReadPixels(0, 0, w, h, GL_RGBA, GL_UNSIGNED_BYTE, bottomUp.data());
+        image.pixels.resize(bottomUp.size());
+        // GL's row 0 is the bottom; images here go top to bottom.
+        for (int y = 0; y < h; ++y) {
+            std::memcpy(&image.pixels[static_cast<std::size_t>(y) * row],
+                        &bottomUp[static_cast<std::size_t>(h - 1 - y) * row], row);
+        }
+        return image;
     }
 
     void releaseFramebuffer() {
@@ -469,6 +511,16 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
         return mark.error();
     }
     d.envPrograms.mark = *mark;
+    auto warp = linkProgram("fullscreen.vert", "warp.frag");
+    if (!warp) {
+        return warp.error();
+    }
+    d.warpProgram = *warp;
+    glCreateSamplers(1, &d.linearSampler);
+    glSamplerParameteri(d.linearSampler, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glSamplerParameteri(d.linearSampler, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glSamplerParameteri(d.linearSampler, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glSamplerParameteri(d.linearSampler, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
     auto stencil = linkProgram("region_stencil.vert", "region_stencil.frag");
     if (!stencil) {
         return stencil.error();
@@ -807,6 +859,28 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     PassClock skyClock("sky");
     d.drawSky(stats, false);
     stats.passes.push_back(skyClock.finish());
+
+    // Warp stage (PA99): projector pixels fetch from the tile through the table.
+    if (d.warpFbo == 0) {
+        stats.passes.push_back(skipped("warp", "identity: planar wall, ideal projector"));
+    } else {
+        PassClock warpClock("warp");
+        glBindFramebuffer(GL_FRAMEBUFFER, d.warpFbo);
+        glViewport(0, 0, d.warpWidth, d.warpHeight);
+        glDisable(GL_DEPTH_TEST);
+        glDisable(GL_STENCIL_TEST);
+        glUseProgram(d.warpProgram);
+        glBindTextureUnit(0, d.colorTexture);
+        glBindSampler(0, d.linearSampler);
+        glBindTextureUnit(1, d.warpLut);
+        glBindVertexArray(d.emptyVao);
+        glDrawArrays(GL_TRIANGLES, 0, 3);
+        glBindVertexArray(0);
+        glBindSampler(0, 0);
+        glEnable(GL_DEPTH_TEST);
+        d.warpRendered = true;
+        stats.passes.push_back(warpClock.finish());
+    }
     d.rendered = true;
     stats.totalCpuMicros = microsSince(renderStart);
     return stats;
@@ -819,22 +893,49 @@ const RenderSettings& Renderer::settings() const {
 ImageRGBA8 Renderer::readback() {
     Impl& d = *mImpl;
     SPECULUM_CHECK(d.rendered) << "Renderer::readback: nothing rendered yet";
-    ImageRGBA8 image;
-    image.width = d.fbWidth;
-    image.height = d.fbHeight;
-    const std::size_t row = static_cast<std::size_t>(d.fbWidth) * 4;
-    std::vector<std::uint8_t> bottomUp(row * static_cast<std::size_t>(d.fbHeight));
-    glBindFramebuffer(GL_READ_FRAMEBUFFER, d.fbo);
-    glReadBuffer(GL_COLOR_ATTACHMENT0);
-    glPixelStorei(GL_PACK_ALIGNMENT, 1);
-    glReadPixels(0, 0, d.fbWidth, d.fbHeight, GL_RGBA, GL_UNSIGNED_BYTE, bottomUp.data());
-    image.pixels.resize(bottomUp.size());
-    // GL's row 0 is the bottom; images here go top to bottom.
-    for (int y = 0; y < d.fbHeight; ++y) {
-        std::memcpy(&image.pixels[static_cast<std::size_t>(y) * row],
-                    &bottomUp[static_cast<std::size_t>(d.fbHeight - 1 - y) * row], row);
+    if (d.warpFbo && d.warpRendered) {
+        return d.readPixels(d.warpFbo, d.warpWidth, d.warpHeight);
     }
-    return image;
+    return d.readPixels(d.fbo, d.fbWidth, d.fbHeight);
+}
+
+ImageRGBA8 Renderer::readbackTile() {
+    Impl& d = *mImpl;
+    SPECULUM_CHECK(d.rendered) << "Renderer::readbackTile: nothing rendered yet";
+    return d.readPixels(d.fbo, d.fbWidth, d.fbHeight);
+}
+
+void Renderer::setWarp(const calibration::WarpLut& lut) {
+    Impl& d = *mImpl;
+    SPECULUM_CHECK(lut.width > 0 && lut.height > 0 &&
+                   lut.data.size() == static_cast<std::size_t>(lut.width) * lut.height * 3)
+        << "Renderer::setWarp: table " << lut.width << "x" << lut.height << " with "
+        << lut.data.size() << " values";
+    d.releaseWarp();
+    if (lut.isIdentity()) {
+        return; // nothing to do: the pass is skipped
+    }
+    glCreateTextures(GL_TEXTURE_2D, 1, &d.warpLut);
+    glTextureStorage2D(d.warpLut, 1, GL_RGB32F, lut.width, lut.height);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
+    glTextureSubImage2D(d.warpLut, 0, 0, 0, lut.width, lut.height, GL_RGB, GL_FLOAT,
+                        lut.data.data());
+    glTextureParameteri(d.warpLut, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+    glTextureParameteri(d.warpLut, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    glCreateTextures(GL_TEXTURE_2D, 1, &d.warpColor);
+    glTextureStorage2D(d.warpColor, 1, GL_RGBA8, lut.width, lut.height);
+    glCreateFramebuffers(1, &d.warpFbo);
+    glNamedFramebufferTexture(d.warpFbo, GL_COLOR_ATTACHMENT0, d.warpColor, 0);
+    d.warpWidth = lut.width;
+    d.warpHeight = lut.height;
+}
+
+void Renderer::clearWarp() {
+    mImpl->releaseWarp();
+}
+
+bool Renderer::warpActive() const {
+    return mImpl->warpFbo != 0;
 }
 
 void Renderer::present(int windowWidth, int windowHeight) {
@@ -842,15 +943,18 @@ void Renderer::present(int windowWidth, int windowHeight) {
     if (!d.rendered) {
         return;
     }
-    glBindFramebuffer(GL_READ_FRAMEBUFFER, d.fbo);
+    const bool warped = d.warpFbo && d.warpRendered;
+    const int srcW = warped ? d.warpWidth : d.fbWidth;
+    const int srcH = warped ? d.warpHeight : d.fbHeight;
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, warped ? d.warpFbo : d.fbo);
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
     glDisable(GL_SCISSOR_TEST);
     glClearColor(0.0f, 0.0f, 0.0f, 1.0f);
     glClear(GL_COLOR_BUFFER_BIT);
     // 1:1, top-left aligned: the projector's pixel grid is the render's; never scale.
-    const int w = std::min(windowWidth, d.fbWidth);
-    const int h = std::min(windowHeight, d.fbHeight);
-    glBlitFramebuffer(0, d.fbHeight - h, w, d.fbHeight, 0, windowHeight - h, w, windowHeight,
+    const int w = std::min(windowWidth, srcW);
+    const int h = std::min(windowHeight, srcH);
+    glBlitFramebuffer(0, srcH - h, w, srcH, 0, windowHeight - h, w, windowHeight,
                       GL_COLOR_BUFFER_BIT, GL_NEAREST);
     glBindFramebuffer(GL_FRAMEBUFFER, 0);
 }

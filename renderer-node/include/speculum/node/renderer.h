@@ -4,6 +4,7 @@
 // sky (the dynamic environment map replaces that in the region-method issue).
 // Needs a current GL context (GlContext) on the calling thread.
 
+#include "speculum/calibration/warp_lut.h"
 #include "speculum/common/expected.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/image.h"
@@ -96,8 +97,18 @@ public:
     // stats.passes are "opaque" then "sky", in the order they ran.
     RenderStats render(const Frustum& frustum, int width, int height);
 
-    // Pixels of the last render, rows top to bottom.
+    // The projector's geometric warp, applied after the tile is rendered (the PA99's job).
+    // An identity table (planar wall, ideal projector) is not applied at all: the pass is
+    // skipped and the stats say so. Contract: finite table of at least 1x1.
+    void setWarp(const calibration::WarpLut& lut);
+    void clearWarp();
+    bool warpActive() const;
+
+    // Pixels of the last render as the projector shows them (warped if a warp is set), rows
+    // top to bottom.
     ImageRGBA8 readback();
+    // The rendered tile before the warp.
+    ImageRGBA8 readbackTile();
 
     // Copies the last render to the default framebuffer (window mode), 1:1.
     void present(int windowWidth, int windowHeight);
