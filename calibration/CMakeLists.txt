@@ -1,4 +1,9 @@
+find_package(OpenCV REQUIRED COMPONENTS core imgproc structured_light phase_unwrapping)
+
 file(GLOB SPECULUM_CALIBRATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 speculum_module(calibration
     SOURCES ${SPECULUM_CALIBRATION_SOURCES}
-    PUBLIC_DEPS speculum::common)
+    PUBLIC_DEPS speculum::common
+    PRIVATE_DEPS ${OpenCV_LIBS})
+# OpenCV stays out of the public headers; its include path is needed by the sources only.
+target_include_directories(speculum_calibration SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

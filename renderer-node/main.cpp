@@ -70,6 +70,7 @@ int main(int argc, char** argv) {
         return 1;
     }
     opt.secretFile = wall->resolve(wall->cluster.secretFile);
+    opt.calibrationDir = wallFile.empty() ? std::filesystem::path(".") : wallFile.parent_path();
     opt.masterHost = wall->cluster.listenAddress == "0.0.0.0" ? "127.0.0.1"
                                                                : wall->cluster.listenAddress;
     opt.masterPort = wall->cluster.port;

@@ -87,9 +87,8 @@ Mat3 toMatrix(const Normalisation& n) {
 }
 
 Mat3 inverseOf(const Normalisation& n) {
-    return Mat3{{{1.0 / n.scale, 0.0, n.centroid.x},
-                 {0.0, 1.0 / n.scale, n.centroid.y},
-                 {0.0, 0.0, 1.0}}};
+    return Mat3{
+        {{1.0 / n.scale, 0.0, n.centroid.x}, {0.0, 1.0 / n.scale, n.centroid.y}, {0.0, 0.0, 1.0}}};
 }
 
 struct DltSolution {
@@ -165,9 +164,9 @@ Expected<glm::dmat3> fitHomography(const std::vector<glm::dvec2>& src,
     double spread = std::min(nSrc.spreadRatio, nDst.spreadRatio);
     if (spread < kCollinearRatio) {
         std::ostringstream msg;
-        msg << "fitHomography: points are (nearly) collinear (spread ratio " << spread
-            << " < " << kCollinearRatio << " in the " << (nSrc.spreadRatio <= nDst.spreadRatio ? "source" : "destination")
-            << " set)";
+        msg << "fitHomography: points are (nearly) collinear (spread ratio " << spread << " < "
+            << kCollinearRatio << " in the "
+            << (nSrc.spreadRatio <= nDst.spreadRatio ? "source" : "destination") << " set)";
         return makeError(msg.str());
     }
     Mat3 tSrc = toMatrix(nSrc);

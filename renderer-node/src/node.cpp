@@ -1,5 +1,6 @@
 #include "speculum/node/node.h"
 
+#include "speculum/calibration/warp_lut.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
@@ -177,6 +178,9 @@ private:
             return renderer.error();
         }
         mRenderer = std::move(renderer.value());
+        if (auto s = loadWarp(); !s) {
+            return s;
+        }
         SceneReadyMsg ready;
         ready.sceneHash = mSceneHash;
         ready.objectCount = static_cast<std::uint32_t>(mScene.objects.size());
@@ -186,6 +190,38 @@ private:
                      need ? "uploaded" : "cached", need ? "master" : cached.string(),
                      static_cast<double>(ready.loadMicros) / 1000.0);
         return mChannel.send(ready);
+    }
+
+    // The projector's measured warp, if the wall config names one for this node.
+    Status loadWarp() {
+        std::string file;
+        for (const ProjectorConfig& p : mWall.projectors) {
+            if (p.id == mOptions.nodeId) {
+                file = p.calibration;
+            }
+        }
+        if (file.empty()) {
+            return {};
+        }
+        std::filesystem::path path(file);
+        if (path.is_relative()) {
+            path = mOptions.calibrationDir / path;
+        }
+        auto lut = calibration::readPfm(path);
+        if (!lut) {
+            return makeError("NodeSession::loadWarp: projector " + std::to_string(mOptions.nodeId) +
+                             ": " + lut.error().message);
+        }
+        if (lut->width != mWall.tileWidth || lut->height != mWall.tileHeight) {
+            return makeError("NodeSession::loadWarp: warp '" + path.string() + "' is " +
+                             std::to_string(lut->width) + "x" + std::to_string(lut->height) +
+                             ", the projector is " + std::to_string(mWall.tileWidth) + "x" +
+                             std::to_string(mWall.tileHeight));
+        }
+        mRenderer->setWarp(lut.value());
+        spdlog::info("node {}: warp '{}' {}", mOptions.nodeId, path.string(),
+                     mRenderer->warpActive() ? "applied" : "is the identity: not applied");
+        return {};
     }
 
     int frameLoop() {
@@ -278,7 +314,8 @@ private:
         std::optional<TileMsg> tile;
         if (frame.captureTile) {
             auto r0 = Clock::now();
-            ImageRGBA8 image = mRenderer->readback();
+            // The master stitches the nominal tiles; what the projector shows (warped) is local.
+            ImageRGBA8 image = mRenderer->readbackTile();
             done.passes.push_back({"readback", microsSince(r0), ""});
             if (!mOptions.writeTilesDir.empty()) {
                 auto file = mOptions.writeTilesDir /

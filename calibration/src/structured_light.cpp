@@ -1,0 +1,709 @@
+#include "speculum/calibration/structured_light.h"
+
+#include <opencv2/core.hpp>
+#include <opencv2/structured_light/graycodepattern.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+namespace speculum::calibration {
+
+namespace {
+
+constexpr double kTwoPi = 6.283185307179586476925286766559;
+constexpr int kMinPhaseSteps = 4;
+constexpr int kMinPeriod = 4;
+
+// A phase candidate disagreeing with a strong Gray bit is tolerated this close (projector px)
+// to that bit's stripe edge: the phase is accurate to ~0.1 px at the contrast we accept, and
+// the edge itself is where strong and weak meet; beyond 1 px the two really disagree.
+constexpr double kTransitionTolerance = 1.0;
+
+// The best period candidate must beat the runner-up by this many bit margins of vote: two
+// adjacent candidates differ in at least two Gray planes (the half-period plane and one above
+// it), so a correct decode wins by far more, and a tie means the bits cannot decide.
+constexpr double kMinScoreGapInMargins = 2.0;
+
+// Side of the window (camera px) over which the local fringe frequency is averaged: large
+// enough to average the phase noise of single-pixel gradients, small against the ~24 px fringe
+// so perspective changes of the scale are still followed.
+constexpr int kScaleWindow = 7;
+
+// Radius (camera px) of the box that smooths white - black before its local maximum is taken:
+// 5 x 5 cuts the noise of the maximum five-fold while blurring a projector edge by only 2 px.
+constexpr int kRangeSmoothRadius = 2;
+
+struct Captures {
+    const PatternLayout& layout;
+    const std::vector<GreyImage>& images;
+    float get(int frame, size_t i) const { return images[static_cast<size_t>(frame)].pixels[i]; }
+};
+
+bool isPowerOfTwo(int v) {
+    return v > 0 && (v & (v - 1)) == 0;
+}
+
+int bitsFor(int n) {
+    int b = 0;
+    while ((1 << b) < n) {
+        ++b;
+    }
+    return b;
+}
+
+int log2Exact(int v) {
+    int b = 0;
+    while ((1 << b) < v) {
+        ++b;
+    }
+    return b;
+}
+
+double wrapToPi(double a) {
+    while (a > kTwoPi / 2.0) {
+        a -= kTwoPi;
+    }
+    while (a <= -kTwoPi / 2.0) {
+        a += kTwoPi;
+    }
+    return a;
+}
+
+// Distance (projector px) from x to the nearest edge of Gray plane k, whose edges are the odd
+// multiples of 2^k.
+double distanceToTransition(double x, int k) {
+    double half = std::ldexp(1.0, k);
+    double period = 2.0 * half;
+    double u = std::fmod(x - half, period);
+    if (u < 0.0) {
+        u += period;
+    }
+    return std::min(u, period - u);
+}
+
+// Median of chi-square(dof) / dof (Wilson-Hilferty), to turn a median of per-pixel variance
+// estimates into a variance: the median is used because edges and mixed pixels have large
+// residuals that would dominate a mean.
+double chiSquareMedianOverDof(int dof) {
+    double a = 2.0 / (9.0 * dof);
+    return std::pow(1.0 - a, 3.0);
+}
+
+double median(std::vector<double> v) {
+    if (v.empty()) {
+        return std::numeric_limits<double>::quiet_NaN();
+    }
+    auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+    std::nth_element(v.begin(), mid, v.end());
+    return *mid;
+}
+
+struct AxisPhase {
+    std::vector<double> wrapped;   // [0, 2 pi)
+    std::vector<double> amplitude; // fringe amplitude, DN
+    std::vector<double> residualVariance;
+};
+
+AxisPhase fitPhase(const Captures& cap, int firstFrame, int steps, size_t count) {
+    AxisPhase out;
+    out.wrapped.resize(count);
+    out.amplitude.resize(count);
+    out.residualVariance.resize(count);
+    std::vector<double> cosD(static_cast<size_t>(steps));
+    std::vector<double> sinD(static_cast<size_t>(steps));
+    for (int k = 0; k < steps; ++k) {
+        cosD[static_cast<size_t>(k)] = std::cos(kTwoPi * k / steps);
+        sinD[static_cast<size_t>(k)] = std::sin(kTwoPi * k / steps);
+    }
+    std::vector<double> samples(static_cast<size_t>(steps));
+    for (size_t i = 0; i < count; ++i) {
+        double s = 0.0;
+        double c = 0.0;
+        double mean = 0.0;
+        for (int k = 0; k < steps; ++k) {
+            double v = cap.get(firstFrame + k, i);
+            samples[static_cast<size_t>(k)] = v;
+            s += v * sinD[static_cast<size_t>(k)];
+            c += v * cosD[static_cast<size_t>(k)];
+            mean += v;
+        }
+        mean /= steps;
+        double phase = std::atan2(s, c);
+        out.wrapped[i] = phase < 0.0 ? phase + kTwoPi : phase;
+        double a = 2.0 / steps;
+        out.amplitude[i] = a * std::sqrt(s * s + c * c);
+        double res2 = 0.0;
+        for (int k = 0; k < steps; ++k) {
+            size_t kk = static_cast<size_t>(k);
+            double model = mean + a * (c * cosD[kk] + s * sinD[kk]);
+            double r = samples[kk] - model;
+            res2 += r * r;
+        }
+        // Offset, cosine and sine use three degrees of freedom.
+        out.residualVariance[i] = res2 / (steps - 3);
+    }
+    return out;
+}
+
+// Projector pixels per camera pixel along the fringe's gradient, from the wrapped phase.
+std::vector<double> estimateScale(const std::vector<double>& wrapped,
+                                  const std::vector<std::uint8_t>& lit, int width, int height,
+                                  int period) {
+    size_t count = wrapped.size();
+    std::vector<double> raw(count, std::numeric_limits<double>::quiet_NaN());
+    auto idx = [width](int x, int y) {
+        return static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x);
+    };
+    std::vector<double> valid;
+    for (int y = 1; y + 1 < height; ++y) {
+        for (int x = 1; x + 1 < width; ++x) {
+            if (!lit[idx(x - 1, y)] || !lit[idx(x + 1, y)] || !lit[idx(x, y - 1)] ||
+                !lit[idx(x, y + 1)]) {
+                continue;
+            }
+            double gx = wrapToPi(wrapped[idx(x + 1, y)] - wrapped[idx(x - 1, y)]) / 2.0;
+            double gy = wrapToPi(wrapped[idx(x, y + 1)] - wrapped[idx(x, y - 1)]) / 2.0;
+            double s = std::sqrt(gx * gx + gy * gy) * period / kTwoPi;
+            raw[idx(x, y)] = s;
+            valid.push_back(s);
+        }
+    }
+    double fallback = median(valid);
+    // Box mean over the window via summed-area tables (value and count).
+    std::vector<double> sum((static_cast<size_t>(width) + 1) * (static_cast<size_t>(height) + 1));
+    std::vector<double> num(sum.size());
+    auto sidx = [width](int x, int y) {
+        return static_cast<size_t>(y) * (static_cast<size_t>(width) + 1) + static_cast<size_t>(x);
+    };
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            double v = raw[idx(x, y)];
+            bool ok = std::isfinite(v);
+            sum[sidx(x + 1, y + 1)] =
+                (ok ? v : 0.0) + sum[sidx(x, y + 1)] + sum[sidx(x + 1, y)] - sum[sidx(x, y)];
+            num[sidx(x + 1, y + 1)] =
+                (ok ? 1.0 : 0.0) + num[sidx(x, y + 1)] + num[sidx(x + 1, y)] - num[sidx(x, y)];
+        }
+    }
+    std::vector<double> out(count, fallback);
+    int r = kScaleWindow / 2;
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            int x0 = std::max(0, x - r);
+            int y0 = std::max(0, y - r);
+            int x1 = std::min(width, x + r + 1);
+            int y1 = std::min(height, y + r + 1);
+            double n =
+                num[sidx(x1, y1)] - num[sidx(x0, y1)] - num[sidx(x1, y0)] + num[sidx(x0, y0)];
+            if (n > 0.0) {
+                double s =
+                    sum[sidx(x1, y1)] - sum[sidx(x0, y1)] - sum[sidx(x1, y0)] + sum[sidx(x0, y0)];
+                out[idx(x, y)] = s / n;
+            }
+        }
+    }
+    return out;
+}
+
+// Maximum over a (2r+1)^2 window, separably (exact for a square window), clamped at borders.
+std::vector<double> maxFilter(const std::vector<double>& img, int width, int height, int r) {
+    auto idx = [width](int x, int y) {
+        return static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x);
+    };
+    std::vector<double> tmp(img.size());
+    std::vector<double> out(img.size());
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            double m = -std::numeric_limits<double>::infinity();
+            for (int i = std::max(0, x - r); i <= std::min(width - 1, x + r); ++i) {
+                m = std::max(m, img[idx(i, y)]);
+            }
+            tmp[idx(x, y)] = m;
+        }
+    }
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            double m = -std::numeric_limits<double>::infinity();
+            for (int i = std::max(0, y - r); i <= std::min(height - 1, y + r); ++i) {
+                m = std::max(m, tmp[idx(x, i)]);
+            }
+            out[idx(x, y)] = m;
+        }
+    }
+    return out;
+}
+
+// Camera noise from per-pixel phase-fit residual variances. A plain median fails on 8-bit
+// data (with N = 4 the residual is an integer combination, and at ~1 DN of noise half of them
+// are 0 or 1/4), a plain mean is pulled up by edges and specular pixels; so: the mean of those
+// below a generous cutoff set from the median (25 x the variance keeps all but ~6e-7 of
+// chi-square(1) noise, i.e. a 5 sigma cut, and drops the gross outliers).
+double estimateNoise(const std::vector<double>& variances, int dof, double floor) {
+    double med = median(variances);
+    if (!std::isfinite(med)) {
+        return floor;
+    }
+    double cutoff = 25.0 * std::max(med / chiSquareMedianOverDof(dof), floor * floor);
+    double sum = 0.0;
+    size_t n = 0;
+    for (double v : variances) {
+        if (v <= cutoff) {
+            sum += v;
+            ++n;
+        }
+    }
+    return n > 0 ? std::max(floor, std::sqrt(sum / static_cast<double>(n))) : floor;
+}
+
+// Mean over a (2r+1)^2 window (clamped at borders).
+std::vector<double> boxFilter(const std::vector<double>& img, int width, int height, int r) {
+    auto idx = [width](int x, int y) {
+        return static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x);
+    };
+    std::vector<double> tmp(img.size());
+    std::vector<double> out(img.size());
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            double s = 0.0;
+            int n = 0;
+            for (int i = std::max(0, x - r); i <= std::min(width - 1, x + r); ++i, ++n) {
+                s += img[idx(i, y)];
+            }
+            tmp[idx(x, y)] = s / n;
+        }
+    }
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            double s = 0.0;
+            int n = 0;
+            for (int i = std::max(0, y - r); i <= std::min(height - 1, y + r); ++i, ++n) {
+                s += tmp[idx(x, i)];
+            }
+            out[idx(x, y)] = s / n;
+        }
+    }
+    return out;
+}
+
+struct AxisDecode {
+    double coord = std::numeric_limits<double>::quiet_NaN();
+    double stdDev = std::numeric_limits<double>::infinity();
+    double confidence = 0.0;
+    CorrespondenceFlag flag = CorrespondenceFlag::LowContrast;
+};
+
+struct AxisSetup {
+    int extent = 0;    // projector width or height
+    int bits = 0;      // Gray planes
+    int period = 0;    // phase period
+    int steps = 0;     // phase steps
+    int lowestBit = 0; // finer planes add nothing the phase does not give
+    bool columns = true;
+};
+
+AxisDecode decodeAxis(const Captures& cap, const AxisSetup& axis, const AxisPhase& phase,
+                      double scale, size_t i, double range, double noiseSigma,
+                      const DecodeOptions& options) {
+    AxisDecode out;
+    double amplitude = phase.amplitude[i];
+    double modulation = 2.0 * amplitude / range;
+    double xf = phase.wrapped[i] / kTwoPi * axis.period;
+    // Phase noise of an N-step fit: sigma_phi = sigma_n * sqrt(2 / N) / amplitude.
+    out.stdDev = amplitude > 0.0
+                     ? axis.period / kTwoPi * noiseSigma * std::sqrt(2.0 / axis.steps) / amplitude
+                     : std::numeric_limits<double>::infinity();
+
+    // Signed, range-relative vote of each usable Gray plane (index by bit k).
+    std::vector<double> vote(static_cast<size_t>(axis.bits), 0.0);
+    std::vector<std::uint8_t> used(static_cast<size_t>(axis.bits), 0);
+    bool anyUsed = false;
+    for (int plane = 0; plane < axis.bits; ++plane) {
+        int k = axis.bits - 1 - plane;
+        if (k < axis.lowestBit) {
+            continue;
+        }
+        double stripeCamera = std::ldexp(2.0, k) / scale;
+        if (std::isfinite(scale) && scale > 0.0 && stripeCamera < options.minStripeWidth) {
+            continue;
+        }
+        int fp =
+            axis.columns ? cap.layout.grayColumn(plane, false) : cap.layout.grayRow(plane, false);
+        int fi =
+            axis.columns ? cap.layout.grayColumn(plane, true) : cap.layout.grayRow(plane, true);
+        double v = (cap.get(fp, i) - cap.get(fi, i)) / range;
+        vote[static_cast<size_t>(k)] = std::clamp(v, -1.0, 1.0);
+        used[static_cast<size_t>(k)] = 1;
+        anyUsed = true;
+    }
+
+    // Period index: the candidate whose predicted Gray bits agree best with the votes. Weak
+    // bits (near their edges) vote softly, so a period border, where one coarse plane is at its
+    // edge, is decided by the planes that are not.
+    int periods = (axis.extent + axis.period - 1) / axis.period;
+    int maxPos = (1 << axis.bits) - 1;
+    double best = -std::numeric_limits<double>::infinity();
+    double second = -std::numeric_limits<double>::infinity();
+    double bestX = xf;
+    for (int c = 0; c < periods; ++c) {
+        double x = c * axis.period + xf;
+        int pos = std::clamp(static_cast<int>(std::floor(x)), 0, maxPos);
+        int gray = pos ^ (pos >> 1);
+        double score = 0.0;
+        for (int k = 0; k < axis.bits; ++k) {
+            if (used[static_cast<size_t>(k)]) {
+                score += ((gray >> k) & 1) ? vote[static_cast<size_t>(k)]
+                                           : -vote[static_cast<size_t>(k)];
+            }
+        }
+        if (score > best) {
+            second = best;
+            best = score;
+            bestX = x;
+        } else if (score > second) {
+            second = score;
+        }
+    }
+    out.coord = bestX;
+
+    if (modulation < options.minModulation || out.stdDev > options.maxCoordinateStdDev) {
+        out.flag = CorrespondenceFlag::LowContrast;
+        return out;
+    }
+    out.flag = CorrespondenceFlag::Inconsistent;
+    if (!anyUsed || (periods > 1 && best - second < kMinScoreGapInMargins * options.bitMargin)) {
+        return out;
+    }
+    // Coarse position from the strong planes, most significant down to the first weak one:
+    // the phase must land within half a period of that interval.
+    int binary = 0;
+    int prev = 0;
+    int lowestStrong = axis.bits;
+    for (int k = axis.bits - 1; k >= 0; --k) {
+        if (!used[static_cast<size_t>(k)] ||
+            std::abs(vote[static_cast<size_t>(k)]) < options.bitMargin) {
+            break;
+        }
+        int g = vote[static_cast<size_t>(k)] > 0.0 ? 1 : 0;
+        prev ^= g;
+        binary |= prev << k;
+        lowestStrong = k;
+    }
+    if (lowestStrong < axis.bits) {
+        double lo = binary;
+        double hi = binary + std::ldexp(1.0, lowestStrong);
+        double outside = std::max({0.0, lo - bestX, bestX - hi});
+        if (outside > 0.5 * axis.period) {
+            return out;
+        }
+    }
+    // Every strong plane must agree with the chosen position away from its edges.
+    int pos = std::clamp(static_cast<int>(std::floor(bestX)), 0, maxPos);
+    int gray = pos ^ (pos >> 1);
+    for (int k = 0; k < axis.bits; ++k) {
+        double v = vote[static_cast<size_t>(k)];
+        if (!used[static_cast<size_t>(k)] || std::abs(v) < options.bitMargin) {
+            continue;
+        }
+        bool predicted = ((gray >> k) & 1) != 0;
+        if (predicted != (v > 0.0) && distanceToTransition(bestX, k) > kTransitionTolerance) {
+            return out;
+        }
+    }
+    out.flag = CorrespondenceFlag::Valid;
+    out.confidence =
+        std::min(1.0, modulation) * std::max(0.0, 1.0 - out.stdDev / options.maxCoordinateStdDev);
+    return out;
+}
+
+Status validateCaptures(const PatternLayout& layout, const std::vector<GreyImage>& captures,
+                        const char* who) {
+    if (static_cast<int>(captures.size()) != layout.count()) {
+        std::ostringstream msg;
+        msg << who << ": expected " << layout.count() << " captures (PatternLayout order), got "
+            << captures.size();
+        return makeError(msg.str());
+    }
+    const GreyImage& first = captures.front();
+    for (size_t f = 0; f < captures.size(); ++f) {
+        const GreyImage& img = captures[f];
+        if (img.width <= 0 || img.height <= 0 || img.width != first.width ||
+            img.height != first.height ||
+            img.pixels.size() != static_cast<size_t>(img.width) * static_cast<size_t>(img.height)) {
+            std::ostringstream msg;
+            msg << who << ": capture " << f << " is " << img.width << "x" << img.height << " with "
+                << img.pixels.size() << " pixels; expected all " << first.width << "x"
+                << first.height;
+            return makeError(msg.str());
+        }
+        for (size_t i = 0; i < img.pixels.size(); ++i) {
+            if (!std::isfinite(img.pixels[i])) {
+                std::ostringstream msg;
+                msg << who << ": capture " << f << " pixel " << i << " is not finite";
+                return makeError(msg.str());
+            }
+        }
+    }
+    return {};
+}
+
+GreyImage fromMat(const cv::Mat& m) {
+    GreyImage img;
+    img.width = m.cols;
+    img.height = m.rows;
+    img.pixels.resize(static_cast<size_t>(m.cols) * static_cast<size_t>(m.rows));
+    for (int y = 0; y < m.rows; ++y) {
+        const auto* row = m.ptr<std::uint8_t>(y);
+        for (int x = 0; x < m.cols; ++x) {
+            img.pixels[static_cast<size_t>(y) * static_cast<size_t>(m.cols) +
+                       static_cast<size_t>(x)] = row[x];
+        }
+    }
+    return img;
+}
+
+cv::Ptr<cv::structured_light::GrayCodePattern> makeGrayCode(const PatternConfig& config) {
+    cv::structured_light::GrayCodePattern::Params params;
+    params.width = config.projectorWidth;
+    params.height = config.projectorHeight;
+    return cv::structured_light::GrayCodePattern::create(params);
+}
+
+} // namespace
+
+const char* toString(CorrespondenceFlag flag) {
+    switch (flag) {
+    case CorrespondenceFlag::Valid:
+        return "valid";
+    case CorrespondenceFlag::LowContrast:
+        return "low contrast";
+    case CorrespondenceFlag::Saturated:
+        return "saturated";
+    case CorrespondenceFlag::Inconsistent:
+        return "inconsistent";
+    }
+    return "?";
+}
+
+Expected<PatternLayout> patternLayout(const PatternConfig& config) {
+    std::ostringstream msg;
+    msg << "patternLayout: ";
+    if (config.projectorWidth < 1 || config.projectorHeight < 1) {
+        msg << "projector size " << config.projectorWidth << "x" << config.projectorHeight
+            << " is empty";
+        return makeError(msg.str());
+    }
+    if (!isPowerOfTwo(config.phasePeriod) || config.phasePeriod < kMinPeriod ||
+        config.phasePeriod > std::min(config.projectorWidth, config.projectorHeight)) {
+        msg << "phasePeriod " << config.phasePeriod << " must be a power of two in [" << kMinPeriod
+            << ", " << std::min(config.projectorWidth, config.projectorHeight) << "]";
+        return makeError(msg.str());
+    }
+    if (config.phaseSteps < kMinPhaseSteps) {
+        msg << "phaseSteps " << config.phaseSteps << " < " << kMinPhaseSteps;
+        return makeError(msg.str());
+    }
+    PatternLayout layout;
+    layout.columnBits = bitsFor(config.projectorWidth);
+    layout.rowBits = bitsFor(config.projectorHeight);
+    layout.phaseSteps = config.phaseSteps;
+    return layout;
+}
+
+Expected<std::vector<GreyImage>> generatePatterns(const PatternConfig& config) {
+    auto layout = patternLayout(config);
+    if (!layout) {
+        return layout.error();
+    }
+    auto gray = makeGrayCode(config);
+    std::vector<cv::Mat> planes;
+    gray->generate(planes);
+    cv::Mat black;
+    cv::Mat white;
+    gray->getImagesForShadowMasks(black, white);
+    if (static_cast<int>(planes.size()) != 2 * (layout->columnBits + layout->rowBits)) {
+        std::ostringstream msg;
+        msg << "generatePatterns: OpenCV generated " << planes.size()
+            << " Gray-code planes, expected " << 2 * (layout->columnBits + layout->rowBits);
+        return makeError(msg.str());
+    }
+    std::vector<GreyImage> out;
+    out.reserve(static_cast<size_t>(layout->count()));
+    out.push_back(fromMat(white));
+    out.push_back(fromMat(black));
+    for (const auto& p : planes) {
+        out.push_back(fromMat(p));
+    }
+    int w = config.projectorWidth;
+    int h = config.projectorHeight;
+    for (int axis = 0; axis < 2; ++axis) {
+        for (int k = 0; k < config.phaseSteps; ++k) {
+            GreyImage img{w, h,
+                          std::vector<float>(static_cast<size_t>(w) * static_cast<size_t>(h))};
+            double shift = kTwoPi * k / config.phaseSteps;
+            for (int y = 0; y < h; ++y) {
+                for (int x = 0; x < w; ++x) {
+                    double t = (axis == 0 ? x : y) + 0.5;
+                    double v = 0.5 + 0.5 * std::cos(kTwoPi * t / config.phasePeriod - shift);
+                    img.pixels[static_cast<size_t>(y) * static_cast<size_t>(w) +
+                               static_cast<size_t>(x)] = static_cast<float>(std::round(255.0 * v));
+                }
+            }
+            out.push_back(std::move(img));
+        }
+    }
+    return out;
+}
+
+Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,
+                                                  const std::vector<GreyImage>& captures,
+                                                  const DecodeOptions& options) {
+    auto layout = patternLayout(config);
+    if (!layout) {
+        return Error{"decodeStructuredLight: " + layout.error().message};
+    }
+    if (Status s = validateCaptures(*layout, captures, "decodeStructuredLight"); !s) {
+        return s.error();
+    }
+    Captures cap{*layout, captures};
+    int width = captures.front().width;
+    int height = captures.front().height;
+    size_t count = static_cast<size_t>(width) * static_cast<size_t>(height);
+    int steps = config.phaseSteps;
+
+    AxisPhase phaseX = fitPhase(cap, layout->phaseColumn(0), steps, count);
+    AxisPhase phaseY = fitPhase(cap, layout->phaseRow(0), steps, count);
+
+    std::vector<double> range(count);
+    std::vector<std::uint8_t> lit(count);
+    std::vector<double> variances;
+    for (size_t i = 0; i < count; ++i) {
+        range[i] = cap.get(layout->white(), i) - cap.get(layout->black(), i);
+        bool ok = range[i] >= options.minContrast;
+        lit[i] = ok ? 1 : 0;
+        if (ok && cap.get(layout->white(), i) < options.saturationLevel) {
+            for (const AxisPhase* p : {&phaseX, &phaseY}) {
+                if (2.0 * p->amplitude[i] / range[i] >= options.minModulation) {
+                    variances.push_back(p->residualVariance[i]);
+                }
+            }
+        }
+    }
+    double noiseSigma = estimateNoise(variances, steps - 3, options.noiseFloor);
+
+    // Mixed pixels: compare with the brightest nearby range, smoothed first so that the
+    // maximum of a noisy neighbourhood is not itself noise, and allow 3 sigma of the
+    // white - black difference's noise.
+    std::vector<double> localMax = maxFilter(boxFilter(range, width, height, kRangeSmoothRadius),
+                                             width, height, options.partialLitRadius);
+    double rangeNoise = 3.0 * std::sqrt(2.0) * noiseSigma;
+
+    std::vector<double> scaleX;
+    std::vector<double> scaleY;
+    if (options.projectorPixelsPerCameraPixel > 0.0) {
+        scaleX.assign(count, options.projectorPixelsPerCameraPixel);
+        scaleY.assign(count, options.projectorPixelsPerCameraPixel);
+    } else {
+        scaleX = estimateScale(phaseX.wrapped, lit, width, height, config.phasePeriod);
+        scaleY = estimateScale(phaseY.wrapped, lit, width, height, config.phasePeriod);
+    }
+
+    int periodBits = log2Exact(config.phasePeriod);
+    // Planes below period / 4 carry nothing the phase lacks; period / 4 and period / 2 stay as
+    // they resolve which side of a period border the phase is on.
+    int lowestBit = std::max(0, periodBits - 2);
+    AxisSetup axisX{
+        config.projectorWidth, layout->columnBits, config.phasePeriod, steps, lowestBit, true};
+    AxisSetup axisY{
+        config.projectorHeight, layout->rowBits, config.phasePeriod, steps, lowestBit, false};
+
+    CorrespondenceMap map;
+    map.width = width;
+    map.height = height;
+    map.noiseSigma = noiseSigma;
+    map.pixels.resize(count);
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    for (size_t i = 0; i < count; ++i) {
+        Correspondence& out = map.pixels[i];
+        if (!lit[i] || range[i] < options.partialLitFraction * localMax[i] - rangeNoise) {
+            out.projector = glm::dvec2(nan);
+            out.flag = CorrespondenceFlag::LowContrast;
+            continue;
+        }
+        AxisDecode dx = decodeAxis(cap, axisX, phaseX, scaleX[i], i, range[i], noiseSigma, options);
+        AxisDecode dy = decodeAxis(cap, axisY, phaseY, scaleY[i], i, range[i], noiseSigma, options);
+        out.projector = glm::dvec2(dx.coord, dy.coord);
+        out.stdDev = glm::dvec2(dx.stdDev, dy.stdDev);
+        if (cap.get(layout->white(), i) >= options.saturationLevel) {
+            out.flag = CorrespondenceFlag::Saturated;
+        } else if (dx.flag == CorrespondenceFlag::LowContrast ||
+                   dy.flag == CorrespondenceFlag::LowContrast) {
+            out.flag = CorrespondenceFlag::LowContrast;
+        } else if (dx.flag == CorrespondenceFlag::Inconsistent ||
+                   dy.flag == CorrespondenceFlag::Inconsistent) {
+            out.flag = CorrespondenceFlag::Inconsistent;
+        } else {
+            out.flag = CorrespondenceFlag::Valid;
+            out.confidence = static_cast<float>(std::min(dx.confidence, dy.confidence));
+        }
+    }
+    return map;
+}
+
+Expected<OpenCvGrayCodeResult> decodeGrayCodeWithOpenCv(const PatternConfig& config,
+                                                        const std::vector<GreyImage>& captures,
+                                                        double minContrast, int whiteThreshold) {
+    auto layout = patternLayout(config);
+    if (!layout) {
+        return Error{"decodeGrayCodeWithOpenCv: " + layout.error().message};
+    }
+    if (Status s = validateCaptures(*layout, captures, "decodeGrayCodeWithOpenCv"); !s) {
+        return s.error();
+    }
+    int width = captures.front().width;
+    int height = captures.front().height;
+    auto toMat = [&](const GreyImage& img) {
+        cv::Mat m(height, width, CV_8U);
+        for (int y = 0; y < height; ++y) {
+            auto* row = m.ptr<std::uint8_t>(y);
+            for (int x = 0; x < width; ++x) {
+                row[x] = static_cast<std::uint8_t>(std::clamp(std::lround(img.at(x, y)), 0L, 255L));
+            }
+        }
+        return m;
+    };
+    std::vector<cv::Mat> planes;
+    for (int f = layout->grayColumn(0, false); f < layout->phaseColumn(0); ++f) {
+        planes.push_back(toMat(captures[static_cast<size_t>(f)]));
+    }
+    auto gray = makeGrayCode(config);
+    gray->setWhiteThreshold(static_cast<size_t>(whiteThreshold));
+    OpenCvGrayCodeResult out;
+    out.width = width;
+    out.height = height;
+    out.projector.assign(static_cast<size_t>(width) * static_cast<size_t>(height), glm::ivec2(-1));
+    out.decoded.assign(out.projector.size(), 0);
+    const GreyImage& white = captures[static_cast<size_t>(layout->white())];
+    const GreyImage& black = captures[static_cast<size_t>(layout->black())];
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            if (white.at(x, y) - black.at(x, y) < minContrast) {
+                continue;
+            }
+            ++out.triedPixels;
+            cv::Point p;
+            // getProjPixel returns true on error.
+            if (!gray->getProjPixel(planes, x, y, p)) {
+                size_t i =
+                    static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x);
+                out.projector[i] = glm::ivec2(p.x, p.y);
+                out.decoded[i] = 1;
+                ++out.decodedPixels;
+            }
+        }
+    }
+    return out;
+}
+
+} // namespace speculum::calibration

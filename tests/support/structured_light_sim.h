@@ -1,0 +1,153 @@
+#pragma once
+// A tiny synthetic camera for the structured-light tests: what a camera sees of a projector
+// pattern through a known camera-to-projector homography, with defocus, black/white levels,
+// noise and 8-bit quantisation. Deliberately simple and deterministic (seeded per frame).
+
+#include "speculum/calibration/homography.h"
+#include "speculum/calibration/structured_light.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <random>
+#include <vector>
+
+namespace speculum::test {
+
+struct SimCameraParams {
+    int width = 384;
+    int height = 288;
+    glm::dmat3 cameraToProjector{1.0};
+    double black = 10.0;     // DN where the projector shows 0 (and outside the projector)
+    double white = 240.0;    // DN where it shows 255; may exceed 255 to saturate
+    double blurSigma = 0.0;  // defocus, camera px (Gaussian)
+    double noiseSigma = 0.0; // additive Gaussian noise, DN
+    std::uint32_t seed = 1;
+    int supersample = 3; // n x n samples per camera pixel (area sampling)
+};
+
+class SimCamera {
+public:
+    explicit SimCamera(const SimCameraParams& params) : mParams(params) {
+        int n = mParams.supersample;
+        mSamples.reserve(static_cast<size_t>(mParams.width) * static_cast<size_t>(mParams.height) *
+                         static_cast<size_t>(n * n));
+        for (int v = 0; v < mParams.height; ++v) {
+            for (int u = 0; u < mParams.width; ++u) {
+                for (int sy = 0; sy < n; ++sy) {
+                    for (int sx = 0; sx < n; ++sx) {
+                        glm::dvec2 c(u + (sx + 0.5) / n, v + (sy + 0.5) / n);
+                        mSamples.push_back(
+                            calibration::applyHomography(mParams.cameraToProjector, c));
+                    }
+                }
+            }
+        }
+    }
+
+    // Where camera pixel (u, v)'s centre lands on the projector (continuous, pixel i spans
+    // [i, i + 1)): the ground truth a decoder should return.
+    glm::dvec2 truth(int u, int v) const {
+        return calibration::applyHomography(mParams.cameraToProjector,
+                                            glm::dvec2(u + 0.5, v + 0.5));
+    }
+
+    calibration::GreyImage capture(const calibration::GreyImage& pattern, int frame) const {
+        int w = mParams.width;
+        int h = mParams.height;
+        int n2 = mParams.supersample * mParams.supersample;
+        std::vector<double> img(static_cast<size_t>(w) * static_cast<size_t>(h));
+        for (size_t i = 0; i < img.size(); ++i) {
+            double sum = 0.0;
+            for (int s = 0; s < n2; ++s) {
+                sum += sampleBilinear(
+                    pattern, mSamples[i * static_cast<size_t>(n2) + static_cast<size_t>(s)]);
+            }
+            double p = sum / n2 / 255.0;
+            img[i] = mParams.black + (mParams.white - mParams.black) * p;
+        }
+        if (mParams.blurSigma > 0.0) {
+            blur(img, w, h, mParams.blurSigma);
+        }
+        std::mt19937 rng(mParams.seed * 7919u + static_cast<std::uint32_t>(frame));
+        std::normal_distribution<double> noise(0.0,
+                                               mParams.noiseSigma > 0.0 ? mParams.noiseSigma : 1.0);
+        calibration::GreyImage out{w, h, std::vector<float>(img.size())};
+        for (size_t i = 0; i < img.size(); ++i) {
+            double v = img[i] + (mParams.noiseSigma > 0.0 ? noise(rng) : 0.0);
+            out.pixels[i] = static_cast<float>(std::clamp(std::round(v), 0.0, 255.0));
+        }
+        return out;
+    }
+
+    std::vector<calibration::GreyImage>
+    captureAll(const std::vector<calibration::GreyImage>& patterns) const {
+        std::vector<calibration::GreyImage> out;
+        out.reserve(patterns.size());
+        for (size_t f = 0; f < patterns.size(); ++f) {
+            out.push_back(capture(patterns[f], static_cast<int>(f)));
+        }
+        return out;
+    }
+
+private:
+    // Bilinear between projector pixel centres, black outside: models the projector's own
+    // pixel spread (a 2 px triangle) so the sinusoid reaches the camera as a sinusoid rather
+    // than a staircase.
+    static double sampleBilinear(const calibration::GreyImage& img, glm::dvec2 p) {
+        double fx = p.x - 0.5;
+        double fy = p.y - 0.5;
+        int x0 = static_cast<int>(std::floor(fx));
+        int y0 = static_cast<int>(std::floor(fy));
+        double tx = fx - x0;
+        double ty = fy - y0;
+        auto at = [&](int x, int y) -> double {
+            if (x < 0 || y < 0 || x >= img.width || y >= img.height) {
+                return 0.0;
+            }
+            return img.at(x, y);
+        };
+        return (1 - ty) * ((1 - tx) * at(x0, y0) + tx * at(x0 + 1, y0)) +
+               ty * ((1 - tx) * at(x0, y0 + 1) + tx * at(x0 + 1, y0 + 1));
+    }
+
+    static void blur(std::vector<double>& img, int w, int h, double sigma) {
+        int r = static_cast<int>(std::ceil(4.0 * sigma));
+        std::vector<double> k(static_cast<size_t>(2 * r + 1));
+        double sum = 0.0;
+        for (int i = -r; i <= r; ++i) {
+            k[static_cast<size_t>(i + r)] = std::exp(-0.5 * i * i / (sigma * sigma));
+            sum += k[static_cast<size_t>(i + r)];
+        }
+        for (double& v : k) {
+            v /= sum;
+        }
+        std::vector<double> tmp(img.size());
+        auto idx = [w](int x, int y) {
+            return static_cast<size_t>(y) * static_cast<size_t>(w) + static_cast<size_t>(x);
+        };
+        for (int y = 0; y < h; ++y) {
+            for (int x = 0; x < w; ++x) {
+                double s = 0.0;
+                for (int i = -r; i <= r; ++i) {
+                    s += k[static_cast<size_t>(i + r)] * img[idx(std::clamp(x + i, 0, w - 1), y)];
+                }
+                tmp[idx(x, y)] = s;
+            }
+        }
+        for (int y = 0; y < h; ++y) {
+            for (int x = 0; x < w; ++x) {
+                double s = 0.0;
+                for (int i = -r; i <= r; ++i) {
+                    s += k[static_cast<size_t>(i + r)] * tmp[idx(x, std::clamp(y + i, 0, h - 1))];
+                }
+                img[idx(x, y)] = s;
+            }
+        }
+    }
+
+    SimCameraParams mParams;
+    std::vector<glm::dvec2> mSamples;
+};
+
+} // namespace speculum::test
