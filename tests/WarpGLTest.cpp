@@ -1,4 +1,5 @@
 // The warp stage (the paper's PA99 board on the GPU) and its table files.
+#include "speculum/calibration/dome_projection.h"
 #include "speculum/calibration/warp_lut.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
@@ -122,4 +123,33 @@ TEST(WarpLutTest, PfmRoundTripsAndRejectsBadFiles) {
     auto missing = calibration::readPfm(dir / "missing.pfm");
     ASSERT_FALSE(missing);
     EXPECT_NE(missing.error().message.find("missing.pfm"), std::string::npos);
+}
+
+TEST_F(WarpGLTest, DomeNodeRendersItsPatchThroughTheNominalWarp) {
+    WallConfig wall = defaultWall().scaledDown(4);
+    wall.screenType = ScreenType::Dome;
+    wall.eye = glm::dvec3(0.0, 0.1, 0.0);
+    auto dome = calibration::nominalDomeProjection(wall, 4);
+    ASSERT_TRUE(dome) << dome.error().message;
+    mRenderer->setWarp(dome->warp);
+    ASSERT_TRUE(mRenderer->warpActive()) << "a dome warp is never the identity";
+    auto stats = mRenderer->render(
+        calibration::rigFrustumToWorld(dome->rigFrustum, defaultScene().cameraAt(0.0)),
+        wall.tileWidth, wall.tileHeight);
+    EXPECT_TRUE(warpPass(stats)->ran);
+    ImageRGBA8 out = mRenderer->readback();
+    (void)writeImage(out, test::outputDir("WarpGLTest") / "dome-tile4.png");
+    EXPECT_GT(nonUniformFraction(out), 0.2);
+    // Projector pixels whose light misses the dome (below the rim) are black.
+    long blackOffDome = 0, offDome = 0;
+    for (int y = 0; y < out.height; ++y) {
+        for (int x = 0; x < out.width; ++x) {
+            if (dome->warp.at(x, y)[2] == 0.0f) {
+                ++offDome;
+                const std::uint8_t* p = out.at(x, y);
+                blackOffDome += p[0] == 0 && p[1] == 0 && p[2] == 0;
+            }
+        }
+    }
+    EXPECT_EQ(blackOffDome, offDome);
 }

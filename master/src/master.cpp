@@ -542,6 +542,11 @@ private:
                 return s;
             }
         }
+        if (mWall.screenType == ScreenType::Dome) {
+            // Dome tiles are views of curved patches: laid side by side they are no wall.
+            spdlog::info("master: dome wall: wrote {} tiles; no planar stitch", mTiles.size());
+            return {};
+        }
         auto wallImage = calibration::stitchWall(mWall, mTiles);
         if (auto s = writeImage(wallImage, mOptions.outDir / "wall.png"); !s) {
             return s;

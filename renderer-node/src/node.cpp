@@ -1,5 +1,6 @@
 #include "speculum/node/node.h"
 
+#include "speculum/calibration/dome_projection.h"
 #include "speculum/calibration/warp_lut.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
@@ -192,12 +193,27 @@ private:
         return mChannel.send(ready);
     }
 
-    // The projector's measured warp, if the wall config names one for this node.
+    // The projector's measured warp, if the wall config names one for this node; on a dome
+    // without one, the nominal warp from the projector model.
     Status loadWarp() {
         std::string file;
         for (const ProjectorConfig& p : mWall.projectors) {
             if (p.id == mOptions.nodeId) {
                 file = p.calibration;
+            }
+        }
+        if (mWall.screenType == ScreenType::Dome) {
+            auto dome = calibration::nominalDomeProjection(mWall, mOptions.nodeId);
+            if (!dome) {
+                return dome.error();
+            }
+            mDomeFrustum = dome->rigFrustum;
+            if (file.empty()) {
+                mRenderer->setWarp(dome->warp);
+                spdlog::info("node {}: dome, nominal warp ({} of {} projector pixels on the tile)",
+                             mOptions.nodeId, dome->confidentPixels,
+                             mWall.tileWidth * mWall.tileHeight);
+                return {};
             }
         }
         if (file.empty()) {
@@ -289,7 +305,9 @@ private:
         pose.yawDeg = frame.camera.yawDeg;
         pose.pitchDeg = frame.camera.pitchDeg;
         pose.rollDeg = frame.camera.rollDeg;
-        Frustum frustum = tileFrustum(mWall, mOptions.nodeId, pose);
+        Frustum frustum = mDomeFrustum
+                              ? calibration::rigFrustumToWorld(*mDomeFrustum, pose)
+                              : tileFrustum(mWall, mOptions.nodeId, pose);
         RenderStats stats = mRenderer->render(frustum, mWall.tileWidth, mWall.tileHeight);
 
         FrameDoneMsg done;
@@ -348,6 +366,7 @@ private:
     Digest mSceneHash{};
     std::uint64_t mSceneSize = 0;
     std::unique_ptr<Renderer> mRenderer;
+    std::optional<Frustum> mDomeFrustum; // dome walls: this projector's patch seen from the eye
     std::uint64_t mLastRendered = ~0ull;
 };
 
@@ -406,6 +425,20 @@ Status renderOffline(const OfflineRender& request) {
     }
     CameraPose pose = scene->cameraAt(t);
     bool whole = request.tileId < 0;
+    if (w.screenType == ScreenType::Dome) {
+        if (whole) {
+            return makeError("renderOffline: a dome wall has no single-frustum reference; "
+                             "render a tile with --tile");
+        }
+        auto dome = calibration::nominalDomeProjection(w, request.tileId);
+        if (!dome) {
+            return dome.error();
+        }
+        renderer.value()->setWarp(dome->warp);
+        (void)renderer.value()->render(calibration::rigFrustumToWorld(dome->rigFrustum, pose),
+                                       w.tileWidth, w.tileHeight);
+        return writeImage(renderer.value()->readback(), request.output);
+    }
     Frustum f = whole ? wallFrustum(w, pose) : tileFrustum(w, request.tileId, pose);
     int width = whole ? w.totalWidth() : w.tileWidth;
     int height = whole ? w.totalHeight() : w.tileHeight;
