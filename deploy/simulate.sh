@@ -52,6 +52,7 @@ if [ ! -s "$SECRET_FILE" ]; then
 fi
 
 mkdir -p "$OUT"
+rm -f "$OUT/wall.png" # a dome run writes none: never leave an old one looking current
 PORT_FILE=$(mktemp)
 rm -f "$PORT_FILE"
 PIDS=()
@@ -86,7 +87,9 @@ wait "$MASTER"
 RC=$?
 set -e
 if [ "$RC" = 0 ]; then
-    echo "simulate.sh: wrote $OUT/wall.png, $OUT/tiles/, $OUT/stats.txt"
+    WROTE="$OUT/tiles/, $OUT/stats.txt"
+    [ -f "$OUT/wall.png" ] && WROTE="$OUT/wall.png, $WROTE"
+    echo "simulate.sh: wrote $WROTE"
 else
     echo "simulate.sh: the master failed (exit $RC)" >&2
 fi
