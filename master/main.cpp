@@ -28,8 +28,8 @@ int main(int argc, char** argv) {
     app.add_option("--region", region,
                    "Environment-map region granularity: texel, block8, block16, block64, "
                    "face_box, whole_face, or full (no region: all six faces, strategy 3)")
-        ->check(CLI::IsMember({"texel", "block8", "block16", "block64", "face_box", "whole_face",
-                               "full"}));
+        ->check(CLI::IsMember(
+            {"texel", "block8", "block16", "block64", "face_box", "whole_face", "full"}));
     app.add_option("--env-res", envRes, "Cube environment map face size in texels")
         ->check(CLI::Range(16, 4096));
     bool forceEnv = false;
@@ -57,9 +57,9 @@ int main(int argc, char** argv) {
         return 0;
     }
     opt.captureLastFrame = !noCapture;
-    opt.renderToml = "[render]\nregion = \"" + region + "\"\nenv_resolution = " +
-                     std::to_string(envRes) + "\nforce_env_update = " +
-                     (forceEnv ? "true" : "false") + "\n";
+    opt.renderToml = "[render]\nregion = \"" + region +
+                     "\"\nenv_resolution = " + std::to_string(envRes) +
+                     "\nforce_env_update = " + (forceEnv ? "true" : "false") + "\n";
     std::signal(SIGINT, [](int) { speculum::master::requestStop(); });
     std::signal(SIGTERM, [](int) { speculum::master::requestStop(); });
     std::signal(SIGPIPE, SIG_IGN);

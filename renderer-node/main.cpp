@@ -36,8 +36,9 @@ int main(int argc, char** argv) {
     app.add_option("--frame", offline.frame, "With --render-reference: frame number");
     app.add_option("--out", offline.output, "With --render-reference: output image");
     std::string region = "texel";
-    app.add_option("--region", region,
-                   "With --render-reference: texel|block8|block16|block64|face_box|whole_face|full");
+    app.add_option(
+        "--region", region,
+        "With --render-reference: texel|block8|block16|block64|face_box|whole_face|full");
     app.add_option("--env-res", offline.settings.envResolution,
                    "With --render-reference: cube face size")
         ->check(CLI::Range(16, 4096));
@@ -71,8 +72,8 @@ int main(int argc, char** argv) {
     }
     opt.secretFile = wall->resolve(wall->cluster.secretFile);
     opt.calibrationDir = wallFile.empty() ? std::filesystem::path(".") : wallFile.parent_path();
-    opt.masterHost = wall->cluster.listenAddress == "0.0.0.0" ? "127.0.0.1"
-                                                               : wall->cluster.listenAddress;
+    opt.masterHost =
+        wall->cluster.listenAddress == "0.0.0.0" ? "127.0.0.1" : wall->cluster.listenAddress;
     opt.masterPort = wall->cluster.port;
     if (!master.empty()) {
         auto colon = master.rfind(':');

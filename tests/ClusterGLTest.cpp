@@ -88,10 +88,10 @@ TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
     auto portFile = dir / "port";
     std::filesystem::remove(portFile);
 
-    pid_t master = spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--frames", "10",
-                          "--scale", "4", "--out", (dir / "out").string(), "--port", "0",
-                          "--port-file", portFile.string()},
-                         dir / "master.log");
+    pid_t master =
+        spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--frames", "10", "--scale", "4",
+               "--out", (dir / "out").string(), "--port", "0", "--port-file", portFile.string()},
+              dir / "master.log");
     ASSERT_GT(master, 0);
     int port = 0;
     for (int i = 0; i < 500 && port == 0; ++i) {
@@ -150,9 +150,8 @@ TEST(ClusterGLTest, MasterNamesMissingNodesWhenTheyNeverCome) {
     std::ofstream(wallFile) << wallConfigToToml(wall);
     auto portFile = dir / "port";
     std::filesystem::remove(portFile);
-    pid_t master = spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--scale", "8",
-                          "--out", (dir / "out").string(), "--port", "0", "--port-file",
-                          portFile.string()},
+    pid_t master = spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--scale", "8", "--out",
+                          (dir / "out").string(), "--port", "0", "--port-file", portFile.string()},
                          dir / "master.log");
     int port = 0;
     for (int i = 0; i < 500 && port == 0; ++i) {

@@ -36,7 +36,8 @@ TEST(DomeProjectionTest, EveryTileMapsBackToTheSameDomePoint) {
                     continue;
                 }
                 // From the tile position back through the eye onto the dome.
-                glm::dvec4 far = rigFromClip * glm::dvec4(2.0 * t[0] - 1.0, 1.0 - 2.0 * t[1], 1.0, 1.0);
+                glm::dvec4 far =
+                    rigFromClip * glm::dvec4(2.0 * t[0] - 1.0, 1.0 - 2.0 * t[1], 1.0, 1.0);
                 glm::dvec3 dir = glm::normalize(glm::dvec3(far) / far.w - wall.eye);
                 auto fromEye = dome.intersectScreen(wall.eye, dir);
                 auto ray = projector.pixelRay(glm::dvec2(x, y));
@@ -63,9 +64,11 @@ TEST(DomeProjectionTest, CameraPoseMovesTheFrustumRigidly) {
     glm::dmat4 rigToWorld = CameraPose{glm::dvec3(0.0), camera.yawDeg, 0.0, 0.0}.rigToWorld();
     // A rig point seen by the rig frustum lands on the same clip position after the move.
     glm::dvec3 rigPoint = wall.eye + glm::dvec3(0.3, 1.5, -1.0);
-    glm::dvec3 worldPoint = camera.position + glm::dvec3(rigToWorld * glm::dvec4(rigPoint - wall.eye, 0.0));
+    glm::dvec3 worldPoint =
+        camera.position + glm::dvec3(rigToWorld * glm::dvec4(rigPoint - wall.eye, 0.0));
     glm::dvec4 a = proj->rigFrustum.projection * proj->rigFrustum.view * glm::dvec4(rigPoint, 1.0);
-    glm::dvec4 b = world.projection * world.viewRotation * glm::dvec4(worldPoint - world.eyeWorld, 1.0);
+    glm::dvec4 b =
+        world.projection * world.viewRotation * glm::dvec4(worldPoint - world.eyeWorld, 1.0);
     // Same projection of the same point, computed camera-relative: double rounding only.
     EXPECT_NEAR(a.x / a.w, b.x / b.w, 1e-12);
     EXPECT_NEAR(a.y / a.w, b.y / b.w, 1e-12);

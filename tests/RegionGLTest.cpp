@@ -142,8 +142,8 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalToFullMapTiles) {
             tilesWithMirror += mirrorInTile;
             for (RegionMode mode : modes) {
                 Result region = render(scene, mode, tile, c.camera);
-                std::string name = c.name + "-tile" + std::to_string(tile) + "-" +
-                                   node::regionModeName(mode);
+                std::string name =
+                    c.name + "-tile" + std::to_string(tile) + "-" + node::regionModeName(mode);
                 // Exact: every texel the shading pass reads with a non-zero weight was
                 // generated, so not a single pixel may differ.
                 EXPECT_TRUE(test::imagesMatch(region.image, full.image, {0, 0, 0.0}, name));

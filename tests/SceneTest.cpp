@@ -39,8 +39,8 @@ TEST(SceneTest, DefaultSceneIsBuiltInAndAnimated) {
     EXPECT_GE(s.cameraPath.size(), 2u);
     // The camera path interpolates between keyframes and clamps outside them.
     CameraPose mid = s.cameraAt(5.0);
-    EXPECT_NEAR(mid.position.x, 0.5 * (s.cameraPath[0].pose.position.x +
-                                       s.cameraPath[1].pose.position.x), 1e-12);
+    EXPECT_NEAR(mid.position.x,
+                0.5 * (s.cameraPath[0].pose.position.x + s.cameraPath[1].pose.position.x), 1e-12);
     EXPECT_EQ(s.cameraAt(1e6).position, s.cameraPath.back().pose.position);
 }
 
@@ -70,9 +70,9 @@ material = "nope"
     EXPECT_NE(errorOf("[[object]]\nname = \"o\"\nmesh = \"cube\"\nmaterial = \"m\"\n")
                   .find("object[0].mesh"),
               std::string::npos);
-    EXPECT_NE(errorOf("[sky]\ntype = \"probe\"\nprobe = \"/nonexistent/x.hdr\"\n")
-                  .find("does not exist"),
-              std::string::npos);
+    EXPECT_NE(
+        errorOf("[sky]\ntype = \"probe\"\nprobe = \"/nonexistent/x.hdr\"\n").find("does not exist"),
+        std::string::npos);
     EXPECT_NE(errorOf("[sky]\nsun_direction = [0, 0, 0]\n").find("sky.sun_direction"),
               std::string::npos);
     EXPECT_NE(errorOf("[[camera]]\ntime = 1.0\n[[camera]]\ntime = 0.5\n").find("camera[1].time"),
@@ -86,9 +86,9 @@ material = "nope"
 }
 
 TEST(SceneTest, ProceduralMeshesAreClosedAndHaveUnitNormals) {
-    for (const Mesh& m : {makeSphere(1.0f, 32, 16), makeDisk(1.0f, 0.02f, 32),
-                          makeTorus(1.0f, 0.3f, 24, 12), makeBox({1, 2, 3}, false),
-                          makeBox({4, 4, 4}, true), makeFloor({10, 10})}) {
+    for (const Mesh& m :
+         {makeSphere(1.0f, 32, 16), makeDisk(1.0f, 0.02f, 32), makeTorus(1.0f, 0.3f, 24, 12),
+          makeBox({1, 2, 3}, false), makeBox({4, 4, 4}, true), makeFloor({10, 10})}) {
         ASSERT_FALSE(m.indices.empty());
         ASSERT_EQ(m.indices.size() % 3, 0u);
         for (std::uint32_t i : m.indices) {

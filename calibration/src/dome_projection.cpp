@@ -79,8 +79,7 @@ Expected<DomeProjection> domeProjection(const WallConfig& wall, int tileId,
 }
 
 Expected<DomeProjection> nominalDomeProjection(const WallConfig& wall, int tileId) {
-    return domeProjection(wall, tileId,
-                          nominalDomeProjector(wall, makeDomeModel(wall), tileId));
+    return domeProjection(wall, tileId, nominalDomeProjector(wall, makeDomeModel(wall), tileId));
 }
 
 Frustum rigFrustumToWorld(const Frustum& rig, const CameraPose& camera) {

@@ -78,8 +78,8 @@ Expected<WarpLut> readPfm(const std::filesystem::path& file, bool bottomUp) {
     in.read(reinterpret_cast<char*>(lut.data.data()),
             static_cast<std::streamsize>(lut.data.size() * sizeof(float)));
     if (in.gcount() != static_cast<std::streamsize>(lut.data.size() * sizeof(float))) {
-        return makeError("readPfm: '" + file.string() + "' is truncated: " +
-                         std::to_string(in.gcount()) + " of " +
+        return makeError("readPfm: '" + file.string() +
+                         "' is truncated: " + std::to_string(in.gcount()) + " of " +
                          std::to_string(lut.data.size() * sizeof(float)) + " raster bytes");
     }
     if (bottomUp) {

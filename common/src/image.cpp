@@ -37,8 +37,7 @@ template <typename T>
 Expected<std::vector<T>> readPixels(const std::filesystem::path& file, OIIO::TypeDesc type,
                                     int channels, int& width, int& height, const char* what) {
     if (!std::filesystem::exists(file)) {
-        return makeError(std::string(what) + ": image file '" + file.string() +
-                         "' does not exist");
+        return makeError(std::string(what) + ": image file '" + file.string() + "' does not exist");
     }
     auto in = OIIO::ImageInput::open(file.string());
     if (!in) {
@@ -91,8 +90,8 @@ Expected<ImageRGBA8> readImageRGBA8(const std::filesystem::path& file) {
 
 Expected<ImageRGBF> readImageRGBF(const std::filesystem::path& file) {
     ImageRGBF img;
-    auto px = readPixels<float>(file, OIIO::TypeDesc::FLOAT, 3, img.width, img.height,
-                                "readImageRGBF");
+    auto px =
+        readPixels<float>(file, OIIO::TypeDesc::FLOAT, 3, img.width, img.height, "readImageRGBF");
     if (!px) {
         return px.error();
     }
@@ -141,12 +140,13 @@ double nonUniformFraction(const ImageRGBA8& image) {
     }
     std::map<std::uint32_t, long> counts;
     for (size_t i = 0; i < image.pixels.size(); i += 4) {
-        std::uint32_t key = image.pixels[i] | (image.pixels[i + 1] << 8) | (image.pixels[i + 2] << 16);
+        std::uint32_t key =
+            image.pixels[i] | (image.pixels[i + 1] << 8) | (image.pixels[i + 2] << 16);
         ++counts[key];
     }
-    auto mode = std::max_element(counts.begin(), counts.end(),
-                                 [](auto& x, auto& y) { return x.second < y.second; })
-                    ->first;
+    auto mode = std::max_element(counts.begin(), counts.end(), [](auto& x, auto& y) {
+                    return x.second < y.second;
+                })->first;
     int mr = mode & 0xff, mg = (mode >> 8) & 0xff, mb = (mode >> 16) & 0xff;
     long different = 0;
     for (size_t i = 0; i < image.pixels.size(); i += 4) {

@@ -133,7 +133,8 @@ Mesh makeBox(glm::vec3 size, bool inward) {
     Mesh m;
     glm::vec3 h = size * 0.5f;
     // Each face: normal, and two in-plane axes whose cross product is the normal.
-    const glm::vec3 normals[6] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+    const glm::vec3 normals[6] = {{1, 0, 0},  {-1, 0, 0}, {0, 1, 0},
+                                  {0, -1, 0}, {0, 0, 1},  {0, 0, -1}};
     for (const glm::vec3& n : normals) {
         glm::vec3 u = std::abs(n.y) > 0.5f ? glm::vec3(1, 0, 0) : glm::vec3(0, 1, 0);
         glm::vec3 v = glm::cross(n, u);

@@ -289,8 +289,8 @@ Status parseObject(TomlTable t, SceneObject& o, const PathResolver& resolvePath)
     std::string mesh;
     SPECULUM_TRY(t.getString("mesh", mesh));
     static const std::pair<const char*, MeshKind> kinds[] = {
-        {"sphere", MeshKind::Sphere},   {"disk", MeshKind::Disk},
-        {"torus", MeshKind::Torus},     {"box", MeshKind::Box},
+        {"sphere", MeshKind::Sphere},    {"disk", MeshKind::Disk},
+        {"torus", MeshKind::Torus},      {"box", MeshKind::Box},
         {"box_room", MeshKind::BoxRoom}, {"checker_floor", MeshKind::CheckerFloor},
         {"file", MeshKind::File}};
     bool found = false;
@@ -314,8 +314,9 @@ Status parseObject(TomlTable t, SceneObject& o, const PathResolver& resolvePath)
     SPECULUM_TRY(t.getVec3("size", s.size));
     SPECULUM_TRY(t.getInt("segments", s.segments, 3, 4096));
     SPECULUM_TRY(t.getInt("rings", s.rings, 3, 4096));
-    bool sizeOk = o.mesh.kind == MeshKind::CheckerFloor ? (s.size.x > 0 && s.size.z > 0)
-                                                        : (s.size.x > 0 && s.size.y > 0 && s.size.z > 0);
+    bool sizeOk = o.mesh.kind == MeshKind::CheckerFloor
+                      ? (s.size.x > 0 && s.size.z > 0)
+                      : (s.size.x > 0 && s.size.y > 0 && s.size.z > 0);
     if (!sizeOk) {
         return t.error(t.keyName("size") + " components must be positive");
     }
@@ -388,7 +389,8 @@ Expected<Scene> parseScene(const std::string& tomlText, const std::string& origi
         assetsDir = env;
     }
     PathResolver resolvePath = [&](const std::string& raw) {
-        std::filesystem::path p = resolver ? resolver(raw) : defaultResolve(raw, baseDir, assetsDir);
+        std::filesystem::path p =
+            resolver ? resolver(raw) : defaultResolve(raw, baseDir, assetsDir);
         scene.files.push_back({raw, p});
         return p;
     };

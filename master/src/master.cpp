@@ -191,7 +191,8 @@ private:
                 handleJoinEvent(std::move(*e));
             }
             for (Connection& c : mConnections) {
-                if (c.state == ConnState::AwaitHello && Clock::now() - c.acceptedAt > helloTimeout) {
+                if (c.state == ConnState::AwaitHello &&
+                    Clock::now() - c.acceptedAt > helloTimeout) {
                     spdlog::warn("master: {} sent no HELLO within 5 s, dropping it", c.peer);
                     closeConnection(c);
                 }
@@ -359,9 +360,9 @@ private:
                 }
             }
             spdlog::info("master: node {} {}", c.nodeId,
-                         req->needScene ? "receives the scene (" + std::to_string(mBundle.size()) +
-                                              " bytes)"
-                                        : "has the scene cached; upload skipped");
+                         req->needScene
+                             ? "receives the scene (" + std::to_string(mBundle.size()) + " bytes)"
+                             : "has the scene cached; upload skipped");
             c.state = ConnState::AwaitSceneReady;
             return;
         }
@@ -426,14 +427,16 @@ private:
         fs.frame = number;
         fs.nodes.resize(static_cast<size_t>(n));
         std::vector<Clock::time_point> doneAt(static_cast<size_t>(n));
-        std::vector<bool> done(static_cast<size_t>(n), false), tileIn(static_cast<size_t>(n), !capture);
+        std::vector<bool> done(static_cast<size_t>(n), false),
+            tileIn(static_cast<size_t>(n), !capture);
         if (capture) {
             mTiles.assign(static_cast<size_t>(n), ImageRGBA8{});
         }
         int remaining = capture ? 2 * n : n;
         auto deadline = start + std::chrono::milliseconds(mWall.cluster.frameTimeoutMs);
         while (remaining > 0) {
-            auto e = mEvents.popUntil(std::min(deadline, Clock::now() + std::chrono::milliseconds(100)));
+            auto e =
+                mEvents.popUntil(std::min(deadline, Clock::now() + std::chrono::milliseconds(100)));
             if (gStopRequested) {
                 return makeError("Cluster::frame: stop requested during frame " +
                                  std::to_string(number));
@@ -464,13 +467,14 @@ private:
                                  e->message.error().message);
             }
             Message& m = e->message.value();
-            if (auto* d = std::get_if<FrameDoneMsg>(&m); d && d->frameNumber == number &&
-                                                         !done[idx]) {
+            if (auto* d = std::get_if<FrameDoneMsg>(&m);
+                d && d->frameNumber == number && !done[idx]) {
                 done[idx] = true;
                 doneAt[idx] = e->at;
                 fs.nodes[idx].renderMs = static_cast<double>(d->renderMicros) / 1000.0;
                 for (const PassTimingMsg& p : d->passes) {
-                    fs.nodes[idx].passMs.emplace_back(p.name, static_cast<double>(p.micros) / 1000.0);
+                    fs.nodes[idx].passMs.emplace_back(p.name,
+                                                      static_cast<double>(p.micros) / 1000.0);
                     if (!p.note.empty()) {
                         fs.nodes[idx].notes.emplace_back(p.name, p.note);
                     }
@@ -587,7 +591,9 @@ private:
 
 } // namespace
 
-void requestStop() { gStopRequested = true; }
+void requestStop() {
+    gStopRequested = true;
+}
 
 int runMaster(const MasterOptions& options, RunStats* stats) {
     gStopRequested = false;

@@ -23,7 +23,9 @@ void printTable(const RunStats& stats, std::ostream& out) {
         out << " node" << n << " render/wait ms |";
     }
     out << " frame ms |   fps\n";
-    auto fixed = [&](double v, int w) { out << std::setw(w) << std::fixed << std::setprecision(1) << v; };
+    auto fixed = [&](double v, int w) {
+        out << std::setw(w) << std::fixed << std::setprecision(1) << v;
+    };
     for (const FrameStats& f : stats.frames) {
         out << std::setw(5) << f.frame << " |";
         for (const NodeFrameStats& n : f.nodes) {
@@ -117,8 +119,8 @@ void printTable(const RunStats& stats, std::ostream& out) {
     const FrameStats& last = stats.frames.back();
     for (int n = 0; n < stats.nodeCount; ++n) {
         for (const auto& [pass, why] : last.nodes[static_cast<size_t>(n)].notes) {
-            out << "  node" << n << " frame " << last.frame << ": " << pass << " not run ("
-                << why << ")\n";
+            out << "  node" << n << " frame " << last.frame << ": " << pass << " not run (" << why
+                << ")\n";
         }
     }
 }

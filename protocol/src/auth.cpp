@@ -101,8 +101,8 @@ Digest configMac(const std::string& secret, const Nonce& clientNonce, const Conf
     auto appendString = [&](const std::string& s) {
         // Length-prefixed, so moving bytes between the two strings changes the digest.
         for (int i = 0; i < 8; ++i) {
-            content.push_back(static_cast<std::uint8_t>(static_cast<std::uint64_t>(s.size()) >>
-                                                        (8 * i)));
+            content.push_back(
+                static_cast<std::uint8_t>(static_cast<std::uint64_t>(s.size()) >> (8 * i)));
         }
         content.insert(content.end(), s.begin(), s.end());
     };

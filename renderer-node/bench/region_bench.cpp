@@ -129,9 +129,9 @@ int main(int argc, char** argv) {
                                    wall.tileHeight, 0, 0, wall.tileWidth, wall.tileHeight,
                                    GL_COLOR_BUFFER_BIT, GL_NEAREST);
             glFinish();
-            double copy = std::chrono::duration<double, std::milli>(
-                              std::chrono::steady_clock::now() - t0)
-                              .count();
+            double copy =
+                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                    .count();
             if (i > 0) { // the first run compiles shaders
                 warpMs.push_back(passMs(s, "warp"));
                 copyMs.push_back(copy);

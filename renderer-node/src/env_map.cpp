@@ -270,9 +270,8 @@ void EnvProbe::fillStats(EnvStats& stats) const {
         marked += mFaceOn[f] ? mRegionTexels[f] : 0;
     }
     stats.facesSkipped = 6 - on;
-    stats.markedTexels = mSettings.region == RegionMode::Full
-                             ? static_cast<std::uint64_t>(6) * mRes * mRes
-                             : marked;
+    stats.markedTexels =
+        mSettings.region == RegionMode::Full ? static_cast<std::uint64_t>(6) * mRes * mRes : marked;
     stats.shadedTexels = mShadedTexels;
 }
 

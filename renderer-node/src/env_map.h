@@ -92,7 +92,7 @@ private:
 
     // Result of the last region identification.
     std::array<bool, 6> mFaceOn{};
-    std::array<glm::ivec4, 6> mRect{}; // x0, y0, x1, y1 inclusive
+    std::array<glm::ivec4, 6> mRect{};            // x0, y0, x1, y1 inclusive
     std::array<std::uint64_t, 6> mRegionTexels{}; // stencil texels set, per face
     double mE = 1.0;
     std::uint64_t mShadedTexels = 0;

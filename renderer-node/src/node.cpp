@@ -56,8 +56,8 @@ private:
             return makeError(std::string("NodeSession::") + what + ": " + msg.error().message);
         }
         if (auto* err = std::get_if<ErrorMsg>(&msg.value())) {
-            return makeError(std::string("NodeSession::") + what + ": the master refused: " +
-                             err->message);
+            return makeError(std::string("NodeSession::") + what +
+                             ": the master refused: " + err->message);
         }
         if (auto* t = std::get_if<T>(&msg.value())) {
             return std::move(*t);
@@ -244,8 +244,7 @@ private:
         for (;;) {
             auto msg = mChannel.receive();
             if (!msg) {
-                spdlog::error("node {}: lost the master: {}", mOptions.nodeId,
-                              msg.error().message);
+                spdlog::error("node {}: lost the master: {}", mOptions.nodeId, msg.error().message);
                 return 4;
             }
             if (auto* frame = std::get_if<FrameMsg>(&msg.value())) {
@@ -305,9 +304,8 @@ private:
         pose.yawDeg = frame.camera.yawDeg;
         pose.pitchDeg = frame.camera.pitchDeg;
         pose.rollDeg = frame.camera.rollDeg;
-        Frustum frustum = mDomeFrustum
-                              ? calibration::rigFrustumToWorld(*mDomeFrustum, pose)
-                              : tileFrustum(mWall, mOptions.nodeId, pose);
+        Frustum frustum = mDomeFrustum ? calibration::rigFrustumToWorld(*mDomeFrustum, pose)
+                                       : tileFrustum(mWall, mOptions.nodeId, pose);
         RenderStats stats = mRenderer->render(frustum, mWall.tileWidth, mWall.tileHeight);
 
         FrameDoneMsg done;
@@ -336,8 +334,8 @@ private:
             ImageRGBA8 image = mRenderer->readbackTile();
             done.passes.push_back({"readback", microsSince(r0), ""});
             if (!mOptions.writeTilesDir.empty()) {
-                auto file = mOptions.writeTilesDir /
-                            ("node" + std::to_string(mOptions.nodeId) + ".png");
+                auto file =
+                    mOptions.writeTilesDir / ("node" + std::to_string(mOptions.nodeId) + ".png");
                 if (auto s = writeImage(image, file); !s) {
                     spdlog::warn("node {}: {}", mOptions.nodeId, s.error().message);
                 }

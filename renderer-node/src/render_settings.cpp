@@ -8,9 +8,9 @@ namespace speculum::node {
 
 namespace {
 const std::pair<RegionMode, const char*> kModes[] = {
-    {RegionMode::Texel, "texel"},       {RegionMode::Block8, "block8"},
-    {RegionMode::Block16, "block16"},   {RegionMode::Block64, "block64"},
-    {RegionMode::FaceBox, "face_box"},  {RegionMode::WholeFace, "whole_face"},
+    {RegionMode::Texel, "texel"},      {RegionMode::Block8, "block8"},
+    {RegionMode::Block16, "block16"},  {RegionMode::Block64, "block64"},
+    {RegionMode::FaceBox, "face_box"}, {RegionMode::WholeFace, "whole_face"},
     {RegionMode::Full, "full"}};
 } // namespace
 

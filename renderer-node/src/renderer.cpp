@@ -161,7 +161,7 @@ struct GpuObject {
 enum class DrawFilter { All, Mirrors, NonMirrors };
 
 struct DrawOptions {
-    int mode = 0;                               // mesh.frag uMode
+    int mode = 0;                                       // mesh.frag uMode
     std::size_t exclude = static_cast<std::size_t>(-1); // the mirror whose map is being made
     const std::vector<EnvProbe*>* probes = nullptr;     // bound for mirrors in mode 0
     GLuint program = 0;                                 // another fragment stage over mesh.vert
@@ -283,7 +283,6 @@ struct Renderer::Impl {
     int fbWidth = 0;
     int fbHeight = 0;
     bool rendered = false;
-
 
     ~Impl() {
         for (auto& o : objects) {
@@ -599,13 +598,13 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
         g.model = obj.modelAt(0.0);
         g.boundsCenter = 0.5 * (glm::dvec3(built->boundsMin) + glm::dvec3(built->boundsMax));
         for (const Vertex& v : built->vertices) {
-            g.boundsRadius = std::max(g.boundsRadius,
-                                      glm::length(glm::dvec3(v.position) - g.boundsCenter));
+            g.boundsRadius =
+                std::max(g.boundsRadius, glm::length(glm::dvec3(v.position) - g.boundsCenter));
         }
         if (d.materials[material].type == MaterialType::Mirror) {
             g.mirrorSlot = static_cast<int>(d.probes.size()) + 1;
-            d.probes.push_back(std::make_unique<EnvProbe>(d.objects.size(), g.mirrorSlot,
-                                                          obj.name, settings));
+            d.probes.push_back(
+                std::make_unique<EnvProbe>(d.objects.size(), g.mirrorSlot, obj.name, settings));
             d.probeBySlot.push_back(d.probes.back().get());
         }
         d.objects.push_back(std::move(g));
@@ -727,9 +726,9 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     for (const auto& probe : d.probes) {
         const GpuObject& o = d.objects[probe->object()];
         glm::dvec3 c = glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0)) - frustum.eyeWorld;
-        double scale = std::max({glm::length(glm::dvec3(o.model[0])),
-                                 glm::length(glm::dvec3(o.model[1])),
-                                 glm::length(glm::dvec3(o.model[2]))});
+        double scale =
+            std::max({glm::length(glm::dvec3(o.model[0])), glm::length(glm::dvec3(o.model[1])),
+                      glm::length(glm::dvec3(o.model[2]))});
         if (o.mesh.indexCount == 0 || !sphereVisible(viewProjRot, c, o.boundsRadius * scale)) {
             continue;
         }
@@ -775,12 +774,12 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     // early fragment tests, so exactly its front-most fragments mark the texels they reflect.
     // Only mirror pixels cost anything here: the depth came free with the opaque pass.
     if (visible.empty()) {
-        stats.passes.push_back(skipped("region", d.probes.empty() ? "scene has no mirror"
-                                                                  : "no mirror in this tile"));
+        stats.passes.push_back(
+            skipped("region", d.probes.empty() ? "scene has no mirror" : "no mirror in this tile"));
     } else if (regionNeeded.empty()) {
-        stats.passes.push_back(skipped(
-            "region", d.settings.region == RegionMode::Full ? "region mode full: whole map"
-                                                            : "view and objects unchanged"));
+        stats.passes.push_back(skipped("region", d.settings.region == RegionMode::Full
+                                                     ? "region mode full: whole map"
+                                                     : "view and objects unchanged"));
     } else {
         PassClock clock("region");
         const GLenum none[1] = {GL_NONE};
@@ -812,25 +811,26 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
         }
         const glm::dvec3 center = glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0));
         RenderStats envDraw;
-        p->generate(d.envPrograms, center, frustum.nearPlane, frustum.farPlane, everything.h,
-                    [&](const Frustum& face) {
-                        d.updateFrame(face, d.settings.envResolution);
-                        glEnable(GL_DEPTH_TEST);
-                        glDepthFunc(GL_LESS);
-                        DrawOptions opt{2, p->object(), nullptr};
-                        d.drawObjects(face, envDraw, opt);
-                        d.drawSky(envDraw, true);
-                    },
-                    stats.env[i]);
+        p->generate(
+            d.envPrograms, center, frustum.nearPlane, frustum.farPlane, everything.h,
+            [&](const Frustum& face) {
+                d.updateFrame(face, d.settings.envResolution);
+                glEnable(GL_DEPTH_TEST);
+                glDepthFunc(GL_LESS);
+                DrawOptions opt{2, p->object(), nullptr};
+                d.drawObjects(face, envDraw, opt);
+                d.drawSky(envDraw, true);
+            },
+            stats.env[i]);
         anyGenerated = true;
     }
     if (anyGenerated) {
         stats.passes.push_back(envClock.finish());
     } else {
         stats.passes.push_back(skipped(
-            "env", visible.empty() ? (d.probes.empty() ? "scene has no mirror"
-                                                       : "no mirror in this tile")
-                                   : "region and environment unchanged"));
+            "env", visible.empty()
+                       ? (d.probes.empty() ? "scene has no mirror" : "no mirror in this tile")
+                       : "region and environment unchanged"));
     }
     for (std::size_t i = 0; i < visible.size(); ++i) {
         visible[i]->fillStats(stats.env[i]);
@@ -839,8 +839,8 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     // Mirrors, shaded from their maps (step 5), where they won the depth test.
     bindMain();
     if (visible.empty()) {
-        stats.passes.push_back(skipped("mirror", d.probes.empty() ? "scene has no mirror"
-                                                                  : "no mirror in this tile"));
+        stats.passes.push_back(
+            skipped("mirror", d.probes.empty() ? "scene has no mirror" : "no mirror in this tile"));
     } else {
         PassClock mirrorClock("mirror");
         glEnable(GL_DEPTH_TEST);

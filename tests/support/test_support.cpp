@@ -5,7 +5,9 @@
 
 namespace speculum::test {
 
-std::filesystem::path sourceDir() { return SPECULUM_SOURCE_DIR; }
+std::filesystem::path sourceDir() {
+    return SPECULUM_SOURCE_DIR;
+}
 
 std::filesystem::path sharedAssets() {
     if (const char* env = std::getenv("SPECULUM_ASSETS"); env && *env) {
@@ -31,9 +33,9 @@ std::filesystem::path outputDir(const std::string& testName) {
     ImageDiff d = compareImages(actual, expected, limits.pixelThreshold);
     std::ostringstream msg;
     msg << name << ": " << d.pixelsOverThreshold << " pixels differ by more than "
-        << limits.pixelThreshold << " (allowed " << limits.maxDifferentPixels
-        << "), mean abs diff " << d.meanAbsDiff << " (allowed " << limits.maxMeanAbsDiff
-        << "), max channel diff " << d.maxChannelDiff;
+        << limits.pixelThreshold << " (allowed " << limits.maxDifferentPixels << "), mean abs diff "
+        << d.meanAbsDiff << " (allowed " << limits.maxMeanAbsDiff << "), max channel diff "
+        << d.maxChannelDiff;
     bool ok = d.pixelsOverThreshold <= limits.maxDifferentPixels &&
               d.meanAbsDiff <= limits.maxMeanAbsDiff;
     if (ok) {

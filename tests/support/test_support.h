@@ -20,7 +20,7 @@ std::filesystem::path outputDir(const std::string& testName);
 // Compares and, if `ok` is false for the given limits, writes <name>-actual.png,
 // <name>-expected.png and <name>-diff.png into outputDir and returns a description.
 struct GoldenLimits {
-    int pixelThreshold = 0;     // channel difference that counts a pixel as different
+    int pixelThreshold = 0;      // channel difference that counts a pixel as different
     long maxDifferentPixels = 0; // how many such pixels are tolerated
     double maxMeanAbsDiff = 0.0; // mean channel difference tolerated
 };

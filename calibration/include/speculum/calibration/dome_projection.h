@@ -15,8 +15,8 @@
 namespace speculum::calibration {
 
 struct DomeProjection {
-    Frustum rigFrustum;     // rig space (no camera pose), eye at wall.eye
-    WarpLut warp;           // projector resolution
+    Frustum rigFrustum;       // rig space (no camera pose), eye at wall.eye
+    WarpLut warp;             // projector resolution
     long confidentPixels = 0; // projector pixels that land on the dome inside the tile
 };
 

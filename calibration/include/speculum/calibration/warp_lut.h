@@ -23,9 +23,7 @@ struct WarpLut {
     std::vector<float> data; // width*height*3: u, v, confidence; rows top to bottom
 
     float* at(int x, int y) { return &data[(static_cast<size_t>(y) * width + x) * 3]; }
-    const float* at(int x, int y) const {
-        return &data[(static_cast<size_t>(y) * width + x) * 3];
-    }
+    const float* at(int x, int y) const { return &data[(static_cast<size_t>(y) * width + x) * 3]; }
     // Identity for a projector whose pixels are the tile's pixels (planar wall, ideal
     // projector): such a warp is never applied, the node skips the pass.
     static WarpLut identity(int width, int height);

@@ -33,7 +33,7 @@ Expected<ImageRGBF> readImageRGBF(const std::filesystem::path& file); // HDR pro
 struct ImageDiff {
     int width = 0, height = 0;
     int maxChannelDiff = 0;
-    double meanAbsDiff = 0.0;    // over all channels of all pixels
+    double meanAbsDiff = 0.0;     // over all channels of all pixels
     long pixelsOverThreshold = 0; // pixels whose max channel diff exceeds `threshold`
     ImageRGBA8 diffImage;         // |a-b| amplified x8, alpha 255
 };

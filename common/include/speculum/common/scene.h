@@ -115,8 +115,7 @@ using PathResolver = std::function<std::filesystem::path(const std::string& raw)
 
 // Parse and validate; relative paths resolve against `baseDir`. Errors name the key.
 Expected<Scene> parseScene(const std::string& tomlText, const std::string& origin,
-                           const std::filesystem::path& baseDir,
-                           const PathResolver& resolver = {});
+                           const std::filesystem::path& baseDir, const PathResolver& resolver = {});
 Expected<Scene> loadScene(const std::filesystem::path& file);
 
 } // namespace speculum

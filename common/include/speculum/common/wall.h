@@ -58,7 +58,7 @@ struct ClusterConfig {
     std::string listenAddress = "127.0.0.1";
     int port = 7600;
     std::filesystem::path secretFile = "cluster.secret"; // relative to the wall file
-    int joinTimeoutMs = 30000;  // how long the master waits for all nodes
+    int joinTimeoutMs = 30000;                           // how long the master waits for all nodes
     int frameTimeoutMs = 60000; // how long a frame may take before a node is declared lost
     friend bool operator==(const ClusterConfig&, const ClusterConfig&) = default;
 };

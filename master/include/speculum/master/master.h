@@ -21,8 +21,8 @@ struct MasterOptions {
     int frames = 10;
     int scaleDivisor = 1; // divide every pixel size (reduced-resolution runs, tests)
     std::filesystem::path outDir = "out";
-    bool captureLastFrame = true; // tiles + stitched wall of the last frame
-    int portOverride = -1;        // -1: the wall config's port; 0: ephemeral
+    bool captureLastFrame = true;   // tiles + stitched wall of the last frame
+    int portOverride = -1;          // -1: the wall config's port; 0: ephemeral
     std::filesystem::path portFile; // write the listening port here (tests, scripts)
     std::string renderToml;         // [render] settings sent to every node (region, env res)
 };

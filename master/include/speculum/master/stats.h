@@ -11,7 +11,7 @@ namespace speculum::master {
 struct NodeFrameStats {
     double renderMs = 0.0; // node's own time from FRAME received to FRAME_DONE sent
     double waitMs = 0.0;   // from its FRAME_DONE arriving to the barrier's release
-    std::vector<std::pair<std::string, double>> passMs; // pass times the node reported
+    std::vector<std::pair<std::string, double>> passMs;     // pass times the node reported
     std::vector<std::pair<std::string, std::string>> notes; // why a pass did not run
     std::vector<std::pair<std::string, double>> metrics;    // e.g. env.e, env.faces_skipped
 };

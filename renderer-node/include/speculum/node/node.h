@@ -19,11 +19,11 @@ struct NodeOptions {
     std::string masterHost = "127.0.0.1";
     int masterPort = 7600;
     int nodeId = 0;
-    std::filesystem::path secretFile;  // from the local wall config, never the secret itself
+    std::filesystem::path secretFile; // from the local wall config, never the secret itself
     // Folder that relative [[projector]] calibration paths start from: the local wall file's
     // (each projector PC keeps its own measured warp).
     std::filesystem::path calibrationDir = ".";
-    std::filesystem::path cacheDir;    // scene bundles by content hash; empty = no cache
+    std::filesystem::path cacheDir;      // scene bundles by content hash; empty = no cache
     std::filesystem::path writeTilesDir; // also write each captured tile here, if set
     std::chrono::milliseconds connectTimeout{30000};
     bool window = false;

@@ -45,8 +45,8 @@ std::string renderSettingsToToml(const RenderSettings& settings);
 struct EnvStats {
     std::string object;
     int resolution = 0;
-    double e = 0.0;               // region texels / (6 res^2) for the chosen granularity
-    int facesSkipped = 0;         // faces with no region texel: not rendered at all
+    double e = 0.0;                 // region texels / (6 res^2) for the chosen granularity
+    int facesSkipped = 0;           // faces with no region texel: not rendered at all
     std::uint64_t markedTexels = 0; // texels in the (texel-granularity) region
     std::uint64_t shadedTexels = 0; // environment fragments actually shaded (occlusion query)
     bool regionUpdated = false;

@@ -1,0 +1,139 @@
+#pragma once
+// Simulated projector-camera rig for a dome: what a calibration camera at the dome centre sees
+// of the projectors' images, with optional, individually switched physical effects. It is the
+// ground truth the structured-light decoder and the future calibrate tool are tested against.
+//
+// Conventions: all pixel coordinates here are ProjectorModel's (pixel centres at integers, an
+// image spans [-0.5, width - 0.5]); the structured-light decoder's continuous projector
+// coordinates are these + 0.5. Projector images are linear light, 0..255 (255 = full white);
+// camera images are DN. Rig space, metres, double precision throughout.
+//
+// Physical order of a render: direct light (overlapping projectors add), interreflection,
+// camera vignetting, defocus, camera noise, exposure (gain, saturation at 255 DN, 8-bit
+// quantisation). Without the exposure effect the gain is 1 and the output is unclipped float
+// DN, so light adds exactly (two white projectors give 510).
+//
+// Determinism: a given seed gives the same rig and the same frames on every platform (own
+// splitmix/Box-Muller draws, not the standard library's implementation-defined distributions).
+// Thread use: all functions are pure; call them from any thread.
+
+#include "speculum/calibration/structured_light.h"
+#include "speculum/common/dome.h"
+#include "speculum/common/expected.h"
+#include "speculum/common/projector.h"
+#include "speculum/common/wall.h"
+
+#include <glm/glm.hpp>
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace speculum::calibration {
+
+// Each effect is on exactly when its optional holds a value; an effect that is off runs no
+// code at all. Values as in deploy/config/sim-rig.toml.
+struct RigEffects {
+    struct PoseError {
+        double rotationDeg = 0.0;  // sigma per projector axis (pitch, yaw, roll), degrees
+        double translationM = 0.0; // sigma per rig axis, metres
+    };
+    struct LensDistortion {
+        double k1 = 0.0; // per projector: k1 * U(0.5, 1.5), seeded
+        double k2 = 0.0; // per projector: k2 * U(0.5, 1.5), seeded
+    };
+    struct Defocus {
+        double sigmaPx = 0.0; // Gaussian, camera pixels
+    };
+    struct Vignetting {
+        double strength = 0.0; // gain 1 - strength * (1 - cos^4(angle off the camera axis))
+    };
+    struct CameraNoise {
+        double sigmaDn = 0.0; // additive Gaussian, DN
+    };
+    struct Exposure {
+        double gain = 1.0; // DN per (255 * linear light); then clip to 0..255 and round
+    };
+    struct Interreflection {
+        double factor = 0.0; // albedo * bounce fraction: of the dome's mean direct irradiance
+    };
+
+    std::optional<PoseError> poseError;
+    std::optional<LensDistortion> lensDistortion;
+    std::optional<Interreflection> interreflection;
+    std::optional<Vignetting> vignetting;
+    std::optional<Defocus> defocus;
+    std::optional<CameraNoise> cameraNoise;
+    std::optional<Exposure> exposure;
+
+    // TOML names of the effects that are on, in physical order (e.g. "pose_error", "defocus").
+    std::vector<std::string> enabled() const;
+};
+
+struct SimRig {
+    DomeModel dome;
+    std::vector<ProjectorModel> trueProjectors;    // what the simulation renders with
+    std::vector<ProjectorModel> nominalProjectors; // nominalDomeProjector, what a tool assumes
+    // At the dome centre, aimed at azimuth 0, elevation 45 deg (the middle of the projected
+    // front half). Pinhole plus a strong barrel term standing in for a fisheye (see makeCamera).
+    ProjectorModel camera;
+    RigEffects effects;
+    std::uint64_t seed = 1;
+};
+
+// Camera with `fovDeg` across the image width, at the dome centre (see SimRig::camera). The
+// radial term k2 = k1^2 / 2 keeps r (1 + k1 r^2 + k2 r^4) monotonic for every radius, so the
+// model never folds and every pixel has a ray. Contract: sizes >= 1, 0 < fovDeg < 180.
+ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, double fovDeg);
+
+// Parse a rig file (deploy/config/sim-rig.toml documents it) against a dome `wall`: one
+// projector per tile. Errors ("SimRig::parse (origin): ...") name the offending key; unknown
+// keys are errors; an effect whose table is absent is off; a present effect needs all its keys.
+Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin,
+                          const WallConfig& wall);
+Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall);
+
+// Camera-pixel -> (dome point, projector pixels) under the true models, computed once per rig:
+// calibration renders ~100 patterns through the same rig, each then a gather.
+struct SimMapping {
+    struct Tap {
+        int projector = 0;
+        glm::dvec2 pixel{0.0}; // true projector pixel, inside its image
+    };
+    int cameraWidth = 0;
+    int cameraHeight = 0;
+    int projectorCount = 0;
+    std::vector<glm::dvec3> domePoints;  // per camera pixel; NaN where it sees no screen
+    std::vector<std::uint32_t> tapStart; // taps of camera pixel i: [tapStart[i], tapStart[i+1])
+    std::vector<Tap> taps;
+    // Only with vignetting on: per camera pixel gain.
+    std::vector<double> vignetting;
+    // Only with interreflection on: per projector, per pixel (row-major) footprint area on the
+    // screen in m^2 (0 where any corner of the pixel misses the screen).
+    std::vector<std::vector<double>> projectorPixelArea;
+};
+
+SimMapping buildSimMapping(const SimRig& rig);
+
+// One camera frame. `projectorImages` holds one image per projector, each of that projector's
+// size (contract). `frameIndex` selects the noise stream: the same (seed, frame) gives the
+// same image. The mapping must come from this rig (contract on sizes).
+GreyImage renderCameraView(const SimRig& rig, const SimMapping& mapping,
+                           const std::vector<GreyImage>& projectorImages, int frameIndex = 0);
+// Convenience for a single frame: builds the mapping first.
+GreyImage renderCameraView(const SimRig& rig, const std::vector<GreyImage>& projectorImages,
+                           int frameIndex = 0);
+
+// Ground truth. Where the centre ray of `cameraPixel` meets the screen, which pixel of true
+// projector `projector` lights it; nullopt when the ray misses the screen or the point is
+// outside that projector's image.
+std::optional<glm::dvec2> trueProjectorPixelOfCameraPixel(const SimRig& rig, int projector,
+                                                          const glm::dvec2& cameraPixel);
+// Screen point lit by `pixel` of projector `projector`, true or nominal model; nullopt when
+// its ray leaves below the rim or the lens model has no ray for it.
+std::optional<glm::dvec3> domePointOfProjectorPixel(const SimRig& rig, int projector,
+                                                    const glm::dvec2& pixel, bool trueModel);
+
+} // namespace speculum::calibration

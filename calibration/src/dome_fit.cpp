@@ -1,0 +1,515 @@
+#include "speculum/calibration/dome_fit.h"
+
+#include "speculum/calibration/dome_projection.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <string>
+
+namespace speculum::calibration {
+
+namespace {
+
+constexpr int kParams = 12; // rotation vector (3), position (3), fx, fy, cx, cy, k1, k2
+using Params = std::array<double, kParams>;
+using Matrix = std::array<std::array<double, kParams>, kParams>;
+
+constexpr int kMinCorrespondences = 20;
+constexpr int kMaxIterations = 100;
+constexpr double kRelativeStep = 1e-10;
+constexpr double kRelativeDecrease = 1e-12;
+// Central differences on parameters of order one: truncation ~h^2 = 1e-12, rounding of
+// pixel values (~1e3 px * 1e-16) / h ~ 1e-10 px per unit; both far below what moves the fit.
+constexpr double kJacobianStep = 1e-6;
+// A measured dome point comes from triangulation against this sphere: 5% off is no
+// measurement error but a units (mm vs m) or frame mistake.
+constexpr double kDomeTolerance = 0.05;
+constexpr int kCell = 16; // residual cell size in projector pixels
+
+std::string str(double v) {
+    return std::to_string(v);
+}
+
+// Rotation by the axis-angle vector `w` (Rodrigues), as the matrix acting on column vectors.
+glm::dmat3 rotationFromVector(const glm::dvec3& w) {
+    const double angle = glm::length(w);
+    if (angle == 0.0) {
+        return glm::dmat3(1.0);
+    }
+    const glm::dvec3 k = w / angle;
+    const double c = std::cos(angle);
+    const double s = std::sin(angle);
+    glm::dmat3 r;
+    for (int i = 0; i < 3; ++i) {
+        glm::dvec3 e(0.0);
+        e[i] = 1.0;
+        r[i] = e * c + glm::cross(k, e) * s + k * glm::dot(k, e) * (1.0 - c); // column i
+    }
+    return r;
+}
+
+// The optimiser works on parameters scaled to order one (radians, dome radii, nominal focal
+// lengths), so one step size, one damping and one relative-step test fit all of them.
+struct Parameterisation {
+    glm::dmat3 rotation0;
+    double lengthScale;
+    double fScale;
+    Intrinsics intrinsics0;
+    Distortion distortion0;
+
+    Params initial(const ProjectorModel& m) const {
+        const Intrinsics& in = m.intrinsics();
+        const glm::dvec3 p = m.pose().position / lengthScale;
+        return {0.0,
+                0.0,
+                0.0,
+                p.x,
+                p.y,
+                p.z,
+                in.fx / fScale,
+                in.fy / fScale,
+                in.cx / fScale,
+                in.cy / fScale,
+                m.distortion().k1,
+                m.distortion().k2};
+    }
+    Pose pose(const Params& q) const {
+        // Relative to the initial rotation, never composed step by step: no drift away from
+        // orthonormality over the iterations.
+        return Pose{rotationFromVector(glm::dvec3(q[0], q[1], q[2])) * rotation0,
+                    glm::dvec3(q[3], q[4], q[5]) * lengthScale};
+    }
+    Intrinsics intrinsics(const Params& q) const {
+        Intrinsics in = intrinsics0;
+        in.fx = q[6] * fScale;
+        in.fy = q[7] * fScale;
+        in.cx = q[8] * fScale;
+        in.cy = q[9] * fScale;
+        return in;
+    }
+    Distortion distortion(const Params& q) const {
+        Distortion d = distortion0;
+        d.k1 = q[10];
+        d.k2 = q[11];
+        return d;
+    }
+};
+
+// Projection for the optimiser: like ProjectorModel::project, without the valid-radius test
+// (iterates may pass through models that fold; the final one is checked) and without building
+// a model per evaluation.
+struct Projector {
+    Pose pose;
+    Intrinsics in;
+    Distortion d;
+    std::optional<glm::dvec2> operator()(const glm::dvec3& world) const {
+        const glm::dvec3 c = pose.rotation * (world - pose.position);
+        if (!(c.z > 0.0)) {
+            return std::nullopt;
+        }
+        const glm::dvec2 xd = distort(glm::dvec2(c.x, c.y) / c.z, d);
+        return glm::dvec2(in.fx * xd.x + in.cx, in.fy * xd.y + in.cy);
+    }
+};
+
+// Weighted residuals, 2 per used correspondence; false when a point does not project.
+bool residuals(const Parameterisation& par, const Params& q,
+               const std::vector<Correspondence>& used, std::vector<double>& out) {
+    const Projector project{par.pose(q), par.intrinsics(q), par.distortion(q)};
+    out.resize(used.size() * 2);
+    for (size_t i = 0; i < used.size(); ++i) {
+        auto px = project(used[i].domePoint);
+        if (!px) {
+            return false;
+        }
+        const double s = std::sqrt(used[i].weight);
+        out[2 * i] = s * (px->x - used[i].projectorPixel.x);
+        out[2 * i + 1] = s * (px->y - used[i].projectorPixel.y);
+    }
+    return true;
+}
+
+double sumSquares(const std::vector<double>& r) {
+    double s = 0.0;
+    for (double v : r) {
+        s += v * v;
+    }
+    return s;
+}
+
+// Solves a x = b by Gaussian elimination with partial pivoting; nullopt when singular.
+std::optional<Params> solve(Matrix a, Params b) {
+    for (int col = 0; col < kParams; ++col) {
+        int pivot = col;
+        for (int r = col + 1; r < kParams; ++r) {
+            if (std::abs(a[r][col]) > std::abs(a[pivot][col])) {
+                pivot = r;
+            }
+        }
+        if (!(std::abs(a[pivot][col]) > 0.0)) {
+            return std::nullopt;
+        }
+        std::swap(a[col], a[pivot]);
+        std::swap(b[col], b[pivot]);
+        for (int r = col + 1; r < kParams; ++r) {
+            const double f = a[r][col] / a[col][col];
+            for (int c = col; c < kParams; ++c) {
+                a[r][c] -= f * a[col][c];
+            }
+            b[r] -= f * b[col];
+        }
+    }
+    Params x{};
+    for (int r = kParams - 1; r >= 0; --r) {
+        double s = b[r];
+        for (int c = r + 1; c < kParams; ++c) {
+            s -= a[r][c] * x[c];
+        }
+        x[r] = s / a[r][r];
+    }
+    return x;
+}
+
+double norm(const Params& p) {
+    double s = 0.0;
+    for (double v : p) {
+        s += v * v;
+    }
+    return std::sqrt(s);
+}
+
+bool finite(const glm::dvec2& v) {
+    return std::isfinite(v.x) && std::isfinite(v.y);
+}
+bool finite(const glm::dvec3& v) {
+    return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
+}
+
+// Where the model's pixel ray leaves the whole sphere (not just the screen): a correspondence
+// right at the rim still gets a residual even if the model puts it a hair below.
+std::optional<glm::dvec3> sphereHit(const DomeModel& dome, const ProjectorModel& model,
+                                    const glm::dvec2& pixel) {
+    auto ray = model.pixelRay(pixel);
+    if (!ray) {
+        return std::nullopt;
+    }
+    return dome.intersectFromInside(ray->origin, ray->direction);
+}
+
+} // namespace
+
+double reprojectionRmsPx(const ProjectorModel& model,
+                         const std::vector<Correspondence>& correspondences) {
+    double sum = 0.0;
+    double weights = 0.0;
+    for (const Correspondence& c : correspondences) {
+        if (!(c.weight > 0.0)) {
+            continue;
+        }
+        auto px = model.project(c.domePoint);
+        if (!px) {
+            return std::numeric_limits<double>::infinity();
+        }
+        const glm::dvec2 d = *px - c.projectorPixel;
+        sum += c.weight * glm::dot(d, d);
+        weights += c.weight;
+    }
+    return weights > 0.0 ? std::sqrt(sum / weights) : std::numeric_limits<double>::quiet_NaN();
+}
+
+Expected<ProjectorModel> fitProjectorModel(const std::vector<Correspondence>& correspondences,
+                                           const ProjectorModel& initial, const DomeModel& dome) {
+    const Intrinsics& in0 = initial.intrinsics();
+    std::vector<Correspondence> used;
+    for (size_t i = 0; i < correspondences.size(); ++i) {
+        const Correspondence& c = correspondences[i];
+        const std::string which = "fitProjectorModel: correspondence " + std::to_string(i);
+        if (!finite(c.projectorPixel) || !finite(c.domePoint) || !std::isfinite(c.weight)) {
+            return makeError(which + " is not finite");
+        }
+        if (c.weight < 0.0) {
+            return makeError(which + " has negative weight " + str(c.weight));
+        }
+        if (c.weight == 0.0) {
+            continue;
+        }
+        if (!initial.contains(c.projectorPixel)) {
+            return makeError(which + " has projector pixel (" + str(c.projectorPixel.x) + ", " +
+                             str(c.projectorPixel.y) + ") outside the " +
+                             std::to_string(in0.width) + "x" + std::to_string(in0.height) +
+                             " image");
+        }
+        const double r = glm::length(c.domePoint - dome.center);
+        if (std::abs(r - dome.radius) > kDomeTolerance * dome.radius) {
+            return makeError(which + " is " + str(r) + " m from the dome centre, radius " +
+                             str(dome.radius) + " m (units or frame mistake?)");
+        }
+        used.push_back(c);
+    }
+    if (used.size() < static_cast<size_t>(kMinCorrespondences)) {
+        return makeError("fitProjectorModel: " + std::to_string(used.size()) +
+                         " correspondences with positive weight, need at least " +
+                         std::to_string(kMinCorrespondences));
+    }
+
+    double totalWeight = 0.0;
+    for (const Correspondence& c : used) {
+        totalWeight += c.weight;
+    }
+    const Parameterisation par{initial.pose().rotation, dome.radius, 0.5 * (in0.fx + in0.fy), in0,
+                               initial.distortion()};
+    Params q = par.initial(initial);
+    std::vector<double> r;
+    if (!residuals(par, q, used, r)) {
+        return makeError("fitProjectorModel: a dome point is behind the initial projector");
+    }
+    double cost = sumSquares(r);
+
+    const size_t m = r.size();
+    std::vector<std::array<double, kParams>> jac(m);
+    std::vector<double> rPlus;
+    std::vector<double> rMinus;
+    double lambda = 1e-3;
+    bool converged = cost == 0.0;
+    for (int iteration = 0; iteration < kMaxIterations && !converged; ++iteration) {
+        for (int k = 0; k < kParams; ++k) {
+            Params qp = q;
+            Params qm = q;
+            qp[k] += kJacobianStep;
+            qm[k] -= kJacobianStep;
+            if (!residuals(par, qp, used, rPlus) || !residuals(par, qm, used, rMinus)) {
+                return makeError("fitProjectorModel: a dome point crosses behind the projector "
+                                 "during the fit (initial model too far off?)");
+            }
+            for (size_t i = 0; i < m; ++i) {
+                jac[i][k] = (rPlus[i] - rMinus[i]) / (2.0 * kJacobianStep);
+            }
+        }
+        Matrix jtj{};
+        Params jtr{};
+        for (size_t i = 0; i < m; ++i) {
+            for (int a = 0; a < kParams; ++a) {
+                jtr[a] += jac[i][a] * r[i];
+                for (int b = 0; b < kParams; ++b) {
+                    jtj[a][b] += jac[i][a] * jac[i][b];
+                }
+            }
+        }
+        // Damped until a step lowers the cost; each trial counts towards the cap.
+        for (; iteration < kMaxIterations; ++iteration) {
+            Matrix damped = jtj;
+            for (int a = 0; a < kParams; ++a) {
+                damped[a][a] += lambda * jtj[a][a];
+            }
+            Params rhs;
+            for (int a = 0; a < kParams; ++a) {
+                rhs[a] = -jtr[a];
+            }
+            auto step = solve(damped, rhs);
+            if (!step) {
+                return makeError("fitProjectorModel: normal equations are singular (the "
+                                 "correspondences do not constrain the model)");
+            }
+            Params next = q;
+            for (int a = 0; a < kParams; ++a) {
+                next[a] += (*step)[a];
+            }
+            // The parameters are of order one (focal lengths are), so the relative test is
+            // well defined even where the rotation vector is still zero.
+            const bool tinyStep = norm(*step) < kRelativeStep * norm(q);
+            std::vector<double> rNext;
+            const bool projects = residuals(par, next, used, rNext);
+            const double nextCost = projects ? sumSquares(rNext) : HUGE_VAL;
+            if (nextCost < cost) {
+                const bool tinyDecrease = cost - nextCost < kRelativeDecrease * cost;
+                q = next;
+                r = std::move(rNext);
+                cost = nextCost;
+                lambda = std::max(lambda * 0.1, 1e-12);
+                converged = tinyStep || tinyDecrease || cost == 0.0;
+                break;
+            }
+            if (tinyStep) {
+                // Even a vanishing step cannot lower the cost: the minimum, to rounding.
+                converged = true;
+                break;
+            }
+            lambda *= 10.0;
+        }
+    }
+    if (!converged) {
+        return makeError("fitProjectorModel: no convergence in " + std::to_string(kMaxIterations) +
+                         " iterations (rms " + str(std::sqrt(cost / totalWeight)) +
+                         " px weighted)");
+    }
+    const Intrinsics in = par.intrinsics(q);
+    if (!(in.fx > 0.0) || !(in.fy > 0.0)) {
+        return makeError("fitProjectorModel: fitted focal length not positive");
+    }
+    ProjectorModel fitted(in, par.distortion(q), par.pose(q));
+    for (const Correspondence& c : used) {
+        if (!fitted.project(c.domePoint)) {
+            return makeError("fitProjectorModel: fitted distortion (k1 " +
+                             str(fitted.distortion().k1) + ", k2 " + str(fitted.distortion().k2) +
+                             ") folds back inside the data");
+        }
+    }
+    return fitted;
+}
+
+Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
+                              const std::vector<Correspondence>& correspondences,
+                              const ProjectorModel& initial) {
+    SPECULUM_CHECK(wall.screenType == ScreenType::Dome) << "fitDomeWarp: not a dome wall";
+    const DomeModel dome = makeDomeModel(wall);
+    auto fitted = fitProjectorModel(correspondences, initial, dome);
+    if (!fitted) {
+        return makeError("fitDomeWarp: tile " + std::to_string(tileId) + ": " +
+                         fitted.error().message);
+    }
+    const ProjectorModel& model = *fitted;
+    auto projection = domeProjection(wall, tileId, model);
+    if (!projection) {
+        return makeError("fitDomeWarp: " + projection.error().message);
+    }
+
+    // Residual offsets, weighted-averaged per cell.
+    const int w = wall.tileWidth;
+    const int h = wall.tileHeight;
+    const int cellsX = (w + kCell - 1) / kCell;
+    const int cellsY = (h + kCell - 1) / kCell;
+    const size_t cellCount = static_cast<size_t>(cellsX) * cellsY;
+    std::vector<glm::dvec3> offset(cellCount, glm::dvec3(0.0));
+    std::vector<double> weight(cellCount, 0.0);
+    for (const Correspondence& c : correspondences) {
+        if (!(c.weight > 0.0)) {
+            continue;
+        }
+        auto p = sphereHit(dome, model, c.projectorPixel);
+        if (!p) {
+            continue; // the model cannot say where this pixel lands: no residual to learn
+        }
+        // contains() held (fitProjectorModel checked), so the cell is in range after clamping
+        // the -0.5 border into the first cell.
+        const int cx =
+            std::clamp(int(std::floor((c.projectorPixel.x + 0.5) / kCell)), 0, cellsX - 1);
+        const int cy =
+            std::clamp(int(std::floor((c.projectorPixel.y + 0.5) / kCell)), 0, cellsY - 1);
+        const size_t k = static_cast<size_t>(cy) * cellsX + cx;
+        offset[k] += c.weight * (c.domePoint - *p);
+        weight[k] += c.weight;
+    }
+    // Distance (in cells, Chebyshev) to the nearest cell with data; -1 = not reached yet.
+    std::vector<int> distance(cellCount, -1);
+    for (size_t k = 0; k < cellCount; ++k) {
+        if (weight[k] > 0.0) {
+            offset[k] /= weight[k];
+            distance[k] = 0;
+        }
+    }
+    // Fill outwards ring by ring with the mean of the already-filled neighbours, so the
+    // bilinear upsampling has a value everywhere and the confidence test a distance.
+    for (int ring = 1;; ++ring) {
+        std::vector<size_t> filled;
+        std::vector<glm::dvec3> values;
+        for (int y = 0; y < cellsY; ++y) {
+            for (int x = 0; x < cellsX; ++x) {
+                const size_t k = static_cast<size_t>(y) * cellsX + x;
+                if (distance[k] >= 0) {
+                    continue;
+                }
+                glm::dvec3 sum(0.0);
+                int n = 0;
+                for (int dy = -1; dy <= 1; ++dy) {
+                    for (int dx = -1; dx <= 1; ++dx) {
+                        const int nx = x + dx;
+                        const int ny = y + dy;
+                        if (nx < 0 || ny < 0 || nx >= cellsX || ny >= cellsY) {
+                            continue;
+                        }
+                        const size_t nk = static_cast<size_t>(ny) * cellsX + nx;
+                        if (distance[nk] >= 0 && distance[nk] < ring) {
+                            sum += offset[nk];
+                            ++n;
+                        }
+                    }
+                }
+                if (n > 0) {
+                    filled.push_back(k);
+                    values.push_back(sum / double(n));
+                }
+            }
+        }
+        if (filled.empty()) {
+            break; // everything reached (or no data at all: offsets stay zero)
+        }
+        for (size_t i = 0; i < filled.size(); ++i) {
+            offset[filled[i]] = values[i];
+            distance[filled[i]] = ring;
+        }
+    }
+    auto cellOffset = [&](int x, int y) { return offset[static_cast<size_t>(y) * cellsX + x]; };
+    // Bilinear between cell centres, clamped at the outer half cells.
+    auto offsetAt = [&](int px, int py) {
+        const double fx = std::clamp((px + 0.5) / kCell - 0.5, 0.0, double(cellsX - 1));
+        const double fy = std::clamp((py + 0.5) / kCell - 0.5, 0.0, double(cellsY - 1));
+        const int x0 = std::min(int(fx), cellsX - 1);
+        const int y0 = std::min(int(fy), cellsY - 1);
+        const int x1 = std::min(x0 + 1, cellsX - 1);
+        const int y1 = std::min(y0 + 1, cellsY - 1);
+        const double tx = fx - x0;
+        const double ty = fy - y0;
+        return (1.0 - ty) * ((1.0 - tx) * cellOffset(x0, y0) + tx * cellOffset(x1, y0)) +
+               ty * ((1.0 - tx) * cellOffset(x0, y1) + tx * cellOffset(x1, y1));
+    };
+
+    DomeFit out{model, reprojectionRmsPx(model, correspondences), std::move(projection->warp),
+                projection->rigFrustum, 0};
+    const glm::dmat4 clipFromRig = out.rigFrustum.projection * out.rigFrustum.view;
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (int y = 0; y < h; ++y) {
+        for (int x = 0; x < w; ++x) {
+            float* t = out.warp.at(x, y);
+            t[0] = t[1] = nan;
+            t[2] = 0.0f;
+            auto ray = model.pixelRay(glm::dvec2(x, y));
+            if (!ray) {
+                continue;
+            }
+            auto p = dome.intersectScreen(ray->origin, ray->direction);
+            if (!p) {
+                continue; // off the dome: black, as domeProjection
+            }
+            // Back onto the sphere: the offsets are chords between nearby dome points, their
+            // average is a hair inside it.
+            const glm::dvec3 q =
+                dome.center + dome.radius * glm::normalize(*p + offsetAt(x, y) - dome.center);
+            if (!dome.onScreen(q)) {
+                continue;
+            }
+            const glm::dvec4 clip = clipFromRig * glm::dvec4(q, 1.0);
+            if (!(clip.w > 0.0)) {
+                continue;
+            }
+            const double u = 0.5 * (clip.x / clip.w + 1.0);
+            const double v = 0.5 * (1.0 - clip.y / clip.w);
+            t[0] = static_cast<float>(u);
+            t[1] = static_cast<float>(v);
+            // The same edge allowance as domeProjection: the frustum bounds a sampled patch.
+            constexpr double kEdge = 1e-3;
+            const bool inside = u > -kEdge && u < 1.0 + kEdge && v > -kEdge && v < 1.0 + kEdge;
+            const int cx = std::min(x / kCell, cellsX - 1);
+            const int cy = std::min(y / kCell, cellsY - 1);
+            const int d = distance[static_cast<size_t>(cy) * cellsX + cx];
+            const bool supported = d >= 0 && d <= 1;
+            t[2] = inside && supported ? 1.0f : 0.0f;
+            out.confidentPixels += inside && supported;
+        }
+    }
+    return out;
+}
+
+} // namespace speculum::calibration

@@ -1,0 +1,681 @@
+#include "speculum/calibration/wall_sim.h"
+
+// toml++ is installed as a shared library; its CMake target passes these to its users, but it
+// is a private dependency of speculum_common, so say the same here (it links through common).
+#ifndef TOML_HEADER_ONLY
+#define TOML_HEADER_ONLY 0
+#endif
+#ifndef TOML_SHARED_LIB
+#define TOML_SHARED_LIB 1
+#endif
+#include <toml++/toml.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <numbers>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+namespace speculum::calibration {
+
+namespace {
+
+// Independent random streams per purpose and projector, so switching one effect on or off does
+// not change what the others draw.
+enum class Stream : std::uint64_t { Pose = 1, Lens = 2, Noise = 3 };
+
+std::uint64_t splitmix64(std::uint64_t x) {
+    x += 0x9e3779b97f4a7c15ull;
+    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+    x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+    return x ^ (x >> 31);
+}
+
+// Portable draws: std::normal_distribution's algorithm differs between standard libraries.
+class Rng {
+public:
+    Rng(std::uint64_t seed, Stream stream, std::uint64_t index)
+        : mEngine(splitmix64(splitmix64(seed ^ splitmix64(static_cast<std::uint64_t>(stream))) ^
+                             index)) {}
+
+    // (0, 1]: never 0, so log() below is finite.
+    double uniform() { return (static_cast<double>(mEngine() >> 11) + 1.0) * 0x1.0p-53; }
+
+    double normal() {
+        if (mHaveSpare) {
+            mHaveSpare = false;
+            return mSpare;
+        }
+        const double r = std::sqrt(-2.0 * std::log(uniform()));
+        const double a = 2.0 * std::numbers::pi * uniform();
+        mSpare = r * std::sin(a);
+        mHaveSpare = true;
+        return r * std::cos(a);
+    }
+
+private:
+    std::mt19937_64 mEngine;
+    double mSpare = 0.0;
+    bool mHaveSpare = false;
+};
+
+// Rodrigues: rotation by |w| radians about w.
+glm::dmat3 rotationFromVector(const glm::dvec3& w) {
+    const double angle = glm::length(w);
+    if (angle == 0.0) {
+        return glm::dmat3(1.0);
+    }
+    const glm::dvec3 k = w / angle;
+    const glm::dmat3 kx(0.0, k.z, -k.y, -k.z, 0.0, k.x, k.y, -k.x, 0.0); // column-major
+    return glm::dmat3(1.0) + std::sin(angle) * kx + (1.0 - std::cos(angle)) * (kx * kx);
+}
+
+std::string formatNumber(double v) {
+    std::ostringstream s;
+    s.precision(17);
+    s << v;
+    return s.str();
+}
+
+const char* typeName(const toml::node& node) {
+    switch (node.type()) {
+    case toml::node_type::table:
+        return "a table";
+    case toml::node_type::array:
+        return "an array";
+    case toml::node_type::string:
+        return "a string";
+    case toml::node_type::integer:
+        return "an integer";
+    case toml::node_type::floating_point:
+        return "a floating-point number";
+    case toml::node_type::boolean:
+        return "a boolean";
+    default:
+        return "a date or time";
+    }
+}
+
+class RigError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+class RigParser {
+public:
+    explicit RigParser(std::string origin) : mOrigin(std::move(origin)) {}
+
+    [[noreturn]] void fail(const std::string& message) const {
+        throw RigError("SimRig::parse (" + mOrigin + "): " + message);
+    }
+
+    void checkKeys(const toml::table& t, const std::string& prefix,
+                   std::initializer_list<std::string_view> allowed) const {
+        for (auto&& [key, node] : t) {
+            (void)node;
+            if (std::find(allowed.begin(), allowed.end(), key.str()) == allowed.end()) {
+                fail("unknown key '" + join(prefix, key.str()) + "'");
+            }
+        }
+    }
+
+    const toml::table* subTable(const toml::table& t, std::string_view key,
+                                const std::string& prefix) const {
+        const toml::node* node = t.get(key);
+        if (!node) {
+            return nullptr;
+        }
+        if (!node->is_table()) {
+            fail(join(prefix, key) + " must be a table, got " + typeName(*node));
+        }
+        return node->as_table();
+    }
+
+    std::optional<std::int64_t> integer(const toml::table& t, const std::string& prefix,
+                                        std::string_view key, std::int64_t minValue,
+                                        std::int64_t maxValue) const {
+        const toml::node* node = t.get(key);
+        if (!node) {
+            return std::nullopt;
+        }
+        const std::string name = join(prefix, key);
+        if (!node->is_integer()) {
+            fail(name + " must be an integer, got " + typeName(*node));
+        }
+        const std::int64_t v = node->as_integer()->get();
+        if (v < minValue || v > maxValue) {
+            fail(name + " = " + std::to_string(v) + " must be in " + std::to_string(minValue) +
+                 ".." + std::to_string(maxValue));
+        }
+        return v;
+    }
+
+    // A present effect needs every key: half a table is more likely a typo than a wish for a
+    // default.
+    double number(const toml::table& t, const std::string& prefix, std::string_view key,
+                  double minValue, double maxValue, bool minExclusive,
+                  std::optional<double> fallback = std::nullopt) const {
+        const std::string name = join(prefix, key);
+        const toml::node* node = t.get(key);
+        if (!node) {
+            if (fallback) {
+                return *fallback;
+            }
+            fail(name + " is missing (an effect's table needs all its keys)");
+        }
+        double v = 0.0;
+        if (node->is_floating_point()) {
+            v = node->as_floating_point()->get();
+        } else if (node->is_integer()) {
+            v = static_cast<double>(node->as_integer()->get());
+        } else {
+            fail(name + " must be a number, got " + typeName(*node));
+        }
+        if (!std::isfinite(v)) {
+            fail(name + " = " + formatNumber(v) + " must be finite");
+        }
+        const bool low = minExclusive ? !(v > minValue) : !(v >= minValue);
+        if (low || v > maxValue) {
+            fail(name + " = " + formatNumber(v) + " must be in " + (minExclusive ? "(" : "[") +
+                 formatNumber(minValue) + ", " + formatNumber(maxValue) + "]");
+        }
+        return v;
+    }
+
+private:
+    static std::string join(const std::string& prefix, std::string_view key) {
+        return prefix.empty() ? std::string(key) : prefix + "." + std::string(key);
+    }
+
+    std::string mOrigin;
+};
+
+struct CameraSettings {
+    int width = 1024;
+    int height = 1024;
+    double fovDeg = 150.0;
+};
+
+SimRig parseRoot(const toml::table& root, const std::string& origin, const WallConfig& wall) {
+    RigParser p(origin);
+    if (wall.screenType != ScreenType::Dome) {
+        p.fail("the wall's screen.type must be \"dome\" for a dome rig");
+    }
+    p.checkKeys(root, "", {"rig", "camera", "effects"});
+
+    std::uint64_t seed = 1;
+    if (const toml::table* t = p.subTable(root, "rig", "")) {
+        p.checkKeys(*t, "rig", {"seed"});
+        if (auto v = p.integer(*t, "rig", "seed", 0, std::numeric_limits<std::int64_t>::max())) {
+            seed = static_cast<std::uint64_t>(*v);
+        }
+    }
+
+    CameraSettings cam;
+    if (const toml::table* t = p.subTable(root, "camera", "")) {
+        p.checkKeys(*t, "camera", {"width", "height", "fov_deg"});
+        if (auto v = p.integer(*t, "camera", "width", 1, 16384)) {
+            cam.width = static_cast<int>(*v);
+        }
+        if (auto v = p.integer(*t, "camera", "height", 1, 16384)) {
+            cam.height = static_cast<int>(*v);
+        }
+        // Beyond ~170 deg a pinhole's tan() makes the model useless at the border.
+        cam.fovDeg = p.number(*t, "camera", "fov_deg", 1.0, 170.0, false, cam.fovDeg);
+    }
+
+    RigEffects fx;
+    if (const toml::table* e = p.subTable(root, "effects", "")) {
+        p.checkKeys(*e, "effects",
+                    {"pose_error", "lens_distortion", "defocus", "vignetting", "camera_noise",
+                     "exposure", "interreflection"});
+        if (const toml::table* t = p.subTable(*e, "pose_error", "effects")) {
+            const std::string pre = "effects.pose_error";
+            p.checkKeys(*t, pre, {"rotation_deg", "translation_m"});
+            // Larger errors are not "calibration errors" any more but a different rig.
+            fx.poseError = RigEffects::PoseError{
+                p.number(*t, pre, "rotation_deg", 0.0, 10.0, false),
+                p.number(*t, pre, "translation_m", 0.0, 0.1 * wall.dome.radius, false)};
+        }
+        if (const toml::table* t = p.subTable(*e, "lens_distortion", "effects")) {
+            const std::string pre = "effects.lens_distortion";
+            p.checkKeys(*t, pre, {"k1", "k2"});
+            fx.lensDistortion =
+                RigEffects::LensDistortion{p.number(*t, pre, "k1", -1.0, 1.0, false),
+                                           p.number(*t, pre, "k2", -1.0, 1.0, false)};
+        }
+        if (const toml::table* t = p.subTable(*e, "interreflection", "effects")) {
+            const std::string pre = "effects.interreflection";
+            p.checkKeys(*t, pre, {"factor"});
+            // Below 1: a bounce that returns all the light would never converge.
+            fx.interreflection =
+                RigEffects::Interreflection{p.number(*t, pre, "factor", 0.0, 0.99, true)};
+        }
+        if (const toml::table* t = p.subTable(*e, "vignetting", "effects")) {
+            const std::string pre = "effects.vignetting";
+            p.checkKeys(*t, pre, {"strength"});
+            fx.vignetting = RigEffects::Vignetting{p.number(*t, pre, "strength", 0.0, 1.0, true)};
+        }
+        if (const toml::table* t = p.subTable(*e, "defocus", "effects")) {
+            const std::string pre = "effects.defocus";
+            p.checkKeys(*t, pre, {"sigma_px"});
+            // The kernel is 8 sigma wide; more than 50 px is a lens cap, not a defocus.
+            fx.defocus = RigEffects::Defocus{p.number(*t, pre, "sigma_px", 0.0, 50.0, true)};
+        }
+        if (const toml::table* t = p.subTable(*e, "camera_noise", "effects")) {
+            const std::string pre = "effects.camera_noise";
+            p.checkKeys(*t, pre, {"sigma_dn"});
+            fx.cameraNoise =
+                RigEffects::CameraNoise{p.number(*t, pre, "sigma_dn", 0.0, 255.0, true)};
+        }
+        if (const toml::table* t = p.subTable(*e, "exposure", "effects")) {
+            const std::string pre = "effects.exposure";
+            p.checkKeys(*t, pre, {"gain"});
+            fx.exposure = RigEffects::Exposure{p.number(*t, pre, "gain", 0.0, 100.0, true)};
+        }
+    }
+
+    const DomeModel dome = makeDomeModel(wall);
+    std::vector<ProjectorModel> nominal;
+    std::vector<ProjectorModel> truth;
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        const ProjectorModel n = nominalDomeProjector(wall, dome, id);
+        nominal.push_back(n);
+        Pose pose = n.pose();
+        Distortion dist = n.distortion();
+        if (fx.poseError) {
+            Rng rng(seed, Stream::Pose, static_cast<std::uint64_t>(id));
+            const double s = fx.poseError->rotationDeg * std::numbers::pi / 180.0;
+            const glm::dvec3 w(s * rng.normal(), s * rng.normal(), s * rng.normal());
+            // The rotation error is about the projector's own axes, hence applied after the
+            // world -> camera rotation.
+            pose.rotation = rotationFromVector(w) * pose.rotation;
+            const double t = fx.poseError->translationM;
+            pose.position += glm::dvec3(t * rng.normal(), t * rng.normal(), t * rng.normal());
+            // Projection from outside the sphere breaks the dome model's ray intersection.
+            if (glm::length(pose.position - dome.center) >= 0.95 * dome.radius) {
+                p.fail("effects.pose_error.translation_m = " + formatNumber(t) +
+                       " moves projector " + std::to_string(id) + " (nearly) out of the dome");
+            }
+        }
+        if (fx.lensDistortion) {
+            Rng rng(seed, Stream::Lens, static_cast<std::uint64_t>(id));
+            dist.k1 = fx.lensDistortion->k1 * (0.5 + rng.uniform());
+            dist.k2 = fx.lensDistortion->k2 * (0.5 + rng.uniform());
+            // Every image corner must still have a ray, or the projector's image would fold.
+            const Intrinsics& in = n.intrinsics();
+            for (const glm::dvec2 c :
+                 {glm::dvec2(-0.5, -0.5), glm::dvec2(in.width - 0.5, -0.5),
+                  glm::dvec2(-0.5, in.height - 0.5), glm::dvec2(in.width - 0.5, in.height - 0.5)}) {
+                const glm::dvec2 xd((c.x - in.cx) / in.fx, (c.y - in.cy) / in.fy);
+                if (!undistort(xd, dist)) {
+                    p.fail("effects.lens_distortion.k1 = " + formatNumber(fx.lensDistortion->k1) +
+                           ", k2 = " + formatNumber(fx.lensDistortion->k2) + " fold projector " +
+                           std::to_string(id) + "'s lens model inside its image");
+                }
+            }
+        }
+        truth.emplace_back(n.intrinsics(), dist, pose);
+    }
+    return SimRig{dome,
+                  std::move(truth),
+                  std::move(nominal),
+                  makeSimCamera(dome, cam.width, cam.height, cam.fovDeg),
+                  fx,
+                  seed};
+}
+
+double bilinear(const GreyImage& img, const glm::dvec2& p) {
+    // Bilinear between pixel centres, black outside: the projector's own pixel spread.
+    const int x0 = static_cast<int>(std::floor(p.x));
+    const int y0 = static_cast<int>(std::floor(p.y));
+    const double tx = p.x - x0;
+    const double ty = p.y - y0;
+    auto at = [&img](int x, int y) -> double {
+        if (x < 0 || y < 0 || x >= img.width || y >= img.height) {
+            return 0.0;
+        }
+        return img.at(x, y);
+    };
+    return (1.0 - ty) * ((1.0 - tx) * at(x0, y0) + tx * at(x0 + 1, y0)) +
+           ty * ((1.0 - tx) * at(x0, y0 + 1) + tx * at(x0 + 1, y0 + 1));
+}
+
+void gaussianBlur(std::vector<double>& img, int w, int h, double sigma) {
+    // 4 sigma each side leaves < 1e-4 of the weight out.
+    const int r = static_cast<int>(std::ceil(4.0 * sigma));
+    std::vector<double> k(static_cast<size_t>(2 * r + 1));
+    double sum = 0.0;
+    for (int i = -r; i <= r; ++i) {
+        k[static_cast<size_t>(i + r)] = std::exp(-0.5 * i * i / (sigma * sigma));
+        sum += k[static_cast<size_t>(i + r)];
+    }
+    for (double& v : k) {
+        v /= sum;
+    }
+    auto idx = [w](int x, int y) {
+        return static_cast<size_t>(y) * static_cast<size_t>(w) + static_cast<size_t>(x);
+    };
+    std::vector<double> tmp(img.size());
+    for (int y = 0; y < h; ++y) {
+        for (int x = 0; x < w; ++x) {
+            double s = 0.0;
+            for (int i = -r; i <= r; ++i) {
+                s += k[static_cast<size_t>(i + r)] * img[idx(std::clamp(x + i, 0, w - 1), y)];
+            }
+            tmp[idx(x, y)] = s;
+        }
+    }
+    for (int y = 0; y < h; ++y) {
+        for (int x = 0; x < w; ++x) {
+            double s = 0.0;
+            for (int i = -r; i <= r; ++i) {
+                s += k[static_cast<size_t>(i + r)] * tmp[idx(x, std::clamp(y + i, 0, h - 1))];
+            }
+            img[idx(x, y)] = s;
+        }
+    }
+}
+
+std::optional<glm::dvec3> cameraDomePoint(const SimRig& rig, const glm::dvec2& pixel) {
+    Expected<Ray> ray = rig.camera.pixelRay(pixel);
+    if (!ray) {
+        return std::nullopt;
+    }
+    return rig.dome.intersectScreen(ray->origin, ray->direction);
+}
+
+} // namespace
+
+std::vector<std::string> RigEffects::enabled() const {
+    std::vector<std::string> names;
+    auto add = [&names](bool on, const char* name) {
+        if (on) {
+            names.emplace_back(name);
+        }
+    };
+    add(poseError.has_value(), "pose_error");
+    add(lensDistortion.has_value(), "lens_distortion");
+    add(interreflection.has_value(), "interreflection");
+    add(vignetting.has_value(), "vignetting");
+    add(defocus.has_value(), "defocus");
+    add(cameraNoise.has_value(), "camera_noise");
+    add(exposure.has_value(), "exposure");
+    return names;
+}
+
+ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, double fovDeg) {
+    SPECULUM_CHECK(width >= 1 && height >= 1) << "makeSimCamera: size " << width << "x" << height;
+    SPECULUM_CHECK(fovDeg > 0.0 && fovDeg < 180.0) << "makeSimCamera: fov " << fovDeg;
+    // Undistorted radius of the image's side edge, and how strongly the lens pulls it in:
+    // u = k1 r^2 at the edge grows towards -1 as the field widens (mild for a normal lens,
+    // halving the edge radius at 150 deg, where a pinhole would waste the centre).
+    const double rEdge = std::tan(0.5 * fovDeg * std::numbers::pi / 180.0);
+    const double u = -rEdge * rEdge / (1.0 + rEdge * rEdge);
+    Distortion d;
+    d.k1 = u / (rEdge * rEdge);
+    // d/dr of r (1 + k1 r^2 + k1^2 r^4 / 2) = 1 + 3 x + 2.5 x^2 (x = k1 r^2) >= 0.1 > 0.
+    d.k2 = 0.5 * d.k1 * d.k1;
+    const double rEdgeDistorted = rEdge * (1.0 + u + 0.5 * u * u);
+    Intrinsics in;
+    in.width = width;
+    in.height = height;
+    in.fx = 0.5 * width / rEdgeDistorted;
+    in.fy = in.fx;
+    in.cx = 0.5 * (width - 1);
+    in.cy = 0.5 * (height - 1);
+
+    const glm::dvec3 z = dome.domeDirection(0.0, 0.25 * std::numbers::pi);
+    const glm::dvec3 x = glm::normalize(glm::cross(z, dome.zenith)); // dome right
+    const glm::dvec3 y = glm::cross(z, x);                           // image down
+    Pose pose;
+    pose.position = dome.center;
+    pose.rotation = glm::transpose(glm::dmat3(x, y, z));
+    return ProjectorModel(in, d, pose);
+}
+
+Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin,
+                          const WallConfig& wall) {
+    toml::table root;
+#if TOML_EXCEPTIONS
+    try {
+        root = toml::parse(tomlText, origin);
+    } catch (const toml::parse_error& e) {
+        std::ostringstream msg;
+        msg << "SimRig::parse (" << origin << "): TOML syntax error at line "
+            << e.source().begin.line << ", column " << e.source().begin.column << ": "
+            << e.description();
+        return makeError(msg.str());
+    }
+#else
+    toml::parse_result result = toml::parse(tomlText, origin);
+    if (!result) {
+        const toml::parse_error& e = result.error();
+        std::ostringstream msg;
+        msg << "SimRig::parse (" << origin << "): TOML syntax error at line "
+            << e.source().begin.line << ", column " << e.source().begin.column << ": "
+            << e.description();
+        return makeError(msg.str());
+    }
+    root = std::move(result).table();
+#endif
+    try {
+        return parseRoot(root, origin, wall);
+    } catch (const RigError& e) {
+        return makeError(e.what());
+    }
+}
+
+Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall) {
+    std::ifstream in(file, std::ios::binary);
+    if (!in) {
+        return makeError("SimRig::load: cannot open '" + file.string() + "'");
+    }
+    std::ostringstream text;
+    text << in.rdbuf();
+    return parseRig(text.str(), file.string(), wall);
+}
+
+SimMapping buildSimMapping(const SimRig& rig) {
+    const Intrinsics& ci = rig.camera.intrinsics();
+    SimMapping m;
+    m.cameraWidth = ci.width;
+    m.cameraHeight = ci.height;
+    m.projectorCount = static_cast<int>(rig.trueProjectors.size());
+    const size_t n = static_cast<size_t>(ci.width) * static_cast<size_t>(ci.height);
+    m.domePoints.assign(n, glm::dvec3(std::numeric_limits<double>::quiet_NaN()));
+    m.tapStart.reserve(n + 1);
+    m.tapStart.push_back(0);
+    if (rig.effects.vignetting) {
+        m.vignetting.assign(n, 1.0);
+    }
+    const glm::dvec3 axis = glm::transpose(rig.camera.pose().rotation)[2];
+    for (int v = 0; v < ci.height; ++v) {
+        for (int u = 0; u < ci.width; ++u) {
+            const size_t i =
+                static_cast<size_t>(v) * static_cast<size_t>(ci.width) + static_cast<size_t>(u);
+            Expected<Ray> ray = rig.camera.pixelRay(glm::dvec2(u, v));
+            if (ray) {
+                if (rig.effects.vignetting) {
+                    const double c = std::max(0.0, glm::dot(ray->direction, axis));
+                    m.vignetting[i] =
+                        1.0 - rig.effects.vignetting->strength * (1.0 - c * c * c * c);
+                }
+                if (auto point = rig.dome.intersectScreen(ray->origin, ray->direction)) {
+                    m.domePoints[i] = *point;
+                    for (int j = 0; j < m.projectorCount; ++j) {
+                        const ProjectorModel& proj = rig.trueProjectors[static_cast<size_t>(j)];
+                        auto px = proj.project(*point);
+                        if (px && proj.contains(*px)) {
+                            m.taps.push_back({j, *px});
+                        }
+                    }
+                }
+            }
+            m.tapStart.push_back(static_cast<std::uint32_t>(m.taps.size()));
+        }
+    }
+    if (rig.effects.interreflection) {
+        for (const ProjectorModel& proj : rig.trueProjectors) {
+            const Intrinsics& pi = proj.intrinsics();
+            const int cw = pi.width + 1;
+            std::vector<glm::dvec3> corners(static_cast<size_t>(cw) *
+                                            static_cast<size_t>(pi.height + 1));
+            std::vector<std::uint8_t> hit(corners.size(), 0);
+            for (int y = 0; y <= pi.height; ++y) {
+                for (int x = 0; x <= pi.width; ++x) {
+                    const size_t k =
+                        static_cast<size_t>(y) * static_cast<size_t>(cw) + static_cast<size_t>(x);
+                    Expected<Ray> ray = proj.pixelRay(glm::dvec2(x - 0.5, y - 0.5));
+                    if (ray) {
+                        if (auto p = rig.dome.intersectScreen(ray->origin, ray->direction)) {
+                            corners[k] = *p;
+                            hit[k] = 1;
+                        }
+                    }
+                }
+            }
+            std::vector<double> area(static_cast<size_t>(pi.width) *
+                                     static_cast<size_t>(pi.height));
+            for (int y = 0; y < pi.height; ++y) {
+                for (int x = 0; x < pi.width; ++x) {
+                    const size_t a =
+                        static_cast<size_t>(y) * static_cast<size_t>(cw) + static_cast<size_t>(x);
+                    const size_t b = a + 1;
+                    const size_t c = a + static_cast<size_t>(cw);
+                    const size_t d = c + 1;
+                    if (hit[a] && hit[b] && hit[c] && hit[d]) {
+                        // Quad area from its diagonals; pixels are tiny against the radius.
+                        area[static_cast<size_t>(y) * static_cast<size_t>(pi.width) +
+                             static_cast<size_t>(x)] =
+                            0.5 * glm::length(
+                                      glm::cross(corners[d] - corners[a], corners[c] - corners[b]));
+                    }
+                }
+            }
+            m.projectorPixelArea.push_back(std::move(area));
+        }
+    }
+    return m;
+}
+
+GreyImage renderCameraView(const SimRig& rig, const SimMapping& mapping,
+                           const std::vector<GreyImage>& projectorImages, int frameIndex) {
+    const Intrinsics& ci = rig.camera.intrinsics();
+    SPECULUM_CHECK(mapping.cameraWidth == ci.width && mapping.cameraHeight == ci.height &&
+                   mapping.projectorCount == static_cast<int>(rig.trueProjectors.size()))
+        << "renderCameraView: the mapping was built for another rig";
+    SPECULUM_CHECK(projectorImages.size() == rig.trueProjectors.size())
+        << "renderCameraView: " << projectorImages.size() << " images for "
+        << rig.trueProjectors.size() << " projectors";
+    for (size_t j = 0; j < projectorImages.size(); ++j) {
+        const Intrinsics& pi = rig.trueProjectors[j].intrinsics();
+        SPECULUM_CHECK(projectorImages[j].width == pi.width &&
+                       projectorImages[j].height == pi.height &&
+                       projectorImages[j].pixels.size() ==
+                           static_cast<size_t>(pi.width) * static_cast<size_t>(pi.height))
+            << "renderCameraView: image " << j << " is " << projectorImages[j].width << "x"
+            << projectorImages[j].height << ", projector is " << pi.width << "x" << pi.height;
+    }
+    SPECULUM_CHECK(frameIndex >= 0) << "renderCameraView: frame index " << frameIndex;
+
+    const size_t n = static_cast<size_t>(ci.width) * static_cast<size_t>(ci.height);
+    // Linear light: 1 = one projector's full white.
+    std::vector<double> light(n, 0.0);
+    for (size_t i = 0; i < n; ++i) {
+        double sum = 0.0;
+        for (std::uint32_t t = mapping.tapStart[i]; t < mapping.tapStart[i + 1]; ++t) {
+            const SimMapping::Tap& tap = mapping.taps[t];
+            sum += bilinear(projectorImages[static_cast<size_t>(tap.projector)], tap.pixel);
+        }
+        light[i] = sum / 255.0;
+    }
+
+    if (rig.effects.interreflection) {
+        // One diffuse bounce inside a sphere lights it uniformly with (flux / area) times the
+        // albedo: the dome is a hemisphere, so this is the integrating-sphere approximation.
+        double flux = 0.0;
+        for (size_t j = 0; j < projectorImages.size(); ++j) {
+            const std::vector<double>& area = mapping.projectorPixelArea[j];
+            const std::vector<float>& px = projectorImages[j].pixels;
+            for (size_t k = 0; k < px.size(); ++k) {
+                flux += area[k] * px[k] / 255.0;
+            }
+        }
+        const double domeArea = 2.0 * std::numbers::pi * rig.dome.radius * rig.dome.radius;
+        const double bounce = rig.effects.interreflection->factor * flux / domeArea;
+        for (size_t i = 0; i < n; ++i) {
+            if (!std::isnan(mapping.domePoints[i].x)) {
+                light[i] += bounce;
+            }
+        }
+    }
+    if (rig.effects.vignetting) {
+        for (size_t i = 0; i < n; ++i) {
+            light[i] *= mapping.vignetting[i];
+        }
+    }
+    if (rig.effects.defocus) {
+        gaussianBlur(light, ci.width, ci.height, rig.effects.defocus->sigmaPx);
+    }
+    // Exposure scales the signal before the sensor adds its noise.
+    const double scale = 255.0 * (rig.effects.exposure ? rig.effects.exposure->gain : 1.0);
+    for (double& v : light) {
+        v *= scale;
+    }
+    if (rig.effects.cameraNoise) {
+        Rng rng(rig.seed, Stream::Noise, static_cast<std::uint64_t>(frameIndex));
+        const double sigma = rig.effects.cameraNoise->sigmaDn;
+        for (double& v : light) {
+            v += sigma * rng.normal();
+        }
+    }
+    if (rig.effects.exposure) {
+        for (double& v : light) {
+            v = std::clamp(std::round(v), 0.0, 255.0);
+        }
+    }
+    GreyImage out{ci.width, ci.height, std::vector<float>(n)};
+    for (size_t i = 0; i < n; ++i) {
+        out.pixels[i] = static_cast<float>(light[i]);
+    }
+    return out;
+}
+
+GreyImage renderCameraView(const SimRig& rig, const std::vector<GreyImage>& projectorImages,
+                           int frameIndex) {
+    return renderCameraView(rig, buildSimMapping(rig), projectorImages, frameIndex);
+}
+
+std::optional<glm::dvec2> trueProjectorPixelOfCameraPixel(const SimRig& rig, int projector,
+                                                          const glm::dvec2& cameraPixel) {
+    SPECULUM_CHECK(projector >= 0 && projector < static_cast<int>(rig.trueProjectors.size()))
+        << "trueProjectorPixelOfCameraPixel: projector " << projector << " out of range";
+    auto point = cameraDomePoint(rig, cameraPixel);
+    if (!point) {
+        return std::nullopt;
+    }
+    const ProjectorModel& proj = rig.trueProjectors[static_cast<size_t>(projector)];
+    auto px = proj.project(*point);
+    if (!px || !proj.contains(*px)) {
+        return std::nullopt;
+    }
+    return px;
+}
+
+std::optional<glm::dvec3> domePointOfProjectorPixel(const SimRig& rig, int projector,
+                                                    const glm::dvec2& pixel, bool trueModel) {
+    const auto& models = trueModel ? rig.trueProjectors : rig.nominalProjectors;
+    SPECULUM_CHECK(projector >= 0 && projector < static_cast<int>(models.size()))
+        << "domePointOfProjectorPixel: projector " << projector << " out of range";
+    Expected<Ray> ray = models[static_cast<size_t>(projector)].pixelRay(pixel);
+    if (!ray) {
+        return std::nullopt;
+    }
+    return rig.dome.intersectScreen(ray->origin, ray->direction);
+}
+
+} // namespace speculum::calibration
