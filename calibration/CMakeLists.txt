@@ -7,3 +7,7 @@ speculum_module(calibration
     PRIVATE_DEPS ${OpenCV_LIBS})
 # OpenCV stays out of the public headers; its include path is needed by the sources only.
 target_include_directories(speculum_calibration SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+
+add_executable(speculum-calibrate calibrate_main.cpp)
+target_link_libraries(speculum-calibrate PRIVATE speculum::calibration CLI11::CLI11)
+speculum_warnings(speculum-calibrate)

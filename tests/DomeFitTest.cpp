@@ -50,9 +50,9 @@ ProjectorModel trueProjector(const ProjectorModel& nominal) {
 }
 
 // What a perfect structured-light decode would give: every 3rd projector pixel on the dome.
-std::vector<Correspondence> correspondencesOf(const ProjectorModel& projector,
+std::vector<DomeCorrespondence> correspondencesOf(const ProjectorModel& projector,
                                               const DomeModel& dome) {
-    std::vector<Correspondence> out;
+    std::vector<DomeCorrespondence> out;
     for (int y = 0; y < projector.intrinsics().height; y += 3) {
         for (int x = 0; x < projector.intrinsics().width; x += 3) {
             auto ray = projector.pixelRay(glm::dvec2(x, y));
@@ -60,7 +60,7 @@ std::vector<Correspondence> correspondencesOf(const ProjectorModel& projector,
                 continue;
             }
             if (auto p = dome.intersectScreen(ray->origin, ray->direction)) {
-                out.push_back(Correspondence{glm::dvec2(x, y), *p, 1.0});
+                out.push_back(DomeCorrespondence{glm::dvec2(x, y), *p, 1.0});
             }
         }
     }
@@ -175,7 +175,7 @@ TEST(DomeFitTest, NoisyCorrespondencesStayWithinTheNoise) {
     auto data = correspondencesOf(truth, dome);
     std::mt19937 rng(12345);
     std::normal_distribution<double> noise(0.0, 0.2);
-    for (Correspondence& c : data) {
+    for (DomeCorrespondence& c : data) {
         c.projectorPixel += glm::dvec2(noise(rng), noise(rng));
         // The noise may push a border pixel just outside the image; a decode cannot.
         c.projectorPixel = glm::clamp(c.projectorPixel, glm::dvec2(-0.5),
@@ -203,20 +203,20 @@ TEST(DomeFitTest, TooFewOrNonFiniteCorrespondencesAreRejected) {
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, 1);
     auto data = correspondencesOf(trueProjector(nominal), dome);
 
-    std::vector<Correspondence> few(data.begin(), data.begin() + 19);
+    std::vector<DomeCorrespondence> few(data.begin(), data.begin() + 19);
     auto tooFew = fitProjectorModel(few, nominal, dome);
     ASSERT_FALSE(tooFew);
     EXPECT_NE(tooFew.error().message.find("fitProjectorModel: 19 correspondences"),
               std::string::npos)
         << tooFew.error().message;
     // Zero-weight points do not count.
-    std::vector<Correspondence> unweighted = data;
+    std::vector<DomeCorrespondence> unweighted = data;
     for (size_t i = 10; i < unweighted.size(); ++i) {
         unweighted[i].weight = 0.0;
     }
     EXPECT_FALSE(fitProjectorModel(unweighted, nominal, dome));
 
-    std::vector<Correspondence> bad = data;
+    std::vector<DomeCorrespondence> bad = data;
     bad[7].domePoint.y = std::numeric_limits<double>::quiet_NaN();
     auto nan = fitDomeWarp(wall, 1, bad, nominal);
     ASSERT_FALSE(nan);
@@ -270,9 +270,9 @@ TEST(DomeFitTest, CellsFarFromDataHaveNoConfidence) {
     const DomeModel dome = makeDomeModel(wall);
     const int id = 1;
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);
-    std::vector<Correspondence> data;
+    std::vector<DomeCorrespondence> data;
     // The camera saw only the left half of the image (x < 64: cells 0..3 of 8).
-    for (const Correspondence& c : correspondencesOf(trueProjector(nominal), dome)) {
+    for (const DomeCorrespondence& c : correspondencesOf(trueProjector(nominal), dome)) {
         if (c.projectorPixel.x < 64.0) {
             data.push_back(c);
         }

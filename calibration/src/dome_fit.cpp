@@ -18,9 +18,12 @@ using Params = std::array<double, kParams>;
 using Matrix = std::array<std::array<double, kParams>, kParams>;
 
 constexpr int kMinCorrespondences = 20;
-constexpr int kMaxIterations = 100;
+// Iterations including rejected (re-damped) trials.
+constexpr int kMaxIterations = 300;
 constexpr double kRelativeStep = 1e-10;
-constexpr double kRelativeDecrease = 1e-12;
+// With decoded (noisy) correspondences the cost creeps down by ~1e-10 relative per step near
+// the minimum; 1e-9 of the cost is a 5e-10 relative change of the RMS, nothing a warp shows.
+constexpr double kRelativeDecrease = 1e-9;
 // Central differences on parameters of order one: truncation ~h^2 = 1e-12, rounding of
 // pixel values (~1e3 px * 1e-16) / h ~ 1e-10 px per unit; both far below what moves the fit.
 constexpr double kJacobianStep = 1e-6;
@@ -117,7 +120,7 @@ struct Projector {
 
 // Weighted residuals, 2 per used correspondence; false when a point does not project.
 bool residuals(const Parameterisation& par, const Params& q,
-               const std::vector<Correspondence>& used, std::vector<double>& out) {
+               const std::vector<DomeCorrespondence>& used, std::vector<double>& out) {
     const Projector project{par.pose(q), par.intrinsics(q), par.distortion(q)};
     out.resize(used.size() * 2);
     for (size_t i = 0; i < used.size(); ++i) {
@@ -202,10 +205,10 @@ std::optional<glm::dvec3> sphereHit(const DomeModel& dome, const ProjectorModel&
 } // namespace
 
 double reprojectionRmsPx(const ProjectorModel& model,
-                         const std::vector<Correspondence>& correspondences) {
+                         const std::vector<DomeCorrespondence>& correspondences) {
     double sum = 0.0;
     double weights = 0.0;
-    for (const Correspondence& c : correspondences) {
+    for (const DomeCorrespondence& c : correspondences) {
         if (!(c.weight > 0.0)) {
             continue;
         }
@@ -220,12 +223,12 @@ double reprojectionRmsPx(const ProjectorModel& model,
     return weights > 0.0 ? std::sqrt(sum / weights) : std::numeric_limits<double>::quiet_NaN();
 }
 
-Expected<ProjectorModel> fitProjectorModel(const std::vector<Correspondence>& correspondences,
+Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>& correspondences,
                                            const ProjectorModel& initial, const DomeModel& dome) {
     const Intrinsics& in0 = initial.intrinsics();
-    std::vector<Correspondence> used;
+    std::vector<DomeCorrespondence> used;
     for (size_t i = 0; i < correspondences.size(); ++i) {
-        const Correspondence& c = correspondences[i];
+        const DomeCorrespondence& c = correspondences[i];
         const std::string which = "fitProjectorModel: correspondence " + std::to_string(i);
         if (!finite(c.projectorPixel) || !finite(c.domePoint) || !std::isfinite(c.weight)) {
             return makeError(which + " is not finite");
@@ -256,7 +259,7 @@ Expected<ProjectorModel> fitProjectorModel(const std::vector<Correspondence>& co
     }
 
     double totalWeight = 0.0;
-    for (const Correspondence& c : used) {
+    for (const DomeCorrespondence& c : used) {
         totalWeight += c.weight;
     }
     const Parameterisation par{initial.pose().rotation, dome.radius, 0.5 * (in0.fx + in0.fy), in0,
@@ -350,7 +353,7 @@ Expected<ProjectorModel> fitProjectorModel(const std::vector<Correspondence>& co
         return makeError("fitProjectorModel: fitted focal length not positive");
     }
     ProjectorModel fitted(in, par.distortion(q), par.pose(q));
-    for (const Correspondence& c : used) {
+    for (const DomeCorrespondence& c : used) {
         if (!fitted.project(c.domePoint)) {
             return makeError("fitProjectorModel: fitted distortion (k1 " +
                              str(fitted.distortion().k1) + ", k2 " + str(fitted.distortion().k2) +
@@ -361,7 +364,7 @@ Expected<ProjectorModel> fitProjectorModel(const std::vector<Correspondence>& co
 }
 
 Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
-                              const std::vector<Correspondence>& correspondences,
+                              const std::vector<DomeCorrespondence>& correspondences,
                               const ProjectorModel& initial) {
     SPECULUM_CHECK(wall.screenType == ScreenType::Dome) << "fitDomeWarp: not a dome wall";
     const DomeModel dome = makeDomeModel(wall);
@@ -384,7 +387,7 @@ Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
     const size_t cellCount = static_cast<size_t>(cellsX) * cellsY;
     std::vector<glm::dvec3> offset(cellCount, glm::dvec3(0.0));
     std::vector<double> weight(cellCount, 0.0);
-    for (const Correspondence& c : correspondences) {
+    for (const DomeCorrespondence& c : correspondences) {
         if (!(c.weight > 0.0)) {
             continue;
         }

@@ -21,7 +21,7 @@
 
 namespace speculum::calibration {
 
-struct Correspondence {
+struct DomeCorrespondence {
     glm::dvec2 projectorPixel; // sub-pixel, OpenCV convention (pixel centres at integers)
     glm::dvec3 domePoint;      // rig space, metres
     double weight = 1.0;       // >= 0; 0 = ignore (e.g. a decode the camera was unsure of)
@@ -31,7 +31,7 @@ struct Correspondence {
 // over the correspondences with positive weight. Infinite when a point does not project
 // (behind the lens or beyond the model's valid radius); NaN when no weight is positive.
 double reprojectionRmsPx(const ProjectorModel& model,
-                         const std::vector<Correspondence>& correspondences);
+                         const std::vector<DomeCorrespondence>& correspondences);
 
 // Refines pose (6 dof), fx, fy, cx, cy, k1, k2 of `initial` (p1, p2 and the resolution are
 // kept) by Levenberg-Marquardt on the weighted reprojection error. Converged when the step is
@@ -41,7 +41,7 @@ double reprojectionRmsPx(const ProjectorModel& model,
 // point off the sphere by more than 5% of the radius (a units or frame mistake), a point the
 // initial model cannot project, a fitted model whose distortion folds back inside the data, or
 // no convergence within 100 iterations. reprojectionRmsPx() gives the fit's final error.
-Expected<ProjectorModel> fitProjectorModel(const std::vector<Correspondence>& correspondences,
+Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>& correspondences,
                                            const ProjectorModel& initial, const DomeModel& dome);
 
 struct DomeFit {
@@ -63,7 +63,7 @@ struct DomeFit {
 // Contract: as domeProjection (a dome wall, tile in range, `initial` at the tile resolution).
 // Errors: those of fitProjectorModel and domeProjection, prefixed with `fitDomeWarp`.
 Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
-                              const std::vector<Correspondence>& correspondences,
+                              const std::vector<DomeCorrespondence>& correspondences,
                               const ProjectorModel& initial);
 
 } // namespace speculum::calibration

@@ -1,0 +1,199 @@
+#include "speculum/calibration/calibrate.h"
+
+#include "speculum/calibration/dome_fit.h"
+#include "speculum/calibration/dome_projection.h"
+#include "speculum/calibration/structured_light.h"
+#include "speculum/calibration/wall_sim.h"
+#include "speculum/calibration/warp_lut.h"
+
+#include <cmath>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+
+namespace speculum::calibration {
+
+namespace {
+
+// Table entry (tile uv of frustum `from`) -> the same line of sight in frustum `to`'s uv.
+// Both frusta share the eye, so this is exact up to rounding.
+bool reproject(const Frustum& from, const Frustum& to, const float* in, float* out) {
+    const glm::dmat4 unproject = glm::inverse(from.projection * from.view);
+    glm::dvec4 far = unproject * glm::dvec4(2.0 * in[0] - 1.0, 1.0 - 2.0 * in[1], 1.0, 1.0);
+    glm::dvec4 clip = to.projection * to.view * glm::dvec4(glm::dvec3(far) / far.w, 1.0);
+    if (!(clip.w > 0.0)) {
+        return false;
+    }
+    out[0] = static_cast<float>(0.5 * (clip.x / clip.w + 1.0));
+    out[1] = static_cast<float>(0.5 * (1.0 - clip.y / clip.w));
+    return out[0] >= 0.0f && out[0] <= 1.0f && out[1] >= 0.0f && out[1] <= 1.0f;
+}
+
+WarpLut inFrustum(const WarpLut& lut, const Frustum& from, const Frustum& to) {
+    WarpLut out = lut;
+    for (int y = 0; y < lut.height; ++y) {
+        for (int x = 0; x < lut.width; ++x) {
+            const float* in = lut.at(x, y);
+            float* o = out.at(x, y);
+            if (!(in[2] > 0.0f) || std::isnan(in[0]) || std::isnan(in[1]) ||
+                !reproject(from, to, in, o)) {
+                o[0] = o[1] = std::nanf("");
+                o[2] = 0.0f;
+            }
+        }
+    }
+    return out;
+}
+
+void compare(const WarpLut& a, const WarpLut& truth, long& n, double& rms, double& maxErr) {
+    double sum = 0.0;
+    n = 0;
+    maxErr = 0.0;
+    for (int y = 0; y < a.height; ++y) {
+        for (int x = 0; x < a.width; ++x) {
+            const float* p = a.at(x, y);
+            const float* t = truth.at(x, y);
+            if (!(p[2] > 0.0f && t[2] > 0.0f)) {
+                continue;
+            }
+            double dx = (double(p[0]) - t[0]) * a.width;
+            double dy = (double(p[1]) - t[1]) * a.height;
+            double e = std::sqrt(dx * dx + dy * dy);
+            sum += e * e;
+            maxErr = std::max(maxErr, e);
+            ++n;
+        }
+    }
+    rms = n ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
+}
+
+} // namespace
+
+std::string CalibrationReport::table() const {
+    std::ostringstream out;
+    out << "simulated effects: ";
+    for (size_t i = 0; i < effects.size(); ++i) {
+        out << (i ? ", " : "") << effects[i];
+    }
+    out << (effects.empty() ? "none" : "") << "\n";
+    out << "projector | correspondences | fit RMS px | calibrated warp RMS / max px | "
+           "nominal warp RMS / max px | compared px\n";
+    out << std::fixed;
+    for (const ProjectorReport& p : projectors) {
+        out << std::setw(9) << p.id << " | " << std::setw(15) << p.correspondences << " | "
+            << std::setprecision(3) << std::setw(10) << p.fitRmsPx << " | " << std::setw(10)
+            << p.warpRmsPx << " / " << std::setw(8) << p.warpMaxPx << "       | "
+            << std::setw(9) << p.nominalRmsPx << " / " << std::setw(8) << p.nominalMaxPx
+            << "     | " << p.comparedPixels << "\n";
+    }
+    return out.str();
+}
+
+Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& options) {
+    auto say = [&](const std::string& s) {
+        if (options.progress) {
+            options.progress(s);
+        }
+    };
+    auto loaded = loadWallConfig(options.wallFile);
+    if (!loaded) {
+        return loaded.error();
+    }
+    WallConfig wall = options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor)
+                                               : loaded.value();
+    if (wall.screenType != ScreenType::Dome) {
+        return makeError("calibrateSimulatedRig: wall '" + options.wallFile.string() +
+                         "' is not a dome (screen.type)");
+    }
+    auto rig = loadRig(options.rigFile, wall);
+    if (!rig) {
+        return rig.error();
+    }
+    std::error_code ec;
+    std::filesystem::create_directories(options.outDir, ec);
+    if (ec) {
+        return makeError("calibrateSimulatedRig: cannot create '" + options.outDir.string() +
+                         "': " + ec.message());
+    }
+    CalibrationReport report;
+    report.effects = rig->effects.enabled();
+    say("building the simulated rig's camera mapping");
+    const SimMapping mapping = buildSimMapping(rig.value());
+    PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
+                           options.phaseSteps};
+    auto frames = generatePatterns(patterns);
+    if (!frames) {
+        return frames.error();
+    }
+    const int n = wall.nodeCount();
+    GreyImage black{wall.tileWidth, wall.tileHeight,
+                    std::vector<float>(static_cast<size_t>(wall.tileWidth) * wall.tileHeight)};
+    for (int id = 0; id < n; ++id) {
+        std::vector<GreyImage> captures;
+        std::vector<GreyImage> images(static_cast<size_t>(n), black);
+        for (size_t k = 0; k < frames->size(); ++k) {
+            images[static_cast<size_t>(id)] = (*frames)[k];
+            captures.push_back(renderCameraView(rig.value(), mapping, images,
+                                                id * 1000 + static_cast<int>(k)));
+            if ((k + 1) % 10 == 0 || k + 1 == frames->size()) {
+                say("projector " + std::to_string(id) + ": captured " + std::to_string(k + 1) +
+                    "/" + std::to_string(frames->size()) + " patterns");
+            }
+        }
+        auto decoded = decodeStructuredLight(patterns, captures);
+        if (!decoded) {
+            return decoded.error();
+        }
+        std::vector<DomeCorrespondence> corrs;
+        for (size_t c = 0; c < decoded->pixels.size(); ++c) {
+            const auto& d = decoded->pixels[c];
+            const glm::dvec3& dome = mapping.domePoints[c];
+            if (d.flag != CorrespondenceFlag::Valid || !std::isfinite(dome.x)) {
+                continue;
+            }
+            // The decoder's pixel i spans [i, i + 1); the models put pixel centres at integers.
+            corrs.push_back({d.projector - glm::dvec2(0.5), dome, double(d.confidence)});
+        }
+        say("projector " + std::to_string(id) + ": " + std::to_string(corrs.size()) +
+            " correspondences, fitting");
+        auto fit = fitDomeWarp(wall, id, corrs, rig->nominalProjectors[static_cast<size_t>(id)]);
+        if (!fit) {
+            return makeError("calibrateSimulatedRig: projector " + std::to_string(id) + ": " +
+                             fit.error().message);
+        }
+        auto nominal = nominalDomeProjection(wall, id);
+        auto truth = domeProjection(wall, id, rig->trueProjectors[static_cast<size_t>(id)]);
+        if (!nominal || !truth) {
+            return makeError("calibrateSimulatedRig: projector " + std::to_string(id) +
+                             " misses the dome");
+        }
+        // The node renders with the nominal frustum: express every table in it.
+        WarpLut calibrated = inFrustum(fit->warp, fit->rigFrustum, nominal->rigFrustum);
+        WarpLut trueTable = inFrustum(truth->warp, truth->rigFrustum, nominal->rigFrustum);
+        ProjectorReport r;
+        r.id = id;
+        r.correspondences = static_cast<long>(corrs.size());
+        r.fitRmsPx = fit->rmsPx;
+        compare(calibrated, trueTable, r.comparedPixels, r.warpRmsPx, r.warpMaxPx);
+        long nominalCompared = 0;
+        compare(nominal->warp, trueTable, nominalCompared, r.nominalRmsPx, r.nominalMaxPx);
+        r.table = options.outDir / ("node" + std::to_string(id) + ".pfm");
+        if (auto s = writePfm(calibrated, r.table); !s) {
+            return s.error();
+        }
+        say("projector " + std::to_string(id) + ": warp error " + std::to_string(r.warpRmsPx) +
+            " px RMS (nominal " + std::to_string(r.nominalRmsPx) + ")");
+        report.projectors.push_back(r);
+        wall.projectors.resize(static_cast<size_t>(n));
+        wall.projectors[static_cast<size_t>(id)].id = id;
+        wall.projectors[static_cast<size_t>(id)].calibration = r.table.filename().string();
+    }
+    // A wall config naming the tables (next to them), ready for speculum-master / -node.
+    report.wallFile = options.outDir / "calibrated-wall.toml";
+    wall.cluster.secretFile = std::filesystem::absolute(loaded->resolve(loaded->cluster.secretFile));
+    std::ofstream(report.wallFile) << wallConfigToToml(wall);
+    std::ofstream(options.outDir / "report.txt") << report.table();
+    return report;
+}
+
+} // namespace speculum::calibration
