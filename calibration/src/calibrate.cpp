@@ -125,6 +125,15 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     if (!frames) {
         return frames.error();
     }
+    // Patterns go out at 80 % so a white frame stays below the camera's saturation even where
+    // two projectors' light adds up and vignetting is mild; the decoder flags saturated pixels
+    // and they would otherwise be most of the dome.
+    constexpr float kPatternLevel = 0.8f;
+    for (GreyImage& f : frames.value()) {
+        for (float& v : f.pixels) {
+            v *= kPatternLevel;
+        }
+    }
     const int n = wall.nodeCount();
     GreyImage black{wall.tileWidth, wall.tileHeight,
                     std::vector<float>(static_cast<size_t>(wall.tileWidth) * wall.tileHeight)};
