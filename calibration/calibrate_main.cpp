@@ -11,8 +11,7 @@ int main(int argc, char** argv) {
     CLI::App app{"Speculum calibration: projector warps from structured light"};
     speculum::calibration::CalibrateOptions opt;
     app.add_option("--wall", opt.wallFile, "Dome wall config")->required();
-    app.add_option("--rig", opt.rigFile, "Simulated rig (projectors, camera, effects)")
-        ->required();
+    app.add_option("--rig", opt.rigFile, "Simulated rig (projectors, camera, effects)")->required();
     app.add_option("--out", opt.outDir, "Output folder for tables and report")->required();
     app.add_option("--scale", opt.scaleDivisor, "Divide pixel sizes")->check(CLI::Range(1, 64));
     app.add_option("--phase-period", opt.phasePeriod, "Phase-shift period, projector px");

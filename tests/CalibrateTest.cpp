@@ -42,6 +42,10 @@ TEST(CalibrateTest, NoiseFreeMisalignedRigIsMeasuredToATenthOfAPixel) {
         EXPECT_GT(p.comparedPixels, 128 * 96 / 2);
         EXPECT_TRUE(std::filesystem::exists(p.table));
     }
+    // Where projectors overlap, their images agree to far better than the issue's 0.5 px.
+    EXPECT_GT(report.overlapSamples, 1000);
+    EXPECT_LE(report.misregistrationMaxPx, 0.5);
+    EXPECT_GT(report.nominalMisregistrationRmsPx, 1.0);
     // The calibrated wall names the tables and loads.
     auto wall = loadWallConfig(report.wallFile);
     ASSERT_TRUE(wall) << wall.error().message;
@@ -49,17 +53,18 @@ TEST(CalibrateTest, NoiseFreeMisalignedRigIsMeasuredToATenthOfAPixel) {
 }
 
 TEST(CalibrateTest, NoisyDefocusedEightBitCaptureStaysBelowAQuarterPixel) {
-    auto report = run("noisy",
-                      "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
-                      "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n"
-                      "[effects.vignetting]\nstrength = 0.3\n"
-                      "[effects.defocus]\nsigma_px = 2.0\n"
-                      "[effects.camera_noise]\nsigma_dn = 3.0\n"
-                      "[effects.exposure]\ngain = 0.9\n");
+    auto report = run("noisy", "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
+                               "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n"
+                               "[effects.vignetting]\nstrength = 0.3\n"
+                               "[effects.defocus]\nsigma_px = 2.0\n"
+                               "[effects.camera_noise]\nsigma_dn = 3.0\n"
+                               "[effects.exposure]\ngain = 0.9\n");
     EXPECT_EQ(report.effects.size(), 6u);
     for (const auto& p : report.projectors) {
         // Noise 3 DN + defocus sigma 2 px + 8-bit capture: the issue asks RMS <= 0.25 px.
         EXPECT_LE(p.warpRmsPx, 0.25) << "projector " << p.id;
         EXPECT_LT(p.warpRmsPx, 0.1 * p.nominalRmsPx) << "projector " << p.id;
     }
+    // Overlapping projectors' images stay within the issue's 0.5 px of each other.
+    EXPECT_LE(report.misregistrationMaxPx, 0.5);
 }

@@ -67,6 +67,35 @@ void compare(const WarpLut& a, const WarpLut& truth, long& n, double& rms, doubl
     rms = n ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
 }
 
+// Bilinear lookup of a table at a (true) projector pixel; false where any tap is unconfident.
+bool sampleTable(const WarpLut& lut, const glm::dvec2& pixel, glm::dvec2& uv) {
+    int x0 = static_cast<int>(std::floor(pixel.x));
+    int y0 = static_cast<int>(std::floor(pixel.y));
+    if (x0 < 0 || y0 < 0 || x0 + 1 >= lut.width || y0 + 1 >= lut.height) {
+        return false;
+    }
+    double fx = pixel.x - x0, fy = pixel.y - y0;
+    uv = glm::dvec2(0.0);
+    for (int j = 0; j < 2; ++j) {
+        for (int i = 0; i < 2; ++i) {
+            const float* t = lut.at(x0 + i, y0 + j);
+            if (!(t[2] > 0.0f)) {
+                return false;
+            }
+            double w = (i ? fx : 1.0 - fx) * (j ? fy : 1.0 - fy);
+            uv += w * glm::dvec2(t[0], t[1]);
+        }
+    }
+    return true;
+}
+
+// Line of sight from the eye for a table's tile uv in `frustum`.
+glm::dvec3 sightOf(const Frustum& frustum, const glm::dvec2& uv) {
+    glm::dvec4 far = glm::inverse(frustum.projection * frustum.view) *
+                     glm::dvec4(2.0 * uv.x - 1.0, 1.0 - 2.0 * uv.y, 1.0, 1.0);
+    return glm::normalize(glm::dvec3(far) / far.w - frustum.eyeWorld);
+}
+
 } // namespace
 
 std::string CalibrationReport::table() const {
@@ -82,10 +111,14 @@ std::string CalibrationReport::table() const {
     for (const ProjectorReport& p : projectors) {
         out << std::setw(9) << p.id << " | " << std::setw(15) << p.correspondences << " | "
             << std::setprecision(3) << std::setw(10) << p.fitRmsPx << " | " << std::setw(10)
-            << p.warpRmsPx << " / " << std::setw(8) << p.warpMaxPx << "       | "
-            << std::setw(9) << p.nominalRmsPx << " / " << std::setw(8) << p.nominalMaxPx
-            << "     | " << p.comparedPixels << "\n";
+            << p.warpRmsPx << " / " << std::setw(8) << p.warpMaxPx << "       | " << std::setw(9)
+            << p.nominalRmsPx << " / " << std::setw(8) << p.nominalMaxPx << "     | "
+            << p.comparedPixels << "\n";
     }
+    out << std::setprecision(3) << "misregistration where projectors overlap (" << overlapSamples
+        << " camera pixels): calibrated RMS " << misregistrationRmsPx << " / max "
+        << misregistrationMaxPx << " px, nominal RMS " << nominalMisregistrationRmsPx << " / max "
+        << nominalMisregistrationMaxPx << " px\n";
     return out.str();
 }
 
@@ -99,8 +132,8 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     if (!loaded) {
         return loaded.error();
     }
-    WallConfig wall = options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor)
-                                               : loaded.value();
+    WallConfig wall =
+        options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
     if (wall.screenType != ScreenType::Dome) {
         return makeError("calibrateSimulatedRig: wall '" + options.wallFile.string() +
                          "' is not a dome (screen.type)");
@@ -135,6 +168,9 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         }
     }
     const int n = wall.nodeCount();
+    std::vector<WarpLut> calibratedTables(static_cast<size_t>(n)),
+        nominalTables(static_cast<size_t>(n));
+    std::vector<Frustum> nominalFrusta(static_cast<size_t>(n));
     GreyImage black{wall.tileWidth, wall.tileHeight,
                     std::vector<float>(static_cast<size_t>(wall.tileWidth) * wall.tileHeight)};
     for (int id = 0; id < n; ++id) {
@@ -142,8 +178,8 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         std::vector<GreyImage> images(static_cast<size_t>(n), black);
         for (size_t k = 0; k < frames->size(); ++k) {
             images[static_cast<size_t>(id)] = (*frames)[k];
-            captures.push_back(renderCameraView(rig.value(), mapping, images,
-                                                id * 1000 + static_cast<int>(k)));
+            captures.push_back(
+                renderCameraView(rig.value(), mapping, images, id * 1000 + static_cast<int>(k)));
             if ((k + 1) % 10 == 0 || k + 1 == frames->size()) {
                 say("projector " + std::to_string(id) + ": captured " + std::to_string(k + 1) +
                     "/" + std::to_string(frames->size()) + " patterns");
@@ -186,6 +222,9 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         compare(calibrated, trueTable, r.comparedPixels, r.warpRmsPx, r.warpMaxPx);
         long nominalCompared = 0;
         compare(nominal->warp, trueTable, nominalCompared, r.nominalRmsPx, r.nominalMaxPx);
+        calibratedTables[static_cast<size_t>(id)] = calibrated;
+        nominalTables[static_cast<size_t>(id)] = nominal->warp;
+        nominalFrusta[static_cast<size_t>(id)] = nominal->rigFrustum;
         r.table = options.outDir / ("node" + std::to_string(id) + ".pfm");
         if (auto s = writePfm(calibrated, r.table); !s) {
             return s.error();
@@ -197,9 +236,54 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         wall.projectors[static_cast<size_t>(id)].id = id;
         wall.projectors[static_cast<size_t>(id)].calibration = r.table.filename().string();
     }
+    // Misregistration: at a dome point lit by projectors a and b, each shows the image content
+    // its table fetches for the pixel that truly lights the point; the angle between those two
+    // lines of sight, in units of a projector pixel's angle, is how far apart the two images
+    // are there.
+    const double pixelAngle =
+        1.0 / rig->nominalProjectors.front().intrinsics().fx; // radians per px at the centre
+    double sum = 0.0, sumNominal = 0.0;
+    for (size_t c = 0; c + 1 < mapping.tapStart.size(); ++c) {
+        const std::uint32_t begin = mapping.tapStart[c], end = mapping.tapStart[c + 1];
+        for (std::uint32_t a = begin; a < end; ++a) {
+            for (std::uint32_t b = a + 1; b < end; ++b) {
+                const auto& ta = mapping.taps[a];
+                const auto& tb = mapping.taps[b];
+                const auto ia = static_cast<size_t>(ta.projector);
+                const auto ib = static_cast<size_t>(tb.projector);
+                glm::dvec2 uva, uvb, nua, nub;
+                if (!sampleTable(calibratedTables[ia], ta.pixel, uva) ||
+                    !sampleTable(calibratedTables[ib], tb.pixel, uvb) ||
+                    !sampleTable(nominalTables[ia], ta.pixel, nua) ||
+                    !sampleTable(nominalTables[ib], tb.pixel, nub)) {
+                    continue;
+                }
+                auto angle = [](const glm::dvec3& u, const glm::dvec3& v) {
+                    return std::atan2(glm::length(glm::cross(u, v)), glm::dot(u, v));
+                };
+                double e = angle(sightOf(nominalFrusta[ia], uva), sightOf(nominalFrusta[ib], uvb)) /
+                           pixelAngle;
+                double en =
+                    angle(sightOf(nominalFrusta[ia], nua), sightOf(nominalFrusta[ib], nub)) /
+                    pixelAngle;
+                sum += e * e;
+                sumNominal += en * en;
+                report.misregistrationMaxPx = std::max(report.misregistrationMaxPx, e);
+                report.nominalMisregistrationMaxPx =
+                    std::max(report.nominalMisregistrationMaxPx, en);
+                ++report.overlapSamples;
+            }
+        }
+    }
+    if (report.overlapSamples > 0) {
+        report.misregistrationRmsPx = std::sqrt(sum / static_cast<double>(report.overlapSamples));
+        report.nominalMisregistrationRmsPx =
+            std::sqrt(sumNominal / static_cast<double>(report.overlapSamples));
+    }
     // A wall config naming the tables (next to them), ready for speculum-master / -node.
     report.wallFile = options.outDir / "calibrated-wall.toml";
-    wall.cluster.secretFile = std::filesystem::absolute(loaded->resolve(loaded->cluster.secretFile));
+    wall.cluster.secretFile =
+        std::filesystem::absolute(loaded->resolve(loaded->cluster.secretFile));
     std::ofstream(report.wallFile) << wallConfigToToml(wall);
     std::ofstream(options.outDir / "report.txt") << report.table();
     return report;

@@ -28,18 +28,26 @@ struct CalibrateOptions {
 
 struct ProjectorReport {
     int id = 0;
-    long correspondences = 0;   // decoded camera pixels used for the fit
-    double fitRmsPx = 0.0;      // reprojection RMS of the fitted projector model
-    long comparedPixels = 0;    // projector pixels confident in both the table and the truth
-    double warpRmsPx = 0.0;     // calibrated table vs ground truth, projector px
+    long correspondences = 0; // decoded camera pixels used for the fit
+    double fitRmsPx = 0.0;    // reprojection RMS of the fitted projector model
+    long comparedPixels = 0;  // projector pixels confident in both the table and the truth
+    double warpRmsPx = 0.0;   // calibrated table vs ground truth, projector px
     double warpMaxPx = 0.0;
-    double nominalRmsPx = 0.0;  // uncalibrated (nominal) table vs ground truth
+    double nominalRmsPx = 0.0; // uncalibrated (nominal) table vs ground truth
     double nominalMaxPx = 0.0;
     std::filesystem::path table;
 };
 
 struct CalibrationReport {
     std::vector<ProjectorReport> projectors;
+    // Where two projectors light the same dome point, how far apart (in projector px) the
+    // image content they show there lands, seen from the eye: RMS and max over all such camera
+    // pixels, calibrated and nominal.
+    long overlapSamples = 0;
+    double misregistrationRmsPx = 0.0;
+    double misregistrationMaxPx = 0.0;
+    double nominalMisregistrationRmsPx = 0.0;
+    double nominalMisregistrationMaxPx = 0.0;
     std::vector<std::string> effects; // simulated effects that ran
     std::filesystem::path wallFile;   // the calibrated wall config written
     std::string table() const;        // human-readable summary
