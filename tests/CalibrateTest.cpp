@@ -46,6 +46,15 @@ TEST(CalibrateTest, NoiseFreeMisalignedRigIsMeasuredToATenthOfAPixel) {
     EXPECT_GT(report.overlapSamples, 1000);
     EXPECT_LE(report.misregistrationMaxPx, 0.5);
     EXPECT_GT(report.nominalMisregistrationRmsPx, 1.0);
+    // End to end: the eye's view of a test grid through the calibrated warps is much closer to
+    // the reference than through the nominal ones (what remains is the projectors' pixel
+    // resolution softening the 1-degree lines, the same with a perfect warp).
+    EXPECT_GT(report.viewPixels, 10000);
+    EXPECT_LT(report.viewErrorCalibratedDn, 0.5 * report.viewErrorNominalDn);
+    for (const char* f : {"view-reference.png", "view-nominal.png", "view-calibrated.png",
+                          "error-nominal.png", "error-calibrated.png"}) {
+        EXPECT_TRUE(std::filesystem::exists(report.wallFile.parent_path() / f)) << f;
+    }
     // The calibrated wall names the tables and loads.
     auto wall = loadWallConfig(report.wallFile);
     ASSERT_TRUE(wall) << wall.error().message;

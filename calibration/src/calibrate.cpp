@@ -6,6 +6,9 @@
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/calibration/warp_lut.h"
 
+#include "speculum/common/image.h"
+
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iomanip>
@@ -96,6 +99,32 @@ glm::dvec3 sightOf(const Frustum& frustum, const glm::dvec2& uv) {
     return glm::normalize(glm::dvec3(far) / far.w - frustum.eyeWorld);
 }
 
+// Test content on the sphere of directions from the eye: grid lines every 5 degrees of
+// azimuth and elevation, 1 degree wide with smooth edges, so projectors of any resolution here
+// can show them and the comparison measures alignment rather than aliasing.
+float gridContent(const glm::dvec3& dir) {
+    constexpr double kStepDeg = 5.0;
+    constexpr double kLineDeg = 1.0;
+    double az = std::atan2(dir.x, -dir.z) * 180.0 / M_PI;
+    double el = std::asin(std::clamp(dir.y, -1.0, 1.0)) * 180.0 / M_PI;
+    auto line = [&](double a) {
+        double d = std::abs(a / kStepDeg - std::round(a / kStepDeg)) * kStepDeg;
+        double t = std::clamp(1.0 - d / kLineDeg, 0.0, 1.0);
+        return t * t * (3.0 - 2.0 * t);
+    };
+    double v = std::max(line(az) * std::cos(el * M_PI / 180.0) + 0.0, line(el));
+    return static_cast<float>(40.0 + 180.0 * std::clamp(v, 0.0, 1.0));
+}
+
+ImageRGBA8 toImage(const GreyImage& g, double scale) {
+    ImageRGBA8 out{g.width, g.height, std::vector<std::uint8_t>(g.pixels.size() * 4, 255)};
+    for (size_t i = 0; i < g.pixels.size(); ++i) {
+        auto v = static_cast<std::uint8_t>(std::clamp(g.pixels[i] * scale, 0.0, 255.0));
+        out.pixels[i * 4] = out.pixels[i * 4 + 1] = out.pixels[i * 4 + 2] = v;
+    }
+    return out;
+}
+
 } // namespace
 
 std::string CalibrationReport::table() const {
@@ -119,6 +148,11 @@ std::string CalibrationReport::table() const {
         << " camera pixels): calibrated RMS " << misregistrationRmsPx << " / max "
         << misregistrationMaxPx << " px, nominal RMS " << nominalMisregistrationRmsPx << " / max "
         << nominalMisregistrationMaxPx << " px\n";
+    if (viewPixels > 0) {
+        out << "eye view of a 5-degree grid vs reference (" << viewPixels
+            << " camera pixels lit by one projector): mean |error| nominal " << viewErrorNominalDn
+            << " DN, calibrated " << viewErrorCalibratedDn << " DN\n";
+    }
     return out.str();
 }
 
@@ -279,6 +313,71 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         report.misregistrationRmsPx = std::sqrt(sum / static_cast<double>(report.overlapSamples));
         report.nominalMisregistrationRmsPx =
             std::sqrt(sumNominal / static_cast<double>(report.overlapSamples));
+    }
+    if (options.writeViews) {
+        say("rendering the eye's view of a test grid through nominal and calibrated warps");
+        const glm::dvec3 eye = wall.eye;
+        auto projectorImages = [&](const std::vector<WarpLut>& tables) {
+            std::vector<GreyImage> images(static_cast<size_t>(n), black);
+            for (int id = 0; id < n; ++id) {
+                const WarpLut& t = tables[static_cast<size_t>(id)];
+                GreyImage& img = images[static_cast<size_t>(id)];
+                for (int y = 0; y < t.height; ++y) {
+                    for (int x = 0; x < t.width; ++x) {
+                        const float* e = t.at(x, y);
+                        if (e[2] > 0.0f) {
+                            img.pixels[static_cast<size_t>(y) * t.width + x] =
+                                e[2] * gridContent(sightOf(nominalFrusta[static_cast<size_t>(id)],
+                                                           glm::dvec2(e[0], e[1])));
+                        }
+                    }
+                }
+            }
+            return images;
+        };
+        GreyImage nominalView =
+            renderCameraView(rig.value(), mapping, projectorImages(nominalTables));
+        GreyImage calibratedView =
+            renderCameraView(rig.value(), mapping, projectorImages(calibratedTables));
+        GreyImage reference = nominalView, errNominal = nominalView, errCalibrated = nominalView;
+        double sumN = 0.0, sumC = 0.0;
+        for (size_t c = 0; c < reference.pixels.size(); ++c) {
+            const glm::dvec3& p = mapping.domePoints[c];
+            const bool single = c + 1 < mapping.tapStart.size() &&
+                                mapping.tapStart[c + 1] - mapping.tapStart[c] == 1;
+            reference.pixels[c] = std::isfinite(p.x) ? gridContent(glm::normalize(p - eye)) : 0.0f;
+            errNominal.pixels[c] = errCalibrated.pixels[c] = 0.0f;
+            if (!single) {
+                continue; // overlaps add up until blend maps exist: compared where one lights
+            }
+            float en = std::abs(nominalView.pixels[c] - reference.pixels[c]);
+            float ecal = std::abs(calibratedView.pixels[c] - reference.pixels[c]);
+            errNominal.pixels[c] = en;
+            errCalibrated.pixels[c] = ecal;
+            sumN += en;
+            sumC += ecal;
+            ++report.viewPixels;
+        }
+        if (report.viewPixels > 0) {
+            report.viewErrorNominalDn = sumN / static_cast<double>(report.viewPixels);
+            report.viewErrorCalibratedDn = sumC / static_cast<double>(report.viewPixels);
+        }
+        const std::pair<const char*, const GreyImage*> images[] = {
+            {"view-reference.png", &reference},
+            {"view-nominal.png", &nominalView},
+            {"view-calibrated.png", &calibratedView}};
+        for (const auto& [name, img] : images) {
+            if (auto st = writeImage(toImage(*img, 1.0), options.outDir / name); !st) {
+                return st.error();
+            }
+        }
+        // Errors amplified x4 so a one-pixel misalignment of a grid line is visible.
+        for (const auto& [name, img] : {std::pair{"error-nominal.png", &errNominal},
+                                        std::pair{"error-calibrated.png", &errCalibrated}}) {
+            if (auto st = writeImage(toImage(*img, 4.0), options.outDir / name); !st) {
+                return st.error();
+            }
+        }
     }
     // A wall config naming the tables (next to them), ready for speculum-master / -node.
     report.wallFile = options.outDir / "calibrated-wall.toml";

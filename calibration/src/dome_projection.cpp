@@ -47,6 +47,19 @@ Expected<DomeProjection> domeProjection(const WallConfig& wall, int tileId,
     }
     DomeProjection out;
     out.rigFrustum = domeTileFrustum(wall, dome, patch, wall.eye);
+    // A real projector sits a little off its nominal pose; its true patch must still fall
+    // inside the frustum the node renders, or a calibrated table has nothing to fetch at the
+    // patch's rim. 4 % on each side covers the rig's pose errors (0.5 deg ~ 1.5 % of the field).
+    constexpr double kMargin = 0.04;
+    Frustum& f = out.rigFrustum;
+    const double cx = 0.5 * (f.left + f.right), cy = 0.5 * (f.bottom + f.top);
+    const double hx = 0.5 * (f.right - f.left) * (1.0 + kMargin);
+    const double hy = 0.5 * (f.top - f.bottom) * (1.0 + kMargin);
+    f.left = cx - hx;
+    f.right = cx + hx;
+    f.bottom = cy - hy;
+    f.top = cy + hy;
+    f.projection = glm::frustum(f.left, f.right, f.bottom, f.top, f.nearPlane, f.farPlane);
     const glm::dmat4 clipFromRig = out.rigFrustum.projection * out.rigFrustum.view;
     out.warp = WarpLut{w, h, std::vector<float>(static_cast<size_t>(w) * h * 3)};
     const float nan = std::numeric_limits<float>::quiet_NaN();

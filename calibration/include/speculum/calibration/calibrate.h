@@ -24,6 +24,9 @@ struct CalibrateOptions {
     int phasePeriod = 16;
     int phaseSteps = 4;
     std::function<void(const std::string&)> progress; // one line per step; may be empty
+    // Also write the eye's view of a test grid through the nominal and the calibrated warps
+    // next to the reference view, with error images (view-*.png, error-*.png).
+    bool writeViews = true;
 };
 
 struct ProjectorReport {
@@ -50,6 +53,11 @@ struct CalibrationReport {
     double nominalMisregistrationMaxPx = 0.0;
     std::vector<std::string> effects; // simulated effects that ran
     std::filesystem::path wallFile;   // the calibrated wall config written
+    // Eye-view check (writeViews): mean |view - reference| in DN over camera pixels lit by one
+    // projector, through the nominal and the calibrated warps.
+    long viewPixels = 0;
+    double viewErrorNominalDn = 0.0;
+    double viewErrorCalibratedDn = 0.0;
     std::string table() const;        // human-readable summary
 };
 
