@@ -38,19 +38,6 @@ position = [0.0, 1.0, -1.0]
 
 )";
 
-// A thin disk tilted towards the viewer: it reflects a narrow cone (paper Fig. 2).
-const char* kDisk = R"([[object]]
-name = "mirror_disk"
-mesh = "disk"
-radius = 1.0
-thickness = 0.02
-segments = 96
-material = "chrome"
-position = [0.0, 1.2, -1.0]
-rotation_deg = [75.0, 0.0, 0.0]
-
-)";
-
 // A large sphere seen almost edge-on at its rim: grazing reflections, straddling cube edges.
 const char* kGrazing = R"([[object]]
 name = "mirror_big"
@@ -128,14 +115,14 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalToFullMapTiles) {
     side.pitchDeg = -25.0;
     std::vector<Case> cases = {{"sphere", kSphere, front},
                                {"sphere-side", kSphere, side},
-                               {"disk", kDisk, front},
+                               {"disk", "", front},
                                {"grazing", kGrazing, front}};
     const RegionMode modes[] = {RegionMode::Texel, RegionMode::Block8, RegionMode::FaceBox,
                                 RegionMode::WholeFace};
     auto dir = test::outputDir("RegionGLTest");
     int tilesWithMirror = 0;
     for (const Case& c : cases) {
-        Scene scene = parse(sceneWithMirror(c.mirror));
+        Scene scene = parse(c.mirror.empty() ? thinDiskSceneToml() : sceneWithMirror(c.mirror));
         for (int tile = 0; tile < 6; ++tile) {
             Result full = render(scene, RegionMode::Full, tile, c.camera);
             bool mirrorInTile = !full.stats.env.empty();
@@ -226,7 +213,7 @@ TEST_F(RegionGLTest, ThinDiskAndOneTileNeedLessThanSphereAndWholeView) {
     camera.position = {0.0, 1.6, 5.5};
     camera.pitchDeg = -8.0;
     Scene sphere = parse(sceneWithMirror(kSphere));
-    Scene disk = parse(sceneWithMirror(kDisk));
+    Scene disk = parse(thinDiskSceneToml());
     double eSphereWhole = render(sphere, RegionMode::Texel, -1, camera).stats.env.at(0).e;
     double eDiskWhole = render(disk, RegionMode::Texel, -1, camera).stats.env.at(0).e;
     double eSphereTile1 = render(sphere, RegionMode::Texel, 1, camera).stats.env.at(0).e;

@@ -189,6 +189,25 @@ pitch_deg = -10.0
 )";
 }
 
+std::string thinDiskSceneToml() {
+    std::string toml = defaultSceneToml();
+    const auto at = toml.find("[[object]]\nname = \"mirror_ball\"");
+    const auto end = toml.find("[[object]]", at + 1);
+    SPECULUM_CHECK(at != std::string::npos && end != std::string::npos)
+        << "thinDiskSceneToml: the default scene lost its mirror ball";
+    return toml.substr(0, at) + R"([[object]]
+name = "mirror_disk"
+mesh = "disk"
+radius = 1.0
+thickness = 0.02
+segments = 96
+material = "chrome"
+position = [0.0, 1.2, -1.0]
+rotation_deg = [75.0, 0.0, 0.0]
+
+)" + toml.substr(end);
+}
+
 namespace {
 
 using detail::TomlTable;

@@ -41,23 +41,6 @@ double passMs(const node::RenderStats& s, const std::string& name) {
     return 0.0;
 }
 
-std::string sceneWithDisk() {
-    std::string toml = defaultSceneToml();
-    auto at = toml.find("[[object]]\nname = \"mirror_ball\"");
-    auto end = toml.find("[[object]]", at + 10);
-    return toml.substr(0, at) + R"([[object]]
-name = "mirror_disk"
-mesh = "disk"
-radius = 1.0
-thickness = 0.02
-segments = 96
-material = "chrome"
-position = [0.0, 1.2, -1.0]
-rotation_deg = [75.0, 0.0, 0.0]
-
-)" + toml.substr(end);
-}
-
 struct Row {
     std::string scene;
     int res = 0;
@@ -144,7 +127,7 @@ int main(int argc, char** argv) {
     }
     std::vector<std::pair<std::string, Scene>> scenes;
     scenes.emplace_back("sphere", defaultScene());
-    auto disk = parseScene(sceneWithDisk(), "disk scene", ".");
+    auto disk = parseScene(thinDiskSceneToml(), "thin-disk scene", ".");
     scenes.emplace_back("thin disk", std::move(disk.value()));
 
     std::vector<Row> rows;

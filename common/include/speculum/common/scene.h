@@ -105,8 +105,12 @@ struct Scene {
 
 // The built-in default scene: procedural only, needs no assets.
 Scene defaultScene();
-// The default scene as TOML text (also what `--write-default-scene` prints).
+// The default scene as TOML text.
 std::string defaultSceneToml();
+// The default scene with its mirror ball replaced by a thin mirror disk tilted towards the
+// viewer: the paper's Fig. 2 case of a mirror that needs only a sliver of its environment map
+// (region tests and the region benchmark use it).
+std::string thinDiskSceneToml();
 
 // Maps a file path as written in the scene file to the file to open. The default resolves
 // "$ASSETS/..." against the assets folder and relative paths against the scene's folder; a node
