@@ -19,14 +19,6 @@ using node::RegionMode;
 
 namespace {
 
-// The default scene's objects, with the mirror replaced as asked.
-std::string sceneWithMirror(const std::string& mirror) {
-    std::string toml = defaultSceneToml();
-    auto at = toml.find("[[object]]\nname = \"mirror_ball\"");
-    auto end = toml.find("[[object]]", at + 10);
-    return toml.substr(0, at) + mirror + toml.substr(end);
-}
-
 const char* kSphere = R"([[object]]
 name = "mirror_ball"
 mesh = "sphere"
@@ -122,7 +114,8 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalToFullMapTiles) {
     auto dir = test::outputDir("RegionGLTest");
     int tilesWithMirror = 0;
     for (const Case& c : cases) {
-        Scene scene = parse(c.mirror.empty() ? thinDiskSceneToml() : sceneWithMirror(c.mirror));
+        Scene scene =
+            parse(c.mirror.empty() ? thinDiskSceneToml() : defaultSceneWithMirror(c.mirror));
         for (int tile = 0; tile < 6; ++tile) {
             Result full = render(scene, RegionMode::Full, tile, c.camera);
             bool mirrorInTile = !full.stats.env.empty();
@@ -212,7 +205,7 @@ TEST_F(RegionGLTest, ThinDiskAndOneTileNeedLessThanSphereAndWholeView) {
     CameraPose camera;
     camera.position = {0.0, 1.6, 5.5};
     camera.pitchDeg = -8.0;
-    Scene sphere = parse(sceneWithMirror(kSphere));
+    Scene sphere = parse(defaultSceneWithMirror(kSphere));
     Scene disk = parse(thinDiskSceneToml());
     double eSphereWhole = render(sphere, RegionMode::Texel, -1, camera).stats.env.at(0).e;
     double eDiskWhole = render(disk, RegionMode::Texel, -1, camera).stats.env.at(0).e;

@@ -328,6 +328,16 @@ SimRig parseRoot(const toml::table& root, const std::string& origin, const WallC
                   seed};
 }
 
+std::optional<glm::dvec3> cameraDomePoint(const SimRig& rig, const glm::dvec2& pixel) {
+    Expected<Ray> ray = rig.camera.pixelRay(pixel);
+    if (!ray) {
+        return std::nullopt;
+    }
+    return rig.dome.intersectScreen(ray->origin, ray->direction);
+}
+
+} // namespace
+
 double bilinear(const GreyImage& img, const glm::dvec2& p) {
     // Bilinear between pixel centres, black outside: the projector's own pixel spread.
     const int x0 = static_cast<int>(std::floor(p.x));
@@ -379,16 +389,6 @@ void gaussianBlur(std::vector<double>& img, int w, int h, double sigma) {
         }
     }
 }
-
-std::optional<glm::dvec3> cameraDomePoint(const SimRig& rig, const glm::dvec2& pixel) {
-    Expected<Ray> ray = rig.camera.pixelRay(pixel);
-    if (!ray) {
-        return std::nullopt;
-    }
-    return rig.dome.intersectScreen(ray->origin, ray->direction);
-}
-
-} // namespace
 
 std::vector<std::string> RigEffects::enabled() const {
     std::vector<std::string> names;

@@ -189,13 +189,17 @@ pitch_deg = -10.0
 )";
 }
 
-std::string thinDiskSceneToml() {
+std::string defaultSceneWithMirror(const std::string& objectToml) {
     std::string toml = defaultSceneToml();
     const auto at = toml.find("[[object]]\nname = \"mirror_ball\"");
     const auto end = toml.find("[[object]]", at + 1);
     SPECULUM_CHECK(at != std::string::npos && end != std::string::npos)
-        << "thinDiskSceneToml: the default scene lost its mirror ball";
-    return toml.substr(0, at) + R"([[object]]
+        << "defaultSceneWithMirror: the default scene lost its mirror ball";
+    return toml.substr(0, at) + objectToml + "\n" + toml.substr(end);
+}
+
+std::string thinDiskSceneToml() {
+    return defaultSceneWithMirror(R"([[object]]
 name = "mirror_disk"
 mesh = "disk"
 radius = 1.0
@@ -204,8 +208,7 @@ segments = 96
 material = "chrome"
 position = [0.0, 1.2, -1.0]
 rotation_deg = [75.0, 0.0, 0.0]
-
-)" + toml.substr(end);
+)");
 }
 
 namespace {

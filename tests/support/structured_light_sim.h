@@ -5,6 +5,7 @@
 
 #include "speculum/calibration/homography.h"
 #include "speculum/calibration/structured_light.h"
+#include "speculum/calibration/wall_sim.h"
 
 #include <algorithm>
 #include <cmath>
@@ -94,56 +95,13 @@ private:
     // Bilinear between projector pixel centres, black outside: models the projector's own
     // pixel spread (a 2 px triangle) so the sinusoid reaches the camera as a sinusoid rather
     // than a staircase.
+    // The decoder's pixel i spans [i, i + 1): its centre is at i + 0.5.
     static double sampleBilinear(const calibration::GreyImage& img, glm::dvec2 p) {
-        double fx = p.x - 0.5;
-        double fy = p.y - 0.5;
-        int x0 = static_cast<int>(std::floor(fx));
-        int y0 = static_cast<int>(std::floor(fy));
-        double tx = fx - x0;
-        double ty = fy - y0;
-        auto at = [&](int x, int y) -> double {
-            if (x < 0 || y < 0 || x >= img.width || y >= img.height) {
-                return 0.0;
-            }
-            return img.at(x, y);
-        };
-        return (1 - ty) * ((1 - tx) * at(x0, y0) + tx * at(x0 + 1, y0)) +
-               ty * ((1 - tx) * at(x0, y0 + 1) + tx * at(x0 + 1, y0 + 1));
+        return calibration::bilinear(img, p - glm::dvec2(0.5));
     }
 
     static void blur(std::vector<double>& img, int w, int h, double sigma) {
-        int r = static_cast<int>(std::ceil(4.0 * sigma));
-        std::vector<double> k(static_cast<size_t>(2 * r + 1));
-        double sum = 0.0;
-        for (int i = -r; i <= r; ++i) {
-            k[static_cast<size_t>(i + r)] = std::exp(-0.5 * i * i / (sigma * sigma));
-            sum += k[static_cast<size_t>(i + r)];
-        }
-        for (double& v : k) {
-            v /= sum;
-        }
-        std::vector<double> tmp(img.size());
-        auto idx = [w](int x, int y) {
-            return static_cast<size_t>(y) * static_cast<size_t>(w) + static_cast<size_t>(x);
-        };
-        for (int y = 0; y < h; ++y) {
-            for (int x = 0; x < w; ++x) {
-                double s = 0.0;
-                for (int i = -r; i <= r; ++i) {
-                    s += k[static_cast<size_t>(i + r)] * img[idx(std::clamp(x + i, 0, w - 1), y)];
-                }
-                tmp[idx(x, y)] = s;
-            }
-        }
-        for (int y = 0; y < h; ++y) {
-            for (int x = 0; x < w; ++x) {
-                double s = 0.0;
-                for (int i = -r; i <= r; ++i) {
-                    s += k[static_cast<size_t>(i + r)] * tmp[idx(x, std::clamp(y + i, 0, h - 1))];
-                }
-                img[idx(x, y)] = s;
-            }
-        }
+        calibration::gaussianBlur(img, w, h, sigma);
     }
 
     SimCameraParams mParams;

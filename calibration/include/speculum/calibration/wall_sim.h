@@ -126,6 +126,11 @@ GreyImage renderCameraView(const SimRig& rig, const SimMapping& mapping,
 GreyImage renderCameraView(const SimRig& rig, const std::vector<GreyImage>& projectorImages,
                            int frameIndex = 0);
 
+// Image helpers the simulator and the tests' synthetic camera share. Bilinear between pixel
+// centres (at integers), black outside; separable Gaussian, clamped at the borders, 4 sigma.
+double bilinear(const GreyImage& img, const glm::dvec2& p);
+void gaussianBlur(std::vector<double>& img, int w, int h, double sigma);
+
 // Ground truth. Where the centre ray of `cameraPixel` meets the screen, which pixel of true
 // projector `projector` lights it; nullopt when the ray misses the screen or the point is
 // outside that projector's image.

@@ -107,6 +107,9 @@ struct Scene {
 Scene defaultScene();
 // The default scene as TOML text.
 std::string defaultSceneToml();
+// The default scene with its mirror ball replaced by `objectToml` (one [[object]] table):
+// variants of the same surroundings with a differently shaped mirror.
+std::string defaultSceneWithMirror(const std::string& objectToml);
 // The default scene with its mirror ball replaced by a thin mirror disk tilted towards the
 // viewer: the paper's Fig. 2 case of a mirror that needs only a sliver of its environment map
 // (region tests and the region benchmark use it).
