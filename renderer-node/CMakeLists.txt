@@ -9,6 +9,10 @@ add_executable(speculum-node main.cpp)
 target_link_libraries(speculum-node PRIVATE speculum::node CLI11::CLI11 spdlog::spdlog)
 speculum_warnings(speculum-node)
 
+add_executable(speculum-eye-view eye_view_main.cpp)
+target_link_libraries(speculum-eye-view PRIVATE speculum::node CLI11::CLI11)
+speculum_warnings(speculum-eye-view)
+
 if(SPECULUM_WITH_BENCHMARKS)
     add_executable(speculum-bench-region bench/region_bench.cpp)
     target_link_libraries(speculum-bench-region PRIVATE speculum::node CLI11::CLI11 spdlog::spdlog

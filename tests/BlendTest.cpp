@@ -7,7 +7,7 @@
 using namespace speculum;
 
 TEST(BlendTest, WeightsSumToOneEverywhereAndNeverVanish) {
-    WallConfig wall = defaultWall().scaledDown(8);
+    WallConfig wall = planarWall().scaledDown(8);
     std::vector<double> sum(static_cast<size_t>(wall.totalWidth()) * wall.totalHeight(), 0.0);
     double minWeight = 1.0;
     for (int id = 0; id < wall.nodeCount(); ++id) {
@@ -29,7 +29,7 @@ TEST(BlendTest, WeightsSumToOneEverywhereAndNeverVanish) {
 }
 
 TEST(BlendTest, StitchingCropsOfOneImageGivesItBack) {
-    WallConfig wall = defaultWall().scaledDown(8);
+    WallConfig wall = planarWall().scaledDown(8);
     ImageRGBA8 whole{wall.totalWidth(), wall.totalHeight(), {}};
     whole.pixels.resize(static_cast<size_t>(whole.width) * whole.height * 4);
     for (int y = 0; y < whole.height; ++y) {

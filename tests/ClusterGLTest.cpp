@@ -79,7 +79,7 @@ TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
     auto dir = test::outputDir("ClusterGLTest");
     std::filesystem::remove_all(dir / "out");
     std::ofstream(dir / "cluster.secret") << "cluster-gl-test-secret-0123456789\n";
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.cluster.secretFile = dir / "cluster.secret";
     wall.cluster.joinTimeoutMs = 60000;
     wall.cluster.frameTimeoutMs = 60000;
@@ -142,7 +142,7 @@ TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
 TEST(ClusterGLTest, MasterNamesMissingNodesWhenTheyNeverCome) {
     auto dir = test::outputDir("ClusterGLTest-missing");
     std::ofstream(dir / "cluster.secret") << "cluster-gl-test-secret-0123456789\n";
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.cluster.secretFile = dir / "cluster.secret";
     // Long enough for node 2 to start and join even on a loaded CI machine.
     wall.cluster.joinTimeoutMs = 15000;

@@ -17,7 +17,7 @@ using namespace speculum::calibration;
 namespace {
 
 WallConfig domeWall() {
-    WallConfig wall = defaultWall().scaledDown(8); // 128x96 projectors: a fast CPU test
+    WallConfig wall = planarWall().scaledDown(8); // 128x96 projectors: a fast CPU test
     wall.screenType = ScreenType::Dome;
     wall.eye = glm::dvec3(0.0, 0.1, 0.0);
     return wall;

@@ -10,7 +10,7 @@ using namespace speculum;
 
 namespace {
 WallConfig domeWall() {
-    WallConfig wall = defaultWall().scaledDown(8); // 128x96 projectors: a fast CPU test
+    WallConfig wall = planarWall().scaledDown(8); // 128x96 projectors: a fast CPU test
     wall.screenType = ScreenType::Dome;
     wall.eye = glm::dvec3(0.0, 0.1, 0.0); // inside the dome, a little above its centre
     return wall;

@@ -296,7 +296,7 @@ std::vector<glm::dvec3> patch(const DomeModel& d, double az0, double az1, double
 }
 
 TEST(DomeTest, TileFrustumBoundsPatchAtTheZenith) {
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.screenType = ScreenType::Dome;
     const DomeModel d = tiltedDome();
     // A cap around the pole, the pole itself included (elevation exactly 90 deg), seen from an
@@ -312,7 +312,7 @@ TEST(DomeTest, TileFrustumBoundsPatchAtTheZenith) {
 }
 
 TEST(DomeTest, TileFrustumBoundsPatchAtTheRim) {
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.screenType = ScreenType::Dome;
     const DomeModel d = tiltedDome();
     // The paper's bottom-row cells: 60 deg of azimuth from the rim (elevation exactly 0) up.
@@ -328,7 +328,7 @@ TEST(DomeTest, TileFrustumBoundsPatchAtTheRim) {
 }
 
 TEST(DomeTest, TileFrustumContracts) {
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     const DomeModel d = tiltedDome();
     EXPECT_THROW(domeTileFrustum(wall, d, {}, d.center), ContractViolation);
     // Front and back of the rim: the mean is the zenith-ish, both rim points at 90 deg from it.

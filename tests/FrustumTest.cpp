@@ -152,7 +152,7 @@ void checkStitching(const WallConfig& wall, const CameraPose& camera, unsigned s
 }
 
 TEST(FrustumTest, DefaultWallFrustumValues) {
-    const WallConfig wall = defaultWall();
+    const WallConfig wall = planarWall();
     const Frustum f = wallFrustum(wall, CameraPose{});
     // Exact geometry: half-width 1.434 m, half-height 0.73 m at 2.5 m, scaled to near 0.05.
     // 1e-12 covers the few roundings of a direct formula.
@@ -176,7 +176,7 @@ TEST(FrustumTest, DefaultWallFrustumValues) {
 }
 
 TEST(FrustumTest, CameraOrientationConventions) {
-    const WallConfig wall = defaultWall();
+    const WallConfig wall = planarWall();
     auto centreOf = [&](const CameraPose& cam, const glm::dvec3& world) {
         return project(wallFrustum(wall, cam), wholeWall(wall), world).ndc;
     };
@@ -203,7 +203,7 @@ TEST(FrustumTest, CameraOrientationConventions) {
 }
 
 TEST(FrustumTest, ViewRotationIsViewWithoutTranslation) {
-    const WallConfig wall = defaultWall();
+    const WallConfig wall = planarWall();
     CameraPose cam;
     cam.position = glm::dvec3(1.0, 2.0, 3.0);
     cam.yawDeg = 20.0;
@@ -219,17 +219,17 @@ TEST(FrustumTest, ViewRotationIsViewWithoutTranslation) {
 }
 
 TEST(FrustumTest, TilesStitchIntoTheWall) {
-    checkStitching(defaultWall(), CameraPose{}, 1);
+    checkStitching(planarWall(), CameraPose{}, 1);
     CameraPose cam;
     cam.position = glm::dvec3(3.0, -2.0, 7.0);
     cam.yawDeg = 30.0;
     cam.pitchDeg = -10.0;
     cam.rollDeg = 5.0;
-    checkStitching(defaultWall(), cam, 2);
+    checkStitching(planarWall(), cam, 2);
 }
 
 TEST(FrustumTest, OffCentreEye) {
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.eye = glm::dvec3(1.3, -0.6, 0.4);
     checkStitching(wall, CameraPose{}, 3);
     CameraPose cam;
@@ -239,7 +239,7 @@ TEST(FrustumTest, OffCentreEye) {
 }
 
 TEST(FrustumTest, TiltedScreen) {
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.planar.center = glm::dvec3(0.3, 1.0, -0.5);
     wall.planar.normal = glm::dvec3(0.3, -0.2, 1.0);
     wall.planar.up = glm::dvec3(0.1, 1.0, 0.05); // not perpendicular to the normal: projected
@@ -261,7 +261,7 @@ TEST(FrustumTest, TiltedScreen) {
 }
 
 TEST(FrustumTest, EyeVeryCloseToTheScreen) {
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.eye = glm::dvec3(0.2, 0.1, 1e-3);
     wall.nearPlane = 1e-4; // near must stay in front of the screen to be useful, not for math
     const Frustum f = wallFrustum(wall, CameraPose{});
@@ -272,7 +272,7 @@ TEST(FrustumTest, EyeVeryCloseToTheScreen) {
 }
 
 TEST(FrustumTest, OnePixelTiles) {
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.columns = 16;
     wall.rows = 16;
     wall.tileWidth = 1;
@@ -284,7 +284,7 @@ TEST(FrustumTest, OnePixelTiles) {
     checkStitching(wall, CameraPose{}, 7, 200);
 
     // Narrow tiles with the maximal overlap (tile size - 1).
-    WallConfig narrow = defaultWall();
+    WallConfig narrow = planarWall();
     narrow.columns = 16;
     narrow.rows = 3;
     narrow.tileWidth = 3;
@@ -299,7 +299,7 @@ TEST(FrustumTest, OnePixelTiles) {
 }
 
 TEST(FrustumTest, LargeCoordinatesKeepPrecision) {
-    const WallConfig wall = defaultWall();
+    const WallConfig wall = planarWall();
     CameraPose far;
     far.position = glm::dvec3(1e5, 2e5, -1e5);
     far.yawDeg = 37.0;
@@ -347,7 +347,7 @@ TEST(FrustumTest, LargeCoordinatesKeepPrecision) {
 }
 
 TEST(FrustumTest, ContractViolations) {
-    const WallConfig wall = defaultWall();
+    const WallConfig wall = planarWall();
     const ScreenRect r = planarPixelRect(wall, wholeWall(wall));
     // Eye on the screen plane and behind it.
     EXPECT_THROW((void)offAxisFrustum(r, glm::dvec3(0.1, 0.2, 0.0), 0.05, 500.0),

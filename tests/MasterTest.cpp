@@ -35,7 +35,7 @@ Rig makeSetup(const std::string& name, int joinTimeoutMs = 10000, int frameTimeo
     s.dir = test::outputDir("MasterTest-" + name);
     std::filesystem::remove_all(s.dir / "out");
     std::ofstream(s.dir / "cluster.secret") << kSecret << "\n";
-    WallConfig wall = defaultWall().scaledDown(16);
+    WallConfig wall = planarWall().scaledDown(16);
     wall.cluster.secretFile = s.dir / "cluster.secret";
     wall.cluster.joinTimeoutMs = joinTimeoutMs;
     wall.cluster.frameTimeoutMs = frameTimeoutMs;

@@ -252,15 +252,18 @@ TEST(ProjectorModelTest, ConstructorContracts) {
 }
 
 TEST(ProjectorModelTest, NominalDomeProjectorsCoverTheFrontHemisphere) {
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.screenType = ScreenType::Dome;
     const DomeModel dome = makeDomeModel(wall);
     std::vector<ProjectorModel> projectors;
     for (int id = 0; id < wall.nodeCount(); ++id) {
         projectors.push_back(nominalDomeProjector(wall, dome, id));
         const ProjectorModel& p = projectors.back();
-        // Short throw: throw ratio f / width ~ 0.76 for a 66.6 deg field of view.
-        EXPECT_NEAR(p.intrinsics().fx / p.intrinsics().width, 0.76, 0.01);
+        // Short throw: each image is zoomed to just bound its cell, throw ratio f / width
+        // between 0.7 (the bottom row's 60 x 45 deg cells) and 1.0 (the top row's wedges, seen
+        // from further away); measured 0.746..0.957.
+        EXPECT_GT(p.intrinsics().fx / p.intrinsics().width, 0.7) << id;
+        EXPECT_LT(p.intrinsics().fx / p.intrinsics().width, 1.0) << id;
         // The centre pixel's ray lands on the screen.
         Expected<Ray> ray = p.pixelRay({p.intrinsics().cx, p.intrinsics().cy});
         ASSERT_TRUE(ray.ok());
@@ -286,7 +289,7 @@ TEST(ProjectorModelTest, NominalDomeProjectorsCoverTheFrontHemisphere) {
         }
     }
     EXPECT_GT(overlapped, 0);
-    EXPECT_THROW(nominalDomeProjector(defaultWall(), dome, 0), ContractViolation); // planar
+    EXPECT_THROW(nominalDomeProjector(planarWall(), dome, 0), ContractViolation); // planar
     EXPECT_THROW(nominalDomeProjector(wall, dome, 6), ContractViolation);
 }
 

@@ -68,7 +68,7 @@ protected:
         settings.envResolution = res;
         auto r = node::Renderer::create(scene, settings);
         SPECULUM_CHECK(r.ok()) << r.error().message;
-        WallConfig wall = defaultWall().scaledDown(4);
+        WallConfig wall = planarWall().scaledDown(4);
         Frustum f = tile < 0 ? wallFrustum(wall, camera) : tileFrustum(wall, tile, camera);
         int w = tile < 0 ? wall.totalWidth() : wall.tileWidth;
         int h = tile < 0 ? wall.totalHeight() : wall.tileHeight;
@@ -183,7 +183,7 @@ TEST_F(RegionGLTest, StaticSceneDoesNoEnvironmentWorkAfterItsFirstFrame) {
     settings.envResolution = 128;
     auto r = node::Renderer::create(scene, settings);
     ASSERT_TRUE(r.ok());
-    WallConfig wall = defaultWall().scaledDown(4);
+    WallConfig wall = planarWall().scaledDown(4);
     CameraPose camera = scene.cameraAt(0.0);
     auto first = r.value()->render(tileFrustum(wall, 1, camera), wall.tileWidth, wall.tileHeight);
     ASSERT_TRUE(pass(first, "region")->ran);

@@ -132,7 +132,7 @@ TEST_F(RendererGLTest, ContextReportsCaps) {
 
 TEST_F(RendererGLTest, DefaultSceneTileIsNotBlankAndLooksRight) {
     Scene scene = defaultScene();
-    WallConfig wall = defaultWall().scaledDown(4);
+    WallConfig wall = planarWall().scaledDown(4);
     auto renderer = makeRenderer(scene);
     ASSERT_TRUE(renderer);
     CameraPose camera = scene.cameraAt(0.0);
@@ -212,7 +212,7 @@ TEST_F(RendererGLTest, SkyMatchesCpuFormulaEverywhere) {
     glm::dvec3 sun = glm::normalize(glm::dvec3(scene.sky.sunDirection));
     camera.yawDeg = glm::degrees(std::atan2(-sun.x, -sun.z));
     camera.pitchDeg = glm::degrees(std::asin(sun.y)) - 15.0;
-    WallConfig wall = defaultWall().scaledDown(4);
+    WallConfig wall = planarWall().scaledDown(4);
     Frustum f = wallFrustum(wall, camera);
     const int w = wall.totalWidth(), h = wall.totalHeight();
     renderer->render(f, w, h);
@@ -274,7 +274,7 @@ TEST_F(RendererGLTest, DegenerateNormalsFallBackToFaceNormal) {
 
     CameraPose camera;
     camera.position = {0.5, 1.4, 3.0};
-    WallConfig wall = defaultWall().scaledDown(4);
+    WallConfig wall = planarWall().scaledDown(4);
     Frustum f = wallFrustum(wall, camera);
     const int w = wall.totalWidth(), h = wall.totalHeight();
     renderer->render(f, w, h);
@@ -315,7 +315,7 @@ TEST_F(RendererGLTest, DegenerateNormalsFallBackToFaceNormal) {
 // make the two renders agree. A float-only pipeline would quantise positions to ~8 mm there.
 TEST_F(RendererGLTest, FarFromOriginMatchesOrigin) {
     Scene scene = defaultScene();
-    WallConfig wall = defaultWall().scaledDown(4);
+    WallConfig wall = planarWall().scaledDown(4);
     CameraPose camera = scene.cameraAt(0.0);
     const glm::dvec3 offset(1.0e5, 0.0, -1.0e5);
 
@@ -354,7 +354,7 @@ TEST_F(RendererGLTest, ReportsPassTimings) {
     Scene scene = defaultScene();
     auto renderer = makeRenderer(scene);
     ASSERT_TRUE(renderer);
-    WallConfig wall = defaultWall().scaledDown(2);
+    WallConfig wall = planarWall().scaledDown(2);
     Frustum f = tileFrustum(wall, 1, scene.cameraAt(0.0));
     auto stats = renderer->render(f, wall.tileWidth, wall.tileHeight);
     // Execution order: opaque (+ mirror depth), region identification, environment
@@ -412,7 +412,7 @@ TEST_F(RendererGLTest, ProbeSkyAndObjMesh) {
     }
     auto renderer = makeRenderer(scene);
     ASSERT_TRUE(renderer);
-    WallConfig wall = defaultWall().scaledDown(4);
+    WallConfig wall = planarWall().scaledDown(4);
     CameraPose camera = scene.cameraAt(0.0);
     renderer->render(wallFrustum(wall, camera), wall.totalWidth(), wall.totalHeight());
     ImageRGBA8 img = renderer->readback();
@@ -451,7 +451,7 @@ TEST_F(RendererGLTest, FullTileTiming) {
     Scene scene = defaultScene();
     auto renderer = makeRenderer(scene);
     ASSERT_TRUE(renderer);
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     Frustum f = tileFrustum(wall, 1, scene.cameraAt(0.0));
     renderer->render(f, wall.tileWidth, wall.tileHeight); // warm-up: shader JIT, allocation
     const int frames = 10;

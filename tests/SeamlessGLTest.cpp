@@ -39,7 +39,7 @@ void checkSeamless(const CameraPose& camera, const std::string& name) {
     auto renderer = node::Renderer::create(scene);
     ASSERT_TRUE(renderer.ok()) << renderer.error().message;
     auto& r = *renderer.value();
-    WallConfig wall = defaultWall().scaledDown(4);
+    WallConfig wall = planarWall().scaledDown(4);
     auto dir = test::outputDir("SeamlessGLTest");
 
     r.render(wallFrustum(wall, camera), wall.totalWidth(), wall.totalHeight());

@@ -53,8 +53,24 @@ private:
     std::filesystem::path mPath;
 };
 
-TEST(WallConfigTest, DefaultIsThePaperWall) {
+TEST(WallConfigTest, DefaultIsThePaperDome) {
     WallConfig w = defaultWall();
+    EXPECT_EQ(w.screenType, ScreenType::Dome);
+    EXPECT_EQ(w.name, "paper-3x2-dome");
+    EXPECT_EQ(w.eye, glm::dvec3(0.0, 0.1, 0.0));
+    EXPECT_EQ(w.dome.radius, 2.0);
+    EXPECT_EQ(w.totalWidth(), 2868);
+    EXPECT_EQ(w.totalHeight(), 1460);
+    // The dome and its planar variant differ in the screen and the eye only.
+    WallConfig p = planarWall();
+    p.screenType = w.screenType;
+    p.eye = w.eye;
+    p.name = w.name;
+    EXPECT_EQ(p, w);
+}
+
+TEST(WallConfigTest, PlanarIsThePaperGridOnAFlatScreen) {
+    WallConfig w = planarWall();
     EXPECT_EQ(w.columns, 3);
     EXPECT_EQ(w.rows, 2);
     EXPECT_EQ(w.nodeCount(), 6);
@@ -152,7 +168,22 @@ TEST(WallConfigTest, NonTrivialConfigRoundTripsBitExactly) {
     EXPECT_EQ(*dome, w);
 }
 
-TEST(WallConfigTest, ShippedPaperWallEqualsDefault) {
+TEST(WallConfigTest, ShippedPaperDomeEqualsDefault) {
+    const auto file = shippedWallFile().parent_path() / "paper-dome.toml";
+    auto w = loadWallConfig(file);
+    ASSERT_TRUE(w.ok()) << w.error().message;
+    WallConfig loaded = *w;
+    loaded.sourceFile.clear();
+    EXPECT_EQ(loaded, defaultWall());
+}
+
+TEST(WallConfigTest, PlanarTypeDefaultsToThePlanarEye) {
+    auto w = parseWallConfig("[screen]\ntype = \"planar\"\n", "planar.toml");
+    ASSERT_TRUE(w.ok()) << w.error().message;
+    EXPECT_EQ(*w, planarWall());
+}
+
+TEST(WallConfigTest, ShippedPaperWallEqualsPlanar) {
     auto w = loadWallConfig(shippedWallFile());
     ASSERT_TRUE(w.ok()) << w.error().message;
     EXPECT_EQ(w->sourceFile, shippedWallFile());
@@ -160,7 +191,7 @@ TEST(WallConfigTest, ShippedPaperWallEqualsDefault) {
               (shippedWallFile().parent_path() / "cluster.secret").lexically_normal());
     WallConfig loaded = *w;
     loaded.sourceFile.clear();
-    EXPECT_EQ(loaded, defaultWall());
+    EXPECT_EQ(loaded, planarWall());
 }
 
 TEST(WallConfigTest, ProjectorsAreSortedByIdAndMayBeOmitted) {
@@ -231,12 +262,20 @@ TEST(WallConfigTest, MalformedInputNamesTheKey) {
          projectorEntries({0, 1, 2, 3, 4, 6}),
          {"projector[5].id = 6", "0..5"}},
         {"projector without id", "[[projector]]\nhost = \"a\"\n", {"projector[0].id"}},
-        {"eye behind screen", "[viewer]\neye = [0.0, 0.0, -1.0]\n", {"viewer.eye", "in front"}},
-        {"eye on screen", "[viewer]\neye = [0.5, 0.2, 0.0]\n", {"viewer.eye", "in front"}},
+        {"eye behind screen",
+         "[screen]\ntype = \"planar\"\n"
+         "[viewer]\neye = [0.0, 0.0, -1.0]\n",
+         {"viewer.eye", "in front"}},
+        {"eye on screen",
+         "[screen]\ntype = \"planar\"\n"
+         "[viewer]\neye = [0.5, 0.2, 0.0]\n",
+         {"viewer.eye", "in front"}},
         {"inconsistent planar height",
+         "[screen]\ntype = \"planar\"\n"
          "[screen.planar]\nheight = 1.5\n",
          {"screen.planar.height = 1.5", "expected 1.46"}},
         {"columns change without planar size",
+         "[screen]\ntype = \"planar\"\n"
          "[wall]\ncolumns = 2\n",
          {"screen.planar.height", "expected"}},
         {"parallel normal and up",

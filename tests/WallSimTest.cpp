@@ -16,7 +16,7 @@ namespace {
 
 // The paper's 3x2 wall on a dome, at 1/8 size: 128x96 projectors keep the tests fast.
 WallConfig domeWall() {
-    WallConfig wall = defaultWall();
+    WallConfig wall = planarWall();
     wall.screenType = ScreenType::Dome;
     return wall.scaledDown(8);
 }
@@ -113,7 +113,7 @@ TEST(WallSimTest, RigErrorsNameTheKey) {
             << "for\n"
             << text << "got: " << rig.error().message;
     }
-    Expected<SimRig> planar = parseRig("", "case.toml", defaultWall().scaledDown(8));
+    Expected<SimRig> planar = parseRig("", "case.toml", planarWall().scaledDown(8));
     ASSERT_FALSE(planar.ok());
     EXPECT_NE(planar.error().message.find("screen.type"), std::string::npos);
     Expected<SimRig> missing = loadRig("/nonexistent/rig.toml", domeWall());

@@ -26,7 +26,7 @@ protected:
         auto r = node::Renderer::create(defaultScene());
         ASSERT_TRUE(r.ok()) << r.error().message;
         mRenderer = std::move(r.value());
-        mWall = defaultWall().scaledDown(4);
+        mWall = planarWall().scaledDown(4);
         mFrustum = tileFrustum(mWall, 4, defaultScene().cameraAt(0.0));
     }
     const node::PassTiming* warpPass(const node::RenderStats& s) {
@@ -126,7 +126,7 @@ TEST(WarpLutTest, PfmRoundTripsAndRejectsBadFiles) {
 }
 
 TEST_F(WarpGLTest, DomeNodeRendersItsPatchThroughTheNominalWarp) {
-    WallConfig wall = defaultWall().scaledDown(4);
+    WallConfig wall = planarWall().scaledDown(4);
     wall.screenType = ScreenType::Dome;
     wall.eye = glm::dvec3(0.0, 0.1, 0.0);
     auto dome = calibration::nominalDomeProjection(wall, 4);

@@ -24,6 +24,11 @@ constexpr double kRelativeStep = 1e-10;
 // With decoded (noisy) correspondences the cost creeps down by ~1e-10 relative per step near
 // the minimum; 1e-9 of the cost is a 5e-10 relative change of the RMS, nothing a warp shows.
 constexpr double kRelativeDecrease = 1e-9;
+// In a long, narrow valley (a narrow-field projector: position, focal length and rotation
+// nearly trade off) LM can creep for hundreds of steps at a larger relative decrease. A step
+// that moves the weighted RMS by less than 1e-7 px is converged too: 300 such steps together
+// move it by 3e-5 px, far below the decoder's ~0.01 px.
+constexpr double kRmsDecreasePx = 1e-7;
 // Central differences on parameters of order one: truncation ~h^2 = 1e-12, rounding of
 // pixel values (~1e3 px * 1e-16) / h ~ 1e-10 px per unit; both far below what moves the fit.
 constexpr double kJacobianStep = 1e-6;
@@ -327,7 +332,10 @@ Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>
             const bool projects = residuals(par, next, used, rNext);
             const double nextCost = projects ? sumSquares(rNext) : HUGE_VAL;
             if (nextCost < cost) {
-                const bool tinyDecrease = cost - nextCost < kRelativeDecrease * cost;
+                // rms^2 = cost / W, so d rms = d cost / (2 rms W) = d cost / (2 sqrt(cost W)).
+                const bool tinyDecrease =
+                    cost - nextCost < kRelativeDecrease * cost ||
+                    (cost - nextCost) / (2.0 * std::sqrt(cost * totalWeight)) < kRmsDecreasePx;
                 q = next;
                 r = std::move(rNext);
                 cost = nextCost;

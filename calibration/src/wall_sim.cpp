@@ -437,6 +437,28 @@ ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, doubl
     return ProjectorModel(in, d, pose);
 }
 
+ProjectorModel makeSimCameraAt(const DomeModel& dome, const glm::dvec3& position, int width,
+                               int height, double fovDeg, double azimuthRad, double elevationRad) {
+    // Straight up leaves "dome right" undefined; 1e-9 rad is far below any useful aim.
+    constexpr double kMinZenithDistance = 1e-9;
+    SPECULUM_CHECK(std::isfinite(azimuthRad) && std::isfinite(elevationRad) &&
+                   elevationRad < 0.5 * std::numbers::pi - kMinZenithDistance &&
+                   elevationRad > -0.5 * std::numbers::pi + kMinZenithDistance)
+        << "makeSimCameraAt: aim azimuth " << azimuthRad << ", elevation " << elevationRad;
+    SPECULUM_CHECK(std::isfinite(position.x) && std::isfinite(position.y) &&
+                   std::isfinite(position.z))
+        << "makeSimCameraAt: position not finite";
+    // The lens is makeSimCamera's, so both cameras share one tested model.
+    const ProjectorModel lens = makeSimCamera(dome, width, height, fovDeg);
+    const glm::dvec3 z = dome.domeDirection(azimuthRad, elevationRad);
+    const glm::dvec3 x = glm::normalize(glm::cross(z, dome.zenith)); // dome right
+    const glm::dvec3 y = glm::cross(z, x);                           // image down
+    Pose pose;
+    pose.position = position;
+    pose.rotation = glm::transpose(glm::dmat3(x, y, z));
+    return ProjectorModel(lens.intrinsics(), lens.distortion(), pose);
+}
+
 Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin,
                           const WallConfig& wall) {
     toml::table root;

@@ -15,6 +15,7 @@
 #include <limits>
 #include <numbers>
 #include <sstream>
+#include <vector>
 
 namespace speculum {
 
@@ -281,40 +282,87 @@ ProjectorModel nominalDomeProjector(const WallConfig& wall, const DomeModel& dom
         << "nominalDomeProjector: overlap must be smaller than the tile";
     const int column = tileId % wall.columns;
     const int row = tileId / wall.columns;
-    const double cellAz = std::numbers::pi / wall.columns;
-    const double cellEl = 0.5 * std::numbers::pi / wall.rows;
-    const DomeCoord aim{-0.5 * std::numbers::pi + (column + 0.5) * cellAz,
-                        0.5 * std::numbers::pi - (row + 0.5) * cellEl};
+    const double pi = std::numbers::pi;
+    const double cellAz = pi / wall.columns;
+    const double cellEl = 0.5 * pi / wall.rows;
+    // The cell, widened on its inner edges by half the overlap (as a planar tile reaches into
+    // each neighbour by half of overlapX / overlapY); the wall's outer edges (rim, sides, and
+    // the zenith for the top row) are not widened: light there would miss the front half.
+    double az0 = -0.5 * pi + column * cellAz;
+    double az1 = az0 + cellAz;
+    double el1 = 0.5 * pi - row * cellEl;
+    double el0 = el1 - cellEl;
+    const double growAz = 0.5 * cellAz * wall.overlapX / (wall.tileWidth - wall.overlapX);
+    const double growEl = 0.5 * cellEl * wall.overlapY / (wall.tileHeight - wall.overlapY);
+    az0 -= column > 0 ? growAz : 0.0;
+    az1 += column < wall.columns - 1 ? growAz : 0.0;
+    el1 = std::min(0.5 * pi, el1 + (row > 0 ? growEl : 0.0));
+    el0 -= row < wall.rows - 1 ? growEl : 0.0;
+    // The extremes of a cell seen through a pinhole lie on its border.
+    constexpr int kBorderSamples = 64;
+    std::vector<glm::dvec3> border;
+    for (int j = 0; j <= kBorderSamples; ++j) {
+        for (int i = 0; i <= kBorderSamples; ++i) {
+            if (i == 0 || j == 0 || i == kBorderSamples || j == kBorderSamples) {
+                border.push_back(dome.pointAt({az0 + (az1 - az0) * i / kBorderSamples,
+                                               el0 + (el1 - el0) * j / kBorderSamples}));
+            }
+        }
+    }
 
-    // The cell spans the tile's pitch (tile minus overlap); the tile itself reaches into the
-    // neighbours by the overlap.
-    const double fovX = cellAz * wall.tileWidth / (wall.tileWidth - wall.overlapX);
-    const double fovY = cellEl * wall.tileHeight / (wall.tileHeight - wall.overlapY);
-    // Square pixels; the shorter focal length of the two covers both directions.
-    const double f = std::min(0.5 * wall.tileWidth / std::tan(0.5 * fovX),
-                              0.5 * wall.tileHeight / std::tan(0.5 * fovY));
+    // Projectors cannot all sit at the centre (the viewer is there); below it and slightly
+    // behind along their own aim keeps each one's throw short and its beam clear of the rim.
+    const glm::dvec3 horizontalAim = dome.domeDirection(0.5 * (az0 + az1), 0.0);
+    Pose pose;
+    pose.position =
+        dome.center - 0.1 * dome.radius * dome.zenith - 0.05 * dome.radius * horizontalAim;
+
+    // Aim so the cell's image is centred (no lens shift), then the focal length that just fits
+    // it: a fixed-point iteration on the aim, which converges because each step moves the
+    // optical axis onto the centre of the previous bounding box (a contraction for cells well
+    // inside the half-space in front of the projector).
+    glm::dvec3 z =
+        glm::normalize(dome.pointAt({0.5 * (az0 + az1), 0.5 * (el0 + el1)}) - pose.position);
+    double focal = 0.0;
+    bool converged = false;
+    // 1e-12 in normalised image units is ~1e-9 px at these focal lengths: far below anything
+    // a real projector's mounting could hold.
+    constexpr double kCentred = 1e-12;
+    constexpr int kMaxIterations = 100;
+    for (int it = 0; it < kMaxIterations && !converged; ++it) {
+        glm::dvec3 x = glm::cross(z, dome.zenith);
+        if (glm::length(x) < kPoleCross) {
+            x = dome.right() - glm::dot(dome.right(), z) * z;
+        }
+        x = glm::normalize(x);
+        const glm::dvec3 y = glm::cross(z, x); // image down, as in OpenCV
+        glm::dvec2 lo(std::numeric_limits<double>::max());
+        glm::dvec2 hi(std::numeric_limits<double>::lowest());
+        for (const glm::dvec3& p : border) {
+            const glm::dvec3 d = p - pose.position;
+            const double depth = glm::dot(d, z);
+            SPECULUM_CHECK(depth > 0.0) << "nominalDomeProjector: tile " << tileId
+                                        << "'s cell reaches behind its projector";
+            const glm::dvec2 q(glm::dot(d, x) / depth, glm::dot(d, y) / depth);
+            lo = glm::min(lo, q);
+            hi = glm::max(hi, q);
+        }
+        // Square pixels: the shorter focal length of the two covers both directions.
+        focal = std::min(wall.tileWidth / (hi.x - lo.x), wall.tileHeight / (hi.y - lo.y));
+        pose.rotation = glm::transpose(glm::dmat3(x, y, z));
+        const glm::dvec2 mid = 0.5 * (lo + hi);
+        converged = std::abs(mid.x) < kCentred && std::abs(mid.y) < kCentred;
+        z = glm::normalize(z + mid.x * x + mid.y * y);
+    }
+    SPECULUM_CHECK(converged) << "nominalDomeProjector: tile " << tileId
+                              << ": aim did not converge in " << kMaxIterations << " steps";
     Intrinsics in;
-    in.fx = f;
-    in.fy = f;
+    in.fx = focal;
+    in.fy = focal;
     in.cx = 0.5 * (wall.tileWidth - 1);
     in.cy = 0.5 * (wall.tileHeight - 1);
     in.width = wall.tileWidth;
     in.height = wall.tileHeight;
-
-    // Projectors cannot all sit at the centre (the viewer is there); below it and slightly
-    // behind along their own aim keeps each one's throw short and its beam clear of the rim.
-    const glm::dvec3 horizontalAim = dome.domeDirection(aim.azimuth, 0.0);
-    Pose pose;
-    pose.position =
-        dome.center - 0.1 * dome.radius * dome.zenith - 0.05 * dome.radius * horizontalAim;
-    const glm::dvec3 z = glm::normalize(dome.pointAt(aim) - pose.position);
-    glm::dvec3 x = glm::cross(z, dome.zenith);
-    if (glm::length(x) < kPoleCross) {
-        x = dome.right() - glm::dot(dome.right(), z) * z;
-    }
-    x = glm::normalize(x);
-    const glm::dvec3 y = glm::cross(z, x); // image down, as in OpenCV
-    pose.rotation = glm::transpose(glm::dmat3(x, y, z));
     return ProjectorModel(in, Distortion{}, pose);
 }
 

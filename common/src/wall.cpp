@@ -1,8 +1,10 @@
 // Wall configuration: defaults, TOML parsing with strict validation, canonical TOML output.
 //
-// TOML schema (deploy/config/paper-wall.toml is the shipped default and documents every key).
-// Every key is optional and defaults to defaultWall(); unknown keys are errors so that a typo
-// ("colums") can never silently fall back to a default.
+// TOML schema (deploy/config/paper-dome.toml is the shipped default, deploy/config/paper-wall.toml
+// the planar variant; both document every key). Every key is optional and defaults to
+// defaultWall() (the dome; for screen.type = "planar", wall.name and viewer.eye default to
+// planarWall()'s); unknown keys are errors so that a typo ("colums") can never silently fall
+// back to a default.
 //
 //   [wall]
 //   name        = "paper-3x2-planar"  # string, non-empty
@@ -14,7 +16,7 @@
 //   overlap_y   = 76                  # integer, 0 <= overlap_y < tile_height
 //
 //   [screen]
-//   type = "planar"                   # "planar" | "dome"
+//   type = "dome"                     # "planar" | "dome"
 //
 //   [screen.planar]                   # rig space, metres
 //   center = [0.0, 0.0, 0.0]          # 3 finite numbers
@@ -24,14 +26,15 @@
 //   height = 1.46                     # > 0, must equal width * totalHeight / totalWidth
 //                                     # (square pixels) within 1e-3 relative
 //
-//   [screen.dome]                     # used by a later issue; parsed and validated now
+//   [screen.dome]
 //   center  = [0.0, 0.0, 0.0]
 //   radius  = 2.0                     # > 0
 //   zenith  = [0.0, 1.0, 0.0]         # non-zero, not parallel to forward
 //   forward = [0.0, 0.0, -1.0]
 //
 //   [viewer]
-//   eye  = [0.0, 0.0, 2.5]            # planar: strictly in front of the screen (along normal)
+//   eye  = [0.0, 0.1, 0.0]            # dome default; planar default [0, 0, 2.5], strictly in
+//                                     # front of the screen (along normal)
 //   near = 0.05                       # > 0
 //   far  = 500.0                      # > near
 //
@@ -90,6 +93,10 @@ constexpr double kMinCrossLength = 1e-6;
 // The eye must be measurably in front of the plane; 1 micrometre is far below any physical
 // viewing distance and far above double rounding of rig coordinates.
 constexpr double kMinEyeDistance = 1e-6;
+// The paper's dome (the default wall): the viewer a little above the dome's centre, where the
+// projectors below the centre do not block the view.
+constexpr const char* kDomeName = "paper-3x2-dome";
+constexpr glm::dvec3 kDomeEye{0.0, 0.1, 0.0};
 
 // Shortest text that reads back to the same double (std::format is not in g++ 12).
 std::string formatDouble(double v) {
@@ -202,6 +209,8 @@ public:
     WallConfig parse(const toml::table& root) {
         WallConfig wall = defaultWall();
         wall.projectors.clear();
+        bool nameGiven = false;
+        bool eyeGiven = false;
 
         checkKeys(root, "", {"wall", "screen", "viewer", "cluster", "projector"});
 
@@ -209,6 +218,7 @@ public:
             checkKeys(
                 *t, "wall",
                 {"name", "columns", "rows", "tile_width", "tile_height", "overlap_x", "overlap_y"});
+            nameGiven = t->contains("name");
             readString(*t, "wall", "name", wall.name, false);
             readInt(*t, "wall", "columns", wall.columns, 1, kMaxGridSize);
             readInt(*t, "wall", "rows", wall.rows, 1, kMaxGridSize);
@@ -262,9 +272,17 @@ public:
 
         if (const toml::table* t = subTable(root, "viewer", "viewer")) {
             checkKeys(*t, "viewer", {"eye", "near", "far"});
+            eyeGiven = t->contains("eye");
             readVec3(*t, "viewer", "eye", wall.eye);
             readPositive(*t, "viewer", "near", wall.nearPlane);
             readPositive(*t, "viewer", "far", wall.farPlane);
+        }
+        // The defaults follow the screen type: the dome's eye sits near its centre, which is
+        // behind a planar screen through the same origin.
+        if (wall.screenType == ScreenType::Planar) {
+            const WallConfig planar = planarWall();
+            wall.name = nameGiven ? wall.name : planar.name;
+            wall.eye = eyeGiven ? wall.eye : planar.eye;
         }
         if (!(wall.farPlane > wall.nearPlane)) {
             fail("viewer.far = " + formatDouble(wall.farPlane) +
@@ -539,9 +557,17 @@ std::filesystem::path WallConfig::resolve(const std::filesystem::path& p) const 
     return (base / p).lexically_normal();
 }
 
-WallConfig defaultWall() {
-    WallConfig wall; // the struct defaults are the paper's wall
+WallConfig planarWall() {
+    WallConfig wall; // the struct defaults are the paper's grid on a planar screen
     wall.projectors = defaultProjectors(wall.columns, wall.rows);
+    return wall;
+}
+
+WallConfig defaultWall() {
+    WallConfig wall = planarWall();
+    wall.name = kDomeName;
+    wall.screenType = ScreenType::Dome;
+    wall.eye = kDomeEye;
     return wall;
 }
 

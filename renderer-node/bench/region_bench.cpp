@@ -76,7 +76,7 @@ int main(int argc, char** argv) {
         std::cerr << gl.error().message << "\n";
         return 1;
     }
-    WallConfig wall = defaultWall().scaledDown(scale);
+    WallConfig wall = planarWall().scaledDown(scale);
     if (warp) {
         // A non-identity table (a 1.5 px shift and a slight zoom): every pixel fetches through
         // the table, as a calibrated projector's would.

@@ -88,6 +88,13 @@ struct SimRig {
 // model never folds and every pixel has a ray. Contract: sizes >= 1, 0 < fovDeg < 180.
 ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, double fovDeg);
 
+// The same lens (makeSimCamera's pinhole plus barrel term for `fovDeg` across the width) at any
+// position inside the dome, aimed at dome direction (azimuthRad, elevationRad) with image
+// "right" horizontal in the dome frame: the eye-view camera that stands where the viewer's eye
+// is. Contract: as makeSimCamera, and an aim that is not straight up (elevation < 90 deg).
+ProjectorModel makeSimCameraAt(const DomeModel& dome, const glm::dvec3& position, int width,
+                               int height, double fovDeg, double azimuthRad, double elevationRad);
+
 // Parse a rig file (deploy/config/sim-rig.toml documents it) against a dome `wall`: one
 // projector per tile. Errors ("SimRig::parse (origin): ...") name the offending key; unknown
 // keys are errors; an effect whose table is absent is off; a present effect needs all its keys.

@@ -97,12 +97,15 @@ private:
 };
 
 // The paper's dome rig, nominally: tile `tileId` (row-major, row 0 at the top, as in
-// WallConfig::tileRect) of a columns x rows grid over the front half of the hemisphere
-// (azimuth -90..90 deg, elevation 0..90 deg). Each projector sits 0.1 R below the centre and
-// 0.05 R behind it along its own aim, aims at its cell's centre, has no lens shift or
-// distortion, and a field of view that covers the cell widened by the config's overlap
-// fraction (overlapX / tileWidth, overlapY / tileHeight): for the paper's 3x2 of 1024x768 with
-// 102/76 px overlap that is ~66.6 deg across (throw ratio ~0.76). Contract: a dome wall.
+// WallConfig::tileRect) of a columns x rows grid of azimuth x elevation cells over the front
+// half of the hemisphere (azimuth -90..90 deg, elevation 0..90 deg). Each cell is widened on
+// its inner edges by half the config's overlap fraction (overlapX / (tileWidth - overlapX) of
+// the cell, as planar tiles reach into their neighbours). Each projector sits 0.1 R below the
+// centre and 0.05 R behind it, has no lens shift or distortion, square pixels, and is aimed
+// and zoomed so its image just bounds its widened cell (centred, fitted in the tighter
+// direction). A pinhole image is bounded by great circles, and the cells' elevation edges are
+// not: near the zenith three cells meet in a point, so the top row's images necessarily cover
+// far more than their cells (measured in DomeLayoutTest). Contract: a dome wall.
 ProjectorModel nominalDomeProjector(const WallConfig& wall, const DomeModel& dome, int tileId);
 
 } // namespace speculum

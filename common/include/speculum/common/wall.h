@@ -27,7 +27,6 @@ struct PlanarScreen {
     friend bool operator==(const PlanarScreen&, const PlanarScreen&) = default;
 };
 
-// Filled in by the dome issue; parsed and validated already so configs can carry it.
 struct DomeScreen {
     glm::dvec3 center{0.0, 0.0, 0.0};
     double radius = 2.0;
@@ -64,6 +63,7 @@ struct ClusterConfig {
 };
 
 struct WallConfig {
+    // Member defaults: the planar variant (planarWall()); defaultWall() is the dome.
     std::string name = "paper-3x2-planar";
     int columns = 3;
     int rows = 2;
@@ -93,8 +93,12 @@ struct WallConfig {
     friend bool operator==(const WallConfig&, const WallConfig&) = default;
 };
 
-// The paper's wall: 3x2 projectors of 1024x768, ~10% overlap, 2868x1460, planar screen.
+// The paper's wall: 3x2 projectors of 1024x768, ~10% overlap (2868x1460 wall pixels), on its
+// hemispherical dome (radius 2 m, eye 0.1 m above the centre): deploy/config/paper-dome.toml.
 WallConfig defaultWall();
+// The same projector grid on a planar screen 2.868 x 1.46 m, eye 2.5 m in front of it:
+// deploy/config/paper-wall.toml.
+WallConfig planarWall();
 
 // Parse and validate; errors name the offending key, e.g. "wall.overlap_x".
 Expected<WallConfig> parseWallConfig(const std::string& tomlText, const std::string& origin);

@@ -1,0 +1,165 @@
+#include "speculum/calibration/eye_view.h"
+
+#include "speculum/common/check.h"
+#include "speculum/common/dome.h"
+#include "speculum/common/projector.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+namespace speculum::calibration {
+
+namespace {
+
+constexpr double kDegToRad = std::numbers::pi / 180.0;
+
+const std::array<float, 256>& srgbToLinear255() {
+    static const std::array<float, 256> table = [] {
+        std::array<float, 256> t{};
+        for (int i = 0; i < 256; ++i) {
+            const double c = i / 255.0;
+            const double l = c <= 0.04045 ? c / 12.92 : std::pow((c + 0.055) / 1.055, 2.4);
+            t[static_cast<size_t>(i)] = static_cast<float>(255.0 * l);
+        }
+        return t;
+    }();
+    return table;
+}
+
+std::uint8_t linear255ToSrgb8(double v) {
+    // NaN (no light computed) encodes as black, like anything below 0.
+    const double l = v > 0.0 ? std::min(v / 255.0, 1.0) : 0.0;
+    const double c = l <= 0.0031308 ? l * 12.92 : 1.055 * std::pow(l, 1.0 / 2.4) - 0.055;
+    return static_cast<std::uint8_t>(std::lround(c * 255.0));
+}
+
+} // namespace
+
+SimRig viewerRig(const SimRig& rig, const glm::dvec3& eye, const ViewerCamera& camera) {
+    SimRig out = rig;
+    out.camera = makeSimCameraAt(rig.dome, eye, camera.width, camera.height, camera.fovDeg,
+                                 camera.azimuthDeg * kDegToRad, camera.elevationDeg * kDegToRad);
+    return out;
+}
+
+SimRig idealRig(const WallConfig& wall, const ViewerCamera& camera) {
+    SPECULUM_CHECK(wall.screenType == ScreenType::Dome) << "idealRig: not a dome wall";
+    const DomeModel dome = makeDomeModel(wall);
+    std::vector<ProjectorModel> nominal;
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        nominal.push_back(nominalDomeProjector(wall, dome, id));
+    }
+    const ProjectorModel cam =
+        makeSimCameraAt(dome, wall.eye, camera.width, camera.height, camera.fovDeg,
+                        camera.azimuthDeg * kDegToRad, camera.elevationDeg * kDegToRad);
+    return SimRig{dome, nominal, nominal, cam, RigEffects{}, 1};
+}
+
+RigEffects geometricEffects(const RigEffects& effects) {
+    RigEffects out;
+    out.poseError = effects.poseError;
+    out.lensDistortion = effects.lensDistortion;
+    return out;
+}
+
+ImageRGBF renderCameraViewRgb(const SimRig& rig, const SimMapping& mapping,
+                              const std::vector<ImageRGBF>& projectorImages, int frameIndex) {
+    SPECULUM_CHECK(projectorImages.size() == rig.trueProjectors.size())
+        << "renderCameraViewRgb: " << projectorImages.size() << " images for "
+        << rig.trueProjectors.size() << " projectors";
+    std::vector<GreyImage> channel(projectorImages.size());
+    for (size_t j = 0; j < projectorImages.size(); ++j) {
+        const ImageRGBF& img = projectorImages[j];
+        SPECULUM_CHECK(img.width >= 0 && img.height >= 0 &&
+                       img.pixels.size() ==
+                           static_cast<size_t>(img.width) * static_cast<size_t>(img.height) * 3)
+            << "renderCameraViewRgb: image " << j << " has " << img.pixels.size() << " values for "
+            << img.width << "x" << img.height << " RGB";
+        // renderCameraView checks each image against its projector's size.
+        channel[j] = GreyImage{
+            img.width, img.height,
+            std::vector<float>(static_cast<size_t>(img.width) * static_cast<size_t>(img.height))};
+    }
+    const int w = rig.camera.intrinsics().width;
+    const int h = rig.camera.intrinsics().height;
+    ImageRGBF out{w, h, std::vector<float>(static_cast<size_t>(w) * static_cast<size_t>(h) * 3)};
+    for (size_t c = 0; c < 3; ++c) {
+        for (size_t j = 0; j < projectorImages.size(); ++j) {
+            const std::vector<float>& src = projectorImages[j].pixels;
+            std::vector<float>& dst = channel[j].pixels;
+            for (size_t k = 0; k < dst.size(); ++k) {
+                dst[k] = src[k * 3 + c];
+            }
+        }
+        // Same frame index for every channel: see the header.
+        const GreyImage view = renderCameraView(rig, mapping, channel, frameIndex);
+        for (size_t k = 0; k < view.pixels.size(); ++k) {
+            out.pixels[k * 3 + c] = view.pixels[k];
+        }
+    }
+    return out;
+}
+
+std::vector<glm::dvec3> eyeDirections(const SimMapping& mapping, const glm::dvec3& eye) {
+    // An eye closer than this to the dome point it looks at has no direction to speak of; the
+    // eye sits well inside the dome, metres from its surface.
+    constexpr double kMinDistance = 1e-9;
+    std::vector<glm::dvec3> dirs(mapping.domePoints.size(),
+                                 glm::dvec3(std::numeric_limits<double>::quiet_NaN()));
+    for (size_t i = 0; i < dirs.size(); ++i) {
+        const glm::dvec3& p = mapping.domePoints[i];
+        if (!std::isfinite(p.x)) {
+            continue;
+        }
+        const glm::dvec3 d = p - eye;
+        const double len = glm::length(d);
+        if (len > kMinDistance) {
+            dirs[i] = d / len;
+        }
+    }
+    return dirs;
+}
+
+std::vector<std::uint8_t> coverage(const SimMapping& mapping) {
+    const size_t n = mapping.tapStart.empty() ? 0 : mapping.tapStart.size() - 1;
+    std::vector<std::uint8_t> out(n, 0);
+    for (size_t i = 0; i < n; ++i) {
+        out[i] = static_cast<std::uint8_t>(
+            std::min<std::uint32_t>(mapping.tapStart[i + 1] - mapping.tapStart[i], 255));
+    }
+    return out;
+}
+
+ImageRGBF linearFromSrgb8(const ImageRGBA8& image) {
+    const std::array<float, 256>& table = srgbToLinear255();
+    const size_t n = static_cast<size_t>(image.width) * static_cast<size_t>(image.height);
+    SPECULUM_CHECK(image.pixels.size() == n * 4)
+        << "linearFromSrgb8: " << image.pixels.size() << " bytes for " << image.width << "x"
+        << image.height << " RGBA";
+    ImageRGBF out{image.width, image.height, std::vector<float>(n * 3)};
+    for (size_t i = 0; i < n; ++i) {
+        for (size_t c = 0; c < 3; ++c) {
+            out.pixels[i * 3 + c] = table[image.pixels[i * 4 + c]];
+        }
+    }
+    return out;
+}
+
+ImageRGBA8 srgb8FromLinear(const ImageRGBF& image) {
+    const size_t n = static_cast<size_t>(image.width) * static_cast<size_t>(image.height);
+    SPECULUM_CHECK(image.pixels.size() == n * 3)
+        << "srgb8FromLinear: " << image.pixels.size() << " values for " << image.width << "x"
+        << image.height << " RGB";
+    ImageRGBA8 out{image.width, image.height, std::vector<std::uint8_t>(n * 4, 255)};
+    for (size_t i = 0; i < n; ++i) {
+        for (size_t c = 0; c < 3; ++c) {
+            out.pixels[i * 4 + c] = linear255ToSrgb8(image.pixels[i * 3 + c]);
+        }
+    }
+    return out;
+}
+
+} // namespace speculum::calibration

@@ -1,0 +1,47 @@
+// speculum-eye-view: the viewer's eye view of the rendered scene on the simulated dome, through
+// the nominal and (optionally) the calibrated warps, next to a reference render of the same
+// view, with error images. Thin: options -> speculum::node::renderEyeView.
+#include "speculum/node/eye_view.h"
+
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+
+int main(int argc, char** argv) {
+    CLI::App app{"Speculum eye view: the rendered scene on the simulated dome vs a reference"};
+    speculum::node::EyeViewOptions opt;
+    app.add_option("--wall", opt.wallFile, "Dome wall config")->required();
+    app.add_option("--rig", opt.rigFile,
+                   "Simulated rig (true projectors); default: the ideal rig (true = nominal)");
+    app.add_option("--scene", opt.sceneFile, "Scene file; default: the built-in scene");
+    app.add_option("--calibrated", opt.calibratedWallFile,
+                   "Calibrated wall config (speculum-calibrate's calibrated-wall.toml)");
+    app.add_option("--scale", opt.scaleDivisor, "Divide pixel sizes (as the calibration's)")
+        ->check(CLI::Range(1, 64));
+    app.add_option("--frame", opt.frame, "Frame number (time = frame / scene fps)")
+        ->check(CLI::NonNegativeNumber);
+    app.add_option("--out", opt.outDir, "Output folder for view-*.png, error-*.png, report.txt")
+        ->required();
+    app.add_option("--camera-size", opt.cameraWidth, "Eye camera width = height, pixels")
+        ->check(CLI::Range(16, 8192));
+    app.add_option("--camera-fov", opt.cameraFovDeg, "Eye camera field of view across, degrees")
+        ->check(CLI::Range(1.0, 170.0));
+    app.add_option("--camera-elevation", opt.cameraElevationDeg,
+                   "Eye camera aim above the rim, degrees")
+        ->check(CLI::Range(-80.0, 80.0));
+    app.add_option("--cube-res", opt.cubeResolution,
+                   "Reference cube face size; default: the tiles' angular pixel size")
+        ->check(CLI::Range(16, 8192));
+    app.add_flag("--photometric", opt.photometricEffects,
+                 "Keep the rig's photometric/camera effects (default: geometry only)");
+    CLI11_PARSE(app, argc, argv);
+    opt.cameraHeight = opt.cameraWidth;
+    opt.progress = [](const std::string& line) { std::cerr << "eye-view: " << line << "\n"; };
+    auto result = speculum::node::renderEyeView(opt);
+    if (!result) {
+        std::cerr << result.error().message << "\n";
+        return 1;
+    }
+    std::cout << result->report() << "written to " << opt.outDir.string() << "\n";
+    return 0;
+}

@@ -1,0 +1,92 @@
+#pragma once
+// The viewer's eye view of the RENDERED SCENE on a simulated dome, against a reference render
+// of the same view (speculum-eye-view). Every node's tile is rendered with its nominal dome
+// frustum and camera pose exactly as speculum-node does, warped by the GL warp pass with the
+// nominal table and, if given, the calibrated tables, and composited through the rig's TRUE
+// projectors into a camera at the viewer's eye (calibration/eye_view.h). The reference renders
+// the same scene and frame from the eye into six 90-degree cube faces with the same Renderer
+// and samples them along each camera pixel's line of sight to its dome point.
+//
+// Figures are |view - reference| in DN of the 8-bit sRGB-encoded images, over every channel of
+// the camera pixels lit by exactly one projector: overlaps are not blended yet (a later issue),
+// so doubly lit pixels are brighter by design; they are counted and excluded.
+//
+// Creates its own headless GL context on the calling thread (like renderOffline); call it
+// from a thread with no other current context.
+
+#include "speculum/common/expected.h"
+#include "speculum/common/image.h"
+#include "speculum/node/renderer.h"
+
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace speculum::node {
+
+struct EyeViewOptions {
+    std::filesystem::path wallFile;           // a dome wall (required)
+    std::filesystem::path rigFile;            // simulated rig; empty = the ideal rig
+    std::filesystem::path sceneFile;          // empty = built-in scene
+    std::filesystem::path calibratedWallFile; // speculum-calibrate's calibrated-wall.toml
+    std::filesystem::path outDir;             // empty = write nothing (tests)
+    int scaleDivisor = 1;                     // applied to wallFile (the calibrated wall's
+                                              // tables must have the scaled projector size)
+    int frame = 0;                            // time = frame / scene fps, as the master counts
+    // The eye camera: fisheye-like, at wall.eye; the rig file's [camera] (the calibration
+    // camera at the dome centre) is not used.
+    int cameraWidth = 512;
+    int cameraHeight = 512;
+    double cameraFovDeg = 150.0;
+    double cameraElevationDeg = 40.0;
+    int cubeResolution = 0; // reference face size; 0 = the tiles' angular pixel size
+    // Keep the rig's photometric and camera effects (interreflection, vignetting, defocus,
+    // noise, exposure). Off by default: the eye is not the calibration camera, and a geometric
+    // warp cannot correct photometry, so the figures would measure something else.
+    bool photometricEffects = false;
+    RenderSettings settings;
+    std::function<void(const std::string&)> progress; // one line per step; may be empty
+};
+
+struct EyeViewError {
+    double meanDn = 0.0; // mean |view - reference| over all channels of single-lit pixels
+    double p95Dn = 0.0;  // 95th percentile of the same samples
+    double maxDn = 0.0;
+};
+
+struct EyeViewResult {
+    long cameraPixels = 0;
+    long litPixels = 0;     // camera pixels whose dome point at least one projector lights
+    long singlePixels = 0;  // lit by exactly one: where the error is measured
+    long overlapPixels = 0; // lit by two or more: excluded (no blending yet)
+    double litFraction = 0.0;
+    int cubeResolution = 0;
+    std::vector<std::string> effects; // effects the composite ran
+    EyeViewError nominal;
+    std::optional<EyeViewError> calibrated;
+    double referenceNonUniform = 0.0; // nonUniformFraction of the reference view
+    std::string context; // what was rendered (wall, scene, frame, rig, camera): report()'s head
+    // Per-stage wall times, ms.
+    double mappingMs = 0.0, tilesMs = 0.0, compositeMs = 0.0, referenceMs = 0.0;
+    // sRGB 8-bit images, camera size.
+    ImageRGBA8 reference, nominalView, errorNominal;
+    std::optional<ImageRGBA8> calibratedView, errorCalibrated;
+    std::string report() const; // what report.txt holds
+};
+
+// Errors (file, config, scene, GL, table size) name "renderEyeView" and the offending input.
+// With outDir set it writes view-reference.png, view-nominal.png, error-nominal.png,
+// [view-calibrated.png, error-calibrated.png,] report.txt.
+Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options);
+
+// Error image: |a - b| per channel x `gain` where `mask` is 1, else black; where `mask` is 2
+// (overlap, excluded) dark blue so the excluded area is visible. Contract: same sizes.
+ImageRGBA8 eyeViewErrorImage(const ImageRGBA8& a, const ImageRGBA8& b,
+                             const std::vector<std::uint8_t>& mask, int gain);
+// mean / p95 / max |a - b| over all channels of pixels where `mask` is 1. Contract: sizes.
+EyeViewError eyeViewError(const ImageRGBA8& a, const ImageRGBA8& b,
+                          const std::vector<std::uint8_t>& mask);
+
+} // namespace speculum::node

@@ -1,0 +1,204 @@
+// The eye's view of the rendered scene on the simulated dome (speculum-eye-view), at 1/8 scale
+// (128x96 projectors) with a 256x256 eye camera: tiles rendered and warped by the GL renderer
+// as a node does, composited through the simulated rig, against a cube-map reference render of
+// the same view from the eye.
+#include "speculum/calibration/calibrate.h"
+#include "speculum/calibration/eye_view.h"
+#include "speculum/calibration/wall_sim.h"
+#include "speculum/common/image.h"
+#include "speculum/common/wall.h"
+#include "speculum/node/eye_view.h"
+#include "test_support.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <iostream>
+
+using namespace speculum;
+
+namespace {
+
+constexpr int kScale = 8;
+constexpr int kCameraSize = 256;
+// Half-way along the default scene's camera path: yaw, pitch and animated objects all differ
+// from the rig frame, so the tiles and the reference must both follow the camera pose.
+constexpr int kFrame = 150;
+
+std::filesystem::path domeWall() {
+    return test::sourceDir() / "deploy" / "config" / "paper-dome.toml";
+}
+
+node::EyeViewOptions baseOptions(const std::string& name) {
+    node::EyeViewOptions opt;
+    opt.wallFile = domeWall();
+    opt.scaleDivisor = kScale;
+    opt.cameraWidth = kCameraSize;
+    opt.cameraHeight = kCameraSize;
+    opt.frame = kFrame;
+    // Written every run (cheap), so the images can be looked at after a pass too.
+    opt.outDir = test::outputDir("EyeViewGLTest-" + name);
+    return opt;
+}
+
+node::EyeViewResult run(const node::EyeViewOptions& opt) {
+    auto result = node::renderEyeView(opt);
+    SPECULUM_CHECK(result.ok()) << result.error().message;
+    std::cout << result->report();
+    return std::move(result.value());
+}
+
+// On failure: <name>-actual.png, -reference.png, -diff.png in the test's working directory.
+void writeFailureImages(const std::string& name, const ImageRGBA8& actual,
+                        const node::EyeViewResult& r) {
+    (void)writeImage(actual, name + "-actual.png");
+    (void)writeImage(r.reference, name + "-reference.png");
+    (void)writeImage(compareImages(actual, r.reference, 0).diffImage, name + "-diff.png");
+    std::cout << name << ": images written to " << std::filesystem::current_path().string() << "\n";
+}
+
+// The ideal rig's round trip, shared by both tests (it is the yardstick of the second).
+const node::EyeViewResult& idealRoundTrip() {
+    static const node::EyeViewResult result = run(baseOptions("ideal"));
+    return result;
+}
+
+} // namespace
+
+TEST(EyeViewGLTest, IdealRigRoundTripReproducesTheReferenceView) {
+    const node::EyeViewResult& r = idealRoundTrip();
+    // The eye camera at the eye sees most of the lit front half: the projected front half is
+    // a quarter of the sphere around the eye, and a 150-degree camera aimed into it sees
+    // mostly dome. 0.3 leaves room for the layout being retuned.
+    EXPECT_GT(r.litFraction, 0.3);
+    EXPECT_GT(r.singlePixels, r.cameraPixels / 5);
+    // Overlaps exist (the layout has ~10 % overlap) and are counted apart.
+    EXPECT_GT(r.overlapPixels, 0);
+    EXPECT_EQ(r.litPixels, r.singlePixels + r.overlapPixels);
+    // Not blank: sky gradient, floor checker, objects (what "not uniform" means in image.h).
+    EXPECT_GT(r.referenceNonUniform, 0.3);
+    EXPECT_GT(nonUniformFraction(r.nominalView), 0.3);
+    // Round trip: ideal projectors, nominal table, GL warp, simulated eye camera. What is left
+    // is resampling: the tile render at the projectors' ~0.5-deg pixels (the reference faces
+    // at about the same pitch), the warp's bilinear lookup into the tile (on sRGB-encoded
+    // values, where the simulator and the reference interpolate linear light), the simulator's
+    // bilinear spread of each projector pixel over the camera's, and the black outside each
+    // projector's image, which darkens its outermost pixel row (the thin rim lines in
+    // error-nominal.png; with object silhouettes, where the max sits). Measured 1.21 DN mean, 5 DN
+    // p95, frame 150; the bounds leave 2.5x and 2x for the layout being retuned and other Mesa
+    // versions.
+    constexpr double kRoundTripMeanDn = 3.0;
+    constexpr double kRoundTripP95Dn = 10.0;
+    EXPECT_LE(r.nominal.p95Dn, kRoundTripP95Dn);
+    const bool ok = r.nominal.meanDn <= kRoundTripMeanDn;
+    EXPECT_TRUE(ok) << "round trip mean |error| " << r.nominal.meanDn << " DN";
+    if (!ok) {
+        writeFailureImages("eyeview-ideal", r.nominalView, r);
+    }
+}
+
+TEST(EyeViewGLTest, CalibratedTablesUndoAMisalignedRig) {
+    const node::EyeViewResult& ideal = idealRoundTrip();
+    auto dir = test::outputDir("EyeViewGLTest-misaligned");
+    // Geometric errors only (pose 0.5 deg, 1 cm, lens), as CalibrateTest's noise-free rig.
+    std::ofstream(dir / "rig.toml") << "[rig]\nseed = 7\n"
+                                       "[camera]\nwidth = 768\nheight = 768\nfov_deg = 150.0\n"
+                                       "[effects.pose_error]\nrotation_deg = 0.5\n"
+                                       "translation_m = 0.01\n"
+                                       "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n";
+    calibration::CalibrateOptions cal;
+    cal.wallFile = domeWall();
+    cal.rigFile = dir / "rig.toml";
+    cal.outDir = dir / "calib";
+    cal.scaleDivisor = kScale;
+    cal.writeViews = false;
+    auto calibrated = calibration::calibrateSimulatedRig(cal);
+    ASSERT_TRUE(calibrated.ok()) << calibrated.error().message;
+
+    node::EyeViewOptions opt = baseOptions("misaligned");
+    opt.rigFile = dir / "rig.toml";
+    opt.calibratedWallFile = calibrated->wallFile;
+    const node::EyeViewResult r = run(opt);
+    ASSERT_TRUE(r.calibrated.has_value());
+    ASSERT_TRUE(r.calibratedView.has_value());
+    EXPECT_GT(nonUniformFraction(*r.calibratedView), 0.3);
+    EXPECT_EQ(r.effects, (std::vector<std::string>{"pose_error", "lens_distortion"}));
+    // The misalignment shows: the nominal warp is off by 1-6 projector px (CalibrateTest),
+    // which on scene edges (objects, horizon, floor checker) costs several times the round
+    // trip's resampling error; the smooth sky hides most of it. Measured 3.32 DN mean / 14 p95
+    // against 1.21 / 5 (2.7x); asserted at 1.8x.
+    EXPECT_GT(r.nominal.meanDn, 1.8 * ideal.nominal.meanDn)
+        << "nominal " << r.nominal.meanDn << " DN vs ideal round trip " << ideal.nominal.meanDn;
+    // Calibrated tables are good to ~0.01 px (CalibrateTest), so the view returns to the
+    // round trip up to what the true projectors' different pixel grids change in the
+    // resampling. Measured 1.26 DN against 1.21; asserted within 25 % + 0.5 DN.
+    EXPECT_LT(r.calibrated->meanDn, 1.25 * ideal.nominal.meanDn + 0.5)
+        << "calibrated " << r.calibrated->meanDn << " DN vs ideal round trip "
+        << ideal.nominal.meanDn;
+    EXPECT_LT(r.calibrated->meanDn, 0.6 * r.nominal.meanDn);
+    if (HasFailure()) {
+        writeFailureImages("eyeview-nominal", r.nominalView, r);
+        writeFailureImages("eyeview-calibrated", *r.calibratedView, r);
+    }
+}
+
+TEST(EyeViewGLTest, ErrorsNameTheFunctionAndTheInput) {
+    node::EyeViewOptions opt = baseOptions("errors");
+    opt.outDir.clear();
+    opt.wallFile = test::sourceDir() / "deploy" / "config" / "paper-wall.toml";
+    auto planar = node::renderEyeView(opt);
+    ASSERT_FALSE(planar.ok());
+    EXPECT_NE(planar.error().message.find("renderEyeView: "), std::string::npos);
+    EXPECT_NE(planar.error().message.find("not a dome"), std::string::npos);
+
+    opt.wallFile = domeWall();
+    opt.calibratedWallFile = "/nonexistent/calibrated-wall.toml";
+    auto missing = node::renderEyeView(opt);
+    ASSERT_FALSE(missing.ok());
+    EXPECT_NE(missing.error().message.find("renderEyeView: "), std::string::npos);
+    EXPECT_NE(missing.error().message.find("calibrated-wall.toml"), std::string::npos);
+}
+
+TEST(EyeViewTest, ViewerCameraStandsAtTheEyeAndSeesTheFrontHalf) {
+    auto wall = loadWallConfig(domeWall());
+    ASSERT_TRUE(wall.ok()) << wall.error().message;
+    const WallConfig w = wall->scaledDown(kScale);
+    const calibration::SimRig rig = calibration::idealRig(w, {65, 65, 150.0, 0.0, 40.0});
+    EXPECT_EQ(rig.camera.pose().position, w.eye);
+    EXPECT_FALSE(rig.effects.poseError.has_value());
+    ASSERT_EQ(rig.trueProjectors.size(), rig.nominalProjectors.size());
+    const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
+    const auto dirs = calibration::eyeDirections(mapping, w.eye);
+    // The centre pixel (32, 32 of 65) is on the optical axis: it looks along the aim, 40 deg
+    // above the rim, straight ahead (az 0); 1e-9 is rounding through ray and sphere.
+    const glm::dvec3 aim = rig.dome.domeDirection(0.0, 40.0 * M_PI / 180.0);
+    const glm::dvec3 centre = dirs[32 * 65 + 32];
+    ASSERT_TRUE(std::isfinite(centre.x));
+    EXPECT_LT(glm::length(centre - aim), 1e-9);
+    // A colour composite of uniform white is the grey simulator's white in every channel.
+    std::vector<ImageRGBF> white;
+    std::vector<calibration::GreyImage> grey;
+    for (const ProjectorModel& p : rig.trueProjectors) {
+        const int pw = p.intrinsics().width, ph = p.intrinsics().height;
+        white.push_back({pw, ph, std::vector<float>(static_cast<size_t>(pw) * ph * 3, 200.0f)});
+        grey.push_back({pw, ph, std::vector<float>(static_cast<size_t>(pw) * ph, 200.0f)});
+    }
+    const ImageRGBF rgb = calibration::renderCameraViewRgb(rig, mapping, white);
+    const calibration::GreyImage g = calibration::renderCameraView(rig, mapping, grey);
+    ASSERT_EQ(rgb.pixels.size(), g.pixels.size() * 3);
+    for (size_t i = 0; i < g.pixels.size(); ++i) {
+        for (size_t c = 0; c < 3; ++c) {
+            ASSERT_EQ(rgb.pixels[i * 3 + c], g.pixels[i]) << "pixel " << i;
+        }
+    }
+    // sRGB round trip is exact for every 8-bit level.
+    ImageRGBA8 levels{256, 1, std::vector<std::uint8_t>(256 * 4, 255)};
+    for (int i = 0; i < 256; ++i) {
+        levels.pixels[static_cast<size_t>(i) * 4] = static_cast<std::uint8_t>(i);
+        levels.pixels[static_cast<size_t>(i) * 4 + 1] = static_cast<std::uint8_t>(255 - i);
+        levels.pixels[static_cast<size_t>(i) * 4 + 2] = static_cast<std::uint8_t>(i / 2);
+    }
+    EXPECT_EQ(calibration::srgb8FromLinear(calibration::linearFromSrgb8(levels)).pixels,
+              levels.pixels);
+}
