@@ -1,4 +1,7 @@
-find_package(OpenCV REQUIRED COMPONENTS core imgproc structured_light phase_unwrapping)
+# videoio + imgcodecs: VideoCaptureSource (cameras, streams, image sequences); Debian's
+# libopencv-dev brings both (libopencv-videoio-dev, libopencv-imgcodecs-dev).
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio structured_light
+    phase_unwrapping)
 
 file(GLOB SPECULUM_CALIBRATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 speculum_module(calibration
@@ -8,6 +11,9 @@ speculum_module(calibration
 # OpenCV stays out of the public headers; its include path is needed by the sources only.
 target_include_directories(speculum_calibration SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
+# The real-wall path shows the patterns through the nodes, so the executable links the master
+# (which depends on this library, not the other way round).
 add_executable(speculum-calibrate calibrate_main.cpp)
-target_link_libraries(speculum-calibrate PRIVATE speculum::calibration CLI11::CLI11)
+target_link_libraries(speculum-calibrate PRIVATE speculum::calibration speculum::master
+    CLI11::CLI11 spdlog::spdlog)
 speculum_warnings(speculum-calibrate)

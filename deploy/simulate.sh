@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job: a master and six renderer nodes as separate processes on localhost, real TCP
-# between them, rendering N frames of a scene. Writes out/tiles/node*.png, out/wall.png and
+# between them, rendering N frames of a scene. Writes out/tiles/node*.png, out/eye-view.png (the
+# default dome seen from the viewer's eye) or out/wall.png (a planar wall's stitch), and
 # the stats table (out/stats.txt, out/stats.csv). Sets up everything it needs on a fresh
 # Debian 12 machine (packages, build, cluster secret) first.
 #
@@ -52,7 +53,9 @@ if [ ! -s "$SECRET_FILE" ]; then
 fi
 
 mkdir -p "$OUT"
-rm -f "$OUT/wall.png" # a dome run writes none: never leave an old one looking current
+# A dome run writes no wall.png and a planar run no eye-view.png: never leave an old one
+# looking current.
+rm -f "$OUT/wall.png" "$OUT/eye-view.png"
 PORT_FILE=$(mktemp)
 rm -f "$PORT_FILE"
 PIDS=()
@@ -89,6 +92,7 @@ set -e
 if [ "$RC" = 0 ]; then
     WROTE="$OUT/tiles/, $OUT/stats.txt"
     [ -f "$OUT/wall.png" ] && WROTE="$OUT/wall.png, $WROTE"
+    [ -f "$OUT/eye-view.png" ] && WROTE="$OUT/eye-view.png, $WROTE"
     echo "simulate.sh: wrote $WROTE"
 else
     echo "simulate.sh: the master failed (exit $RC)" >&2

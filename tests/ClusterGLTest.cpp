@@ -1,8 +1,11 @@
 // End to end: speculum-master and six speculum-node processes on localhost, real sockets,
 // 10 frames of the default scene at 1/4 resolution. The stitched wall must not be blank and
-// must equal a single render of the whole wall frustum (speculum-node --render-reference).
+// must equal a single render of the whole wall frustum (speculum-node --render-reference). The
+// default dome: the master's eye view must equal a reference render from the eye.
+#include "speculum/calibration/eye_view.h"
 #include "speculum/common/image.h"
 #include "speculum/common/wall.h"
+#include "speculum/node/eye_view.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -73,6 +76,46 @@ std::string slurp(const std::filesystem::path& p) {
     return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
+struct Cluster {
+    pid_t master = -1;
+    std::vector<pid_t> nodes;
+};
+
+// speculum-master on an ephemeral port with `masterArgs` added, then six nodes joining it.
+Cluster startCluster(const std::filesystem::path& dir, const std::filesystem::path& wallFile,
+                     const std::vector<std::string>& masterArgs) {
+    Cluster c;
+    auto portFile = dir / "port";
+    std::filesystem::remove(portFile);
+    std::vector<std::string> args = {
+        SPECULUM_MASTER_EXE, "--wall",         wallFile.string(), "--port", "0",
+        "--port-file",       portFile.string()};
+    args.insert(args.end(), masterArgs.begin(), masterArgs.end());
+    c.master = spawn(args, dir / "master.log");
+    if (c.master <= 0) {
+        ADD_FAILURE() << "cannot start " << SPECULUM_MASTER_EXE;
+        return c;
+    }
+    int port = 0;
+    for (int i = 0; i < 500 && port == 0; ++i) {
+        std::ifstream in(portFile);
+        in >> port;
+        std::this_thread::sleep_for(20ms);
+    }
+    if (port <= 0) {
+        ADD_FAILURE() << "the master wrote no port:\n" << slurp(dir / "master.log");
+        return c;
+    }
+    for (int id = 0; id < 6; ++id) {
+        c.nodes.push_back(
+            spawn({SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall", wallFile.string(),
+                   "--master", "127.0.0.1:" + std::to_string(port)},
+                  dir / ("node" + std::to_string(id) + ".log"), {"LP_NUM_THREADS=1"}));
+        EXPECT_GT(c.nodes.back(), 0);
+    }
+    return c;
+}
+
 } // namespace
 
 TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
@@ -85,28 +128,12 @@ TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
     wall.cluster.frameTimeoutMs = 60000;
     auto wallFile = dir / "wall.toml";
     std::ofstream(wallFile) << wallConfigToToml(wall);
-    auto portFile = dir / "port";
-    std::filesystem::remove(portFile);
-
-    pid_t master =
-        spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--frames", "10", "--scale", "4",
-               "--out", (dir / "out").string(), "--port", "0", "--port-file", portFile.string()},
-              dir / "master.log");
-    ASSERT_GT(master, 0);
-    int port = 0;
-    for (int i = 0; i < 500 && port == 0; ++i) {
-        std::ifstream in(portFile);
-        in >> port;
-        std::this_thread::sleep_for(20ms);
-    }
-    ASSERT_GT(port, 0) << slurp(dir / "master.log");
-    std::vector<pid_t> nodes;
-    for (int id = 0; id < 6; ++id) {
-        nodes.push_back(spawn({SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall",
-                               wallFile.string(), "--master", "127.0.0.1:" + std::to_string(port)},
-                              dir / ("node" + std::to_string(id) + ".log"), {"LP_NUM_THREADS=1"}));
-        ASSERT_GT(nodes.back(), 0);
-    }
+    Cluster cluster = startCluster(
+        dir, wallFile, {"--frames", "10", "--scale", "4", "--out", (dir / "out").string()});
+    ASSERT_GT(cluster.master, 0);
+    ASSERT_EQ(cluster.nodes.size(), 6u);
+    pid_t master = cluster.master;
+    const std::vector<pid_t>& nodes = cluster.nodes;
     int masterRc = waitFor(master, 240s);
     std::string log = slurp(dir / "master.log");
     EXPECT_EQ(masterRc, 0) << log;
@@ -137,6 +164,80 @@ TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
                                    "cluster-wall-vs-reference");
     EXPECT_TRUE(match);
     std::cout << match.message() << "\n";
+}
+
+TEST(ClusterGLTest, DomeJobWritesTheEyeViewOfTheScene) {
+    auto dir = test::outputDir("ClusterGLTest-dome");
+    std::filesystem::remove_all(dir / "out");
+    std::ofstream(dir / "cluster.secret") << "cluster-gl-test-secret-0123456789\n";
+    WallConfig wall = defaultWall(); // the paper's dome
+    ASSERT_EQ(wall.screenType, ScreenType::Dome);
+    wall.cluster.secretFile = dir / "cluster.secret";
+    wall.cluster.joinTimeoutMs = 60000;
+    auto wallFile = dir / "wall.toml";
+    std::ofstream(wallFile) << wallConfigToToml(wall);
+    constexpr int kFrames = 3;
+    Cluster cluster = startCluster(
+        dir, wallFile,
+        {"--frames", std::to_string(kFrames), "--scale", "8", "--out", (dir / "out").string()});
+    ASSERT_GT(cluster.master, 0);
+    ASSERT_EQ(cluster.nodes.size(), 6u);
+    pid_t master = cluster.master;
+    const std::vector<pid_t>& nodes = cluster.nodes;
+    EXPECT_EQ(waitFor(master, 240s), 0) << slurp(dir / "master.log");
+    for (pid_t node : nodes) {
+        EXPECT_EQ(waitFor(node, 30s), 0);
+    }
+    EXPECT_FALSE(std::filesystem::exists(dir / "out" / "wall.png"))
+        << "a dome has no planar stitch";
+    auto view = readImageRGBA8(dir / "out" / "eye-view.png");
+    ASSERT_TRUE(view) << view.error().message;
+    // 128x96 tiles: the master's eye camera is 256x256 (clamped up), 150 deg, elevation 40.
+    ASSERT_EQ(view->width, 256);
+    ASSERT_EQ(view->height, 256);
+    EXPECT_GT(nonUniformFraction(view.value()), 0.3) << "the eye view is nearly blank";
+
+    // The same view rendered straight from the eye (a cube map of the scene at the last frame).
+    node::EyeViewOptions opt;
+    opt.wallFile = wallFile;
+    opt.scaleDivisor = 8;
+    opt.cameraWidth = opt.cameraHeight = 256;
+    opt.frame = kFrames - 1;
+    auto ref = node::renderEyeView(opt);
+    ASSERT_TRUE(ref) << ref.error().message;
+    const WallConfig scaled = wall.scaledDown(8);
+    calibration::ViewerCamera camera;
+    camera.width = camera.height = 256;
+    const auto count =
+        calibration::coverage(calibration::buildSimMapping(calibration::idealRig(scaled, camera)));
+    double sum = 0.0;
+    long samples = 0;
+    long overlap = 0;
+    for (size_t i = 0; i < count.size(); ++i) {
+        if (count[i] == 0) {
+            continue;
+        }
+        overlap += count[i] > 1;
+        for (int c = 0; c < 3; ++c) {
+            sum += std::abs(int(view->pixels[i * 4 + c]) - int(ref->reference.pixels[i * 4 + c]));
+            ++samples;
+        }
+    }
+    ASSERT_GT(samples, 3 * 256 * 256 / 3) << "the eye camera sees too little lit dome";
+    const double mean = sum / static_cast<double>(samples);
+    std::cout << "dome eye view vs reference: mean |error| " << mean << " DN over " << samples / 3
+              << " lit pixels (" << overlap << " in overlaps, averaged)\n";
+    // Over all lit pixels, overlaps included (the master averages them: an ideal blend). The
+    // ideal round trip in EyeViewGLTest measures ~1.2 DN over single-lit pixels (the tile render,
+    // the warp's bilinear lookup and the reference's cube faces each resample once); 3 DN
+    // leaves room for llvmpipe rasterisation differences, while a misplaced tile or a wrong
+    // frame costs tens of DN.
+    EXPECT_LT(mean, 3.0);
+    if (mean >= 3.0) {
+        (void)writeImage(ref->reference, dir / "eye-view-reference.png");
+        (void)writeImage(compareImages(view.value(), ref->reference, 0).diffImage,
+                         dir / "eye-view-diff.png");
+    }
 }
 
 TEST(ClusterGLTest, MasterNamesMissingNodesWhenTheyNeverCome) {

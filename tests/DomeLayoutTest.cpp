@@ -22,11 +22,27 @@ WallConfig paperDome() {
     return wall.value();
 }
 
+bool lights(const ProjectorModel& p, const glm::dvec3& point) {
+    auto px = p.project(point);
+    return px && p.contains(*px);
+}
+
+// Fraction of `steps` points (dome coordinates from `at(s)`, s in (0, 1)) lit by both a and b.
+template <typename At>
+double litByBoth(const ProjectorModel& a, const ProjectorModel& b, const DomeModel& dome, At at,
+                 int steps) {
+    int both = 0;
+    for (int k = 0; k < steps; ++k) {
+        const glm::dvec3 p = dome.pointAt(at((k + 0.5) / steps));
+        both += lights(a, p) && lights(b, p);
+    }
+    return static_cast<double>(both) / steps;
+}
+
 int coverage(const std::vector<ProjectorModel>& projectors, const glm::dvec3& point) {
     int count = 0;
     for (const ProjectorModel& p : projectors) {
-        auto px = p.project(point);
-        count += px && p.contains(*px);
+        count += lights(p, point);
     }
     return count;
 }
@@ -79,15 +95,12 @@ TEST(DomeLayoutTest, EverySeamOverlapsByAtLeastTheConfiguredFraction) {
             const double seam = -0.5 * kPi + (column + 1) * cellAz;
             for (double t : {0.2, 0.5, 0.8}) {
                 const double elevation = 0.5 * kPi - (row + 1 - t) * cellEl;
-                double both = 0.0;
-                for (int k = 0; k < kSteps; ++k) {
-                    const double az = seam + cellAz * (-0.5 + (k + 0.5) / kSteps);
-                    const glm::dvec3 p = dome.pointAt({az, elevation});
-                    auto pl = left.project(p);
-                    auto pr = right.project(p);
-                    both += (pl && left.contains(*pl) && pr && right.contains(*pr)) ? 1.0 : 0.0;
-                }
-                const double fraction = both / kSteps;
+                const double fraction = litByBoth(
+                    left, right, dome,
+                    [&](double s) {
+                        return DomeCoord{seam + cellAz * (s - 0.5), elevation};
+                    },
+                    kSteps);
                 EXPECT_GE(fraction, 0.999 * wantAz)
                     << "tiles " << a << "|" << a + 1 << " at elevation " << elevation * 180.0 / kPi
                     << " deg";
@@ -101,15 +114,13 @@ TEST(DomeLayoutTest, EverySeamOverlapsByAtLeastTheConfiguredFraction) {
         const double seam = 0.5 * kPi - cellEl;
         for (double t : {0.2, 0.5, 0.8}) {
             const double azimuth = -0.5 * kPi + (column + t) * cellAz;
-            double both = 0.0;
-            for (int k = 0; k < kSteps; ++k) {
-                const double el = seam + cellEl * (-0.5 + (k + 0.5) / kSteps);
-                const glm::dvec3 p = dome.pointAt({azimuth, el});
-                auto pt = top.project(p);
-                auto pb = bottom.project(p);
-                both += (pt && top.contains(*pt) && pb && bottom.contains(*pb)) ? 1.0 : 0.0;
-            }
-            EXPECT_GE(both / kSteps, 0.999 * wantEl)
+            const double fraction = litByBoth(
+                top, bottom, dome,
+                [&](double s) {
+                    return DomeCoord{azimuth, seam + cellEl * (s - 0.5)};
+                },
+                kSteps);
+            EXPECT_GE(fraction, 0.999 * wantEl)
                 << "column " << column << " at azimuth " << azimuth * 180.0 / kPi << " deg";
         }
     }

@@ -127,6 +127,318 @@ ImageRGBA8 toImage(const GreyImage& g, double scale) {
 
 } // namespace
 
+PatternSpec patternSpecAt(const PatternLayout& layout, int index) {
+    SPECULUM_CHECK(index >= 0 && index < layout.count())
+        << "patternSpecAt: index " << index << " of " << layout.count();
+    PatternSpec spec;
+    if (index == layout.white()) {
+        spec.kind = PatternKind::White;
+        return spec;
+    }
+    if (index == layout.black()) {
+        return spec;
+    }
+    if (index < layout.phaseColumn(0)) {
+        const int gray = index - layout.grayColumn(0, false);
+        const int plane = gray / 2;
+        spec.kind = PatternKind::GrayCode;
+        spec.inverse = gray % 2 == 1;
+        spec.axis = plane < layout.columnBits ? 0 : 1;
+        spec.plane = plane < layout.columnBits ? plane : plane - layout.columnBits;
+        return spec;
+    }
+    spec.kind = PatternKind::PhaseShift;
+    const int phase = index - layout.phaseColumn(0);
+    spec.axis = phase < layout.phaseSteps ? 0 : 1;
+    spec.step = phase % layout.phaseSteps;
+    return spec;
+}
+
+Expected<int> patternIndexOf(const PatternLayout& layout, const PatternSpec& spec) {
+    std::ostringstream msg;
+    msg << "patternIndexOf: ";
+    switch (spec.kind) {
+    case PatternKind::White:
+        return layout.white();
+    case PatternKind::Black:
+        return layout.black();
+    case PatternKind::GrayCode:
+    case PatternKind::PhaseShift:
+        break;
+    }
+    if (spec.axis != 0 && spec.axis != 1) {
+        msg << "axis " << spec.axis << " is neither 0 (columns) nor 1 (rows)";
+        return makeError(msg.str());
+    }
+    if (spec.kind == PatternKind::GrayCode) {
+        const int bits = spec.axis == 0 ? layout.columnBits : layout.rowBits;
+        if (spec.plane < 0 || spec.plane >= bits) {
+            msg << "plane " << spec.plane << " outside the " << bits << " Gray-code planes of the "
+                << (spec.axis == 0 ? "columns" : "rows");
+            return makeError(msg.str());
+        }
+        return spec.axis == 0 ? layout.grayColumn(spec.plane, spec.inverse)
+                              : layout.grayRow(spec.plane, spec.inverse);
+    }
+    if (spec.step < 0 || spec.step >= layout.phaseSteps) {
+        msg << "step " << spec.step << " outside the " << layout.phaseSteps << " phase steps";
+        return makeError(msg.str());
+    }
+    return spec.axis == 0 ? layout.phaseColumn(spec.step) : layout.phaseRow(spec.step);
+}
+
+std::string describePattern(const PatternSpec& spec) {
+    const char* axis = spec.axis == 0 ? "column" : "row";
+    switch (spec.kind) {
+    case PatternKind::Black:
+        return "black";
+    case PatternKind::White:
+        return "white";
+    case PatternKind::GrayCode:
+        return std::string("gray ") + axis + " plane " + std::to_string(spec.plane) +
+               (spec.inverse ? " inverse" : "");
+    case PatternKind::PhaseShift:
+        return std::string("phase ") + axis + " step " + std::to_string(spec.step);
+    }
+    return "?";
+}
+
+Expected<PatternSet> PatternSet::create(const PatternConfig& config) {
+    auto layout = patternLayout(config);
+    if (!layout) {
+        return layout.error();
+    }
+    auto frames = generatePatterns(config);
+    if (!frames) {
+        return frames.error();
+    }
+    PatternSet set;
+    set.mConfig = config;
+    set.mLayout = layout.value();
+    set.mFrames.reserve(frames->size());
+    for (const GreyImage& f : frames.value()) {
+        std::vector<std::uint8_t> bytes(f.pixels.size());
+        // generatePatterns' values are already integers 0..255; the clamp only guards the cast.
+        std::transform(f.pixels.begin(), f.pixels.end(), bytes.begin(), [](float v) {
+            return static_cast<std::uint8_t>(std::clamp(std::lround(v), 0L, 255L));
+        });
+        set.mFrames.push_back(std::move(bytes));
+    }
+    return set;
+}
+
+Expected<std::vector<std::uint8_t>> PatternSet::image(const PatternSpec& spec, double level) const {
+    if (!(level > 0.0 && level <= 1.0)) {
+        std::ostringstream msg;
+        msg << "PatternSet::image: level " << level << " outside (0, 1]";
+        return makeError(msg.str());
+    }
+    auto index = patternIndexOf(mLayout, spec);
+    if (!index) {
+        return makeError("PatternSet::image: " + index.error().message);
+    }
+    std::vector<std::uint8_t> out = mFrames[static_cast<size_t>(index.value())];
+    if (level < 1.0) {
+        for (std::uint8_t& v : out) {
+            v = static_cast<std::uint8_t>(std::lround(level * v));
+        }
+    }
+    return out;
+}
+
+Expected<std::vector<ProjectorMeasurement>>
+measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
+                  int cameraWidth, int cameraHeight,
+                  const std::vector<ProjectorModel>& initialGuesses, PatternDisplay& display,
+                  CameraSource& camera, const MeasureOptions& options) {
+    auto say = [&](const std::string& s) {
+        if (options.progress) {
+            options.progress(s);
+        }
+    };
+    const int n = wall.nodeCount();
+    if (static_cast<int>(initialGuesses.size()) != n) {
+        return makeError("measureProjectors: " + std::to_string(initialGuesses.size()) +
+                         " initial projector models for " + std::to_string(n) + " projectors");
+    }
+    if (cameraWidth < 1 || cameraHeight < 1 ||
+        cameraDomePoints.size() != static_cast<size_t>(cameraWidth) * cameraHeight) {
+        return makeError("measureProjectors: " + std::to_string(cameraDomePoints.size()) +
+                         " camera dome points for a " + std::to_string(cameraWidth) + "x" +
+                         std::to_string(cameraHeight) + " camera");
+    }
+    PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
+                           options.phaseSteps};
+    auto layout = patternLayout(patterns);
+    if (!layout) {
+        return makeError("measureProjectors: " + layout.error().message);
+    }
+    const int count = layout->count();
+    const int every = std::max(1, options.progressEvery);
+    std::vector<ProjectorMeasurement> out;
+    for (int id = 0; id < n; ++id) {
+        const std::string who = "projector " + std::to_string(id + 1) + "/" + std::to_string(n);
+        std::vector<GreyImage> captures;
+        captures.reserve(static_cast<size_t>(count));
+        for (int k = 0; k < count; ++k) {
+            const PatternSpec spec = patternSpecAt(layout.value(), k);
+            const std::string what = who + " (node " + std::to_string(id) + "): pattern " +
+                                     std::to_string(k + 1) + "/" + std::to_string(count);
+            if (auto st = display.show(id, spec); !st) {
+                return makeError("measureProjectors: " + what + " (" + describePattern(spec) +
+                                 "): " + st.error().message);
+            }
+            auto frame = camera.capture();
+            if (!frame) {
+                return makeError("measureProjectors: " + what + ": " + frame.error().message);
+            }
+            if (frame->width != cameraWidth || frame->height != cameraHeight) {
+                return makeError("measureProjectors: " + what + ": " + camera.describe() +
+                                 " delivered " + std::to_string(frame->width) + "x" +
+                                 std::to_string(frame->height) + ", the camera model is " +
+                                 std::to_string(cameraWidth) + "x" + std::to_string(cameraHeight));
+            }
+            captures.push_back(std::move(frame.value()));
+            if ((k + 1) % every == 0 || k + 1 == count) {
+                say(what);
+            }
+        }
+        auto decoded = decodeStructuredLight(patterns, captures, options.decode);
+        if (!decoded) {
+            return makeError("measureProjectors: " + who + ": " + decoded.error().message);
+        }
+        captures.clear();
+        std::vector<DomeCorrespondence> corrs;
+        for (size_t c = 0; c < decoded->pixels.size(); ++c) {
+            const auto& d = decoded->pixels[c];
+            const glm::dvec3& dome = cameraDomePoints[c];
+            if (d.flag != CorrespondenceFlag::Valid || !std::isfinite(dome.x)) {
+                continue;
+            }
+            // The decoder's pixel i spans [i, i + 1); the models put pixel centres at integers.
+            corrs.push_back({d.projector - glm::dvec2(0.5), dome, double(d.confidence)});
+        }
+        say(who + ": " + std::to_string(corrs.size()) + " correspondences, fitting");
+        auto fit = fitDomeWarp(wall, id, corrs, initialGuesses[static_cast<size_t>(id)]);
+        if (!fit) {
+            return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
+                             fit.error().message);
+        }
+        auto nominal = nominalDomeProjection(wall, id);
+        if (!nominal) {
+            return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
+                             nominal.error().message);
+        }
+        ProjectorMeasurement m;
+        m.id = id;
+        m.correspondences = static_cast<long>(corrs.size());
+        m.fitRmsPx = fit->rmsPx;
+        // The node renders with the nominal frustum: express the table in it.
+        m.table = inFrustum(fit->warp, fit->rigFrustum, nominal->rigFrustum);
+        m.nominalFrustum = nominal->rigFrustum;
+        out.push_back(std::move(m));
+    }
+    return out;
+}
+
+Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
+                                                    const WallConfig& sourceWall,
+                                                    const std::vector<ProjectorMeasurement>& m,
+                                                    const std::filesystem::path& outDir) {
+    std::error_code ec;
+    std::filesystem::create_directories(outDir, ec);
+    if (ec) {
+        return makeError("writeCalibratedWall: cannot create '" + outDir.string() +
+                         "': " + ec.message());
+    }
+    WallConfig out = wall;
+    const auto n = static_cast<size_t>(wall.nodeCount());
+    if (out.projectors.size() != n) {
+        out.projectors.resize(n);
+        for (size_t i = 0; i < n; ++i) {
+            out.projectors[i].id = static_cast<int>(i);
+        }
+    }
+    for (const ProjectorMeasurement& p : m) {
+        const std::string name = "node" + std::to_string(p.id) + ".pfm";
+        if (auto s = writePfm(p.table, outDir / name); !s) {
+            return makeError("writeCalibratedWall: " + s.error().message);
+        }
+        for (ProjectorConfig& pc : out.projectors) {
+            if (pc.id == p.id) {
+                pc.calibration = name;
+            }
+        }
+    }
+    out.cluster.secretFile =
+        std::filesystem::absolute(sourceWall.resolve(sourceWall.cluster.secretFile));
+    const auto file = outDir / "calibrated-wall.toml";
+    std::ofstream f(file);
+    f << wallConfigToToml(out);
+    if (!f) {
+        return makeError("writeCalibratedWall: cannot write '" + file.string() + "'");
+    }
+    return file;
+}
+
+Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const WarpLut& table,
+                        ProjectorReport& report) {
+    auto nominal = nominalDomeProjection(wall, id);
+    auto truth = domeProjection(wall, id, rig.trueProjectors.at(static_cast<size_t>(id)));
+    if (!nominal || !truth) {
+        return makeError("compareWithTruth: projector " + std::to_string(id) + " misses the dome");
+    }
+    WarpLut trueTable = inFrustum(truth->warp, truth->rigFrustum, nominal->rigFrustum);
+    compare(table, trueTable, report.comparedPixels, report.warpRmsPx, report.warpMaxPx);
+    long nominalCompared = 0;
+    compare(nominal->warp, trueTable, nominalCompared, report.nominalRmsPx, report.nominalMaxPx);
+    return {};
+}
+
+Expected<std::unique_ptr<SimulatedPatternDisplay>>
+SimulatedPatternDisplay::create(const WallConfig& wall, const PatternConfig& patterns,
+                                SimulatedCameraSource& camera) {
+    auto layout = patternLayout(patterns);
+    if (!layout) {
+        return layout.error();
+    }
+    auto frames = generatePatterns(patterns);
+    if (!frames) {
+        return frames.error();
+    }
+    std::unique_ptr<SimulatedPatternDisplay> d(new SimulatedPatternDisplay(camera));
+    d->mLayout = layout.value();
+    d->mFrames = std::move(frames.value());
+    for (GreyImage& f : d->mFrames) {
+        for (float& v : f.pixels) {
+            v *= static_cast<float>(kSimulatedPatternLevel);
+        }
+    }
+    d->mBlack = GreyImage{wall.tileWidth, wall.tileHeight,
+                          std::vector<float>(static_cast<size_t>(wall.tileWidth) *
+                                             static_cast<size_t>(wall.tileHeight))};
+    d->mCount = wall.nodeCount();
+    return d;
+}
+
+Status SimulatedPatternDisplay::show(int projector, const PatternSpec& spec) {
+    if (projector < 0 || projector >= mCount) {
+        return makeError("SimulatedPatternDisplay::show: projector " + std::to_string(projector) +
+                         " outside 0.." + std::to_string(mCount - 1));
+    }
+    auto index = patternIndexOf(mLayout, spec);
+    if (!index) {
+        return makeError("SimulatedPatternDisplay::show: " + index.error().message);
+    }
+    if (mLit >= 0 && mLit != projector) {
+        mCamera.setProjectorImage(mLit, mBlack);
+    }
+    mCamera.setProjectorImage(projector, mFrames[static_cast<size_t>(index.value())]);
+    mLit = projector;
+    mCamera.setNoiseFrame(projector * 1000 + index.value());
+    return {};
+}
+
 std::string CalibrationReport::table() const {
     std::ostringstream out;
     out << "simulated effects: ";
@@ -188,18 +500,20 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     const SimMapping mapping = buildSimMapping(rig.value());
     PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
                            options.phaseSteps};
-    auto frames = generatePatterns(patterns);
-    if (!frames) {
-        return frames.error();
+    SimulatedCameraSource camera(rig.value(), mapping);
+    auto display = SimulatedPatternDisplay::create(wall, patterns, camera);
+    if (!display) {
+        return display.error();
     }
-    // Patterns go out at 80 % so a white frame stays below the camera's saturation even where
-    // two projectors' light adds up and vignetting is mild; the decoder flags saturated pixels
-    // and they would otherwise be most of the dome.
-    constexpr float kPatternLevel = 0.8f;
-    for (GreyImage& f : frames.value()) {
-        for (float& v : f.pixels) {
-            v *= kPatternLevel;
-        }
+    MeasureOptions measure;
+    measure.phasePeriod = options.phasePeriod;
+    measure.phaseSteps = options.phaseSteps;
+    measure.progress = options.progress;
+    auto measured =
+        measureProjectors(wall, mapping.domePoints, mapping.cameraWidth, mapping.cameraHeight,
+                          rig->nominalProjectors, *display.value(), camera, measure);
+    if (!measured) {
+        return makeError("calibrateSimulatedRig: " + measured.error().message);
     }
     const int n = wall.nodeCount();
     std::vector<WarpLut> calibratedTables(static_cast<size_t>(n)),
@@ -207,68 +521,30 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     std::vector<Frustum> nominalFrusta(static_cast<size_t>(n));
     GreyImage black{wall.tileWidth, wall.tileHeight,
                     std::vector<float>(static_cast<size_t>(wall.tileWidth) * wall.tileHeight)};
-    for (int id = 0; id < n; ++id) {
-        std::vector<GreyImage> captures;
-        std::vector<GreyImage> images(static_cast<size_t>(n), black);
-        for (size_t k = 0; k < frames->size(); ++k) {
-            images[static_cast<size_t>(id)] = (*frames)[k];
-            captures.push_back(
-                renderCameraView(rig.value(), mapping, images, id * 1000 + static_cast<int>(k)));
-            if ((k + 1) % 10 == 0 || k + 1 == frames->size()) {
-                say("projector " + std::to_string(id) + ": captured " + std::to_string(k + 1) +
-                    "/" + std::to_string(frames->size()) + " patterns");
-            }
-        }
-        auto decoded = decodeStructuredLight(patterns, captures);
-        if (!decoded) {
-            return decoded.error();
-        }
-        std::vector<DomeCorrespondence> corrs;
-        for (size_t c = 0; c < decoded->pixels.size(); ++c) {
-            const auto& d = decoded->pixels[c];
-            const glm::dvec3& dome = mapping.domePoints[c];
-            if (d.flag != CorrespondenceFlag::Valid || !std::isfinite(dome.x)) {
-                continue;
-            }
-            // The decoder's pixel i spans [i, i + 1); the models put pixel centres at integers.
-            corrs.push_back({d.projector - glm::dvec2(0.5), dome, double(d.confidence)});
-        }
-        say("projector " + std::to_string(id) + ": " + std::to_string(corrs.size()) +
-            " correspondences, fitting");
-        auto fit = fitDomeWarp(wall, id, corrs, rig->nominalProjectors[static_cast<size_t>(id)]);
-        if (!fit) {
-            return makeError("calibrateSimulatedRig: projector " + std::to_string(id) + ": " +
-                             fit.error().message);
-        }
-        auto nominal = nominalDomeProjection(wall, id);
-        auto truth = domeProjection(wall, id, rig->trueProjectors[static_cast<size_t>(id)]);
-        if (!nominal || !truth) {
-            return makeError("calibrateSimulatedRig: projector " + std::to_string(id) +
-                             " misses the dome");
-        }
-        // The node renders with the nominal frustum: express every table in it.
-        WarpLut calibrated = inFrustum(fit->warp, fit->rigFrustum, nominal->rigFrustum);
-        WarpLut trueTable = inFrustum(truth->warp, truth->rigFrustum, nominal->rigFrustum);
+    auto wallFile = writeCalibratedWall(wall, loaded.value(), measured.value(), options.outDir);
+    if (!wallFile) {
+        return wallFile.error();
+    }
+    for (const ProjectorMeasurement& m : measured.value()) {
+        const auto id = static_cast<size_t>(m.id);
         ProjectorReport r;
-        r.id = id;
-        r.correspondences = static_cast<long>(corrs.size());
-        r.fitRmsPx = fit->rmsPx;
-        compare(calibrated, trueTable, r.comparedPixels, r.warpRmsPx, r.warpMaxPx);
-        long nominalCompared = 0;
-        compare(nominal->warp, trueTable, nominalCompared, r.nominalRmsPx, r.nominalMaxPx);
-        calibratedTables[static_cast<size_t>(id)] = calibrated;
-        nominalTables[static_cast<size_t>(id)] = nominal->warp;
-        nominalFrusta[static_cast<size_t>(id)] = nominal->rigFrustum;
-        r.table = options.outDir / ("node" + std::to_string(id) + ".pfm");
-        if (auto s = writePfm(calibrated, r.table); !s) {
-            return s.error();
+        r.id = m.id;
+        r.correspondences = m.correspondences;
+        r.fitRmsPx = m.fitRmsPx;
+        if (auto st = compareWithTruth(wall, rig.value(), m.id, m.table, r); !st) {
+            return makeError("calibrateSimulatedRig: " + st.error().message);
         }
-        say("projector " + std::to_string(id) + ": warp error " + std::to_string(r.warpRmsPx) +
+        auto nominal = nominalDomeProjection(wall, m.id);
+        if (!nominal) {
+            return makeError("calibrateSimulatedRig: " + nominal.error().message);
+        }
+        calibratedTables[id] = m.table;
+        nominalTables[id] = nominal->warp;
+        nominalFrusta[id] = m.nominalFrustum;
+        r.table = options.outDir / ("node" + std::to_string(m.id) + ".pfm");
+        say("projector " + std::to_string(m.id) + ": warp error " + std::to_string(r.warpRmsPx) +
             " px RMS (nominal " + std::to_string(r.nominalRmsPx) + ")");
         report.projectors.push_back(r);
-        wall.projectors.resize(static_cast<size_t>(n));
-        wall.projectors[static_cast<size_t>(id)].id = id;
-        wall.projectors[static_cast<size_t>(id)].calibration = r.table.filename().string();
     }
     // Misregistration: at a dome point lit by projectors a and b, each shows the image content
     // its table fetches for the pixel that truly lights the point; the angle between those two
@@ -379,11 +655,8 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
             }
         }
     }
-    // A wall config naming the tables (next to them), ready for speculum-master / -node.
-    report.wallFile = options.outDir / "calibrated-wall.toml";
-    wall.cluster.secretFile =
-        std::filesystem::absolute(loaded->resolve(loaded->cluster.secretFile));
-    std::ofstream(report.wallFile) << wallConfigToToml(wall);
+    // The wall config naming the tables (next to them), ready for speculum-master / -node.
+    report.wallFile = wallFile.value();
     std::ofstream(options.outDir / "report.txt") << report.table();
     return report;
 }

@@ -1,11 +1,14 @@
 #include "speculum/calibration/eye_view.h"
 
+#include "speculum/calibration/dome_projection.h"
 #include "speculum/common/check.h"
 #include "speculum/common/dome.h"
 #include "speculum/common/projector.h"
 
 #include <algorithm>
 #include <array>
+#include <chrono>
+#include <string>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -159,6 +162,94 @@ ImageRGBA8 srgb8FromLinear(const ImageRGBF& image) {
             out.pixels[i * 4 + c] = linear255ToSrgb8(image.pixels[i * 3 + c]);
         }
     }
+    return out;
+}
+
+ImageRGBF warpOnCpu(const WarpLut& table, const ImageRGBF& tile) {
+    SPECULUM_CHECK(tile.width > 0 && tile.height > 0 &&
+                   tile.pixels.size() == static_cast<size_t>(tile.width) * tile.height * 3)
+        << "warpOnCpu: tile " << tile.width << "x" << tile.height;
+    SPECULUM_CHECK(table.width > 0 && table.height > 0 &&
+                   table.data.size() == static_cast<size_t>(table.width) * table.height * 3)
+        << "warpOnCpu: table " << table.width << "x" << table.height;
+    ImageRGBF out{table.width, table.height,
+                  std::vector<float>(static_cast<size_t>(table.width) * table.height * 3, 0.0f)};
+    auto texel = [&](int x, int y, int c) {
+        x = std::clamp(x, 0, tile.width - 1);
+        y = std::clamp(y, 0, tile.height - 1);
+        return static_cast<double>(tile.pixels[(static_cast<size_t>(y) * tile.width + x) * 3 + c]);
+    };
+    for (int y = 0; y < table.height; ++y) {
+        for (int x = 0; x < table.width; ++x) {
+            const float* t = table.at(x, y);
+            if (!(t[2] > 0.0f) || !std::isfinite(t[0]) || !std::isfinite(t[1])) {
+                continue; // off the screen or unmeasured: the GPU pass shows black there too
+            }
+            // u = 0 is the tile's left edge; pixel centres sit at integers.
+            const double px = t[0] * tile.width - 0.5;
+            const double py = t[1] * tile.height - 0.5;
+            const int x0 = static_cast<int>(std::floor(px));
+            const int y0 = static_cast<int>(std::floor(py));
+            const double fx = px - x0;
+            const double fy = py - y0;
+            float* o = &out.pixels[(static_cast<size_t>(y) * table.width + x) * 3];
+            for (int c = 0; c < 3; ++c) {
+                const double top = texel(x0, y0, c) * (1 - fx) + texel(x0 + 1, y0, c) * fx;
+                const double bottom =
+                    texel(x0, y0 + 1, c) * (1 - fx) + texel(x0 + 1, y0 + 1, c) * fx;
+                o[c] = static_cast<float>((top * (1 - fy) + bottom * fy) * t[2]);
+            }
+        }
+    }
+    return out;
+}
+
+Expected<DomeEyeView> domeEyeView(const WallConfig& wall, const std::vector<ImageRGBA8>& tiles,
+                                  const ViewerCamera& camera) {
+    using Clock = std::chrono::steady_clock;
+    if (wall.screenType != ScreenType::Dome) {
+        return makeError("domeEyeView: wall '" + wall.name + "' is not a dome");
+    }
+    if (tiles.size() != static_cast<size_t>(wall.nodeCount())) {
+        return makeError("domeEyeView: " + std::to_string(tiles.size()) + " tiles for " +
+                         std::to_string(wall.nodeCount()) + " projectors");
+    }
+    const auto t0 = Clock::now();
+    const SimRig rig = idealRig(wall, camera);
+    const SimMapping mapping = buildSimMapping(rig);
+    const auto t1 = Clock::now();
+    std::vector<ImageRGBF> projectorImages;
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        const ImageRGBA8& tile = tiles[static_cast<size_t>(id)];
+        if (tile.width != wall.tileWidth || tile.height != wall.tileHeight ||
+            tile.pixels.size() != static_cast<size_t>(tile.width) * tile.height * 4) {
+            return makeError("domeEyeView: tile " + std::to_string(id) + " is " +
+                             std::to_string(tile.width) + "x" + std::to_string(tile.height) +
+                             ", the wall's tiles are " + std::to_string(wall.tileWidth) + "x" +
+                             std::to_string(wall.tileHeight));
+        }
+        auto projection = nominalDomeProjection(wall, id);
+        if (!projection) {
+            return makeError("domeEyeView: " + projection.error().message);
+        }
+        projectorImages.push_back(warpOnCpu(projection->warp, linearFromSrgb8(tile)));
+    }
+    ImageRGBF view = renderCameraViewRgb(rig, mapping, projectorImages);
+    const std::vector<std::uint8_t> count = coverage(mapping);
+    DomeEyeView out;
+    for (size_t i = 0; i < count.size(); ++i) {
+        out.litPixels += count[i] > 0;
+        out.overlapPixels += count[i] > 1;
+        if (count[i] > 1) {
+            for (int c = 0; c < 3; ++c) {
+                view.pixels[i * 3 + c] /= static_cast<float>(count[i]);
+            }
+        }
+    }
+    out.image = srgb8FromLinear(view);
+    const auto t2 = Clock::now();
+    out.buildMs = std::chrono::duration<double, std::milli>(t1 - t0).count();
+    out.compositeMs = std::chrono::duration<double, std::milli>(t2 - t1).count();
     return out;
 }
 

@@ -1,6 +1,9 @@
 #include "speculum/master/master.h"
 
+#include "speculum/master/calibration_session.h"
+
 #include "speculum/calibration/blend.h"
+#include "speculum/calibration/eye_view.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
 #include "speculum/protocol/auth.h"
@@ -123,6 +126,96 @@ public:
             *statsOut = std::move(stats);
         }
         return rc;
+    }
+
+    // ---- calibration (CalibrationSession): the same admission as run(), then patterns ----
+
+    Status admit() {
+        if (auto s = load(); !s) {
+            return s;
+        }
+        if (auto s = join(); !s) {
+            shutdown("join failed");
+            return s;
+        }
+        return {};
+    }
+    const WallConfig& wall() const { return mWall; }
+    int port() const { return mListener ? static_cast<int>(mListener->port()) : -1; }
+    void close(const std::string& reason) { shutdown(reason); }
+
+    // Sends perNode[i] (where set) to node i and waits for each one's PATTERN_DONE with that
+    // sequence number, within the frame timeout. A PATTERN_DONE of an earlier, failed round is
+    // ignored.
+    Expected<std::vector<std::optional<PatternDoneMsg>>>
+    showPatterns(const std::vector<std::optional<PatternMsg>>& perNode) {
+        const int n = mWall.nodeCount();
+        std::vector<std::optional<PatternDoneMsg>> acks(static_cast<size_t>(n));
+        int remaining = 0;
+        for (int id = 0; id < n; ++id) {
+            const auto& p = perNode[static_cast<size_t>(id)];
+            if (!p) {
+                continue;
+            }
+            Connection* c = nodeConnection(id);
+            if (!c) {
+                return makeError("Cluster::showPatterns: node " + std::to_string(id) +
+                                 " is not connected");
+            }
+            if (auto s = c->channel->send(*p); !s) {
+                return makeError("Cluster::showPatterns: node " + std::to_string(id) +
+                                 " lost at PATTERN " + std::to_string(p->sequence) + ": " +
+                                 s.error().message);
+            }
+            ++remaining;
+        }
+        const auto deadline =
+            Clock::now() + std::chrono::milliseconds(mWall.cluster.frameTimeoutMs);
+        while (remaining > 0) {
+            auto e =
+                mEvents.popUntil(std::min(deadline, Clock::now() + std::chrono::milliseconds(100)));
+            if (gStopRequested) {
+                return makeError("Cluster::showPatterns: stop requested");
+            }
+            if (!e) {
+                if (Clock::now() >= deadline) {
+                    std::string late;
+                    for (int id = 0; id < n; ++id) {
+                        if (perNode[static_cast<size_t>(id)] && !acks[static_cast<size_t>(id)]) {
+                            late += (late.empty() ? "" : ", ") + std::to_string(id);
+                        }
+                    }
+                    return makeError("Cluster::showPatterns: timed out after " +
+                                     std::to_string(mWall.cluster.frameTimeoutMs) +
+                                     " ms waiting for nodes " + late + " to show their pattern");
+                }
+                continue;
+            }
+            Connection& c = mConnections[e->connection];
+            if (c.state != ConnState::Ready) {
+                continue; // a stray connection from the join phase
+            }
+            const auto idx = static_cast<size_t>(c.nodeId);
+            if (!e->message) {
+                return makeError("Cluster::showPatterns: node " + std::to_string(c.nodeId) + " (" +
+                                 c.peer + ") lost: " + e->message.error().message);
+            }
+            Message& m = e->message.value();
+            if (auto* d = std::get_if<PatternDoneMsg>(&m)) {
+                if (perNode[idx] && d->sequence == perNode[idx]->sequence && !acks[idx]) {
+                    acks[idx] = std::move(*d);
+                    --remaining;
+                }
+            } else if (auto* err = std::get_if<ErrorMsg>(&m)) {
+                return makeError("Cluster::showPatterns: node " + std::to_string(c.nodeId) +
+                                 " refused the pattern: " + err->message);
+            } else {
+                return makeError("Cluster::showPatterns: node " + std::to_string(c.nodeId) +
+                                 " sent " + messageTypeName(typeOf(m)) +
+                                 " out of turn during calibration");
+            }
+        }
+        return acks;
     }
 
 private:
@@ -547,8 +640,24 @@ private:
             }
         }
         if (mWall.screenType == ScreenType::Dome) {
-            // Dome tiles are views of curved patches: laid side by side they are no wall.
-            spdlog::info("master: dome wall: wrote {} tiles; no planar stitch", mTiles.size());
+            // Dome tiles are views of curved patches: laid side by side they are no wall. What
+            // the audience sees is the dome from the eye: the tiles through the nominal warps
+            // and projectors, overlaps averaged (an ideal blend).
+            calibration::ViewerCamera camera;
+            camera.width = camera.height = std::clamp(mWall.tileWidth, 256, 1024);
+            auto view = calibration::domeEyeView(mWall, mTiles, camera);
+            if (!view) {
+                return makeError("Cluster::writeOutputs: " + view.error().message);
+            }
+            const auto file = mOptions.outDir / "eye-view.png";
+            if (auto s = writeImage(view->image, file); !s) {
+                return s;
+            }
+            spdlog::info("master: wrote {} tiles and {} ({}x{} camera at the eye, {:.0f} deg: "
+                         "nominal projectors and warps, {} of {} lit pixels in overlaps, averaged; "
+                         "{:.0f} ms mapping + {:.0f} ms composite)",
+                         mTiles.size(), file.string(), camera.width, camera.height, camera.fovDeg,
+                         view->overlapPixels, view->litPixels, view->buildMs, view->compositeMs);
             return {};
         }
         auto wallImage = calibration::stitchWall(mWall, mTiles);
@@ -590,6 +699,117 @@ private:
 };
 
 } // namespace
+
+// ---- CalibrationSession: Cluster's admission and event loop, patterns instead of frames ----
+
+struct CalibrationSession::Impl {
+    CalibrationSessionOptions options;
+    MasterOptions masterOptions; // Cluster keeps a reference: lives as long as it
+    std::unique_ptr<Cluster> cluster;
+    std::vector<std::optional<PatternMsg>> showing; // per node; nullopt = not known
+    std::uint64_t sequence = 0;
+};
+
+CalibrationSession::CalibrationSession() : mImpl(std::make_unique<Impl>()) {}
+
+CalibrationSession::~CalibrationSession() {
+    close("calibration session closed");
+}
+
+Expected<std::unique_ptr<CalibrationSession>>
+CalibrationSession::open(const CalibrationSessionOptions& options) {
+    if (options.wallFile.empty()) {
+        return makeError("CalibrationSession::open: no wall file given (the nodes' wall config)");
+    }
+    if (options.settle.count() < 0) {
+        return makeError("CalibrationSession::open: settle delay " +
+                         std::to_string(options.settle.count()) + " ms is negative");
+    }
+    std::unique_ptr<CalibrationSession> session(new CalibrationSession());
+    Impl& d = *session->mImpl;
+    d.options = options;
+    d.masterOptions.wallFile = options.wallFile;
+    d.masterOptions.scaleDivisor = options.scaleDivisor;
+    d.masterOptions.portOverride = options.portOverride;
+    d.masterOptions.portFile = options.portFile;
+    d.masterOptions.frames = 0;
+    d.masterOptions.captureLastFrame = false;
+    gStopRequested = false;
+    d.cluster = std::make_unique<Cluster>(d.masterOptions);
+    if (auto s = d.cluster->admit(); !s) {
+        return makeError("CalibrationSession::open: " + s.error().message);
+    }
+    d.showing.assign(static_cast<size_t>(d.cluster->wall().nodeCount()), std::nullopt);
+    return session;
+}
+
+const WallConfig& CalibrationSession::wall() const {
+    return mImpl->cluster->wall();
+}
+
+int CalibrationSession::port() const {
+    return mImpl->cluster->port();
+}
+
+Expected<CalibrationSession::Shown> CalibrationSession::showPattern(int node, PatternMsg pattern) {
+    Impl& d = *mImpl;
+    const int n = d.cluster->wall().nodeCount();
+    if (node < 0 || node >= n) {
+        return makeError("CalibrationSession::showPattern: node " + std::to_string(node) +
+                         " outside 0.." + std::to_string(n - 1));
+    }
+    pattern.sequence = ++d.sequence;
+    pattern.readback = d.options.readback;
+    if (auto s = validateMessage(pattern); !s) {
+        return makeError("CalibrationSession::showPattern: node " + std::to_string(node) + ": " +
+                         s.error().message);
+    }
+    std::vector<std::optional<PatternMsg>> perNode(static_cast<size_t>(n));
+    perNode[static_cast<size_t>(node)] = pattern;
+    for (int id = 0; id < n; ++id) {
+        const auto& now = d.showing[static_cast<size_t>(id)];
+        if (id != node && (!now || now->kind != PatternKind::Black)) {
+            PatternMsg black = pattern;
+            black.kind = PatternKind::Black;
+            black.axis = PatternAxis::Columns;
+            black.plane = 0;
+            black.inverse = false;
+            black.step = 0;
+            perNode[static_cast<size_t>(id)] = black;
+        }
+    }
+    auto acks = d.cluster->showPatterns(perNode);
+    if (!acks) {
+        d.showing.assign(static_cast<size_t>(n), std::nullopt); // unknown after a failed round
+        return makeError("CalibrationSession::showPattern: " + acks.error().message);
+    }
+    Shown shown;
+    shown.readbacks.resize(static_cast<size_t>(n));
+    shown.notes.resize(static_cast<size_t>(n));
+    for (int id = 0; id < n; ++id) {
+        const auto i = static_cast<size_t>(id);
+        if (!perNode[i]) {
+            continue;
+        }
+        d.showing[i] = perNode[i];
+        PatternDoneMsg& ack = *acks.value()[i];
+        shown.notes[i] = ack.note;
+        if (!ack.rgba.empty()) {
+            shown.readbacks[i] = ImageRGBA8{static_cast<int>(ack.width),
+                                            static_cast<int>(ack.height), std::move(ack.rgba)};
+        }
+    }
+    if (d.options.settle.count() > 0) {
+        std::this_thread::sleep_for(d.options.settle);
+    }
+    return shown;
+}
+
+void CalibrationSession::close(const std::string& reason) {
+    if (mImpl && mImpl->cluster) {
+        mImpl->cluster->close(reason);
+    }
+}
 
 void requestStop() {
     gStopRequested = true;

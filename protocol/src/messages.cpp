@@ -17,7 +17,9 @@ static_assert(std::is_same_v<std::variant_alternative_t<8, Message>, TileMsg>);
 static_assert(std::is_same_v<std::variant_alternative_t<9, Message>, SwapMsg>);
 static_assert(std::is_same_v<std::variant_alternative_t<10, Message>, ErrorMsg>);
 static_assert(std::is_same_v<std::variant_alternative_t<11, Message>, ByeMsg>);
-static_assert(std::variant_size_v<Message> == 12);
+static_assert(std::is_same_v<std::variant_alternative_t<12, Message>, PatternMsg>);
+static_assert(std::is_same_v<std::variant_alternative_t<13, Message>, PatternDoneMsg>);
+static_assert(std::variant_size_v<Message> == 14);
 
 const char* messageTypeName(MessageType type) {
     switch (type) {
@@ -45,8 +47,26 @@ const char* messageTypeName(MessageType type) {
         return "ERROR";
     case MessageType::Bye:
         return "BYE";
+    case MessageType::Pattern:
+        return "PATTERN";
+    case MessageType::PatternDone:
+        return "PATTERN_DONE";
     }
     return "UNKNOWN";
+}
+
+const char* patternKindName(PatternKind kind) {
+    switch (kind) {
+    case PatternKind::Black:
+        return "black";
+    case PatternKind::White:
+        return "white";
+    case PatternKind::GrayCode:
+        return "gray_code";
+    case PatternKind::PhaseShift:
+        return "phase_shift";
+    }
+    return "unknown";
 }
 
 MessageType typeOf(const Message& message) {

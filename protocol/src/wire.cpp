@@ -192,14 +192,15 @@ Status checkLimits(const FrameDoneMsg& m) {
     return {};
 }
 
-Status checkTileShape(std::uint32_t width, std::uint32_t height, std::size_t rgbaBytes) {
+Status checkTileShape(std::uint32_t width, std::uint32_t height, std::size_t rgbaBytes,
+                      const char* what = "TILE") {
     if (width > kMaxTileDimension || height > kMaxTileDimension) {
-        return makeError(cat("TILE size ", width, "x", height, " exceeds ", kMaxTileDimension,
+        return makeError(cat(what, " size ", width, "x", height, " exceeds ", kMaxTileDimension,
                              " in a dimension"));
     }
     const std::uint64_t expected = std::uint64_t{width} * height * 4;
     if (rgbaBytes != expected) {
-        return makeError(cat("TILE rgba has ", rgbaBytes, " bytes, expected ", expected, " for ",
+        return makeError(cat(what, " rgba has ", rgbaBytes, " bytes, expected ", expected, " for ",
                              width, "x", height));
     }
     return {};
@@ -219,6 +220,44 @@ Status checkLimits(const ErrorMsg& m) {
 
 Status checkLimits(const ByeMsg& m) {
     return checkString(m.reason, kMaxStringChars, "BYE reason");
+}
+
+Status checkLimits(const PatternMsg& m) {
+    const auto kind = static_cast<unsigned>(m.kind);
+    if (kind > static_cast<unsigned>(PatternKind::PhaseShift)) {
+        return makeError(cat("PATTERN kind ", kind,
+                             " is not one of 0 black, 1 white, 2 gray_code, 3 phase_shift"));
+    }
+    const auto axis = static_cast<unsigned>(m.axis);
+    if (axis > static_cast<unsigned>(PatternAxis::Rows)) {
+        return makeError(cat("PATTERN axis ", axis, " is not one of 0 columns, 1 rows"));
+    }
+    if (m.period < kMinPatternPeriod || m.period > kMaxPatternPeriod ||
+        (m.period & (m.period - 1)) != 0) {
+        return makeError(cat("PATTERN period ", m.period, " is not a power of two in [",
+                             kMinPatternPeriod, ", ", kMaxPatternPeriod, "]"));
+    }
+    if (m.steps < kMinPatternSteps || m.steps > kMaxPatternSteps) {
+        return makeError(cat("PATTERN steps ", m.steps, " outside [", kMinPatternSteps, ", ",
+                             kMaxPatternSteps, "]"));
+    }
+    if (m.step >= m.steps) {
+        return makeError(cat("PATTERN step ", m.step, " is not below steps ", m.steps));
+    }
+    if (m.plane >= kMaxPatternGrayPlanes) {
+        return makeError(cat("PATTERN plane ", m.plane, " is not below ", kMaxPatternGrayPlanes));
+    }
+    if (!(m.level > 0.0 && m.level <= 1.0)) { // also refuses NaN
+        return makeError(cat("PATTERN level ", m.level, " outside (0, 1]"));
+    }
+    return {};
+}
+
+Status checkLimits(const PatternDoneMsg& m) {
+    if (auto s = checkString(m.note, kMaxStringChars, "PATTERN_DONE note"); !s) {
+        return s;
+    }
+    return checkTileShape(m.width, m.height, m.rgba.size(), "PATTERN_DONE");
 }
 
 Status checkAnyLimits(const Message& message) {
@@ -325,6 +364,18 @@ void build(Builder& fbb, const ErrorMsg& m) {
 void build(Builder& fbb, const ByeMsg& m) {
     auto reason = fbb.CreateString(m.reason);
     fbb.Finish(fb::CreateBye(fbb, reason));
+}
+
+void build(Builder& fbb, const PatternMsg& m) {
+    fbb.Finish(fb::CreatePattern(fbb, m.sequence, static_cast<std::uint8_t>(m.kind),
+                                 static_cast<std::uint8_t>(m.axis), m.plane, m.inverse, m.step,
+                                 m.period, m.steps, m.level, m.readback));
+}
+
+void build(Builder& fbb, const PatternDoneMsg& m) {
+    auto rgba = fbb.CreateVector(m.rgba.data(), m.rgba.size());
+    auto note = fbb.CreateString(m.note);
+    fbb.Finish(fb::CreatePatternDone(fbb, m.sequence, m.showMicros, m.width, m.height, rgba, note));
 }
 
 // ---- decode: every function here runs only after the verifier accepted the buffer ----
@@ -537,6 +588,37 @@ Expected<Message> convert(const fb::Bye& t) {
     return Message{std::move(m)};
 }
 
+Expected<Message> convert(const fb::Pattern& t) {
+    PatternMsg m;
+    m.sequence = t.sequence();
+    // Any byte is a valid value of these uint8_t enums; the range is checked with the limits.
+    m.kind = static_cast<PatternKind>(t.kind());
+    m.axis = static_cast<PatternAxis>(t.axis());
+    m.plane = t.plane();
+    m.inverse = t.inverse();
+    m.step = t.step();
+    m.period = t.period();
+    m.steps = t.steps();
+    m.level = t.level();
+    m.readback = t.readback();
+    return Message{std::move(m)};
+}
+
+Expected<Message> convert(const fb::PatternDone& t) {
+    PatternDoneMsg m;
+    m.sequence = t.sequence();
+    m.showMicros = t.show_micros();
+    m.width = t.width();
+    m.height = t.height();
+    const auto* rgba = t.rgba();
+    SPECULUM_TRY(checkTileShape(m.width, m.height, rgba ? rgba->size() : 0, "PATTERN_DONE"));
+    if (rgba) {
+        m.rgba.assign(rgba->begin(), rgba->end());
+    }
+    SPECULUM_TRY(copyString(t.note(), kMaxStringChars, m.note, "PATTERN_DONE note"));
+    return Message{std::move(m)};
+}
+
 template <typename Table> Expected<Message> verifyAndConvert(std::span<const std::uint8_t> bytes) {
     flatbuffers::Verifier::Options options;
     options.max_depth = 16;
@@ -574,6 +656,10 @@ Expected<Message> decodeTyped(MessageType type, std::span<const std::uint8_t> by
         return verifyAndConvert<fb::Error>(bytes);
     case MessageType::Bye:
         return verifyAndConvert<fb::Bye>(bytes);
+    case MessageType::Pattern:
+        return verifyAndConvert<fb::Pattern>(bytes);
+    case MessageType::PatternDone:
+        return verifyAndConvert<fb::PatternDone>(bytes);
     }
     return makeError(cat("unknown message type ", static_cast<unsigned>(type)));
 }
@@ -590,12 +676,13 @@ std::uint32_t crc32(std::span<const std::uint8_t> bytes) {
 
 bool isKnownMessageType(std::uint16_t type) {
     return type >= static_cast<std::uint16_t>(MessageType::Challenge) &&
-           type <= static_cast<std::uint16_t>(MessageType::Bye);
+           type <= static_cast<std::uint16_t>(MessageType::PatternDone);
 }
 
 std::size_t maxPayloadBytes(MessageType type) {
     switch (type) {
     case MessageType::Tile:
+    case MessageType::PatternDone: // may carry the readback, as large as a TILE
         return kMaxTilePayloadBytes;
     case MessageType::SceneChunk:
         return kMaxSceneChunkPayloadBytes;
@@ -611,6 +698,7 @@ std::size_t maxPayloadBytes(MessageType type) {
     case MessageType::Swap:
     case MessageType::Error:
     case MessageType::Bye:
+    case MessageType::Pattern:
         return kMaxSmallPayloadBytes;
     }
     return 0;
@@ -674,6 +762,8 @@ Expected<std::vector<std::uint8_t>> tryEncodeMessage(const Message& message) {
         initial += tile->rgba.size();
     } else if (const auto* chunk = std::get_if<SceneChunkMsg>(&message)) {
         initial += chunk->data.size();
+    } else if (const auto* done = std::get_if<PatternDoneMsg>(&message)) {
+        initial += done->rgba.size();
     }
     Builder fbb(initial);
     std::visit([&fbb](const auto& m) { build(fbb, m); }, message);

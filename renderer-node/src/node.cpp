@@ -1,5 +1,8 @@
+#include <epoxy/gl.h>
+
 #include "speculum/node/node.h"
 
+#include "speculum/calibration/calibrate.h"
 #include "speculum/calibration/dome_projection.h"
 #include "speculum/calibration/warp_lut.h"
 #include "speculum/common/frustum.h"
@@ -24,6 +27,94 @@ using Clock = std::chrono::steady_clock;
 std::uint64_t microsSince(Clock::time_point t0) {
     return static_cast<std::uint64_t>(
         std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count());
+}
+
+// A calibration pattern as the projector shows it: raw projector pixels in an RGBA8 texture
+// behind its own framebuffer, apart from the renderer's (whose warp it never goes through).
+// Uploads and readbacks of RGBA8 are exact, so what the master gets back is what is shown.
+class PatternScreen {
+public:
+    PatternScreen() = default;
+    PatternScreen(const PatternScreen&) = delete;
+    PatternScreen& operator=(const PatternScreen&) = delete;
+    ~PatternScreen() { release(); }
+
+    // `grey`: width*height values, top row first.
+    void show(const std::vector<std::uint8_t>& grey, int width, int height) {
+        if (width != mWidth || height != mHeight) {
+            release();
+            glCreateTextures(GL_TEXTURE_2D, 1, &mTexture);
+            glTextureStorage2D(mTexture, 1, GL_RGBA8, width, height);
+            glCreateFramebuffers(1, &mFbo);
+            glNamedFramebufferTexture(mFbo, GL_COLOR_ATTACHMENT0, mTexture, 0);
+            mWidth = width;
+            mHeight = height;
+        }
+        mRgba.resize(grey.size() * 4);
+        for (size_t i = 0; i < grey.size(); ++i) {
+            mRgba[4 * i] = mRgba[4 * i + 1] = mRgba[4 * i + 2] = grey[i];
+            mRgba[4 * i + 3] = 255;
+        }
+        // Texture row 0 holds the top row; present() flips, readback() does not.
+        glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+        glTextureSubImage2D(mTexture, 0, 0, 0, width, height, GL_RGBA, GL_UNSIGNED_BYTE,
+                            mRgba.data());
+        glFinish();
+    }
+
+    // What the framebuffer holds, rows top to bottom.
+    std::vector<std::uint8_t> readback() const {
+        std::vector<std::uint8_t> out(static_cast<size_t>(mWidth) * mHeight * 4);
+        glBindFramebuffer(GL_READ_FRAMEBUFFER, mFbo);
+        glPixelStorei(GL_PACK_ALIGNMENT, 1);
+        glReadPixels(0, 0, mWidth, mHeight, GL_RGBA, GL_UNSIGNED_BYTE, out.data());
+        glBindFramebuffer(GL_READ_FRAMEBUFFER, 0);
+        return out;
+    }
+
+    // Full-screen on the projector, 1:1 from the top-left like Renderer::present.
+    void present(int windowWidth, int windowHeight) const {
+        glBindFramebuffer(GL_READ_FRAMEBUFFER, mFbo);
+        glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
+        glDisable(GL_SCISSOR_TEST);
+        glClearColor(0.0f, 0.0f, 0.0f, 1.0f);
+        glClear(GL_COLOR_BUFFER_BIT);
+        const int w = std::min(windowWidth, mWidth);
+        const int h = std::min(windowHeight, mHeight);
+        // Source row 0 is the image's top: flip it onto the window's top rows.
+        glBlitFramebuffer(0, 0, w, h, 0, windowHeight, w, windowHeight - h, GL_COLOR_BUFFER_BIT,
+                          GL_NEAREST);
+        glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    }
+
+private:
+    void release() {
+        if (mFbo) {
+            glDeleteFramebuffers(1, &mFbo);
+            glDeleteTextures(1, &mTexture);
+            mFbo = mTexture = 0;
+        }
+    }
+
+    GLuint mTexture = 0;
+    GLuint mFbo = 0;
+    int mWidth = 0;
+    int mHeight = 0;
+    std::vector<std::uint8_t> mRgba;
+};
+
+calibration::PatternKind toCalibrationKind(PatternKind kind) {
+    switch (kind) {
+    case PatternKind::Black:
+        return calibration::PatternKind::Black;
+    case PatternKind::White:
+        return calibration::PatternKind::White;
+    case PatternKind::GrayCode:
+        return calibration::PatternKind::GrayCode;
+    case PatternKind::PhaseShift:
+        return calibration::PatternKind::PhaseShift;
+    }
+    return calibration::PatternKind::Black; // unreachable: the wire checks the range
 }
 
 // Everything one session holds; lives on the node's main thread.
@@ -266,6 +357,30 @@ private:
                         return 0;
                     }
                 }
+            } else if (auto* pattern = std::get_if<PatternMsg>(&msg.value())) {
+                auto done = showPattern(*pattern);
+                if (!done) {
+                    // A pattern this projector cannot show is the master's mistake, not a
+                    // reason to leave: say why (naming the field) and wait for the next one.
+                    spdlog::warn("node {}: {}", mOptions.nodeId, done.error().message);
+                    if (auto s =
+                            mChannel.send(ErrorMsg{ErrorCode::BadMessage, done.error().message});
+                        !s) {
+                        spdlog::error("node {}: lost the master: {}", mOptions.nodeId,
+                                      s.error().message);
+                        return 4;
+                    }
+                    continue;
+                }
+                if (auto s = mChannel.send(done.value()); !s) {
+                    spdlog::error("node {}: lost the master: {}", mOptions.nodeId,
+                                  s.error().message);
+                    return 4;
+                }
+                if (mGl.hasWindow() && !mGl.windowOpen()) {
+                    (void)mChannel.send(ByeMsg{"window closed by the user"});
+                    return 0;
+                }
             } else if (auto* bye = std::get_if<ByeMsg>(&msg.value())) {
                 spdlog::info("node {}: master said bye: {}", mOptions.nodeId, bye->reason);
                 mChannel.close();
@@ -280,6 +395,60 @@ private:
                             ErrorCode::BadMessage, 6);
             }
         }
+    }
+
+    // Calibration: the pattern full-screen as raw projector pixels. Neither the scene nor the
+    // warp runs (the calibration measures the projector itself, and the warp is what it
+    // measures); the next FRAME renders and presents as usual again.
+    Expected<PatternDoneMsg> showPattern(const PatternMsg& pattern) {
+        auto t0 = Clock::now();
+        const calibration::PatternConfig config{mWall.tileWidth, mWall.tileHeight,
+                                                static_cast<int>(pattern.period),
+                                                static_cast<int>(pattern.steps)};
+        if (!mPatterns || mPatterns->config().phasePeriod != config.phasePeriod ||
+            mPatterns->config().phaseSteps != config.phaseSteps) {
+            auto set = calibration::PatternSet::create(config);
+            if (!set) {
+                return makeError("NodeSession::showPattern: PATTERN " +
+                                 std::to_string(pattern.sequence) + " (period " +
+                                 std::to_string(pattern.period) + ", steps " +
+                                 std::to_string(pattern.steps) + "): " + set.error().message);
+            }
+            mPatterns.emplace(std::move(set.value()));
+        }
+        calibration::PatternSpec spec;
+        spec.kind = toCalibrationKind(pattern.kind);
+        spec.axis = static_cast<int>(pattern.axis);
+        spec.plane = static_cast<int>(pattern.plane);
+        spec.inverse = pattern.inverse;
+        spec.step = static_cast<int>(pattern.step);
+        auto image = mPatterns->image(spec, pattern.level);
+        if (!image) {
+            return makeError(
+                "NodeSession::showPattern: PATTERN " + std::to_string(pattern.sequence) + " on a " +
+                std::to_string(mWall.tileWidth) + "x" + std::to_string(mWall.tileHeight) +
+                " projector: " + image.error().message);
+        }
+        mScreen.show(image.value(), mWall.tileWidth, mWall.tileHeight);
+        if (mGl.hasWindow()) {
+            mScreen.present(mWall.tileWidth, mWall.tileHeight);
+            mGl.swapBuffers();
+        }
+        if (!mShownPattern) {
+            spdlog::info("node {}: calibration patterns: raw projector pixels, warp bypassed",
+                         mOptions.nodeId);
+            mShownPattern = true;
+        }
+        PatternDoneMsg done;
+        done.sequence = pattern.sequence;
+        done.note = "raw projector pixels, warp bypassed";
+        if (pattern.readback) {
+            done.width = static_cast<std::uint32_t>(mWall.tileWidth);
+            done.height = static_cast<std::uint32_t>(mWall.tileHeight);
+            done.rgba = mScreen.readback();
+        }
+        done.showMicros = microsSince(t0);
+        return done;
     }
 
     Status renderFrame(const FrameMsg& frame) {
@@ -366,6 +535,9 @@ private:
     std::unique_ptr<Renderer> mRenderer;
     std::optional<Frustum> mDomeFrustum; // dome walls: this projector's patch seen from the eye
     std::uint64_t mLastRendered = ~0ull;
+    std::optional<calibration::PatternSet> mPatterns; // the set PATTERN last asked for
+    PatternScreen mScreen;
+    bool mShownPattern = false;
 };
 
 } // namespace

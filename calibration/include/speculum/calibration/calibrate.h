@@ -6,15 +6,116 @@
 // a projector model plus per-pixel residual is fitted, and a warp table is written that the
 // node applies on top of its nominal render frustum. Accuracy is reported against the
 // simulator's ground truth (the warp the true projector model gives).
+//
+// The same decode -> fit -> tables core (measureProjectors) runs on any display and camera:
+// the simulator (calibrateSimulatedRig), or the real nodes and a real camera (speculum-calibrate
+// --camera, whose display glue lives in speculum::master because it needs the cluster).
 
+#include "speculum/calibration/camera_source.h"
+#include "speculum/calibration/structured_light.h"
+#include "speculum/calibration/warp_lut.h"
 #include "speculum/common/expected.h"
+#include "speculum/common/frustum.h"
+#include "speculum/common/projector.h"
+#include "speculum/common/wall.h"
 
+#include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
 namespace speculum::calibration {
+
+// ---- one frame of the structured-light sequence, described (what PATTERN carries) ----
+
+enum class PatternKind { Black, White, GrayCode, PhaseShift };
+
+struct PatternSpec {
+    PatternKind kind = PatternKind::Black;
+    int axis = 0;         // 0: columns (varies along x), 1: rows
+    int plane = 0;        // GrayCode: PatternLayout plane, 0 = most significant bit
+    bool inverse = false; // GrayCode
+    int step = 0;         // PhaseShift
+
+    friend bool operator==(const PatternSpec&, const PatternSpec&) = default;
+};
+
+// Frame `index` of the PatternLayout order. Contract: 0 <= index < layout.count().
+PatternSpec patternSpecAt(const PatternLayout& layout, int index);
+// Its index in the PatternLayout order. Errors (naming patternIndexOf and the field): an axis
+// other than 0/1, a Gray plane beyond the axis' bits, a phase step beyond the steps.
+Expected<int> patternIndexOf(const PatternLayout& layout, const PatternSpec& spec);
+// "white", "gray column plane 3 inverse", "phase row step 2": for logs and errors.
+std::string describePattern(const PatternSpec& spec);
+
+// The sequence generatePatterns makes, kept as 8-bit values (what a projector shows): a node
+// builds it once per pattern set and then serves any frame of it.
+class PatternSet {
+public:
+    // Errors: those of generatePatterns.
+    static Expected<PatternSet> create(const PatternConfig& config);
+    const PatternConfig& config() const { return mConfig; }
+    const PatternLayout& layout() const { return mLayout; }
+    // The frame of `spec` scaled by `level`: pixel = round(level * generatePatterns' value),
+    // row-major, top row first; level 1 gives generatePatterns' frame exactly. Errors: those
+    // of patternIndexOf, a level outside (0, 1] (naming PatternSet::image).
+    Expected<std::vector<std::uint8_t>> image(const PatternSpec& spec, double level) const;
+
+private:
+    PatternConfig mConfig;
+    PatternLayout mLayout;
+    std::vector<std::vector<std::uint8_t>> mFrames;
+};
+
+// Shows one frame of the sequence on one projector, every other projector black, and returns
+// once the camera may capture it (the projectors show it, any settle delay is over).
+class PatternDisplay {
+public:
+    virtual ~PatternDisplay() = default;
+    virtual Status show(int projector, const PatternSpec& spec) = 0;
+};
+
+// ---- the device-independent core: display -> capture -> decode -> fit -> tables ----
+
+struct MeasureOptions {
+    int phasePeriod = 16;
+    int phaseSteps = 4;
+    DecodeOptions decode;
+    std::function<void(const std::string&)> progress; // may be empty
+    // Progress every this many patterns (and at the last one); 1 = every pattern.
+    int progressEvery = 10;
+};
+
+struct ProjectorMeasurement {
+    int id = 0;
+    long correspondences = 0; // decoded camera pixels used for the fit
+    double fitRmsPx = 0.0;
+    WarpLut table;          // expressed in nominalFrustum: what the node applies
+    Frustum nominalFrustum; // the frustum the node renders with (nominalDomeProjection)
+};
+
+// For each projector of the dome `wall` (at the resolution it is calibrated at): every frame of
+// the sequence through `display`, a capture from `camera` after each, decoded; each valid camera
+// pixel's dome point is `cameraDomePoints[pixel]` (NaN = sees no screen); the projector model is
+// fitted from `initialGuesses[id]` (nominalDomeProjector for a real rig) plus the per-pixel
+// residual. Errors name measureProjectors and the projector: display / capture failures, a
+// capture whose size is not the camera's (cameraDomePoints.size() pixels), decode and fit
+// failures. Progress lines read "projector 2/6: pattern 17/52".
+Expected<std::vector<ProjectorMeasurement>>
+measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
+                  int cameraWidth, int cameraHeight,
+                  const std::vector<ProjectorModel>& initialGuesses, PatternDisplay& display,
+                  CameraSource& camera, const MeasureOptions& options);
+
+// Writes node<i>.pfm per measurement and calibrated-wall.toml naming them (a copy of `wall`
+// with the secret file made absolute from `sourceWall`'s location) into outDir; returns the
+// wall file. Errors name writeCalibratedWall and the file.
+Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
+                                                    const WallConfig& sourceWall,
+                                                    const std::vector<ProjectorMeasurement>& m,
+                                                    const std::filesystem::path& outDir);
 
 struct CalibrateOptions {
     std::filesystem::path wallFile; // a dome wall
@@ -58,9 +159,40 @@ struct CalibrationReport {
     long viewPixels = 0;
     double viewErrorNominalDn = 0.0;
     double viewErrorCalibratedDn = 0.0;
-    std::string table() const;        // human-readable summary
+    std::string table() const; // human-readable summary
 };
 
 Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& options);
+
+// A measured table against the simulator's ground truth for projector `id` (fills
+// comparedPixels, warpRms/MaxPx, nominalRms/MaxPx of `report`). Errors when the true or
+// nominal projector misses the dome.
+Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const WarpLut& table,
+                        ProjectorReport& report);
+
+// The simulator as the display: holds generatePatterns' frames at the 80 % level the simulated
+// rig calibrates with and puts them (black elsewhere) into `camera`, with the noise stream of
+// frame k of projector id set to id * 1000 + k.
+class SimulatedPatternDisplay : public PatternDisplay {
+public:
+    // Errors: those of generatePatterns.
+    static Expected<std::unique_ptr<SimulatedPatternDisplay>>
+    create(const WallConfig& wall, const PatternConfig& patterns, SimulatedCameraSource& camera);
+    Status show(int projector, const PatternSpec& spec) override;
+
+private:
+    SimulatedPatternDisplay(SimulatedCameraSource& camera) : mCamera(camera) {}
+    SimulatedCameraSource& mCamera;
+    PatternLayout mLayout;
+    std::vector<GreyImage> mFrames;
+    GreyImage mBlack;
+    int mCount = 0;
+    int mLit = -1; // projector showing a pattern now
+};
+
+// Level the simulated rig shows patterns at: a white frame stays below the camera's saturation
+// even where two projectors' light adds up and vignetting is mild (the decoder flags saturated
+// pixels and they would otherwise be most of the dome).
+constexpr double kSimulatedPatternLevel = 0.8;
 
 } // namespace speculum::calibration

@@ -14,6 +14,8 @@
 // Thread use: all functions are pure; call them from any thread.
 
 #include "speculum/calibration/wall_sim.h"
+#include "speculum/calibration/warp_lut.h"
+#include "speculum/common/expected.h"
 #include "speculum/common/image.h"
 #include "speculum/common/wall.h"
 
@@ -68,5 +70,26 @@ std::vector<std::uint8_t> coverage(const SimMapping& mapping);
 // 0..255 linear and rounds to nearest; alpha 255.
 ImageRGBF linearFromSrgb8(const ImageRGBA8& image);
 ImageRGBA8 srgb8FromLinear(const ImageRGBF& image);
+
+// A projector's image from its rendered tile through a warp table on the CPU, as the node's GPU
+// warp pass does it: table (u, v) in [0, 1] over the tile (v down) picks the tile point,
+// bilinear between pixel centres and clamped at the edges; confidence 0 or NaN gives black.
+// Contract: a finite-sized tile, a table of the projector's size.
+ImageRGBF warpOnCpu(const WarpLut& table, const ImageRGBF& tile);
+
+// The dome job's view from the viewer's eye: the nodes' rendered tiles (sRGB 8-bit, as they
+// send them) through their nominal warps, thrown by the nominal projectors onto the dome and
+// seen by the viewer camera at wall.eye, with overlaps averaged (the ideal blend: alpha maps
+// that sum to one; measured blend maps come with the colour issue). What a perfectly installed
+// wall would show. Errors (naming domeEyeView) where a tile is missing or of the wrong size.
+struct DomeEyeView {
+    ImageRGBA8 image;
+    long litPixels = 0;     // camera pixels that see a lit dome point
+    long overlapPixels = 0; // of those, lit by two or more projectors (averaged)
+    double buildMs = 0.0;   // rig + mapping
+    double compositeMs = 0.0;
+};
+Expected<DomeEyeView> domeEyeView(const WallConfig& wall, const std::vector<ImageRGBA8>& tiles,
+                                  const ViewerCamera& camera = {});
 
 } // namespace speculum::calibration

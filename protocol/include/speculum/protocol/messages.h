@@ -10,6 +10,7 @@
 //   master -> node  SCENE_CHUNK*  (only if needed)
 //   node -> master  SCENE_READY
 //   per frame: master -> node FRAME; node -> master FRAME_DONE [+ TILE]; master -> node SWAP
+//   calibration, between frames: master -> node PATTERN; node -> master PATTERN_DONE
 //   either side     ERROR / BYE
 
 #include <array>
@@ -44,6 +45,8 @@ enum class MessageType : std::uint16_t {
     Swap = 10,
     Error = 11,
     Bye = 12,
+    Pattern = 13,
+    PatternDone = 14,
 };
 const char* messageTypeName(MessageType type);
 
@@ -203,9 +206,64 @@ struct ByeMsg {
     friend bool operator==(const ByeMsg&, const ByeMsg&) = default;
 };
 
-using Message =
-    std::variant<ChallengeMsg, HelloMsg, ConfigMsg, SceneRequestMsg, SceneChunkMsg, SceneReadyMsg,
-                 FrameMsg, FrameDoneMsg, TileMsg, SwapMsg, ErrorMsg, ByeMsg>;
+// Calibration: one structured-light frame, described rather than sent as pixels (a few bytes
+// for any projector size). The node builds the image itself, exactly as
+// speculum::calibration::generatePatterns does for a PatternConfig of its own tile size with
+// `period` and `steps`, scales it by `level`, and shows it full-screen as raw projector pixels:
+// no scene, no warp (the calibration measures the projector itself).
+enum class PatternKind : std::uint8_t {
+    Black = 0,
+    White = 1,
+    GrayCode = 2,   // plane `plane` of axis `axis`, most significant first; `inverse` flips it
+    PhaseShift = 3, // step `step` of `steps` of a sinusoid of `period` px along `axis`
+};
+enum class PatternAxis : std::uint8_t {
+    Columns = 0, // varies along x: encodes the projector column
+    Rows = 1,    // varies along y: encodes the projector row
+};
+const char* patternKindName(PatternKind kind);
+
+// Limits on PATTERN fields, enforced on both encode and decode. Whether a Gray plane or a
+// period fits the node's own projector is for the node to check (it knows its size).
+constexpr std::uint32_t kMaxPatternGrayPlanes = 14; // ceil(log2(kMaxTileDimension))
+constexpr std::uint32_t kMinPatternPeriod = 4;      // as calibration::patternLayout
+constexpr std::uint32_t kMaxPatternPeriod = 16384;  // kMaxTileDimension
+constexpr std::uint32_t kMinPatternSteps = 4;       // as calibration::patternLayout
+constexpr std::uint32_t kMaxPatternSteps = 64;
+
+struct PatternMsg {
+    std::uint64_t sequence = 0; // echoed by PATTERN_DONE
+    PatternKind kind = PatternKind::Black;
+    PatternAxis axis = PatternAxis::Columns;
+    std::uint32_t plane = 0; // GrayCode: < the axis' bit count (0 = most significant)
+    bool inverse = false;    // GrayCode
+    std::uint32_t step = 0;  // PhaseShift: < steps
+    // The pattern set every kind belongs to (calibration::PatternConfig): period a power of two
+    // in [kMinPatternPeriod, kMaxPatternPeriod], steps in [kMinPatternSteps, kMaxPatternSteps].
+    std::uint32_t period = 16;
+    std::uint32_t steps = 4;
+    double level = 1.0;    // (0, 1]: pixel = round(level * pattern value)
+    bool readback = false; // reply with the pixels shown (tests)
+
+    friend bool operator==(const PatternMsg&, const PatternMsg&) = default;
+};
+
+struct PatternDoneMsg {
+    std::uint64_t sequence = 0;
+    std::uint64_t showMicros = 0; // PATTERN received to pattern on screen (presented or held)
+    // Only when the PATTERN asked for a readback (else 0x0 and empty): the projector pixels
+    // shown, width*height*4, rows top to bottom, as TILE.
+    std::uint32_t width = 0;
+    std::uint32_t height = 0;
+    std::vector<std::uint8_t> rgba;
+    std::string note; // what the node did, e.g. "raw projector pixels, warp bypassed"
+
+    friend bool operator==(const PatternDoneMsg&, const PatternDoneMsg&) = default;
+};
+
+using Message = std::variant<ChallengeMsg, HelloMsg, ConfigMsg, SceneRequestMsg, SceneChunkMsg,
+                             SceneReadyMsg, FrameMsg, FrameDoneMsg, TileMsg, SwapMsg, ErrorMsg,
+                             ByeMsg, PatternMsg, PatternDoneMsg>;
 
 MessageType typeOf(const Message& message);
 

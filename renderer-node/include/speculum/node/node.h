@@ -1,8 +1,12 @@
 #pragma once
 // A renderer node's session with the master: connect, authenticate, receive the wall config and
 // the scene (or find it in the local cache), then render frames in lockstep with the swap
-// barrier. Single-threaded: the node's main thread owns the socket, the GL context and the
-// renderer; it blocks on the socket between frames.
+// barrier. Between frames the master may send calibration PATTERNs: the node shows each
+// full-screen as raw projector pixels (generated locally, exactly as
+// calibration::generatePatterns; neither the scene nor the warp runs) and answers PATTERN_DONE,
+// with the pixels shown when asked; a pattern its projector cannot show gets an ERROR naming
+// the field and the session goes on. Single-threaded: the node's main thread owns the socket, the
+// GL context and the renderer; it blocks on the socket between frames.
 
 #include "speculum/common/expected.h"
 #include "speculum/node/gl_context.h"

@@ -1,0 +1,121 @@
+#pragma once
+// Where calibration captures come from: a real camera through OpenCV's VideoCapture (a device,
+// a stream URL, or a folder of already-taken captures), or the wall simulator. And the camera
+// model a real camera needs (deploy/config/camera.toml): intrinsics, distortion and its pose in
+// rig space, which turn each camera pixel into the dome point it sees.
+//
+// Captures are grey float DN, row-major, one value per camera pixel (GreyImage), exactly what
+// decodeStructuredLight takes. A colour camera is converted to grey with OpenCV's BT.601
+// weights (R = G = B stays exactly that value).
+//
+// Thread use: a CameraSource belongs to one thread (the one running the calibration).
+
+#include "speculum/calibration/structured_light.h"
+#include "speculum/calibration/wall_sim.h"
+#include "speculum/common/dome.h"
+#include "speculum/common/expected.h"
+#include "speculum/common/projector.h"
+
+#include <glm/glm.hpp>
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace speculum::calibration {
+
+class CameraSource {
+public:
+    virtual ~CameraSource() = default;
+    // One frame of what the camera sees now (after the display changed). Errors name the
+    // source's Class::capture and say why (no frame, empty frame, wrong size).
+    virtual Expected<GreyImage> capture() = 0;
+    // Human-readable, for progress lines and errors.
+    virtual std::string describe() const = 0;
+};
+
+struct VideoCaptureOptions {
+    // "0", "1", ...: a device index; anything with "://": a stream URL; anything with a '%'
+    // (e.g. "caps/cap_%04d.png"): an image sequence, read in order; else a video file.
+    std::string device;
+    // Frames grabbed and thrown away before each capture, flushing what the camera buffered
+    // while the previous pattern was still up (most USB cameras queue 1-4 frames). Not used for
+    // an image sequence: each of its files is one capture.
+    int dropFrames = 3;
+    // Requested size (0 = the device's default). Checked against what the device delivers.
+    int width = 0;
+    int height = 0;
+};
+
+class VideoCaptureSource : public CameraSource {
+public:
+    ~VideoCaptureSource() override;
+    // Errors (naming VideoCaptureSource::open): empty device string, negative dropFrames, a
+    // device / URL / sequence OpenCV cannot open (the error names it and the kind it was
+    // taken for).
+    static Expected<std::unique_ptr<VideoCaptureSource>> open(const VideoCaptureOptions& options);
+
+    // Drops options.dropFrames frames (live sources), then reads one. Errors (naming
+    // VideoCaptureSource::capture): the source ended or returned an empty frame (a sequence
+    // with fewer files than patterns says which frame it missed), an unsupported pixel type,
+    // or a size different from the previous captures' (or the requested one).
+    Expected<GreyImage> capture() override;
+    std::string describe() const override;
+    bool isImageSequence() const;
+
+private:
+    VideoCaptureSource();
+    struct Impl;
+    std::unique_ptr<Impl> mImpl;
+};
+
+// Writes `captures` as 8-bit grey PNGs named by `pattern` (printf-style with one integer, e.g.
+// "cap_%04d.png"), numbered from 0 (OpenCV's image-sequence reader starts there). Values are
+// rounded and clamped to 0..255. Errors name writeCaptureSequence and the file.
+Status writeCaptureSequence(const std::vector<GreyImage>& captures,
+                            const std::filesystem::path& pattern);
+
+// The simulator as a camera: renders the simulated camera's view of whatever the projectors
+// show now. Projector images are set from outside (by the calibration's display, or from the
+// pixels the real nodes reported they were showing).
+class SimulatedCameraSource : public CameraSource {
+public:
+    // Contract: `rig` and `mapping` outlive the source; mapping built from rig. Starts with
+    // every projector black.
+    SimulatedCameraSource(const SimRig& rig, const SimMapping& mapping);
+
+    // Contract: projector in range, image of that projector's size.
+    void setProjectorImage(int projector, GreyImage image);
+    // Noise stream of the next capture (renderCameraView's frameIndex); after each capture it
+    // counts up by one.
+    void setNoiseFrame(int frameIndex) { mNoiseFrame = frameIndex; }
+
+    Expected<GreyImage> capture() override;
+    std::string describe() const override { return "simulated camera"; }
+
+private:
+    const SimRig& mRig;
+    const SimMapping& mMapping;
+    std::vector<GreyImage> mImages;
+    int mNoiseFrame = 0;
+};
+
+// deploy/config/camera.toml: the real camera's model, as a ProjectorModel (OpenCV camera
+// convention, see projector.h). Strict: every key is required, unknown keys are errors; each
+// error names CameraModel::parse, the file and the key. The orientation is either yaw_deg /
+// pitch_deg / roll_deg in the dome's frame (yaw = azimuth of the optical axis, 0 = the dome's
+// forward, +90 = its right; pitch = elevation, 0 = the rim plane, below 90; roll turns the
+// camera about its axis, positive from image right towards image down; yaw 0, pitch 45, roll 0 is
+// makeSimCamera's aim) or `rotation`, a 3x3 matrix whose rows are the camera's x (image right),
+// y (image down) and z (optical axis) in rig space; not both.
+Expected<ProjectorModel> parseCameraModel(const std::string& tomlText, const std::string& origin,
+                                          const DomeModel& dome);
+Expected<ProjectorModel> loadCameraModel(const std::filesystem::path& file, const DomeModel& dome);
+
+// Dome point seen by each camera pixel (pixel centres at integers, row-major); NaN where the
+// pixel's ray misses the screen or the lens model has no ray for it.
+std::vector<glm::dvec3> cameraDomePoints(const ProjectorModel& camera, const DomeModel& dome);
+
+} // namespace speculum::calibration

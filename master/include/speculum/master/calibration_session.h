@@ -1,0 +1,128 @@
+#pragma once
+// The master side of a real-wall calibration: the nodes join exactly as for a run (the same
+// admission, handshake, CONFIG and scene upload as runMaster), then instead of frames they get
+// PATTERNs: one node shows a structured-light frame full-screen as raw projector pixels, every
+// other node shows black, and the camera may capture once every node has acknowledged and the
+// settle delay (the camera's latency) is over.
+//
+// Threads: a session belongs to the thread that opened it (it does every send and waits on the
+// same event queue as the master's run); one reader thread per node connection, as in
+// runMaster.
+
+#include "speculum/calibration/calibrate.h"
+#include "speculum/common/expected.h"
+#include "speculum/common/image.h"
+#include "speculum/common/wall.h"
+#include "speculum/protocol/messages.h"
+
+#include <chrono>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace speculum::master {
+
+struct CalibrationSessionOptions {
+    std::filesystem::path wallFile; // required: the wall the nodes were started with
+    int scaleDivisor = 1;           // divide every pixel size (tests, quick runs)
+    int portOverride = -1;          // -1: the wall config's port; 0: ephemeral
+    std::filesystem::path portFile; // write the listening port here (tests, scripts)
+    // Wait after every node acknowledged a pattern and before the camera may capture: the
+    // projector's and camera's latency (a frame or two of each) plus exposure.
+    std::chrono::milliseconds settle{0};
+    bool readback = false; // nodes send back the pixels they show (tests)
+};
+
+class CalibrationSession {
+public:
+    ~CalibrationSession(); // says BYE to every node
+    CalibrationSession(const CalibrationSession&) = delete;
+    CalibrationSession& operator=(const CalibrationSession&) = delete;
+
+    // Loads the wall (and the built-in scene every node needs to join), listens on the wall's
+    // cluster port and waits for all nodes (join timeout from the wall). Errors name
+    // CalibrationSession::open or the master's step that failed (Cluster::join names the nodes
+    // that never came).
+    static Expected<std::unique_ptr<CalibrationSession>>
+    open(const CalibrationSessionOptions& options);
+
+    const WallConfig& wall() const; // as the nodes got it (scaled)
+    int port() const;
+
+    struct Shown {
+        // Per node, the pixels it reported with this call's acknowledgement (readback on and
+        // a message sent to that node this time), else empty.
+        std::vector<std::optional<ImageRGBA8>> readbacks;
+        std::vector<std::string> notes; // each node's PATTERN_DONE note (empty if not sent)
+    };
+    // `pattern` on `node`; every other node shows black (sent only to nodes that show anything
+    // else). Waits for each node's PATTERN_DONE (frame timeout of the wall), then the settle
+    // delay. The sequence number is the session's own. Errors name
+    // CalibrationSession::showPattern and the node: out of range, lost, refused the pattern
+    // (its reason, naming the field), or timed out.
+    Expected<Shown> showPattern(int node, protocol::PatternMsg pattern);
+
+    // BYE to every node (idempotent).
+    void close(const std::string& reason);
+
+private:
+    CalibrationSession();
+    struct Impl;
+    std::unique_ptr<Impl> mImpl;
+};
+
+// calibration::PatternDisplay through the nodes of a session.
+class NodePatternDisplay : public calibration::PatternDisplay {
+public:
+    // `level` in (0, 1]: the nodes show round(level * pattern); period/steps as the pattern set.
+    NodePatternDisplay(CalibrationSession& session, int phasePeriod, int phaseSteps, double level);
+    Status show(int projector, const calibration::PatternSpec& spec) override;
+
+    // With the session's readback on: called for every node that reported its pixels during a
+    // show (tests feed them to a simulated camera).
+    std::function<void(int node, const ImageRGBA8& shown)> onReadback;
+
+private:
+    CalibrationSession& mSession;
+    int mPeriod;
+    int mSteps;
+    double mLevel;
+};
+
+// protocol <-> calibration description of one frame.
+protocol::PatternMsg toPatternMsg(const calibration::PatternSpec& spec, int phasePeriod,
+                                  int phaseSteps, double level);
+
+// speculum-calibrate --camera: the whole real-wall path.
+struct RealWallCalibrationOptions {
+    std::filesystem::path wallFile;        // a dome wall; the nodes run with the same file
+    std::string camera;                    // VideoCaptureSource device / URL / sequence
+    std::filesystem::path cameraModelFile; // deploy/config/camera.toml
+    std::filesystem::path outDir;
+    int scaleDivisor = 1;
+    int phasePeriod = 16;
+    int phaseSteps = 4;
+    double level = 0.8; // white at 80 %: headroom against saturation where projectors overlap
+    std::chrono::milliseconds settle{200};
+    int dropFrames = 3;
+    int portOverride = -1;
+    std::filesystem::path portFile;
+    std::function<void(const std::string&)> progress; // may be empty
+};
+
+struct RealWallCalibration {
+    std::vector<calibration::ProjectorMeasurement> projectors;
+    std::filesystem::path wallFile; // calibrated-wall.toml
+};
+
+// Loads wall and camera model, opens the camera (before waiting for any node, so a missing
+// camera fails at once), admits the nodes, shows and captures every pattern of every projector,
+// decodes, fits, and writes node<i>.pfm + calibrated-wall.toml into outDir. Errors name
+// calibrateRealWall and the step (the camera's VideoCaptureSource::open/capture, the nodes'
+// Cluster::join, ...).
+Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions& options);
+
+} // namespace speculum::master

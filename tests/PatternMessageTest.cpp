@@ -1,0 +1,263 @@
+// PATTERN / PATTERN_DONE on the wire (round trips, every out-of-range field refused with its
+// name, on encode and on decode), and the description <-> sequence mapping the node uses to
+// build the same images calibration::generatePatterns makes.
+#include "speculum/calibration/calibrate.h"
+#include "speculum/calibration/structured_light.h"
+#include "speculum/protocol/wire.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <limits>
+
+using namespace speculum;
+using namespace speculum::protocol;
+
+namespace {
+
+using Bytes = std::vector<std::uint8_t>;
+
+#define EXPECT_ERROR_HAS(text, needle)                                                             \
+    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
+
+void fixCrc(Bytes& frame) {
+    const std::uint32_t crc = crc32(std::span(frame).subspan(kFrameHeaderBytes));
+    for (int i = 0; i < 4; ++i) {
+        frame[12 + i] = static_cast<std::uint8_t>(crc >> (8 * i));
+    }
+}
+
+// Replaces the only occurrence of `from` in the payload (the test fails on none or several, so
+// a patch can never hit the wrong field).
+void patchPayload(Bytes& frame, const Bytes& from, const Bytes& to) {
+    ASSERT_EQ(from.size(), to.size());
+    auto first =
+        std::search(frame.begin() + kFrameHeaderBytes, frame.end(), from.begin(), from.end());
+    ASSERT_NE(first, frame.end()) << "pattern not found in payload";
+    ASSERT_EQ(std::search(first + 1, frame.end(), from.begin(), from.end()), frame.end())
+        << "pattern found twice in payload";
+    std::copy(to.begin(), to.end(), first);
+    fixCrc(frame);
+}
+
+Bytes le32(std::uint32_t v) {
+    return {static_cast<std::uint8_t>(v), static_cast<std::uint8_t>(v >> 8),
+            static_cast<std::uint8_t>(v >> 16), static_cast<std::uint8_t>(v >> 24)};
+}
+Bytes doubleBytes(double d) {
+    Bytes out;
+    const auto v = std::bit_cast<std::uint64_t>(d);
+    for (int i = 0; i < 8; ++i) {
+        out.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
+    }
+    return out;
+}
+
+std::string decodeError(const Bytes& frame) {
+    auto result = decodeMessage(frame);
+    return result ? "<decoded fine>" : result.error().message;
+}
+
+// Distinctive values so each can be found (once) in the encoded payload.
+PatternMsg distinctivePattern() {
+    PatternMsg m;
+    m.sequence = 0x1122334455667788ull;
+    m.kind = PatternKind::PhaseShift;
+    m.axis = PatternAxis::Rows;
+    m.plane = 11;
+    m.inverse = true;
+    m.step = 29;
+    m.period = 4096;
+    m.steps = 37;
+    m.level = 0.7109375;
+    m.readback = true;
+    return m;
+}
+
+} // namespace
+
+TEST(PatternMessageTest, PatternAndAckRoundTrip) {
+    std::vector<Message> messages;
+    messages.push_back(PatternMsg{});
+    messages.push_back(distinctivePattern());
+    PatternMsg gray;
+    gray.kind = PatternKind::GrayCode;
+    gray.plane = 3;
+    gray.inverse = true;
+    messages.push_back(gray);
+    messages.push_back(PatternDoneMsg{});
+    PatternDoneMsg done;
+    done.sequence = 99;
+    done.showMicros = 1234;
+    done.width = 3;
+    done.height = 2;
+    done.rgba.assign(24, 7);
+    done.rgba[5] = 200;
+    done.note = "raw projector pixels, warp bypassed";
+    messages.push_back(done);
+    for (const Message& m : messages) {
+        const Bytes frame = encodeMessage(m);
+        auto decoded = decodeMessage(frame);
+        ASSERT_TRUE(decoded) << decoded.error().message;
+        EXPECT_TRUE(*decoded == m) << messageTypeName(typeOf(m));
+    }
+    EXPECT_EQ(typeOf(PatternMsg{}), MessageType::Pattern);
+    EXPECT_EQ(typeOf(PatternDoneMsg{}), MessageType::PatternDone);
+    EXPECT_STREQ(messageTypeName(MessageType::Pattern), "PATTERN");
+    EXPECT_STREQ(messageTypeName(MessageType::PatternDone), "PATTERN_DONE");
+    // A description, not pixels: any projector size costs the same few bytes.
+    EXPECT_LT(encodeMessage(distinctivePattern()).size(), 100u);
+    EXPECT_EQ(maxPayloadBytes(MessageType::PatternDone), kMaxTilePayloadBytes);
+}
+
+TEST(PatternMessageTest, OutOfRangeFieldsAreRefusedByName) {
+    struct Case {
+        PatternMsg message;
+        std::string needle;
+    };
+    std::vector<Case> cases;
+    auto with = [](auto change) {
+        PatternMsg m;
+        change(m);
+        return m;
+    };
+    cases.push_back(
+        {with([](PatternMsg& m) { m.kind = static_cast<PatternKind>(4); }), "PATTERN kind 4"});
+    cases.push_back(
+        {with([](PatternMsg& m) { m.axis = static_cast<PatternAxis>(2); }), "PATTERN axis 2"});
+    cases.push_back({with([](PatternMsg& m) { m.period = 12; }), "PATTERN period 12"});
+    cases.push_back({with([](PatternMsg& m) { m.period = 2; }), "PATTERN period 2"});
+    cases.push_back({with([](PatternMsg& m) { m.period = 32768; }), "PATTERN period 32768"});
+    cases.push_back({with([](PatternMsg& m) { m.steps = 3; }), "PATTERN steps 3"});
+    cases.push_back({with([](PatternMsg& m) { m.steps = 65; }), "PATTERN steps 65"});
+    cases.push_back({with([](PatternMsg& m) { m.step = 4; }), "PATTERN step 4"});
+    cases.push_back({with([](PatternMsg& m) { m.plane = 14; }), "PATTERN plane 14"});
+    cases.push_back({with([](PatternMsg& m) { m.level = 0.0; }), "PATTERN level 0"});
+    cases.push_back({with([](PatternMsg& m) { m.level = 1.5; }), "PATTERN level 1.5"});
+    cases.push_back({with([](PatternMsg& m) { m.level = std::nan(""); }), "PATTERN level"});
+    for (const Case& c : cases) {
+        auto v = validateMessage(c.message);
+        ASSERT_FALSE(v) << c.needle;
+        EXPECT_ERROR_HAS(v.error().message, c.needle);
+        auto e = tryEncodeMessage(c.message);
+        ASSERT_FALSE(e) << c.needle;
+        EXPECT_ERROR_HAS(e.error().message, c.needle);
+    }
+    PatternDoneMsg done;
+    done.width = 4;
+    done.height = 4;
+    done.rgba.resize(63);
+    auto v = validateMessage(done);
+    ASSERT_FALSE(v);
+    EXPECT_ERROR_HAS(v.error().message, "PATTERN_DONE rgba has 63 bytes, expected 64 for 4x4");
+    done.width = 16385;
+    done.height = 1;
+    done.rgba.resize(16385 * 4);
+    EXPECT_ERROR_HAS(validateMessage(done).error().message, "PATTERN_DONE size 16385x1 exceeds");
+}
+
+TEST(PatternMessageTest, MalformedPatternFramesAreRejectedOnDecode) {
+    const Bytes good = encodeMessage(distinctivePattern());
+    ASSERT_TRUE(decodeMessage(good));
+    struct Patch {
+        Bytes from, to;
+        std::string needle;
+    };
+    const std::vector<Patch> patches = {
+        {doubleBytes(0.7109375), doubleBytes(std::numeric_limits<double>::quiet_NaN()),
+         "PATTERN level"},
+        {doubleBytes(0.7109375), doubleBytes(1.0000001), "PATTERN level 1"},
+        {le32(4096), le32(4097), "PATTERN period 4097"},
+        {le32(37), le32(3), "PATTERN steps 3"},
+        {le32(29), le32(37), "PATTERN step 37 is not below steps 37"},
+        {le32(11), le32(14), "PATTERN plane 14"},
+    };
+    for (const Patch& p : patches) {
+        Bytes bad = good;
+        patchPayload(bad, p.from, p.to);
+        const std::string error = decodeError(bad);
+        EXPECT_ERROR_HAS(error, p.needle);
+        EXPECT_ERROR_HAS(error, "decodePayload");
+    }
+    // The kind byte: the only byte that differs between two otherwise equal messages.
+    PatternMsg other = distinctivePattern();
+    other.kind = PatternKind::GrayCode;
+    const Bytes gray = encodeMessage(other);
+    ASSERT_EQ(gray.size(), good.size());
+    std::vector<size_t> differ;
+    for (size_t i = kFrameHeaderBytes; i < good.size(); ++i) {
+        if (good[i] != gray[i]) {
+            differ.push_back(i);
+        }
+    }
+    ASSERT_EQ(differ.size(), 1u);
+    Bytes badKind = good;
+    badKind[differ[0]] = 9;
+    fixCrc(badKind);
+    EXPECT_ERROR_HAS(decodeError(badKind), "PATTERN kind 9");
+    // Truncated and oversized PATTERN frames fail like every other type.
+    EXPECT_ERROR_HAS(decodeError(Bytes(good.begin(), good.end() - 1)), "truncated");
+    FrameHeader h;
+    h.type = MessageType::Pattern;
+    h.payloadLength = static_cast<std::uint32_t>(kMaxSmallPayloadBytes + 1);
+    auto over = parseHeader(encodeHeader(h));
+    ASSERT_FALSE(over);
+    EXPECT_ERROR_HAS(over.error().message, "PATTERN");
+}
+
+TEST(PatternMessageTest, DescriptionsMapOneToOneOntoTheSequence) {
+    using namespace speculum::calibration;
+    using calibration::PatternKind; // not protocol's wire enum of the same name
+    const PatternConfig config{128, 96, 16, 4};
+    auto layout = patternLayout(config);
+    ASSERT_TRUE(layout);
+    auto frames = generatePatterns(config);
+    ASSERT_TRUE(frames);
+    auto set = PatternSet::create(config);
+    ASSERT_TRUE(set) << set.error().message;
+    ASSERT_EQ(static_cast<int>(frames->size()), layout->count());
+    for (int k = 0; k < layout->count(); ++k) {
+        const PatternSpec spec = patternSpecAt(*layout, k);
+        auto index = patternIndexOf(*layout, spec);
+        ASSERT_TRUE(index) << index.error().message;
+        EXPECT_EQ(index.value(), k) << describePattern(spec);
+        auto image = set->image(spec, 1.0);
+        ASSERT_TRUE(image) << image.error().message;
+        const GreyImage& expected = (*frames)[static_cast<size_t>(k)];
+        ASSERT_EQ(image->size(), expected.pixels.size());
+        long differ = 0;
+        for (size_t i = 0; i < image->size(); ++i) {
+            differ += float((*image)[i]) != expected.pixels[i];
+        }
+        EXPECT_EQ(differ, 0) << "frame " << k << " (" << describePattern(spec) << ")";
+        // At a level the value is round(level * value).
+        auto dim = set->image(spec, 0.8);
+        ASSERT_TRUE(dim);
+        for (size_t i = 0; i < dim->size(); i += 97) {
+            EXPECT_EQ((*dim)[i], std::lround(0.8 * expected.pixels[i]));
+        }
+    }
+    EXPECT_EQ(patternSpecAt(*layout, layout->white()).kind, PatternKind::White);
+    EXPECT_EQ(patternSpecAt(*layout, layout->black()).kind, PatternKind::Black);
+    EXPECT_EQ(patternSpecAt(*layout, layout->grayRow(2, true)),
+              (PatternSpec{PatternKind::GrayCode, 1, 2, true, 0}));
+    EXPECT_EQ(patternSpecAt(*layout, layout->phaseRow(3)),
+              (PatternSpec{PatternKind::PhaseShift, 1, 0, false, 3}));
+
+    // What a node answers for a description its projector cannot show.
+    auto plane = set->image(PatternSpec{PatternKind::GrayCode, 0, 7, false, 0}, 1.0);
+    ASSERT_FALSE(plane);
+    EXPECT_ERROR_HAS(plane.error().message, "plane 7 outside the 7 Gray-code planes");
+    auto step = set->image(PatternSpec{PatternKind::PhaseShift, 1, 0, false, 4}, 1.0);
+    ASSERT_FALSE(step);
+    EXPECT_ERROR_HAS(step.error().message, "step 4 outside the 4 phase steps");
+    auto axis = set->image(PatternSpec{PatternKind::PhaseShift, 2, 0, false, 0}, 1.0);
+    ASSERT_FALSE(axis);
+    EXPECT_ERROR_HAS(axis.error().message, "axis 2");
+    auto level = set->image(PatternSpec{}, 0.0);
+    ASSERT_FALSE(level);
+    EXPECT_ERROR_HAS(level.error().message, "PatternSet::image: level 0");
+    EXPECT_THROW((void)patternSpecAt(*layout, layout->count()), ContractViolation);
+}
