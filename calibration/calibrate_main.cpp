@@ -1,6 +1,8 @@
 // speculum-calibrate: measures each projector's warp with structured light. Thin: options ->
-// speculum::calibration::calibrateSimulatedRig (--rig: the simulated rig) or
-// speculum::master::calibrateRealWall (--camera: patterns through the nodes, a real camera).
+// speculum::calibration::calibrateSimulatedRig (--rig: the simulated rig),
+// speculum::master::calibrateThroughNodes (--through-nodes --rig: patterns through the real
+// nodes, the simulated camera) or speculum::master::calibrateRealWall (--camera: patterns
+// through the nodes, a real camera).
 #include "speculum/calibration/calibrate.h"
 #include "speculum/master/calibration_session.h"
 #include "speculum/master/master.h"
@@ -10,19 +12,53 @@
 #include <csignal>
 #include <iostream>
 
+namespace {
+
+int exitCode(speculum::master::CalibrationExit e) {
+    return static_cast<int>(e);
+}
+
+void handleSignals() {
+    std::signal(SIGINT, [](int) { speculum::master::requestStop(); });
+    std::signal(SIGTERM, [](int) { speculum::master::requestStop(); });
+    std::signal(SIGPIPE, SIG_IGN);
+}
+
+} // namespace
+
 int main(int argc, char** argv) {
+    using speculum::master::CalibrationExit;
     CLI::App app{"Speculum calibration: projector warps from structured light"};
+    app.footer(
+        "Paths:\n"
+        "  --rig R                  patterns through the wall simulator (no nodes)\n"
+        "  --through-nodes --rig R  patterns shown by the six speculum-node processes (this\n"
+        "                           process listens like speculum-master; start the nodes with\n"
+        "                           the same wall), captured by R's simulated camera from the\n"
+        "                           pixels each node reports; report against R's truth\n"
+        "  --camera C --camera-model M  patterns shown by the nodes, a real camera\n"
+        "Exit codes (as speculum-master's): 0 done; 1 bad wall, rig, camera model, camera or\n"
+        "secret, or the decode / fit failed; 2 the nodes did not join in time (the message\n"
+        "names which); 3 a node was lost, refused a pattern or timed out during calibration\n"
+        "(it names which); 4 tables, wall config or report could not be written; 130 stopped.");
     speculum::calibration::CalibrateOptions opt;
     speculum::master::RealWallCalibrationOptions real;
     app.add_option("--wall", opt.wallFile, "Dome wall config")->required();
     auto* rig = app.add_option("--rig", opt.rigFile,
-                               "Simulated rig (projectors, camera, effects): the simulator path");
+                               "Simulated rig (projectors, camera, effects): the simulator path, "
+                               "or the camera of --through-nodes");
+    bool throughNodes = false;
+    auto* through = app.add_flag("--through-nodes", throughNodes,
+                                 "Show the patterns through the real nodes, capture them with "
+                                 "the --rig file's simulated camera");
     auto* camera = app.add_option("--camera", real.camera,
                                   "Real path: camera device index (0), stream URL, or an image "
                                   "sequence such as caps/cap_%04d.png");
     auto* model = app.add_option("--camera-model", real.cameraModelFile,
                                  "Real path: camera model (deploy/config/camera.toml)");
     rig->excludes(camera);
+    through->needs(rig);
+    through->excludes(camera);
     camera->needs(model);
     model->needs(camera);
     app.add_option("--out", opt.outDir, "Output folder for tables and report")->required();
@@ -31,20 +67,45 @@ int main(int argc, char** argv) {
     app.add_option("--phase-steps", opt.phaseSteps, "Phase-shift steps (>= 4)");
     int settleMs = 200;
     app.add_option("--settle-ms", settleMs,
-                   "Real path: wait after the nodes show a pattern before capturing (camera "
+                   "Real camera: wait after the nodes show a pattern before capturing (camera "
                    "and projector latency)")
         ->check(CLI::Range(0, 60000));
     app.add_option("--drop-frames", real.dropFrames,
-                   "Real path: camera frames thrown away after each pattern change")
+                   "Real camera: camera frames thrown away after each pattern change")
         ->check(CLI::Range(0, 100));
-    app.add_option("--level", real.level, "Real path: pattern white level, (0, 1]")
-        ->check(CLI::Range(0.01, 1.0));
+    auto* level =
+        app.add_option("--level", real.level, "Nodes' pattern white level, (0, 1] (default 0.8)")
+            ->check(CLI::Range(0.01, 1.0));
     app.add_option("--port", real.portOverride,
-                   "Real path: listen on this port (0: any free port; default: the wall's)")
+                   "Node paths: listen on this port (0: any free port; default: the wall's)")
         ->check(CLI::Range(0, 65535));
-    app.add_option("--port-file", real.portFile, "Real path: write the listening port here");
+    app.add_option("--port-file", real.portFile, "Node paths: write the listening port here");
     CLI11_PARSE(app, argc, argv);
     auto progress = [](const std::string& line) { std::cerr << "calibrate: " << line << "\n"; };
+    if (throughNodes) {
+        speculum::master::ThroughNodesCalibrationOptions tn;
+        tn.wallFile = opt.wallFile;
+        tn.rigFile = opt.rigFile;
+        tn.outDir = opt.outDir;
+        tn.scaleDivisor = opt.scaleDivisor;
+        tn.phasePeriod = opt.phasePeriod;
+        tn.phaseSteps = opt.phaseSteps;
+        if (!level->empty()) {
+            tn.level = real.level;
+        }
+        tn.portOverride = real.portOverride;
+        tn.portFile = real.portFile;
+        tn.progress = progress;
+        handleSignals();
+        CalibrationExit failure = CalibrationExit::BadInput;
+        auto report = speculum::master::calibrateThroughNodes(tn, &failure);
+        if (!report) {
+            std::cerr << report.error().message << "\n";
+            return exitCode(failure);
+        }
+        std::cout << report->table() << "calibrated wall: " << report->wallFile.string() << "\n";
+        return 0;
+    }
     if (!camera->empty()) {
         real.wallFile = opt.wallFile;
         real.outDir = opt.outDir;
@@ -53,13 +114,12 @@ int main(int argc, char** argv) {
         real.phaseSteps = opt.phaseSteps;
         real.settle = std::chrono::milliseconds(settleMs);
         real.progress = progress;
-        std::signal(SIGINT, [](int) { speculum::master::requestStop(); });
-        std::signal(SIGTERM, [](int) { speculum::master::requestStop(); });
-        std::signal(SIGPIPE, SIG_IGN);
-        auto result = speculum::master::calibrateRealWall(real);
+        handleSignals();
+        CalibrationExit failure = CalibrationExit::BadInput;
+        auto result = speculum::master::calibrateRealWall(real, &failure);
         if (!result) {
             std::cerr << result.error().message << "\n";
-            return 1;
+            return exitCode(failure);
         }
         std::cout << "projector | correspondences | fit RMS px | table\n";
         for (const auto& p : result->projectors) {
@@ -70,8 +130,9 @@ int main(int argc, char** argv) {
         return 0;
     }
     if (rig->empty()) {
-        std::cerr << "speculum-calibrate: give --rig FILE (simulated rig) or --camera DEV "
-                     "--camera-model FILE (real wall)\n";
+        std::cerr << "speculum-calibrate: give --rig FILE (simulated rig), --through-nodes --rig "
+                     "FILE (nodes + simulated camera) or --camera DEV --camera-model FILE (real "
+                     "wall)\n";
         return 1;
     }
     opt.progress = progress;

@@ -6,17 +6,23 @@
 # of the RENDERED SCENE on the simulated dome (speculum-eye-view: nominal and calibrated warps
 # through the rig's true projectors, against a cube-map reference render from the eye) in
 # DIR/scene/ (view-*.png, error-*.png, report.txt).
+# --through-nodes: the patterns are shown by six speculum-node processes on localhost (the
+# real-wall flow: speculum-calibrate listens like the master), the rig's simulated camera sees
+# what each node reports it showed; same outputs.
 #   deploy/calibrate-sim.sh [--scale S] [--rig FILE] [--out DIR] [--scene FILE] [--frame N]
-#                           [--no-install]
+#                           [--through-nodes] [--threads-per-node T] [--no-install]
 # Then: deploy/simulate.sh --wall out/calib/calibrated-wall.toml --scale S
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 SCALE=4
 RIG="$ROOT/deploy/config/sim-rig.toml"
+WALL="$ROOT/deploy/config/paper-dome.toml"
 OUT="$ROOT/out/calib"
 INSTALL=1
 SCENE=()
 FRAME=0
+THROUGH_NODES=0
+THREADS=1 # llvmpipe threads per node: six nodes share this machine's cores
 while [ $# -gt 0 ]; do
     case "$1" in
         --scale) SCALE="$2"; shift 2 ;;
@@ -24,20 +30,78 @@ while [ $# -gt 0 ]; do
         --out) OUT="$(realpath -m "$2")"; shift 2 ;;
         --scene) SCENE=(--scene "$(realpath "$2")"); shift 2 ;;
         --frame) FRAME="$2"; shift 2 ;;
+        --through-nodes) THROUGH_NODES=1; shift ;;
+        --threads-per-node) THREADS="$2"; shift 2 ;;
         --no-install) INSTALL=0; shift ;;
-        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
         *) echo "calibrate-sim.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
 BUILD="${SPECULUM_BUILD_DIR:-$ROOT/build}"
 [ "$INSTALL" = 1 ] && bash "$ROOT/deploy/install-deps.sh"
 cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
-cmake --build "$BUILD" --target speculum-calibrate speculum-eye-view
-"$BUILD/calibration/speculum-calibrate" --wall "$ROOT/deploy/config/paper-dome.toml" \
-    --rig "$RIG" --scale "$SCALE" --out "$OUT"
+if [ "$THROUGH_NODES" = 1 ]; then
+    cmake --build "$BUILD" --target speculum-calibrate speculum-eye-view speculum-node \
+        speculum-master
+else
+    cmake --build "$BUILD" --target speculum-calibrate speculum-eye-view
+fi
+CALIBRATE="$BUILD/calibration/speculum-calibrate"
+
+if [ "$THROUGH_NODES" = 1 ]; then
+    # As deploy/simulate.sh: the secret lives in the file the wall config names; make one if
+    # this wall has none yet.
+    MASTER_EXE="$BUILD/master/speculum-master"
+    SECRET_FILE=$("$MASTER_EXE" --wall "$WALL" --query secret-file)
+    NODES=$("$MASTER_EXE" --wall "$WALL" --query nodes)
+    if [ ! -s "$SECRET_FILE" ]; then
+        umask 077
+        openssl rand -hex 32 > "$SECRET_FILE"
+        echo "calibrate-sim.sh: created cluster secret $SECRET_FILE"
+    fi
+    mkdir -p "$OUT"
+    PORT_FILE=$(mktemp)
+    rm -f "$PORT_FILE"
+    PIDS=()
+    cleanup() {
+        for pid in "${PIDS[@]}"; do kill "$pid" 2>/dev/null || true; done
+        wait 2>/dev/null || true
+        rm -f "$PORT_FILE"
+    }
+    trap cleanup EXIT
+    trap 'echo "calibrate-sim.sh: interrupted, stopping the calibration" >&2; exit 130' INT TERM
+    "$CALIBRATE" --wall "$WALL" --through-nodes --rig "$RIG" --scale "$SCALE" --out "$OUT" \
+        --port 0 --port-file "$PORT_FILE" &
+    CAL=$!
+    PIDS+=("$CAL")
+    # The rig's camera mapping is built before it listens: allow for a large camera.
+    for _ in $(seq 1200); do [ -s "$PORT_FILE" ] && break; kill -0 "$CAL" 2>/dev/null || break; sleep 0.1; done
+    if [ ! -s "$PORT_FILE" ]; then
+        set +e; wait "$CAL"; RC=$?; set -e
+        echo "calibrate-sim.sh: speculum-calibrate did not start listening (exit $RC)" >&2
+        exit 1
+    fi
+    PORT=$(cat "$PORT_FILE")
+    for id in $(seq 0 $((NODES - 1))); do
+        LP_NUM_THREADS="$THREADS" "$BUILD/renderer-node/speculum-node" --id "$id" \
+            --wall "$WALL" --master "127.0.0.1:$PORT" &
+        PIDS+=("$!")
+    done
+    set +e
+    wait "$CAL"
+    RC=$?
+    set -e
+    if [ "$RC" != 0 ]; then
+        echo "calibrate-sim.sh: speculum-calibrate --through-nodes failed (exit $RC)" >&2
+        exit "$RC"
+    fi
+    echo "calibrate-sim.sh: patterns shown by $NODES speculum-node processes"
+else
+    "$CALIBRATE" --wall "$WALL" --rig "$RIG" --scale "$SCALE" --out "$OUT"
+fi
 echo "calibrate-sim.sh: tables, report.txt and view/error images in $OUT"
 # Headless EGL on llvmpipe, like the nodes.
-"$BUILD/renderer-node/speculum-eye-view" --wall "$ROOT/deploy/config/paper-dome.toml" \
+"$BUILD/renderer-node/speculum-eye-view" --wall "$WALL" \
     --rig "$RIG" --scale "$SCALE" --calibrated "$OUT/calibrated-wall.toml" \
     --frame "$FRAME" "${SCENE[@]}" --out "$OUT/scene"
 echo "calibrate-sim.sh: the rendered scene's eye view (reference, nominal, calibrated) in $OUT/scene"

@@ -11,7 +11,8 @@ target_compile_definitions(speculum_testsupport PUBLIC
     SPECULUM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     SPECULUM_BINARY_DIR="${PROJECT_BINARY_DIR}"
     SPECULUM_NODE_EXE="$<TARGET_FILE:speculum-node>"
-    SPECULUM_MASTER_EXE="$<TARGET_FILE:speculum-master>")
+    SPECULUM_MASTER_EXE="$<TARGET_FILE:speculum-master>"
+    SPECULUM_CALIBRATE_EXE="$<TARGET_FILE:speculum-calibrate>")
 
 foreach(src ${SPECULUM_TEST_SOURCES})
     get_filename_component(name ${src} NAME_WE)
@@ -21,7 +22,7 @@ foreach(src ${SPECULUM_TEST_SOURCES})
     speculum_warnings(${name})
     if(name MATCHES "^Cluster")
         # Spawns the real executables.
-        add_dependencies(${name} speculum-node speculum-master)
+        add_dependencies(${name} speculum-node speculum-master speculum-calibrate)
     endif()
     if(name MATCHES "GLTest$")
         set(labels gl)

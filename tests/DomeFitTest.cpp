@@ -51,7 +51,7 @@ ProjectorModel trueProjector(const ProjectorModel& nominal) {
 
 // What a perfect structured-light decode would give: every 3rd projector pixel on the dome.
 std::vector<DomeCorrespondence> correspondencesOf(const ProjectorModel& projector,
-                                              const DomeModel& dome) {
+                                                  const DomeModel& dome) {
     std::vector<DomeCorrespondence> out;
     for (int y = 0; y < projector.intrinsics().height; y += 3) {
         for (int x = 0; x < projector.intrinsics().width; x += 3) {
@@ -265,26 +265,32 @@ TEST(DomeFitTest, ResidualCorrectsWhatTheModelCannotExpress) {
     EXPECT_LT(after.rmsPx, 0.1);
 }
 
-TEST(DomeFitTest, CellsFarFromDataHaveNoConfidence) {
+TEST(DomeFitTest, CellsFarFromDataAreExtrapolatedByTheModelAndCounted) {
     const WallConfig wall = domeWall();
     const DomeModel dome = makeDomeModel(wall);
     const int id = 1;
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);
+    const ProjectorModel truth = trueProjector(nominal);
     std::vector<DomeCorrespondence> data;
     // The camera saw only the left half of the image (x < 64: cells 0..3 of 8).
-    for (const DomeCorrespondence& c : correspondencesOf(trueProjector(nominal), dome)) {
+    for (const DomeCorrespondence& c : correspondencesOf(truth, dome)) {
         if (c.projectorPixel.x < 64.0) {
             data.push_back(c);
         }
     }
     auto fit = fitDomeWarp(wall, id, data, nominal);
     ASSERT_TRUE(fit) << fit.error().message;
+    // Cells 5..7 (x >= 80) are more than one cell from the data: counted as extrapolated, still
+    // shown (black would be a dark patch on the dome).
+    EXPECT_GE(fit->extrapolatedPixels, 48L * wall.tileHeight * 9 / 10);
+    EXPECT_LE(fit->extrapolatedPixels, 64L * wall.tileHeight);
+    // The fitted model holds where nothing was measured: the extrapolated half still lands
+    // where the true projector puts it on the dome.
+    const WarpError landing = landingError(wall, *fit, truth);
+    EXPECT_LT(landing.rmsPx, 0.1);
+    EXPECT_LT(landing.maxPx, 0.5);
     for (int y = 0; y < wall.tileHeight; ++y) {
-        // Cell 4 is one cell from the data (filled from it, trusted); cells 5.. are not.
-        EXPECT_GT(fit->warp.at(70, y)[2], 0.0f) << "y " << y;
-        EXPECT_EQ(fit->warp.at(80, y)[2], 0.0f) << "y " << y;
-        EXPECT_EQ(fit->warp.at(127, y)[2], 0.0f) << "y " << y;
-        // Still a position there (the model extrapolates), only not trusted.
+        EXPECT_GT(fit->warp.at(100, y)[2], 0.0f) << "y " << y;
         EXPECT_TRUE(std::isfinite(fit->warp.at(100, y)[0]));
     }
 }

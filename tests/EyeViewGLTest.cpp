@@ -93,8 +93,13 @@ TEST(EyeViewGLTest, IdealRigRoundTripReproducesTheReferenceView) {
     EXPECT_LE(r.nominal.p95Dn, kRoundTripP95Dn);
     const bool ok = r.nominal.meanDn <= kRoundTripMeanDn;
     EXPECT_TRUE(ok) << "round trip mean |error| " << r.nominal.meanDn << " DN";
-    if (!ok) {
+    // With overlaps averaged (the ideal blend) every lit pixel counts; the two projectors of
+    // an overlap resample the same scene on different grids, so the average is no worse than
+    // either (measured 0.9 DN at 1/4 scale).
+    EXPECT_LE(r.nominalBlended.meanDn, kRoundTripMeanDn);
+    if (!ok || r.nominalBlended.meanDn > kRoundTripMeanDn) {
         writeFailureImages("eyeview-ideal", r.nominalView, r);
+        writeFailureImages("eyeview-ideal-blended", r.nominalBlendedView, r);
     }
 }
 
@@ -137,6 +142,12 @@ TEST(EyeViewGLTest, CalibratedTablesUndoAMisalignedRig) {
         << "calibrated " << r.calibrated->meanDn << " DN vs ideal round trip "
         << ideal.nominal.meanDn;
     EXPECT_LT(r.calibrated->meanDn, 0.6 * r.nominal.meanDn);
+    // Blended, the overlaps count too: there the nominal warps of two projectors disagree by
+    // up to ~5 px and the average ghosts (objects doubled); calibrated they agree to ~0.01 px.
+    // At 1/4 scale (shared rig, seed 1) measured 2.04 -> 1.14 DN.
+    ASSERT_TRUE(r.calibratedBlended.has_value());
+    EXPECT_GT(r.nominalBlended.meanDn, 1.5 * ideal.nominalBlended.meanDn);
+    EXPECT_LT(r.calibratedBlended->meanDn, 1.25 * ideal.nominalBlended.meanDn + 0.5);
     if (HasFailure()) {
         writeFailureImages("eyeview-nominal", r.nominalView, r);
         writeFailureImages("eyeview-calibrated", *r.calibratedView, r);

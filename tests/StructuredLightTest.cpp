@@ -399,3 +399,42 @@ TEST(StructuredLightTest, OpenCvDecoderRejectsDefocusedCapture) {
         }
     }
 }
+
+// generatePattern makes one frame without the rest: it must be generatePatterns' frame exactly,
+// for every index, on sizes that are not powers of two (the Gray code's top plane only partly
+// used) and with more than four phase steps; and say what is wrong with a bad index.
+TEST(StructuredLightTest, GeneratePatternIsBitExactPerIndex) {
+    for (const PatternConfig& c : {PatternConfig{100, 37, 8, 5}, PatternConfig{64, 48, 16, 4},
+                                   PatternConfig{kProjW, kProjH, 32, 6}}) {
+        auto all = generatePatterns(c);
+        ASSERT_TRUE(all) << all.error().message;
+        auto layout = patternLayout(c);
+        ASSERT_TRUE(layout);
+        ASSERT_EQ(static_cast<int>(all->size()), layout->count());
+        for (int k = 0; k < layout->count(); ++k) {
+            auto one = generatePattern(c, k);
+            ASSERT_TRUE(one) << one.error().message;
+            const GreyImage& expected = (*all)[static_cast<size_t>(k)];
+            ASSERT_EQ(one->width, expected.width);
+            ASSERT_EQ(one->height, expected.height);
+            long differ = 0;
+            for (size_t i = 0; i < expected.pixels.size(); ++i) {
+                differ += one->pixels[i] != expected.pixels[i];
+            }
+            EXPECT_EQ(differ, 0) << c.projectorWidth << "x" << c.projectorHeight << " frame " << k;
+        }
+        auto past = generatePattern(c, layout->count());
+        ASSERT_FALSE(past);
+        EXPECT_NE(past.error().message.find("generatePattern: index " +
+                                            std::to_string(layout->count()) + " outside 0.." +
+                                            std::to_string(layout->count() - 1)),
+                  std::string::npos)
+            << past.error().message;
+        EXPECT_FALSE(generatePattern(c, -1));
+    }
+    auto bad = generatePattern(PatternConfig{64, 48, 12, 4}, 0);
+    ASSERT_FALSE(bad);
+    EXPECT_NE(bad.error().message.find("generatePattern: patternLayout: phasePeriod 12"),
+              std::string::npos)
+        << bad.error().message;
+}

@@ -208,22 +208,9 @@ Expected<PatternSet> PatternSet::create(const PatternConfig& config) {
     if (!layout) {
         return layout.error();
     }
-    auto frames = generatePatterns(config);
-    if (!frames) {
-        return frames.error();
-    }
     PatternSet set;
     set.mConfig = config;
     set.mLayout = layout.value();
-    set.mFrames.reserve(frames->size());
-    for (const GreyImage& f : frames.value()) {
-        std::vector<std::uint8_t> bytes(f.pixels.size());
-        // generatePatterns' values are already integers 0..255; the clamp only guards the cast.
-        std::transform(f.pixels.begin(), f.pixels.end(), bytes.begin(), [](float v) {
-            return static_cast<std::uint8_t>(std::clamp(std::lround(v), 0L, 255L));
-        });
-        set.mFrames.push_back(std::move(bytes));
-    }
     return set;
 }
 
@@ -237,7 +224,15 @@ Expected<std::vector<std::uint8_t>> PatternSet::image(const PatternSpec& spec, d
     if (!index) {
         return makeError("PatternSet::image: " + index.error().message);
     }
-    std::vector<std::uint8_t> out = mFrames[static_cast<size_t>(index.value())];
+    auto frame = generatePattern(mConfig, index.value());
+    if (!frame) {
+        return makeError("PatternSet::image: " + frame.error().message);
+    }
+    std::vector<std::uint8_t> out(frame->pixels.size());
+    // generatePattern's values are already integers 0..255; the clamp only guards the cast.
+    std::transform(frame->pixels.begin(), frame->pixels.end(), out.begin(), [](float v) {
+        return static_cast<std::uint8_t>(std::clamp(std::lround(v), 0L, 255L));
+    });
     if (level < 1.0) {
         for (std::uint8_t& v : out) {
             v = static_cast<std::uint8_t>(std::lround(level * v));
@@ -333,6 +328,7 @@ measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraD
         m.id = id;
         m.correspondences = static_cast<long>(corrs.size());
         m.fitRmsPx = fit->rmsPx;
+        m.extrapolatedPixels = fit->extrapolatedPixels;
         // The node renders with the nominal frustum: express the table in it.
         m.table = inFrustum(fit->warp, fit->rigFrustum, nominal->rigFrustum);
         m.nominalFrustum = nominal->rigFrustum;
@@ -402,18 +398,9 @@ SimulatedPatternDisplay::create(const WallConfig& wall, const PatternConfig& pat
     if (!layout) {
         return layout.error();
     }
-    auto frames = generatePatterns(patterns);
-    if (!frames) {
-        return frames.error();
-    }
     std::unique_ptr<SimulatedPatternDisplay> d(new SimulatedPatternDisplay(camera));
+    d->mConfig = patterns;
     d->mLayout = layout.value();
-    d->mFrames = std::move(frames.value());
-    for (GreyImage& f : d->mFrames) {
-        for (float& v : f.pixels) {
-            v *= static_cast<float>(kSimulatedPatternLevel);
-        }
-    }
     d->mBlack = GreyImage{wall.tileWidth, wall.tileHeight,
                           std::vector<float>(static_cast<size_t>(wall.tileWidth) *
                                              static_cast<size_t>(wall.tileHeight))};
@@ -430,10 +417,17 @@ Status SimulatedPatternDisplay::show(int projector, const PatternSpec& spec) {
     if (!index) {
         return makeError("SimulatedPatternDisplay::show: " + index.error().message);
     }
+    auto frame = generatePattern(mConfig, index.value());
+    if (!frame) {
+        return makeError("SimulatedPatternDisplay::show: " + frame.error().message);
+    }
+    for (float& v : frame->pixels) {
+        v *= static_cast<float>(kSimulatedPatternLevel);
+    }
     if (mLit >= 0 && mLit != projector) {
         mCamera.setProjectorImage(mLit, mBlack);
     }
-    mCamera.setProjectorImage(projector, mFrames[static_cast<size_t>(index.value())]);
+    mCamera.setProjectorImage(projector, std::move(frame.value()));
     mLit = projector;
     mCamera.setNoiseFrame(projector * 1000 + index.value());
     return {};
@@ -447,14 +441,14 @@ std::string CalibrationReport::table() const {
     }
     out << (effects.empty() ? "none" : "") << "\n";
     out << "projector | correspondences | fit RMS px | calibrated warp RMS / max px | "
-           "nominal warp RMS / max px | compared px\n";
+           "nominal warp RMS / max px | compared px | extrapolated px\n";
     out << std::fixed;
     for (const ProjectorReport& p : projectors) {
         out << std::setw(9) << p.id << " | " << std::setw(15) << p.correspondences << " | "
             << std::setprecision(3) << std::setw(10) << p.fitRmsPx << " | " << std::setw(10)
             << p.warpRmsPx << " / " << std::setw(8) << p.warpMaxPx << "       | " << std::setw(9)
             << p.nominalRmsPx << " / " << std::setw(8) << p.nominalMaxPx << "     | "
-            << p.comparedPixels << "\n";
+            << std::setw(11) << p.comparedPixels << " | " << p.extrapolatedPixels << "\n";
     }
     out << std::setprecision(3) << "misregistration where projectors overlap (" << overlapSamples
         << " camera pixels): calibrated RMS " << misregistrationRmsPx << " / max "
@@ -494,8 +488,6 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         return makeError("calibrateSimulatedRig: cannot create '" + options.outDir.string() +
                          "': " + ec.message());
     }
-    CalibrationReport report;
-    report.effects = rig->effects.enabled();
     say("building the simulated rig's camera mapping");
     const SimMapping mapping = buildSimMapping(rig.value());
     PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
@@ -515,28 +507,58 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     if (!measured) {
         return makeError("calibrateSimulatedRig: " + measured.error().message);
     }
+    auto report = reportSimulatedCalibration(wall, loaded.value(), rig.value(), mapping,
+                                             measured.value(), options);
+    if (!report) {
+        return makeError("calibrateSimulatedRig: " + report.error().message);
+    }
+    return report;
+}
+
+Expected<CalibrationReport>
+reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall, const SimRig& rig,
+                           const SimMapping& mapping,
+                           const std::vector<ProjectorMeasurement>& measured,
+                           const CalibrateOptions& options) {
+    auto say = [&](const std::string& s) {
+        if (options.progress) {
+            options.progress(s);
+        }
+    };
     const int n = wall.nodeCount();
+    if (static_cast<int>(rig.trueProjectors.size()) != n || mapping.projectorCount != n) {
+        return makeError("reportSimulatedCalibration: a rig of " +
+                         std::to_string(rig.trueProjectors.size()) + " projectors for a wall of " +
+                         std::to_string(n));
+    }
+    CalibrationReport report;
+    report.effects = rig.effects.enabled();
     std::vector<WarpLut> calibratedTables(static_cast<size_t>(n)),
         nominalTables(static_cast<size_t>(n));
     std::vector<Frustum> nominalFrusta(static_cast<size_t>(n));
     GreyImage black{wall.tileWidth, wall.tileHeight,
                     std::vector<float>(static_cast<size_t>(wall.tileWidth) * wall.tileHeight)};
-    auto wallFile = writeCalibratedWall(wall, loaded.value(), measured.value(), options.outDir);
+    auto wallFile = writeCalibratedWall(wall, sourceWall, measured, options.outDir);
     if (!wallFile) {
-        return wallFile.error();
+        return makeError("reportSimulatedCalibration: " + wallFile.error().message);
     }
-    for (const ProjectorMeasurement& m : measured.value()) {
+    for (const ProjectorMeasurement& m : measured) {
+        if (m.id < 0 || m.id >= n) {
+            return makeError("reportSimulatedCalibration: measurement of projector " +
+                             std::to_string(m.id) + " outside 0.." + std::to_string(n - 1));
+        }
         const auto id = static_cast<size_t>(m.id);
         ProjectorReport r;
         r.id = m.id;
         r.correspondences = m.correspondences;
         r.fitRmsPx = m.fitRmsPx;
-        if (auto st = compareWithTruth(wall, rig.value(), m.id, m.table, r); !st) {
-            return makeError("calibrateSimulatedRig: " + st.error().message);
+        r.extrapolatedPixels = m.extrapolatedPixels;
+        if (auto st = compareWithTruth(wall, rig, m.id, m.table, r); !st) {
+            return makeError("reportSimulatedCalibration: " + st.error().message);
         }
         auto nominal = nominalDomeProjection(wall, m.id);
         if (!nominal) {
-            return makeError("calibrateSimulatedRig: " + nominal.error().message);
+            return makeError("reportSimulatedCalibration: " + nominal.error().message);
         }
         calibratedTables[id] = m.table;
         nominalTables[id] = nominal->warp;
@@ -551,7 +573,7 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     // lines of sight, in units of a projector pixel's angle, is how far apart the two images
     // are there.
     const double pixelAngle =
-        1.0 / rig->nominalProjectors.front().intrinsics().fx; // radians per px at the centre
+        1.0 / rig.nominalProjectors.front().intrinsics().fx; // radians per px at the centre
     double sum = 0.0, sumNominal = 0.0;
     for (size_t c = 0; c + 1 < mapping.tapStart.size(); ++c) {
         const std::uint32_t begin = mapping.tapStart[c], end = mapping.tapStart[c + 1];
@@ -611,10 +633,9 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
             }
             return images;
         };
-        GreyImage nominalView =
-            renderCameraView(rig.value(), mapping, projectorImages(nominalTables));
+        GreyImage nominalView = renderCameraView(rig, mapping, projectorImages(nominalTables));
         GreyImage calibratedView =
-            renderCameraView(rig.value(), mapping, projectorImages(calibratedTables));
+            renderCameraView(rig, mapping, projectorImages(calibratedTables));
         GreyImage reference = nominalView, errNominal = nominalView, errCalibrated = nominalView;
         double sumN = 0.0, sumC = 0.0;
         for (size_t c = 0; c < reference.pixels.size(); ++c) {

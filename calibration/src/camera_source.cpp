@@ -1,14 +1,6 @@
 #include "speculum/calibration/camera_source.h"
 
-// toml++ is installed as a shared library; its CMake target passes these to its users, but it
-// is a private dependency of speculum_common, so say the same here (it links through common).
-#ifndef TOML_HEADER_ONLY
-#define TOML_HEADER_ONLY 0
-#endif
-#ifndef TOML_SHARED_LIB
-#define TOML_SHARED_LIB 1
-#endif
-#include <toml++/toml.h>
+#include "speculum/common/toml_reader.h"
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -16,6 +8,7 @@
 #include <opencv2/videoio.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <cmath>
 #include <cstdio>
@@ -24,7 +17,6 @@
 #include <numbers>
 #include <optional>
 #include <sstream>
-#include <stdexcept>
 
 namespace speculum::calibration {
 
@@ -301,158 +293,68 @@ Expected<GreyImage> SimulatedCameraSource::capture() {
 
 namespace {
 
-class CameraFileError : public std::runtime_error {
-public:
-    using std::runtime_error::runtime_error;
-};
-
-class CameraParser {
-public:
-    explicit CameraParser(std::string origin) : mOrigin(std::move(origin)) {}
-
-    [[noreturn]] void fail(const std::string& message) const {
-        throw CameraFileError("CameraModel::parse (" + mOrigin + "): " + message);
-    }
-
-    void checkKeys(const toml::table& t, const std::string& prefix,
-                   std::initializer_list<std::string_view> allowed) const {
-        for (auto&& [key, node] : t) {
-            (void)node;
-            if (std::find(allowed.begin(), allowed.end(), key.str()) == allowed.end()) {
-                fail("unknown key '" + prefix + std::string(key.str()) + "'");
-            }
-        }
-    }
-
-    const toml::node& need(const toml::table& t, const std::string& prefix,
-                           const std::string& key) const {
-        const toml::node* n = t.get(key);
-        if (!n) {
-            fail("missing key '" + prefix + key + "'");
-        }
-        return *n;
-    }
-
-    double number(const toml::node& n, const std::string& name, double lo, double hi) const {
-        double v = 0.0;
-        if (auto f = n.as_floating_point()) {
-            v = f->get();
-        } else if (auto i = n.as_integer()) {
-            v = static_cast<double>(i->get());
-        } else {
-            fail("'" + name + "' must be a number");
-        }
-        if (!std::isfinite(v)) {
-            fail("'" + name + "' is not finite");
-        }
-        if (v < lo || v > hi) {
-            std::ostringstream msg;
-            msg.precision(17);
-            msg << "'" << name << "' = " << v << " outside [" << lo << ", " << hi << "]";
-            fail(msg.str());
-        }
-        return v;
-    }
-
-    int integer(const toml::node& n, const std::string& name, int lo, int hi) const {
-        auto i = n.as_integer();
-        if (!i) {
-            fail("'" + name + "' must be an integer");
-        }
-        if (i->get() < lo || i->get() > hi) {
-            fail("'" + name + "' = " + std::to_string(i->get()) + " outside [" +
-                 std::to_string(lo) + ", " + std::to_string(hi) + "]");
-        }
-        return static_cast<int>(i->get());
-    }
-
-    glm::dvec3 vec3(const toml::node& n, const std::string& name) const {
-        auto a = n.as_array();
-        if (!a || a->size() != 3) {
-            fail("'" + name + "' must be an array of 3 numbers");
-        }
-        glm::dvec3 v;
-        for (int i = 0; i < 3; ++i) {
-            v[i] = number(*a->get(static_cast<size_t>(i)), name + "[" + std::to_string(i) + "]",
-                          -std::numeric_limits<double>::max(), std::numeric_limits<double>::max());
-        }
-        return v;
-    }
-
-private:
-    std::string mOrigin;
-};
-
 constexpr double kDegToRad = std::numbers::pi / 180.0;
+// Pixels / coefficients beyond this are a typo, not a lens.
+constexpr double kBig = 1e9;
+// Larger sensors are typos: the per-pixel dome points alone would take gigabytes.
+constexpr int kMaxCameraSize = 16384;
 
-ProjectorModel parseCamera(const toml::table& root, const CameraParser& p, const DomeModel& dome) {
-    p.checkKeys(root, "", {"camera"});
-    const toml::node& node = p.need(root, "", "camera");
-    const toml::table* t = node.as_table();
-    if (!t) {
-        p.fail("'camera' must be a table");
-    }
-    const std::string pre = "camera.";
-    const bool angles =
-        t->contains("yaw_deg") || t->contains("pitch_deg") || t->contains("roll_deg");
-    const bool matrix = t->contains("rotation");
+Expected<ProjectorModel> parseCamera(TomlTable& root, const DomeModel& dome) {
+    constexpr TomlNeed kNeed = TomlNeed::Required;
+    SPECULUM_TOML_TRY(root.allowOnly({"camera"}));
+    Expected<TomlTable> camera = root.table("camera", kNeed);
+    SPECULUM_TOML_TRY(camera);
+    TomlTable& t = camera.value();
+    const bool angles = t.has("yaw_deg") || t.has("pitch_deg") || t.has("roll_deg");
+    const bool matrix = t.has("rotation");
     if (angles && matrix) {
-        p.fail("give either 'camera.rotation' or 'camera.yaw_deg/pitch_deg/roll_deg', not both");
+        return t.error(
+            "give either 'camera.rotation' or 'camera.yaw_deg/pitch_deg/roll_deg', not both");
     }
     if (matrix) {
-        p.checkKeys(*t, pre,
-                    {"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "position",
-                     "rotation"});
+        SPECULUM_TOML_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1",
+                                       "p2", "position", "rotation"}));
     } else {
-        p.checkKeys(*t, pre,
-                    {"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "position",
-                     "yaw_deg", "pitch_deg", "roll_deg"});
+        SPECULUM_TOML_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1",
+                                       "p2", "position", "yaw_deg", "pitch_deg", "roll_deg"}));
     }
-    auto num = [&](const char* key, double lo, double hi) {
-        return p.number(p.need(*t, pre, key), pre + key, lo, hi);
-    };
-    constexpr double kBig = 1e9; // pixels / coefficients beyond this are a typo, not a lens
+    const TomlRange focal = TomlRange::closed(1e-6, kBig);
+    const TomlRange coefficient = TomlRange::closed(-kBig, kBig);
     Intrinsics in;
-    in.width = p.integer(p.need(*t, pre, "width"), pre + "width", 1, 16384);
-    in.height = p.integer(p.need(*t, pre, "height"), pre + "height", 1, 16384);
-    in.fx = num("fx", 1e-6, kBig);
-    in.fy = num("fy", 1e-6, kBig);
-    in.cx = num("cx", -kBig, kBig);
-    in.cy = num("cy", -kBig, kBig);
+    SPECULUM_TOML_TRY(t.getInt("width", in.width, 1, kMaxCameraSize, kNeed));
+    SPECULUM_TOML_TRY(t.getInt("height", in.height, 1, kMaxCameraSize, kNeed));
+    SPECULUM_TOML_TRY(t.getNumber("fx", in.fx, focal, kNeed));
+    SPECULUM_TOML_TRY(t.getNumber("fy", in.fy, focal, kNeed));
+    SPECULUM_TOML_TRY(t.getNumber("cx", in.cx, coefficient, kNeed));
+    SPECULUM_TOML_TRY(t.getNumber("cy", in.cy, coefficient, kNeed));
     Distortion d;
-    d.k1 = num("k1", -kBig, kBig);
-    d.k2 = num("k2", -kBig, kBig);
-    d.p1 = num("p1", -kBig, kBig);
-    d.p2 = num("p2", -kBig, kBig);
+    SPECULUM_TOML_TRY(t.getNumber("k1", d.k1, coefficient, kNeed));
+    SPECULUM_TOML_TRY(t.getNumber("k2", d.k2, coefficient, kNeed));
+    SPECULUM_TOML_TRY(t.getNumber("p1", d.p1, coefficient, kNeed));
+    SPECULUM_TOML_TRY(t.getNumber("p2", d.p2, coefficient, kNeed));
     Pose pose;
-    pose.position = p.vec3(p.need(*t, pre, "position"), pre + "position");
+    SPECULUM_TOML_TRY(t.getVec3("position", pose.position, TomlRange::any(), kNeed));
     if (glm::length(pose.position - dome.center) >= dome.radius) {
-        p.fail("'camera.position' is not inside the dome (radius " + std::to_string(dome.radius) +
-               " m about its centre)");
+        return t.error("'camera.position' is not inside the dome (radius " +
+                       std::to_string(dome.radius) + " m about its centre)");
     }
     if (matrix) {
-        const toml::array* rows = (*t)["rotation"].as_array();
-        if (!rows || rows->size() != 3) {
-            p.fail("'camera.rotation' must be 3 rows of 3 numbers");
-        }
-        glm::dvec3 r[3];
-        for (int i = 0; i < 3; ++i) {
-            r[i] = p.vec3(*rows->get(static_cast<size_t>(i)),
-                          "camera.rotation[" + std::to_string(i) + "]");
-        }
+        std::array<glm::dvec3, 3> r{};
+        SPECULUM_TOML_TRY(t.getRows3("rotation", r, kNeed));
         // Hand-typed matrices carry ~6 digits; beyond this they are not a rotation at all.
         constexpr double kRotationTolerance = 1e-4;
         for (int i = 0; i < 3; ++i) {
             for (int j = 0; j < 3; ++j) {
                 const double dot = glm::dot(r[i], r[j]);
                 if (std::abs(dot - (i == j ? 1.0 : 0.0)) > kRotationTolerance) {
-                    p.fail("'camera.rotation' is not orthonormal (row " + std::to_string(i) +
-                           " . row " + std::to_string(j) + " = " + std::to_string(dot) + ")");
+                    return t.error("'camera.rotation' is not orthonormal (row " +
+                                   std::to_string(i) + " . row " + std::to_string(j) + " = " +
+                                   std::to_string(dot) + ")");
                 }
             }
         }
         if (glm::dot(glm::cross(r[0], r[1]), r[2]) < 0.0) {
-            p.fail("'camera.rotation' is a reflection (determinant -1), not a rotation");
+            return t.error("'camera.rotation' is a reflection (determinant -1), not a rotation");
         }
         // Gram-Schmidt so the model's 1e-9 contract holds for a matrix typed to 6 digits.
         const glm::dvec3 x = glm::normalize(r[0]);
@@ -460,14 +362,18 @@ ProjectorModel parseCamera(const toml::table& root, const CameraParser& p, const
         const glm::dvec3 z = glm::cross(x, y);
         pose.rotation = glm::transpose(glm::dmat3(x, y, z));
     } else {
-        const double yaw = num("yaw_deg", -360.0, 360.0) * kDegToRad;
+        double yaw = 0.0;
+        double pitch = 0.0;
+        double roll = 0.0;
+        SPECULUM_TOML_TRY(t.getNumber("yaw_deg", yaw, TomlRange::closed(-360.0, 360.0), kNeed));
         // At the zenith "image right" (the dome's right turned by roll) is undefined.
-        const double pitch = num("pitch_deg", -89.999, 89.999) * kDegToRad;
-        const double roll = num("roll_deg", -360.0, 360.0) * kDegToRad;
-        const glm::dvec3 z = dome.domeDirection(yaw, pitch);
+        SPECULUM_TOML_TRY(
+            t.getNumber("pitch_deg", pitch, TomlRange::closed(-89.999, 89.999), kNeed));
+        SPECULUM_TOML_TRY(t.getNumber("roll_deg", roll, TomlRange::closed(-360.0, 360.0), kNeed));
+        const glm::dvec3 z = dome.domeDirection(yaw * kDegToRad, pitch * kDegToRad);
         const glm::dvec3 x0 = glm::normalize(glm::cross(z, dome.zenith));
         const glm::dvec3 y0 = glm::cross(z, x0);
-        const glm::dvec3 x = std::cos(roll) * x0 + std::sin(roll) * y0;
+        const glm::dvec3 x = std::cos(roll * kDegToRad) * x0 + std::sin(roll * kDegToRad) * y0;
         const glm::dvec3 y = glm::cross(z, x);
         pose.rotation = glm::transpose(glm::dmat3(x, y, z));
     }
@@ -478,34 +384,12 @@ ProjectorModel parseCamera(const toml::table& root, const CameraParser& p, const
 
 Expected<ProjectorModel> parseCameraModel(const std::string& tomlText, const std::string& origin,
                                           const DomeModel& dome) {
-    toml::table root;
-#if TOML_EXCEPTIONS
-    try {
-        root = toml::parse(tomlText, origin);
-    } catch (const toml::parse_error& e) {
-        std::ostringstream msg;
-        msg << "CameraModel::parse (" << origin << "): TOML syntax error at line "
-            << e.source().begin.line << ", column " << e.source().begin.column << ": "
-            << e.description();
-        return makeError(msg.str());
+    Expected<TomlTable> root =
+        TomlTable::parse(tomlText, "CameraModel::parse", origin, TomlWording::Quoted);
+    if (!root) {
+        return root.error();
     }
-#else
-    toml::parse_result result = toml::parse(tomlText, origin);
-    if (!result) {
-        const toml::parse_error& e = result.error();
-        std::ostringstream msg;
-        msg << "CameraModel::parse (" << origin << "): TOML syntax error at line "
-            << e.source().begin.line << ", column " << e.source().begin.column << ": "
-            << e.description();
-        return makeError(msg.str());
-    }
-    root = std::move(result).table();
-#endif
-    try {
-        return parseCamera(root, CameraParser(origin), dome);
-    } catch (const CameraFileError& e) {
-        return makeError(e.what());
-    }
+    return parseCamera(root.value(), dome);
 }
 
 Expected<ProjectorModel> loadCameraModel(const std::filesystem::path& file, const DomeModel& dome) {

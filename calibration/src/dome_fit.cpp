@@ -477,8 +477,12 @@ Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
                ty * ((1.0 - tx) * cellOffset(x0, y1) + tx * cellOffset(x1, y1));
     };
 
-    DomeFit out{model, reprojectionRmsPx(model, correspondences), std::move(projection->warp),
-                projection->rigFrustum, 0};
+    DomeFit out{model,
+                reprojectionRmsPx(model, correspondences),
+                std::move(projection->warp),
+                projection->rigFrustum,
+                0,
+                0};
     const glm::dmat4 clipFromRig = out.rigFrustum.projection * out.rigFrustum.view;
     const float nan = std::numeric_limits<float>::quiet_NaN();
     for (int y = 0; y < h; ++y) {
@@ -516,8 +520,13 @@ Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
             const int cy = std::min(y / kCell, cellsY - 1);
             const int d = distance[static_cast<size_t>(cy) * cellsX + cx];
             const bool supported = d >= 0 && d <= 1;
-            t[2] = inside && supported ? 1.0f : 0.0f;
-            out.confidentPixels += inside && supported;
+            // Pixels the camera never saw still show content: the fitted model is physical
+            // (pose, lens) and holds across the whole image, while black there would leave a
+            // dark patch on the screen. They are counted apart, so reports can say how much
+            // of the table is extrapolated.
+            t[2] = inside ? 1.0f : 0.0f;
+            out.confidentPixels += inside;
+            out.extrapolatedPixels += inside && !supported;
         }
     }
     return out;

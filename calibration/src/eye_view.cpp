@@ -165,6 +165,19 @@ ImageRGBA8 srgb8FromLinear(const ImageRGBF& image) {
     return out;
 }
 
+void averageOverlaps(ImageRGBF& view, const std::vector<std::uint8_t>& coverage) {
+    SPECULUM_CHECK(view.pixels.size() == coverage.size() * 3)
+        << "averageOverlaps: " << view.pixels.size() / 3 << " pixels, coverage of "
+        << coverage.size();
+    for (size_t i = 0; i < coverage.size(); ++i) {
+        if (coverage[i] > 1) {
+            for (size_t c = 0; c < 3; ++c) {
+                view.pixels[i * 3 + c] /= static_cast<float>(coverage[i]);
+            }
+        }
+    }
+}
+
 ImageRGBF warpOnCpu(const WarpLut& table, const ImageRGBF& tile) {
     SPECULUM_CHECK(tile.width > 0 && tile.height > 0 &&
                    tile.pixels.size() == static_cast<size_t>(tile.width) * tile.height * 3)
@@ -236,15 +249,11 @@ Expected<DomeEyeView> domeEyeView(const WallConfig& wall, const std::vector<Imag
     }
     ImageRGBF view = renderCameraViewRgb(rig, mapping, projectorImages);
     const std::vector<std::uint8_t> count = coverage(mapping);
+    averageOverlaps(view, count);
     DomeEyeView out;
-    for (size_t i = 0; i < count.size(); ++i) {
-        out.litPixels += count[i] > 0;
-        out.overlapPixels += count[i] > 1;
-        if (count[i] > 1) {
-            for (int c = 0; c < 3; ++c) {
-                view.pixels[i * 3 + c] /= static_cast<float>(count[i]);
-            }
-        }
+    for (std::uint8_t c : count) {
+        out.litPixels += c > 0;
+        out.overlapPixels += c > 1;
     }
     out.image = srgb8FromLinear(view);
     const auto t2 = Clock::now();

@@ -463,6 +463,28 @@ GreyImage fromMat(const cv::Mat& m) {
     return img;
 }
 
+// Step k of the phase-shift sinusoid along `axis` (0: x, 1: y). It depends on one coordinate
+// only, so each value is computed once per column (row) and copied.
+GreyImage phaseShiftImage(const PatternConfig& config, int axis, int k) {
+    const int w = config.projectorWidth;
+    const int h = config.projectorHeight;
+    GreyImage img{w, h, std::vector<float>(static_cast<size_t>(w) * static_cast<size_t>(h))};
+    const double shift = kTwoPi * k / config.phaseSteps;
+    std::vector<float> profile(static_cast<size_t>(axis == 0 ? w : h));
+    for (size_t c = 0; c < profile.size(); ++c) {
+        double t = static_cast<double>(c) + 0.5;
+        double v = 0.5 + 0.5 * std::cos(kTwoPi * t / config.phasePeriod - shift);
+        profile[c] = static_cast<float>(std::round(255.0 * v));
+    }
+    for (int y = 0; y < h; ++y) {
+        float* row = img.pixels.data() + static_cast<size_t>(y) * static_cast<size_t>(w);
+        for (int x = 0; x < w; ++x) {
+            row[x] = profile[static_cast<size_t>(axis == 0 ? x : y)];
+        }
+    }
+    return img;
+}
+
 cv::Ptr<cv::structured_light::GrayCodePattern> makeGrayCode(const PatternConfig& config) {
     cv::structured_light::GrayCodePattern::Params params;
     params.width = config.projectorWidth;
@@ -535,25 +557,55 @@ Expected<std::vector<GreyImage>> generatePatterns(const PatternConfig& config) {
     for (const auto& p : planes) {
         out.push_back(fromMat(p));
     }
-    int w = config.projectorWidth;
-    int h = config.projectorHeight;
     for (int axis = 0; axis < 2; ++axis) {
         for (int k = 0; k < config.phaseSteps; ++k) {
-            GreyImage img{w, h,
-                          std::vector<float>(static_cast<size_t>(w) * static_cast<size_t>(h))};
-            double shift = kTwoPi * k / config.phaseSteps;
-            for (int y = 0; y < h; ++y) {
-                for (int x = 0; x < w; ++x) {
-                    double t = (axis == 0 ? x : y) + 0.5;
-                    double v = 0.5 + 0.5 * std::cos(kTwoPi * t / config.phasePeriod - shift);
-                    img.pixels[static_cast<size_t>(y) * static_cast<size_t>(w) +
-                               static_cast<size_t>(x)] = static_cast<float>(std::round(255.0 * v));
-                }
-            }
-            out.push_back(std::move(img));
+            out.push_back(phaseShiftImage(config, axis, k));
         }
     }
     return out;
+}
+
+Expected<GreyImage> generatePattern(const PatternConfig& config, int index) {
+    auto layout = patternLayout(config);
+    if (!layout) {
+        return makeError("generatePattern: " + layout.error().message);
+    }
+    if (index < 0 || index >= layout->count()) {
+        std::ostringstream msg;
+        msg << "generatePattern: index " << index << " outside 0.." << layout->count() - 1
+            << " (the " << config.projectorWidth << "x" << config.projectorHeight
+            << " sequence's frames)";
+        return makeError(msg.str());
+    }
+    const int w = config.projectorWidth;
+    const int h = config.projectorHeight;
+    if (index >= layout->phaseColumn(0)) {
+        const int phase = index - layout->phaseColumn(0);
+        return phaseShiftImage(config, phase / config.phaseSteps, phase % config.phaseSteps);
+    }
+    GreyImage img{w, h, std::vector<float>(static_cast<size_t>(w) * static_cast<size_t>(h))};
+    if (index == layout->white() || index == layout->black()) {
+        std::fill(img.pixels.begin(), img.pixels.end(), index == layout->white() ? 255.0f : 0.0f);
+        return img;
+    }
+    // OpenCV's GrayCodePattern: plane i of an axis with `bits` planes holds bit (bits - 1 - i)
+    // of gray(c) = c ^ (c >> 1) as 255 / 0, its inverse the complement.
+    const int gray = index - layout->grayColumn(0, false);
+    const bool inverse = gray % 2 == 1;
+    const bool columns = gray / 2 < layout->columnBits;
+    const int plane = columns ? gray / 2 : gray / 2 - layout->columnBits;
+    const int bit = (columns ? layout->columnBits : layout->rowBits) - 1 - plane;
+    auto value = [&](int c) {
+        const bool on = (((c ^ (c >> 1)) >> bit) & 1) != 0;
+        return on != inverse ? 255.0f : 0.0f;
+    };
+    for (int y = 0; y < h; ++y) {
+        float* row = img.pixels.data() + static_cast<size_t>(y) * static_cast<size_t>(w);
+        for (int x = 0; x < w; ++x) {
+            row[x] = value(columns ? x : y);
+        }
+    }
+    return img;
 }
 
 Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,

@@ -1,23 +1,16 @@
 #include "speculum/calibration/wall_sim.h"
 
-// toml++ is installed as a shared library; its CMake target passes these to its users, but it
-// is a private dependency of speculum_common, so say the same here (it links through common).
-#ifndef TOML_HEADER_ONLY
-#define TOML_HEADER_ONLY 0
-#endif
-#ifndef TOML_SHARED_LIB
-#define TOML_SHARED_LIB 1
-#endif
-#include <toml++/toml.h>
+#include "speculum/common/toml_reader.h"
 
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <initializer_list>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <random>
 #include <sstream>
-#include <stdexcept>
 
 namespace speculum::calibration {
 
@@ -73,125 +66,41 @@ glm::dmat3 rotationFromVector(const glm::dvec3& w) {
     return glm::dmat3(1.0) + std::sin(angle) * kx + (1.0 - std::cos(angle)) * (kx * kx);
 }
 
-std::string formatNumber(double v) {
-    std::ostringstream s;
-    s.precision(17);
-    s << v;
-    return s.str();
+// A present effect needs every key: half a table is more likely a typo than a wish for a
+// default.
+Status effectKey(TomlTable& t, std::string_view key, double& out, TomlRange range) {
+    if (t.present() && !t.has(key)) {
+        return t.error(t.keyName(key) + " is missing (an effect's table needs all its keys)");
+    }
+    return t.getNumber(key, out, range, TomlNeed::Required);
 }
 
-const char* typeName(const toml::node& node) {
-    switch (node.type()) {
-    case toml::node_type::table:
-        return "a table";
-    case toml::node_type::array:
-        return "an array";
-    case toml::node_type::string:
-        return "a string";
-    case toml::node_type::integer:
-        return "an integer";
-    case toml::node_type::floating_point:
-        return "a floating-point number";
-    case toml::node_type::boolean:
-        return "a boolean";
-    default:
-        return "a date or time";
+// The effect's table, its keys checked before any is read; absent reads as !present().
+Expected<TomlTable> effectTable(TomlTable& effects, std::string_view name,
+                                std::initializer_list<std::string_view> keys) {
+    Expected<TomlTable> t = effects.table(name);
+    if (t) {
+        SPECULUM_TOML_TRY(t->allowOnly(keys));
     }
+    return t;
 }
 
-class RigError : public std::runtime_error {
-public:
-    using std::runtime_error::runtime_error;
-};
-
-class RigParser {
-public:
-    explicit RigParser(std::string origin) : mOrigin(std::move(origin)) {}
-
-    [[noreturn]] void fail(const std::string& message) const {
-        throw RigError("SimRig::parse (" + mOrigin + "): " + message);
+// An effect described by one number: on (with that number) when its table is present.
+template <typename Effect>
+Status oneKeyEffect(TomlTable& effects, std::string_view name, std::string_view key,
+                    TomlRange range, double Effect::*field, std::optional<Effect>& out) {
+    Expected<TomlTable> section = effectTable(effects, name, {key});
+    SPECULUM_TOML_TRY(section);
+    if (section->present()) {
+        Effect v;
+        SPECULUM_TOML_TRY(effectKey(*section, key, v.*field, range));
+        out = v;
     }
+    return {};
+}
 
-    void checkKeys(const toml::table& t, const std::string& prefix,
-                   std::initializer_list<std::string_view> allowed) const {
-        for (auto&& [key, node] : t) {
-            (void)node;
-            if (std::find(allowed.begin(), allowed.end(), key.str()) == allowed.end()) {
-                fail("unknown key '" + join(prefix, key.str()) + "'");
-            }
-        }
-    }
-
-    const toml::table* subTable(const toml::table& t, std::string_view key,
-                                const std::string& prefix) const {
-        const toml::node* node = t.get(key);
-        if (!node) {
-            return nullptr;
-        }
-        if (!node->is_table()) {
-            fail(join(prefix, key) + " must be a table, got " + typeName(*node));
-        }
-        return node->as_table();
-    }
-
-    std::optional<std::int64_t> integer(const toml::table& t, const std::string& prefix,
-                                        std::string_view key, std::int64_t minValue,
-                                        std::int64_t maxValue) const {
-        const toml::node* node = t.get(key);
-        if (!node) {
-            return std::nullopt;
-        }
-        const std::string name = join(prefix, key);
-        if (!node->is_integer()) {
-            fail(name + " must be an integer, got " + typeName(*node));
-        }
-        const std::int64_t v = node->as_integer()->get();
-        if (v < minValue || v > maxValue) {
-            fail(name + " = " + std::to_string(v) + " must be in " + std::to_string(minValue) +
-                 ".." + std::to_string(maxValue));
-        }
-        return v;
-    }
-
-    // A present effect needs every key: half a table is more likely a typo than a wish for a
-    // default.
-    double number(const toml::table& t, const std::string& prefix, std::string_view key,
-                  double minValue, double maxValue, bool minExclusive,
-                  std::optional<double> fallback = std::nullopt) const {
-        const std::string name = join(prefix, key);
-        const toml::node* node = t.get(key);
-        if (!node) {
-            if (fallback) {
-                return *fallback;
-            }
-            fail(name + " is missing (an effect's table needs all its keys)");
-        }
-        double v = 0.0;
-        if (node->is_floating_point()) {
-            v = node->as_floating_point()->get();
-        } else if (node->is_integer()) {
-            v = static_cast<double>(node->as_integer()->get());
-        } else {
-            fail(name + " must be a number, got " + typeName(*node));
-        }
-        if (!std::isfinite(v)) {
-            fail(name + " = " + formatNumber(v) + " must be finite");
-        }
-        const bool low = minExclusive ? !(v > minValue) : !(v >= minValue);
-        if (low || v > maxValue) {
-            fail(name + " = " + formatNumber(v) + " must be in " + (minExclusive ? "(" : "[") +
-                 formatNumber(minValue) + ", " + formatNumber(maxValue) + "]");
-        }
-        return v;
-    }
-
-private:
-    static std::string join(const std::string& prefix, std::string_view key) {
-        return prefix.empty() ? std::string(key) : prefix + "." + std::string(key);
-    }
-
-    std::string mOrigin;
-};
+// Larger camera sizes are typos: the per-pixel mapping alone would take gigabytes.
+constexpr int kMaxCameraSize = 16384;
 
 struct CameraSettings {
     int width = 1024;
@@ -199,84 +108,66 @@ struct CameraSettings {
     double fovDeg = 150.0;
 };
 
-SimRig parseRoot(const toml::table& root, const std::string& origin, const WallConfig& wall) {
-    RigParser p(origin);
+Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
     if (wall.screenType != ScreenType::Dome) {
-        p.fail("the wall's screen.type must be \"dome\" for a dome rig");
+        return root.error("the wall's screen.type must be \"dome\" for a dome rig");
     }
-    p.checkKeys(root, "", {"rig", "camera", "effects"});
+    SPECULUM_TOML_TRY(root.allowOnly({"rig", "camera", "effects"}));
 
-    std::uint64_t seed = 1;
-    if (const toml::table* t = p.subTable(root, "rig", "")) {
-        p.checkKeys(*t, "rig", {"seed"});
-        if (auto v = p.integer(*t, "rig", "seed", 0, std::numeric_limits<std::int64_t>::max())) {
-            seed = static_cast<std::uint64_t>(*v);
-        }
-    }
+    std::int64_t seedValue = 1;
+    Expected<TomlTable> rigTable = root.table("rig");
+    SPECULUM_TOML_TRY(rigTable);
+    SPECULUM_TOML_TRY(rigTable->allowOnly({"seed"}));
+    SPECULUM_TOML_TRY(
+        rigTable->getInt64("seed", seedValue, 0, std::numeric_limits<std::int64_t>::max()));
+    const auto seed = static_cast<std::uint64_t>(seedValue);
 
     CameraSettings cam;
-    if (const toml::table* t = p.subTable(root, "camera", "")) {
-        p.checkKeys(*t, "camera", {"width", "height", "fov_deg"});
-        if (auto v = p.integer(*t, "camera", "width", 1, 16384)) {
-            cam.width = static_cast<int>(*v);
-        }
-        if (auto v = p.integer(*t, "camera", "height", 1, 16384)) {
-            cam.height = static_cast<int>(*v);
-        }
-        // Beyond ~170 deg a pinhole's tan() makes the model useless at the border.
-        cam.fovDeg = p.number(*t, "camera", "fov_deg", 1.0, 170.0, false, cam.fovDeg);
-    }
+    Expected<TomlTable> camTable = root.table("camera");
+    SPECULUM_TOML_TRY(camTable);
+    SPECULUM_TOML_TRY(camTable->allowOnly({"width", "height", "fov_deg"}));
+    SPECULUM_TOML_TRY(camTable->getInt("width", cam.width, 1, kMaxCameraSize));
+    SPECULUM_TOML_TRY(camTable->getInt("height", cam.height, 1, kMaxCameraSize));
+    // Beyond ~170 deg a pinhole's tan() makes the model useless at the border.
+    SPECULUM_TOML_TRY(camTable->getNumber("fov_deg", cam.fovDeg, TomlRange::closed(1.0, 170.0)));
 
     RigEffects fx;
-    if (const toml::table* e = p.subTable(root, "effects", "")) {
-        p.checkKeys(*e, "effects",
-                    {"pose_error", "lens_distortion", "defocus", "vignetting", "camera_noise",
-                     "exposure", "interreflection"});
-        if (const toml::table* t = p.subTable(*e, "pose_error", "effects")) {
-            const std::string pre = "effects.pose_error";
-            p.checkKeys(*t, pre, {"rotation_deg", "translation_m"});
-            // Larger errors are not "calibration errors" any more but a different rig.
-            fx.poseError = RigEffects::PoseError{
-                p.number(*t, pre, "rotation_deg", 0.0, 10.0, false),
-                p.number(*t, pre, "translation_m", 0.0, 0.1 * wall.dome.radius, false)};
-        }
-        if (const toml::table* t = p.subTable(*e, "lens_distortion", "effects")) {
-            const std::string pre = "effects.lens_distortion";
-            p.checkKeys(*t, pre, {"k1", "k2"});
-            fx.lensDistortion =
-                RigEffects::LensDistortion{p.number(*t, pre, "k1", -1.0, 1.0, false),
-                                           p.number(*t, pre, "k2", -1.0, 1.0, false)};
-        }
-        if (const toml::table* t = p.subTable(*e, "interreflection", "effects")) {
-            const std::string pre = "effects.interreflection";
-            p.checkKeys(*t, pre, {"factor"});
-            // Below 1: a bounce that returns all the light would never converge.
-            fx.interreflection =
-                RigEffects::Interreflection{p.number(*t, pre, "factor", 0.0, 0.99, true)};
-        }
-        if (const toml::table* t = p.subTable(*e, "vignetting", "effects")) {
-            const std::string pre = "effects.vignetting";
-            p.checkKeys(*t, pre, {"strength"});
-            fx.vignetting = RigEffects::Vignetting{p.number(*t, pre, "strength", 0.0, 1.0, true)};
-        }
-        if (const toml::table* t = p.subTable(*e, "defocus", "effects")) {
-            const std::string pre = "effects.defocus";
-            p.checkKeys(*t, pre, {"sigma_px"});
-            // The kernel is 8 sigma wide; more than 50 px is a lens cap, not a defocus.
-            fx.defocus = RigEffects::Defocus{p.number(*t, pre, "sigma_px", 0.0, 50.0, true)};
-        }
-        if (const toml::table* t = p.subTable(*e, "camera_noise", "effects")) {
-            const std::string pre = "effects.camera_noise";
-            p.checkKeys(*t, pre, {"sigma_dn"});
-            fx.cameraNoise =
-                RigEffects::CameraNoise{p.number(*t, pre, "sigma_dn", 0.0, 255.0, true)};
-        }
-        if (const toml::table* t = p.subTable(*e, "exposure", "effects")) {
-            const std::string pre = "effects.exposure";
-            p.checkKeys(*t, pre, {"gain"});
-            fx.exposure = RigEffects::Exposure{p.number(*t, pre, "gain", 0.0, 100.0, true)};
-        }
+    Expected<TomlTable> effects = root.table("effects");
+    SPECULUM_TOML_TRY(effects);
+    TomlTable& e = effects.value();
+    SPECULUM_TOML_TRY(e.allowOnly({"pose_error", "lens_distortion", "defocus", "vignetting",
+                                   "camera_noise", "exposure", "interreflection"}));
+    Expected<TomlTable> section = effectTable(e, "pose_error", {"rotation_deg", "translation_m"});
+    SPECULUM_TOML_TRY(section);
+    if (section->present()) {
+        // Larger errors are not "calibration errors" any more but a different rig.
+        RigEffects::PoseError v;
+        SPECULUM_TOML_TRY(
+            effectKey(*section, "rotation_deg", v.rotationDeg, TomlRange::closed(0.0, 10.0)));
+        SPECULUM_TOML_TRY(effectKey(*section, "translation_m", v.translationM,
+                                    TomlRange::closed(0.0, 0.1 * wall.dome.radius)));
+        fx.poseError = v;
     }
+    section = effectTable(e, "lens_distortion", {"k1", "k2"});
+    SPECULUM_TOML_TRY(section);
+    if (section->present()) {
+        RigEffects::LensDistortion v;
+        SPECULUM_TOML_TRY(effectKey(*section, "k1", v.k1, TomlRange::closed(-1.0, 1.0)));
+        SPECULUM_TOML_TRY(effectKey(*section, "k2", v.k2, TomlRange::closed(-1.0, 1.0)));
+        fx.lensDistortion = v;
+    }
+    // Below 1: a bounce that returns all the light would never converge.
+    SPECULUM_TOML_TRY(oneKeyEffect(e, "interreflection", "factor", TomlRange::aboveTo(0.0, 0.99),
+                                   &RigEffects::Interreflection::factor, fx.interreflection));
+    SPECULUM_TOML_TRY(oneKeyEffect(e, "vignetting", "strength", TomlRange::aboveTo(0.0, 1.0),
+                                   &RigEffects::Vignetting::strength, fx.vignetting));
+    // The kernel is 8 sigma wide; more than 50 px is a lens cap, not a defocus.
+    SPECULUM_TOML_TRY(oneKeyEffect(e, "defocus", "sigma_px", TomlRange::aboveTo(0.0, 50.0),
+                                   &RigEffects::Defocus::sigmaPx, fx.defocus));
+    SPECULUM_TOML_TRY(oneKeyEffect(e, "camera_noise", "sigma_dn", TomlRange::aboveTo(0.0, 255.0),
+                                   &RigEffects::CameraNoise::sigmaDn, fx.cameraNoise));
+    SPECULUM_TOML_TRY(oneKeyEffect(e, "exposure", "gain", TomlRange::aboveTo(0.0, 100.0),
+                                   &RigEffects::Exposure::gain, fx.exposure));
 
     const DomeModel dome = makeDomeModel(wall);
     std::vector<ProjectorModel> nominal;
@@ -297,8 +188,9 @@ SimRig parseRoot(const toml::table& root, const std::string& origin, const WallC
             pose.position += glm::dvec3(t * rng.normal(), t * rng.normal(), t * rng.normal());
             // Projection from outside the sphere breaks the dome model's ray intersection.
             if (glm::length(pose.position - dome.center) >= 0.95 * dome.radius) {
-                p.fail("effects.pose_error.translation_m = " + formatNumber(t) +
-                       " moves projector " + std::to_string(id) + " (nearly) out of the dome");
+                return root.error("effects.pose_error.translation_m = " + formatShortest(t) +
+                                  " moves projector " + std::to_string(id) +
+                                  " (nearly) out of the dome");
             }
         }
         if (fx.lensDistortion) {
@@ -312,9 +204,10 @@ SimRig parseRoot(const toml::table& root, const std::string& origin, const WallC
                   glm::dvec2(-0.5, in.height - 0.5), glm::dvec2(in.width - 0.5, in.height - 0.5)}) {
                 const glm::dvec2 xd((c.x - in.cx) / in.fx, (c.y - in.cy) / in.fy);
                 if (!undistort(xd, dist)) {
-                    p.fail("effects.lens_distortion.k1 = " + formatNumber(fx.lensDistortion->k1) +
-                           ", k2 = " + formatNumber(fx.lensDistortion->k2) + " fold projector " +
-                           std::to_string(id) + "'s lens model inside its image");
+                    return root.error(
+                        "effects.lens_distortion.k1 = " + formatShortest(fx.lensDistortion->k1) +
+                        ", k2 = " + formatShortest(fx.lensDistortion->k2) + " fold projector " +
+                        std::to_string(id) + "'s lens model inside its image");
                 }
             }
         }
@@ -461,34 +354,11 @@ ProjectorModel makeSimCameraAt(const DomeModel& dome, const glm::dvec3& position
 
 Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin,
                           const WallConfig& wall) {
-    toml::table root;
-#if TOML_EXCEPTIONS
-    try {
-        root = toml::parse(tomlText, origin);
-    } catch (const toml::parse_error& e) {
-        std::ostringstream msg;
-        msg << "SimRig::parse (" << origin << "): TOML syntax error at line "
-            << e.source().begin.line << ", column " << e.source().begin.column << ": "
-            << e.description();
-        return makeError(msg.str());
+    Expected<TomlTable> root = TomlTable::parse(tomlText, "SimRig::parse", origin);
+    if (!root) {
+        return root.error();
     }
-#else
-    toml::parse_result result = toml::parse(tomlText, origin);
-    if (!result) {
-        const toml::parse_error& e = result.error();
-        std::ostringstream msg;
-        msg << "SimRig::parse (" << origin << "): TOML syntax error at line "
-            << e.source().begin.line << ", column " << e.source().begin.column << ": "
-            << e.description();
-        return makeError(msg.str());
-    }
-    root = std::move(result).table();
-#endif
-    try {
-        return parseRoot(root, origin, wall);
-    } catch (const RigError& e) {
-        return makeError(e.what());
-    }
+    return parseRoot(root.value(), wall);
 }
 
 Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall) {

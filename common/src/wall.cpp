@@ -58,20 +58,16 @@
 
 #include "speculum/common/check.h"
 
-#include <toml++/toml.h>
+#include "speculum/common/toml_reader.h"
 
 #include <glm/geometric.hpp>
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
-#include <cstdint>
 #include <cstdio>
 #include <fstream>
-#include <initializer_list>
 #include <limits>
 #include <sstream>
-#include <stdexcept>
 #include <string_view>
 
 namespace speculum {
@@ -80,6 +76,7 @@ namespace {
 
 constexpr int kMaxGridSize = 16;
 constexpr int kMaxTileSize = 16384;
+constexpr int kMaxPort = 65535;
 // Square-pixel tolerance on the planar height: loose enough for hand-typed millimetre values
 // (2.868 m / 2868 px), tight enough that a visibly stretched image (0.1% = 3 px over the wall
 // width) is rejected.
@@ -98,17 +95,8 @@ constexpr double kMinEyeDistance = 1e-6;
 constexpr const char* kDomeName = "paper-3x2-dome";
 constexpr glm::dvec3 kDomeEye{0.0, 0.1, 0.0};
 
-// Shortest text that reads back to the same double (std::format is not in g++ 12).
 std::string formatDouble(double v) {
-    if (std::isnan(v)) {
-        return "nan";
-    }
-    if (std::isinf(v)) {
-        return v > 0 ? "inf" : "-inf";
-    }
-    char buf[64];
-    auto res = std::to_chars(buf, buf + sizeof(buf), v);
-    std::string s(buf, res.ptr);
+    std::string s = formatShortest(v);
     // A bare "2" would read back as a TOML integer; keep floats floats in canonical output.
     if (s.find_first_of(".eE") == std::string::npos) {
         s += ".0";
@@ -167,116 +155,62 @@ std::vector<ProjectorConfig> defaultProjectors(int columns, int rows) {
     return projectors;
 }
 
-const char* typeName(const toml::node& node) {
-    switch (node.type()) {
-    case toml::node_type::table:
-        return "a table";
-    case toml::node_type::array:
-        return "an array";
-    case toml::node_type::string:
-        return "a string";
-    case toml::node_type::integer:
-        return "an integer";
-    case toml::node_type::floating_point:
-        return "a floating-point number";
-    case toml::node_type::boolean:
-        return "a boolean";
-    case toml::node_type::date:
-        return "a date";
-    case toml::node_type::time:
-        return "a time";
-    case toml::node_type::date_time:
-        return "a date-time";
-    default:
-        return "nothing";
-    }
-}
-
-// Thrown inside the parser only; parseWallConfig turns it into an Error.
-class ConfigError : public std::runtime_error {
-public:
-    using std::runtime_error::runtime_error;
-};
-
 class WallParser {
 public:
-    explicit WallParser(std::string origin) : mOrigin(std::move(origin)) {}
+    explicit WallParser(TomlTable root) : mRoot(std::move(root)) {}
 
-    [[noreturn]] void fail(const std::string& message) const {
-        throw ConfigError("WallConfig::parse (" + mOrigin + "): " + message);
-    }
-
-    WallConfig parse(const toml::table& root) {
+    Expected<WallConfig> parse() {
         WallConfig wall = defaultWall();
         wall.projectors.clear();
-        bool nameGiven = false;
-        bool eyeGiven = false;
 
-        checkKeys(root, "", {"wall", "screen", "viewer", "cluster", "projector"});
+        // Every section is fetched before any is read, so a misspelt section is reported before
+        // the errors its absence would cause.
+        auto wallTable = mRoot.table("wall");
+        auto screen = mRoot.table("screen");
+        auto viewer = mRoot.table("viewer");
+        auto cluster = mRoot.table("cluster");
+        auto projectors = mRoot.tableArray("projector");
+        SPECULUM_TOML_TRY(mRoot.checkNoUnknownKeys());
+        SPECULUM_TOML_TRY(wallTable);
+        SPECULUM_TOML_TRY(screen);
+        SPECULUM_TOML_TRY(viewer);
+        SPECULUM_TOML_TRY(cluster);
+        SPECULUM_TOML_TRY(projectors);
 
-        if (const toml::table* t = subTable(root, "wall", "wall")) {
-            checkKeys(
-                *t, "wall",
-                {"name", "columns", "rows", "tile_width", "tile_height", "overlap_x", "overlap_y"});
-            nameGiven = t->contains("name");
-            readString(*t, "wall", "name", wall.name, false);
-            readInt(*t, "wall", "columns", wall.columns, 1, kMaxGridSize);
-            readInt(*t, "wall", "rows", wall.rows, 1, kMaxGridSize);
-            readInt(*t, "wall", "tile_width", wall.tileWidth, 1, kMaxTileSize);
-            readInt(*t, "wall", "tile_height", wall.tileHeight, 1, kMaxTileSize);
-            readInt(*t, "wall", "overlap_x", wall.overlapX, 0, kMaxTileSize);
-            readInt(*t, "wall", "overlap_y", wall.overlapY, 0, kMaxTileSize);
-        }
+        TomlTable& t = wallTable.value();
+        SPECULUM_TOML_TRY(t.allowOnly(
+            {"name", "columns", "rows", "tile_width", "tile_height", "overlap_x", "overlap_y"}));
+        const bool nameGiven = t.has("name");
+        SPECULUM_TOML_TRY(t.getNonEmptyString("name", wall.name));
+        SPECULUM_TOML_TRY(t.getInt("columns", wall.columns, 1, kMaxGridSize));
+        SPECULUM_TOML_TRY(t.getInt("rows", wall.rows, 1, kMaxGridSize));
+        SPECULUM_TOML_TRY(t.getInt("tile_width", wall.tileWidth, 1, kMaxTileSize));
+        SPECULUM_TOML_TRY(t.getInt("tile_height", wall.tileHeight, 1, kMaxTileSize));
+        SPECULUM_TOML_TRY(t.getInt("overlap_x", wall.overlapX, 0, kMaxTileSize));
+        SPECULUM_TOML_TRY(t.getInt("overlap_y", wall.overlapY, 0, kMaxTileSize));
         if (wall.overlapX >= wall.tileWidth) {
-            fail("wall.overlap_x = " + std::to_string(wall.overlapX) +
-                 " must be smaller than wall.tile_width (" + std::to_string(wall.tileWidth) + ")");
+            return fail("wall.overlap_x = " + std::to_string(wall.overlapX) +
+                        " must be smaller than wall.tile_width (" + std::to_string(wall.tileWidth) +
+                        ")");
         }
         if (wall.overlapY >= wall.tileHeight) {
-            fail("wall.overlap_y = " + std::to_string(wall.overlapY) +
-                 " must be smaller than wall.tile_height (" + std::to_string(wall.tileHeight) +
-                 ")");
+            return fail("wall.overlap_y = " + std::to_string(wall.overlapY) +
+                        " must be smaller than wall.tile_height (" +
+                        std::to_string(wall.tileHeight) + ")");
         }
 
-        if (const toml::table* t = subTable(root, "screen", "screen")) {
-            checkKeys(*t, "screen", {"type", "planar", "dome"});
-            std::string type = "planar";
-            readString(*t, "screen", "type", type, false);
-            if (type == "planar") {
-                wall.screenType = ScreenType::Planar;
-            } else if (type == "dome") {
-                wall.screenType = ScreenType::Dome;
-            } else {
-                fail("screen.type = " + quoteToml(type) + " must be \"planar\" or \"dome\"");
-            }
-            if (const toml::table* p = subTable(*t, "planar", "screen.planar")) {
-                const std::string pre = "screen.planar";
-                checkKeys(*p, pre, {"center", "normal", "up", "width", "height"});
-                readVec3(*p, pre, "center", wall.planar.center);
-                readVec3(*p, pre, "normal", wall.planar.normal);
-                readVec3(*p, pre, "up", wall.planar.up);
-                readPositive(*p, pre, "width", wall.planar.width);
-                readPositive(*p, pre, "height", wall.planar.height);
-            }
-            if (const toml::table* d = subTable(*t, "dome", "screen.dome")) {
-                const std::string pre = "screen.dome";
-                checkKeys(*d, pre, {"center", "radius", "zenith", "forward"});
-                readVec3(*d, pre, "center", wall.dome.center);
-                readPositive(*d, pre, "radius", wall.dome.radius);
-                readVec3(*d, pre, "zenith", wall.dome.zenith);
-                readVec3(*d, pre, "forward", wall.dome.forward);
-            }
-        }
-        checkFrame(wall.planar.normal, "screen.planar.normal", wall.planar.up, "screen.planar.up");
-        checkFrame(wall.dome.zenith, "screen.dome.zenith", wall.dome.forward,
-                   "screen.dome.forward");
+        SPECULUM_TOML_TRY(parseScreen(screen.value(), wall));
+        SPECULUM_TOML_TRY(checkFrame(wall.planar.normal, "screen.planar.normal", wall.planar.up,
+                                     "screen.planar.up"));
+        SPECULUM_TOML_TRY(checkFrame(wall.dome.zenith, "screen.dome.zenith", wall.dome.forward,
+                                     "screen.dome.forward"));
 
-        if (const toml::table* t = subTable(root, "viewer", "viewer")) {
-            checkKeys(*t, "viewer", {"eye", "near", "far"});
-            eyeGiven = t->contains("eye");
-            readVec3(*t, "viewer", "eye", wall.eye);
-            readPositive(*t, "viewer", "near", wall.nearPlane);
-            readPositive(*t, "viewer", "far", wall.farPlane);
-        }
+        TomlTable& v = viewer.value();
+        SPECULUM_TOML_TRY(v.allowOnly({"eye", "near", "far"}));
+        const bool eyeGiven = v.has("eye");
+        SPECULUM_TOML_TRY(v.getVec3("eye", wall.eye));
+        SPECULUM_TOML_TRY(v.getNumber("near", wall.nearPlane, TomlRange::positive()));
+        SPECULUM_TOML_TRY(v.getNumber("far", wall.farPlane, TomlRange::positive()));
         // The defaults follow the screen type: the dome's eye sits near its centre, which is
         // behind a planar screen through the same origin.
         if (wall.screenType == ScreenType::Planar) {
@@ -285,234 +219,143 @@ public:
             wall.eye = eyeGiven ? wall.eye : planar.eye;
         }
         if (!(wall.farPlane > wall.nearPlane)) {
-            fail("viewer.far = " + formatDouble(wall.farPlane) +
-                 " must be greater than viewer.near (" + formatDouble(wall.nearPlane) + ")");
+            return fail("viewer.far = " + formatDouble(wall.farPlane) +
+                        " must be greater than viewer.near (" + formatDouble(wall.nearPlane) + ")");
         }
 
         // Cross-checks that only matter for the screen actually in use: a dome config need not
         // keep the (unused) planar section consistent with its pixel grid.
         if (wall.screenType == ScreenType::Planar) {
-            checkPlanarAspect(wall);
+            SPECULUM_TOML_TRY(checkPlanarAspect(wall));
             glm::dvec3 n = glm::normalize(wall.planar.normal);
             double distance = glm::dot(wall.eye - wall.planar.center, n);
             if (!(distance > kMinEyeDistance)) {
-                fail("viewer.eye = " + formatVec(wall.eye) +
-                     " must be in front of the planar screen (signed distance along "
-                     "screen.planar.normal is " +
-                     formatDouble(distance) + " m, must be > 1e-6 m)");
+                return fail("viewer.eye = " + formatVec(wall.eye) +
+                            " must be in front of the planar screen (signed distance along "
+                            "screen.planar.normal is " +
+                            formatDouble(distance) + " m, must be > 1e-6 m)");
             }
         }
 
-        if (const toml::table* t = subTable(root, "cluster", "cluster")) {
-            const std::string pre = "cluster";
-            checkKeys(
-                *t, pre,
-                {"listen_address", "port", "secret_file", "join_timeout_ms", "frame_timeout_ms"});
-            readString(*t, pre, "listen_address", wall.cluster.listenAddress, false);
-            readInt(*t, pre, "port", wall.cluster.port, 0, 65535);
-            std::string secret = wall.cluster.secretFile.string();
-            readString(*t, pre, "secret_file", secret, false);
-            wall.cluster.secretFile = secret;
-            readInt(*t, pre, "join_timeout_ms", wall.cluster.joinTimeoutMs, 1,
-                    std::numeric_limits<int>::max());
-            readInt(*t, pre, "frame_timeout_ms", wall.cluster.frameTimeoutMs, 1,
-                    std::numeric_limits<int>::max());
-        }
+        TomlTable& c = cluster.value();
+        SPECULUM_TOML_TRY(c.allowOnly(
+            {"listen_address", "port", "secret_file", "join_timeout_ms", "frame_timeout_ms"}));
+        SPECULUM_TOML_TRY(c.getNonEmptyString("listen_address", wall.cluster.listenAddress));
+        SPECULUM_TOML_TRY(c.getInt("port", wall.cluster.port, 0, kMaxPort));
+        std::string secret = wall.cluster.secretFile.string();
+        SPECULUM_TOML_TRY(c.getNonEmptyString("secret_file", secret));
+        wall.cluster.secretFile = secret;
+        SPECULUM_TOML_TRY(c.getInt("join_timeout_ms", wall.cluster.joinTimeoutMs, 1,
+                                   std::numeric_limits<int>::max()));
+        SPECULUM_TOML_TRY(c.getInt("frame_timeout_ms", wall.cluster.frameTimeoutMs, 1,
+                                   std::numeric_limits<int>::max()));
 
-        wall.projectors = parseProjectors(root, wall);
+        if (!mRoot.has("projector")) {
+            wall.projectors = defaultProjectors(wall.columns, wall.rows);
+        } else {
+            SPECULUM_TOML_TRY(parseProjectors(projectors.value(), wall));
+        }
         return wall;
     }
 
 private:
-    static std::string join(const std::string& prefix, std::string_view key) {
-        return prefix.empty() ? std::string(key) : prefix + "." + std::string(key);
-    }
+    Error fail(const std::string& message) const { return mRoot.error(message); }
 
-    void checkKeys(const toml::table& t, const std::string& prefix,
-                   std::initializer_list<std::string_view> allowed) const {
-        for (auto&& [key, node] : t) {
-            (void)node;
-            if (std::find(allowed.begin(), allowed.end(), key.str()) == allowed.end()) {
-                fail("unknown key '" + join(prefix, key.str()) + "'");
+    Status parseScreen(TomlTable& t, WallConfig& wall) const {
+        SPECULUM_TOML_TRY(t.allowOnly({"type", "planar", "dome"}));
+        std::string type = "planar";
+        SPECULUM_TOML_TRY(t.getNonEmptyString("type", type));
+        if (t.present()) {
+            if (type == "planar") {
+                wall.screenType = ScreenType::Planar;
+            } else if (type == "dome") {
+                wall.screenType = ScreenType::Dome;
+            } else {
+                return fail("screen.type = " + quoteToml(type) + " must be \"planar\" or \"dome\"");
             }
         }
+        auto planar = t.table("planar");
+        SPECULUM_TOML_TRY(planar);
+        TomlTable& p = planar.value();
+        SPECULUM_TOML_TRY(p.allowOnly({"center", "normal", "up", "width", "height"}));
+        SPECULUM_TOML_TRY(p.getVec3("center", wall.planar.center));
+        SPECULUM_TOML_TRY(p.getVec3("normal", wall.planar.normal));
+        SPECULUM_TOML_TRY(p.getVec3("up", wall.planar.up));
+        SPECULUM_TOML_TRY(p.getNumber("width", wall.planar.width, TomlRange::positive()));
+        SPECULUM_TOML_TRY(p.getNumber("height", wall.planar.height, TomlRange::positive()));
+
+        auto dome = t.table("dome");
+        SPECULUM_TOML_TRY(dome);
+        TomlTable& d = dome.value();
+        SPECULUM_TOML_TRY(d.allowOnly({"center", "radius", "zenith", "forward"}));
+        SPECULUM_TOML_TRY(d.getVec3("center", wall.dome.center));
+        SPECULUM_TOML_TRY(d.getNumber("radius", wall.dome.radius, TomlRange::positive()));
+        SPECULUM_TOML_TRY(d.getVec3("zenith", wall.dome.zenith));
+        SPECULUM_TOML_TRY(d.getVec3("forward", wall.dome.forward));
+        return {};
     }
 
-    // nullptr when absent; an error when present but not a table.
-    const toml::table* subTable(const toml::table& t, std::string_view key,
-                                const std::string& fullKey) const {
-        const toml::node* node = t.get(key);
-        if (!node) {
-            return nullptr;
-        }
-        if (!node->is_table()) {
-            fail(fullKey + " must be a table, got " + typeName(*node));
-        }
-        return node->as_table();
-    }
-
-    void readInt(const toml::table& t, const std::string& prefix, std::string_view key, int& out,
-                 long long minValue, long long maxValue) const {
-        const toml::node* node = t.get(key);
-        if (!node) {
-            return;
-        }
-        const std::string name = join(prefix, key);
-        if (!node->is_integer()) {
-            fail(name + " must be an integer, got " + typeName(*node));
-        }
-        std::int64_t v = node->as_integer()->get();
-        if (v < minValue || v > maxValue) {
-            fail(name + " = " + std::to_string(v) + " must be in " + std::to_string(minValue) +
-                 ".." + std::to_string(maxValue));
-        }
-        out = static_cast<int>(v);
-    }
-
-    double numberValue(const toml::node& node, const std::string& name) const {
-        double v = 0.0;
-        if (node.is_floating_point()) {
-            v = node.as_floating_point()->get();
-        } else if (node.is_integer()) {
-            v = static_cast<double>(node.as_integer()->get());
-        } else {
-            fail(name + " must be a number, got " + typeName(node));
-        }
-        if (!std::isfinite(v)) {
-            fail(name + " = " + formatDouble(v) + " must be finite");
-        }
-        return v;
-    }
-
-    void readPositive(const toml::table& t, const std::string& prefix, std::string_view key,
-                      double& out) const {
-        const toml::node* node = t.get(key);
-        if (!node) {
-            return;
-        }
-        const std::string name = join(prefix, key);
-        double v = numberValue(*node, name);
-        if (!(v > 0.0)) {
-            fail(name + " = " + formatDouble(v) + " must be greater than 0");
-        }
-        out = v;
-    }
-
-    void readVec3(const toml::table& t, const std::string& prefix, std::string_view key,
-                  glm::dvec3& out) const {
-        const toml::node* node = t.get(key);
-        if (!node) {
-            return;
-        }
-        const std::string name = join(prefix, key);
-        const toml::array* arr = node->as_array();
-        if (!arr || arr->size() != 3) {
-            fail(name + " must be an array of exactly 3 numbers, got " +
-                 (arr ? "an array of " + std::to_string(arr->size()) : typeName(*node)));
-        }
-        glm::dvec3 v;
-        for (int i = 0; i < 3; ++i) {
-            v[i] = numberValue(*arr->get(static_cast<size_t>(i)),
-                               name + "[" + std::to_string(i) + "]");
-        }
-        out = v;
-    }
-
-    void readString(const toml::table& t, const std::string& prefix, std::string_view key,
-                    std::string& out, bool allowEmpty) const {
-        const toml::node* node = t.get(key);
-        if (!node) {
-            return;
-        }
-        const std::string name = join(prefix, key);
-        if (!node->is_string()) {
-            fail(name + " must be a string, got " + typeName(*node));
-        }
-        std::string v = node->as_string()->get();
-        if (!allowEmpty && v.empty()) {
-            fail(name + " must not be empty");
-        }
-        out = std::move(v);
-    }
-
-    void checkFrame(const glm::dvec3& a, const std::string& aName, const glm::dvec3& b,
-                    const std::string& bName) const {
+    Status checkFrame(const glm::dvec3& a, const std::string& aName, const glm::dvec3& b,
+                      const std::string& bName) const {
         if (!(glm::length(a) > kMinVectorLength)) {
-            fail(aName + " = " + formatVec(a) + " must be non-zero");
+            return fail(aName + " = " + formatVec(a) + " must be non-zero");
         }
         if (!(glm::length(b) > kMinVectorLength)) {
-            fail(bName + " = " + formatVec(b) + " must be non-zero");
+            return fail(bName + " = " + formatVec(b) + " must be non-zero");
         }
         double c = glm::length(glm::cross(glm::normalize(a), glm::normalize(b)));
         if (!(c > kMinCrossLength)) {
-            fail(aName + " = " + formatVec(a) + " and " + bName + " = " + formatVec(b) +
-                 " must not be parallel");
+            return fail(aName + " = " + formatVec(a) + " and " + bName + " = " + formatVec(b) +
+                        " must not be parallel");
         }
+        return {};
     }
 
-    void checkPlanarAspect(const WallConfig& wall) const {
+    Status checkPlanarAspect(const WallConfig& wall) const {
         const double tw = wall.totalWidth();
         const double th = wall.totalHeight();
         const double ratio = (wall.planar.width / tw) / (wall.planar.height / th);
         if (!(std::abs(ratio - 1.0) <= kAspectTolerance)) {
             const double expected = th * wall.planar.width / tw;
-            fail("screen.planar.height = " + formatDouble(wall.planar.height) +
-                 " does not give square pixels: expected " + formatDouble(expected) +
-                 " (= screen.planar.width " + formatDouble(wall.planar.width) + " * " +
-                 std::to_string(wall.totalHeight()) + " / " + std::to_string(wall.totalWidth()) +
-                 " wall pixels) within a relative 1e-3");
+            return fail("screen.planar.height = " + formatDouble(wall.planar.height) +
+                        " does not give square pixels: expected " + formatDouble(expected) +
+                        " (= screen.planar.width " + formatDouble(wall.planar.width) + " * " +
+                        std::to_string(wall.totalHeight()) + " / " +
+                        std::to_string(wall.totalWidth()) + " wall pixels) within a relative 1e-3");
         }
+        return {};
     }
 
-    std::vector<ProjectorConfig> parseProjectors(const toml::table& root,
-                                                 const WallConfig& wall) const {
-        const toml::node* node = root.get("projector");
-        if (!node) {
-            return defaultProjectors(wall.columns, wall.rows);
-        }
-        const toml::array* arr = node->as_array();
-        if (!arr) {
-            fail(std::string("projector must be an array of tables ([[projector]]), got ") +
-                 typeName(*node));
-        }
+    Status parseProjectors(std::vector<TomlTable>& entries, WallConfig& wall) const {
         const int n = wall.nodeCount();
-        std::vector<ProjectorConfig> projectors;
         std::vector<bool> seen(static_cast<size_t>(n), false);
-        for (size_t i = 0; i < arr->size(); ++i) {
-            const std::string pre = "projector[" + std::to_string(i) + "]";
-            const toml::node& entry = *arr->get(i);
-            if (!entry.is_table()) {
-                fail(pre + " must be a table, got " + typeName(entry));
-            }
-            const toml::table& t = *entry.as_table();
-            checkKeys(t, pre, {"id", "host", "calibration"});
-            if (!t.get("id")) {
-                fail(pre + ".id is required");
-            }
+        for (TomlTable& t : entries) {
+            SPECULUM_TOML_TRY(t.allowOnly({"id", "host", "calibration"}));
             ProjectorConfig p;
-            readInt(t, pre, "id", p.id, 0, n - 1);
+            SPECULUM_TOML_TRY(t.getInt("id", p.id, 0, n - 1, TomlNeed::Required));
             if (seen[static_cast<size_t>(p.id)]) {
-                fail(pre + ".id = " + std::to_string(p.id) + " is a duplicate projector id");
+                return t.error(t.keyName("id") + " = " + std::to_string(p.id) +
+                               " is a duplicate projector id");
             }
             seen[static_cast<size_t>(p.id)] = true;
-            readString(t, pre, "host", p.host, false);
-            readString(t, pre, "calibration", p.calibration, true);
+            SPECULUM_TOML_TRY(t.getNonEmptyString("host", p.host));
+            SPECULUM_TOML_TRY(t.getString("calibration", p.calibration));
             p.column = p.id % wall.columns;
             p.row = p.id / wall.columns;
-            projectors.push_back(std::move(p));
+            wall.projectors.push_back(std::move(p));
         }
         for (int id = 0; id < n; ++id) {
             if (!seen[static_cast<size_t>(id)]) {
-                fail("projector: no entry with id = " + std::to_string(id) +
-                     " (ids must cover 0.." + std::to_string(n - 1) + " exactly once)");
+                return fail("projector: no entry with id = " + std::to_string(id) +
+                            " (ids must cover 0.." + std::to_string(n - 1) + " exactly once)");
             }
         }
-        std::sort(projectors.begin(), projectors.end(),
+        std::sort(wall.projectors.begin(), wall.projectors.end(),
                   [](const ProjectorConfig& a, const ProjectorConfig& b) { return a.id < b.id; });
-        return projectors;
+        return {};
     }
 
-    std::string mOrigin;
+    TomlTable mRoot;
 };
 
 } // namespace
@@ -572,34 +415,11 @@ WallConfig defaultWall() {
 }
 
 Expected<WallConfig> parseWallConfig(const std::string& tomlText, const std::string& origin) {
-    toml::table root;
-#if TOML_EXCEPTIONS
-    try {
-        root = toml::parse(tomlText, origin);
-    } catch (const toml::parse_error& e) {
-        std::ostringstream msg;
-        msg << "WallConfig::parse (" << origin << "): TOML syntax error at line "
-            << e.source().begin.line << ", column " << e.source().begin.column << ": "
-            << e.description();
-        return makeError(msg.str());
+    Expected<TomlTable> root = TomlTable::parse(tomlText, "WallConfig::parse", origin);
+    if (!root) {
+        return root.error();
     }
-#else
-    toml::parse_result result = toml::parse(tomlText, origin);
-    if (!result) {
-        const toml::parse_error& e = result.error();
-        std::ostringstream msg;
-        msg << "WallConfig::parse (" << origin << "): TOML syntax error at line "
-            << e.source().begin.line << ", column " << e.source().begin.column << ": "
-            << e.description();
-        return makeError(msg.str());
-    }
-    root = std::move(result).table();
-#endif
-    try {
-        return WallParser(origin).parse(root);
-    } catch (const ConfigError& e) {
-        return makeError(e.what());
-    }
+    return WallParser(std::move(root).value()).parse();
 }
 
 Expected<WallConfig> loadWallConfig(const std::filesystem::path& file) {

@@ -130,11 +130,15 @@ public:
 
     // ---- calibration (CalibrationSession): the same admission as run(), then patterns ----
 
-    Status admit() {
+    // `joinFailed` tells a failed join (exit code 2, like run()) from a bad wall, secret or
+    // scene (1).
+    Status admit(bool& joinFailed) {
+        joinFailed = false;
         if (auto s = load(); !s) {
             return s;
         }
         if (auto s = join(); !s) {
+            joinFailed = true;
             shutdown("join failed");
             return s;
         }
@@ -717,7 +721,10 @@ CalibrationSession::~CalibrationSession() {
 }
 
 Expected<std::unique_ptr<CalibrationSession>>
-CalibrationSession::open(const CalibrationSessionOptions& options) {
+CalibrationSession::open(const CalibrationSessionOptions& options, CalibrationExit* failure) {
+    if (failure) {
+        *failure = CalibrationExit::BadInput;
+    }
     if (options.wallFile.empty()) {
         return makeError("CalibrationSession::open: no wall file given (the nodes' wall config)");
     }
@@ -736,7 +743,13 @@ CalibrationSession::open(const CalibrationSessionOptions& options) {
     d.masterOptions.captureLastFrame = false;
     gStopRequested = false;
     d.cluster = std::make_unique<Cluster>(d.masterOptions);
-    if (auto s = d.cluster->admit(); !s) {
+    bool joinFailed = false;
+    if (auto s = d.cluster->admit(joinFailed); !s) {
+        if (failure) {
+            *failure = gStopRequested ? CalibrationExit::Stopped
+                       : joinFailed   ? CalibrationExit::NodesDidNotJoin
+                                      : CalibrationExit::BadInput;
+        }
         return makeError("CalibrationSession::open: " + s.error().message);
     }
     d.showing.assign(static_cast<size_t>(d.cluster->wall().nodeCount()), std::nullopt);
@@ -813,6 +826,10 @@ void CalibrationSession::close(const std::string& reason) {
 
 void requestStop() {
     gStopRequested = true;
+}
+
+bool stopRequested() {
+    return gStopRequested;
 }
 
 int runMaster(const MasterOptions& options, RunStats* stats) {

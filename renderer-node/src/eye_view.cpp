@@ -188,9 +188,16 @@ std::string EyeViewResult::report() const {
     if (calibrated) {
         out << "calibrated | " << formatError(*calibrated) << "\n";
     }
+    out << "with overlaps averaged (the ideal blend; view-*-blended.png), all channels of all "
+        << litPixels << " lit pixels:\n";
+    out << "warp       |  mean  |  p95   |  max\n";
+    out << "nominal    | " << formatError(nominalBlended) << "\n";
+    if (calibratedBlended) {
+        out << "calibrated | " << formatError(*calibratedBlended) << "\n";
+    }
     out << "legend: error-*.png = |view - reference| x" << kErrorGain
         << " per channel on single-lit pixels; dark blue = lit by two or more projectors "
-           "(excluded); black = unlit or no screen\n";
+           "(excluded; error-*-blended.png includes them); black = unlit or no screen\n";
     out << std::setprecision(1) << "times: camera mapping " << mappingMs << " ms, tiles " << tilesMs
         << " ms, composite " << compositeMs << " ms, reference " << referenceMs << " ms\n";
     return out.str();
@@ -309,7 +316,13 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     auto t0 = Clock::now();
     const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
     const std::vector<glm::dvec3> dirs = calibration::eyeDirections(mapping, wall.eye);
-    const std::vector<std::uint8_t> mask = maskOf(calibration::coverage(mapping));
+    const std::vector<std::uint8_t> coverage = calibration::coverage(mapping);
+    const std::vector<std::uint8_t> mask = maskOf(coverage);
+    // Every lit pixel counts once the overlaps are averaged.
+    std::vector<std::uint8_t> litMask(coverage.size());
+    for (size_t i = 0; i < coverage.size(); ++i) {
+        litMask[i] = coverage[i] > 0 ? 1 : 0;
+    }
     result.mappingMs = msSince(t0);
     result.cameraPixels = static_cast<long>(mask.size());
     for (std::uint8_t m : mask) {
@@ -367,11 +380,18 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
 
     say("compositing through the rig's true projectors into the eye camera");
     t0 = Clock::now();
-    result.nominalView = calibration::srgb8FromLinear(
-        calibration::renderCameraViewRgb(rig, mapping, nominalImages, options.frame));
+    // Returns the view as the camera sees it (overlaps add up) and stores the blended one.
+    auto composite = [&](const std::vector<ImageRGBF>& images, ImageRGBA8& blended) {
+        ImageRGBF view = calibration::renderCameraViewRgb(rig, mapping, images, options.frame);
+        ImageRGBA8 summed = calibration::srgb8FromLinear(view);
+        calibration::averageOverlaps(view, coverage);
+        blended = calibration::srgb8FromLinear(view);
+        return summed;
+    };
+    result.nominalView = composite(nominalImages, result.nominalBlendedView);
     if (!calibratedImages.empty()) {
-        result.calibratedView = calibration::srgb8FromLinear(
-            calibration::renderCameraViewRgb(rig, mapping, calibratedImages, options.frame));
+        result.calibratedBlendedView.emplace();
+        result.calibratedView = composite(calibratedImages, *result.calibratedBlendedView);
     }
     result.compositeMs = msSince(t0);
 
@@ -434,10 +454,17 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
 
     result.nominal = eyeViewError(result.nominalView, result.reference, mask);
     result.errorNominal = eyeViewErrorImage(result.nominalView, result.reference, mask, kErrorGain);
+    result.nominalBlended = eyeViewError(result.nominalBlendedView, result.reference, litMask);
+    result.errorNominalBlended =
+        eyeViewErrorImage(result.nominalBlendedView, result.reference, litMask, kErrorGain);
     if (result.calibratedView) {
         result.calibrated = eyeViewError(*result.calibratedView, result.reference, mask);
         result.errorCalibrated =
             eyeViewErrorImage(*result.calibratedView, result.reference, mask, kErrorGain);
+        result.calibratedBlended =
+            eyeViewError(*result.calibratedBlendedView, result.reference, litMask);
+        result.errorCalibratedBlended =
+            eyeViewErrorImage(*result.calibratedBlendedView, result.reference, litMask, kErrorGain);
     }
 
     if (!options.outDir.empty()) {
@@ -449,10 +476,14 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
         std::vector<std::pair<const char*, const ImageRGBA8*>> files = {
             {"view-reference.png", &result.reference},
             {"view-nominal.png", &result.nominalView},
-            {"error-nominal.png", &result.errorNominal}};
+            {"error-nominal.png", &result.errorNominal},
+            {"view-nominal-blended.png", &result.nominalBlendedView},
+            {"error-nominal-blended.png", &result.errorNominalBlended}};
         if (result.calibratedView) {
             files.push_back({"view-calibrated.png", &*result.calibratedView});
             files.push_back({"error-calibrated.png", &*result.errorCalibrated});
+            files.push_back({"view-calibrated-blended.png", &*result.calibratedBlendedView});
+            files.push_back({"error-calibrated-blended.png", &*result.errorCalibratedBlended});
         }
         for (const auto& [name, image] : files) {
             if (auto s = writeImage(*image, options.outDir / name); !s) {

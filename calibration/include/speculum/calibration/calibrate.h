@@ -50,11 +50,12 @@ Expected<int> patternIndexOf(const PatternLayout& layout, const PatternSpec& spe
 // "white", "gray column plane 3 inverse", "phase row step 2": for logs and errors.
 std::string describePattern(const PatternSpec& spec);
 
-// The sequence generatePatterns makes, kept as 8-bit values (what a projector shows): a node
-// builds it once per pattern set and then serves any frame of it.
+// The sequence generatePatterns makes, as 8-bit values (what a projector shows): a node keeps
+// one per pattern configuration and serves any frame of it. Frames are generated on demand
+// (generatePattern), so a set holds no pixels: a 1024x768 node no longer keeps 41 MB of them.
 class PatternSet {
 public:
-    // Errors: those of generatePatterns.
+    // Errors: those of patternLayout.
     static Expected<PatternSet> create(const PatternConfig& config);
     const PatternConfig& config() const { return mConfig; }
     const PatternLayout& layout() const { return mLayout; }
@@ -66,7 +67,6 @@ public:
 private:
     PatternConfig mConfig;
     PatternLayout mLayout;
-    std::vector<std::vector<std::uint8_t>> mFrames;
 };
 
 // Shows one frame of the sequence on one projector, every other projector black, and returns
@@ -92,8 +92,9 @@ struct ProjectorMeasurement {
     int id = 0;
     long correspondences = 0; // decoded camera pixels used for the fit
     double fitRmsPx = 0.0;
-    WarpLut table;          // expressed in nominalFrustum: what the node applies
-    Frustum nominalFrustum; // the frustum the node renders with (nominalDomeProjection)
+    long extrapolatedPixels = 0; // table pixels the camera did not see (model only)
+    WarpLut table;               // expressed in nominalFrustum: what the node applies
+    Frustum nominalFrustum;      // the frustum the node renders with (nominalDomeProjection)
 };
 
 // For each projector of the dome `wall` (at the resolution it is calibrated at): every frame of
@@ -132,10 +133,11 @@ struct CalibrateOptions {
 
 struct ProjectorReport {
     int id = 0;
-    long correspondences = 0; // decoded camera pixels used for the fit
-    double fitRmsPx = 0.0;    // reprojection RMS of the fitted projector model
-    long comparedPixels = 0;  // projector pixels confident in both the table and the truth
-    double warpRmsPx = 0.0;   // calibrated table vs ground truth, projector px
+    long correspondences = 0;    // decoded camera pixels used for the fit
+    double fitRmsPx = 0.0;       // reprojection RMS of the fitted projector model
+    long extrapolatedPixels = 0; // shown from the fitted model alone (the camera missed them)
+    long comparedPixels = 0;     // projector pixels confident in both the table and the truth
+    double warpRmsPx = 0.0;      // calibrated table vs ground truth, projector px
     double warpMaxPx = 0.0;
     double nominalRmsPx = 0.0; // uncalibrated (nominal) table vs ground truth
     double nominalMaxPx = 0.0;
@@ -164,18 +166,32 @@ struct CalibrationReport {
 
 Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& options);
 
+// The report calibrateSimulatedRig gives, for tables measured on `rig` through any display (the
+// simulator, or the real nodes feeding the simulated camera: speculum-calibrate
+// --through-nodes): writes node<i>.pfm + calibrated-wall.toml (writeCalibratedWall, `wall` as
+// calibrated, `sourceWall` as loaded), compares every table with the rig's truth, measures the
+// misregistration in the overlaps, renders the eye views (options.writeViews) and writes
+// report.txt into options.outDir. `mapping` comes from `rig`. Errors name
+// reportSimulatedCalibration and the file or projector.
+Expected<CalibrationReport>
+reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall, const SimRig& rig,
+                           const SimMapping& mapping,
+                           const std::vector<ProjectorMeasurement>& measured,
+                           const CalibrateOptions& options);
+
 // A measured table against the simulator's ground truth for projector `id` (fills
 // comparedPixels, warpRms/MaxPx, nominalRms/MaxPx of `report`). Errors when the true or
 // nominal projector misses the dome.
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const WarpLut& table,
                         ProjectorReport& report);
 
-// The simulator as the display: holds generatePatterns' frames at the 80 % level the simulated
-// rig calibrates with and puts them (black elsewhere) into `camera`, with the noise stream of
-// frame k of projector id set to id * 1000 + k.
+// The simulator as the display: generates each frame of generatePatterns' sequence when it is
+// shown (generatePattern), at the 80 % level the simulated rig calibrates with, and puts it
+// (black elsewhere) into `camera`, with the noise stream of frame k of projector id set to
+// id * 1000 + k.
 class SimulatedPatternDisplay : public PatternDisplay {
 public:
-    // Errors: those of generatePatterns.
+    // Errors: those of patternLayout.
     static Expected<std::unique_ptr<SimulatedPatternDisplay>>
     create(const WallConfig& wall, const PatternConfig& patterns, SimulatedCameraSource& camera);
     Status show(int projector, const PatternSpec& spec) override;
@@ -183,8 +199,8 @@ public:
 private:
     SimulatedPatternDisplay(SimulatedCameraSource& camera) : mCamera(camera) {}
     SimulatedCameraSource& mCamera;
+    PatternConfig mConfig;
     PatternLayout mLayout;
-    std::vector<GreyImage> mFrames;
     GreyImage mBlack;
     int mCount = 0;
     int mLit = -1; // projector showing a pattern now

@@ -51,15 +51,18 @@ struct DomeFit {
     // The render frustum the table's uv refer to (domeProjection of the fitted model): the
     // node must render with this one, not the nominal one.
     Frustum rigFrustum;
-    long confidentPixels = 0;
+    long confidentPixels = 0;    // shown: on the dome and inside the tile
+    long extrapolatedPixels = 0; // of those, more than one cell from any correspondence
 };
 
 // Fits the model, then the residual: each correspondence's dome point minus the fitted
 // model's dome point at its pixel, weighted-averaged into 16x16-pixel cells, empty cells
 // filled from their neighbours, bilinearly upsampled and added to the model's dome point of
 // every projector pixel (kept on the sphere) before the point goes through the eye into the
-// tile. Confidence is 0 off the dome, outside the tile, and in cells more than one cell away
-// from any correspondence (the fill there is an extrapolation nothing measured).
+// tile. Confidence is 0 off the dome and outside the tile. Cells more than one cell away from
+// any correspondence (the camera did not see them) keep the model plus the filled residual and
+// full confidence: the model is physical and holds across the image, and black there would be
+// a dark patch on the screen; extrapolatedPixels counts them.
 // Contract: as domeProjection (a dome wall, tile in range, `initial` at the tile resolution).
 // Errors: those of fitProjectorModel and domeProjection, prefixed with `fitDomeWarp`.
 Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,

@@ -66,6 +66,9 @@ std::vector<glm::dvec3> eyeDirections(const SimMapping& mapping, const glm::dvec
 // Per camera pixel, how many true projectors light its dome point (0 = none, 2+ = overlap).
 std::vector<std::uint8_t> coverage(const SimMapping& mapping);
 
+// Divides each camera pixel lit by n >= 2 projectors by n: the ideal blend (alpha maps that
+// sum to one in linear light), which measured blend maps approach. Contract: sizes match.
+void averageOverlaps(ImageRGBF& view, const std::vector<std::uint8_t>& coverage);
 // sRGB-encoded 8-bit (alpha ignored) <-> linear light 0..255. srgb8FromLinear clamps to
 // 0..255 linear and rounds to nearest; alpha 255.
 ImageRGBF linearFromSrgb8(const ImageRGBA8& image);

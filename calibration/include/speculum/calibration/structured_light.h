@@ -69,6 +69,12 @@ Expected<PatternLayout> patternLayout(const PatternConfig& config);
 // planes come from OpenCV's GrayCodePattern, so its decoder can read the same captures).
 Expected<std::vector<GreyImage>> generatePatterns(const PatternConfig& config);
 
+// Frame `index` of that sequence alone, bit-exact what generatePatterns returns at `index`
+// (computed directly, without OpenCV): a projector shows one frame at a time, so nothing needs
+// the whole sequence in memory (52 frames of 1024x768 are 41 MB as bytes, 164 MB as float).
+// Errors: those of patternLayout, an index outside 0..count-1 (naming generatePattern).
+Expected<GreyImage> generatePattern(const PatternConfig& config, int index);
+
 struct DecodeOptions {
     // White - black below this (DN) is not lit by the projector well enough to decode: with
     // ~1 DN of camera noise a pattern/inverse difference under 8 DN has < 4 sigma of margin.

@@ -25,6 +25,20 @@
 
 namespace speculum::master {
 
+// What made a calibration fail, as speculum-calibrate's exit code (the same codes as
+// speculum-master's).
+enum class CalibrationExit : int {
+    Done = 0,
+    BadInput = 1,        // wall, rig, camera model, camera, secret; decode or fit failed
+    NodesDidNotJoin = 2, // join timeout (the message names the nodes) or the port was taken
+    NodeLost = 3,        // a node lost, refused a pattern or timed out during calibration
+    OutputFailed = 4,    // tables, wall config or report could not be written
+    Stopped = 130,       // SIGINT / SIGTERM (requestStop)
+};
+
+// requestStop() was called since the last session or run started.
+bool stopRequested();
+
 struct CalibrationSessionOptions {
     std::filesystem::path wallFile; // required: the wall the nodes were started with
     int scaleDivisor = 1;           // divide every pixel size (tests, quick runs)
@@ -45,9 +59,10 @@ public:
     // Loads the wall (and the built-in scene every node needs to join), listens on the wall's
     // cluster port and waits for all nodes (join timeout from the wall). Errors name
     // CalibrationSession::open or the master's step that failed (Cluster::join names the nodes
-    // that never came).
+    // that never came); `failure`, if given, says which kind (BadInput, NodesDidNotJoin,
+    // Stopped).
     static Expected<std::unique_ptr<CalibrationSession>>
-    open(const CalibrationSessionOptions& options);
+    open(const CalibrationSessionOptions& options, CalibrationExit* failure = nullptr);
 
     const WallConfig& wall() const; // as the nodes got it (scaled)
     int port() const;
@@ -85,8 +100,13 @@ public:
     // show (tests feed them to a simulated camera).
     std::function<void(int node, const ImageRGBA8& shown)> onReadback;
 
+    // A show failed (a node lost, refused the pattern, timed out, or a stop was requested):
+    // tells a node failure from a camera / decode / fit failure after measureProjectors.
+    bool failed() const { return mFailed; }
+
 private:
     CalibrationSession& mSession;
+    bool mFailed = false;
     int mPeriod;
     int mSteps;
     double mLevel;
@@ -122,7 +142,37 @@ struct RealWallCalibration {
 // camera fails at once), admits the nodes, shows and captures every pattern of every projector,
 // decodes, fits, and writes node<i>.pfm + calibrated-wall.toml into outDir. Errors name
 // calibrateRealWall and the step (the camera's VideoCaptureSource::open/capture, the nodes'
-// Cluster::join, ...).
-Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions& options);
+// Cluster::join, ...); `failure`, if given, gets the kind of failure (the exit code).
+Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions& options,
+                                                CalibrationExit* failure = nullptr);
+
+// speculum-calibrate --through-nodes: the real-wall flow exactly (this process is the master
+// side, the user or a script starts the nodes, PATTERN / PATTERN_DONE as raw projector pixels),
+// but the camera is the wall simulator of `rigFile`, fed with the pixels each node reports it
+// shows (readback). The rig is known, so the report is calibrateSimulatedRig's: accuracy
+// against its true projectors, misregistration, eye views.
+struct ThroughNodesCalibrationOptions {
+    std::filesystem::path wallFile; // a dome wall; the nodes run with the same file
+    std::filesystem::path rigFile;  // deploy/config/sim-rig.toml
+    std::filesystem::path outDir;
+    int scaleDivisor = 1;
+    int phasePeriod = 16;
+    int phaseSteps = 4;
+    // The nodes round level * pattern to 8 bits; the simulator path shows the same level
+    // unrounded.
+    double level = calibration::kSimulatedPatternLevel;
+    int portOverride = -1;
+    std::filesystem::path portFile;
+    bool writeViews = true;
+    std::function<void(const std::string&)> progress; // may be empty
+};
+
+// Loads wall and rig and builds the simulated camera (before waiting for any node, so a bad rig
+// fails at once), admits the nodes, measures every projector, writes what
+// reportSimulatedCalibration writes. Errors name calibrateThroughNodes and the step;
+// `failure` as for calibrateRealWall (a node reporting pixels of the wrong size is NodeLost).
+Expected<calibration::CalibrationReport>
+calibrateThroughNodes(const ThroughNodesCalibrationOptions& options,
+                      CalibrationExit* failure = nullptr);
 
 } // namespace speculum::master

@@ -66,13 +66,18 @@ struct EyeViewResult {
     std::vector<std::string> effects; // effects the composite ran
     EyeViewError nominal;
     std::optional<EyeViewError> calibrated;
+    // The same views with overlaps averaged (the ideal blend a finished wall approaches),
+    // measured over every lit pixel: where two projectors disagree the average ghosts.
+    EyeViewError nominalBlended;
+    std::optional<EyeViewError> calibratedBlended;
     double referenceNonUniform = 0.0; // nonUniformFraction of the reference view
     std::string context; // what was rendered (wall, scene, frame, rig, camera): report()'s head
     // Per-stage wall times, ms.
     double mappingMs = 0.0, tilesMs = 0.0, compositeMs = 0.0, referenceMs = 0.0;
     // sRGB 8-bit images, camera size.
-    ImageRGBA8 reference, nominalView, errorNominal;
-    std::optional<ImageRGBA8> calibratedView, errorCalibrated;
+    ImageRGBA8 reference, nominalView, errorNominal, nominalBlendedView, errorNominalBlended;
+    std::optional<ImageRGBA8> calibratedView, errorCalibrated, calibratedBlendedView,
+        errorCalibratedBlended;
     std::string report() const; // what report.txt holds
 };
 

@@ -1,0 +1,348 @@
+// speculum-calibrate's node paths as a user runs them: the executable is the master side, six
+// speculum-node processes (headless, a 1/8-scale paper dome) join it on an ephemeral port, and
+//   a. --through-nodes --rig: the nodes show the patterns, the rig's simulated camera sees what
+//      they report they showed; the executable's own report against the rig's truth,
+//   b. --camera <PNG sequence> --camera-model: the captures the rig's camera would take of the
+//      nodes' patterns, pre-rendered by the simulator; the tables checked here against the
+//      rig's truth,
+//   c. no node ever comes: exit 2 naming them; a bad rig: exit 1 before any waiting.
+#include "speculum/calibration/calibrate.h"
+#include "speculum/calibration/camera_source.h"
+#include "speculum/calibration/structured_light.h"
+#include "speculum/calibration/wall_sim.h"
+#include "speculum/calibration/warp_lut.h"
+#include "speculum/common/wall.h"
+#include "test_support.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <csignal>
+#include <fcntl.h>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <thread>
+
+extern char** environ;
+
+using namespace speculum;
+using namespace std::chrono_literals;
+
+namespace {
+
+pid_t spawn(const std::vector<std::string>& args, const std::filesystem::path& log,
+            const std::vector<std::string>& extraEnv = {}) {
+    std::vector<char*> argv;
+    for (const auto& a : args) {
+        argv.push_back(const_cast<char*>(a.c_str()));
+    }
+    argv.push_back(nullptr);
+    std::vector<std::string> envStrings;
+    for (char** e = environ; *e; ++e) {
+        envStrings.emplace_back(*e);
+    }
+    envStrings.insert(envStrings.end(), extraEnv.begin(), extraEnv.end());
+    std::vector<char*> envp;
+    for (auto& e : envStrings) {
+        envp.push_back(e.data());
+    }
+    envp.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&actions, 1, 2);
+    pid_t pid = -1;
+    int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), envp.data());
+    posix_spawn_file_actions_destroy(&actions);
+    return rc == 0 ? pid : -1;
+}
+
+// Exit status, or -1 (after SIGKILL) when it ran past `timeout`.
+int waitFor(pid_t pid, std::chrono::seconds timeout) {
+    auto deadline = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+        int status = 0;
+        if (waitpid(pid, &status, WNOHANG) == pid) {
+            return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+        }
+        if (std::chrono::steady_clock::now() > deadline) {
+            kill(pid, SIGKILL);
+            waitpid(pid, &status, 0);
+            return -1;
+        }
+        std::this_thread::sleep_for(20ms);
+    }
+}
+
+std::string slurp(const std::filesystem::path& p) {
+    std::ifstream in(p);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+// Noise-free geometric rig: pose error and lens distortion only, so the accuracy targets are
+// the noise-free ones. A 512^2 camera keeps a case well under 40 s on two cores.
+const char* kRig = "[rig]\nseed = 11\n[camera]\nwidth = 512\nheight = 512\nfov_deg = 150.0\n"
+                   "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
+                   "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n";
+constexpr int kScale = 8;
+// The nominal projector models are 1.1-2.3 px off this rig's truth; the calibrated tables must
+// be within the noise-free target.
+constexpr double kMaxWarpRmsPx = 0.1;
+
+struct TestWall {
+    std::filesystem::path dir;
+    std::filesystem::path wallFile; // the full-size paper dome with this test's secret
+    std::filesystem::path rigFile;
+    WallConfig scaled; // as the nodes get it (--scale 8)
+};
+
+TestWall makeSetup(const std::string& name, int joinTimeoutMs) {
+    TestWall s;
+    s.dir = test::outputDir(name);
+    std::filesystem::remove_all(s.dir / "out");
+    std::ofstream(s.dir / "cluster.secret") << "cluster-calibrate-exe-test-secret-0123456789\n";
+    auto dome = loadWallConfig(test::sourceDir() / "deploy" / "config" / "paper-dome.toml");
+    SPECULUM_CHECK(dome.ok()) << dome.error().message;
+    WallConfig wall = dome.value();
+    wall.cluster.secretFile = s.dir / "cluster.secret";
+    wall.cluster.joinTimeoutMs = joinTimeoutMs;
+    wall.cluster.frameTimeoutMs = 30000;
+    s.wallFile = s.dir / "wall.toml";
+    std::ofstream(s.wallFile) << wallConfigToToml(wall);
+    s.rigFile = s.dir / "rig.toml";
+    std::ofstream(s.rigFile) << kRig;
+    s.scaled = wall.scaledDown(kScale);
+    return s;
+}
+
+struct RunResult {
+    int rc = -1;
+    std::string log;
+    double seconds = 0.0;
+};
+
+// The executable with `args` (it listens on an ephemeral port), then `nodes` node processes
+// joining it; waits for all of them. Every node must exit 0 (the executable says BYE).
+RunResult runWithNodes(const TestWall& s, std::vector<std::string> args, int nodes) {
+    const auto portFile = s.dir / "port";
+    std::filesystem::remove(portFile);
+    args.insert(args.begin(), SPECULUM_CALIBRATE_EXE);
+    for (const char* a : {"--port", "0", "--port-file"}) {
+        args.emplace_back(a);
+    }
+    args.push_back(portFile.string());
+    const auto t0 = std::chrono::steady_clock::now();
+    const pid_t exe = spawn(args, s.dir / "calibrate.log");
+    EXPECT_GT(exe, 0);
+    std::vector<pid_t> pids;
+    if (nodes > 0) {
+        int port = 0;
+        for (int i = 0; i < 3000 && port == 0; ++i) {
+            std::ifstream in(portFile);
+            in >> port;
+            if (port == 0) {
+                std::this_thread::sleep_for(20ms);
+            }
+        }
+        EXPECT_GT(port, 0) << "the executable wrote no port";
+        for (int id = 0; id < nodes && port > 0; ++id) {
+            pids.push_back(
+                spawn({SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall", s.wallFile.string(),
+                       "--master", "127.0.0.1:" + std::to_string(port)},
+                      s.dir / ("node" + std::to_string(id) + ".log"), {"LP_NUM_THREADS=1"}));
+        }
+    }
+    RunResult r;
+    r.rc = waitFor(exe, 180s);
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    r.log = slurp(s.dir / "calibrate.log");
+    for (size_t id = 0; id < pids.size(); ++id) {
+        EXPECT_EQ(waitFor(pids[id], 30s), 0)
+            << "node " << id << ":\n"
+            << slurp(s.dir / ("node" + std::to_string(id) + ".log"));
+    }
+    return r;
+}
+
+calibration::SimRig loadTestRig(const TestWall& s) {
+    auto rig = calibration::loadRig(s.rigFile, s.scaled);
+    SPECULUM_CHECK(rig.ok()) << rig.error().message;
+    return rig.value();
+}
+
+// Every table the executable wrote, against the rig's truth; the calibrated wall loads and
+// names them.
+void expectTablesMatchTruth(const TestWall& s, const calibration::SimRig& rig,
+                            const std::string& path) {
+    const auto out = s.dir / "out";
+    auto calibrated = loadWallConfig(out / "calibrated-wall.toml");
+    ASSERT_TRUE(calibrated) << calibrated.error().message;
+    ASSERT_EQ(calibrated->nodeCount(), 6);
+    EXPECT_EQ(calibrated->tileWidth, 128);
+    std::cout << path << ": projector | warp RMS / max px | nominal RMS px | compared px\n";
+    for (int id = 0; id < 6; ++id) {
+        const auto& pc = calibrated->projectors.at(static_cast<size_t>(id));
+        EXPECT_EQ(pc.calibration, "node" + std::to_string(id) + ".pfm");
+        auto table = calibration::readPfm(calibrated->resolve(pc.calibration));
+        ASSERT_TRUE(table) << table.error().message;
+        ASSERT_EQ(table->width, 128);
+        ASSERT_EQ(table->height, 96);
+        calibration::ProjectorReport r;
+        ASSERT_TRUE(calibration::compareWithTruth(s.scaled, rig, id, table.value(), r));
+        std::cout << path << ": " << id << " | " << r.warpRmsPx << " / " << r.warpMaxPx << " | "
+                  << r.nominalRmsPx << " | " << r.comparedPixels << "\n";
+        EXPECT_LE(r.warpRmsPx, kMaxWarpRmsPx) << path << ", projector " << id;
+        // Half a projector pixel: the worst pixel of a noise-free decode (CalibrateTest).
+        EXPECT_LE(r.warpMaxPx, 0.5) << path << ", projector " << id;
+        // The comparison covers most of the projector (its image mostly on the dome).
+        EXPECT_GT(r.comparedPixels, 128 * 96 / 2) << path << ", projector " << id;
+        // The rig really is off nominal (0.95-1.7 px RMS at this seed), so a table that merely
+        // reproduced the nominal warp would fail above.
+        EXPECT_GT(r.nominalRmsPx, 0.5) << path << ", projector " << id;
+    }
+}
+
+std::string cameraToml(const ProjectorModel& c) {
+    std::ostringstream s;
+    s.precision(17);
+    const Intrinsics& in = c.intrinsics();
+    const Distortion& d = c.distortion();
+    const glm::dmat3& r = c.pose().rotation;
+    s << "[camera]\nwidth = " << in.width << "\nheight = " << in.height << "\nfx = " << in.fx
+      << "\nfy = " << in.fy << "\ncx = " << in.cx << "\ncy = " << in.cy << "\nk1 = " << d.k1
+      << "\nk2 = " << d.k2 << "\np1 = " << d.p1 << "\np2 = " << d.p2 << "\nposition = ["
+      << c.pose().position.x << ", " << c.pose().position.y << ", " << c.pose().position.z
+      << "]\nrotation = [";
+    // Rows of the world -> camera rotation: the camera's x, y, z in rig space.
+    for (int i = 0; i < 3; ++i) {
+        s << (i ? ", " : "") << "[" << r[0][i] << ", " << r[1][i] << ", " << r[2][i] << "]";
+    }
+    s << "]\n";
+    return s.str();
+}
+
+} // namespace
+
+TEST(ClusterCalibrateExeGLTest, ThroughNodesWithTheSimulatedCamera) {
+    const TestWall s = makeSetup("ClusterCalibrateExeGLTest-through", 60000);
+    const RunResult run =
+        runWithNodes(s,
+                     {"--wall", s.wallFile.string(), "--through-nodes", "--rig", s.rigFile.string(),
+                      "--out", (s.dir / "out").string(), "--scale", std::to_string(kScale)},
+                     6);
+    std::cout << "--through-nodes: exit " << run.rc << " after " << run.seconds << " s\n";
+    ASSERT_EQ(run.rc, 0) << run.log;
+    EXPECT_NE(run.log.find("all nodes joined"), std::string::npos) << run.log;
+    for (int id = 0; id < 6; ++id) {
+        EXPECT_TRUE(
+            std::filesystem::exists(s.dir / "out" / ("node" + std::to_string(id) + ".pfm")));
+        const std::string nodeLog = slurp(s.dir / ("node" + std::to_string(id) + ".log"));
+        EXPECT_NE(nodeLog.find("warp bypassed"), std::string::npos) << nodeLog;
+    }
+    // The executable's own report (stdout and report.txt): one row per projector whose
+    // calibrated warp RMS is within the target.
+    const std::string report = slurp(s.dir / "out" / "report.txt");
+    std::cout << report;
+    int rows = 0;
+    std::istringstream lines(report);
+    for (std::string line; std::getline(lines, line);) {
+        std::vector<std::string> cells;
+        std::istringstream cellStream(line);
+        for (std::string c; std::getline(cellStream, c, '|');) {
+            cells.push_back(c);
+        }
+        // id | correspondences | fit | calibrated | nominal | compared | extrapolated
+        if (cells.size() != 7 || cells[0].find("projector") != std::string::npos) {
+            continue;
+        }
+        const double rms = std::stod(cells[3].substr(0, cells[3].find('/')));
+        EXPECT_LE(rms, kMaxWarpRmsPx) << line;
+        ++rows;
+    }
+    EXPECT_EQ(rows, 6) << report;
+    EXPECT_NE(run.log.find("misregistration"), std::string::npos) << run.log;
+    expectTablesMatchTruth(s, loadTestRig(s), "through-nodes");
+}
+
+TEST(ClusterCalibrateExeGLTest, RealCameraPathFromAPngSequence) {
+    const TestWall s = makeSetup("ClusterCalibrateExeGLTest-camera", 60000);
+    const calibration::SimRig rig = loadTestRig(s);
+    const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
+    // What the camera sees: projector id showing frame k exactly as a node shows it at the
+    // executable's default level (round(0.8 * value), 8 bits), every other projector black, in
+    // the order measureProjectors asks for them.
+    const calibration::PatternConfig config{s.scaled.tileWidth, s.scaled.tileHeight, 16, 4};
+    auto layout = calibration::patternLayout(config);
+    ASSERT_TRUE(layout);
+    calibration::SimulatedCameraSource camera(rig, mapping);
+    const calibration::GreyImage black{
+        config.projectorWidth, config.projectorHeight,
+        std::vector<float>(static_cast<size_t>(config.projectorWidth * config.projectorHeight))};
+    const auto caps = s.dir / "caps";
+    std::filesystem::remove_all(caps);
+    std::filesystem::create_directories(caps);
+    int frame = 0;
+    for (int id = 0; id < 6; ++id) {
+        if (id > 0) {
+            camera.setProjectorImage(id - 1, black);
+        }
+        for (int k = 0; k < layout->count(); ++k) {
+            auto pattern = calibration::generatePattern(config, k);
+            ASSERT_TRUE(pattern) << pattern.error().message;
+            for (float& v : pattern->pixels) {
+                v = static_cast<float>(std::lround(calibration::kSimulatedPatternLevel * v));
+            }
+            camera.setProjectorImage(id, std::move(pattern.value()));
+            auto capture = camera.capture();
+            ASSERT_TRUE(capture) << capture.error().message;
+            // One file at a time (writeCaptureSequence numbers from 0), renamed into place:
+            // the whole sequence never sits in memory.
+            ASSERT_TRUE(
+                calibration::writeCaptureSequence({capture.value()}, caps / "one_%04d.png"));
+            char name[32];
+            std::snprintf(name, sizeof name, "cap_%04d.png", frame++);
+            std::filesystem::rename(caps / "one_0000.png", caps / name);
+        }
+    }
+    std::ofstream(s.dir / "camera.toml") << cameraToml(rig.camera);
+    const RunResult run = runWithNodes(
+        s,
+        {"--wall", s.wallFile.string(), "--camera", (caps / "cap_%04d.png").string(),
+         "--camera-model", (s.dir / "camera.toml").string(), "--out", (s.dir / "out").string(),
+         "--scale", std::to_string(kScale), "--settle-ms", "0", "--drop-frames", "0"},
+        6);
+    std::cout << "--camera (PNG sequence of " << frame << " frames): exit " << run.rc << " after "
+              << run.seconds << " s\n";
+    ASSERT_EQ(run.rc, 0) << run.log;
+    EXPECT_NE(run.log.find("image sequence"), std::string::npos) << run.log;
+    expectTablesMatchTruth(s, rig, "camera");
+}
+
+TEST(ClusterCalibrateExeGLTest, NodesThatNeverComeExitTwoNamingThem) {
+    const TestWall s = makeSetup("ClusterCalibrateExeGLTest-nojoin", 1500);
+    const RunResult run =
+        runWithNodes(s,
+                     {"--wall", s.wallFile.string(), "--through-nodes", "--rig", s.rigFile.string(),
+                      "--out", (s.dir / "out").string(), "--scale", std::to_string(kScale)},
+                     0);
+    EXPECT_EQ(run.rc, 2) << run.log;
+    EXPECT_NE(run.log.find("Cluster::join: timed out after 1500 ms"), std::string::npos) << run.log;
+    EXPECT_NE(run.log.find("never connected: 0, 1, 2, 3, 4, 5"), std::string::npos) << run.log;
+    EXPECT_FALSE(std::filesystem::exists(s.dir / "out" / "calibrated-wall.toml"));
+
+    // A rig that does not exist is bad input: exit 1 at once, naming the file, no waiting.
+    const RunResult bad =
+        runWithNodes(s,
+                     {"--wall", s.wallFile.string(), "--through-nodes", "--rig",
+                      (s.dir / "missing-rig.toml").string(), "--out", (s.dir / "out").string(),
+                      "--scale", std::to_string(kScale)},
+                     0);
+    EXPECT_EQ(bad.rc, 1) << bad.log;
+    EXPECT_NE(bad.log.find("calibrateThroughNodes"), std::string::npos) << bad.log;
+    EXPECT_NE(bad.log.find("missing-rig.toml"), std::string::npos) << bad.log;
+    EXPECT_LT(bad.seconds, 1.5) << "waited for nodes before checking the rig";
+}
