@@ -24,6 +24,23 @@ void handleSignals() {
     std::signal(SIGPIPE, SIG_IGN);
 }
 
+// A path through the nodes: Ctrl-C stops it cleanly (the nodes get BYE), a failure prints its
+// message and exits with its kind's code, a success prints the result.
+template <class Options, class Result, class Print>
+int runNodePath(speculum::Expected<Result> (*run)(const Options&,
+                                                  speculum::master::CalibrationExit*),
+                const Options& options, Print print) {
+    handleSignals();
+    auto failure = speculum::master::CalibrationExit::BadInput;
+    auto result = run(options, &failure);
+    if (!result) {
+        std::cerr << result.error().message << "\n";
+        return exitCode(failure);
+    }
+    print(result.value());
+    return 0;
+}
+
 } // namespace
 
 int main(int argc, char** argv) {
@@ -81,53 +98,31 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(0, 65535));
     app.add_option("--port-file", real.portFile, "Node paths: write the listening port here");
     CLI11_PARSE(app, argc, argv);
-    auto progress = [](const std::string& line) { std::cerr << "calibrate: " << line << "\n"; };
+    opt.progress = [](const std::string& line) { std::cerr << "calibrate: " << line << "\n"; };
+    auto printReport = [](const speculum::calibration::CalibrationReport& report) {
+        std::cout << report.table() << "calibrated wall: " << report.wallFile.string() << "\n";
+    };
     if (throughNodes) {
         speculum::master::ThroughNodesCalibrationOptions tn;
-        tn.wallFile = opt.wallFile;
-        tn.rigFile = opt.rigFile;
-        tn.outDir = opt.outDir;
-        tn.scaleDivisor = opt.scaleDivisor;
-        tn.phasePeriod = opt.phasePeriod;
-        tn.phaseSteps = opt.phaseSteps;
+        static_cast<speculum::calibration::CalibrateOptions&>(tn) = opt;
         if (!level->empty()) {
             tn.level = real.level;
         }
         tn.portOverride = real.portOverride;
         tn.portFile = real.portFile;
-        tn.progress = progress;
-        handleSignals();
-        CalibrationExit failure = CalibrationExit::BadInput;
-        auto report = speculum::master::calibrateThroughNodes(tn, &failure);
-        if (!report) {
-            std::cerr << report.error().message << "\n";
-            return exitCode(failure);
-        }
-        std::cout << report->table() << "calibrated wall: " << report->wallFile.string() << "\n";
-        return 0;
+        return runNodePath(speculum::master::calibrateThroughNodes, tn, printReport);
     }
     if (!camera->empty()) {
-        real.wallFile = opt.wallFile;
-        real.outDir = opt.outDir;
-        real.scaleDivisor = opt.scaleDivisor;
-        real.phasePeriod = opt.phasePeriod;
-        real.phaseSteps = opt.phaseSteps;
+        static_cast<speculum::calibration::CalibrationRunOptions&>(real) = opt;
         real.settle = std::chrono::milliseconds(settleMs);
-        real.progress = progress;
-        handleSignals();
-        CalibrationExit failure = CalibrationExit::BadInput;
-        auto result = speculum::master::calibrateRealWall(real, &failure);
-        if (!result) {
-            std::cerr << result.error().message << "\n";
-            return exitCode(failure);
-        }
-        std::cout << "projector | correspondences | fit RMS px | table\n";
-        for (const auto& p : result->projectors) {
-            std::cout << p.id << " | " << p.correspondences << " | " << p.fitRmsPx << " | node"
-                      << p.id << ".pfm\n";
-        }
-        std::cout << "calibrated wall: " << result->wallFile.string() << "\n";
-        return 0;
+        return runNodePath(speculum::master::calibrateRealWall, real, [](const auto& result) {
+            std::cout << "projector | correspondences | fit RMS px | table\n";
+            for (const auto& p : result.projectors) {
+                std::cout << p.id << " | " << p.correspondences << " | " << p.fitRmsPx << " | node"
+                          << p.id << ".pfm\n";
+            }
+            std::cout << "calibrated wall: " << result.wallFile.string() << "\n";
+        });
     }
     if (rig->empty()) {
         std::cerr << "speculum-calibrate: give --rig FILE (simulated rig), --through-nodes --rig "
@@ -135,12 +130,11 @@ int main(int argc, char** argv) {
                      "wall)\n";
         return 1;
     }
-    opt.progress = progress;
     auto report = speculum::calibration::calibrateSimulatedRig(opt);
     if (!report) {
         std::cerr << report.error().message << "\n";
         return 1;
     }
-    std::cout << report->table() << "calibrated wall: " << report->wallFile.string() << "\n";
+    printReport(report.value());
     return 0;
 }

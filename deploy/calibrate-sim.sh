@@ -14,6 +14,8 @@
 # Then: deploy/simulate.sh --wall out/calib/calibrated-wall.toml --scale S
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+# shellcheck source=SCRIPTDIR/lib/cluster.sh
+. "$ROOT/deploy/lib/cluster.sh"
 SCALE=4
 RIG="$ROOT/deploy/config/sim-rig.toml"
 WALL="$ROOT/deploy/config/paper-dome.toml"
@@ -49,48 +51,18 @@ fi
 CALIBRATE="$BUILD/calibration/speculum-calibrate"
 
 if [ "$THROUGH_NODES" = 1 ]; then
-    # As deploy/simulate.sh: the secret lives in the file the wall config names; make one if
-    # this wall has none yet.
-    MASTER_EXE="$BUILD/master/speculum-master"
-    SECRET_FILE=$("$MASTER_EXE" --wall "$WALL" --query secret-file)
-    NODES=$("$MASTER_EXE" --wall "$WALL" --query nodes)
-    if [ ! -s "$SECRET_FILE" ]; then
-        umask 077
-        openssl rand -hex 32 > "$SECRET_FILE"
-        echo "calibrate-sim.sh: created cluster secret $SECRET_FILE"
-    fi
+    # As deploy/simulate.sh (deploy/lib/cluster.sh): the cluster secret, the nodes, cleanup.
+    cluster_secret calibrate-sim.sh "$BUILD/master/speculum-master" "$WALL"
     mkdir -p "$OUT"
-    PORT_FILE=$(mktemp)
-    rm -f "$PORT_FILE"
-    PIDS=()
-    cleanup() {
-        for pid in "${PIDS[@]}"; do kill "$pid" 2>/dev/null || true; done
-        wait 2>/dev/null || true
-        rm -f "$PORT_FILE"
-    }
-    trap cleanup EXIT
-    trap 'echo "calibrate-sim.sh: interrupted, stopping the calibration" >&2; exit 130' INT TERM
-    "$CALIBRATE" --wall "$WALL" --through-nodes --rig "$RIG" --scale "$SCALE" --out "$OUT" \
-        --port 0 --port-file "$PORT_FILE" &
-    CAL=$!
-    PIDS+=("$CAL")
+    cluster_traps "calibrate-sim.sh: interrupted, stopping the calibration"
     # The rig's camera mapping is built before it listens: allow for a large camera.
-    for _ in $(seq 1200); do [ -s "$PORT_FILE" ] && break; kill -0 "$CAL" 2>/dev/null || break; sleep 0.1; done
-    if [ ! -s "$PORT_FILE" ]; then
-        set +e; wait "$CAL"; RC=$?; set -e
+    if ! cluster_listen 1200 "$CALIBRATE" --wall "$WALL" --through-nodes --rig "$RIG" \
+        --scale "$SCALE" --out "$OUT" --port 0 --port-file "$PORT_FILE"; then
         echo "calibrate-sim.sh: speculum-calibrate did not start listening (exit $RC)" >&2
         exit 1
     fi
-    PORT=$(cat "$PORT_FILE")
-    for id in $(seq 0 $((NODES - 1))); do
-        LP_NUM_THREADS="$THREADS" "$BUILD/renderer-node/speculum-node" --id "$id" \
-            --wall "$WALL" --master "127.0.0.1:$PORT" &
-        PIDS+=("$!")
-    done
-    set +e
-    wait "$CAL"
-    RC=$?
-    set -e
+    cluster_start_nodes "$BUILD" "$WALL" "$THREADS"
+    cluster_wait "$LISTENER"
     if [ "$RC" != 0 ]; then
         echo "calibrate-sim.sh: speculum-calibrate --through-nodes failed (exit $RC)" >&2
         exit "$RC"

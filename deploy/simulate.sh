@@ -10,6 +10,8 @@
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+# shellcheck source=SCRIPTDIR/lib/cluster.sh
+. "$ROOT/deploy/lib/cluster.sh"
 FRAMES=10
 SCALE=1
 SCENE=""
@@ -42,53 +44,24 @@ fi
 cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
 cmake --build "$BUILD" --target speculum-master speculum-node
 
-# The secret lives in the file the wall config names; make one if this wall has none yet.
 MASTER_EXE="$BUILD/master/speculum-master"
-SECRET_FILE=$("$MASTER_EXE" --wall "$WALL" --query secret-file)
-NODES=$("$MASTER_EXE" --wall "$WALL" --query nodes)
-if [ ! -s "$SECRET_FILE" ]; then
-    umask 077
-    openssl rand -hex 32 > "$SECRET_FILE"
-    echo "simulate.sh: created cluster secret $SECRET_FILE"
-fi
+cluster_secret simulate.sh "$MASTER_EXE" "$WALL"
 
 mkdir -p "$OUT"
 # A dome run writes no wall.png and a planar run no eye-view.png: never leave an old one
 # looking current.
 rm -f "$OUT/wall.png" "$OUT/eye-view.png"
-PORT_FILE=$(mktemp)
-rm -f "$PORT_FILE"
-PIDS=()
-cleanup() {
-    for pid in "${PIDS[@]}"; do kill "$pid" 2>/dev/null || true; done
-    wait 2>/dev/null || true
-    rm -f "$PORT_FILE"
-}
-trap cleanup EXIT
-trap 'echo "simulate.sh: interrupted, stopping the cluster" >&2; exit 130' INT TERM
+cluster_traps "simulate.sh: interrupted, stopping the cluster"
 
 SCENE_ARGS=()
 [ -n "$SCENE" ] && SCENE_ARGS=(--scene "$SCENE")
-"$MASTER_EXE" --wall "$WALL" "${SCENE_ARGS[@]}" --frames "$FRAMES" \
-    --scale "$SCALE" --out "$OUT" --port 0 --port-file "$PORT_FILE" "${MASTER_ARGS[@]}" &
-MASTER=$!
-PIDS+=("$MASTER")
-for _ in $(seq 100); do [ -s "$PORT_FILE" ] && break; kill -0 "$MASTER" 2>/dev/null || break; sleep 0.1; done
-if [ ! -s "$PORT_FILE" ]; then
-    wait "$MASTER" || true
+if ! cluster_listen 100 "$MASTER_EXE" --wall "$WALL" "${SCENE_ARGS[@]}" --frames "$FRAMES" \
+    --scale "$SCALE" --out "$OUT" --port 0 --port-file "$PORT_FILE" "${MASTER_ARGS[@]}"; then
     echo "simulate.sh: the master did not start listening" >&2
     exit 1
 fi
-PORT=$(cat "$PORT_FILE")
-for id in $(seq 0 $((NODES - 1))); do
-    LP_NUM_THREADS="$THREADS" "$BUILD/renderer-node/speculum-node" --id "$id" --wall "$WALL" \
-        --master "127.0.0.1:$PORT" --cache-dir "$OUT/cache/node$id" &
-    PIDS+=("$!")
-done
-set +e
-wait "$MASTER"
-RC=$?
-set -e
+cluster_start_nodes "$BUILD" "$WALL" "$THREADS" "$OUT/cache"
+cluster_wait "$LISTENER"
 if [ "$RC" = 0 ]; then
     WROTE="$OUT/tiles/, $OUT/stats.txt"
     [ -f "$OUT/wall.png" ] && WROTE="$OUT/wall.png, $WROTE"

@@ -2,8 +2,7 @@ file(GLOB SPECULUM_NODE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/sr
 speculum_module(node
     SOURCES ${SPECULUM_NODE_SOURCES}
     PUBLIC_DEPS speculum::common speculum::protocol speculum::calibration
-    PRIVATE_DEPS speculum::shaders PkgConfig::EPOXY OpenGL::EGL glfw spdlog::spdlog
-                 tomlplusplus::tomlplusplus)
+    PRIVATE_DEPS speculum::shaders PkgConfig::EPOXY OpenGL::EGL glfw spdlog::spdlog)
 
 add_executable(speculum-node main.cpp)
 target_link_libraries(speculum-node PRIVATE speculum::node CLI11::CLI11 spdlog::spdlog)

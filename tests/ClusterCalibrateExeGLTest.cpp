@@ -18,70 +18,14 @@
 
 #include <algorithm>
 #include <cmath>
-#include <csignal>
-#include <fcntl.h>
 #include <fstream>
 #include <iostream>
 #include <sstream>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <thread>
-
-extern char** environ;
 
 using namespace speculum;
 using namespace std::chrono_literals;
 
 namespace {
-
-pid_t spawn(const std::vector<std::string>& args, const std::filesystem::path& log,
-            const std::vector<std::string>& extraEnv = {}) {
-    std::vector<char*> argv;
-    for (const auto& a : args) {
-        argv.push_back(const_cast<char*>(a.c_str()));
-    }
-    argv.push_back(nullptr);
-    std::vector<std::string> envStrings;
-    for (char** e = environ; *e; ++e) {
-        envStrings.emplace_back(*e);
-    }
-    envStrings.insert(envStrings.end(), extraEnv.begin(), extraEnv.end());
-    std::vector<char*> envp;
-    for (auto& e : envStrings) {
-        envp.push_back(e.data());
-    }
-    envp.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_adddup2(&actions, 1, 2);
-    pid_t pid = -1;
-    int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), envp.data());
-    posix_spawn_file_actions_destroy(&actions);
-    return rc == 0 ? pid : -1;
-}
-
-// Exit status, or -1 (after SIGKILL) when it ran past `timeout`.
-int waitFor(pid_t pid, std::chrono::seconds timeout) {
-    auto deadline = std::chrono::steady_clock::now() + timeout;
-    for (;;) {
-        int status = 0;
-        if (waitpid(pid, &status, WNOHANG) == pid) {
-            return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-        }
-        if (std::chrono::steady_clock::now() > deadline) {
-            kill(pid, SIGKILL);
-            waitpid(pid, &status, 0);
-            return -1;
-        }
-        std::this_thread::sleep_for(20ms);
-    }
-}
-
-std::string slurp(const std::filesystem::path& p) {
-    std::ifstream in(p);
-    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
 
 // Noise-free geometric rig: pose error and lens distortion only, so the accuracy targets are
 // the noise-free ones. A 512^2 camera keeps a case well under 40 s on two cores.
@@ -136,36 +80,31 @@ RunResult runWithNodes(const TestWall& s, std::vector<std::string> args, int nod
     }
     args.push_back(portFile.string());
     const auto t0 = std::chrono::steady_clock::now();
-    const pid_t exe = spawn(args, s.dir / "calibrate.log");
+    const pid_t exe = test::spawn(args, s.dir / "calibrate.log");
     EXPECT_GT(exe, 0);
     std::vector<pid_t> pids;
     if (nodes > 0) {
-        int port = 0;
-        for (int i = 0; i < 3000 && port == 0; ++i) {
-            std::ifstream in(portFile);
-            in >> port;
-            if (port == 0) {
-                std::this_thread::sleep_for(20ms);
-            }
-        }
+        const int port = test::waitForPortFile(portFile, 60s);
         EXPECT_GT(port, 0) << "the executable wrote no port";
-        for (int id = 0; id < nodes && port > 0; ++id) {
-            pids.push_back(
-                spawn({SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall", s.wallFile.string(),
-                       "--master", "127.0.0.1:" + std::to_string(port)},
-                      s.dir / ("node" + std::to_string(id) + ".log"), {"LP_NUM_THREADS=1"}));
+        if (port > 0) {
+            pids = test::startNodes(s.wallFile, port, s.dir, nodes);
         }
     }
     RunResult r;
-    r.rc = waitFor(exe, 180s);
+    r.rc = test::waitFor(exe, 180s);
     r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    r.log = slurp(s.dir / "calibrate.log");
-    for (size_t id = 0; id < pids.size(); ++id) {
-        EXPECT_EQ(waitFor(pids[id], 30s), 0)
-            << "node " << id << ":\n"
-            << slurp(s.dir / ("node" + std::to_string(id) + ".log"));
-    }
+    r.log = test::slurp(s.dir / "calibrate.log");
+    test::expectNodesExitZero(pids, s.dir, 30s);
     return r;
+}
+
+// speculum-calibrate --through-nodes on this test's wall with `rigFile`, writing into dir/out.
+RunResult runThroughNodes(const TestWall& s, const std::filesystem::path& rigFile, int nodes) {
+    return runWithNodes(s,
+                        {"--wall", s.wallFile.string(), "--through-nodes", "--rig",
+                         rigFile.string(), "--out", (s.dir / "out").string(), "--scale",
+                         std::to_string(kScale)},
+                        nodes);
 }
 
 calibration::SimRig loadTestRig(const TestWall& s) {
@@ -229,23 +168,19 @@ std::string cameraToml(const ProjectorModel& c) {
 
 TEST(ClusterCalibrateExeGLTest, ThroughNodesWithTheSimulatedCamera) {
     const TestWall s = makeSetup("ClusterCalibrateExeGLTest-through", 60000);
-    const RunResult run =
-        runWithNodes(s,
-                     {"--wall", s.wallFile.string(), "--through-nodes", "--rig", s.rigFile.string(),
-                      "--out", (s.dir / "out").string(), "--scale", std::to_string(kScale)},
-                     6);
+    const RunResult run = runThroughNodes(s, s.rigFile, 6);
     std::cout << "--through-nodes: exit " << run.rc << " after " << run.seconds << " s\n";
     ASSERT_EQ(run.rc, 0) << run.log;
     EXPECT_NE(run.log.find("all nodes joined"), std::string::npos) << run.log;
     for (int id = 0; id < 6; ++id) {
         EXPECT_TRUE(
             std::filesystem::exists(s.dir / "out" / ("node" + std::to_string(id) + ".pfm")));
-        const std::string nodeLog = slurp(s.dir / ("node" + std::to_string(id) + ".log"));
+        const std::string nodeLog = test::slurp(test::nodeLog(s.dir, id));
         EXPECT_NE(nodeLog.find("warp bypassed"), std::string::npos) << nodeLog;
     }
     // The executable's own report (stdout and report.txt): one row per projector whose
     // calibrated warp RMS is within the target.
-    const std::string report = slurp(s.dir / "out" / "report.txt");
+    const std::string report = test::slurp(s.dir / "out" / "report.txt");
     std::cout << report;
     int rows = 0;
     std::istringstream lines(report);
@@ -324,23 +259,14 @@ TEST(ClusterCalibrateExeGLTest, RealCameraPathFromAPngSequence) {
 
 TEST(ClusterCalibrateExeGLTest, NodesThatNeverComeExitTwoNamingThem) {
     const TestWall s = makeSetup("ClusterCalibrateExeGLTest-nojoin", 1500);
-    const RunResult run =
-        runWithNodes(s,
-                     {"--wall", s.wallFile.string(), "--through-nodes", "--rig", s.rigFile.string(),
-                      "--out", (s.dir / "out").string(), "--scale", std::to_string(kScale)},
-                     0);
+    const RunResult run = runThroughNodes(s, s.rigFile, 0);
     EXPECT_EQ(run.rc, 2) << run.log;
     EXPECT_NE(run.log.find("Cluster::join: timed out after 1500 ms"), std::string::npos) << run.log;
     EXPECT_NE(run.log.find("never connected: 0, 1, 2, 3, 4, 5"), std::string::npos) << run.log;
     EXPECT_FALSE(std::filesystem::exists(s.dir / "out" / "calibrated-wall.toml"));
 
     // A rig that does not exist is bad input: exit 1 at once, naming the file, no waiting.
-    const RunResult bad =
-        runWithNodes(s,
-                     {"--wall", s.wallFile.string(), "--through-nodes", "--rig",
-                      (s.dir / "missing-rig.toml").string(), "--out", (s.dir / "out").string(),
-                      "--scale", std::to_string(kScale)},
-                     0);
+    const RunResult bad = runThroughNodes(s, s.dir / "missing-rig.toml", 0);
     EXPECT_EQ(bad.rc, 1) << bad.log;
     EXPECT_NE(bad.log.find("calibrateThroughNodes"), std::string::npos) << bad.log;
     EXPECT_NE(bad.log.find("missing-rig.toml"), std::string::npos) << bad.log;

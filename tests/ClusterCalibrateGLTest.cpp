@@ -16,68 +16,14 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <csignal>
-#include <fcntl.h>
 #include <fstream>
 #include <iostream>
-#include <spawn.h>
-#include <sys/wait.h>
 #include <thread>
-
-extern char** environ;
 
 using namespace speculum;
 using namespace std::chrono_literals;
 
 namespace {
-
-pid_t spawn(const std::vector<std::string>& args, const std::filesystem::path& log,
-            const std::vector<std::string>& extraEnv = {}) {
-    std::vector<char*> argv;
-    for (const auto& a : args) {
-        argv.push_back(const_cast<char*>(a.c_str()));
-    }
-    argv.push_back(nullptr);
-    std::vector<std::string> envStrings;
-    for (char** e = environ; *e; ++e) {
-        envStrings.emplace_back(*e);
-    }
-    envStrings.insert(envStrings.end(), extraEnv.begin(), extraEnv.end());
-    std::vector<char*> envp;
-    for (auto& e : envStrings) {
-        envp.push_back(e.data());
-    }
-    envp.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_adddup2(&actions, 1, 2);
-    pid_t pid = -1;
-    int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), envp.data());
-    posix_spawn_file_actions_destroy(&actions);
-    return rc == 0 ? pid : -1;
-}
-
-int waitFor(pid_t pid, std::chrono::seconds timeout) {
-    auto deadline = std::chrono::steady_clock::now() + timeout;
-    for (;;) {
-        int status = 0;
-        if (waitpid(pid, &status, WNOHANG) == pid) {
-            return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-        }
-        if (std::chrono::steady_clock::now() > deadline) {
-            kill(pid, SIGKILL);
-            waitpid(pid, &status, 0);
-            return -1;
-        }
-        std::this_thread::sleep_for(20ms);
-    }
-}
-
-std::string slurp(const std::filesystem::path& p) {
-    std::ifstream in(p);
-    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
 
 const char* kRig = "[rig]\nseed = 7\n[camera]\nwidth = 768\nheight = 768\nfov_deg = 150.0\n"
                    "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
@@ -108,17 +54,8 @@ protected:
         std::ofstream(sWallFile) << wallConfigToToml(wall);
         std::filesystem::remove(sDir / "port");
         std::thread nodes([] {
-            int port = 0;
-            for (int i = 0; i < 1000 && port == 0; ++i) {
-                std::ifstream in(sDir / "port");
-                in >> port;
-                std::this_thread::sleep_for(20ms);
-            }
-            for (int id = 0; id < 6 && port > 0; ++id) {
-                sNodes.push_back(
-                    spawn({SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall",
-                           sWallFile.string(), "--master", "127.0.0.1:" + std::to_string(port)},
-                          sDir / ("node" + std::to_string(id) + ".log"), {"LP_NUM_THREADS=1"}));
+            if (const int port = test::waitForPortFile(sDir / "port", 20s); port > 0) {
+                sNodes = test::startNodes(sWallFile, port, sDir);
             }
         });
         master::CalibrationSessionOptions options;
@@ -139,12 +76,9 @@ protected:
 
     static void TearDownTestSuite() {
         sSession.reset(); // BYE: every node exits 0 by itself
-        for (size_t id = 0; id < sNodes.size(); ++id) {
-            EXPECT_EQ(waitFor(sNodes[id], 30s), 0)
-                << slurp(sDir / ("node" + std::to_string(id) + ".log"));
-        }
-        for (size_t id = 0; id < sNodes.size(); ++id) {
-            std::string log = slurp(sDir / ("node" + std::to_string(id) + ".log"));
+        test::expectNodesExitZero(sNodes, sDir, 30s);
+        for (int id = 0; id < static_cast<int>(sNodes.size()); ++id) {
+            std::string log = test::slurp(test::nodeLog(sDir, id));
             // The table was loaded and is active for frames; patterns bypassed it.
             EXPECT_NE(log.find("applied"), std::string::npos) << log;
             EXPECT_NE(log.find("warp bypassed"), std::string::npos) << log;

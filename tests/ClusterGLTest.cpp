@@ -10,71 +10,13 @@
 
 #include <gtest/gtest.h>
 
-#include <csignal>
-#include <fcntl.h>
 #include <fstream>
 #include <iostream>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <thread>
-
-extern char** environ;
 
 using namespace speculum;
 using namespace std::chrono_literals;
 
 namespace {
-
-pid_t spawn(const std::vector<std::string>& args, const std::filesystem::path& log,
-            const std::vector<std::string>& extraEnv = {}) {
-    std::vector<char*> argv;
-    for (const auto& a : args) {
-        argv.push_back(const_cast<char*>(a.c_str()));
-    }
-    argv.push_back(nullptr);
-    std::vector<std::string> envStrings;
-    for (char** e = environ; *e; ++e) {
-        envStrings.emplace_back(*e);
-    }
-    envStrings.insert(envStrings.end(), extraEnv.begin(), extraEnv.end());
-    std::vector<char*> envp;
-    for (auto& e : envStrings) {
-        envp.push_back(e.data());
-    }
-    envp.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_adddup2(&actions, 1, 2);
-    pid_t pid = -1;
-    int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), envp.data());
-    posix_spawn_file_actions_destroy(&actions);
-    return rc == 0 ? pid : -1;
-}
-
-// Waits up to `timeout`; kills the process if it is still running then. Returns the exit code,
-// or -1 if it had to be killed.
-int waitFor(pid_t pid, std::chrono::seconds timeout) {
-    auto deadline = std::chrono::steady_clock::now() + timeout;
-    for (;;) {
-        int status = 0;
-        pid_t r = waitpid(pid, &status, WNOHANG);
-        if (r == pid) {
-            return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-        }
-        if (std::chrono::steady_clock::now() > deadline) {
-            kill(pid, SIGKILL);
-            waitpid(pid, &status, 0);
-            return -1;
-        }
-        std::this_thread::sleep_for(20ms);
-    }
-}
-
-std::string slurp(const std::filesystem::path& p) {
-    std::ifstream in(p);
-    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
 
 struct Cluster {
     pid_t master = -1;
@@ -91,27 +33,19 @@ Cluster startCluster(const std::filesystem::path& dir, const std::filesystem::pa
         SPECULUM_MASTER_EXE, "--wall",         wallFile.string(), "--port", "0",
         "--port-file",       portFile.string()};
     args.insert(args.end(), masterArgs.begin(), masterArgs.end());
-    c.master = spawn(args, dir / "master.log");
+    c.master = test::spawn(args, dir / "master.log");
     if (c.master <= 0) {
         ADD_FAILURE() << "cannot start " << SPECULUM_MASTER_EXE;
         return c;
     }
-    int port = 0;
-    for (int i = 0; i < 500 && port == 0; ++i) {
-        std::ifstream in(portFile);
-        in >> port;
-        std::this_thread::sleep_for(20ms);
-    }
+    const int port = test::waitForPortFile(portFile, 10s);
     if (port <= 0) {
-        ADD_FAILURE() << "the master wrote no port:\n" << slurp(dir / "master.log");
+        ADD_FAILURE() << "the master wrote no port:\n" << test::slurp(dir / "master.log");
         return c;
     }
-    for (int id = 0; id < 6; ++id) {
-        c.nodes.push_back(
-            spawn({SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall", wallFile.string(),
-                   "--master", "127.0.0.1:" + std::to_string(port)},
-                  dir / ("node" + std::to_string(id) + ".log"), {"LP_NUM_THREADS=1"}));
-        EXPECT_GT(c.nodes.back(), 0);
+    c.nodes = test::startNodes(wallFile, port, dir);
+    for (pid_t node : c.nodes) {
+        EXPECT_GT(node, 0);
     }
     return c;
 }
@@ -134,14 +68,11 @@ TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
     ASSERT_EQ(cluster.nodes.size(), 6u);
     pid_t master = cluster.master;
     const std::vector<pid_t>& nodes = cluster.nodes;
-    int masterRc = waitFor(master, 240s);
-    std::string log = slurp(dir / "master.log");
+    int masterRc = test::waitFor(master, 240s);
+    std::string log = test::slurp(dir / "master.log");
     EXPECT_EQ(masterRc, 0) << log;
-    for (int id = 0; id < 6; ++id) {
-        // After the master's BYE every node exits 0 by itself: no orphans.
-        EXPECT_EQ(waitFor(nodes[static_cast<size_t>(id)], 30s), 0)
-            << slurp(dir / ("node" + std::to_string(id) + ".log"));
-    }
+    // After the master's BYE every node exits 0 by itself: no orphans.
+    test::expectNodesExitZero(nodes, dir, 30s);
     EXPECT_NE(log.find("median"), std::string::npos) << "no stats table printed";
 
     auto stitched = readImageRGBA8(dir / "out" / "wall.png");
@@ -150,10 +81,11 @@ TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
     EXPECT_EQ(stitched->height, 365);
     EXPECT_GT(nonUniformFraction(stitched.value()), 0.3) << "the wall image is nearly blank";
 
-    pid_t ref = spawn({SPECULUM_NODE_EXE, "--render-reference", "--wall", wallFile.string(),
-                       "--scale", "4", "--frame", "9", "--out", (dir / "reference.png").string()},
-                      dir / "reference.log");
-    ASSERT_EQ(waitFor(ref, 120s), 0) << slurp(dir / "reference.log");
+    pid_t ref =
+        test::spawn({SPECULUM_NODE_EXE, "--render-reference", "--wall", wallFile.string(),
+                     "--scale", "4", "--frame", "9", "--out", (dir / "reference.png").string()},
+                    dir / "reference.log");
+    ASSERT_EQ(test::waitFor(ref, 120s), 0) << test::slurp(dir / "reference.log");
     auto reference = readImageRGBA8(dir / "reference.png");
     ASSERT_TRUE(reference) << reference.error().message;
     // Tiles and reference come from different projection matrices, so float rounding can flip
@@ -184,10 +116,8 @@ TEST(ClusterGLTest, DomeJobWritesTheEyeViewOfTheScene) {
     ASSERT_EQ(cluster.nodes.size(), 6u);
     pid_t master = cluster.master;
     const std::vector<pid_t>& nodes = cluster.nodes;
-    EXPECT_EQ(waitFor(master, 240s), 0) << slurp(dir / "master.log");
-    for (pid_t node : nodes) {
-        EXPECT_EQ(waitFor(node, 30s), 0);
-    }
+    EXPECT_EQ(test::waitFor(master, 240s), 0) << test::slurp(dir / "master.log");
+    test::expectNodesExitZero(nodes, dir, 30s);
     EXPECT_FALSE(std::filesystem::exists(dir / "out" / "wall.png"))
         << "a dome has no planar stitch";
     auto view = readImageRGBA8(dir / "out" / "eye-view.png");
@@ -251,22 +181,19 @@ TEST(ClusterGLTest, MasterNamesMissingNodesWhenTheyNeverCome) {
     std::ofstream(wallFile) << wallConfigToToml(wall);
     auto portFile = dir / "port";
     std::filesystem::remove(portFile);
-    pid_t master = spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--scale", "8", "--out",
-                          (dir / "out").string(), "--port", "0", "--port-file", portFile.string()},
-                         dir / "master.log");
-    int port = 0;
-    for (int i = 0; i < 500 && port == 0; ++i) {
-        std::ifstream in(portFile);
-        in >> port;
-        std::this_thread::sleep_for(20ms);
-    }
+    pid_t master =
+        test::spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--scale", "8", "--out",
+                     (dir / "out").string(), "--port", "0", "--port-file", portFile.string()},
+                    dir / "master.log");
+    const int port = test::waitForPortFile(portFile, 10s);
     ASSERT_GT(port, 0);
-    pid_t node = spawn({SPECULUM_NODE_EXE, "--id", "2", "--wall", wallFile.string(), "--master",
-                        "127.0.0.1:" + std::to_string(port), "--connect-timeout-ms", "10000"},
-                       dir / "node2.log", {"LP_NUM_THREADS=1"});
-    EXPECT_EQ(waitFor(master, 60s), 2);
-    std::string log = slurp(dir / "master.log");
+    pid_t node =
+        test::spawn({SPECULUM_NODE_EXE, "--id", "2", "--wall", wallFile.string(), "--master",
+                     "127.0.0.1:" + std::to_string(port), "--connect-timeout-ms", "10000"},
+                    dir / "node2.log", {"LP_NUM_THREADS=1"});
+    EXPECT_EQ(test::waitFor(master, 60s), 2);
+    std::string log = test::slurp(dir / "master.log");
     EXPECT_NE(log.find("never connected: 0, 1, 3, 4, 5"), std::string::npos) << log;
     // The node that did come is told to go and exits instead of lingering.
-    EXPECT_GE(waitFor(node, 30s), 0);
+    EXPECT_GE(test::waitFor(node, 30s), 0);
 }

@@ -4,11 +4,11 @@
 #include "speculum/calibration/calibrate.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/protocol/wire.h"
+#include "wire_bytes.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
 #include <limits>
 
@@ -17,43 +17,13 @@ using namespace speculum::protocol;
 
 namespace {
 
-using Bytes = std::vector<std::uint8_t>;
+using test::Bytes;
+using test::doubleBytes;
+using test::fixCrc;
+using test::le32;
 
 #define EXPECT_ERROR_HAS(text, needle)                                                             \
     EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
-
-void fixCrc(Bytes& frame) {
-    const std::uint32_t crc = crc32(std::span(frame).subspan(kFrameHeaderBytes));
-    for (int i = 0; i < 4; ++i) {
-        frame[12 + i] = static_cast<std::uint8_t>(crc >> (8 * i));
-    }
-}
-
-// Replaces the only occurrence of `from` in the payload (the test fails on none or several, so
-// a patch can never hit the wrong field).
-void patchPayload(Bytes& frame, const Bytes& from, const Bytes& to) {
-    ASSERT_EQ(from.size(), to.size());
-    auto first =
-        std::search(frame.begin() + kFrameHeaderBytes, frame.end(), from.begin(), from.end());
-    ASSERT_NE(first, frame.end()) << "pattern not found in payload";
-    ASSERT_EQ(std::search(first + 1, frame.end(), from.begin(), from.end()), frame.end())
-        << "pattern found twice in payload";
-    std::copy(to.begin(), to.end(), first);
-    fixCrc(frame);
-}
-
-Bytes le32(std::uint32_t v) {
-    return {static_cast<std::uint8_t>(v), static_cast<std::uint8_t>(v >> 8),
-            static_cast<std::uint8_t>(v >> 16), static_cast<std::uint8_t>(v >> 24)};
-}
-Bytes doubleBytes(double d) {
-    Bytes out;
-    const auto v = std::bit_cast<std::uint64_t>(d);
-    for (int i = 0; i < 8; ++i) {
-        out.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
-    }
-    return out;
-}
 
 std::string decodeError(const Bytes& frame) {
     auto result = decodeMessage(frame);
@@ -176,7 +146,8 @@ TEST(PatternMessageTest, MalformedPatternFramesAreRejectedOnDecode) {
     };
     for (const Patch& p : patches) {
         Bytes bad = good;
-        patchPayload(bad, p.from, p.to);
+        // Only the one occurrence: a patch can never hit the wrong field.
+        test::patchPayload(bad, p.from, p.to, test::Occurrence::Only);
         const std::string error = decodeError(bad);
         EXPECT_ERROR_HAS(error, p.needle);
         EXPECT_ERROR_HAS(error, "decodePayload");

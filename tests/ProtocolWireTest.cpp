@@ -2,11 +2,11 @@
 // bad frame a peer could send.
 
 #include "speculum/protocol/wire.h"
+#include "wire_bytes.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -17,7 +17,12 @@
 namespace speculum::protocol {
 namespace {
 
-using Bytes = std::vector<std::uint8_t>;
+using test::Bytes;
+using test::doubleBytes;
+using test::fixCrc;
+using test::le32;
+using test::le64;
+using test::patchPayload;
 
 Nonce pattern(std::uint8_t start) {
     Nonce n{};
@@ -105,37 +110,6 @@ std::vector<Message> sampleMessages() {
     out.push_back(ErrorMsg{});
     out.push_back(ByeMsg{});
     return out;
-}
-
-void fixCrc(Bytes& frame) {
-    const std::uint32_t crc = crc32(std::span(frame).subspan(kFrameHeaderBytes));
-    for (int i = 0; i < 4; ++i) {
-        frame[12 + i] = static_cast<std::uint8_t>(crc >> (8 * i));
-    }
-}
-
-// Replaces the first occurrence of `from` in the payload; the test fails if there is none.
-void patchPayload(Bytes& frame, const Bytes& from, const Bytes& to) {
-    ASSERT_EQ(from.size(), to.size());
-    auto it = std::search(frame.begin() + kFrameHeaderBytes, frame.end(), from.begin(), from.end());
-    ASSERT_NE(it, frame.end()) << "pattern not found in payload";
-    std::copy(to.begin(), to.end(), it);
-    fixCrc(frame);
-}
-
-Bytes le32(std::uint32_t v) {
-    return {static_cast<std::uint8_t>(v), static_cast<std::uint8_t>(v >> 8),
-            static_cast<std::uint8_t>(v >> 16), static_cast<std::uint8_t>(v >> 24)};
-}
-Bytes le64(std::uint64_t v) {
-    Bytes out;
-    for (int i = 0; i < 8; ++i) {
-        out.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
-    }
-    return out;
-}
-Bytes doubleBytes(double d) {
-    return le64(std::bit_cast<std::uint64_t>(d));
 }
 
 Bytes concat(Bytes a, const Bytes& b) {

@@ -48,6 +48,25 @@ WarpLut inFrustum(const WarpLut& lut, const Frustum& from, const Frustum& to) {
     return out;
 }
 
+// Frame `spec` of `config`'s sequence (generatePattern's values) and its index in `layout`
+// (config's); errors start with `who`.
+struct PatternFrame {
+    int index = 0;
+    GreyImage frame;
+};
+Expected<PatternFrame> patternFrame(const PatternConfig& config, const PatternLayout& layout,
+                                    const PatternSpec& spec, const std::string& who) {
+    auto index = patternIndexOf(layout, spec);
+    if (!index) {
+        return makeError(who + ": " + index.error().message);
+    }
+    auto frame = generatePattern(config, index.value());
+    if (!frame) {
+        return makeError(who + ": " + frame.error().message);
+    }
+    return PatternFrame{index.value(), std::move(frame.value())};
+}
+
 void compare(const WarpLut& a, const WarpLut& truth, long& n, double& rms, double& maxErr) {
     double sum = 0.0;
     n = 0;
@@ -220,17 +239,14 @@ Expected<std::vector<std::uint8_t>> PatternSet::image(const PatternSpec& spec, d
         msg << "PatternSet::image: level " << level << " outside (0, 1]";
         return makeError(msg.str());
     }
-    auto index = patternIndexOf(mLayout, spec);
-    if (!index) {
-        return makeError("PatternSet::image: " + index.error().message);
+    auto shown = patternFrame(mConfig, mLayout, spec, "PatternSet::image");
+    if (!shown) {
+        return shown.error();
     }
-    auto frame = generatePattern(mConfig, index.value());
-    if (!frame) {
-        return makeError("PatternSet::image: " + frame.error().message);
-    }
-    std::vector<std::uint8_t> out(frame->pixels.size());
+    const std::vector<float>& pixels = shown->frame.pixels;
+    std::vector<std::uint8_t> out(pixels.size());
     // generatePattern's values are already integers 0..255; the clamp only guards the cast.
-    std::transform(frame->pixels.begin(), frame->pixels.end(), out.begin(), [](float v) {
+    std::transform(pixels.begin(), pixels.end(), out.begin(), [](float v) {
         return static_cast<std::uint8_t>(std::clamp(std::lround(v), 0L, 255L));
     });
     if (level < 1.0) {
@@ -413,23 +429,19 @@ Status SimulatedPatternDisplay::show(int projector, const PatternSpec& spec) {
         return makeError("SimulatedPatternDisplay::show: projector " + std::to_string(projector) +
                          " outside 0.." + std::to_string(mCount - 1));
     }
-    auto index = patternIndexOf(mLayout, spec);
-    if (!index) {
-        return makeError("SimulatedPatternDisplay::show: " + index.error().message);
+    auto shown = patternFrame(mConfig, mLayout, spec, "SimulatedPatternDisplay::show");
+    if (!shown) {
+        return shown.error();
     }
-    auto frame = generatePattern(mConfig, index.value());
-    if (!frame) {
-        return makeError("SimulatedPatternDisplay::show: " + frame.error().message);
-    }
-    for (float& v : frame->pixels) {
+    for (float& v : shown->frame.pixels) {
         v *= static_cast<float>(kSimulatedPatternLevel);
     }
     if (mLit >= 0 && mLit != projector) {
         mCamera.setProjectorImage(mLit, mBlack);
     }
-    mCamera.setProjectorImage(projector, std::move(frame.value()));
+    mCamera.setProjectorImage(projector, std::move(shown->frame));
     mLit = projector;
-    mCamera.setNoiseFrame(projector * 1000 + index.value());
+    mCamera.setNoiseFrame(projector * 1000 + shown->index);
     return {};
 }
 

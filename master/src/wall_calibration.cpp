@@ -31,6 +31,101 @@ CalibrationExit measureFailure(bool displayFailed) {
     return stopRequested() ? CalibrationExit::Stopped : CalibrationExit::NodeLost;
 }
 
+// What both node paths share, in the same words: the wall checks, the nodes' join and the
+// measurement through them. Errors start with `who` (the path's function); `failure`, if given,
+// gets the kind of the failure (BadInput until a step says otherwise).
+class NodePath {
+public:
+    NodePath(std::string who, const calibration::CalibrationRunOptions& run,
+             CalibrationExit* failure)
+        : mWho(std::move(who)), mRun(run), mFailure(failure) {
+        setFailure(mFailure, CalibrationExit::BadInput);
+    }
+
+    void say(const std::string& s) const {
+        if (mRun.progress) {
+            mRun.progress(s);
+        }
+    }
+    Error fail(const std::string& why) const { return makeError(mWho + ": " + why); }
+    Error fail(CalibrationExit kind, const std::string& why) const {
+        setFailure(mFailure, kind);
+        return fail(why);
+    }
+    void done() const { setFailure(mFailure, CalibrationExit::Done); }
+
+    // The run's wall, as loaded (sourceWall) and as calibrated (wall: scaled); it must be a dome
+    // and the nodes' pattern level in (0, 1].
+    Status loadWall(double level) {
+        auto loaded = loadWallConfig(mRun.wallFile);
+        if (!loaded) {
+            return fail(loaded.error().message);
+        }
+        mSourceWall = loaded.value();
+        mWall = mRun.scaleDivisor > 1 ? loaded->scaledDown(mRun.scaleDivisor) : loaded.value();
+        if (mWall.screenType != ScreenType::Dome) {
+            return fail("wall '" + mRun.wallFile.string() + "' is not a dome (screen.type)");
+        }
+        if (!(level > 0.0 && level <= 1.0)) {
+            return fail("pattern level " + std::to_string(level) + " outside (0, 1]");
+        }
+        return {};
+    }
+    const WallConfig& wall() const { return mWall; }
+    const WallConfig& sourceWall() const { return mSourceWall; }
+
+    // Listens (the run's wall and scale, `portOverride`, `portFile`; the rest of `so` as given)
+    // and waits for every node; `where` tells the user where the nodes run.
+    Expected<std::unique_ptr<CalibrationSession>> join(CalibrationSessionOptions so,
+                                                       int portOverride,
+                                                       const std::filesystem::path& portFile,
+                                                       const std::string& where) const {
+        so.wallFile = mRun.wallFile;
+        so.scaleDivisor = mRun.scaleDivisor;
+        so.portOverride = portOverride;
+        so.portFile = portFile;
+        say("waiting for " + std::to_string(mWall.nodeCount()) + " nodes on " +
+            mWall.cluster.listenAddress + ":" +
+            std::to_string(portOverride >= 0 ? portOverride : mWall.cluster.port) +
+            " (start speculum-node --id I --wall <the same wall> " + where + ")");
+        CalibrationExit openFailure = CalibrationExit::BadInput;
+        auto session = CalibrationSession::open(so, &openFailure);
+        if (!session) {
+            return fail(openFailure, session.error().message);
+        }
+        return session;
+    }
+
+    // measureProjectors on the wall through `display` (the session's nodes), then the session
+    // closed either way; a failure is the nodes' when a show failed (Display::failed()).
+    template <class Display>
+    Expected<std::vector<calibration::ProjectorMeasurement>>
+    measure(CalibrationSession& session, const std::vector<glm::dvec3>& cameraDomePoints,
+            int cameraWidth, int cameraHeight, const std::vector<ProjectorModel>& initialGuesses,
+            Display& display, calibration::CameraSource& camera, int progressEvery) const {
+        calibration::MeasureOptions mo;
+        mo.phasePeriod = mRun.phasePeriod;
+        mo.phaseSteps = mRun.phaseSteps;
+        mo.progress = mRun.progress;
+        mo.progressEvery = progressEvery;
+        auto measured =
+            calibration::measureProjectors(mWall, cameraDomePoints, cameraWidth, cameraHeight,
+                                           initialGuesses, display, camera, mo);
+        session.close(measured ? "calibration complete" : "calibration failed");
+        if (!measured) {
+            return fail(measureFailure(display.failed()), measured.error().message);
+        }
+        return measured;
+    }
+
+private:
+    std::string mWho;
+    const calibration::CalibrationRunOptions& mRun;
+    CalibrationExit* mFailure;
+    WallConfig mWall;
+    WallConfig mSourceWall;
+};
+
 // The nodes as the display and the simulated camera as the camera: every pixel image a node
 // reports with its PATTERN_DONE becomes that projector's image in the simulator, so each capture
 // shows exactly what the nodes put up. The noise stream of frame k of projector id is
@@ -155,29 +250,15 @@ Status NodePatternDisplay::show(int projector, const calibration::PatternSpec& s
 
 Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions& options,
                                                 CalibrationExit* failure) {
-    setFailure(failure, CalibrationExit::BadInput);
-    auto say = [&](const std::string& s) {
-        if (options.progress) {
-            options.progress(s);
-        }
-    };
-    auto fail = [](const std::string& why) { return makeError("calibrateRealWall: " + why); };
-    auto loaded = loadWallConfig(options.wallFile);
-    if (!loaded) {
-        return fail(loaded.error().message);
+    NodePath path("calibrateRealWall", options, failure);
+    if (auto st = path.loadWall(options.level); !st) {
+        return st.error();
     }
-    const WallConfig wall =
-        options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
-    if (wall.screenType != ScreenType::Dome) {
-        return fail("wall '" + options.wallFile.string() + "' is not a dome (screen.type)");
-    }
-    if (!(options.level > 0.0 && options.level <= 1.0)) {
-        return fail("pattern level " + std::to_string(options.level) + " outside (0, 1]");
-    }
+    const WallConfig& wall = path.wall();
     const DomeModel dome = makeDomeModel(wall);
     auto camera = calibration::loadCameraModel(options.cameraModelFile, dome);
     if (!camera) {
-        return fail(camera.error().message);
+        return path.fail(camera.error().message);
     }
     // The camera first: a missing camera must not wait out the nodes' join first.
     calibration::VideoCaptureOptions vc;
@@ -185,155 +266,96 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     vc.dropFrames = options.dropFrames;
     auto source = calibration::VideoCaptureSource::open(vc);
     if (!source) {
-        return fail(source.error().message);
+        return path.fail(source.error().message);
     }
-    say("camera: " + source.value()->describe() + ", model " +
-        std::to_string(camera->intrinsics().width) + "x" +
-        std::to_string(camera->intrinsics().height));
+    path.say("camera: " + source.value()->describe() + ", model " +
+             std::to_string(camera->intrinsics().width) + "x" +
+             std::to_string(camera->intrinsics().height));
     const std::vector<glm::dvec3> points = calibration::cameraDomePoints(camera.value(), dome);
     long seeing = 0;
     for (const glm::dvec3& p : points) {
         seeing += std::isfinite(p.x);
     }
     if (seeing == 0) {
-        return fail("camera model '" + options.cameraModelFile.string() +
-                    "' sees no point of the dome (check position and rotation)");
+        return path.fail("camera model '" + options.cameraModelFile.string() +
+                         "' sees no point of the dome (check position and rotation)");
     }
     CalibrationSessionOptions so;
-    so.wallFile = options.wallFile;
-    so.scaleDivisor = options.scaleDivisor;
-    so.portOverride = options.portOverride;
-    so.portFile = options.portFile;
     so.settle = options.settle;
-    say("waiting for " + std::to_string(wall.nodeCount()) + " nodes on " +
-        wall.cluster.listenAddress + ":" +
-        std::to_string(options.portOverride >= 0 ? options.portOverride : wall.cluster.port) +
-        " (start speculum-node --id I --wall <the same wall> on each projector PC)");
-    CalibrationExit openFailure = CalibrationExit::BadInput;
-    auto session = CalibrationSession::open(so, &openFailure);
+    auto session = path.join(so, options.portOverride, options.portFile, "on each projector PC");
     if (!session) {
-        setFailure(failure, openFailure);
-        return fail(session.error().message);
+        return session.error();
     }
-    say("all nodes joined");
+    path.say("all nodes joined");
     NodePatternDisplay display(*session.value(), options.phasePeriod, options.phaseSteps,
                                options.level);
     std::vector<ProjectorModel> guesses;
     for (int id = 0; id < wall.nodeCount(); ++id) {
         guesses.push_back(nominalDomeProjector(wall, dome, id));
     }
-    calibration::MeasureOptions mo;
-    mo.phasePeriod = options.phasePeriod;
-    mo.phaseSteps = options.phaseSteps;
-    mo.progress = options.progress;
-    mo.progressEvery = 1;
-    auto measured = calibration::measureProjectors(wall, points, camera->intrinsics().width,
-                                                   camera->intrinsics().height, guesses, display,
-                                                   *source.value(), mo);
-    session.value()->close(measured ? "calibration complete" : "calibration failed");
+    auto measured = path.measure(*session.value(), points, camera->intrinsics().width,
+                                 camera->intrinsics().height, guesses, display, *source.value(), 1);
     if (!measured) {
-        setFailure(failure, measureFailure(display.failed()));
-        return fail(measured.error().message);
+        return measured.error();
     }
     auto file =
-        calibration::writeCalibratedWall(wall, loaded.value(), measured.value(), options.outDir);
+        calibration::writeCalibratedWall(wall, path.sourceWall(), measured.value(), options.outDir);
     if (!file) {
-        setFailure(failure, CalibrationExit::OutputFailed);
-        return fail(file.error().message);
+        return path.fail(CalibrationExit::OutputFailed, file.error().message);
     }
-    setFailure(failure, CalibrationExit::Done);
+    path.done();
     for (const auto& m : measured.value()) {
-        say("projector " + std::to_string(m.id) + ": " + std::to_string(m.correspondences) +
-            " correspondences, fit RMS " + std::to_string(m.fitRmsPx) + " px");
+        path.say("projector " + std::to_string(m.id) + ": " + std::to_string(m.correspondences) +
+                 " correspondences, fit RMS " + std::to_string(m.fitRmsPx) + " px");
     }
     return RealWallCalibration{std::move(measured.value()), file.value()};
 }
 
 Expected<calibration::CalibrationReport>
 calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, CalibrationExit* failure) {
-    setFailure(failure, CalibrationExit::BadInput);
-    auto say = [&](const std::string& s) {
-        if (options.progress) {
-            options.progress(s);
-        }
-    };
-    auto fail = [](const std::string& why) { return makeError("calibrateThroughNodes: " + why); };
-    auto loaded = loadWallConfig(options.wallFile);
-    if (!loaded) {
-        return fail(loaded.error().message);
+    NodePath path("calibrateThroughNodes", options, failure);
+    if (auto st = path.loadWall(options.level); !st) {
+        return st.error();
     }
-    const WallConfig wall =
-        options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
-    if (wall.screenType != ScreenType::Dome) {
-        return fail("wall '" + options.wallFile.string() + "' is not a dome (screen.type)");
-    }
-    if (!(options.level > 0.0 && options.level <= 1.0)) {
-        return fail("pattern level " + std::to_string(options.level) + " outside (0, 1]");
-    }
+    const WallConfig& wall = path.wall();
     auto layout = calibration::patternLayout(
         {wall.tileWidth, wall.tileHeight, options.phasePeriod, options.phaseSteps});
     if (!layout) {
-        return fail(layout.error().message);
+        return path.fail(layout.error().message);
     }
     // The rig and its camera first: a bad rig must not wait out the nodes' join first.
     auto rig = calibration::loadRig(options.rigFile, wall);
     if (!rig) {
-        return fail(rig.error().message);
+        return path.fail(rig.error().message);
     }
-    say("building the simulated rig's camera mapping (" +
-        std::to_string(rig->camera.intrinsics().width) + "x" +
-        std::to_string(rig->camera.intrinsics().height) + " camera)");
+    path.say("building the simulated rig's camera mapping (" +
+             std::to_string(rig->camera.intrinsics().width) + "x" +
+             std::to_string(rig->camera.intrinsics().height) + " camera)");
     const calibration::SimMapping mapping = calibration::buildSimMapping(rig.value());
     calibration::SimulatedCameraSource camera(rig.value(), mapping);
     CalibrationSessionOptions so;
-    so.wallFile = options.wallFile;
-    so.scaleDivisor = options.scaleDivisor;
-    so.portOverride = options.portOverride;
-    so.portFile = options.portFile;
     so.readback = true; // the simulated camera sees what the nodes report they show
-    say("waiting for " + std::to_string(wall.nodeCount()) + " nodes on " +
-        wall.cluster.listenAddress + ":" +
-        std::to_string(options.portOverride >= 0 ? options.portOverride : wall.cluster.port) +
-        " (start speculum-node --id I --wall <the same wall> for each projector)");
-    CalibrationExit openFailure = CalibrationExit::BadInput;
-    auto session = CalibrationSession::open(so, &openFailure);
+    auto session = path.join(so, options.portOverride, options.portFile, "for each projector");
     if (!session) {
-        setFailure(failure, openFailure);
-        return fail(session.error().message);
+        return session.error();
     }
-    say("all nodes joined; patterns through the nodes, captures by the simulated camera");
+    path.say("all nodes joined; patterns through the nodes, captures by the simulated camera");
     NodePatternDisplay nodes(*session.value(), options.phasePeriod, options.phaseSteps,
                              options.level);
     ReadbackCameraDisplay display(nodes, camera, rig.value(), layout.value());
-    calibration::MeasureOptions mo;
-    mo.phasePeriod = options.phasePeriod;
-    mo.phaseSteps = options.phaseSteps;
-    mo.progress = options.progress;
     // The same starting models as the simulator path, so the two paths are comparable.
-    auto measured = calibration::measureProjectors(wall, mapping.domePoints, mapping.cameraWidth,
-                                                   mapping.cameraHeight, rig->nominalProjectors,
-                                                   display, camera, mo);
-    session.value()->close(measured ? "calibration complete" : "calibration failed");
+    auto measured = path.measure(*session.value(), mapping.domePoints, mapping.cameraWidth,
+                                 mapping.cameraHeight, rig->nominalProjectors, display, camera,
+                                 calibration::MeasureOptions{}.progressEvery);
     if (!measured) {
-        setFailure(failure, measureFailure(display.failed()));
-        return fail(measured.error().message);
+        return measured.error();
     }
-    calibration::CalibrateOptions co;
-    co.wallFile = options.wallFile;
-    co.rigFile = options.rigFile;
-    co.outDir = options.outDir;
-    co.scaleDivisor = options.scaleDivisor;
-    co.phasePeriod = options.phasePeriod;
-    co.phaseSteps = options.phaseSteps;
-    co.progress = options.progress;
-    co.writeViews = options.writeViews;
-    auto report = calibration::reportSimulatedCalibration(wall, loaded.value(), rig.value(),
-                                                          mapping, measured.value(), co);
+    auto report = calibration::reportSimulatedCalibration(wall, path.sourceWall(), rig.value(),
+                                                          mapping, measured.value(), options);
     if (!report) {
-        setFailure(failure, CalibrationExit::OutputFailed);
-        return fail(report.error().message);
+        return path.fail(CalibrationExit::OutputFailed, report.error().message);
     }
-    setFailure(failure, CalibrationExit::Done);
+    path.done();
     return report;
 }
 

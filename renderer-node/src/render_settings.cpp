@@ -1,6 +1,6 @@
 #include "speculum/node/renderer.h"
 
-#include <toml++/toml.h>
+#include "speculum/common/toml_reader.h"
 
 #include <sstream>
 
@@ -35,62 +35,29 @@ Expected<RegionMode> parseRegionMode(const std::string& name) {
 }
 
 Expected<RenderSettings> parseRenderSettings(const std::string& text) {
+    Expected<TomlTable> root = TomlTable::parse(text, "parseRenderSettings", "render settings");
+    if (!root) {
+        return root.error();
+    }
+    SPECULUM_TOML_TRY(root->allowOnly({"render"}));
+    Expected<TomlTable> render = root->table("render");
+    SPECULUM_TOML_TRY(render);
+    TomlTable& t = render.value();
+    SPECULUM_TOML_TRY(
+        t.allowOnly({"region", "env_resolution", "force_env_update", "env_shader_cost"}));
     RenderSettings s;
-    toml::table doc;
-    try {
-        doc = toml::parse(std::string_view(text), std::string_view("render settings"));
-    } catch (const toml::parse_error& e) {
-        std::ostringstream m;
-        m << "parseRenderSettings: line " << e.source().begin.line << ": " << e.description();
-        return makeError(m.str());
+    std::string region = regionModeName(s.region);
+    SPECULUM_TOML_TRY(t.getString("region", region));
+    auto mode = parseRegionMode(region);
+    if (!mode) {
+        return t.error(t.keyName("region") + ": " + mode.error().message);
     }
-    for (const auto& [key, node] : doc) {
-        if (key.str() != "render") {
-            return makeError("parseRenderSettings: unknown table '" + std::string(key.str()) + "'");
-        }
-    }
-    const toml::table* render = doc["render"].as_table();
-    if (!render) {
-        return s;
-    }
-    for (const auto& [key, node] : *render) {
-        std::string k(key.str());
-        if (k == "region") {
-            auto v = node.value<std::string>();
-            if (!v) {
-                return makeError("parseRenderSettings: render.region must be a string");
-            }
-            auto mode = parseRegionMode(*v);
-            if (!mode) {
-                return mode.error();
-            }
-            s.region = *mode;
-        } else if (k == "env_resolution") {
-            auto v = node.value<std::int64_t>();
-            // 16 texels is the least that still makes a recognisable reflection; 4096 is the
-            // most any GL 4.5 driver must support for cube maps at these formats.
-            if (!v || *v < 16 || *v > 4096) {
-                return makeError("parseRenderSettings: render.env_resolution must be an integer "
-                                 "in 16..4096");
-            }
-            s.envResolution = static_cast<int>(*v);
-        } else if (k == "force_env_update") {
-            auto v = node.value<bool>();
-            if (!v) {
-                return makeError("parseRenderSettings: render.force_env_update must be a boolean");
-            }
-            s.forceEnvUpdate = *v;
-        } else if (k == "env_shader_cost") {
-            auto v = node.value<std::int64_t>();
-            if (!v || *v < 0 || *v > 100000) {
-                return makeError("parseRenderSettings: render.env_shader_cost must be an integer "
-                                 "in 0..100000");
-            }
-            s.envShaderCost = static_cast<int>(*v);
-        } else {
-            return makeError("parseRenderSettings: unknown key 'render." + k + "'");
-        }
-    }
+    s.region = mode.value();
+    // 16 texels is the least that still makes a recognisable reflection; 4096 is the most any
+    // GL 4.5 driver must support for cube maps at these formats.
+    SPECULUM_TOML_TRY(t.getInt("env_resolution", s.envResolution, 16, 4096));
+    SPECULUM_TOML_TRY(t.getBool("force_env_update", s.forceEnvUpdate));
+    SPECULUM_TOML_TRY(t.getInt("env_shader_cost", s.envShaderCost, 0, 100000));
     return s;
 }
 

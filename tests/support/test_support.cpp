@@ -1,7 +1,16 @@
 #include "test_support.h"
 
+#include <csignal>
 #include <cstdlib>
+#include <fcntl.h>
+#include <fstream>
+#include <iterator>
+#include <spawn.h>
 #include <sstream>
+#include <sys/wait.h>
+#include <thread>
+
+extern char** environ;
 
 namespace speculum::test {
 
@@ -47,6 +56,93 @@ std::filesystem::path outputDir(const std::string& testName) {
     (void)writeImage(d.diffImage, dir / (name + "-diff.png"));
     msg << "; images written to " << dir.string();
     return ::testing::AssertionFailure() << msg.str();
+}
+
+pid_t spawn(const std::vector<std::string>& args, const std::filesystem::path& log,
+            const std::vector<std::string>& extraEnv) {
+    std::vector<char*> argv;
+    for (const auto& a : args) {
+        argv.push_back(const_cast<char*>(a.c_str()));
+    }
+    argv.push_back(nullptr);
+    std::vector<std::string> envStrings;
+    for (char** e = environ; *e; ++e) {
+        envStrings.emplace_back(*e);
+    }
+    envStrings.insert(envStrings.end(), extraEnv.begin(), extraEnv.end());
+    std::vector<char*> envp;
+    for (auto& e : envStrings) {
+        envp.push_back(e.data());
+    }
+    envp.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&actions, 1, 2);
+    pid_t pid = -1;
+    int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), envp.data());
+    posix_spawn_file_actions_destroy(&actions);
+    return rc == 0 ? pid : -1;
+}
+
+int waitFor(pid_t pid, std::chrono::seconds timeout) {
+    auto deadline = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+        int status = 0;
+        if (waitpid(pid, &status, WNOHANG) == pid) {
+            return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+        }
+        if (std::chrono::steady_clock::now() > deadline) {
+            kill(pid, SIGKILL);
+            waitpid(pid, &status, 0);
+            return -1;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+}
+
+std::string slurp(const std::filesystem::path& p) {
+    std::ifstream in(p);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+int waitForPortFile(const std::filesystem::path& portFile, std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+        int port = 0;
+        std::ifstream in(portFile);
+        in >> port;
+        if (port > 0) {
+            return port;
+        }
+        if (std::chrono::steady_clock::now() > deadline) {
+            return 0;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+}
+
+std::filesystem::path nodeLog(const std::filesystem::path& dir, int id) {
+    return dir / ("node" + std::to_string(id) + ".log");
+}
+
+std::vector<pid_t> startNodes(const std::filesystem::path& wallFile, int port,
+                              const std::filesystem::path& dir, int count) {
+    std::vector<pid_t> nodes;
+    for (int id = 0; id < count; ++id) {
+        nodes.push_back(spawn({SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall",
+                               wallFile.string(), "--master", "127.0.0.1:" + std::to_string(port)},
+                              nodeLog(dir, id), {"LP_NUM_THREADS=1"}));
+    }
+    return nodes;
+}
+
+void expectNodesExitZero(const std::vector<pid_t>& nodes, const std::filesystem::path& dir,
+                         std::chrono::seconds timeout) {
+    for (size_t id = 0; id < nodes.size(); ++id) {
+        EXPECT_EQ(waitFor(nodes[id], timeout), 0) << "node " << id << ":\n"
+                                                  << slurp(nodeLog(dir, static_cast<int>(id)));
+    }
 }
 
 } // namespace speculum::test

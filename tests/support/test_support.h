@@ -1,13 +1,18 @@
 #pragma once
-// Shared helpers for tests: where the repo and shared assets are, and golden-image checks that
-// write actual/expected/diff images on failure.
+// Shared helpers for tests: where the repo and shared assets are, golden-image checks that
+// write actual/expected/diff images on failure, and child processes for the tests that run the
+// real executables (SPECULUM_NODE_EXE and friends).
 
 #include "speculum/common/image.h"
 
 #include <gtest/gtest.h>
 
+#include <sys/types.h>
+
+#include <chrono>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace speculum::test {
 
@@ -26,5 +31,32 @@ struct GoldenLimits {
 };
 ::testing::AssertionResult imagesMatch(const ImageRGBA8& actual, const ImageRGBA8& expected,
                                        const GoldenLimits& limits, const std::string& name);
+
+// Child processes. Whoever starts one owns its pid and must waitFor it (no orphans).
+
+// Starts args[0] with `args`, stdout and stderr into `log` (truncated), with this process's
+// environment plus `extraEnv` ("NAME=value"). Returns the pid, or -1 when it cannot start.
+pid_t spawn(const std::vector<std::string>& args, const std::filesystem::path& log,
+            const std::vector<std::string>& extraEnv = {});
+// Exit status (128 + signal when a signal ended it), or -1 after SIGKILL when it ran past
+// `timeout`.
+int waitFor(pid_t pid, std::chrono::seconds timeout);
+// The whole file; empty when it cannot be read.
+std::string slurp(const std::filesystem::path& p);
+// The port a process wrote into `portFile` (its --port-file), polled every 20 ms; 0 when none
+// came within `timeout`.
+int waitForPortFile(const std::filesystem::path& portFile, std::chrono::milliseconds timeout);
+
+// dir/node<id>.log, where startNodes sends node `id`'s output.
+std::filesystem::path nodeLog(const std::filesystem::path& dir, int id);
+// speculum-node 0..count-1 of `wallFile` joining the master at 127.0.0.1:`port`, each with one
+// llvmpipe thread (LP_NUM_THREADS=1: six of them share the machine) and its log at
+// nodeLog(dir, id). A node that cannot start has pid -1.
+std::vector<pid_t> startNodes(const std::filesystem::path& wallFile, int port,
+                              const std::filesystem::path& dir, int count = 6);
+// Every node exits 0 within `timeout` (they do by themselves after the master's BYE); a failure
+// names the node and shows its log.
+void expectNodesExitZero(const std::vector<pid_t>& nodes, const std::filesystem::path& dir,
+                         std::chrono::seconds timeout);
 
 } // namespace speculum::test

@@ -118,14 +118,19 @@ Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
                                                     const std::vector<ProjectorMeasurement>& m,
                                                     const std::filesystem::path& outDir);
 
-struct CalibrateOptions {
+// What every speculum-calibrate path takes (the simulator's, and speculum::master's through the
+// nodes): one set, so the command line fills it once for whichever path runs.
+struct CalibrationRunOptions {
     std::filesystem::path wallFile; // a dome wall
-    std::filesystem::path rigFile;  // deploy/config/sim-rig.toml
-    std::filesystem::path outDir;   // node<i>.pfm, calibrated-wall.toml, report.txt
+    std::filesystem::path outDir;   // node<i>.pfm, calibrated-wall.toml (report.txt, ...)
     int scaleDivisor = 1;           // divide pixel sizes (tests, quick runs)
     int phasePeriod = 16;
     int phaseSteps = 4;
     std::function<void(const std::string&)> progress; // one line per step; may be empty
+};
+
+struct CalibrateOptions : CalibrationRunOptions {
+    std::filesystem::path rigFile; // deploy/config/sim-rig.toml
     // Also write the eye's view of a test grid through the nominal and the calibrated warps
     // next to the reference view, with error images (view-*.png, error-*.png).
     bool writeViews = true;

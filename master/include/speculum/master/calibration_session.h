@@ -116,21 +116,15 @@ private:
 protocol::PatternMsg toPatternMsg(const calibration::PatternSpec& spec, int phasePeriod,
                                   int phaseSteps, double level);
 
-// speculum-calibrate --camera: the whole real-wall path.
-struct RealWallCalibrationOptions {
-    std::filesystem::path wallFile;        // a dome wall; the nodes run with the same file
+// speculum-calibrate --camera: the whole real-wall path (the nodes run with the same wallFile).
+struct RealWallCalibrationOptions : calibration::CalibrationRunOptions {
     std::string camera;                    // VideoCaptureSource device / URL / sequence
     std::filesystem::path cameraModelFile; // deploy/config/camera.toml
-    std::filesystem::path outDir;
-    int scaleDivisor = 1;
-    int phasePeriod = 16;
-    int phaseSteps = 4;
     double level = 0.8; // white at 80 %: headroom against saturation where projectors overlap
     std::chrono::milliseconds settle{200};
     int dropFrames = 3;
     int portOverride = -1;
     std::filesystem::path portFile;
-    std::function<void(const std::string&)> progress; // may be empty
 };
 
 struct RealWallCalibration {
@@ -151,20 +145,13 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
 // but the camera is the wall simulator of `rigFile`, fed with the pixels each node reports it
 // shows (readback). The rig is known, so the report is calibrateSimulatedRig's: accuracy
 // against its true projectors, misregistration, eye views.
-struct ThroughNodesCalibrationOptions {
-    std::filesystem::path wallFile; // a dome wall; the nodes run with the same file
-    std::filesystem::path rigFile;  // deploy/config/sim-rig.toml
-    std::filesystem::path outDir;
-    int scaleDivisor = 1;
-    int phasePeriod = 16;
-    int phaseSteps = 4;
+// The calibration options are calibrateSimulatedRig's: wallFile, rigFile, outDir, ...
+struct ThroughNodesCalibrationOptions : calibration::CalibrateOptions {
     // The nodes round level * pattern to 8 bits; the simulator path shows the same level
     // unrounded.
     double level = calibration::kSimulatedPatternLevel;
     int portOverride = -1;
     std::filesystem::path portFile;
-    bool writeViews = true;
-    std::function<void(const std::string&)> progress; // may be empty
 };
 
 // Loads wall and rig and builds the simulated camera (before waiting for any node, so a bad rig

@@ -1,0 +1,65 @@
+#pragma once
+// Byte-level helpers for wire-format tests: little-endian fields as the encoder writes them, and
+// patching a field inside an encoded frame so that only the field is wrong (the CRC is fixed).
+// Header-only: the test executables link speculum::protocol, the support library does not.
+
+#include "speculum/protocol/wire.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <bit>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace speculum::test {
+
+using Bytes = std::vector<std::uint8_t>;
+
+// Recomputes the header's CRC over the payload after a patch.
+inline void fixCrc(Bytes& frame) {
+    const std::uint32_t crc =
+        protocol::crc32(std::span(frame).subspan(protocol::kFrameHeaderBytes));
+    for (int i = 0; i < 4; ++i) {
+        frame[12 + i] = static_cast<std::uint8_t>(crc >> (8 * i));
+    }
+}
+
+enum class Occurrence {
+    First, // the first of possibly several
+    Only,  // the test fails on several, so a patch can never hit the wrong field
+};
+
+// Replaces an occurrence of `from` in the payload by `to` and fixes the CRC; the test fails if
+// there is none.
+inline void patchPayload(Bytes& frame, const Bytes& from, const Bytes& to,
+                         Occurrence which = Occurrence::First) {
+    ASSERT_EQ(from.size(), to.size());
+    auto first = std::search(frame.begin() + protocol::kFrameHeaderBytes, frame.end(), from.begin(),
+                             from.end());
+    ASSERT_NE(first, frame.end()) << "pattern not found in payload";
+    if (which == Occurrence::Only) {
+        ASSERT_EQ(std::search(first + 1, frame.end(), from.begin(), from.end()), frame.end())
+            << "pattern found twice in payload";
+    }
+    std::copy(to.begin(), to.end(), first);
+    fixCrc(frame);
+}
+
+inline Bytes le32(std::uint32_t v) {
+    return {static_cast<std::uint8_t>(v), static_cast<std::uint8_t>(v >> 8),
+            static_cast<std::uint8_t>(v >> 16), static_cast<std::uint8_t>(v >> 24)};
+}
+inline Bytes le64(std::uint64_t v) {
+    Bytes out;
+    for (int i = 0; i < 8; ++i) {
+        out.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
+    }
+    return out;
+}
+inline Bytes doubleBytes(double d) {
+    return le64(std::bit_cast<std::uint64_t>(d));
+}
+
+} // namespace speculum::test
