@@ -301,9 +301,9 @@ constexpr int kMaxCameraSize = 16384;
 
 Expected<ProjectorModel> parseCamera(TomlTable& root, const DomeModel& dome) {
     constexpr TomlNeed kNeed = TomlNeed::Required;
-    SPECULUM_TOML_TRY(root.allowOnly({"camera"}));
+    SPECULUM_TRY(root.allowOnly({"camera"}));
     Expected<TomlTable> camera = root.table("camera", kNeed);
-    SPECULUM_TOML_TRY(camera);
+    SPECULUM_TRY(camera);
     TomlTable& t = camera.value();
     const bool angles = t.has("yaw_deg") || t.has("pitch_deg") || t.has("roll_deg");
     const bool matrix = t.has("rotation");
@@ -312,35 +312,35 @@ Expected<ProjectorModel> parseCamera(TomlTable& root, const DomeModel& dome) {
             "give either 'camera.rotation' or 'camera.yaw_deg/pitch_deg/roll_deg', not both");
     }
     if (matrix) {
-        SPECULUM_TOML_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1",
+        SPECULUM_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1",
                                        "p2", "position", "rotation"}));
     } else {
-        SPECULUM_TOML_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1",
+        SPECULUM_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1",
                                        "p2", "position", "yaw_deg", "pitch_deg", "roll_deg"}));
     }
     const TomlRange focal = TomlRange::closed(1e-6, kBig);
     const TomlRange coefficient = TomlRange::closed(-kBig, kBig);
     Intrinsics in;
-    SPECULUM_TOML_TRY(t.getInt("width", in.width, 1, kMaxCameraSize, kNeed));
-    SPECULUM_TOML_TRY(t.getInt("height", in.height, 1, kMaxCameraSize, kNeed));
-    SPECULUM_TOML_TRY(t.getNumber("fx", in.fx, focal, kNeed));
-    SPECULUM_TOML_TRY(t.getNumber("fy", in.fy, focal, kNeed));
-    SPECULUM_TOML_TRY(t.getNumber("cx", in.cx, coefficient, kNeed));
-    SPECULUM_TOML_TRY(t.getNumber("cy", in.cy, coefficient, kNeed));
+    SPECULUM_TRY(t.getInt("width", in.width, 1, kMaxCameraSize, kNeed));
+    SPECULUM_TRY(t.getInt("height", in.height, 1, kMaxCameraSize, kNeed));
+    SPECULUM_TRY(t.getNumber("fx", in.fx, focal, kNeed));
+    SPECULUM_TRY(t.getNumber("fy", in.fy, focal, kNeed));
+    SPECULUM_TRY(t.getNumber("cx", in.cx, coefficient, kNeed));
+    SPECULUM_TRY(t.getNumber("cy", in.cy, coefficient, kNeed));
     Distortion d;
-    SPECULUM_TOML_TRY(t.getNumber("k1", d.k1, coefficient, kNeed));
-    SPECULUM_TOML_TRY(t.getNumber("k2", d.k2, coefficient, kNeed));
-    SPECULUM_TOML_TRY(t.getNumber("p1", d.p1, coefficient, kNeed));
-    SPECULUM_TOML_TRY(t.getNumber("p2", d.p2, coefficient, kNeed));
+    SPECULUM_TRY(t.getNumber("k1", d.k1, coefficient, kNeed));
+    SPECULUM_TRY(t.getNumber("k2", d.k2, coefficient, kNeed));
+    SPECULUM_TRY(t.getNumber("p1", d.p1, coefficient, kNeed));
+    SPECULUM_TRY(t.getNumber("p2", d.p2, coefficient, kNeed));
     Pose pose;
-    SPECULUM_TOML_TRY(t.getVec3("position", pose.position, TomlRange::any(), kNeed));
+    SPECULUM_TRY(t.getVec3("position", pose.position, TomlRange::any(), kNeed));
     if (glm::length(pose.position - dome.center) >= dome.radius) {
         return t.error("'camera.position' is not inside the dome (radius " +
                        std::to_string(dome.radius) + " m about its centre)");
     }
     if (matrix) {
         std::array<glm::dvec3, 3> r{};
-        SPECULUM_TOML_TRY(t.getRows3("rotation", r, kNeed));
+        SPECULUM_TRY(t.getRows3("rotation", r, kNeed));
         // Hand-typed matrices carry ~6 digits; beyond this they are not a rotation at all.
         constexpr double kRotationTolerance = 1e-4;
         for (int i = 0; i < 3; ++i) {
@@ -365,11 +365,11 @@ Expected<ProjectorModel> parseCamera(TomlTable& root, const DomeModel& dome) {
         double yaw = 0.0;
         double pitch = 0.0;
         double roll = 0.0;
-        SPECULUM_TOML_TRY(t.getNumber("yaw_deg", yaw, TomlRange::closed(-360.0, 360.0), kNeed));
+        SPECULUM_TRY(t.getNumber("yaw_deg", yaw, TomlRange::closed(-360.0, 360.0), kNeed));
         // At the zenith "image right" (the dome's right turned by roll) is undefined.
-        SPECULUM_TOML_TRY(
+        SPECULUM_TRY(
             t.getNumber("pitch_deg", pitch, TomlRange::closed(-89.999, 89.999), kNeed));
-        SPECULUM_TOML_TRY(t.getNumber("roll_deg", roll, TomlRange::closed(-360.0, 360.0), kNeed));
+        SPECULUM_TRY(t.getNumber("roll_deg", roll, TomlRange::closed(-360.0, 360.0), kNeed));
         const glm::dvec3 z = dome.domeDirection(yaw * kDegToRad, pitch * kDegToRad);
         const glm::dvec3 x0 = glm::normalize(glm::cross(z, dome.zenith));
         const glm::dvec3 y0 = glm::cross(z, x0);

@@ -80,7 +80,7 @@ Expected<TomlTable> effectTable(TomlTable& effects, std::string_view name,
                                 std::initializer_list<std::string_view> keys) {
     Expected<TomlTable> t = effects.table(name);
     if (t) {
-        SPECULUM_TOML_TRY(t->allowOnly(keys));
+        SPECULUM_TRY(t->allowOnly(keys));
     }
     return t;
 }
@@ -90,10 +90,10 @@ template <typename Effect>
 Status oneKeyEffect(TomlTable& effects, std::string_view name, std::string_view key,
                     TomlRange range, double Effect::*field, std::optional<Effect>& out) {
     Expected<TomlTable> section = effectTable(effects, name, {key});
-    SPECULUM_TOML_TRY(section);
+    SPECULUM_TRY(section);
     if (section->present()) {
         Effect v;
-        SPECULUM_TOML_TRY(effectKey(*section, key, v.*field, range));
+        SPECULUM_TRY(effectKey(*section, key, v.*field, range));
         out = v;
     }
     return {};
@@ -112,61 +112,61 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
     if (wall.screenType != ScreenType::Dome) {
         return root.error("the wall's screen.type must be \"dome\" for a dome rig");
     }
-    SPECULUM_TOML_TRY(root.allowOnly({"rig", "camera", "effects"}));
+    SPECULUM_TRY(root.allowOnly({"rig", "camera", "effects"}));
 
     std::int64_t seedValue = 1;
     Expected<TomlTable> rigTable = root.table("rig");
-    SPECULUM_TOML_TRY(rigTable);
-    SPECULUM_TOML_TRY(rigTable->allowOnly({"seed"}));
-    SPECULUM_TOML_TRY(
+    SPECULUM_TRY(rigTable);
+    SPECULUM_TRY(rigTable->allowOnly({"seed"}));
+    SPECULUM_TRY(
         rigTable->getInt64("seed", seedValue, 0, std::numeric_limits<std::int64_t>::max()));
     const auto seed = static_cast<std::uint64_t>(seedValue);
 
     CameraSettings cam;
     Expected<TomlTable> camTable = root.table("camera");
-    SPECULUM_TOML_TRY(camTable);
-    SPECULUM_TOML_TRY(camTable->allowOnly({"width", "height", "fov_deg"}));
-    SPECULUM_TOML_TRY(camTable->getInt("width", cam.width, 1, kMaxCameraSize));
-    SPECULUM_TOML_TRY(camTable->getInt("height", cam.height, 1, kMaxCameraSize));
+    SPECULUM_TRY(camTable);
+    SPECULUM_TRY(camTable->allowOnly({"width", "height", "fov_deg"}));
+    SPECULUM_TRY(camTable->getInt("width", cam.width, 1, kMaxCameraSize));
+    SPECULUM_TRY(camTable->getInt("height", cam.height, 1, kMaxCameraSize));
     // Beyond ~170 deg a pinhole's tan() makes the model useless at the border.
-    SPECULUM_TOML_TRY(camTable->getNumber("fov_deg", cam.fovDeg, TomlRange::closed(1.0, 170.0)));
+    SPECULUM_TRY(camTable->getNumber("fov_deg", cam.fovDeg, TomlRange::closed(1.0, 170.0)));
 
     RigEffects fx;
     Expected<TomlTable> effects = root.table("effects");
-    SPECULUM_TOML_TRY(effects);
+    SPECULUM_TRY(effects);
     TomlTable& e = effects.value();
-    SPECULUM_TOML_TRY(e.allowOnly({"pose_error", "lens_distortion", "defocus", "vignetting",
+    SPECULUM_TRY(e.allowOnly({"pose_error", "lens_distortion", "defocus", "vignetting",
                                    "camera_noise", "exposure", "interreflection"}));
     Expected<TomlTable> section = effectTable(e, "pose_error", {"rotation_deg", "translation_m"});
-    SPECULUM_TOML_TRY(section);
+    SPECULUM_TRY(section);
     if (section->present()) {
         // Larger errors are not "calibration errors" any more but a different rig.
         RigEffects::PoseError v;
-        SPECULUM_TOML_TRY(
+        SPECULUM_TRY(
             effectKey(*section, "rotation_deg", v.rotationDeg, TomlRange::closed(0.0, 10.0)));
-        SPECULUM_TOML_TRY(effectKey(*section, "translation_m", v.translationM,
+        SPECULUM_TRY(effectKey(*section, "translation_m", v.translationM,
                                     TomlRange::closed(0.0, 0.1 * wall.dome.radius)));
         fx.poseError = v;
     }
     section = effectTable(e, "lens_distortion", {"k1", "k2"});
-    SPECULUM_TOML_TRY(section);
+    SPECULUM_TRY(section);
     if (section->present()) {
         RigEffects::LensDistortion v;
-        SPECULUM_TOML_TRY(effectKey(*section, "k1", v.k1, TomlRange::closed(-1.0, 1.0)));
-        SPECULUM_TOML_TRY(effectKey(*section, "k2", v.k2, TomlRange::closed(-1.0, 1.0)));
+        SPECULUM_TRY(effectKey(*section, "k1", v.k1, TomlRange::closed(-1.0, 1.0)));
+        SPECULUM_TRY(effectKey(*section, "k2", v.k2, TomlRange::closed(-1.0, 1.0)));
         fx.lensDistortion = v;
     }
     // Below 1: a bounce that returns all the light would never converge.
-    SPECULUM_TOML_TRY(oneKeyEffect(e, "interreflection", "factor", TomlRange::aboveTo(0.0, 0.99),
+    SPECULUM_TRY(oneKeyEffect(e, "interreflection", "factor", TomlRange::aboveTo(0.0, 0.99),
                                    &RigEffects::Interreflection::factor, fx.interreflection));
-    SPECULUM_TOML_TRY(oneKeyEffect(e, "vignetting", "strength", TomlRange::aboveTo(0.0, 1.0),
+    SPECULUM_TRY(oneKeyEffect(e, "vignetting", "strength", TomlRange::aboveTo(0.0, 1.0),
                                    &RigEffects::Vignetting::strength, fx.vignetting));
     // The kernel is 8 sigma wide; more than 50 px is a lens cap, not a defocus.
-    SPECULUM_TOML_TRY(oneKeyEffect(e, "defocus", "sigma_px", TomlRange::aboveTo(0.0, 50.0),
+    SPECULUM_TRY(oneKeyEffect(e, "defocus", "sigma_px", TomlRange::aboveTo(0.0, 50.0),
                                    &RigEffects::Defocus::sigmaPx, fx.defocus));
-    SPECULUM_TOML_TRY(oneKeyEffect(e, "camera_noise", "sigma_dn", TomlRange::aboveTo(0.0, 255.0),
+    SPECULUM_TRY(oneKeyEffect(e, "camera_noise", "sigma_dn", TomlRange::aboveTo(0.0, 255.0),
                                    &RigEffects::CameraNoise::sigmaDn, fx.cameraNoise));
-    SPECULUM_TOML_TRY(oneKeyEffect(e, "exposure", "gain", TomlRange::aboveTo(0.0, 100.0),
+    SPECULUM_TRY(oneKeyEffect(e, "exposure", "gain", TomlRange::aboveTo(0.0, 100.0),
                                    &RigEffects::Exposure::gain, fx.exposure));
 
     const DomeModel dome = makeDomeModel(wall);

@@ -225,7 +225,7 @@ std::filesystem::path defaultResolve(const std::string& raw, const std::filesyst
 
 Status parseSky(TomlTable t, Sky& sky, const PathResolver& resolvePath) {
     std::string type = "procedural";
-    SPECULUM_TOML_TRY(t.getString("type", type));
+    SPECULUM_TRY(t.getString("type", type));
     if (type == "procedural") {
         sky.type = SkyType::Procedural;
     } else if (type == "probe") {
@@ -233,23 +233,23 @@ Status parseSky(TomlTable t, Sky& sky, const PathResolver& resolvePath) {
     } else {
         return t.error(t.keyName("type") + " = \"" + type + "\": expected procedural or probe");
     }
-    SPECULUM_TOML_TRY(t.getVec3("zenith", sky.zenith, TomlRange::closed(0.0, 1e4)));
-    SPECULUM_TOML_TRY(t.getVec3("horizon", sky.horizon, TomlRange::closed(0.0, 1e4)));
-    SPECULUM_TOML_TRY(t.getVec3("ground", sky.ground, TomlRange::closed(0.0, 1e4)));
-    SPECULUM_TOML_TRY(t.getVec3("sun_color", sky.sunColor, TomlRange::closed(0.0, 1e4)));
-    SPECULUM_TOML_TRY(t.getVec3("sun_direction", sky.sunDirection, TomlRange::closed(-1e6, 1e6)));
+    SPECULUM_TRY(t.getVec3("zenith", sky.zenith, TomlRange::closed(0.0, 1e4)));
+    SPECULUM_TRY(t.getVec3("horizon", sky.horizon, TomlRange::closed(0.0, 1e4)));
+    SPECULUM_TRY(t.getVec3("ground", sky.ground, TomlRange::closed(0.0, 1e4)));
+    SPECULUM_TRY(t.getVec3("sun_color", sky.sunColor, TomlRange::closed(0.0, 1e4)));
+    SPECULUM_TRY(t.getVec3("sun_direction", sky.sunDirection, TomlRange::closed(-1e6, 1e6)));
     // Shorter than this the direction is meaningless (and normalising it would give NaN).
     constexpr float kMinDirection = 1e-6f;
     if (glm::length(sky.sunDirection) < kMinDirection) {
         return t.error(t.keyName("sun_direction") + " must not be the zero vector");
     }
     sky.sunDirection = glm::normalize(sky.sunDirection);
-    SPECULUM_TOML_TRY(t.getNumber("sun_size_deg", sky.sunSizeDeg, TomlRange::closed(0.0, 45.0)));
-    SPECULUM_TOML_TRY(t.getNumber("exposure", sky.exposure, TomlRange::closed(0.0, 1e6)));
-    SPECULUM_TOML_TRY(
+    SPECULUM_TRY(t.getNumber("sun_size_deg", sky.sunSizeDeg, TomlRange::closed(0.0, 45.0)));
+    SPECULUM_TRY(t.getNumber("exposure", sky.exposure, TomlRange::closed(0.0, 1e6)));
+    SPECULUM_TRY(
         t.getNumber("rotation_deg", sky.rotationDeg, TomlRange::closed(-360.0, 360.0)));
     std::string probe;
-    SPECULUM_TOML_TRY(t.getString("probe", probe));
+    SPECULUM_TRY(t.getString("probe", probe));
     if (sky.type == SkyType::Probe) {
         if (probe.empty()) {
             return t.error(t.keyName("probe") + " is required when sky.type = \"probe\"");
@@ -264,12 +264,12 @@ Status parseSky(TomlTable t, Sky& sky, const PathResolver& resolvePath) {
 }
 
 Status parseMaterial(TomlTable t, Material& m, const PathResolver& resolvePath) {
-    SPECULUM_TOML_TRY(t.getString("name", m.name));
+    SPECULUM_TRY(t.getString("name", m.name));
     if (m.name.empty()) {
         return t.error(t.keyName("name") + " is required");
     }
     std::string type = "diffuse";
-    SPECULUM_TOML_TRY(t.getString("type", type));
+    SPECULUM_TRY(t.getString("type", type));
     if (type == "diffuse") {
         m.type = MaterialType::Diffuse;
     } else if (type == "checker") {
@@ -280,11 +280,11 @@ Status parseMaterial(TomlTable t, Material& m, const PathResolver& resolvePath) 
         return t.error(t.keyName("type") + " = \"" + type +
                        "\": expected diffuse, checker or mirror");
     }
-    SPECULUM_TOML_TRY(t.getVec3("color", m.color, TomlRange::closed(0.0, 1.0)));
-    SPECULUM_TOML_TRY(t.getVec3("color2", m.color2, TomlRange::closed(0.0, 1.0)));
-    SPECULUM_TOML_TRY(t.getNumber("checker_scale", m.checkerScale, TomlRange::closed(1e-6, 1e6)));
+    SPECULUM_TRY(t.getVec3("color", m.color, TomlRange::closed(0.0, 1.0)));
+    SPECULUM_TRY(t.getVec3("color2", m.color2, TomlRange::closed(0.0, 1.0)));
+    SPECULUM_TRY(t.getNumber("checker_scale", m.checkerScale, TomlRange::closed(1e-6, 1e6)));
     std::string texture;
-    SPECULUM_TOML_TRY(t.getString("texture", texture));
+    SPECULUM_TRY(t.getString("texture", texture));
     if (!texture.empty()) {
         m.texture = resolvePath(texture);
         if (!std::filesystem::exists(m.texture)) {
@@ -296,12 +296,12 @@ Status parseMaterial(TomlTable t, Material& m, const PathResolver& resolvePath) 
 }
 
 Status parseObject(TomlTable t, SceneObject& o, const PathResolver& resolvePath) {
-    SPECULUM_TOML_TRY(t.getString("name", o.name));
+    SPECULUM_TRY(t.getString("name", o.name));
     if (o.name.empty()) {
         return t.error(t.keyName("name") + " is required");
     }
     std::string mesh;
-    SPECULUM_TOML_TRY(t.getString("mesh", mesh));
+    SPECULUM_TRY(t.getString("mesh", mesh));
     static const std::pair<const char*, MeshKind> kinds[] = {
         {"sphere", MeshKind::Sphere},    {"disk", MeshKind::Disk},
         {"torus", MeshKind::Torus},      {"box", MeshKind::Box},
@@ -322,12 +322,12 @@ Status parseObject(TomlTable t, SceneObject& o, const PathResolver& resolvePath)
     if (o.mesh.kind == MeshKind::CheckerFloor) {
         s.size = glm::dvec3(20.0, 0.0, 20.0);
     }
-    SPECULUM_TOML_TRY(t.getNumber("radius", s.radius, TomlRange::closed(1e-6, 1e6)));
-    SPECULUM_TOML_TRY(t.getNumber("minor_radius", s.minorRadius, TomlRange::closed(1e-6, 1e6)));
-    SPECULUM_TOML_TRY(t.getNumber("thickness", s.thickness, TomlRange::closed(1e-6, 1e6)));
-    SPECULUM_TOML_TRY(t.getVec3("size", s.size));
-    SPECULUM_TOML_TRY(t.getInt("segments", s.segments, 3, 4096));
-    SPECULUM_TOML_TRY(t.getInt("rings", s.rings, 3, 4096));
+    SPECULUM_TRY(t.getNumber("radius", s.radius, TomlRange::closed(1e-6, 1e6)));
+    SPECULUM_TRY(t.getNumber("minor_radius", s.minorRadius, TomlRange::closed(1e-6, 1e6)));
+    SPECULUM_TRY(t.getNumber("thickness", s.thickness, TomlRange::closed(1e-6, 1e6)));
+    SPECULUM_TRY(t.getVec3("size", s.size));
+    SPECULUM_TRY(t.getInt("segments", s.segments, 3, 4096));
+    SPECULUM_TRY(t.getInt("rings", s.rings, 3, 4096));
     bool sizeOk = o.mesh.kind == MeshKind::CheckerFloor
                       ? (s.size.x > 0 && s.size.z > 0)
                       : (s.size.x > 0 && s.size.y > 0 && s.size.z > 0);
@@ -335,7 +335,7 @@ Status parseObject(TomlTable t, SceneObject& o, const PathResolver& resolvePath)
         return t.error(t.keyName("size") + " components must be positive");
     }
     std::string file;
-    SPECULUM_TOML_TRY(t.getString("file", file));
+    SPECULUM_TRY(t.getString("file", file));
     if (o.mesh.kind == MeshKind::File) {
         if (file.empty()) {
             return t.error(t.keyName("file") + " is required when mesh = \"file\"");
@@ -348,13 +348,13 @@ Status parseObject(TomlTable t, SceneObject& o, const PathResolver& resolvePath)
     } else if (!file.empty()) {
         return t.error(t.keyName("file") + " is only valid with mesh = \"file\"");
     }
-    SPECULUM_TOML_TRY(t.getString("material", o.material));
+    SPECULUM_TRY(t.getString("material", o.material));
     if (o.material.empty()) {
         return t.error(t.keyName("material") + " is required");
     }
-    SPECULUM_TOML_TRY(t.getVec3("position", o.transform.position));
-    SPECULUM_TOML_TRY(t.getVec3("rotation_deg", o.transform.rotationDeg));
-    SPECULUM_TOML_TRY(t.getVec3("scale", o.transform.scale));
+    SPECULUM_TRY(t.getVec3("position", o.transform.position));
+    SPECULUM_TRY(t.getVec3("rotation_deg", o.transform.rotationDeg));
+    SPECULUM_TRY(t.getVec3("scale", o.transform.scale));
     // A zero scale collapses the object and makes its normal matrix singular.
     constexpr double kMinScale = 1e-9;
     for (int i = 0; i < 3; ++i) {
@@ -362,19 +362,19 @@ Status parseObject(TomlTable t, SceneObject& o, const PathResolver& resolvePath)
             return t.error(t.keyName("scale") + " components must be non-zero");
         }
     }
-    SPECULUM_TOML_TRY(t.getVec3("spin_deg_per_s", o.animation.spinDegPerSec));
-    SPECULUM_TOML_TRY(t.getVec3("bob_amplitude", o.animation.bobAmplitude));
-    SPECULUM_TOML_TRY(
+    SPECULUM_TRY(t.getVec3("spin_deg_per_s", o.animation.spinDegPerSec));
+    SPECULUM_TRY(t.getVec3("bob_amplitude", o.animation.bobAmplitude));
+    SPECULUM_TRY(
         t.getNumber("bob_period", o.animation.bobPeriod, TomlRange::closed(1e-3, 1e6)));
     return t.checkNoUnknownKeys();
 }
 
 Status parseCamera(TomlTable t, CameraKeyframe& k) {
-    SPECULUM_TOML_TRY(t.getNumber("time", k.time, TomlRange::closed(0.0, 1e7)));
-    SPECULUM_TOML_TRY(t.getVec3("position", k.pose.position));
-    SPECULUM_TOML_TRY(t.getNumber("yaw_deg", k.pose.yawDeg, TomlRange::closed(-3600.0, 3600.0)));
-    SPECULUM_TOML_TRY(t.getNumber("pitch_deg", k.pose.pitchDeg, TomlRange::closed(-90.0, 90.0)));
-    SPECULUM_TOML_TRY(t.getNumber("roll_deg", k.pose.rollDeg, TomlRange::closed(-180.0, 180.0)));
+    SPECULUM_TRY(t.getNumber("time", k.time, TomlRange::closed(0.0, 1e7)));
+    SPECULUM_TRY(t.getVec3("position", k.pose.position));
+    SPECULUM_TRY(t.getNumber("yaw_deg", k.pose.yawDeg, TomlRange::closed(-3600.0, 3600.0)));
+    SPECULUM_TRY(t.getNumber("pitch_deg", k.pose.pitchDeg, TomlRange::closed(-90.0, 90.0)));
+    SPECULUM_TRY(t.getNumber("roll_deg", k.pose.rollDeg, TomlRange::closed(-180.0, 180.0)));
     return t.checkNoUnknownKeys();
 }
 
@@ -393,11 +393,11 @@ Expected<Scene> parseScene(const std::string& tomlText, const std::string& origi
     if (!sceneTable) {
         return sceneTable.error();
     }
-    SPECULUM_TOML_TRY(sceneTable->getString("name", scene.name));
-    SPECULUM_TOML_TRY(sceneTable->getNumber("fps", scene.fps, TomlRange::closed(1.0, 1000.0)));
+    SPECULUM_TRY(sceneTable->getString("name", scene.name));
+    SPECULUM_TRY(sceneTable->getNumber("fps", scene.fps, TomlRange::closed(1.0, 1000.0)));
     std::string assets = "../shared/assets";
-    SPECULUM_TOML_TRY(sceneTable->getString("assets", assets));
-    SPECULUM_TOML_TRY(sceneTable->checkNoUnknownKeys());
+    SPECULUM_TRY(sceneTable->getString("assets", assets));
+    SPECULUM_TRY(sceneTable->checkNoUnknownKeys());
     std::filesystem::path assetsDir = defaultResolve(assets, baseDir, {});
     if (const char* env = std::getenv("SPECULUM_ASSETS"); env && *env) {
         assetsDir = env;
@@ -413,7 +413,7 @@ Expected<Scene> parseScene(const std::string& tomlText, const std::string& origi
     if (!sky) {
         return sky.error();
     }
-    SPECULUM_TOML_TRY(parseSky(std::move(sky.value()), scene.sky, resolvePath));
+    SPECULUM_TRY(parseSky(std::move(sky.value()), scene.sky, resolvePath));
 
     auto materials = root.tableArray("material");
     if (!materials) {
@@ -422,7 +422,7 @@ Expected<Scene> parseScene(const std::string& tomlText, const std::string& origi
     std::set<std::string> names;
     for (TomlTable& t : materials.value()) {
         Material m;
-        SPECULUM_TOML_TRY(parseMaterial(t, m, resolvePath));
+        SPECULUM_TRY(parseMaterial(t, m, resolvePath));
         if (!names.insert(m.name).second) {
             return t.error("material name '" + m.name + "' is defined twice");
         }
@@ -436,7 +436,7 @@ Expected<Scene> parseScene(const std::string& tomlText, const std::string& origi
     names.clear();
     for (TomlTable& t : objects.value()) {
         SceneObject o;
-        SPECULUM_TOML_TRY(parseObject(t, o, resolvePath));
+        SPECULUM_TRY(parseObject(t, o, resolvePath));
         if (!names.insert(o.name).second) {
             return t.error("object name '" + o.name + "' is used twice");
         }
@@ -453,7 +453,7 @@ Expected<Scene> parseScene(const std::string& tomlText, const std::string& origi
     }
     for (TomlTable& t : cameras.value()) {
         CameraKeyframe k;
-        SPECULUM_TOML_TRY(parseCamera(t, k));
+        SPECULUM_TRY(parseCamera(t, k));
         if (!scene.cameraPath.empty() && k.time <= scene.cameraPath.back().time) {
             return t.error(t.keyName("time") + " must be greater than the previous keyframe's");
         }
@@ -464,7 +464,7 @@ Expected<Scene> parseScene(const std::string& tomlText, const std::string& origi
         k.pose.position = glm::dvec3(0.0, 1.6, 5.0);
         scene.cameraPath.push_back(k);
     }
-    SPECULUM_TOML_TRY(root.checkNoUnknownKeys());
+    SPECULUM_TRY(root.checkNoUnknownKeys());
     return scene;
 }
 

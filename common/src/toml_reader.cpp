@@ -169,7 +169,7 @@ struct TomlTable::Impl {
             if (!e) {
                 return e.error();
             }
-            SPECULUM_TOML_TRY(checkRange(element, *e, range));
+            SPECULUM_TRY(checkRange(element, *e, range));
             v[i] = *e;
         }
         return v;
@@ -240,7 +240,7 @@ Status TomlTable::getString(std::string_view key, std::string& out, TomlNeed nee
 
 Status TomlTable::getNonEmptyString(std::string_view key, std::string& out, TomlNeed need) {
     std::string v = out;
-    SPECULUM_TOML_TRY(getString(key, v, need));
+    SPECULUM_TRY(getString(key, v, need));
     if (has(key) && v.empty()) {
         return error(keyName(key) + " must not be empty");
     }
@@ -280,7 +280,7 @@ Status TomlTable::getInt64(std::string_view key, std::int64_t& out, std::int64_t
 
 Status TomlTable::getInt(std::string_view key, int& out, int lo, int hi, TomlNeed need) {
     std::int64_t v = out;
-    SPECULUM_TOML_TRY(getInt64(key, v, lo, hi, need));
+    SPECULUM_TRY(getInt64(key, v, lo, hi, need));
     out = static_cast<int>(v);
     return {};
 }
@@ -295,14 +295,14 @@ Status TomlTable::getNumber(std::string_view key, double& out, TomlRange range, 
     if (!v) {
         return v.error();
     }
-    SPECULUM_TOML_TRY(mImpl->checkRange(full, *v, range));
+    SPECULUM_TRY(mImpl->checkRange(full, *v, range));
     out = *v;
     return {};
 }
 
 Status TomlTable::getNumber(std::string_view key, float& out, TomlRange range, TomlNeed need) {
     double v = out;
-    SPECULUM_TOML_TRY(getNumber(key, v, range, need));
+    SPECULUM_TRY(getNumber(key, v, range, need));
     out = static_cast<float>(v);
     return {};
 }
@@ -322,7 +322,7 @@ Status TomlTable::getVec3(std::string_view key, glm::dvec3& out, TomlRange range
 
 Status TomlTable::getVec3(std::string_view key, glm::vec3& out, TomlRange range, TomlNeed need) {
     glm::dvec3 v(out);
-    SPECULUM_TOML_TRY(getVec3(key, v, range, need));
+    SPECULUM_TRY(getVec3(key, v, range, need));
     out = glm::vec3(v);
     return {};
 }

@@ -170,24 +170,24 @@ public:
         auto viewer = mRoot.table("viewer");
         auto cluster = mRoot.table("cluster");
         auto projectors = mRoot.tableArray("projector");
-        SPECULUM_TOML_TRY(mRoot.checkNoUnknownKeys());
-        SPECULUM_TOML_TRY(wallTable);
-        SPECULUM_TOML_TRY(screen);
-        SPECULUM_TOML_TRY(viewer);
-        SPECULUM_TOML_TRY(cluster);
-        SPECULUM_TOML_TRY(projectors);
+        SPECULUM_TRY(mRoot.checkNoUnknownKeys());
+        SPECULUM_TRY(wallTable);
+        SPECULUM_TRY(screen);
+        SPECULUM_TRY(viewer);
+        SPECULUM_TRY(cluster);
+        SPECULUM_TRY(projectors);
 
         TomlTable& t = wallTable.value();
-        SPECULUM_TOML_TRY(t.allowOnly(
+        SPECULUM_TRY(t.allowOnly(
             {"name", "columns", "rows", "tile_width", "tile_height", "overlap_x", "overlap_y"}));
         const bool nameGiven = t.has("name");
-        SPECULUM_TOML_TRY(t.getNonEmptyString("name", wall.name));
-        SPECULUM_TOML_TRY(t.getInt("columns", wall.columns, 1, kMaxGridSize));
-        SPECULUM_TOML_TRY(t.getInt("rows", wall.rows, 1, kMaxGridSize));
-        SPECULUM_TOML_TRY(t.getInt("tile_width", wall.tileWidth, 1, kMaxTileSize));
-        SPECULUM_TOML_TRY(t.getInt("tile_height", wall.tileHeight, 1, kMaxTileSize));
-        SPECULUM_TOML_TRY(t.getInt("overlap_x", wall.overlapX, 0, kMaxTileSize));
-        SPECULUM_TOML_TRY(t.getInt("overlap_y", wall.overlapY, 0, kMaxTileSize));
+        SPECULUM_TRY(t.getNonEmptyString("name", wall.name));
+        SPECULUM_TRY(t.getInt("columns", wall.columns, 1, kMaxGridSize));
+        SPECULUM_TRY(t.getInt("rows", wall.rows, 1, kMaxGridSize));
+        SPECULUM_TRY(t.getInt("tile_width", wall.tileWidth, 1, kMaxTileSize));
+        SPECULUM_TRY(t.getInt("tile_height", wall.tileHeight, 1, kMaxTileSize));
+        SPECULUM_TRY(t.getInt("overlap_x", wall.overlapX, 0, kMaxTileSize));
+        SPECULUM_TRY(t.getInt("overlap_y", wall.overlapY, 0, kMaxTileSize));
         if (wall.overlapX >= wall.tileWidth) {
             return fail("wall.overlap_x = " + std::to_string(wall.overlapX) +
                         " must be smaller than wall.tile_width (" + std::to_string(wall.tileWidth) +
@@ -199,18 +199,18 @@ public:
                         std::to_string(wall.tileHeight) + ")");
         }
 
-        SPECULUM_TOML_TRY(parseScreen(screen.value(), wall));
-        SPECULUM_TOML_TRY(checkFrame(wall.planar.normal, "screen.planar.normal", wall.planar.up,
+        SPECULUM_TRY(parseScreen(screen.value(), wall));
+        SPECULUM_TRY(checkFrame(wall.planar.normal, "screen.planar.normal", wall.planar.up,
                                      "screen.planar.up"));
-        SPECULUM_TOML_TRY(checkFrame(wall.dome.zenith, "screen.dome.zenith", wall.dome.forward,
+        SPECULUM_TRY(checkFrame(wall.dome.zenith, "screen.dome.zenith", wall.dome.forward,
                                      "screen.dome.forward"));
 
         TomlTable& v = viewer.value();
-        SPECULUM_TOML_TRY(v.allowOnly({"eye", "near", "far"}));
+        SPECULUM_TRY(v.allowOnly({"eye", "near", "far"}));
         const bool eyeGiven = v.has("eye");
-        SPECULUM_TOML_TRY(v.getVec3("eye", wall.eye));
-        SPECULUM_TOML_TRY(v.getNumber("near", wall.nearPlane, TomlRange::positive()));
-        SPECULUM_TOML_TRY(v.getNumber("far", wall.farPlane, TomlRange::positive()));
+        SPECULUM_TRY(v.getVec3("eye", wall.eye));
+        SPECULUM_TRY(v.getNumber("near", wall.nearPlane, TomlRange::positive()));
+        SPECULUM_TRY(v.getNumber("far", wall.farPlane, TomlRange::positive()));
         // The defaults follow the screen type: the dome's eye sits near its centre, which is
         // behind a planar screen through the same origin.
         if (wall.screenType == ScreenType::Planar) {
@@ -226,7 +226,7 @@ public:
         // Cross-checks that only matter for the screen actually in use: a dome config need not
         // keep the (unused) planar section consistent with its pixel grid.
         if (wall.screenType == ScreenType::Planar) {
-            SPECULUM_TOML_TRY(checkPlanarAspect(wall));
+            SPECULUM_TRY(checkPlanarAspect(wall));
             glm::dvec3 n = glm::normalize(wall.planar.normal);
             double distance = glm::dot(wall.eye - wall.planar.center, n);
             if (!(distance > kMinEyeDistance)) {
@@ -238,22 +238,22 @@ public:
         }
 
         TomlTable& c = cluster.value();
-        SPECULUM_TOML_TRY(c.allowOnly(
+        SPECULUM_TRY(c.allowOnly(
             {"listen_address", "port", "secret_file", "join_timeout_ms", "frame_timeout_ms"}));
-        SPECULUM_TOML_TRY(c.getNonEmptyString("listen_address", wall.cluster.listenAddress));
-        SPECULUM_TOML_TRY(c.getInt("port", wall.cluster.port, 0, kMaxPort));
+        SPECULUM_TRY(c.getNonEmptyString("listen_address", wall.cluster.listenAddress));
+        SPECULUM_TRY(c.getInt("port", wall.cluster.port, 0, kMaxPort));
         std::string secret = wall.cluster.secretFile.string();
-        SPECULUM_TOML_TRY(c.getNonEmptyString("secret_file", secret));
+        SPECULUM_TRY(c.getNonEmptyString("secret_file", secret));
         wall.cluster.secretFile = secret;
-        SPECULUM_TOML_TRY(c.getInt("join_timeout_ms", wall.cluster.joinTimeoutMs, 1,
+        SPECULUM_TRY(c.getInt("join_timeout_ms", wall.cluster.joinTimeoutMs, 1,
                                    std::numeric_limits<int>::max()));
-        SPECULUM_TOML_TRY(c.getInt("frame_timeout_ms", wall.cluster.frameTimeoutMs, 1,
+        SPECULUM_TRY(c.getInt("frame_timeout_ms", wall.cluster.frameTimeoutMs, 1,
                                    std::numeric_limits<int>::max()));
 
         if (!mRoot.has("projector")) {
             wall.projectors = defaultProjectors(wall.columns, wall.rows);
         } else {
-            SPECULUM_TOML_TRY(parseProjectors(projectors.value(), wall));
+            SPECULUM_TRY(parseProjectors(projectors.value(), wall));
         }
         return wall;
     }
@@ -262,9 +262,9 @@ private:
     Error fail(const std::string& message) const { return mRoot.error(message); }
 
     Status parseScreen(TomlTable& t, WallConfig& wall) const {
-        SPECULUM_TOML_TRY(t.allowOnly({"type", "planar", "dome"}));
+        SPECULUM_TRY(t.allowOnly({"type", "planar", "dome"}));
         std::string type = "planar";
-        SPECULUM_TOML_TRY(t.getNonEmptyString("type", type));
+        SPECULUM_TRY(t.getNonEmptyString("type", type));
         if (t.present()) {
             if (type == "planar") {
                 wall.screenType = ScreenType::Planar;
@@ -275,23 +275,23 @@ private:
             }
         }
         auto planar = t.table("planar");
-        SPECULUM_TOML_TRY(planar);
+        SPECULUM_TRY(planar);
         TomlTable& p = planar.value();
-        SPECULUM_TOML_TRY(p.allowOnly({"center", "normal", "up", "width", "height"}));
-        SPECULUM_TOML_TRY(p.getVec3("center", wall.planar.center));
-        SPECULUM_TOML_TRY(p.getVec3("normal", wall.planar.normal));
-        SPECULUM_TOML_TRY(p.getVec3("up", wall.planar.up));
-        SPECULUM_TOML_TRY(p.getNumber("width", wall.planar.width, TomlRange::positive()));
-        SPECULUM_TOML_TRY(p.getNumber("height", wall.planar.height, TomlRange::positive()));
+        SPECULUM_TRY(p.allowOnly({"center", "normal", "up", "width", "height"}));
+        SPECULUM_TRY(p.getVec3("center", wall.planar.center));
+        SPECULUM_TRY(p.getVec3("normal", wall.planar.normal));
+        SPECULUM_TRY(p.getVec3("up", wall.planar.up));
+        SPECULUM_TRY(p.getNumber("width", wall.planar.width, TomlRange::positive()));
+        SPECULUM_TRY(p.getNumber("height", wall.planar.height, TomlRange::positive()));
 
         auto dome = t.table("dome");
-        SPECULUM_TOML_TRY(dome);
+        SPECULUM_TRY(dome);
         TomlTable& d = dome.value();
-        SPECULUM_TOML_TRY(d.allowOnly({"center", "radius", "zenith", "forward"}));
-        SPECULUM_TOML_TRY(d.getVec3("center", wall.dome.center));
-        SPECULUM_TOML_TRY(d.getNumber("radius", wall.dome.radius, TomlRange::positive()));
-        SPECULUM_TOML_TRY(d.getVec3("zenith", wall.dome.zenith));
-        SPECULUM_TOML_TRY(d.getVec3("forward", wall.dome.forward));
+        SPECULUM_TRY(d.allowOnly({"center", "radius", "zenith", "forward"}));
+        SPECULUM_TRY(d.getVec3("center", wall.dome.center));
+        SPECULUM_TRY(d.getNumber("radius", wall.dome.radius, TomlRange::positive()));
+        SPECULUM_TRY(d.getVec3("zenith", wall.dome.zenith));
+        SPECULUM_TRY(d.getVec3("forward", wall.dome.forward));
         return {};
     }
 
@@ -330,16 +330,16 @@ private:
         const int n = wall.nodeCount();
         std::vector<bool> seen(static_cast<size_t>(n), false);
         for (TomlTable& t : entries) {
-            SPECULUM_TOML_TRY(t.allowOnly({"id", "host", "calibration"}));
+            SPECULUM_TRY(t.allowOnly({"id", "host", "calibration"}));
             ProjectorConfig p;
-            SPECULUM_TOML_TRY(t.getInt("id", p.id, 0, n - 1, TomlNeed::Required));
+            SPECULUM_TRY(t.getInt("id", p.id, 0, n - 1, TomlNeed::Required));
             if (seen[static_cast<size_t>(p.id)]) {
                 return t.error(t.keyName("id") + " = " + std::to_string(p.id) +
                                " is a duplicate projector id");
             }
             seen[static_cast<size_t>(p.id)] = true;
-            SPECULUM_TOML_TRY(t.getNonEmptyString("host", p.host));
-            SPECULUM_TOML_TRY(t.getString("calibration", p.calibration));
+            SPECULUM_TRY(t.getNonEmptyString("host", p.host));
+            SPECULUM_TRY(t.getString("calibration", p.calibration));
             p.column = p.id % wall.columns;
             p.row = p.id / wall.columns;
             wall.projectors.push_back(std::move(p));

@@ -414,12 +414,6 @@ Status copyString(const flatbuffers::String* s, std::size_t limit, std::string& 
     return {};
 }
 
-#define SPECULUM_TRY(expr)                                                                         \
-    do {                                                                                           \
-        if (auto speculumTryStatus = (expr); !speculumTryStatus) {                                 \
-            return speculumTryStatus.error();                                                      \
-        }                                                                                          \
-    } while (false)
 
 Expected<Message> convert(const fb::Challenge& t) {
     ChallengeMsg m;

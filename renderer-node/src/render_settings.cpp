@@ -39,15 +39,15 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     if (!root) {
         return root.error();
     }
-    SPECULUM_TOML_TRY(root->allowOnly({"render"}));
+    SPECULUM_TRY(root->allowOnly({"render"}));
     Expected<TomlTable> render = root->table("render");
-    SPECULUM_TOML_TRY(render);
+    SPECULUM_TRY(render);
     TomlTable& t = render.value();
-    SPECULUM_TOML_TRY(
+    SPECULUM_TRY(
         t.allowOnly({"region", "env_resolution", "force_env_update", "env_shader_cost"}));
     RenderSettings s;
     std::string region = regionModeName(s.region);
-    SPECULUM_TOML_TRY(t.getString("region", region));
+    SPECULUM_TRY(t.getString("region", region));
     auto mode = parseRegionMode(region);
     if (!mode) {
         return t.error(t.keyName("region") + ": " + mode.error().message);
@@ -55,9 +55,9 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     s.region = mode.value();
     // 16 texels is the least that still makes a recognisable reflection; 4096 is the most any
     // GL 4.5 driver must support for cube maps at these formats.
-    SPECULUM_TOML_TRY(t.getInt("env_resolution", s.envResolution, 16, 4096));
-    SPECULUM_TOML_TRY(t.getBool("force_env_update", s.forceEnvUpdate));
-    SPECULUM_TOML_TRY(t.getInt("env_shader_cost", s.envShaderCost, 0, 100000));
+    SPECULUM_TRY(t.getInt("env_resolution", s.envResolution, 16, 4096));
+    SPECULUM_TRY(t.getBool("force_env_update", s.forceEnvUpdate));
+    SPECULUM_TRY(t.getInt("env_shader_cost", s.envShaderCost, 0, 100000));
     return s;
 }
 

@@ -71,3 +71,13 @@ private:
 using Status = Expected<void>;
 
 } // namespace speculum
+
+// Returns the error of a failed Status or Expected from the enclosing function, whose return
+// type must accept an Error. Parsers and decoders check dozens of fields; an if-block per field
+// would bury the schema.
+#define SPECULUM_TRY(expr)                                                                         \
+    do {                                                                                           \
+        if (auto speculumTryStatus_ = (expr); !speculumTryStatus_) {                               \
+            return speculumTryStatus_.error();                                                     \
+        }                                                                                          \
+    } while (false)

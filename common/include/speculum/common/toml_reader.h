@@ -105,13 +105,5 @@ private:
 // message shows the value as the file wrote it (std::format is not in g++ 12).
 std::string formatShortest(double v);
 
-// Returns the error of a failed Status or Expected from the enclosing function (a parser reads
-// a few dozen keys; an if-block per key would bury the schema).
-#define SPECULUM_TOML_TRY(expr)                                                                    \
-    do {                                                                                           \
-        if (auto speculumTomlTry_ = (expr); !speculumTomlTry_) {                                   \
-            return speculumTomlTry_.error();                                                       \
-        }                                                                                          \
-    } while (false)
 
 } // namespace speculum
