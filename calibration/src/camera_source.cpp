@@ -312,11 +312,11 @@ Expected<ProjectorModel> parseCamera(TomlTable& root, const DomeModel& dome) {
             "give either 'camera.rotation' or 'camera.yaw_deg/pitch_deg/roll_deg', not both");
     }
     if (matrix) {
-        SPECULUM_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1",
-                                       "p2", "position", "rotation"}));
+        SPECULUM_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2",
+                                  "position", "rotation"}));
     } else {
-        SPECULUM_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1",
-                                       "p2", "position", "yaw_deg", "pitch_deg", "roll_deg"}));
+        SPECULUM_TRY(t.allowOnly({"width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2",
+                                  "position", "yaw_deg", "pitch_deg", "roll_deg"}));
     }
     const TomlRange focal = TomlRange::closed(1e-6, kBig);
     const TomlRange coefficient = TomlRange::closed(-kBig, kBig);
@@ -367,8 +367,7 @@ Expected<ProjectorModel> parseCamera(TomlTable& root, const DomeModel& dome) {
         double roll = 0.0;
         SPECULUM_TRY(t.getNumber("yaw_deg", yaw, TomlRange::closed(-360.0, 360.0), kNeed));
         // At the zenith "image right" (the dome's right turned by roll) is undefined.
-        SPECULUM_TRY(
-            t.getNumber("pitch_deg", pitch, TomlRange::closed(-89.999, 89.999), kNeed));
+        SPECULUM_TRY(t.getNumber("pitch_deg", pitch, TomlRange::closed(-89.999, 89.999), kNeed));
         SPECULUM_TRY(t.getNumber("roll_deg", roll, TomlRange::closed(-360.0, 360.0), kNeed));
         const glm::dvec3 z = dome.domeDirection(yaw * kDegToRad, pitch * kDegToRad);
         const glm::dvec3 x0 = glm::normalize(glm::cross(z, dome.zenith));

@@ -136,7 +136,7 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
     SPECULUM_TRY(effects);
     TomlTable& e = effects.value();
     SPECULUM_TRY(e.allowOnly({"pose_error", "lens_distortion", "defocus", "vignetting",
-                                   "camera_noise", "exposure", "interreflection"}));
+                              "camera_noise", "exposure", "interreflection"}));
     Expected<TomlTable> section = effectTable(e, "pose_error", {"rotation_deg", "translation_m"});
     SPECULUM_TRY(section);
     if (section->present()) {
@@ -145,7 +145,7 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
         SPECULUM_TRY(
             effectKey(*section, "rotation_deg", v.rotationDeg, TomlRange::closed(0.0, 10.0)));
         SPECULUM_TRY(effectKey(*section, "translation_m", v.translationM,
-                                    TomlRange::closed(0.0, 0.1 * wall.dome.radius)));
+                               TomlRange::closed(0.0, 0.1 * wall.dome.radius)));
         fx.poseError = v;
     }
     section = effectTable(e, "lens_distortion", {"k1", "k2"});
@@ -158,16 +158,16 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
     }
     // Below 1: a bounce that returns all the light would never converge.
     SPECULUM_TRY(oneKeyEffect(e, "interreflection", "factor", TomlRange::aboveTo(0.0, 0.99),
-                                   &RigEffects::Interreflection::factor, fx.interreflection));
+                              &RigEffects::Interreflection::factor, fx.interreflection));
     SPECULUM_TRY(oneKeyEffect(e, "vignetting", "strength", TomlRange::aboveTo(0.0, 1.0),
-                                   &RigEffects::Vignetting::strength, fx.vignetting));
+                              &RigEffects::Vignetting::strength, fx.vignetting));
     // The kernel is 8 sigma wide; more than 50 px is a lens cap, not a defocus.
     SPECULUM_TRY(oneKeyEffect(e, "defocus", "sigma_px", TomlRange::aboveTo(0.0, 50.0),
-                                   &RigEffects::Defocus::sigmaPx, fx.defocus));
+                              &RigEffects::Defocus::sigmaPx, fx.defocus));
     SPECULUM_TRY(oneKeyEffect(e, "camera_noise", "sigma_dn", TomlRange::aboveTo(0.0, 255.0),
-                                   &RigEffects::CameraNoise::sigmaDn, fx.cameraNoise));
+                              &RigEffects::CameraNoise::sigmaDn, fx.cameraNoise));
     SPECULUM_TRY(oneKeyEffect(e, "exposure", "gain", TomlRange::aboveTo(0.0, 100.0),
-                                   &RigEffects::Exposure::gain, fx.exposure));
+                              &RigEffects::Exposure::gain, fx.exposure));
 
     const DomeModel dome = makeDomeModel(wall);
     std::vector<ProjectorModel> nominal;

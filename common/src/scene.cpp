@@ -246,8 +246,7 @@ Status parseSky(TomlTable t, Sky& sky, const PathResolver& resolvePath) {
     sky.sunDirection = glm::normalize(sky.sunDirection);
     SPECULUM_TRY(t.getNumber("sun_size_deg", sky.sunSizeDeg, TomlRange::closed(0.0, 45.0)));
     SPECULUM_TRY(t.getNumber("exposure", sky.exposure, TomlRange::closed(0.0, 1e6)));
-    SPECULUM_TRY(
-        t.getNumber("rotation_deg", sky.rotationDeg, TomlRange::closed(-360.0, 360.0)));
+    SPECULUM_TRY(t.getNumber("rotation_deg", sky.rotationDeg, TomlRange::closed(-360.0, 360.0)));
     std::string probe;
     SPECULUM_TRY(t.getString("probe", probe));
     if (sky.type == SkyType::Probe) {
@@ -364,8 +363,7 @@ Status parseObject(TomlTable t, SceneObject& o, const PathResolver& resolvePath)
     }
     SPECULUM_TRY(t.getVec3("spin_deg_per_s", o.animation.spinDegPerSec));
     SPECULUM_TRY(t.getVec3("bob_amplitude", o.animation.bobAmplitude));
-    SPECULUM_TRY(
-        t.getNumber("bob_period", o.animation.bobPeriod, TomlRange::closed(1e-3, 1e6)));
+    SPECULUM_TRY(t.getNumber("bob_period", o.animation.bobPeriod, TomlRange::closed(1e-3, 1e6)));
     return t.checkNoUnknownKeys();
 }
 

@@ -201,9 +201,9 @@ public:
 
         SPECULUM_TRY(parseScreen(screen.value(), wall));
         SPECULUM_TRY(checkFrame(wall.planar.normal, "screen.planar.normal", wall.planar.up,
-                                     "screen.planar.up"));
+                                "screen.planar.up"));
         SPECULUM_TRY(checkFrame(wall.dome.zenith, "screen.dome.zenith", wall.dome.forward,
-                                     "screen.dome.forward"));
+                                "screen.dome.forward"));
 
         TomlTable& v = viewer.value();
         SPECULUM_TRY(v.allowOnly({"eye", "near", "far"}));
@@ -246,9 +246,9 @@ public:
         SPECULUM_TRY(c.getNonEmptyString("secret_file", secret));
         wall.cluster.secretFile = secret;
         SPECULUM_TRY(c.getInt("join_timeout_ms", wall.cluster.joinTimeoutMs, 1,
-                                   std::numeric_limits<int>::max()));
+                              std::numeric_limits<int>::max()));
         SPECULUM_TRY(c.getInt("frame_timeout_ms", wall.cluster.frameTimeoutMs, 1,
-                                   std::numeric_limits<int>::max()));
+                              std::numeric_limits<int>::max()));
 
         if (!mRoot.has("projector")) {
             wall.projectors = defaultProjectors(wall.columns, wall.rows);

@@ -414,7 +414,6 @@ Status copyString(const flatbuffers::String* s, std::size_t limit, std::string& 
     return {};
 }
 
-
 Expected<Message> convert(const fb::Challenge& t) {
     ChallengeMsg m;
     SPECULUM_TRY(copyFixed(t.server_nonce(), m.serverNonce, "CHALLENGE serverNonce"));

@@ -43,8 +43,7 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     Expected<TomlTable> render = root->table("render");
     SPECULUM_TRY(render);
     TomlTable& t = render.value();
-    SPECULUM_TRY(
-        t.allowOnly({"region", "env_resolution", "force_env_update", "env_shader_cost"}));
+    SPECULUM_TRY(t.allowOnly({"region", "env_resolution", "force_env_update", "env_shader_cost"}));
     RenderSettings s;
     std::string region = regionModeName(s.region);
     SPECULUM_TRY(t.getString("region", region));

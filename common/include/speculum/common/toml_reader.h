@@ -105,5 +105,4 @@ private:
 // message shows the value as the file wrote it (std::format is not in g++ 12).
 std::string formatShortest(double v);
 
-
 } // namespace speculum
