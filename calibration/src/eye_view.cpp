@@ -52,6 +52,7 @@ SimRig idealRig(const WallConfig& wall, const ViewerCamera& camera) {
     SPECULUM_CHECK(wall.screenType == ScreenType::Dome) << "idealRig: not a dome wall";
     const DomeModel dome = makeDomeModel(wall);
     std::vector<ProjectorModel> nominal;
+    nominal.reserve(static_cast<size_t>(wall.nodeCount()));
     for (int id = 0; id < wall.nodeCount(); ++id) {
         nominal.push_back(nominalDomeProjector(wall, dome, id));
     }
@@ -199,8 +200,8 @@ ImageRGBF warpOnCpu(const WarpLut& table, const ImageRGBF& tile) {
                 continue; // off the screen or unmeasured: the GPU pass shows black there too
             }
             // u = 0 is the tile's left edge; pixel centres sit at integers.
-            const double px = t[0] * tile.width - 0.5;
-            const double py = t[1] * tile.height - 0.5;
+            const double px = static_cast<double>(t[0]) * tile.width - 0.5;
+            const double py = static_cast<double>(t[1]) * tile.height - 0.5;
             const int x0 = static_cast<int>(std::floor(px));
             const int y0 = static_cast<int>(std::floor(py));
             const double fx = px - x0;

@@ -290,6 +290,7 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     NodePatternDisplay display(*session.value(), options.phasePeriod, options.phaseSteps,
                                options.level);
     std::vector<ProjectorModel> guesses;
+    guesses.reserve(static_cast<size_t>(wall.nodeCount()));
     for (int id = 0; id < wall.nodeCount(); ++id) {
         guesses.push_back(nominalDomeProjector(wall, dome, id));
     }

@@ -77,7 +77,7 @@ using Status = Expected<void>;
 // would bury the schema.
 #define SPECULUM_TRY(expr)                                                                         \
     do {                                                                                           \
-        if (auto speculumTryStatus_ = (expr); !speculumTryStatus_) {                               \
+        if (const auto& speculumTryStatus_ = (expr); !speculumTryStatus_) {                        \
             return speculumTryStatus_.error();                                                     \
         }                                                                                          \
     } while (false)

@@ -26,8 +26,8 @@ namespace speculum::protocol {
 constexpr std::uint32_t kProtocolVersion = 1;
 
 // Limits on the fields added after the first release; the others live in wire.h.
-constexpr std::size_t kMaxFrameMetrics = 64;          // FrameDoneMsg::metrics
-constexpr std::size_t kMaxRenderTomlChars = 4 * 4096; // ConfigMsg::renderToml (16 KiB)
+constexpr std::size_t kMaxFrameMetrics = 64;                       // FrameDoneMsg::metrics
+constexpr std::size_t kMaxRenderTomlChars = std::size_t{4} * 4096; // ConfigMsg::renderToml (16 KiB)
 
 using Digest = std::array<std::uint8_t, 32>; // SHA-256 / HMAC-SHA-256
 using Nonce = std::array<std::uint8_t, 32>;
