@@ -330,8 +330,9 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
         result.singlePixels += m == 1;
         result.overlapPixels += m >= 2;
     }
-    result.litFraction =
-        result.cameraPixels ? static_cast<double>(result.litPixels) / result.cameraPixels : 0.0;
+    result.litFraction = result.cameraPixels ? static_cast<double>(result.litPixels) /
+                                                   static_cast<double>(result.cameraPixels)
+                                             : 0.0;
 
     std::vector<calibration::DomeProjection> nominal;
     for (int id = 0; id < n; ++id) {

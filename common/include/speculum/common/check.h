@@ -39,7 +39,10 @@ struct CheckVoidify {
 
 } // namespace speculum
 
+// Not parenthesised on purpose: `SPECULUM_CHECK(c) << msg` must bind the stream to the failure.
+// NOLINTBEGIN(bugprone-macro-parentheses)
 #define SPECULUM_CHECK(cond)                                                                       \
     (cond) ? (void)0                                                                               \
            : ::speculum::detail::CheckVoidify() &                                                  \
                  ::speculum::detail::CheckFailure(__FILE__, __LINE__, #cond)
+// NOLINTEND(bugprone-macro-parentheses)
