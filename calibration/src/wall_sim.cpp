@@ -252,9 +252,10 @@ void gaussianBlur(std::vector<double>& img, int w, int h, double sigma) {
     const int r = static_cast<int>(std::ceil(4.0 * sigma));
     std::vector<double> k(static_cast<size_t>(2 * r + 1));
     double sum = 0.0;
-    for (int i = -r; i <= r; ++i) {
-        k[static_cast<size_t>(i + r)] = std::exp(-0.5 * i * i / (sigma * sigma));
-        sum += k[static_cast<size_t>(i + r)];
+    for (size_t j = 0; j < k.size(); ++j) {
+        const double i = static_cast<double>(j) - r;
+        k[j] = std::exp(-0.5 * i * i / (sigma * sigma));
+        sum += k[j];
     }
     for (double& v : k) {
         v /= sum;
@@ -266,8 +267,9 @@ void gaussianBlur(std::vector<double>& img, int w, int h, double sigma) {
     for (int y = 0; y < h; ++y) {
         for (int x = 0; x < w; ++x) {
             double s = 0.0;
-            for (int i = -r; i <= r; ++i) {
-                s += k[static_cast<size_t>(i + r)] * img[idx(std::clamp(x + i, 0, w - 1), y)];
+            for (size_t j = 0; j < k.size(); ++j) {
+                const int i = static_cast<int>(j) - r;
+                s += k[j] * img[idx(std::clamp(x + i, 0, w - 1), y)];
             }
             tmp[idx(x, y)] = s;
         }
@@ -275,8 +277,9 @@ void gaussianBlur(std::vector<double>& img, int w, int h, double sigma) {
     for (int y = 0; y < h; ++y) {
         for (int x = 0; x < w; ++x) {
             double s = 0.0;
-            for (int i = -r; i <= r; ++i) {
-                s += k[static_cast<size_t>(i + r)] * tmp[idx(x, std::clamp(y + i, 0, h - 1))];
+            for (size_t j = 0; j < k.size(); ++j) {
+                const int i = static_cast<int>(j) - r;
+                s += k[j] * tmp[idx(x, std::clamp(y + i, 0, h - 1))];
             }
             img[idx(x, y)] = s;
         }

@@ -447,9 +447,11 @@ private:
             if (req->needScene) {
                 for (size_t off = 0; off < mBundle.size(); off += kSceneChunkBytes) {
                     size_t n = std::min(kSceneChunkBytes, mBundle.size() - off);
-                    SceneChunkMsg chunk{mSceneHash, off, mBundle.size(),
-                                        std::vector<std::uint8_t>(mBundle.begin() + off,
-                                                                  mBundle.begin() + off + n)};
+                    SceneChunkMsg chunk{
+                        mSceneHash, off, mBundle.size(),
+                        std::vector<std::uint8_t>(
+                            mBundle.begin() + static_cast<std::ptrdiff_t>(off),
+                            mBundle.begin() + static_cast<std::ptrdiff_t>(off + n))};
                     if (auto s = c.channel->send(chunk); !s) {
                         closeConnection(c);
                         return;
@@ -508,7 +510,7 @@ private:
             glm::dmat4 m = mScene.objects[i].modelAt(t);
             for (int c = 0; c < 4; ++c) {
                 for (int r = 0; r < 4; ++r) {
-                    ot.matrix[static_cast<size_t>(c * 4 + r)] = m[c][r];
+                    ot.matrix[static_cast<size_t>(c) * 4 + static_cast<size_t>(r)] = m[c][r];
                 }
             }
             msg.transforms.push_back(ot);

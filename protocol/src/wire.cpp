@@ -482,7 +482,7 @@ Expected<Message> convert(const fb::SceneReady& t) {
     SPECULUM_TRY(copyFixed(t.scene_hash(), m.sceneHash, "SCENE_READY sceneHash"));
     m.objectCount = t.object_count();
     m.loadMicros = t.load_micros();
-    return Message{std::move(m)};
+    return Message{m};
 }
 
 Expected<Message> convert(const fb::Frame& t) {
@@ -594,7 +594,7 @@ Expected<Message> convert(const fb::Pattern& t) {
     m.steps = t.steps();
     m.level = t.level();
     m.readback = t.readback();
-    return Message{std::move(m)};
+    return Message{m};
 }
 
 Expected<Message> convert(const fb::PatternDone& t) {

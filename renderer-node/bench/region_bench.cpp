@@ -84,7 +84,7 @@ int main(int argc, char** argv) {
         for (int y = 0; y < lut.height; ++y) {
             for (int x = 0; x < lut.width; ++x) {
                 float* p = lut.at(x, y);
-                p[0] = 0.5f + (p[0] - 0.5f) * 0.98f + 1.5f / lut.width;
+                p[0] = 0.5f + (p[0] - 0.5f) * 0.98f + 1.5f / static_cast<float>(lut.width);
                 p[1] = 0.5f + (p[1] - 0.5f) * 0.98f;
             }
         }

@@ -414,7 +414,7 @@ private:
                                  std::to_string(pattern.period) + ", steps " +
                                  std::to_string(pattern.steps) + "): " + set.error().message);
             }
-            mPatterns.emplace(std::move(set.value()));
+            mPatterns.emplace(set.value());
         }
         calibration::PatternSpec spec;
         spec.kind = toCalibrationKind(pattern.kind);
@@ -462,7 +462,7 @@ private:
             glm::dmat4 m;
             for (int c = 0; c < 4; ++c) {
                 for (int r = 0; r < 4; ++r) {
-                    m[c][r] = t.matrix[static_cast<size_t>(c * 4 + r)];
+                    m[c][r] = t.matrix[static_cast<size_t>(c) * 4 + static_cast<size_t>(r)];
                 }
             }
             mRenderer->setModelMatrix(t.objectIndex, m);
