@@ -407,11 +407,7 @@ std::vector<glm::dvec3> cameraDomePoints(const ProjectorModel& camera, const Dom
                                 glm::dvec3(std::numeric_limits<double>::quiet_NaN()));
     for (int v = 0; v < ci.height; ++v) {
         for (int u = 0; u < ci.width; ++u) {
-            Expected<Ray> ray = camera.pixelRay(glm::dvec2(u, v));
-            if (!ray) {
-                continue;
-            }
-            if (auto point = dome.intersectScreen(ray->origin, ray->direction)) {
+            if (auto point = camera.screenPoint(dome, glm::dvec2(u, v))) {
                 out[static_cast<size_t>(v) * static_cast<size_t>(ci.width) +
                     static_cast<size_t>(u)] = *point;
             }

@@ -196,17 +196,6 @@ bool finite(const glm::dvec3& v) {
     return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
 }
 
-// Where the model's pixel ray leaves the whole sphere (not just the screen): a correspondence
-// right at the rim still gets a residual even if the model puts it a hair below.
-std::optional<glm::dvec3> sphereHit(const DomeModel& dome, const ProjectorModel& model,
-                                    const glm::dvec2& pixel) {
-    auto ray = model.pixelRay(pixel);
-    if (!ray) {
-        return std::nullopt;
-    }
-    return dome.intersectFromInside(ray->origin, ray->direction);
-}
-
 } // namespace
 
 double reprojectionRmsPx(const ProjectorModel& model,
@@ -399,7 +388,9 @@ Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
         if (!(c.weight > 0.0)) {
             continue;
         }
-        auto p = sphereHit(dome, model, c.projectorPixel);
+        // The whole sphere, not just the screen: a correspondence right at the rim still gets
+        // a residual even if the model puts it a hair below.
+        auto p = model.spherePoint(dome, c.projectorPixel);
         if (!p) {
             continue; // the model cannot say where this pixel lands: no residual to learn
         }
@@ -490,11 +481,7 @@ Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
             float* t = out.warp.at(x, y);
             t[0] = t[1] = nan;
             t[2] = 0.0f;
-            auto ray = model.pixelRay(glm::dvec2(x, y));
-            if (!ray) {
-                continue;
-            }
-            auto p = dome.intersectScreen(ray->origin, ray->direction);
+            auto p = model.screenPoint(dome, glm::dvec2(x, y));
             if (!p) {
                 continue; // off the dome: black, as domeProjection
             }

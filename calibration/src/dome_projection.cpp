@@ -7,17 +7,6 @@
 
 namespace speculum::calibration {
 
-namespace {
-std::optional<glm::dvec3> domePointOf(const DomeModel& dome, const ProjectorModel& projector,
-                                      const glm::dvec2& pixel) {
-    auto ray = projector.pixelRay(pixel);
-    if (!ray) {
-        return std::nullopt;
-    }
-    return dome.intersectScreen(ray->origin, ray->direction);
-}
-} // namespace
-
 Expected<DomeProjection> domeProjection(const WallConfig& wall, int tileId,
                                         const ProjectorModel& projector) {
     SPECULUM_CHECK(wall.screenType == ScreenType::Dome) << "domeProjection: not a dome wall";
@@ -36,7 +25,7 @@ Expected<DomeProjection> domeProjection(const WallConfig& wall, int tileId,
     for (int j = 0; j < kSamples; ++j) {
         for (int i = 0; i < kSamples; ++i) {
             glm::dvec2 px(-0.5 + w * i / double(kSamples - 1), -0.5 + h * j / double(kSamples - 1));
-            if (auto p = domePointOf(dome, projector, px)) {
+            if (auto p = projector.screenPoint(dome, px)) {
                 patch.push_back(*p);
             }
         }
@@ -68,7 +57,7 @@ Expected<DomeProjection> domeProjection(const WallConfig& wall, int tileId,
             float* t = out.warp.at(x, y);
             t[0] = t[1] = nan;
             t[2] = 0.0f;
-            auto p = domePointOf(dome, projector, glm::dvec2(x, y));
+            auto p = projector.screenPoint(dome, glm::dvec2(x, y));
             if (!p) {
                 continue; // off the dome: black
             }

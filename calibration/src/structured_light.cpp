@@ -207,32 +207,54 @@ std::vector<double> estimateScale(const std::vector<double>& wrapped,
     return out;
 }
 
-// Maximum over a (2r+1)^2 window, separably (exact for a square window), clamped at borders.
-std::vector<double> maxFilter(const std::vector<double>& img, int width, int height, int r) {
-    auto idx = [width](int x, int y) {
-        return static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x);
-    };
+// A (2r+1)^2 window reduced separably (rows, then columns), clamped at the borders. `reduce`
+// gets the window's values along one axis as (first, count, stride) into the source; exact for
+// max and for the mean of a square window.
+template <typename Reduce>
+std::vector<double> windowFilter(const std::vector<double>& img, int width, int height, int r,
+                                 Reduce reduce) {
     std::vector<double> tmp(img.size());
     std::vector<double> out(img.size());
+    const auto w = static_cast<size_t>(width);
     for (int y = 0; y < height; ++y) {
         for (int x = 0; x < width; ++x) {
-            double m = -std::numeric_limits<double>::infinity();
-            for (int i = std::max(0, x - r); i <= std::min(width - 1, x + r); ++i) {
-                m = std::max(m, img[idx(i, y)]);
-            }
-            tmp[idx(x, y)] = m;
+            const int lo = std::max(0, x - r);
+            const int n = std::min(width - 1, x + r) - lo + 1;
+            tmp[static_cast<size_t>(y) * w + static_cast<size_t>(x)] =
+                reduce(&img[static_cast<size_t>(y) * w + static_cast<size_t>(lo)], n, size_t{1});
         }
     }
     for (int y = 0; y < height; ++y) {
+        const int lo = std::max(0, y - r);
+        const int n = std::min(height - 1, y + r) - lo + 1;
         for (int x = 0; x < width; ++x) {
-            double m = -std::numeric_limits<double>::infinity();
-            for (int i = std::max(0, y - r); i <= std::min(height - 1, y + r); ++i) {
-                m = std::max(m, tmp[idx(x, i)]);
-            }
-            out[idx(x, y)] = m;
+            out[static_cast<size_t>(y) * w + static_cast<size_t>(x)] =
+                reduce(&tmp[static_cast<size_t>(lo) * w + static_cast<size_t>(x)], n, w);
         }
     }
     return out;
+}
+
+// Maximum over a (2r+1)^2 window.
+std::vector<double> maxFilter(const std::vector<double>& img, int width, int height, int r) {
+    return windowFilter(img, width, height, r, [](const double* v, int n, size_t stride) {
+        double m = -std::numeric_limits<double>::infinity();
+        for (int i = 0; i < n; ++i) {
+            m = std::max(m, v[static_cast<size_t>(i) * stride]);
+        }
+        return m;
+    });
+}
+
+// Mean over a (2r+1)^2 window.
+std::vector<double> boxFilter(const std::vector<double>& img, int width, int height, int r) {
+    return windowFilter(img, width, height, r, [](const double* v, int n, size_t stride) {
+        double sum = 0.0;
+        for (int i = 0; i < n; ++i) {
+            sum += v[static_cast<size_t>(i) * stride];
+        }
+        return sum / n;
+    });
 }
 
 // Camera noise from per-pixel phase-fit residual variances. A plain median fails on 8-bit
@@ -255,36 +277,6 @@ double estimateNoise(const std::vector<double>& variances, int dof, double floor
         }
     }
     return n > 0 ? std::max(floor, std::sqrt(sum / static_cast<double>(n))) : floor;
-}
-
-// Mean over a (2r+1)^2 window (clamped at borders).
-std::vector<double> boxFilter(const std::vector<double>& img, int width, int height, int r) {
-    auto idx = [width](int x, int y) {
-        return static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x);
-    };
-    std::vector<double> tmp(img.size());
-    std::vector<double> out(img.size());
-    for (int y = 0; y < height; ++y) {
-        for (int x = 0; x < width; ++x) {
-            double s = 0.0;
-            int n = 0;
-            for (int i = std::max(0, x - r); i <= std::min(width - 1, x + r); ++i, ++n) {
-                s += img[idx(i, y)];
-            }
-            tmp[idx(x, y)] = s / n;
-        }
-    }
-    for (int y = 0; y < height; ++y) {
-        for (int x = 0; x < width; ++x) {
-            double s = 0.0;
-            int n = 0;
-            for (int i = std::max(0, y - r); i <= std::min(height - 1, y + r); ++i, ++n) {
-                s += tmp[idx(x, i)];
-            }
-            out[idx(x, y)] = s / n;
-        }
-    }
-    return out;
 }
 
 struct AxisDecode {

@@ -221,14 +221,6 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
                   seed};
 }
 
-std::optional<glm::dvec3> cameraDomePoint(const SimRig& rig, const glm::dvec2& pixel) {
-    Expected<Ray> ray = rig.camera.pixelRay(pixel);
-    if (!ray) {
-        return std::nullopt;
-    }
-    return rig.dome.intersectScreen(ray->origin, ray->direction);
-}
-
 } // namespace
 
 double bilinear(const GreyImage& img, const glm::dvec2& p) {
@@ -424,12 +416,9 @@ SimMapping buildSimMapping(const SimRig& rig) {
                 for (int x = 0; x <= pi.width; ++x) {
                     const size_t k =
                         static_cast<size_t>(y) * static_cast<size_t>(cw) + static_cast<size_t>(x);
-                    Expected<Ray> ray = proj.pixelRay(glm::dvec2(x - 0.5, y - 0.5));
-                    if (ray) {
-                        if (auto p = rig.dome.intersectScreen(ray->origin, ray->direction)) {
-                            corners[k] = *p;
-                            hit[k] = 1;
-                        }
+                    if (auto p = proj.screenPoint(rig.dome, glm::dvec2(x - 0.5, y - 0.5))) {
+                        corners[k] = *p;
+                        hit[k] = 1;
                     }
                 }
             }
@@ -549,7 +538,7 @@ std::optional<glm::dvec2> trueProjectorPixelOfCameraPixel(const SimRig& rig, int
                                                           const glm::dvec2& cameraPixel) {
     SPECULUM_CHECK(projector >= 0 && projector < static_cast<int>(rig.trueProjectors.size()))
         << "trueProjectorPixelOfCameraPixel: projector " << projector << " out of range";
-    auto point = cameraDomePoint(rig, cameraPixel);
+    auto point = rig.camera.screenPoint(rig.dome, cameraPixel);
     if (!point) {
         return std::nullopt;
     }
@@ -566,11 +555,7 @@ std::optional<glm::dvec3> domePointOfProjectorPixel(const SimRig& rig, int proje
     const auto& models = trueModel ? rig.trueProjectors : rig.nominalProjectors;
     SPECULUM_CHECK(projector >= 0 && projector < static_cast<int>(models.size()))
         << "domePointOfProjectorPixel: projector " << projector << " out of range";
-    Expected<Ray> ray = models[static_cast<size_t>(projector)].pixelRay(pixel);
-    if (!ray) {
-        return std::nullopt;
-    }
-    return rig.dome.intersectScreen(ray->origin, ray->direction);
+    return models[static_cast<size_t>(projector)].screenPoint(rig.dome, pixel);
 }
 
 } // namespace speculum::calibration

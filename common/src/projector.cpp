@@ -267,6 +267,18 @@ Expected<Ray> ProjectorModel::pixelRay(const glm::dvec2& pixel) const {
     return Ray{mPose.position, glm::transpose(mPose.rotation) * camera};
 }
 
+std::optional<glm::dvec3> ProjectorModel::screenPoint(const DomeModel& dome,
+                                                      const glm::dvec2& pixel) const {
+    Expected<Ray> ray = pixelRay(pixel);
+    return ray ? dome.intersectScreen(ray->origin, ray->direction) : std::nullopt;
+}
+
+std::optional<glm::dvec3> ProjectorModel::spherePoint(const DomeModel& dome,
+                                                      const glm::dvec2& pixel) const {
+    Expected<Ray> ray = pixelRay(pixel);
+    return ray ? dome.intersectFromInside(ray->origin, ray->direction) : std::nullopt;
+}
+
 bool ProjectorModel::contains(const glm::dvec2& pixel) const {
     return pixel.x >= -0.5 && pixel.x <= mIntrinsics.width - 0.5 && pixel.y >= -0.5 &&
            pixel.y <= mIntrinsics.height - 0.5;

@@ -86,6 +86,11 @@ public:
     // Ray of world points that land on `pixel` (origin at the projection centre). Fails like
     // undistort.
     Expected<Ray> pixelRay(const glm::dvec2& pixel) const;
+    // Where `pixel`'s ray meets the dome screen (nullopt where it leaves below the rim or the
+    // lens model has no ray for the pixel); spherePoint ignores the rim. Contract: the
+    // projection centre is inside the sphere (DomeModel::intersectFromInside).
+    std::optional<glm::dvec3> screenPoint(const DomeModel& dome, const glm::dvec2& pixel) const;
+    std::optional<glm::dvec3> spherePoint(const DomeModel& dome, const glm::dvec2& pixel) const;
     // Inside the image rectangle [-0.5, width - 0.5] x [-0.5, height - 0.5].
     bool contains(const glm::dvec2& pixel) const;
 
