@@ -270,5 +270,9 @@ TEST(ClusterCalibrateExeGLTest, NodesThatNeverComeExitTwoNamingThem) {
     EXPECT_EQ(bad.rc, 1) << bad.log;
     EXPECT_NE(bad.log.find("calibrateThroughNodes"), std::string::npos) << bad.log;
     EXPECT_NE(bad.log.find("missing-rig.toml"), std::string::npos) << bad.log;
-    EXPECT_LT(bad.seconds, 1.5) << "waited for nodes before checking the rig";
+    // Checked before listening: the run never reached "waiting for N nodes". (Not a time
+    // bound: process start-up alone took 1.7 s on a loaded 2-core machine.)
+    EXPECT_EQ(bad.log.find("waiting for"), std::string::npos)
+        << "waited for nodes before checking the rig:\n"
+        << bad.log;
 }
