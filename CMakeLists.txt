@@ -13,6 +13,11 @@ option(SPECULUM_WITH_TESTS "Build the test suite" ON)
 option(SPECULUM_WITH_BENCHMARKS "Build the benchmark targets" ON)
 option(SPECULUM_WITH_SANITIZERS "Build with ASan and UBSan" OFF)
 
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+    set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(SpeculumTarget)
 
@@ -42,6 +47,7 @@ add_subdirectory(protocol)
 add_subdirectory(calibration)
 add_subdirectory(renderer-node)
 add_subdirectory(master)
+add_subdirectory(calibration/app)
 
 if(SPECULUM_WITH_TESTS)
     enable_testing()

@@ -1,19 +1,13 @@
 # videoio + imgcodecs: VideoCaptureSource (cameras, streams, image sequences); Debian's
 # libopencv-dev brings both (libopencv-videoio-dev, libopencv-imgcodecs-dev).
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio structured_light
-    phase_unwrapping)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio structured_light)
 
 file(GLOB SPECULUM_CALIBRATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 speculum_module(calibration
     SOURCES ${SPECULUM_CALIBRATION_SOURCES}
-    PUBLIC_DEPS speculum::common
+    PUBLIC_DEPS speculum::common speculum::display
     PRIVATE_DEPS ${OpenCV_LIBS})
 # OpenCV stays out of the public headers; its include path is needed by the sources only.
 target_include_directories(speculum_calibration SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
-# The real-wall path shows the patterns through the nodes, so the executable links the master
-# (which depends on this library, not the other way round).
-add_executable(speculum-calibrate calibrate_main.cpp)
-target_link_libraries(speculum-calibrate PRIVATE speculum::calibration speculum::master
-    CLI11::CLI11 spdlog::spdlog)
-speculum_warnings(speculum-calibrate)
+# speculum-calibrate (needs the master's session as well) is built from app/, after the master.

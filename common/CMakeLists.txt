@@ -4,3 +4,4 @@ speculum_module(common
     PUBLIC_DEPS glm::glm
     PRIVATE_DEPS tomlplusplus::tomlplusplus tinyobjloader::tinyobjloader OpenImageIO::OpenImageIO
                  spdlog::spdlog)
+add_subdirectory(display)

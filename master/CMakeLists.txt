@@ -1,7 +1,7 @@
 file(GLOB SPECULUM_MASTER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 speculum_module(master
     SOURCES ${SPECULUM_MASTER_SOURCES}
-    PUBLIC_DEPS speculum::common speculum::protocol speculum::calibration
+    PUBLIC_DEPS speculum::common speculum::protocol speculum::display
     PRIVATE_DEPS spdlog::spdlog Threads::Threads)
 
 add_executable(speculum-master main.cpp)

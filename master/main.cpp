@@ -23,17 +23,14 @@ int main(int argc, char** argv) {
     app.add_option("--port", opt.portOverride, "Listen on this port (0: any free port)")
         ->check(CLI::Range(0, 65535));
     app.add_option("--port-file", opt.portFile, "Write the listening port to this file");
-    std::string region = "texel";
-    int envRes = 256;
+    std::string region = speculum::display::regionModeName(opt.render.region);
     app.add_option("--region", region,
-                   "Environment-map region granularity: texel, block8, block16, block64, "
-                   "face_box, whole_face, or full (no region: all six faces, strategy 3)")
-        ->check(CLI::IsMember(
-            {"texel", "block8", "block16", "block64", "face_box", "whole_face", "full"}));
-    app.add_option("--env-res", envRes, "Cube environment map face size in texels")
-        ->check(CLI::Range(16, 4096));
-    bool forceEnv = false;
-    app.add_flag("--force-env-update", forceEnv,
+                   "Environment-map region granularity: " + speculum::display::regionModeList() +
+                       " (full: no region, all six faces, strategy 3)");
+    app.add_option("--env-res", opt.render.envResolution, "Cube environment map face size in texels")
+        ->check(CLI::Range(speculum::display::kMinEnvResolution,
+                           speculum::display::kMaxEnvResolution));
+    app.add_flag("--force-env-update", opt.render.forceEnvUpdate,
                  "Redo region and map every frame even if nothing changed (benchmarking)");
     std::string query;
     app.add_option("--query", query,
@@ -57,9 +54,12 @@ int main(int argc, char** argv) {
         return 0;
     }
     opt.captureLastFrame = !noCapture;
-    opt.renderToml = "[render]\nregion = \"" + region +
-                     "\"\nenv_resolution = " + std::to_string(envRes) +
-                     "\nforce_env_update = " + (forceEnv ? "true" : "false") + "\n";
+    auto mode = speculum::display::parseRegionMode(region);
+    if (!mode) {
+        std::cerr << "--region: " << mode.error().message << "\n";
+        return 1;
+    }
+    opt.render.region = *mode;
     std::signal(SIGINT, [](int) { speculum::master::requestStop(); });
     std::signal(SIGTERM, [](int) { speculum::master::requestStop(); });
     std::signal(SIGPIPE, SIG_IGN);

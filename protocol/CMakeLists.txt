@@ -15,7 +15,7 @@ add_custom_command(
 
 speculum_module(protocol
     SOURCES ${SPECULUM_PROTOCOL_SOURCES} ${SPECULUM_PROTOCOL_GENERATED_HEADER}
-    PUBLIC_DEPS speculum::common
+    PUBLIC_DEPS speculum::common speculum::display
     PRIVATE_DEPS flatbuffers::flatbuffers OpenSSL::Crypto Threads::Threads spdlog::spdlog)
 # SYSTEM: generated code is not held to our warning flags.
 target_include_directories(speculum_protocol SYSTEM PRIVATE ${SPECULUM_PROTOCOL_GENERATED_DIR})

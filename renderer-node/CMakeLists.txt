@@ -1,7 +1,7 @@
 file(GLOB SPECULUM_NODE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 speculum_module(node
     SOURCES ${SPECULUM_NODE_SOURCES}
-    PUBLIC_DEPS speculum::common speculum::protocol speculum::calibration
+    PUBLIC_DEPS speculum::common speculum::protocol speculum::display speculum::calibration
     PRIVATE_DEPS speculum::shaders PkgConfig::EPOXY OpenGL::EGL glfw spdlog::spdlog)
 
 add_executable(speculum-node main.cpp)

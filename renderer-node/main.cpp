@@ -35,17 +35,17 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(1, 64));
     app.add_option("--frame", offline.frame, "With --render-reference: frame number");
     app.add_option("--out", offline.output, "With --render-reference: output image");
-    std::string region = "texel";
-    app.add_option(
-        "--region", region,
-        "With --render-reference: texel|block8|block16|block64|face_box|whole_face|full");
+    std::string region = speculum::display::regionModeName(offline.settings.region);
+    app.add_option("--region", region,
+                   "With --render-reference: " + speculum::display::regionModeList());
     app.add_option("--env-res", offline.settings.envResolution,
                    "With --render-reference: cube face size")
-        ->check(CLI::Range(16, 4096));
+        ->check(CLI::Range(speculum::display::kMinEnvResolution,
+                           speculum::display::kMaxEnvResolution));
     CLI11_PARSE(app, argc, argv);
 
     if (reference) {
-        auto mode = speculum::node::parseRegionMode(region);
+        auto mode = speculum::display::parseRegionMode(region);
         if (!mode) {
             spdlog::error("{}", mode.error().message);
             return 1;

@@ -1,5 +1,5 @@
 // Overlap blend weights and the stitched preview.
-#include "speculum/calibration/blend.h"
+#include "speculum/display/stitch.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -11,7 +11,7 @@ TEST(BlendTest, WeightsSumToOneEverywhereAndNeverVanish) {
     std::vector<double> sum(static_cast<size_t>(wall.totalWidth()) * wall.totalHeight(), 0.0);
     double minWeight = 1.0;
     for (int id = 0; id < wall.nodeCount(); ++id) {
-        auto w = calibration::tileBlendWeights(wall, id);
+        auto w = display::tileBlendWeights(wall, id);
         PixelRect r = wall.tileRect(id);
         for (int y = 0; y < r.height; ++y) {
             for (int x = 0; x < r.width; ++x) {
@@ -50,7 +50,7 @@ TEST(BlendTest, StitchingCropsOfOneImageGivesItBack) {
         }
         tiles.push_back(std::move(t));
     }
-    ImageRGBA8 stitched = calibration::stitchWall(wall, tiles);
+    ImageRGBA8 stitched = display::stitchWall(wall, tiles);
     // Equal inputs in the overlaps blend to themselves; sRGB->linear->sRGB round-trips exactly.
     EXPECT_TRUE(test::imagesMatch(stitched, whole, {0, 0, 0.0}, "blend-identity"));
 }

@@ -18,7 +18,8 @@ foreach(src ${SPECULUM_TEST_SOURCES})
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE speculum_testsupport speculum::common speculum::protocol
-        speculum::calibration speculum::node speculum::master GTest::gtest_main Threads::Threads)
+        speculum::display speculum::calibration speculum::calibrate speculum::node speculum::master
+        GTest::gtest_main Threads::Threads)
     speculum_warnings(${name})
     if(name MATCHES "^Cluster")
         # Spawns the real executables.

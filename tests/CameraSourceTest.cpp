@@ -19,6 +19,7 @@
 
 using namespace speculum;
 using namespace speculum::calibration;
+using namespace speculum::display;
 
 namespace {
 

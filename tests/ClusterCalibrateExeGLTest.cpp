@@ -10,7 +10,7 @@
 #include "speculum/calibration/camera_source.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/calibration/wall_sim.h"
-#include "speculum/calibration/warp_lut.h"
+#include "speculum/display/warp_lut.h"
 #include "speculum/common/wall.h"
 #include "test_support.h"
 
@@ -126,7 +126,7 @@ void expectTablesMatchTruth(const TestWall& s, const calibration::SimRig& rig,
     for (int id = 0; id < 6; ++id) {
         const auto& pc = calibrated->projectors.at(static_cast<size_t>(id));
         EXPECT_EQ(pc.calibration, "node" + std::to_string(id) + ".pfm");
-        auto table = calibration::readPfm(calibrated->resolve(pc.calibration));
+        auto table = display::readPfm(calibrated->resolve(pc.calibration));
         ASSERT_TRUE(table) << table.error().message;
         ASSERT_EQ(table->width, 128);
         ASSERT_EQ(table->height, 96);
@@ -210,11 +210,11 @@ TEST(ClusterCalibrateExeGLTest, RealCameraPathFromAPngSequence) {
     // What the camera sees: projector id showing frame k exactly as a node shows it at the
     // executable's default level (round(0.8 * value), 8 bits), every other projector black, in
     // the order measureProjectors asks for them.
-    const calibration::PatternConfig config{s.scaled.tileWidth, s.scaled.tileHeight, 16, 4};
-    auto layout = calibration::patternLayout(config);
+    const display::PatternConfig config{s.scaled.tileWidth, s.scaled.tileHeight, 16, 4};
+    auto layout = display::patternLayout(config);
     ASSERT_TRUE(layout);
     calibration::SimulatedCameraSource camera(rig, mapping);
-    const calibration::GreyImage black{
+    const GreyImage black{
         config.projectorWidth, config.projectorHeight,
         std::vector<float>(static_cast<size_t>(config.projectorWidth * config.projectorHeight))};
     const auto caps = s.dir / "caps";
@@ -226,7 +226,7 @@ TEST(ClusterCalibrateExeGLTest, RealCameraPathFromAPngSequence) {
             camera.setProjectorImage(id - 1, black);
         }
         for (int k = 0; k < layout->count(); ++k) {
-            auto pattern = calibration::generatePattern(config, k);
+            auto pattern = display::generatePattern(config, k);
             ASSERT_TRUE(pattern) << pattern.error().message;
             for (float& v : pattern->pixels) {
                 v = static_cast<float>(std::lround(calibration::kSimulatedPatternLevel * v));

@@ -5,10 +5,10 @@
 // nodes actually showed, seen through the simulator's camera, is as accurate as
 // calibrateSimulatedRig on the same rig.
 #include "speculum/calibration/calibrate.h"
-#include "speculum/calibration/dome_projection.h"
+#include "speculum/display/dome_projection.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/calibration/wall_sim.h"
-#include "speculum/calibration/warp_lut.h"
+#include "speculum/display/warp_lut.h"
 #include "speculum/common/wall.h"
 #include "speculum/master/calibration_session.h"
 #include "test_support.h"
@@ -45,10 +45,10 @@ protected:
         wall.cluster.joinTimeoutMs = 60000;
         wall.cluster.frameTimeoutMs = 30000;
         for (ProjectorConfig& p : wall.projectors) {
-            auto warp = calibration::nominalDomeProjection(wall, p.id);
+            auto warp = display::nominalDomeProjection(wall, p.id);
             SPECULUM_CHECK(warp.ok()) << warp.error().message;
             p.calibration = "warp" + std::to_string(p.id) + ".pfm";
-            SPECULUM_CHECK(calibration::writePfm(warp->warp, sDir / p.calibration).ok());
+            SPECULUM_CHECK(display::writePfm(warp->warp, sDir / p.calibration).ok());
         }
         sWallFile = sDir / "wall.toml";
         std::ofstream(sWallFile) << wallConfigToToml(wall);
@@ -102,8 +102,8 @@ TEST_F(ClusterCalibrateGLTest, NodesShowEveryPatternBitExactAndUnwarped) {
     const WallConfig& wall = sSession->wall();
     ASSERT_EQ(wall.tileWidth, 128);
     ASSERT_EQ(wall.screenType, ScreenType::Dome);
-    const calibration::PatternConfig config{wall.tileWidth, wall.tileHeight, 16, 4};
-    auto layout = calibration::patternLayout(config);
+    const display::PatternConfig config{wall.tileWidth, wall.tileHeight, 16, 4};
+    auto layout = display::patternLayout(config);
     auto frames = calibration::generatePatterns(config);
     ASSERT_TRUE(layout && frames);
     std::cout << "6 nodes joined in " << sJoinSeconds << " s\n";
@@ -122,7 +122,7 @@ TEST_F(ClusterCalibrateGLTest, NodesShowEveryPatternBitExactAndUnwarped) {
     }
     int lastLit = -1;
     for (auto [node, k] : requests) {
-        const auto spec = calibration::patternSpecAt(*layout, k);
+        const auto spec = display::patternSpecAt(*layout, k);
         auto shown = sSession->showPattern(node, master::toPatternMsg(spec, 16, 4, 1.0));
         ASSERT_TRUE(shown) << shown.error().message;
         ++shows;
@@ -130,14 +130,14 @@ TEST_F(ClusterCalibrateGLTest, NodesShowEveryPatternBitExactAndUnwarped) {
         ASSERT_TRUE(readback) << "node " << node << " sent no readback";
         ASSERT_EQ(readback->width, wall.tileWidth);
         ASSERT_EQ(readback->height, wall.tileHeight);
-        const calibration::GreyImage& expected = (*frames)[static_cast<size_t>(k)];
+        const GreyImage& expected = (*frames)[static_cast<size_t>(k)];
         long differ = 0;
         for (size_t i = 0; i < expected.pixels.size(); ++i) {
             const std::uint8_t* p = &readback->pixels[4 * i];
             const auto v = static_cast<std::uint8_t>(expected.pixels[i]);
             differ += p[0] != v || p[1] != v || p[2] != v || p[3] != 255;
         }
-        EXPECT_EQ(differ, 0) << "node " << node << ", " << calibration::describePattern(spec);
+        EXPECT_EQ(differ, 0) << "node " << node << ", " << display::describePattern(spec);
         EXPECT_EQ(shown->notes[static_cast<size_t>(node)], "raw projector pixels, warp bypassed");
         // The node lit before is turned black once, and only then.
         if (lastLit >= 0 && lastLit != node) {
@@ -163,7 +163,9 @@ TEST_F(ClusterCalibrateGLTest, NodesShowEveryPatternBitExactAndUnwarped) {
     // Out-of-range for this projector (7 column planes at 128 px): the node says which field and
     // keeps going; the session goes on too.
     auto bad = sSession->showPattern(
-        2, master::toPatternMsg({calibration::PatternKind::GrayCode, 0, 9, false, 0}, 16, 4, 1.0));
+        2, master::toPatternMsg(
+               {display::PatternKind::GrayCode, display::PatternAxis::Columns, 9, false, 0}, 16,
+               4, 1.0));
     ASSERT_FALSE(bad);
     EXPECT_NE(bad.error().message.find("CalibrationSession::showPattern"), std::string::npos);
     EXPECT_NE(bad.error().message.find("node 2 refused"), std::string::npos) << bad.error().message;
@@ -190,7 +192,7 @@ TEST_F(ClusterCalibrateGLTest, CalibrationFromWhatTheNodesShowedMatchesTheSimula
     master::NodePatternDisplay display(*sSession, 16, 4, calibration::kSimulatedPatternLevel);
     long fed = 0;
     display.onReadback = [&](int node, const ImageRGBA8& shown) {
-        calibration::GreyImage grey{shown.width, shown.height,
+        GreyImage grey{shown.width, shown.height,
                                     std::vector<float>(static_cast<size_t>(shown.width) *
                                                        static_cast<size_t>(shown.height))};
         for (size_t i = 0; i < grey.pixels.size(); ++i) {

@@ -136,10 +136,10 @@ TEST(ClusterGLTest, DomeJobWritesTheEyeViewOfTheScene) {
     auto ref = node::renderEyeView(opt);
     ASSERT_TRUE(ref) << ref.error().message;
     const WallConfig scaled = wall.scaledDown(8);
-    calibration::ViewerCamera camera;
+    display::ViewerCamera camera;
     camera.width = camera.height = 256;
     const auto count =
-        calibration::coverage(calibration::buildSimMapping(calibration::idealRig(scaled, camera)));
+        display::coverage(calibration::buildSimMapping(calibration::idealRig(scaled, camera)));
     double sum = 0.0;
     long samples = 0;
     long overlap = 0;

@@ -1,5 +1,5 @@
 // The shipped dome config loads, is a dome, and every projector of it reaches the dome.
-#include "speculum/calibration/dome_projection.h"
+#include "speculum/display/dome_projection.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -14,7 +14,7 @@ TEST(DomeConfigTest, ShippedPaperDomeLoadsAndEveryProjectorLightsTheDome) {
     EXPECT_EQ(wall->totalHeight(), 1460);
     WallConfig small = wall->scaledDown(8);
     for (int id = 0; id < small.nodeCount(); ++id) {
-        auto proj = calibration::nominalDomeProjection(small, id);
+        auto proj = display::nominalDomeProjection(small, id);
         ASSERT_TRUE(proj) << proj.error().message;
         EXPECT_GT(proj->confidentPixels, small.tileWidth * small.tileHeight / 2) << "node " << id;
     }

@@ -1,7 +1,7 @@
 // Camera-based dome calibration, last step: correspondences -> fitted projector model +
 // residual -> warp table, checked against the table of the projector that made the data.
 #include "speculum/calibration/dome_fit.h"
-#include "speculum/calibration/dome_projection.h"
+#include "speculum/display/dome_projection.h"
 
 #include <gtest/gtest.h>
 
@@ -13,6 +13,7 @@
 
 using namespace speculum;
 using namespace speculum::calibration;
+using namespace speculum::display;
 
 namespace {
 

@@ -1,6 +1,6 @@
 // The uncalibrated dome warp: projector pixel -> nominal projector ray -> dome point -> eye ->
 // rendered tile, and back.
-#include "speculum/calibration/dome_projection.h"
+#include "speculum/display/dome_projection.h"
 
 #include <gtest/gtest.h>
 
@@ -21,7 +21,7 @@ TEST(DomeProjectionTest, EveryTileMapsBackToTheSameDomePoint) {
     WallConfig wall = domeWall();
     DomeModel dome = makeDomeModel(wall);
     for (int id = 0; id < wall.nodeCount(); ++id) {
-        auto proj = calibration::nominalDomeProjection(wall, id);
+        auto proj = display::nominalDomeProjection(wall, id);
         ASSERT_TRUE(proj) << proj.error().message;
         // Most of each projector lands on the dome inside its tile (the lower row loses the
         // part of its image that spills below the rim).
@@ -55,12 +55,12 @@ TEST(DomeProjectionTest, EveryTileMapsBackToTheSameDomePoint) {
 
 TEST(DomeProjectionTest, CameraPoseMovesTheFrustumRigidly) {
     WallConfig wall = domeWall();
-    auto proj = calibration::nominalDomeProjection(wall, 1);
+    auto proj = display::nominalDomeProjection(wall, 1);
     ASSERT_TRUE(proj);
     CameraPose camera;
     camera.position = glm::dvec3(1e5, 20.0, -3e4);
     camera.yawDeg = 35.0;
-    Frustum world = calibration::rigFrustumToWorld(proj->rigFrustum, camera);
+    Frustum world = display::rigFrustumToWorld(proj->rigFrustum, camera);
     glm::dmat4 rigToWorld = CameraPose{glm::dvec3(0.0), camera.yawDeg, 0.0, 0.0}.rigToWorld();
     // A rig point seen by the rig frustum lands on the same clip position after the move.
     glm::dvec3 rigPoint = wall.eye + glm::dvec3(0.3, 1.5, -1.0);

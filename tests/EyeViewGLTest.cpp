@@ -5,6 +5,7 @@
 #include "speculum/calibration/calibrate.h"
 #include "speculum/calibration/eye_view.h"
 #include "speculum/calibration/wall_sim.h"
+#include "speculum/common/color.h"
 #include "speculum/common/image.h"
 #include "speculum/common/wall.h"
 #include "speculum/node/eye_view.h"
@@ -180,7 +181,7 @@ TEST(EyeViewTest, ViewerCameraStandsAtTheEyeAndSeesTheFrontHalf) {
     EXPECT_FALSE(rig.effects.poseError.has_value());
     ASSERT_EQ(rig.trueProjectors.size(), rig.nominalProjectors.size());
     const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
-    const auto dirs = calibration::eyeDirections(mapping, w.eye);
+    const auto dirs = display::eyeDirections(mapping, w.eye);
     // The centre pixel (32, 32 of 65) is on the optical axis: it looks along the aim, 40 deg
     // above the rim, straight ahead (az 0); 1e-9 is rounding through ray and sphere.
     const glm::dvec3 aim = rig.dome.domeDirection(0.0, 40.0 * M_PI / 180.0);
@@ -189,14 +190,14 @@ TEST(EyeViewTest, ViewerCameraStandsAtTheEyeAndSeesTheFrontHalf) {
     EXPECT_LT(glm::length(centre - aim), 1e-9);
     // A colour composite of uniform white is the grey simulator's white in every channel.
     std::vector<ImageRGBF> white;
-    std::vector<calibration::GreyImage> grey;
+    std::vector<GreyImage> grey;
     for (const ProjectorModel& p : rig.trueProjectors) {
         const int pw = p.intrinsics().width, ph = p.intrinsics().height;
         white.push_back({pw, ph, std::vector<float>(static_cast<size_t>(pw) * ph * 3, 200.0f)});
         grey.push_back({pw, ph, std::vector<float>(static_cast<size_t>(pw) * ph, 200.0f)});
     }
     const ImageRGBF rgb = calibration::renderCameraViewRgb(rig, mapping, white);
-    const calibration::GreyImage g = calibration::renderCameraView(rig, mapping, grey);
+    const GreyImage g = calibration::renderCameraView(rig, mapping, grey);
     ASSERT_EQ(rgb.pixels.size(), g.pixels.size() * 3);
     for (size_t i = 0; i < g.pixels.size(); ++i) {
         for (size_t c = 0; c < 3; ++c) {
@@ -210,6 +211,6 @@ TEST(EyeViewTest, ViewerCameraStandsAtTheEyeAndSeesTheFrontHalf) {
         levels.pixels[static_cast<size_t>(i) * 4 + 1] = static_cast<std::uint8_t>(255 - i);
         levels.pixels[static_cast<size_t>(i) * 4 + 2] = static_cast<std::uint8_t>(i / 2);
     }
-    EXPECT_EQ(calibration::srgb8FromLinear(calibration::linearFromSrgb8(levels)).pixels,
+    EXPECT_EQ(srgb8ImageFromLinear(linearImageFromSrgb8(levels)).pixels,
               levels.pixels);
 }

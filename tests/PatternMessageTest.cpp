@@ -34,11 +34,11 @@ std::string decodeError(const Bytes& frame) {
 PatternMsg distinctivePattern() {
     PatternMsg m;
     m.sequence = 0x1122334455667788ull;
-    m.kind = PatternKind::PhaseShift;
-    m.axis = PatternAxis::Rows;
-    m.plane = 11;
-    m.inverse = true;
-    m.step = 29;
+    m.spec.kind = display::PatternKind::PhaseShift;
+    m.spec.axis = display::PatternAxis::Rows;
+    m.spec.plane = 11;
+    m.spec.inverse = true;
+    m.spec.step = 29;
     m.period = 4096;
     m.steps = 37;
     m.level = 0.7109375;
@@ -53,9 +53,9 @@ TEST(PatternMessageTest, PatternAndAckRoundTrip) {
     messages.push_back(PatternMsg{});
     messages.push_back(distinctivePattern());
     PatternMsg gray;
-    gray.kind = PatternKind::GrayCode;
-    gray.plane = 3;
-    gray.inverse = true;
+    gray.spec.kind = display::PatternKind::GrayCode;
+    gray.spec.plane = 3;
+    gray.spec.inverse = true;
     messages.push_back(gray);
     messages.push_back(PatternDoneMsg{});
     PatternDoneMsg done;
@@ -94,16 +94,16 @@ TEST(PatternMessageTest, OutOfRangeFieldsAreRefusedByName) {
         return m;
     };
     cases.push_back(
-        {with([](PatternMsg& m) { m.kind = static_cast<PatternKind>(4); }), "PATTERN kind 4"});
+        {with([](PatternMsg& m) { m.spec.kind = static_cast<display::PatternKind>(4); }), "PATTERN kind 4"});
     cases.push_back(
-        {with([](PatternMsg& m) { m.axis = static_cast<PatternAxis>(2); }), "PATTERN axis 2"});
+        {with([](PatternMsg& m) { m.spec.axis = static_cast<display::PatternAxis>(2); }), "PATTERN axis 2"});
     cases.push_back({with([](PatternMsg& m) { m.period = 12; }), "PATTERN period 12"});
     cases.push_back({with([](PatternMsg& m) { m.period = 2; }), "PATTERN period 2"});
     cases.push_back({with([](PatternMsg& m) { m.period = 32768; }), "PATTERN period 32768"});
     cases.push_back({with([](PatternMsg& m) { m.steps = 3; }), "PATTERN steps 3"});
     cases.push_back({with([](PatternMsg& m) { m.steps = 65; }), "PATTERN steps 65"});
-    cases.push_back({with([](PatternMsg& m) { m.step = 4; }), "PATTERN step 4"});
-    cases.push_back({with([](PatternMsg& m) { m.plane = 14; }), "PATTERN plane 14"});
+    cases.push_back({with([](PatternMsg& m) { m.spec.step = 4; }), "PATTERN step 4"});
+    cases.push_back({with([](PatternMsg& m) { m.spec.plane = 14; }), "PATTERN plane 14"});
     cases.push_back({with([](PatternMsg& m) { m.level = 0.0; }), "PATTERN level 0"});
     cases.push_back({with([](PatternMsg& m) { m.level = 1.5; }), "PATTERN level 1.5"});
     cases.push_back({with([](PatternMsg& m) { m.level = std::nan(""); }), "PATTERN level"});
@@ -154,7 +154,7 @@ TEST(PatternMessageTest, MalformedPatternFramesAreRejectedOnDecode) {
     }
     // The kind byte: the only byte that differs between two otherwise equal messages.
     PatternMsg other = distinctivePattern();
-    other.kind = PatternKind::GrayCode;
+    other.spec.kind = display::PatternKind::GrayCode;
     const Bytes gray = encodeMessage(other);
     ASSERT_EQ(gray.size(), good.size());
     std::vector<size_t> differ;
@@ -179,12 +179,11 @@ TEST(PatternMessageTest, MalformedPatternFramesAreRejectedOnDecode) {
 }
 
 TEST(PatternMessageTest, DescriptionsMapOneToOneOntoTheSequence) {
-    using namespace speculum::calibration;
-    using calibration::PatternKind; // not protocol's wire enum of the same name
+    using namespace speculum::display;
     const PatternConfig config{128, 96, 16, 4};
     auto layout = patternLayout(config);
     ASSERT_TRUE(layout);
-    auto frames = generatePatterns(config);
+    auto frames = calibration::generatePatterns(config);
     ASSERT_TRUE(frames);
     auto set = PatternSet::create(config);
     ASSERT_TRUE(set) << set.error().message;
@@ -210,21 +209,21 @@ TEST(PatternMessageTest, DescriptionsMapOneToOneOntoTheSequence) {
             EXPECT_EQ((*dim)[i], std::lround(0.8 * expected.pixels[i]));
         }
     }
-    EXPECT_EQ(patternSpecAt(*layout, layout->white()).kind, PatternKind::White);
-    EXPECT_EQ(patternSpecAt(*layout, layout->black()).kind, PatternKind::Black);
+    EXPECT_EQ(patternSpecAt(*layout, layout->white()).kind, display::PatternKind::White);
+    EXPECT_EQ(patternSpecAt(*layout, layout->black()).kind, display::PatternKind::Black);
     EXPECT_EQ(patternSpecAt(*layout, layout->grayRow(2, true)),
-              (PatternSpec{PatternKind::GrayCode, 1, 2, true, 0}));
+              (PatternSpec{display::PatternKind::GrayCode, display::PatternAxis::Rows, 2, true, 0}));
     EXPECT_EQ(patternSpecAt(*layout, layout->phaseRow(3)),
-              (PatternSpec{PatternKind::PhaseShift, 1, 0, false, 3}));
+              (PatternSpec{display::PatternKind::PhaseShift, display::PatternAxis::Rows, 0, false, 3}));
 
     // What a node answers for a description its projector cannot show.
-    auto plane = set->image(PatternSpec{PatternKind::GrayCode, 0, 7, false, 0}, 1.0);
+    auto plane = set->image(PatternSpec{display::PatternKind::GrayCode, display::PatternAxis::Columns, 7, false, 0}, 1.0);
     ASSERT_FALSE(plane);
     EXPECT_ERROR_HAS(plane.error().message, "plane 7 outside the 7 Gray-code planes");
-    auto step = set->image(PatternSpec{PatternKind::PhaseShift, 1, 0, false, 4}, 1.0);
+    auto step = set->image(PatternSpec{display::PatternKind::PhaseShift, display::PatternAxis::Rows, 0, false, 4}, 1.0);
     ASSERT_FALSE(step);
     EXPECT_ERROR_HAS(step.error().message, "step 4 outside the 4 phase steps");
-    auto axis = set->image(PatternSpec{PatternKind::PhaseShift, 2, 0, false, 0}, 1.0);
+    auto axis = set->image(PatternSpec{display::PatternKind::PhaseShift, static_cast<display::PatternAxis>(2), 0, false, 0}, 1.0);
     ASSERT_FALSE(axis);
     EXPECT_ERROR_HAS(axis.error().message, "axis 2");
     auto level = set->image(PatternSpec{}, 0.0);

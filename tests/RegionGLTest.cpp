@@ -15,7 +15,7 @@
 #include <iostream>
 
 using namespace speculum;
-using node::RegionMode;
+using display::RegionMode;
 
 namespace {
 
@@ -63,7 +63,7 @@ protected:
 
     Result render(const Scene& scene, RegionMode mode, int tile, const CameraPose& camera,
                   int res = 128) {
-        node::RenderSettings settings;
+        display::RenderSettings settings;
         settings.region = mode;
         settings.envResolution = res;
         auto r = node::Renderer::create(scene, settings);
@@ -123,7 +123,7 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalToFullMapTiles) {
             for (RegionMode mode : modes) {
                 Result region = render(scene, mode, tile, c.camera);
                 std::string name =
-                    c.name + "-tile" + std::to_string(tile) + "-" + node::regionModeName(mode);
+                    c.name + "-tile" + std::to_string(tile) + "-" + display::regionModeName(mode);
                 // Exact: every texel the shading pass reads with a non-zero weight was
                 // generated, so not a single pixel may differ.
                 EXPECT_TRUE(test::imagesMatch(region.image, full.image, {0, 0, 0.0}, name));
@@ -179,7 +179,7 @@ TEST_F(RegionGLTest, TilesWithoutAMirrorRunNoEnvironmentPasses) {
 
 TEST_F(RegionGLTest, StaticSceneDoesNoEnvironmentWorkAfterItsFirstFrame) {
     Scene scene = defaultScene();
-    node::RenderSettings settings;
+    display::RenderSettings settings;
     settings.envResolution = 128;
     auto r = node::Renderer::create(scene, settings);
     ASSERT_TRUE(r.ok());

@@ -10,6 +10,7 @@
 
 using namespace speculum;
 using namespace speculum::calibration;
+using namespace speculum::display;
 using speculum::test::SimCamera;
 using speculum::test::SimCameraParams;
 

@@ -11,6 +11,7 @@
 
 using namespace speculum;
 using namespace speculum::calibration;
+using namespace speculum::display;
 
 namespace {
 

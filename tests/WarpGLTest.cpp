@@ -1,6 +1,6 @@
 // The warp stage (the paper's PA99 board on the GPU) and its table files.
-#include "speculum/calibration/dome_projection.h"
-#include "speculum/calibration/warp_lut.h"
+#include "speculum/display/dome_projection.h"
+#include "speculum/display/warp_lut.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
@@ -50,7 +50,7 @@ TEST_F(WarpGLTest, IdentityWarpIsNotRun) {
     ASSERT_NE(warpPass(stats), nullptr);
     EXPECT_FALSE(warpPass(stats)->ran);
     EXPECT_EQ(warpPass(stats)->note, "identity: planar wall, ideal projector");
-    mRenderer->setWarp(calibration::WarpLut::identity(mWall.tileWidth, mWall.tileHeight));
+    mRenderer->setWarp(display::WarpLut::identity(mWall.tileWidth, mWall.tileHeight));
     EXPECT_FALSE(mRenderer->warpActive());
     stats = mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
     EXPECT_FALSE(warpPass(stats)->ran);
@@ -62,7 +62,7 @@ TEST_F(WarpGLTest, ShiftedTableMovesPixelsExactlyAndMasksOffScreen) {
     ASSERT_GT(nonUniformFraction(tile), 0.2);
     // Projector pixel (x, y) shows tile pixel (x + 5, y - 3); the last 5 columns and first 3
     // rows fall off the tile (confidence 0); one pixel is NaN (off the screen).
-    calibration::WarpLut lut = calibration::WarpLut::identity(mWall.tileWidth, mWall.tileHeight);
+    display::WarpLut lut = display::WarpLut::identity(mWall.tileWidth, mWall.tileHeight);
     for (int y = 0; y < lut.height; ++y) {
         for (int x = 0; x < lut.width; ++x) {
             float* p = lut.at(x, y);
@@ -98,29 +98,55 @@ TEST_F(WarpGLTest, ShiftedTableMovesPixelsExactlyAndMasksOffScreen) {
 
 TEST(WarpLutTest, PfmRoundTripsAndRejectsBadFiles) {
     auto dir = test::outputDir("WarpLutTest");
-    calibration::WarpLut lut = calibration::WarpLut::identity(7, 5);
+    display::WarpLut lut = display::WarpLut::identity(7, 5);
     lut.at(3, 2)[0] = 0.25f;
     lut.at(6, 4)[2] = 0.5f;
-    ASSERT_TRUE(calibration::writePfm(lut, dir / "lut.pfm"));
-    auto back = calibration::readPfm(dir / "lut.pfm");
+    ASSERT_TRUE(display::writePfm(lut, dir / "lut.pfm"));
+    auto back = display::readPfm(dir / "lut.pfm");
     ASSERT_TRUE(back) << back.error().message;
     EXPECT_EQ(back->data, lut.data);
     EXPECT_FALSE(back->isIdentity());
-    EXPECT_TRUE(calibration::WarpLut::identity(7, 5).isIdentity());
-    // Bottom-up files (the MPCDI reference SDK) are flipped on request.
-    auto flipped = calibration::readPfm(dir / "lut.pfm", true);
+    EXPECT_TRUE(display::WarpLut::identity(7, 5).isIdentity());
+    // Written per the PFM format: little-endian (negative scale), bottom row first, so other
+    // readers (OpenImageIO here) see the table the right way up.
+    {
+        std::ifstream raw(dir / "lut.pfm", std::ios::binary);
+        std::string header[3];
+        raw >> header[0] >> header[1] >> header[2] >> header[2];
+        raw.get();
+        EXPECT_EQ(header[0], "PF");
+        EXPECT_EQ(header[2], "-1.0");
+        std::vector<float> first(7 * 3);
+        raw.read(reinterpret_cast<char*>(first.data()), 7 * 3 * sizeof(float));
+        EXPECT_EQ(first[6 * 3 + 2], 0.5f); // pixel (6, 4): the bottom row comes first
+        EXPECT_FLOAT_EQ(first[1], 4.5f / 5.0f);
+    }
+    // Files stored top row first (written before the format was followed) read with TopDown.
+    auto flipped = display::readPfm(dir / "lut.pfm", display::RowOrder::TopDown);
     ASSERT_TRUE(flipped);
     EXPECT_EQ(flipped->at(3, 2)[0], 0.25f); // the middle row stays put
     EXPECT_EQ(flipped->at(6, 0)[2], 0.5f);
+    EXPECT_EQ(display::parseRowOrder("top_down").value(), display::RowOrder::TopDown);
+    EXPECT_FALSE(display::parseRowOrder("upside_down"));
+    // Big-endian (positive scale) files read the same.
+    {
+        std::ofstream be(dir / "big-endian.pfm", std::ios::binary);
+        be << "PF\n1 1\n1.0\n";
+        const unsigned char bytes[12] = {0x3e, 0x80, 0, 0, 0x3f, 0, 0, 0, 0x3f, 0x80, 0, 0};
+        be.write(reinterpret_cast<const char*>(bytes), sizeof(bytes));
+    }
+    auto big = display::readPfm(dir / "big-endian.pfm");
+    ASSERT_TRUE(big) << big.error().message;
+    EXPECT_EQ(big->data, (std::vector<float>{0.25f, 0.5f, 1.0f}));
     std::ofstream(dir / "truncated.pfm") << "PF\n7 5\n-1.0\n" << std::string(20, 'x');
-    auto t = calibration::readPfm(dir / "truncated.pfm");
+    auto t = display::readPfm(dir / "truncated.pfm");
     ASSERT_FALSE(t);
     EXPECT_NE(t.error().message.find("truncated"), std::string::npos);
     std::ofstream(dir / "grey.pfm") << "Pf\n7 5\n-1.0\n";
-    EXPECT_FALSE(calibration::readPfm(dir / "grey.pfm"));
+    EXPECT_FALSE(display::readPfm(dir / "grey.pfm"));
     std::ofstream(dir / "huge.pfm") << "PF\n100000 100000\n-1.0\n";
-    EXPECT_FALSE(calibration::readPfm(dir / "huge.pfm"));
-    auto missing = calibration::readPfm(dir / "missing.pfm");
+    EXPECT_FALSE(display::readPfm(dir / "huge.pfm"));
+    auto missing = display::readPfm(dir / "missing.pfm");
     ASSERT_FALSE(missing);
     EXPECT_NE(missing.error().message.find("missing.pfm"), std::string::npos);
 }
@@ -129,12 +155,12 @@ TEST_F(WarpGLTest, DomeNodeRendersItsPatchThroughTheNominalWarp) {
     WallConfig wall = planarWall().scaledDown(4);
     wall.screenType = ScreenType::Dome;
     wall.eye = glm::dvec3(0.0, 0.1, 0.0);
-    auto dome = calibration::nominalDomeProjection(wall, 4);
+    auto dome = display::nominalDomeProjection(wall, 4);
     ASSERT_TRUE(dome) << dome.error().message;
     mRenderer->setWarp(dome->warp);
     ASSERT_TRUE(mRenderer->warpActive()) << "a dome warp is never the identity";
     auto stats = mRenderer->render(
-        calibration::rigFrustumToWorld(dome->rigFrustum, defaultScene().cameraAt(0.0)),
+        display::rigFrustumToWorld(dome->rigFrustum, defaultScene().cameraAt(0.0)),
         wall.tileWidth, wall.tileHeight);
     EXPECT_TRUE(warpPass(stats)->ran);
     ImageRGBA8 out = mRenderer->readback();

@@ -1,10 +1,10 @@
 #include "speculum/calibration/calibrate.h"
 
 #include "speculum/calibration/dome_fit.h"
-#include "speculum/calibration/dome_projection.h"
+#include "speculum/display/dome_projection.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/calibration/wall_sim.h"
-#include "speculum/calibration/warp_lut.h"
+#include "speculum/display/warp_lut.h"
 
 #include "speculum/common/image.h"
 
@@ -32,8 +32,8 @@ bool reproject(const Frustum& from, const Frustum& to, const float* in, float* o
     return out[0] >= 0.0f && out[0] <= 1.0f && out[1] >= 0.0f && out[1] <= 1.0f;
 }
 
-WarpLut inFrustum(const WarpLut& lut, const Frustum& from, const Frustum& to) {
-    WarpLut out = lut;
+display::WarpLut inFrustum(const display::WarpLut& lut, const Frustum& from, const Frustum& to) {
+    display::WarpLut out = lut;
     for (int y = 0; y < lut.height; ++y) {
         for (int x = 0; x < lut.width; ++x) {
             const float* in = lut.at(x, y);
@@ -48,26 +48,8 @@ WarpLut inFrustum(const WarpLut& lut, const Frustum& from, const Frustum& to) {
     return out;
 }
 
-// Frame `spec` of `config`'s sequence (generatePattern's values) and its index in `layout`
-// (config's); errors start with `who`.
-struct PatternFrame {
-    int index = 0;
-    GreyImage frame;
-};
-Expected<PatternFrame> patternFrame(const PatternConfig& config, const PatternLayout& layout,
-                                    const PatternSpec& spec, const std::string& who) {
-    auto index = patternIndexOf(layout, spec);
-    if (!index) {
-        return makeError(who + ": " + index.error().message);
-    }
-    auto frame = generatePattern(config, index.value());
-    if (!frame) {
-        return makeError(who + ": " + frame.error().message);
-    }
-    return PatternFrame{index.value(), std::move(frame.value())};
-}
 
-void compare(const WarpLut& a, const WarpLut& truth, long& n, double& rms, double& maxErr) {
+void compare(const display::WarpLut& a, const display::WarpLut& truth, long& n, double& rms, double& maxErr) {
     double sum = 0.0;
     n = 0;
     maxErr = 0.0;
@@ -90,7 +72,7 @@ void compare(const WarpLut& a, const WarpLut& truth, long& n, double& rms, doubl
 }
 
 // Bilinear lookup of a table at a (true) projector pixel; false where any tap is unconfident.
-bool sampleTable(const WarpLut& lut, const glm::dvec2& pixel, glm::dvec2& uv) {
+bool sampleTable(const display::WarpLut& lut, const glm::dvec2& pixel, glm::dvec2& uv) {
     int x0 = static_cast<int>(std::floor(pixel.x));
     int y0 = static_cast<int>(std::floor(pixel.y));
     if (x0 < 0 || y0 < 0 || x0 + 1 >= lut.width || y0 + 1 >= lut.height) {
@@ -146,121 +128,15 @@ ImageRGBA8 toImage(const GreyImage& g, double scale) {
 
 } // namespace
 
-PatternSpec patternSpecAt(const PatternLayout& layout, int index) {
-    SPECULUM_CHECK(index >= 0 && index < layout.count())
-        << "patternSpecAt: index " << index << " of " << layout.count();
-    PatternSpec spec;
-    if (index == layout.white()) {
-        spec.kind = PatternKind::White;
-        return spec;
-    }
-    if (index == layout.black()) {
-        return spec;
-    }
-    if (index < layout.phaseColumn(0)) {
-        const int gray = index - layout.grayColumn(0, false);
-        const int plane = gray / 2;
-        spec.kind = PatternKind::GrayCode;
-        spec.inverse = gray % 2 == 1;
-        spec.axis = plane < layout.columnBits ? 0 : 1;
-        spec.plane = plane < layout.columnBits ? plane : plane - layout.columnBits;
-        return spec;
-    }
-    spec.kind = PatternKind::PhaseShift;
-    const int phase = index - layout.phaseColumn(0);
-    spec.axis = phase < layout.phaseSteps ? 0 : 1;
-    spec.step = phase % layout.phaseSteps;
-    return spec;
-}
 
-Expected<int> patternIndexOf(const PatternLayout& layout, const PatternSpec& spec) {
-    std::ostringstream msg;
-    msg << "patternIndexOf: ";
-    switch (spec.kind) {
-    case PatternKind::White:
-        return layout.white();
-    case PatternKind::Black:
-        return layout.black();
-    case PatternKind::GrayCode:
-    case PatternKind::PhaseShift:
-        break;
-    }
-    if (spec.axis != 0 && spec.axis != 1) {
-        msg << "axis " << spec.axis << " is neither 0 (columns) nor 1 (rows)";
-        return makeError(msg.str());
-    }
-    if (spec.kind == PatternKind::GrayCode) {
-        const int bits = spec.axis == 0 ? layout.columnBits : layout.rowBits;
-        if (spec.plane < 0 || spec.plane >= bits) {
-            msg << "plane " << spec.plane << " outside the " << bits << " Gray-code planes of the "
-                << (spec.axis == 0 ? "columns" : "rows");
-            return makeError(msg.str());
-        }
-        return spec.axis == 0 ? layout.grayColumn(spec.plane, spec.inverse)
-                              : layout.grayRow(spec.plane, spec.inverse);
-    }
-    if (spec.step < 0 || spec.step >= layout.phaseSteps) {
-        msg << "step " << spec.step << " outside the " << layout.phaseSteps << " phase steps";
-        return makeError(msg.str());
-    }
-    return spec.axis == 0 ? layout.phaseColumn(spec.step) : layout.phaseRow(spec.step);
-}
 
-std::string describePattern(const PatternSpec& spec) {
-    const char* axis = spec.axis == 0 ? "column" : "row";
-    switch (spec.kind) {
-    case PatternKind::Black:
-        return "black";
-    case PatternKind::White:
-        return "white";
-    case PatternKind::GrayCode:
-        return std::string("gray ") + axis + " plane " + std::to_string(spec.plane) +
-               (spec.inverse ? " inverse" : "");
-    case PatternKind::PhaseShift:
-        return std::string("phase ") + axis + " step " + std::to_string(spec.step);
-    }
-    return "?";
-}
 
-Expected<PatternSet> PatternSet::create(const PatternConfig& config) {
-    auto layout = patternLayout(config);
-    if (!layout) {
-        return layout.error();
-    }
-    PatternSet set;
-    set.mConfig = config;
-    set.mLayout = layout.value();
-    return set;
-}
 
-Expected<std::vector<std::uint8_t>> PatternSet::image(const PatternSpec& spec, double level) const {
-    if (!(level > 0.0 && level <= 1.0)) {
-        std::ostringstream msg;
-        msg << "PatternSet::image: level " << level << " outside (0, 1]";
-        return makeError(msg.str());
-    }
-    auto shown = patternFrame(mConfig, mLayout, spec, "PatternSet::image");
-    if (!shown) {
-        return shown.error();
-    }
-    const std::vector<float>& pixels = shown->frame.pixels;
-    std::vector<std::uint8_t> out(pixels.size());
-    // generatePattern's values are already integers 0..255; the clamp only guards the cast.
-    std::transform(pixels.begin(), pixels.end(), out.begin(), [](float v) {
-        return static_cast<std::uint8_t>(std::clamp(std::lround(v), 0L, 255L));
-    });
-    if (level < 1.0) {
-        for (std::uint8_t& v : out) {
-            v = static_cast<std::uint8_t>(std::lround(level * v));
-        }
-    }
-    return out;
-}
 
 Expected<std::vector<ProjectorMeasurement>>
 measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
                   int cameraWidth, int cameraHeight,
-                  const std::vector<ProjectorModel>& initialGuesses, PatternDisplay& display,
+                  const std::vector<ProjectorModel>& initialGuesses, display::PatternDisplay& display,
                   CameraSource& camera, const MeasureOptions& options) {
     auto say = [&](const std::string& s) {
         if (options.progress) {
@@ -278,9 +154,9 @@ measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraD
                          " camera dome points for a " + std::to_string(cameraWidth) + "x" +
                          std::to_string(cameraHeight) + " camera");
     }
-    PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
+    display::PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
                            options.phaseSteps};
-    auto layout = patternLayout(patterns);
+    auto layout = display::patternLayout(patterns);
     if (!layout) {
         return makeError("measureProjectors: " + layout.error().message);
     }
@@ -292,11 +168,11 @@ measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraD
         std::vector<GreyImage> captures;
         captures.reserve(static_cast<size_t>(count));
         for (int k = 0; k < count; ++k) {
-            const PatternSpec spec = patternSpecAt(layout.value(), k);
+            const display::PatternSpec spec = display::patternSpecAt(layout.value(), k);
             const std::string what = who + " (node " + std::to_string(id) + "): pattern " +
                                      std::to_string(k + 1) + "/" + std::to_string(count);
             if (auto st = display.show(id, spec); !st) {
-                return makeError("measureProjectors: " + what + " (" + describePattern(spec) +
+                return makeError("measureProjectors: " + what + " (" + display::describePattern(spec) +
                                  "): " + st.error().message);
             }
             auto frame = camera.capture();
@@ -335,7 +211,7 @@ measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraD
             return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
                              fit.error().message);
         }
-        auto nominal = nominalDomeProjection(wall, id);
+        auto nominal = display::nominalDomeProjection(wall, id);
         if (!nominal) {
             return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
                              nominal.error().message);
@@ -373,7 +249,7 @@ Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
     }
     for (const ProjectorMeasurement& p : m) {
         const std::string name = "node" + std::to_string(p.id) + ".pfm";
-        if (auto s = writePfm(p.table, outDir / name); !s) {
+        if (auto s = display::writePfm(p.table, outDir / name); !s) {
             return makeError("writeCalibratedWall: " + s.error().message);
         }
         for (ProjectorConfig& pc : out.projectors) {
@@ -393,14 +269,14 @@ Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
     return file;
 }
 
-Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const WarpLut& table,
+Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const display::WarpLut& table,
                         ProjectorReport& report) {
-    auto nominal = nominalDomeProjection(wall, id);
-    auto truth = domeProjection(wall, id, rig.trueProjectors.at(static_cast<size_t>(id)));
+    auto nominal = display::nominalDomeProjection(wall, id);
+    auto truth = display::domeProjection(wall, id, rig.trueProjectors.at(static_cast<size_t>(id)));
     if (!nominal || !truth) {
         return makeError("compareWithTruth: projector " + std::to_string(id) + " misses the dome");
     }
-    WarpLut trueTable = inFrustum(truth->warp, truth->rigFrustum, nominal->rigFrustum);
+    display::WarpLut trueTable = inFrustum(truth->warp, truth->rigFrustum, nominal->rigFrustum);
     compare(table, trueTable, report.comparedPixels, report.warpRmsPx, report.warpMaxPx);
     long nominalCompared = 0;
     compare(nominal->warp, trueTable, nominalCompared, report.nominalRmsPx, report.nominalMaxPx);
@@ -408,9 +284,9 @@ Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const
 }
 
 Expected<std::unique_ptr<SimulatedPatternDisplay>>
-SimulatedPatternDisplay::create(const WallConfig& wall, const PatternConfig& patterns,
+SimulatedPatternDisplay::create(const WallConfig& wall, const display::PatternConfig& patterns,
                                 SimulatedCameraSource& camera) {
-    auto layout = patternLayout(patterns);
+    auto layout = display::patternLayout(patterns);
     if (!layout) {
         return layout.error();
     }
@@ -424,12 +300,12 @@ SimulatedPatternDisplay::create(const WallConfig& wall, const PatternConfig& pat
     return d;
 }
 
-Status SimulatedPatternDisplay::show(int projector, const PatternSpec& spec) {
+Status SimulatedPatternDisplay::show(int projector, const display::PatternSpec& spec) {
     if (projector < 0 || projector >= mCount) {
         return makeError("SimulatedPatternDisplay::show: projector " + std::to_string(projector) +
                          " outside 0.." + std::to_string(mCount - 1));
     }
-    auto shown = patternFrame(mConfig, mLayout, spec, "SimulatedPatternDisplay::show");
+    auto shown = display::patternFrame(mConfig, mLayout, spec, "SimulatedPatternDisplay::show");
     if (!shown) {
         return shown.error();
     }
@@ -502,7 +378,7 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     }
     say("building the simulated rig's camera mapping");
     const SimMapping mapping = buildSimMapping(rig.value());
-    PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
+    display::PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
                            options.phaseSteps};
     SimulatedCameraSource camera(rig.value(), mapping);
     auto display = SimulatedPatternDisplay::create(wall, patterns, camera);
@@ -545,7 +421,7 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
     }
     CalibrationReport report;
     report.effects = rig.effects.enabled();
-    std::vector<WarpLut> calibratedTables(static_cast<size_t>(n)),
+    std::vector<display::WarpLut> calibratedTables(static_cast<size_t>(n)),
         nominalTables(static_cast<size_t>(n));
     std::vector<Frustum> nominalFrusta(static_cast<size_t>(n));
     GreyImage black{wall.tileWidth, wall.tileHeight,
@@ -568,7 +444,7 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
         if (auto st = compareWithTruth(wall, rig, m.id, m.table, r); !st) {
             return makeError("reportSimulatedCalibration: " + st.error().message);
         }
-        auto nominal = nominalDomeProjection(wall, m.id);
+        auto nominal = display::nominalDomeProjection(wall, m.id);
         if (!nominal) {
             return makeError("reportSimulatedCalibration: " + nominal.error().message);
         }
@@ -627,10 +503,10 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
     if (options.writeViews) {
         say("rendering the eye's view of a test grid through nominal and calibrated warps");
         const glm::dvec3 eye = wall.eye;
-        auto projectorImages = [&](const std::vector<WarpLut>& tables) {
+        auto projectorImages = [&](const std::vector<display::WarpLut>& tables) {
             std::vector<GreyImage> images(static_cast<size_t>(n), black);
             for (int id = 0; id < n; ++id) {
-                const WarpLut& t = tables[static_cast<size_t>(id)];
+                const display::WarpLut& t = tables[static_cast<size_t>(id)];
                 GreyImage& img = images[static_cast<size_t>(id)];
                 for (int y = 0; y < t.height; ++y) {
                     for (int x = 0; x < t.width; ++x) {

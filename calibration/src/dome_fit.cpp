@@ -1,6 +1,6 @@
 #include "speculum/calibration/dome_fit.h"
 
-#include "speculum/calibration/dome_projection.h"
+#include "speculum/display/dome_projection.h"
 
 #include <algorithm>
 #include <array>
@@ -371,7 +371,7 @@ Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
                          fitted.error().message);
     }
     const ProjectorModel& model = *fitted;
-    auto projection = domeProjection(wall, tileId, model);
+    auto projection = display::domeProjection(wall, tileId, model);
     if (!projection) {
         return makeError("fitDomeWarp: " + projection.error().message);
     }
@@ -483,7 +483,7 @@ Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
             t[2] = 0.0f;
             auto p = model.screenPoint(dome, glm::dvec2(x, y));
             if (!p) {
-                continue; // off the dome: black, as domeProjection
+                continue; // off the dome: black, as display::domeProjection
             }
             // Back onto the sphere: the offsets are chords between nearby dome points, their
             // average is a hair inside it.
@@ -500,7 +500,7 @@ Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
             const double v = 0.5 * (1.0 - clip.y / clip.w);
             t[0] = static_cast<float>(u);
             t[1] = static_cast<float>(v);
-            // The same edge allowance as domeProjection: the frustum bounds a sampled patch.
+            // The same edge allowance as display::domeProjection: the frustum bounds a sampled patch.
             constexpr double kEdge = 1e-3;
             const bool inside = u > -kEdge && u < 1.0 + kEdge && v > -kEdge && v < 1.0 + kEdge;
             const int cx = std::min(x / kCell, cellsX - 1);

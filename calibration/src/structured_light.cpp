@@ -13,8 +13,6 @@ namespace speculum::calibration {
 namespace {
 
 constexpr double kTwoPi = 6.283185307179586476925286766559;
-constexpr int kMinPhaseSteps = 4;
-constexpr int kMinPeriod = 4;
 
 // A phase candidate disagreeing with a strong Gray bit is tolerated this close (projector px)
 // to that bit's stripe edge: the phase is accurate to ~0.1 px at the contrast we accept, and
@@ -36,22 +34,10 @@ constexpr int kScaleWindow = 7;
 constexpr int kRangeSmoothRadius = 2;
 
 struct Captures {
-    const PatternLayout& layout;
+    const display::PatternLayout& layout;
     const std::vector<GreyImage>& images;
     float get(int frame, size_t i) const { return images[static_cast<size_t>(frame)].pixels[i]; }
 };
-
-bool isPowerOfTwo(int v) {
-    return v > 0 && (v & (v - 1)) == 0;
-}
-
-int bitsFor(int n) {
-    int b = 0;
-    while ((1 << b) < n) {
-        ++b;
-    }
-    return b;
-}
 
 int log2Exact(int v) {
     int b = 0;
@@ -409,11 +395,11 @@ AxisDecode decodeAxis(const Captures& cap, const AxisSetup& axis, const AxisPhas
     return out;
 }
 
-Status validateCaptures(const PatternLayout& layout, const std::vector<GreyImage>& captures,
+Status validateCaptures(const display::PatternLayout& layout, const std::vector<GreyImage>& captures,
                         const char* who) {
     if (static_cast<int>(captures.size()) != layout.count()) {
         std::ostringstream msg;
-        msg << who << ": expected " << layout.count() << " captures (PatternLayout order), got "
+        msg << who << ": expected " << layout.count() << " captures (display::PatternLayout order), got "
             << captures.size();
         return makeError(msg.str());
     }
@@ -455,29 +441,8 @@ GreyImage fromMat(const cv::Mat& m) {
     return img;
 }
 
-// Step k of the phase-shift sinusoid along `axis` (0: x, 1: y). It depends on one coordinate
-// only, so each value is computed once per column (row) and copied.
-GreyImage phaseShiftImage(const PatternConfig& config, int axis, int k) {
-    const int w = config.projectorWidth;
-    const int h = config.projectorHeight;
-    GreyImage img{w, h, std::vector<float>(static_cast<size_t>(w) * static_cast<size_t>(h))};
-    const double shift = kTwoPi * k / config.phaseSteps;
-    std::vector<float> profile(static_cast<size_t>(axis == 0 ? w : h));
-    for (size_t c = 0; c < profile.size(); ++c) {
-        double t = static_cast<double>(c) + 0.5;
-        double v = 0.5 + 0.5 * std::cos(kTwoPi * t / config.phasePeriod - shift);
-        profile[c] = static_cast<float>(std::round(255.0 * v));
-    }
-    for (int y = 0; y < h; ++y) {
-        float* row = img.pixels.data() + static_cast<size_t>(y) * static_cast<size_t>(w);
-        for (int x = 0; x < w; ++x) {
-            row[x] = profile[static_cast<size_t>(axis == 0 ? x : y)];
-        }
-    }
-    return img;
-}
 
-cv::Ptr<cv::structured_light::GrayCodePattern> makeGrayCode(const PatternConfig& config) {
+cv::Ptr<cv::structured_light::GrayCodePattern> makeGrayCode(const display::PatternConfig& config) {
     cv::structured_light::GrayCodePattern::Params params;
     params.width = config.projectorWidth;
     params.height = config.projectorHeight;
@@ -500,33 +465,9 @@ const char* toString(CorrespondenceFlag flag) {
     return "?";
 }
 
-Expected<PatternLayout> patternLayout(const PatternConfig& config) {
-    std::ostringstream msg;
-    msg << "patternLayout: ";
-    if (config.projectorWidth < 1 || config.projectorHeight < 1) {
-        msg << "projector size " << config.projectorWidth << "x" << config.projectorHeight
-            << " is empty";
-        return makeError(msg.str());
-    }
-    if (!isPowerOfTwo(config.phasePeriod) || config.phasePeriod < kMinPeriod ||
-        config.phasePeriod > std::min(config.projectorWidth, config.projectorHeight)) {
-        msg << "phasePeriod " << config.phasePeriod << " must be a power of two in [" << kMinPeriod
-            << ", " << std::min(config.projectorWidth, config.projectorHeight) << "]";
-        return makeError(msg.str());
-    }
-    if (config.phaseSteps < kMinPhaseSteps) {
-        msg << "phaseSteps " << config.phaseSteps << " < " << kMinPhaseSteps;
-        return makeError(msg.str());
-    }
-    PatternLayout layout;
-    layout.columnBits = bitsFor(config.projectorWidth);
-    layout.rowBits = bitsFor(config.projectorHeight);
-    layout.phaseSteps = config.phaseSteps;
-    return layout;
-}
 
-Expected<std::vector<GreyImage>> generatePatterns(const PatternConfig& config) {
-    auto layout = patternLayout(config);
+Expected<std::vector<GreyImage>> generatePatterns(const display::PatternConfig& config) {
+    auto layout = display::patternLayout(config);
     if (!layout) {
         return layout.error();
     }
@@ -549,61 +490,21 @@ Expected<std::vector<GreyImage>> generatePatterns(const PatternConfig& config) {
     for (const auto& p : planes) {
         out.push_back(fromMat(p));
     }
-    for (int axis = 0; axis < 2; ++axis) {
-        for (int k = 0; k < config.phaseSteps; ++k) {
-            out.push_back(phaseShiftImage(config, axis, k));
+    for (int index = layout->phaseColumn(0); index < layout->count(); ++index) {
+        auto frame = display::generatePattern(config, index);
+        if (!frame) {
+            return frame.error();
         }
+        out.push_back(std::move(frame.value()));
     }
     return out;
 }
 
-Expected<GreyImage> generatePattern(const PatternConfig& config, int index) {
-    auto layout = patternLayout(config);
-    if (!layout) {
-        return makeError("generatePattern: " + layout.error().message);
-    }
-    if (index < 0 || index >= layout->count()) {
-        std::ostringstream msg;
-        msg << "generatePattern: index " << index << " outside 0.." << layout->count() - 1
-            << " (the " << config.projectorWidth << "x" << config.projectorHeight
-            << " sequence's frames)";
-        return makeError(msg.str());
-    }
-    const int w = config.projectorWidth;
-    const int h = config.projectorHeight;
-    if (index >= layout->phaseColumn(0)) {
-        const int phase = index - layout->phaseColumn(0);
-        return phaseShiftImage(config, phase / config.phaseSteps, phase % config.phaseSteps);
-    }
-    GreyImage img{w, h, std::vector<float>(static_cast<size_t>(w) * static_cast<size_t>(h))};
-    if (index == layout->white() || index == layout->black()) {
-        std::fill(img.pixels.begin(), img.pixels.end(), index == layout->white() ? 255.0f : 0.0f);
-        return img;
-    }
-    // OpenCV's GrayCodePattern: plane i of an axis with `bits` planes holds bit (bits - 1 - i)
-    // of gray(c) = c ^ (c >> 1) as 255 / 0, its inverse the complement.
-    const int gray = index - layout->grayColumn(0, false);
-    const bool inverse = gray % 2 == 1;
-    const bool columns = gray / 2 < layout->columnBits;
-    const int plane = columns ? gray / 2 : gray / 2 - layout->columnBits;
-    const int bit = (columns ? layout->columnBits : layout->rowBits) - 1 - plane;
-    auto value = [&](int c) {
-        const bool on = (((c ^ (c >> 1)) >> bit) & 1) != 0;
-        return on != inverse ? 255.0f : 0.0f;
-    };
-    for (int y = 0; y < h; ++y) {
-        float* row = img.pixels.data() + static_cast<size_t>(y) * static_cast<size_t>(w);
-        for (int x = 0; x < w; ++x) {
-            row[x] = value(columns ? x : y);
-        }
-    }
-    return img;
-}
 
-Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,
+Expected<CorrespondenceMap> decodeStructuredLight(const display::PatternConfig& config,
                                                   const std::vector<GreyImage>& captures,
                                                   const DecodeOptions& options) {
-    auto layout = patternLayout(config);
+    auto layout = display::patternLayout(config);
     if (!layout) {
         return Error{"decodeStructuredLight: " + layout.error().message};
     }
@@ -695,10 +596,10 @@ Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,
     return map;
 }
 
-Expected<OpenCvGrayCodeResult> decodeGrayCodeWithOpenCv(const PatternConfig& config,
+Expected<OpenCvGrayCodeResult> decodeGrayCodeWithOpenCv(const display::PatternConfig& config,
                                                         const std::vector<GreyImage>& captures,
                                                         double minContrast, int whiteThreshold) {
-    auto layout = patternLayout(config);
+    auto layout = display::patternLayout(config);
     if (!layout) {
         return Error{"decodeGrayCodeWithOpenCv: " + layout.error().message};
     }

@@ -224,19 +224,7 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
 } // namespace
 
 double bilinear(const GreyImage& img, const glm::dvec2& p) {
-    // Bilinear between pixel centres, black outside: the projector's own pixel spread.
-    const int x0 = static_cast<int>(std::floor(p.x));
-    const int y0 = static_cast<int>(std::floor(p.y));
-    const double tx = p.x - x0;
-    const double ty = p.y - y0;
-    auto at = [&img](int x, int y) -> double {
-        if (x < 0 || y < 0 || x >= img.width || y >= img.height) {
-            return 0.0;
-        }
-        return img.at(x, y);
-    };
-    return (1.0 - ty) * ((1.0 - tx) * at(x0, y0) + tx * at(x0 + 1, y0)) +
-           ty * ((1.0 - tx) * at(x0, y0 + 1) + tx * at(x0 + 1, y0 + 1));
+    return bilinearBlackOutside(img.pixels, img.width, img.height, 1, 0, p.x, p.y);
 }
 
 void gaussianBlur(std::vector<double>& img, int w, int h, double sigma) {
@@ -296,55 +284,8 @@ std::vector<std::string> RigEffects::enabled() const {
 }
 
 ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, double fovDeg) {
-    SPECULUM_CHECK(width >= 1 && height >= 1) << "makeSimCamera: size " << width << "x" << height;
-    SPECULUM_CHECK(fovDeg > 0.0 && fovDeg < 180.0) << "makeSimCamera: fov " << fovDeg;
-    // Undistorted radius of the image's side edge, and how strongly the lens pulls it in:
-    // u = k1 r^2 at the edge grows towards -1 as the field widens (mild for a normal lens,
-    // halving the edge radius at 150 deg, where a pinhole would waste the centre).
-    const double rEdge = std::tan(0.5 * fovDeg * std::numbers::pi / 180.0);
-    const double u = -rEdge * rEdge / (1.0 + rEdge * rEdge);
-    Distortion d;
-    d.k1 = u / (rEdge * rEdge);
-    // d/dr of r (1 + k1 r^2 + k1^2 r^4 / 2) = 1 + 3 x + 2.5 x^2 (x = k1 r^2) >= 0.1 > 0.
-    d.k2 = 0.5 * d.k1 * d.k1;
-    const double rEdgeDistorted = rEdge * (1.0 + u + 0.5 * u * u);
-    Intrinsics in;
-    in.width = width;
-    in.height = height;
-    in.fx = 0.5 * width / rEdgeDistorted;
-    in.fy = in.fx;
-    in.cx = 0.5 * (width - 1);
-    in.cy = 0.5 * (height - 1);
-
-    const glm::dvec3 z = dome.domeDirection(0.0, 0.25 * std::numbers::pi);
-    const glm::dvec3 x = glm::normalize(glm::cross(z, dome.zenith)); // dome right
-    const glm::dvec3 y = glm::cross(z, x);                           // image down
-    Pose pose;
-    pose.position = dome.center;
-    pose.rotation = glm::transpose(glm::dmat3(x, y, z));
-    return ProjectorModel(in, d, pose);
-}
-
-ProjectorModel makeSimCameraAt(const DomeModel& dome, const glm::dvec3& position, int width,
-                               int height, double fovDeg, double azimuthRad, double elevationRad) {
-    // Straight up leaves "dome right" undefined; 1e-9 rad is far below any useful aim.
-    constexpr double kMinZenithDistance = 1e-9;
-    SPECULUM_CHECK(std::isfinite(azimuthRad) && std::isfinite(elevationRad) &&
-                   elevationRad < 0.5 * std::numbers::pi - kMinZenithDistance &&
-                   elevationRad > -0.5 * std::numbers::pi + kMinZenithDistance)
-        << "makeSimCameraAt: aim azimuth " << azimuthRad << ", elevation " << elevationRad;
-    SPECULUM_CHECK(std::isfinite(position.x) && std::isfinite(position.y) &&
-                   std::isfinite(position.z))
-        << "makeSimCameraAt: position not finite";
-    // The lens is makeSimCamera's, so both cameras share one tested model.
-    const ProjectorModel lens = makeSimCamera(dome, width, height, fovDeg);
-    const glm::dvec3 z = dome.domeDirection(azimuthRad, elevationRad);
-    const glm::dvec3 x = glm::normalize(glm::cross(z, dome.zenith)); // dome right
-    const glm::dvec3 y = glm::cross(z, x);                           // image down
-    Pose pose;
-    pose.position = position;
-    pose.rotation = glm::transpose(glm::dmat3(x, y, z));
-    return ProjectorModel(lens.intrinsics(), lens.distortion(), pose);
+    return display::makeWideCamera(dome, dome.center, width, height, fovDeg, 0.0,
+                                   0.25 * std::numbers::pi);
 }
 
 Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin,
@@ -367,42 +308,23 @@ Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wa
 }
 
 SimMapping buildSimMapping(const SimRig& rig) {
-    const Intrinsics& ci = rig.camera.intrinsics();
     SimMapping m;
-    m.cameraWidth = ci.width;
-    m.cameraHeight = ci.height;
-    m.projectorCount = static_cast<int>(rig.trueProjectors.size());
-    const size_t n = static_cast<size_t>(ci.width) * static_cast<size_t>(ci.height);
-    m.domePoints.assign(n, glm::dvec3(std::numeric_limits<double>::quiet_NaN()));
-    m.tapStart.reserve(n + 1);
-    m.tapStart.push_back(0);
+    static_cast<display::DomeViewMapping&>(m) =
+        display::buildDomeViewMapping(rig.dome, rig.camera, rig.trueProjectors);
     if (rig.effects.vignetting) {
-        m.vignetting.assign(n, 1.0);
-    }
-    const glm::dvec3 axis = glm::transpose(rig.camera.pose().rotation)[2];
-    for (int v = 0; v < ci.height; ++v) {
-        for (int u = 0; u < ci.width; ++u) {
-            const size_t i =
-                static_cast<size_t>(v) * static_cast<size_t>(ci.width) + static_cast<size_t>(u);
-            Expected<Ray> ray = rig.camera.pixelRay(glm::dvec2(u, v));
-            if (ray) {
-                if (rig.effects.vignetting) {
+        const Intrinsics& ci = rig.camera.intrinsics();
+        m.vignetting.assign(m.domePoints.size(), 1.0);
+        const glm::dvec3 axis = glm::transpose(rig.camera.pose().rotation)[2];
+        for (int v = 0; v < ci.height; ++v) {
+            for (int u = 0; u < ci.width; ++u) {
+                Expected<Ray> ray = rig.camera.pixelRay(glm::dvec2(u, v));
+                if (ray) {
                     const double c = std::max(0.0, glm::dot(ray->direction, axis));
-                    m.vignetting[i] =
+                    m.vignetting[static_cast<size_t>(v) * static_cast<size_t>(ci.width) +
+                                 static_cast<size_t>(u)] =
                         1.0 - rig.effects.vignetting->strength * (1.0 - c * c * c * c);
                 }
-                if (auto point = rig.dome.intersectScreen(ray->origin, ray->direction)) {
-                    m.domePoints[i] = *point;
-                    for (int j = 0; j < m.projectorCount; ++j) {
-                        const ProjectorModel& proj = rig.trueProjectors[static_cast<size_t>(j)];
-                        auto px = proj.project(*point);
-                        if (px && proj.contains(*px)) {
-                            m.taps.push_back({j, *px});
-                        }
-                    }
-                }
             }
-            m.tapStart.push_back(static_cast<std::uint32_t>(m.taps.size()));
         }
     }
     if (rig.effects.interreflection) {
@@ -472,7 +394,7 @@ GreyImage renderCameraView(const SimRig& rig, const SimMapping& mapping,
     for (size_t i = 0; i < n; ++i) {
         double sum = 0.0;
         for (std::uint32_t t = mapping.tapStart[i]; t < mapping.tapStart[i + 1]; ++t) {
-            const SimMapping::Tap& tap = mapping.taps[t];
+            const display::DomeViewMapping::Tap& tap = mapping.taps[t];
             sum += bilinear(projectorImages[static_cast<size_t>(tap.projector)], tap.pixel);
         }
         light[i] = sum / 255.0;

@@ -160,3 +160,26 @@ double nonUniformFraction(const ImageRGBA8& image) {
 }
 
 } // namespace speculum
+
+namespace speculum {
+
+double bilinearBlackOutside(const std::vector<float>& pixels, int width, int height,
+                            int channels, int c, double x, double y) {
+    const int x0 = static_cast<int>(std::floor(x));
+    const int y0 = static_cast<int>(std::floor(y));
+    const double tx = x - x0;
+    const double ty = y - y0;
+    auto at = [&](int px, int py) -> double {
+        if (px < 0 || py < 0 || px >= width || py >= height) {
+            return 0.0;
+        }
+        return pixels[(static_cast<size_t>(py) * static_cast<size_t>(width) +
+                       static_cast<size_t>(px)) *
+                          static_cast<size_t>(channels) +
+                      static_cast<size_t>(c)];
+    };
+    return (1.0 - ty) * ((1.0 - tx) * at(x0, y0) + tx * at(x0 + 1, y0)) +
+           ty * ((1.0 - tx) * at(x0, y0 + 1) + tx * at(x0 + 1, y0 + 1));
+}
+
+} // namespace speculum

@@ -378,4 +378,13 @@ ProjectorModel nominalDomeProjector(const WallConfig& wall, const DomeModel& dom
     return ProjectorModel(in, Distortion{}, pose);
 }
 
+std::vector<ProjectorModel> nominalDomeProjectors(const WallConfig& wall, const DomeModel& dome) {
+    std::vector<ProjectorModel> out;
+    out.reserve(static_cast<size_t>(wall.nodeCount()));
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        out.push_back(nominalDomeProjector(wall, dome, id));
+    }
+    return out;
+}
+
 } // namespace speculum

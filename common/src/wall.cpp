@@ -50,6 +50,7 @@
 //                                     # id = row * columns + column, row 0 at the top
 //   host        = "127.0.0.1"         # optional
 //   calibration = ""                  # optional, relative to the wall file; "" = nominal
+//   calibration_rows = "bottom_up"    # optional: "top_down" for warp files stored top row first
 //
 // Integers are TOML integers (1024.0 is a type error); floating-point keys also accept TOML
 // integers. nan and inf are TOML literals, so finiteness is checked explicitly.
@@ -330,7 +331,7 @@ private:
         const int n = wall.nodeCount();
         std::vector<bool> seen(static_cast<size_t>(n), false);
         for (TomlTable& t : entries) {
-            SPECULUM_TRY(t.allowOnly({"id", "host", "calibration"}));
+            SPECULUM_TRY(t.allowOnly({"id", "host", "calibration", "calibration_rows"}));
             ProjectorConfig p;
             SPECULUM_TRY(t.getInt("id", p.id, 0, n - 1, TomlNeed::Required));
             if (seen[static_cast<size_t>(p.id)]) {
@@ -340,6 +341,13 @@ private:
             seen[static_cast<size_t>(p.id)] = true;
             SPECULUM_TRY(t.getNonEmptyString("host", p.host));
             SPECULUM_TRY(t.getString("calibration", p.calibration));
+            std::string rows = "bottom_up";
+            SPECULUM_TRY(t.getString("calibration_rows", rows));
+            if (rows != "bottom_up" && rows != "top_down") {
+                return t.error(t.keyName("calibration_rows") + " = \"" + rows +
+                               "\" is neither \"bottom_up\" (the PFM format) nor \"top_down\"");
+            }
+            p.calibrationTopDown = rows == "top_down";
             p.column = p.id % wall.columns;
             p.row = p.id / wall.columns;
             wall.projectors.push_back(std::move(p));
@@ -482,6 +490,9 @@ std::string wallConfigToToml(const WallConfig& wall) {
         out << "id = " << p.id << "\n";
         out << "host = " << quoteToml(p.host) << "\n";
         out << "calibration = " << quoteToml(p.calibration) << "\n";
+        if (p.calibrationTopDown) {
+            out << "calibration_rows = \"top_down\"\n";
+        }
     }
     return out.str();
 }

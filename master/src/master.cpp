@@ -2,8 +2,8 @@
 
 #include "speculum/master/calibration_session.h"
 
-#include "speculum/calibration/blend.h"
-#include "speculum/calibration/eye_view.h"
+#include "speculum/display/stitch.h"
+#include "speculum/display/dome_view.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
 #include "speculum/protocol/auth.h"
@@ -429,7 +429,7 @@ private:
             config.wallToml = wallConfigToToml(mWall);
             config.sceneHash = mSceneHash;
             config.sceneSize = mBundle.size();
-            config.renderToml = mOptions.renderToml;
+            config.renderToml = display::renderSettingsToToml(mOptions.render);
             config.mac = configMac(mSecret, hello->clientNonce, config);
             if (auto s = c.channel->send(config); !s) {
                 closeConnection(c);
@@ -649,9 +649,9 @@ private:
             // Dome tiles are views of curved patches: laid side by side they are no wall. What
             // the audience sees is the dome from the eye: the tiles through the nominal warps
             // and projectors, overlaps averaged (an ideal blend).
-            calibration::ViewerCamera camera;
+            display::ViewerCamera camera;
             camera.width = camera.height = std::clamp(mWall.tileWidth, 256, 1024);
-            auto view = calibration::domeEyeView(mWall, mTiles, camera);
+            auto view = display::domeEyeView(mWall, mTiles, camera);
             if (!view) {
                 return makeError("Cluster::writeOutputs: " + view.error().message);
             }
@@ -666,7 +666,7 @@ private:
                          view->overlapPixels, view->litPixels, view->buildMs, view->compositeMs);
             return {};
         }
-        auto wallImage = calibration::stitchWall(mWall, mTiles);
+        auto wallImage = display::stitchWall(mWall, mTiles);
         if (auto s = writeImage(wallImage, mOptions.outDir / "wall.png"); !s) {
             return s;
         }
@@ -723,9 +723,9 @@ CalibrationSession::~CalibrationSession() {
 }
 
 Expected<std::unique_ptr<CalibrationSession>>
-CalibrationSession::open(const CalibrationSessionOptions& options, CalibrationExit* failure) {
+CalibrationSession::open(const CalibrationSessionOptions& options, ExitCode* failure) {
     if (failure) {
-        *failure = CalibrationExit::BadInput;
+        *failure = ExitCode::BadInput;
     }
     if (options.wallFile.empty()) {
         return makeError("CalibrationSession::open: no wall file given (the nodes' wall config)");
@@ -748,9 +748,9 @@ CalibrationSession::open(const CalibrationSessionOptions& options, CalibrationEx
     bool joinFailed = false;
     if (auto s = d.cluster->admit(joinFailed); !s) {
         if (failure) {
-            *failure = gStopRequested ? CalibrationExit::Stopped
-                       : joinFailed   ? CalibrationExit::NodesDidNotJoin
-                                      : CalibrationExit::BadInput;
+            *failure = gStopRequested ? ExitCode::Stopped
+                       : joinFailed   ? ExitCode::NodesDidNotJoin
+                                      : ExitCode::BadInput;
         }
         return makeError("CalibrationSession::open: " + s.error().message);
     }
@@ -783,13 +783,9 @@ Expected<CalibrationSession::Shown> CalibrationSession::showPattern(int node, Pa
     perNode[static_cast<size_t>(node)] = pattern;
     for (int id = 0; id < n; ++id) {
         const auto& now = d.showing[static_cast<size_t>(id)];
-        if (id != node && (!now || now->kind != PatternKind::Black)) {
+        if (id != node && (!now || now->spec.kind != display::PatternKind::Black)) {
             PatternMsg black = pattern;
-            black.kind = PatternKind::Black;
-            black.axis = PatternAxis::Columns;
-            black.plane = 0;
-            black.inverse = false;
-            black.step = 0;
+            black.spec = display::PatternSpec{}; // black
             perNode[static_cast<size_t>(id)] = black;
         }
     }

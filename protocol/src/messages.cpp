@@ -55,20 +55,6 @@ const char* messageTypeName(MessageType type) {
     return "UNKNOWN";
 }
 
-const char* patternKindName(PatternKind kind) {
-    switch (kind) {
-    case PatternKind::Black:
-        return "black";
-    case PatternKind::White:
-        return "white";
-    case PatternKind::GrayCode:
-        return "gray_code";
-    case PatternKind::PhaseShift:
-        return "phase_shift";
-    }
-    return "unknown";
-}
-
 MessageType typeOf(const Message& message) {
     // The variant alternatives are declared in MessageType order, starting at 1.
     return static_cast<MessageType>(message.index() + 1);

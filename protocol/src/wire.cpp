@@ -223,13 +223,16 @@ Status checkLimits(const ByeMsg& m) {
 }
 
 Status checkLimits(const PatternMsg& m) {
-    const auto kind = static_cast<unsigned>(m.kind);
-    if (kind > static_cast<unsigned>(PatternKind::PhaseShift)) {
+    constexpr auto kMinPatternPeriod = static_cast<std::uint32_t>(display::kMinPatternPeriod);
+    constexpr auto kMinPatternSteps = static_cast<std::uint32_t>(display::kMinPatternSteps);
+    constexpr auto kMaxPatternSteps = static_cast<std::uint32_t>(display::kMaxPatternSteps);
+    const auto kind = static_cast<unsigned>(m.spec.kind);
+    if (kind > static_cast<unsigned>(display::PatternKind::PhaseShift)) {
         return makeError(cat("PATTERN kind ", kind,
                              " is not one of 0 black, 1 white, 2 gray_code, 3 phase_shift"));
     }
-    const auto axis = static_cast<unsigned>(m.axis);
-    if (axis > static_cast<unsigned>(PatternAxis::Rows)) {
+    const auto axis = static_cast<unsigned>(m.spec.axis);
+    if (axis > static_cast<unsigned>(display::PatternAxis::Rows)) {
         return makeError(cat("PATTERN axis ", axis, " is not one of 0 columns, 1 rows"));
     }
     if (m.period < kMinPatternPeriod || m.period > kMaxPatternPeriod ||
@@ -241,11 +244,14 @@ Status checkLimits(const PatternMsg& m) {
         return makeError(cat("PATTERN steps ", m.steps, " outside [", kMinPatternSteps, ", ",
                              kMaxPatternSteps, "]"));
     }
-    if (m.step >= m.steps) {
-        return makeError(cat("PATTERN step ", m.step, " is not below steps ", m.steps));
+    // Negative values come from uint32 fields beyond int's range (or a caller's bug).
+    if (m.spec.step < 0 || static_cast<std::uint32_t>(m.spec.step) >= m.steps) {
+        return makeError(cat("PATTERN step ", static_cast<std::uint32_t>(m.spec.step),
+                             " is not below steps ", m.steps));
     }
-    if (m.plane >= kMaxPatternGrayPlanes) {
-        return makeError(cat("PATTERN plane ", m.plane, " is not below ", kMaxPatternGrayPlanes));
+    if (m.spec.plane < 0 || static_cast<std::uint32_t>(m.spec.plane) >= kMaxPatternGrayPlanes) {
+        return makeError(cat("PATTERN plane ", static_cast<std::uint32_t>(m.spec.plane),
+                             " is not below ", kMaxPatternGrayPlanes));
     }
     if (!(m.level > 0.0 && m.level <= 1.0)) { // also refuses NaN
         return makeError(cat("PATTERN level ", m.level, " outside (0, 1]"));
@@ -367,9 +373,11 @@ void build(Builder& fbb, const ByeMsg& m) {
 }
 
 void build(Builder& fbb, const PatternMsg& m) {
-    fbb.Finish(fb::CreatePattern(fbb, m.sequence, static_cast<std::uint8_t>(m.kind),
-                                 static_cast<std::uint8_t>(m.axis), m.plane, m.inverse, m.step,
-                                 m.period, m.steps, m.level, m.readback));
+    fbb.Finish(fb::CreatePattern(fbb, m.sequence, static_cast<std::uint8_t>(m.spec.kind),
+                                 static_cast<std::uint8_t>(m.spec.axis),
+                                 static_cast<std::uint32_t>(m.spec.plane), m.spec.inverse,
+                                 static_cast<std::uint32_t>(m.spec.step), m.period, m.steps,
+                                 m.level, m.readback));
 }
 
 void build(Builder& fbb, const PatternDoneMsg& m) {
@@ -585,11 +593,12 @@ Expected<Message> convert(const fb::Pattern& t) {
     PatternMsg m;
     m.sequence = t.sequence();
     // Any byte is a valid value of these uint8_t enums; the range is checked with the limits.
-    m.kind = static_cast<PatternKind>(t.kind());
-    m.axis = static_cast<PatternAxis>(t.axis());
-    m.plane = t.plane();
-    m.inverse = t.inverse();
-    m.step = t.step();
+    m.spec.kind = static_cast<display::PatternKind>(t.kind());
+    m.spec.axis = static_cast<display::PatternAxis>(t.axis());
+    // Values beyond int's range wrap negative in C++20 and fail the limits as they should.
+    m.spec.plane = static_cast<int>(t.plane());
+    m.spec.inverse = t.inverse();
+    m.spec.step = static_cast<int>(t.step());
     m.period = t.period();
     m.steps = t.steps();
     m.level = t.level();

@@ -2,7 +2,7 @@
 // this machine's GL (llvmpipe in CI). Not a test: it prints a table (and writes it as Markdown
 // and CSV with --out). All timings are medians over --runs renders in one process, CPU time to
 // glFinish per pass, with the region and map forced to be redone each run.
-#include "speculum/calibration/warp_lut.h"
+#include "speculum/display/warp_lut.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
@@ -22,7 +22,7 @@
 #include <sstream>
 
 using namespace speculum;
-using node::RegionMode;
+using display::RegionMode;
 
 namespace {
 
@@ -80,7 +80,7 @@ int main(int argc, char** argv) {
     if (warp) {
         // A non-identity table (a 1.5 px shift and a slight zoom): every pixel fetches through
         // the table, as a calibrated projector's would.
-        calibration::WarpLut lut = calibration::WarpLut::identity(wall.tileWidth, wall.tileHeight);
+        display::WarpLut lut = display::WarpLut::identity(wall.tileWidth, wall.tileHeight);
         for (int y = 0; y < lut.height; ++y) {
             for (int x = 0; x < lut.width; ++x) {
                 float* p = lut.at(x, y);
@@ -138,7 +138,7 @@ int main(int argc, char** argv) {
                 for (int tile = 0; tile < wall.nodeCount(); ++tile) {
                     Row row{sceneName, res, tile, cost == 0 ? "cheap" : "x" + std::to_string(cost)};
                     for (RegionMode mode : {RegionMode::Texel, RegionMode::Full}) {
-                        node::RenderSettings settings;
+                        display::RenderSettings settings;
                         settings.region = mode;
                         settings.envResolution = res;
                         settings.forceEnvUpdate = true;

@@ -1,10 +1,11 @@
 #include "speculum/node/eye_view.h"
 
-#include "speculum/calibration/dome_projection.h"
+#include "speculum/display/dome_projection.h"
 #include "speculum/calibration/eye_view.h"
 #include "speculum/calibration/wall_sim.h"
-#include "speculum/calibration/warp_lut.h"
+#include "speculum/display/warp_lut.h"
 #include "speculum/common/check.h"
+#include "speculum/common/color.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
@@ -234,7 +235,7 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
         options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
     const int n = wall.nodeCount();
 
-    const calibration::ViewerCamera cam{options.cameraWidth, options.cameraHeight,
+    const display::ViewerCamera cam{options.cameraWidth, options.cameraHeight,
                                         options.cameraFovDeg, 0.0, options.cameraElevationDeg};
     std::optional<calibration::SimRig> loadedRig;
     if (options.rigFile.empty()) {
@@ -252,7 +253,7 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     const calibration::SimRig& rig = *loadedRig;
 
     // Calibrated tables, each of the (scaled) projector size.
-    std::vector<calibration::WarpLut> calibratedTables;
+    std::vector<display::WarpLut> calibratedTables;
     if (!options.calibratedWallFile.empty()) {
         auto cal = loadWallConfig(options.calibratedWallFile);
         if (!cal) {
@@ -269,7 +270,7 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
                 return fail("calibrated wall '" + options.calibratedWallFile.string() +
                             "' names no table for projector " + std::to_string(id));
             }
-            auto lut = calibration::readPfm(cal->resolve(p->calibration));
+            auto lut = display::readPfm(cal->resolve(p->calibration));
             if (!lut) {
                 return fail(lut.error().message);
             }
@@ -315,8 +316,8 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
         std::to_string(options.cameraHeight) + ")");
     auto t0 = Clock::now();
     const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
-    const std::vector<glm::dvec3> dirs = calibration::eyeDirections(mapping, wall.eye);
-    const std::vector<std::uint8_t> coverage = calibration::coverage(mapping);
+    const std::vector<glm::dvec3> dirs = display::eyeDirections(mapping, wall.eye);
+    const std::vector<std::uint8_t> coverage = display::coverage(mapping);
     const std::vector<std::uint8_t> mask = maskOf(coverage);
     // Every lit pixel counts once the overlaps are averaged.
     std::vector<std::uint8_t> litMask(coverage.size());
@@ -334,9 +335,9 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
                                                    static_cast<double>(result.cameraPixels)
                                              : 0.0;
 
-    std::vector<calibration::DomeProjection> nominal;
+    std::vector<display::DomeProjection> nominal;
     for (int id = 0; id < n; ++id) {
-        auto p = calibration::nominalDomeProjection(wall, id);
+        auto p = display::nominalDomeProjection(wall, id);
         if (!p) {
             return fail(p.error().message);
         }
@@ -364,14 +365,14 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     std::vector<ImageRGBF> nominalImages, calibratedImages;
     for (int id = 0; id < n; ++id) {
         const auto& p = nominal[static_cast<size_t>(id)];
-        const Frustum frustum = calibration::rigFrustumToWorld(p.rigFrustum, pose);
+        const Frustum frustum = display::rigFrustumToWorld(p.rigFrustum, pose);
         renderer.setWarp(p.warp);
         (void)renderer.render(frustum, wall.tileWidth, wall.tileHeight);
-        nominalImages.push_back(calibration::linearFromSrgb8(renderer.readback()));
+        nominalImages.push_back(linearImageFromSrgb8(renderer.readback()));
         if (!calibratedTables.empty()) {
             renderer.setWarp(calibratedTables[static_cast<size_t>(id)]);
             (void)renderer.render(frustum, wall.tileWidth, wall.tileHeight);
-            calibratedImages.push_back(calibration::linearFromSrgb8(renderer.readback()));
+            calibratedImages.push_back(linearImageFromSrgb8(renderer.readback()));
         }
         say("node " + std::to_string(id) + ": tile rendered and warped (nominal" +
             (calibratedTables.empty() ? "" : ", calibrated") + ")");
@@ -384,9 +385,9 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     // Returns the view as the camera sees it (overlaps add up) and stores the blended one.
     auto composite = [&](const std::vector<ImageRGBF>& images, ImageRGBA8& blended) {
         ImageRGBF view = calibration::renderCameraViewRgb(rig, mapping, images, options.frame);
-        ImageRGBA8 summed = calibration::srgb8FromLinear(view);
-        calibration::averageOverlaps(view, coverage);
-        blended = calibration::srgb8FromLinear(view);
+        ImageRGBA8 summed = srgb8ImageFromLinear(view);
+        display::averageOverlaps(view, coverage);
+        blended = srgb8ImageFromLinear(view);
         return summed;
     };
     result.nominalView = composite(nominalImages, result.nominalBlendedView);
@@ -425,8 +426,8 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
         rect.lowerRight = wall.eye + face.forward + extent * face.right - extent * face.up;
         rect.upperLeft = wall.eye + face.forward - extent * face.right + extent * face.up;
         const Frustum rigFace = offAxisFrustum(rect, wall.eye, wall.nearPlane, wall.farPlane);
-        (void)renderer.render(calibration::rigFrustumToWorld(rigFace, pose), faceRes, faceRes);
-        faces[k] = calibration::linearFromSrgb8(renderer.readback());
+        (void)renderer.render(display::rigFrustumToWorld(rigFace, pose), faceRes, faceRes);
+        faces[k] = linearImageFromSrgb8(renderer.readback());
     }
     say("reference: six " + std::to_string(faceRes) + "x" + std::to_string(faceRes) +
         " cube faces rendered from the eye");
@@ -449,7 +450,7 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
             reference.pixels[i * 3 + static_cast<size_t>(ch)] = static_cast<float>(c[ch]);
         }
     }
-    result.reference = calibration::srgb8FromLinear(reference);
+    result.reference = srgb8ImageFromLinear(reference);
     result.referenceNonUniform = nonUniformFraction(result.reference);
     result.referenceMs = msSince(t0);
 

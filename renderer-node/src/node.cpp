@@ -2,12 +2,11 @@
 
 #include "speculum/node/node.h"
 
-#include "speculum/calibration/calibrate.h"
-#include "speculum/calibration/dome_projection.h"
-#include "speculum/calibration/warp_lut.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
+#include "speculum/display/pattern.h"
+#include "speculum/display/tile_projection.h"
 #include "speculum/node/renderer.h"
 #include "speculum/protocol/auth.h"
 #include "speculum/protocol/channel.h"
@@ -103,20 +102,6 @@ private:
     std::vector<std::uint8_t> mRgba;
 };
 
-calibration::PatternKind toCalibrationKind(PatternKind kind) {
-    switch (kind) {
-    case PatternKind::Black:
-        return calibration::PatternKind::Black;
-    case PatternKind::White:
-        return calibration::PatternKind::White;
-    case PatternKind::GrayCode:
-        return calibration::PatternKind::GrayCode;
-    case PatternKind::PhaseShift:
-        return calibration::PatternKind::PhaseShift;
-    }
-    return calibration::PatternKind::Black; // unreachable: the wire checks the range
-}
-
 // Everything one session holds; lives on the node's main thread.
 class NodeSession {
 public:
@@ -192,7 +177,7 @@ private:
             return makeError("NodeSession::handshake: node id " + std::to_string(mOptions.nodeId) +
                              " outside the wall's " + std::to_string(mWall.nodeCount()) + " tiles");
         }
-        auto settings = parseRenderSettings(config->renderToml);
+        auto settings = display::parseRenderSettings(config->renderToml);
         if (!settings) {
             return settings.error();
         }
@@ -284,50 +269,22 @@ private:
         return mChannel.send(ready);
     }
 
-    // The projector's measured warp, if the wall config names one for this node; on a dome
-    // without one, the nominal warp from the projector model.
+    // The tile's frustum and warp: nominal on a dome, or the measured table the wall config
+    // names for this node.
     Status loadWarp() {
-        std::string file;
-        for (const ProjectorConfig& p : mWall.projectors) {
-            if (p.id == mOptions.nodeId) {
-                file = p.calibration;
-            }
+        auto projection =
+            display::TileProjection::create(mWall, mOptions.nodeId, mOptions.calibrationDir);
+        if (!projection) {
+            return makeError("NodeSession::loadWarp: " + projection.error().message);
         }
-        if (mWall.screenType == ScreenType::Dome) {
-            auto dome = calibration::nominalDomeProjection(mWall, mOptions.nodeId);
-            if (!dome) {
-                return dome.error();
-            }
-            mDomeFrustum = dome->rigFrustum;
-            if (file.empty()) {
-                mRenderer->setWarp(dome->warp);
-                spdlog::info("node {}: dome, nominal warp ({} of {} projector pixels on the tile)",
-                             mOptions.nodeId, dome->confidentPixels,
-                             mWall.tileWidth * mWall.tileHeight);
-                return {};
-            }
+        mProjection.emplace(std::move(projection.value()));
+        if (mProjection->warp()) {
+            mRenderer->setWarp(*mProjection->warp());
         }
-        if (file.empty()) {
-            return {};
-        }
-        std::filesystem::path path(file);
-        if (path.is_relative()) {
-            path = mOptions.calibrationDir / path;
-        }
-        auto lut = calibration::readPfm(path);
-        if (!lut) {
-            return makeError("NodeSession::loadWarp: projector " + std::to_string(mOptions.nodeId) +
-                             ": " + lut.error().message);
-        }
-        if (lut->width != mWall.tileWidth || lut->height != mWall.tileHeight) {
-            return makeError("NodeSession::loadWarp: warp '" + path.string() + "' is " +
-                             std::to_string(lut->width) + "x" + std::to_string(lut->height) +
-                             ", the projector is " + std::to_string(mWall.tileWidth) + "x" +
-                             std::to_string(mWall.tileHeight));
-        }
-        mRenderer->setWarp(lut.value());
-        spdlog::info("node {}: warp '{}' {}", mOptions.nodeId, path.string(),
-                     mRenderer->warpActive() ? "applied" : "is the identity: not applied");
+        const char* applied = !mProjection->warp()       ? ""
+                              : mRenderer->warpActive() ? ": applied"
+                                                        : " is the identity: not applied";
+        spdlog::info("node {}: {}{}", mOptions.nodeId, mProjection->description(), applied);
         return {};
     }
 
@@ -402,12 +359,12 @@ private:
     // measures); the next FRAME renders and presents as usual again.
     Expected<PatternDoneMsg> showPattern(const PatternMsg& pattern) {
         auto t0 = Clock::now();
-        const calibration::PatternConfig config{mWall.tileWidth, mWall.tileHeight,
+        const display::PatternConfig config{mWall.tileWidth, mWall.tileHeight,
                                                 static_cast<int>(pattern.period),
                                                 static_cast<int>(pattern.steps)};
         if (!mPatterns || mPatterns->config().phasePeriod != config.phasePeriod ||
             mPatterns->config().phaseSteps != config.phaseSteps) {
-            auto set = calibration::PatternSet::create(config);
+            auto set = display::PatternSet::create(config);
             if (!set) {
                 return makeError("NodeSession::showPattern: PATTERN " +
                                  std::to_string(pattern.sequence) + " (period " +
@@ -416,13 +373,7 @@ private:
             }
             mPatterns.emplace(set.value());
         }
-        calibration::PatternSpec spec;
-        spec.kind = toCalibrationKind(pattern.kind);
-        spec.axis = static_cast<int>(pattern.axis);
-        spec.plane = static_cast<int>(pattern.plane);
-        spec.inverse = pattern.inverse;
-        spec.step = static_cast<int>(pattern.step);
-        auto image = mPatterns->image(spec, pattern.level);
+        auto image = mPatterns->image(pattern.spec, pattern.level);
         if (!image) {
             return makeError(
                 "NodeSession::showPattern: PATTERN " + std::to_string(pattern.sequence) + " on a " +
@@ -473,8 +424,7 @@ private:
         pose.yawDeg = frame.camera.yawDeg;
         pose.pitchDeg = frame.camera.pitchDeg;
         pose.rollDeg = frame.camera.rollDeg;
-        Frustum frustum = mDomeFrustum ? calibration::rigFrustumToWorld(*mDomeFrustum, pose)
-                                       : tileFrustum(mWall, mOptions.nodeId, pose);
+        const Frustum frustum = mProjection->frustum(pose);
         RenderStats stats = mRenderer->render(frustum, mWall.tileWidth, mWall.tileHeight);
 
         FrameDoneMsg done;
@@ -533,9 +483,9 @@ private:
     Digest mSceneHash{};
     std::uint64_t mSceneSize = 0;
     std::unique_ptr<Renderer> mRenderer;
-    std::optional<Frustum> mDomeFrustum; // dome walls: this projector's patch seen from the eye
+    std::optional<display::TileProjection> mProjection; // frustum and warp of this node's tile
     std::uint64_t mLastRendered = ~0ull;
-    std::optional<calibration::PatternSet> mPatterns; // the set PATTERN last asked for
+    std::optional<display::PatternSet> mPatterns; // the set PATTERN last asked for
     PatternScreen mScreen;
     bool mShownPattern = false;
 };
@@ -600,13 +550,12 @@ Status renderOffline(const OfflineRender& request) {
             return makeError("renderOffline: a dome wall has no single-frustum reference; "
                              "render a tile with --tile");
         }
-        auto dome = calibration::nominalDomeProjection(w, request.tileId);
-        if (!dome) {
-            return dome.error();
+        auto projection = display::TileProjection::create(w, request.tileId);
+        if (!projection) {
+            return projection.error();
         }
-        renderer.value()->setWarp(dome->warp);
-        (void)renderer.value()->render(calibration::rigFrustumToWorld(dome->rigFrustum, pose),
-                                       w.tileWidth, w.tileHeight);
+        renderer.value()->setWarp(*projection->warp());
+        (void)renderer.value()->render(projection->frustum(pose), w.tileWidth, w.tileHeight);
         return writeImage(renderer.value()->readback(), request.output);
     }
     Frustum f = whole ? wallFrustum(w, pose) : tileFrustum(w, request.tileId, pose);

@@ -905,7 +905,7 @@ ImageRGBA8 Renderer::readbackTile() {
     return d.readPixels(d.fbo, d.fbWidth, d.fbHeight);
 }
 
-void Renderer::setWarp(const calibration::WarpLut& lut) {
+void Renderer::setWarp(const display::WarpLut& lut) {
     Impl& d = *mImpl;
     SPECULUM_CHECK(lut.width > 0 && lut.height > 0 &&
                    lut.data.size() == static_cast<std::size_t>(lut.width) * lut.height * 3)

@@ -53,7 +53,7 @@ public:
                                             glm::dvec2(u + 0.5, v + 0.5));
     }
 
-    calibration::GreyImage capture(const calibration::GreyImage& pattern, int frame) const {
+    GreyImage capture(const GreyImage& pattern, int frame) const {
         int w = mParams.width;
         int h = mParams.height;
         int n2 = mParams.supersample * mParams.supersample;
@@ -73,7 +73,7 @@ public:
         std::mt19937 rng(mParams.seed * 7919u + static_cast<std::uint32_t>(frame));
         std::normal_distribution<double> noise(0.0,
                                                mParams.noiseSigma > 0.0 ? mParams.noiseSigma : 1.0);
-        calibration::GreyImage out{w, h, std::vector<float>(img.size())};
+        GreyImage out{w, h, std::vector<float>(img.size())};
         for (size_t i = 0; i < img.size(); ++i) {
             double v = img[i] + (mParams.noiseSigma > 0.0 ? noise(rng) : 0.0);
             out.pixels[i] = static_cast<float>(std::clamp(std::round(v), 0.0, 255.0));
@@ -81,9 +81,9 @@ public:
         return out;
     }
 
-    std::vector<calibration::GreyImage>
-    captureAll(const std::vector<calibration::GreyImage>& patterns) const {
-        std::vector<calibration::GreyImage> out;
+    std::vector<GreyImage>
+    captureAll(const std::vector<GreyImage>& patterns) const {
+        std::vector<GreyImage> out;
         out.reserve(patterns.size());
         for (size_t f = 0; f < patterns.size(); ++f) {
             out.push_back(capture(patterns[f], static_cast<int>(f)));
@@ -96,7 +96,7 @@ private:
     // pixel spread (a 2 px triangle) so the sinusoid reaches the camera as a sinusoid rather
     // than a staircase.
     // The decoder's pixel i spans [i, i + 1): its centre is at i + 0.5.
-    static double sampleBilinear(const calibration::GreyImage& img, glm::dvec2 p) {
+    static double sampleBilinear(const GreyImage& img, glm::dvec2 p) {
         return calibration::bilinear(img, p - glm::dvec2(0.5));
     }
 

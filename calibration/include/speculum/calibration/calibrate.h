@@ -13,7 +13,7 @@
 
 #include "speculum/calibration/camera_source.h"
 #include "speculum/calibration/structured_light.h"
-#include "speculum/calibration/warp_lut.h"
+#include "speculum/display/warp_lut.h"
 #include "speculum/common/expected.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/projector.h"
@@ -27,55 +27,6 @@
 #include <vector>
 
 namespace speculum::calibration {
-
-// ---- one frame of the structured-light sequence, described (what PATTERN carries) ----
-
-enum class PatternKind { Black, White, GrayCode, PhaseShift };
-
-struct PatternSpec {
-    PatternKind kind = PatternKind::Black;
-    int axis = 0;         // 0: columns (varies along x), 1: rows
-    int plane = 0;        // GrayCode: PatternLayout plane, 0 = most significant bit
-    bool inverse = false; // GrayCode
-    int step = 0;         // PhaseShift
-
-    friend bool operator==(const PatternSpec&, const PatternSpec&) = default;
-};
-
-// Frame `index` of the PatternLayout order. Contract: 0 <= index < layout.count().
-PatternSpec patternSpecAt(const PatternLayout& layout, int index);
-// Its index in the PatternLayout order. Errors (naming patternIndexOf and the field): an axis
-// other than 0/1, a Gray plane beyond the axis' bits, a phase step beyond the steps.
-Expected<int> patternIndexOf(const PatternLayout& layout, const PatternSpec& spec);
-// "white", "gray column plane 3 inverse", "phase row step 2": for logs and errors.
-std::string describePattern(const PatternSpec& spec);
-
-// The sequence generatePatterns makes, as 8-bit values (what a projector shows): a node keeps
-// one per pattern configuration and serves any frame of it. Frames are generated on demand
-// (generatePattern), so a set holds no pixels: a 1024x768 node no longer keeps 41 MB of them.
-class PatternSet {
-public:
-    // Errors: those of patternLayout.
-    static Expected<PatternSet> create(const PatternConfig& config);
-    const PatternConfig& config() const { return mConfig; }
-    const PatternLayout& layout() const { return mLayout; }
-    // The frame of `spec` scaled by `level`: pixel = round(level * generatePatterns' value),
-    // row-major, top row first; level 1 gives generatePatterns' frame exactly. Errors: those
-    // of patternIndexOf, a level outside (0, 1] (naming PatternSet::image).
-    Expected<std::vector<std::uint8_t>> image(const PatternSpec& spec, double level) const;
-
-private:
-    PatternConfig mConfig;
-    PatternLayout mLayout;
-};
-
-// Shows one frame of the sequence on one projector, every other projector black, and returns
-// once the camera may capture it (the projectors show it, any settle delay is over).
-class PatternDisplay {
-public:
-    virtual ~PatternDisplay() = default;
-    virtual Status show(int projector, const PatternSpec& spec) = 0;
-};
 
 // ---- the device-independent core: display -> capture -> decode -> fit -> tables ----
 
@@ -93,8 +44,8 @@ struct ProjectorMeasurement {
     long correspondences = 0; // decoded camera pixels used for the fit
     double fitRmsPx = 0.0;
     long extrapolatedPixels = 0; // table pixels the camera did not see (model only)
-    WarpLut table;               // expressed in nominalFrustum: what the node applies
-    Frustum nominalFrustum;      // the frustum the node renders with (nominalDomeProjection)
+    display::WarpLut table;               // expressed in nominalFrustum: what the node applies
+    Frustum nominalFrustum;      // the frustum the node renders with (display::nominalDomeProjection)
 };
 
 // For each projector of the dome `wall` (at the resolution it is calibrated at): every frame of
@@ -107,7 +58,7 @@ struct ProjectorMeasurement {
 Expected<std::vector<ProjectorMeasurement>>
 measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
                   int cameraWidth, int cameraHeight,
-                  const std::vector<ProjectorModel>& initialGuesses, PatternDisplay& display,
+                  const std::vector<ProjectorModel>& initialGuesses, display::PatternDisplay& display,
                   CameraSource& camera, const MeasureOptions& options);
 
 // Writes node<i>.pfm per measurement and calibrated-wall.toml naming them (a copy of `wall`
@@ -187,25 +138,25 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
 // A measured table against the simulator's ground truth for projector `id` (fills
 // comparedPixels, warpRms/MaxPx, nominalRms/MaxPx of `report`). Errors when the true or
 // nominal projector misses the dome.
-Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const WarpLut& table,
+Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const display::WarpLut& table,
                         ProjectorReport& report);
 
 // The simulator as the display: generates each frame of generatePatterns' sequence when it is
-// shown (generatePattern), at the 80 % level the simulated rig calibrates with, and puts it
+// shown (display::generatePattern), at the 80 % level the simulated rig calibrates with, and puts it
 // (black elsewhere) into `camera`, with the noise stream of frame k of projector id set to
 // id * 1000 + k.
-class SimulatedPatternDisplay : public PatternDisplay {
+class SimulatedPatternDisplay : public display::PatternDisplay {
 public:
-    // Errors: those of patternLayout.
+    // Errors: those of display::patternLayout.
     static Expected<std::unique_ptr<SimulatedPatternDisplay>>
-    create(const WallConfig& wall, const PatternConfig& patterns, SimulatedCameraSource& camera);
-    Status show(int projector, const PatternSpec& spec) override;
+    create(const WallConfig& wall, const display::PatternConfig& patterns, SimulatedCameraSource& camera);
+    Status show(int projector, const display::PatternSpec& spec) override;
 
 private:
     SimulatedPatternDisplay(SimulatedCameraSource& camera) : mCamera(camera) {}
     SimulatedCameraSource& mCamera;
-    PatternConfig mConfig;
-    PatternLayout mLayout;
+    display::PatternConfig mConfig;
+    display::PatternLayout mLayout;
     GreyImage mBlack;
     int mCount = 0;
     int mLit = -1; // projector showing a pattern now

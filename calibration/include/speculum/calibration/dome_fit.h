@@ -8,7 +8,7 @@
 // Brown-Conrady), smoothed over 16x16-pixel cells so measurement noise does not reach the
 // table pixel by pixel.
 
-#include "speculum/calibration/warp_lut.h"
+#include "speculum/display/warp_lut.h"
 #include "speculum/common/dome.h"
 #include "speculum/common/expected.h"
 #include "speculum/common/frustum.h"
@@ -47,8 +47,8 @@ Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>
 struct DomeFit {
     ProjectorModel model;
     double rmsPx = 0.0; // reprojectionRmsPx of the fitted model (before the residual)
-    WarpLut warp;       // projector resolution, tile uv relative to rigFrustum
-    // The render frustum the table's uv refer to (domeProjection of the fitted model): the
+    display::WarpLut warp;       // projector resolution, tile uv relative to rigFrustum
+    // The render frustum the table's uv refer to (display::domeProjection of the fitted model): the
     // node must render with this one, not the nominal one.
     Frustum rigFrustum;
     long confidentPixels = 0;    // shown: on the dome and inside the tile
@@ -63,8 +63,8 @@ struct DomeFit {
 // any correspondence (the camera did not see them) keep the model plus the filled residual and
 // full confidence: the model is physical and holds across the image, and black there would be
 // a dark patch on the screen; extrapolatedPixels counts them.
-// Contract: as domeProjection (a dome wall, tile in range, `initial` at the tile resolution).
-// Errors: those of fitProjectorModel and domeProjection, prefixed with `fitDomeWarp`.
+// Contract: as display::domeProjection (a dome wall, tile in range, `initial` at the tile resolution).
+// Errors: those of fitProjectorModel and display::domeProjection, prefixed with `fitDomeWarp`.
 Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
                               const std::vector<DomeCorrespondence>& correspondences,
                               const ProjectorModel& initial);

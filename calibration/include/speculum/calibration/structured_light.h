@@ -11,6 +11,8 @@
 // Thread use: all functions are pure; call them from any thread.
 
 #include "speculum/common/expected.h"
+#include "speculum/common/image.h"
+#include "speculum/display/pattern.h"
 
 #include <glm/glm.hpp>
 
@@ -19,61 +21,9 @@
 
 namespace speculum::calibration {
 
-// Row-major grey image; used both for projector patterns (0..255) and camera captures (DN).
-struct GreyImage {
-    int width = 0;
-    int height = 0;
-    std::vector<float> pixels;
-
-    float at(int x, int y) const {
-        return pixels[static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)];
-    }
-};
-
-struct PatternConfig {
-    int projectorWidth = 0;
-    int projectorHeight = 0;
-    // Sinusoid period in projector pixels: a power of two so that the Gray code's bits above
-    // log2(period) are exactly the period index. 16 keeps the fringe ~24 camera px wide at the
-    // usual 1.5x magnification, wide enough to survive defocus, narrow enough for precision.
-    int phasePeriod = 16;
-    // Phase steps per axis (>= 4: three steps leave no residual to estimate the noise from).
-    int phaseSteps = 4;
-};
-
-// Index of each frame in the sequence generatePatterns returns (and the decoder expects).
-struct PatternLayout {
-    int columnBits = 0; // ceil(log2(projectorWidth))
-    int rowBits = 0;    // ceil(log2(projectorHeight))
-    int phaseSteps = 0;
-
-    int white() const { return 0; }
-    int black() const { return 1; }
-    // Gray-code bit planes, most significant first: plane i holds bit (columnBits - 1 - i) of
-    // gray(x) = x ^ (x >> 1); each plane is followed by its inverse.
-    int grayColumn(int plane, bool inverse) const { return 2 + 2 * plane + (inverse ? 1 : 0); }
-    int grayRow(int plane, bool inverse) const {
-        return 2 + 2 * (columnBits + plane) + (inverse ? 1 : 0);
-    }
-    // Step k shows 0.5 + 0.5 cos(2 pi x / P - 2 pi k / N) (x at the pixel centre), x or y.
-    int phaseColumn(int step) const { return 2 + 2 * (columnBits + rowBits) + step; }
-    int phaseRow(int step) const { return phaseColumn(phaseSteps) + step; }
-    int count() const { return phaseRow(phaseSteps); }
-};
-
-// Fails on sizes < 1, a period that is not a power of two in [4, min(width, height)], or
-// fewer than 4 phase steps.
-Expected<PatternLayout> patternLayout(const PatternConfig& config);
-
-// The whole sequence in PatternLayout order, 8-bit values stored as float 0..255 (the Gray
+// The whole sequence in display::PatternLayout order, 8-bit values stored as float 0..255 (the Gray
 // planes come from OpenCV's GrayCodePattern, so its decoder can read the same captures).
-Expected<std::vector<GreyImage>> generatePatterns(const PatternConfig& config);
-
-// Frame `index` of that sequence alone, bit-exact what generatePatterns returns at `index`
-// (computed directly, without OpenCV): a projector shows one frame at a time, so nothing needs
-// the whole sequence in memory (52 frames of 1024x768 are 41 MB as bytes, 164 MB as float).
-// Errors: those of patternLayout, an index outside 0..count-1 (naming generatePattern).
-Expected<GreyImage> generatePattern(const PatternConfig& config, int index);
+Expected<std::vector<GreyImage>> generatePatterns(const display::PatternConfig& config);
 
 struct DecodeOptions {
     // White - black below this (DN) is not lit by the projector well enough to decode: with
@@ -138,9 +88,9 @@ struct CorrespondenceMap {
     }
 };
 
-// Decodes captures taken in PatternLayout order. Fails on a wrong frame count, frames of
+// Decodes captures taken in display::PatternLayout order. Fails on a wrong frame count, frames of
 // different or empty size, or non-finite pixels.
-Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,
+Expected<CorrespondenceMap> decodeStructuredLight(const display::PatternConfig& config,
                                                   const std::vector<GreyImage>& captures,
                                                   const DecodeOptions& options = {});
 
@@ -156,7 +106,7 @@ struct OpenCvGrayCodeResult {
     int decodedPixels = 0;
 };
 
-Expected<OpenCvGrayCodeResult> decodeGrayCodeWithOpenCv(const PatternConfig& config,
+Expected<OpenCvGrayCodeResult> decodeGrayCodeWithOpenCv(const display::PatternConfig& config,
                                                         const std::vector<GreyImage>& captures,
                                                         double minContrast = 8.0,
                                                         int whiteThreshold = 5);

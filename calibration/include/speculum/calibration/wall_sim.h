@@ -18,6 +18,7 @@
 // Thread use: all functions are pure; call them from any thread.
 
 #include "speculum/calibration/structured_light.h"
+#include "speculum/display/dome_view.h"
 #include "speculum/common/dome.h"
 #include "speculum/common/expected.h"
 #include "speculum/common/projector.h"
@@ -83,17 +84,10 @@ struct SimRig {
     std::uint64_t seed = 1;
 };
 
-// Camera with `fovDeg` across the image width, at the dome centre (see SimRig::camera). The
-// radial term k2 = k1^2 / 2 keeps r (1 + k1 r^2 + k2 r^4) monotonic for every radius, so the
-// model never folds and every pixel has a ray. Contract: sizes >= 1, 0 < fovDeg < 180.
+// Camera with `fovDeg` across the image width, at the dome centre, aimed at azimuth 0,
+// elevation 45 deg (see SimRig::camera): display::makeWideCamera's lens. Contract: as
+// makeWideCamera.
 ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, double fovDeg);
-
-// The same lens (makeSimCamera's pinhole plus barrel term for `fovDeg` across the width) at any
-// position inside the dome, aimed at dome direction (azimuthRad, elevationRad) with image
-// "right" horizontal in the dome frame: the eye-view camera that stands where the viewer's eye
-// is. Contract: as makeSimCamera, and an aim that is not straight up (elevation < 90 deg).
-ProjectorModel makeSimCameraAt(const DomeModel& dome, const glm::dvec3& position, int width,
-                               int height, double fovDeg, double azimuthRad, double elevationRad);
 
 // Parse a rig file (deploy/config/sim-rig.toml documents it) against a dome `wall`: one
 // projector per tile. Errors ("SimRig::parse (origin): ...") name the offending key; unknown
@@ -102,19 +96,10 @@ Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin
                           const WallConfig& wall);
 Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall);
 
-// Camera-pixel -> (dome point, projector pixels) under the true models, computed once per rig:
-// calibration renders ~100 patterns through the same rig, each then a gather.
-struct SimMapping {
-    struct Tap {
-        int projector = 0;
-        glm::dvec2 pixel{0.0}; // true projector pixel, inside its image
-    };
-    int cameraWidth = 0;
-    int cameraHeight = 0;
-    int projectorCount = 0;
-    std::vector<glm::dvec3> domePoints;  // per camera pixel; NaN where it sees no screen
-    std::vector<std::uint32_t> tapStart; // taps of camera pixel i: [tapStart[i], tapStart[i+1])
-    std::vector<Tap> taps;
+// Camera-pixel -> (dome point, projector pixels) under the true models (display's geometry),
+// plus what the switched-on effects need, computed once per rig: calibration renders ~100
+// patterns through the same rig, each then a gather.
+struct SimMapping : display::DomeViewMapping {
     // Only with vignetting on: per camera pixel gain.
     std::vector<double> vignetting;
     // Only with interreflection on: per projector, per pixel (row-major) footprint area on the

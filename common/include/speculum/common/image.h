@@ -26,6 +26,23 @@ struct ImageRGBF {
     std::vector<float> pixels; // width*height*3, linear
 };
 
+// Row-major grey image; projector patterns (0..255) and camera captures (DN).
+struct GreyImage {
+    int width = 0;
+    int height = 0;
+    std::vector<float> pixels;
+
+    float at(int x, int y) const {
+        return pixels[static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)];
+    }
+};
+
+// Bilinear between pixel centres (at integers), black outside: how a projector's pixels
+// spread light, shared by the eye-view preview and the wall simulator. `channels` interleaved
+// values per pixel, channel `c` sampled. Contract: pixels.size() == w * h * channels.
+double bilinearBlackOutside(const std::vector<float>& pixels, int width, int height,
+                            int channels, int c, double x, double y);
+
 Status writeImage(const ImageRGBA8& image, const std::filesystem::path& file); // .png/.exr/...
 Expected<ImageRGBA8> readImageRGBA8(const std::filesystem::path& file);
 Expected<ImageRGBF> readImageRGBF(const std::filesystem::path& file); // HDR probes

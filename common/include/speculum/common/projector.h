@@ -18,6 +18,7 @@
 #include <glm/glm.hpp>
 
 #include <optional>
+#include <vector>
 
 namespace speculum {
 
@@ -112,5 +113,7 @@ private:
 // not: near the zenith three cells meet in a point, so the top row's images necessarily cover
 // far more than their cells (measured in DomeLayoutTest). Contract: a dome wall.
 ProjectorModel nominalDomeProjector(const WallConfig& wall, const DomeModel& dome, int tileId);
+// nominalDomeProjector for every tile, in tile order.
+std::vector<ProjectorModel> nominalDomeProjectors(const WallConfig& wall, const DomeModel& dome);
 
 } // namespace speculum

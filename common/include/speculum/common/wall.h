@@ -50,6 +50,10 @@ struct ProjectorConfig {
     int row = 0;
     std::string host = "127.0.0.1"; // where the node is expected to run (informational)
     std::string calibration;        // per-projector calibration file, empty = nominal
+    // calibration_rows = "top_down": the warp file stores its top row first (files Speculum
+    // wrote before it followed the PFM format, or tools that follow the MPCDI spec's words);
+    // the default, "bottom_up", is the PFM format's order.
+    bool calibrationTopDown = false;
     friend bool operator==(const ProjectorConfig&, const ProjectorConfig&) = default;
 };
 

@@ -8,6 +8,7 @@
 // others: the main thread waits on the queue with the frame deadline.
 
 #include "speculum/common/expected.h"
+#include "speculum/display/render_settings.h"
 #include "speculum/master/stats.h"
 
 #include <filesystem>
@@ -24,7 +25,7 @@ struct MasterOptions {
     bool captureLastFrame = true;   // tiles + stitched wall of the last frame
     int portOverride = -1;          // -1: the wall config's port; 0: ephemeral
     std::filesystem::path portFile; // write the listening port here (tests, scripts)
-    std::string renderToml;         // [render] settings sent to every node (region, env res)
+    display::RenderSettings render; // sent to every node in CONFIG
 };
 
 // Runs the whole session; returns the process exit code. `stats` receives what was measured.

@@ -13,6 +13,8 @@
 //   calibration, between frames: master -> node PATTERN; node -> master PATTERN_DONE
 //   either side     ERROR / BYE
 
+#include "speculum/display/pattern.h"
+
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -207,39 +209,24 @@ struct ByeMsg {
 };
 
 // Calibration: one structured-light frame, described rather than sent as pixels (a few bytes
-// for any projector size). The node builds the image itself, exactly as
-// speculum::calibration::generatePatterns does for a PatternConfig of its own tile size with
-// `period` and `steps`, scales it by `level`, and shows it full-screen as raw projector pixels:
-// no scene, no warp (the calibration measures the projector itself).
-enum class PatternKind : std::uint8_t {
-    Black = 0,
-    White = 1,
-    GrayCode = 2,   // plane `plane` of axis `axis`, most significant first; `inverse` flips it
-    PhaseShift = 3, // step `step` of `steps` of a sinusoid of `period` px along `axis`
-};
-enum class PatternAxis : std::uint8_t {
-    Columns = 0, // varies along x: encodes the projector column
-    Rows = 1,    // varies along y: encodes the projector row
-};
-const char* patternKindName(PatternKind kind);
-
-// Limits on PATTERN fields, enforced on both encode and decode. Whether a Gray plane or a
-// period fits the node's own projector is for the node to check (it knows its size).
+// for any projector size): display::PatternSpec, the one description master, node and
+// calibration share. The node builds the image itself (display::PatternSet for a
+// PatternConfig of its own tile size with `period` and `steps`), scales it by `level`, and
+// shows it full-screen as raw projector pixels: no scene, no warp (the calibration measures
+// the projector itself).
+//
+// Limits on PATTERN fields, enforced on both encode and decode (the steps and the least period
+// are display's). Whether a Gray plane or a period fits the node's own projector is for the
+// node to check (it knows its size).
 constexpr std::uint32_t kMaxPatternGrayPlanes = 14; // ceil(log2(kMaxTileDimension))
-constexpr std::uint32_t kMinPatternPeriod = 4;      // as calibration::patternLayout
 constexpr std::uint32_t kMaxPatternPeriod = 16384;  // kMaxTileDimension
-constexpr std::uint32_t kMinPatternSteps = 4;       // as calibration::patternLayout
-constexpr std::uint32_t kMaxPatternSteps = 64;
 
 struct PatternMsg {
     std::uint64_t sequence = 0; // echoed by PATTERN_DONE
-    PatternKind kind = PatternKind::Black;
-    PatternAxis axis = PatternAxis::Columns;
-    std::uint32_t plane = 0; // GrayCode: < the axis' bit count (0 = most significant)
-    bool inverse = false;    // GrayCode
-    std::uint32_t step = 0;  // PhaseShift: < steps
-    // The pattern set every kind belongs to (calibration::PatternConfig): period a power of two
-    // in [kMinPatternPeriod, kMaxPatternPeriod], steps in [kMinPatternSteps, kMaxPatternSteps].
+    display::PatternSpec spec;  // plane < kMaxPatternGrayPlanes, step < steps
+    // The pattern set every frame belongs to (display::PatternConfig): period a power of two
+    // in [display::kMinPatternPeriod, kMaxPatternPeriod], steps in [display::kMinPatternSteps,
+    // display::kMaxPatternSteps].
     std::uint32_t period = 16;
     std::uint32_t steps = 4;
     double level = 1.0;    // (0, 1]: pixel = round(level * pattern value)

@@ -4,12 +4,13 @@
 // sky (the dynamic environment map replaces that in the region-method issue).
 // Needs a current GL context (GlContext) on the calling thread.
 
-#include "speculum/calibration/warp_lut.h"
 #include "speculum/common/expected.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/image.h"
 #include "speculum/common/mesh.h"
 #include "speculum/common/scene.h"
+#include "speculum/display/render_settings.h"
+#include "speculum/display/warp_lut.h"
 
 #include <glm/glm.hpp>
 
@@ -20,27 +21,8 @@
 
 namespace speculum::node {
 
-// How finely each node identifies the environment-map region its tile samples (the paper's
-// method and its coarser variants). Full = no region at all: every face rendered whole (the
-// paper's strategy 3, and the reference the region map must equal pixel for pixel).
-enum class RegionMode { Texel, Block8, Block16, Block64, FaceBox, WholeFace, Full };
-const char* regionModeName(RegionMode mode);
-Expected<RegionMode> parseRegionMode(const std::string& name);
-
-struct RenderSettings {
-    RegionMode region = RegionMode::Texel;
-    int envResolution = 256; // cube face size in texels
-    // Re-identify the region and regenerate the map every frame even when nothing changed
-    // (benchmarks measure the passes this way).
-    bool forceEnvUpdate = false;
-    // Extra work per environment-map fragment (loop iterations), standing in for an expensive
-    // environment shader (the paper's setting); 0 = the scene's own shading.
-    int envShaderCost = 0;
-};
-// Parses a [render] TOML table: region = "texel" | "block8" | "block16" | "block64" |
-// "face_box" | "whole_face" | "full", env_resolution = 16..4096.
-Expected<RenderSettings> parseRenderSettings(const std::string& toml);
-std::string renderSettingsToToml(const RenderSettings& settings);
+using display::RegionMode;
+using display::RenderSettings;
 
 struct EnvStats {
     std::string object;
@@ -100,7 +82,7 @@ public:
     // The projector's geometric warp, applied after the tile is rendered (the PA99's job).
     // An identity table (planar wall, ideal projector) is not applied at all: the pass is
     // skipped and the stats say so. Contract: finite table of at least 1x1.
-    void setWarp(const calibration::WarpLut& lut);
+    void setWarp(const display::WarpLut& lut);
     void clearWarp();
     bool warpActive() const;
 

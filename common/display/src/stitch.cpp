@@ -1,10 +1,12 @@
-#include "speculum/calibration/blend.h"
+#include "speculum/display/stitch.h"
+
+#include "speculum/common/color.h"
 
 #include <algorithm>
 #include <array>
 #include <cmath>
 
-namespace speculum::calibration {
+namespace speculum::display {
 
 namespace {
 
@@ -21,22 +23,6 @@ float ramp(int i, int size, int lead, int trail) {
         w = 1.0 - smooth((i - (size - trail) + 0.5) / trail);
     }
     return static_cast<float>(w);
-}
-
-std::array<float, 256> srgbToLinearTable() {
-    std::array<float, 256> t{};
-    for (int i = 0; i < 256; ++i) {
-        double c = i / 255.0;
-        t[static_cast<size_t>(i)] =
-            static_cast<float>(c <= 0.04045 ? c / 12.92 : std::pow((c + 0.055) / 1.055, 2.4));
-    }
-    return t;
-}
-
-std::uint8_t linearToSrgb(double v) {
-    v = std::clamp(v, 0.0, 1.0);
-    double c = v <= 0.0031308 ? v * 12.92 : 1.055 * std::pow(v, 1.0 / 2.4) - 0.055;
-    return static_cast<std::uint8_t>(std::lround(c * 255.0));
 }
 
 } // namespace
@@ -75,7 +61,7 @@ ImageRGBA8 stitchWall(const WallConfig& wall, const std::vector<ImageRGBA8>& til
     const int height = wall.totalHeight();
     std::vector<double> accum(static_cast<size_t>(width) * height * 3, 0.0);
     std::vector<double> weightSum(static_cast<size_t>(width) * height, 0.0);
-    static const std::array<float, 256> toLinear = srgbToLinearTable();
+    const std::array<float, 256>& toLinear = srgb8ToLinearTable();
     for (int id = 0; id < wall.nodeCount(); ++id) {
         const ImageRGBA8& tile = tiles[static_cast<size_t>(id)];
         SPECULUM_CHECK(tile.width == wall.tileWidth && tile.height == wall.tileHeight)
@@ -105,10 +91,10 @@ ImageRGBA8 stitchWall(const WallConfig& wall, const std::vector<ImageRGBA8>& til
     for (size_t i = 0; i < weightSum.size(); ++i) {
         for (size_t c = 0; c < 3; ++c) {
             out.pixels[i * 4 + c] =
-                weightSum[i] > kMinWeight ? linearToSrgb(accum[i * 3 + c] / weightSum[i]) : 0;
+                weightSum[i] > kMinWeight ? srgb8FromLinear(accum[i * 3 + c] / weightSum[i]) : 0;
         }
     }
     return out;
 }
 
-} // namespace speculum::calibration
+} // namespace speculum::display

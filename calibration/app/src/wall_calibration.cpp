@@ -2,6 +2,8 @@
 // from a real camera (calibration::VideoCaptureSource) or from the wall simulator fed with what
 // the nodes showed (--through-nodes), the device-independent calibration::measureProjectors in
 // between.
+#include "speculum/calibrate/wall_calibration.h"
+
 #include "speculum/master/calibration_session.h"
 
 #include "speculum/calibration/camera_source.h"
@@ -12,11 +14,16 @@
 #include <cmath>
 #include <optional>
 
-namespace speculum::master {
+namespace speculum::calibrate {
+
+using master::CalibrationSession;
+using master::CalibrationSessionOptions;
+using master::NodePatternDisplay;
+using master::stopRequested;
 
 namespace {
 
-void setFailure(CalibrationExit* failure, CalibrationExit kind) {
+void setFailure(ExitCode* failure, ExitCode kind) {
     if (failure) {
         *failure = kind;
     }
@@ -24,11 +31,11 @@ void setFailure(CalibrationExit* failure, CalibrationExit kind) {
 
 // After measureProjectors failed: a failed show is the nodes' (or a stop), anything else the
 // camera's, the decoder's or the fit's.
-CalibrationExit measureFailure(bool displayFailed) {
+ExitCode measureFailure(bool displayFailed) {
     if (!displayFailed) {
-        return CalibrationExit::BadInput;
+        return ExitCode::BadInput;
     }
-    return stopRequested() ? CalibrationExit::Stopped : CalibrationExit::NodeLost;
+    return stopRequested() ? ExitCode::Stopped : ExitCode::NodeLost;
 }
 
 // What both node paths share, in the same words: the wall checks, the nodes' join and the
@@ -37,9 +44,9 @@ CalibrationExit measureFailure(bool displayFailed) {
 class NodePath {
 public:
     NodePath(std::string who, const calibration::CalibrationRunOptions& run,
-             CalibrationExit* failure)
+             ExitCode* failure)
         : mWho(std::move(who)), mRun(run), mFailure(failure) {
-        setFailure(mFailure, CalibrationExit::BadInput);
+        setFailure(mFailure, ExitCode::BadInput);
     }
 
     void say(const std::string& s) const {
@@ -48,11 +55,11 @@ public:
         }
     }
     Error fail(const std::string& why) const { return makeError(mWho + ": " + why); }
-    Error fail(CalibrationExit kind, const std::string& why) const {
+    Error fail(ExitCode kind, const std::string& why) const {
         setFailure(mFailure, kind);
         return fail(why);
     }
-    void done() const { setFailure(mFailure, CalibrationExit::Done); }
+    void done() const { setFailure(mFailure, ExitCode::Done); }
 
     // The run's wall, as loaded (sourceWall) and as calibrated (wall: scaled); it must be a dome
     // and the nodes' pattern level in (0, 1].
@@ -88,7 +95,7 @@ public:
             mWall.cluster.listenAddress + ":" +
             std::to_string(portOverride >= 0 ? portOverride : mWall.cluster.port) +
             " (start speculum-node --id I --wall <the same wall> " + where + ")");
-        CalibrationExit openFailure = CalibrationExit::BadInput;
+        ExitCode openFailure = ExitCode::BadInput;
         auto session = CalibrationSession::open(so, &openFailure);
         if (!session) {
             return fail(openFailure, session.error().message);
@@ -121,7 +128,7 @@ public:
 private:
     std::string mWho;
     const calibration::CalibrationRunOptions& mRun;
-    CalibrationExit* mFailure;
+    ExitCode* mFailure;
     WallConfig mWall;
     WallConfig mSourceWall;
 };
@@ -130,10 +137,10 @@ private:
 // reports with its PATTERN_DONE becomes that projector's image in the simulator, so each capture
 // shows exactly what the nodes put up. The noise stream of frame k of projector id is
 // id * 1000 + k, as SimulatedPatternDisplay sets it.
-class ReadbackCameraDisplay : public calibration::PatternDisplay {
+class ReadbackCameraDisplay : public display::PatternDisplay {
 public:
     ReadbackCameraDisplay(NodePatternDisplay& nodes, calibration::SimulatedCameraSource& camera,
-                          const calibration::SimRig& rig, const calibration::PatternLayout& layout)
+                          const calibration::SimRig& rig, const display::PatternLayout& layout)
         : mNodes(nodes), mCamera(camera), mRig(rig), mLayout(layout) {
         mNodes.onReadback = [this](int node, const ImageRGBA8& shown) { feed(node, shown); };
     }
@@ -141,7 +148,7 @@ public:
     ReadbackCameraDisplay(const ReadbackCameraDisplay&) = delete;
     ReadbackCameraDisplay& operator=(const ReadbackCameraDisplay&) = delete;
 
-    Status show(int projector, const calibration::PatternSpec& spec) override {
+    Status show(int projector, const display::PatternSpec& spec) override {
         mFeedError.reset();
         mLitFed = false;
         mLit = projector;
@@ -156,7 +163,7 @@ public:
             mFailed = true;
             return makeError("ReadbackCameraDisplay::show: " + *mFeedError);
         }
-        auto index = calibration::patternIndexOf(mLayout, spec);
+        auto index = display::patternIndexOf(mLayout, spec);
         if (!index) {
             return makeError("ReadbackCameraDisplay::show: " + index.error().message);
         }
@@ -180,7 +187,7 @@ private:
                          std::to_string(in.height) + " projector";
             return;
         }
-        calibration::GreyImage grey{shown.width, shown.height, std::vector<float>(n)};
+        GreyImage grey{shown.width, shown.height, std::vector<float>(n)};
         for (size_t i = 0; i < n; ++i) {
             grey.pixels[i] = shown.pixels[4 * i]; // the nodes show grey: R = G = B
         }
@@ -191,7 +198,7 @@ private:
     NodePatternDisplay& mNodes;
     calibration::SimulatedCameraSource& mCamera;
     const calibration::SimRig& mRig;
-    calibration::PatternLayout mLayout;
+    display::PatternLayout mLayout;
     std::optional<std::string> mFeedError;
     int mLit = -1;
     bool mLitFed = false;
@@ -200,56 +207,8 @@ private:
 
 } // namespace
 
-protocol::PatternMsg toPatternMsg(const calibration::PatternSpec& spec, int phasePeriod,
-                                  int phaseSteps, double level) {
-    protocol::PatternMsg m;
-    switch (spec.kind) {
-    case calibration::PatternKind::Black:
-        m.kind = protocol::PatternKind::Black;
-        break;
-    case calibration::PatternKind::White:
-        m.kind = protocol::PatternKind::White;
-        break;
-    case calibration::PatternKind::GrayCode:
-        m.kind = protocol::PatternKind::GrayCode;
-        break;
-    case calibration::PatternKind::PhaseShift:
-        m.kind = protocol::PatternKind::PhaseShift;
-        break;
-    }
-    // Out-of-range values are passed through unchanged in width so the wire check names them.
-    m.axis = static_cast<protocol::PatternAxis>(static_cast<std::uint8_t>(spec.axis));
-    m.plane = static_cast<std::uint32_t>(spec.plane);
-    m.inverse = spec.inverse;
-    m.step = static_cast<std::uint32_t>(spec.step);
-    m.period = static_cast<std::uint32_t>(phasePeriod);
-    m.steps = static_cast<std::uint32_t>(phaseSteps);
-    m.level = level;
-    return m;
-}
-
-NodePatternDisplay::NodePatternDisplay(CalibrationSession& session, int phasePeriod, int phaseSteps,
-                                       double level)
-    : mSession(session), mPeriod(phasePeriod), mSteps(phaseSteps), mLevel(level) {}
-
-Status NodePatternDisplay::show(int projector, const calibration::PatternSpec& spec) {
-    auto shown = mSession.showPattern(projector, toPatternMsg(spec, mPeriod, mSteps, mLevel));
-    if (!shown) {
-        mFailed = true;
-        return shown.error();
-    }
-    if (onReadback) {
-        for (size_t id = 0; id < shown->readbacks.size(); ++id) {
-            if (shown->readbacks[id]) {
-                onReadback(static_cast<int>(id), *shown->readbacks[id]);
-            }
-        }
-    }
-    return {};
-}
-
 Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions& options,
-                                                CalibrationExit* failure) {
+                                                ExitCode* failure) {
     NodePath path("calibrateRealWall", options, failure);
     if (auto st = path.loadWall(options.level); !st) {
         return st.error();
@@ -302,7 +261,7 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     auto file =
         calibration::writeCalibratedWall(wall, path.sourceWall(), measured.value(), options.outDir);
     if (!file) {
-        return path.fail(CalibrationExit::OutputFailed, file.error().message);
+        return path.fail(ExitCode::OutputFailed, file.error().message);
     }
     path.done();
     for (const auto& m : measured.value()) {
@@ -313,13 +272,13 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
 }
 
 Expected<calibration::CalibrationReport>
-calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, CalibrationExit* failure) {
+calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* failure) {
     NodePath path("calibrateThroughNodes", options, failure);
     if (auto st = path.loadWall(options.level); !st) {
         return st.error();
     }
     const WallConfig& wall = path.wall();
-    auto layout = calibration::patternLayout(
+    auto layout = display::patternLayout(
         {wall.tileWidth, wall.tileHeight, options.phasePeriod, options.phaseSteps});
     if (!layout) {
         return path.fail(layout.error().message);
@@ -354,10 +313,10 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, Calibration
     auto report = calibration::reportSimulatedCalibration(wall, path.sourceWall(), rig.value(),
                                                           mapping, measured.value(), options);
     if (!report) {
-        return path.fail(CalibrationExit::OutputFailed, report.error().message);
+        return path.fail(ExitCode::OutputFailed, report.error().message);
     }
     path.done();
     return report;
 }
 
-} // namespace speculum::master
+} // namespace speculum::calibrate

@@ -1,9 +1,10 @@
 // speculum-calibrate: measures each projector's warp with structured light. Thin: options ->
 // speculum::calibration::calibrateSimulatedRig (--rig: the simulated rig),
-// speculum::master::calibrateThroughNodes (--through-nodes --rig: patterns through the real
-// nodes, the simulated camera) or speculum::master::calibrateRealWall (--camera: patterns
+// speculum::calibrate::calibrateThroughNodes (--through-nodes --rig: patterns through the real
+// nodes, the simulated camera) or speculum::calibrate::calibrateRealWall (--camera: patterns
 // through the nodes, a real camera).
 #include "speculum/calibration/calibrate.h"
+#include "speculum/calibrate/wall_calibration.h"
 #include "speculum/master/calibration_session.h"
 #include "speculum/master/master.h"
 
@@ -14,7 +15,7 @@
 
 namespace {
 
-int exitCode(speculum::master::CalibrationExit e) {
+int exitCode(speculum::ExitCode e) {
     return static_cast<int>(e);
 }
 
@@ -28,10 +29,10 @@ void handleSignals() {
 // message and exits with its kind's code, a success prints the result.
 template <class Options, class Result, class Print>
 int runNodePath(speculum::Expected<Result> (*run)(const Options&,
-                                                  speculum::master::CalibrationExit*),
+                                                  speculum::ExitCode*),
                 const Options& options, Print print) {
     handleSignals();
-    auto failure = speculum::master::CalibrationExit::BadInput;
+    auto failure = speculum::ExitCode::BadInput;
     auto result = run(options, &failure);
     if (!result) {
         std::cerr << result.error().message << "\n";
@@ -44,7 +45,7 @@ int runNodePath(speculum::Expected<Result> (*run)(const Options&,
 } // namespace
 
 int main(int argc, char** argv) {
-    using speculum::master::CalibrationExit;
+    using speculum::ExitCode;
     CLI::App app{"Speculum calibration: projector warps from structured light"};
     app.footer(
         "Paths:\n"
@@ -59,7 +60,7 @@ int main(int argc, char** argv) {
         "names which); 3 a node was lost, refused a pattern or timed out during calibration\n"
         "(it names which); 4 tables, wall config or report could not be written; 130 stopped.");
     speculum::calibration::CalibrateOptions opt;
-    speculum::master::RealWallCalibrationOptions real;
+    speculum::calibrate::RealWallCalibrationOptions real;
     app.add_option("--wall", opt.wallFile, "Dome wall config")->required();
     auto* rig = app.add_option("--rig", opt.rigFile,
                                "Simulated rig (projectors, camera, effects): the simulator path, "
@@ -103,19 +104,19 @@ int main(int argc, char** argv) {
         std::cout << report.table() << "calibrated wall: " << report.wallFile.string() << "\n";
     };
     if (throughNodes) {
-        speculum::master::ThroughNodesCalibrationOptions tn;
+        speculum::calibrate::ThroughNodesCalibrationOptions tn;
         static_cast<speculum::calibration::CalibrateOptions&>(tn) = opt;
         if (!level->empty()) {
             tn.level = real.level;
         }
         tn.portOverride = real.portOverride;
         tn.portFile = real.portFile;
-        return runNodePath(speculum::master::calibrateThroughNodes, tn, printReport);
+        return runNodePath(speculum::calibrate::calibrateThroughNodes, tn, printReport);
     }
     if (!camera->empty()) {
         static_cast<speculum::calibration::CalibrationRunOptions&>(real) = opt;
         real.settle = std::chrono::milliseconds(settleMs);
-        return runNodePath(speculum::master::calibrateRealWall, real, [](const auto& result) {
+        return runNodePath(speculum::calibrate::calibrateRealWall, real, [](const auto& result) {
             std::cout << "projector | correspondences | fit RMS px | table\n";
             for (const auto& p : result.projectors) {
                 std::cout << p.id << " | " << p.correspondences << " | " << p.fitRmsPx << " | node"

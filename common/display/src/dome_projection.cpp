@@ -1,11 +1,11 @@
-#include "speculum/calibration/dome_projection.h"
+#include "speculum/display/dome_projection.h"
 
 #include <glm/gtc/matrix_transform.hpp>
 
 #include <cmath>
 #include <limits>
 
-namespace speculum::calibration {
+namespace speculum::display {
 
 Expected<DomeProjection> domeProjection(const WallConfig& wall, int tileId,
                                         const ProjectorModel& projector) {
@@ -95,4 +95,4 @@ Frustum rigFrustumToWorld(const Frustum& rig, const CameraPose& camera) {
     return f;
 }
 
-} // namespace speculum::calibration
+} // namespace speculum::display

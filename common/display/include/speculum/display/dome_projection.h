@@ -5,14 +5,14 @@
 // through the eye, to the rendered tile. From the nominal projector models this is the
 // uncalibrated warp; calibration replaces the table with a measured one.
 
-#include "speculum/calibration/warp_lut.h"
+#include "speculum/display/warp_lut.h"
 #include "speculum/common/dome.h"
 #include "speculum/common/expected.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/projector.h"
 #include "speculum/common/wall.h"
 
-namespace speculum::calibration {
+namespace speculum::display {
 
 struct DomeProjection {
     Frustum rigFrustum;       // rig space (no camera pose), eye at wall.eye
@@ -30,4 +30,4 @@ Expected<DomeProjection> nominalDomeProjection(const WallConfig& wall, int tileI
 // A rig-space frustum moved by the camera path (the viewer's eye goes to camera.position).
 Frustum rigFrustumToWorld(const Frustum& rig, const CameraPose& camera);
 
-} // namespace speculum::calibration
+} // namespace speculum::display

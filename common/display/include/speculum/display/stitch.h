@@ -1,14 +1,14 @@
 #pragma once
-// Overlap blending between neighbouring tiles. For now it composes the master's stitched
-// preview; the colour/blend calibration issue turns the same weights into per-projector alpha
-// maps (MPCDI AlphaMap), so the weights are defined per tile pixel and sum to 1 across tiles.
+// Overlap blending between neighbouring tiles of a planar wall and the master's stitched
+// preview. The weights are defined per tile pixel and sum to 1 across tiles, the form a
+// per-projector alpha map (MPCDI AlphaMap) takes.
 
 #include "speculum/common/image.h"
 #include "speculum/common/wall.h"
 
 #include <vector>
 
-namespace speculum::calibration {
+namespace speculum::display {
 
 // Weight of each pixel of tile `tileId` (row-major, tileWidth x tileHeight): 1 outside
 // overlaps, a C1 smoothstep ramp across each overlap, complementary to the neighbour's, so the
@@ -20,4 +20,4 @@ std::vector<float> tileBlendWeights(const WallConfig& wall, int tileId);
 // Contract: one tile per node, each tileWidth x tileHeight.
 ImageRGBA8 stitchWall(const WallConfig& wall, const std::vector<ImageRGBA8>& tiles);
 
-} // namespace speculum::calibration
+} // namespace speculum::display

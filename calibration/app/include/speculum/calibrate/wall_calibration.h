@@ -1,0 +1,65 @@
+#pragma once
+// speculum-calibrate's two paths through a real cluster: the master's pattern session
+// (speculum/master/calibration_session.h) shows the patterns on the nodes, a real camera
+// (--camera) or the wall simulator fed with what the nodes report they show (--through-nodes)
+// captures them, and the device-independent calibration::measureProjectors decodes and fits.
+// The calibration library itself knows nothing of the cluster; this layer joins the two.
+
+#include "speculum/calibration/calibrate.h"
+#include "speculum/common/exit_code.h"
+#include "speculum/common/expected.h"
+
+#include <chrono>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace speculum::calibrate {
+
+// speculum-calibrate --camera: the whole real-wall path (the nodes run with the same wallFile).
+struct RealWallCalibrationOptions : calibration::CalibrationRunOptions {
+    std::string camera;                    // VideoCaptureSource device / URL / sequence
+    std::filesystem::path cameraModelFile; // deploy/config/camera.toml
+    double level = 0.8; // white at 80 %: headroom against saturation where projectors overlap
+    std::chrono::milliseconds settle{200};
+    int dropFrames = 3;
+    int portOverride = -1;
+    std::filesystem::path portFile;
+};
+
+struct RealWallCalibration {
+    std::vector<calibration::ProjectorMeasurement> projectors;
+    std::filesystem::path wallFile; // calibrated-wall.toml
+};
+
+// Loads wall and camera model, opens the camera (before waiting for any node, so a missing
+// camera fails at once), admits the nodes, shows and captures every pattern of every projector,
+// decodes, fits, and writes node<i>.pfm + calibrated-wall.toml into outDir. Errors name
+// calibrateRealWall and the step (the camera's VideoCaptureSource::open/capture, the nodes'
+// Cluster::join, ...); `failure`, if given, gets the kind of failure (the exit code).
+Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions& options,
+                                                ExitCode* failure = nullptr);
+
+// speculum-calibrate --through-nodes: the real-wall flow exactly (this process is the master
+// side, the user or a script starts the nodes, PATTERN / PATTERN_DONE as raw projector pixels),
+// but the camera is the wall simulator of `rigFile`, fed with the pixels each node reports it
+// shows (readback). The rig is known, so the report is calibrateSimulatedRig's: accuracy
+// against its true projectors, misregistration, eye views.
+// The calibration options are calibrateSimulatedRig's: wallFile, rigFile, outDir, ...
+struct ThroughNodesCalibrationOptions : calibration::CalibrateOptions {
+    // The nodes round level * pattern to 8 bits; the simulator path shows the same level
+    // unrounded.
+    double level = calibration::kSimulatedPatternLevel;
+    int portOverride = -1;
+    std::filesystem::path portFile;
+};
+
+// Loads wall and rig and builds the simulated camera (before waiting for any node, so a bad rig
+// fails at once), admits the nodes, measures every projector, writes what
+// reportSimulatedCalibration writes. Errors name calibrateThroughNodes and the step;
+// `failure` as for calibrateRealWall (a node reporting pixels of the wrong size is NodeLost).
+Expected<calibration::CalibrationReport>
+calibrateThroughNodes(const ThroughNodesCalibrationOptions& options,
+                      ExitCode* failure = nullptr);
+
+} // namespace speculum::calibrate

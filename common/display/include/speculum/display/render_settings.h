@@ -1,0 +1,51 @@
+#pragma once
+// How a node renders: the environment-map region granularity and the render settings the
+// master sends every node in CONFIG. One definition, parsed and serialised here, so master,
+// node and benchmarks agree on names, ranges and defaults.
+
+#include "speculum/common/expected.h"
+
+#include <span>
+#include <string>
+
+namespace speculum::display {
+
+// How finely each node identifies the environment-map region its tile samples (the paper's
+// method and its coarser variants). Full = no region at all: every face rendered whole (the
+// paper's strategy 3, and the reference the region map must equal pixel for pixel).
+enum class RegionMode { Texel, Block8, Block16, Block64, FaceBox, WholeFace, Full };
+const char* regionModeName(RegionMode mode);
+Expected<RegionMode> parseRegionMode(const std::string& name);
+// Every mode, in the order above (command-line help and validation).
+std::span<const RegionMode> allRegionModes();
+// "texel|block8|...|full": for command-line help.
+std::string regionModeList(const char* separator = "|");
+
+// Cube face size limits: 16 texels is the least that still makes a recognisable reflection;
+// 4096 is the most any GL 4.5 driver must support for cube maps at these formats.
+constexpr int kMinEnvResolution = 16;
+constexpr int kMaxEnvResolution = 4096;
+constexpr int kMaxEnvShaderCost = 100000;
+
+struct RenderSettings {
+    RegionMode region = RegionMode::Texel;
+    int envResolution = 256; // cube face size in texels
+    // Re-identify the region and regenerate the map every frame even when nothing changed
+    // (benchmarks measure the passes this way).
+    bool forceEnvUpdate = false;
+    // Extra work per environment-map fragment (loop iterations), standing in for an expensive
+    // environment shader (the paper's setting); 0 = the scene's own shading.
+    int envShaderCost = 0;
+
+    friend bool operator==(const RenderSettings&, const RenderSettings&) = default;
+};
+// Range checks of every field, naming the field; `who` starts the message.
+Status validateRenderSettings(const RenderSettings& settings, const std::string& who);
+// Parses a [render] TOML table: region = "texel" | "block8" | "block16" | "block64" |
+// "face_box" | "whole_face" | "full", env_resolution = 16..4096, force_env_update,
+// env_shader_cost = 0..100000. Unknown keys are errors.
+Expected<RenderSettings> parseRenderSettings(const std::string& toml);
+// The [render] table parseRenderSettings reads back to the same settings.
+std::string renderSettingsToToml(const RenderSettings& settings);
+
+} // namespace speculum::display

@@ -1,0 +1,131 @@
+#include "speculum/display/warp_lut.h"
+
+#include <OpenImageIO/imageio.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+namespace speculum::display {
+
+WarpLut WarpLut::identity(int width, int height) {
+    SPECULUM_CHECK(width > 0 && height > 0) << "WarpLut::identity: " << width << "x" << height;
+    WarpLut lut{width, height, std::vector<float>(static_cast<size_t>(width) * height * 3)};
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            float* p = lut.at(x, y);
+            p[0] = (static_cast<float>(x) + 0.5f) / static_cast<float>(width);
+            p[1] = (static_cast<float>(y) + 0.5f) / static_cast<float>(height);
+            p[2] = 1.0f;
+        }
+    }
+    return lut;
+}
+
+bool WarpLut::isIdentity() const {
+    // A millionth of a pixel: far below anything the bilinear lookup could show.
+    constexpr double kTolerancePx = 1e-6;
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            const float* p = at(x, y);
+            if (!(std::abs(p[0] * width - (x + 0.5)) < kTolerancePx * 16 &&
+                  std::abs(p[1] * height - (y + 0.5)) < kTolerancePx * 16 && p[2] == 1.0f)) {
+                return false;
+            }
+        }
+    }
+    return true;
+}
+
+const char* rowOrderName(RowOrder order) {
+    return order == RowOrder::BottomUp ? "bottom_up" : "top_down";
+}
+
+Expected<RowOrder> parseRowOrder(const std::string& name) {
+    if (name == "bottom_up") {
+        return RowOrder::BottomUp;
+    }
+    if (name == "top_down") {
+        return RowOrder::TopDown;
+    }
+    return makeError("parseRowOrder: '" + name + "' is neither \"bottom_up\" nor \"top_down\"");
+}
+
+Status writePfm(const WarpLut& lut, const std::filesystem::path& file) {
+    SPECULUM_CHECK(lut.width > 0 && lut.height > 0 &&
+                   lut.data.size() == static_cast<size_t>(lut.width) * lut.height * 3)
+        << "writePfm: data does not match " << lut.width << "x" << lut.height;
+    static_assert(std::endian::native == std::endian::little,
+                  "writePfm writes the host's floats as little-endian PFM");
+    // OpenImageIO 2.4 reads PFM but has no PFM writer, and the format is three text lines and
+    // a raster: written here, per the format.
+    std::ofstream out(file, std::ios::binary | std::ios::trunc);
+    if (!out) {
+        return makeError("writePfm: cannot create '" + file.string() + "'");
+    }
+    out << "PF\n" << lut.width << " " << lut.height << "\n-1.0\n";
+    const size_t row = static_cast<size_t>(lut.width) * 3;
+    for (int y = lut.height - 1; y >= 0; --y) {
+        out.write(reinterpret_cast<const char*>(lut.data.data() + static_cast<size_t>(y) * row),
+                  static_cast<std::streamsize>(row * sizeof(float)));
+    }
+    if (!out) {
+        return makeError("writePfm: cannot write '" + file.string() + "'");
+    }
+    return {};
+}
+
+Expected<WarpLut> readPfm(const std::filesystem::path& file, RowOrder order) {
+    const std::string name = file.string();
+    if (!std::filesystem::is_regular_file(file)) {
+        return makeError("readPfm: cannot open warp file '" + name + "' (no such file)");
+    }
+    auto in = OIIO::ImageInput::open(name);
+    if (!in) {
+        return makeError("readPfm: cannot open warp file '" + name + "': " + OIIO::geterror());
+    }
+    const OIIO::ImageSpec& spec = in->spec();
+    // 16k per side: beyond any projector; a larger header is corrupt, not a big projector.
+    constexpr int kMaxSide = 16384;
+    if (std::string(in->format_name()) != "pnm" || spec.nchannels != 3 ||
+        spec.format != OIIO::TypeDesc::FLOAT || spec.width <= 0 || spec.height <= 0 ||
+        spec.width > kMaxSide || spec.height > kMaxSide) {
+        return makeError("readPfm: '" + name +
+                         "' is not a colour PFM warp (expected 'PF' with 3 float channels and a "
+                         "size up to 16384, got " +
+                         std::to_string(spec.width) + "x" + std::to_string(spec.height) + ", " +
+                         std::to_string(spec.nchannels) + " channels of " +
+                         spec.format.c_str() + " from the " + in->format_name() + " reader)");
+    }
+    WarpLut lut{spec.width, spec.height,
+                std::vector<float>(static_cast<size_t>(spec.width) * spec.height * 3)};
+    // OpenImageIO hands the rows top to bottom, whatever order the file stores them in.
+    if (!in->read_image(0, 0, 0, 3, OIIO::TypeDesc::FLOAT, lut.data.data())) {
+        return makeError("readPfm: '" + name + "' is truncated or unreadable: " +
+                         in->geterror());
+    }
+    in->close();
+    if (order == RowOrder::TopDown) {
+        const size_t row = static_cast<size_t>(lut.width) * 3;
+        for (int y = 0; y < lut.height / 2; ++y) {
+            std::swap_ranges(
+                lut.data.begin() + static_cast<std::ptrdiff_t>(static_cast<size_t>(y) * row),
+                lut.data.begin() + static_cast<std::ptrdiff_t>(static_cast<size_t>(y + 1) * row),
+                lut.data.begin() +
+                    static_cast<std::ptrdiff_t>(static_cast<size_t>(lut.height - 1 - y) * row));
+        }
+    }
+    for (size_t i = 0; i < lut.data.size(); i += 3) {
+        float c = lut.data[i + 2];
+        if (!(c >= 0.0f && c <= 1.0f)) {
+            return makeError("readPfm: '" + name + "' has confidence " + std::to_string(c) +
+                             " outside [0, 1] at pixel " + std::to_string(i / 3));
+        }
+    }
+    return lut;
+}
+
+} // namespace speculum::display
