@@ -3,6 +3,8 @@
 #include "embedded_shaders.h"
 #include "speculum/common/check.h"
 
+#include <cctype>
+
 namespace speculum::shaders {
 
 namespace {
@@ -22,8 +24,23 @@ std::string_view shaderSource(std::string_view name) {
     return shader->source;
 }
 
-bool hasShader(std::string_view name) {
-    return find(name) != nullptr;
+std::string shaderVariant(std::string_view name, const std::vector<std::string>& defines) {
+    const std::string_view source = shaderSource(name);
+    SPECULUM_CHECK(source.starts_with("#version"))
+        << "shaderVariant: '" << name << "' does not start with #version";
+    // GLSL wants #version first; the defines go on the lines right after it.
+    const std::size_t eol = source.find('\n');
+    SPECULUM_CHECK(eol != std::string_view::npos) << "shaderVariant: '" << name << "' is one line";
+    std::string out(source.substr(0, eol + 1));
+    for (const std::string& d : defines) {
+        const bool identifier = !d.empty() &&
+                                (std::isalpha(static_cast<unsigned char>(d[0])) || d[0] == '_') &&
+                                d.find('\n') == std::string::npos;
+        SPECULUM_CHECK(identifier) << "shaderVariant: bad define '" << d << "' for " << name;
+        out += "#define " + d + "\n";
+    }
+    out += source.substr(eol + 1);
+    return out;
 }
 
 std::vector<std::string_view> shaderNames() {
