@@ -34,3 +34,7 @@ foreach(src ${SPECULUM_TEST_SOURCES})
         PROPERTIES LABELS "${labels}" ENVIRONMENT "LP_NUM_THREADS=2"
         DISCOVERY_TIMEOUT 60)
 endforeach()
+
+# The renderer's private RAII GL handles are header-only; their test reaches into the module.
+target_include_directories(GlHandleGLTest PRIVATE ${PROJECT_SOURCE_DIR}/renderer-node/src)
+target_link_libraries(GlHandleGLTest PRIVATE PkgConfig::EPOXY)
