@@ -88,6 +88,32 @@ TEST(CubeMapTest, TexelDirectionInvertsCubeCoord) {
     }
 }
 
+// The per-face basis every caller (environment-map rendering, the eye view's reference cube)
+// builds its cameras from is the same convention as texelDirection and cubeCoord.
+TEST(CubeMapTest, FaceBasisMatchesTexelDirectionAndCubeCoord) {
+    for (int f = 0; f < kCubeFaceCount; ++f) {
+        const CubeFaceBasis b = cubeFaceBasis(faceOf(f));
+        // A right-handed camera with right = sAxis, up = tAxis looks along forward.
+        EXPECT_EQ(glm::cross(b.sAxis, b.tAxis), -b.forward) << f;
+        EXPECT_EQ(majorFace(b.forward), faceOf(f));
+        for (double s : {0.0, 0.1, 0.5, 0.9, 1.0}) {
+            for (double t : {0.0, 0.3, 0.5, 1.0}) {
+                const glm::dvec3 d =
+                    glm::normalize(b.forward + (2 * s - 1) * b.sAxis + (2 * t - 1) * b.tAxis);
+                EXPECT_NEAR(glm::length(d - texelDirection(faceOf(f), s, t)), 0.0,
+                            kRoundTripTolerance)
+                    << f << " " << s << " " << t;
+                if (s > 0.0 && s < 1.0 && t > 0.0 && t < 1.0) {
+                    const CubeCoord c = cubeCoord(d);
+                    EXPECT_EQ(c.face, faceOf(f));
+                    EXPECT_NEAR(c.s, s, kRoundTripTolerance);
+                    EXPECT_NEAR(c.t, t, kRoundTripTolerance);
+                }
+            }
+        }
+    }
+}
+
 // The rule measured on llvmpipe: Z if |z| >= max(|x|, |y|), else X if |x| > |y|, else Y.
 TEST(CubeMapTest, TiesResolveZThenYThenX) {
     for (int signs = 0; signs < 8; ++signs) {

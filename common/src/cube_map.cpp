@@ -155,6 +155,26 @@ glm::dvec3 texelDirection(CubeFace face, double s, double t) {
     return glm::normalize(d);
 }
 
+CubeFaceBasis cubeFaceBasis(CubeFace face) {
+    // texelDirection's table, read as forward + sc * sAxis + tc * tAxis.
+    switch (face) {
+    case CubeFace::PosX:
+        return {{1, 0, 0}, {0, 0, -1}, {0, -1, 0}};
+    case CubeFace::NegX:
+        return {{-1, 0, 0}, {0, 0, 1}, {0, -1, 0}};
+    case CubeFace::PosY:
+        return {{0, 1, 0}, {1, 0, 0}, {0, 0, 1}};
+    case CubeFace::NegY:
+        return {{0, -1, 0}, {1, 0, 0}, {0, 0, -1}};
+    case CubeFace::PosZ:
+        return {{0, 0, 1}, {1, 0, 0}, {0, -1, 0}};
+    case CubeFace::NegZ:
+        return {{0, 0, -1}, {-1, 0, 0}, {0, -1, 0}};
+    }
+    SPECULUM_CHECK(false) << "cubeFaceBasis: invalid face " << static_cast<int>(face);
+    return {};
+}
+
 CubeTexel nearestTexel(const CubeCoord& coord, int size) {
     SPECULUM_CHECK(size >= 1) << "nearestTexel: size " << size;
     // s * size is exact in double for a float s and any size below 2^29, so for power-of-two

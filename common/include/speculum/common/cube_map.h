@@ -70,6 +70,19 @@ CubeCoord cubeCoord(glm::vec3 dir);
 // that to step across an edge).
 glm::dvec3 texelDirection(CubeFace face, double s, double t);
 
+// The axes of a face in GL's convention, the one texelDirection and cubeCoord use: the
+// direction through face coordinates (s, t) is along forward + (2s - 1) sAxis + (2t - 1) tAxis,
+// so s grows along sAxis and t (the face image's rows) along tAxis. sAxis x tAxis = -forward
+// for every face: a camera looking along `forward` with right = sAxis and up = tAxis renders
+// the face with t = 0 at the bottom of its framebuffer (how environment maps are rendered) and
+// is a right-handed GL camera.
+struct CubeFaceBasis {
+    glm::dvec3 forward;
+    glm::dvec3 sAxis;
+    glm::dvec3 tAxis;
+};
+CubeFaceBasis cubeFaceBasis(CubeFace face);
+
 // Texel a NEAREST lookup reads: x = clamp(floor(s * size), 0, size - 1), y likewise from t.
 CubeTexel nearestTexel(const CubeCoord& coord, int size);
 
