@@ -5,6 +5,7 @@
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/calibration/warp_lut.h"
 #include "speculum/common/check.h"
+#include "speculum/common/cube_map.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
@@ -31,33 +32,6 @@ double msSince(Clock::time_point t0) {
 // Gain of the error images: a 16 DN error shows as 64, visible without saturating the common
 // small ones.
 constexpr int kErrorGain = 4;
-
-// One face of the reference cube around the eye, in rig space: `forward` is the face's axis,
-// `right` x `up` = -forward (a GL camera looking along forward). Image row 0 is +up, column 0
-// is -right (readback order).
-struct CubeFace {
-    glm::dvec3 forward, right, up;
-};
-
-constexpr std::array<CubeFace, 6> kFaces = {{
-    {{1, 0, 0}, {0, 0, 1}, {0, 1, 0}},
-    {{-1, 0, 0}, {0, 0, -1}, {0, 1, 0}},
-    {{0, 1, 0}, {1, 0, 0}, {0, 0, 1}},
-    {{0, -1, 0}, {1, 0, 0}, {0, 0, -1}},
-    {{0, 0, 1}, {-1, 0, 0}, {0, 1, 0}},
-    {{0, 0, -1}, {1, 0, 0}, {0, 1, 0}},
-}};
-
-int faceOf(const glm::dvec3& d) {
-    const glm::dvec3 a = glm::abs(d);
-    if (a.x >= a.y && a.x >= a.z) {
-        return d.x >= 0.0 ? 0 : 1;
-    }
-    if (a.y >= a.z) {
-        return d.y >= 0.0 ? 2 : 3;
-    }
-    return d.z >= 0.0 ? 4 : 5;
-}
 
 // Bilinear in linear light between pixel centres, clamped to the edge (the faces are rendered
 // a little wider than 90 degrees, so the clamp never reaches content that matters).
@@ -203,15 +177,13 @@ std::string EyeViewResult::report() const {
     return out.str();
 }
 
-Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
-    auto say = [&](const std::string& s) {
-        if (options.progress) {
-            options.progress(s);
-        }
-    };
-    auto fail = [](const std::string& what) -> Error {
-        return makeError("renderEyeView: " + what);
-    };
+namespace {
+
+Error fail(const std::string& what) {
+    return makeError("renderEyeView: " + what);
+}
+
+Status checkOptions(const EyeViewOptions& options) {
     if (options.scaleDivisor < 1) {
         return fail("scale divisor " + std::to_string(options.scaleDivisor) + " must be >= 1");
     }
@@ -223,6 +195,11 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
                     std::to_string(options.cameraElevationDeg) +
                     " deg: needs sizes >= 1, 0 < fov < 180, |elevation| < 89");
     }
+    return {};
+}
+
+// The dome wall at the requested scale.
+Expected<WallConfig> loadDomeWall(const EyeViewOptions& options) {
     auto loaded = loadWallConfig(options.wallFile);
     if (!loaded) {
         return fail(loaded.error().message);
@@ -230,60 +207,297 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     if (loaded->screenType != ScreenType::Dome) {
         return fail("wall '" + options.wallFile.string() + "' is not a dome (screen.type)");
     }
-    const WallConfig wall =
-        options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
-    const int n = wall.nodeCount();
+    return options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
+}
 
+// The ideal rig, or the rig file's (geometric effects only unless photometric ones are asked
+// for), with the camera moved to the viewer's eye.
+Expected<calibration::SimRig> loadEyeRig(const EyeViewOptions& options, const WallConfig& wall,
+                                         const calibration::ViewerCamera& cam) {
+    if (options.rigFile.empty()) {
+        return calibration::idealRig(wall, cam);
+    }
+    auto parsed = calibration::loadRig(options.rigFile, wall);
+    if (!parsed) {
+        return fail(parsed.error().message);
+    }
+    calibration::SimRig rig = calibration::viewerRig(parsed.value(), wall.eye, cam);
+    if (!options.photometricEffects) {
+        rig.effects = calibration::geometricEffects(rig.effects);
+    }
+    return rig;
+}
+
+// The calibrated wall's tables, one per projector, each of the (scaled) projector size; none
+// without a calibrated wall.
+Expected<std::vector<calibration::WarpLut>> loadCalibratedTables(const EyeViewOptions& options,
+                                                                 const WallConfig& wall) {
+    std::vector<calibration::WarpLut> tables;
+    if (options.calibratedWallFile.empty()) {
+        return tables;
+    }
+    auto cal = loadWallConfig(options.calibratedWallFile);
+    if (!cal) {
+        return fail(cal.error().message);
+    }
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        const ProjectorConfig* p = nullptr;
+        for (const ProjectorConfig& q : cal->projectors) {
+            if (q.id == id) {
+                p = &q;
+            }
+        }
+        if (!p || p->calibration.empty()) {
+            return fail("calibrated wall '" + options.calibratedWallFile.string() +
+                        "' names no table for projector " + std::to_string(id));
+        }
+        const std::filesystem::path file = cal->resolve(p->calibration);
+        auto lut = calibration::readPfm(file);
+        if (!lut) {
+            return fail(lut.error().message);
+        }
+        if (lut->width != wall.tileWidth || lut->height != wall.tileHeight) {
+            return fail("table '" + file.string() + "' is " + std::to_string(lut->width) + "x" +
+                        std::to_string(lut->height) + ", the projectors at scale 1/" +
+                        std::to_string(options.scaleDivisor) + " are " +
+                        std::to_string(wall.tileWidth) + "x" + std::to_string(wall.tileHeight) +
+                        " (pass the calibration's --scale)");
+        }
+        tables.push_back(std::move(lut.value()));
+    }
+    return tables;
+}
+
+// report()'s head: what was rendered.
+std::string describeRun(const EyeViewOptions& options, const WallConfig& wall, const Scene& scene) {
+    std::ostringstream ctx;
+    ctx << "eye view of wall '" << wall.name << "' ("
+        << (options.wallFile.empty() ? "" : options.wallFile.string()) << ", scale 1/"
+        << options.scaleDivisor << ": " << wall.nodeCount() << " projectors of " << wall.tileWidth
+        << "x" << wall.tileHeight << "), scene '" << scene.name << "', frame " << options.frame
+        << "\nrig: "
+        << (options.rigFile.empty() ? std::string("ideal (true projectors = nominal)")
+                                    : options.rigFile.string())
+        << "; calibrated tables: "
+        << (options.calibratedWallFile.empty() ? std::string("none")
+                                               : options.calibratedWallFile.string())
+        << "\neye camera: " << options.cameraWidth << "x" << options.cameraHeight << ", "
+        << options.cameraFovDeg << " deg across, at the eye (" << wall.eye.x << ", " << wall.eye.y
+        << ", " << wall.eye.z << "), aimed at azimuth 0, elevation " << options.cameraElevationDeg
+        << " deg\n";
+    return ctx.str();
+}
+
+// Where each eye-camera pixel looks and how many projectors light it.
+struct CameraMapping {
+    calibration::SimMapping mapping;
+    std::vector<glm::dvec3> dirs;
+    std::vector<std::uint8_t> coverage;
+    std::vector<std::uint8_t> mask;    // 1: lit by exactly one projector, 2: by more
+    std::vector<std::uint8_t> litMask; // 1: lit at all (every lit pixel counts once averaged)
+};
+
+CameraMapping buildCameraMapping(const calibration::SimRig& rig, const WallConfig& wall,
+                                 EyeViewResult& result) {
+    CameraMapping m{calibration::buildSimMapping(rig), {}, {}, {}, {}};
+    m.dirs = calibration::eyeDirections(m.mapping, wall.eye);
+    m.coverage = calibration::coverage(m.mapping);
+    m.mask = maskOf(m.coverage);
+    m.litMask.resize(m.coverage.size());
+    for (size_t i = 0; i < m.coverage.size(); ++i) {
+        m.litMask[i] = m.coverage[i] > 0 ? 1 : 0;
+    }
+    result.cameraPixels = static_cast<long>(m.mask.size());
+    for (std::uint8_t v : m.mask) {
+        result.litPixels += v >= 1;
+        result.singlePixels += v == 1;
+        result.overlapPixels += v >= 2;
+    }
+    result.litFraction = result.cameraPixels ? static_cast<double>(result.litPixels) /
+                                                   static_cast<double>(result.cameraPixels)
+                                             : 0.0;
+    return m;
+}
+
+struct ProjectorImages {
+    std::vector<ImageRGBF> nominal;
+    std::vector<ImageRGBF> calibrated; // empty without calibrated tables
+};
+
+// Every node's tile exactly as speculum-node renders it: nominal dome frustum moved by the
+// frame's camera pose, then the warp pass with the nominal and the calibrated table.
+ProjectorImages renderProjectorImages(Renderer& renderer, const WallConfig& wall,
+                                      const std::vector<calibration::DomeProjection>& nominal,
+                                      const std::vector<calibration::WarpLut>& calibrated,
+                                      const CameraPose& pose,
+                                      const std::function<void(const std::string&)>& say) {
+    ProjectorImages images;
+    for (size_t id = 0; id < nominal.size(); ++id) {
+        const Frustum frustum = calibration::rigFrustumToWorld(nominal[id].rigFrustum, pose);
+        renderer.setWarp(nominal[id].warp);
+        (void)renderer.render(frustum, wall.tileWidth, wall.tileHeight);
+        images.nominal.push_back(calibration::linearFromSrgb8(renderer.readback()));
+        if (!calibrated.empty()) {
+            renderer.setWarp(calibrated[id]);
+            (void)renderer.render(frustum, wall.tileWidth, wall.tileHeight);
+            images.calibrated.push_back(calibration::linearFromSrgb8(renderer.readback()));
+        }
+        say("node " + std::to_string(id) + ": tile rendered and warped (nominal" +
+            (calibrated.empty() ? "" : ", calibrated") + ")");
+    }
+    renderer.clearWarp();
+    return images;
+}
+
+// The views through the rig's true projectors: as the camera sees them (overlaps add up) and
+// with overlaps averaged.
+void compositeViews(const calibration::SimRig& rig, const CameraMapping& m,
+                    const ProjectorImages& images, int frame, EyeViewResult& result) {
+    auto composite = [&](const std::vector<ImageRGBF>& projected, ImageRGBA8& blended) {
+        ImageRGBF view = calibration::renderCameraViewRgb(rig, m.mapping, projected, frame);
+        ImageRGBA8 summed = calibration::srgb8FromLinear(view);
+        calibration::averageOverlaps(view, m.coverage);
+        blended = calibration::srgb8FromLinear(view);
+        return summed;
+    };
+    result.nominalView = composite(images.nominal, result.nominalBlendedView);
+    if (!images.calibrated.empty()) {
+        result.calibratedBlendedView.emplace();
+        result.calibratedView = composite(images.calibrated, *result.calibratedBlendedView);
+    }
+}
+
+// Reference face size: the tiles' finest angular pixel at their centre, so the reference is
+// at least as sharp as what a projector can show.
+int referenceFaceResolution(const EyeViewOptions& options, const WallConfig& wall,
+                            const std::vector<calibration::DomeProjection>& nominal) {
+    if (options.cubeResolution > 0) {
+        return options.cubeResolution;
+    }
+    double pixel = 1e30;
+    for (const auto& p : nominal) {
+        const Frustum& f = p.rigFrustum;
+        pixel = std::min({pixel, (f.right - f.left) / f.nearPlane / wall.tileWidth,
+                          (f.top - f.bottom) / f.nearPlane / wall.tileHeight});
+    }
+    // 2 = the face's extent in tangent units; +2 for the widening. 8192: GL limits.
+    return std::clamp(static_cast<int>(std::ceil(2.0 / pixel)) + 2, 16, 8192);
+}
+
+// The reference: the scene from the eye into six cube faces (oriented by cubeFaceBasis,
+// right = s axis, up = t axis; image row 0 is +up, column 0 is -right, the readback order),
+// sampled along each camera pixel's line of sight. `extent` is half a face in tangent units,
+// widened by one texel each side so bilinear taps at the face's border read rendered content
+// instead of clamping.
+ImageRGBF renderReference(Renderer& renderer, const WallConfig& wall, const CameraPose& pose,
+                          const std::vector<glm::dvec3>& dirs, int faceRes, int width, int height) {
+    const double extent = static_cast<double>(faceRes) / (faceRes - 2);
+    std::array<ImageRGBF, kCubeFaceCount> faces;
+    for (int k = 0; k < kCubeFaceCount; ++k) {
+        const CubeFaceBasis face = cubeFaceBasis(static_cast<CubeFace>(k));
+        ScreenRect rect;
+        rect.lowerLeft = wall.eye + face.forward - extent * face.sAxis - extent * face.tAxis;
+        rect.lowerRight = wall.eye + face.forward + extent * face.sAxis - extent * face.tAxis;
+        rect.upperLeft = wall.eye + face.forward - extent * face.sAxis + extent * face.tAxis;
+        const Frustum rigFace = offAxisFrustum(rect, wall.eye, wall.nearPlane, wall.farPlane);
+        (void)renderer.render(calibration::rigFrustumToWorld(rigFace, pose), faceRes, faceRes);
+        faces[static_cast<size_t>(k)] = calibration::linearFromSrgb8(renderer.readback());
+    }
+    ImageRGBF reference{width, height, std::vector<float>(dirs.size() * 3, 0.0f)};
+    for (size_t i = 0; i < dirs.size(); ++i) {
+        const glm::dvec3& d = dirs[i];
+        if (!std::isfinite(d.x)) {
+            continue;
+        }
+        const CubeFace k = majorFace(d);
+        const CubeFaceBasis face = cubeFaceBasis(k);
+        const glm::dvec3 q = d / glm::dot(d, face.forward);
+        const double s = glm::dot(q, face.sAxis) / extent;
+        const double u = glm::dot(q, face.tAxis) / extent;
+        const glm::dvec3 c =
+            sampleLinear(faces[static_cast<size_t>(k)], 0.5 * (s + 1.0) * faceRes - 0.5,
+                         0.5 * (1.0 - u) * faceRes - 0.5);
+        for (int ch = 0; ch < 3; ++ch) {
+            reference.pixels[i * 3 + static_cast<size_t>(ch)] = static_cast<float>(c[ch]);
+        }
+    }
+    return reference;
+}
+
+void measureErrors(const CameraMapping& m, EyeViewResult& result) {
+    result.nominal = eyeViewError(result.nominalView, result.reference, m.mask);
+    result.errorNominal =
+        eyeViewErrorImage(result.nominalView, result.reference, m.mask, kErrorGain);
+    result.nominalBlended = eyeViewError(result.nominalBlendedView, result.reference, m.litMask);
+    result.errorNominalBlended =
+        eyeViewErrorImage(result.nominalBlendedView, result.reference, m.litMask, kErrorGain);
+    if (result.calibratedView) {
+        result.calibrated = eyeViewError(*result.calibratedView, result.reference, m.mask);
+        result.errorCalibrated =
+            eyeViewErrorImage(*result.calibratedView, result.reference, m.mask, kErrorGain);
+        result.calibratedBlended =
+            eyeViewError(*result.calibratedBlendedView, result.reference, m.litMask);
+        result.errorCalibratedBlended = eyeViewErrorImage(*result.calibratedBlendedView,
+                                                          result.reference, m.litMask, kErrorGain);
+    }
+}
+
+Status writeOutputs(const EyeViewResult& result, const std::filesystem::path& outDir,
+                    const std::function<void(const std::string&)>& say) {
+    std::error_code ec;
+    std::filesystem::create_directories(outDir, ec);
+    if (ec) {
+        return fail("cannot create '" + outDir.string() + "': " + ec.message());
+    }
+    std::vector<std::pair<const char*, const ImageRGBA8*>> files = {
+        {"view-reference.png", &result.reference},
+        {"view-nominal.png", &result.nominalView},
+        {"error-nominal.png", &result.errorNominal},
+        {"view-nominal-blended.png", &result.nominalBlendedView},
+        {"error-nominal-blended.png", &result.errorNominalBlended}};
+    if (result.calibratedView) {
+        files.push_back({"view-calibrated.png", &*result.calibratedView});
+        files.push_back({"error-calibrated.png", &*result.errorCalibrated});
+        files.push_back({"view-calibrated-blended.png", &*result.calibratedBlendedView});
+        files.push_back({"error-calibrated-blended.png", &*result.errorCalibratedBlended});
+    }
+    for (const auto& [name, image] : files) {
+        if (auto s = writeImage(*image, outDir / name); !s) {
+            return fail(s.error().message);
+        }
+    }
+    const auto reportFile = outDir / "report.txt";
+    std::ofstream(reportFile) << result.report();
+    if (!std::ifstream(reportFile)) {
+        return fail("cannot write '" + reportFile.string() + "'");
+    }
+    say("wrote " + std::to_string(files.size()) + " images and report.txt to " + outDir.string());
+    return {};
+}
+
+} // namespace
+
+Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
+    auto say = [&](const std::string& s) {
+        if (options.progress) {
+            options.progress(s);
+        }
+    };
+    SPECULUM_TRY(checkOptions(options));
+    auto wall = loadDomeWall(options);
+    if (!wall) {
+        return wall.error();
+    }
     const calibration::ViewerCamera cam{options.cameraWidth, options.cameraHeight,
                                         options.cameraFovDeg, 0.0, options.cameraElevationDeg};
-    std::optional<calibration::SimRig> loadedRig;
-    if (options.rigFile.empty()) {
-        loadedRig = calibration::idealRig(wall, cam);
-    } else {
-        auto parsed = calibration::loadRig(options.rigFile, wall);
-        if (!parsed) {
-            return fail(parsed.error().message);
-        }
-        loadedRig = calibration::viewerRig(parsed.value(), wall.eye, cam);
-        if (!options.photometricEffects) {
-            loadedRig->effects = calibration::geometricEffects(loadedRig->effects);
-        }
+    auto rig = loadEyeRig(options, *wall, cam);
+    if (!rig) {
+        return rig.error();
     }
-    const calibration::SimRig& rig = *loadedRig;
-
-    // Calibrated tables, each of the (scaled) projector size.
-    std::vector<calibration::WarpLut> calibratedTables;
-    if (!options.calibratedWallFile.empty()) {
-        auto cal = loadWallConfig(options.calibratedWallFile);
-        if (!cal) {
-            return fail(cal.error().message);
-        }
-        for (int id = 0; id < n; ++id) {
-            const ProjectorConfig* p = nullptr;
-            for (const ProjectorConfig& q : cal->projectors) {
-                if (q.id == id) {
-                    p = &q;
-                }
-            }
-            if (!p || p->calibration.empty()) {
-                return fail("calibrated wall '" + options.calibratedWallFile.string() +
-                            "' names no table for projector " + std::to_string(id));
-            }
-            auto lut = calibration::readPfm(cal->resolve(p->calibration));
-            if (!lut) {
-                return fail(lut.error().message);
-            }
-            if (lut->width != wall.tileWidth || lut->height != wall.tileHeight) {
-                return fail("table '" + cal->resolve(p->calibration).string() + "' is " +
-                            std::to_string(lut->width) + "x" + std::to_string(lut->height) +
-                            ", the projectors at scale 1/" + std::to_string(options.scaleDivisor) +
-                            " are " + std::to_string(wall.tileWidth) + "x" +
-                            std::to_string(wall.tileHeight) + " (pass the calibration's --scale)");
-            }
-            calibratedTables.push_back(std::move(lut.value()));
-        }
+    auto calibratedTables = loadCalibratedTables(options, *wall);
+    if (!calibratedTables) {
+        return calibratedTables.error();
     }
-
     auto scene =
         options.sceneFile.empty() ? Expected<Scene>(defaultScene()) : loadScene(options.sceneFile);
     if (!scene) {
@@ -291,52 +505,18 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     }
 
     EyeViewResult result;
-    result.effects = rig.effects.enabled();
-    {
-        std::ostringstream ctx;
-        ctx << "eye view of wall '" << wall.name << "' ("
-            << (options.wallFile.empty() ? "" : options.wallFile.string()) << ", scale 1/"
-            << options.scaleDivisor << ": " << n << " projectors of " << wall.tileWidth << "x"
-            << wall.tileHeight << "), scene '" << scene->name << "', frame " << options.frame
-            << "\nrig: "
-            << (options.rigFile.empty() ? std::string("ideal (true projectors = nominal)")
-                                        : options.rigFile.string())
-            << "; calibrated tables: "
-            << (options.calibratedWallFile.empty() ? std::string("none")
-                                                   : options.calibratedWallFile.string())
-            << "\neye camera: " << options.cameraWidth << "x" << options.cameraHeight << ", "
-            << options.cameraFovDeg << " deg across, at the eye (" << wall.eye.x << ", "
-            << wall.eye.y << ", " << wall.eye.z << "), aimed at azimuth 0, elevation "
-            << options.cameraElevationDeg << " deg\n";
-        result.context = ctx.str();
-    }
+    result.effects = rig->effects.enabled();
+    result.context = describeRun(options, *wall, *scene);
 
     say("building the eye camera's mapping (" + std::to_string(options.cameraWidth) + "x" +
         std::to_string(options.cameraHeight) + ")");
     auto t0 = Clock::now();
-    const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
-    const std::vector<glm::dvec3> dirs = calibration::eyeDirections(mapping, wall.eye);
-    const std::vector<std::uint8_t> coverage = calibration::coverage(mapping);
-    const std::vector<std::uint8_t> mask = maskOf(coverage);
-    // Every lit pixel counts once the overlaps are averaged.
-    std::vector<std::uint8_t> litMask(coverage.size());
-    for (size_t i = 0; i < coverage.size(); ++i) {
-        litMask[i] = coverage[i] > 0 ? 1 : 0;
-    }
+    const CameraMapping mapping = buildCameraMapping(*rig, *wall, result);
     result.mappingMs = msSince(t0);
-    result.cameraPixels = static_cast<long>(mask.size());
-    for (std::uint8_t m : mask) {
-        result.litPixels += m >= 1;
-        result.singlePixels += m == 1;
-        result.overlapPixels += m >= 2;
-    }
-    result.litFraction = result.cameraPixels ? static_cast<double>(result.litPixels) /
-                                                   static_cast<double>(result.cameraPixels)
-                                             : 0.0;
 
     std::vector<calibration::DomeProjection> nominal;
-    for (int id = 0; id < n; ++id) {
-        auto p = calibration::nominalDomeProjection(wall, id);
+    for (int id = 0; id < wall->nodeCount(); ++id) {
+        auto p = calibration::nominalDomeProjection(*wall, id);
         if (!p) {
             return fail(p.error().message);
         }
@@ -358,146 +538,30 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     }
     const CameraPose pose = scene->cameraAt(t);
 
-    // Every node's tile exactly as speculum-node renders it: nominal dome frustum moved by the
-    // frame's camera pose, then the warp pass.
     t0 = Clock::now();
-    std::vector<ImageRGBF> nominalImages, calibratedImages;
-    for (int id = 0; id < n; ++id) {
-        const auto& p = nominal[static_cast<size_t>(id)];
-        const Frustum frustum = calibration::rigFrustumToWorld(p.rigFrustum, pose);
-        renderer.setWarp(p.warp);
-        (void)renderer.render(frustum, wall.tileWidth, wall.tileHeight);
-        nominalImages.push_back(calibration::linearFromSrgb8(renderer.readback()));
-        if (!calibratedTables.empty()) {
-            renderer.setWarp(calibratedTables[static_cast<size_t>(id)]);
-            (void)renderer.render(frustum, wall.tileWidth, wall.tileHeight);
-            calibratedImages.push_back(calibration::linearFromSrgb8(renderer.readback()));
-        }
-        say("node " + std::to_string(id) + ": tile rendered and warped (nominal" +
-            (calibratedTables.empty() ? "" : ", calibrated") + ")");
-    }
-    renderer.clearWarp();
+    const ProjectorImages images =
+        renderProjectorImages(renderer, *wall, nominal, *calibratedTables, pose, say);
     result.tilesMs = msSince(t0);
 
     say("compositing through the rig's true projectors into the eye camera");
     t0 = Clock::now();
-    // Returns the view as the camera sees it (overlaps add up) and stores the blended one.
-    auto composite = [&](const std::vector<ImageRGBF>& images, ImageRGBA8& blended) {
-        ImageRGBF view = calibration::renderCameraViewRgb(rig, mapping, images, options.frame);
-        ImageRGBA8 summed = calibration::srgb8FromLinear(view);
-        calibration::averageOverlaps(view, coverage);
-        blended = calibration::srgb8FromLinear(view);
-        return summed;
-    };
-    result.nominalView = composite(nominalImages, result.nominalBlendedView);
-    if (!calibratedImages.empty()) {
-        result.calibratedBlendedView.emplace();
-        result.calibratedView = composite(calibratedImages, *result.calibratedBlendedView);
-    }
+    compositeViews(*rig, mapping, images, options.frame, result);
     result.compositeMs = msSince(t0);
 
-    // Reference: the scene from the eye into six cube faces, sampled along each camera pixel's
-    // line of sight. Face size: the tiles' finest angular pixel at their centre, so the
-    // reference is at least as sharp as what a projector can show.
     t0 = Clock::now();
-    int faceRes = options.cubeResolution;
-    if (faceRes <= 0) {
-        double pixel = 1e30;
-        for (const auto& p : nominal) {
-            const Frustum& f = p.rigFrustum;
-            pixel = std::min({pixel, (f.right - f.left) / f.nearPlane / wall.tileWidth,
-                              (f.top - f.bottom) / f.nearPlane / wall.tileHeight});
-        }
-        // 2 = the face's extent in tangent units; +2 for the widening below. 8192: GL limits.
-        faceRes = std::clamp(static_cast<int>(std::ceil(2.0 / pixel)) + 2, 16, 8192);
-    }
-    result.cubeResolution = faceRes;
-    // Half a face in tangent units, widened by one texel each side so bilinear taps at the
-    // face's border read rendered content instead of clamping.
-    const double extent = static_cast<double>(faceRes) / (faceRes - 2);
-    std::array<ImageRGBF, 6> faces;
-    for (size_t k = 0; k < kFaces.size(); ++k) {
-        const CubeFace& face = kFaces[k];
-        SPECULUM_CHECK(glm::dot(glm::cross(face.right, face.up), face.forward) < -0.5)
-            << "renderEyeView: cube face " << k << " is not a right-handed camera";
-        ScreenRect rect;
-        rect.lowerLeft = wall.eye + face.forward - extent * face.right - extent * face.up;
-        rect.lowerRight = wall.eye + face.forward + extent * face.right - extent * face.up;
-        rect.upperLeft = wall.eye + face.forward - extent * face.right + extent * face.up;
-        const Frustum rigFace = offAxisFrustum(rect, wall.eye, wall.nearPlane, wall.farPlane);
-        (void)renderer.render(calibration::rigFrustumToWorld(rigFace, pose), faceRes, faceRes);
-        faces[k] = calibration::linearFromSrgb8(renderer.readback());
-    }
-    say("reference: six " + std::to_string(faceRes) + "x" + std::to_string(faceRes) +
-        " cube faces rendered from the eye");
-    ImageRGBF reference{options.cameraWidth, options.cameraHeight,
-                        std::vector<float>(dirs.size() * 3, 0.0f)};
-    for (size_t i = 0; i < dirs.size(); ++i) {
-        const glm::dvec3& d = dirs[i];
-        if (!std::isfinite(d.x)) {
-            continue;
-        }
-        const int k = faceOf(d);
-        const CubeFace& face = kFaces[static_cast<size_t>(k)];
-        const glm::dvec3 q = d / glm::dot(d, face.forward);
-        const double s = glm::dot(q, face.right) / extent;
-        const double u = glm::dot(q, face.up) / extent;
-        const glm::dvec3 c =
-            sampleLinear(faces[static_cast<size_t>(k)], 0.5 * (s + 1.0) * faceRes - 0.5,
-                         0.5 * (1.0 - u) * faceRes - 0.5);
-        for (int ch = 0; ch < 3; ++ch) {
-            reference.pixels[i * 3 + static_cast<size_t>(ch)] = static_cast<float>(c[ch]);
-        }
-    }
+    result.cubeResolution = referenceFaceResolution(options, *wall, nominal);
+    const ImageRGBF reference =
+        renderReference(renderer, *wall, pose, mapping.dirs, result.cubeResolution,
+                        options.cameraWidth, options.cameraHeight);
+    say("reference: six " + std::to_string(result.cubeResolution) + "x" +
+        std::to_string(result.cubeResolution) + " cube faces rendered from the eye");
     result.reference = calibration::srgb8FromLinear(reference);
     result.referenceNonUniform = nonUniformFraction(result.reference);
     result.referenceMs = msSince(t0);
 
-    result.nominal = eyeViewError(result.nominalView, result.reference, mask);
-    result.errorNominal = eyeViewErrorImage(result.nominalView, result.reference, mask, kErrorGain);
-    result.nominalBlended = eyeViewError(result.nominalBlendedView, result.reference, litMask);
-    result.errorNominalBlended =
-        eyeViewErrorImage(result.nominalBlendedView, result.reference, litMask, kErrorGain);
-    if (result.calibratedView) {
-        result.calibrated = eyeViewError(*result.calibratedView, result.reference, mask);
-        result.errorCalibrated =
-            eyeViewErrorImage(*result.calibratedView, result.reference, mask, kErrorGain);
-        result.calibratedBlended =
-            eyeViewError(*result.calibratedBlendedView, result.reference, litMask);
-        result.errorCalibratedBlended =
-            eyeViewErrorImage(*result.calibratedBlendedView, result.reference, litMask, kErrorGain);
-    }
-
+    measureErrors(mapping, result);
     if (!options.outDir.empty()) {
-        std::error_code ec;
-        std::filesystem::create_directories(options.outDir, ec);
-        if (ec) {
-            return fail("cannot create '" + options.outDir.string() + "': " + ec.message());
-        }
-        std::vector<std::pair<const char*, const ImageRGBA8*>> files = {
-            {"view-reference.png", &result.reference},
-            {"view-nominal.png", &result.nominalView},
-            {"error-nominal.png", &result.errorNominal},
-            {"view-nominal-blended.png", &result.nominalBlendedView},
-            {"error-nominal-blended.png", &result.errorNominalBlended}};
-        if (result.calibratedView) {
-            files.push_back({"view-calibrated.png", &*result.calibratedView});
-            files.push_back({"error-calibrated.png", &*result.errorCalibrated});
-            files.push_back({"view-calibrated-blended.png", &*result.calibratedBlendedView});
-            files.push_back({"error-calibrated-blended.png", &*result.errorCalibratedBlended});
-        }
-        for (const auto& [name, image] : files) {
-            if (auto s = writeImage(*image, options.outDir / name); !s) {
-                return fail(s.error().message);
-            }
-        }
-        const auto reportFile = options.outDir / "report.txt";
-        std::ofstream(reportFile) << result.report();
-        if (!std::ifstream(reportFile)) {
-            return fail("cannot write '" + reportFile.string() + "'");
-        }
-        say("wrote " + std::to_string(files.size()) + " images and report.txt to " +
-            options.outDir.string());
+        SPECULUM_TRY(writeOutputs(result, options.outDir, say));
     }
     return result;
 }
