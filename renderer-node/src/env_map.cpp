@@ -3,6 +3,7 @@
 #include "env_map.h"
 
 #include "speculum/common/check.h"
+#include "speculum/common/cube_map.h"
 
 #include <glm/gtc/matrix_transform.hpp>
 
@@ -33,29 +34,25 @@ int blockSizeOf(RegionMode mode) {
     }
 }
 
-GLuint makeMaskArray(int width, int height, GLenum format) {
-    GLuint tex = 0;
-    glCreateTextures(GL_TEXTURE_2D_ARRAY, 1, &tex);
-    glTextureStorage3D(tex, 1, format, width, height, 6);
+gl::Texture makeMaskArray(int width, int height, GLenum format) {
+    gl::Texture tex = gl::createTexture(GL_TEXTURE_2D_ARRAY);
+    glTextureStorage3D(tex.get(), 1, format, width, height, 6);
     return tex;
 }
 
-void clearMask(GLuint tex) {
+void clearMask(const gl::Texture& tex) {
     const std::uint8_t zero = 0;
-    glClearTexImage(tex, 0, GL_RED_INTEGER, GL_UNSIGNED_BYTE, &zero);
+    glClearTexImage(tex.get(), 0, GL_RED_INTEGER, GL_UNSIGNED_BYTE, &zero);
 }
 } // namespace
 
 Frustum cubeFaceFrustum(int face, const glm::dvec3& center, double nearPlane, double farPlane) {
     SPECULUM_CHECK(face >= 0 && face < 6) << "cubeFaceFrustum: face " << face;
-    // GL's cube-map convention: these forward/up pairs put texel row 0 (t = 0) at the bottom of
-    // the framebuffer for each face (spec table 8.19 read backwards).
-    static const glm::dvec3 forward[6] = {{1, 0, 0},  {-1, 0, 0}, {0, 1, 0},
-                                          {0, -1, 0}, {0, 0, 1},  {0, 0, -1}};
-    static const glm::dvec3 up[6] = {{0, -1, 0}, {0, -1, 0}, {0, 0, 1},
-                                     {0, 0, -1}, {0, -1, 0}, {0, -1, 0}};
+    // Up = the face's t axis puts texel row 0 (t = 0) at the bottom of the framebuffer, and
+    // right = forward x up is then its s axis: the layer is written the way GL samples it.
+    const CubeFaceBasis basis = cubeFaceBasis(static_cast<CubeFace>(face));
     Frustum f;
-    f.viewRotation = glm::lookAt(glm::dvec3(0.0), forward[face], up[face]);
+    f.viewRotation = glm::lookAt(glm::dvec3(0.0), basis.forward, basis.tAxis);
     f.eyeWorld = center;
     f.view = f.viewRotation * glm::translate(glm::dmat4(1.0), -center);
     f.left = f.bottom = -nearPlane;
@@ -70,36 +67,29 @@ EnvProbe::EnvProbe(std::size_t object, int slot, std::string name, const RenderS
     : mObject(object), mSlot(slot), mName(std::move(name)), mSettings(settings),
       mRes(settings.envResolution), mBlock(blockSizeOf(settings.region)) {
     SPECULUM_CHECK(mRes >= 1 && mRes <= 8192) << "EnvProbe: resolution " << mRes;
-    glCreateTextures(GL_TEXTURE_CUBE_MAP, 1, &mCube);
+    mCube = gl::createTexture(GL_TEXTURE_CUBE_MAP);
+    const GLuint cube = mCube.get();
     // Half float: radiance above 1 (the sun) survives to the mirror's tone mapping.
-    glTextureStorage2D(mCube, 1, GL_RGBA16F, mRes, mRes);
-    glTextureParameteri(mCube, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-    glTextureParameteri(mCube, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-    glTextureParameteri(mCube, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-    glTextureParameteri(mCube, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    glTextureStorage2D(cube, 1, GL_RGBA16F, mRes, mRes);
+    glTextureParameteri(cube, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glTextureParameteri(cube, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTextureParameteri(cube, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTextureParameteri(cube, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
     // Texels outside the region are never read with a non-zero weight; zero (not garbage, which
     // could be NaN and poison a 0-weight tap) keeps that harmless.
     const float zero[4] = {0, 0, 0, 0};
-    glClearTexImage(mCube, 0, GL_RGBA, GL_FLOAT, zero);
-    glCreateRenderbuffers(1, &mDepthStencil);
-    glNamedRenderbufferStorage(mDepthStencil, GL_DEPTH24_STENCIL8, mRes, mRes);
-    glCreateFramebuffers(1, &mFbo);
-    glNamedFramebufferRenderbuffer(mFbo, GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
-                                   mDepthStencil);
+    glClearTexImage(cube, 0, GL_RGBA, GL_FLOAT, zero);
+    mDepthStencil = gl::createRenderbuffer();
+    glNamedRenderbufferStorage(mDepthStencil.get(), GL_DEPTH24_STENCIL8, mRes, mRes);
+    mFbo = gl::createFramebuffer();
+    glNamedFramebufferRenderbuffer(mFbo.get(), GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
+                                   mDepthStencil.get());
     mMarks = makeMaskArray(mRes, mRes, GL_R8UI);
     mCoarseSize = (mRes + kCoarseCell - 1) / kCoarseCell;
     mCoarse = makeMaskArray(mCoarseSize, mCoarseSize, GL_R8UI);
     int blocks = mBlock > 0 ? (mRes + mBlock - 1) / mBlock : 1;
     mBlocks = makeMaskArray(blocks, blocks, GL_R8UI);
-    glCreateQueries(GL_SAMPLES_PASSED, 1, &mSamplesQuery);
-}
-
-EnvProbe::~EnvProbe() {
-    glDeleteQueries(1, &mSamplesQuery);
-    GLuint textures[4] = {mCube, mMarks, mCoarse, mBlocks};
-    glDeleteTextures(4, textures);
-    glDeleteRenderbuffers(1, &mDepthStencil);
-    glDeleteFramebuffers(1, &mFbo);
+    mSamplesQuery = gl::createQuery(GL_SAMPLES_PASSED);
 }
 
 bool EnvProbe::regionWanted(std::uint64_t regionKey, bool force) const {
@@ -114,9 +104,9 @@ void EnvProbe::beginMarking(const EnvPrograms& programs) {
     clearMask(mCoarse);
     clearMask(mBlocks);
     glUseProgram(programs.mark);
-    glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
-    glBindImageTexture(kCoarseUnit, mCoarse, 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
-    glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
+    glBindImageTexture(kMarksUnit, mMarks.get(), 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
+    glBindImageTexture(kCoarseUnit, mCoarse.get(), 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
+    glBindImageTexture(kBlocksUnit, mBlocks.get(), 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
     glUniform1i(kMarkUniformSize, mRes);
     glUniform1i(kMarkUniformBlock, mBlock);
 }
@@ -125,7 +115,7 @@ void EnvProbe::endMarking(std::uint64_t regionKey, EnvStats& stats) {
     glMemoryBarrier(GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_TEXTURE_UPDATE_BARRIER_BIT);
     std::vector<std::uint8_t> cells(static_cast<size_t>(mCoarseSize) * mCoarseSize * 6);
     glPixelStorei(GL_PACK_ALIGNMENT, 1);
-    glGetTextureImage(mCoarse, 0, GL_RED_INTEGER, GL_UNSIGNED_BYTE,
+    glGetTextureImage(mCoarse.get(), 0, GL_RED_INTEGER, GL_UNSIGNED_BYTE,
                       static_cast<GLsizei>(cells.size()), cells.data());
     for (size_t f = 0; f < 6; ++f) {
         glm::ivec4 r(mCoarseSize, mCoarseSize, -1, -1);
@@ -192,16 +182,16 @@ void EnvProbe::generate(const EnvPrograms& programs, const glm::dvec3& center, d
         mRect.fill(glm::ivec4(0, 0, mRes - 1, mRes - 1));
         mE = 1.0;
     }
-    glBindFramebuffer(GL_FRAMEBUFFER, mFbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
     glViewport(0, 0, mRes, mRes);
     const GLenum drawBuffers[2] = {GL_COLOR_ATTACHMENT0, GL_NONE};
-    glNamedFramebufferDrawBuffers(mFbo, 2, drawBuffers);
+    glNamedFramebufferDrawBuffers(mFbo.get(), 2, drawBuffers);
     mShadedTexels = 0;
     for (int f = 0; f < 6; ++f) {
         if (!mFaceOn[static_cast<size_t>(f)]) {
             continue; // step 3: a face nothing samples is not rendered at all
         }
-        glNamedFramebufferTextureLayer(mFbo, GL_COLOR_ATTACHMENT0, mCube, 0, f);
+        glNamedFramebufferTextureLayer(mFbo.get(), GL_COLOR_ATTACHMENT0, mCube.get(), 0, f);
         const glm::ivec4& r = mRect[static_cast<size_t>(f)];
         glEnable(GL_SCISSOR_TEST);
         glScissor(r.x, r.y, r.z - r.x + 1, r.w - r.y + 1);
@@ -218,19 +208,19 @@ void EnvProbe::generate(const EnvPrograms& programs, const glm::dvec3& center, d
             glStencilFunc(GL_ALWAYS, 1, 0xFF);
             glStencilOp(GL_KEEP, GL_KEEP, GL_REPLACE);
             glUseProgram(programs.stencil);
-            glBindImageTexture(kMarksUnit, mMarks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
-            glBindImageTexture(kCoarseUnit, mCoarse, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
-            glBindImageTexture(kBlocksUnit, mBlocks, 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
+            glBindImageTexture(kMarksUnit, mMarks.get(), 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
+            glBindImageTexture(kCoarseUnit, mCoarse.get(), 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
+            glBindImageTexture(kBlocksUnit, mBlocks.get(), 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
             glUniform1i(0, f);
             glUniform1i(1, mBlock);
             glUniform1i(2, mRes);
             glBindVertexArray(programs.emptyVao);
-            glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery);
+            glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery.get());
             glDrawArrays(GL_TRIANGLES, 0, 3);
             glEndQuery(GL_SAMPLES_PASSED);
             glBindVertexArray(0);
             GLuint64 texels = 0;
-            glGetQueryObjectui64v(mSamplesQuery, GL_QUERY_RESULT, &texels);
+            glGetQueryObjectui64v(mSamplesQuery.get(), GL_QUERY_RESULT, &texels);
             mRegionTexels[static_cast<size_t>(f)] = texels;
             glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
             glDepthMask(GL_TRUE);
@@ -239,13 +229,13 @@ void EnvProbe::generate(const EnvPrograms& programs, const glm::dvec3& center, d
         } else {
             glDisable(GL_STENCIL_TEST);
         }
-        glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery);
+        glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery.get());
         drawEnvironment(cubeFaceFrustum(f, center, nearPlane, farPlane));
         glEndQuery(GL_SAMPLES_PASSED);
         GLuint64 samples = 0;
-        glGetQueryObjectui64v(mSamplesQuery, GL_QUERY_RESULT, &samples);
+        glGetQueryObjectui64v(mSamplesQuery.get(), GL_QUERY_RESULT, &samples);
         mShadedTexels += samples;
-        glBindFramebuffer(GL_FRAMEBUFFER, mFbo);
+        glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
         glViewport(0, 0, mRes, mRes);
     }
     glDisable(GL_STENCIL_TEST);

@@ -20,10 +20,12 @@
 // transform, settings) changes, the map regenerated only when the region or the environment
 // changed; a static scene does no environment work after its first frame.
 
+#include <epoxy/gl.h>
+
+#include "gl_handle.h"
+
 #include "speculum/common/frustum.h"
 #include "speculum/node/renderer.h"
-
-#include <epoxy/gl.h>
 
 #include <array>
 #include <cstddef>
@@ -33,6 +35,7 @@
 
 namespace speculum::node {
 
+// Names owned by the renderer, lent to every probe.
 struct EnvPrograms {
     GLuint mark = 0; // mesh.vert + region_mark.frag
     GLuint stencil = 0;
@@ -42,13 +45,12 @@ struct EnvPrograms {
 class EnvProbe {
 public:
     EnvProbe(std::size_t object, int slot, std::string name, const RenderSettings& settings);
-    ~EnvProbe();
     EnvProbe(const EnvProbe&) = delete;
     EnvProbe& operator=(const EnvProbe&) = delete;
 
     std::size_t object() const { return mObject; }
     int slot() const { return mSlot; }
-    GLuint cubeTexture() const { return mCube; }
+    GLuint cubeTexture() const { return mCube.get(); }
     bool hasMap() const { return mHaveMap; }
 
     bool regionWanted(std::uint64_t regionKey, bool force) const;
@@ -74,13 +76,13 @@ private:
     int mRes;
     int mBlock; // 0: texel granularity
 
-    GLuint mCube = 0;
-    GLuint mDepthStencil = 0;
-    GLuint mFbo = 0;
-    GLuint mMarks = 0;  // nearest-texel marks, res x res x 6
-    GLuint mCoarse = 0; // 16x16-texel cells touched by the widened marks: the bounds
-    GLuint mBlocks = 0; // k x k blocks touched (block granularities)
-    GLuint mSamplesQuery = 0;
+    gl::Texture mCube;
+    gl::Renderbuffer mDepthStencil;
+    gl::Framebuffer mFbo;
+    gl::Texture mMarks;  // nearest-texel marks, res x res x 6
+    gl::Texture mCoarse; // 16x16-texel cells touched by the widened marks: the bounds
+    gl::Texture mBlocks; // k x k blocks touched (block granularities)
+    gl::Query mSamplesQuery;
     int mCoarseSize = 0;
 
     bool mHaveRegion = false;
@@ -99,7 +101,8 @@ private:
 };
 
 // Frustum of cube face `face` (GL order +X -X +Y -Y +Z -Z) seen from `center`: 90 degrees,
-// oriented so that rendering into that face's layer matches GL's (s, t) convention.
+// oriented by cubeFaceBasis (common/cube_map.h) so that rendering into that face's layer
+// matches GL's (s, t) convention.
 Frustum cubeFaceFrustum(int face, const glm::dvec3& center, double nearPlane, double farPlane);
 
 } // namespace speculum::node

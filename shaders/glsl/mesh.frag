@@ -1,4 +1,14 @@
 #version 450 core
+// Surface shading, compiled once per variant the scene uses (renderer.cpp, MeshVariant) by
+// defines placed after the #version line, so a program holds only its own material's code (on
+// llvmpipe an untaken uniform branch costs as much as a taken one):
+//   MATERIAL_DIFFUSE | MATERIAL_CHECKER | MATERIAL_MIRROR  the material kind, exactly one
+//   HAS_TEXTURE     the albedo is multiplied by the material's texture (diffuse, checker)
+//   MIRROR_ENV_MAP  the mirror shows its dynamic map; without it the sky (mirrors seen inside
+//                   another mirror's map: one bounce)
+//   OUTPUT_LINEAR   linear radiance (rendering an environment map), else the display colour
+//   ENV_COST        benchmarks' extra work per environment fragment (OUTPUT_LINEAR only)
+//   SKY_PROBE       the sky kind skyRadiance evaluates (sky.glsl)
 #include "sky.glsl"
 #include "output.glsl"
 #include "mirror.glsl"
@@ -9,18 +19,12 @@ in vec3 vNormal;
 in vec2 vUv;
 in vec3 vCheckerPos;
 
-layout(location = 4) uniform int uMaterialType; // 0 diffuse, 1 checker, 2 mirror
 layout(location = 5) uniform vec3 uColor;
 layout(location = 6) uniform vec3 uColor2;
 layout(location = 7) uniform float uCheckerScale; // squares per metre
-layout(location = 8) uniform int uHasTexture;
 layout(binding = 2) uniform sampler2D uDiffuseMap; // sRGB texture, sampled linear
 layout(binding = 3) uniform samplerCube uEnvMap;   // this mirror's environment (linear)
-// 0: display colour; 1: depth pre-pass of the region pass (nothing shaded); 2: linear radiance
-// (rendering an environment map).
-layout(location = 9) uniform int uMode;
-layout(location = 10) uniform int uMirrorSlot; // 1-based slot of this mirror's map, 0: none
-layout(location = 11) uniform int uEnvCost;    // extra work per fragment in mode 2
+layout(location = 11) uniform int uEnvCost;        // extra work per fragment (ENV_COST)
 
 layout(location = 0) out vec4 outColor;
 
@@ -35,40 +39,41 @@ float checkerFiltered(vec2 p, float w) {
 }
 
 void main() {
-    if (uMode == 1) {
-        // Depth pre-pass of the region pass: nothing to shade.
-        outColor = vec4(0.0);
-        return;
-    }
     vec3 v, n;
     float dist;
     surfaceFrame(vRelPos, vNormal, v, n, dist);
 
-    vec3 sunDir = uSunDirection.xyz;
     vec3 color;
-    if (uMaterialType == 2) {
-        vec3 r = mirrorReflection(v, n);
-        // With a dynamic map, the scene around the mirror; without one (mirrors seen inside
-        // another mirror's map) the sky: one bounce.
-        color = uColor * (uMirrorSlot > 0 ? textureLod(uEnvMap, r, 0.0).rgb : skyRadiance(r));
-    } else {
-        vec3 albedo = uColor;
-        if (uMaterialType == 1) {
-            // Footprint of one pixel on the surface, in squares, widened at grazing angles.
-            float w = dist * uPixel.x * uCheckerScale / max(abs(dot(n, v)), 0.05);
-            float t = checkerFiltered(vCheckerPos.xz * uCheckerScale, max(w, 1e-3));
-            albedo = mix(uColor, uColor2, t);
-        }
-        if (uHasTexture != 0) {
-            albedo *= texture(uDiffuseMap, vUv).rgb;
-        }
-        float lambert = max(dot(n, sunDir), 0.0);
-        // Hemispherical ambient: the sky above, the ground below.
-        vec3 ambient = mix(uGround.rgb, uZenith.rgb, 0.5 + 0.5 * n.y);
-        color = albedo * (uSunColor.rgb * lambert + 0.6 * ambient);
-    }
-    if (uMode == 2) {
-        color = extraShaderWork(color, vRelPos, uEnvCost);
-    }
-    outColor = uMode == 2 ? vec4(max(color, 0.0), 1.0) : displayColor(color);
+#if defined(MATERIAL_MIRROR)
+    vec3 r = mirrorReflection(v, n);
+#if defined(MIRROR_ENV_MAP)
+    color = uColor * textureLod(uEnvMap, r, 0.0).rgb;
+#else
+    color = uColor * skyRadiance(r);
+#endif
+#else
+    vec3 albedo = uColor;
+#if defined(MATERIAL_CHECKER)
+    // Footprint of one pixel on the surface, in squares, widened at grazing angles.
+    float w = dist * uPixel.x * uCheckerScale / max(abs(dot(n, v)), 0.05);
+    float t = checkerFiltered(vCheckerPos.xz * uCheckerScale, max(w, 1e-3));
+    albedo = mix(uColor, uColor2, t);
+#endif
+#if defined(HAS_TEXTURE)
+    albedo *= texture(uDiffuseMap, vUv).rgb;
+#endif
+    float lambert = max(dot(n, uSunDirection.xyz), 0.0);
+    // Hemispherical ambient: the sky above, the ground below.
+    vec3 ambient = mix(uGround.rgb, uZenith.rgb, 0.5 + 0.5 * n.y);
+    color = albedo * (uSunColor.rgb * lambert + 0.6 * ambient);
+#endif
+
+#if defined(OUTPUT_LINEAR)
+#if defined(ENV_COST)
+    color = extraShaderWork(color, vRelPos, uEnvCost);
+#endif
+    outColor = vec4(max(color, 0.0), 1.0);
+#else
+    outColor = displayColor(color);
+#endif
 }

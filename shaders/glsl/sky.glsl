@@ -36,7 +36,13 @@ vec3 probeSky(vec3 dir) {
     return textureLod(uProbeMap, vec2(u, v), 0.0).rgb * uProbe.x;
 }
 
+// The sky kind is a compile-time variant (SKY_PROBE defined: the probe), not a uniform branch:
+// a shader carrying both paid for both.
 vec3 skyRadiance(vec3 dir) {
     dir = normalize(dir);
-    return uProbe.z > 0.5 ? probeSky(dir) : proceduralSky(dir);
+#if defined(SKY_PROBE)
+    return probeSky(dir);
+#else
+    return proceduralSky(dir);
+#endif
 }
