@@ -81,8 +81,8 @@ TEST(EyeViewGLTest, IdealRigRoundTripReproducesTheReferenceView) {
     EXPECT_GT(nonUniformFraction(r.nominalView), 0.3);
     // Round trip: ideal projectors, nominal table, GL warp, simulated eye camera. What is left
     // is resampling: the tile render at the projectors' ~0.5-deg pixels (the reference faces
-    // at about the same pitch), the warp's bilinear lookup into the tile (on sRGB-encoded
-    // values, where the simulator and the reference interpolate linear light), the simulator's
+    // at about the same pitch), the warp's bilinear lookup into the tile (in linear light,
+    // like the simulator and the reference), the simulator's
     // bilinear spread of each projector pixel over the camera's, and the black outside each
     // projector's image, which darkens its outermost pixel row (the thin rim lines in
     // error-nominal.png; with object silhouettes, where the max sits). Measured 1.21 DN mean, 5 DN

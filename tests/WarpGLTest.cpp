@@ -1,5 +1,6 @@
 // The warp stage (the paper's PA99 board on the GPU) and its table files.
 #include "speculum/calibration/dome_projection.h"
+#include "speculum/calibration/eye_view.h"
 #include "speculum/calibration/warp_lut.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
@@ -10,7 +11,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 
 using namespace speculum;
@@ -94,6 +97,95 @@ TEST_F(WarpGLTest, ShiftedTableMovesPixelsExactlyAndMasksOffScreen) {
     EXPECT_EQ(wrong, 0);
     // The unwarped tile is still there for the stitched preview.
     EXPECT_TRUE(test::imagesMatch(mRenderer->readbackTile(), tile, {0, 0, 0.0}, "warp-tile"));
+}
+
+// The GPU warp filters and applies confidence in linear light, exactly as the CPU reference
+// calibration::warpOnCpu does: the same tile through a table with sub-pixel offsets, a slight
+// rotation and scale, confidence ramping from 0.2 to 1, a NaN block and a zero-confidence
+// strip must come out equal to warpOnCpu's result encoded to 8 bits, within 1 LSB.
+TEST_F(WarpGLTest, GpuWarpEqualsCpuWarpInLinearLight) {
+    (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
+    const ImageRGBA8 tile = mRenderer->readbackTile();
+    ASSERT_GT(nonUniformFraction(tile), 0.2);
+    calibration::WarpLut lut = calibration::WarpLut::identity(mWall.tileWidth, mWall.tileHeight);
+    const double cx = 0.5 * lut.width, cy = 0.5 * lut.height;
+    const double angle = 0.03, scale = 0.93;
+    for (int y = 0; y < lut.height; ++y) {
+        for (int x = 0; x < lut.width; ++x) {
+            // Rotated and scaled about the centre, shifted by (2.37, -1.61) px: every lookup
+            // lands between pixel centres at a different sub-pixel phase.
+            const double dx = x + 0.5 - cx, dy = y + 0.5 - cy;
+            const double px = cx + scale * (std::cos(angle) * dx - std::sin(angle) * dy) + 2.37;
+            const double py = cy + scale * (std::sin(angle) * dx + std::cos(angle) * dy) - 1.61;
+            float* p = lut.at(x, y);
+            p[0] = static_cast<float>(px / lut.width);
+            p[1] = static_cast<float>(py / lut.height);
+            p[2] = static_cast<float>(0.2 + 0.8 * x / (lut.width - 1.0));
+            if (x >= 20 && x < 40 && y >= 10 && y < 30) {
+                p[1] = std::nanf(""); // unmeasured
+            }
+            if (y >= lut.height - 4) {
+                p[2] = 0.0f; // off the screen
+            }
+        }
+    }
+    mRenderer->setWarp(lut);
+    (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
+    const ImageRGBA8 gpu = mRenderer->readback();
+    const ImageRGBA8 cpu = calibration::srgb8FromLinear(
+        calibration::warpOnCpu(lut, calibration::linearFromSrgb8(tile)));
+    ASSERT_EQ(gpu.width, cpu.width);
+    ASSERT_EQ(gpu.height, cpu.height);
+    EXPECT_GT(nonUniformFraction(gpu), 0.2) << "a black or flat warp would pass trivially";
+    // Filtering the encoded values instead (the warp before it worked in linear light) is
+    // what this test must be able to tell apart: it darkens every edge and dims the
+    // partial-confidence pixels by a perceptual rather than a physical factor.
+    ImageRGBF encoded{tile.width, tile.height,
+                      std::vector<float>(static_cast<std::size_t>(tile.width) * tile.height * 3)};
+    for (std::size_t i = 0; i < encoded.pixels.size() / 3; ++i) {
+        for (std::size_t c = 0; c < 3; ++c) {
+            encoded.pixels[i * 3 + c] = tile.pixels[i * 4 + c];
+        }
+    }
+    const ImageRGBF inSrgb = calibration::warpOnCpu(lut, encoded);
+    long srgbOff = 0;
+    for (std::size_t i = 0; i < inSrgb.pixels.size() / 3; ++i) {
+        for (std::size_t c = 0; c < 3; ++c) {
+            const long v = std::lround(inSrgb.pixels[i * 3 + c]);
+            srgbOff += std::abs(v - cpu.pixels[i * 4 + c]) > 1;
+        }
+    }
+    EXPECT_GT(srgbOff, 10000) << "the table should separate linear from sRGB filtering";
+    long masked = 0, maskedBlack = 0;
+    for (int y = 0; y < gpu.height; ++y) {
+        for (int x = 0; x < gpu.width; ++x) {
+            const float* p = lut.at(x, y);
+            if (std::isnan(p[1]) || !(p[2] > 0.0f)) {
+                ++masked;
+                const std::uint8_t* o = gpu.at(x, y);
+                maskedBlack += o[0] == 0 && o[1] == 0 && o[2] == 0;
+            }
+        }
+    }
+    EXPECT_EQ(maskedBlack, masked);
+    // 1 LSB: both sides compute the same linear-light value and round it once to 8 bits, the
+    // CPU from double, the GPU from float through llvmpipe's own sRGB decode, texel-coordinate
+    // and weight arithmetic and the shader's pow-based encode. Those differ from the double
+    // reference by far less than 1 LSB but not by zero, so a value near a rounding boundary
+    // (n + 0.5 LSB) lands on either side. Measured: 10% of channels 1 LSB apart, none 2; at
+    // texel centres (the shifted-table test above) the two agree exactly.
+    test::GoldenLimits limits;
+    limits.pixelThreshold = 1;
+    limits.maxDifferentPixels = 0;
+    limits.maxMeanAbsDiff = 1.0;
+    EXPECT_TRUE(test::imagesMatch(gpu, cpu, limits, "warp-gpu-vs-cpu"));
+    long offByOne = 0;
+    for (std::size_t i = 0; i < gpu.pixels.size(); ++i) {
+        offByOne += gpu.pixels[i] != cpu.pixels[i];
+    }
+    std::printf("GPU vs CPU warp: %ld of %zu channels differ (by 1)\n", offByOne,
+                gpu.pixels.size());
+    (void)writeImage(gpu, test::outputDir("WarpGLTest") / "warp-gpu.png");
 }
 
 TEST(WarpLutTest, PfmRoundTripsAndRejectsBadFiles) {
