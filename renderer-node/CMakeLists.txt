@@ -17,4 +17,7 @@ if(SPECULUM_WITH_BENCHMARKS)
     target_link_libraries(speculum-bench-region PRIVATE speculum::node CLI11::CLI11 spdlog::spdlog
                                                         PkgConfig::EPOXY)
     speculum_warnings(speculum-bench-region)
+    add_executable(speculum-bench-frame bench/frame_bench.cpp)
+    target_link_libraries(speculum-bench-frame PRIVATE speculum::node CLI11::CLI11)
+    speculum_warnings(speculum-bench-frame)
 endif()
