@@ -48,6 +48,7 @@ add_subdirectory(calibration)
 add_subdirectory(renderer-node)
 add_subdirectory(master)
 add_subdirectory(calibration/app)
+add_subdirectory(calibration/eval)
 
 if(SPECULUM_WITH_TESTS)
     enable_testing()

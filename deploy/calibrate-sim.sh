@@ -73,7 +73,7 @@ else
 fi
 echo "calibrate-sim.sh: tables, report.txt and view/error images in $OUT"
 # Headless EGL on llvmpipe, like the nodes.
-"$BUILD/renderer-node/speculum-eye-view" --wall "$WALL" \
+"$BUILD/calibration/eval/speculum-eye-view" --wall "$WALL" \
     --rig "$RIG" --scale "$SCALE" --calibrated "$OUT/calibrated-wall.toml" \
     --frame "$FRAME" "${SCENE[@]}" --out "$OUT/scene"
 echo "calibrate-sim.sh: the rendered scene's eye view (reference, nominal, calibrated) in $OUT/scene"

@@ -1,16 +1,13 @@
 file(GLOB SPECULUM_NODE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 speculum_module(node
     SOURCES ${SPECULUM_NODE_SOURCES}
-    PUBLIC_DEPS speculum::common speculum::protocol speculum::display speculum::calibration
+    PUBLIC_DEPS speculum::common speculum::protocol speculum::display
     PRIVATE_DEPS speculum::shaders PkgConfig::EPOXY OpenGL::EGL glfw spdlog::spdlog)
 
 add_executable(speculum-node main.cpp)
 target_link_libraries(speculum-node PRIVATE speculum::node CLI11::CLI11 spdlog::spdlog)
 speculum_warnings(speculum-node)
 
-add_executable(speculum-eye-view eye_view_main.cpp)
-target_link_libraries(speculum-eye-view PRIVATE speculum::node CLI11::CLI11)
-speculum_warnings(speculum-eye-view)
 
 if(SPECULUM_WITH_BENCHMARKS)
     add_executable(speculum-bench-region bench/region_bench.cpp)

@@ -18,7 +18,7 @@ foreach(src ${SPECULUM_TEST_SOURCES})
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE speculum_testsupport speculum::common speculum::protocol
-        speculum::display speculum::calibration speculum::calibrate speculum::node speculum::master
+        speculum::display speculum::calibration speculum::calibrate speculum::eval speculum::node speculum::master
         GTest::gtest_main Threads::Threads)
     speculum_warnings(${name})
     if(name MATCHES "^Cluster")

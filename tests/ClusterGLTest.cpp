@@ -5,7 +5,7 @@
 #include "speculum/calibration/eye_view.h"
 #include "speculum/common/image.h"
 #include "speculum/common/wall.h"
-#include "speculum/node/eye_view.h"
+#include "speculum/eval/eye_view.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -128,12 +128,12 @@ TEST(ClusterGLTest, DomeJobWritesTheEyeViewOfTheScene) {
     EXPECT_GT(nonUniformFraction(view.value()), 0.3) << "the eye view is nearly blank";
 
     // The same view rendered straight from the eye (a cube map of the scene at the last frame).
-    node::EyeViewOptions opt;
+    eval::EyeViewOptions opt;
     opt.wallFile = wallFile;
     opt.scaleDivisor = 8;
     opt.cameraWidth = opt.cameraHeight = 256;
     opt.frame = kFrames - 1;
-    auto ref = node::renderEyeView(opt);
+    auto ref = eval::renderEyeView(opt);
     ASSERT_TRUE(ref) << ref.error().message;
     const WallConfig scaled = wall.scaledDown(8);
     display::ViewerCamera camera;

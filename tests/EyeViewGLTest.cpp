@@ -8,7 +8,7 @@
 #include "speculum/common/color.h"
 #include "speculum/common/image.h"
 #include "speculum/common/wall.h"
-#include "speculum/node/eye_view.h"
+#include "speculum/eval/eye_view.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -31,8 +31,8 @@ std::filesystem::path domeWall() {
     return test::sourceDir() / "deploy" / "config" / "paper-dome.toml";
 }
 
-node::EyeViewOptions baseOptions(const std::string& name) {
-    node::EyeViewOptions opt;
+eval::EyeViewOptions baseOptions(const std::string& name) {
+    eval::EyeViewOptions opt;
     opt.wallFile = domeWall();
     opt.scaleDivisor = kScale;
     opt.cameraWidth = kCameraSize;
@@ -43,8 +43,8 @@ node::EyeViewOptions baseOptions(const std::string& name) {
     return opt;
 }
 
-node::EyeViewResult run(const node::EyeViewOptions& opt) {
-    auto result = node::renderEyeView(opt);
+eval::EyeViewResult run(const eval::EyeViewOptions& opt) {
+    auto result = eval::renderEyeView(opt);
     SPECULUM_CHECK(result.ok()) << result.error().message;
     std::cout << result->report();
     return std::move(result.value());
@@ -52,7 +52,7 @@ node::EyeViewResult run(const node::EyeViewOptions& opt) {
 
 // On failure: <name>-actual.png, -reference.png, -diff.png in the test's working directory.
 void writeFailureImages(const std::string& name, const ImageRGBA8& actual,
-                        const node::EyeViewResult& r) {
+                        const eval::EyeViewResult& r) {
     (void)writeImage(actual, name + "-actual.png");
     (void)writeImage(r.reference, name + "-reference.png");
     (void)writeImage(compareImages(actual, r.reference, 0).diffImage, name + "-diff.png");
@@ -60,15 +60,15 @@ void writeFailureImages(const std::string& name, const ImageRGBA8& actual,
 }
 
 // The ideal rig's round trip, shared by both tests (it is the yardstick of the second).
-const node::EyeViewResult& idealRoundTrip() {
-    static const node::EyeViewResult result = run(baseOptions("ideal"));
+const eval::EyeViewResult& idealRoundTrip() {
+    static const eval::EyeViewResult result = run(baseOptions("ideal"));
     return result;
 }
 
 } // namespace
 
 TEST(EyeViewGLTest, IdealRigRoundTripReproducesTheReferenceView) {
-    const node::EyeViewResult& r = idealRoundTrip();
+    const eval::EyeViewResult& r = idealRoundTrip();
     // The eye camera at the eye sees most of the lit front half: the projected front half is
     // a quarter of the sphere around the eye, and a 150-degree camera aimed into it sees
     // mostly dome. 0.3 leaves room for the layout being retuned.
@@ -105,7 +105,7 @@ TEST(EyeViewGLTest, IdealRigRoundTripReproducesTheReferenceView) {
 }
 
 TEST(EyeViewGLTest, CalibratedTablesUndoAMisalignedRig) {
-    const node::EyeViewResult& ideal = idealRoundTrip();
+    const eval::EyeViewResult& ideal = idealRoundTrip();
     auto dir = test::outputDir("EyeViewGLTest-misaligned");
     // Geometric errors only (pose 0.5 deg, 1 cm, lens), as CalibrateTest's noise-free rig.
     std::ofstream(dir / "rig.toml") << "[rig]\nseed = 7\n"
@@ -122,10 +122,10 @@ TEST(EyeViewGLTest, CalibratedTablesUndoAMisalignedRig) {
     auto calibrated = calibration::calibrateSimulatedRig(cal);
     ASSERT_TRUE(calibrated.ok()) << calibrated.error().message;
 
-    node::EyeViewOptions opt = baseOptions("misaligned");
+    eval::EyeViewOptions opt = baseOptions("misaligned");
     opt.rigFile = dir / "rig.toml";
     opt.calibratedWallFile = calibrated->wallFile;
-    const node::EyeViewResult r = run(opt);
+    const eval::EyeViewResult r = run(opt);
     ASSERT_TRUE(r.calibrated.has_value());
     ASSERT_TRUE(r.calibratedView.has_value());
     EXPECT_GT(nonUniformFraction(*r.calibratedView), 0.3);
@@ -156,17 +156,17 @@ TEST(EyeViewGLTest, CalibratedTablesUndoAMisalignedRig) {
 }
 
 TEST(EyeViewGLTest, ErrorsNameTheFunctionAndTheInput) {
-    node::EyeViewOptions opt = baseOptions("errors");
+    eval::EyeViewOptions opt = baseOptions("errors");
     opt.outDir.clear();
     opt.wallFile = test::sourceDir() / "deploy" / "config" / "paper-wall.toml";
-    auto planar = node::renderEyeView(opt);
+    auto planar = eval::renderEyeView(opt);
     ASSERT_FALSE(planar.ok());
     EXPECT_NE(planar.error().message.find("renderEyeView: "), std::string::npos);
     EXPECT_NE(planar.error().message.find("not a dome"), std::string::npos);
 
     opt.wallFile = domeWall();
     opt.calibratedWallFile = "/nonexistent/calibrated-wall.toml";
-    auto missing = node::renderEyeView(opt);
+    auto missing = eval::renderEyeView(opt);
     ASSERT_FALSE(missing.ok());
     EXPECT_NE(missing.error().message.find("renderEyeView: "), std::string::npos);
     EXPECT_NE(missing.error().message.find("calibrated-wall.toml"), std::string::npos);

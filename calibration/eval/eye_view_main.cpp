@@ -1,7 +1,7 @@
 // speculum-eye-view: the viewer's eye view of the rendered scene on the simulated dome, through
 // the nominal and (optionally) the calibrated warps, next to a reference render of the same
-// view, with error images. Thin: options -> speculum::node::renderEyeView.
-#include "speculum/node/eye_view.h"
+// view, with error images. Thin: options -> speculum::eval::renderEyeView.
+#include "speculum/eval/eye_view.h"
 
 #include <CLI/CLI.hpp>
 
@@ -9,7 +9,7 @@
 
 int main(int argc, char** argv) {
     CLI::App app{"Speculum eye view: the rendered scene on the simulated dome vs a reference"};
-    speculum::node::EyeViewOptions opt;
+    speculum::eval::EyeViewOptions opt;
     app.add_option("--wall", opt.wallFile, "Dome wall config")->required();
     app.add_option("--rig", opt.rigFile,
                    "Simulated rig (true projectors); default: the ideal rig (true = nominal)");
@@ -37,7 +37,7 @@ int main(int argc, char** argv) {
     CLI11_PARSE(app, argc, argv);
     opt.cameraHeight = opt.cameraWidth;
     opt.progress = [](const std::string& line) { std::cerr << "eye-view: " << line << "\n"; };
-    auto result = speculum::node::renderEyeView(opt);
+    auto result = speculum::eval::renderEyeView(opt);
     if (!result) {
         std::cerr << result.error().message << "\n";
         return 1;

@@ -1,4 +1,4 @@
-#include "speculum/node/eye_view.h"
+#include "speculum/eval/eye_view.h"
 
 #include "speculum/display/dome_projection.h"
 #include "speculum/calibration/eye_view.h"
@@ -20,7 +20,7 @@
 #include <iomanip>
 #include <sstream>
 
-namespace speculum::node {
+namespace speculum::eval {
 
 namespace {
 
@@ -328,7 +328,7 @@ struct ProjectorImages {
 
 // Every node's tile exactly as speculum-node renders it: nominal dome frustum moved by the
 // frame's camera pose, then the warp pass with the nominal and the calibrated table.
-ProjectorImages renderProjectorImages(Renderer& renderer, const WallConfig& wall,
+ProjectorImages renderProjectorImages(node::Renderer& renderer, const WallConfig& wall,
                                       const std::vector<display::DomeProjection>& nominal,
                                       const std::vector<display::WarpLut>& calibrated,
                                       const CameraPose& pose,
@@ -391,7 +391,7 @@ int referenceFaceResolution(const EyeViewOptions& options, const WallConfig& wal
 // sampled along each camera pixel's line of sight. `extent` is half a face in tangent units,
 // widened by one texel each side so bilinear taps at the face's border read rendered content
 // instead of clamping.
-ImageRGBF renderReference(Renderer& renderer, const WallConfig& wall, const CameraPose& pose,
+ImageRGBF renderReference(node::Renderer& renderer, const WallConfig& wall, const CameraPose& pose,
                           const std::vector<glm::dvec3>& dirs, int faceRes, int width, int height) {
     const double extent = static_cast<double>(faceRes) / (faceRes - 2);
     std::array<ImageRGBF, kCubeFaceCount> faces;
@@ -525,15 +525,15 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
         nominal.push_back(std::move(p.value()));
     }
 
-    auto gl = GlContext::createHeadless();
+    auto gl = node::GlContext::createHeadless();
     if (!gl) {
         return fail(gl.error().message);
     }
-    auto created = Renderer::create(*scene, options.settings);
+    auto created = node::Renderer::create(*scene, options.settings);
     if (!created) {
         return fail(created.error().message);
     }
-    Renderer& renderer = *created.value();
+    node::Renderer& renderer = *created.value();
     const double t = options.frame / scene->fps;
     for (size_t i = 0; i < scene->objects.size(); ++i) {
         renderer.setModelMatrix(i, scene->objects[i].modelAt(t));
@@ -568,4 +568,4 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     return result;
 }
 
-} // namespace speculum::node
+} // namespace speculum::eval

@@ -24,7 +24,7 @@
 #include <string>
 #include <vector>
 
-namespace speculum::node {
+namespace speculum::eval {
 
 struct EyeViewOptions {
     std::filesystem::path wallFile;           // a dome wall (required)
@@ -46,7 +46,7 @@ struct EyeViewOptions {
     // noise, exposure). Off by default: the eye is not the calibration camera, and a geometric
     // warp cannot correct photometry, so the figures would measure something else.
     bool photometricEffects = false;
-    RenderSettings settings;
+    display::RenderSettings settings;
     std::function<void(const std::string&)> progress; // one line per step; may be empty
 };
 
@@ -94,4 +94,4 @@ ImageRGBA8 eyeViewErrorImage(const ImageRGBA8& a, const ImageRGBA8& b,
 EyeViewError eyeViewError(const ImageRGBA8& a, const ImageRGBA8& b,
                           const std::vector<std::uint8_t>& mask);
 
-} // namespace speculum::node
+} // namespace speculum::eval
