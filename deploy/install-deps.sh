@@ -12,7 +12,7 @@ PACKAGES=(
     libasio-dev
     libflatbuffers-dev flatbuffers-compiler
     libtomlplusplus-dev libcli11-dev libspdlog-dev libtinyobjloader-dev
-    libssl-dev
+    libssl-dev zlib1g-dev
     libgtest-dev libgmock-dev libbenchmark-dev
     clang-format clang-tidy
     procps openssl

@@ -1,3 +1,6 @@
+# zlib: the frame header's CRC-32 (private: no consumer sees zlib).
+find_package(ZLIB REQUIRED)
+
 file(GLOB SPECULUM_PROTOCOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 
 # The FlatBuffers code is generated into the build tree and stays private to the library: no
@@ -16,6 +19,6 @@ add_custom_command(
 speculum_module(protocol
     SOURCES ${SPECULUM_PROTOCOL_SOURCES} ${SPECULUM_PROTOCOL_GENERATED_HEADER}
     PUBLIC_DEPS speculum::common
-    PRIVATE_DEPS flatbuffers::flatbuffers OpenSSL::Crypto Threads::Threads spdlog::spdlog)
+    PRIVATE_DEPS flatbuffers::flatbuffers OpenSSL::Crypto ZLIB::ZLIB Threads::Threads spdlog::spdlog)
 # SYSTEM: generated code is not held to our warning flags.
 target_include_directories(speculum_protocol SYSTEM PRIVATE ${SPECULUM_PROTOCOL_GENERATED_DIR})

@@ -3,8 +3,10 @@
 #include "speculum_generated.h"
 
 #include <flatbuffers/flatbuffers.h>
+#include <zlib.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -28,21 +30,6 @@ std::string hex32(std::uint32_t value) {
     out << "0x" << std::hex << value;
     return out.str();
 }
-
-// ---- CRC-32 (IEEE 802.3, reflected polynomial 0xEDB88320) ----
-
-constexpr std::array<std::uint32_t, 256> makeCrcTable() {
-    std::array<std::uint32_t, 256> table{};
-    for (std::uint32_t i = 0; i < 256; ++i) {
-        std::uint32_t c = i;
-        for (int bit = 0; bit < 8; ++bit) {
-            c = (c & 1u) ? (0xEDB88320u ^ (c >> 1)) : (c >> 1);
-        }
-        table[i] = c;
-    }
-    return table;
-}
-constexpr auto kCrcTable = makeCrcTable();
 
 // ---- little-endian helpers: explicit bytes so the format does not depend on the host ----
 
@@ -660,11 +647,11 @@ Expected<Message> decodeTyped(MessageType type, std::span<const std::uint8_t> by
 } // namespace
 
 std::uint32_t crc32(std::span<const std::uint8_t> bytes) {
-    std::uint32_t c = 0xFFFFFFFFu;
-    for (std::uint8_t b : bytes) {
-        c = kCrcTable[(c ^ b) & 0xFFu] ^ (c >> 8);
-    }
-    return c ^ 0xFFFFFFFFu;
+    // zlib's CRC-32 is the IEEE 802.3 one (reflected polynomial 0xEDB88320, initial and final
+    // XOR 0xFFFFFFFF) the wire format was defined with. crc32_z takes a size_t length, so no
+    // payload size is truncated to zlib's 32-bit uInt.
+    const uLong initial = ::crc32_z(0L, Z_NULL, 0);
+    return static_cast<std::uint32_t>(::crc32_z(initial, bytes.data(), bytes.size()));
 }
 
 bool isKnownMessageType(std::uint16_t type) {
