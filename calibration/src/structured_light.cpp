@@ -1,6 +1,7 @@
 #include "speculum/calibration/structured_light.h"
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <opencv2/structured_light/graycodepattern.hpp>
 
 #include <algorithm>
@@ -207,54 +208,38 @@ std::vector<double> estimateScale(const std::vector<double>& wrapped,
     return out;
 }
 
-// A (2r+1)^2 window reduced separably (rows, then columns), clamped at the borders. `reduce`
-// gets the window's values along one axis as (first, count, stride) into the source; exact for
-// max and for the mean of a square window.
-template <typename Reduce>
-std::vector<double> windowFilter(const std::vector<double>& img, int width, int height, int r,
-                                 Reduce reduce) {
-    std::vector<double> tmp(img.size());
+// Maximum over a (2r+1)^2 window. Replicating the border is the same as clamping the window to
+// the image: the replicated values are already inside the clamped window, so the max is exact.
+std::vector<double> maxFilter(const std::vector<double>& img, int width, int height, int r) {
+    const cv::Mat src(height, width, CV_64F, const_cast<double*>(img.data()));
     std::vector<double> out(img.size());
-    const auto w = static_cast<size_t>(width);
-    for (int y = 0; y < height; ++y) {
-        for (int x = 0; x < width; ++x) {
-            const int lo = std::max(0, x - r);
-            const int n = std::min(width - 1, x + r) - lo + 1;
-            tmp[static_cast<size_t>(y) * w + static_cast<size_t>(x)] =
-                reduce(&img[static_cast<size_t>(y) * w + static_cast<size_t>(lo)], n, size_t{1});
-        }
-    }
-    for (int y = 0; y < height; ++y) {
-        const int lo = std::max(0, y - r);
-        const int n = std::min(height - 1, y + r) - lo + 1;
-        for (int x = 0; x < width; ++x) {
-            out[static_cast<size_t>(y) * w + static_cast<size_t>(x)] =
-                reduce(&tmp[static_cast<size_t>(lo) * w + static_cast<size_t>(x)], n, w);
-        }
-    }
+    cv::Mat dst(height, width, CV_64F, out.data());
+    cv::dilate(src, dst, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * r + 1, 2 * r + 1)),
+               cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
     return out;
 }
 
-// Maximum over a (2r+1)^2 window.
-std::vector<double> maxFilter(const std::vector<double>& img, int width, int height, int r) {
-    return windowFilter(img, width, height, r, [](const double* v, int n, size_t stride) {
-        double m = -std::numeric_limits<double>::infinity();
-        for (int i = 0; i < n; ++i) {
-            m = std::max(m, v[static_cast<size_t>(i) * stride]);
-        }
-        return m;
-    });
-}
-
-// Mean over a (2r+1)^2 window.
+// Mean over the part of a (2r+1)^2 window inside the image. Not cv::blur with a replicated
+// border: that would weight the edge pixels several times within r of the border, where a
+// projector's edge meets the camera's and the mixed-pixel test compares against this mean.
 std::vector<double> boxFilter(const std::vector<double>& img, int width, int height, int r) {
-    return windowFilter(img, width, height, r, [](const double* v, int n, size_t stride) {
-        double sum = 0.0;
-        for (int i = 0; i < n; ++i) {
-            sum += v[static_cast<size_t>(i) * stride];
+    const cv::Mat src(height, width, CV_64F, const_cast<double*>(img.data()));
+    std::vector<double> out(img.size());
+    cv::Mat dst(height, width, CV_64F, out.data());
+    // Zero outside: the unnormalised sum is the sum of the window's pixels inside the image.
+    cv::boxFilter(src, dst, CV_64F, cv::Size(2 * r + 1, 2 * r + 1), cv::Point(-1, -1), false,
+                  cv::BORDER_CONSTANT);
+    auto inside = [r](int c, int extent) {
+        return std::min(extent - 1, c + r) - std::max(0, c - r) + 1;
+    };
+    for (int y = 0; y < height; ++y) {
+        const int ny = inside(y, height);
+        for (int x = 0; x < width; ++x) {
+            out[static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)] /=
+                static_cast<double>(ny * inside(x, width));
         }
-        return sum / n;
-    });
+    }
+    return out;
 }
 
 // Camera noise from per-pixel phase-fit residual variances. A plain median fails on 8-bit

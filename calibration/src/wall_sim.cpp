@@ -1,6 +1,10 @@
 #include "speculum/calibration/wall_sim.h"
 
+#include "speculum/common/check.h"
 #include "speculum/common/toml_reader.h"
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -240,42 +244,20 @@ double bilinear(const GreyImage& img, const glm::dvec2& p) {
 }
 
 void gaussianBlur(std::vector<double>& img, int w, int h, double sigma) {
-    // 4 sigma each side leaves < 1e-4 of the weight out.
+    SPECULUM_CHECK(w >= 1 && h >= 1 &&
+                   img.size() == static_cast<size_t>(w) * static_cast<size_t>(h))
+        << "gaussianBlur: " << img.size() << " pixels for a " << w << "x" << h << " image";
+    SPECULUM_CHECK(sigma > 0.0 && std::isfinite(sigma)) << "gaussianBlur: sigma " << sigma;
+    // 4 sigma each side leaves < 1e-4 of the weight out. Given explicitly: from sigma alone
+    // OpenCV would round 4 sigma to the nearest pixel instead of up.
     const int r = static_cast<int>(std::ceil(4.0 * sigma));
-    std::vector<double> k(static_cast<size_t>(2 * r + 1));
-    double sum = 0.0;
-    for (size_t j = 0; j < k.size(); ++j) {
-        const double i = static_cast<double>(j) - r;
-        k[j] = std::exp(-0.5 * i * i / (sigma * sigma));
-        sum += k[j];
-    }
-    for (double& v : k) {
-        v /= sum;
-    }
-    auto idx = [w](int x, int y) {
-        return static_cast<size_t>(y) * static_cast<size_t>(w) + static_cast<size_t>(x);
-    };
-    std::vector<double> tmp(img.size());
-    for (int y = 0; y < h; ++y) {
-        for (int x = 0; x < w; ++x) {
-            double s = 0.0;
-            for (size_t j = 0; j < k.size(); ++j) {
-                const int i = static_cast<int>(j) - r;
-                s += k[j] * img[idx(std::clamp(x + i, 0, w - 1), y)];
-            }
-            tmp[idx(x, y)] = s;
-        }
-    }
-    for (int y = 0; y < h; ++y) {
-        for (int x = 0; x < w; ++x) {
-            double s = 0.0;
-            for (size_t j = 0; j < k.size(); ++j) {
-                const int i = static_cast<int>(j) - r;
-                s += k[j] * tmp[idx(x, std::clamp(y + i, 0, h - 1))];
-            }
-            img[idx(x, y)] = s;
-        }
-    }
+    std::vector<double> out(img.size());
+    const cv::Mat src(h, w, CV_64F, img.data());
+    cv::Mat dst(h, w, CV_64F, out.data());
+    // For double images OpenCV computes the kernel and the sums in double; a replicated border
+    // is a tap clamped at the border.
+    cv::GaussianBlur(src, dst, cv::Size(2 * r + 1, 2 * r + 1), sigma, sigma, cv::BORDER_REPLICATE);
+    img.swap(out);
 }
 
 std::vector<std::string> RigEffects::enabled() const {
