@@ -1,7 +1,6 @@
 # videoio + imgcodecs: VideoCaptureSource (cameras, streams, image sequences); Debian's
 # libopencv-dev brings both (libopencv-videoio-dev, libopencv-imgcodecs-dev).
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio structured_light
-    phase_unwrapping)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio structured_light)
 
 file(GLOB SPECULUM_CALIBRATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 speculum_module(calibration
