@@ -1,6 +1,8 @@
 # videoio + imgcodecs: VideoCaptureSource (cameras, streams, image sequences); Debian's
-# libopencv-dev brings both (libopencv-videoio-dev, libopencv-imgcodecs-dev).
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio structured_light)
+# libopencv-dev brings both (libopencv-videoio-dev, libopencv-imgcodecs-dev). imgproc: the
+# simulator's defocus and the decoder's window filters. The library builds its patterns without
+# OpenCV's structured_light; the tests use that module as their reference.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 
 file(GLOB SPECULUM_CALIBRATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 speculum_module(calibration

@@ -4,9 +4,17 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 file(GLOB SPECULUM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*Test.cpp)
-add_library(speculum_testsupport STATIC ${CMAKE_CURRENT_SOURCE_DIR}/support/test_support.cpp)
+# OpenCV's structured_light module is the tests' reference for the pattern sequence and the
+# Gray-code decode; core for the homography DLT's SVD. Private: no test sees OpenCV types.
+find_package(OpenCV REQUIRED COMPONENTS core structured_light)
+
+file(GLOB SPECULUM_TEST_SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cpp)
+add_library(speculum_testsupport STATIC ${SPECULUM_TEST_SUPPORT_SOURCES})
 target_include_directories(speculum_testsupport PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
-target_link_libraries(speculum_testsupport PUBLIC speculum::common GTest::gtest)
+target_include_directories(speculum_testsupport SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(speculum_testsupport PUBLIC speculum::common speculum::calibration
+    GTest::gtest PRIVATE ${OpenCV_LIBS})
+speculum_warnings(speculum_testsupport)
 target_compile_definitions(speculum_testsupport PUBLIC
     SPECULUM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     SPECULUM_BINARY_DIR="${PROJECT_BINARY_DIR}"

@@ -1,9 +1,9 @@
 // The real-wall calibration path without hardware: six speculum-node processes (headless, a
 // 1/8-scale paper dome whose projectors each have a warp table) join an in-process
 // CalibrationSession exactly as they join a run. Every pattern a node is asked for comes back
-// bit-exact as calibration::generatePatterns makes it, unwarped; and calibrating from what the
-// nodes actually showed, seen through the simulator's camera, is as accurate as
-// calibrateSimulatedRig on the same rig.
+// bit-exact as OpenCV's GrayCodePattern sequence holds it (test::generatePatterns), unwarped;
+// and calibrating from what the nodes actually showed, seen through the simulator's camera, is
+// as accurate as calibrateSimulatedRig on the same rig.
 #include "speculum/calibration/calibrate.h"
 #include "speculum/calibration/dome_projection.h"
 #include "speculum/calibration/structured_light.h"
@@ -11,6 +11,7 @@
 #include "speculum/calibration/warp_lut.h"
 #include "speculum/common/wall.h"
 #include "speculum/master/calibration_session.h"
+#include "opencv_gray_code.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -104,7 +105,7 @@ TEST_F(ClusterCalibrateGLTest, NodesShowEveryPatternBitExactAndUnwarped) {
     ASSERT_EQ(wall.screenType, ScreenType::Dome);
     const calibration::PatternConfig config{wall.tileWidth, wall.tileHeight, 16, 4};
     auto layout = calibration::patternLayout(config);
-    auto frames = calibration::generatePatterns(config);
+    auto frames = test::generatePatterns(config);
     ASSERT_TRUE(layout && frames);
     std::cout << "6 nodes joined in " << sJoinSeconds << " s\n";
     auto t0 = std::chrono::steady_clock::now();

@@ -1,4 +1,4 @@
-#include "speculum/calibration/homography.h"
+#include "homography.h"
 
 #include <gtest/gtest.h>
 
@@ -7,7 +7,7 @@
 #include <random>
 
 using namespace speculum;
-using namespace speculum::calibration;
+using namespace speculum::test;
 
 namespace {
 

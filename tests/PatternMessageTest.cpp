@@ -1,9 +1,10 @@
 // PATTERN / PATTERN_DONE on the wire (round trips, every out-of-range field refused with its
 // name, on encode and on decode), and the description <-> sequence mapping the node uses to
-// build the same images calibration::generatePatterns makes.
+// build the same images OpenCV's GrayCodePattern sequence holds (test::generatePatterns).
 #include "speculum/calibration/calibrate.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/protocol/wire.h"
+#include "opencv_gray_code.h"
 #include "wire_bytes.h"
 
 #include <gtest/gtest.h>
@@ -184,7 +185,7 @@ TEST(PatternMessageTest, DescriptionsMapOneToOneOntoTheSequence) {
     const PatternConfig config{128, 96, 16, 4};
     auto layout = patternLayout(config);
     ASSERT_TRUE(layout);
-    auto frames = generatePatterns(config);
+    auto frames = test::generatePatterns(config);
     ASSERT_TRUE(frames);
     auto set = PatternSet::create(config);
     ASSERT_TRUE(set) << set.error().message;

@@ -1,5 +1,6 @@
 #include "speculum/calibration/structured_light.h"
 
+#include "opencv_gray_code.h"
 #include "structured_light_sim.h"
 
 #include <gtest/gtest.h>
@@ -10,6 +11,8 @@
 
 using namespace speculum;
 using namespace speculum::calibration;
+using speculum::test::decodeGrayCodeWithOpenCv;
+using speculum::test::generatePatterns;
 using speculum::test::SimCamera;
 using speculum::test::SimCameraParams;
 

@@ -2,7 +2,6 @@
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/structured_light/graycodepattern.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -425,21 +424,6 @@ Status validateCaptures(const PatternLayout& layout, const std::vector<GreyImage
     return {};
 }
 
-GreyImage fromMat(const cv::Mat& m) {
-    GreyImage img;
-    img.width = m.cols;
-    img.height = m.rows;
-    img.pixels.resize(static_cast<size_t>(m.cols) * static_cast<size_t>(m.rows));
-    for (int y = 0; y < m.rows; ++y) {
-        const auto* row = m.ptr<std::uint8_t>(y);
-        for (int x = 0; x < m.cols; ++x) {
-            img.pixels[static_cast<size_t>(y) * static_cast<size_t>(m.cols) +
-                       static_cast<size_t>(x)] = row[x];
-        }
-    }
-    return img;
-}
-
 // Step k of the phase-shift sinusoid along `axis` (0: x, 1: y). It depends on one coordinate
 // only, so each value is computed once per column (row) and copied.
 GreyImage phaseShiftImage(const PatternConfig& config, int axis, int k) {
@@ -460,13 +444,6 @@ GreyImage phaseShiftImage(const PatternConfig& config, int axis, int k) {
         }
     }
     return img;
-}
-
-cv::Ptr<cv::structured_light::GrayCodePattern> makeGrayCode(const PatternConfig& config) {
-    cv::structured_light::GrayCodePattern::Params params;
-    params.width = config.projectorWidth;
-    params.height = config.projectorHeight;
-    return cv::structured_light::GrayCodePattern::create(params);
 }
 
 } // namespace
@@ -508,38 +485,6 @@ Expected<PatternLayout> patternLayout(const PatternConfig& config) {
     layout.rowBits = bitsFor(config.projectorHeight);
     layout.phaseSteps = config.phaseSteps;
     return layout;
-}
-
-Expected<std::vector<GreyImage>> generatePatterns(const PatternConfig& config) {
-    auto layout = patternLayout(config);
-    if (!layout) {
-        return layout.error();
-    }
-    auto gray = makeGrayCode(config);
-    std::vector<cv::Mat> planes;
-    gray->generate(planes);
-    cv::Mat black;
-    cv::Mat white;
-    gray->getImagesForShadowMasks(black, white);
-    if (static_cast<int>(planes.size()) != 2 * (layout->columnBits + layout->rowBits)) {
-        std::ostringstream msg;
-        msg << "generatePatterns: OpenCV generated " << planes.size()
-            << " Gray-code planes, expected " << 2 * (layout->columnBits + layout->rowBits);
-        return makeError(msg.str());
-    }
-    std::vector<GreyImage> out;
-    out.reserve(static_cast<size_t>(layout->count()));
-    out.push_back(fromMat(white));
-    out.push_back(fromMat(black));
-    for (const auto& p : planes) {
-        out.push_back(fromMat(p));
-    }
-    for (int axis = 0; axis < 2; ++axis) {
-        for (int k = 0; k < config.phaseSteps; ++k) {
-            out.push_back(phaseShiftImage(config, axis, k));
-        }
-    }
-    return out;
 }
 
 Expected<GreyImage> generatePattern(const PatternConfig& config, int index) {
@@ -678,61 +623,6 @@ Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,
         }
     }
     return map;
-}
-
-Expected<OpenCvGrayCodeResult> decodeGrayCodeWithOpenCv(const PatternConfig& config,
-                                                        const std::vector<GreyImage>& captures,
-                                                        double minContrast, int whiteThreshold) {
-    auto layout = patternLayout(config);
-    if (!layout) {
-        return Error{"decodeGrayCodeWithOpenCv: " + layout.error().message};
-    }
-    if (Status s = validateCaptures(*layout, captures, "decodeGrayCodeWithOpenCv"); !s) {
-        return s.error();
-    }
-    int width = captures.front().width;
-    int height = captures.front().height;
-    auto toMat = [&](const GreyImage& img) {
-        cv::Mat m(height, width, CV_8U);
-        for (int y = 0; y < height; ++y) {
-            auto* row = m.ptr<std::uint8_t>(y);
-            for (int x = 0; x < width; ++x) {
-                row[x] = static_cast<std::uint8_t>(std::clamp(std::lround(img.at(x, y)), 0L, 255L));
-            }
-        }
-        return m;
-    };
-    std::vector<cv::Mat> planes;
-    for (int f = layout->grayColumn(0, false); f < layout->phaseColumn(0); ++f) {
-        planes.push_back(toMat(captures[static_cast<size_t>(f)]));
-    }
-    auto gray = makeGrayCode(config);
-    gray->setWhiteThreshold(static_cast<size_t>(whiteThreshold));
-    OpenCvGrayCodeResult out;
-    out.width = width;
-    out.height = height;
-    out.projector.assign(static_cast<size_t>(width) * static_cast<size_t>(height), glm::ivec2(-1));
-    out.decoded.assign(out.projector.size(), 0);
-    const GreyImage& white = captures[static_cast<size_t>(layout->white())];
-    const GreyImage& black = captures[static_cast<size_t>(layout->black())];
-    for (int y = 0; y < height; ++y) {
-        for (int x = 0; x < width; ++x) {
-            if (white.at(x, y) - black.at(x, y) < minContrast) {
-                continue;
-            }
-            ++out.triedPixels;
-            cv::Point p;
-            // getProjPixel returns true on error.
-            if (!gray->getProjPixel(planes, x, y, p)) {
-                size_t i =
-                    static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x);
-                out.projector[i] = glm::ivec2(p.x, p.y);
-                out.decoded[i] = 1;
-                ++out.decodedPixels;
-            }
-        }
-    }
-    return out;
 }
 
 } // namespace speculum::calibration

@@ -3,9 +3,9 @@
 // pattern through a known camera-to-projector homography, with defocus, black/white levels,
 // noise and 8-bit quantisation. Deliberately simple and deterministic (seeded per frame).
 
-#include "speculum/calibration/homography.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/calibration/wall_sim.h"
+#include "homography.h"
 
 #include <algorithm>
 #include <cmath>
@@ -38,8 +38,7 @@ public:
                 for (int sy = 0; sy < n; ++sy) {
                     for (int sx = 0; sx < n; ++sx) {
                         glm::dvec2 c(u + (sx + 0.5) / n, v + (sy + 0.5) / n);
-                        mSamples.push_back(
-                            calibration::applyHomography(mParams.cameraToProjector, c));
+                        mSamples.push_back(applyHomography(mParams.cameraToProjector, c));
                     }
                 }
             }
@@ -49,8 +48,7 @@ public:
     // Where camera pixel (u, v)'s centre lands on the projector (continuous, pixel i spans
     // [i, i + 1)): the ground truth a decoder should return.
     glm::dvec2 truth(int u, int v) const {
-        return calibration::applyHomography(mParams.cameraToProjector,
-                                            glm::dvec2(u + 0.5, v + 0.5));
+        return applyHomography(mParams.cameraToProjector, glm::dvec2(u + 0.5, v + 0.5));
     }
 
     calibration::GreyImage capture(const calibration::GreyImage& pattern, int frame) const {

@@ -50,7 +50,7 @@ Expected<int> patternIndexOf(const PatternLayout& layout, const PatternSpec& spe
 // "white", "gray column plane 3 inverse", "phase row step 2": for logs and errors.
 std::string describePattern(const PatternSpec& spec);
 
-// The sequence generatePatterns makes, as 8-bit values (what a projector shows): a node keeps
+// The pattern sequence as 8-bit values (what a projector shows): a node keeps
 // one per pattern configuration and serves any frame of it. Frames are generated on demand
 // (generatePattern), so a set holds no pixels: a 1024x768 node no longer keeps 41 MB of them.
 class PatternSet {
@@ -59,8 +59,8 @@ public:
     static Expected<PatternSet> create(const PatternConfig& config);
     const PatternConfig& config() const { return mConfig; }
     const PatternLayout& layout() const { return mLayout; }
-    // The frame of `spec` scaled by `level`: pixel = round(level * generatePatterns' value),
-    // row-major, top row first; level 1 gives generatePatterns' frame exactly. Errors: those
+    // The frame of `spec` scaled by `level`: pixel = round(level * generatePattern's value),
+    // row-major, top row first; level 1 gives generatePattern's frame exactly. Errors: those
     // of patternIndexOf, a level outside (0, 1] (naming PatternSet::image).
     Expected<std::vector<std::uint8_t>> image(const PatternSpec& spec, double level) const;
 
@@ -190,8 +190,8 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const WarpLut& table,
                         ProjectorReport& report);
 
-// The simulator as the display: generates each frame of generatePatterns' sequence when it is
-// shown (generatePattern), at the 80 % level the simulated rig calibrates with, and puts it
+// The simulator as the display: generates each frame of the pattern sequence when it is shown
+// (generatePattern), at the 80 % level the simulated rig calibrates with, and puts it
 // (black elsewhere) into `camera`, with the noise stream of frame k of projector id set to
 // id * 1000 + k.
 class SimulatedPatternDisplay : public PatternDisplay {

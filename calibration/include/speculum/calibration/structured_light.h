@@ -41,7 +41,7 @@ struct PatternConfig {
     int phaseSteps = 4;
 };
 
-// Index of each frame in the sequence generatePatterns returns (and the decoder expects).
+// Index of each frame in the pattern sequence (what generatePattern makes, the decoder expects).
 struct PatternLayout {
     int columnBits = 0; // ceil(log2(projectorWidth))
     int rowBits = 0;    // ceil(log2(projectorHeight))
@@ -65,13 +65,10 @@ struct PatternLayout {
 // fewer than 4 phase steps.
 Expected<PatternLayout> patternLayout(const PatternConfig& config);
 
-// The whole sequence in PatternLayout order, 8-bit values stored as float 0..255 (the Gray
-// planes come from OpenCV's GrayCodePattern, so its decoder can read the same captures).
-Expected<std::vector<GreyImage>> generatePatterns(const PatternConfig& config);
-
-// Frame `index` of that sequence alone, bit-exact what generatePatterns returns at `index`
-// (computed directly, without OpenCV): a projector shows one frame at a time, so nothing needs
-// the whole sequence in memory (52 frames of 1024x768 are 41 MB as bytes, 164 MB as float).
+// Frame `index` of the sequence in PatternLayout order, 8-bit values stored as float 0..255;
+// the Gray planes are OpenCV GrayCodePattern's bit for bit (the tests check it against OpenCV),
+// computed directly: a projector shows one frame at a time, so nothing needs the whole sequence
+// in memory (52 frames of 1024x768 are 41 MB as bytes, 164 MB as float).
 // Errors: those of patternLayout, an index outside 0..count-1 (naming generatePattern).
 Expected<GreyImage> generatePattern(const PatternConfig& config, int index);
 
@@ -143,22 +140,5 @@ struct CorrespondenceMap {
 Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,
                                                   const std::vector<GreyImage>& captures,
                                                   const DecodeOptions& options = {});
-
-// Cross-check with OpenCV's GrayCodePattern::getProjPixel (integer, all-or-nothing: a pixel
-// fails if any one bit differs by less than whiteThreshold DN from its inverse). Only pixels
-// with white - black >= minContrast are tried.
-struct OpenCvGrayCodeResult {
-    int width = 0;
-    int height = 0;
-    std::vector<glm::ivec2> projector; // projector pixel (column, row) where decoded
-    std::vector<std::uint8_t> decoded; // 1 where getProjPixel succeeded
-    int triedPixels = 0;
-    int decodedPixels = 0;
-};
-
-Expected<OpenCvGrayCodeResult> decodeGrayCodeWithOpenCv(const PatternConfig& config,
-                                                        const std::vector<GreyImage>& captures,
-                                                        double minContrast = 8.0,
-                                                        int whiteThreshold = 5);
 
 } // namespace speculum::calibration

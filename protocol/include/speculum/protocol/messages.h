@@ -208,7 +208,7 @@ struct ByeMsg {
 
 // Calibration: one structured-light frame, described rather than sent as pixels (a few bytes
 // for any projector size). The node builds the image itself, exactly as
-// speculum::calibration::generatePatterns does for a PatternConfig of its own tile size with
+// speculum::calibration::generatePattern does for a PatternConfig of its own tile size with
 // `period` and `steps`, scales it by `level`, and shows it full-screen as raw projector pixels:
 // no scene, no warp (the calibration measures the projector itself).
 enum class PatternKind : std::uint8_t {

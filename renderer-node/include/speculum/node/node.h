@@ -3,7 +3,7 @@
 // the scene (or find it in the local cache), then render frames in lockstep with the swap
 // barrier. Between frames the master may send calibration PATTERNs: the node shows each
 // full-screen as raw projector pixels (generated locally, exactly as
-// calibration::generatePatterns; neither the scene nor the warp runs) and answers PATTERN_DONE,
+// calibration::generatePattern; neither the scene nor the warp runs) and answers PATTERN_DONE,
 // with the pixels shown when asked; a pattern its projector cannot show gets an ERROR naming
 // the field and the session goes on. Single-threaded: the node's main thread owns the socket, the
 // GL context and the renderer; it blocks on the socket between frames.

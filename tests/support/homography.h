@@ -1,5 +1,7 @@
 #pragma once
-// Plane-to-plane homographies for projector/camera calibration. Matrices are glm column-major:
+// Plane-to-plane homographies: the structured-light tests' synthetic camera sees a projector
+// through one, and HomographyTest keeps the DLT honest (Hartley normalisation). Test code only:
+// the dome calibration fits a projector model, never a homography. Matrices are glm column-major:
 // h[col][row], so `h * glm::dvec3(p, 1.0)` maps a point; element (2,2) of the usual row-major
 // notation is h[2][2].
 
@@ -9,7 +11,7 @@
 
 #include <vector>
 
-namespace speculum::calibration {
+namespace speculum::test {
 
 struct HomographyOptions {
     // Hartley normalisation of both point sets before the DLT. Only a test or a demonstration
@@ -29,4 +31,4 @@ Expected<glm::dmat3> fitHomography(const std::vector<glm::dvec2>& src,
 // Maps p through h. Contract: p does not map to (or near) the line at infinity.
 glm::dvec2 applyHomography(const glm::dmat3& h, glm::dvec2 p);
 
-} // namespace speculum::calibration
+} // namespace speculum::test

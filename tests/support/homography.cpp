@@ -1,4 +1,4 @@
-#include "speculum/calibration/homography.h"
+#include "homography.h"
 
 #include <opencv2/core.hpp>
 
@@ -6,7 +6,7 @@
 #include <cmath>
 #include <sstream>
 
-namespace speculum::calibration {
+namespace speculum::test {
 
 namespace {
 
@@ -220,4 +220,4 @@ glm::dvec2 applyHomography(const glm::dmat3& h, glm::dvec2 p) {
     return glm::dvec2(q.x / q.z, q.y / q.z);
 }
 
-} // namespace speculum::calibration
+} // namespace speculum::test
