@@ -34,7 +34,8 @@ TEST(CalibrateTest, NoiseFreeMisalignedRigIsMeasuredToATenthOfAPixel) {
                                "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n");
     ASSERT_EQ(report.projectors.size(), 6u);
     for (const auto& p : report.projectors) {
-        // The issue's targets for a noise-free rig: RMS <= 0.1, max <= 0.5 projector px.
+        // A noise-free rig leaves only the decoder and the fit: RMS <= 0.1, max <= 0.5 projector
+        // px, a fraction of the 0.2-0.5 px published for real projector calibrations.
         EXPECT_LE(p.warpRmsPx, 0.1) << "projector " << p.id;
         EXPECT_LE(p.warpMaxPx, 0.5) << "projector " << p.id;
         // And the misalignment was real: the nominal warp is off by more than a pixel.
@@ -42,7 +43,8 @@ TEST(CalibrateTest, NoiseFreeMisalignedRigIsMeasuredToATenthOfAPixel) {
         EXPECT_GT(p.comparedPixels, 128 * 96 / 2);
         EXPECT_TRUE(std::filesystem::exists(p.table));
     }
-    // Where projectors overlap, their images agree to far better than the issue's 0.5 px.
+    // Where projectors overlap, their images agree to far better than the 0.5 px each may be
+    // off on its own.
     EXPECT_GT(report.overlapSamples, 1000);
     EXPECT_LE(report.misregistrationMaxPx, 0.5);
     EXPECT_GT(report.nominalMisregistrationRmsPx, 1.0);
@@ -70,10 +72,11 @@ TEST(CalibrateTest, NoisyDefocusedEightBitCaptureStaysBelowAQuarterPixel) {
                                "[effects.exposure]\ngain = 0.9\n");
     EXPECT_EQ(report.effects.size(), 6u);
     for (const auto& p : report.projectors) {
-        // Noise 3 DN + defocus sigma 2 px + 8-bit capture: the issue asks RMS <= 0.25 px.
+        // Noise 3 DN + defocus sigma 2 px + 8-bit capture: RMS <= 0.25 px, the low end of what
+        // published structured-light projector calibrations reach with real cameras.
         EXPECT_LE(p.warpRmsPx, 0.25) << "projector " << p.id;
         EXPECT_LT(p.warpRmsPx, 0.1 * p.nominalRmsPx) << "projector " << p.id;
     }
-    // Overlapping projectors' images stay within the issue's 0.5 px of each other.
+    // Overlapping projectors' images stay within 0.5 px of each other, as on the clean rig.
     EXPECT_LE(report.misregistrationMaxPx, 0.5);
 }

@@ -27,14 +27,15 @@ using namespace std::chrono_literals;
 
 namespace {
 
-// Noise-free geometric rig: pose error and lens distortion only, so the accuracy targets are
-// the noise-free ones. A 512^2 camera keeps a case well under 40 s on two cores.
+// Noise-free geometric rig: pose error and lens distortion only, so nothing but the decoder and
+// the fit limits the accuracy (the noise-free targets apply). A 512^2 camera keeps a case well
+// under 40 s on two cores.
 const char* kRig = "[rig]\nseed = 11\n[camera]\nwidth = 512\nheight = 512\nfov_deg = 150.0\n"
                    "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
                    "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n";
 constexpr int kScale = 8;
 // The nominal projector models are 1.1-2.3 px off this rig's truth; the calibrated tables must
-// be within the noise-free target.
+// be within the noise-free target, CalibrateTest's for the same kind of rig.
 constexpr double kMaxWarpRmsPx = 0.1;
 
 struct TestWall {

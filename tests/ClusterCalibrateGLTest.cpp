@@ -235,7 +235,8 @@ TEST_F(ClusterCalibrateGLTest, CalibrationFromWhatTheNodesShowedMatchesTheSimula
         const auto& ref = reference->projectors.at(static_cast<size_t>(m.id));
         std::cout << m.id << " | " << r.warpRmsPx << " / " << r.warpMaxPx << " | " << ref.warpRmsPx
                   << " / " << ref.warpMaxPx << " | " << r.nominalRmsPx << "\n";
-        // The noise-free targets, as CalibrateTest asserts for the simulator path.
+        // The noise-free targets CalibrateTest asserts for the simulator path: the nodes must
+        // show exactly what the simulator would.
         EXPECT_LE(r.warpRmsPx, 0.1) << "projector " << m.id;
         EXPECT_LE(r.warpMaxPx, 0.5) << "projector " << m.id;
         EXPECT_GT(r.nominalRmsPx, 1.0) << "projector " << m.id;

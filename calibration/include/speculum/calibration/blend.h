@@ -1,7 +1,7 @@
 #pragma once
 // Overlap blending between neighbouring tiles. For now it composes the master's stitched
-// preview; the colour/blend calibration issue turns the same weights into per-projector alpha
-// maps (MPCDI AlphaMap), so the weights are defined per tile pixel and sum to 1 across tiles.
+// preview; the weights are defined per tile pixel and sum to 1 across tiles so that the same
+// weights can become per-projector alpha maps (MPCDI AlphaMap) once colour is calibrated.
 
 #include "speculum/common/image.h"
 #include "speculum/common/wall.h"

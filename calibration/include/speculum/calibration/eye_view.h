@@ -83,7 +83,7 @@ ImageRGBF warpOnCpu(const WarpLut& table, const ImageRGBF& tile);
 // The dome job's view from the viewer's eye: the nodes' rendered tiles (sRGB 8-bit, as they
 // send them) through their nominal warps, thrown by the nominal projectors onto the dome and
 // seen by the viewer camera at wall.eye, with overlaps averaged (the ideal blend: alpha maps
-// that sum to one; measured blend maps come with the colour issue). What a perfectly installed
+// that sum to one; there are no measured blend maps yet). What a perfectly installed
 // wall would show. Errors (naming domeEyeView) where a tile is missing or of the wrong size.
 struct DomeEyeView {
     ImageRGBA8 image;

@@ -1,7 +1,7 @@
 #pragma once
 // Per-projector geometric warp (the paper's PA99 board): for every projector pixel, where in
 // the rendered tile its colour comes from, and how far to trust it. The node's warp pass
-// applies it on the GPU; calibration writes it. Colour/blend maps (a later issue) sit beside
+// applies it on the GPU; calibration writes it. Colour/blend maps, once measured, sit beside
 // it with the same per-pixel layout.
 //
 // File format: PFM colour ("PF", little-endian, negative scale), width x height of the

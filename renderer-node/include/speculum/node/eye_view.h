@@ -8,8 +8,8 @@
 // and samples them along each camera pixel's line of sight to its dome point.
 //
 // Figures are |view - reference| in DN of the 8-bit sRGB-encoded images, over every channel of
-// the camera pixels lit by exactly one projector: overlaps are not blended yet (a later issue),
-// so doubly lit pixels are brighter by design; they are counted and excluded.
+// the camera pixels lit by exactly one projector: overlaps are not blended (no blend maps exist
+// yet), so doubly lit pixels are brighter by design; they are counted and excluded.
 //
 // Creates its own headless GL context on the calling thread (like renderOffline); call it
 // from a thread with no other current context.

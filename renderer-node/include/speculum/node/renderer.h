@@ -1,7 +1,7 @@
 #pragma once
 // Draws one view of a scene into an offscreen framebuffer: sky (procedural or HDR probe),
-// depth-tested opaque objects with Lambert shading + sky ambient + sun, mirrors reflecting the
-// sky (the dynamic environment map replaces that in the region-method issue).
+// depth-tested opaque objects with Lambert shading + sky ambient + sun, mirrors reflecting their
+// dynamic cube environment map, generated only in the region the tile samples (env_map.h).
 // Needs a current GL context (GlContext) on the calling thread.
 
 #include "speculum/calibration/warp_lut.h"
