@@ -527,33 +527,28 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     return report;
 }
 
-Expected<CalibrationReport>
-reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall, const SimRig& rig,
-                           const SimMapping& mapping,
-                           const std::vector<ProjectorMeasurement>& measured,
-                           const CalibrateOptions& options) {
-    auto say = [&](const std::string& s) {
-        if (options.progress) {
-            options.progress(s);
-        }
-    };
+namespace {
+
+void sayProgress(const CalibrateOptions& options, const std::string& s) {
+    if (options.progress) {
+        options.progress(s);
+    }
+}
+
+// Per projector, what the report compares: the measured and the nominal table, both in the
+// nominal frustum the node renders with.
+struct ReportTables {
+    std::vector<WarpLut> calibrated;
+    std::vector<WarpLut> nominal;
+    std::vector<Frustum> nominalFrusta;
+};
+
+// One ProjectorReport per measurement, against the rig's truth; fills `tables`.
+Status reportProjectors(const WallConfig& wall, const SimRig& rig,
+                        const std::vector<ProjectorMeasurement>& measured,
+                        const CalibrateOptions& options, CalibrationReport& report,
+                        ReportTables& tables) {
     const int n = wall.nodeCount();
-    if (static_cast<int>(rig.trueProjectors.size()) != n || mapping.projectorCount != n) {
-        return makeError("reportSimulatedCalibration: a rig of " +
-                         std::to_string(rig.trueProjectors.size()) + " projectors for a wall of " +
-                         std::to_string(n));
-    }
-    CalibrationReport report;
-    report.effects = rig.effects.enabled();
-    std::vector<WarpLut> calibratedTables(static_cast<size_t>(n)),
-        nominalTables(static_cast<size_t>(n));
-    std::vector<Frustum> nominalFrusta(static_cast<size_t>(n));
-    GreyImage black{wall.tileWidth, wall.tileHeight,
-                    std::vector<float>(static_cast<size_t>(wall.tileWidth) * wall.tileHeight)};
-    auto wallFile = writeCalibratedWall(wall, sourceWall, measured, options.outDir);
-    if (!wallFile) {
-        return makeError("reportSimulatedCalibration: " + wallFile.error().message);
-    }
     for (const ProjectorMeasurement& m : measured) {
         if (m.id < 0 || m.id >= n) {
             return makeError("reportSimulatedCalibration: measurement of projector " +
@@ -572,20 +567,28 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
         if (!nominal) {
             return makeError("reportSimulatedCalibration: " + nominal.error().message);
         }
-        calibratedTables[id] = m.table;
-        nominalTables[id] = nominal->warp;
-        nominalFrusta[id] = m.nominalFrustum;
+        tables.calibrated[id] = m.table;
+        tables.nominal[id] = nominal->warp;
+        tables.nominalFrusta[id] = m.nominalFrustum;
         r.table = options.outDir / ("node" + std::to_string(m.id) + ".pfm");
-        say("projector " + std::to_string(m.id) + ": warp error " + std::to_string(r.warpRmsPx) +
-            " px RMS (nominal " + std::to_string(r.nominalRmsPx) + ")");
+        sayProgress(options, "projector " + std::to_string(m.id) + ": warp error " +
+                                 std::to_string(r.warpRmsPx) + " px RMS (nominal " +
+                                 std::to_string(r.nominalRmsPx) + ")");
         report.projectors.push_back(r);
     }
-    // Misregistration: at a dome point lit by projectors a and b, each shows the image content
-    // its table fetches for the pixel that truly lights the point; the angle between those two
-    // lines of sight, in units of a projector pixel's angle, is how far apart the two images
-    // are there.
+    return {};
+}
+
+// Misregistration: at a dome point lit by projectors a and b, each shows the image content its
+// table fetches for the pixel that truly lights the point; the angle between those two lines of
+// sight, in units of a projector pixel's angle, is how far apart the two images are there.
+void measureMisregistration(const SimRig& rig, const SimMapping& mapping,
+                            const ReportTables& tables, CalibrationReport& report) {
     const double pixelAngle =
         1.0 / rig.nominalProjectors.front().intrinsics().fx; // radians per px at the centre
+    auto angle = [](const glm::dvec3& u, const glm::dvec3& v) {
+        return std::atan2(glm::length(glm::cross(u, v)), glm::dot(u, v));
+    };
     double sum = 0.0, sumNominal = 0.0;
     for (size_t c = 0; c + 1 < mapping.tapStart.size(); ++c) {
         const std::uint32_t begin = mapping.tapStart[c], end = mapping.tapStart[c + 1];
@@ -596,20 +599,16 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
                 const auto ia = static_cast<size_t>(ta.projector);
                 const auto ib = static_cast<size_t>(tb.projector);
                 glm::dvec2 uva, uvb, nua, nub;
-                if (!sampleTable(calibratedTables[ia], ta.pixel, uva) ||
-                    !sampleTable(calibratedTables[ib], tb.pixel, uvb) ||
-                    !sampleTable(nominalTables[ia], ta.pixel, nua) ||
-                    !sampleTable(nominalTables[ib], tb.pixel, nub)) {
+                if (!sampleTable(tables.calibrated[ia], ta.pixel, uva) ||
+                    !sampleTable(tables.calibrated[ib], tb.pixel, uvb) ||
+                    !sampleTable(tables.nominal[ia], ta.pixel, nua) ||
+                    !sampleTable(tables.nominal[ib], tb.pixel, nub)) {
                     continue;
                 }
-                auto angle = [](const glm::dvec3& u, const glm::dvec3& v) {
-                    return std::atan2(glm::length(glm::cross(u, v)), glm::dot(u, v));
-                };
-                double e = angle(sightOf(nominalFrusta[ia], uva), sightOf(nominalFrusta[ib], uvb)) /
-                           pixelAngle;
-                double en =
-                    angle(sightOf(nominalFrusta[ia], nua), sightOf(nominalFrusta[ib], nub)) /
-                    pixelAngle;
+                const Frustum& fa = tables.nominalFrusta[ia];
+                const Frustum& fb = tables.nominalFrusta[ib];
+                double e = angle(sightOf(fa, uva), sightOf(fb, uvb)) / pixelAngle;
+                double en = angle(sightOf(fa, nua), sightOf(fb, nub)) / pixelAngle;
                 sum += e * e;
                 sumNominal += en * en;
                 report.misregistrationMaxPx = std::max(report.misregistrationMaxPx, e);
@@ -624,68 +623,116 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
         report.nominalMisregistrationRmsPx =
             std::sqrt(sumNominal / static_cast<double>(report.overlapSamples));
     }
-    if (options.writeViews) {
-        say("rendering the eye's view of a test grid through nominal and calibrated warps");
-        const glm::dvec3 eye = wall.eye;
-        auto projectorImages = [&](const std::vector<WarpLut>& tables) {
-            std::vector<GreyImage> images(static_cast<size_t>(n), black);
-            for (int id = 0; id < n; ++id) {
-                const WarpLut& t = tables[static_cast<size_t>(id)];
-                GreyImage& img = images[static_cast<size_t>(id)];
-                for (int y = 0; y < t.height; ++y) {
-                    for (int x = 0; x < t.width; ++x) {
-                        const float* e = t.at(x, y);
-                        if (e[2] > 0.0f) {
-                            img.pixels[static_cast<size_t>(y) * t.width + x] =
-                                e[2] * gridContent(sightOf(nominalFrusta[static_cast<size_t>(id)],
-                                                           glm::dvec2(e[0], e[1])));
-                        }
-                    }
+}
+
+// What each projector shows of the test grid through `tables` (black where a table has no
+// confident entry).
+std::vector<GreyImage> gridProjectorImages(const WallConfig& wall,
+                                           const std::vector<WarpLut>& tables,
+                                           const std::vector<Frustum>& frusta) {
+    const GreyImage black{
+        wall.tileWidth, wall.tileHeight,
+        std::vector<float>(static_cast<size_t>(wall.tileWidth) * wall.tileHeight)};
+    std::vector<GreyImage> images(tables.size(), black);
+    for (size_t id = 0; id < tables.size(); ++id) {
+        const WarpLut& t = tables[id];
+        GreyImage& img = images[id];
+        for (int y = 0; y < t.height; ++y) {
+            for (int x = 0; x < t.width; ++x) {
+                const float* e = t.at(x, y);
+                if (e[2] > 0.0f) {
+                    img.pixels[static_cast<size_t>(y) * t.width + x] =
+                        e[2] * gridContent(sightOf(frusta[id], glm::dvec2(e[0], e[1])));
                 }
             }
-            return images;
-        };
-        GreyImage nominalView = renderCameraView(rig, mapping, projectorImages(nominalTables));
-        GreyImage calibratedView =
-            renderCameraView(rig, mapping, projectorImages(calibratedTables));
-        GreyImage reference = nominalView, errNominal = nominalView, errCalibrated = nominalView;
-        double sumN = 0.0, sumC = 0.0;
-        for (size_t c = 0; c < reference.pixels.size(); ++c) {
-            const glm::dvec3& p = mapping.domePoints[c];
-            const bool single = c + 1 < mapping.tapStart.size() &&
-                                mapping.tapStart[c + 1] - mapping.tapStart[c] == 1;
-            reference.pixels[c] = std::isfinite(p.x) ? gridContent(glm::normalize(p - eye)) : 0.0f;
-            errNominal.pixels[c] = errCalibrated.pixels[c] = 0.0f;
-            if (!single) {
-                continue; // overlaps add up until blend maps exist: compared where one lights
-            }
-            float en = std::abs(nominalView.pixels[c] - reference.pixels[c]);
-            float ecal = std::abs(calibratedView.pixels[c] - reference.pixels[c]);
-            errNominal.pixels[c] = en;
-            errCalibrated.pixels[c] = ecal;
-            sumN += en;
-            sumC += ecal;
-            ++report.viewPixels;
         }
-        if (report.viewPixels > 0) {
-            report.viewErrorNominalDn = sumN / static_cast<double>(report.viewPixels);
-            report.viewErrorCalibratedDn = sumC / static_cast<double>(report.viewPixels);
+    }
+    return images;
+}
+
+// The eye's view of the test grid through the nominal and the calibrated tables against the
+// grid seen straight from the eye: mean errors into `report`, images into options.outDir.
+Status writeEyeViews(const WallConfig& wall, const SimRig& rig, const SimMapping& mapping,
+                     const ReportTables& tables, const CalibrateOptions& options,
+                     CalibrationReport& report) {
+    sayProgress(options,
+                "rendering the eye's view of a test grid through nominal and calibrated warps");
+    const glm::dvec3 eye = wall.eye;
+    GreyImage nominalView = renderCameraView(
+        rig, mapping, gridProjectorImages(wall, tables.nominal, tables.nominalFrusta));
+    GreyImage calibratedView = renderCameraView(
+        rig, mapping, gridProjectorImages(wall, tables.calibrated, tables.nominalFrusta));
+    GreyImage reference = nominalView, errNominal = nominalView, errCalibrated = nominalView;
+    double sumN = 0.0, sumC = 0.0;
+    for (size_t c = 0; c < reference.pixels.size(); ++c) {
+        const glm::dvec3& p = mapping.domePoints[c];
+        const bool single =
+            c + 1 < mapping.tapStart.size() && mapping.tapStart[c + 1] - mapping.tapStart[c] == 1;
+        reference.pixels[c] = std::isfinite(p.x) ? gridContent(glm::normalize(p - eye)) : 0.0f;
+        errNominal.pixels[c] = errCalibrated.pixels[c] = 0.0f;
+        if (!single) {
+            continue; // overlaps add up until blend maps exist: compared where one lights
         }
-        const std::pair<const char*, const GreyImage*> images[] = {
-            {"view-reference.png", &reference},
-            {"view-nominal.png", &nominalView},
-            {"view-calibrated.png", &calibratedView}};
-        for (const auto& [name, img] : images) {
-            if (auto st = writeImage(toImage(*img, 1.0), options.outDir / name); !st) {
-                return st.error();
-            }
+        float en = std::abs(nominalView.pixels[c] - reference.pixels[c]);
+        float ecal = std::abs(calibratedView.pixels[c] - reference.pixels[c]);
+        errNominal.pixels[c] = en;
+        errCalibrated.pixels[c] = ecal;
+        sumN += en;
+        sumC += ecal;
+        ++report.viewPixels;
+    }
+    if (report.viewPixels > 0) {
+        report.viewErrorNominalDn = sumN / static_cast<double>(report.viewPixels);
+        report.viewErrorCalibratedDn = sumC / static_cast<double>(report.viewPixels);
+    }
+    const std::pair<const char*, const GreyImage*> images[] = {
+        {"view-reference.png", &reference},
+        {"view-nominal.png", &nominalView},
+        {"view-calibrated.png", &calibratedView}};
+    for (const auto& [name, img] : images) {
+        if (auto st = writeImage(toImage(*img, 1.0), options.outDir / name); !st) {
+            return st.error();
         }
-        // Errors amplified x4 so a one-pixel misalignment of a grid line is visible.
-        for (const auto& [name, img] : {std::pair{"error-nominal.png", &errNominal},
-                                        std::pair{"error-calibrated.png", &errCalibrated}}) {
-            if (auto st = writeImage(toImage(*img, 4.0), options.outDir / name); !st) {
-                return st.error();
-            }
+    }
+    // Errors amplified x4 so a one-pixel misalignment of a grid line is visible.
+    for (const auto& [name, img] : {std::pair{"error-nominal.png", &errNominal},
+                                    std::pair{"error-calibrated.png", &errCalibrated}}) {
+        if (auto st = writeImage(toImage(*img, 4.0), options.outDir / name); !st) {
+            return st.error();
+        }
+    }
+    return {};
+}
+
+} // namespace
+
+Expected<CalibrationReport>
+reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall, const SimRig& rig,
+                           const SimMapping& mapping,
+                           const std::vector<ProjectorMeasurement>& measured,
+                           const CalibrateOptions& options) {
+    const int n = wall.nodeCount();
+    if (static_cast<int>(rig.trueProjectors.size()) != n || mapping.projectorCount != n) {
+        return makeError("reportSimulatedCalibration: a rig of " +
+                         std::to_string(rig.trueProjectors.size()) + " projectors for a wall of " +
+                         std::to_string(n));
+    }
+    CalibrationReport report;
+    report.effects = rig.effects.enabled();
+    ReportTables tables{std::vector<WarpLut>(static_cast<size_t>(n)),
+                        std::vector<WarpLut>(static_cast<size_t>(n)),
+                        std::vector<Frustum>(static_cast<size_t>(n))};
+    auto wallFile = writeCalibratedWall(wall, sourceWall, measured, options.outDir);
+    if (!wallFile) {
+        return makeError("reportSimulatedCalibration: " + wallFile.error().message);
+    }
+    if (Status st = reportProjectors(wall, rig, measured, options, report, tables); !st) {
+        return st.error();
+    }
+    measureMisregistration(rig, mapping, tables, report);
+    if (options.writeViews) {
+        if (Status st = writeEyeViews(wall, rig, mapping, tables, options, report); !st) {
+            return st.error();
         }
     }
     // The wall config naming the tables (next to them), ready for speculum-master / -node.

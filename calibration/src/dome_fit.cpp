@@ -217,8 +217,12 @@ double reprojectionRmsPx(const ProjectorModel& model,
     return weights > 0.0 ? std::sqrt(sum / weights) : std::numeric_limits<double>::quiet_NaN();
 }
 
-Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>& correspondences,
-                                           const ProjectorModel& initial, const DomeModel& dome) {
+namespace {
+
+// The correspondences with positive weight, each checked against the image and the sphere.
+Expected<std::vector<DomeCorrespondence>>
+usableCorrespondences(const std::vector<DomeCorrespondence>& correspondences,
+                      const ProjectorModel& initial, const DomeModel& dome) {
     const Intrinsics& in0 = initial.intrinsics();
     std::vector<DomeCorrespondence> used;
     for (size_t i = 0; i < correspondences.size(); ++i) {
@@ -251,106 +255,164 @@ Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>
                          " correspondences with positive weight, need at least " +
                          std::to_string(kMinCorrespondences));
     }
+    return used;
+}
 
+using Jacobian = std::vector<std::array<double, kParams>>;
+
+// Central differences of the residuals at q, one row per residual.
+Status residualJacobian(const Parameterisation& par, const Params& q,
+                        const std::vector<DomeCorrespondence>& used, Jacobian& jac) {
+    std::vector<double> rPlus;
+    std::vector<double> rMinus;
+    for (int k = 0; k < kParams; ++k) {
+        Params qp = q;
+        Params qm = q;
+        qp[k] += kJacobianStep;
+        qm[k] -= kJacobianStep;
+        if (!residuals(par, qp, used, rPlus) || !residuals(par, qm, used, rMinus)) {
+            return makeError("fitProjectorModel: a dome point crosses behind the projector "
+                             "during the fit (initial model too far off?)");
+        }
+        for (size_t i = 0; i < jac.size(); ++i) {
+            jac[i][k] = (rPlus[i] - rMinus[i]) / (2.0 * kJacobianStep);
+        }
+    }
+    return {};
+}
+
+// Gauss-Newton normal equations J^T J and J^T r.
+void normalEquations(const Jacobian& jac, const std::vector<double>& r, Matrix& jtj, Params& jtr) {
+    jtj = Matrix{};
+    jtr = Params{};
+    for (size_t i = 0; i < jac.size(); ++i) {
+        for (int a = 0; a < kParams; ++a) {
+            jtr[a] += jac[i][a] * r[i];
+            for (int b = 0; b < kParams; ++b) {
+                jtj[a][b] += jac[i][a] * jac[i][b];
+            }
+        }
+    }
+}
+
+// Where Levenberg-Marquardt stands: the parameters, their residuals and cost, the damping.
+struct LmState {
+    Params q;
+    std::vector<double> r;
+    double cost = 0.0;
+    double lambda = 1e-3;
+};
+
+// Damps the normal equations until a step lowers the cost and takes it; each trial counts
+// towards the iteration cap (`iteration` is advanced per rejected trial). Returns whether the
+// fit has converged: the accepted step or decrease was tiny, or not even a vanishing step lowers
+// the cost. False with `iteration` at the cap when no step was found.
+Expected<bool> dampedStep(const Parameterisation& par, const std::vector<DomeCorrespondence>& used,
+                          double totalWeight, const Matrix& jtj, const Params& jtr, LmState& s,
+                          int& iteration) {
+    for (; iteration < kMaxIterations; ++iteration) {
+        Matrix damped = jtj;
+        for (int a = 0; a < kParams; ++a) {
+            damped[a][a] += s.lambda * jtj[a][a];
+        }
+        Params rhs;
+        for (int a = 0; a < kParams; ++a) {
+            rhs[a] = -jtr[a];
+        }
+        auto step = solve(damped, rhs);
+        if (!step) {
+            return makeError("fitProjectorModel: normal equations are singular (the "
+                             "correspondences do not constrain the model)");
+        }
+        Params next = s.q;
+        for (int a = 0; a < kParams; ++a) {
+            next[a] += (*step)[a];
+        }
+        // The parameters are of order one (focal lengths are), so the relative test is well
+        // defined even where the rotation vector is still zero.
+        const bool tinyStep = norm(*step) < kRelativeStep * norm(s.q);
+        std::vector<double> rNext;
+        const bool projects = residuals(par, next, used, rNext);
+        const double nextCost = projects ? sumSquares(rNext) : HUGE_VAL;
+        if (nextCost < s.cost) {
+            // rms^2 = cost / W, so d rms = d cost / (2 rms W) = d cost / (2 sqrt(cost W)).
+            const bool tinyDecrease =
+                s.cost - nextCost < kRelativeDecrease * s.cost ||
+                (s.cost - nextCost) / (2.0 * std::sqrt(s.cost * totalWeight)) < kRmsDecreasePx;
+            s.q = next;
+            s.r = std::move(rNext);
+            s.cost = nextCost;
+            s.lambda = std::max(s.lambda * 0.1, 1e-12);
+            return tinyStep || tinyDecrease || s.cost == 0.0;
+        }
+        if (tinyStep) {
+            // Even a vanishing step cannot lower the cost: the minimum, to rounding.
+            return true;
+        }
+        s.lambda *= 10.0;
+    }
+    return false;
+}
+
+// Levenberg-Marquardt from the initial parameters to convergence (see kRelativeStep,
+// kRelativeDecrease, kRmsDecreasePx), or an error after kMaxIterations trials.
+Expected<Params> minimiseReprojection(const Parameterisation& par, const ProjectorModel& initial,
+                                      const std::vector<DomeCorrespondence>& used) {
     double totalWeight = 0.0;
     for (const DomeCorrespondence& c : used) {
         totalWeight += c.weight;
     }
-    const Parameterisation par{initial.pose().rotation, dome.radius, 0.5 * (in0.fx + in0.fy), in0,
-                               initial.distortion()};
-    Params q = par.initial(initial);
-    std::vector<double> r;
-    if (!residuals(par, q, used, r)) {
+    LmState s;
+    s.q = par.initial(initial);
+    if (!residuals(par, s.q, used, s.r)) {
         return makeError("fitProjectorModel: a dome point is behind the initial projector");
     }
-    double cost = sumSquares(r);
+    s.cost = sumSquares(s.r);
 
-    const size_t m = r.size();
-    std::vector<std::array<double, kParams>> jac(m);
-    std::vector<double> rPlus;
-    std::vector<double> rMinus;
-    double lambda = 1e-3;
-    bool converged = cost == 0.0;
+    Jacobian jac(s.r.size());
+    Matrix jtj{};
+    Params jtr{};
+    bool converged = s.cost == 0.0;
     for (int iteration = 0; iteration < kMaxIterations && !converged; ++iteration) {
-        for (int k = 0; k < kParams; ++k) {
-            Params qp = q;
-            Params qm = q;
-            qp[k] += kJacobianStep;
-            qm[k] -= kJacobianStep;
-            if (!residuals(par, qp, used, rPlus) || !residuals(par, qm, used, rMinus)) {
-                return makeError("fitProjectorModel: a dome point crosses behind the projector "
-                                 "during the fit (initial model too far off?)");
-            }
-            for (size_t i = 0; i < m; ++i) {
-                jac[i][k] = (rPlus[i] - rMinus[i]) / (2.0 * kJacobianStep);
-            }
+        if (Status st = residualJacobian(par, s.q, used, jac); !st) {
+            return st.error();
         }
-        Matrix jtj{};
-        Params jtr{};
-        for (size_t i = 0; i < m; ++i) {
-            for (int a = 0; a < kParams; ++a) {
-                jtr[a] += jac[i][a] * r[i];
-                for (int b = 0; b < kParams; ++b) {
-                    jtj[a][b] += jac[i][a] * jac[i][b];
-                }
-            }
+        normalEquations(jac, s.r, jtj, jtr);
+        auto stepped = dampedStep(par, used, totalWeight, jtj, jtr, s, iteration);
+        if (!stepped) {
+            return stepped.error();
         }
-        // Damped until a step lowers the cost; each trial counts towards the cap.
-        for (; iteration < kMaxIterations; ++iteration) {
-            Matrix damped = jtj;
-            for (int a = 0; a < kParams; ++a) {
-                damped[a][a] += lambda * jtj[a][a];
-            }
-            Params rhs;
-            for (int a = 0; a < kParams; ++a) {
-                rhs[a] = -jtr[a];
-            }
-            auto step = solve(damped, rhs);
-            if (!step) {
-                return makeError("fitProjectorModel: normal equations are singular (the "
-                                 "correspondences do not constrain the model)");
-            }
-            Params next = q;
-            for (int a = 0; a < kParams; ++a) {
-                next[a] += (*step)[a];
-            }
-            // The parameters are of order one (focal lengths are), so the relative test is
-            // well defined even where the rotation vector is still zero.
-            const bool tinyStep = norm(*step) < kRelativeStep * norm(q);
-            std::vector<double> rNext;
-            const bool projects = residuals(par, next, used, rNext);
-            const double nextCost = projects ? sumSquares(rNext) : HUGE_VAL;
-            if (nextCost < cost) {
-                // rms^2 = cost / W, so d rms = d cost / (2 rms W) = d cost / (2 sqrt(cost W)).
-                const bool tinyDecrease =
-                    cost - nextCost < kRelativeDecrease * cost ||
-                    (cost - nextCost) / (2.0 * std::sqrt(cost * totalWeight)) < kRmsDecreasePx;
-                q = next;
-                r = std::move(rNext);
-                cost = nextCost;
-                lambda = std::max(lambda * 0.1, 1e-12);
-                converged = tinyStep || tinyDecrease || cost == 0.0;
-                break;
-            }
-            if (tinyStep) {
-                // Even a vanishing step cannot lower the cost: the minimum, to rounding.
-                converged = true;
-                break;
-            }
-            lambda *= 10.0;
-        }
+        converged = stepped.value();
     }
     if (!converged) {
         return makeError("fitProjectorModel: no convergence in " + std::to_string(kMaxIterations) +
-                         " iterations (rms " + str(std::sqrt(cost / totalWeight)) +
+                         " iterations (rms " + str(std::sqrt(s.cost / totalWeight)) +
                          " px weighted)");
     }
-    const Intrinsics in = par.intrinsics(q);
+    return s.q;
+}
+
+} // namespace
+
+Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>& correspondences,
+                                           const ProjectorModel& initial, const DomeModel& dome) {
+    auto used = usableCorrespondences(correspondences, initial, dome);
+    if (!used) {
+        return used.error();
+    }
+    const Intrinsics& in0 = initial.intrinsics();
+    const Parameterisation par{initial.pose().rotation, dome.radius, 0.5 * (in0.fx + in0.fy), in0,
+                               initial.distortion()};
+    auto q = minimiseReprojection(par, initial, used.value());
+    if (!q) {
+        return q.error();
+    }
+    const Intrinsics in = par.intrinsics(q.value());
     if (!(in.fx > 0.0) || !(in.fy > 0.0)) {
         return makeError("fitProjectorModel: fitted focal length not positive");
     }
-    ProjectorModel fitted(in, par.distortion(q), par.pose(q));
-    for (const DomeCorrespondence& c : used) {
+    ProjectorModel fitted(in, par.distortion(q.value()), par.pose(q.value()));
+    for (const DomeCorrespondence& c : used.value()) {
         if (!fitted.project(c.domePoint)) {
             return makeError("fitProjectorModel: fitted distortion (k1 " +
                              str(fitted.distortion().k1) + ", k2 " + str(fitted.distortion().k2) +
@@ -359,6 +421,170 @@ Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>
     }
     return fitted;
 }
+
+namespace {
+
+// The fit's residual (measured dome point minus the model's), weighted-averaged over
+// kCell x kCell projector pixels.
+struct ResidualCells {
+    int cellsX = 0;
+    int cellsY = 0;
+    std::vector<glm::dvec3> offset;
+    // Distance (in cells, Chebyshev) to the nearest cell with data; -1 = not reached (yet).
+    std::vector<int> distance;
+
+    size_t index(int x, int y) const { return static_cast<size_t>(y) * cellsX + x; }
+
+    // Bilinear between cell centres, clamped at the outer half cells.
+    glm::dvec3 offsetAt(int px, int py) const {
+        const double fx = std::clamp((px + 0.5) / kCell - 0.5, 0.0, double(cellsX - 1));
+        const double fy = std::clamp((py + 0.5) / kCell - 0.5, 0.0, double(cellsY - 1));
+        const int x0 = std::min(int(fx), cellsX - 1);
+        const int y0 = std::min(int(fy), cellsY - 1);
+        const int x1 = std::min(x0 + 1, cellsX - 1);
+        const int y1 = std::min(y0 + 1, cellsY - 1);
+        const double tx = fx - x0;
+        const double ty = fy - y0;
+        auto cell = [&](int x, int y) { return offset[index(x, y)]; };
+        return (1.0 - ty) * ((1.0 - tx) * cell(x0, y0) + tx * cell(x1, y0)) +
+               ty * ((1.0 - tx) * cell(x0, y1) + tx * cell(x1, y1));
+    }
+
+    // Whether the cell of projector pixel (px, py) has data or a neighbour with data.
+    bool supported(int px, int py) const {
+        const int d =
+            distance[index(std::min(px / kCell, cellsX - 1), std::min(py / kCell, cellsY - 1))];
+        return d >= 0 && d <= 1;
+    }
+};
+
+ResidualCells averageResiduals(const ProjectorModel& model, const DomeModel& dome, int w, int h,
+                               const std::vector<DomeCorrespondence>& correspondences) {
+    ResidualCells cells;
+    cells.cellsX = (w + kCell - 1) / kCell;
+    cells.cellsY = (h + kCell - 1) / kCell;
+    const size_t cellCount = static_cast<size_t>(cells.cellsX) * cells.cellsY;
+    cells.offset.assign(cellCount, glm::dvec3(0.0));
+    cells.distance.assign(cellCount, -1);
+    std::vector<double> weight(cellCount, 0.0);
+    for (const DomeCorrespondence& c : correspondences) {
+        if (!(c.weight > 0.0)) {
+            continue;
+        }
+        // The whole sphere, not just the screen: a correspondence right at the rim still gets
+        // a residual even if the model puts it a hair below.
+        auto p = model.spherePoint(dome, c.projectorPixel);
+        if (!p) {
+            continue; // the model cannot say where this pixel lands: no residual to learn
+        }
+        // contains() held (fitProjectorModel checked), so the cell is in range after clamping
+        // the -0.5 border into the first cell.
+        const int cx =
+            std::clamp(int(std::floor((c.projectorPixel.x + 0.5) / kCell)), 0, cells.cellsX - 1);
+        const int cy =
+            std::clamp(int(std::floor((c.projectorPixel.y + 0.5) / kCell)), 0, cells.cellsY - 1);
+        const size_t k = cells.index(cx, cy);
+        cells.offset[k] += c.weight * (c.domePoint - *p);
+        weight[k] += c.weight;
+    }
+    for (size_t k = 0; k < cellCount; ++k) {
+        if (weight[k] > 0.0) {
+            cells.offset[k] /= weight[k];
+            cells.distance[k] = 0;
+        }
+    }
+    return cells;
+}
+
+// Fills the cells without data outwards ring by ring with the mean of the already-filled
+// neighbours, so the bilinear upsampling has a value everywhere and the confidence test a
+// distance. Without any data the offsets stay zero.
+void fillEmptyCells(ResidualCells& cells) {
+    for (int ring = 1;; ++ring) {
+        std::vector<size_t> filled;
+        std::vector<glm::dvec3> values;
+        for (int y = 0; y < cells.cellsY; ++y) {
+            for (int x = 0; x < cells.cellsX; ++x) {
+                if (cells.distance[cells.index(x, y)] >= 0) {
+                    continue;
+                }
+                glm::dvec3 sum(0.0);
+                int n = 0;
+                for (int dy = -1; dy <= 1; ++dy) {
+                    for (int dx = -1; dx <= 1; ++dx) {
+                        const int nx = x + dx;
+                        const int ny = y + dy;
+                        if (nx < 0 || ny < 0 || nx >= cells.cellsX || ny >= cells.cellsY) {
+                            continue;
+                        }
+                        const size_t nk = cells.index(nx, ny);
+                        if (cells.distance[nk] >= 0 && cells.distance[nk] < ring) {
+                            sum += cells.offset[nk];
+                            ++n;
+                        }
+                    }
+                }
+                if (n > 0) {
+                    filled.push_back(cells.index(x, y));
+                    values.push_back(sum / double(n));
+                }
+            }
+        }
+        if (filled.empty()) {
+            return; // everything reached
+        }
+        for (size_t i = 0; i < filled.size(); ++i) {
+            cells.offset[filled[i]] = values[i];
+            cells.distance[filled[i]] = ring;
+        }
+    }
+}
+
+// Every projector pixel of `out.warp`: the model's dome point plus the residual, through the
+// eye into out.rigFrustum's tile; counts confident and extrapolated pixels into `out`.
+void fillWarpTable(const ProjectorModel& model, const DomeModel& dome, const ResidualCells& cells,
+                   DomeFit& out) {
+    const glm::dmat4 clipFromRig = out.rigFrustum.projection * out.rigFrustum.view;
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (int y = 0; y < out.warp.height; ++y) {
+        for (int x = 0; x < out.warp.width; ++x) {
+            float* t = out.warp.at(x, y);
+            t[0] = t[1] = nan;
+            t[2] = 0.0f;
+            auto p = model.screenPoint(dome, glm::dvec2(x, y));
+            if (!p) {
+                continue; // off the dome: black, as domeProjection
+            }
+            // Back onto the sphere: the offsets are chords between nearby dome points, their
+            // average is a hair inside it.
+            const glm::dvec3 q =
+                dome.center + dome.radius * glm::normalize(*p + cells.offsetAt(x, y) - dome.center);
+            if (!dome.onScreen(q)) {
+                continue;
+            }
+            const glm::dvec4 clip = clipFromRig * glm::dvec4(q, 1.0);
+            if (!(clip.w > 0.0)) {
+                continue;
+            }
+            const double u = 0.5 * (clip.x / clip.w + 1.0);
+            const double v = 0.5 * (1.0 - clip.y / clip.w);
+            t[0] = static_cast<float>(u);
+            t[1] = static_cast<float>(v);
+            // The same edge allowance as domeProjection: the frustum bounds a sampled patch.
+            constexpr double kEdge = 1e-3;
+            const bool inside = u > -kEdge && u < 1.0 + kEdge && v > -kEdge && v < 1.0 + kEdge;
+            // Pixels the camera never saw still show content: the fitted model is physical
+            // (pose, lens) and holds across the whole image, while black there would leave a
+            // dark patch on the screen. They are counted apart, so reports can say how much
+            // of the table is extrapolated.
+            t[2] = inside ? 1.0f : 0.0f;
+            out.confidentPixels += inside;
+            out.extrapolatedPixels += inside && !cells.supported(x, y);
+        }
+    }
+}
+
+} // namespace
 
 Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
                               const std::vector<DomeCorrespondence>& correspondences,
@@ -375,147 +601,16 @@ Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
     if (!projection) {
         return makeError("fitDomeWarp: " + projection.error().message);
     }
-
-    // Residual offsets, weighted-averaged per cell.
-    const int w = wall.tileWidth;
-    const int h = wall.tileHeight;
-    const int cellsX = (w + kCell - 1) / kCell;
-    const int cellsY = (h + kCell - 1) / kCell;
-    const size_t cellCount = static_cast<size_t>(cellsX) * cellsY;
-    std::vector<glm::dvec3> offset(cellCount, glm::dvec3(0.0));
-    std::vector<double> weight(cellCount, 0.0);
-    for (const DomeCorrespondence& c : correspondences) {
-        if (!(c.weight > 0.0)) {
-            continue;
-        }
-        // The whole sphere, not just the screen: a correspondence right at the rim still gets
-        // a residual even if the model puts it a hair below.
-        auto p = model.spherePoint(dome, c.projectorPixel);
-        if (!p) {
-            continue; // the model cannot say where this pixel lands: no residual to learn
-        }
-        // contains() held (fitProjectorModel checked), so the cell is in range after clamping
-        // the -0.5 border into the first cell.
-        const int cx =
-            std::clamp(int(std::floor((c.projectorPixel.x + 0.5) / kCell)), 0, cellsX - 1);
-        const int cy =
-            std::clamp(int(std::floor((c.projectorPixel.y + 0.5) / kCell)), 0, cellsY - 1);
-        const size_t k = static_cast<size_t>(cy) * cellsX + cx;
-        offset[k] += c.weight * (c.domePoint - *p);
-        weight[k] += c.weight;
-    }
-    // Distance (in cells, Chebyshev) to the nearest cell with data; -1 = not reached yet.
-    std::vector<int> distance(cellCount, -1);
-    for (size_t k = 0; k < cellCount; ++k) {
-        if (weight[k] > 0.0) {
-            offset[k] /= weight[k];
-            distance[k] = 0;
-        }
-    }
-    // Fill outwards ring by ring with the mean of the already-filled neighbours, so the
-    // bilinear upsampling has a value everywhere and the confidence test a distance.
-    for (int ring = 1;; ++ring) {
-        std::vector<size_t> filled;
-        std::vector<glm::dvec3> values;
-        for (int y = 0; y < cellsY; ++y) {
-            for (int x = 0; x < cellsX; ++x) {
-                const size_t k = static_cast<size_t>(y) * cellsX + x;
-                if (distance[k] >= 0) {
-                    continue;
-                }
-                glm::dvec3 sum(0.0);
-                int n = 0;
-                for (int dy = -1; dy <= 1; ++dy) {
-                    for (int dx = -1; dx <= 1; ++dx) {
-                        const int nx = x + dx;
-                        const int ny = y + dy;
-                        if (nx < 0 || ny < 0 || nx >= cellsX || ny >= cellsY) {
-                            continue;
-                        }
-                        const size_t nk = static_cast<size_t>(ny) * cellsX + nx;
-                        if (distance[nk] >= 0 && distance[nk] < ring) {
-                            sum += offset[nk];
-                            ++n;
-                        }
-                    }
-                }
-                if (n > 0) {
-                    filled.push_back(k);
-                    values.push_back(sum / double(n));
-                }
-            }
-        }
-        if (filled.empty()) {
-            break; // everything reached (or no data at all: offsets stay zero)
-        }
-        for (size_t i = 0; i < filled.size(); ++i) {
-            offset[filled[i]] = values[i];
-            distance[filled[i]] = ring;
-        }
-    }
-    auto cellOffset = [&](int x, int y) { return offset[static_cast<size_t>(y) * cellsX + x]; };
-    // Bilinear between cell centres, clamped at the outer half cells.
-    auto offsetAt = [&](int px, int py) {
-        const double fx = std::clamp((px + 0.5) / kCell - 0.5, 0.0, double(cellsX - 1));
-        const double fy = std::clamp((py + 0.5) / kCell - 0.5, 0.0, double(cellsY - 1));
-        const int x0 = std::min(int(fx), cellsX - 1);
-        const int y0 = std::min(int(fy), cellsY - 1);
-        const int x1 = std::min(x0 + 1, cellsX - 1);
-        const int y1 = std::min(y0 + 1, cellsY - 1);
-        const double tx = fx - x0;
-        const double ty = fy - y0;
-        return (1.0 - ty) * ((1.0 - tx) * cellOffset(x0, y0) + tx * cellOffset(x1, y0)) +
-               ty * ((1.0 - tx) * cellOffset(x0, y1) + tx * cellOffset(x1, y1));
-    };
-
+    ResidualCells cells =
+        averageResiduals(model, dome, wall.tileWidth, wall.tileHeight, correspondences);
+    fillEmptyCells(cells);
     DomeFit out{model,
                 reprojectionRmsPx(model, correspondences),
                 std::move(projection->warp),
                 projection->rigFrustum,
                 0,
                 0};
-    const glm::dmat4 clipFromRig = out.rigFrustum.projection * out.rigFrustum.view;
-    const float nan = std::numeric_limits<float>::quiet_NaN();
-    for (int y = 0; y < h; ++y) {
-        for (int x = 0; x < w; ++x) {
-            float* t = out.warp.at(x, y);
-            t[0] = t[1] = nan;
-            t[2] = 0.0f;
-            auto p = model.screenPoint(dome, glm::dvec2(x, y));
-            if (!p) {
-                continue; // off the dome: black, as domeProjection
-            }
-            // Back onto the sphere: the offsets are chords between nearby dome points, their
-            // average is a hair inside it.
-            const glm::dvec3 q =
-                dome.center + dome.radius * glm::normalize(*p + offsetAt(x, y) - dome.center);
-            if (!dome.onScreen(q)) {
-                continue;
-            }
-            const glm::dvec4 clip = clipFromRig * glm::dvec4(q, 1.0);
-            if (!(clip.w > 0.0)) {
-                continue;
-            }
-            const double u = 0.5 * (clip.x / clip.w + 1.0);
-            const double v = 0.5 * (1.0 - clip.y / clip.w);
-            t[0] = static_cast<float>(u);
-            t[1] = static_cast<float>(v);
-            // The same edge allowance as domeProjection: the frustum bounds a sampled patch.
-            constexpr double kEdge = 1e-3;
-            const bool inside = u > -kEdge && u < 1.0 + kEdge && v > -kEdge && v < 1.0 + kEdge;
-            const int cx = std::min(x / kCell, cellsX - 1);
-            const int cy = std::min(y / kCell, cellsY - 1);
-            const int d = distance[static_cast<size_t>(cy) * cellsX + cx];
-            const bool supported = d >= 0 && d <= 1;
-            // Pixels the camera never saw still show content: the fitted model is physical
-            // (pose, lens) and holds across the whole image, while black there would leave a
-            // dark patch on the screen. They are counted apart, so reports can say how much
-            // of the table is extrapolated.
-            t[2] = inside ? 1.0f : 0.0f;
-            out.confidentPixels += inside;
-            out.extrapolatedPixels += inside && !supported;
-        }
-    }
+    fillWarpTable(model, dome, cells, out);
     return out;
 }
 

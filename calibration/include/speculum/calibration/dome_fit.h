@@ -36,11 +36,12 @@ double reprojectionRmsPx(const ProjectorModel& model,
 // Refines pose (6 dof), fx, fy, cx, cy, k1, k2 of `initial` (p1, p2 and the resolution are
 // kept) by Levenberg-Marquardt on the weighted reprojection error. Converged when the step is
 // below 1e-10 relative to the (scaled) parameters or an accepted step lowers the cost by less
-// than 1e-12 of it. Errors (naming `fitProjectorModel`): fewer than 20 correspondences with
-// positive weight, a non-finite or negative input, a projector pixel outside the image, a dome
-// point off the sphere by more than 5% of the radius (a units or frame mistake), a point the
-// initial model cannot project, a fitted model whose distortion folds back inside the data, or
-// no convergence within 100 iterations. reprojectionRmsPx() gives the fit's final error.
+// than 1e-9 of it or the weighted RMS by less than 1e-7 px. Errors (naming
+// `fitProjectorModel`): fewer than 20 correspondences with positive weight, a non-finite or
+// negative input, a projector pixel outside the image, a dome point off the sphere by more than
+// 5% of the radius (a units or frame mistake), a point the initial model cannot project, a
+// fitted model whose distortion folds back inside the data, or no convergence within 300
+// trials (rejected, re-damped steps included). reprojectionRmsPx() gives the fit's final error.
 Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>& correspondences,
                                            const ProjectorModel& initial, const DomeModel& dome);
 
