@@ -13,7 +13,7 @@ add_library(speculum_testsupport STATIC ${SPECULUM_TEST_SUPPORT_SOURCES})
 target_include_directories(speculum_testsupport PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
 target_include_directories(speculum_testsupport SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(speculum_testsupport PUBLIC speculum::common speculum::calibration
-    GTest::gtest PRIVATE ${OpenCV_LIBS})
+    speculum::node GTest::gtest PRIVATE ${OpenCV_LIBS})
 speculum_warnings(speculum_testsupport)
 target_compile_definitions(speculum_testsupport PUBLIC
     SPECULUM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -3,6 +3,7 @@
 #include "speculum/calibration/calibrate.h"
 #include "speculum/common/wall.h"
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -18,7 +19,7 @@ calibration::CalibrationReport run(const std::string& name, const std::string& e
                                        "fov_deg = 150.0\n"
                                     << effects;
     calibration::CalibrateOptions opt;
-    opt.wallFile = test::sourceDir() / "deploy" / "config" / "paper-dome.toml";
+    opt.wallFile = test::paperDomeFile();
     opt.rigFile = dir / "rig.toml";
     opt.outDir = dir / "out";
     opt.scaleDivisor = 8;

@@ -10,6 +10,7 @@
 #include "speculum/common/dome.h"
 #include "speculum/common/wall.h"
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -24,12 +25,6 @@ namespace {
 
 #define EXPECT_ERROR_HAS(text, needle)                                                             \
     EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
-
-WallConfig domeWall() {
-    auto wall = loadWallConfig(test::sourceDir() / "deploy" / "config" / "paper-dome.toml");
-    SPECULUM_CHECK(wall.ok()) << wall.error().message;
-    return wall->scaledDown(8);
-}
 
 SimRig rig(const WallConfig& wall, const std::string& effects) {
     auto r = parseRig("[rig]\nseed = 3\n[camera]\nwidth = 256\nheight = 256\nfov_deg = 150.0\n" +
@@ -55,7 +50,7 @@ std::string cameraToml(const ProjectorModel& c, const std::string& orientation) 
 } // namespace
 
 TEST(CameraSourceTest, PngSequenceThroughVideoCaptureDecodesLikeDirectCaptures) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall({.fromShippedFile = true});
     // 8-bit capture (exposure) with noise, so the PNGs must carry the exact noisy values.
     const SimRig r = rig(wall, "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
                                "[effects.camera_noise]\nsigma_dn = 2.0\n"
@@ -160,7 +155,7 @@ TEST(CameraSourceTest, MissingCamerasAndSequencesAreNamed) {
 }
 
 TEST(CameraSourceTest, CameraModelFileGivesTheSimulatedCamerasDomePoints) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall({.fromShippedFile = true});
     const SimRig r = rig(wall, "");
     const SimMapping mapping = buildSimMapping(r);
     const DomeModel dome = makeDomeModel(wall);
@@ -203,7 +198,7 @@ TEST(CameraSourceTest, CameraModelFileGivesTheSimulatedCamerasDomePoints) {
 }
 
 TEST(CameraSourceTest, CameraModelFileIsStrict) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall({.fromShippedFile = true});
     const DomeModel dome = makeDomeModel(wall);
     const std::string good = cameraToml(makeSimCamera(dome, 64, 48, 90.0),
                                         "yaw_deg = 10.0\npitch_deg = 30.0\nroll_deg = 0.0\n");

@@ -3,6 +3,7 @@
 
 #include "speculum/protocol/channel.h"
 #include "speculum/protocol/wire.h"
+#include "wire_bytes.h"
 
 #include <asio.hpp>
 #include <gtest/gtest.h>
@@ -18,7 +19,7 @@ namespace speculum::protocol {
 namespace {
 
 using namespace std::chrono_literals;
-using Bytes = std::vector<std::uint8_t>;
+using test::Bytes;
 
 #define EXPECT_ERROR_HAS(text, needle)                                                             \
     EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
@@ -262,15 +263,8 @@ TEST(ChannelTcp, BadChecksumAndVersionCloseTheChannel) {
     Bytes version = encodeMessage(ByeMsg{"x"});
     version[4] = 9;
     expectClosedWithReason(version, "version mismatch");
-    FrameHeader h;
-    h.type = MessageType::Hello;
     const Bytes payload = {0xFF, 0xFF, 0xFF, 0x7F, 0, 0, 0, 0};
-    h.payloadLength = static_cast<std::uint32_t>(payload.size());
-    h.payloadCrc = crc32(payload);
-    const auto head = encodeHeader(h);
-    Bytes bad(head.begin(), head.end());
-    bad.insert(bad.end(), payload.begin(), payload.end());
-    expectClosedWithReason(bad, "FlatBuffers verifier");
+    expectClosedWithReason(test::frameOf(MessageType::Hello, payload), "FlatBuffers verifier");
 }
 
 TEST(ChannelTcp, CloseFromAnotherThreadUnblocksReceive) {

@@ -13,6 +13,7 @@
 #include "speculum/calibration/warp_lut.h"
 #include "speculum/common/wall.h"
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -46,18 +47,14 @@ struct TestWall {
 };
 
 TestWall makeSetup(const std::string& name, int joinTimeoutMs) {
-    TestWall s;
-    s.dir = test::outputDir(name);
-    std::filesystem::remove_all(s.dir / "out");
-    std::ofstream(s.dir / "cluster.secret") << "cluster-calibrate-exe-test-secret-0123456789\n";
-    auto dome = loadWallConfig(test::sourceDir() / "deploy" / "config" / "paper-dome.toml");
-    SPECULUM_CHECK(dome.ok()) << dome.error().message;
-    WallConfig wall = dome.value();
-    wall.cluster.secretFile = s.dir / "cluster.secret";
+    WallConfig wall = test::domeWall({.scaleDivisor = 1, .fromShippedFile = true});
     wall.cluster.joinTimeoutMs = joinTimeoutMs;
     wall.cluster.frameTimeoutMs = 30000;
-    s.wallFile = s.dir / "wall.toml";
-    std::ofstream(s.wallFile) << wallConfigToToml(wall);
+    const test::ClusterFolder folder = test::writeClusterFolder(name, wall);
+    TestWall s;
+    s.dir = folder.dir;
+    s.wallFile = folder.wallFile;
+    std::filesystem::remove_all(s.dir / "out");
     s.rigFile = s.dir / "rig.toml";
     std::ofstream(s.rigFile) << kRig;
     s.scaled = wall.scaledDown(kScale);
@@ -73,19 +70,13 @@ struct RunResult {
 // The executable with `args` (it listens on an ephemeral port), then `nodes` node processes
 // joining it; waits for all of them. Every node must exit 0 (the executable says BYE).
 RunResult runWithNodes(const TestWall& s, std::vector<std::string> args, int nodes) {
-    const auto portFile = s.dir / "port";
-    std::filesystem::remove(portFile);
     args.insert(args.begin(), SPECULUM_CALIBRATE_EXE);
-    for (const char* a : {"--port", "0", "--port-file"}) {
-        args.emplace_back(a);
-    }
-    args.push_back(portFile.string());
     const auto t0 = std::chrono::steady_clock::now();
-    const pid_t exe = test::spawn(args, s.dir / "calibrate.log");
+    const pid_t exe = test::spawnListening(args, s.dir, s.dir / "calibrate.log");
     EXPECT_GT(exe, 0);
     std::vector<pid_t> pids;
     if (nodes > 0) {
-        const int port = test::waitForPortFile(portFile, 60s);
+        const int port = test::waitForPortFile(test::portFile(s.dir), 60s);
         EXPECT_GT(port, 0) << "the executable wrote no port";
         if (port > 0) {
             pids = test::startNodes(s.wallFile, port, s.dir, nodes);

@@ -13,6 +13,7 @@
 #include "speculum/master/calibration_session.h"
 #include "opencv_gray_code.h"
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -35,34 +36,32 @@ const char* kRig = "[rig]\nseed = 7\n[camera]\nwidth = 768\nheight = 768\nfov_de
 class ClusterCalibrateGLTest : public ::testing::Test {
 protected:
     static void SetUpTestSuite() {
-        sDir = test::outputDir("ClusterCalibrateGLTest");
-        std::ofstream(sDir / "cluster.secret") << "cluster-calibrate-test-secret-0123456789\n";
         // A 1/8-scale paper dome whose every projector has a warp table (the nominal one, which
         // is far from the identity): the nodes load and apply it to frames, never to patterns.
-        auto dome = loadWallConfig(test::sourceDir() / "deploy" / "config" / "paper-dome.toml");
-        SPECULUM_CHECK(dome.ok()) << dome.error().message;
-        WallConfig wall = dome->scaledDown(8);
-        wall.cluster.secretFile = sDir / "cluster.secret";
+        WallConfig wall = test::domeWall({.fromShippedFile = true});
         wall.cluster.joinTimeoutMs = 60000;
         wall.cluster.frameTimeoutMs = 30000;
         for (ProjectorConfig& p : wall.projectors) {
+            p.calibration = "warp" + std::to_string(p.id) + ".pfm";
+        }
+        const test::ClusterFolder folder = test::writeClusterFolder("ClusterCalibrateGLTest", wall);
+        sDir = folder.dir;
+        sWallFile = folder.wallFile;
+        for (const ProjectorConfig& p : wall.projectors) {
             auto warp = calibration::nominalDomeProjection(wall, p.id);
             SPECULUM_CHECK(warp.ok()) << warp.error().message;
-            p.calibration = "warp" + std::to_string(p.id) + ".pfm";
             SPECULUM_CHECK(calibration::writePfm(warp->warp, sDir / p.calibration).ok());
         }
-        sWallFile = sDir / "wall.toml";
-        std::ofstream(sWallFile) << wallConfigToToml(wall);
-        std::filesystem::remove(sDir / "port");
+        std::filesystem::remove(test::portFile(sDir));
         std::thread nodes([] {
-            if (const int port = test::waitForPortFile(sDir / "port", 20s); port > 0) {
+            if (const int port = test::waitForPortFile(test::portFile(sDir), 20s); port > 0) {
                 sNodes = test::startNodes(sWallFile, port, sDir);
             }
         });
         master::CalibrationSessionOptions options;
         options.wallFile = sWallFile;
         options.portOverride = 0;
-        options.portFile = sDir / "port";
+        options.portFile = test::portFile(sDir);
         options.readback = true;
         auto t0 = std::chrono::steady_clock::now();
         auto session = master::CalibrationSession::open(options);
@@ -218,7 +217,7 @@ TEST_F(ClusterCalibrateGLTest, CalibrationFromWhatTheNodesShowedMatchesTheSimula
     const auto dir = test::outputDir("ClusterCalibrateGLTest-sim");
     std::ofstream(dir / "rig.toml") << kRig;
     calibration::CalibrateOptions sim;
-    sim.wallFile = test::sourceDir() / "deploy" / "config" / "paper-dome.toml";
+    sim.wallFile = test::paperDomeFile();
     sim.rigFile = dir / "rig.toml";
     sim.outDir = dir / "out";
     sim.scaleDivisor = 8;

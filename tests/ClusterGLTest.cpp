@@ -7,10 +7,10 @@
 #include "speculum/common/wall.h"
 #include "speculum/node/eye_view.h"
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
-#include <fstream>
 #include <iostream>
 
 using namespace speculum;
@@ -27,18 +27,14 @@ struct Cluster {
 Cluster startCluster(const std::filesystem::path& dir, const std::filesystem::path& wallFile,
                      const std::vector<std::string>& masterArgs) {
     Cluster c;
-    auto portFile = dir / "port";
-    std::filesystem::remove(portFile);
-    std::vector<std::string> args = {
-        SPECULUM_MASTER_EXE, "--wall",         wallFile.string(), "--port", "0",
-        "--port-file",       portFile.string()};
+    std::vector<std::string> args = {SPECULUM_MASTER_EXE, "--wall", wallFile.string()};
     args.insert(args.end(), masterArgs.begin(), masterArgs.end());
-    c.master = test::spawn(args, dir / "master.log");
+    c.master = test::spawnListening(args, dir, dir / "master.log");
     if (c.master <= 0) {
         ADD_FAILURE() << "cannot start " << SPECULUM_MASTER_EXE;
         return c;
     }
-    const int port = test::waitForPortFile(portFile, 10s);
+    const int port = test::waitForPortFile(test::portFile(dir), 10s);
     if (port <= 0) {
         ADD_FAILURE() << "the master wrote no port:\n" << test::slurp(dir / "master.log");
         return c;
@@ -53,15 +49,11 @@ Cluster startCluster(const std::filesystem::path& dir, const std::filesystem::pa
 } // namespace
 
 TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
-    auto dir = test::outputDir("ClusterGLTest");
-    std::filesystem::remove_all(dir / "out");
-    std::ofstream(dir / "cluster.secret") << "cluster-gl-test-secret-0123456789\n";
     WallConfig wall = planarWall();
-    wall.cluster.secretFile = dir / "cluster.secret";
     wall.cluster.joinTimeoutMs = 60000;
     wall.cluster.frameTimeoutMs = 60000;
-    auto wallFile = dir / "wall.toml";
-    std::ofstream(wallFile) << wallConfigToToml(wall);
+    const auto [dir, wallFile, secretFile] = test::writeClusterFolder("ClusterGLTest", wall);
+    std::filesystem::remove_all(dir / "out");
     Cluster cluster = startCluster(
         dir, wallFile, {"--frames", "10", "--scale", "4", "--out", (dir / "out").string()});
     ASSERT_GT(cluster.master, 0);
@@ -99,15 +91,11 @@ TEST(ClusterGLTest, SixNodeProcessesRenderTheWallSeamlessly) {
 }
 
 TEST(ClusterGLTest, DomeJobWritesTheEyeViewOfTheScene) {
-    auto dir = test::outputDir("ClusterGLTest-dome");
-    std::filesystem::remove_all(dir / "out");
-    std::ofstream(dir / "cluster.secret") << "cluster-gl-test-secret-0123456789\n";
     WallConfig wall = defaultWall(); // the paper's dome
     ASSERT_EQ(wall.screenType, ScreenType::Dome);
-    wall.cluster.secretFile = dir / "cluster.secret";
     wall.cluster.joinTimeoutMs = 60000;
-    auto wallFile = dir / "wall.toml";
-    std::ofstream(wallFile) << wallConfigToToml(wall);
+    const auto [dir, wallFile, secretFile] = test::writeClusterFolder("ClusterGLTest-dome", wall);
+    std::filesystem::remove_all(dir / "out");
     constexpr int kFrames = 3;
     Cluster cluster = startCluster(
         dir, wallFile,
@@ -171,21 +159,15 @@ TEST(ClusterGLTest, DomeJobWritesTheEyeViewOfTheScene) {
 }
 
 TEST(ClusterGLTest, MasterNamesMissingNodesWhenTheyNeverCome) {
-    auto dir = test::outputDir("ClusterGLTest-missing");
-    std::ofstream(dir / "cluster.secret") << "cluster-gl-test-secret-0123456789\n";
     WallConfig wall = planarWall();
-    wall.cluster.secretFile = dir / "cluster.secret";
     // Long enough for node 2 to start and join even on a loaded CI machine.
     wall.cluster.joinTimeoutMs = 15000;
-    auto wallFile = dir / "wall.toml";
-    std::ofstream(wallFile) << wallConfigToToml(wall);
-    auto portFile = dir / "port";
-    std::filesystem::remove(portFile);
-    pid_t master =
-        test::spawn({SPECULUM_MASTER_EXE, "--wall", wallFile.string(), "--scale", "8", "--out",
-                     (dir / "out").string(), "--port", "0", "--port-file", portFile.string()},
-                    dir / "master.log");
-    const int port = test::waitForPortFile(portFile, 10s);
+    const auto [dir, wallFile, secretFile] =
+        test::writeClusterFolder("ClusterGLTest-missing", wall);
+    pid_t master = test::spawnListening({SPECULUM_MASTER_EXE, "--wall", wallFile.string(),
+                                         "--scale", "8", "--out", (dir / "out").string()},
+                                        dir, dir / "master.log");
+    const int port = test::waitForPortFile(test::portFile(dir), 10s);
     ASSERT_GT(port, 0);
     pid_t node =
         test::spawn({SPECULUM_NODE_EXE, "--id", "2", "--wall", wallFile.string(), "--master",

@@ -5,10 +5,10 @@
 // bilinear footprint against seamless LINEAR lookups, bit for bit.
 
 // epoxy first: the Khronos headers' typedefs clash with epoxy's.
-#include <epoxy/egl.h>
 #include <epoxy/gl.h>
 
 #include "speculum/common/cube_map.h"
+#include "gl_test.h"
 
 #include <gtest/gtest.h>
 
@@ -28,56 +28,9 @@
 namespace speculum {
 namespace {
 
-// A GL 4.5 core context on EGL's surfaceless platform, made current on this thread.
-class HeadlessGl {
-public:
-    HeadlessGl() {
-        mDisplay =
-            eglGetPlatformDisplayEXT(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
-        if (mDisplay == EGL_NO_DISPLAY || !eglInitialize(mDisplay, nullptr, nullptr)) {
-            mError = "no surfaceless EGL display";
-            return;
-        }
-        if (!eglBindAPI(EGL_OPENGL_API)) {
-            mError = "eglBindAPI(EGL_OPENGL_API) failed";
-            return;
-        }
-        const EGLint attribs[] = {EGL_CONTEXT_MAJOR_VERSION,
-                                  4,
-                                  EGL_CONTEXT_MINOR_VERSION,
-                                  5,
-                                  EGL_CONTEXT_OPENGL_PROFILE_MASK,
-                                  EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
-                                  EGL_NONE};
-        mContext = eglCreateContext(mDisplay, EGL_NO_CONFIG_KHR, EGL_NO_CONTEXT, attribs);
-        if (mContext == EGL_NO_CONTEXT) {
-            mError = "eglCreateContext(4.5 core) failed: " + std::to_string(eglGetError());
-            return;
-        }
-        if (!eglMakeCurrent(mDisplay, EGL_NO_SURFACE, EGL_NO_SURFACE, mContext)) {
-            mError = "eglMakeCurrent failed: " + std::to_string(eglGetError());
-        }
-    }
-    ~HeadlessGl() {
-        if (mDisplay != EGL_NO_DISPLAY) {
-            eglMakeCurrent(mDisplay, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
-            if (mContext != EGL_NO_CONTEXT) {
-                eglDestroyContext(mDisplay, mContext);
-            }
-            eglTerminate(mDisplay);
-        }
-    }
-    HeadlessGl(const HeadlessGl&) = delete;
-    HeadlessGl& operator=(const HeadlessGl&) = delete;
-
-    bool ok() const { return mError.empty(); }
-    const std::string& error() const { return mError; }
-
-private:
-    EGLDisplay mDisplay = EGL_NO_DISPLAY;
-    EGLContext mContext = EGL_NO_CONTEXT;
-    std::string mError;
-};
+// Every test draws with compute shaders in the fixture's context; the helpers below need it
+// current.
+class CubeMapGLTest : public test::GlTest {};
 
 GLuint compileCompute(const char* source, std::string& log) {
     GLuint shader = glCreateShader(GL_COMPUTE_SHADER);
@@ -316,8 +269,6 @@ struct Category {
 };
 
 void expectNearestMatches(int size) {
-    HeadlessGl gl;
-    ASSERT_TRUE(gl.ok()) << gl.error();
     glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS);
     std::string log;
     GLuint program = compileCompute(lookupSource(true).c_str(), log);
@@ -367,20 +318,18 @@ void expectNearestMatches(int size) {
     glDeleteProgram(program);
 }
 
-TEST(CubeMapGLTest, NearestTexelMatchesLlvmpipeSize8) {
+TEST_F(CubeMapGLTest, NearestTexelMatchesLlvmpipeSize8) {
     expectNearestMatches(8);
 }
-TEST(CubeMapGLTest, NearestTexelMatchesLlvmpipeSize64) {
+TEST_F(CubeMapGLTest, NearestTexelMatchesLlvmpipeSize64) {
     expectNearestMatches(64);
 }
 
 // NaN, zero, infinite and all-denormal directions have no meaningful texel; the CPU gives its
 // documented finite answer, the GPU must at least read some texel of the map (no garbage, no
 // crash). What it reads is printed for the record.
-TEST(CubeMapGLTest, DegenerateDirectionsReadSomeTexel) {
+TEST_F(CubeMapGLTest, DegenerateDirectionsReadSomeTexel) {
     constexpr int kSize = 8;
-    HeadlessGl gl;
-    ASSERT_TRUE(gl.ok()) << gl.error();
     glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS);
     std::string log;
     GLuint program = compileCompute(lookupSource(true).c_str(), log);
@@ -476,8 +425,6 @@ std::vector<glm::dvec3> linearDirections(int size, std::mt19937& rng) {
 // returns exactly (bitwise) what the full map returns. Texel values are random and nonzero, so
 // any texel read with nonzero weight but missing from the footprint changes the result.
 void expectLinearFootprintConservative(int size) {
-    HeadlessGl gl;
-    ASSERT_TRUE(gl.ok()) << gl.error();
     glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS);
     std::string log;
     GLuint program = compileCompute(lookupSource(false).c_str(), log);
@@ -557,10 +504,10 @@ void expectLinearFootprintConservative(int size) {
     glDeleteProgram(program);
 }
 
-TEST(CubeMapGLTest, BilinearFootprintIsConservativeSize8) {
+TEST_F(CubeMapGLTest, BilinearFootprintIsConservativeSize8) {
     expectLinearFootprintConservative(8);
 }
-TEST(CubeMapGLTest, BilinearFootprintIsConservativeSize32) {
+TEST_F(CubeMapGLTest, BilinearFootprintIsConservativeSize32) {
     expectLinearFootprintConservative(32);
 }
 

@@ -1,13 +1,13 @@
 // The shipped dome config loads, is a dome, and every projector of it reaches the dome.
 #include "speculum/calibration/dome_projection.h"
-#include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
 using namespace speculum;
 
 TEST(DomeConfigTest, ShippedPaperDomeLoadsAndEveryProjectorLightsTheDome) {
-    auto wall = loadWallConfig(test::sourceDir() / "deploy" / "config" / "paper-dome.toml");
+    auto wall = loadWallConfig(test::paperDomeFile());
     ASSERT_TRUE(wall) << wall.error().message;
     EXPECT_EQ(wall->screenType, ScreenType::Dome);
     EXPECT_EQ(wall->totalWidth(), 2868);

@@ -2,6 +2,7 @@
 // residual -> warp table, checked against the table of the projector that made the data.
 #include "speculum/calibration/dome_fit.h"
 #include "speculum/calibration/dome_projection.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -15,13 +16,6 @@ using namespace speculum;
 using namespace speculum::calibration;
 
 namespace {
-
-WallConfig domeWall() {
-    WallConfig wall = planarWall().scaledDown(8); // 128x96 projectors: a fast CPU test
-    wall.screenType = ScreenType::Dome;
-    wall.eye = glm::dvec3(0.0, 0.1, 0.0);
-    return wall;
-}
 
 glm::dmat3 axisRotation(const glm::dvec3& axis, double angle) {
     const glm::dvec3 k = glm::normalize(axis);
@@ -132,7 +126,7 @@ WarpError landingError(const WallConfig& wall, const DomeFit& fit, const Project
 } // namespace
 
 TEST(DomeFitTest, NoiseFreeCorrespondencesReproduceTheTrueWarp) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     for (int id : {1, 4}) { // a top and a bottom tile (the bottom one loses pixels at the rim)
         const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);
@@ -167,7 +161,7 @@ TEST(DomeFitTest, NoiseFreeCorrespondencesReproduceTheTrueWarp) {
 }
 
 TEST(DomeFitTest, NoisyCorrespondencesStayWithinTheNoise) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     const int id = 1;
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);
@@ -198,7 +192,7 @@ TEST(DomeFitTest, NoisyCorrespondencesStayWithinTheNoise) {
 }
 
 TEST(DomeFitTest, TooFewOrNonFiniteCorrespondencesAreRejected) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, 1);
     auto data = correspondencesOf(trueProjector(nominal), dome);
@@ -238,7 +232,7 @@ TEST(DomeFitTest, TooFewOrNonFiniteCorrespondencesAreRejected) {
 // A lens error the model cannot express (tangential terms, which the fit keeps at the initial
 // zero): the residual has to carry it.
 TEST(DomeFitTest, ResidualCorrectsWhatTheModelCannotExpress) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     const int id = 1;
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);
@@ -266,7 +260,7 @@ TEST(DomeFitTest, ResidualCorrectsWhatTheModelCannotExpress) {
 }
 
 TEST(DomeFitTest, CellsFarFromDataAreExtrapolatedByTheModelAndCounted) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     const int id = 1;
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);

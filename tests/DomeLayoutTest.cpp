@@ -5,6 +5,7 @@
 #include "speculum/common/projector.h"
 
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -15,12 +16,6 @@ using namespace speculum;
 
 namespace {
 constexpr double kPi = std::numbers::pi;
-
-WallConfig paperDome() {
-    auto wall = loadWallConfig(test::sourceDir() / "deploy" / "config" / "paper-dome.toml");
-    SPECULUM_CHECK(wall.ok()) << wall.error().message;
-    return wall.value();
-}
 
 bool lights(const ProjectorModel& p, const glm::dvec3& point) {
     auto px = p.project(point);
@@ -49,7 +44,7 @@ int coverage(const std::vector<ProjectorModel>& projectors, const glm::dvec3& po
 } // namespace
 
 TEST(DomeLayoutTest, FrontHalfIsLitEverywhereAndOverlapIsMeasured) {
-    const WallConfig wall = paperDome();
+    const WallConfig wall = test::domeWall({.scaleDivisor = 1, .fromShippedFile = true});
     const DomeModel dome = makeDomeModel(wall);
     std::vector<ProjectorModel> projectors;
     for (int id = 0; id < wall.nodeCount(); ++id) {
@@ -78,7 +73,7 @@ TEST(DomeLayoutTest, FrontHalfIsLitEverywhereAndOverlapIsMeasured) {
 }
 
 TEST(DomeLayoutTest, EverySeamOverlapsByAtLeastTheConfiguredFraction) {
-    const WallConfig wall = paperDome();
+    const WallConfig wall = test::domeWall({.scaleDivisor = 1, .fromShippedFile = true});
     const DomeModel dome = makeDomeModel(wall);
     const double cellAz = kPi / wall.columns;
     const double cellEl = 0.5 * kPi / wall.rows;
@@ -127,7 +122,7 @@ TEST(DomeLayoutTest, EverySeamOverlapsByAtLeastTheConfiguredFraction) {
 }
 
 TEST(DomeLayoutTest, CentredImagesWithNoLensShift) {
-    const WallConfig wall = paperDome();
+    const WallConfig wall = test::domeWall({.scaleDivisor = 1, .fromShippedFile = true});
     const DomeModel dome = makeDomeModel(wall);
     for (int id = 0; id < wall.nodeCount(); ++id) {
         ProjectorModel p = nominalDomeProjector(wall, dome, id);

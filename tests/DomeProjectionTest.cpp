@@ -1,6 +1,7 @@
 // The uncalibrated dome warp: projector pixel -> nominal projector ray -> dome point -> eye ->
 // rendered tile, and back.
 #include "speculum/calibration/dome_projection.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -8,17 +9,8 @@
 
 using namespace speculum;
 
-namespace {
-WallConfig domeWall() {
-    WallConfig wall = planarWall().scaledDown(8); // 128x96 projectors: a fast CPU test
-    wall.screenType = ScreenType::Dome;
-    wall.eye = glm::dvec3(0.0, 0.1, 0.0); // inside the dome, a little above its centre
-    return wall;
-}
-} // namespace
-
 TEST(DomeProjectionTest, EveryTileMapsBackToTheSameDomePoint) {
-    WallConfig wall = domeWall();
+    WallConfig wall = test::domeWall();
     DomeModel dome = makeDomeModel(wall);
     for (int id = 0; id < wall.nodeCount(); ++id) {
         auto proj = calibration::nominalDomeProjection(wall, id);
@@ -54,7 +46,7 @@ TEST(DomeProjectionTest, EveryTileMapsBackToTheSameDomePoint) {
 }
 
 TEST(DomeProjectionTest, CameraPoseMovesTheFrustumRigidly) {
-    WallConfig wall = domeWall();
+    WallConfig wall = test::domeWall();
     auto proj = calibration::nominalDomeProjection(wall, 1);
     ASSERT_TRUE(proj);
     CameraPose camera;

@@ -9,6 +9,7 @@
 #include "speculum/common/wall.h"
 #include "speculum/node/eye_view.h"
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -26,13 +27,9 @@ constexpr int kCameraSize = 256;
 // from the rig frame, so the tiles and the reference must both follow the camera pose.
 constexpr int kFrame = 150;
 
-std::filesystem::path domeWall() {
-    return test::sourceDir() / "deploy" / "config" / "paper-dome.toml";
-}
-
 node::EyeViewOptions baseOptions(const std::string& name) {
     node::EyeViewOptions opt;
-    opt.wallFile = domeWall();
+    opt.wallFile = test::paperDomeFile();
     opt.scaleDivisor = kScale;
     opt.cameraWidth = kCameraSize;
     opt.cameraHeight = kCameraSize;
@@ -113,7 +110,7 @@ TEST(EyeViewGLTest, CalibratedTablesUndoAMisalignedRig) {
                                        "translation_m = 0.01\n"
                                        "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n";
     calibration::CalibrateOptions cal;
-    cal.wallFile = domeWall();
+    cal.wallFile = test::paperDomeFile();
     cal.rigFile = dir / "rig.toml";
     cal.outDir = dir / "calib";
     cal.scaleDivisor = kScale;
@@ -163,7 +160,7 @@ TEST(EyeViewGLTest, ErrorsNameTheFunctionAndTheInput) {
     EXPECT_NE(planar.error().message.find("renderEyeView: "), std::string::npos);
     EXPECT_NE(planar.error().message.find("not a dome"), std::string::npos);
 
-    opt.wallFile = domeWall();
+    opt.wallFile = test::paperDomeFile();
     opt.calibratedWallFile = "/nonexistent/calibrated-wall.toml";
     auto missing = node::renderEyeView(opt);
     ASSERT_FALSE(missing.ok());
@@ -172,7 +169,7 @@ TEST(EyeViewGLTest, ErrorsNameTheFunctionAndTheInput) {
 }
 
 TEST(EyeViewTest, ViewerCameraStandsAtTheEyeAndSeesTheFrontHalf) {
-    auto wall = loadWallConfig(domeWall());
+    auto wall = loadWallConfig(test::paperDomeFile());
     ASSERT_TRUE(wall.ok()) << wall.error().message;
     const WallConfig w = wall->scaledDown(kScale);
     const calibration::SimRig rig = calibration::idealRig(w, {65, 65, 150.0, 0.0, 40.0});

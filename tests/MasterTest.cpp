@@ -8,11 +8,11 @@
 #include "speculum/protocol/channel.h"
 #include "speculum/protocol/scene_bundle.h"
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
 #include <atomic>
-#include <fstream>
 #include <future>
 #include <thread>
 
@@ -31,31 +31,18 @@ struct Rig {
 };
 
 Rig makeSetup(const std::string& name, int joinTimeoutMs = 10000, int frameTimeoutMs = 10000) {
-    Rig s;
-    s.dir = test::outputDir("MasterTest-" + name);
-    std::filesystem::remove_all(s.dir / "out");
-    std::ofstream(s.dir / "cluster.secret") << kSecret << "\n";
     WallConfig wall = planarWall().scaledDown(16);
-    wall.cluster.secretFile = s.dir / "cluster.secret";
     wall.cluster.joinTimeoutMs = joinTimeoutMs;
     wall.cluster.frameTimeoutMs = frameTimeoutMs;
-    s.wallFile = s.dir / "wall.toml";
-    std::ofstream(s.wallFile) << wallConfigToToml(wall);
-    s.portFile = s.dir / "port";
+    const test::ClusterFolder folder =
+        test::writeClusterFolder("MasterTest-" + name, wall, kSecret);
+    Rig s;
+    s.dir = folder.dir;
+    s.wallFile = folder.wallFile;
+    std::filesystem::remove_all(s.dir / "out");
+    s.portFile = test::portFile(s.dir);
     std::filesystem::remove(s.portFile);
     return s;
-}
-
-int waitForPort(const std::filesystem::path& portFile) {
-    for (int i = 0; i < 200; ++i) {
-        std::ifstream in(portFile);
-        int port = 0;
-        if (in >> port && port > 0) {
-            return port;
-        }
-        std::this_thread::sleep_for(20ms);
-    }
-    return -1;
 }
 
 enum class Behaviour { Good, HasSceneCached, WrongSecret, DisconnectOnFrame2 };
@@ -165,7 +152,7 @@ TEST(MasterTest, SixNodesRenderFramesBehindTheBarrier) {
     opt.portFile = s.portFile;
     master::RunStats stats;
     auto masterRun = std::async(std::launch::async, [&] { return master::runMaster(opt, &stats); });
-    int port = waitForPort(s.portFile);
+    int port = test::waitForPortFile(s.portFile, 4s);
     ASSERT_GT(port, 0);
     std::vector<std::future<FakeResult>> nodes;
     for (int id = 0; id < 6; ++id) {
@@ -208,7 +195,7 @@ TEST(MasterTest, WrongSecretIsRejectedWithAClearMessage) {
     opt.portOverride = 0;
     opt.portFile = s.portFile;
     auto masterRun = std::async(std::launch::async, [&] { return master::runMaster(opt); });
-    int port = waitForPort(s.portFile);
+    int port = test::waitForPortFile(s.portFile, 4s);
     ASSERT_GT(port, 0);
     FakeResult r = fakeNode(port, 0, Behaviour::WrongSecret);
     EXPECT_FALSE(r.joined);
@@ -228,7 +215,7 @@ TEST(MasterTest, NodeThatDisconnectsMidFrameIsReportedNotWaitedFor) {
     master::RunStats stats;
     auto t0 = std::chrono::steady_clock::now();
     auto masterRun = std::async(std::launch::async, [&] { return master::runMaster(opt, &stats); });
-    int port = waitForPort(s.portFile);
+    int port = test::waitForPortFile(s.portFile, 4s);
     ASSERT_GT(port, 0);
     std::vector<std::future<FakeResult>> nodes;
     for (int id = 0; id < 6; ++id) {

@@ -20,6 +20,7 @@ namespace {
 using test::Bytes;
 using test::doubleBytes;
 using test::fixCrc;
+using test::frameOf;
 using test::le32;
 using test::le64;
 using test::patchPayload;
@@ -363,12 +364,7 @@ TEST(ProtocolWire, PayloadFailingTheVerifierIsRejected) {
     };
     for (MessageType type : {MessageType::Challenge, MessageType::Frame, MessageType::Tile}) {
         for (const Bytes& payload : payloads) {
-            FrameHeader h;
-            h.type = type;
-            h.payloadLength = static_cast<std::uint32_t>(payload.size());
-            h.payloadCrc = crc32(payload);
-            const auto head = encodeHeader(h);
-            const std::string error = decodeError(concat(Bytes(head.begin(), head.end()), payload));
+            const std::string error = decodeError(frameOf(type, payload));
             EXPECT_ERROR_HAS(error, "FlatBuffers verifier");
         }
     }
@@ -459,16 +455,6 @@ Bytes payloadWithOneOffsetField(std::uint16_t slot, const Bytes& object) {
     out = concat(out, le32(table - 4)); // soffset: vtable = table - 4
     out = concat(out, le32(4));         // the field: object starts right after it
     return concat(out, object);
-}
-
-// A frame with a valid header and CRC around `payload`.
-Bytes frameOf(MessageType type, const Bytes& payload) {
-    FrameHeader h;
-    h.type = type;
-    h.payloadLength = static_cast<std::uint32_t>(payload.size());
-    h.payloadCrc = crc32(payload);
-    const auto head = encodeHeader(h);
-    return concat(Bytes(head.begin(), head.end()), payload);
 }
 
 Bytes flatString(std::size_t chars, char fill) {
@@ -628,16 +614,12 @@ TEST(ProtocolWire, RandomPayloadsBehindValidHeadersNeverCrash) {
     for (int round = 0; round < 3000; ++round) {
         Bytes frame;
         if (round % 2 == 0) {
-            FrameHeader h;
-            h.type = static_cast<MessageType>(1 + rng() % 12);
+            const auto type = static_cast<MessageType>(1 + rng() % 12);
             Bytes payload(rng() % 300);
             for (auto& b : payload) {
                 b = static_cast<std::uint8_t>(rng());
             }
-            h.payloadLength = static_cast<std::uint32_t>(payload.size());
-            h.payloadCrc = crc32(payload);
-            const auto head = encodeHeader(h);
-            frame = concat(Bytes(head.begin(), head.end()), payload);
+            frame = frameOf(type, payload);
         } else {
             frame = encodeMessage(messages[rng() % messages.size()]);
             const int flips = 1 + static_cast<int>(rng() % 4);

@@ -6,8 +6,8 @@
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
-#include "speculum/node/gl_context.h"
 #include "speculum/node/renderer.h"
+#include "gl_test.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -48,14 +48,8 @@ Scene parse(const std::string& toml) {
     return std::move(s.value());
 }
 
-class RegionGLTest : public ::testing::Test {
+class RegionGLTest : public test::GlTest {
 protected:
-    void SetUp() override {
-        auto ctx = node::GlContext::createHeadless();
-        ASSERT_TRUE(ctx.ok()) << ctx.error().message;
-        mContext = std::move(ctx.value());
-    }
-
     struct Result {
         ImageRGBA8 image;
         node::RenderStats stats;
@@ -86,8 +80,6 @@ protected:
         }
         return nullptr;
     }
-
-    std::unique_ptr<node::GlContext> mContext;
 };
 
 } // namespace

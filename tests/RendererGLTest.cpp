@@ -6,8 +6,8 @@
 #include "speculum/common/mesh.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
-#include "speculum/node/gl_context.h"
 #include "speculum/node/renderer.h"
+#include "gl_test.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -25,24 +25,15 @@
 namespace speculum {
 namespace {
 
-using node::GlContext;
 using node::Renderer;
 
-class RendererGLTest : public ::testing::Test {
+class RendererGLTest : public test::GlTest {
 protected:
-    void SetUp() override {
-        auto ctx = GlContext::createHeadless();
-        ASSERT_TRUE(ctx.ok()) << ctx.error().message;
-        mContext = std::move(ctx.value());
-    }
-
     std::unique_ptr<Renderer> makeRenderer(const Scene& scene) {
         auto r = Renderer::create(scene);
         EXPECT_TRUE(r.ok()) << (r.ok() ? "" : r.error().message);
         return r.ok() ? std::move(r.value()) : nullptr;
     }
-
-    std::unique_ptr<GlContext> mContext;
 };
 
 // --- CPU port of shaders/glsl/sky.glsl + output.glsl (procedural branch). Keep in step. ---

@@ -5,8 +5,8 @@
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
-#include "speculum/node/gl_context.h"
 #include "speculum/node/renderer.h"
+#include "gl_test.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -32,9 +32,10 @@ ImageRGBA8 crop(const ImageRGBA8& image, const PixelRect& r) {
     return out;
 }
 
+class SeamlessGLTest : public test::GlTest {};
+
+// Needs the fixture's context current.
 void checkSeamless(const CameraPose& camera, const std::string& name) {
-    auto ctx = node::GlContext::createHeadless();
-    ASSERT_TRUE(ctx.ok()) << ctx.error().message;
     Scene scene = defaultScene();
     auto renderer = node::Renderer::create(scene);
     ASSERT_TRUE(renderer.ok()) << renderer.error().message;
@@ -77,13 +78,13 @@ void checkSeamless(const CameraPose& camera, const std::string& name) {
 // The default scene's first camera: the mirror ball straddles the row seam (tiles 1 and 4), the
 // blue box and the torus the right column seam's overlap, the checker floor and the back wall
 // run across every seam.
-TEST(SeamlessGLTest, DefaultCameraTilesMatchWholeWall) {
+TEST_F(SeamlessGLTest, DefaultCameraTilesMatchWholeWall) {
     checkSeamless(defaultScene().cameraAt(0.0), "default");
 }
 
 // Turned and tilted, with roll, so the seams cut objects at odd angles and the frusta are
 // strongly asymmetric in every direction.
-TEST(SeamlessGLTest, RolledCameraTilesMatchWholeWall) {
+TEST_F(SeamlessGLTest, RolledCameraTilesMatchWholeWall) {
     CameraPose camera;
     camera.position = {1.5, 1.2, 3.5};
     camera.yawDeg = 18.0;

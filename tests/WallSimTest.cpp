@@ -1,4 +1,5 @@
 #include "speculum/calibration/wall_sim.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -14,17 +15,10 @@ using namespace speculum::calibration;
 
 namespace {
 
-// The paper's 3x2 wall on a dome, at 1/8 size: 128x96 projectors keep the tests fast.
-WallConfig domeWall() {
-    WallConfig wall = planarWall();
-    wall.screenType = ScreenType::Dome;
-    return wall.scaledDown(8);
-}
-
 const std::string kCamera = "[camera]\nwidth = 256\nheight = 256\nfov_deg = 150\n";
 
 SimRig rigFrom(const std::string& text) {
-    Expected<SimRig> rig = parseRig(text, "test", domeWall());
+    Expected<SimRig> rig = parseRig(text, "test", test::domeWall());
     EXPECT_TRUE(rig.ok()) << (rig.ok() ? "" : rig.error().message);
     return std::move(rig).value();
 }
@@ -72,7 +66,8 @@ double angleBetween(const glm::dvec3& a, const glm::dvec3& b) {
 } // namespace
 
 TEST(WallSimTest, DeployConfigParsesWithAllEffects) {
-    Expected<SimRig> rig = loadRig(SPECULUM_SOURCE_DIR "/deploy/config/sim-rig.toml", domeWall());
+    Expected<SimRig> rig =
+        loadRig(SPECULUM_SOURCE_DIR "/deploy/config/sim-rig.toml", test::domeWall());
     ASSERT_TRUE(rig.ok()) << rig.error().message;
     EXPECT_EQ(rig->effects.enabled(),
               (std::vector<std::string>{"pose_error", "lens_distortion", "interreflection",
@@ -105,7 +100,7 @@ TEST(WallSimTest, RigErrorsNameTheKey) {
         {"[rig\n", "TOML syntax error"},
     };
     for (const auto& [text, expected] : cases) {
-        Expected<SimRig> rig = parseRig(text, "case.toml", domeWall());
+        Expected<SimRig> rig = parseRig(text, "case.toml", test::domeWall());
         ASSERT_FALSE(rig.ok()) << text;
         EXPECT_NE(rig.error().message.find("SimRig::parse (case.toml): "), std::string::npos)
             << rig.error().message;
@@ -116,7 +111,7 @@ TEST(WallSimTest, RigErrorsNameTheKey) {
     Expected<SimRig> planar = parseRig("", "case.toml", planarWall().scaledDown(8));
     ASSERT_FALSE(planar.ok());
     EXPECT_NE(planar.error().message.find("screen.type"), std::string::npos);
-    Expected<SimRig> missing = loadRig("/nonexistent/rig.toml", domeWall());
+    Expected<SimRig> missing = loadRig("/nonexistent/rig.toml", test::domeWall());
     ASSERT_FALSE(missing.ok());
     EXPECT_NE(missing.error().message.find("SimRig::load"), std::string::npos);
 }

@@ -4,8 +4,8 @@
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
-#include "speculum/node/gl_context.h"
 #include "speculum/node/renderer.h"
+#include "gl_test.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -17,12 +17,13 @@ using namespace speculum;
 
 namespace {
 
-class WarpGLTest : public ::testing::Test {
+class WarpGLTest : public test::GlTest {
 protected:
     void SetUp() override {
-        auto ctx = node::GlContext::createHeadless();
-        ASSERT_TRUE(ctx.ok()) << ctx.error().message;
-        mContext = std::move(ctx.value());
+        GlTest::SetUp();
+        if (HasFatalFailure()) {
+            return;
+        }
         auto r = node::Renderer::create(defaultScene());
         ASSERT_TRUE(r.ok()) << r.error().message;
         mRenderer = std::move(r.value());
@@ -37,7 +38,6 @@ protected:
         }
         return nullptr;
     }
-    std::unique_ptr<node::GlContext> mContext;
     std::unique_ptr<node::Renderer> mRenderer;
     WallConfig mWall;
     Frustum mFrustum;

@@ -122,6 +122,21 @@ int waitForPortFile(const std::filesystem::path& portFile, std::chrono::millisec
     }
 }
 
+std::filesystem::path portFile(const std::filesystem::path& dir) {
+    return dir / "port";
+}
+
+pid_t spawnListening(std::vector<std::string> args, const std::filesystem::path& dir,
+                     const std::filesystem::path& log) {
+    const auto port = portFile(dir);
+    std::filesystem::remove(port);
+    for (const char* a : {"--port", "0", "--port-file"}) {
+        args.emplace_back(a);
+    }
+    args.push_back(port.string());
+    return spawn(args, log);
+}
+
 std::filesystem::path nodeLog(const std::filesystem::path& dir, int id) {
     return dir / ("node" + std::to_string(id) + ".log");
 }

@@ -47,6 +47,14 @@ std::string slurp(const std::filesystem::path& p);
 // came within `timeout`.
 int waitForPortFile(const std::filesystem::path& portFile, std::chrono::milliseconds timeout);
 
+// dir/port, where spawnListening's process writes the port it listens on.
+std::filesystem::path portFile(const std::filesystem::path& dir);
+// A master or speculum-calibrate listening on an ephemeral port: spawn(args + --port 0
+// --port-file portFile(dir)), the port file of an earlier run removed first so waitForPortFile
+// cannot read a stale port.
+pid_t spawnListening(std::vector<std::string> args, const std::filesystem::path& dir,
+                     const std::filesystem::path& log);
+
 // dir/node<id>.log, where startNodes sends node `id`'s output.
 std::filesystem::path nodeLog(const std::filesystem::path& dir, int id);
 // speculum-node 0..count-1 of `wallFile` joining the master at 127.0.0.1:`port`, each with one

@@ -26,6 +26,19 @@ inline void fixCrc(Bytes& frame) {
     }
 }
 
+// A frame with a valid header and CRC around `payload`, whatever the payload holds: what a
+// test sends where encodeMessage would refuse to write it.
+inline Bytes frameOf(protocol::MessageType type, const Bytes& payload) {
+    protocol::FrameHeader h;
+    h.type = type;
+    h.payloadLength = static_cast<std::uint32_t>(payload.size());
+    h.payloadCrc = protocol::crc32(payload);
+    const auto head = protocol::encodeHeader(h);
+    Bytes out(head.begin(), head.end());
+    out.insert(out.end(), payload.begin(), payload.end());
+    return out;
+}
+
 enum class Occurrence {
     First, // the first of possibly several
     Only,  // the test fails on several, so a patch can never hit the wrong field
