@@ -257,16 +257,123 @@ Expected<std::vector<std::uint8_t>> PatternSet::image(const PatternSpec& spec, d
     return out;
 }
 
+namespace {
+
+// What measureProjectors needs to show, capture and fit one projector.
+struct MeasureContext {
+    const WallConfig& wall;
+    const std::vector<glm::dvec3>& cameraDomePoints;
+    int cameraWidth;
+    int cameraHeight;
+    const PatternConfig& patterns;
+    const PatternLayout& layout;
+    PatternDisplay& display;
+    CameraSource& camera;
+    const MeasureOptions& options;
+
+    void say(const std::string& s) const {
+        if (options.progress) {
+            options.progress(s);
+        }
+    }
+};
+
+// Every frame of the sequence shown on projector `id` and captured, in PatternLayout order.
+Expected<std::vector<GreyImage>> captureSequence(const MeasureContext& ctx, int id,
+                                                 const std::string& who) {
+    const int count = ctx.layout.count();
+    const int every = std::max(1, ctx.options.progressEvery);
+    std::vector<GreyImage> captures;
+    captures.reserve(static_cast<size_t>(count));
+    for (int k = 0; k < count; ++k) {
+        const PatternSpec spec = patternSpecAt(ctx.layout, k);
+        const std::string what = who + " (node " + std::to_string(id) + "): pattern " +
+                                 std::to_string(k + 1) + "/" + std::to_string(count);
+        if (auto st = ctx.display.show(id, spec); !st) {
+            return makeError("measureProjectors: " + what + " (" + describePattern(spec) +
+                             "): " + st.error().message);
+        }
+        auto frame = ctx.camera.capture();
+        if (!frame) {
+            return makeError("measureProjectors: " + what + ": " + frame.error().message);
+        }
+        if (frame->width != ctx.cameraWidth || frame->height != ctx.cameraHeight) {
+            return makeError("measureProjectors: " + what + ": " + ctx.camera.describe() +
+                             " delivered " + std::to_string(frame->width) + "x" +
+                             std::to_string(frame->height) + ", the camera model is " +
+                             std::to_string(ctx.cameraWidth) + "x" +
+                             std::to_string(ctx.cameraHeight));
+        }
+        captures.push_back(std::move(frame.value()));
+        if ((k + 1) % every == 0 || k + 1 == count) {
+            ctx.say(what);
+        }
+    }
+    return captures;
+}
+
+// Projector pixel -> dome point of every valid decoded camera pixel that sees the screen,
+// weighted by the decoder's confidence.
+std::vector<DomeCorrespondence> domeCorrespondences(const CorrespondenceMap& decoded,
+                                                    const std::vector<glm::dvec3>& domePoints) {
+    std::vector<DomeCorrespondence> corrs;
+    for (size_t c = 0; c < decoded.pixels.size(); ++c) {
+        const auto& d = decoded.pixels[c];
+        const glm::dvec3& dome = domePoints[c];
+        if (d.flag != CorrespondenceFlag::Valid || !std::isfinite(dome.x)) {
+            continue;
+        }
+        // The decoder's pixel i spans [i, i + 1); the models put pixel centres at integers.
+        corrs.push_back({d.projector - glm::dvec2(0.5), dome, double(d.confidence)});
+    }
+    return corrs;
+}
+
+// Projector `id` shown, captured, decoded and fitted; its table in the nominal frustum.
+Expected<ProjectorMeasurement> measureProjector(const MeasureContext& ctx, int id,
+                                                const ProjectorModel& initialGuess) {
+    const std::string who =
+        "projector " + std::to_string(id + 1) + "/" + std::to_string(ctx.wall.nodeCount());
+    auto captures = captureSequence(ctx, id, who);
+    if (!captures) {
+        return captures.error();
+    }
+    auto decoded = decodeStructuredLight(ctx.patterns, captures.value(), ctx.options.decode);
+    if (!decoded) {
+        return makeError("measureProjectors: " + who + ": " + decoded.error().message);
+    }
+    captures->clear();
+    const std::vector<DomeCorrespondence> corrs =
+        domeCorrespondences(decoded.value(), ctx.cameraDomePoints);
+    ctx.say(who + ": " + std::to_string(corrs.size()) + " correspondences, fitting");
+    auto fit = fitDomeWarp(ctx.wall, id, corrs, initialGuess);
+    if (!fit) {
+        return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
+                         fit.error().message);
+    }
+    auto nominal = nominalDomeProjection(ctx.wall, id);
+    if (!nominal) {
+        return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
+                         nominal.error().message);
+    }
+    ProjectorMeasurement m;
+    m.id = id;
+    m.correspondences = static_cast<long>(corrs.size());
+    m.fitRmsPx = fit->rmsPx;
+    m.extrapolatedPixels = fit->extrapolatedPixels;
+    // The node renders with the nominal frustum: express the table in it.
+    m.table = inFrustum(fit->warp, fit->rigFrustum, nominal->rigFrustum);
+    m.nominalFrustum = nominal->rigFrustum;
+    return m;
+}
+
+} // namespace
+
 Expected<std::vector<ProjectorMeasurement>>
 measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
                   int cameraWidth, int cameraHeight,
                   const std::vector<ProjectorModel>& initialGuesses, PatternDisplay& display,
                   CameraSource& camera, const MeasureOptions& options) {
-    auto say = [&](const std::string& s) {
-        if (options.progress) {
-            options.progress(s);
-        }
-    };
     const int n = wall.nodeCount();
     if (static_cast<int>(initialGuesses.size()) != n) {
         return makeError("measureProjectors: " + std::to_string(initialGuesses.size()) +
@@ -278,77 +385,21 @@ measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraD
                          " camera dome points for a " + std::to_string(cameraWidth) + "x" +
                          std::to_string(cameraHeight) + " camera");
     }
-    PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
-                           options.phaseSteps};
+    const PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
+                                 options.phaseSteps};
     auto layout = patternLayout(patterns);
     if (!layout) {
         return makeError("measureProjectors: " + layout.error().message);
     }
-    const int count = layout->count();
-    const int every = std::max(1, options.progressEvery);
+    const MeasureContext ctx{wall,    cameraDomePoints, cameraWidth, cameraHeight, patterns,
+                             *layout, display,          camera,      options};
     std::vector<ProjectorMeasurement> out;
     for (int id = 0; id < n; ++id) {
-        const std::string who = "projector " + std::to_string(id + 1) + "/" + std::to_string(n);
-        std::vector<GreyImage> captures;
-        captures.reserve(static_cast<size_t>(count));
-        for (int k = 0; k < count; ++k) {
-            const PatternSpec spec = patternSpecAt(layout.value(), k);
-            const std::string what = who + " (node " + std::to_string(id) + "): pattern " +
-                                     std::to_string(k + 1) + "/" + std::to_string(count);
-            if (auto st = display.show(id, spec); !st) {
-                return makeError("measureProjectors: " + what + " (" + describePattern(spec) +
-                                 "): " + st.error().message);
-            }
-            auto frame = camera.capture();
-            if (!frame) {
-                return makeError("measureProjectors: " + what + ": " + frame.error().message);
-            }
-            if (frame->width != cameraWidth || frame->height != cameraHeight) {
-                return makeError("measureProjectors: " + what + ": " + camera.describe() +
-                                 " delivered " + std::to_string(frame->width) + "x" +
-                                 std::to_string(frame->height) + ", the camera model is " +
-                                 std::to_string(cameraWidth) + "x" + std::to_string(cameraHeight));
-            }
-            captures.push_back(std::move(frame.value()));
-            if ((k + 1) % every == 0 || k + 1 == count) {
-                say(what);
-            }
+        auto m = measureProjector(ctx, id, initialGuesses[static_cast<size_t>(id)]);
+        if (!m) {
+            return m.error();
         }
-        auto decoded = decodeStructuredLight(patterns, captures, options.decode);
-        if (!decoded) {
-            return makeError("measureProjectors: " + who + ": " + decoded.error().message);
-        }
-        captures.clear();
-        std::vector<DomeCorrespondence> corrs;
-        for (size_t c = 0; c < decoded->pixels.size(); ++c) {
-            const auto& d = decoded->pixels[c];
-            const glm::dvec3& dome = cameraDomePoints[c];
-            if (d.flag != CorrespondenceFlag::Valid || !std::isfinite(dome.x)) {
-                continue;
-            }
-            // The decoder's pixel i spans [i, i + 1); the models put pixel centres at integers.
-            corrs.push_back({d.projector - glm::dvec2(0.5), dome, double(d.confidence)});
-        }
-        say(who + ": " + std::to_string(corrs.size()) + " correspondences, fitting");
-        auto fit = fitDomeWarp(wall, id, corrs, initialGuesses[static_cast<size_t>(id)]);
-        if (!fit) {
-            return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
-                             fit.error().message);
-        }
-        auto nominal = nominalDomeProjection(wall, id);
-        if (!nominal) {
-            return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
-                             nominal.error().message);
-        }
-        ProjectorMeasurement m;
-        m.id = id;
-        m.correspondences = static_cast<long>(corrs.size());
-        m.fitRmsPx = fit->rmsPx;
-        m.extrapolatedPixels = fit->extrapolatedPixels;
-        // The node renders with the nominal frustum: express the table in it.
-        m.table = inFrustum(fit->warp, fit->rigFrustum, nominal->rigFrustum);
-        m.nominalFrustum = nominal->rigFrustum;
-        out.push_back(std::move(m));
+        out.push_back(std::move(m).value());
     }
     return out;
 }

@@ -279,22 +279,23 @@ struct AxisSetup {
     bool columns = true;
 };
 
-AxisDecode decodeAxis(const Captures& cap, const AxisSetup& axis, const AxisPhase& phase,
-                      double scale, size_t i, double range, double noiseSigma,
-                      const DecodeOptions& options) {
-    AxisDecode out;
-    double amplitude = phase.amplitude[i];
-    double modulation = 2.0 * amplitude / range;
-    double xf = phase.wrapped[i] / kTwoPi * axis.period;
-    // Phase noise of an N-step fit: sigma_phi = sigma_n * sqrt(2 / N) / amplitude.
-    out.stdDev = amplitude > 0.0
-                     ? axis.period / kTwoPi * noiseSigma * std::sqrt(2.0 / axis.steps) / amplitude
-                     : std::numeric_limits<double>::infinity();
-
-    // Signed, range-relative vote of each usable Gray plane (index by bit k).
-    std::vector<double> vote(static_cast<size_t>(axis.bits), 0.0);
-    std::vector<std::uint8_t> used(static_cast<size_t>(axis.bits), 0);
+// Signed, range-relative vote of each usable Gray plane, indexed by bit k.
+struct GrayVotes {
+    std::vector<double> vote;
+    std::vector<std::uint8_t> used;
     bool anyUsed = false;
+
+    // Used and beyond the bit margin: a plane clearly on one side of its stripe edge.
+    bool strong(int k, double bitMargin) const {
+        return used[static_cast<size_t>(k)] && std::abs(vote[static_cast<size_t>(k)]) >= bitMargin;
+    }
+};
+
+GrayVotes grayVotes(const Captures& cap, const AxisSetup& axis, double scale, size_t i,
+                    double range, const DecodeOptions& options) {
+    GrayVotes out;
+    out.vote.assign(static_cast<size_t>(axis.bits), 0.0);
+    out.used.assign(static_cast<size_t>(axis.bits), 0);
     for (int plane = 0; plane < axis.bits; ++plane) {
         int k = axis.bits - 1 - plane;
         if (k < axis.lowestBit) {
@@ -309,59 +310,63 @@ AxisDecode decodeAxis(const Captures& cap, const AxisSetup& axis, const AxisPhas
         int fi =
             axis.columns ? cap.layout.grayColumn(plane, true) : cap.layout.grayRow(plane, true);
         double v = (cap.get(fp, i) - cap.get(fi, i)) / range;
-        vote[static_cast<size_t>(k)] = std::clamp(v, -1.0, 1.0);
-        used[static_cast<size_t>(k)] = 1;
-        anyUsed = true;
+        out.vote[static_cast<size_t>(k)] = std::clamp(v, -1.0, 1.0);
+        out.used[static_cast<size_t>(k)] = 1;
+        out.anyUsed = true;
     }
+    return out;
+}
 
-    // Period index: the candidate whose predicted Gray bits agree best with the votes. Weak
-    // bits (near their edges) vote softly, so a period border, where one coarse plane is at its
-    // edge, is decided by the planes that are not.
-    int periods = (axis.extent + axis.period - 1) / axis.period;
-    int maxPos = (1 << axis.bits) - 1;
+struct PeriodChoice {
+    int periods = 0; // candidates along the axis
+    double x = 0.0;  // the best candidate's coordinate
     double best = -std::numeric_limits<double>::infinity();
     double second = -std::numeric_limits<double>::infinity();
-    double bestX = xf;
-    for (int c = 0; c < periods; ++c) {
+};
+
+// Period index: the candidate whose predicted Gray bits agree best with the votes. Weak bits
+// (near their edges) vote softly, so a period border, where one coarse plane is at its edge, is
+// decided by the planes that are not. `xf` is the position within the period.
+PeriodChoice choosePeriod(const AxisSetup& axis, const GrayVotes& votes, double xf) {
+    PeriodChoice out;
+    out.periods = (axis.extent + axis.period - 1) / axis.period;
+    out.x = xf;
+    int maxPos = (1 << axis.bits) - 1;
+    for (int c = 0; c < out.periods; ++c) {
         double x = c * axis.period + xf;
         int pos = std::clamp(static_cast<int>(std::floor(x)), 0, maxPos);
         int gray = pos ^ (pos >> 1);
         double score = 0.0;
         for (int k = 0; k < axis.bits; ++k) {
-            if (used[static_cast<size_t>(k)]) {
-                score += ((gray >> k) & 1) ? vote[static_cast<size_t>(k)]
-                                           : -vote[static_cast<size_t>(k)];
+            if (votes.used[static_cast<size_t>(k)]) {
+                score += ((gray >> k) & 1) ? votes.vote[static_cast<size_t>(k)]
+                                           : -votes.vote[static_cast<size_t>(k)];
             }
         }
-        if (score > best) {
-            second = best;
-            best = score;
-            bestX = x;
-        } else if (score > second) {
-            second = score;
+        if (score > out.best) {
+            out.second = out.best;
+            out.best = score;
+            out.x = x;
+        } else if (score > out.second) {
+            out.second = score;
         }
     }
-    out.coord = bestX;
+    return out;
+}
 
-    if (modulation < options.minModulation || out.stdDev > options.maxCoordinateStdDev) {
-        out.flag = CorrespondenceFlag::LowContrast;
-        return out;
-    }
-    out.flag = CorrespondenceFlag::Inconsistent;
-    if (!anyUsed || (periods > 1 && best - second < kMinScoreGapInMargins * options.bitMargin)) {
-        return out;
-    }
-    // Coarse position from the strong planes, most significant down to the first weak one:
-    // the phase must land within half a period of that interval.
+// Whether the strong planes agree with position x: the coarse position they give (most
+// significant down to the first weak one) is within half a period of x, and every strong plane
+// matches x away from its stripe edges.
+bool strongPlanesAgree(const AxisSetup& axis, const GrayVotes& votes, double x,
+                       const DecodeOptions& options) {
     int binary = 0;
     int prev = 0;
     int lowestStrong = axis.bits;
     for (int k = axis.bits - 1; k >= 0; --k) {
-        if (!used[static_cast<size_t>(k)] ||
-            std::abs(vote[static_cast<size_t>(k)]) < options.bitMargin) {
+        if (!votes.strong(k, options.bitMargin)) {
             break;
         }
-        int g = vote[static_cast<size_t>(k)] > 0.0 ? 1 : 0;
+        int g = votes.vote[static_cast<size_t>(k)] > 0.0 ? 1 : 0;
         prev ^= g;
         binary |= prev << k;
         lowestStrong = k;
@@ -369,27 +374,114 @@ AxisDecode decodeAxis(const Captures& cap, const AxisSetup& axis, const AxisPhas
     if (lowestStrong < axis.bits) {
         double lo = binary;
         double hi = binary + std::ldexp(1.0, lowestStrong);
-        double outside = std::max({0.0, lo - bestX, bestX - hi});
+        double outside = std::max({0.0, lo - x, x - hi});
         if (outside > 0.5 * axis.period) {
-            return out;
+            return false;
         }
     }
-    // Every strong plane must agree with the chosen position away from its edges.
-    int pos = std::clamp(static_cast<int>(std::floor(bestX)), 0, maxPos);
+    int pos = std::clamp(static_cast<int>(std::floor(x)), 0, (1 << axis.bits) - 1);
     int gray = pos ^ (pos >> 1);
     for (int k = 0; k < axis.bits; ++k) {
-        double v = vote[static_cast<size_t>(k)];
-        if (!used[static_cast<size_t>(k)] || std::abs(v) < options.bitMargin) {
+        if (!votes.strong(k, options.bitMargin)) {
             continue;
         }
         bool predicted = ((gray >> k) & 1) != 0;
-        if (predicted != (v > 0.0) && distanceToTransition(bestX, k) > kTransitionTolerance) {
-            return out;
+        if (predicted != (votes.vote[static_cast<size_t>(k)] > 0.0) &&
+            distanceToTransition(x, k) > kTransitionTolerance) {
+            return false;
         }
+    }
+    return true;
+}
+
+AxisDecode decodeAxis(const Captures& cap, const AxisSetup& axis, const AxisPhase& phase,
+                      double scale, size_t i, double range, double noiseSigma,
+                      const DecodeOptions& options) {
+    AxisDecode out;
+    double amplitude = phase.amplitude[i];
+    double modulation = 2.0 * amplitude / range;
+    double xf = phase.wrapped[i] / kTwoPi * axis.period;
+    // Phase noise of an N-step fit: sigma_phi = sigma_n * sqrt(2 / N) / amplitude.
+    out.stdDev = amplitude > 0.0
+                     ? axis.period / kTwoPi * noiseSigma * std::sqrt(2.0 / axis.steps) / amplitude
+                     : std::numeric_limits<double>::infinity();
+    const GrayVotes votes = grayVotes(cap, axis, scale, i, range, options);
+    const PeriodChoice choice = choosePeriod(axis, votes, xf);
+    out.coord = choice.x;
+
+    if (modulation < options.minModulation || out.stdDev > options.maxCoordinateStdDev) {
+        out.flag = CorrespondenceFlag::LowContrast;
+        return out;
+    }
+    out.flag = CorrespondenceFlag::Inconsistent;
+    if (!votes.anyUsed || (choice.periods > 1 && choice.best - choice.second <
+                                                     kMinScoreGapInMargins * options.bitMargin)) {
+        return out;
+    }
+    if (!strongPlanesAgree(axis, votes, choice.x, options)) {
+        return out;
     }
     out.flag = CorrespondenceFlag::Valid;
     out.confidence =
         std::min(1.0, modulation) * std::max(0.0, 1.0 - out.stdDev / options.maxCoordinateStdDev);
+    return out;
+}
+
+// White - black per pixel, whether it is lit enough to decode, and the phase-fit residual
+// variances of the pixels fit to estimate the camera noise from (lit, unsaturated, modulated).
+struct LitRange {
+    std::vector<double> range;
+    std::vector<std::uint8_t> lit;
+    std::vector<double> variances;
+};
+
+LitRange litRange(const Captures& cap, const AxisPhase& phaseX, const AxisPhase& phaseY,
+                  size_t count, const DecodeOptions& options) {
+    LitRange out;
+    out.range.resize(count);
+    out.lit.resize(count);
+    for (size_t i = 0; i < count; ++i) {
+        out.range[i] = cap.get(cap.layout.white(), i) - cap.get(cap.layout.black(), i);
+        bool ok = out.range[i] >= options.minContrast;
+        out.lit[i] = ok ? 1 : 0;
+        if (ok && cap.get(cap.layout.white(), i) < options.saturationLevel) {
+            for (const AxisPhase* p : {&phaseX, &phaseY}) {
+                if (2.0 * p->amplitude[i] / out.range[i] >= options.minModulation) {
+                    out.variances.push_back(p->residualVariance[i]);
+                }
+            }
+        }
+    }
+    return out;
+}
+
+// Projector pixels per camera pixel along one axis: the caller's figure, or estimated per pixel.
+std::vector<double> axisScale(const AxisPhase& phase, const std::vector<std::uint8_t>& lit,
+                              int width, int height, int period, const DecodeOptions& options) {
+    if (options.projectorPixelsPerCameraPixel > 0.0) {
+        return std::vector<double>(lit.size(), options.projectorPixelsPerCameraPixel);
+    }
+    return estimateScale(phase.wrapped, lit, width, height, period);
+}
+
+// A lit camera pixel's correspondence from its two axes: saturation first (the phase is biased),
+// then the worse axis's flag; valid only when both are, as confident as the weaker.
+Correspondence combineAxes(const AxisDecode& dx, const AxisDecode& dy, bool saturated) {
+    Correspondence out;
+    out.projector = glm::dvec2(dx.coord, dy.coord);
+    out.stdDev = glm::dvec2(dx.stdDev, dy.stdDev);
+    if (saturated) {
+        out.flag = CorrespondenceFlag::Saturated;
+    } else if (dx.flag == CorrespondenceFlag::LowContrast ||
+               dy.flag == CorrespondenceFlag::LowContrast) {
+        out.flag = CorrespondenceFlag::LowContrast;
+    } else if (dx.flag == CorrespondenceFlag::Inconsistent ||
+               dy.flag == CorrespondenceFlag::Inconsistent) {
+        out.flag = CorrespondenceFlag::Inconsistent;
+    } else {
+        out.flag = CorrespondenceFlag::Valid;
+        out.confidence = static_cast<float>(std::min(dx.confidence, dy.confidence));
+    }
     return out;
 }
 
@@ -549,22 +641,10 @@ Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,
     AxisPhase phaseX = fitPhase(cap, layout->phaseColumn(0), steps, count);
     AxisPhase phaseY = fitPhase(cap, layout->phaseRow(0), steps, count);
 
-    std::vector<double> range(count);
-    std::vector<std::uint8_t> lit(count);
-    std::vector<double> variances;
-    for (size_t i = 0; i < count; ++i) {
-        range[i] = cap.get(layout->white(), i) - cap.get(layout->black(), i);
-        bool ok = range[i] >= options.minContrast;
-        lit[i] = ok ? 1 : 0;
-        if (ok && cap.get(layout->white(), i) < options.saturationLevel) {
-            for (const AxisPhase* p : {&phaseX, &phaseY}) {
-                if (2.0 * p->amplitude[i] / range[i] >= options.minModulation) {
-                    variances.push_back(p->residualVariance[i]);
-                }
-            }
-        }
-    }
-    double noiseSigma = estimateNoise(variances, steps - 3, options.noiseFloor);
+    const LitRange lr = litRange(cap, phaseX, phaseY, count, options);
+    const std::vector<double>& range = lr.range;
+    const std::vector<std::uint8_t>& lit = lr.lit;
+    double noiseSigma = estimateNoise(lr.variances, steps - 3, options.noiseFloor);
 
     // Mixed pixels: compare with the brightest nearby range, smoothed first so that the
     // maximum of a noisy neighbourhood is not itself noise, and allow 3 sigma of the
@@ -573,15 +653,10 @@ Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,
                                              width, height, options.partialLitRadius);
     double rangeNoise = 3.0 * std::sqrt(2.0) * noiseSigma;
 
-    std::vector<double> scaleX;
-    std::vector<double> scaleY;
-    if (options.projectorPixelsPerCameraPixel > 0.0) {
-        scaleX.assign(count, options.projectorPixelsPerCameraPixel);
-        scaleY.assign(count, options.projectorPixelsPerCameraPixel);
-    } else {
-        scaleX = estimateScale(phaseX.wrapped, lit, width, height, config.phasePeriod);
-        scaleY = estimateScale(phaseY.wrapped, lit, width, height, config.phasePeriod);
-    }
+    const std::vector<double> scaleX =
+        axisScale(phaseX, lit, width, height, config.phasePeriod, options);
+    const std::vector<double> scaleY =
+        axisScale(phaseY, lit, width, height, config.phasePeriod, options);
 
     int periodBits = log2Exact(config.phasePeriod);
     // Planes below period / 4 carry nothing the phase lacks; period / 4 and period / 2 stay as
@@ -607,20 +682,7 @@ Expected<CorrespondenceMap> decodeStructuredLight(const PatternConfig& config,
         }
         AxisDecode dx = decodeAxis(cap, axisX, phaseX, scaleX[i], i, range[i], noiseSigma, options);
         AxisDecode dy = decodeAxis(cap, axisY, phaseY, scaleY[i], i, range[i], noiseSigma, options);
-        out.projector = glm::dvec2(dx.coord, dy.coord);
-        out.stdDev = glm::dvec2(dx.stdDev, dy.stdDev);
-        if (cap.get(layout->white(), i) >= options.saturationLevel) {
-            out.flag = CorrespondenceFlag::Saturated;
-        } else if (dx.flag == CorrespondenceFlag::LowContrast ||
-                   dy.flag == CorrespondenceFlag::LowContrast) {
-            out.flag = CorrespondenceFlag::LowContrast;
-        } else if (dx.flag == CorrespondenceFlag::Inconsistent ||
-                   dy.flag == CorrespondenceFlag::Inconsistent) {
-            out.flag = CorrespondenceFlag::Inconsistent;
-        } else {
-            out.flag = CorrespondenceFlag::Valid;
-            out.confidence = static_cast<float>(std::min(dx.confidence, dy.confidence));
-        }
+        out = combineAxes(dx, dy, cap.get(layout->white(), i) >= options.saturationLevel);
     }
     return map;
 }
