@@ -13,6 +13,7 @@
 #include "speculum/display/warp_lut.h"
 #include "speculum/common/wall.h"
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -27,14 +28,15 @@ using namespace std::chrono_literals;
 
 namespace {
 
-// Noise-free geometric rig: pose error and lens distortion only, so the accuracy targets are
-// the noise-free ones. A 512^2 camera keeps a case well under 40 s on two cores.
+// Noise-free geometric rig: pose error and lens distortion only, so nothing but the decoder and
+// the fit limits the accuracy (the noise-free targets apply). A 512^2 camera keeps a case well
+// under 40 s on two cores.
 const char* kRig = "[rig]\nseed = 11\n[camera]\nwidth = 512\nheight = 512\nfov_deg = 150.0\n"
                    "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
                    "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n";
 constexpr int kScale = 8;
 // The nominal projector models are 1.1-2.3 px off this rig's truth; the calibrated tables must
-// be within the noise-free target.
+// be within the noise-free target, CalibrateTest's for the same kind of rig.
 constexpr double kMaxWarpRmsPx = 0.1;
 
 struct TestWall {
@@ -45,18 +47,14 @@ struct TestWall {
 };
 
 TestWall makeSetup(const std::string& name, int joinTimeoutMs) {
-    TestWall s;
-    s.dir = test::outputDir(name);
-    std::filesystem::remove_all(s.dir / "out");
-    std::ofstream(s.dir / "cluster.secret") << "cluster-calibrate-exe-test-secret-0123456789\n";
-    auto dome = loadWallConfig(test::sourceDir() / "deploy" / "config" / "paper-dome.toml");
-    SPECULUM_CHECK(dome.ok()) << dome.error().message;
-    WallConfig wall = dome.value();
-    wall.cluster.secretFile = s.dir / "cluster.secret";
+    WallConfig wall = test::domeWall({.scaleDivisor = 1, .fromShippedFile = true});
     wall.cluster.joinTimeoutMs = joinTimeoutMs;
     wall.cluster.frameTimeoutMs = 30000;
-    s.wallFile = s.dir / "wall.toml";
-    std::ofstream(s.wallFile) << wallConfigToToml(wall);
+    const test::ClusterFolder folder = test::writeClusterFolder(name, wall);
+    TestWall s;
+    s.dir = folder.dir;
+    s.wallFile = folder.wallFile;
+    std::filesystem::remove_all(s.dir / "out");
     s.rigFile = s.dir / "rig.toml";
     std::ofstream(s.rigFile) << kRig;
     s.scaled = wall.scaledDown(kScale);
@@ -72,19 +70,13 @@ struct RunResult {
 // The executable with `args` (it listens on an ephemeral port), then `nodes` node processes
 // joining it; waits for all of them. Every node must exit 0 (the executable says BYE).
 RunResult runWithNodes(const TestWall& s, std::vector<std::string> args, int nodes) {
-    const auto portFile = s.dir / "port";
-    std::filesystem::remove(portFile);
     args.insert(args.begin(), SPECULUM_CALIBRATE_EXE);
-    for (const char* a : {"--port", "0", "--port-file"}) {
-        args.emplace_back(a);
-    }
-    args.push_back(portFile.string());
     const auto t0 = std::chrono::steady_clock::now();
-    const pid_t exe = test::spawn(args, s.dir / "calibrate.log");
+    const pid_t exe = test::spawnListening(args, s.dir, s.dir / "calibrate.log");
     EXPECT_GT(exe, 0);
     std::vector<pid_t> pids;
     if (nodes > 0) {
-        const int port = test::waitForPortFile(portFile, 60s);
+        const int port = test::waitForPortFile(test::portFile(s.dir), 60s);
         EXPECT_GT(port, 0) << "the executable wrote no port";
         if (port > 0) {
             pids = test::startNodes(s.wallFile, port, s.dir, nodes);

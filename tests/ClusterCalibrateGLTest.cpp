@@ -1,9 +1,9 @@
 // The real-wall calibration path without hardware: six speculum-node processes (headless, a
 // 1/8-scale paper dome whose projectors each have a warp table) join an in-process
 // CalibrationSession exactly as they join a run. Every pattern a node is asked for comes back
-// bit-exact as calibration::generatePatterns makes it, unwarped; and calibrating from what the
-// nodes actually showed, seen through the simulator's camera, is as accurate as
-// calibrateSimulatedRig on the same rig.
+// bit-exact as OpenCV's GrayCodePattern sequence holds it (test::generatePatterns), unwarped;
+// and calibrating from what the nodes actually showed, seen through the simulator's camera, is
+// as accurate as calibrateSimulatedRig on the same rig.
 #include "speculum/calibration/calibrate.h"
 #include "speculum/display/dome_projection.h"
 #include "speculum/calibration/structured_light.h"
@@ -11,7 +11,9 @@
 #include "speculum/display/warp_lut.h"
 #include "speculum/common/wall.h"
 #include "speculum/master/calibration_session.h"
+#include "opencv_gray_code.h"
 #include "test_support.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -34,34 +36,32 @@ const char* kRig = "[rig]\nseed = 7\n[camera]\nwidth = 768\nheight = 768\nfov_de
 class ClusterCalibrateGLTest : public ::testing::Test {
 protected:
     static void SetUpTestSuite() {
-        sDir = test::outputDir("ClusterCalibrateGLTest");
-        std::ofstream(sDir / "cluster.secret") << "cluster-calibrate-test-secret-0123456789\n";
         // A 1/8-scale paper dome whose every projector has a warp table (the nominal one, which
         // is far from the identity): the nodes load and apply it to frames, never to patterns.
-        auto dome = loadWallConfig(test::sourceDir() / "deploy" / "config" / "paper-dome.toml");
-        SPECULUM_CHECK(dome.ok()) << dome.error().message;
-        WallConfig wall = dome->scaledDown(8);
-        wall.cluster.secretFile = sDir / "cluster.secret";
+        WallConfig wall = test::domeWall({.fromShippedFile = true});
         wall.cluster.joinTimeoutMs = 60000;
         wall.cluster.frameTimeoutMs = 30000;
         for (ProjectorConfig& p : wall.projectors) {
+            p.calibration = "warp" + std::to_string(p.id) + ".pfm";
+        }
+        const test::ClusterFolder folder = test::writeClusterFolder("ClusterCalibrateGLTest", wall);
+        sDir = folder.dir;
+        sWallFile = folder.wallFile;
+        for (const ProjectorConfig& p : wall.projectors) {
             auto warp = display::nominalDomeProjection(wall, p.id);
             SPECULUM_CHECK(warp.ok()) << warp.error().message;
-            p.calibration = "warp" + std::to_string(p.id) + ".pfm";
             SPECULUM_CHECK(display::writePfm(warp->warp, sDir / p.calibration).ok());
         }
-        sWallFile = sDir / "wall.toml";
-        std::ofstream(sWallFile) << wallConfigToToml(wall);
-        std::filesystem::remove(sDir / "port");
+        std::filesystem::remove(test::portFile(sDir));
         std::thread nodes([] {
-            if (const int port = test::waitForPortFile(sDir / "port", 20s); port > 0) {
+            if (const int port = test::waitForPortFile(test::portFile(sDir), 20s); port > 0) {
                 sNodes = test::startNodes(sWallFile, port, sDir);
             }
         });
         master::CalibrationSessionOptions options;
         options.wallFile = sWallFile;
         options.portOverride = 0;
-        options.portFile = sDir / "port";
+        options.portFile = test::portFile(sDir);
         options.readback = true;
         auto t0 = std::chrono::steady_clock::now();
         auto session = master::CalibrationSession::open(options);
@@ -104,7 +104,7 @@ TEST_F(ClusterCalibrateGLTest, NodesShowEveryPatternBitExactAndUnwarped) {
     ASSERT_EQ(wall.screenType, ScreenType::Dome);
     const display::PatternConfig config{wall.tileWidth, wall.tileHeight, 16, 4};
     auto layout = display::patternLayout(config);
-    auto frames = calibration::generatePatterns(config);
+    auto frames = test::generatePatterns(config);
     ASSERT_TRUE(layout && frames);
     std::cout << "6 nodes joined in " << sJoinSeconds << " s\n";
     auto t0 = std::chrono::steady_clock::now();
@@ -219,7 +219,7 @@ TEST_F(ClusterCalibrateGLTest, CalibrationFromWhatTheNodesShowedMatchesTheSimula
     const auto dir = test::outputDir("ClusterCalibrateGLTest-sim");
     std::ofstream(dir / "rig.toml") << kRig;
     calibration::CalibrateOptions sim;
-    sim.wallFile = test::sourceDir() / "deploy" / "config" / "paper-dome.toml";
+    sim.wallFile = test::paperDomeFile();
     sim.rigFile = dir / "rig.toml";
     sim.outDir = dir / "out";
     sim.scaleDivisor = 8;
@@ -236,7 +236,8 @@ TEST_F(ClusterCalibrateGLTest, CalibrationFromWhatTheNodesShowedMatchesTheSimula
         const auto& ref = reference->projectors.at(static_cast<size_t>(m.id));
         std::cout << m.id << " | " << r.warpRmsPx << " / " << r.warpMaxPx << " | " << ref.warpRmsPx
                   << " / " << ref.warpMaxPx << " | " << r.nominalRmsPx << "\n";
-        // The issue's noise-free targets, as CalibrateTest asserts for the simulator path.
+        // The noise-free targets CalibrateTest asserts for the simulator path: the nodes must
+        // show exactly what the simulator would.
         EXPECT_LE(r.warpRmsPx, 0.1) << "projector " << m.id;
         EXPECT_LE(r.warpMaxPx, 0.5) << "projector " << m.id;
         EXPECT_GT(r.nominalRmsPx, 1.0) << "projector " << m.id;

@@ -2,6 +2,7 @@
 // residual -> warp table, checked against the table of the projector that made the data.
 #include "speculum/calibration/dome_fit.h"
 #include "speculum/display/dome_projection.h"
+#include "test_walls.h"
 
 #include <gtest/gtest.h>
 
@@ -16,13 +17,6 @@ using namespace speculum::calibration;
 using namespace speculum::display;
 
 namespace {
-
-WallConfig domeWall() {
-    WallConfig wall = planarWall().scaledDown(8); // 128x96 projectors: a fast CPU test
-    wall.screenType = ScreenType::Dome;
-    wall.eye = glm::dvec3(0.0, 0.1, 0.0);
-    return wall;
-}
 
 glm::dmat3 axisRotation(const glm::dvec3& axis, double angle) {
     const glm::dvec3 k = glm::normalize(axis);
@@ -133,7 +127,7 @@ WarpError landingError(const WallConfig& wall, const DomeFit& fit, const Project
 } // namespace
 
 TEST(DomeFitTest, NoiseFreeCorrespondencesReproduceTheTrueWarp) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     for (int id : {1, 4}) { // a top and a bottom tile (the bottom one loses pixels at the rim)
         const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);
@@ -168,7 +162,7 @@ TEST(DomeFitTest, NoiseFreeCorrespondencesReproduceTheTrueWarp) {
 }
 
 TEST(DomeFitTest, NoisyCorrespondencesStayWithinTheNoise) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     const int id = 1;
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);
@@ -199,7 +193,7 @@ TEST(DomeFitTest, NoisyCorrespondencesStayWithinTheNoise) {
 }
 
 TEST(DomeFitTest, TooFewOrNonFiniteCorrespondencesAreRejected) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, 1);
     auto data = correspondencesOf(trueProjector(nominal), dome);
@@ -239,7 +233,7 @@ TEST(DomeFitTest, TooFewOrNonFiniteCorrespondencesAreRejected) {
 // A lens error the model cannot express (tangential terms, which the fit keeps at the initial
 // zero): the residual has to carry it.
 TEST(DomeFitTest, ResidualCorrectsWhatTheModelCannotExpress) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     const int id = 1;
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);
@@ -267,7 +261,7 @@ TEST(DomeFitTest, ResidualCorrectsWhatTheModelCannotExpress) {
 }
 
 TEST(DomeFitTest, CellsFarFromDataAreExtrapolatedByTheModelAndCounted) {
-    const WallConfig wall = domeWall();
+    const WallConfig wall = test::domeWall();
     const DomeModel dome = makeDomeModel(wall);
     const int id = 1;
     const ProjectorModel nominal = nominalDomeProjector(wall, dome, id);

@@ -141,8 +141,8 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const display::WarpLut& table,
                         ProjectorReport& report);
 
-// The simulator as the display: generates each frame of generatePatterns' sequence when it is
-// shown (display::generatePattern), at the 80 % level the simulated rig calibrates with, and puts it
+// The simulator as the display: generates each frame of the pattern sequence when it is shown
+// (display::generatePattern), at the 80 % level the simulated rig calibrates with, and puts it
 // (black elsewhere) into `camera`, with the noise stream of frame k of projector id set to
 // id * 1000 + k.
 class SimulatedPatternDisplay : public display::PatternDisplay {

@@ -21,9 +21,6 @@
 
 namespace speculum::calibration {
 
-// The whole sequence in display::PatternLayout order, 8-bit values stored as float 0..255 (the Gray
-// planes come from OpenCV's GrayCodePattern, so its decoder can read the same captures).
-Expected<std::vector<GreyImage>> generatePatterns(const display::PatternConfig& config);
 
 struct DecodeOptions {
     // White - black below this (DN) is not lit by the projector well enough to decode: with
@@ -93,22 +90,5 @@ struct CorrespondenceMap {
 Expected<CorrespondenceMap> decodeStructuredLight(const display::PatternConfig& config,
                                                   const std::vector<GreyImage>& captures,
                                                   const DecodeOptions& options = {});
-
-// Cross-check with OpenCV's GrayCodePattern::getProjPixel (integer, all-or-nothing: a pixel
-// fails if any one bit differs by less than whiteThreshold DN from its inverse). Only pixels
-// with white - black >= minContrast are tried.
-struct OpenCvGrayCodeResult {
-    int width = 0;
-    int height = 0;
-    std::vector<glm::ivec2> projector; // projector pixel (column, row) where decoded
-    std::vector<std::uint8_t> decoded; // 1 where getProjPixel succeeded
-    int triedPixels = 0;
-    int decodedPixels = 0;
-};
-
-Expected<OpenCvGrayCodeResult> decodeGrayCodeWithOpenCv(const display::PatternConfig& config,
-                                                        const std::vector<GreyImage>& captures,
-                                                        double minContrast = 8.0,
-                                                        int whiteThreshold = 5);
 
 } // namespace speculum::calibration
