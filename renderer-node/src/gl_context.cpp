@@ -112,8 +112,8 @@ std::string glString(GLenum name) {
     return s ? std::string(s) : std::string();
 }
 
-protocol::GlCaps queryCaps() {
-    protocol::GlCaps caps;
+GlInfo queryCaps() {
+    GlInfo caps;
     caps.vendor = glString(GL_VENDOR);
     caps.renderer = glString(GL_RENDERER);
     caps.version = glString(GL_VERSION);
@@ -159,7 +159,7 @@ public:
         }
     }
 
-    protocol::GlCaps caps() const override { return mCaps; }
+    GlInfo caps() const override { return mCaps; }
     bool hasWindow() const override { return false; }
     void swapBuffers() override {}
     bool windowOpen() const override { return true; }
@@ -168,7 +168,7 @@ private:
     EGLDisplay mDisplay;
     EGLContext mContext;
     EGLSurface mSurface;
-    protocol::GlCaps mCaps;
+    GlInfo mCaps;
 };
 
 int gGlfwUsers = 0;
@@ -183,7 +183,7 @@ public:
         }
     }
 
-    protocol::GlCaps caps() const override { return mCaps; }
+    GlInfo caps() const override { return mCaps; }
     bool hasWindow() const override { return true; }
     void swapBuffers() override {
         glfwSwapBuffers(mWindow);
@@ -193,11 +193,87 @@ public:
 
 private:
     GLFWwindow* mWindow;
-    protocol::GlCaps mCaps;
+    GlInfo mCaps;
 };
 
 void onGlfwError(int code, const char* description) {
     spdlog::error("GLFW error 0x{:x}: {}", code, description);
+}
+
+// Older drivers (no EGL_KHR_no_config_context) want a config even though we never render to an
+// EGL surface; the others get EGL_NO_CONFIG_KHR.
+Expected<EGLConfig> chooseConfig(EGLDisplay display, const char* where) {
+    EGLConfig config = EGL_NO_CONFIG_KHR;
+    if (epoxy_has_egl_extension(display, "EGL_KHR_no_config_context")) {
+        return config;
+    }
+    const EGLint configAttribs[] = {EGL_SURFACE_TYPE,
+                                    EGL_PBUFFER_BIT,
+                                    EGL_RENDERABLE_TYPE,
+                                    EGL_OPENGL_BIT,
+                                    EGL_RED_SIZE,
+                                    8,
+                                    EGL_GREEN_SIZE,
+                                    8,
+                                    EGL_BLUE_SIZE,
+                                    8,
+                                    EGL_NONE};
+    EGLint count = 0;
+    if (!eglChooseConfig(display, configAttribs, &config, 1, &count) || count < 1) {
+        return eglFailure(where, "eglChooseConfig (no EGL_KHR_no_config_context)");
+    }
+    return config;
+}
+
+struct CurrentContext {
+    EGLContext context = EGL_NO_CONTEXT;
+    EGLSurface surface = EGL_NO_SURFACE; // only without EGL_KHR_surfaceless_context
+};
+
+// An OpenGL 4.5 core context, made current. On failure it leaves nothing behind but the display.
+Expected<CurrentContext> makeCurrentContext(EGLDisplay display, EGLConfig config,
+                                            const char* where) {
+    const bool debug = debugRequested();
+    const EGLint contextAttribs[] = {EGL_CONTEXT_MAJOR_VERSION,
+                                     4,
+                                     EGL_CONTEXT_MINOR_VERSION,
+                                     5,
+                                     EGL_CONTEXT_OPENGL_PROFILE_MASK,
+                                     EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
+                                     EGL_CONTEXT_OPENGL_DEBUG,
+                                     debug ? EGL_TRUE : EGL_FALSE,
+                                     EGL_NONE};
+    CurrentContext current;
+    current.context = eglCreateContext(display, config, EGL_NO_CONTEXT, contextAttribs);
+    if (current.context == EGL_NO_CONTEXT) {
+        return eglFailure(where, "eglCreateContext(OpenGL 4.5 core)");
+    }
+    if (!epoxy_has_egl_extension(display, "EGL_KHR_surfaceless_context")) {
+        // Without surfaceless contexts, a 1x1 pbuffer makes the context current; we still draw
+        // into FBOs only.
+        if (config == EGL_NO_CONFIG_KHR) {
+            eglDestroyContext(display, current.context);
+            return makeError(std::string(where) +
+                             ": neither EGL_KHR_surfaceless_context nor a config for a "
+                             "pbuffer is available");
+        }
+        const EGLint pbufferAttribs[] = {EGL_WIDTH, 1, EGL_HEIGHT, 1, EGL_NONE};
+        current.surface = eglCreatePbufferSurface(display, config, pbufferAttribs);
+        if (current.surface == EGL_NO_SURFACE) {
+            Error e = eglFailure(where, "eglCreatePbufferSurface");
+            eglDestroyContext(display, current.context);
+            return e;
+        }
+    }
+    if (!eglMakeCurrent(display, current.surface, current.surface, current.context)) {
+        Error e = eglFailure(where, "eglMakeCurrent");
+        if (current.surface != EGL_NO_SURFACE) {
+            eglDestroySurface(display, current.surface);
+        }
+        eglDestroyContext(display, current.context);
+        return e;
+    }
+    return current;
 }
 
 } // namespace
@@ -229,80 +305,26 @@ Expected<std::unique_ptr<GlContext>> GlContext::createHeadless() {
     if (!eglBindAPI(EGL_OPENGL_API)) {
         return fail(eglFailure(kWhere, "eglBindAPI(EGL_OPENGL_API)"));
     }
-
-    const bool debug = debugRequested();
-    const EGLint contextAttribs[] = {EGL_CONTEXT_MAJOR_VERSION,
-                                     4,
-                                     EGL_CONTEXT_MINOR_VERSION,
-                                     5,
-                                     EGL_CONTEXT_OPENGL_PROFILE_MASK,
-                                     EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
-                                     EGL_CONTEXT_OPENGL_DEBUG,
-                                     debug ? EGL_TRUE : EGL_FALSE,
-                                     EGL_NONE};
-
-    EGLConfig config = EGL_NO_CONFIG_KHR;
-    if (!epoxy_has_egl_extension(display, "EGL_KHR_no_config_context")) {
-        // Older drivers want a config even though we never render to an EGL surface.
-        const EGLint configAttribs[] = {EGL_SURFACE_TYPE,
-                                        EGL_PBUFFER_BIT,
-                                        EGL_RENDERABLE_TYPE,
-                                        EGL_OPENGL_BIT,
-                                        EGL_RED_SIZE,
-                                        8,
-                                        EGL_GREEN_SIZE,
-                                        8,
-                                        EGL_BLUE_SIZE,
-                                        8,
-                                        EGL_NONE};
-        EGLint count = 0;
-        if (!eglChooseConfig(display, configAttribs, &config, 1, &count) || count < 1) {
-            return fail(eglFailure(kWhere, "eglChooseConfig (no EGL_KHR_no_config_context)"));
-        }
+    auto config = chooseConfig(display, kWhere);
+    if (!config) {
+        return fail(config.error());
     }
-    EGLContext context = eglCreateContext(display, config, EGL_NO_CONTEXT, contextAttribs);
-    if (context == EGL_NO_CONTEXT) {
-        return fail(eglFailure(kWhere, "eglCreateContext(OpenGL 4.5 core)"));
-    }
-
-    EGLSurface surface = EGL_NO_SURFACE;
-    if (!epoxy_has_egl_extension(display, "EGL_KHR_surfaceless_context")) {
-        // Without surfaceless contexts, a 1x1 pbuffer makes the context current; we still draw
-        // into FBOs only.
-        if (config == EGL_NO_CONFIG_KHR) {
-            eglDestroyContext(display, context);
-            return fail(makeError(std::string(kWhere) +
-                                  ": neither EGL_KHR_surfaceless_context nor a config for a "
-                                  "pbuffer is available"));
-        }
-        const EGLint pbufferAttribs[] = {EGL_WIDTH, 1, EGL_HEIGHT, 1, EGL_NONE};
-        surface = eglCreatePbufferSurface(display, config, pbufferAttribs);
-        if (surface == EGL_NO_SURFACE) {
-            Error e = eglFailure(kWhere, "eglCreatePbufferSurface");
-            eglDestroyContext(display, context);
-            return fail(e);
-        }
-    }
-    if (!eglMakeCurrent(display, surface, surface, context)) {
-        Error e = eglFailure(kWhere, "eglMakeCurrent");
-        if (surface != EGL_NO_SURFACE) {
-            eglDestroySurface(display, surface);
-        }
-        eglDestroyContext(display, context);
-        return fail(e);
+    auto current = makeCurrentContext(display, *config, kWhere);
+    if (!current) {
+        return fail(current.error());
     }
     if (epoxy_gl_version() < 45) {
         std::string version = glString(GL_VERSION);
         eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
-        if (surface != EGL_NO_SURFACE) {
-            eglDestroySurface(display, surface);
+        if (current->surface != EGL_NO_SURFACE) {
+            eglDestroySurface(display, current->surface);
         }
-        eglDestroyContext(display, context);
+        eglDestroyContext(display, current->context);
         return fail(
             makeError(std::string(kWhere) + ": need OpenGL 4.5, the driver gives " + version));
     }
     installDebugOutput();
-    auto ctx = std::make_unique<HeadlessContext>(display, context, surface);
+    auto ctx = std::make_unique<HeadlessContext>(display, current->context, current->surface);
     auto caps = ctx->caps();
     spdlog::info("GlContext: headless {} / {} / {}", caps.vendor, caps.renderer, caps.version);
     return std::unique_ptr<GlContext>(std::move(ctx));

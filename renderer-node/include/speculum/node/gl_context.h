@@ -3,9 +3,10 @@
 // for a real projector. Owned by the node's main thread; every GL call happens there.
 
 #include "speculum/common/expected.h"
-#include "speculum/protocol/messages.h"
 
+#include <cstdint>
 #include <memory>
+#include <string>
 
 namespace speculum::node {
 
@@ -16,6 +17,20 @@ struct WindowOptions {
     int height = 768;
 };
 
+// What the driver offers, queried once when the context is made. The node's own type: the HELLO
+// carries a copy (protocol::GlCaps), converted where the HELLO is built, so the wire format
+// and the context can change apart.
+struct GlInfo {
+    std::string vendor;
+    std::string renderer;
+    std::string version;
+    std::int32_t maxTextureSize = 0;
+    std::int32_t maxCubeMapSize = 0;
+    bool layeredRendering = false; // gl_Layer from the vertex shader
+    bool imageLoadStore = false;
+    bool timerQuery = false;
+};
+
 class GlContext {
 public:
     virtual ~GlContext() = default;
@@ -23,7 +38,7 @@ public:
     static Expected<std::unique_ptr<GlContext>> createHeadless();
     static Expected<std::unique_ptr<GlContext>> createWindow(const WindowOptions& options);
 
-    virtual protocol::GlCaps caps() const = 0;
+    virtual GlInfo caps() const = 0;
     virtual bool hasWindow() const = 0;
     // Presents the default framebuffer (window) — a no-op headless.
     virtual void swapBuffers() = 0;

@@ -1,0 +1,119 @@
+#include "tile_frames.h"
+
+#include "speculum/common/image.h"
+#include "speculum/protocol/frame_packing.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+
+namespace speculum::node {
+
+namespace {
+
+using namespace speculum::protocol;
+using Clock = std::chrono::steady_clock;
+
+std::uint64_t microsSince(Clock::time_point t0) {
+    return static_cast<std::uint64_t>(
+        std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count());
+}
+
+// Environment-map figures, summed over the mirrors this tile shows.
+std::vector<MetricMsg> envMetrics(const RenderStats& stats) {
+    double e = 0.0;
+    double skipped = 0.0, marked = 0.0, shaded = 0.0;
+    for (const EnvStats& env : stats.env) {
+        e += env.e;
+        skipped += env.facesSkipped;
+        marked += static_cast<double>(env.markedTexels);
+        shaded += static_cast<double>(env.shadedTexels);
+    }
+    return {{"env.mirrors", static_cast<double>(stats.env.size())},
+            {"env.e", e},
+            {"env.faces_skipped", skipped},
+            {"env.marked_texels", marked},
+            {"env.shaded_texels", shaded}};
+}
+
+} // namespace
+
+TileFrames::TileFrames(Scene scene, const WallConfig& wall, int nodeId)
+    : mScene(std::move(scene)), mWall(wall), mNodeId(nodeId) {}
+
+Expected<std::unique_ptr<TileFrames>>
+TileFrames::create(Scene scene, const display::RenderSettings& settings, const WallConfig& wall,
+                   int nodeId, const std::filesystem::path& calibrationDir) {
+    std::unique_ptr<TileFrames> frames(new TileFrames(std::move(scene), wall, nodeId));
+    auto renderer = Renderer::create(frames->mScene, settings);
+    if (!renderer) {
+        return renderer.error();
+    }
+    frames->mRenderer = std::move(renderer.value());
+    auto projection = display::TileProjection::create(wall, nodeId, calibrationDir);
+    if (!projection) {
+        return makeError("TileFrames::create: " + projection.error().message);
+    }
+    frames->mProjection.emplace(std::move(projection.value()));
+    const display::TileProjection& p = *frames->mProjection;
+    if (p.warp()) {
+        frames->mRenderer->setWarp(*p.warp());
+    }
+    const char* applied = !p.warp()                         ? ""
+                          : frames->mRenderer->warpActive() ? ": applied"
+                                                            : " is the identity: not applied";
+    spdlog::info("node {}: {}{}", nodeId, p.description(), applied);
+    return frames;
+}
+
+Status TileFrames::applyTransforms(const FrameMsg& frame) {
+    for (const ObjectTransformMsg& t : frame.transforms) {
+        if (t.objectIndex >= mScene.objects.size()) {
+            return makeError("TileFrames::render: transform for object " +
+                             std::to_string(t.objectIndex) + " of " +
+                             std::to_string(mScene.objects.size()));
+        }
+        mRenderer->setModelMatrix(t.objectIndex, unpackMatrix(t.matrix));
+    }
+    return {};
+}
+
+Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
+                                        const std::filesystem::path& writeTilesDir) {
+    auto t0 = Clock::now();
+    if (auto s = applyTransforms(frame); !s) {
+        return s.error();
+    }
+    const Frustum frustum = mProjection->frustum(cameraPoseOf(frame.camera));
+    RenderStats stats = mRenderer->render(frustum, mWall.tileWidth, mWall.tileHeight);
+
+    FrameReply reply;
+    reply.done.frameNumber = frame.frameNumber;
+    for (const PassTiming& p : stats.passes) {
+        reply.done.passes.push_back({p.name, p.ran ? p.cpuMicros : 0, p.note});
+    }
+    reply.done.metrics = envMetrics(stats);
+    if (frame.captureTile) {
+        auto r0 = Clock::now();
+        // The master stitches the nominal tiles; what the projector shows (warped) is local.
+        ImageRGBA8 image = mRenderer->readbackTile();
+        reply.done.passes.push_back({"readback", microsSince(r0), ""});
+        if (!writeTilesDir.empty()) {
+            auto file = writeTilesDir / ("node" + std::to_string(mNodeId) + ".png");
+            if (auto s = writeImage(image, file); !s) {
+                spdlog::warn("node {}: {}", mNodeId, s.error().message);
+            }
+        }
+        reply.tile = TileMsg{frame.frameNumber, static_cast<std::uint32_t>(image.width),
+                             static_cast<std::uint32_t>(image.height), std::move(image.pixels)};
+    }
+    reply.done.renderMicros = microsSince(t0);
+    mLastRendered = frame.frameNumber;
+    return reply;
+}
+
+void TileFrames::present() {
+    mRenderer->present(mWall.tileWidth, mWall.tileHeight);
+}
+
+} // namespace speculum::node

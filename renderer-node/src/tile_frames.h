@@ -1,0 +1,58 @@
+#pragma once
+// One node's frames: the renderer for the scene, the tile's frustum and warp (nominal on a dome,
+// or the measured table the wall config names for this node). FRAME in, FRAME_DONE (and TILE
+// when the master captures) out; at SWAP the frame goes to the window.
+//
+// Owned by the node's main thread (it makes GL calls); must not outlive the GlContext.
+
+#include "speculum/common/expected.h"
+#include "speculum/common/scene.h"
+#include "speculum/common/wall.h"
+#include "speculum/display/tile_projection.h"
+#include "speculum/node/renderer.h"
+#include "speculum/protocol/messages.h"
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <optional>
+
+namespace speculum::node {
+
+struct FrameReply {
+    protocol::FrameDoneMsg done;
+    std::optional<protocol::TileMsg> tile; // when the FRAME asked for a capture
+};
+
+class TileFrames {
+public:
+    // Makes the renderer and loads the warp. Errors name TileFrames::create or the renderer.
+    static Expected<std::unique_ptr<TileFrames>>
+    create(Scene scene, const display::RenderSettings& settings, const WallConfig& wall, int nodeId,
+           const std::filesystem::path& calibrationDir);
+
+    // Renders `frame` into the offscreen framebuffer; nothing is shown before present().
+    // `writeTilesDir`: also write a captured tile there (if set). Errors name
+    // TileFrames::render.
+    Expected<FrameReply> render(const protocol::FrameMsg& frame,
+                                const std::filesystem::path& writeTilesDir);
+    // The last rendered frame to the window (1:1 from the top-left).
+    void present();
+
+    const Scene& scene() const { return mScene; }
+    // The frame number render() last finished; ~0 before the first.
+    std::uint64_t lastRendered() const { return mLastRendered; }
+
+private:
+    TileFrames(Scene scene, const WallConfig& wall, int nodeId);
+    Status applyTransforms(const protocol::FrameMsg& frame);
+
+    Scene mScene;
+    WallConfig mWall;
+    int mNodeId;
+    std::unique_ptr<Renderer> mRenderer;
+    std::optional<display::TileProjection> mProjection;
+    std::uint64_t mLastRendered = ~0ull;
+};
+
+} // namespace speculum::node
