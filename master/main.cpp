@@ -27,9 +27,10 @@ int main(int argc, char** argv) {
     app.add_option("--region", region,
                    "Environment-map region granularity: " + speculum::display::regionModeList() +
                        " (full: no region, all six faces, strategy 3)");
-    app.add_option("--env-res", opt.render.envResolution, "Cube environment map face size in texels")
-        ->check(CLI::Range(speculum::display::kMinEnvResolution,
-                           speculum::display::kMaxEnvResolution));
+    app.add_option("--env-res", opt.render.envResolution,
+                   "Cube environment map face size in texels")
+        ->check(
+            CLI::Range(speculum::display::kMinEnvResolution, speculum::display::kMaxEnvResolution));
     app.add_flag("--force-env-update", opt.render.forceEnvUpdate,
                  "Redo region and map every frame even if nothing changed (benchmarking)");
     std::string query;
@@ -43,7 +44,7 @@ int main(int argc, char** argv) {
                         : speculum::loadWallConfig(opt.wallFile);
         if (!wall) {
             std::cerr << wall.error().message << "\n";
-            return 1;
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
         }
         if (query == "nodes") {
             std::cout << wall->nodeCount() << "\n";
@@ -51,17 +52,17 @@ int main(int argc, char** argv) {
             std::cout << std::filesystem::absolute(wall->resolve(wall->cluster.secretFile)).string()
                       << "\n";
         }
-        return 0;
+        return speculum::exitStatus(speculum::ExitCode::Done);
     }
     opt.captureLastFrame = !noCapture;
     auto mode = speculum::display::parseRegionMode(region);
     if (!mode) {
         std::cerr << "--region: " << mode.error().message << "\n";
-        return 1;
+        return speculum::exitStatus(speculum::ExitCode::BadInput);
     }
     opt.render.region = *mode;
     std::signal(SIGINT, [](int) { speculum::master::requestStop(); });
     std::signal(SIGTERM, [](int) { speculum::master::requestStop(); });
     std::signal(SIGPIPE, SIG_IGN);
-    return speculum::master::runMaster(opt);
+    return speculum::exitStatus(speculum::master::runMaster(opt));
 }

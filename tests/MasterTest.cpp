@@ -173,7 +173,7 @@ TEST(MasterTest, SixNodesRenderFramesBehindTheBarrier) {
             return fakeNode(port, id, id == 5 ? Behaviour::HasSceneCached : Behaviour::Good);
         }));
     }
-    EXPECT_EQ(masterRun.get(), 0);
+    EXPECT_EQ(exitStatus(masterRun.get()), 0);
     std::vector<FakeResult> results;
     for (auto& n : nodes) {
         results.push_back(n.get());
@@ -214,7 +214,7 @@ TEST(MasterTest, WrongSecretIsRejectedWithAClearMessage) {
     EXPECT_FALSE(r.joined);
     EXPECT_NE(r.error.find("secret"), std::string::npos) << r.error;
     // Nobody else comes: the join times out naming the missing nodes, it does not hang.
-    EXPECT_EQ(masterRun.get(), 2);
+    EXPECT_EQ(exitStatus(masterRun.get()), 2);
 }
 
 TEST(MasterTest, NodeThatDisconnectsMidFrameIsReportedNotWaitedFor) {
@@ -236,7 +236,7 @@ TEST(MasterTest, NodeThatDisconnectsMidFrameIsReportedNotWaitedFor) {
             return fakeNode(port, id, id == 3 ? Behaviour::DisconnectOnFrame2 : Behaviour::Good);
         }));
     }
-    EXPECT_EQ(masterRun.get(), 3);
+    EXPECT_EQ(exitStatus(masterRun.get()), 3);
     double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     // The frame timeout is 60 s: finishing well before it proves the loss was detected, not
     // timed out.
@@ -257,5 +257,5 @@ TEST(MasterTest, MissingSecretFileIsAClearError) {
     opt.wallFile = s.wallFile;
     opt.outDir = s.dir / "out";
     opt.portOverride = 0;
-    EXPECT_EQ(master::runMaster(opt), 1);
+    EXPECT_EQ(exitStatus(master::runMaster(opt)), 1);
 }

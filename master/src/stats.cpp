@@ -15,35 +15,46 @@ double median(std::vector<double> values) {
     return n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
 }
 
-void printTable(const RunStats& stats, std::ostream& out) {
-    out << "Speculum cluster run: " << stats.nodeCount << " nodes, " << stats.tileWidth << "x"
-        << stats.tileHeight << " tiles, scene bundle " << stats.sceneBytes << " bytes\n";
+namespace {
+
+void fixed(std::ostream& out, double v, int w) {
+    out << std::setw(w) << std::fixed << std::setprecision(1) << v;
+}
+
+// " render /  wait  |" for one node, then " frame ms | fps" for the cluster: a frame's row and
+// the median row line up.
+void renderWaitCell(std::ostream& out, double renderMs, double waitMs) {
+    out << " ";
+    fixed(out, renderMs, 8);
+    out << " /";
+    fixed(out, waitMs, 7);
+    out << "  |";
+}
+
+void frameCells(std::ostream& out, double frameMs) {
+    out << " ";
+    fixed(out, frameMs, 8);
+    out << " | ";
+    fixed(out, frameMs > 0 ? 1000.0 / frameMs : 0.0, 5);
+    out << "\n";
+}
+
+void printFrameRows(const RunStats& stats, std::ostream& out) {
     out << "frame |";
     for (int n = 0; n < stats.nodeCount; ++n) {
         out << " node" << n << " render/wait ms |";
     }
     out << " frame ms |   fps\n";
-    auto fixed = [&](double v, int w) {
-        out << std::setw(w) << std::fixed << std::setprecision(1) << v;
-    };
     for (const FrameStats& f : stats.frames) {
         out << std::setw(5) << f.frame << " |";
         for (const NodeFrameStats& n : f.nodes) {
-            out << " ";
-            fixed(n.renderMs, 8);
-            out << " /";
-            fixed(n.waitMs, 7);
-            out << "  |";
+            renderWaitCell(out, n.renderMs, n.waitMs);
         }
-        out << " ";
-        fixed(f.frameMs, 8);
-        out << " | ";
-        fixed(f.frameMs > 0 ? 1000.0 / f.frameMs : 0.0, 5);
-        out << "\n";
+        frameCells(out, f.frameMs);
     }
-    if (stats.frames.empty()) {
-        return;
-    }
+}
+
+void printMedianRow(const RunStats& stats, std::ostream& out) {
     out << "median|";
     std::vector<double> frameMs;
     for (const FrameStats& f : stats.frames) {
@@ -55,67 +66,73 @@ void printTable(const RunStats& stats, std::ostream& out) {
             r.push_back(f.nodes[static_cast<size_t>(n)].renderMs);
             w.push_back(f.nodes[static_cast<size_t>(n)].waitMs);
         }
-        out << " ";
-        fixed(median(r), 8);
-        out << " /";
-        fixed(median(w), 7);
-        out << "  |";
+        renderWaitCell(out, median(r), median(w));
     }
-    double m = median(frameMs);
-    out << " ";
-    fixed(m, 8);
-    out << " | ";
-    fixed(m > 0 ? 1000.0 / m : 0.0, 5);
-    out << "\n";
-    // Pass breakdown (medians over frames) so a slow pass is visible per node.
+    frameCells(out, median(frameMs));
+}
+
+// Median over frames of entry `k` of each node's list (`field` picks passMs or metrics); a
+// frame whose list is shorter does not count.
+template <typename Field>
+double nodeMedian(const RunStats& stats, int node, size_t k, Field field) {
+    std::vector<double> v;
+    for (const FrameStats& f : stats.frames) {
+        const auto& list = field(f.nodes[static_cast<size_t>(node)]);
+        if (k < list.size()) {
+            v.push_back(list[k].second);
+        }
+    }
+    return median(v);
+}
+
+// Pass breakdown (medians over frames) so a slow pass is visible per node.
+void printPassMedians(const RunStats& stats, std::ostream& out) {
     out << "median pass ms per node (CPU to glFinish):";
     if (!stats.frames.front().nodes.empty()) {
-        for (size_t p = 0; p < stats.frames.front().nodes.front().passMs.size(); ++p) {
-            out << "\n  " << std::setw(10) << stats.frames.front().nodes.front().passMs[p].first
-                << ":";
+        const auto& passes = stats.frames.front().nodes.front().passMs;
+        for (size_t p = 0; p < passes.size(); ++p) {
+            out << "\n  " << std::setw(10) << passes[p].first << ":";
             for (int n = 0; n < stats.nodeCount; ++n) {
-                std::vector<double> v;
-                for (const FrameStats& f : stats.frames) {
-                    const auto& passes = f.nodes[static_cast<size_t>(n)].passMs;
-                    if (p < passes.size()) {
-                        v.push_back(passes[p].second);
-                    }
-                }
                 out << " ";
-                fixed(median(v), 7);
+                fixed(out,
+                      nodeMedian(
+                          stats, n, p,
+                          [](const NodeFrameStats& s) -> const auto& { return s.passMs; }),
+                      7);
             }
         }
     }
     out << "\n";
-    // Environment maps: per node, medians over frames of what it reported, and why passes that
-    // did not run were skipped (last frame).
+}
+
+// Environment maps: per node, medians over frames of what it reported.
+void printEnvMedians(const RunStats& stats, std::ostream& out) {
     bool anyMetrics = false;
     for (const FrameStats& f : stats.frames) {
         for (const NodeFrameStats& n : f.nodes) {
             anyMetrics |= !n.metrics.empty();
         }
     }
-    if (anyMetrics) {
-        out << "environment map (median per node):";
-        const auto& names = stats.frames.front().nodes.front().metrics;
-        for (size_t k = 0; k < names.size(); ++k) {
-            out << "\n  " << std::setw(18) << names[k].first << ":";
-            for (int n = 0; n < stats.nodeCount; ++n) {
-                std::vector<double> v;
-                for (const FrameStats& f : stats.frames) {
-                    const auto& metrics = f.nodes[static_cast<size_t>(n)].metrics;
-                    if (k < metrics.size()) {
-                        v.push_back(metrics[k].second);
-                    }
-                }
-                double value = median(v);
-                out << " " << std::setw(10)
-                    << (value == std::floor(value) ? std::setprecision(0) : std::setprecision(4))
-                    << std::fixed << value;
-            }
-        }
-        out << "\n";
+    if (!anyMetrics) {
+        return;
     }
+    out << "environment map (median per node):";
+    const auto& names = stats.frames.front().nodes.front().metrics;
+    for (size_t k = 0; k < names.size(); ++k) {
+        out << "\n  " << std::setw(18) << names[k].first << ":";
+        for (int n = 0; n < stats.nodeCount; ++n) {
+            double value = nodeMedian(
+                stats, n, k, [](const NodeFrameStats& s) -> const auto& { return s.metrics; });
+            out << " " << std::setw(10)
+                << (value == std::floor(value) ? std::setprecision(0) : std::setprecision(4))
+                << std::fixed << value;
+        }
+    }
+    out << "\n";
+}
+
+// Why passes that did not run were skipped (last frame).
+void printSkippedPasses(const RunStats& stats, std::ostream& out) {
     const FrameStats& last = stats.frames.back();
     for (int n = 0; n < stats.nodeCount; ++n) {
         for (const auto& [pass, why] : last.nodes[static_cast<size_t>(n)].notes) {
@@ -123,6 +140,21 @@ void printTable(const RunStats& stats, std::ostream& out) {
                 << ")\n";
         }
     }
+}
+
+} // namespace
+
+void printTable(const RunStats& stats, std::ostream& out) {
+    out << "Speculum cluster run: " << stats.nodeCount << " nodes, " << stats.tileWidth << "x"
+        << stats.tileHeight << " tiles, scene bundle " << stats.sceneBytes << " bytes\n";
+    printFrameRows(stats, out);
+    if (stats.frames.empty()) {
+        return;
+    }
+    printMedianRow(stats, out);
+    printPassMedians(stats, out);
+    printEnvMedians(stats, out);
+    printSkippedPasses(stats, out);
 }
 
 void writeCsv(const RunStats& stats, std::ostream& out) {

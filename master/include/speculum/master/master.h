@@ -2,11 +2,13 @@
 // The master: loads wall + scene, admits the nodes that prove the cluster secret, uploads the
 // scene, then drives frames along the camera path behind a swap barrier and collects stats.
 //
-// Threads: the master's main thread owns all cluster state and does every send; one reader
-// thread per connection only turns received bytes into events on a queue (EventQueue). So no
-// cluster state is shared between threads, and a node that stalls or dies cannot block the
-// others: the main thread waits on the queue with the frame deadline.
+// Threads: the thread that calls runMaster owns all cluster state and does every send; one
+// reader thread per connection only turns received bytes into events on a queue. So no cluster
+// state is shared between threads, and a node that stalls or dies cannot block the others: the
+// owning thread waits on the queue with the frame deadline. requestStop() may be called from
+// any thread or a signal handler.
 
+#include "speculum/common/exit_code.h"
 #include "speculum/common/expected.h"
 #include "speculum/display/render_settings.h"
 #include "speculum/master/stats.h"
@@ -28,8 +30,10 @@ struct MasterOptions {
     display::RenderSettings render; // sent to every node in CONFIG
 };
 
-// Runs the whole session; returns the process exit code. `stats` receives what was measured.
-int runMaster(const MasterOptions& options, RunStats* stats = nullptr);
+// Runs the whole session; returns what ended it (exitStatus() gives the process exit code:
+// Done, BadInput, NodesDidNotJoin, NodeLost, OutputFailed, Stopped). `stats` receives what was
+// measured once the nodes joined, also when the frames ended early.
+ExitCode runMaster(const MasterOptions& options, RunStats* stats = nullptr);
 
 // Asks a running runMaster to stop at the next opportunity (signal handlers call this).
 void requestStop();
