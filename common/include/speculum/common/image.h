@@ -1,5 +1,6 @@
 #pragma once
-// 8-bit RGBA and float RGB images on the CPU, and file I/O through OpenImageIO.
+// 8-bit RGBA and float RGB images on the CPU, and their files: PNG, JPEG, Radiance HDR, PFM and
+// OpenEXR read (by content, not by name), PNG and OpenEXR written.
 
 #include "speculum/common/expected.h"
 
@@ -40,10 +41,10 @@ struct GreyImage {
 // Bilinear between pixel centres (at integers), black outside: how a projector's pixels
 // spread light, shared by the eye-view preview and the wall simulator. `channels` interleaved
 // values per pixel, channel `c` sampled. Contract: pixels.size() == w * h * channels.
-double bilinearBlackOutside(const std::vector<float>& pixels, int width, int height,
-                            int channels, int c, double x, double y);
+double bilinearBlackOutside(const std::vector<float>& pixels, int width, int height, int channels,
+                            int c, double x, double y);
 
-Status writeImage(const ImageRGBA8& image, const std::filesystem::path& file); // .png/.exr/...
+Status writeImage(const ImageRGBA8& image, const std::filesystem::path& file); // .png/.exr
 Expected<ImageRGBA8> readImageRGBA8(const std::filesystem::path& file);
 Expected<ImageRGBF> readImageRGBF(const std::filesystem::path& file); // HDR probes
 

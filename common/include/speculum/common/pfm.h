@@ -1,0 +1,36 @@
+#pragma once
+// Portable float maps (PFM), read per the format: "PF" (RGB) or "Pf" (grey), width and height,
+// a scale whose sign gives the byte order (negative: little-endian), then the raster bottom row
+// first. Shared by readImageRGBF (probes) and display::readPfm (warp tables), which word their
+// own errors, so the reader says which part of the file failed.
+
+#include "speculum/common/expected.h"
+
+#include <filesystem>
+#include <vector>
+
+namespace speculum {
+
+struct PfmImage {
+    int width = 0;
+    int height = 0;
+    int channels = 0;        // 3 for "PF", 1 for "Pf"
+    std::vector<float> data; // width*height*channels, rows top to bottom, values as stored
+};
+
+// Where a PFM read failed, so callers can word "not a colour PFM" apart from "truncated".
+enum class PfmFailure { None, Open, Header, Truncated };
+
+struct PfmRead {
+    PfmImage image;
+    PfmFailure failure = PfmFailure::None;
+    std::string reason; // what went wrong, without function or file name; empty on success
+};
+
+// Reads `file`. Sides beyond 16384 and channel counts other than `requiredChannels` (0: any)
+// are rejected from the header, before the raster is allocated; the raster is read only when
+// the file holds all of it. Values are returned as stored (NaN and inf included): the callers
+// decide what a non-finite value means.
+PfmRead readPfmFile(const std::filesystem::path& file, int requiredChannels = 0);
+
+} // namespace speculum

@@ -1,0 +1,183 @@
+#include "speculum/common/pfm.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <string>
+
+namespace speculum {
+
+namespace {
+
+// 16k per side: beyond any probe or projector; a larger header is corrupt, not a big image.
+constexpr int kMaxSide = 16384;
+// A valid header is two letters and three short numbers; 256 bytes leave room for generous
+// whitespace and comments while bounding what a hostile header can make us scan.
+constexpr std::size_t kMaxHeaderBytes = 256;
+
+bool isSpace(char c) {
+    return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\v' || c == '\f';
+}
+
+// Tokens of the text header. Comments ('#' to end of line) between tokens are skipped, as
+// netpbm does for the PNM family.
+class HeaderScanner {
+public:
+    explicit HeaderScanner(const std::string& text) : mText(text) {}
+
+    std::string next() {
+        for (;;) {
+            while (mPos < mText.size() && isSpace(mText[mPos])) {
+                ++mPos;
+            }
+            if (mPos < mText.size() && mText[mPos] == '#') {
+                while (mPos < mText.size() && mText[mPos] != '\n') {
+                    ++mPos;
+                }
+                continue;
+            }
+            break;
+        }
+        std::size_t start = mPos;
+        while (mPos < mText.size() && !isSpace(mText[mPos])) {
+            ++mPos;
+        }
+        return mText.substr(start, mPos - start);
+    }
+    // The format ends the header with exactly one whitespace character after the scale.
+    bool endOfHeader() {
+        if (mPos < mText.size() && isSpace(mText[mPos])) {
+            ++mPos;
+            return true;
+        }
+        return false;
+    }
+    std::size_t pos() const { return mPos; }
+
+private:
+    const std::string& mText;
+    std::size_t mPos = 0;
+};
+
+// A side: decimal digits only (no sign, no exponent), 1..kMaxSide.
+bool parseSide(const std::string& token, int& value) {
+    if (token.empty() || token.size() > 6) {
+        return false;
+    }
+    long v = 0;
+    for (char c : token) {
+        if (c < '0' || c > '9') {
+            return false;
+        }
+        v = v * 10 + (c - '0');
+    }
+    value = static_cast<int>(v);
+    return v >= 1 && v <= kMaxSide;
+}
+
+PfmRead fail(PfmFailure failure, std::string reason) {
+    PfmRead r;
+    r.failure = failure;
+    r.reason = std::move(reason);
+    return r;
+}
+
+} // namespace
+
+PfmRead readPfmFile(const std::filesystem::path& file, int requiredChannels) {
+    std::ifstream in(file, std::ios::binary);
+    if (!in) {
+        return fail(PfmFailure::Open, "cannot be opened");
+    }
+    std::error_code ec;
+    const std::uintmax_t fileSize = std::filesystem::file_size(file, ec);
+    if (ec) {
+        return fail(PfmFailure::Open, "has no readable size: " + ec.message());
+    }
+    std::string head(kMaxHeaderBytes, '\0');
+    in.read(head.data(), static_cast<std::streamsize>(head.size()));
+    head.resize(static_cast<std::size_t>(in.gcount()));
+
+    HeaderScanner scan(head);
+    const std::string magic = scan.next();
+    int channels = 0;
+    if (magic == "PF") {
+        channels = 3;
+    } else if (magic == "Pf") {
+        channels = 1;
+    } else {
+        return fail(PfmFailure::Header, "no 'PF' or 'Pf' signature");
+    }
+    const std::string widthToken = scan.next();
+    const std::string heightToken = scan.next();
+    int width = 0;
+    int height = 0;
+    if (!parseSide(widthToken, width) || !parseSide(heightToken, height)) {
+        return fail(PfmFailure::Header, "size '" + widthToken + " " + heightToken +
+                                            "' is not two whole numbers in 1.." +
+                                            std::to_string(kMaxSide));
+    }
+    if (requiredChannels != 0 && channels != requiredChannels) {
+        return fail(PfmFailure::Header, "'" + magic + "' holds " + std::to_string(channels) +
+                                            " channel(s), " + std::to_string(requiredChannels) +
+                                            " needed; " + std::to_string(width) + "x" +
+                                            std::to_string(height));
+    }
+    const std::string scaleToken = scan.next();
+    char* end = nullptr;
+    const double scale = scaleToken.empty() ? 0.0 : std::strtod(scaleToken.c_str(), &end);
+    if (scaleToken.empty() || end != scaleToken.c_str() + scaleToken.size() ||
+        !std::isfinite(scale) || scale == 0.0) {
+        return fail(PfmFailure::Header,
+                    "scale '" + scaleToken +
+                        "' is not a non-zero number (its sign is the byte order)");
+    }
+    if (!scan.endOfHeader()) {
+        return fail(PfmFailure::Header, "header is not ended by a whitespace character");
+    }
+    const bool littleEndian = scale < 0.0;
+
+    const std::size_t rowValues = static_cast<std::size_t>(width) * channels;
+    const std::uintmax_t rasterBytes =
+        static_cast<std::uintmax_t>(rowValues) * static_cast<std::uintmax_t>(height) * 4u;
+    const std::uintmax_t available = fileSize - std::min<std::uintmax_t>(fileSize, scan.pos());
+    if (available < rasterBytes) {
+        return fail(PfmFailure::Truncated,
+                    "raster of " + std::to_string(width) + "x" + std::to_string(height) + "x" +
+                        std::to_string(channels) + " floats needs " + std::to_string(rasterBytes) +
+                        " bytes, the file has " + std::to_string(available) + " after its header");
+    }
+
+    PfmRead r;
+    r.image.width = width;
+    r.image.height = height;
+    r.image.channels = channels;
+    r.image.data.resize(rowValues * static_cast<std::size_t>(height));
+    in.clear();
+    in.seekg(static_cast<std::streamoff>(scan.pos()));
+    const bool swap = littleEndian != (std::endian::native == std::endian::little);
+    // The format stores the bottom row first; memory holds rows top first.
+    for (int y = height - 1; y >= 0; --y) {
+        float* row = r.image.data.data() + static_cast<std::size_t>(y) * rowValues;
+        in.read(reinterpret_cast<char*>(row), static_cast<std::streamsize>(rowValues * 4));
+        if (static_cast<std::size_t>(in.gcount()) != rowValues * 4) {
+            // The size said it was all there; a file that shrank while being read lands here.
+            return fail(PfmFailure::Truncated, "raster ends early at row " + std::to_string(y));
+        }
+        if (swap) {
+            for (std::size_t i = 0; i < rowValues; ++i) {
+                std::uint32_t bits;
+                std::memcpy(&bits, row + i, 4);
+                bits = __builtin_bswap32(bits);
+                std::memcpy(row + i, &bits, 4);
+            }
+        }
+    }
+    return r;
+}
+
+} // namespace speculum
