@@ -5,5 +5,4 @@
 file(GLOB SPECULUM_DISPLAY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 speculum_module(display
     SOURCES ${SPECULUM_DISPLAY_SOURCES}
-    PUBLIC_DEPS speculum::common
-    PRIVATE_DEPS OpenImageIO::OpenImageIO)
+    PUBLIC_DEPS speculum::common)

@@ -1,6 +1,6 @@
 #include "speculum/display/warp_lut.h"
 
-#include <OpenImageIO/imageio.h>
+#include "speculum/common/pfm.h"
 
 #include <algorithm>
 #include <bit>
@@ -60,8 +60,8 @@ Status writePfm(const WarpLut& lut, const std::filesystem::path& file) {
         << "writePfm: data does not match " << lut.width << "x" << lut.height;
     static_assert(std::endian::native == std::endian::little,
                   "writePfm writes the host's floats as little-endian PFM");
-    // OpenImageIO 2.4 reads PFM but has no PFM writer, and the format is three text lines and
-    // a raster: written here, per the format.
+    // The format is three text lines and a raster: written here, per the format, as readPfmFile
+    // reads it.
     std::ofstream out(file, std::ios::binary | std::ios::trunc);
     if (!out) {
         return makeError("writePfm: cannot create '" + file.string() + "'");
@@ -83,31 +83,24 @@ Expected<WarpLut> readPfm(const std::filesystem::path& file, RowOrder order) {
     if (!std::filesystem::is_regular_file(file)) {
         return makeError("readPfm: cannot open warp file '" + name + "' (no such file)");
     }
-    auto in = OIIO::ImageInput::open(name);
-    if (!in) {
-        return makeError("readPfm: cannot open warp file '" + name + "': " + OIIO::geterror());
-    }
-    const OIIO::ImageSpec& spec = in->spec();
-    // 16k per side: beyond any projector; a larger header is corrupt, not a big projector.
-    constexpr int kMaxSide = 16384;
-    if (std::string(in->format_name()) != "pnm" || spec.nchannels != 3 ||
-        spec.format != OIIO::TypeDesc::FLOAT || spec.width <= 0 || spec.height <= 0 ||
-        spec.width > kMaxSide || spec.height > kMaxSide) {
+    // Channels are checked from the header: a grey or huge table is refused before its raster
+    // is allocated.
+    PfmRead r = readPfmFile(file, 3);
+    switch (r.failure) {
+    case PfmFailure::None:
+        break;
+    case PfmFailure::Open:
+        return makeError("readPfm: cannot open warp file '" + name + "': " + r.reason);
+    case PfmFailure::Header:
         return makeError("readPfm: '" + name +
                          "' is not a colour PFM warp (expected 'PF' with 3 float channels and a "
-                         "size up to 16384, got " +
-                         std::to_string(spec.width) + "x" + std::to_string(spec.height) + ", " +
-                         std::to_string(spec.nchannels) + " channels of " +
-                         spec.format.c_str() + " from the " + in->format_name() + " reader)");
+                         "size up to 16384: " +
+                         r.reason + ")");
+    case PfmFailure::Truncated:
+        return makeError("readPfm: '" + name + "' is truncated: " + r.reason);
     }
-    WarpLut lut{spec.width, spec.height,
-                std::vector<float>(static_cast<size_t>(spec.width) * spec.height * 3)};
-    // OpenImageIO hands the rows top to bottom, whatever order the file stores them in.
-    if (!in->read_image(0, 0, 0, 3, OIIO::TypeDesc::FLOAT, lut.data.data())) {
-        return makeError("readPfm: '" + name + "' is truncated or unreadable: " +
-                         in->geterror());
-    }
-    in->close();
+    // readPfmFile returns rows top first, as the format's bottom-up order means.
+    WarpLut lut{r.image.width, r.image.height, std::move(r.image.data)};
     if (order == RowOrder::TopDown) {
         const size_t row = static_cast<size_t>(lut.width) * 3;
         for (int y = 0; y < lut.height / 2; ++y) {

@@ -9,7 +9,7 @@
 // convention), B = confidence in [0, 1]; NaN in R or G marks a pixel that falls off the screen
 // (written black). writePfm follows the PFM format: little-endian (negative scale), bottom row
 // first, so every PFM reader shows the table the right way up. readPfm reads either
-// endianness (through OpenImageIO) and, by default, the format's row order; RowOrder::TopDown
+// endianness (common/pfm.h) and, by default, the format's row order; RowOrder::TopDown
 // reads files stored top row first (Speculum's own files before Dec 2026, and the MPCDI
 // spec's wording), which a wall config marks with `calibration_rows = "top_down"`.
 
