@@ -47,3 +47,9 @@ endforeach()
 # The renderer's private RAII GL handles are header-only; their test reaches into the module.
 target_include_directories(GlHandleGLTest PRIVATE ${PROJECT_SOURCE_DIR}/renderer-node/src)
 target_link_libraries(GlHandleGLTest PRIVATE PkgConfig::EPOXY)
+
+# ImageIoTest writes its fixtures with libpng and libjpeg directly: grey, palette and 16-bit
+# PNGs and JPEGs, which writeImage never produces but textures and probes arrive as.
+find_package(PNG REQUIRED)
+find_package(JPEG REQUIRED)
+target_link_libraries(ImageIoTest PRIVATE PNG::PNG JPEG::JPEG)
