@@ -133,8 +133,8 @@ TEST_F(WarpGLTest, GpuWarpEqualsCpuWarpInLinearLight) {
     mRenderer->setWarp(lut);
     (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
     const ImageRGBA8 gpu = mRenderer->readback();
-    const ImageRGBA8 cpu = srgb8ImageFromLinear(
-        display::warpOnCpu(lut, linearImageFromSrgb8(tile)));
+    const ImageRGBA8 cpu =
+        srgb8ImageFromLinear(display::warpOnCpu(lut, linearImageFromSrgb8(tile)));
     ASSERT_EQ(gpu.width, cpu.width);
     ASSERT_EQ(gpu.height, cpu.height);
     EXPECT_GT(nonUniformFraction(gpu), 0.2) << "a black or flat warp would pass trivially";
@@ -187,6 +187,46 @@ TEST_F(WarpGLTest, GpuWarpEqualsCpuWarpInLinearLight) {
     std::printf("GPU vs CPU warp: %ld of %zu channels differ (by 1)\n", offByOne,
                 gpu.pixels.size());
     (void)writeImage(gpu, test::outputDir("WarpGLTest") / "warp-gpu.png");
+}
+
+// The shader's sRGB encode (output.glsl: a polynomial in c^(1/8), not pow) against the exact
+// curve: lookups at texel centres take the bilinear filter out, so each output channel is
+// encode(decode(byte) * confidence) with confidence ramping over (0, 1] across the image, which
+// sweeps the encode over many thousands of distinct linear values. The polynomial is within
+// 1e-4 LSB of the curve, so the GPU may round differently from the double reference only
+// where the value lies that close to a rounding boundary (or where llvmpipe's float decode
+// and product differ from the CPU's): at most 1 LSB, and rarely.
+TEST_F(WarpGLTest, WarpEncodeRoundsLikeTheSrgbCurve) {
+    (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
+    const ImageRGBA8 tile = mRenderer->readbackTile();
+    display::WarpLut lut = display::WarpLut::identity(mWall.tileWidth, mWall.tileHeight);
+    const double n = static_cast<double>(lut.width) * lut.height;
+    for (int y = 0; y < lut.height; ++y) {
+        for (int x = 0; x < lut.width; ++x) {
+            lut.at(x, y)[2] = static_cast<float>(1.0 - (y * lut.width + x) / n);
+        }
+    }
+    mRenderer->setWarp(lut);
+    (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
+    const ImageRGBA8 gpu = mRenderer->readback();
+    const ImageRGBA8 cpu =
+        srgb8ImageFromLinear(display::warpOnCpu(lut, linearImageFromSrgb8(tile)));
+    ASSERT_EQ(gpu.pixels.size(), cpu.pixels.size());
+    long offByOne = 0, worse = 0, channels = 0;
+    for (std::size_t i = 0; i < gpu.pixels.size(); ++i) {
+        if (i % 4 == 3) {
+            continue; // alpha
+        }
+        const int d = std::abs(int(gpu.pixels[i]) - int(cpu.pixels[i]));
+        ++channels;
+        offByOne += d == 1;
+        worse += d > 1;
+    }
+    std::printf("encode vs exact curve: %ld of %ld channels 1 LSB apart\n", offByOne, channels);
+    EXPECT_EQ(worse, 0);
+    // 0.5%: the measured rate is far lower (see README, "Frame cost"); a pow-free encode that
+    // was merely close (0.05 LSB) would put several percent of channels off by one.
+    EXPECT_LE(offByOne, channels / 200) << "of " << channels << " channels";
 }
 
 TEST(WarpLutTest, PfmRoundTripsAndRejectsBadFiles) {
@@ -253,8 +293,8 @@ TEST_F(WarpGLTest, DomeNodeRendersItsPatchThroughTheNominalWarp) {
     mRenderer->setWarp(dome->warp);
     ASSERT_TRUE(mRenderer->warpActive()) << "a dome warp is never the identity";
     auto stats = mRenderer->render(
-        display::rigFrustumToWorld(dome->rigFrustum, defaultScene().cameraAt(0.0)),
-        wall.tileWidth, wall.tileHeight);
+        display::rigFrustumToWorld(dome->rigFrustum, defaultScene().cameraAt(0.0)), wall.tileWidth,
+        wall.tileHeight);
     EXPECT_TRUE(warpPass(stats)->ran);
     ImageRGBA8 out = mRenderer->readback();
     (void)writeImage(out, test::outputDir("WarpGLTest") / "dome-tile4.png");
