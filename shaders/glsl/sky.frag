@@ -5,18 +5,15 @@
 #include "sky.glsl"
 #include "output.glsl"
 
-noperspective in vec2 vNdc;
+noperspective in vec3 vDir; // the view ray, eye-relative, world orientation (sky.vert)
 layout(location = 1) uniform int uEnvCost; // extra work per fragment (ENV_COST)
 layout(location = 0) out vec4 outColor;
 
 void main() {
-    // A point on the far plane, relative to the eye, in world orientation: its direction is the
-    // view ray whatever the frustum's asymmetry.
-    vec4 p = uInvViewProjRot * vec4(vNdc, 1.0, 1.0);
-    vec3 radiance = skyRadiance(p.xyz / p.w);
+    vec3 radiance = skyRadiance(vDir);
 #if defined(OUTPUT_LINEAR)
 #if defined(ENV_COST)
-    radiance = extraShaderWork(radiance, p.xyz, uEnvCost);
+    radiance = extraShaderWork(radiance, vDir, uEnvCost);
 #endif
     outColor = vec4(radiance, 1.0);
 #else

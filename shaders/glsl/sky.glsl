@@ -9,6 +9,19 @@ const float kPi = 3.14159265358979;
 // The disk is much brighter than the sky so it saturates after tone mapping, as a sun should.
 const float kSunDiskIntensity = 12.0;
 
+// x^200 by squaring (x^128 x^64 x^8: nine products) for x in [0, 1]: pow() is a log2 and an
+// exp2 polynomial on llvmpipe, for every sky pixel; the two agree to float rounding (a few
+// ulps of a glow that is at most 0.35 of the sun's colour).
+float pow200(float x) {
+    float x2 = x * x;
+    float x4 = x2 * x2;
+    float x8 = x4 * x4;
+    float x16 = x8 * x8;
+    float x32 = x16 * x16;
+    float x64 = x32 * x32;
+    return x64 * x64 * x64 * x8;
+}
+
 vec3 proceduralSky(vec3 dir) {
     float y = dir.y;
     vec3 color;
@@ -22,7 +35,7 @@ vec3 proceduralSky(vec3 dir) {
     float c = dot(dir, uSunDirection.xyz);
     // Soft glow around the sun (smooth, so CPU ports match) plus the disk, antialiased over a
     // thin band inside its rim.
-    color += uSunColor.rgb * (0.35 * pow(max(c, 0.0), 200.0));
+    color += uSunColor.rgb * (0.35 * pow200(max(c, 0.0)));
     color += uSunColor.rgb * (kSunDiskIntensity * smoothstep(uSunColor.w, uSunDirection.w, c));
     return color;
 }
