@@ -171,7 +171,7 @@ TEST_F(WarpGLTest, GpuWarpEqualsCpuWarpInLinearLight) {
     EXPECT_EQ(maskedBlack, masked);
     // 1 LSB: both sides compute the same linear-light value and round it once to 8 bits, the
     // CPU from double, the GPU from float through llvmpipe's own sRGB decode, texel-coordinate
-    // and weight arithmetic and the shader's pow-based encode. Those differ from the double
+    // and weight arithmetic and the shader's polynomial encode. Those differ from the double
     // reference by far less than 1 LSB but not by zero, so a value near a rounding boundary
     // (n + 0.5 LSB) lands on either side. Measured: 10% of channels 1 LSB apart, none 2; at
     // texel centres (the shifted-table test above) the two agree exactly.
@@ -193,9 +193,9 @@ TEST_F(WarpGLTest, GpuWarpEqualsCpuWarpInLinearLight) {
 // curve: lookups at texel centres take the bilinear filter out, so each output channel is
 // encode(decode(byte) * confidence) with confidence ramping over (0, 1] across the image, which
 // sweeps the encode over many thousands of distinct linear values. The polynomial is within
-// 1e-4 LSB of the curve, so the GPU may round differently from the double reference only
-// where the value lies that close to a rounding boundary (or where llvmpipe's float decode
-// and product differ from the CPU's): at most 1 LSB, and rarely.
+// 1e-4 LSB of the curve; what still rounds differently from the double reference comes from
+// llvmpipe's float decode and product (values within ~1e-3 LSB of a rounding boundary): at
+// most 1 LSB.
 TEST_F(WarpGLTest, WarpEncodeRoundsLikeTheSrgbCurve) {
     (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
     const ImageRGBA8 tile = mRenderer->readbackTile();
@@ -224,9 +224,10 @@ TEST_F(WarpGLTest, WarpEncodeRoundsLikeTheSrgbCurve) {
     }
     std::printf("encode vs exact curve: %ld of %ld channels 1 LSB apart\n", offByOne, channels);
     EXPECT_EQ(worse, 0);
-    // 0.5%: the measured rate is far lower (see README, "Frame cost"); a pow-free encode that
-    // was merely close (0.05 LSB) would put several percent of channels off by one.
-    EXPECT_LE(offByOne, channels / 200) << "of " << channels << " channels";
+    // 14%: measured 19,933 of 147,456 channels (13.5%) with this encode and 19,930 with the
+    // pow-based one it replaced, so the rate is llvmpipe's decode, not the encode; an encode
+    // merely 0.05 LSB from the curve would add several percent more.
+    EXPECT_LE(offByOne, channels * 14 / 100) << "of " << channels << " channels";
 }
 
 TEST(WarpLutTest, PfmRoundTripsAndRejectsBadFiles) {
