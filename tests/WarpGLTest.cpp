@@ -133,8 +133,8 @@ TEST_F(WarpGLTest, GpuWarpEqualsCpuWarpInLinearLight) {
     mRenderer->setWarp(lut);
     (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
     const ImageRGBA8 gpu = mRenderer->readback();
-    const ImageRGBA8 cpu = srgb8ImageFromLinear(
-        display::warpOnCpu(lut, linearImageFromSrgb8(tile)));
+    const ImageRGBA8 cpu =
+        srgb8ImageFromLinear(display::warpOnCpu(lut, linearImageFromSrgb8(tile)));
     ASSERT_EQ(gpu.width, cpu.width);
     ASSERT_EQ(gpu.height, cpu.height);
     EXPECT_GT(nonUniformFraction(gpu), 0.2) << "a black or flat warp would pass trivially";
@@ -171,7 +171,7 @@ TEST_F(WarpGLTest, GpuWarpEqualsCpuWarpInLinearLight) {
     EXPECT_EQ(maskedBlack, masked);
     // 1 LSB: both sides compute the same linear-light value and round it once to 8 bits, the
     // CPU from double, the GPU from float through llvmpipe's own sRGB decode, texel-coordinate
-    // and weight arithmetic and the shader's pow-based encode. Those differ from the double
+    // and weight arithmetic and the shader's polynomial encode. Those differ from the double
     // reference by far less than 1 LSB but not by zero, so a value near a rounding boundary
     // (n + 0.5 LSB) lands on either side. Measured: 10% of channels 1 LSB apart, none 2; at
     // texel centres (the shifted-table test above) the two agree exactly.
@@ -187,6 +187,47 @@ TEST_F(WarpGLTest, GpuWarpEqualsCpuWarpInLinearLight) {
     std::printf("GPU vs CPU warp: %ld of %zu channels differ (by 1)\n", offByOne,
                 gpu.pixels.size());
     (void)writeImage(gpu, test::outputDir("WarpGLTest") / "warp-gpu.png");
+}
+
+// The shader's sRGB encode (output.glsl: a polynomial in c^(1/8), not pow) against the exact
+// curve: lookups at texel centres take the bilinear filter out, so each output channel is
+// encode(decode(byte) * confidence) with confidence ramping over (0, 1] across the image, which
+// sweeps the encode over many thousands of distinct linear values. The polynomial is within
+// 1e-4 LSB of the curve; what still rounds differently from the double reference comes from
+// llvmpipe's float decode and product (values within ~1e-3 LSB of a rounding boundary): at
+// most 1 LSB.
+TEST_F(WarpGLTest, WarpEncodeRoundsLikeTheSrgbCurve) {
+    (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
+    const ImageRGBA8 tile = mRenderer->readbackTile();
+    display::WarpLut lut = display::WarpLut::identity(mWall.tileWidth, mWall.tileHeight);
+    const double n = static_cast<double>(lut.width) * lut.height;
+    for (int y = 0; y < lut.height; ++y) {
+        for (int x = 0; x < lut.width; ++x) {
+            lut.at(x, y)[2] = static_cast<float>(1.0 - (y * lut.width + x) / n);
+        }
+    }
+    mRenderer->setWarp(lut);
+    (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
+    const ImageRGBA8 gpu = mRenderer->readback();
+    const ImageRGBA8 cpu =
+        srgb8ImageFromLinear(display::warpOnCpu(lut, linearImageFromSrgb8(tile)));
+    ASSERT_EQ(gpu.pixels.size(), cpu.pixels.size());
+    long offByOne = 0, worse = 0, channels = 0;
+    for (std::size_t i = 0; i < gpu.pixels.size(); ++i) {
+        if (i % 4 == 3) {
+            continue; // alpha
+        }
+        const int d = std::abs(int(gpu.pixels[i]) - int(cpu.pixels[i]));
+        ++channels;
+        offByOne += d == 1;
+        worse += d > 1;
+    }
+    std::printf("encode vs exact curve: %ld of %ld channels 1 LSB apart\n", offByOne, channels);
+    EXPECT_EQ(worse, 0);
+    // 14%: measured 19,933 of 147,456 channels (13.5%) with this encode and 19,930 with the
+    // pow-based one it replaced, so the rate is llvmpipe's decode, not the encode; an encode
+    // merely 0.05 LSB from the curve would add several percent more.
+    EXPECT_LE(offByOne, channels * 14 / 100) << "of " << channels << " channels";
 }
 
 TEST(WarpLutTest, PfmRoundTripsAndRejectsBadFiles) {
@@ -253,8 +294,8 @@ TEST_F(WarpGLTest, DomeNodeRendersItsPatchThroughTheNominalWarp) {
     mRenderer->setWarp(dome->warp);
     ASSERT_TRUE(mRenderer->warpActive()) << "a dome warp is never the identity";
     auto stats = mRenderer->render(
-        display::rigFrustumToWorld(dome->rigFrustum, defaultScene().cameraAt(0.0)),
-        wall.tileWidth, wall.tileHeight);
+        display::rigFrustumToWorld(dome->rigFrustum, defaultScene().cameraAt(0.0)), wall.tileWidth,
+        wall.tileHeight);
     EXPECT_TRUE(warpPass(stats)->ran);
     ImageRGBA8 out = mRenderer->readback();
     (void)writeImage(out, test::outputDir("WarpGLTest") / "dome-tile4.png");
