@@ -40,8 +40,8 @@ int main(int argc, char** argv) {
                    "With --render-reference: " + speculum::display::regionModeList());
     app.add_option("--env-res", offline.settings.envResolution,
                    "With --render-reference: cube face size")
-        ->check(CLI::Range(speculum::display::kMinEnvResolution,
-                           speculum::display::kMaxEnvResolution));
+        ->check(
+            CLI::Range(speculum::display::kMinEnvResolution, speculum::display::kMaxEnvResolution));
     CLI11_PARSE(app, argc, argv);
 
     if (reference) {

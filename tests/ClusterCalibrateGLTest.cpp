@@ -162,10 +162,10 @@ TEST_F(ClusterCalibrateGLTest, NodesShowEveryPatternBitExactAndUnwarped) {
 
     // Out-of-range for this projector (7 column planes at 128 px): the node says which field and
     // keeps going; the session goes on too.
-    auto bad = sSession->showPattern(
-        2, master::toPatternMsg(
-               {display::PatternKind::GrayCode, display::PatternAxis::Columns, 9, false, 0}, 16,
-               4, 1.0));
+    auto bad =
+        sSession->showPattern(2, master::toPatternMsg({display::PatternKind::GrayCode,
+                                                       display::PatternAxis::Columns, 9, false, 0},
+                                                      16, 4, 1.0));
     ASSERT_FALSE(bad);
     EXPECT_NE(bad.error().message.find("CalibrationSession::showPattern"), std::string::npos);
     EXPECT_NE(bad.error().message.find("node 2 refused"), std::string::npos) << bad.error().message;
@@ -193,8 +193,8 @@ TEST_F(ClusterCalibrateGLTest, CalibrationFromWhatTheNodesShowedMatchesTheSimula
     long fed = 0;
     display.onReadback = [&](int node, const ImageRGBA8& shown) {
         GreyImage grey{shown.width, shown.height,
-                                    std::vector<float>(static_cast<size_t>(shown.width) *
-                                                       static_cast<size_t>(shown.height))};
+                       std::vector<float>(static_cast<size_t>(shown.width) *
+                                          static_cast<size_t>(shown.height))};
         for (size_t i = 0; i < grey.pixels.size(); ++i) {
             grey.pixels[i] = shown.pixels[4 * i];
         }

@@ -208,6 +208,5 @@ TEST(EyeViewTest, ViewerCameraStandsAtTheEyeAndSeesTheFrontHalf) {
         levels.pixels[static_cast<size_t>(i) * 4 + 1] = static_cast<std::uint8_t>(255 - i);
         levels.pixels[static_cast<size_t>(i) * 4 + 2] = static_cast<std::uint8_t>(i / 2);
     }
-    EXPECT_EQ(srgb8ImageFromLinear(linearImageFromSrgb8(levels)).pixels,
-              levels.pixels);
+    EXPECT_EQ(srgb8ImageFromLinear(linearImageFromSrgb8(levels)).pixels, levels.pixels);
 }

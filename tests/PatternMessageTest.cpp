@@ -95,9 +95,11 @@ TEST(PatternMessageTest, OutOfRangeFieldsAreRefusedByName) {
         return m;
     };
     cases.push_back(
-        {with([](PatternMsg& m) { m.spec.kind = static_cast<display::PatternKind>(4); }), "PATTERN kind 4"});
+        {with([](PatternMsg& m) { m.spec.kind = static_cast<display::PatternKind>(4); }),
+         "PATTERN kind 4"});
     cases.push_back(
-        {with([](PatternMsg& m) { m.spec.axis = static_cast<display::PatternAxis>(2); }), "PATTERN axis 2"});
+        {with([](PatternMsg& m) { m.spec.axis = static_cast<display::PatternAxis>(2); }),
+         "PATTERN axis 2"});
     cases.push_back({with([](PatternMsg& m) { m.period = 12; }), "PATTERN period 12"});
     cases.push_back({with([](PatternMsg& m) { m.period = 2; }), "PATTERN period 2"});
     cases.push_back({with([](PatternMsg& m) { m.period = 32768; }), "PATTERN period 32768"});
@@ -212,19 +214,27 @@ TEST(PatternMessageTest, DescriptionsMapOneToOneOntoTheSequence) {
     }
     EXPECT_EQ(patternSpecAt(*layout, layout->white()).kind, display::PatternKind::White);
     EXPECT_EQ(patternSpecAt(*layout, layout->black()).kind, display::PatternKind::Black);
-    EXPECT_EQ(patternSpecAt(*layout, layout->grayRow(2, true)),
-              (PatternSpec{display::PatternKind::GrayCode, display::PatternAxis::Rows, 2, true, 0}));
-    EXPECT_EQ(patternSpecAt(*layout, layout->phaseRow(3)),
-              (PatternSpec{display::PatternKind::PhaseShift, display::PatternAxis::Rows, 0, false, 3}));
+    EXPECT_EQ(
+        patternSpecAt(*layout, layout->grayRow(2, true)),
+        (PatternSpec{display::PatternKind::GrayCode, display::PatternAxis::Rows, 2, true, 0}));
+    EXPECT_EQ(
+        patternSpecAt(*layout, layout->phaseRow(3)),
+        (PatternSpec{display::PatternKind::PhaseShift, display::PatternAxis::Rows, 0, false, 3}));
 
     // What a node answers for a description its projector cannot show.
-    auto plane = set->image(PatternSpec{display::PatternKind::GrayCode, display::PatternAxis::Columns, 7, false, 0}, 1.0);
+    auto plane = set->image(
+        PatternSpec{display::PatternKind::GrayCode, display::PatternAxis::Columns, 7, false, 0},
+        1.0);
     ASSERT_FALSE(plane);
     EXPECT_ERROR_HAS(plane.error().message, "plane 7 outside the 7 Gray-code planes");
-    auto step = set->image(PatternSpec{display::PatternKind::PhaseShift, display::PatternAxis::Rows, 0, false, 4}, 1.0);
+    auto step = set->image(
+        PatternSpec{display::PatternKind::PhaseShift, display::PatternAxis::Rows, 0, false, 4},
+        1.0);
     ASSERT_FALSE(step);
     EXPECT_ERROR_HAS(step.error().message, "step 4 outside the 4 phase steps");
-    auto axis = set->image(PatternSpec{display::PatternKind::PhaseShift, static_cast<display::PatternAxis>(2), 0, false, 0}, 1.0);
+    auto axis = set->image(PatternSpec{display::PatternKind::PhaseShift,
+                                       static_cast<display::PatternAxis>(2), 0, false, 0},
+                           1.0);
     ASSERT_FALSE(axis);
     EXPECT_ERROR_HAS(axis.error().message, "axis 2");
     auto level = set->image(PatternSpec{}, 0.0);

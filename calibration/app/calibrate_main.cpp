@@ -28,8 +28,7 @@ void handleSignals() {
 // A path through the nodes: Ctrl-C stops it cleanly (the nodes get BYE), a failure prints its
 // message and exits with its kind's code, a success prints the result.
 template <class Options, class Result, class Print>
-int runNodePath(speculum::Expected<Result> (*run)(const Options&,
-                                                  speculum::ExitCode*),
+int runNodePath(speculum::Expected<Result> (*run)(const Options&, speculum::ExitCode*),
                 const Options& options, Print print) {
     handleSignals();
     auto failure = speculum::ExitCode::BadInput;

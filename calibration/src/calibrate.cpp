@@ -48,8 +48,8 @@ display::WarpLut inFrustum(const display::WarpLut& lut, const Frustum& from, con
     return out;
 }
 
-
-void compare(const display::WarpLut& a, const display::WarpLut& truth, long& n, double& rms, double& maxErr) {
+void compare(const display::WarpLut& a, const display::WarpLut& truth, long& n, double& rms,
+             double& maxErr) {
     double sum = 0.0;
     n = 0;
     maxErr = 0.0;
@@ -128,11 +128,6 @@ ImageRGBA8 toImage(const GreyImage& g, double scale) {
 
 } // namespace
 
-
-
-
-
-
 namespace {
 
 // What measureProjectors needs to show, capture and fit one projector.
@@ -154,7 +149,8 @@ struct MeasureContext {
     }
 };
 
-// Every frame of the sequence shown on projector `id` and captured, in display::PatternLayout order.
+// Every frame of the sequence shown on projector `id` and captured, in display::PatternLayout
+// order.
 Expected<std::vector<GreyImage>> captureSequence(const MeasureContext& ctx, int id,
                                                  const std::string& who) {
     const int count = ctx.layout.count();
@@ -245,11 +241,10 @@ Expected<ProjectorMeasurement> measureProjector(const MeasureContext& ctx, int i
 
 } // namespace
 
-Expected<std::vector<ProjectorMeasurement>>
-measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
-                  int cameraWidth, int cameraHeight,
-                  const std::vector<ProjectorModel>& initialGuesses, display::PatternDisplay& display,
-                  CameraSource& camera, const MeasureOptions& options) {
+Expected<std::vector<ProjectorMeasurement>> measureProjectors(
+    const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints, int cameraWidth,
+    int cameraHeight, const std::vector<ProjectorModel>& initialGuesses,
+    display::PatternDisplay& display, CameraSource& camera, const MeasureOptions& options) {
     const int n = wall.nodeCount();
     if (static_cast<int>(initialGuesses.size()) != n) {
         return makeError("measureProjectors: " + std::to_string(initialGuesses.size()) +
@@ -262,7 +257,7 @@ measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraD
                          std::to_string(cameraHeight) + " camera");
     }
     const display::PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
-                                 options.phaseSteps};
+                                          options.phaseSteps};
     auto layout = display::patternLayout(patterns);
     if (!layout) {
         return makeError("measureProjectors: " + layout.error().message);
@@ -320,8 +315,8 @@ Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
     return file;
 }
 
-Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const display::WarpLut& table,
-                        ProjectorReport& report) {
+Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
+                        const display::WarpLut& table, ProjectorReport& report) {
     auto nominal = display::nominalDomeProjection(wall, id);
     auto truth = display::domeProjection(wall, id, rig.trueProjectors.at(static_cast<size_t>(id)));
     if (!nominal || !truth) {
@@ -430,7 +425,7 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     say("building the simulated rig's camera mapping");
     const SimMapping mapping = buildSimMapping(rig.value());
     display::PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
-                           options.phaseSteps};
+                                    options.phaseSteps};
     SimulatedCameraSource camera(rig.value(), mapping);
     auto display = SimulatedPatternDisplay::create(wall, patterns, camera);
     if (!display) {

@@ -570,7 +570,8 @@ void fillWarpTable(const ProjectorModel& model, const DomeModel& dome, const Res
             const double v = 0.5 * (1.0 - clip.y / clip.w);
             t[0] = static_cast<float>(u);
             t[1] = static_cast<float>(v);
-            // The same edge allowance as display::domeProjection: the frustum bounds a sampled patch.
+            // The same edge allowance as display::domeProjection: the frustum bounds a sampled
+            // patch.
             constexpr double kEdge = 1e-3;
             const bool inside = u > -kEdge && u < 1.0 + kEdge && v > -kEdge && v < 1.0 + kEdge;
             // Pixels the camera never saw still show content: the fitted model is physical

@@ -471,12 +471,12 @@ Correspondence combineAxes(const AxisDecode& dx, const AxisDecode& dy, bool satu
     return out;
 }
 
-Status validateCaptures(const display::PatternLayout& layout, const std::vector<GreyImage>& captures,
-                        const char* who) {
+Status validateCaptures(const display::PatternLayout& layout,
+                        const std::vector<GreyImage>& captures, const char* who) {
     if (static_cast<int>(captures.size()) != layout.count()) {
         std::ostringstream msg;
-        msg << who << ": expected " << layout.count() << " captures (display::PatternLayout order), got "
-            << captures.size();
+        msg << who << ": expected " << layout.count()
+            << " captures (display::PatternLayout order), got " << captures.size();
         return makeError(msg.str());
     }
     const GreyImage& first = captures.front();
@@ -502,7 +502,6 @@ Status validateCaptures(const display::PatternLayout& layout, const std::vector<
     return {};
 }
 
-
 } // namespace
 
 const char* toString(CorrespondenceFlag flag) {
@@ -518,8 +517,6 @@ const char* toString(CorrespondenceFlag flag) {
     }
     return "?";
 }
-
-
 
 Expected<CorrespondenceMap> decodeStructuredLight(const display::PatternConfig& config,
                                                   const std::vector<GreyImage>& captures,

@@ -60,8 +60,8 @@ ImageRGBA8 srgb8ImageFromLinear(const ImageRGBF& image, float white) {
     SPECULUM_CHECK(white > 0.0f) << "srgb8ImageFromLinear: white " << white;
     const size_t n = static_cast<size_t>(image.width) * static_cast<size_t>(image.height);
     SPECULUM_CHECK(image.pixels.size() == n * 3)
-        << "srgb8ImageFromLinear: " << image.pixels.size() << " values for " << image.width
-        << "x" << image.height << " RGB";
+        << "srgb8ImageFromLinear: " << image.pixels.size() << " values for " << image.width << "x"
+        << image.height << " RGB";
     ImageRGBA8 out{image.width, image.height, std::vector<std::uint8_t>(n * 4, 255)};
     for (size_t i = 0; i < n; ++i) {
         for (size_t c = 0; c < 3; ++c) {

@@ -2,8 +2,8 @@
 
 namespace speculum::master {
 
-protocol::PatternMsg toPatternMsg(const display::PatternSpec& spec, int phasePeriod,
-                                  int phaseSteps, double level) {
+protocol::PatternMsg toPatternMsg(const display::PatternSpec& spec, int phasePeriod, int phaseSteps,
+                                  double level) {
     protocol::PatternMsg m;
     m.spec = spec;
     m.period = static_cast<std::uint32_t>(phasePeriod);

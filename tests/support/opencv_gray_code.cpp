@@ -9,7 +9,6 @@
 
 namespace speculum::test {
 
-
 using display::PatternConfig;
 
 namespace {

@@ -19,8 +19,7 @@ namespace speculum::test {
 // captures), the phase frames from display::generatePattern. Errors: those of
 // patternLayout, or an OpenCV plane count that does not match the layout (naming
 // generatePatterns).
-Expected<std::vector<GreyImage>>
-generatePatterns(const display::PatternConfig& config);
+Expected<std::vector<GreyImage>> generatePatterns(const display::PatternConfig& config);
 
 // OpenCV's GrayCodePattern::getProjPixel over captures in PatternLayout order (integer,
 // all-or-nothing: a pixel fails if any one bit differs by less than whiteThreshold DN from its
@@ -36,9 +35,9 @@ struct OpenCvGrayCodeResult {
 
 // Errors (naming decodeGrayCodeWithOpenCv): those of patternLayout, a wrong frame count, frames
 // of different or empty size, non-finite pixels.
-Expected<OpenCvGrayCodeResult>
-decodeGrayCodeWithOpenCv(const display::PatternConfig& config,
-                         const std::vector<GreyImage>& captures,
-                         double minContrast = 8.0, int whiteThreshold = 5);
+Expected<OpenCvGrayCodeResult> decodeGrayCodeWithOpenCv(const display::PatternConfig& config,
+                                                        const std::vector<GreyImage>& captures,
+                                                        double minContrast = 8.0,
+                                                        int whiteThreshold = 5);
 
 } // namespace speculum::test

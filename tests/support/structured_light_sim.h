@@ -79,8 +79,7 @@ public:
         return out;
     }
 
-    std::vector<GreyImage>
-    captureAll(const std::vector<GreyImage>& patterns) const {
+    std::vector<GreyImage> captureAll(const std::vector<GreyImage>& patterns) const {
         std::vector<GreyImage> out;
         out.reserve(patterns.size());
         for (size_t f = 0; f < patterns.size(); ++f) {

@@ -43,8 +43,7 @@ ExitCode measureFailure(bool displayFailed) {
 // gets the kind of the failure (BadInput until a step says otherwise).
 class NodePath {
 public:
-    NodePath(std::string who, const calibration::CalibrationRunOptions& run,
-             ExitCode* failure)
+    NodePath(std::string who, const calibration::CalibrationRunOptions& run, ExitCode* failure)
         : mWho(std::move(who)), mRun(run), mFailure(failure) {
         setFailure(mFailure, ExitCode::BadInput);
     }

@@ -232,7 +232,7 @@ Expected<calibration::SimRig> loadEyeRig(const EyeViewOptions& options, const Wa
 // The calibrated wall's tables, one per projector, each of the (scaled) projector size; none
 // without a calibrated wall.
 Expected<std::vector<display::WarpLut>> loadCalibratedTables(const EyeViewOptions& options,
-                                                                 const WallConfig& wall) {
+                                                             const WallConfig& wall) {
     std::vector<display::WarpLut> tables;
     if (options.calibratedWallFile.empty()) {
         return tables;
@@ -254,7 +254,7 @@ Expected<std::vector<display::WarpLut>> loadCalibratedTables(const EyeViewOption
         }
         const std::filesystem::path file = cal->resolve(p->calibration);
         auto lut = display::readPfm(file, p->calibrationTopDown ? display::RowOrder::TopDown
-                                                                 : display::RowOrder::BottomUp);
+                                                                : display::RowOrder::BottomUp);
         if (!lut) {
             return fail(lut.error().message);
         }
@@ -490,8 +490,8 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     if (!wall) {
         return wall.error();
     }
-    const display::ViewerCamera cam{options.cameraWidth, options.cameraHeight,
-                                        options.cameraFovDeg, 0.0, options.cameraElevationDeg};
+    const display::ViewerCamera cam{options.cameraWidth, options.cameraHeight, options.cameraFovDeg,
+                                    0.0, options.cameraElevationDeg};
     auto rig = loadEyeRig(options, *wall, cam);
     if (!rig) {
         return rig.error();

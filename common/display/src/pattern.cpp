@@ -59,8 +59,9 @@ Expected<PatternLayout> patternLayout(const PatternConfig& config) {
     }
     if (!isPowerOfTwo(config.phasePeriod) || config.phasePeriod < kMinPatternPeriod ||
         config.phasePeriod > std::min(config.projectorWidth, config.projectorHeight)) {
-        msg << "phasePeriod " << config.phasePeriod << " must be a power of two in [" << kMinPatternPeriod
-            << ", " << std::min(config.projectorWidth, config.projectorHeight) << "]";
+        msg << "phasePeriod " << config.phasePeriod << " must be a power of two in ["
+            << kMinPatternPeriod << ", " << std::min(config.projectorWidth, config.projectorHeight)
+            << "]";
         return makeError(msg.str());
     }
     if (config.phaseSteps < kMinPatternSteps || config.phaseSteps > kMaxPatternSteps) {
@@ -117,7 +118,6 @@ Expected<GreyImage> generatePattern(const PatternConfig& config, int index) {
     }
     return img;
 }
-
 
 const char* patternKindName(PatternKind kind) {
     switch (kind) {
@@ -200,13 +200,14 @@ Expected<int> patternIndexOf(const PatternLayout& layout, const PatternSpec& spe
             return makeError(msg.str());
         }
         return spec.axis == PatternAxis::Columns ? layout.grayColumn(spec.plane, spec.inverse)
-                              : layout.grayRow(spec.plane, spec.inverse);
+                                                 : layout.grayRow(spec.plane, spec.inverse);
     }
     if (spec.step < 0 || spec.step >= layout.phaseSteps) {
         msg << "step " << spec.step << " outside the " << layout.phaseSteps << " phase steps";
         return makeError(msg.str());
     }
-    return spec.axis == PatternAxis::Columns ? layout.phaseColumn(spec.step) : layout.phaseRow(spec.step);
+    return spec.axis == PatternAxis::Columns ? layout.phaseColumn(spec.step)
+                                             : layout.phaseRow(spec.step);
 }
 
 std::string describePattern(const PatternSpec& spec) {

@@ -18,10 +18,9 @@ constexpr std::array<std::pair<RegionMode, const char*>, 7> kModes{{
     {RegionMode::WholeFace, "whole_face"},
     {RegionMode::Full, "full"},
 }};
-constexpr std::array<RegionMode, 7> kModeList{RegionMode::Texel,   RegionMode::Block8,
-                                              RegionMode::Block16, RegionMode::Block64,
-                                              RegionMode::FaceBox, RegionMode::WholeFace,
-                                              RegionMode::Full};
+constexpr std::array<RegionMode, 7> kModeList{
+    RegionMode::Texel,   RegionMode::Block8,    RegionMode::Block16, RegionMode::Block64,
+    RegionMode::FaceBox, RegionMode::WholeFace, RegionMode::Full};
 } // namespace
 
 const char* regionModeName(RegionMode mode) {
@@ -33,7 +32,9 @@ const char* regionModeName(RegionMode mode) {
     return "?";
 }
 
-std::span<const RegionMode> allRegionModes() { return kModeList; }
+std::span<const RegionMode> allRegionModes() {
+    return kModeList;
+}
 
 std::string regionModeList(const char* separator) {
     std::string all;
@@ -55,8 +56,8 @@ Expected<RegionMode> parseRegionMode(const std::string& name) {
 
 Status validateRenderSettings(const RenderSettings& s, const std::string& who) {
     if (s.envResolution < kMinEnvResolution || s.envResolution > kMaxEnvResolution) {
-        return makeError(who + ": env_resolution " + std::to_string(s.envResolution) +
-                         " outside " + std::to_string(kMinEnvResolution) + ".." +
+        return makeError(who + ": env_resolution " + std::to_string(s.envResolution) + " outside " +
+                         std::to_string(kMinEnvResolution) + ".." +
                          std::to_string(kMaxEnvResolution));
     }
     if (s.envShaderCost < 0 || s.envShaderCost > kMaxEnvShaderCost) {

@@ -26,8 +26,8 @@ Expected<TileProjection> TileProjection::create(const WallConfig& wall, int tile
             return makeError(who + ": " + dome.error().message);
         }
         out.mDomeRigFrustum = dome->rigFrustum;
-        out.mDescription = "dome, nominal warp (" + std::to_string(dome->confidentPixels) +
-                           " of " + std::to_string(wall.tileWidth * wall.tileHeight) +
+        out.mDescription = "dome, nominal warp (" + std::to_string(dome->confidentPixels) + " of " +
+                           std::to_string(wall.tileWidth * wall.tileHeight) +
                            " projector pixels on the tile)";
         out.mWarp = std::move(dome->warp);
     }

@@ -44,8 +44,8 @@ struct ProjectorMeasurement {
     long correspondences = 0; // decoded camera pixels used for the fit
     double fitRmsPx = 0.0;
     long extrapolatedPixels = 0; // table pixels the camera did not see (model only)
-    display::WarpLut table;               // expressed in nominalFrustum: what the node applies
-    Frustum nominalFrustum;      // the frustum the node renders with (display::nominalDomeProjection)
+    display::WarpLut table;      // expressed in nominalFrustum: what the node applies
+    Frustum nominalFrustum; // the frustum the node renders with (display::nominalDomeProjection)
 };
 
 // For each projector of the dome `wall` (at the resolution it is calibrated at): every frame of
@@ -55,11 +55,10 @@ struct ProjectorMeasurement {
 // residual. Errors name measureProjectors and the projector: display / capture failures, a
 // capture whose size is not the camera's (cameraDomePoints.size() pixels), decode and fit
 // failures. Progress lines read "projector 2/6: pattern 17/52".
-Expected<std::vector<ProjectorMeasurement>>
-measureProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
-                  int cameraWidth, int cameraHeight,
-                  const std::vector<ProjectorModel>& initialGuesses, display::PatternDisplay& display,
-                  CameraSource& camera, const MeasureOptions& options);
+Expected<std::vector<ProjectorMeasurement>> measureProjectors(
+    const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints, int cameraWidth,
+    int cameraHeight, const std::vector<ProjectorModel>& initialGuesses,
+    display::PatternDisplay& display, CameraSource& camera, const MeasureOptions& options);
 
 // Writes node<i>.pfm per measurement and calibrated-wall.toml naming them (a copy of `wall`
 // with the secret file made absolute from `sourceWall`'s location) into outDir; returns the
@@ -138,8 +137,8 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
 // A measured table against the simulator's ground truth for projector `id` (fills
 // comparedPixels, warpRms/MaxPx, nominalRms/MaxPx of `report`). Errors when the true or
 // nominal projector misses the dome.
-Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id, const display::WarpLut& table,
-                        ProjectorReport& report);
+Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
+                        const display::WarpLut& table, ProjectorReport& report);
 
 // The simulator as the display: generates each frame of the pattern sequence when it is shown
 // (display::generatePattern), at the 80 % level the simulated rig calibrates with, and puts it
@@ -149,7 +148,8 @@ class SimulatedPatternDisplay : public display::PatternDisplay {
 public:
     // Errors: those of display::patternLayout.
     static Expected<std::unique_ptr<SimulatedPatternDisplay>>
-    create(const WallConfig& wall, const display::PatternConfig& patterns, SimulatedCameraSource& camera);
+    create(const WallConfig& wall, const display::PatternConfig& patterns,
+           SimulatedCameraSource& camera);
     Status show(int projector, const display::PatternSpec& spec) override;
 
 private:

@@ -47,8 +47,8 @@ Expected<ProjectorModel> fitProjectorModel(const std::vector<DomeCorrespondence>
 
 struct DomeFit {
     ProjectorModel model;
-    double rmsPx = 0.0; // reprojectionRmsPx of the fitted model (before the residual)
-    display::WarpLut warp;       // projector resolution, tile uv relative to rigFrustum
+    double rmsPx = 0.0;    // reprojectionRmsPx of the fitted model (before the residual)
+    display::WarpLut warp; // projector resolution, tile uv relative to rigFrustum
     // The render frustum the table's uv refer to (display::domeProjection of the fitted model): the
     // node must render with this one, not the nominal one.
     Frustum rigFrustum;
@@ -64,8 +64,9 @@ struct DomeFit {
 // any correspondence (the camera did not see them) keep the model plus the filled residual and
 // full confidence: the model is physical and holds across the image, and black there would be
 // a dark patch on the screen; extrapolatedPixels counts them.
-// Contract: as display::domeProjection (a dome wall, tile in range, `initial` at the tile resolution).
-// Errors: those of fitProjectorModel and display::domeProjection, prefixed with `fitDomeWarp`.
+// Contract: as display::domeProjection (a dome wall, tile in range, `initial` at the tile
+// resolution). Errors: those of fitProjectorModel and display::domeProjection, prefixed with
+// `fitDomeWarp`.
 Expected<DomeFit> fitDomeWarp(const WallConfig& wall, int tileId,
                               const std::vector<DomeCorrespondence>& correspondences,
                               const ProjectorModel& initial);

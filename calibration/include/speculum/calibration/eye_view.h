@@ -30,7 +30,8 @@ namespace speculum::calibration {
 // `rig` with its camera replaced by the viewer camera at `eye` (normally wall.eye; not the
 // dome centre the calibration camera uses). Projectors, effects and seed are kept.
 // Contract: as display::makeWideCamera.
-SimRig viewerRig(const SimRig& rig, const glm::dvec3& eye, const display::ViewerCamera& camera = {});
+SimRig viewerRig(const SimRig& rig, const glm::dvec3& eye,
+                 const display::ViewerCamera& camera = {});
 
 // The rig a perfect installation would be: true projectors = nominal (nominalDomeProjector),
 // no effects, viewer camera at wall.eye. Contract: a dome wall.

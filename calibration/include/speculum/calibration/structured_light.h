@@ -21,7 +21,6 @@
 
 namespace speculum::calibration {
 
-
 struct DecodeOptions {
     // White - black below this (DN) is not lit by the projector well enough to decode: with
     // ~1 DN of camera noise a pattern/inverse difference under 8 DN has < 4 sigma of margin.

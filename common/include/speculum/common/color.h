@@ -13,7 +13,9 @@ namespace speculum {
 
 // Decode table: linear light in [0, 1] for every sRGB byte.
 const std::array<float, 256>& srgb8ToLinearTable();
-inline float linearFromSrgb8(std::uint8_t v) { return srgb8ToLinearTable()[v]; }
+inline float linearFromSrgb8(std::uint8_t v) {
+    return srgb8ToLinearTable()[v];
+}
 // Encode: clamps to [0, 1] (NaN gives 0: no light computed is black), rounds to nearest.
 std::uint8_t srgb8FromLinear(double linear);
 

@@ -13,6 +13,8 @@ enum class ExitCode : int {
     Stopped = 130,       // SIGINT / SIGTERM
 };
 
-constexpr int exitStatus(ExitCode code) { return static_cast<int>(code); }
+constexpr int exitStatus(ExitCode code) {
+    return static_cast<int>(code);
+}
 
 } // namespace speculum

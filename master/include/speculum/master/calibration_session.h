@@ -1,7 +1,7 @@
 #pragma once
 // The master's session interface for showing patterns on the nodes (what speculum-calibrate
-// drives; the calibration itself lives in calibration/). The nodes join exactly as for a run (the same
-// admission, handshake, CONFIG and scene upload as runMaster), then instead of frames they get
+// drives; the calibration itself lives in calibration/). The nodes join exactly as for a run (the
+// same admission, handshake, CONFIG and scene upload as runMaster), then instead of frames they get
 // PATTERNs: one node shows a structured-light frame full-screen as raw projector pixels, every
 // other node shows black, and the camera may capture once every node has acknowledged and the
 // settle delay (the camera's latency) is over.
@@ -104,7 +104,7 @@ private:
 };
 
 // The PATTERN message that shows `spec` of the pattern set (phasePeriod, phaseSteps) at `level`.
-protocol::PatternMsg toPatternMsg(const display::PatternSpec& spec, int phasePeriod,
-                                  int phaseSteps, double level);
+protocol::PatternMsg toPatternMsg(const display::PatternSpec& spec, int phasePeriod, int phaseSteps,
+                                  double level);
 
 } // namespace speculum::master

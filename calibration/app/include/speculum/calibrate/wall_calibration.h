@@ -59,7 +59,6 @@ struct ThroughNodesCalibrationOptions : calibration::CalibrateOptions {
 // reportSimulatedCalibration writes. Errors name calibrateThroughNodes and the step;
 // `failure` as for calibrateRealWall (a node reporting pixels of the wrong size is NodeLost).
 Expected<calibration::CalibrationReport>
-calibrateThroughNodes(const ThroughNodesCalibrationOptions& options,
-                      ExitCode* failure = nullptr);
+calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* failure = nullptr);
 
 } // namespace speculum::calibrate
