@@ -19,6 +19,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstddef>
+#include <cstdio>
 #include <cstring>
 #include <numbers>
 #include <optional>
@@ -168,6 +169,21 @@ std::vector<std::string> skyDefines(bool linear, bool probeSky, bool envCost) {
         d.emplace_back("SKY_PROBE");
     }
     return d;
+}
+
+// A float as a GLSL literal that parses back to the same float (9 significant digits).
+std::string glslFloat(float v) {
+    char buf[32];
+    std::snprintf(buf, sizeof(buf), "%.9g", static_cast<double>(v));
+    std::string out(buf);
+    if (out.find_first_of(".en") == std::string::npos) {
+        out += ".0";
+    }
+    return out;
+}
+
+std::string glslVec3(const glm::vec3& v) {
+    return "vec3(" + glslFloat(v.x) + ", " + glslFloat(v.y) + ", " + glslFloat(v.z) + ")";
 }
 
 GpuMesh uploadMesh(const Mesh& mesh) {
@@ -423,6 +439,24 @@ struct Renderer::Impl {
         return image;
     }
 
+    // The sun direction the frame block and the baked programs share: normalised in double.
+    glm::vec3 sunDirection() const {
+        glm::dvec3 sunDir = glm::dvec3(sky.sunDirection);
+        sunDir = glm::length(sunDir) > 0.0 ? glm::normalize(sunDir) : glm::dvec3(0.0, 1.0, 0.0);
+        return glm::vec3(sunDir);
+    }
+    float sunCosRadius() const {
+        return static_cast<float>(
+            std::cos(glm::radians(static_cast<double>(sky.sunSizeDeg)) * 0.5));
+    }
+    // The scene constants frame.glsl takes as literals instead of block reads.
+    std::vector<std::string> skyConstantDefines() const {
+        return {"SKY_ZENITH " + glslVec3(sky.zenith), "SKY_HORIZON " + glslVec3(sky.horizon),
+                "SKY_GROUND " + glslVec3(sky.ground), "SUN_DIRECTION " + glslVec3(sunDirection()),
+                "SUN_COLOR " + glslVec3(sky.sunColor),
+                "SUN_COS_RADIUS " + glslFloat(sunCosRadius())};
+    }
+
     void updateFrame(const Frustum& frustum, int height) {
         FrameBlock f{};
         f.invViewProjRot = glm::mat4(glm::inverse(frustum.projection * frustum.viewRotation));
@@ -433,9 +467,7 @@ struct Renderer::Impl {
         // antialiased rim. Tiles and the whole wall share it (same pixels per metre of screen).
         const double pixelAngle = (frustum.top - frustum.bottom) / frustum.nearPlane / height;
         const double radius = glm::radians(static_cast<double>(sky.sunSizeDeg)) * 0.5;
-        glm::dvec3 sunDir = glm::dvec3(sky.sunDirection);
-        sunDir = glm::length(sunDir) > 0.0 ? glm::normalize(sunDir) : glm::dvec3(0.0, 1.0, 0.0);
-        f.sunDirection = glm::vec4(glm::vec3(sunDir), static_cast<float>(std::cos(radius)));
+        f.sunDirection = glm::vec4(sunDirection(), sunCosRadius());
         f.sunColor =
             glm::vec4(sky.sunColor, static_cast<float>(std::cos(radius + 1.5 * pixelAngle)));
         f.probe = glm::vec4(sky.exposure, glm::radians(sky.rotationDeg), probeTexture ? 1.0f : 0.0f,
@@ -619,8 +651,10 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
         if (meshPrograms[v.index()]) {
             continue;
         }
-        auto program =
-            linkProgram(who, {"mesh.vert", {}}, {"mesh.frag", meshDefines(v, probeSky, envCost)});
+        std::vector<std::string> defines = meshDefines(v, probeSky, envCost);
+        const std::vector<std::string> constants = skyConstantDefines();
+        defines.insert(defines.end(), constants.begin(), constants.end());
+        auto program = linkProgram(who, {"mesh.vert", {}}, {"mesh.frag", std::move(defines)});
         if (!program) {
             return program.error();
         }
@@ -630,8 +664,10 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
         if (linear == 1 && !anyMirror) {
             continue;
         }
-        auto program = linkProgram(who, {"sky.vert", {}},
-                                   {"sky.frag", skyDefines(linear == 1, probeSky, envCost)});
+        std::vector<std::string> defines = skyDefines(linear == 1, probeSky, envCost);
+        const std::vector<std::string> constants = skyConstantDefines();
+        defines.insert(defines.end(), constants.begin(), constants.end());
+        auto program = linkProgram(who, {"sky.vert", {}}, {"sky.frag", std::move(defines)});
         if (!program) {
             return program.error();
         }

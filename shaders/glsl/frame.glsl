@@ -13,6 +13,29 @@ layout(std140, binding = 0) uniform Frame {
     vec4 uPixel;        // x = angular size of one pixel at the view centre (radians)
 };
 
+// The scene's sky and sun colours and the sun's direction never change while a scene is loaded,
+// so the renderer compiles them into its programs (SKY_ZENITH ... as vec3 literals, the same
+// floats the block holds): on llvmpipe every uniform-block read is a load per fragment, a
+// literal folds into the arithmetic. Without the defines the block is read as before.
+#ifndef SKY_ZENITH
+#define SKY_ZENITH uZenith.rgb
+#endif
+#ifndef SKY_HORIZON
+#define SKY_HORIZON uHorizon.rgb
+#endif
+#ifndef SKY_GROUND
+#define SKY_GROUND uGround.rgb
+#endif
+#ifndef SUN_DIRECTION
+#define SUN_DIRECTION uSunDirection.xyz
+#endif
+#ifndef SUN_COLOR
+#define SUN_COLOR uSunColor.rgb
+#endif
+#ifndef SUN_COS_RADIUS
+#define SUN_COS_RADIUS uSunDirection.w
+#endif
+
 // Stand-in for an expensive environment shader (benchmarks): `iterations` rounds of arithmetic
 // whose result is folded in far below half-float resolution, so the image does not change but
 // the compiler cannot drop the work.

@@ -62,10 +62,10 @@ void main() {
 #if defined(HAS_TEXTURE)
     albedo *= texture(uDiffuseMap, vUv).rgb;
 #endif
-    float lambert = max(dot(n, uSunDirection.xyz), 0.0);
+    float lambert = max(dot(n, SUN_DIRECTION), 0.0);
     // Hemispherical ambient: the sky above, the ground below.
-    vec3 ambient = mix(uGround.rgb, uZenith.rgb, 0.5 + 0.5 * n.y);
-    color = albedo * (uSunColor.rgb * lambert + 0.6 * ambient);
+    vec3 ambient = mix(SKY_GROUND, SKY_ZENITH, 0.5 + 0.5 * n.y);
+    color = albedo * (SUN_COLOR * lambert + 0.6 * ambient);
 #endif
 
 #if defined(OUTPUT_LINEAR)

@@ -27,16 +27,16 @@ vec3 proceduralSky(vec3 dir) {
     vec3 color;
     if (y >= 0.0) {
         // sqrt: the horizon band stays thin and the blue builds up quickly above it.
-        color = mix(uHorizon.rgb, uZenith.rgb, sqrt(y));
+        color = mix(SKY_HORIZON, SKY_ZENITH, sqrt(y));
     } else {
         // The ground takes over within ~15 degrees below the horizon.
-        color = mix(uHorizon.rgb, uGround.rgb, clamp(-y * 4.0, 0.0, 1.0));
+        color = mix(SKY_HORIZON, SKY_GROUND, clamp(-y * 4.0, 0.0, 1.0));
     }
-    float c = dot(dir, uSunDirection.xyz);
+    float c = dot(dir, SUN_DIRECTION);
     // Soft glow around the sun (smooth, so CPU ports match) plus the disk, antialiased over a
     // thin band inside its rim.
-    color += uSunColor.rgb * (0.35 * pow200(max(c, 0.0)));
-    color += uSunColor.rgb * (kSunDiskIntensity * smoothstep(uSunColor.w, uSunDirection.w, c));
+    color += SUN_COLOR * (0.35 * pow200(max(c, 0.0)));
+    color += SUN_COLOR * (kSunDiskIntensity * smoothstep(uSunColor.w, SUN_COS_RADIUS, c));
     return color;
 }
 
