@@ -451,10 +451,10 @@ struct Renderer::Impl {
     }
     // The scene constants frame.glsl takes as literals instead of block reads.
     std::vector<std::string> skyConstantDefines() const {
-        return {"SKY_ZENITH " + glslVec3(sky.zenith), "SKY_HORIZON " + glslVec3(sky.horizon),
-                "SKY_GROUND " + glslVec3(sky.ground), "SUN_DIRECTION " + glslVec3(sunDirection()),
-                "SUN_COLOR " + glslVec3(sky.sunColor),
-                "SUN_COS_RADIUS " + glslFloat(sunCosRadius())};
+        return {
+            "SKY_ZENITH " + glslVec3(sky.zenith),  "SKY_HORIZON " + glslVec3(sky.horizon),
+            "SKY_GROUND " + glslVec3(sky.ground),  "SUN_DIRECTION " + glslVec3(sunDirection()),
+            "SUN_COLOR " + glslVec3(sky.sunColor), "SUN_COS_RADIUS " + glslFloat(sunCosRadius())};
     }
 
     void updateFrame(const Frustum& frustum, int height) {
