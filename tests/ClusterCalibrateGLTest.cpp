@@ -15,6 +15,7 @@
 #include "test_support.h"
 #include "test_walls.h"
 
+#include <unistd.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -44,7 +45,10 @@ protected:
         for (ProjectorConfig& p : wall.projectors) {
             p.calibration = "warp" + std::to_string(p.id) + ".pfm";
         }
-        const test::ClusterFolder folder = test::writeClusterFolder("ClusterCalibrateGLTest", wall);
+        // ctest runs each test of this suite as its own process, possibly at the same time: a
+        // folder (wall, secret, port file, node logs) per process keeps their clusters apart.
+        const test::ClusterFolder folder =
+            test::writeClusterFolder("ClusterCalibrateGLTest-" + std::to_string(::getpid()), wall);
         sDir = folder.dir;
         sWallFile = folder.wallFile;
         for (const ProjectorConfig& p : wall.projectors) {

@@ -380,3 +380,28 @@ TEST(WallConfigTest, ScaledDownKeepsPixelsSquareAndScreenPhysical) {
 
 } // namespace
 } // namespace speculum
+
+namespace speculum {
+namespace {
+
+TEST(WallConfigTest, CalibrationRowOrderIsReadWrittenAndChecked) {
+    WallConfig wall = defaultWall();
+    wall.projectors[2].calibration = "node2.pfm";
+    wall.projectors[2].calibrationTopDown = true;
+    const std::string text = wallConfigToToml(wall);
+    EXPECT_NE(text.find("calibration_rows = \"top_down\""), std::string::npos) << text;
+    auto back = parseWallConfig(text, "rows.toml");
+    ASSERT_TRUE(back) << back.error().message;
+    EXPECT_TRUE(back->projectors[2].calibrationTopDown);
+    EXPECT_FALSE(back->projectors[1].calibrationTopDown); // the default: the PFM format's order
+    std::string bad = text;
+    bad.replace(bad.find("\"top_down\""), 10, "\"sideways\"");
+    auto refused = parseWallConfig(bad, "rows.toml");
+    ASSERT_FALSE(refused);
+    EXPECT_NE(refused.error().message.find("calibration_rows"), std::string::npos)
+        << refused.error().message;
+    EXPECT_NE(refused.error().message.find("sideways"), std::string::npos);
+}
+
+} // namespace
+} // namespace speculum

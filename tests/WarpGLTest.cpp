@@ -260,8 +260,6 @@ TEST(WarpLutTest, PfmRoundTripsAndRejectsBadFiles) {
     ASSERT_TRUE(flipped);
     EXPECT_EQ(flipped->at(3, 2)[0], 0.25f); // the middle row stays put
     EXPECT_EQ(flipped->at(6, 0)[2], 0.5f);
-    EXPECT_EQ(display::parseRowOrder("top_down").value(), display::RowOrder::TopDown);
-    EXPECT_FALSE(display::parseRowOrder("upside_down"));
     // Big-endian (positive scale) files read the same.
     {
         std::ofstream be(dir / "big-endian.pfm", std::ios::binary);

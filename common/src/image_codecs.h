@@ -9,11 +9,29 @@
 
 #include <filesystem>
 #include <string>
+#include <string_view>
 
 namespace speculum::codec {
 
 // 16k x 16k is far beyond any probe, texture or tile we use; larger means a corrupt header.
 constexpr int kMaxImageSide = 16384;
+
+// An image side written in a text header (PFM, Radiance HDR): decimal digits only (no sign,
+// no exponent), 1..kMaxImageSide. Six digits at most, so the accumulator cannot overflow.
+inline bool parseImageSide(std::string_view token, int& value) {
+    if (token.empty() || token.size() > 6) {
+        return false;
+    }
+    long v = 0;
+    for (char c : token) {
+        if (c < '0' || c > '9') {
+            return false;
+        }
+        v = v * 10 + (c - '0');
+    }
+    value = static_cast<int>(v);
+    return v >= 1 && v <= kMaxImageSide;
+}
 
 // "function: 'file' reason": the shape of every error these codecs return.
 inline Error fileError(const char* function, const std::filesystem::path& file,

@@ -59,21 +59,6 @@ private:
     std::size_t mPos = 0;
 };
 
-bool parseSide(std::string_view token, int& value) {
-    if (token.empty() || token.size() > 6) {
-        return false;
-    }
-    long v = 0;
-    for (char c : token) {
-        if (c < '0' || c > '9') {
-            return false;
-        }
-        v = v * 10 + (c - '0');
-    }
-    value = static_cast<int>(v);
-    return v >= 1 && v <= kMaxImageSide;
-}
-
 std::vector<std::string_view> splitSpaces(std::string_view s) {
     std::vector<std::string_view> tokens;
     std::size_t i = 0;
@@ -229,7 +214,7 @@ Expected<ImageRGBF> decodeHdr(const std::filesystem::path& file, const char* fun
     int width = 0;
     int height = 0;
     if (tokens.size() != 4 || tokens[0] != "-Y" || tokens[2] != "+X" ||
-        !parseSide(tokens[1], height) || !parseSide(tokens[3], width)) {
+        !codec::parseImageSide(tokens[1], height) || !codec::parseImageSide(tokens[3], width)) {
         return fileError(function, file,
                          "has resolution line '" + printable(line) +
                              "'; only '-Y H +X W' (rows top to bottom, left to right) with "

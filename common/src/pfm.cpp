@@ -1,5 +1,7 @@
 #include "speculum/common/pfm.h"
 
+#include "image_codecs.h"
+
 #include <algorithm>
 #include <bit>
 #include <cmath>
@@ -14,7 +16,7 @@ namespace speculum {
 namespace {
 
 // 16k per side: beyond any probe or projector; a larger header is corrupt, not a big image.
-constexpr int kMaxSide = 16384;
+constexpr int kMaxSide = codec::kMaxImageSide;
 // A valid header is two letters and three short numbers; 256 bytes leave room for generous
 // whitespace and comments while bounding what a hostile header can make us scan.
 constexpr std::size_t kMaxHeaderBytes = 256;
@@ -63,22 +65,6 @@ private:
     std::size_t mPos = 0;
 };
 
-// A side: decimal digits only (no sign, no exponent), 1..kMaxSide.
-bool parseSide(const std::string& token, int& value) {
-    if (token.empty() || token.size() > 6) {
-        return false;
-    }
-    long v = 0;
-    for (char c : token) {
-        if (c < '0' || c > '9') {
-            return false;
-        }
-        v = v * 10 + (c - '0');
-    }
-    value = static_cast<int>(v);
-    return v >= 1 && v <= kMaxSide;
-}
-
 PfmRead fail(PfmFailure failure, std::string reason) {
     PfmRead r;
     r.failure = failure;
@@ -116,7 +102,7 @@ PfmRead readPfmFile(const std::filesystem::path& file, int requiredChannels) {
     const std::string heightToken = scan.next();
     int width = 0;
     int height = 0;
-    if (!parseSide(widthToken, width) || !parseSide(heightToken, height)) {
+    if (!codec::parseImageSide(widthToken, width) || !codec::parseImageSide(heightToken, height)) {
         return fail(PfmFailure::Header, "size '" + widthToken + " " + heightToken +
                                             "' is not two whole numbers in 1.." +
                                             std::to_string(kMaxSide));

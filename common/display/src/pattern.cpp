@@ -119,20 +119,6 @@ Expected<GreyImage> generatePattern(const PatternConfig& config, int index) {
     return img;
 }
 
-const char* patternKindName(PatternKind kind) {
-    switch (kind) {
-    case PatternKind::Black:
-        return "black";
-    case PatternKind::White:
-        return "white";
-    case PatternKind::GrayCode:
-        return "gray_code";
-    case PatternKind::PhaseShift:
-        return "phase_shift";
-    }
-    return "?";
-}
-
 Expected<PatternFrame> patternFrame(const PatternConfig& config, const PatternLayout& layout,
                                     const PatternSpec& spec, const std::string& who) {
     auto index = patternIndexOf(layout, spec);

@@ -18,9 +18,6 @@ constexpr std::array<std::pair<RegionMode, const char*>, 7> kModes{{
     {RegionMode::WholeFace, "whole_face"},
     {RegionMode::Full, "full"},
 }};
-constexpr std::array<RegionMode, 7> kModeList{
-    RegionMode::Texel,   RegionMode::Block8,    RegionMode::Block16, RegionMode::Block64,
-    RegionMode::FaceBox, RegionMode::WholeFace, RegionMode::Full};
 } // namespace
 
 const char* regionModeName(RegionMode mode) {
@@ -30,10 +27,6 @@ const char* regionModeName(RegionMode mode) {
         }
     }
     return "?";
-}
-
-std::span<const RegionMode> allRegionModes() {
-    return kModeList;
 }
 
 std::string regionModeList(const char* separator) {
@@ -52,23 +45,6 @@ Expected<RegionMode> parseRegionMode(const std::string& name) {
     }
     return makeError("parseRegionMode: unknown region mode '" + name + "' (expected " +
                      regionModeList(", ") + ")");
-}
-
-Status validateRenderSettings(const RenderSettings& s, const std::string& who) {
-    if (s.envResolution < kMinEnvResolution || s.envResolution > kMaxEnvResolution) {
-        return makeError(who + ": env_resolution " + std::to_string(s.envResolution) + " outside " +
-                         std::to_string(kMinEnvResolution) + ".." +
-                         std::to_string(kMaxEnvResolution));
-    }
-    if (s.envShaderCost < 0 || s.envShaderCost > kMaxEnvShaderCost) {
-        return makeError(who + ": env_shader_cost " + std::to_string(s.envShaderCost) +
-                         " outside 0.." + std::to_string(kMaxEnvShaderCost));
-    }
-    if (std::string(regionModeName(s.region)) == "?") {
-        return makeError(who + ": region mode " + std::to_string(static_cast<int>(s.region)) +
-                         " is not one of " + regionModeList(", "));
-    }
-    return {};
 }
 
 Expected<RenderSettings> parseRenderSettings(const std::string& text) {

@@ -40,20 +40,6 @@ bool WarpLut::isIdentity() const {
     return true;
 }
 
-const char* rowOrderName(RowOrder order) {
-    return order == RowOrder::BottomUp ? "bottom_up" : "top_down";
-}
-
-Expected<RowOrder> parseRowOrder(const std::string& name) {
-    if (name == "bottom_up") {
-        return RowOrder::BottomUp;
-    }
-    if (name == "top_down") {
-        return RowOrder::TopDown;
-    }
-    return makeError("parseRowOrder: '" + name + "' is neither \"bottom_up\" nor \"top_down\"");
-}
-
 Status writePfm(const WarpLut& lut, const std::filesystem::path& file) {
     SPECULUM_CHECK(lut.width > 0 && lut.height > 0 &&
                    lut.data.size() == static_cast<size_t>(lut.width) * lut.height * 3)

@@ -66,7 +66,6 @@ Expected<GreyImage> generatePattern(const PatternConfig& config, int index);
 // ---- one frame, described (what PATTERN carries) ----
 
 enum class PatternKind : std::uint8_t { Black = 0, White = 1, GrayCode = 2, PhaseShift = 3 };
-const char* patternKindName(PatternKind kind);
 enum class PatternAxis : std::uint8_t {
     Columns = 0, // varies along x: encodes the projector column
     Rows = 1,    // varies along y: encodes the projector row

@@ -5,7 +5,6 @@
 
 #include "speculum/common/expected.h"
 
-#include <span>
 #include <string>
 
 namespace speculum::display {
@@ -16,8 +15,6 @@ namespace speculum::display {
 enum class RegionMode { Texel, Block8, Block16, Block64, FaceBox, WholeFace, Full };
 const char* regionModeName(RegionMode mode);
 Expected<RegionMode> parseRegionMode(const std::string& name);
-// Every mode, in the order above (command-line help and validation).
-std::span<const RegionMode> allRegionModes();
 // "texel|block8|...|full": for command-line help.
 std::string regionModeList(const char* separator = "|");
 
@@ -39,8 +36,6 @@ struct RenderSettings {
 
     friend bool operator==(const RenderSettings&, const RenderSettings&) = default;
 };
-// Range checks of every field, naming the field; `who` starts the message.
-Status validateRenderSettings(const RenderSettings& settings, const std::string& who);
 // Parses a [render] TOML table: region = "texel" | "block8" | "block16" | "block64" |
 // "face_box" | "whole_face" | "full", env_resolution = 16..4096, force_env_update,
 // env_shader_cost = 0..100000. Unknown keys are errors.

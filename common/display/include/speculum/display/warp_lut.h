@@ -37,8 +37,6 @@ struct WarpLut {
 
 // Which row a PFM file stores first.
 enum class RowOrder { BottomUp, TopDown };
-const char* rowOrderName(RowOrder order); // "bottom_up" / "top_down" (the wall config's words)
-Expected<RowOrder> parseRowOrder(const std::string& name);
 
 // Errors name writePfm / readPfm and the file: cannot open or write, not a colour PFM, a side
 // beyond 16384 (checked before anything is allocated), a truncated raster, a confidence
