@@ -2,6 +2,7 @@
 
 #include "speculum/common/image.h"
 #include "speculum/protocol/frame_packing.h"
+#include "speculum/protocol/metric_names.h"
 
 #include <spdlog/spdlog.h>
 
@@ -29,11 +30,12 @@ std::vector<MetricMsg> envMetrics(const RenderStats& stats) {
         marked += static_cast<double>(env.markedTexels);
         shaded += static_cast<double>(env.shadedTexels);
     }
-    return {{"env.mirrors", static_cast<double>(stats.env.size())},
-            {"env.e", e},
-            {"env.faces_skipped", skipped},
-            {"env.marked_texels", marked},
-            {"env.shaded_texels", shaded}};
+    namespace m = protocol::metric;
+    return {{m::kEnvMirrors, static_cast<double>(stats.env.size())},
+            {m::kEnvE, e},
+            {m::kEnvFacesSkipped, skipped},
+            {m::kEnvMarkedTexels, marked},
+            {m::kEnvShadedTexels, shaded}};
 }
 
 } // namespace

@@ -18,7 +18,42 @@ constexpr std::array<std::pair<RegionMode, const char*>, 7> kModes{{
     {RegionMode::WholeFace, "whole_face"},
     {RegionMode::Full, "full"},
 }};
+constexpr std::array<std::pair<EnvStrategy, const char*>, 6> kStrategies{{
+    {EnvStrategy::Broadcast, "broadcast"},
+    {EnvStrategy::Split, "split"},
+    {EnvStrategy::Local, "local"},
+    {EnvStrategy::LocalMirrorTiles, "local_mirror_tiles"},
+    {EnvStrategy::Region, "region"},
+    {EnvStrategy::Auto, "auto"},
+}};
 } // namespace
+
+const char* envStrategyName(EnvStrategy strategy) {
+    for (const auto& [m, name] : kStrategies) {
+        if (m == strategy) {
+            return name;
+        }
+    }
+    return "?";
+}
+
+std::string envStrategyList(const char* separator) {
+    std::string all;
+    for (const auto& [m, n] : kStrategies) {
+        all += (all.empty() ? "" : separator) + std::string(n);
+    }
+    return all;
+}
+
+Expected<EnvStrategy> parseEnvStrategy(const std::string& name) {
+    for (const auto& [m, n] : kStrategies) {
+        if (name == n) {
+            return m;
+        }
+    }
+    return makeError("parseEnvStrategy: unknown environment strategy '" + name + "' (expected " +
+                     envStrategyList(", ") + ")");
+}
 
 const char* regionModeName(RegionMode mode) {
     for (const auto& [m, name] : kModes) {
@@ -56,8 +91,16 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     Expected<TomlTable> render = root->table("render");
     SPECULUM_TRY(render);
     TomlTable& t = render.value();
-    SPECULUM_TRY(t.allowOnly({"region", "env_resolution", "force_env_update", "env_shader_cost"}));
+    SPECULUM_TRY(t.allowOnly(
+        {"env_strategy", "region", "env_resolution", "force_env_update", "env_shader_cost"}));
     RenderSettings s;
+    std::string strategy = envStrategyName(s.envStrategy);
+    SPECULUM_TRY(t.getString("env_strategy", strategy));
+    auto parsedStrategy = parseEnvStrategy(strategy);
+    if (!parsedStrategy) {
+        return t.error(t.keyName("env_strategy") + ": " + parsedStrategy.error().message);
+    }
+    s.envStrategy = parsedStrategy.value();
     std::string region = regionModeName(s.region);
     SPECULUM_TRY(t.getString("region", region));
     auto mode = parseRegionMode(region);
@@ -73,7 +116,8 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
 
 std::string renderSettingsToToml(const RenderSettings& settings) {
     std::ostringstream out;
-    out << "[render]\nregion = \"" << regionModeName(settings.region) << "\"\n"
+    out << "[render]\nenv_strategy = \"" << envStrategyName(settings.envStrategy) << "\"\n"
+        << "region = \"" << regionModeName(settings.region) << "\"\n"
         << "env_resolution = " << settings.envResolution << "\n"
         << "force_env_update = " << (settings.forceEnvUpdate ? "true" : "false") << "\n"
         << "env_shader_cost = " << settings.envShaderCost << "\n";

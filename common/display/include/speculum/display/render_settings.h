@@ -24,7 +24,23 @@ constexpr int kMinEnvResolution = 16;
 constexpr int kMaxEnvResolution = 4096;
 constexpr int kMaxEnvShaderCost = 100000;
 
+// Who keeps each mirror's cube map current across the cluster: the paper's four strategies
+// (Koike §5.2) plus the variant of strategy 3 most engines use, and a model-driven choice.
+//   Broadcast         1: one node renders all six faces and sends them to every other node;
+//   Split             2: node i renders face i (modulo the node count) and they exchange;
+//   Local             3 as the paper counts it: every node renders all six faces itself,
+//                        whether its tile shows the mirror or not;
+//   LocalMirrorTiles  3, but only nodes whose tile shows the mirror render its map;
+//   Region            4: each node renders only the region its tile samples (`region` below);
+//   Auto              the master predicts each strategy's cost from measured inputs and runs
+//                        the cheapest, re-deciding when the inputs change.
+enum class EnvStrategy { Broadcast, Split, Local, LocalMirrorTiles, Region, Auto };
+const char* envStrategyName(EnvStrategy strategy);
+Expected<EnvStrategy> parseEnvStrategy(const std::string& name);
+std::string envStrategyList(const char* separator = "|");
+
 struct RenderSettings {
+    EnvStrategy envStrategy = EnvStrategy::Region;
     RegionMode region = RegionMode::Texel;
     int envResolution = 256; // cube face size in texels
     // Re-identify the region and regenerate the map every frame even when nothing changed
@@ -36,7 +52,8 @@ struct RenderSettings {
 
     friend bool operator==(const RenderSettings&, const RenderSettings&) = default;
 };
-// Parses a [render] TOML table: region = "texel" | "block8" | "block16" | "block64" |
+// Parses a [render] TOML table: env_strategy = "broadcast" | "split" | "local" |
+// "local_mirror_tiles" | "region" | "auto", region = "texel" | "block8" | "block16" | "block64" |
 // "face_box" | "whole_face" | "full", env_resolution = 16..4096, force_env_update,
 // env_shader_cost = 0..100000. Unknown keys are errors.
 Expected<RenderSettings> parseRenderSettings(const std::string& toml);

@@ -1,0 +1,32 @@
+#pragma once
+// Names of the per-frame numbers a node reports in FRAME_DONE (MetricMsg), defined once for the
+// node that measures them, the master that tabulates them and the cost model that reads its
+// inputs from them (Koike §5.2: N, P, E, s, e). Times are process CPU milliseconds.
+
+namespace speculum::protocol::metric {
+
+// Environment maps, summed over the mirrors this tile shows.
+inline constexpr const char* kEnvMirrors = "env.mirrors";
+inline constexpr const char* kEnvE = "env.e"; // region texels / (6 res^2): the paper's e
+inline constexpr const char* kEnvFacesSkipped = "env.faces_skipped";
+inline constexpr const char* kEnvMarkedTexels = "env.marked_texels";
+inline constexpr const char* kEnvShadedTexels = "env.shaded_texels"; // fragments shaded
+// Texels rendered this frame (restricted generation: new or invalidated region texels only).
+inline constexpr const char* kEnvRenderedTexels = "env.rendered_texels";
+inline constexpr const char* kEnvFacesRendered = "env.faces_rendered"; // face renders this frame
+inline constexpr const char* kEnvFaceBytes = "env.face_bytes";         // E: bytes of one face
+inline constexpr const char* kEnvStencilRatio = "env.s";               // s: pixel / stencil bits
+// Mirror pixels the region pass examined (the refined model's per-pixel term).
+inline constexpr const char* kRegionMirrorPixels = "region.mirror_pixels";
+inline constexpr const char* kRegionCpuMs = "region.cpu_ms"; // whole region pass
+inline constexpr const char* kEnvCpuMs = "env.cpu_ms";       // generation (incl. stencil set-up)
+
+// Face exchange (strategies broadcast and split).
+inline constexpr const char* kExchangeBytesSent = "exchange.bytes_sent";
+inline constexpr const char* kExchangeBytesReceived = "exchange.bytes_received";
+inline constexpr const char* kExchangeSendMs = "exchange.send_ms"; // wall time to send faces
+inline constexpr const char* kExchangeWaitMs = "exchange.wait_ms"; // wall time waiting for faces
+inline constexpr const char* kExchangeReadbackMs = "exchange.readback_cpu_ms";
+inline constexpr const char* kExchangeUploadMs = "exchange.upload_cpu_ms";
+
+} // namespace speculum::protocol::metric
