@@ -186,11 +186,68 @@ TEST_F(RegionGLTest, StaticSceneDoesNoEnvironmentWorkAfterItsFirstFrame) {
     EXPECT_EQ(pass(second, "region")->note, "view and objects unchanged");
     EXPECT_FALSE(pass(second, "env")->ran);
     EXPECT_TRUE(test::imagesMatch(r.value()->readback(), a, {0, 0, 0.0}, "static-second-frame"));
-    // The camera moves: the region changes, so both run again.
+    // The camera moves: the region is identified again; the map renders only texels it did
+    // not hold yet (none here: the new region lies in cells rendered already), and the tile
+    // still equals one shaded from a full map.
     camera.position.x += 0.3;
     auto third = r.value()->render(tileFrustum(wall, 1, camera), wall.tileWidth, wall.tileHeight);
     EXPECT_TRUE(pass(third, "region")->ran);
-    EXPECT_TRUE(pass(third, "env")->ran);
+    ASSERT_EQ(third.env.size(), 1u);
+    EXPECT_LT(third.env[0].renderedTexels, first.env[0].renderedTexels);
+    Result full = render(scene, RegionMode::Full, 1, camera);
+    EXPECT_TRUE(test::imagesMatch(r.value()->readback(), full.image, {0, 0, 0.0}, "static-moved"));
+}
+
+// The update policy keeps texels from frame to frame and renders only what became needed or
+// was covered by something that moved. Over a walk of the default scene (camera moving about
+// 1 degree a frame, objects bobbing and spinning) every frame's tile must still equal the tile
+// shaded from a freshly generated full map, for the sphere and the grazing big sphere, in every
+// tile that shows the mirror, and the incremental frames must render a fraction of the map.
+TEST_F(RegionGLTest, IncrementalUpdateEqualsAFullMapEveryFrame) {
+    const std::vector<std::pair<std::string, std::string>> cases = {{"sphere", kSphere},
+                                                                    {"grazing", kGrazing}};
+    auto dir = test::outputDir("RegionGLTest");
+    WallConfig wall = planarWall().scaledDown(4);
+    for (const auto& [name, mirror] : cases) {
+        Scene scene = parse(defaultSceneWithMirror(mirror));
+        for (int tile : {1, 4}) {
+            display::RenderSettings settings;
+            settings.envResolution = 128;
+            auto incremental = node::Renderer::create(scene, settings);
+            ASSERT_TRUE(incremental.ok()) << incremental.error().message;
+            std::uint64_t later = 0, firstFrame = 0;
+            const int frames = 8;
+            for (int k = 0; k < frames; ++k) {
+                const double t = 0.6 * k; // 18 frames of the scene's 30 fps apart
+                CameraPose camera = scene.cameraAt(t);
+                camera.yawDeg += 1.0 * k; // plus a turn of 1 degree a frame
+                Frustum f = tileFrustum(wall, tile, camera);
+                for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+                    incremental.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
+                }
+                auto stats = incremental.value()->render(f, wall.tileWidth, wall.tileHeight);
+                ImageRGBA8 image = incremental.value()->readback();
+
+                display::RenderSettings fullSettings = settings;
+                fullSettings.region = RegionMode::Full;
+                auto fresh = node::Renderer::create(scene, fullSettings);
+                ASSERT_TRUE(fresh.ok());
+                for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+                    fresh.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
+                }
+                fresh.value()->render(f, wall.tileWidth, wall.tileHeight);
+                const std::string label =
+                    name + "-incremental-tile" + std::to_string(tile) + "-frame" + std::to_string(k);
+                EXPECT_TRUE(
+                    test::imagesMatch(image, fresh.value()->readback(), {0, 0, 0.0}, label));
+                ASSERT_EQ(stats.env.size(), 1u) << label;
+                (k == 0 ? firstFrame : later) += stats.env[0].renderedTexels;
+            }
+            // Objects move every frame, so something is rendered, but far less than anew.
+            EXPECT_GT(later, 0u) << name << " tile " << tile;
+            EXPECT_LT(later / (frames - 1), firstFrame / 2) << name << " tile " << tile;
+        }
+    }
 }
 
 TEST_F(RegionGLTest, ThinDiskAndOneTileNeedLessThanSphereAndWholeView) {

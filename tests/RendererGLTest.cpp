@@ -362,18 +362,26 @@ TEST_F(RendererGLTest, ReportsPassTimings) {
     for (const auto& p : stats.passes) {
         // Tile 1 shows the mirror ball: every pass runs on the first frame.
         EXPECT_TRUE(p.ran) << p.name << ": " << p.note;
-        // Pass times are CPU time to glFinish (llvmpipe's GL_TIME_ELAPSED covers only a small
-        // part of the work, 1 us to 9 ms of a ~30 ms frame); any pass that ran reads >= 1 us.
-        EXPECT_GT(p.gpuMicros, 0u) << p.name;
+        // Pass times are process CPU time to glFinish; GL_TIME_ELAPSED only where it times a
+        // real GPU (llvmpipe's covers a small part of the work, 1 us to 9 ms of a ~30 ms frame,
+        // so there it is left at 0 = not measured).
+        const std::string gl = mContext->caps().renderer;
+        if (gl.find("llvmpipe") == std::string::npos) {
+            EXPECT_GT(p.gpuMicros, 0u) << p.name;
+        } else {
+            EXPECT_EQ(p.gpuMicros, 0u) << p.name;
+        }
         EXPECT_GT(p.cpuMicros, 0u) << p.name;
         std::printf("pass %s: gpu %llu us, cpu %llu us\n", p.name.c_str(),
                     static_cast<unsigned long long>(p.gpuMicros),
                     static_cast<unsigned long long>(p.cpuMicros));
     }
     EXPECT_GE(stats.totalCpuMicros, stats.passes[0].cpuMicros + stats.passes[4].cpuMicros);
-    // One draw per object, plus the mirror's depth, marking and shading draws, plus the sky
-    // triangle (environment-map draws are not counted in the tile's stats).
-    EXPECT_EQ(stats.drawCalls, scene.objects.size() + 3);
+    // At most one draw per object, plus the mirror's depth, direction and shading draws, plus
+    // the sky triangle (environment-map draws are not counted in the tile's stats); objects
+    // whose bounds lie outside the tile are culled (tile 1 misses two of the seven).
+    EXPECT_LT(stats.drawCalls, scene.objects.size() + 3);
+    EXPECT_GE(stats.drawCalls, 6u);
     EXPECT_GT(stats.triangles, 1000u);
 }
 
@@ -451,12 +459,12 @@ TEST_F(RendererGLTest, FullTileTiming) {
         auto stats = renderer->render(f, wall.tileWidth, wall.tileHeight);
         total += stats.totalCpuMicros / 1000.0;
         best = std::min(best, stats.totalCpuMicros / 1000.0);
-        opaque += stats.passes[0].gpuMicros / 1000.0;
-        sky += stats.passes[4].gpuMicros / 1000.0;
+        opaque += stats.passes[0].cpuMicros / 1000.0;
+        sky += stats.passes[4].cpuMicros / 1000.0;
     }
     const char* threads = std::getenv("LP_NUM_THREADS");
     std::printf("1024x768 default scene, LP_NUM_THREADS=%s: render mean %.2f ms, best "
-                "%.2f ms (GL_TIME_ELAPSED: opaque %.2f ms, sky %.2f ms)\n",
+                "%.2f ms (process CPU: opaque %.2f ms, sky %.2f ms)\n",
                 threads ? threads : "unset", total / frames, best, opaque / frames, sky / frames);
     (void)writeImage(renderer->readback(), test::outputDir("RendererGLTest") / "tile-1024.png");
 

@@ -8,18 +8,18 @@
 #include <glm/gtc/matrix_transform.hpp>
 
 #include <algorithm>
+#include <bit>
+#include <cmath>
+#include <numbers>
 
 namespace speculum::node {
 
 namespace {
-constexpr GLuint kMarksUnit = 1;
-constexpr GLuint kCoarseUnit = 2;
-constexpr GLuint kBlocksUnit = 3;
-// Bounds cells of region_mark.frag: coarse enough that reading them back is ~100 bytes, fine
-// enough that the scissor hugs the region.
-constexpr int kCoarseCell = 16;
-constexpr GLint kMarkUniformSize = 20;
-constexpr GLint kMarkUniformBlock = 21;
+
+// Cells of the generation (texel granularity): small enough that a moving object's cap costs
+// little more than its area, large enough that a region's edge, moving a texel a frame, stays
+// inside cells rendered already for a dozen frames.
+constexpr int kTexelCell = 16;
 
 int blockSizeOf(RegionMode mode) {
     switch (mode) {
@@ -34,16 +34,58 @@ int blockSizeOf(RegionMode mode) {
     }
 }
 
-gl::Texture makeMaskArray(int width, int height, GLenum format) {
-    gl::Texture tex = gl::createTexture(GL_TEXTURE_2D_ARRAY);
-    glTextureStorage3D(tex.get(), 1, format, width, height, 6);
-    return tex;
+constexpr glm::ivec4 kEmptyRect(1 << 30, 1 << 30, -1, -1);
+
+void grow(glm::ivec4& r, int x, int y) {
+    r = glm::ivec4(std::min(r.x, x), std::min(r.y, y), std::max(r.z, x), std::max(r.w, y));
 }
 
-void clearMask(const gl::Texture& tex) {
-    const std::uint8_t zero = 0;
-    glClearTexImage(tex.get(), 0, GL_RED_INTEGER, GL_UNSIGNED_BYTE, &zero);
+bool empty(const glm::ivec4& r) {
+    return r.z < r.x || r.w < r.y;
 }
+
+// Face-plane coordinate range (tan of the azimuth about `pole`, measured from `forward`
+// towards `axis`) of a cap of angular radius alpha around `dir`, clipped to the face's
+// [-1, 1]. False when the cap misses the face's wedge. A cap of radius alpha around a point at
+// polar angle theta spans azimuths within asin(sin alpha / sin theta) of its own, unless it
+// contains the pole, when it spans all of them.
+bool capRange(const glm::dvec3& dir, const glm::dvec3& forward, const glm::dvec3& axis,
+              const glm::dvec3& pole, double alpha, double& lo, double& hi) {
+    constexpr double kPi = std::numbers::pi;
+    constexpr double kQuarter = kPi / 4.0;
+    const double polar = std::acos(std::clamp(glm::dot(dir, pole), -1.0, 1.0));
+    if (alpha >= polar || alpha >= kPi - polar) {
+        lo = -1.0;
+        hi = 1.0;
+        return true;
+    }
+    const double delta = std::asin(std::min(1.0, std::sin(alpha) / std::sin(polar)));
+    const double phi = std::atan2(glm::dot(dir, axis), glm::dot(dir, forward));
+    bool any = false;
+    double a0 = kQuarter, a1 = -kQuarter;
+    for (int k = -1; k <= 1; ++k) {
+        const double a = std::max(phi - delta + 2.0 * kPi * k, -kQuarter);
+        const double b = std::min(phi + delta + 2.0 * kPi * k, kQuarter);
+        if (a <= b) {
+            any = true;
+            a0 = std::min(a0, a);
+            a1 = std::max(a1, b);
+        }
+    }
+    if (!any) {
+        return false;
+    }
+    lo = std::tan(a0);
+    hi = std::tan(a1);
+    return true;
+}
+
+int texelOf(double u, int res) {
+    // Face-plane coordinate u in [-1, 1] to texel column; one texel of padding on either side
+    // (the caller) absorbs the rounding of both this and the rasteriser.
+    return static_cast<int>(std::floor((u + 1.0) * 0.5 * res));
+}
+
 } // namespace
 
 Frustum cubeFaceFrustum(int face, const glm::dvec3& center, double nearPlane, double farPlane) {
@@ -63,9 +105,34 @@ Frustum cubeFaceFrustum(int face, const glm::dvec3& center, double nearPlane, do
     return f;
 }
 
+Frustum cubeFaceSubFrustum(int face, const glm::dvec3& center, double nearPlane, double farPlane,
+                           int res, const glm::ivec4& rect) {
+    Frustum f = cubeFaceFrustum(face, center, nearPlane, farPlane);
+    const double r = static_cast<double>(res);
+    f.left = nearPlane * (2.0 * rect.x / r - 1.0);
+    f.right = nearPlane * (2.0 * (rect.z + 1) / r - 1.0);
+    f.bottom = nearPlane * (2.0 * rect.y / r - 1.0);
+    f.top = nearPlane * (2.0 * (rect.w + 1) / r - 1.0);
+    f.projection = glm::frustum(f.left, f.right, f.bottom, f.top, nearPlane, farPlane);
+    return f;
+}
+
+glm::ivec4 capFaceRect(int face, const glm::dvec3& dir, double alpha, int res) {
+    const CubeFaceBasis b = cubeFaceBasis(static_cast<CubeFace>(face));
+    double s0, s1, t0, t1;
+    if (!capRange(dir, b.forward, b.sAxis, b.tAxis, alpha, s0, s1) ||
+        !capRange(dir, b.forward, b.tAxis, b.sAxis, alpha, t0, t1)) {
+        return kEmptyRect;
+    }
+    return glm::ivec4(std::max(0, texelOf(s0, res) - 1), std::max(0, texelOf(t0, res) - 1),
+                      std::min(res - 1, texelOf(s1, res) + 1),
+                      std::min(res - 1, texelOf(t1, res) + 1));
+}
+
 EnvProbe::EnvProbe(std::size_t object, int slot, std::string name, const RenderSettings& settings)
     : mObject(object), mSlot(slot), mName(std::move(name)), mSettings(settings),
-      mRes(settings.envResolution), mBlock(blockSizeOf(settings.region)) {
+      mRes(settings.envResolution), mBlock(blockSizeOf(settings.region)),
+      mCell(std::min(mRes, mBlock > 0 ? mBlock : kTexelCell)) {
     SPECULUM_CHECK(mRes >= 1 && mRes <= 8192) << "EnvProbe: resolution " << mRes;
     mCube = gl::createTexture(GL_TEXTURE_CUBE_MAP);
     const GLuint cube = mCube.get();
@@ -76,20 +143,41 @@ EnvProbe::EnvProbe(std::size_t object, int slot, std::string name, const RenderS
     glTextureParameteri(cube, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
     glTextureParameteri(cube, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
     // Texels outside the region are never read with a non-zero weight; zero (not garbage, which
-    // could be NaN and poison a 0-weight tap) keeps that harmless.
+    // could be NaN and poison a 0-weight tap) keeps that harmless. Later, stale texels of an
+    // older environment stay there: finite, so just as harmless.
     const float zero[4] = {0, 0, 0, 0};
     glClearTexImage(cube, 0, GL_RGBA, GL_FLOAT, zero);
-    mDepthStencil = gl::createRenderbuffer();
-    glNamedRenderbufferStorage(mDepthStencil.get(), GL_DEPTH24_STENCIL8, mRes, mRes);
+    mDepth = gl::createRenderbuffer();
+    glNamedRenderbufferStorage(mDepth.get(), GL_DEPTH_COMPONENT24, mRes, mRes);
     mFbo = gl::createFramebuffer();
-    glNamedFramebufferRenderbuffer(mFbo.get(), GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
-                                   mDepthStencil.get());
-    mMarks = makeMaskArray(mRes, mRes, GL_R8UI);
-    mCoarseSize = (mRes + kCoarseCell - 1) / kCoarseCell;
-    mCoarse = makeMaskArray(mCoarseSize, mCoarseSize, GL_R8UI);
-    int blocks = mBlock > 0 ? (mRes + mBlock - 1) / mBlock : 1;
-    mBlocks = makeMaskArray(blocks, blocks, GL_R8UI);
+    glNamedFramebufferRenderbuffer(mFbo.get(), GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER,
+                                   mDepth.get());
     mSamplesQuery = gl::createQuery(GL_SAMPLES_PASSED);
+
+    mWords = (mRes + 63) / 64;
+    const std::size_t words = static_cast<std::size_t>(6) * mRes * mWords;
+    mValid.assign(words, 0);
+    mMarks.assign(words, 0);
+    mMarkRect.fill(kEmptyRect);
+    if (mSettings.region == RegionMode::Full) {
+        // Strategy 3: the region is the whole map, always.
+        mNeeded.assign(words, 0);
+        for (int f = 0; f < 6; ++f) {
+            for (int y = 0; y < mRes; ++y) {
+                for (int x = 0; x < mRes; ++x) {
+                    setBit(row(mNeeded, f, y), x);
+                }
+            }
+        }
+        mNeedRect.fill(glm::ivec4(0, 0, mRes - 1, mRes - 1));
+        mNeedCount.fill(static_cast<std::uint64_t>(mRes) * mRes);
+        mHaveRegion = true;
+    } else {
+        mNeeded.assign(words, 0);
+        mNeedRect.fill(kEmptyRect);
+        mNeedCount.fill(0);
+    }
+    computePending();
 }
 
 bool EnvProbe::regionWanted(std::uint64_t regionKey, bool force) const {
@@ -99,170 +187,409 @@ bool EnvProbe::regionWanted(std::uint64_t regionKey, bool force) const {
     return force || !mHaveRegion || regionKey != mRegionKey;
 }
 
-void EnvProbe::beginMarking(const EnvPrograms& programs) {
-    clearMask(mMarks);
-    clearMask(mCoarse);
-    clearMask(mBlocks);
-    glUseProgram(programs.mark);
-    glBindImageTexture(kMarksUnit, mMarks.get(), 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
-    glBindImageTexture(kCoarseUnit, mCoarse.get(), 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
-    glBindImageTexture(kBlocksUnit, mBlocks.get(), 0, GL_TRUE, 0, GL_READ_WRITE, GL_R8UI);
-    glUniform1i(kMarkUniformSize, mRes);
-    glUniform1i(kMarkUniformBlock, mBlock);
+void EnvProbe::clearRect(std::vector<std::uint64_t>& bits, int face, const glm::ivec4& rect) {
+    if (empty(rect)) {
+        return;
+    }
+    const int k0 = rect.x >> 6, k1 = rect.z >> 6;
+    for (int y = rect.y; y <= rect.w; ++y) {
+        std::uint64_t* r = row(bits, face, y);
+        for (int k = k0; k <= k1; ++k) {
+            // Bits of word k inside [rect.x, rect.z].
+            const int lo = std::max(rect.x - 64 * k, 0), hi = std::min(rect.z - 64 * k, 63);
+            const std::uint64_t mask =
+                (hi == 63 ? ~std::uint64_t{0} : ((std::uint64_t{1} << (hi + 1)) - 1)) &
+                ~((std::uint64_t{1} << lo) - 1);
+            r[k] &= ~mask;
+        }
+    }
 }
 
-void EnvProbe::endMarking(std::uint64_t regionKey, EnvStats& stats) {
-    glMemoryBarrier(GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_TEXTURE_UPDATE_BARRIER_BIT);
-    std::vector<std::uint8_t> cells(static_cast<size_t>(mCoarseSize) * mCoarseSize * 6);
-    glPixelStorei(GL_PACK_ALIGNMENT, 1);
-    glGetTextureImage(mCoarse.get(), 0, GL_RED_INTEGER, GL_UNSIGNED_BYTE,
-                      static_cast<GLsizei>(cells.size()), cells.data());
-    for (size_t f = 0; f < 6; ++f) {
-        glm::ivec4 r(mCoarseSize, mCoarseSize, -1, -1);
-        for (int y = 0; y < mCoarseSize; ++y) {
-            for (int x = 0; x < mCoarseSize; ++x) {
-                if (cells[(f * mCoarseSize + y) * mCoarseSize + x]) {
-                    r = glm::ivec4(std::min(r.x, x), std::min(r.y, y), std::max(r.z, x),
-                                   std::max(r.w, y));
+void EnvProbe::markRegion(const DirectionView& view, std::uint64_t regionKey, EnvStats& stats) {
+    for (int f = 0; f < 6; ++f) {
+        clearRect(mMarks, f, mMarkRect[static_cast<std::size_t>(f)]);
+        clearRect(mNeeded, f, mNeedRect[static_cast<std::size_t>(f)]);
+        mMarkRect[static_cast<std::size_t>(f)] = kEmptyRect;
+        mNeedRect[static_cast<std::size_t>(f)] = kEmptyRect;
+        mNeedCount[static_cast<std::size_t>(f)] = 0;
+    }
+    mBorderMarks.clear();
+    // One bit per lookup: the nearest texel, exactly as the sampler selects it (cubeCoord's
+    // float path). Neighbouring pixels mostly reflect into the same texel.
+    CubeTexel last{CubeFace::PosX, -1, -1};
+    std::uint64_t mirrorPixels = 0;
+    for (int py = 0; py < view.height; ++py) {
+    for (int px = 0; px < view.width; ++px) {
+        const float* p = view.pixels + 4 * (static_cast<std::size_t>(py) * view.stride + px);
+        if (p[3] != view.slot) {
+            continue; // background or another mirror
+        }
+        ++mirrorPixels;
+        const CubeTexel t = nearestTexel(cubeCoord(glm::vec3(p[0], p[1], p[2])), mRes);
+        if (t == last) {
+            continue;
+        }
+        last = t;
+        const int f = static_cast<int>(t.face);
+        std::uint64_t* r = row(mMarks, f, t.y);
+        if (bit(r, t.x)) {
+            continue;
+        }
+        setBit(r, t.x);
+        grow(mMarkRect[static_cast<std::size_t>(f)], t.x, t.y);
+        if (t.x == 0 || t.y == 0 || t.x == mRes - 1 || t.y == mRes - 1) {
+            mBorderMarks.emplace_back(t.x, t.y, f);
+        }
+    }
+    }
+    stats.mirrorPixels = mirrorPixels;
+    dilateMarks();
+    coarsen();
+    countRegion();
+    mHaveRegion = true;
+    mRegionKey = regionKey;
+    stats.regionUpdated = true;
+    computePending();
+}
+
+// A GL_LINEAR seamless lookup reads within one texel of the nearest one, and across an edge the
+// neighbour face: the region is the marks grown by one texel in all 8 directions. Inside a face
+// that is three shifted ORs per row and three rows per output row; the few marks on a face's
+// edge add their neighbours beyond it by direction (wrapTexel). At a cube corner the diagonal
+// neighbour does not exist; its two edge neighbours stand for it.
+void EnvProbe::dilateMarks() {
+    const std::uint64_t lastMask =
+        (mRes & 63) == 0 ? ~std::uint64_t{0} : (std::uint64_t{1} << (mRes & 63)) - 1;
+    std::vector<std::uint64_t> grown(static_cast<std::size_t>(mWords));
+    for (int f = 0; f < 6; ++f) {
+        const glm::ivec4 m = mMarkRect[static_cast<std::size_t>(f)];
+        if (empty(m)) {
+            continue;
+        }
+        const glm::ivec4 out(std::max(0, m.x - 1), std::max(0, m.y - 1),
+                             std::min(mRes - 1, m.z + 1), std::min(mRes - 1, m.w + 1));
+        const int k0 = out.x >> 6, k1 = out.z >> 6;
+        for (int y = out.y; y <= out.w; ++y) {
+            std::fill(grown.begin(), grown.end(), std::uint64_t{0});
+            for (int sy = std::max(m.y, y - 1); sy <= std::min(m.w, y + 1); ++sy) {
+                const std::uint64_t* src = row(mMarks, f, sy);
+                for (int k = k0; k <= k1; ++k) {
+                    const std::uint64_t w = src[k];
+                    const std::uint64_t below = k > 0 ? src[k - 1] >> 63 : 0;
+                    const std::uint64_t above = k + 1 < mWords ? src[k + 1] << 63 : 0;
+                    grown[static_cast<std::size_t>(k)] |= w | (w << 1) | below | (w >> 1) | above;
+                }
+            }
+            std::uint64_t* dst = row(mNeeded, f, y);
+            for (int k = k0; k <= k1; ++k) {
+                dst[k] |= grown[static_cast<std::size_t>(k)] & (k == mWords - 1 ? lastMask : ~0ull);
+            }
+        }
+        glm::ivec4& need = mNeedRect[static_cast<std::size_t>(f)];
+        grow(need, out.x, out.y);
+        grow(need, out.z, out.w);
+    }
+    for (const glm::ivec3& b : mBorderMarks) {
+        for (int dy = -1; dy <= 1; ++dy) {
+            for (int dx = -1; dx <= 1; ++dx) {
+                const int nx = b.x + dx, ny = b.y + dy;
+                const bool outX = nx < 0 || nx >= mRes, outY = ny < 0 || ny >= mRes;
+                if (outX == outY) {
+                    continue; // inside the face (done above), or a corner's missing diagonal
+                }
+                const CubeTexel t = wrapTexel(static_cast<CubeFace>(b.z), nx, ny, mRes);
+                const int tf = static_cast<int>(t.face);
+                setBit(row(mNeeded, tf, t.y), t.x);
+                grow(mNeedRect[static_cast<std::size_t>(tf)], t.x, t.y);
+            }
+        }
+    }
+}
+
+void EnvProbe::countRegion() {
+    for (int f = 0; f < 6; ++f) {
+        const glm::ivec4 r = mNeedRect[static_cast<std::size_t>(f)];
+        std::uint64_t count = 0;
+        for (int y = r.y; !empty(r) && y <= r.w; ++y) {
+            const std::uint64_t* src = row(mNeeded, f, y);
+            for (int k = r.x >> 6; k <= (r.z >> 6); ++k) {
+                count += static_cast<std::uint64_t>(std::popcount(src[k]));
+            }
+        }
+        mNeedCount[static_cast<std::size_t>(f)] = count;
+    }
+}
+
+void EnvProbe::coarsen() {
+    if (mSettings.region == RegionMode::Texel) {
+        return;
+    }
+    for (int f = 0; f < 6; ++f) {
+        glm::ivec4& r = mNeedRect[static_cast<std::size_t>(f)];
+        if (empty(r)) {
+            continue;
+        }
+        glm::ivec4 fill = r;
+        if (mSettings.region == RegionMode::WholeFace) {
+            fill = glm::ivec4(0, 0, mRes - 1, mRes - 1);
+        } else if (mBlock > 0) {
+            // Every block holding a region texel becomes whole: find them first, then fill.
+            const int bx0 = r.x / mBlock, by0 = r.y / mBlock, bx1 = r.z / mBlock,
+                      by1 = r.w / mBlock;
+            const int bw = bx1 - bx0 + 1;
+            std::vector<std::uint8_t> touched(static_cast<std::size_t>(bw) * (by1 - by0 + 1), 0);
+            for (int y = r.y; y <= r.w; ++y) {
+                const std::uint64_t* src = row(mNeeded, f, y);
+                for (int x = r.x; x <= r.z; ++x) {
+                    if (bit(src, x)) {
+                        touched[static_cast<std::size_t>((y / mBlock - by0) * bw +
+                                                         (x / mBlock - bx0))] = 1;
+                    }
+                }
+            }
+            glm::ivec4 out = kEmptyRect;
+            for (int by = by0; by <= by1; ++by) {
+                for (int bx = bx0; bx <= bx1; ++bx) {
+                    if (!touched[static_cast<std::size_t>((by - by0) * bw + bx - bx0)]) {
+                        continue;
+                    }
+                    const int x1 = std::min(mRes - 1, bx * mBlock + mBlock - 1);
+                    const int y1 = std::min(mRes - 1, by * mBlock + mBlock - 1);
+                    for (int y = by * mBlock; y <= y1; ++y) {
+                        for (int x = bx * mBlock; x <= x1; ++x) {
+                            setBit(row(mNeeded, f, y), x);
+                        }
+                    }
+                    grow(out, bx * mBlock, by * mBlock);
+                    grow(out, x1, y1);
+                }
+            }
+            r = out;
+            continue;
+        }
+        // Face box / whole face: the rectangle, filled.
+        for (int y = fill.y; y <= fill.w; ++y) {
+            for (int x = fill.x; x <= fill.z; ++x) {
+                setBit(row(mNeeded, f, y), x);
+            }
+        }
+        r = fill;
+    }
+}
+
+void EnvProbe::invalidateCap(const glm::dvec3& center, const glm::dvec3& sphereCenter,
+                             double radius) {
+    const glm::dvec3 rel = sphereCenter - center;
+    const double dist = glm::length(rel);
+    if (!(dist > radius) || !std::isfinite(dist)) {
+        std::fill(mValid.begin(), mValid.end(), std::uint64_t{0}); // around the mirror's centre
+        return;
+    }
+    const double alpha = std::asin(std::min(1.0, radius / dist));
+    const glm::dvec3 dir = rel / dist;
+    for (int f = 0; f < 6; ++f) {
+        clearRect(mValid, f, capFaceRect(f, dir, alpha, mRes));
+    }
+}
+
+void EnvProbe::invalidate(const glm::dvec3& center, const std::vector<EnvOccupant>& occupants,
+                          bool force) {
+    mShadedTexels = 0;
+    mRenderedTexels = 0;
+    mFacesRendered = 0;
+    const bool full = mSettings.region == RegionMode::Full;
+    bool all = force || !mHaveValid || center != mValidCenter ||
+               occupants.size() != mValidFor.size();
+    for (std::size_t i = 0; !all && i < occupants.size(); ++i) {
+        if (i == mObject) {
+            continue;
+        }
+        const EnvOccupant& now = occupants[i];
+        const EnvOccupant& was = mValidFor[i];
+        if (now.model == was.model && now.meshVersion == was.meshVersion &&
+            now.drawn == was.drawn) {
+            continue;
+        }
+        if (full) {
+            all = true; // strategy 3 as the paper counts it: any change, the whole map
+            break;
+        }
+        if (was.drawn) {
+            invalidateCap(center, was.center, was.radius);
+        }
+        if (now.drawn) {
+            invalidateCap(center, now.center, now.radius);
+        }
+    }
+    if (all) {
+        std::fill(mValid.begin(), mValid.end(), std::uint64_t{0});
+    }
+    mHaveValid = true;
+    mValidCenter = center;
+    mValidFor = occupants;
+    computePending();
+}
+
+void EnvProbe::computePending() {
+    for (int f = 0; f < 6; ++f) {
+        const glm::ivec4 r = mNeedRect[static_cast<std::size_t>(f)];
+        glm::ivec4 out = kEmptyRect;
+        std::uint64_t count = 0;
+        for (int y = r.y; !empty(r) && y <= r.w; ++y) {
+            const std::uint64_t* need = row(mNeeded, f, y);
+            const std::uint64_t* valid = row(mValid, f, y);
+            for (int k = r.x >> 6; k <= (r.z >> 6); ++k) {
+                const std::uint64_t todo = need[k] & ~valid[k];
+                if (todo == 0) {
+                    continue;
+                }
+                count += static_cast<std::uint64_t>(std::popcount(todo));
+                grow(out, 64 * k + std::countr_zero(todo), y);
+                grow(out, 64 * k + 63 - std::countl_zero(todo), y);
+            }
+        }
+        mPendingRect[static_cast<std::size_t>(f)] = out;
+        mPendingCount[static_cast<std::size_t>(f)] = count;
+    }
+}
+
+bool EnvProbe::mapWanted() const {
+    if (!mHaveMap) {
+        return true;
+    }
+    return std::any_of(mPendingCount.begin(), mPendingCount.end(),
+                       [](std::uint64_t n) { return n > 0; });
+}
+
+// The cells (mCell x mCell texels) holding a region texel that is not valid, merged into
+// rectangles: runs of cells along a cell row, stacked while the run below is the same.
+void EnvProbe::pendingRects(int face, std::vector<glm::ivec4>& rects) const {
+    rects.clear();
+    const glm::ivec4 r = mPendingRect[static_cast<std::size_t>(face)];
+    if (empty(r)) {
+        return;
+    }
+    const int c = mCell;
+    const int cx0 = r.x / c, cx1 = r.z / c, cy0 = r.y / c, cy1 = r.w / c;
+    const int cw = cx1 - cx0 + 1;
+    std::vector<std::uint8_t> cells(static_cast<std::size_t>(cw) * (cy1 - cy0 + 1), 0);
+    for (int y = r.y; y <= r.w; ++y) {
+        const std::uint64_t* need = row(mNeeded, face, y);
+        const std::uint64_t* valid = row(mValid, face, y);
+        for (int k = r.x >> 6; k <= (r.z >> 6); ++k) {
+            std::uint64_t todo = need[k] & ~valid[k];
+            while (todo) {
+                const int x = 64 * k + std::countr_zero(todo);
+                cells[static_cast<std::size_t>((y / c - cy0) * cw + (x / c - cx0))] = 1;
+                // The rest of this cell's bits in the word are decided: skip them.
+                const int cellEnd = std::min(64 * k + 63, (x / c + 1) * c - 1) - 64 * k;
+                todo &= cellEnd == 63 ? 0 : ~((std::uint64_t{2} << cellEnd) - 1);
+            }
+        }
+    }
+    std::vector<std::size_t> open; // rects ending on the previous cell row
+    for (int cy = cy0; cy <= cy1; ++cy) {
+        std::vector<std::size_t> next;
+        for (int cx = cx0; cx <= cx1; ++cx) {
+            if (!cells[static_cast<std::size_t>((cy - cy0) * cw + cx - cx0)]) {
+                continue;
+            }
+            int end = cx;
+            while (end + 1 <= cx1 && cells[static_cast<std::size_t>((cy - cy0) * cw + end + 1 - cx0)]) {
+                ++end;
+            }
+            const glm::ivec4 run(cx * c, cy * c, std::min(mRes - 1, end * c + c - 1),
+                                 std::min(mRes - 1, cy * c + c - 1));
+            auto same = std::find_if(open.begin(), open.end(), [&](std::size_t k) {
+                return rects[k].x == run.x && rects[k].z == run.z;
+            });
+            if (same != open.end()) {
+                rects[*same].w = run.w;
+                next.push_back(*same);
+            } else {
+                rects.push_back(run);
+                next.push_back(rects.size() - 1);
+            }
+            cx = end;
+        }
+        open = std::move(next);
+    }
+    if (rects.size() > kMaxRectsPerFace) {
+        // Scattered cells: one draw over their bounds costs less than many small ones.
+        glm::ivec4 all = kEmptyRect;
+        for (const glm::ivec4& q : rects) {
+            grow(all, q.x, q.y);
+            grow(all, q.z, q.w);
+        }
+        rects.assign(1, all);
+    }
+}
+
+void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPlane,
+                        const std::function<void(const Frustum&, const Frustum&)>& draw,
+                        EnvStats& stats) {
+    glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
+    glViewport(0, 0, mRes, mRes);
+    const GLenum drawBuffers[1] = {GL_COLOR_ATTACHMENT0};
+    glNamedFramebufferDrawBuffers(mFbo.get(), 1, drawBuffers);
+    glDisable(GL_STENCIL_TEST);
+    glEnable(GL_SCISSOR_TEST);
+    std::vector<glm::ivec4> rects;
+    for (int f = 0; f < 6; ++f) {
+        const auto fi = static_cast<std::size_t>(f);
+        if (mPendingCount[fi] == 0) {
+            continue; // step 3: nothing to render here (culled, or still valid)
+        }
+        pendingRects(f, rects);
+        glNamedFramebufferTextureLayer(mFbo.get(), GL_COLOR_ATTACHMENT0, mCube.get(), 0, f);
+        const Frustum face = cubeFaceFrustum(f, center, nearPlane, farPlane);
+        for (const glm::ivec4& r : rects) {
+            const int w = r.z - r.x + 1, h = r.w - r.y + 1;
+            glScissor(r.x, r.y, w, h);
+            glDepthMask(GL_TRUE);
+            glClearDepth(1.0);
+            glClear(GL_DEPTH_BUFFER_BIT);
+            glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery.get());
+            draw(face, cubeFaceSubFrustum(f, center, nearPlane, farPlane, mRes, r));
+            glEndQuery(GL_SAMPLES_PASSED);
+            GLuint64 samples = 0;
+            glGetQueryObjectui64v(mSamplesQuery.get(), GL_QUERY_RESULT, &samples);
+            mShadedTexels += samples;
+            mRenderedTexels += static_cast<std::uint64_t>(w) * h;
+            glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
+            glViewport(0, 0, mRes, mRes);
+            // Every texel of the rectangle now holds the current environment.
+            for (int y = r.y; y <= r.w; ++y) {
+                for (int x = r.x; x <= r.z; ++x) {
+                    setBit(row(mValid, f, y), x);
                 }
             }
         }
-        mFaceOn[f] = r.z >= 0;
-        // Cells to texels; the cells already include the one-texel widening.
-        mRect[f] = mFaceOn[f] ? glm::ivec4(r.x * kCoarseCell, r.y * kCoarseCell,
-                                           std::min(mRes - 1, (r.z + 1) * kCoarseCell - 1),
-                                           std::min(mRes - 1, (r.w + 1) * kCoarseCell - 1))
-                              : glm::ivec4(0);
-        if (mFaceOn[f] && mSettings.region == RegionMode::WholeFace) {
-            mRect[f] = glm::ivec4(0, 0, mRes - 1, mRes - 1);
-        }
-        mRegionTexels[f] = 0;
+        ++mFacesRendered;
+        mPendingCount[fi] = 0;
+        mPendingRect[fi] = kEmptyRect;
     }
-    mHaveRegion = true;
-    mRegionKey = regionKey;
-    ++mRegionVersion;
-    stats.regionUpdated = true;
-}
-
-void EnvProbe::computeCoverage() {
-    const double total = 6.0 * mRes * mRes;
-    double covered = 0.0;
-    for (size_t f = 0; f < 6; ++f) {
-        if (!mFaceOn[f]) {
-            continue;
-        }
-        const glm::ivec4& r = mRect[f];
-        switch (mSettings.region) {
-        case RegionMode::Texel:
-        case RegionMode::Block8:
-        case RegionMode::Block16:
-        case RegionMode::Block64:
-            covered += static_cast<double>(mRegionTexels[f]); // stencil texels set
-            break;
-        default:
-            covered += static_cast<double>(r.z - r.x + 1) * (r.w - r.y + 1);
-        }
-    }
-    mE = std::min(1.0, covered / total);
-}
-
-bool EnvProbe::mapWanted(std::uint64_t envKey, bool force) const {
-    return force || !mHaveMap || envKey != mEnvKey || mMapRegionVersion != mRegionVersion;
-}
-
-void EnvProbe::generate(const EnvPrograms& programs, const glm::dvec3& center, double nearPlane,
-                        double farPlane, std::uint64_t envKey,
-                        const std::function<void(const Frustum&)>& drawEnvironment,
-                        EnvStats& stats) {
-    const bool full = mSettings.region == RegionMode::Full;
-    const bool stencil = !full && mSettings.region != RegionMode::FaceBox &&
-                         mSettings.region != RegionMode::WholeFace;
-    if (full) {
-        mFaceOn.fill(true);
-        mRect.fill(glm::ivec4(0, 0, mRes - 1, mRes - 1));
-        mE = 1.0;
-    }
-    glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
-    glViewport(0, 0, mRes, mRes);
-    const GLenum drawBuffers[2] = {GL_COLOR_ATTACHMENT0, GL_NONE};
-    glNamedFramebufferDrawBuffers(mFbo.get(), 2, drawBuffers);
-    mShadedTexels = 0;
-    for (int f = 0; f < 6; ++f) {
-        if (!mFaceOn[static_cast<size_t>(f)]) {
-            continue; // step 3: a face nothing samples is not rendered at all
-        }
-        glNamedFramebufferTextureLayer(mFbo.get(), GL_COLOR_ATTACHMENT0, mCube.get(), 0, f);
-        const glm::ivec4& r = mRect[static_cast<size_t>(f)];
-        glEnable(GL_SCISSOR_TEST);
-        glScissor(r.x, r.y, r.z - r.x + 1, r.w - r.y + 1);
-        glDepthMask(GL_TRUE);
-        glStencilMask(0xFF);
-        glClearDepth(1.0);
-        glClearStencil(0);
-        glClear(GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
-        if (stencil) {
-            glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
-            glDepthMask(GL_FALSE);
-            glDisable(GL_DEPTH_TEST);
-            glEnable(GL_STENCIL_TEST);
-            glStencilFunc(GL_ALWAYS, 1, 0xFF);
-            glStencilOp(GL_KEEP, GL_KEEP, GL_REPLACE);
-            glUseProgram(programs.stencil);
-            glBindImageTexture(kMarksUnit, mMarks.get(), 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
-            glBindImageTexture(kCoarseUnit, mCoarse.get(), 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
-            glBindImageTexture(kBlocksUnit, mBlocks.get(), 0, GL_TRUE, 0, GL_READ_ONLY, GL_R8UI);
-            glUniform1i(0, f);
-            glUniform1i(1, mBlock);
-            glUniform1i(2, mRes);
-            glBindVertexArray(programs.emptyVao);
-            glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery.get());
-            glDrawArrays(GL_TRIANGLES, 0, 3);
-            glEndQuery(GL_SAMPLES_PASSED);
-            glBindVertexArray(0);
-            GLuint64 texels = 0;
-            glGetQueryObjectui64v(mSamplesQuery.get(), GL_QUERY_RESULT, &texels);
-            mRegionTexels[static_cast<size_t>(f)] = texels;
-            glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
-            glDepthMask(GL_TRUE);
-            glStencilFunc(GL_EQUAL, 1, 0xFF);
-            glStencilOp(GL_KEEP, GL_KEEP, GL_KEEP);
-        } else {
-            glDisable(GL_STENCIL_TEST);
-        }
-        glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery.get());
-        drawEnvironment(cubeFaceFrustum(f, center, nearPlane, farPlane));
-        glEndQuery(GL_SAMPLES_PASSED);
-        GLuint64 samples = 0;
-        glGetQueryObjectui64v(mSamplesQuery.get(), GL_QUERY_RESULT, &samples);
-        mShadedTexels += samples;
-        glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
-        glViewport(0, 0, mRes, mRes);
-    }
-    glDisable(GL_STENCIL_TEST);
     glDisable(GL_SCISSOR_TEST);
-    glStencilFunc(GL_ALWAYS, 0, 0xFF);
     glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT);
-    computeCoverage();
     mHaveMap = true;
-    mEnvKey = envKey;
-    mMapRegionVersion = mRegionVersion;
     stats.mapUpdated = true;
 }
 
 void EnvProbe::fillStats(EnvStats& stats) const {
     stats.object = mName;
     stats.resolution = mRes;
-    stats.e = mE;
-    int on = 0;
     std::uint64_t marked = 0;
-    for (size_t f = 0; f < 6; ++f) {
-        on += mFaceOn[f];
-        marked += mFaceOn[f] ? mRegionTexels[f] : 0;
+    int on = 0;
+    for (std::size_t f = 0; f < 6; ++f) {
+        marked += mNeedCount[f];
+        on += mNeedCount[f] > 0;
     }
+    stats.e = static_cast<double>(marked) / (6.0 * mRes * mRes);
     stats.facesSkipped = 6 - on;
-    stats.markedTexels =
-        mSettings.region == RegionMode::Full ? static_cast<std::uint64_t>(6) * mRes * mRes : marked;
+    stats.markedTexels = marked;
     stats.shadedTexels = mShadedTexels;
+    stats.renderedTexels = mRenderedTexels;
+    stats.facesRendered = mFacesRendered;
 }
 
 } // namespace speculum::node

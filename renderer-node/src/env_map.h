@@ -4,21 +4,31 @@
 // renderer; every call needs the node's GL context current on the calling thread.
 //
 // Per frame, for a mirror visible in the tile:
-//   region pass  the renderer lays down the tile's depth (whole scene, no colour), then calls
-//                beginMarking() and draws the mirror again with region_mark.frag, depth test
-//                EQUAL and early fragment tests: each visible mirror fragment marks the nearest
-//                cube texel of its reflection vector, plus 16x16-texel bounds cells (and k x k
-//                blocks) touched by the one-texel widening; endMarking() reads the tiny bounds
-//                image back: faces with no mark are culled (steps 2 and 3);
-//   generation   generate() sets the stencil of each surviving face inside its bounds with
-//                region_stencil.frag, which widens the marks to the bilinear footprint across
-//                face edges (a 3x3 gather per cube texel), then renders the environment with
-//                stencil EQUAL 1; the environment shader has no discard, so texels outside the
-//                region cost no fragment shading (step 4);
+//   region pass  the renderer lays down the tile's depth, draws the mirror once more with depth
+//                test EQUAL writing only its reflection vectors (region_dir.frag) into a float
+//                attachment, reads the mirror's screen rectangle back and hands it to
+//                markRegion(): the CPU marks the nearest cube texel of each vector and its
+//                3x3 neighbourhood, wrapped across face edges (what a GL_LINEAR seamless lookup
+//                can read), and keeps per-face bounds; faces with no mark are culled (steps 2-3).
+//                On a CPU rasteriser this costs a cheap colour pass plus a few ns per mirror
+//                pixel, where marking with image stores cost more than a small map.
+//   validity     a texel stays valid from frame to frame until something that can change it
+//                moves: invalidate() compares every environment object's transform with the
+//                one the texels were rendered with and drops only the texels its old and new
+//                bounding spheres project onto (a conservative cap per face), or everything
+//                when the mirror itself moves. Shading is local (no shadows, one bounce), so
+//                a texel depends on nothing else.
+//   generation   generate() renders, per face, only texels that are in the region and not valid:
+//                their stencil is uploaded with the depth clear in one write, the scissor is
+//                their bounding rectangle, objects outside the rectangle's frustum are not
+//                drawn, and the environment is drawn with stencil EQUAL 1 (the environment
+//                shaders have no discard, so early stencil skips every other texel: step 4).
 //   shading      the renderer samples the map as usual (step 5).
-// Update policy (step 6): the region is re-identified only when its key (view, every object's
-// transform, settings) changes, the map regenerated only when the region or the environment
-// changed; a static scene does no environment work after its first frame.
+// Update policy (step 6): the region is re-identified when its key (view, every object's
+// transform, settings) changes; a camera move therefore renders only the newly needed texels,
+// an animated object only the texels it covers, a static scene nothing after its first frame.
+// RegionMode::Full is the paper's strategy 3: the whole map, all of it re-rendered whenever
+// anything in the environment changed.
 
 #include <epoxy/gl.h>
 
@@ -32,14 +42,28 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace speculum::node {
 
-// Names owned by the renderer, lent to every probe.
-struct EnvPrograms {
-    GLuint mark = 0; // mesh.vert + region_mark.frag
-    GLuint stencil = 0;
-    GLuint emptyVao = 0; // core profile draws need a VAO even for gl_VertexID-only triangles
+// What a texel of an environment map can depend on: one object of the environment, by its
+// bounding sphere (world space) and its current state.
+struct EnvOccupant {
+    glm::dmat4 model{1.0};
+    glm::dvec3 center{0.0};
+    double radius = 0.0;
+    std::uint64_t meshVersion = 0;
+    bool drawn = true; // an empty mesh draws nothing
+};
+
+// The region pass's read-back: RGBA32F pixels, rows `stride` pixels apart; w holds the slot of
+// the mirror a pixel shows (0: none).
+struct DirectionView {
+    const float* pixels = nullptr;
+    int width = 0;
+    int height = 0;
+    int stride = 0;
+    float slot = 0.0f;
 };
 
 class EnvProbe {
@@ -50,24 +74,45 @@ public:
 
     std::size_t object() const { return mObject; }
     int slot() const { return mSlot; }
+    int resolution() const { return mRes; }
     GLuint cubeTexture() const { return mCube.get(); }
     bool hasMap() const { return mHaveMap; }
 
     bool regionWanted(std::uint64_t regionKey, bool force) const;
-    // Clears the marks and binds them for region_mark.frag (bound as programs.mark).
-    void beginMarking(const EnvPrograms& programs);
-    // After the mirror's marking draw: bounds, culled faces (steps 2-3). Updates the stats.
-    void endMarking(std::uint64_t regionKey, EnvStats& stats);
-    bool mapWanted(std::uint64_t envKey, bool force) const;
-    // Renders the environment into the region (step 4). `drawEnvironment` draws everything but
-    // this mirror, plus the sky, in linear radiance, for the given face frustum.
-    void generate(const EnvPrograms& programs, const glm::dvec3& center, double nearPlane,
-                  double farPlane, std::uint64_t envKey,
-                  const std::function<void(const Frustum&)>& drawEnvironment, EnvStats& stats);
+    // Region pass, CPU half (steps 2-3): marks what this mirror's pixels in `view` look up.
+    // Replaces the region.
+    void markRegion(const DirectionView& view, std::uint64_t regionKey, EnvStats& stats);
+    // Drops the texels that may have changed since they were rendered: see the header comment.
+    // `occupants` lists every object in scene order (this mirror's own entry is ignored).
+    void invalidate(const glm::dvec3& center, const std::vector<EnvOccupant>& occupants,
+                    bool force);
+    // Some texel of the region is not valid.
+    bool mapWanted() const;
+    // Renders the environment into the region's invalid texels (step 4). `drawEnvironment`
+    // draws everything but this mirror, plus the sky, in linear radiance, for the given face
+    // frustum; the second frustum is narrower (the face's scissor) and only for culling.
+    void generate(const glm::dvec3& center, double nearPlane, double farPlane,
+                  const std::function<void(const Frustum& face, const Frustum& cull)>& draw,
+                  EnvStats& stats);
     void fillStats(EnvStats& stats) const;
 
 private:
-    void computeCoverage();
+    // Bit masks over the map, one row of mWords 64-bit words per texel row, faces in GL order.
+    std::uint64_t* row(std::vector<std::uint64_t>& bits, int face, int y) {
+        return bits.data() + (static_cast<std::size_t>(face) * mRes + y) * mWords;
+    }
+    const std::uint64_t* row(const std::vector<std::uint64_t>& bits, int face, int y) const {
+        return bits.data() + (static_cast<std::size_t>(face) * mRes + y) * mWords;
+    }
+    static bool bit(const std::uint64_t* r, int x) { return (r[x >> 6] >> (x & 63)) & 1u; }
+    static void setBit(std::uint64_t* r, int x) { r[x >> 6] |= std::uint64_t{1} << (x & 63); }
+    void clearRect(std::vector<std::uint64_t>& bits, int face, const glm::ivec4& rect);
+    void dilateMarks(); // marks -> region: 3x3, wrapped across face edges
+    void coarsen();     // block / face-box / whole-face granularities from the texel marks
+    void countRegion();
+    void invalidateCap(const glm::dvec3& center, const glm::dvec3& sphereCenter, double radius);
+    void computePending();
+    void pendingRects(int face, std::vector<glm::ivec4>& rects) const;
 
     std::size_t mObject;
     int mSlot;
@@ -75,34 +120,50 @@ private:
     RenderSettings mSettings;
     int mRes;
     int mBlock; // 0: texel granularity
+    int mCell;  // generation renders whole cells of mCell x mCell texels
+    static constexpr std::size_t kMaxRectsPerFace = 48;
 
     gl::Texture mCube;
-    gl::Renderbuffer mDepthStencil;
+    gl::Renderbuffer mDepth;
     gl::Framebuffer mFbo;
-    gl::Texture mMarks;  // nearest-texel marks, res x res x 6
-    gl::Texture mCoarse; // 16x16-texel cells touched by the widened marks: the bounds
-    gl::Texture mBlocks; // k x k blocks touched (block granularities)
     gl::Query mSamplesQuery;
-    int mCoarseSize = 0;
+
+    int mWords; // 64-bit words per texel row
+    // Nearest texels of the mirror's lookups, the region (marks widened to the bilinear
+    // footprint) and the validity, one bit per texel.
+    std::vector<std::uint64_t> mMarks;
+    std::vector<std::uint64_t> mNeeded;
+    std::vector<std::uint64_t> mValid;
+    std::vector<glm::ivec3> mBorderMarks; // marks on a face's edge: their footprint crosses it
+    std::array<glm::ivec4, 6> mMarkRect{};
+    std::array<glm::ivec4, 6> mNeedRect{};    // bounds of the region per face (x0 y0 x1 y1)
+    std::array<std::uint64_t, 6> mNeedCount{}; // region texels per face
+    std::array<glm::ivec4, 6> mPendingRect{}; // bounds of region texels not valid
+    std::array<std::uint64_t, 6> mPendingCount{};
 
     bool mHaveRegion = false;
     bool mHaveMap = false;
+    bool mHaveValid = false;
     std::uint64_t mRegionKey = 0;
-    std::uint64_t mEnvKey = 0;
-    std::uint64_t mRegionVersion = 0;
-    std::uint64_t mMapRegionVersion = ~0ull;
+    glm::dvec3 mValidCenter{0.0};
+    std::vector<EnvOccupant> mValidFor; // the objects as the valid texels saw them
 
-    // Result of the last region identification.
-    std::array<bool, 6> mFaceOn{};
-    std::array<glm::ivec4, 6> mRect{};            // x0, y0, x1, y1 inclusive
-    std::array<std::uint64_t, 6> mRegionTexels{}; // stencil texels set, per face
-    double mE = 1.0;
+    // Last generation.
     std::uint64_t mShadedTexels = 0;
+    std::uint64_t mRenderedTexels = 0;
+    int mFacesRendered = 0;
 };
 
 // Frustum of cube face `face` (GL order +X -X +Y -Y +Z -Z) seen from `center`: 90 degrees,
 // oriented by cubeFaceBasis (common/cube_map.h) so that rendering into that face's layer
 // matches GL's (s, t) convention.
 Frustum cubeFaceFrustum(int face, const glm::dvec3& center, double nearPlane, double farPlane);
+// The part of that frustum that covers texels x0..x1, y0..y1 (inclusive) of a res x res face:
+// for culling only (rendering with it would move the texel centres).
+Frustum cubeFaceSubFrustum(int face, const glm::dvec3& center, double nearPlane, double farPlane,
+                           int res, const glm::ivec4& rect);
+// Conservative texel rectangle of face `face` onto which a sphere of angular radius `alpha`
+// around unit direction `dir` projects (empty: x1 < x0).
+glm::ivec4 capFaceRect(int face, const glm::dvec3& dir, double alpha, int res);
 
 } // namespace speculum::node

@@ -16,7 +16,8 @@
 #include <glm/gtc/type_ptr.hpp>
 
 #include <array>
-#include <chrono>
+#include <cmath>
+#include <ctime>
 #include <cmath>
 #include <cstddef>
 #include <cstdio>
@@ -28,11 +29,11 @@ namespace speculum::node {
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-std::uint64_t microsSince(Clock::time_point start) {
-    return static_cast<std::uint64_t>(
-        std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - start).count());
+std::uint64_t processCpuMicros() {
+    timespec ts{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return static_cast<std::uint64_t>(ts.tv_sec) * 1000000u +
+           static_cast<std::uint64_t>(ts.tv_nsec) / 1000u;
 }
 
 // std140 image of the `Frame` block in shaders/glsl/frame.glsl.
@@ -58,6 +59,7 @@ enum MeshUniform : GLint {
     kUniformColor2 = 6,
     kUniformCheckerScale = 7,
     kUniformEnvCost = 11,
+    kUniformMirrorSlot = 12, // region_dir.frag
 };
 constexpr GLint kSkyUniformEnvCost = 1;
 constexpr GLuint kEnvUnit = 3;
@@ -90,6 +92,7 @@ struct GpuMaterial {
 struct GpuObject {
     std::string name;
     GpuMesh mesh;
+    std::uint64_t meshVersion = 0; // bumped by setMesh: environment maps it shows in go stale
     std::size_t material = 0;
     glm::dmat4 model{1.0};
     glm::dvec3 boundsCenter{0.0}; // object space
@@ -97,9 +100,29 @@ struct GpuObject {
     int mirrorSlot = 0;           // 1-based index of its environment map; 0: none
 };
 
+void setBounds(GpuObject& g, const Mesh& mesh) {
+    g.boundsCenter = 0.5 * (glm::dvec3(mesh.boundsMin) + glm::dvec3(mesh.boundsMax));
+    g.boundsRadius = 0.0;
+    for (const Vertex& v : mesh.vertices) {
+        g.boundsRadius =
+            std::max(g.boundsRadius, glm::length(glm::dvec3(v.position) - g.boundsCenter));
+    }
+}
+
+glm::dvec3 worldBoundsCenter(const GpuObject& o) {
+    return glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0));
+}
+
+double worldBoundsRadius(const GpuObject& o) {
+    const double scale =
+        std::max({glm::length(glm::dvec3(o.model[0])), glm::length(glm::dvec3(o.model[1])),
+                  glm::length(glm::dvec3(o.model[2]))});
+    return o.boundsRadius * scale;
+}
+
 // What a draw writes: the display colour (tiles), linear radiance (environment maps), depth
-// only (the mirrors' depth before the region pass) or region marks (region_mark.frag).
-enum class Shading { Display, Linear, DepthOnly, RegionMark };
+// only (the mirrors' depth before the region pass) or reflection vectors (region_dir.frag).
+enum class Shading { Display, Linear, DepthOnly, RegionDirections };
 
 // Which objects a draw includes.
 enum class DrawFilter { All, Mirrors, NonMirrors };
@@ -112,6 +135,9 @@ struct DrawOptions {
     // Mirrors sample their own map where it exists (the mirror pass); otherwise they show the
     // sky (mirrors inside another mirror's map: one bounce).
     bool envMaps = false;
+    // Objects whose bounding sphere lies outside this frustum are not drawn (null: the draw's
+    // own frustum). Culling by bounds changes no pixel; it saves the vertex and binning work.
+    const Frustum* cull = nullptr;
 };
 
 // One mesh.frag program per combination a scene can draw (see mesh.frag's defines).
@@ -281,24 +307,73 @@ bool sphereVisible(const glm::dmat4& viewProjRot, const glm::dvec3& centerRel, d
     return true;
 }
 
-// Per-pass time: CPU wall time up to glFinish. On llvmpipe the timer queries cover only part of
-// the rasterisation, this is exact; on a real GPU it serialises the passes, which is what a
-// per-pass breakdown wants.
+// Per-pass time (see PassTiming): process CPU time up to glFinish, and GL_TIME_ELAPSED where
+// the timer queries time a real GPU. glFinish serialises the passes, which is what a per-pass
+// breakdown wants.
 class PassClock {
 public:
-    explicit PassClock(std::string name) : mName(std::move(name)), mStart(Clock::now()) {}
+    PassClock(std::string name, GLuint timerQuery)
+        : mName(std::move(name)), mQuery(timerQuery), mStart(processCpuMicros()) {
+        if (mQuery) {
+            glBeginQuery(GL_TIME_ELAPSED, mQuery);
+        }
+    }
     PassTiming finish() {
+        if (mQuery) {
+            glEndQuery(GL_TIME_ELAPSED);
+        }
         glFinish();
         PassTiming p{mName};
-        p.cpuMicros = microsSince(mStart);
-        p.gpuMicros = std::max<std::uint64_t>(p.cpuMicros, 1);
+        p.cpuMicros = processCpuMicros() - mStart;
+        if (mQuery) {
+            GLuint64 ns = 0;
+            glGetQueryObjectui64v(mQuery, GL_QUERY_RESULT, &ns);
+            p.gpuMicros = std::max<std::uint64_t>(ns / 1000u, 1);
+        }
         return p;
     }
 
 private:
     std::string mName;
-    Clock::time_point mStart;
+    GLuint mQuery;
+    std::uint64_t mStart;
 };
+
+// llvmpipe and softpipe answer timer queries, but with the time to process the command stream,
+// not the rasterisation: their figures would mislead.
+bool timerQueriesTimeTheGpu() {
+    const auto* renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
+    const std::string name = renderer ? renderer : "";
+    return name.find("llvmpipe") == std::string::npos &&
+           name.find("softpipe") == std::string::npos && name.find("swrast") == std::string::npos;
+}
+
+// Conservative pixel rectangle (x0, y0, x1, y1 inclusive, GL's bottom-up rows) of a bounding
+// sphere in a width x height view: the projected corners of its bounding cube, or the whole
+// view when the sphere reaches the near plane.
+glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, double radius,
+                      int width, int height) {
+    const glm::ivec4 whole(0, 0, width - 1, height - 1);
+    const glm::dvec3 c = glm::dvec3(frustum.viewRotation * glm::dvec4(centerRel, 0.0));
+    if (!std::isfinite(c.x + c.y + c.z + radius) || c.z + radius > -frustum.nearPlane) {
+        return whole;
+    }
+    glm::dvec2 lo(1e300), hi(-1e300);
+    for (int k = 0; k < 8; ++k) {
+        const glm::dvec3 p = c + radius * glm::dvec3(k & 1 ? 1 : -1, k & 2 ? 1 : -1, k & 4 ? 1 : -1);
+        const glm::dvec4 clip = frustum.projection * glm::dvec4(p, 1.0);
+        const glm::dvec2 ndc = glm::dvec2(clip) / clip.w;
+        lo = glm::min(lo, ndc);
+        hi = glm::max(hi, ndc);
+    }
+    auto px = [](double ndc, int size) {
+        return static_cast<int>(std::floor((ndc + 1.0) * 0.5 * size));
+    };
+    glm::ivec4 r(std::max(0, px(lo.x, width) - 1), std::max(0, px(lo.y, height) - 1),
+                 std::min(width - 1, px(hi.x, width) + 1),
+                 std::min(height - 1, px(hi.y, height) + 1));
+    return r;
+}
 
 PassTiming skipped(const std::string& name, const std::string& why) {
     PassTiming p{name};
@@ -314,6 +389,8 @@ struct TileTarget {
     gl::Texture color;
     gl::Texture srgbView;
     gl::Renderbuffer depthStencil;
+    // Attachment 1, only in scenes with mirrors: the region pass's reflection vectors.
+    gl::Texture directions;
     int width = 0;
     int height = 0;
 };
@@ -343,10 +420,10 @@ struct Renderer::Impl {
     std::array<gl::Program, kMeshVariantCount> meshPrograms;
     std::array<gl::Program, 2> skyPrograms; // [linear]
     gl::Program depthProgram;
-    gl::Program markProgram;
-    gl::Program stencilProgram;
+    gl::Program directionProgram; // mesh.vert + region_dir.frag
     gl::Program warpProgram;
-    EnvPrograms envPrograms; // names of markProgram / stencilProgram / emptyVao for EnvProbe
+    gl::Query timerQuery;     // pass timings, where timer queries time a real GPU
+    std::vector<float> directionPixels; // the region pass's read-back
 
     gl::VertexArray emptyVao; // full-screen triangles come from gl_VertexID
     gl::Buffer frameUbo;
@@ -404,12 +481,17 @@ struct Renderer::Impl {
         glTextureView(tile.srgbView.get(), GL_TEXTURE_2D, tile.color.get(), GL_SRGB8_ALPHA8, 0, 1,
                       0, 1);
         tile.depthStencil = gl::createRenderbuffer();
-        // Stencil kept: the region method marks reflected cube-map texels with it.
         glNamedRenderbufferStorage(tile.depthStencil.get(), GL_DEPTH24_STENCIL8, width, height);
         tile.fbo = gl::createFramebuffer();
         glNamedFramebufferTexture(tile.fbo.get(), GL_COLOR_ATTACHMENT0, tile.color.get(), 0);
         glNamedFramebufferRenderbuffer(tile.fbo.get(), GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
                                        tile.depthStencil.get());
+        if (!probes.empty()) {
+            tile.directions = gl::createTexture(GL_TEXTURE_2D);
+            glTextureStorage2D(tile.directions.get(), 1, GL_RGBA32F, width, height);
+            glNamedFramebufferTexture(tile.fbo.get(), GL_COLOR_ATTACHMENT1, tile.directions.get(),
+                                      0);
+        }
         GLenum status = glCheckNamedFramebufferStatus(tile.fbo.get(), GL_FRAMEBUFFER);
         SPECULUM_CHECK(status == GL_FRAMEBUFFER_COMPLETE)
             << "Renderer::render: framebuffer " << width << "x" << height
@@ -506,6 +588,7 @@ struct Renderer::Impl {
         return probes.empty() ? "scene has no mirror" : "";
     }
     std::string regionSkipReason(const FrameState& frame) const;
+    std::string mirrorDepthSkipReason(const FrameState& frame) const;
     std::string envSkipReason(const FrameState& frame) const;
     std::string warpSkipReason(const FrameState&) const {
         return warp.fbo ? "" : "identity: planar wall, ideal projector";
@@ -521,7 +604,7 @@ struct Renderer::Impl {
 
 const std::array<Renderer::Impl::Pass, 7> Renderer::Impl::kPasses = {{
     {"opaque", nullptr, &Impl::always, &Impl::runOpaque},
-    {"mirror depth", "opaque", &Impl::noMirrorInScene, &Impl::runMirrorDepth},
+    {"mirror depth", "opaque", &Impl::mirrorDepthSkipReason, &Impl::runMirrorDepth},
     {"region", nullptr, &Impl::regionSkipReason, &Impl::runRegion},
     {"env", nullptr, &Impl::envSkipReason, &Impl::runEnv},
     {"mirror", nullptr, &Impl::noMirrorHere, &Impl::runMirror},
@@ -544,6 +627,8 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
         }
     };
     const glm::dmat4 viewProjRot = frustum.projection * frustum.viewRotation;
+    const Frustum& cullBy = opt.cull ? *opt.cull : frustum;
+    const glm::dmat4 cullProjRot = cullBy.projection * cullBy.viewRotation;
     for (std::size_t i = 0; i < objects.size(); ++i) {
         const GpuObject& o = objects[i];
         if (o.mesh.indexCount == 0 || i == opt.exclude || (opt.only != kNone && i != opt.only) ||
@@ -551,12 +636,16 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
             (opt.filter == DrawFilter::NonMirrors && o.mirrorSlot != 0)) {
             continue;
         }
+        if (!sphereVisible(cullProjRot, worldBoundsCenter(o) - cullBy.eyeWorld,
+                           worldBoundsRadius(o))) {
+            continue;
+        }
         const GpuMaterial& mat = materials[o.material];
         if (opt.shading == Shading::DepthOnly) {
             use(depthProgram.get());
-        } else if (opt.shading == Shading::RegionMark) {
-            // region_mark.frag shares only mesh.vert's uniforms (locations 0-3).
-            use(markProgram.get());
+        } else if (opt.shading == Shading::RegionDirections) {
+            // region_dir.frag shares only mesh.vert's uniforms (locations 0-3).
+            use(directionProgram.get());
         } else {
             MeshVariant v{mat.type, static_cast<bool>(mat.texture), false,
                           opt.shading == Shading::Linear};
@@ -594,6 +683,9 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
         glUniformMatrix4fv(kUniformModelRelative, 1, GL_FALSE, glm::value_ptr(relF));
         glUniformMatrix3fv(kUniformNormalMatrix, 1, GL_FALSE, glm::value_ptr(normalF));
         glUniform3fv(kUniformCheckerOffset, 1, glm::value_ptr(checkerOffset));
+        if (opt.shading == Shading::RegionDirections) {
+            glUniform1f(kUniformMirrorSlot, static_cast<float>(o.mirrorSlot));
+        }
         if (shaded) {
             glUniform3fv(kUniformColor, 1, glm::value_ptr(mat.color));
             glUniform3fv(kUniformColor2, 1, glm::value_ptr(mat.color2));
@@ -679,8 +771,7 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
         const char* frag;
     };
     const Fixed fixed[] = {{&depthProgram, "mesh.vert", "depth_only.frag"},
-                           {&markProgram, "mesh.vert", "region_mark.frag"},
-                           {&stencilProgram, "region_stencil.vert", "region_stencil.frag"},
+                           {&directionProgram, "mesh.vert", "region_dir.frag"},
                            {&warpProgram, "fullscreen.vert", "warp.frag"}};
     for (const Fixed& f : fixed) {
         auto program = linkProgram(who, {f.vert, {}}, {f.frag, {}});
@@ -689,9 +780,6 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
         }
         *f.target = std::move(program.value());
     }
-    envPrograms.mark = markProgram.get();
-    envPrograms.stencil = stencilProgram.get();
-    envPrograms.emptyVao = emptyVao.get();
     return {};
 }
 
@@ -780,11 +868,7 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
         g.mesh = uploadMesh(*built);
         g.material = material;
         g.model = obj.modelAt(0.0);
-        g.boundsCenter = 0.5 * (glm::dvec3(built->boundsMin) + glm::dvec3(built->boundsMax));
-        for (const Vertex& v : built->vertices) {
-            g.boundsRadius =
-                std::max(g.boundsRadius, glm::length(glm::dvec3(v.position) - g.boundsCenter));
-        }
+        setBounds(g, *built);
         if (d.materials[material].type == MaterialType::Mirror) {
             g.mirrorSlot = static_cast<int>(d.probes.size()) + 1;
             d.probes.push_back(
@@ -796,6 +880,9 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
 
     if (auto compiled = d.compilePrograms(scene); !compiled) {
         return compiled.error();
+    }
+    if (timerQueriesTimeTheGpu()) {
+        d.timerQuery = gl::createQuery(GL_TIME_ELAPSED);
     }
     if (GLenum err = glGetError(); err != GL_NO_ERROR) {
         return makeError("Renderer::create: GL error 0x" + std::to_string(err) +
@@ -819,7 +906,10 @@ void Renderer::setModelMatrix(std::size_t index, const glm::dmat4& model) {
 void Renderer::setMesh(std::size_t index, const Mesh& mesh) {
     SPECULUM_CHECK(index < mImpl->objects.size())
         << "Renderer::setMesh: object " << index << " of " << mImpl->objects.size();
-    mImpl->objects[index].mesh = uploadMesh(mesh);
+    GpuObject& o = mImpl->objects[index];
+    o.mesh = uploadMesh(mesh);
+    setBounds(o, mesh);
+    ++o.meshVersion;
 }
 
 // Which mirrors this tile shows, and what changed since their region and map were made.
@@ -830,22 +920,28 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
     KeyHasher everything;
     for (const GpuObject& o : objects) {
         everything.add(o.model);
+        everything.add(&o.meshVersion, sizeof(o.meshVersion));
     }
     KeyHasher viewKey = everything; // the region also depends on what occludes the mirror
     viewKey.add(frustum.projection);
     viewKey.add(frustum.view);
     frame.envKey = everything.h;
     frame.regionKey = viewKey.h;
+    std::vector<EnvOccupant> occupants;
+    occupants.reserve(objects.size());
+    for (const GpuObject& o : objects) {
+        occupants.push_back({o.model, worldBoundsCenter(o), worldBoundsRadius(o), o.meshVersion,
+                             o.mesh.indexCount > 0});
+    }
     for (const auto& probe : probes) {
         const GpuObject& o = objects[probe->object()];
-        glm::dvec3 c = glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0)) - frustum.eyeWorld;
-        double scale =
-            std::max({glm::length(glm::dvec3(o.model[0])), glm::length(glm::dvec3(o.model[1])),
-                      glm::length(glm::dvec3(o.model[2]))});
-        if (o.mesh.indexCount == 0 || !sphereVisible(viewProjRot, c, o.boundsRadius * scale)) {
+        const glm::dvec3 c = worldBoundsCenter(o) - frustum.eyeWorld;
+        if (o.mesh.indexCount == 0 || !sphereVisible(viewProjRot, c, worldBoundsRadius(o))) {
             continue;
         }
         frame.visible.push_back(probe.get());
+        // Validity first: what moved since the map was made, whatever the region turns out to be.
+        probe->invalidate(worldBoundsCenter(o), occupants, settings.forceEnvUpdate);
         if (probe->regionWanted(frame.regionKey, settings.forceEnvUpdate)) {
             frame.regionNeeded.push_back(probe.get());
         }
@@ -901,27 +997,69 @@ std::string Renderer::Impl::regionSkipReason(const FrameState& frame) const {
     return {};
 }
 
-// Region pass (paper steps 1-3): each mirror whose region is out of date is drawn again with
-// depth test EQUAL and early fragment tests, so exactly its front-most fragments mark the
-// texels they reflect. Only mirror pixels cost anything here: the depth came with the opaque
-// pass.
-void Renderer::Impl::runRegion(FrameState& frame) {
-    const GLenum none[1] = {GL_NONE};
-    glNamedFramebufferDrawBuffers(tile.fbo.get(), 1, none);
-    glDepthFunc(GL_EQUAL);
-    glDepthMask(GL_FALSE);
-    for (EnvProbe* p : frame.regionNeeded) {
-        p->beginMarking(envPrograms);
-        DrawOptions mark;
-        mark.shading = Shading::RegionMark;
-        mark.only = p->object();
-        drawObjects(frame.frustum, frame.stats, mark);
-        p->endMarking(frame.regionKey, frame.stats.env[frame.indexOf(p)]);
+std::string Renderer::Impl::mirrorDepthSkipReason(const FrameState& frame) const {
+    if (std::string why = noMirrorInScene(frame); !why.empty()) {
+        return why;
     }
-    glDepthMask(GL_TRUE);
-    glDepthFunc(GL_LESS);
+    return frame.regionNeeded.empty() ? "" : "drawn by the region pass";
+}
+
+// Region pass (paper steps 1-3), in one draw of the mirrors: their depth (depth test LESS, as
+// the mirror-depth step would) and, in attachment 1, each fragment's reflection vector with the
+// mirror's slot, so the front-most fragment's vector is what stays. The mirrors' screen
+// rectangles are read back and the CPU marks the texels (EnvProbe::markRegion). The pass
+// therefore also carries the mirrors' depth, which without a region is part of "opaque".
+void Renderer::Impl::runRegion(FrameState& frame) {
+    glm::ivec4 all(frame.width, frame.height, -1, -1);
+    std::vector<glm::ivec4> rects;
+    for (EnvProbe* p : frame.visible) {
+        const GpuObject& o = objects[p->object()];
+        rects.push_back(screenRect(frame.frustum, worldBoundsCenter(o) - frame.frustum.eyeWorld,
+                                   worldBoundsRadius(o), frame.width, frame.height));
+        all = glm::ivec4(glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
+                         glm::max(glm::ivec2(all.z, all.w), glm::ivec2(rects.back().z,
+                                                                        rects.back().w)));
+    }
+    const int w = all.z - all.x + 1, h = all.w - all.y + 1;
+    const GLenum directionsOnly[2] = {GL_NONE, GL_COLOR_ATTACHMENT1};
+    glNamedFramebufferDrawBuffers(tile.fbo.get(), 2, directionsOnly);
+    glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT1);
+    if (w > 0 && h > 0) {
+        // Every fragment of a visible mirror lies in its rectangle: the scissor loses none.
+        glEnable(GL_SCISSOR_TEST);
+        glScissor(all.x, all.y, w, h);
+        const float none[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+        glClearBufferfv(GL_COLOR, 1, none);
+        glEnable(GL_DEPTH_TEST);
+        glDepthFunc(GL_LESS);
+        glDepthMask(GL_TRUE);
+        DrawOptions mark;
+        mark.shading = Shading::RegionDirections;
+        mark.filter = DrawFilter::Mirrors;
+        drawObjects(frame.frustum, frame.stats, mark);
+        glDisable(GL_SCISSOR_TEST);
+        directionPixels.resize(static_cast<std::size_t>(w) * h * 4);
+        glPixelStorei(GL_PACK_ALIGNMENT, 4);
+        glReadPixels(all.x, all.y, w, h, GL_RGBA, GL_FLOAT, directionPixels.data());
+    }
+    for (EnvProbe* p : frame.regionNeeded) {
+        const glm::ivec4 r = rects[static_cast<std::size_t>(
+            std::find(frame.visible.begin(), frame.visible.end(), p) - frame.visible.begin())];
+        EnvStats& stats = frame.stats.env[frame.indexOf(p)];
+        DirectionView view;
+        if (r.z >= r.x && r.w >= r.y && w > 0) {
+            view.pixels = directionPixels.data() +
+                          4 * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
+            view.width = r.z - r.x + 1;
+            view.height = r.w - r.y + 1;
+            view.stride = w;
+        }
+        view.slot = static_cast<float>(p->slot());
+        p->markRegion(view, frame.regionKey, stats);
+    }
     const GLenum color[1] = {GL_COLOR_ATTACHMENT0};
     glNamedFramebufferDrawBuffers(tile.fbo.get(), 1, color);
+    glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT0);
 }
 
 std::string Renderer::Impl::envSkipReason(const FrameState& frame) const {
@@ -929,32 +1067,32 @@ std::string Renderer::Impl::envSkipReason(const FrameState& frame) const {
         return why;
     }
     for (const EnvProbe* p : frame.visible) {
-        if (p->mapWanted(frame.envKey, settings.forceEnvUpdate)) {
+        if (p->mapWanted()) {
             return {};
         }
     }
     return "region and environment unchanged";
 }
 
-// Generation (step 4): only faces and texels in the region, only where something changed.
+// Generation (step 4): only region texels that are not valid any more.
 void Renderer::Impl::runEnv(FrameState& frame) {
     for (std::size_t i = 0; i < frame.visible.size(); ++i) {
         EnvProbe* p = frame.visible[i];
-        if (!p->mapWanted(frame.envKey, settings.forceEnvUpdate)) {
+        if (!p->mapWanted()) {
             continue;
         }
-        const GpuObject& o = objects[p->object()];
-        const glm::dvec3 center = glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0));
+        const glm::dvec3 center = worldBoundsCenter(objects[p->object()]);
         RenderStats envDraw;
         p->generate(
-            envPrograms, center, frame.frustum.nearPlane, frame.frustum.farPlane, frame.envKey,
-            [&](const Frustum& face) {
+            center, frame.frustum.nearPlane, frame.frustum.farPlane,
+            [&](const Frustum& face, const Frustum& cull) {
                 updateFrame(face, settings.envResolution);
                 glEnable(GL_DEPTH_TEST);
                 glDepthFunc(GL_LESS);
                 DrawOptions opt;
                 opt.shading = Shading::Linear;
                 opt.exclude = p->object();
+                opt.cull = &cull;
                 drawObjects(face, envDraw, opt);
                 drawSky(envDraw, true);
             },
@@ -1005,7 +1143,7 @@ void Renderer::Impl::runWarp(FrameState&) {
 RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     SPECULUM_CHECK(width > 0 && height > 0) << "Renderer::render: size " << width << "x" << height;
     Impl& d = *mImpl;
-    const auto renderStart = Clock::now();
+    const std::uint64_t renderStart = processCpuMicros();
     RenderStats stats;
     d.ensureFramebuffer(width, height);
     Impl::FrameState frame = d.beginFrame(frustum, width, height, stats);
@@ -1027,11 +1165,11 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
                 stats.passes.push_back(skipped(pass.name, why));
                 continue;
             }
-            open.emplace(pass.name);
+            open.emplace(pass.name, d.timerQuery.get());
         } else if (!why.empty()) {
             continue;
         } else if (!open) {
-            open.emplace(pass.timedAs);
+            open.emplace(pass.timedAs, d.timerQuery.get());
         }
         (d.*pass.run)(frame);
     }
@@ -1040,7 +1178,7 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
         frame.visible[i]->fillStats(stats.env[i]);
     }
     d.rendered = true;
-    stats.totalCpuMicros = microsSince(renderStart);
+    stats.totalCpuMicros = processCpuMicros() - renderStart;
     return stats;
 }
 

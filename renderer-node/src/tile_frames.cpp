@@ -23,19 +23,42 @@ std::uint64_t microsSince(Clock::time_point t0) {
 // Environment-map figures, summed over the mirrors this tile shows.
 std::vector<MetricMsg> envMetrics(const RenderStats& stats) {
     double e = 0.0;
-    double skipped = 0.0, marked = 0.0, shaded = 0.0;
+    double skipped = 0.0, marked = 0.0, shaded = 0.0, rendered = 0.0, faces = 0.0, pixels = 0.0;
+    double faceBytes = 0.0;
     for (const EnvStats& env : stats.env) {
         e += env.e;
         skipped += env.facesSkipped;
         marked += static_cast<double>(env.markedTexels);
         shaded += static_cast<double>(env.shadedTexels);
+        rendered += static_cast<double>(env.renderedTexels);
+        faces += env.facesRendered;
+        pixels += static_cast<double>(env.mirrorPixels);
+        faceBytes = static_cast<double>(env.resolution) * env.resolution * kEnvTexelBytes;
     }
+    auto passMs = [&](const char* name) {
+        for (const PassTiming& p : stats.passes) {
+            if (p.name == name) {
+                return p.ran ? static_cast<double>(p.cpuMicros) / 1000.0 : 0.0;
+            }
+        }
+        return 0.0;
+    };
     namespace m = protocol::metric;
-    return {{m::kEnvMirrors, static_cast<double>(stats.env.size())},
-            {m::kEnvE, e},
-            {m::kEnvFacesSkipped, skipped},
-            {m::kEnvMarkedTexels, marked},
-            {m::kEnvShadedTexels, shaded}};
+    std::vector<MetricMsg> out = {{m::kEnvMirrors, static_cast<double>(stats.env.size())},
+                                  {m::kEnvE, e},
+                                  {m::kEnvFacesSkipped, skipped},
+                                  {m::kEnvMarkedTexels, marked},
+                                  {m::kEnvShadedTexels, shaded},
+                                  {m::kEnvRenderedTexels, rendered},
+                                  {m::kEnvFacesRendered, faces},
+                                  {m::kRegionMirrorPixels, pixels},
+                                  {m::kRegionCpuMs, passMs("region")},
+                                  {m::kEnvCpuMs, passMs("env")}};
+    if (faceBytes > 0.0) {
+        out.push_back({m::kEnvFaceBytes, faceBytes});
+        out.push_back({m::kEnvStencilRatio, kEnvTexelBytes * 8.0 / kStencilBits});
+    }
+    return out;
 }
 
 } // namespace

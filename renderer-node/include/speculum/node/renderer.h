@@ -24,20 +24,33 @@ namespace speculum::node {
 using display::RegionMode;
 using display::RenderSettings;
 
+// A cube-map texel is RGBA16F (radiance above 1 survives); the region's stencil has 8 bits.
+// Their ratio is the paper's s (pixel size / stencil size).
+inline constexpr int kEnvTexelBytes = 8;
+inline constexpr int kStencilBits = 8;
+
 struct EnvStats {
     std::string object;
     int resolution = 0;
     double e = 0.0;                 // region texels / (6 res^2) for the chosen granularity
     int facesSkipped = 0;           // faces with no region texel: not rendered at all
     std::uint64_t markedTexels = 0; // texels in the (texel-granularity) region
-    std::uint64_t shadedTexels = 0; // environment fragments actually shaded (occlusion query)
+    std::uint64_t shadedTexels = 0; // environment fragments shaded this frame (occlusion query)
+    std::uint64_t renderedTexels = 0; // region texels rendered this frame (new or invalidated)
+    int facesRendered = 0;            // faces drawn into this frame
+    std::uint64_t mirrorPixels = 0;   // mirror pixels the region pass examined this frame
     bool regionUpdated = false;
     bool mapUpdated = false;
 };
 
+// Pass times are process CPU time (CLOCK_PROCESS_CPUTIME_ID, every thread of the node, llvmpipe's
+// rasteriser threads included) up to glFinish: on a CPU rasteriser that is the work the pass
+// cost, and unlike wall time it does not grow when other processes share the cores. Where the
+// driver's timer queries measure a real GPU, gpuMicros holds GL_TIME_ELAPSED; on llvmpipe it
+// stays 0 (its timer queries time the command stream, not the rasterisation).
 struct PassTiming {
     std::string name;
-    std::uint64_t gpuMicros = 0; // GL timer query (GL_TIME_ELAPSED)
+    std::uint64_t gpuMicros = 0; // GL timer query; 0: not measured (software rasteriser)
     std::uint64_t cpuMicros = 0;
     std::string note; // why a pass was skipped, if it was
     bool ran = true;
@@ -48,9 +61,7 @@ struct RenderStats {
     std::vector<EnvStats> env; // one per mirror visible in this view
     std::uint64_t drawCalls = 0;
     std::uint64_t triangles = 0;
-    // Wall time of the whole render() call, glFinish included: what the frame really cost. On
-    // llvmpipe the rasterisation happens at the flush, so neither the per-pass CPU times
-    // (submission only) nor its GL_TIME_ELAPSED results (a small part of the work) show it.
+    // Process CPU time of the whole render() call, glFinish included.
     std::uint64_t totalCpuMicros = 0;
 };
 
