@@ -236,8 +236,8 @@ TEST_F(RegionGLTest, IncrementalUpdateEqualsAFullMapEveryFrame) {
                     fresh.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
                 }
                 fresh.value()->render(f, wall.tileWidth, wall.tileHeight);
-                const std::string label =
-                    name + "-incremental-tile" + std::to_string(tile) + "-frame" + std::to_string(k);
+                const std::string label = name + "-incremental-tile" + std::to_string(tile) +
+                                          "-frame" + std::to_string(k);
                 EXPECT_TRUE(
                     test::imagesMatch(image, fresh.value()->readback(), {0, 0, 0.0}, label));
                 ASSERT_EQ(stats.env.size(), 1u) << label;

@@ -1,8 +1,12 @@
 // speculum-bench-region: what the paper's region method costs and saves, per tile, measured on
 // this machine's GL (llvmpipe in CI). Not a test: it prints a table (and writes it as Markdown
-// and CSV with --out). All timings are medians over --runs renders in one process, CPU time to
-// glFinish per pass, with the region and map forced to be redone each run.
+// and CSV with --out). All timings are process CPU time to glFinish per pass, medians with
+// quartiles over --runs renders in one process, the variants compared interleaved run by run;
+// per tile the region and map are forced to be redone each run, and --walk measures the
+// incremental update over a walk through the scene.
+#include "speculum/display/tile_projection.h"
 #include "speculum/display/warp_lut.h"
+#include "speculum/common/check.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
@@ -15,6 +19,8 @@
 #include <epoxy/gl.h>
 
 #include <algorithm>
+#include <cmath>
+#include <memory>
 #include <chrono>
 #include <fstream>
 #include <iomanip>
@@ -41,13 +47,145 @@ double passMs(const node::RenderStats& s, const std::string& name) {
     return 0.0;
 }
 
+// Median with the quartiles: the spread a reader needs to trust a ratio.
+struct Stat {
+    double median = 0, p25 = 0, p75 = 0;
+    std::string text() const {
+        std::ostringstream o;
+        o << std::fixed << std::setprecision(2) << median << " [" << p25 << "-" << p75 << "]";
+        return o.str();
+    }
+    std::string csv() const {
+        std::ostringstream o;
+        o << median << "," << p25 << "," << p75;
+        return o.str();
+    }
+};
+
+double quantile(std::vector<double> v, double q) {
+    if (v.empty()) {
+        return 0.0;
+    }
+    std::sort(v.begin(), v.end());
+    const double at = q * static_cast<double>(v.size() - 1);
+    const auto lo = static_cast<std::size_t>(std::floor(at));
+    const std::size_t hi = std::min(lo + 1, v.size() - 1);
+    return v[lo] + (at - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+Stat stat(const std::vector<double>& v) {
+    return {quantile(v, 0.5), quantile(v, 0.25), quantile(v, 0.75)};
+}
+
 struct Row {
     std::string scene;
     int res = 0;
     int tile = 0;
     std::string shader;
-    double e = 0, facesSkipped = 0, regionMs = 0, genRegionMs = 0, genFullMs = 0, mainMs = 0;
+    double e = 0, facesSkipped = 0, mirrorDepthMs = 0;
+    Stat region, genRegion, genFull;
 };
+
+// The cluster's environment work over a walk through the scene, frame by frame: every tile of
+// the wall rendered with the region method (incremental: texels kept while valid) and with the
+// full map of the tiles that show a mirror, interleaved tile by tile; the paper's literal
+// strategy 3 is six full generations a frame. Three walks: the scene as it animates (objects
+// move, camera turns `yawPerFrame` degrees a frame), the camera alone moving (objects frozen),
+// and nothing moving.
+template <class MakeRenderer>
+int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
+            std::vector<display::TileProjection>& tiles, const WallConfig& wall, int frames,
+            const std::vector<int>& resolutions, const std::vector<int>& costs, double yawPerFrame,
+            const std::string& out, MakeRenderer makeRenderer) {
+    std::ostringstream md, csv;
+    md << "| scene | shader | res | walk | region: region + env ms/frame | of which mirror depth | "
+          "mirror tiles, full map: env ms/frame | literal strategy 3: 6 x full gen ms/frame | "
+          "region / mirror tiles | (region - depth) / mirror tiles | region / literal | "
+          "env / full regen |\n"
+       << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    csv << "scene,shader,res,walk,region_ms,mirror_depth_ms,mirror_tiles_ms,literal_ms,"
+           "env_ms,full_gen_ms\n";
+    const char* walks[] = {"animated", "camera only", "static"};
+    for (int cost : costs) {
+        for (auto& [sceneName, scene] : scenes) {
+            for (int res : resolutions) {
+                for (int w = 0; w < 3; ++w) {
+                    std::vector<std::unique_ptr<node::Renderer>> region, full;
+                    for (std::size_t t = 0; t < tiles.size(); ++t) {
+                        region.push_back(makeRenderer(scene, RegionMode::Texel, res, cost, false));
+                        full.push_back(makeRenderer(scene, RegionMode::Full, res, cost, false));
+                    }
+                    std::vector<double> regionMs, depthMs, fullMs, envMs, genMs;
+                    for (int k = 0; k <= frames; ++k) {
+                        const double time = w == 0 ? k / scene.fps : 0.0;
+                        CameraPose camera = scene.cameraAt(w == 2 ? 0.0 : k / scene.fps);
+                        camera.yawDeg += w == 2 ? 0.0 : yawPerFrame * k;
+                        double r = 0, d = 0, fm = 0, env = 0, gen = 0;
+                        int genTiles = 0;
+                        for (std::size_t t = 0; t < tiles.size(); ++t) {
+                            Frustum f = tiles[t].frustum(camera);
+                            for (auto* rr : {region[t].get(), full[t].get()}) {
+                                for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+                                    rr->setModelMatrix(i, scene.objects[i].modelAt(time));
+                                }
+                            }
+                            auto s = region[t]->render(f, wall.tileWidth, wall.tileHeight);
+                            auto sf = full[t]->render(f, wall.tileWidth, wall.tileHeight);
+                            r += passMs(s, "region") + passMs(s, "env");
+                            env += passMs(s, "env");
+                            if (!s.env.empty()) {
+                                d += std::max(0.0, passMs(sf, "opaque") - passMs(s, "opaque"));
+                            }
+                            fm += passMs(sf, "env");
+                            if (passMs(sf, "env") > 0) {
+                                gen += passMs(sf, "env");
+                                ++genTiles;
+                            }
+                        }
+                        if (k == 0) {
+                            continue; // JIT and first maps
+                        }
+                        regionMs.push_back(r);
+                        depthMs.push_back(d);
+                        fullMs.push_back(fm);
+                        envMs.push_back(env);
+                        if (genTiles > 0) {
+                            genMs.push_back(gen / genTiles);
+                        }
+                    }
+                    // A full regeneration, whether or not the walk made one this frame.
+                    const double fullGen = genMs.empty() ? 0.0 : median(genMs);
+                    std::vector<double> literal(regionMs.size(), 6.0 * fullGen);
+                    const Stat rs = stat(regionMs), fs = stat(fullMs);
+                    auto ratio = [](double a, double b) { return b > 0 ? a / b : 0.0; };
+                    const double depth = median(depthMs);
+                    md << std::fixed << std::setprecision(2) << "| " << sceneName << " | "
+                       << (cost == 0 ? "cheap" : "x" + std::to_string(cost)) << " | " << res
+                       << " | " << walks[w] << " | " << rs.text() << " | " << depth << " | "
+                       << fs.text() << " | " << 6.0 * fullGen << " | "
+                       << ratio(rs.median, fs.median) << " | "
+                       << ratio(rs.median - depth, fs.median) << " | "
+                       << ratio(rs.median, 6.0 * fullGen) << " | " << ratio(median(envMs), fullGen)
+                       << " |\n";
+                    csv << sceneName << "," << cost << "," << res << "," << walks[w] << ","
+                        << rs.median << "," << depth << "," << fs.median << "," << 6.0 * fullGen
+                        << "," << median(envMs) << "," << fullGen << "\n";
+                    std::cerr << "." << std::flush;
+                }
+            }
+        }
+    }
+    std::cerr << "\n";
+    std::cout << "walk of " << frames << " frames per row, " << tiles.size() << " tiles "
+              << wall.tileWidth << "x" << wall.tileHeight
+              << ", cluster sums of process CPU ms per frame, median [p25-p75] over frames\n"
+              << md.str();
+    if (!out.empty()) {
+        std::ofstream(out + "-walk.md") << md.str();
+        std::ofstream(out + "-walk.csv") << csv.str();
+    }
+    return 0;
+}
 
 } // namespace
 
@@ -65,6 +203,15 @@ int main(int argc, char** argv) {
                    "Environment shader cost(s): 0 = the scene's own (cheap) shader, N = N extra "
                    "loop iterations per environment fragment (an expensive shader)");
     app.add_option("--out", out, "Write <out>.md and <out>.csv");
+    int walk = 0;
+    app.add_option("--walk", walk,
+                   "Instead: the cluster's environment work over this many frames of a walk "
+                   "(animated, camera only, static)")
+        ->check(CLI::Range(2, 1000));
+    double yawPerFrame = 1.0;
+    app.add_option("--yaw-per-frame", yawPerFrame, "Walk: camera turn per frame, degrees");
+    std::string wallName = "dome";
+    app.add_option("--wall", wallName, "dome (the paper's, default) | planar | a wall file");
     bool warp = false;
     app.add_flag("--warp", warp,
                  "Instead: time the warp pass against a plain full-screen copy at tile size");
@@ -76,7 +223,18 @@ int main(int argc, char** argv) {
         std::cerr << gl.error().message << "\n";
         return 1;
     }
-    WallConfig wall = planarWall().scaledDown(scale);
+    WallConfig wall;
+    if (wallName == "planar") {
+        wall = planarWall();
+    } else if (wallName != "dome") {
+        auto loaded = loadWallConfig(wallName);
+        if (!loaded) {
+            std::cerr << loaded.error().message << "\n";
+            return 1;
+        }
+        wall = loaded.value();
+    }
+    wall = wall.scaledDown(scale);
     if (warp) {
         // A non-identity table (a 1.5 px shift and a slight zoom): every pixel fetches through
         // the table, as a calibrated projector's would.
@@ -130,6 +288,31 @@ int main(int argc, char** argv) {
     auto disk = parseScene(thinDiskSceneToml(), "thin-disk scene", ".");
     scenes.emplace_back("thin disk", std::move(disk.value()));
 
+    std::vector<display::TileProjection> tiles;
+    for (int t = 0; t < wall.nodeCount(); ++t) {
+        auto p = display::TileProjection::create(wall, t, ".");
+        if (!p) {
+            std::cerr << p.error().message << "\n";
+            return 1;
+        }
+        tiles.push_back(std::move(p.value()));
+    }
+    auto makeRenderer = [&](const Scene& scene, RegionMode mode, int res, int cost, bool force) {
+        display::RenderSettings settings;
+        settings.region = mode;
+        settings.envResolution = res;
+        settings.forceEnvUpdate = force;
+        settings.envShaderCost = cost;
+        auto r = node::Renderer::create(scene, settings);
+        SPECULUM_CHECK(r.ok()) << r.error().message;
+        return std::move(r.value());
+    };
+
+    if (walk > 0) {
+        return runWalk(scenes, tiles, wall, walk, resolutions, costs, yawPerFrame, out,
+                       makeRenderer);
+    }
+
     std::vector<Row> rows;
     for (int cost : costs) {
         for (auto& [sceneName, scene] : scenes) {
@@ -137,38 +320,33 @@ int main(int argc, char** argv) {
             for (int res : resolutions) {
                 for (int tile = 0; tile < wall.nodeCount(); ++tile) {
                     Row row{sceneName, res, tile, cost == 0 ? "cheap" : "x" + std::to_string(cost)};
-                    for (RegionMode mode : {RegionMode::Texel, RegionMode::Full}) {
-                        display::RenderSettings settings;
-                        settings.region = mode;
-                        settings.envResolution = res;
-                        settings.forceEnvUpdate = true;
-                        settings.envShaderCost = cost;
-                        auto r = node::Renderer::create(scene, settings);
-                        if (!r) {
-                            std::cerr << r.error().message << "\n";
-                            return 1;
-                        }
-                        Frustum f = tileFrustum(wall, tile, camera);
-                        (void)r.value()->render(f, wall.tileWidth, wall.tileHeight); // warm-up
-                        std::vector<double> region, gen, mainPass, e, skipped;
-                        for (int i = 0; i < runs; ++i) {
-                            auto s = r.value()->render(f, wall.tileWidth, wall.tileHeight);
-                            region.push_back(passMs(s, "region"));
-                            gen.push_back(passMs(s, "env"));
-                            mainPass.push_back(passMs(s, "opaque") + passMs(s, "sky"));
-                            e.push_back(s.env.empty() ? 0.0 : s.env[0].e);
-                            skipped.push_back(s.env.empty() ? 6.0 : s.env[0].facesSkipped);
-                        }
-                        if (mode == RegionMode::Texel) {
-                            row.e = median(e);
-                            row.facesSkipped = median(skipped);
-                            row.regionMs = median(region);
-                            row.genRegionMs = median(gen);
-                            row.mainMs = median(mainPass);
-                        } else {
-                            row.genFullMs = median(gen);
-                        }
+                    // Both variants in one process, interleaved run by run, so load on the
+                    // machine hits them alike; region and map are redone every run.
+                    auto texel = makeRenderer(scene, RegionMode::Texel, res, cost, true);
+                    auto full = makeRenderer(scene, RegionMode::Full, res, cost, true);
+                    Frustum f = tiles[static_cast<std::size_t>(tile)].frustum(camera);
+                    (void)texel->render(f, wall.tileWidth, wall.tileHeight); // warm-up: JIT
+                    (void)full->render(f, wall.tileWidth, wall.tileHeight);
+                    std::vector<double> region, gen, fullGen, opaqueT, opaqueF, e, skipped;
+                    for (int i = 0; i < runs; ++i) {
+                        auto s = texel->render(f, wall.tileWidth, wall.tileHeight);
+                        auto sf = full->render(f, wall.tileWidth, wall.tileHeight);
+                        region.push_back(passMs(s, "region"));
+                        gen.push_back(passMs(s, "env"));
+                        opaqueT.push_back(passMs(s, "opaque"));
+                        fullGen.push_back(passMs(sf, "env"));
+                        opaqueF.push_back(passMs(sf, "opaque"));
+                        e.push_back(s.env.empty() ? 0.0 : s.env[0].e);
+                        skipped.push_back(s.env.empty() ? 6.0 : s.env[0].facesSkipped);
                     }
+                    row.e = median(e);
+                    row.facesSkipped = median(skipped);
+                    row.region = stat(region);
+                    row.genRegion = stat(gen);
+                    row.genFull = stat(fullGen);
+                    // The region pass draws the mirrors' depth, which the full-map variant
+                    // draws in its opaque pass: the difference is that depth's cost.
+                    row.mirrorDepthMs = std::max(0.0, median(opaqueF) - median(opaqueT));
                     rows.push_back(row);
                     std::cerr << "." << std::flush;
                 }
@@ -178,25 +356,29 @@ int main(int argc, char** argv) {
     std::cerr << "\n";
 
     std::ostringstream md;
-    md << "| scene | shader | res | tile | e | faces skipped | region pass ms | region gen ms | "
-          "full gen ms | gen / (e x full) | region pass / full | (region + gen) / full |\n"
-       << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    md << "| scene | shader | res | tile | e | faces skipped | region pass ms | of which "
+          "mirror depth | region gen ms | full gen ms | gen / (e x full) | (region - depth) / "
+          "full | (region + gen) / full |\n"
+       << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     std::ostringstream csv;
-    csv << "scene,shader,res,tile,e,faces_skipped,region_ms,region_gen_ms,full_gen_ms,main_ms\n";
+    csv << "scene,shader,res,tile,e,faces_skipped,region_ms,region_p25,region_p75,mirror_depth_ms,"
+           "region_gen_ms,region_gen_p25,region_gen_p75,full_gen_ms,full_gen_p25,full_gen_p75\n";
     for (const Row& r : rows) {
         auto ratio = [](double a, double b) { return b > 0 ? a / b : 0.0; };
         md << std::fixed << "| " << r.scene << " | " << r.shader << " | " << r.res << " | "
            << r.tile << " | " << std::setprecision(4) << r.e << " | " << std::setprecision(0)
-           << r.facesSkipped << " | " << std::setprecision(2) << r.regionMs << " | "
-           << r.genRegionMs << " | " << r.genFullMs << " | "
-           << ratio(r.genRegionMs, r.e * r.genFullMs) << " | " << ratio(r.regionMs, r.genFullMs)
-           << " | " << ratio(r.regionMs + r.genRegionMs, r.genFullMs) << " |\n";
+           << r.facesSkipped << " | " << std::setprecision(2) << r.region.text() << " | "
+           << r.mirrorDepthMs << " | " << r.genRegion.text() << " | " << r.genFull.text() << " | "
+           << ratio(r.genRegion.median, r.e * r.genFull.median) << " | "
+           << ratio(r.region.median - r.mirrorDepthMs, r.genFull.median) << " | "
+           << ratio(r.region.median + r.genRegion.median, r.genFull.median) << " |\n";
         csv << r.scene << "," << r.shader << "," << r.res << "," << r.tile << "," << r.e << ","
-            << r.facesSkipped << "," << r.regionMs << "," << r.genRegionMs << "," << r.genFullMs
-            << "," << r.mainMs << "\n";
+            << r.facesSkipped << "," << r.region.csv() << "," << r.mirrorDepthMs << ","
+            << r.genRegion.csv() << "," << r.genFull.csv() << "\n";
     }
-    std::cout << "tiles " << wall.tileWidth << "x" << wall.tileHeight << ", medians of " << runs
-              << " runs\n"
+    std::cout << "tiles " << wall.tileWidth << "x" << wall.tileHeight << " (" << wallName
+              << "), process CPU ms per pass to glFinish, median [p25-p75] of " << runs
+              << " interleaved runs\n"
               << md.str();
     if (!out.empty()) {
         std::ofstream(out + ".md") << md.str();

@@ -150,8 +150,7 @@ EnvProbe::EnvProbe(std::size_t object, int slot, std::string name, const RenderS
     mDepth = gl::createRenderbuffer();
     glNamedRenderbufferStorage(mDepth.get(), GL_DEPTH_COMPONENT24, mRes, mRes);
     mFbo = gl::createFramebuffer();
-    glNamedFramebufferRenderbuffer(mFbo.get(), GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER,
-                                   mDepth.get());
+    glNamedFramebufferRenderbuffer(mFbo.get(), GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, mDepth.get());
     mSamplesQuery = gl::createQuery(GL_SAMPLES_PASSED);
 
     mWords = (mRes + 63) / 64;
@@ -214,33 +213,37 @@ void EnvProbe::markRegion(const DirectionView& view, std::uint64_t regionKey, En
         mNeedCount[static_cast<std::size_t>(f)] = 0;
     }
     mBorderMarks.clear();
-    // One bit per lookup: the nearest texel, exactly as the sampler selects it (cubeCoord's
-    // float path). Neighbouring pixels mostly reflect into the same texel.
-    CubeTexel last{CubeFace::PosX, -1, -1};
+    // One bit per lookup: its nearest texel. Neighbouring pixels mostly reflect into the same.
+    std::uint32_t last = ~0u;
     std::uint64_t mirrorPixels = 0;
     for (int py = 0; py < view.height; ++py) {
-    for (int px = 0; px < view.width; ++px) {
-        const float* p = view.pixels + 4 * (static_cast<std::size_t>(py) * view.stride + px);
-        if (p[3] != view.slot) {
-            continue; // background or another mirror
+        const std::uint32_t* p = view.pixels + 2 * static_cast<std::size_t>(py) * view.stride;
+        for (int px = 0; px < view.width; ++px, p += 2) {
+            if (p[1] != view.slot) {
+                continue; // background or another mirror
+            }
+            ++mirrorPixels;
+            const std::uint32_t t = p[0];
+            if (t == last) {
+                continue;
+            }
+            last = t;
+            const int x = static_cast<int>(t & 0x1FFFu);
+            const int y = static_cast<int>((t >> 13) & 0x1FFFu);
+            const int f = static_cast<int>(t >> 26);
+            if (x >= mRes || y >= mRes || f >= 6) {
+                continue; // cannot come from region_texel.frag's clamp
+            }
+            std::uint64_t* r = row(mMarks, f, y);
+            if (bit(r, x)) {
+                continue;
+            }
+            setBit(r, x);
+            grow(mMarkRect[static_cast<std::size_t>(f)], x, y);
+            if (x == 0 || y == 0 || x == mRes - 1 || y == mRes - 1) {
+                mBorderMarks.emplace_back(x, y, f);
+            }
         }
-        ++mirrorPixels;
-        const CubeTexel t = nearestTexel(cubeCoord(glm::vec3(p[0], p[1], p[2])), mRes);
-        if (t == last) {
-            continue;
-        }
-        last = t;
-        const int f = static_cast<int>(t.face);
-        std::uint64_t* r = row(mMarks, f, t.y);
-        if (bit(r, t.x)) {
-            continue;
-        }
-        setBit(r, t.x);
-        grow(mMarkRect[static_cast<std::size_t>(f)], t.x, t.y);
-        if (t.x == 0 || t.y == 0 || t.x == mRes - 1 || t.y == mRes - 1) {
-            mBorderMarks.emplace_back(t.x, t.y, f);
-        }
-    }
     }
     stats.mirrorPixels = mirrorPixels;
     dilateMarks();
@@ -398,8 +401,8 @@ void EnvProbe::invalidate(const glm::dvec3& center, const std::vector<EnvOccupan
     mRenderedTexels = 0;
     mFacesRendered = 0;
     const bool full = mSettings.region == RegionMode::Full;
-    bool all = force || !mHaveValid || center != mValidCenter ||
-               occupants.size() != mValidFor.size();
+    bool all =
+        force || !mHaveValid || center != mValidCenter || occupants.size() != mValidFor.size();
     for (std::size_t i = 0; !all && i < occupants.size(); ++i) {
         if (i == mObject) {
             continue;
@@ -495,7 +498,8 @@ void EnvProbe::pendingRects(int face, std::vector<glm::ivec4>& rects) const {
                 continue;
             }
             int end = cx;
-            while (end + 1 <= cx1 && cells[static_cast<std::size_t>((cy - cy0) * cw + end + 1 - cx0)]) {
+            while (end + 1 <= cx1 &&
+                   cells[static_cast<std::size_t>((cy - cy0) * cw + end + 1 - cx0)]) {
                 ++end;
             }
             const glm::ivec4 run(cx * c, cy * c, std::min(mRes - 1, end * c + c - 1),

@@ -4,12 +4,12 @@
 // renderer; every call needs the node's GL context current on the calling thread.
 //
 // Per frame, for a mirror visible in the tile:
-//   region pass  the renderer lays down the tile's depth, draws the mirror once more with depth
-//                test EQUAL writing only its reflection vectors (region_dir.frag) into a float
-//                attachment, reads the mirror's screen rectangle back and hands it to
-//                markRegion(): the CPU marks the nearest cube texel of each vector and its
-//                3x3 neighbourhood, wrapped across face edges (what a GL_LINEAR seamless lookup
-//                can read), and keeps per-face bounds; faces with no mark are culled (steps 2-3).
+//   region pass  the renderer draws the mirrors' depth after the opaque objects, writing also
+//                each fragment's nearest cube texel and mirror slot (region_texel.frag) into an
+//                integer attachment, reads the mirrors' screen rectangles back and hands them to
+//                markRegion(): the CPU sets a bit per texel, widens the marks to the 3x3
+//                neighbourhood, wrapped across face edges (what a GL_LINEAR seamless lookup can
+//                read), and keeps per-face bounds; faces with no mark are culled (steps 1-3).
 //                On a CPU rasteriser this costs a cheap colour pass plus a few ns per mirror
 //                pixel, where marking with image stores cost more than a small map.
 //   validity     a texel stays valid from frame to frame until something that can change it
@@ -18,11 +18,12 @@
 //                bounding spheres project onto (a conservative cap per face), or everything
 //                when the mirror itself moves. Shading is local (no shadows, one bounce), so
 //                a texel depends on nothing else.
-//   generation   generate() renders, per face, only texels that are in the region and not valid:
-//                their stencil is uploaded with the depth clear in one write, the scissor is
-//                their bounding rectangle, objects outside the rectangle's frustum are not
-//                drawn, and the environment is drawn with stencil EQUAL 1 (the environment
-//                shaders have no discard, so early stencil skips every other texel: step 4).
+//   generation   generate() renders, per face, the cells (16 x 16 texels, or the block size)
+//                that hold a region texel which is not valid, merged into rectangles and drawn
+//                whole: scissor, depth clear, objects outside the rectangle's sub-frustum culled.
+//                Whole cells cost about what a stencil would on llvmpipe, which rejects a
+//                stencil-failed pixel at about half the cost of shading it, and they leave a
+//                margin a moving region edge does not leave at once (step 4).
 //   shading      the renderer samples the map as usual (step 5).
 // Update policy (step 6): the region is re-identified when its key (view, every object's
 // transform, settings) changes; a camera move therefore renders only the newly needed texels,
@@ -56,14 +57,15 @@ struct EnvOccupant {
     bool drawn = true; // an empty mesh draws nothing
 };
 
-// The region pass's read-back: RGBA32F pixels, rows `stride` pixels apart; w holds the slot of
-// the mirror a pixel shows (0: none).
+// The region pass's read-back (region_texel.frag): two integers per pixel, rows `stride`
+// pixels apart: the nearest cube texel of the pixel's lookup, x | y << 13 | face << 26, and the
+// slot of the mirror the pixel shows (0: none).
 struct DirectionView {
-    const float* pixels = nullptr;
+    const std::uint32_t* pixels = nullptr;
     int width = 0;
     int height = 0;
     int stride = 0;
-    float slot = 0.0f;
+    std::uint32_t slot = 0;
 };
 
 class EnvProbe {
@@ -136,9 +138,9 @@ private:
     std::vector<std::uint64_t> mValid;
     std::vector<glm::ivec3> mBorderMarks; // marks on a face's edge: their footprint crosses it
     std::array<glm::ivec4, 6> mMarkRect{};
-    std::array<glm::ivec4, 6> mNeedRect{};    // bounds of the region per face (x0 y0 x1 y1)
+    std::array<glm::ivec4, 6> mNeedRect{};     // bounds of the region per face (x0 y0 x1 y1)
     std::array<std::uint64_t, 6> mNeedCount{}; // region texels per face
-    std::array<glm::ivec4, 6> mPendingRect{}; // bounds of region texels not valid
+    std::array<glm::ivec4, 6> mPendingRect{};  // bounds of region texels not valid
     std::array<std::uint64_t, 6> mPendingCount{};
 
     bool mHaveRegion = false;

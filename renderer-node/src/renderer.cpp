@@ -59,7 +59,8 @@ enum MeshUniform : GLint {
     kUniformColor2 = 6,
     kUniformCheckerScale = 7,
     kUniformEnvCost = 11,
-    kUniformMirrorSlot = 12, // region_dir.frag
+    kUniformMirrorSlot = 12, // region_texel.frag
+    kUniformEnvSize = 13,
 };
 constexpr GLint kSkyUniformEnvCost = 1;
 constexpr GLuint kEnvUnit = 3;
@@ -121,7 +122,7 @@ double worldBoundsRadius(const GpuObject& o) {
 }
 
 // What a draw writes: the display colour (tiles), linear radiance (environment maps), depth
-// only (the mirrors' depth before the region pass) or reflection vectors (region_dir.frag).
+// only (the mirrors' depth before the region pass) or reflection vectors (region_texel.frag).
 enum class Shading { Display, Linear, DepthOnly, RegionDirections };
 
 // Which objects a draw includes.
@@ -351,8 +352,8 @@ bool timerQueriesTimeTheGpu() {
 // Conservative pixel rectangle (x0, y0, x1, y1 inclusive, GL's bottom-up rows) of a bounding
 // sphere in a width x height view: the projected corners of its bounding cube, or the whole
 // view when the sphere reaches the near plane.
-glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, double radius,
-                      int width, int height) {
+glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, double radius, int width,
+                      int height) {
     const glm::ivec4 whole(0, 0, width - 1, height - 1);
     const glm::dvec3 c = glm::dvec3(frustum.viewRotation * glm::dvec4(centerRel, 0.0));
     if (!std::isfinite(c.x + c.y + c.z + radius) || c.z + radius > -frustum.nearPlane) {
@@ -360,7 +361,8 @@ glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, doubl
     }
     glm::dvec2 lo(1e300), hi(-1e300);
     for (int k = 0; k < 8; ++k) {
-        const glm::dvec3 p = c + radius * glm::dvec3(k & 1 ? 1 : -1, k & 2 ? 1 : -1, k & 4 ? 1 : -1);
+        const glm::dvec3 p =
+            c + radius * glm::dvec3(k & 1 ? 1 : -1, k & 2 ? 1 : -1, k & 4 ? 1 : -1);
         const glm::dvec4 clip = frustum.projection * glm::dvec4(p, 1.0);
         const glm::dvec2 ndc = glm::dvec2(clip) / clip.w;
         lo = glm::min(lo, ndc);
@@ -420,10 +422,10 @@ struct Renderer::Impl {
     std::array<gl::Program, kMeshVariantCount> meshPrograms;
     std::array<gl::Program, 2> skyPrograms; // [linear]
     gl::Program depthProgram;
-    gl::Program directionProgram; // mesh.vert + region_dir.frag
+    gl::Program directionProgram; // mesh.vert + region_texel.frag
     gl::Program warpProgram;
-    gl::Query timerQuery;     // pass timings, where timer queries time a real GPU
-    std::vector<float> directionPixels; // the region pass's read-back
+    gl::Query timerQuery;                       // pass timings, where timer queries time a real GPU
+    std::vector<std::uint32_t> directionPixels; // the region pass's read-back
 
     gl::VertexArray emptyVao; // full-screen triangles come from gl_VertexID
     gl::Buffer frameUbo;
@@ -488,7 +490,7 @@ struct Renderer::Impl {
                                        tile.depthStencil.get());
         if (!probes.empty()) {
             tile.directions = gl::createTexture(GL_TEXTURE_2D);
-            glTextureStorage2D(tile.directions.get(), 1, GL_RGBA32F, width, height);
+            glTextureStorage2D(tile.directions.get(), 1, GL_RG32UI, width, height);
             glNamedFramebufferTexture(tile.fbo.get(), GL_COLOR_ATTACHMENT1, tile.directions.get(),
                                       0);
         }
@@ -644,7 +646,7 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
         if (opt.shading == Shading::DepthOnly) {
             use(depthProgram.get());
         } else if (opt.shading == Shading::RegionDirections) {
-            // region_dir.frag shares only mesh.vert's uniforms (locations 0-3).
+            // region_texel.frag shares only mesh.vert's uniforms (locations 0-3).
             use(directionProgram.get());
         } else {
             MeshVariant v{mat.type, static_cast<bool>(mat.texture), false,
@@ -684,7 +686,8 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
         glUniformMatrix3fv(kUniformNormalMatrix, 1, GL_FALSE, glm::value_ptr(normalF));
         glUniform3fv(kUniformCheckerOffset, 1, glm::value_ptr(checkerOffset));
         if (opt.shading == Shading::RegionDirections) {
-            glUniform1f(kUniformMirrorSlot, static_cast<float>(o.mirrorSlot));
+            glUniform1ui(kUniformMirrorSlot, static_cast<GLuint>(o.mirrorSlot));
+            glUniform1i(kUniformEnvSize, settings.envResolution);
         }
         if (shaded) {
             glUniform3fv(kUniformColor, 1, glm::value_ptr(mat.color));
@@ -771,7 +774,7 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
         const char* frag;
     };
     const Fixed fixed[] = {{&depthProgram, "mesh.vert", "depth_only.frag"},
-                           {&directionProgram, "mesh.vert", "region_dir.frag"},
+                           {&directionProgram, "mesh.vert", "region_texel.frag"},
                            {&warpProgram, "fullscreen.vert", "warp.frag"}};
     for (const Fixed& f : fixed) {
         auto program = linkProgram(who, {f.vert, {}}, {f.frag, {}});
@@ -1016,9 +1019,9 @@ void Renderer::Impl::runRegion(FrameState& frame) {
         const GpuObject& o = objects[p->object()];
         rects.push_back(screenRect(frame.frustum, worldBoundsCenter(o) - frame.frustum.eyeWorld,
                                    worldBoundsRadius(o), frame.width, frame.height));
-        all = glm::ivec4(glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
-                         glm::max(glm::ivec2(all.z, all.w), glm::ivec2(rects.back().z,
-                                                                        rects.back().w)));
+        all = glm::ivec4(
+            glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
+            glm::max(glm::ivec2(all.z, all.w), glm::ivec2(rects.back().z, rects.back().w)));
     }
     const int w = all.z - all.x + 1, h = all.w - all.y + 1;
     const GLenum directionsOnly[2] = {GL_NONE, GL_COLOR_ATTACHMENT1};
@@ -1028,8 +1031,8 @@ void Renderer::Impl::runRegion(FrameState& frame) {
         // Every fragment of a visible mirror lies in its rectangle: the scissor loses none.
         glEnable(GL_SCISSOR_TEST);
         glScissor(all.x, all.y, w, h);
-        const float none[4] = {0.0f, 0.0f, 0.0f, 0.0f};
-        glClearBufferfv(GL_COLOR, 1, none);
+        const GLuint none[4] = {0, 0, 0, 0};
+        glClearBufferuiv(GL_COLOR, 1, none);
         glEnable(GL_DEPTH_TEST);
         glDepthFunc(GL_LESS);
         glDepthMask(GL_TRUE);
@@ -1038,9 +1041,9 @@ void Renderer::Impl::runRegion(FrameState& frame) {
         mark.filter = DrawFilter::Mirrors;
         drawObjects(frame.frustum, frame.stats, mark);
         glDisable(GL_SCISSOR_TEST);
-        directionPixels.resize(static_cast<std::size_t>(w) * h * 4);
+        directionPixels.resize(static_cast<std::size_t>(w) * h * 2);
         glPixelStorei(GL_PACK_ALIGNMENT, 4);
-        glReadPixels(all.x, all.y, w, h, GL_RGBA, GL_FLOAT, directionPixels.data());
+        glReadPixels(all.x, all.y, w, h, GL_RG_INTEGER, GL_UNSIGNED_INT, directionPixels.data());
     }
     for (EnvProbe* p : frame.regionNeeded) {
         const glm::ivec4 r = rects[static_cast<std::size_t>(
@@ -1049,12 +1052,12 @@ void Renderer::Impl::runRegion(FrameState& frame) {
         DirectionView view;
         if (r.z >= r.x && r.w >= r.y && w > 0) {
             view.pixels = directionPixels.data() +
-                          4 * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
+                          2 * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
             view.width = r.z - r.x + 1;
             view.height = r.w - r.y + 1;
             view.stride = w;
         }
-        view.slot = static_cast<float>(p->slot());
+        view.slot = static_cast<std::uint32_t>(p->slot());
         p->markRegion(view, frame.regionKey, stats);
     }
     const GLenum color[1] = {GL_COLOR_ATTACHMENT0};
