@@ -79,6 +79,7 @@ public:
     int resolution() const { return mRes; }
     GLuint cubeTexture() const { return mCube.get(); }
     bool hasMap() const { return mHaveMap; }
+    bool hasRegion() const { return mHaveRegion; }
 
     bool regionWanted(std::uint64_t regionKey, bool force) const;
     // Region pass, CPU half (steps 2-3): marks what this mirror's pixels in `view` look up.

@@ -136,6 +136,8 @@ struct DrawOptions {
     // Mirrors sample their own map where it exists (the mirror pass); otherwise they show the
     // sky (mirrors inside another mirror's map: one bounce).
     bool envMaps = false;
+    // Mirrors drawn with their map also write their lookups' texels (attachment 1).
+    bool regionTexels = false;
     // Objects whose bounding sphere lies outside this frustum are not drawn (null: the draw's
     // own frustum). Culling by bounds changes no pixel; it saves the vertex and binning work.
     const Frustum* cull = nullptr;
@@ -147,11 +149,14 @@ struct MeshVariant {
     bool textured = false;
     bool envMap = false; // a mirror sampling its own map
     bool linear = false; // environment-map radiance
+    bool texels = false; // with envMap: also the lookups' texels (region verified after shading)
     std::size_t index() const {
-        return ((static_cast<std::size_t>(material) * 2 + textured) * 2 + envMap) * 2 + linear;
+        return (((static_cast<std::size_t>(material) * 2 + textured) * 2 + envMap) * 2 + linear) *
+                   2 +
+               texels;
     }
 };
-constexpr std::size_t kMeshVariantCount = 3 * 2 * 2 * 2;
+constexpr std::size_t kMeshVariantCount = 3 * 2 * 2 * 2 * 2;
 
 std::vector<std::string> meshDefines(const MeshVariant& v, bool probeSky, bool envCost) {
     std::vector<std::string> d;
@@ -171,6 +176,9 @@ std::vector<std::string> meshDefines(const MeshVariant& v, bool probeSky, bool e
     }
     if (v.envMap) {
         d.emplace_back("MIRROR_ENV_MAP");
+    }
+    if (v.texels) {
+        d.emplace_back("REGION_TEXELS");
     }
     if (v.linear) {
         d.emplace_back("OUTPUT_LINEAR");
@@ -446,7 +454,10 @@ struct Renderer::Impl {
         std::uint64_t envKey = 0;       // every object's transform: what a map depends on
         std::uint64_t regionKey = 0;    // plus the view: what a region depends on
         std::vector<EnvProbe*> visible; // mirrors whose bounds reach into the view
-        std::vector<EnvProbe*> regionNeeded;
+        std::vector<EnvProbe*> regionNeeded; // identified before the map (no usable region yet)
+        std::vector<EnvProbe*> verify;       // last region used as the guess, verified after
+        std::uint64_t verifyMicros = 0;      // CPU of the verification (region work)
+        std::uint64_t repairMicros = 0;      // CPU of maps and mirrors redone after a miss
         std::size_t indexOf(const EnvProbe* p) const {
             return static_cast<std::size_t>(std::find(visible.begin(), visible.end(), p) -
                                             visible.begin());
@@ -462,7 +473,7 @@ struct Renderer::Impl {
         std::string (Impl::*skipReason)(const FrameState&) const;
         void (Impl::*run)(FrameState&);
     };
-    static const std::array<Pass, 7> kPasses;
+    static const std::array<Pass, 6> kPasses;
 
     const gl::Program& meshProgram(const MeshVariant& v) const { return meshPrograms[v.index()]; }
 
@@ -590,13 +601,11 @@ struct Renderer::Impl {
         return probes.empty() ? "scene has no mirror" : "";
     }
     std::string regionSkipReason(const FrameState& frame) const;
-    std::string mirrorDepthSkipReason(const FrameState& frame) const;
     std::string envSkipReason(const FrameState& frame) const;
     std::string warpSkipReason(const FrameState&) const {
         return warp.fbo ? "" : "identity: planar wall, ideal projector";
     }
     void runOpaque(FrameState& frame);
-    void runMirrorDepth(FrameState& frame);
     void runRegion(FrameState& frame);
     void runEnv(FrameState& frame);
     void runMirror(FrameState& frame);
@@ -604,9 +613,8 @@ struct Renderer::Impl {
     void runWarp(FrameState& frame);
 };
 
-const std::array<Renderer::Impl::Pass, 7> Renderer::Impl::kPasses = {{
+const std::array<Renderer::Impl::Pass, 6> Renderer::Impl::kPasses = {{
     {"opaque", nullptr, &Impl::always, &Impl::runOpaque},
-    {"mirror depth", "opaque", &Impl::mirrorDepthSkipReason, &Impl::runMirrorDepth},
     {"region", nullptr, &Impl::regionSkipReason, &Impl::runRegion},
     {"env", nullptr, &Impl::envSkipReason, &Impl::runEnv},
     {"mirror", nullptr, &Impl::noMirrorHere, &Impl::runMirror},
@@ -650,13 +658,14 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
             use(directionProgram.get());
         } else {
             MeshVariant v{mat.type, static_cast<bool>(mat.texture), false,
-                          opt.shading == Shading::Linear};
+                          opt.shading == Shading::Linear, false};
             // The mirror's map is bound only where it exists and is wanted; inside another
             // map the mirror shows the sky (one bounce).
             if (o.mirrorSlot > 0 && opt.envMaps) {
                 EnvProbe* p = probeBySlot[static_cast<std::size_t>(o.mirrorSlot - 1)];
                 if (p && p->hasMap()) {
                     v.envMap = true;
+                    v.texels = opt.regionTexels;
                     glBindTextureUnit(kEnvUnit, p->cubeTexture());
                 }
             }
@@ -685,7 +694,7 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
         glUniformMatrix4fv(kUniformModelRelative, 1, GL_FALSE, glm::value_ptr(relF));
         glUniformMatrix3fv(kUniformNormalMatrix, 1, GL_FALSE, glm::value_ptr(normalF));
         glUniform3fv(kUniformCheckerOffset, 1, glm::value_ptr(checkerOffset));
-        if (opt.shading == Shading::RegionDirections) {
+        if (opt.shading == Shading::RegionDirections || (opt.regionTexels && o.mirrorSlot > 0)) {
             glUniform1ui(kUniformMirrorSlot, static_cast<GLuint>(o.mirrorSlot));
             glUniform1i(kUniformEnvSize, settings.envResolution);
         }
@@ -734,12 +743,15 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
     for (const GpuObject& o : objects) {
         const GpuMaterial& m = materials[o.material];
         const bool textured = static_cast<bool>(m.texture);
-        wanted.push_back({m.type, textured, false, false});
+        wanted.push_back({m.type, textured, false, false, false});
         if (m.type == MaterialType::Mirror) {
-            wanted.push_back({m.type, textured, true, false});
+            wanted.push_back({m.type, textured, true, false, false});
+            if (settings.region != RegionMode::Full) {
+                wanted.push_back({m.type, textured, true, false, true});
+            }
         }
         if (anyMirror) {
-            wanted.push_back({m.type, textured, false, true});
+            wanted.push_back({m.type, textured, false, true, false});
         }
     }
     for (const MeshVariant& v : wanted) {
@@ -946,7 +958,10 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
         // Validity first: what moved since the map was made, whatever the region turns out to be.
         probe->invalidate(worldBoundsCenter(o), occupants, settings.forceEnvUpdate);
         if (probe->regionWanted(frame.regionKey, settings.forceEnvUpdate)) {
-            frame.regionNeeded.push_back(probe.get());
+            // A known region is a good guess for the next view: the map is brought up to date
+            // for it, and the mirror pass checks every lookup against what is valid.
+            (probe->hasRegion() && !settings.forceEnvUpdate ? frame.verify : frame.regionNeeded)
+                .push_back(probe.get());
         }
     }
     stats.env.resize(frame.visible.size());
@@ -978,33 +993,18 @@ void Renderer::Impl::runOpaque(FrameState& frame) {
     drawObjects(frame.frustum, frame.stats, nonMirrors);
 }
 
-// The mirrors' depth only; their colour comes in the mirror pass, which overwrites these
-// pixels at equal depth.
-void Renderer::Impl::runMirrorDepth(FrameState& frame) {
-    glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
-    DrawOptions mirrorDepth;
-    mirrorDepth.shading = Shading::DepthOnly;
-    mirrorDepth.filter = DrawFilter::Mirrors;
-    drawObjects(frame.frustum, frame.stats, mirrorDepth);
-    glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
-}
-
 std::string Renderer::Impl::regionSkipReason(const FrameState& frame) const {
     if (std::string why = noMirrorHere(frame); !why.empty()) {
         return why;
     }
     if (frame.regionNeeded.empty()) {
+        if (!frame.verify.empty()) {
+            return "verified after shading"; // its time is added to this pass (render())
+        }
         return settings.region == RegionMode::Full ? "region mode full: whole map"
                                                    : "view and objects unchanged";
     }
     return {};
-}
-
-std::string Renderer::Impl::mirrorDepthSkipReason(const FrameState& frame) const {
-    if (std::string why = noMirrorInScene(frame); !why.empty()) {
-        return why;
-    }
-    return frame.regionNeeded.empty() ? "" : "drawn by the region pass";
 }
 
 // Region pass (paper steps 1-3), in one draw of the mirrors: their depth (depth test LESS, as
@@ -1103,17 +1103,94 @@ void Renderer::Impl::runEnv(FrameState& frame) {
     }
 }
 
-// Mirrors, shaded from their maps (step 5), where they won the depth test.
+// Mirrors, shaded from their maps (step 5), where they win the depth test (LEQUAL: the region
+// pass may have drawn their depth already). Mirrors whose region is being verified also write
+// their lookups' texels; read back and marked, they are the true region of this view. If a
+// lookup's footprint reaches a texel that is not valid (the view moved the region beyond what
+// the map holds), the missing cells are rendered and that mirror is shaded again: the tile
+// never shows a texel that was not rendered for this frame.
 void Renderer::Impl::runMirror(FrameState& frame) {
     bindTile(frame);
+    std::vector<glm::ivec4> rects;
+    glm::ivec4 all(frame.width, frame.height, -1, -1);
+    for (EnvProbe* p : frame.verify) {
+        const GpuObject& o = objects[p->object()];
+        rects.push_back(screenRect(frame.frustum, worldBoundsCenter(o) - frame.frustum.eyeWorld,
+                                   worldBoundsRadius(o), frame.width, frame.height));
+        all = glm::ivec4(glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
+                         glm::max(glm::ivec2(all.z, all.w),
+                                  glm::ivec2(rects.back().z, rects.back().w)));
+    }
+    const int w = all.z - all.x + 1, h = all.w - all.y + 1;
+    const bool verify = w > 0 && h > 0;
+    if (verify) {
+        const GLenum both[2] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1};
+        glNamedFramebufferDrawBuffers(tile.fbo.get(), 2, both);
+        glEnable(GL_SCISSOR_TEST);
+        glScissor(all.x, all.y, w, h);
+        const GLuint none[4] = {0, 0, 0, 0};
+        glClearBufferuiv(GL_COLOR, 1, none);
+        glDisable(GL_SCISSOR_TEST);
+    }
     glEnable(GL_DEPTH_TEST);
     glDepthFunc(GL_LEQUAL);
-    glDepthMask(GL_FALSE);
+    glDepthMask(GL_TRUE);
     DrawOptions mirrors;
     mirrors.filter = DrawFilter::Mirrors;
     mirrors.envMaps = true;
+    mirrors.regionTexels = verify;
     drawObjects(frame.frustum, frame.stats, mirrors);
-    glDepthMask(GL_TRUE);
+    if (verify) {
+        const GLenum color[1] = {GL_COLOR_ATTACHMENT0};
+        glNamedFramebufferDrawBuffers(tile.fbo.get(), 1, color);
+        glFinish(); // the shading is mirror work; what follows is the region's
+        const std::uint64_t t0 = processCpuMicros();
+        glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT1);
+        directionPixels.resize(static_cast<std::size_t>(w) * h * 2);
+        glPixelStorei(GL_PACK_ALIGNMENT, 4);
+        glReadPixels(all.x, all.y, w, h, GL_RG_INTEGER, GL_UNSIGNED_INT, directionPixels.data());
+        glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT0);
+        std::vector<EnvProbe*> missed;
+        for (std::size_t k = 0; k < frame.verify.size(); ++k) {
+            EnvProbe* p = frame.verify[k];
+            const glm::ivec4 r = rects[k];
+            DirectionView view;
+            if (r.z >= r.x && r.w >= r.y) {
+                view.pixels = directionPixels.data() +
+                              2 * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
+                view.width = r.z - r.x + 1;
+                view.height = r.w - r.y + 1;
+                view.stride = w;
+            }
+            view.slot = static_cast<std::uint32_t>(p->slot());
+            EnvStats& stats = frame.stats.env[frame.indexOf(p)];
+            p->markRegion(view, frame.regionKey, stats);
+            if (p->mapWanted()) {
+                missed.push_back(p);
+                stats.regionMissed = true;
+            }
+        }
+        const std::uint64_t t1 = processCpuMicros();
+        frame.verifyMicros += t1 - t0;
+        if (!missed.empty()) {
+            FrameState repair = frame;
+            repair.visible = missed;
+            runEnv(repair);
+            bindTile(frame);
+            glEnable(GL_DEPTH_TEST);
+            glDepthFunc(GL_LEQUAL);
+            glDepthMask(GL_TRUE);
+            for (EnvProbe* p : missed) {
+                DrawOptions again;
+                again.filter = DrawFilter::Mirrors;
+                again.envMaps = true;
+                again.only = p->object();
+                drawObjects(frame.frustum, frame.stats, again);
+            }
+            glFinish();
+            frame.repairMicros += processCpuMicros() - t1;
+        }
+    }
     glDepthFunc(GL_LESS);
 }
 
@@ -1177,6 +1254,34 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
         (d.*pass.run)(frame);
     }
     close();
+    // Verification runs inside the mirror pass but is region work, and a repair is environment
+    // work: the times move to the passes they belong to.
+    auto passNamed = [&](const char* name) -> PassTiming* {
+        for (PassTiming& p : stats.passes) {
+            if (p.name == name) {
+                return &p;
+            }
+        }
+        return nullptr;
+    };
+    if (frame.verifyMicros + frame.repairMicros > 0) {
+        PassTiming* mirror = passNamed("mirror");
+        PassTiming* region = passNamed("region");
+        PassTiming* env = passNamed("env");
+        const std::uint64_t moved =
+            std::min(mirror->cpuMicros, frame.verifyMicros + frame.repairMicros);
+        mirror->cpuMicros -= moved;
+        if (!region->ran) {
+            *region = PassTiming{"region"};
+        }
+        region->cpuMicros += frame.verifyMicros;
+        if (frame.repairMicros > 0) {
+            if (!env->ran) {
+                *env = PassTiming{"env"};
+            }
+            env->cpuMicros += frame.repairMicros;
+        }
+    }
     for (std::size_t i = 0; i < frame.visible.size(); ++i) {
         frame.visible[i]->fillStats(stats.env[i]);
     }

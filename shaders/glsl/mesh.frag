@@ -9,6 +9,8 @@
 //   OUTPUT_LINEAR   linear radiance (rendering an environment map), else the display colour
 //   ENV_COST        benchmarks' extra work per environment fragment (OUTPUT_LINEAR only)
 //   SKY_PROBE       the sky kind skyRadiance evaluates (sky.glsl)
+//   REGION_TEXELS   (with MIRROR_ENV_MAP) also write the lookup's nearest cube texel and the
+//                   mirror's slot to attachment 1: the region is verified after shading
 #include "sky.glsl"
 #include "output.glsl"
 #include "mirror.glsl"
@@ -27,6 +29,10 @@ layout(binding = 3) uniform samplerCube uEnvMap;   // this mirror's environment 
 layout(location = 11) uniform int uEnvCost;        // extra work per fragment (ENV_COST)
 
 layout(location = 0) out vec4 outColor;
+#if defined(REGION_TEXELS)
+#include "region.glsl"
+layout(location = 1) out uvec2 outTexel;
+#endif
 
 // Fraction of colour 2 in a box-filtered checker (squares of size 1 in `p`) over a footprint
 // `w` squares wide: antialiased without screen-space derivatives, so a tile and the whole-wall
@@ -48,6 +54,9 @@ void main() {
     vec3 r = mirrorReflection(v, n);
 #if defined(MIRROR_ENV_MAP)
     color = uColor * textureLod(uEnvMap, r, 0.0).rgb;
+#if defined(REGION_TEXELS)
+    outTexel = regionTexel(r);
+#endif
 #else
     color = uColor * skyRadiance(r);
 #endif
