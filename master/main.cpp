@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 
 #include "speculum/common/wall.h"
+#include "speculum/protocol/link_shaper.h"
 
 #include <csignal>
 #include <iostream>
@@ -33,6 +34,20 @@ int main(int argc, char** argv) {
             CLI::Range(speculum::display::kMinEnvResolution, speculum::display::kMaxEnvResolution));
     app.add_flag("--force-env-update", opt.render.forceEnvUpdate,
                  "Redo region and map every frame even if nothing changed (benchmarking)");
+    std::string strategy = speculum::display::envStrategyName(opt.render.envStrategy);
+    app.add_option(
+        "--env-strategy", strategy,
+        "Who keeps the mirrors' maps current (Koike 5.2): " + speculum::display::envStrategyList() +
+            " (broadcast/split exchange faces through the master)");
+    std::string linkRate;
+    app.add_option("--link-rate", linkRate,
+                   "Shape every cluster link to this many bits/s, e.g. 100M, 1G, 0 = unlimited "
+                   "(default: the wall's [cluster] link_rate_bps)");
+    int linkLatencyMs = -1;
+    app.add_option("--link-latency-ms", linkLatencyMs,
+                   "One-way latency per message on every cluster link (default: the wall's "
+                   "[cluster] link_latency_ms)")
+        ->check(CLI::Range(0, 10000));
     std::string query;
     app.add_option("--query", query,
                    "Print a fact of the wall config and exit: 'nodes' or 'secret-file' (scripts)")
@@ -61,6 +76,23 @@ int main(int argc, char** argv) {
         return speculum::exitStatus(speculum::ExitCode::BadInput);
     }
     opt.render.region = *mode;
+    auto envStrategy = speculum::display::parseEnvStrategy(strategy);
+    if (!envStrategy) {
+        std::cerr << "--env-strategy: " << envStrategy.error().message << "\n";
+        return speculum::exitStatus(speculum::ExitCode::BadInput);
+    }
+    opt.render.envStrategy = *envStrategy;
+    if (!linkRate.empty()) {
+        auto rate = speculum::protocol::parseLinkRate(linkRate);
+        if (!rate) {
+            std::cerr << "--link-rate: " << rate.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        opt.linkRateBitsPerSec = *rate;
+    }
+    if (linkLatencyMs >= 0) {
+        opt.linkLatencyMs = linkLatencyMs;
+    }
     std::signal(SIGINT, [](int) { speculum::master::requestStop(); });
     std::signal(SIGTERM, [](int) { speculum::master::requestStop(); });
     std::signal(SIGPIPE, SIG_IGN);

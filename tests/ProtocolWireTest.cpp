@@ -340,7 +340,7 @@ TEST(ProtocolWire, BadHeadersAreRejected) {
     EXPECT_ERROR_HAS(versionError, "version 2");
     EXPECT_ERROR_HAS(versionError, "version 1");
 
-    for (std::uint16_t type : {0, 15, 99, 0xFFFF}) {
+    for (std::uint16_t type : {0, 16, 99, 0xFFFF}) {
         Bytes unknown = good;
         unknown[6] = static_cast<std::uint8_t>(type);
         unknown[7] = static_cast<std::uint8_t>(type >> 8);

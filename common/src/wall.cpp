@@ -44,6 +44,9 @@
 //   secret_file      = "cluster.secret" # relative to the wall file
 //   join_timeout_ms  = 30000          # integer > 0
 //   frame_timeout_ms = 60000          # integer > 0
+//   exchange_timeout_ms = 5000        # integer > 0: wait for faces other nodes render
+//   link_rate_bps    = 0              # integer >= 0, bits/s of every cluster link; 0 unlimited
+//   link_latency_ms  = 0              # integer 0..10000, one-way latency per message
 //
 //   [[projector]]                     # optional; default: one per tile on 127.0.0.1.
 //   id          = 0                   # required in an entry; ids cover 0..n-1 exactly once,
@@ -239,8 +242,9 @@ public:
         }
 
         TomlTable& c = cluster.value();
-        SPECULUM_TRY(c.allowOnly(
-            {"listen_address", "port", "secret_file", "join_timeout_ms", "frame_timeout_ms"}));
+        SPECULUM_TRY(c.allowOnly({"listen_address", "port", "secret_file", "join_timeout_ms",
+                                  "frame_timeout_ms", "exchange_timeout_ms", "link_rate_bps",
+                                  "link_latency_ms"}));
         SPECULUM_TRY(c.getNonEmptyString("listen_address", wall.cluster.listenAddress));
         SPECULUM_TRY(c.getInt("port", wall.cluster.port, 0, kMaxPort));
         std::string secret = wall.cluster.secretFile.string();
@@ -250,6 +254,12 @@ public:
                               std::numeric_limits<int>::max()));
         SPECULUM_TRY(c.getInt("frame_timeout_ms", wall.cluster.frameTimeoutMs, 1,
                               std::numeric_limits<int>::max()));
+        SPECULUM_TRY(c.getInt("exchange_timeout_ms", wall.cluster.exchangeTimeoutMs, 1,
+                              std::numeric_limits<int>::max()));
+        // 1 Tbit/s: parseLinkRate's limit too.
+        SPECULUM_TRY(c.getInt64("link_rate_bps", wall.cluster.linkRateBitsPerSec, 0,
+                                std::int64_t{1000000000000}));
+        SPECULUM_TRY(c.getInt("link_latency_ms", wall.cluster.linkLatencyMs, 0, 10000));
 
         if (!mRoot.has("projector")) {
             wall.projectors = defaultProjectors(wall.columns, wall.rows);
@@ -484,6 +494,9 @@ std::string wallConfigToToml(const WallConfig& wall) {
     out << "secret_file = " << quoteToml(wall.cluster.secretFile.string()) << "\n";
     out << "join_timeout_ms = " << wall.cluster.joinTimeoutMs << "\n";
     out << "frame_timeout_ms = " << wall.cluster.frameTimeoutMs << "\n";
+    out << "exchange_timeout_ms = " << wall.cluster.exchangeTimeoutMs << "\n";
+    out << "link_rate_bps = " << wall.cluster.linkRateBitsPerSec << "\n";
+    out << "link_latency_ms = " << wall.cluster.linkLatencyMs << "\n";
 
     for (const ProjectorConfig& p : wall.projectors) {
         out << "\n[[projector]]\n";

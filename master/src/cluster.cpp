@@ -26,7 +26,9 @@ constexpr auto kAcceptPoll = std::chrono::milliseconds(20);
 constexpr auto kStopPoll = std::chrono::milliseconds(100);
 } // namespace
 
-Cluster::Cluster(const ClusterInputs& inputs) : mInputs(inputs) {}
+Cluster::Cluster(const ClusterInputs& inputs)
+    : mInputs(inputs), mSessionNonce(randomNonce()),
+      mSessionKey(protocol::sessionKey(inputs.secret, mSessionNonce)) {}
 
 Cluster::~Cluster() {
     shutdown("master exiting");
@@ -44,8 +46,10 @@ Status Cluster::listen(int portOverride, const std::filesystem::path& portFile) 
         return listener.error();
     }
     mListener.emplace(std::move(listener.value()));
-    spdlog::info("master: listening on {}:{} for {} nodes", wall.cluster.listenAddress,
-                 mListener->port(), wall.nodeCount());
+    spdlog::info("master: listening on {}:{} for {} nodes (links: {}, latency {} ms)",
+                 wall.cluster.listenAddress, mListener->port(), wall.nodeCount(),
+                 linkRateText(static_cast<std::uint64_t>(wall.cluster.linkRateBitsPerSec)),
+                 wall.cluster.linkLatencyMs);
     if (!portFile.empty()) {
         std::ofstream(portFile) << mListener->port() << "\n";
     }
@@ -127,6 +131,10 @@ void Cluster::addConnection(std::unique_ptr<Channel> channel) {
     c.peer = c.channel->peer();
     c.acceptedAt = Clock::now();
     c.serverNonce = randomNonce();
+    // The node shapes its end once it has the wall from CONFIG; this end from the start.
+    const ClusterConfig& cluster = mInputs.wall.cluster;
+    c.channel->setLinkShape(LinkShape{static_cast<std::uint64_t>(cluster.linkRateBitsPerSec),
+                                      std::chrono::milliseconds(cluster.linkLatencyMs)});
     if (auto s = c.channel->send(ChallengeMsg{c.serverNonce, mInputs.wall.name}); !s) {
         spdlog::warn("master: {}: {}", c.peer, s.error().message);
         c.state = ConnState::Closed;
@@ -247,6 +255,7 @@ void Cluster::sendConfig(Connection& c, const HelloMsg& hello) {
     config.sceneHash = mInputs.sceneHash;
     config.sceneSize = mInputs.bundle.size();
     config.renderToml = display::renderSettingsToToml(mInputs.render);
+    config.sessionNonce = mSessionNonce;
     config.mac = configMac(mInputs.secret, hello.clientNonce, config);
     if (auto s = c.channel->send(config); !s) {
         closeConnection(c);

@@ -50,6 +50,9 @@ public:
     Status join(int portOverride, const std::filesystem::path& portFile);
 
     const WallConfig& wall() const { return mInputs.wall; }
+    // protocol::sessionKey of this run (its nonce went to every node in CONFIG): the key of
+    // the MACs on what nodes exchange through the master.
+    const std::string& sessionKey() const { return mSessionKey; }
     int port() const; // -1 before join()
     bool joined(int nodeId) const;
     // To joined node `nodeId` (which must be joined); the channel's error when the node is
@@ -104,6 +107,8 @@ private:
     void sendConfig(Connection& c, const protocol::HelloMsg& hello);
 
     const ClusterInputs& mInputs;
+    protocol::Nonce mSessionNonce;
+    std::string mSessionKey;
     std::optional<protocol::TcpListener> mListener;
     EventQueue mEvents;
     std::deque<Connection> mConnections; // deque: references stay valid as nodes join

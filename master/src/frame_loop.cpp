@@ -1,5 +1,6 @@
 #include "frame_loop.h"
 
+#include "speculum/protocol/auth.h"
 #include "speculum/protocol/frame_packing.h"
 
 #include <string>
@@ -17,9 +18,18 @@ struct FrameLoop::Round {
     std::vector<bool> done;
     std::vector<bool> tileIn; // true from the start when not capturing
     int remaining = 0;        // FRAME_DONEs and TILEs still to come
+    display::EnvStrategy strategy = display::EnvStrategy::Region;
 };
 
-FrameLoop::FrameLoop(Cluster& cluster, const Scene& scene) : mCluster(cluster), mScene(scene) {}
+FrameLoop::FrameLoop(Cluster& cluster, const Scene& scene, const display::RenderSettings& render)
+    : mCluster(cluster), mScene(scene), mRender(render) {}
+
+display::EnvStrategy FrameLoop::strategyForFrame(std::uint64_t) const {
+    // Auto: the cost model (Koike §5.2) will choose here, per frame, from the measured inputs;
+    // until it exists auto is the region method.
+    return mRender.envStrategy == display::EnvStrategy::Auto ? display::EnvStrategy::Region
+                                                             : mRender.envStrategy;
+}
 
 FrameMsg FrameLoop::frameMessage(std::uint64_t number, bool capture) const {
     const double t = static_cast<double>(number) / mScene.fps;
@@ -28,6 +38,7 @@ FrameMsg FrameLoop::frameMessage(std::uint64_t number, bool capture) const {
     msg.timeSec = t;
     msg.camera = toCameraMsg(mScene.cameraAt(t));
     msg.captureTile = capture;
+    msg.envStrategy = strategyForFrame(number);
     // Only what moves: a node keeps every other object where the scene put it.
     for (size_t i = 0; i < mScene.objects.size(); ++i) {
         if (mScene.objects[i].animation.animated()) {
@@ -45,6 +56,7 @@ Expected<FrameStats> FrameLoop::frame(std::uint64_t number, bool capture) {
     Round round;
     round.number = number;
     round.capture = capture;
+    round.strategy = msg.envStrategy;
     round.start = Clock::now();
     for (int id = 0; id < n; ++id) {
         if (auto s = mCluster.send(id, msg); !s) {
@@ -98,6 +110,9 @@ Status FrameLoop::onEvent(Round& round, NodeEvent& e) {
         tile && round.capture && tile->frameNumber == round.number && !round.tileIn[idx]) {
         return onTile(round, e.nodeId, *tile);
     }
+    if (auto* face = std::get_if<EnvFaceMsg>(&m)) {
+        return onEnvFace(round, e.nodeId, *face);
+    }
     if (auto* err = std::get_if<ErrorMsg>(&m)) {
         return makeError(node + " failed frame " + number + ": " + err->message);
     }
@@ -136,6 +151,37 @@ Status FrameLoop::onTile(Round& round, int node, TileMsg& tile) {
     round.tileIn[idx] = true;
     mTiles[idx] = ImageRGBA8{wall.tileWidth, wall.tileHeight, std::move(tile.rgba)};
     --round.remaining;
+    return {};
+}
+
+// The relay: faces travel node -> master -> every other node over the authenticated channels
+// the nodes already have (docs/architecture.md says why not node to node). The master checks
+// what it forwards, so one bad node cannot feed the others a face they would then refuse.
+Status FrameLoop::onEnvFace(Round& round, int node, const EnvFaceMsg& face) {
+    const std::string at = "FrameLoop::frame: node " + std::to_string(node) + " ENV_FACE (frame " +
+                           std::to_string(face.frameNumber) + ", mirror " +
+                           std::to_string(face.mirror) + ", face " + std::to_string(face.face) +
+                           ")";
+    if (!digestEqual(face.mac, envFaceMac(mCluster.sessionKey(), face))) {
+        return makeError(at + " fails its HMAC check: wrong session key or altered");
+    }
+    if (face.producer != node || face.frameNumber != round.number ||
+        (round.strategy != display::EnvStrategy::Broadcast &&
+         round.strategy != display::EnvStrategy::Split)) {
+        return makeError(at + " out of turn: producer " + std::to_string(face.producer) +
+                         ", this is frame " + std::to_string(round.number) + " with strategy " +
+                         display::envStrategyName(round.strategy));
+    }
+    for (int id = 0; id < mCluster.wall().nodeCount(); ++id) {
+        if (id == node) {
+            continue;
+        }
+        if (auto s = mCluster.send(id, face); !s) {
+            return makeError("FrameLoop::frame: node " + std::to_string(id) +
+                             " lost relaying a face in frame " + std::to_string(round.number) +
+                             ": " + s.error().message);
+        }
+    }
     return {};
 }
 

@@ -10,6 +10,7 @@
 #include "speculum/common/expected.h"
 #include "speculum/common/image.h"
 #include "speculum/common/scene.h"
+#include "speculum/display/render_settings.h"
 #include "speculum/master/stats.h"
 
 #include <cstdint>
@@ -19,8 +20,14 @@ namespace speculum::master {
 
 class FrameLoop {
 public:
-    // Keeps references: the cluster (joined) and the scene outlive the loop.
-    FrameLoop(Cluster& cluster, const Scene& scene);
+    // Keeps references: the cluster (joined) and the scene outlive the loop. `render`: the
+    // settings the nodes got (their env strategy is the run's).
+    FrameLoop(Cluster& cluster, const Scene& scene, const display::RenderSettings& render = {});
+
+    // The one place the master decides who keeps the mirrors' maps current in frame `number`
+    // (it goes out in that FRAME, and the nodes obey it). Never Auto: auto resolves to region
+    // until the cost model decides.
+    display::EnvStrategy strategyForFrame(std::uint64_t number) const;
 
     // One frame behind the barrier. Errors name FrameLoop::frame, the frame and the node: lost,
     // failed (its reason), out of turn, a tile of the wrong size, timed out (naming the late
@@ -38,11 +45,14 @@ private:
     Status onFrameDone(Round& round, int node, const protocol::FrameDoneMsg& done,
                        Clock::time_point at);
     Status onTile(Round& round, int node, protocol::TileMsg& tile);
+    // Checks a face a node rendered and forwards it to every other node.
+    Status onEnvFace(Round& round, int node, const protocol::EnvFaceMsg& face);
     std::string lateNodes(const Round& round) const;
     Status releaseBarrier(Round& round);
 
     Cluster& mCluster;
     const Scene& mScene;
+    display::RenderSettings mRender;
     std::vector<ImageRGBA8> mTiles;
 };
 

@@ -51,6 +51,13 @@ ExitCode runMaster(const MasterOptions& options, RunStats* statsOut) {
         spdlog::error("{}", inputs.error().message);
         return ExitCode::BadInput;
     }
+    if (options.linkRateBitsPerSec) {
+        inputs->wall.cluster.linkRateBitsPerSec =
+            static_cast<std::int64_t>(*options.linkRateBitsPerSec);
+    }
+    if (options.linkLatencyMs) {
+        inputs->wall.cluster.linkLatencyMs = *options.linkLatencyMs;
+    }
     Cluster cluster(*inputs);
     if (auto s = cluster.join(options.portOverride, options.portFile); !s) {
         spdlog::error("{}", s.error().message);
@@ -58,7 +65,7 @@ ExitCode runMaster(const MasterOptions& options, RunStats* statsOut) {
         return ExitCode::NodesDidNotJoin;
     }
     RunStats stats = emptyStats(*inputs);
-    FrameLoop loop(cluster, inputs->scene);
+    FrameLoop loop(cluster, inputs->scene, inputs->render);
     ExitCode rc = runFrames(options, loop, stats);
     cluster.shutdown(rc == ExitCode::Done ? "run complete" : "run aborted");
     // Even a run that ended early leaves its stats (and whatever it captured).

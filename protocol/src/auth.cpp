@@ -108,6 +108,7 @@ Digest configMac(const std::string& secret, const Nonce& clientNonce, const Conf
     };
     appendString(config.wallToml);
     appendString(config.renderToml);
+    content.insert(content.end(), config.sessionNonce.begin(), config.sessionNonce.end());
     content.insert(content.end(), config.sceneHash.begin(), config.sceneHash.end());
     for (int i = 0; i < 8; ++i) {
         content.push_back(static_cast<std::uint8_t>(config.sceneSize >> (8 * i)));
@@ -117,6 +118,33 @@ Digest configMac(const std::string& secret, const Nonce& clientNonce, const Conf
     std::vector<std::uint8_t> bound(base.begin(), base.end());
     bound.insert(bound.end(), contentDigest.begin(), contentDigest.end());
     return hmacSha256(secret, bound);
+}
+
+std::string sessionKey(const std::string& secret, const Nonce& sessionNonce) {
+    constexpr std::string_view kDomain = "speculum-session";
+    std::vector<std::uint8_t> data(kDomain.begin(), kDomain.end());
+    data.insert(data.end(), sessionNonce.begin(), sessionNonce.end());
+    const Digest key = hmacSha256(secret, data);
+    return std::string(key.begin(), key.end());
+}
+
+Digest envFaceMac(const std::string& sessionKey, const EnvFaceMsg& face) {
+    constexpr std::string_view kDomain = "speculum-env-face";
+    std::vector<std::uint8_t> data(kDomain.begin(), kDomain.end());
+    auto put = [&](std::uint64_t v, int bytes) {
+        for (int i = 0; i < bytes; ++i) {
+            data.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
+        }
+    };
+    put(face.frameNumber, 8);
+    put(face.mirror, 4);
+    put(face.face, 4);
+    put(face.resolution, 4);
+    put(static_cast<std::uint8_t>(face.format), 1);
+    put(static_cast<std::uint32_t>(face.producer), 4);
+    const Digest texels = sha256(face.texels);
+    data.insert(data.end(), texels.begin(), texels.end());
+    return hmacSha256(sessionKey, data);
 }
 
 } // namespace speculum::protocol

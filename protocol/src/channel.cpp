@@ -4,6 +4,8 @@
 
 #include <asio.hpp>
 
+#include <poll.h>
+
 #include <algorithm>
 #include <atomic>
 #include <condition_variable>
@@ -42,6 +44,12 @@ public:
             return makeError("LoopbackChannel::send to " + peer() + ": " + frame.error().message);
         }
         const std::size_t size = frame->size();
+        if (mShaper.shape().active()) {
+            mShaper.beforeMessage();
+            for (std::size_t off = 0; off < size; off += LinkShaper::kChunkBytes) {
+                mShaper.beforeChunk(std::min(LinkShaper::kChunkBytes, size - off));
+            }
+        }
         {
             std::lock_guard lock(mShared->mutex);
             if (mShared->closed[mSide]) {
@@ -58,13 +66,30 @@ public:
     }
 
     Expected<Message> receive() override {
+        auto m = receiveUntil(std::nullopt);
+        if (!m) {
+            return m.error();
+        }
+        return std::move(**m);
+    }
+
+    Expected<std::optional<Message>> receiveWithin(std::chrono::milliseconds timeout) override {
+        return receiveUntil(Clock::now() + timeout);
+    }
+
+    Expected<std::optional<Message>> receiveUntil(std::optional<Clock::time_point> deadline) {
         std::vector<std::uint8_t> frame;
         {
             std::unique_lock lock(mShared->mutex);
             auto& inbox = mShared->inbox[mSide];
-            mShared->cv.wait(lock, [&] {
+            const auto ready = [&] {
                 return mShared->closed[mSide] || !inbox.empty() || mShared->closed[1 - mSide];
-            });
+            };
+            if (!deadline) {
+                mShared->cv.wait(lock, ready);
+            } else if (!mShared->cv.wait_until(lock, *deadline, ready)) {
+                return std::optional<Message>{};
+            }
             if (mShared->closed[mSide]) {
                 return makeError("LoopbackChannel::receive from " + peer() +
                                  ": channel closed locally");
@@ -82,7 +107,7 @@ public:
             return makeError("LoopbackChannel::receive from " + peer() +
                              ": bad frame, closing: " + message.error().message);
         }
-        return message;
+        return std::optional<Message>{std::move(message).value()};
     }
 
     void close() override {
@@ -140,12 +165,28 @@ public:
         if (!frame) {
             return makeError("TcpChannel::send to " + mPeer + ": " + frame.error().message);
         }
+        const bool shaped = mShaper.shape().active();
+        if (shaped) {
+            mShaper.beforeMessage();
+        }
         std::lock_guard lock(mSendMutex);
         if (mClosed) {
             return makeError("TcpChannel::send to " + mPeer + ": channel closed locally");
         }
         asio::error_code ec;
-        const std::size_t written = asio::write(mSocket, asio::buffer(*frame), ec);
+        std::size_t written = 0;
+        if (!shaped) {
+            written = asio::write(mSocket, asio::buffer(*frame), ec);
+        } else {
+            for (std::size_t off = 0; off < frame->size() && !ec;) {
+                const std::size_t n = std::min(LinkShaper::kChunkBytes, frame->size() - off);
+                mShaper.beforeChunk(n);
+                const std::size_t w =
+                    asio::write(mSocket, asio::buffer(frame->data() + off, n), ec);
+                written += w;
+                off += w;
+            }
+        }
         mBytesSent += written;
         if (ec) {
             const bool wasClosed = mClosed;
@@ -181,6 +222,25 @@ public:
             return badFrame(message.error().message);
         }
         return message;
+    }
+
+    Expected<std::optional<Message>> receiveWithin(std::chrono::milliseconds timeout) override {
+        if (mClosed) {
+            return makeError("TcpChannel::receive from " + mPeer + ": channel closed locally");
+        }
+        pollfd pfd{};
+        pfd.fd = mSocket.native_handle();
+        pfd.events = POLLIN;
+        const int ready = ::poll(&pfd, 1, static_cast<int>(timeout.count()));
+        if (ready == 0) {
+            return std::optional<Message>{};
+        }
+        // Readable, hung up or failed: receive() reports which.
+        auto m = receive();
+        if (!m) {
+            return m.error();
+        }
+        return std::optional<Message>{std::move(m).value()};
     }
 
     void close() override {

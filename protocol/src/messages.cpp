@@ -19,7 +19,8 @@ static_assert(std::is_same_v<std::variant_alternative_t<10, Message>, ErrorMsg>)
 static_assert(std::is_same_v<std::variant_alternative_t<11, Message>, ByeMsg>);
 static_assert(std::is_same_v<std::variant_alternative_t<12, Message>, PatternMsg>);
 static_assert(std::is_same_v<std::variant_alternative_t<13, Message>, PatternDoneMsg>);
-static_assert(std::variant_size_v<Message> == 14);
+static_assert(std::is_same_v<std::variant_alternative_t<14, Message>, EnvFaceMsg>);
+static_assert(std::variant_size_v<Message> == 15);
 
 const char* messageTypeName(MessageType type) {
     switch (type) {
@@ -51,8 +52,20 @@ const char* messageTypeName(MessageType type) {
         return "PATTERN";
     case MessageType::PatternDone:
         return "PATTERN_DONE";
+    case MessageType::EnvFace:
+        return "ENV_FACE";
     }
     return "UNKNOWN";
+}
+
+const char* envFaceFormatName(EnvFaceFormat format) {
+    switch (format) {
+    case EnvFaceFormat::Rgba16F:
+        return "RGBA16F";
+    case EnvFaceFormat::Rgba8:
+        return "RGBA8";
+    }
+    return "unknown";
 }
 
 MessageType typeOf(const Message& message) {

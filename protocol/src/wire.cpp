@@ -117,7 +117,12 @@ Status checkLimits(const SceneReadyMsg&) {
     return {};
 }
 
+Status checkStrategy(display::EnvStrategy strategy);
+
 Status checkLimits(const FrameMsg& m) {
+    if (auto s = checkStrategy(m.envStrategy); !s) {
+        return s;
+    }
     if (m.transforms.size() > kMaxFrameTransforms) {
         return makeError(
             cat("FRAME has ", m.transforms.size(), " transforms, limit ", kMaxFrameTransforms));
@@ -253,6 +258,46 @@ Status checkLimits(const PatternDoneMsg& m) {
     return checkTileShape(m.width, m.height, m.rgba.size(), "PATTERN_DONE");
 }
 
+Status checkEnvFaceShape(std::uint32_t mirror, std::uint32_t face, std::uint32_t resolution,
+                         EnvFaceFormat format, std::size_t texelBytes) {
+    if (mirror >= kMaxFrameTransforms) {
+        return makeError(cat("ENV_FACE mirror ", mirror, " is not below ", kMaxFrameTransforms));
+    }
+    if (face >= 6) {
+        return makeError(cat("ENV_FACE face ", face, " is not one of 0..5"));
+    }
+    if (resolution < static_cast<std::uint32_t>(display::kMinEnvResolution) ||
+        resolution > static_cast<std::uint32_t>(display::kMaxEnvResolution)) {
+        return makeError(cat("ENV_FACE resolution ", resolution, " outside [",
+                             display::kMinEnvResolution, ", ", display::kMaxEnvResolution, "]"));
+    }
+    const std::size_t perTexel = envFaceBytesPerTexel(format);
+    if (perTexel == 0) {
+        return makeError(cat("ENV_FACE format ", static_cast<unsigned>(format),
+                             " is not one of 0 RGBA16F, 1 RGBA8"));
+    }
+    const std::uint64_t expected = std::uint64_t{resolution} * resolution * perTexel;
+    if (texelBytes != expected) {
+        return makeError(cat("ENV_FACE texels have ", texelBytes, " bytes, expected ", expected,
+                             " for ", resolution, "x", resolution, " ", envFaceFormatName(format)));
+    }
+    return {};
+}
+
+Status checkLimits(const EnvFaceMsg& m) {
+    return checkEnvFaceShape(m.mirror, m.face, m.resolution, m.format, m.texels.size());
+}
+
+Status checkStrategy(display::EnvStrategy strategy) {
+    // Auto is the master's to resolve; a frame carries the strategy actually in effect.
+    if (static_cast<unsigned>(strategy) >= static_cast<unsigned>(display::EnvStrategy::Auto)) {
+        return makeError(cat("FRAME envStrategy ", static_cast<unsigned>(strategy),
+                             " is not a concrete strategy (", display::envStrategyList(),
+                             ", not auto)"));
+    }
+    return {};
+}
+
 Status checkAnyLimits(const Message& message) {
     return std::visit([](const auto& m) { return checkLimits(m); }, message);
 }
@@ -288,7 +333,8 @@ void build(Builder& fbb, const ConfigMsg& m) {
     auto hash = bytesVector(fbb, m.sceneHash);
     auto mac = bytesVector(fbb, m.mac);
     auto render = fbb.CreateString(m.renderToml);
-    fbb.Finish(fb::CreateConfig(fbb, m.nodeId, toml, hash, m.sceneSize, mac, render));
+    auto session = bytesVector(fbb, m.sessionNonce);
+    fbb.Finish(fb::CreateConfig(fbb, m.nodeId, toml, hash, m.sceneSize, mac, render, session));
 }
 
 void build(Builder& fbb, const SceneRequestMsg& m) {
@@ -317,8 +363,8 @@ void build(Builder& fbb, const FrameMsg& m) {
         transforms.push_back(fb::CreateObjectTransform(fbb, t.objectIndex, matrix));
     }
     auto transformsVec = fbb.CreateVector(transforms);
-    fbb.Finish(
-        fb::CreateFrame(fbb, m.frameNumber, m.timeSec, camera, transformsVec, m.captureTile));
+    fbb.Finish(fb::CreateFrame(fbb, m.frameNumber, m.timeSec, camera, transformsVec, m.captureTile,
+                               static_cast<std::uint8_t>(m.envStrategy)));
 }
 
 void build(Builder& fbb, const FrameDoneMsg& m) {
@@ -371,6 +417,13 @@ void build(Builder& fbb, const PatternDoneMsg& m) {
     auto rgba = fbb.CreateVector(m.rgba.data(), m.rgba.size());
     auto note = fbb.CreateString(m.note);
     fbb.Finish(fb::CreatePatternDone(fbb, m.sequence, m.showMicros, m.width, m.height, rgba, note));
+}
+
+void build(Builder& fbb, const EnvFaceMsg& m) {
+    auto texels = fbb.CreateVector(m.texels.data(), m.texels.size());
+    auto mac = bytesVector(fbb, m.mac);
+    fbb.Finish(fb::CreateEnvFace(fbb, m.frameNumber, m.mirror, m.face, m.resolution,
+                                 static_cast<std::uint8_t>(m.format), m.producer, texels, mac));
 }
 
 // ---- decode: every function here runs only after the verifier accepted the buffer ----
@@ -450,6 +503,10 @@ Expected<Message> convert(const fb::Config& t) {
     SPECULUM_TRY(copyFixed(t.scene_hash(), m.sceneHash, "CONFIG sceneHash"));
     m.sceneSize = t.scene_size();
     SPECULUM_TRY(copyFixed(t.mac(), m.mac, "CONFIG mac"));
+    // Absent from a sender built before the field existed: stays all zero.
+    if (t.session_nonce()) {
+        SPECULUM_TRY(copyFixed(t.session_nonce(), m.sessionNonce, "CONFIG sessionNonce"));
+    }
     return Message{std::move(m)};
 }
 
@@ -485,6 +542,8 @@ Expected<Message> convert(const fb::Frame& t) {
     m.frameNumber = t.frame_number();
     m.timeSec = t.time_sec();
     m.captureTile = t.capture_tile();
+    // Any byte is a value of the uint8_t enum; the range is checked with the limits.
+    m.envStrategy = static_cast<display::EnvStrategy>(t.env_strategy());
     const fb::Camera* camera = t.camera();
     if (!camera) {
         return makeError("FRAME has no camera table");
@@ -608,6 +667,24 @@ Expected<Message> convert(const fb::PatternDone& t) {
     return Message{std::move(m)};
 }
 
+Expected<Message> convert(const fb::EnvFace& t) {
+    EnvFaceMsg m;
+    m.frameNumber = t.frame_number();
+    m.mirror = t.mirror();
+    m.face = t.face();
+    m.resolution = t.resolution();
+    m.format = static_cast<EnvFaceFormat>(t.format());
+    m.producer = t.producer();
+    const auto* texels = t.texels();
+    // Checked before the copy: a face whose size disagrees with its resolution is refused
+    // without allocating what it claims.
+    SPECULUM_TRY(
+        checkEnvFaceShape(m.mirror, m.face, m.resolution, m.format, texels ? texels->size() : 0));
+    SPECULUM_TRY(copyFixed(t.mac(), m.mac, "ENV_FACE mac"));
+    m.texels.assign(texels->begin(), texels->end());
+    return Message{std::move(m)};
+}
+
 template <typename Table> Expected<Message> verifyAndConvert(std::span<const std::uint8_t> bytes) {
     flatbuffers::Verifier::Options options;
     options.max_depth = 16;
@@ -649,6 +726,8 @@ Expected<Message> decodeTyped(MessageType type, std::span<const std::uint8_t> by
         return verifyAndConvert<fb::Pattern>(bytes);
     case MessageType::PatternDone:
         return verifyAndConvert<fb::PatternDone>(bytes);
+    case MessageType::EnvFace:
+        return verifyAndConvert<fb::EnvFace>(bytes);
     }
     return makeError(cat("unknown message type ", static_cast<unsigned>(type)));
 }
@@ -665,7 +744,17 @@ std::uint32_t crc32(std::span<const std::uint8_t> bytes) {
 
 bool isKnownMessageType(std::uint16_t type) {
     return type >= static_cast<std::uint16_t>(MessageType::Challenge) &&
-           type <= static_cast<std::uint16_t>(MessageType::PatternDone);
+           type <= static_cast<std::uint16_t>(MessageType::EnvFace);
+}
+
+std::size_t envFaceBytesPerTexel(EnvFaceFormat format) {
+    switch (format) {
+    case EnvFaceFormat::Rgba16F:
+        return 8;
+    case EnvFaceFormat::Rgba8:
+        return 4;
+    }
+    return 0;
 }
 
 std::size_t maxPayloadBytes(MessageType type) {
@@ -679,6 +768,8 @@ std::size_t maxPayloadBytes(MessageType type) {
         return kMaxConfigPayloadBytes;
     case MessageType::Frame:
         return kMaxFramePayloadBytes;
+    case MessageType::EnvFace:
+        return kMaxEnvFacePayloadBytes;
     case MessageType::Challenge:
     case MessageType::Hello:
     case MessageType::SceneRequest:
@@ -753,6 +844,8 @@ Expected<std::vector<std::uint8_t>> tryEncodeMessage(const Message& message) {
         initial += chunk->data.size();
     } else if (const auto* done = std::get_if<PatternDoneMsg>(&message)) {
         initial += done->rgba.size();
+    } else if (const auto* face = std::get_if<EnvFaceMsg>(&message)) {
+        initial += face->texels.size();
     }
     Builder fbb(initial);
     std::visit([&fbb](const auto& m) { build(fbb, m); }, message);

@@ -31,7 +31,9 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <span>
 #include <string>
+#include <vector>
 
 namespace speculum::node {
 
@@ -66,6 +68,19 @@ public:
                   const std::function<void(const Frustum&)>& drawEnvironment, EnvStats& stats);
     void fillStats(EnvStats& stats) const;
 
+    // ---- Whole faces made outside the region method (env_exchange.cpp).
+    // Renders face `face` in full (no region, no stencil), as generate() does in region mode
+    // full, and leaves the framebuffer bound.
+    void renderFullFace(int face, const glm::dvec3& center, double nearPlane, double farPlane,
+                        const std::function<void(const Frustum&)>& drawEnvironment);
+    // RGBA16F texels of one face, res^2 * 8 bytes, rows bottom to top.
+    std::vector<std::uint8_t> readFace(int face) const;
+    void uploadFace(int face, std::span<const std::uint8_t> texels);
+    // The map is complete for `envKey` (every face made by the two above): it is sampled, and
+    // the region method's update keys know it, so a later region frame redoes what changed.
+    void markComplete(std::uint64_t envKey);
+    int resolution() const { return mRes; }
+
 private:
     void computeCoverage();
 
@@ -98,6 +113,18 @@ private:
     std::array<std::uint64_t, 6> mRegionTexels{}; // stencil texels set, per face
     double mE = 1.0;
     std::uint64_t mShadedTexels = 0;
+};
+
+struct Renderer::EnvBridge {
+    std::vector<EnvProbe*> probes; // in scene order: the cluster's mirror index
+    const EnvPrograms* programs = nullptr;
+    std::uint64_t envKey = 0;
+    std::function<glm::dvec3(const EnvProbe&)> center;
+    std::function<bool(const EnvProbe&, const Frustum&)> inView;
+    // Everything but the probe's mirror, plus the sky, in linear radiance, for a face frustum;
+    // sets the GL state it needs.
+    std::function<void(const EnvProbe&, const Frustum&)> drawEnvironment;
+    std::string* supplied = nullptr; // Impl::envSupplied
 };
 
 // Frustum of cube face `face` (GL order +X -X +Y -Y +Z -Z) seen from `center`: 90 degrees,

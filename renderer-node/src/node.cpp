@@ -78,6 +78,8 @@ private:
             return frames.error();
         }
         mFrames = std::move(frames.value());
+        mFrames->enableEnvSupply(mChannel, mJoined.wall.nodeCount(), mJoined.sessionKey,
+                                 std::chrono::milliseconds(mJoined.wall.cluster.exchangeTimeoutMs));
         mPatterns.emplace(mGl, mOptions.nodeId, mJoined.wall.tileWidth, mJoined.wall.tileHeight);
         const Scene& scene = mFrames->scene();
         SceneReadyMsg ready;

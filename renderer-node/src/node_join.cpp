@@ -136,6 +136,11 @@ Expected<JoinedCluster> handshakeWithMaster(Channel& channel, const NodeOptions&
     joined.settings = settings.value();
     joined.sceneHash = config->sceneHash;
     joined.sceneSize = config->sceneSize;
+    joined.sessionKey = sessionKey(secret, config->sessionNonce);
+    // The master shapes its end of the link; this end shapes what the node sends.
+    channel.setLinkShape(
+        LinkShape{static_cast<std::uint64_t>(joined.wall.cluster.linkRateBitsPerSec),
+                  std::chrono::milliseconds(joined.wall.cluster.linkLatencyMs)});
     return joined;
 }
 

@@ -32,6 +32,7 @@ struct JoinedCluster {
     display::RenderSettings settings;
     protocol::Digest sceneHash{};
     std::uint64_t sceneSize = 0;
+    std::string sessionKey; // protocol::sessionKey of the run: the faces' MAC key
 };
 
 // Errors name handshakeWithMaster and what failed; a refusal from the master carries its

@@ -357,6 +357,9 @@ struct Renderer::Impl {
     TileTarget tile;
     WarpTarget warp;
     bool rendered = false;
+    // Set by Renderer::setEnvMapsSupplied (env_exchange.cpp): the maps are complete for this
+    // frame, made outside render(); the region and env passes do not run, and say why.
+    std::string envSupplied;
 
     // One frame's inputs and what the passes hand on to each other.
     struct FrameState {
@@ -894,6 +897,9 @@ std::string Renderer::Impl::regionSkipReason(const FrameState& frame) const {
     if (std::string why = noMirrorHere(frame); !why.empty()) {
         return why;
     }
+    if (!envSupplied.empty()) {
+        return envSupplied;
+    }
     if (frame.regionNeeded.empty()) {
         return settings.region == RegionMode::Full ? "region mode full: whole map"
                                                    : "view and objects unchanged";
@@ -927,6 +933,9 @@ void Renderer::Impl::runRegion(FrameState& frame) {
 std::string Renderer::Impl::envSkipReason(const FrameState& frame) const {
     if (std::string why = noMirrorHere(frame); !why.empty()) {
         return why;
+    }
+    if (!envSupplied.empty()) {
+        return envSupplied;
     }
     for (const EnvProbe* p : frame.visible) {
         if (p->mapWanted(frame.envKey, settings.forceEnvUpdate)) {
@@ -1042,6 +1051,58 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     d.rendered = true;
     stats.totalCpuMicros = microsSince(renderStart);
     return stats;
+}
+
+// What env_exchange.cpp needs of the renderer's internals, which it cannot see: the probes and
+// the very environment draw and visibility test render() uses, so that a face made there is
+// the face runEnv would make.
+Renderer::EnvBridge Renderer::envBridge() {
+    Impl& d = *mImpl;
+    EnvBridge b;
+    for (const auto& p : d.probes) {
+        b.probes.push_back(p.get());
+    }
+    b.programs = &d.envPrograms;
+    KeyHasher everything; // as beginFrame's envKey
+    for (const GpuObject& o : d.objects) {
+        everything.add(o.model);
+    }
+    b.envKey = everything.h;
+    b.center = [&d](const EnvProbe& p) {
+        const GpuObject& o = d.objects[p.object()];
+        return glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0));
+    };
+    b.inView = [&d](const EnvProbe& p, const Frustum& frustum) { // as beginFrame
+        const GpuObject& o = d.objects[p.object()];
+        const glm::dmat4 viewProjRot = frustum.projection * frustum.viewRotation;
+        glm::dvec3 c = glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0)) - frustum.eyeWorld;
+        double scale =
+            std::max({glm::length(glm::dvec3(o.model[0])), glm::length(glm::dvec3(o.model[1])),
+                      glm::length(glm::dvec3(o.model[2]))});
+        return o.mesh.indexCount != 0 && sphereVisible(viewProjRot, c, o.boundsRadius * scale);
+    };
+    b.drawEnvironment = [&d](const EnvProbe& p, const Frustum& face) { // as runEnv
+        // The state beginFrame and bindTile leave for runEnv.
+        glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS);
+        glDisable(GL_BLEND);
+        glDisable(GL_CULL_FACE);
+        glDisable(GL_FRAMEBUFFER_SRGB);
+        glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+        glDepthMask(GL_TRUE);
+        glBindTextureUnit(kProbeUnit, d.probeTexture ? d.probeTexture.get() : d.blackTexture.get());
+        glBindBufferBase(GL_UNIFORM_BUFFER, kFrameBinding, d.frameUbo.get());
+        RenderStats envDraw;
+        d.updateFrame(face, d.settings.envResolution);
+        glEnable(GL_DEPTH_TEST);
+        glDepthFunc(GL_LESS);
+        DrawOptions opt;
+        opt.shading = Shading::Linear;
+        opt.exclude = p.object();
+        d.drawObjects(face, envDraw, opt);
+        d.drawSky(envDraw, true);
+    };
+    b.supplied = &d.envSupplied;
+    return b;
 }
 
 const RenderSettings& Renderer::settings() const {

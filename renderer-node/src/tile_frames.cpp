@@ -1,5 +1,7 @@
 #include "tile_frames.h"
 
+#include "env_supply.h"
+
 #include "speculum/common/image.h"
 #include "speculum/protocol/frame_packing.h"
 #include "speculum/protocol/metric_names.h"
@@ -87,14 +89,32 @@ Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
         return s.error();
     }
     const Frustum frustum = mProjection->frustum(cameraPoseOf(frame.camera));
+    EnvSupplyResult supply;
+    if (mSupply) {
+        auto prepared = mSupply->prepare(frame, frustum);
+        if (!prepared) {
+            return prepared.error();
+        }
+        supply = std::move(prepared.value());
+    }
     RenderStats stats = mRenderer->render(frustum, mWall.tileWidth, mWall.tileHeight);
+    if (supply.supplied) {
+        // Whole maps: the region method's figures (of its last region) do not apply.
+        for (EnvStats& env : stats.env) {
+            env.e = 1.0;
+            env.facesSkipped = 0;
+        }
+    }
 
     FrameReply reply;
     reply.done.frameNumber = frame.frameNumber;
+    reply.done.passes = std::move(supply.passes);
     for (const PassTiming& p : stats.passes) {
         reply.done.passes.push_back({p.name, p.ran ? p.cpuMicros : 0, p.note});
     }
     reply.done.metrics = envMetrics(stats);
+    reply.done.metrics.insert(reply.done.metrics.end(), supply.metrics.begin(),
+                              supply.metrics.end());
     if (frame.captureTile) {
         auto r0 = Clock::now();
         // The master stitches the nominal tiles; what the projector shows (warped) is local.
@@ -113,6 +133,19 @@ Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
     mLastRendered = frame.frameNumber;
     return reply;
 }
+
+void TileFrames::enableEnvSupply(Channel& channel, int nodeCount, const std::string& sessionKey,
+                                 std::chrono::milliseconds timeout) {
+    EnvSupply::Options options;
+    options.nodeId = mNodeId;
+    options.nodeCount = nodeCount;
+    options.sessionKey = sessionKey;
+    options.timeout = timeout;
+    options.forceUpdate = mRenderer->settings().forceEnvUpdate;
+    mSupply = std::make_unique<EnvSupply>(*mRenderer, channel, options);
+}
+
+TileFrames::~TileFrames() = default;
 
 void TileFrames::present() {
     mRenderer->present(mWall.tileWidth, mWall.tileHeight);

@@ -10,14 +10,19 @@
 #include "speculum/common/wall.h"
 #include "speculum/display/tile_projection.h"
 #include "speculum/node/renderer.h"
+#include "speculum/protocol/channel.h"
 #include "speculum/protocol/messages.h"
 
+#include <chrono>
 #include <cstdint>
 #include <filesystem>
+#include <string>
 #include <memory>
 #include <optional>
 
 namespace speculum::node {
+
+class EnvSupply;
 
 struct FrameReply {
     protocol::FrameDoneMsg done;
@@ -31,11 +36,18 @@ public:
     create(Scene scene, const display::RenderSettings& settings, const WallConfig& wall, int nodeId,
            const std::filesystem::path& calibrationDir);
 
+    ~TileFrames();
+
     // Renders `frame` into the offscreen framebuffer; nothing is shown before present().
     // `writeTilesDir`: also write a captured tile there (if set). Errors name
     // TileFrames::render.
     Expected<FrameReply> render(const protocol::FrameMsg& frame,
                                 const std::filesystem::path& writeTilesDir);
+    // From now on the frame's env strategy is obeyed (env_supply.h): maps rendered here or
+    // received over `channel` (which outlives this) for the strategies that exchange faces.
+    // Without it (offline renders) every frame runs the region method.
+    void enableEnvSupply(protocol::Channel& channel, int nodeCount, const std::string& sessionKey,
+                         std::chrono::milliseconds timeout);
     // The last rendered frame to the window (1:1 from the top-left).
     void present();
 
@@ -51,6 +63,7 @@ private:
     WallConfig mWall;
     int mNodeId;
     std::unique_ptr<Renderer> mRenderer;
+    std::unique_ptr<EnvSupply> mSupply; // after mRenderer, which it references
     std::optional<display::TileProjection> mProjection;
     std::uint64_t mLastRendered = ~0ull;
 };

@@ -63,6 +63,13 @@ struct ClusterConfig {
     std::filesystem::path secretFile = "cluster.secret"; // relative to the wall file
     int joinTimeoutMs = 30000;                           // how long the master waits for all nodes
     int frameTimeoutMs = 60000; // how long a frame may take before a node is declared lost
+    // How long a node waits for the environment faces other nodes render for it (strategies
+    // broadcast and split) before it fails the frame, naming the face and its producer.
+    int exchangeTimeoutMs = 5000;
+    // Shaping of every cluster link, both directions (protocol/link_shaper.h): bits/s, 0 =
+    // unlimited, and a one-way latency per message.
+    std::int64_t linkRateBitsPerSec = 0;
+    int linkLatencyMs = 0;
     friend bool operator==(const ClusterConfig&, const ClusterConfig&) = default;
 };
 

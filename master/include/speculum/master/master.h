@@ -13,7 +13,9 @@
 #include "speculum/display/render_settings.h"
 #include "speculum/master/stats.h"
 
+#include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 
 namespace speculum::master {
@@ -28,6 +30,9 @@ struct MasterOptions {
     int portOverride = -1;          // -1: the wall config's port; 0: ephemeral
     std::filesystem::path portFile; // write the listening port here (tests, scripts)
     display::RenderSettings render; // sent to every node in CONFIG
+    // Override the wall's [cluster] link_rate_bps / link_latency_ms (both ends of every link).
+    std::optional<std::uint64_t> linkRateBitsPerSec;
+    std::optional<int> linkLatencyMs;
 };
 
 // Runs the whole session; returns what ended it (exitStatus() gives the process exit code:

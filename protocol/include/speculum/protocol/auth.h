@@ -37,4 +37,13 @@ Digest configMac(const std::string& secret, const Nonce& clientNonce, std::int32
 // the master nor alter the wall, the render settings or the scene it announces.
 Digest configMac(const std::string& secret, const Nonce& clientNonce, const ConfigMsg& config);
 
+// The key of one master run, from the secret and the run's session nonce (sent in CONFIG, under
+// its MAC): HMAC(secret, "speculum-session" | sessionNonce) as 32 raw bytes. Keys the MACs of
+// what nodes exchange through the master, so those cannot be replayed into another run.
+std::string sessionKey(const std::string& secret, const Nonce& sessionNonce);
+// HMAC(sessionKey, "speculum-env-face" | frame, mirror, face, resolution, format, producer
+// (little-endian) | SHA-256 of the texels): binds every field, so a relayed face cannot be
+// moved to another frame, mirror, face or producer. `face.mac` itself is not covered.
+Digest envFaceMac(const std::string& sessionKey, const EnvFaceMsg& face);
+
 } // namespace speculum::protocol

@@ -4,11 +4,13 @@
 // master and node in one process.
 
 #include "speculum/common/expected.h"
+#include "speculum/protocol/link_shaper.h"
 #include "speculum/protocol/messages.h"
 
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 
@@ -25,13 +27,24 @@ public:
     // called ("closed locally"), or a bad frame arrived, which closes the channel because the
     // stream can no longer be trusted; the message says which check failed.
     virtual Expected<Message> receive() = 0;
+    // As receive(), but gives up (std::nullopt) when no frame has started to arrive within
+    // `timeout`; a frame that has started is read to its end (its sender is mid-write).
+    virtual Expected<std::optional<Message>> receiveWithin(std::chrono::milliseconds timeout) = 0;
     // Idempotent; unblocks a receive() or send() in another thread.
     virtual void close() = 0;
+
+    // Shapes this end's sends from now on (link_shaper.h); the default shapes nothing.
+    void setLinkShape(const LinkShape& shape) { mShaper.set(shape); }
+    LinkShape linkShape() const { return mShaper.shape(); }
 
     virtual std::string peer() const = 0;
     // Bytes on the wire, frame headers included.
     virtual std::uint64_t bytesSent() const = 0;
     virtual std::uint64_t bytesReceived() const = 0;
+
+protected:
+    // Every implementation's send path: the latency once per message, then each chunk's credit.
+    LinkShaper mShaper;
 };
 
 // Two connected ends. Messages are really encoded and decoded, so sizes and limits behave as on

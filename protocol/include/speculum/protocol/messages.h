@@ -10,10 +10,13 @@
 //   master -> node  SCENE_CHUNK*  (only if needed)
 //   node -> master  SCENE_READY
 //   per frame: master -> node FRAME; node -> master FRAME_DONE [+ TILE]; master -> node SWAP
+//   within a frame (strategies broadcast, split): node -> master ENV_FACE, relayed by the
+//              master to every other node (nodes never talk to each other directly)
 //   calibration, between frames: master -> node PATTERN; node -> master PATTERN_DONE
 //   either side     ERROR / BYE
 
 #include "speculum/display/pattern.h"
+#include "speculum/display/render_settings.h"
 
 #include <array>
 #include <cstddef>
@@ -49,6 +52,7 @@ enum class MessageType : std::uint16_t {
     Bye = 12,
     Pattern = 13,
     PatternDone = 14,
+    EnvFace = 15,
 };
 const char* messageTypeName(MessageType type);
 
@@ -89,6 +93,10 @@ struct ConfigMsg {
     std::uint64_t sceneSize = 0;
     Digest mac{}; // HMAC(secret, "speculum-config" | clientNonce | nodeId): proves the master
     std::string renderToml; // render settings for this node (a small TOML document), may be empty
+    // One per master run, the same for every node: keys the MACs of the messages nodes exchange
+    // through the master (sessionKey in auth.h), so a face recorded in one run is refused in
+    // the next. All zero from a sender built before the field existed.
+    Nonce sessionNonce{};
 
     friend bool operator==(const ConfigMsg&, const ConfigMsg&) = default;
 };
@@ -138,6 +146,9 @@ struct FrameMsg {
     CameraMsg camera;
     std::vector<ObjectTransformMsg> transforms; // only the objects that move
     bool captureTile = false;                   // node replies with TILE after FRAME_DONE
+    // Who keeps the mirrors' maps current in this frame (never Auto: the master resolves it);
+    // the master may switch per frame, every node obeys the frame's value.
+    display::EnvStrategy envStrategy = display::EnvStrategy::Region;
 
     friend bool operator==(const FrameMsg&, const FrameMsg&) = default;
 };
@@ -248,9 +259,33 @@ struct PatternDoneMsg {
     friend bool operator==(const PatternDoneMsg&, const PatternDoneMsg&) = default;
 };
 
+// One face of one mirror's cube environment map, rendered by `producer` for `frameNumber`
+// (strategies broadcast and split). The node sends it to the master, which checks it and
+// forwards the same bytes to every other node. Limits (wire.h): resolution in
+// [display::kMinEnvResolution, display::kMaxEnvResolution], face < 6, texels exactly
+// resolution^2 * envFaceBytesPerTexel(format), checked before the texels are copied.
+enum class EnvFaceFormat : std::uint8_t {
+    Rgba16F = 0, // the cube's own format: lossless (GL_HALF_FLOAT, 8 bytes a texel)
+    Rgba8 = 1,   // 4 bytes a texel (not produced today; for a lossy, cheaper link)
+};
+const char* envFaceFormatName(EnvFaceFormat format);
+
+struct EnvFaceMsg {
+    std::uint64_t frameNumber = 0;
+    std::uint32_t mirror = 0; // index among the scene's mirrors, in scene order
+    std::uint32_t face = 0;   // GL order +X -X +Y -Y +Z -Z
+    std::uint32_t resolution = 0;
+    EnvFaceFormat format = EnvFaceFormat::Rgba16F;
+    std::int32_t producer = -1;       // the node that rendered it
+    std::vector<std::uint8_t> texels; // rows bottom to top (GL's order), as glGetTextureImage
+    Digest mac{};                     // envFaceMac (auth.h) with the run's session key
+
+    friend bool operator==(const EnvFaceMsg&, const EnvFaceMsg&) = default;
+};
+
 using Message = std::variant<ChallengeMsg, HelloMsg, ConfigMsg, SceneRequestMsg, SceneChunkMsg,
                              SceneReadyMsg, FrameMsg, FrameDoneMsg, TileMsg, SwapMsg, ErrorMsg,
-                             ByeMsg, PatternMsg, PatternDoneMsg>;
+                             ByeMsg, PatternMsg, PatternDoneMsg, EnvFaceMsg>;
 
 MessageType typeOf(const Message& message);
 

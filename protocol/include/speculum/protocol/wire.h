@@ -34,6 +34,11 @@ constexpr std::size_t kMaxConfigPayloadBytes = (1u << 20) + (4u << 10);
 // kMaxFrameTransforms transforms take about 650 KiB of FlatBuffers; 64 KiB would hold ~400.
 constexpr std::size_t kMaxFramePayloadBytes = 1u << 20;
 constexpr std::size_t kMaxSmallPayloadBytes = 64u << 10;
+// ENV_FACE: the largest face (display::kMaxEnvResolution^2 RGBA16F texels, 128 MiB) plus the
+// table around it. Large, but a header claiming more is refused before anything is allocated,
+// and a claimed resolution must match the texels exactly before they are copied.
+constexpr std::size_t kMaxEnvFacePayloadBytes =
+    std::size_t{display::kMaxEnvResolution} * display::kMaxEnvResolution * 8 + (4u << 10);
 
 // Semantic limits, enforced on both encode and decode.
 constexpr std::size_t kMaxStringChars = 4096;
@@ -42,6 +47,9 @@ constexpr std::size_t kMaxFrameTransforms = 4096;
 constexpr std::size_t kMaxFramePasses = 64;
 constexpr std::uint32_t kMaxTileDimension = 16384;
 constexpr std::uint64_t kMaxSceneBytes = 1ull << 30;
+
+// Bytes of one texel of an ENV_FACE in `format`; 0 for a value that is not an EnvFaceFormat.
+std::size_t envFaceBytesPerTexel(EnvFaceFormat format);
 
 struct FrameHeader {
     std::uint32_t magic = kFrameMagic;

@@ -16,6 +16,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -52,6 +53,13 @@ struct RenderStats {
     // llvmpipe the rasterisation happens at the flush, so neither the per-pass CPU times
     // (submission only) nor its GL_TIME_ELAPSED results (a small part of the work) show it.
     std::uint64_t totalCpuMicros = 0;
+};
+
+// Cost of Renderer::renderEnvFaces: process CPU time (CLOCK_PROCESS_CPUTIME_ID, glFinish
+// included: on llvmpipe the rasterisation runs in this process's threads at the flush).
+struct EnvFaceRenderStats {
+    std::uint64_t cpuMicros = 0;
+    int facesRendered = 0; // faces x mirrors
 };
 
 class Renderer {
@@ -95,7 +103,40 @@ public:
     // Copies the last render to the default framebuffer (window mode), 1:1.
     void present(int windowWidth, int windowHeight);
 
+    // ---- Whole maps made outside render(): the face exchange and strategy 3 (Koike §5.2;
+    // env_exchange.cpp). Mirrors are counted 0..mirrorCount()-1 in scene order, the same on
+    // every node of a cluster.
+    std::size_t mirrorCount() const;
+    int envResolution() const;
+    // Hash of every object's current transform: what every map depends on. Nodes given the
+    // same transforms compute the same key, so they agree without talking whether a map must
+    // be redone.
+    std::uint64_t envKey();
+    // The mirrors whose bounds reach into `view` (as render() decides it).
+    std::vector<std::size_t> mirrorsInView(const Frustum& view);
+    // Renders the faces in `faceMask` (bit f: face f, GL order) of every mirror in `mirrors`
+    // (empty: every mirror of the scene, whether this tile shows it or not) in full, no region,
+    // with the current transforms, exactly as render() would generate them with region mode
+    // full. `nearPlane`/`farPlane`: the tile frustum's, as render() uses.
+    EnvFaceRenderStats renderEnvFaces(std::uint32_t faceMask, double nearPlane, double farPlane,
+                                      const std::vector<std::size_t>& mirrors = {});
+    // Face `face` of mirror `mirror`'s map, RGBA16F (GL_HALF_FLOAT, the cube's own format, so
+    // lossless): envResolution()^2 * 8 bytes, rows bottom to top.
+    std::vector<std::uint8_t> readEnvFace(std::size_t mirror, int face);
+    // The reverse of readEnvFace. Contract: texels.size() == envResolution()^2 * 8.
+    void uploadEnvFace(std::size_t mirror, int face, std::span<const std::uint8_t> texels);
+    // Mirror `mirror`'s map is complete for the current transforms (renderEnvFaces and
+    // uploadEnvFace made all six faces): it is sampled, and the region method's update keys
+    // know it.
+    void markEnvMapComplete(std::size_t mirror);
+    // Until called again: the maps are made outside render() (the caller made the ones this
+    // tile samples), so render() runs neither the region nor the env pass; `why` (non-empty) is
+    // the note those passes report. Empty: render() makes the maps itself (the region method).
+    void setEnvMapsSupplied(const std::string& why);
+
 private:
+    struct EnvBridge; // env_map.h
+    EnvBridge envBridge();
     Renderer();
     struct Impl;
     std::unique_ptr<Impl> mImpl;
