@@ -71,15 +71,24 @@ void printMedianRow(const RunStats& stats, std::ostream& out) {
     frameCells(out, median(frameMs));
 }
 
-// Median over frames of entry `k` of each node's list (`field` picks passMs or metrics); a
-// frame whose list is shorter does not count.
+// Median over frames of the entry named like entry `k` of the first node's first frame in each
+// node's list (`field` picks passMs or metrics): by name, because nodes report different lists
+// (a face producer and a receiver, a tile with a mirror and one without). A frame without it
+// does not count.
 template <typename Field>
 double nodeMedian(const RunStats& stats, int node, size_t k, Field field) {
+    const auto& first = field(stats.frames.front().nodes.front());
+    if (k >= first.size()) {
+        return median({});
+    }
+    const std::string& name = first[k].first;
     std::vector<double> v;
     for (const FrameStats& f : stats.frames) {
-        const auto& list = field(f.nodes[static_cast<size_t>(node)]);
-        if (k < list.size()) {
-            v.push_back(list[k].second);
+        for (const auto& entry : field(f.nodes[static_cast<size_t>(node)])) {
+            if (entry.first == name) {
+                v.push_back(entry.second);
+                break;
+            }
         }
     }
     return median(v);

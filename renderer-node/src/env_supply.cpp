@@ -33,6 +33,27 @@ double msSince(Clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
+// Every frame whose maps come from here reports these, in this order (0 where a figure does
+// not apply), so the master's per-node medians line up frame by frame.
+void normaliseMetrics(std::vector<MetricMsg>& metrics) {
+    namespace mn = protocol::metric;
+    static const char* const kOrder[] = {
+        mn::kEnvFaceBytes,          mn::kEnvCpuMs,          mn::kEnvFacesRendered,
+        mn::kExchangeBytesSent,     mn::kExchangeBytesReceived, mn::kExchangeSendMs,
+        mn::kExchangeWaitMs,        mn::kExchangeReadbackMs,    mn::kExchangeUploadMs};
+    std::vector<MetricMsg> ordered;
+    for (const char* name : kOrder) {
+        double value = 0.0;
+        for (const MetricMsg& m : metrics) {
+            if (m.name == name) {
+                value = m.value;
+            }
+        }
+        ordered.push_back({name, value});
+    }
+    metrics = std::move(ordered);
+}
+
 std::string where(std::uint64_t frame) {
     return "EnvSupply::prepare: frame " + std::to_string(frame);
 }
@@ -121,6 +142,7 @@ Expected<EnvSupplyResult> EnvSupply::prepare(const FrameMsg& frame, const Frustu
         result.passes.push_back({"env faces", redo.empty() ? 0 : stats.cpuMicros,
                                  redo.empty() ? "maps complete, environment unchanged" : ""});
         mRenderer.setEnvMapsSupplied(note);
+        normaliseMetrics(result.metrics);
         return result;
     }
 
@@ -143,6 +165,7 @@ Expected<EnvSupplyResult> EnvSupply::prepare(const FrameMsg& frame, const Frustu
         mLocalKey[m] = key;
     }
     mRenderer.setEnvMapsSupplied(note);
+    normaliseMetrics(result.metrics);
     return result;
 }
 
