@@ -33,15 +33,22 @@ struct ClusterRun {
 };
 
 ClusterRun runCluster(const std::string& name, const WallConfig& wall,
-               const std::vector<std::string>& masterArgs,
-               const std::vector<std::string>& nodeEnv = {}) {
+                      const std::vector<std::string>& masterArgs,
+                      const std::vector<std::string>& nodeEnv = {}) {
     const auto [dir, wallFile, secretFile] = test::writeClusterFolder(name, wall);
     ClusterRun run;
     run.out = dir / "out";
     std::filesystem::remove_all(run.out);
-    std::vector<std::string> args = {SPECULUM_MASTER_EXE, "--wall", wallFile.string(),
-                                     "--frames", std::to_string(kFrames), "--scale", "8",
-                                     "--env-res", std::to_string(kEnvRes), "--out",
+    std::vector<std::string> args = {SPECULUM_MASTER_EXE,
+                                     "--wall",
+                                     wallFile.string(),
+                                     "--frames",
+                                     std::to_string(kFrames),
+                                     "--scale",
+                                     "8",
+                                     "--env-res",
+                                     std::to_string(kEnvRes),
+                                     "--out",
                                      run.out.string()};
     args.insert(args.end(), masterArgs.begin(), masterArgs.end());
     const pid_t master = test::spawnListening(args, dir, dir / "master.log");
@@ -59,17 +66,17 @@ ClusterRun runCluster(const std::string& name, const WallConfig& wall,
     for (int id = 0; id < kNodes; ++id) {
         std::vector<std::string> env = {"LP_NUM_THREADS=1"};
         env.insert(env.end(), nodeEnv.begin(), nodeEnv.end());
-        nodes.push_back(test::spawn({SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall",
-                                     wallFile.string(), "--master",
-                                     "127.0.0.1:" + std::to_string(port),
-                                     "--connect-timeout-ms", "20000"},
-                                    test::nodeLog(dir, id), env));
+        nodes.push_back(test::spawn(
+            {SPECULUM_NODE_EXE, "--id", std::to_string(id), "--wall", wallFile.string(), "--master",
+             "127.0.0.1:" + std::to_string(port), "--connect-timeout-ms", "20000"},
+            test::nodeLog(dir, id), env));
     }
     run.masterRc = test::waitFor(master, 240s);
     run.log = test::slurp(dir / "master.log");
     for (int id = 0; id < kNodes; ++id) {
         run.nodeRcs.push_back(test::waitFor(nodes[static_cast<size_t>(id)], 60s));
-        run.log += "\n--- node " + std::to_string(id) + " ---\n" + test::slurp(test::nodeLog(dir, id));
+        run.log +=
+            "\n--- node " + std::to_string(id) + " ---\n" + test::slurp(test::nodeLog(dir, id));
     }
     return run;
 }
@@ -109,8 +116,8 @@ TEST(EnvStrategyClusterGLTest, AllStrategiesGiveTheSameImage) {
     std::map<std::string, std::vector<ImageRGBA8>> tiles;
     for (const std::string& strategy : strategies) {
         SCOPED_TRACE(strategy);
-        ClusterRun run = runCluster("EnvStrategyClusterGLTest-" + strategy, wall,
-                             {"--env-strategy", strategy});
+        ClusterRun run =
+            runCluster("EnvStrategyClusterGLTest-" + strategy, wall, {"--env-strategy", strategy});
         ASSERT_EQ(run.masterRc, 0) << run.log;
         for (int id = 0; id < kNodes; ++id) {
             EXPECT_EQ(run.nodeRcs[static_cast<size_t>(id)], 0) << "node " << id << "\n" << run.log;
@@ -170,8 +177,9 @@ TEST(EnvStrategyClusterGLTest, StalledPeerTimesOut) {
     wall.cluster.exchangeTimeoutMs = kTimeoutMs;
     const auto start = std::chrono::steady_clock::now();
     // Node 0 produces every face under broadcast; the hook makes it sleep instead of sending.
-    ClusterRun run = runCluster("EnvStrategyClusterGLTest-stall", wall, {"--env-strategy", "broadcast"},
-                         {"SPECULUM_TEST_STALL_FACES=0:" + std::to_string(4 * kTimeoutMs)});
+    ClusterRun run =
+        runCluster("EnvStrategyClusterGLTest-stall", wall, {"--env-strategy", "broadcast"},
+                   {"SPECULUM_TEST_STALL_FACES=0:" + std::to_string(4 * kTimeoutMs)});
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     EXPECT_EQ(run.masterRc, 3) << run.log; // ExitCode::NodeLost

@@ -37,10 +37,11 @@ double msSince(Clock::time_point t0) {
 // not apply), so the master's per-node medians line up frame by frame.
 void normaliseMetrics(std::vector<MetricMsg>& metrics) {
     namespace mn = protocol::metric;
-    static const char* const kOrder[] = {
-        mn::kEnvFaceBytes,          mn::kEnvCpuMs,          mn::kEnvFacesRendered,
-        mn::kExchangeBytesSent,     mn::kExchangeBytesReceived, mn::kExchangeSendMs,
-        mn::kExchangeWaitMs,        mn::kExchangeReadbackMs,    mn::kExchangeUploadMs};
+    static const char* const kOrder[] = {mn::kEnvFaceBytes,          mn::kEnvCpuMs,
+                                         mn::kEnvFacesRendered,      mn::kExchangeBytesSent,
+                                         mn::kExchangeBytesReceived, mn::kExchangeSendMs,
+                                         mn::kExchangeWaitMs,        mn::kExchangeReadbackMs,
+                                         mn::kExchangeUploadMs};
     std::vector<MetricMsg> ordered;
     for (const char* name : kOrder) {
         double value = 0.0;
