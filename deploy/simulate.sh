@@ -6,7 +6,8 @@
 # Debian 12 machine (packages, build, cluster secret) first.
 #
 #   deploy/simulate.sh [--frames N] [--scale S] [--scene FILE] [--wall FILE] [--out DIR]
-#                      [--region MODE] [--env-res N] [--no-install] [--threads-per-node T]
+#                      [--region MODE] [--env-res N] [--env-strategy S] [--link-rate R]
+#                      [--link-latency-ms X] [--no-install] [--threads-per-node T]
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -31,9 +32,12 @@ while [ $# -gt 0 ]; do
         --out) OUT="$(realpath -m "$2")"; shift 2 ;;
         --region) MASTER_ARGS+=(--region "$2"); shift 2 ;;
         --env-res) MASTER_ARGS+=(--env-res "$2"); shift 2 ;;
+        --env-strategy) MASTER_ARGS+=(--env-strategy "$2"); shift 2 ;;
+        --link-rate) MASTER_ARGS+=(--link-rate "$2"); shift 2 ;;
+        --link-latency-ms) MASTER_ARGS+=(--link-latency-ms "$2"); shift 2 ;;
         --no-install) INSTALL=0; shift ;;
         --threads-per-node) THREADS="$2"; shift 2 ;;
-        -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
         *) echo "simulate.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
     esac
 done

@@ -6,6 +6,9 @@
 
 #include <poll.h>
 
+#include <cerrno>
+#include <cstring>
+
 #include <algorithm>
 #include <atomic>
 #include <condition_variable>
@@ -232,8 +235,12 @@ public:
         pfd.fd = mSocket.native_handle();
         pfd.events = POLLIN;
         const int ready = ::poll(&pfd, 1, static_cast<int>(timeout.count()));
-        if (ready == 0) {
-            return std::optional<Message>{};
+        if (ready == 0 || (ready < 0 && errno == EINTR)) {
+            return std::optional<Message>{}; // the caller's deadline decides whether to go on
+        }
+        if (ready < 0) {
+            return makeError("TcpChannel::receive from " + mPeer +
+                             ": poll failed: " + std::strerror(errno));
         }
         // Readable, hung up or failed: receive() reports which.
         auto m = receive();
