@@ -140,14 +140,32 @@ TEST(EnvStrategyClusterGLTest, AllStrategiesGiveTheSameImage) {
             // six for each node (split), headers and tables besides.
             EXPECT_GE(total, 5.0 * 6 * kEnvRes * kEnvRes * 8) << test::slurp(csv);
         }
-        if (strategy == "region") {
-            // Which tile shows the mirror: that one must show a reflection, checked below.
-            const auto mirrors = lastFrameMetric(csv, "env.mirrors");
-            int shown = 0;
-            for (const auto& [node, count] : mirrors) {
-                shown += count > 0;
+        const auto mirrors = lastFrameMetric(csv, "env.mirrors");
+        std::vector<int> mirrorTiles;
+        for (const auto& [node, count] : mirrors) {
+            if (count > 0) {
+                mirrorTiles.push_back(node);
             }
-            EXPECT_GE(shown, 1) << "no tile of the default dome shows the mirror";
+        }
+        // The default dome shows its mirror in one tile; that tile's equality below is what
+        // proves the maps, so it must really show the mirror's reflection.
+        ASSERT_FALSE(mirrorTiles.empty()) << "no tile of the default dome shows the mirror";
+        if (strategy == "region") {
+            // The region method marked and shaded texels: front-most mirror pixels reflect.
+            const auto shaded = lastFrameMetric(csv, "env.marked_texels");
+            for (int node : mirrorTiles) {
+                EXPECT_GT(shaded.at(node), 0.0) << "tile " << node << " shows no reflection";
+            }
+        }
+        if (strategy == "broadcast") {
+            // The mirror tile rendered no face itself: its reflection came from the uploads
+            // alone, so equal tiles mean the faces arrived intact.
+            const auto rendered = lastFrameMetric(csv, "env.faces_rendered");
+            for (int node : mirrorTiles) {
+                if (node != 0) {
+                    EXPECT_EQ(rendered.at(node), 0.0) << "tile " << node;
+                }
+            }
         }
     }
     // The tile that shows the mirror differs from a run without its map (the region run's

@@ -405,3 +405,28 @@ TEST(WallConfigTest, CalibrationRowOrderIsReadWrittenAndChecked) {
 
 } // namespace
 } // namespace speculum
+
+namespace speculum {
+
+TEST(WallConfigTest, ExchangeTimeoutAndLinkShapingKeys) {
+    auto w = parseWallConfig("[cluster]\nexchange_timeout_ms = 1500\nlink_rate_bps = 100000000\n"
+                             "link_latency_ms = 3\n",
+                             "link.toml");
+    ASSERT_TRUE(w.ok()) << w.error().message;
+    EXPECT_EQ(w->cluster.exchangeTimeoutMs, 1500);
+    EXPECT_EQ(w->cluster.linkRateBitsPerSec, 100000000);
+    EXPECT_EQ(w->cluster.linkLatencyMs, 3);
+    auto back = parseWallConfig(wallConfigToToml(*w), "roundtrip.toml");
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(back->cluster, w->cluster);
+    for (const char* bad :
+         {"[cluster]\nexchange_timeout_ms = 0\n", "[cluster]\nlink_rate_bps = -1\n",
+          "[cluster]\nlink_latency_ms = 20000\n"}) {
+        auto refused = parseWallConfig(bad, "bad.toml");
+        ASSERT_FALSE(refused.ok()) << bad;
+        EXPECT_NE(refused.error().message.find("cluster."), std::string::npos)
+            << refused.error().message;
+    }
+}
+
+} // namespace speculum
