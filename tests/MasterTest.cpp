@@ -45,7 +45,16 @@ Rig makeSetup(const std::string& name, int joinTimeoutMs = 10000, int frameTimeo
     return s;
 }
 
-enum class Behaviour { Good, HasSceneCached, WrongSecret, DisconnectOnFrame2 };
+// SendsFace: an ENV_FACE (correct MAC) before each FRAME_DONE; SendsBadFace: one whose MAC is
+// wrong, in frame 1.
+enum class Behaviour {
+    Good,
+    HasSceneCached,
+    WrongSecret,
+    DisconnectOnFrame2,
+    SendsFace,
+    SendsBadFace
+};
 
 struct FakeResult {
     bool joined = false;
@@ -55,7 +64,19 @@ struct FakeResult {
     std::string error;
     std::uint64_t bytesReceived = 0;
     bool gotBye = false;
+    int facesReceived = 0; // with a MAC that checks out under the run's session key
 };
+
+EnvFaceMsg faceFor(std::uint64_t frame, int producer, const std::string& key) {
+    EnvFaceMsg face;
+    face.frameNumber = frame;
+    face.face = 0;
+    face.resolution = 16;
+    face.producer = producer;
+    face.texels.assign(16 * 16 * 8, static_cast<std::uint8_t>(frame));
+    face.mac = envFaceMac(key, face);
+    return face;
+}
 
 FakeResult fakeNode(int port, int id, Behaviour behaviour) {
     FakeResult r;
@@ -108,6 +129,7 @@ FakeResult fakeNode(int port, int id, Behaviour behaviour) {
     }
     (void)c.send(SceneReadyMsg{cfg.sceneHash, 1, 1});
     r.joined = true;
+    const std::string key = sessionKey(kSecret, cfg.sessionNonce);
     for (;;) {
         auto m = c.receive();
         if (!m) {
@@ -119,6 +141,14 @@ FakeResult fakeNode(int port, int id, Behaviour behaviour) {
                 c.close(); // dies mid-frame: FRAME received, no FRAME_DONE ever
                 break;
             }
+            if (behaviour == Behaviour::SendsFace) {
+                (void)c.send(faceFor(f->frameNumber, id, key));
+            }
+            if (behaviour == Behaviour::SendsBadFace && f->frameNumber == 1) {
+                EnvFaceMsg bad = faceFor(f->frameNumber, id, key);
+                bad.mac[3] ^= 0x40;
+                (void)c.send(bad);
+            }
             // Node 0 is slow: the barrier must hold every other node until it is done.
             std::this_thread::sleep_for(id == 0 ? 30ms : 1ms);
             ++r.framesRendered;
@@ -128,6 +158,8 @@ FakeResult fakeNode(int port, int id, Behaviour behaviour) {
                 TileMsg tile{f->frameNumber, 64, 48, std::vector<std::uint8_t>(64 * 48 * 4, 128)};
                 (void)c.send(tile);
             }
+        } else if (auto* face = std::get_if<EnvFaceMsg>(&m.value())) {
+            r.facesReceived += digestEqual(face->mac, envFaceMac(key, *face));
         } else if (std::holds_alternative<SwapMsg>(m.value())) {
             ++r.swaps;
         } else if (std::holds_alternative<ByeMsg>(m.value())) {
@@ -234,6 +266,64 @@ TEST(MasterTest, NodeThatDisconnectsMidFrameIsReportedNotWaitedFor) {
         if (id != 3) {
             EXPECT_TRUE(r.gotBye) << "node " << id << " was not told the run ended";
         }
+    }
+}
+
+TEST(MasterTest, RelaysEachFaceToEveryOtherNode) {
+    Rig s = makeSetup("relay");
+    master::MasterOptions opt;
+    opt.wallFile = s.wallFile;
+    opt.frames = 3;
+    opt.outDir = s.dir / "out";
+    opt.portOverride = 0;
+    opt.portFile = s.portFile;
+    opt.render.envStrategy = display::EnvStrategy::Broadcast;
+    auto masterRun = std::async(std::launch::async, [&] { return master::runMaster(opt); });
+    int port = test::waitForPortFile(s.portFile, 4s);
+    ASSERT_GT(port, 0);
+    std::vector<std::future<FakeResult>> nodes;
+    for (int id = 0; id < 6; ++id) {
+        nodes.push_back(std::async(std::launch::async, [=] {
+            return fakeNode(port, id, id == 0 ? Behaviour::SendsFace : Behaviour::Good);
+        }));
+    }
+    EXPECT_EQ(exitStatus(masterRun.get()), 0);
+    for (int id = 0; id < 6; ++id) {
+        FakeResult r = nodes[id].get();
+        // The producer gets none of its own; every other node one per frame, intact.
+        EXPECT_EQ(r.facesReceived, id == 0 ? 0 : 3) << "node " << id << " " << r.error;
+    }
+}
+
+TEST(MasterTest, FaceWithABadMacIsRejectedByName) {
+    Rig s = makeSetup("bad-face-mac");
+    master::MasterOptions opt;
+    opt.wallFile = s.wallFile;
+    opt.frames = 5;
+    opt.outDir = s.dir / "out";
+    opt.portOverride = 0;
+    opt.portFile = s.portFile;
+    opt.render.envStrategy = display::EnvStrategy::Split;
+    master::RunStats stats;
+    testing::internal::CaptureStdout();
+    auto masterRun = std::async(std::launch::async, [&] { return master::runMaster(opt, &stats); });
+    int port = test::waitForPortFile(s.portFile, 4s);
+    ASSERT_GT(port, 0);
+    std::vector<std::future<FakeResult>> nodes;
+    for (int id = 0; id < 6; ++id) {
+        nodes.push_back(std::async(std::launch::async, [=] {
+            return fakeNode(port, id, id == 2 ? Behaviour::SendsBadFace : Behaviour::Good);
+        }));
+    }
+    EXPECT_EQ(exitStatus(masterRun.get()), 3);
+    const std::string log = testing::internal::GetCapturedStdout();
+    EXPECT_NE(log.find("node 2 ENV_FACE (frame 1, mirror 0, face 0) fails its HMAC check"),
+              std::string::npos)
+        << log;
+    EXPECT_EQ(stats.frames.size(), 1u); // frame 0 completed, frame 1 refused
+    for (int id = 0; id < 6; ++id) {
+        FakeResult r = nodes[id].get();
+        EXPECT_EQ(r.facesReceived, 0) << "node " << id << ": a bad face was forwarded";
     }
 }
 
