@@ -140,8 +140,8 @@ Expected<EnvSupplyResult> EnvSupply::prepare(const FrameMsg& frame, const Frustu
         }
         result.metrics.push_back({mn::kEnvCpuMs, static_cast<double>(stats.cpuMicros) / 1e3});
         result.metrics.push_back({mn::kEnvFacesRendered, static_cast<double>(stats.facesRendered)});
-        result.passes.push_back({"env faces", redo.empty() ? 0 : stats.cpuMicros,
-                                 redo.empty() ? "maps complete, environment unchanged" : ""});
+        result.env = {"env", stats.cpuMicros,
+                      redo.empty() ? "maps complete, environment unchanged" : ""};
         mRenderer.setEnvMapsSupplied(note);
         normaliseMetrics(result.metrics);
         return result;
@@ -158,7 +158,7 @@ Expected<EnvSupplyResult> EnvSupply::prepare(const FrameMsg& frame, const Frustu
             return s.error();
         }
     } else {
-        result.passes.push_back({"env faces", 0, "maps complete, environment unchanged"});
+        result.env = {"env", 0, "maps complete, environment unchanged"};
     }
     for (std::size_t m : exchanged) {
         mRenderer.markEnvMapComplete(m);
@@ -200,7 +200,7 @@ Status EnvSupply::exchange(const FrameMsg& frame, const Frustum& tileFrustum,
         mRenderer.renderEnvFaces(ownMask, tileFrustum.nearPlane, tileFrustum.farPlane, mirrors);
     result.metrics.push_back({mn::kEnvCpuMs, static_cast<double>(stats.cpuMicros) / 1e3});
     result.metrics.push_back({mn::kEnvFacesRendered, static_cast<double>(stats.facesRendered)});
-    result.passes.push_back({"env faces", stats.cpuMicros, ownMask ? "" : "no face of this node"});
+    result.env = {"env", stats.cpuMicros, ownMask ? "" : "no face of this node"};
 
     double readbackMs = 0.0;
     double sendMs = 0.0;

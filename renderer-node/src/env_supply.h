@@ -40,7 +40,10 @@ namespace speculum::node {
 struct EnvSupplyResult {
     bool supplied = false; // the maps came from here: render() ran no region or env pass
     std::vector<protocol::MetricMsg> metrics;
-    std::vector<protocol::PassTimingMsg> passes;
+    // When supplied: the "env" pass as this node ran it (the faces it rendered, process CPU
+    // time), reported in place of the renderer's skipped one, so "env" is the environment's
+    // cost on this node under every strategy.
+    protocol::PassTimingMsg env;
 };
 
 class EnvSupply {

@@ -108,8 +108,11 @@ Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
 
     FrameReply reply;
     reply.done.frameNumber = frame.frameNumber;
-    reply.done.passes = std::move(supply.passes);
     for (const PassTiming& p : stats.passes) {
+        if (supply.supplied && p.name == supply.env.name) {
+            reply.done.passes.push_back(supply.env);
+            continue;
+        }
         reply.done.passes.push_back({p.name, p.ran ? p.cpuMicros : 0, p.note});
     }
     reply.done.metrics = envMetrics(stats);
