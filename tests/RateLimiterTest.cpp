@@ -17,7 +17,11 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-constexpr std::uint64_t kRate = 50'000'000; // 50 Mbit/s: 8 MB take ~1.3 s
+// 20 Mbit/s: 8 MiB take ~3.4 s. The time a sender spends encoding a message is idle link time
+// (as on a real link) beyond the bucket's burst, and on a loaded 2-core machine encoding 1 MiB
+// can take 20 ms: at 50 Mbit/s that alone came to 11 % of the transfer, at 20 Mbit/s it stays
+// under 5 %.
+constexpr std::uint64_t kRate = 20'000'000;
 constexpr int kMessages = 8;
 // 1 MiB tiles: 8 MiB in all, "several MB" of the requirement.
 TileMsg oneMebibyte() {
@@ -56,7 +60,7 @@ TEST(RateLimiterTest, HoldsRateWithinTenPercentOverSeveralMegabytes) {
     // 10 %: the requirement. The bucket's own error is one sleep's overshoot per chunk, far
     // less; a loaded CI machine oversleeps, hence not tighter.
     EXPECT_NEAR(elapsed, expected, 0.1 * expected) << "elapsed " << elapsed << " s";
-    std::cout << "loopback at 50 Mbit/s: " << elapsed << " s for " << a->bytesSent()
+    std::cout << "loopback at 20 Mbit/s: " << elapsed << " s for " << a->bytesSent()
               << " bytes (expected " << expected << " s)\n";
 }
 
@@ -74,6 +78,21 @@ TEST(RateLimiterTest, HoldsRateOverTcpToo) {
     ASSERT_TRUE(client) << client.error().message;
     ASSERT_TRUE(server);
     const auto [elapsed, expected] = sendShaped(*client.value(), *server);
+    EXPECT_NEAR(elapsed, expected, 0.1 * expected) << "elapsed " << elapsed << " s";
+}
+
+TEST(RateLimiterTest, BucketAloneHoldsFiftyMegabitsWithinTenPercent) {
+    // The bucket without any encoding: 8 MiB in the channels' 16 KiB chunks at 50 Mbit/s.
+    constexpr std::uint64_t kFifty = 50'000'000;
+    TokenBucket bucket(kFifty);
+    constexpr std::size_t kTotal = 8u << 20;
+    const auto t0 = Clock::now();
+    for (std::size_t sent = 0; sent < kTotal; sent += LinkShaper::kChunkBytes) {
+        bucket.acquire(LinkShaper::kChunkBytes);
+    }
+    const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    const double expected =
+        static_cast<double>(kTotal - TokenBucket::defaultBurstBytes(kFifty)) * 8.0 / kFifty;
     EXPECT_NEAR(elapsed, expected, 0.1 * expected) << "elapsed " << elapsed << " s";
 }
 
