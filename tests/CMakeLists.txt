@@ -53,3 +53,6 @@ target_link_libraries(GlHandleGLTest PRIVATE PkgConfig::EPOXY)
 find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)
 target_link_libraries(ImageIoTest PRIVATE PNG::PNG JPEG::JPEG)
+
+# EnvSupplyTest checks the face assignment of the node's private env_supply.h.
+target_include_directories(EnvSupplyTest PRIVATE ${PROJECT_SOURCE_DIR}/renderer-node/src)
