@@ -39,6 +39,12 @@ int main(int argc, char** argv) {
         "--env-strategy", strategy,
         "Who keeps the mirrors' maps current (Koike 5.2): " + speculum::display::envStrategyList() +
             " (broadcast/split exchange faces through the master)");
+    std::vector<std::string> cycle;
+    // Hidden (empty group): a test hook, not a way to run a wall.
+    app.add_option("--env-strategy-cycle", cycle,
+                   "Test hook: frame k runs the k-th (mod count) of these strategies")
+        ->delimiter(',')
+        ->group("");
     std::string linkRate;
     app.add_option("--link-rate", linkRate,
                    "Shape every cluster link to this many bits/s, e.g. 100M, 1G, 0 = unlimited "
@@ -82,6 +88,14 @@ int main(int argc, char** argv) {
         return speculum::exitStatus(speculum::ExitCode::BadInput);
     }
     opt.render.envStrategy = *envStrategy;
+    for (const std::string& name : cycle) {
+        auto s = speculum::display::parseEnvStrategy(name);
+        if (!s) {
+            std::cerr << "--env-strategy-cycle: " << s.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        opt.strategyCycle.push_back(*s);
+    }
     if (!linkRate.empty()) {
         auto rate = speculum::protocol::parseLinkRate(linkRate);
         if (!rate) {

@@ -22,7 +22,7 @@ using namespace std::chrono_literals;
 namespace {
 
 constexpr int kNodes = 6;
-constexpr int kFrames = 3;
+int kFrames = 3;            // the cycle test runs more
 constexpr int kEnvRes = 64; // small faces: 32 KiB each; the test is about equality, not speed
 
 struct ClusterRun {
@@ -186,6 +186,31 @@ TEST(EnvStrategyClusterGLTest, AllStrategiesGiveTheSameImage) {
                                           "env-" + strategy + "-node" + std::to_string(id)))
                 << strategy << " vs region, tile " << id;
         }
+    }
+}
+
+TEST(EnvStrategyClusterGLTest, SwitchingStrategyPerFrameGivesTheSameImage) {
+    // The master may change strategy every frame; maps made by one strategy must serve the
+    // next: region -> broadcast -> mirror tiles -> split -> region -> broadcast, the last frame
+    // captured, against the region method throughout.
+    const WallConfig wall = testWall();
+    kFrames = 6;
+    ClusterRun cycled = runCluster(
+        "EnvStrategyClusterGLTest-cycle", wall,
+        {"--env-strategy-cycle", "region,broadcast,local_mirror_tiles,split,region,broadcast"});
+    ClusterRun region =
+        runCluster("EnvStrategyClusterGLTest-cycle-region", wall, {"--env-strategy", "region"});
+    kFrames = 3;
+    ASSERT_EQ(cycled.masterRc, 0) << cycled.log;
+    ASSERT_EQ(region.masterRc, 0) << region.log;
+    for (int id = 0; id < kNodes; ++id) {
+        const std::string tile = "node" + std::to_string(id) + ".png";
+        auto a = readImageRGBA8(cycled.out / "tiles" / tile);
+        auto b = readImageRGBA8(region.out / "tiles" / tile);
+        ASSERT_TRUE(a && b);
+        // As above: the same inputs shade to the same bytes, 0 differing pixels.
+        EXPECT_TRUE(test::imagesMatch(a.value(), b.value(), {0, 0, 0.0},
+                                      "env-cycle-node" + std::to_string(id)));
     }
 }
 

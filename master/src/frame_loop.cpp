@@ -24,11 +24,12 @@ struct FrameLoop::Round {
 FrameLoop::FrameLoop(Cluster& cluster, const Scene& scene, const display::RenderSettings& render)
     : mCluster(cluster), mScene(scene), mRender(render) {}
 
-display::EnvStrategy FrameLoop::strategyForFrame(std::uint64_t) const {
+display::EnvStrategy FrameLoop::strategyForFrame(std::uint64_t number) const {
+    const display::EnvStrategy chosen =
+        mCycle.empty() ? mRender.envStrategy : mCycle[number % mCycle.size()];
     // Auto: the cost model (Koike §5.2) will choose here, per frame, from the measured inputs;
     // until it exists auto is the region method.
-    return mRender.envStrategy == display::EnvStrategy::Auto ? display::EnvStrategy::Region
-                                                             : mRender.envStrategy;
+    return chosen == display::EnvStrategy::Auto ? display::EnvStrategy::Region : chosen;
 }
 
 FrameMsg FrameLoop::frameMessage(std::uint64_t number, bool capture) const {

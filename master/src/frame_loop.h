@@ -28,6 +28,8 @@ public:
     // (it goes out in that FRAME, and the nodes obey it). Never Auto: auto resolves to region
     // until the cost model decides.
     display::EnvStrategy strategyForFrame(std::uint64_t number) const;
+    // Test hook: frame k runs cycle[k mod size] (MasterOptions::strategyCycle); empty: off.
+    void setStrategyCycle(std::vector<display::EnvStrategy> cycle) { mCycle = std::move(cycle); }
 
     // One frame behind the barrier. Errors name FrameLoop::frame, the frame and the node: lost,
     // failed (its reason), out of turn, a tile of the wrong size, timed out (naming the late
@@ -53,6 +55,7 @@ private:
     Cluster& mCluster;
     const Scene& mScene;
     display::RenderSettings mRender;
+    std::vector<display::EnvStrategy> mCycle;
     std::vector<ImageRGBA8> mTiles;
 };
 

@@ -66,6 +66,7 @@ ExitCode runMaster(const MasterOptions& options, RunStats* statsOut) {
     }
     RunStats stats = emptyStats(*inputs);
     FrameLoop loop(cluster, inputs->scene, inputs->render);
+    loop.setStrategyCycle(options.strategyCycle);
     ExitCode rc = runFrames(options, loop, stats);
     cluster.shutdown(rc == ExitCode::Done ? "run complete" : "run aborted");
     // Even a run that ended early leaves its stats (and whatever it captured).

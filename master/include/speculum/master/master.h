@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace speculum::master {
 
@@ -33,6 +34,9 @@ struct MasterOptions {
     // Override the wall's [cluster] link_rate_bps / link_latency_ms (both ends of every link).
     std::optional<std::uint64_t> linkRateBitsPerSec;
     std::optional<int> linkLatencyMs;
+    // Test hook (speculum-master --env-strategy-cycle, hidden): frame k runs strategy
+    // cycle[k mod size] instead of render.envStrategy, to test switching per frame.
+    std::vector<display::EnvStrategy> strategyCycle;
 };
 
 // Runs the whole session; returns what ended it (exitStatus() gives the process exit code:
