@@ -22,7 +22,7 @@ using namespace std::chrono_literals;
 namespace {
 
 constexpr int kNodes = 6;
-int kFrames = 3;            // the cycle test runs more
+constexpr int kFrames = 3;
 constexpr int kEnvRes = 64; // small faces: 32 KiB each; the test is about equality, not speed
 
 struct ClusterRun {
@@ -34,7 +34,7 @@ struct ClusterRun {
 
 ClusterRun runCluster(const std::string& name, const WallConfig& wall,
                       const std::vector<std::string>& masterArgs,
-                      const std::vector<std::string>& nodeEnv = {}) {
+                      const std::vector<std::string>& nodeEnv = {}, int frames = kFrames) {
     const auto [dir, wallFile, secretFile] = test::writeClusterFolder(name, wall);
     ClusterRun run;
     run.out = dir / "out";
@@ -43,7 +43,7 @@ ClusterRun runCluster(const std::string& name, const WallConfig& wall,
                                      "--wall",
                                      wallFile.string(),
                                      "--frames",
-                                     std::to_string(kFrames),
+                                     std::to_string(frames),
                                      "--scale",
                                      "8",
                                      "--env-res",
@@ -194,13 +194,12 @@ TEST(EnvStrategyClusterGLTest, SwitchingStrategyPerFrameGivesTheSameImage) {
     // next: region -> broadcast -> mirror tiles -> split -> region -> broadcast, the last frame
     // captured, against the region method throughout.
     const WallConfig wall = testWall();
-    kFrames = 6;
     ClusterRun cycled = runCluster(
         "EnvStrategyClusterGLTest-cycle", wall,
-        {"--env-strategy-cycle", "region,broadcast,local_mirror_tiles,split,region,broadcast"});
-    ClusterRun region =
-        runCluster("EnvStrategyClusterGLTest-cycle-region", wall, {"--env-strategy", "region"});
-    kFrames = 3;
+        {"--env-strategy-cycle", "region,broadcast,local_mirror_tiles,split,region,broadcast"}, {},
+        6);
+    ClusterRun region = runCluster("EnvStrategyClusterGLTest-cycle-region", wall,
+                                   {"--env-strategy", "region"}, {}, 6);
     ASSERT_EQ(cycled.masterRc, 0) << cycled.log;
     ASSERT_EQ(region.masterRc, 0) << region.log;
     for (int id = 0; id < kNodes; ++id) {
