@@ -29,7 +29,7 @@ foreach(src ${SPECULUM_TEST_SOURCES})
         speculum::display speculum::calibration speculum::calibrate speculum::eval speculum::node speculum::master
         GTest::gtest_main Threads::Threads)
     speculum_warnings(${name})
-    if(name MATCHES "^Cluster")
+    if(name MATCHES "Cluster")
         # Spawns the real executables.
         add_dependencies(${name} speculum-node speculum-master speculum-calibrate)
     endif()
@@ -53,3 +53,6 @@ target_link_libraries(GlHandleGLTest PRIVATE PkgConfig::EPOXY)
 find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)
 target_link_libraries(ImageIoTest PRIVATE PNG::PNG JPEG::JPEG)
+
+# EnvSupplyTest checks the face assignment of the node's private env_supply.h.
+target_include_directories(EnvSupplyTest PRIVATE ${PROJECT_SOURCE_DIR}/renderer-node/src)
