@@ -30,19 +30,17 @@ constexpr std::size_t kBytesPerTexel = 8; // RGBA16F
 void EnvProbe::renderFullFace(int face, const glm::dvec3& center, double nearPlane, double farPlane,
                               const std::function<void(const Frustum&)>& drawEnvironment) {
     SPECULUM_CHECK(face >= 0 && face < 6) << "EnvProbe::renderFullFace: face " << face;
-    // The same steps as generate() in region mode full, so the texels are the same bits.
+    // The same steps as generate() for a whole face, so the texels are the same bits.
     glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
     glViewport(0, 0, mRes, mRes);
-    const GLenum drawBuffers[2] = {GL_COLOR_ATTACHMENT0, GL_NONE};
-    glNamedFramebufferDrawBuffers(mFbo.get(), 2, drawBuffers);
+    const GLenum drawBuffers[1] = {GL_COLOR_ATTACHMENT0};
+    glNamedFramebufferDrawBuffers(mFbo.get(), 1, drawBuffers);
     glNamedFramebufferTextureLayer(mFbo.get(), GL_COLOR_ATTACHMENT0, mCube.get(), 0, face);
     glEnable(GL_SCISSOR_TEST);
     glScissor(0, 0, mRes, mRes);
     glDepthMask(GL_TRUE);
-    glStencilMask(0xFF);
     glClearDepth(1.0);
-    glClearStencil(0);
-    glClear(GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
+    glClear(GL_DEPTH_BUFFER_BIT);
     glDisable(GL_STENCIL_TEST);
     drawEnvironment(cubeFaceFrustum(face, center, nearPlane, farPlane));
     glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
@@ -69,12 +67,14 @@ void EnvProbe::uploadFace(int face, std::span<const std::uint8_t> texels) {
                         texels.data());
 }
 
-void EnvProbe::markComplete(std::uint64_t envKey) {
+void EnvProbe::markComplete(const glm::dvec3& center, const std::vector<EnvOccupant>& occupants) {
+    // Every texel is current for this state: a later region frame renders only what changes.
+    std::fill(mValid.begin(), mValid.end(), ~std::uint64_t{0});
+    mHaveValid = true;
+    mValidCenter = center;
+    mValidFor = occupants;
     mHaveMap = true;
-    mEnvKey = envKey;
-    // Every texel is current, so whatever region the method holds is covered: a later region
-    // frame regenerates only when the environment or its region changes again.
-    mMapRegionVersion = mRegionVersion;
+    computePending();
 }
 
 // ---- Renderer ----
@@ -154,7 +154,7 @@ void Renderer::markEnvMapComplete(std::size_t mirror) {
     const EnvBridge b = envBridge();
     SPECULUM_CHECK(mirror < b.probes.size())
         << "Renderer::markEnvMapComplete: mirror " << mirror << " of " << b.probes.size();
-    b.probes[mirror]->markComplete(b.envKey);
+    b.probes[mirror]->markComplete(b.center(*b.probes[mirror]), b.occupants());
 }
 
 void Renderer::setEnvMapsSupplied(const std::string& why) {

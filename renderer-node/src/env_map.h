@@ -110,8 +110,8 @@ public:
     void uploadFace(int face, std::span<const std::uint8_t> texels);
     // The map is complete for `envKey` (every face made by the two above): it is sampled, and
     // the region method's update keys know it, so a later region frame redoes what changed.
-    void markComplete(std::uint64_t envKey);
-    int resolution() const { return mRes; }
+    // `occupants` and `center` as invalidate() takes them, for the state the faces show.
+    void markComplete(const glm::dvec3& center, const std::vector<EnvOccupant>& occupants);
 
 private:
     // Bit masks over the map, one row of mWords 64-bit words per texel row, faces in GL order.
@@ -173,8 +173,8 @@ private:
 
 struct Renderer::EnvBridge {
     std::vector<EnvProbe*> probes; // in scene order: the cluster's mirror index
-    const EnvPrograms* programs = nullptr;
     std::uint64_t envKey = 0;
+    std::function<std::vector<EnvOccupant>()> occupants;
     std::function<glm::dvec3(const EnvProbe&)> center;
     std::function<bool(const EnvProbe&, const Frustum&)> inView;
     // Everything but the probe's mirror, plus the sky, in linear radiance, for a face frustum;

@@ -591,6 +591,9 @@ struct Renderer::Impl {
     FrameState beginFrame(const Frustum& frustum, int width, int height, RenderStats& stats);
     void drawObjects(const Frustum& frustum, RenderStats& stats, const DrawOptions& opt);
     void drawSky(RenderStats& stats, bool linear);
+    void drawEnvironment(const EnvProbe& p, const Frustum& face, const Frustum& cull);
+    std::vector<EnvOccupant> occupants() const;
+    std::uint64_t environmentKey() const;
 
     // The passes, in kPasses order, each with its run condition.
     std::string always(const FrameState&) const { return {}; }
@@ -935,22 +938,13 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
                                                       RenderStats& stats) {
     FrameState frame{frustum, width, height, stats};
     const glm::dmat4 viewProjRot = frustum.projection * frustum.viewRotation;
-    KeyHasher everything;
-    for (const GpuObject& o : objects) {
-        everything.add(o.model);
-        everything.add(&o.meshVersion, sizeof(o.meshVersion));
-    }
-    KeyHasher viewKey = everything; // the region also depends on what occludes the mirror
+    frame.envKey = environmentKey();
+    KeyHasher viewKey; // the region also depends on what occludes the mirror
+    viewKey.add(&frame.envKey, sizeof(frame.envKey));
     viewKey.add(frustum.projection);
     viewKey.add(frustum.view);
-    frame.envKey = everything.h;
     frame.regionKey = viewKey.h;
-    std::vector<EnvOccupant> occupants;
-    occupants.reserve(objects.size());
-    for (const GpuObject& o : objects) {
-        occupants.push_back({o.model, worldBoundsCenter(o), worldBoundsRadius(o), o.meshVersion,
-                             o.mesh.indexCount > 0});
-    }
+    const std::vector<EnvOccupant> objectStates = occupants();
     for (const auto& probe : probes) {
         const GpuObject& o = objects[probe->object()];
         const glm::dvec3 c = worldBoundsCenter(o) - frustum.eyeWorld;
@@ -958,8 +952,11 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
             continue;
         }
         frame.visible.push_back(probe.get());
+        if (!envSupplied.empty()) {
+            continue; // another strategy made the maps: nothing to identify or render
+        }
         // Validity first: what moved since the map was made, whatever the region turns out to be.
-        probe->invalidate(worldBoundsCenter(o), occupants, settings.forceEnvUpdate);
+        probe->invalidate(worldBoundsCenter(o), objectStates, settings.forceEnvUpdate);
         if (probe->regionWanted(frame.regionKey, settings.forceEnvUpdate)) {
             // A known region is a good guess for the next view: the map is brought up to date
             // for it, and the mirror pass checks every lookup against what is valid.
@@ -1086,6 +1083,41 @@ std::string Renderer::Impl::envSkipReason(const FrameState& frame) const {
     return "region and environment unchanged";
 }
 
+// Everything but the mirror `p`, plus the sky, in linear radiance, into the bound face: the one
+// environment draw of the region method and of whole faces made for other strategies, so their
+// texels are the same bits. `cull` may be narrower than `face` (a scissored part of it).
+void Renderer::Impl::drawEnvironment(const EnvProbe& p, const Frustum& face, const Frustum& cull) {
+    RenderStats envDraw;
+    updateFrame(face, settings.envResolution);
+    glEnable(GL_DEPTH_TEST);
+    glDepthFunc(GL_LESS);
+    DrawOptions opt;
+    opt.shading = Shading::Linear;
+    opt.exclude = p.object();
+    opt.cull = &cull;
+    drawObjects(face, envDraw, opt);
+    drawSky(envDraw, true);
+}
+
+std::vector<EnvOccupant> Renderer::Impl::occupants() const {
+    std::vector<EnvOccupant> out;
+    out.reserve(objects.size());
+    for (const GpuObject& o : objects) {
+        out.push_back({o.model, worldBoundsCenter(o), worldBoundsRadius(o), o.meshVersion,
+                       o.mesh.indexCount > 0});
+    }
+    return out;
+}
+
+std::uint64_t Renderer::Impl::environmentKey() const {
+    KeyHasher everything;
+    for (const GpuObject& o : objects) {
+        everything.add(o.model);
+        everything.add(&o.meshVersion, sizeof(o.meshVersion));
+    }
+    return everything.h;
+}
+
 // Generation (step 4): only region texels that are not valid any more.
 void Renderer::Impl::runEnv(FrameState& frame) {
     for (std::size_t i = 0; i < frame.visible.size(); ++i) {
@@ -1094,20 +1126,9 @@ void Renderer::Impl::runEnv(FrameState& frame) {
             continue;
         }
         const glm::dvec3 center = worldBoundsCenter(objects[p->object()]);
-        RenderStats envDraw;
         p->generate(
             center, frame.frustum.nearPlane, frame.frustum.farPlane,
-            [&](const Frustum& face, const Frustum& cull) {
-                updateFrame(face, settings.envResolution);
-                glEnable(GL_DEPTH_TEST);
-                glDepthFunc(GL_LESS);
-                DrawOptions opt;
-                opt.shading = Shading::Linear;
-                opt.exclude = p->object();
-                opt.cull = &cull;
-                drawObjects(face, envDraw, opt);
-                drawSky(envDraw, true);
-            },
+            [&](const Frustum& face, const Frustum& cull) { drawEnvironment(*p, face, cull); },
             frame.stats.env[i]);
     }
 }
@@ -1308,26 +1329,17 @@ Renderer::EnvBridge Renderer::envBridge() {
     for (const auto& p : d.probes) {
         b.probes.push_back(p.get());
     }
-    b.programs = &d.envPrograms;
-    KeyHasher everything; // as beginFrame's envKey
-    for (const GpuObject& o : d.objects) {
-        everything.add(o.model);
-    }
-    b.envKey = everything.h;
-    b.center = [&d](const EnvProbe& p) {
-        const GpuObject& o = d.objects[p.object()];
-        return glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0));
-    };
+    b.envKey = d.environmentKey();
+    b.occupants = [&d] { return d.occupants(); };
+    b.center = [&d](const EnvProbe& p) { return worldBoundsCenter(d.objects[p.object()]); };
     b.inView = [&d](const EnvProbe& p, const Frustum& frustum) { // as beginFrame
         const GpuObject& o = d.objects[p.object()];
         const glm::dmat4 viewProjRot = frustum.projection * frustum.viewRotation;
-        glm::dvec3 c = glm::dvec3(o.model * glm::dvec4(o.boundsCenter, 1.0)) - frustum.eyeWorld;
-        double scale =
-            std::max({glm::length(glm::dvec3(o.model[0])), glm::length(glm::dvec3(o.model[1])),
-                      glm::length(glm::dvec3(o.model[2]))});
-        return o.mesh.indexCount != 0 && sphereVisible(viewProjRot, c, o.boundsRadius * scale);
+        return o.mesh.indexCount != 0 &&
+               sphereVisible(viewProjRot, worldBoundsCenter(o) - frustum.eyeWorld,
+                             worldBoundsRadius(o));
     };
-    b.drawEnvironment = [&d](const EnvProbe& p, const Frustum& face) { // as runEnv
+    b.drawEnvironment = [&d](const EnvProbe& p, const Frustum& face) {
         // The state beginFrame and bindTile leave for runEnv.
         glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS);
         glDisable(GL_BLEND);
@@ -1337,15 +1349,7 @@ Renderer::EnvBridge Renderer::envBridge() {
         glDepthMask(GL_TRUE);
         glBindTextureUnit(kProbeUnit, d.probeTexture ? d.probeTexture.get() : d.blackTexture.get());
         glBindBufferBase(GL_UNIFORM_BUFFER, kFrameBinding, d.frameUbo.get());
-        RenderStats envDraw;
-        d.updateFrame(face, d.settings.envResolution);
-        glEnable(GL_DEPTH_TEST);
-        glDepthFunc(GL_LESS);
-        DrawOptions opt;
-        opt.shading = Shading::Linear;
-        opt.exclude = p.object();
-        d.drawObjects(face, envDraw, opt);
-        d.drawSky(envDraw, true);
+        d.drawEnvironment(p, face, face);
     };
     b.supplied = &d.envSupplied;
     return b;
