@@ -16,6 +16,7 @@ PACKAGES=(
     libgtest-dev libgmock-dev libbenchmark-dev
     clang-format clang-tidy
     procps openssl
+    python3 python3-matplotlib
 )
 
 missing=()

@@ -7,6 +7,8 @@
 #
 #   deploy/simulate.sh [--frames N] [--scale S] [--scene FILE] [--wall FILE] [--out DIR]
 #                      [--region MODE] [--env-res N] [--no-install] [--threads-per-node T]
+#                      [--master-arg ARG]... (passed to speculum-master as is, e.g.
+#                      --master-arg --env-strategy --master-arg split; benchmarks use it)
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -31,9 +33,10 @@ while [ $# -gt 0 ]; do
         --out) OUT="$(realpath -m "$2")"; shift 2 ;;
         --region) MASTER_ARGS+=(--region "$2"); shift 2 ;;
         --env-res) MASTER_ARGS+=(--env-res "$2"); shift 2 ;;
+        --master-arg) MASTER_ARGS+=("$2"); shift 2 ;;
         --no-install) INSTALL=0; shift ;;
         --threads-per-node) THREADS="$2"; shift 2 ;;
-        -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
         *) echo "simulate.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
     esac
 done

@@ -33,6 +33,11 @@ int main(int argc, char** argv) {
             CLI::Range(speculum::display::kMinEnvResolution, speculum::display::kMaxEnvResolution));
     app.add_flag("--force-env-update", opt.render.forceEnvUpdate,
                  "Redo region and map every frame even if nothing changed (benchmarking)");
+    std::string strategy = speculum::display::envStrategyName(opt.render.envStrategy);
+    app.add_option("--env-strategy", strategy,
+                   "Who keeps the environment maps current (Koike 5.2): " +
+                       speculum::display::envStrategyList() +
+                       " (auto: the cost model picks from measured inputs)");
     std::string query;
     app.add_option("--query", query,
                    "Print a fact of the wall config and exit: 'nodes' or 'secret-file' (scripts)")
@@ -61,6 +66,12 @@ int main(int argc, char** argv) {
         return speculum::exitStatus(speculum::ExitCode::BadInput);
     }
     opt.render.region = *mode;
+    auto envStrategy = speculum::display::parseEnvStrategy(strategy);
+    if (!envStrategy) {
+        std::cerr << "--env-strategy: " << envStrategy.error().message << "\n";
+        return speculum::exitStatus(speculum::ExitCode::BadInput);
+    }
+    opt.render.envStrategy = *envStrategy;
     std::signal(SIGINT, [](int) { speculum::master::requestStop(); });
     std::signal(SIGTERM, [](int) { speculum::master::requestStop(); });
     std::signal(SIGPIPE, SIG_IGN);

@@ -2,7 +2,10 @@
 
 #include "speculum/protocol/frame_packing.h"
 
+#include <spdlog/spdlog.h>
+
 #include <string>
+#include <utility>
 
 namespace speculum::master {
 
@@ -20,6 +23,17 @@ struct FrameLoop::Round {
 };
 
 FrameLoop::FrameLoop(Cluster& cluster, const Scene& scene) : mCluster(cluster), mScene(scene) {}
+
+display::EnvStrategy FrameLoop::strategyForFrame(const RunStats& soFar, int envResolution) {
+    const auto before = mChooser.current();
+    const display::EnvStrategy next = master::strategyForFrame(soFar, envResolution, mChooser);
+    if (before != next) {
+        spdlog::info("master: auto picks {} from frame {} on (cost model, {} frames measured)",
+                     display::envStrategyName(next), soFar.frames.size(), soFar.frames.size());
+    }
+    mNextStrategy = next;
+    return next;
+}
 
 FrameMsg FrameLoop::frameMessage(std::uint64_t number, bool capture) const {
     const double t = static_cast<double>(number) / mScene.fps;
@@ -53,6 +67,7 @@ Expected<FrameStats> FrameLoop::frame(std::uint64_t number, bool capture) {
         }
     }
     round.stats.frame = number;
+    round.stats.autoStrategy = std::exchange(mNextStrategy, std::nullopt);
     round.stats.nodes.resize(count);
     round.doneAt.resize(count);
     round.done.assign(count, false);

@@ -10,9 +10,11 @@
 #include "speculum/common/expected.h"
 #include "speculum/common/image.h"
 #include "speculum/common/scene.h"
+#include "speculum/master/cost_model.h"
 #include "speculum/master/stats.h"
 
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 namespace speculum::master {
@@ -26,6 +28,12 @@ public:
     // failed (its reason), out of turn, a tile of the wrong size, timed out (naming the late
     // nodes), or a stop request.
     Expected<FrameStats> frame(std::uint64_t number, bool capture);
+
+    // `auto`: the strategy the next frame runs, chosen by the cost model from the running
+    // medians of the frames so far (with hysteresis: StrategyChooser). It is logged when it
+    // changes and recorded in that frame's stats; carrying it to the nodes in FRAME comes with
+    // the face exchange.
+    display::EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution);
 
     // The tiles of the last frame captured (empty before one; a failed capture leaves the
     // tiles that had come in and empty images for the rest).
@@ -44,6 +52,8 @@ private:
     Cluster& mCluster;
     const Scene& mScene;
     std::vector<ImageRGBA8> mTiles;
+    StrategyChooser mChooser;
+    std::optional<display::EnvStrategy> mNextStrategy; // set by strategyForFrame
 };
 
 } // namespace speculum::master

@@ -31,6 +31,9 @@ ExitCode runFrames(const MasterOptions& options, FrameLoop& loop, RunStats& stat
             return ExitCode::Stopped;
         }
         bool capture = options.captureLastFrame && f == options.frames - 1;
+        if (options.render.envStrategy == display::EnvStrategy::Auto) {
+            loop.strategyForFrame(stats, options.render.envResolution);
+        }
         auto fs = loop.frame(static_cast<std::uint64_t>(f), capture);
         if (!fs) {
             spdlog::error("{}", fs.error().message);
@@ -62,7 +65,9 @@ ExitCode runMaster(const MasterOptions& options, RunStats* statsOut) {
     ExitCode rc = runFrames(options, loop, stats);
     cluster.shutdown(rc == ExitCode::Done ? "run complete" : "run aborted");
     // Even a run that ended early leaves its stats (and whatever it captured).
-    if (auto s = RunOutputs(options.outDir, inputs->wall).write(stats, loop.tiles()); !s) {
+    if (auto s =
+            RunOutputs(options.outDir, inputs->wall, options.render).write(stats, loop.tiles());
+        !s) {
         spdlog::error("{}", s.error().message);
         if (rc == ExitCode::Done) {
             rc = ExitCode::OutputFailed;

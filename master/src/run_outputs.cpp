@@ -1,6 +1,7 @@
 #include "run_outputs.h"
 
 #include "speculum/display/dome_view.h"
+#include "speculum/master/cost_model.h"
 #include "speculum/display/stitch.h"
 
 #include <spdlog/spdlog.h>
@@ -11,8 +12,9 @@
 
 namespace speculum::master {
 
-RunOutputs::RunOutputs(std::filesystem::path outDir, const WallConfig& wall)
-    : mOutDir(std::move(outDir)), mWall(wall) {}
+RunOutputs::RunOutputs(std::filesystem::path outDir, const WallConfig& wall,
+                       const display::RenderSettings& render)
+    : mOutDir(std::move(outDir)), mWall(wall), mRender(render) {}
 
 Status RunOutputs::write(const RunStats& stats, const std::vector<ImageRGBA8>& tiles) const {
     std::error_code ec;
@@ -22,6 +24,9 @@ Status RunOutputs::write(const RunStats& stats, const std::vector<ImageRGBA8>& t
                          "': " + ec.message());
     }
     if (auto s = writeStats(stats); !s) {
+        return s;
+    }
+    if (auto s = writeModel(stats); !s) {
         return s;
     }
     bool haveTiles = tiles.size() == static_cast<size_t>(mWall.nodeCount()) &&
@@ -44,6 +49,22 @@ Status RunOutputs::writeStats(const RunStats& stats) const {
     writeCsv(stats, csv);
     if (!table || !csv) {
         return makeError("RunOutputs::write: cannot write stats into '" + mOutDir.string() + "'");
+    }
+    return {};
+}
+
+Status RunOutputs::writeModel(const RunStats& stats) const {
+    if (stats.frames.empty()) {
+        return {}; // nothing was measured: no model to report
+    }
+    const RunMeasurement m = measureModelInputs(stats, mRender.envStrategy, mRender.envResolution);
+    std::ofstream md(mOutDir / "model.md");
+    writeModelReport(m, md);
+    std::ofstream csv(mOutDir / "model.csv");
+    writeModelCsv(m, csv);
+    if (!md || !csv) {
+        return makeError("RunOutputs::write: cannot write model.md / model.csv into '" +
+                         mOutDir.string() + "'");
     }
     return {};
 }

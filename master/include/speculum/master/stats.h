@@ -1,7 +1,10 @@
 #pragma once
 // What the master measures per frame and node, and the tables it prints.
 
+#include "speculum/display/render_settings.h"
+
 #include <cstdint>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -19,6 +22,8 @@ struct NodeFrameStats {
 struct FrameStats {
     std::uint64_t frame = 0;
     double frameMs = 0.0; // FRAME sent to barrier release
+    // Under `auto`: the strategy the cost model picked for this frame.
+    std::optional<display::EnvStrategy> autoStrategy;
     std::vector<NodeFrameStats> nodes;
 };
 

@@ -1,0 +1,438 @@
+// The cost model (Koike §5.2): the paper's formulas against hand-computed values, the refined
+// model's fits recovering known terms from noisy synthetic frames, the relay's topology, the
+// inputs measured from synthetic FRAME_DONE metrics, and the `auto` chooser's hysteresis.
+//
+// Tolerances:
+//  - kExact 1e-12 s: the formulas are a handful of double operations on values of order 1e-2 s
+//    (~1e-17 error); 1e-12 catches any wrong factor while not depending on operation order.
+//  - Fit recovery: the synthetic noise is Gaussian with sigma 50 µs over 200 points spread over
+//    a 2e5-pixel range; the slope's standard error is then ~sigma / (range/sqrt(12) * sqrt(200))
+//    ~ 6e-11 s/px, so 5e-10 s/px (~8 sigma) never fails by chance and still catches a fit 1 %
+//    off the true 5e-8. The intercept's standard error is ~7 µs; 50 µs is ~7 sigma.
+
+#include "speculum/common/check.h"
+#include "speculum/master/cost_model.h"
+#include "speculum/protocol/metric_names.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+#include <sstream>
+
+using namespace speculum;
+using namespace speculum::master;
+namespace metric = speculum::protocol::metric;
+
+namespace {
+
+constexpr double kExact = 1e-12;
+
+// The concrete inputs of the brief: a 256² RGBA16F face, 100 Mbit/s, 50 MB/s generation, s = 8.
+ModelInputs paperInputs(double e) {
+    ModelInputs in;
+    in.faceBytes = 256.0 * 256.0 * 8.0; // 524288 B
+    in.linkRate = 12.5e6;
+    in.genRate = 50e6;
+    in.stencilRatio = 8.0;
+    in.efficiency = e;
+    in.nodes = 6;
+    return in;
+}
+
+std::vector<Prediction> allRefined(const std::vector<ModelInputs>& nodes, const RefinedTerms& t) {
+    std::vector<Prediction> ps;
+    for (EnvStrategy s : kCostedStrategies) {
+        ps.push_back(predictRefined(s, nodes, t, kEnvBytesPerTexel));
+    }
+    return ps;
+}
+
+} // namespace
+
+TEST(CostModelTest, PaperFormulasMatchHandComputedValues) {
+    const ModelInputs in = paperInputs(0.25);
+    // 6E = 3145728 B: over N 0.25165824 s, over P 0.06291456 s; E/P = 0.01048576 s.
+    EXPECT_NEAR(paperBroadcast(in).commSec, 0.25165824, kExact);
+    EXPECT_NEAR(paperBroadcast(in).computeSec, 0.06291456, kExact);
+    EXPECT_NEAR(paperSplit(in).commSec, 0.25165824, kExact);
+    EXPECT_NEAR(paperSplit(in).computeSec, 0.01048576, kExact);
+    EXPECT_EQ(paperLocal(in).commSec, 0.0);
+    EXPECT_NEAR(paperLocal(in).computeSec, 0.06291456, kExact);
+    // (6E/8 + 6E) / P * 0.25 = 3538944 / 50e6 * 0.25.
+    EXPECT_EQ(paperRegion(in).commSec, 0.0);
+    EXPECT_NEAR(paperRegion(in).computeSec, 0.01769472, kExact);
+}
+
+TEST(CostModelTest, RegionAtEfficiencyZeroIsFreeAndAtOneCostsMoreThanLocal) {
+    EXPECT_EQ(paperRegion(paperInputs(0.0)).totalSec(), 0.0);
+    const ModelInputs full = paperInputs(1.0);
+    // (1/s + 1) 6E/P = 1.125 * 0.06291456.
+    EXPECT_NEAR(paperRegion(full).computeSec, 0.07077888, kExact);
+    EXPECT_GT(paperRegion(full).totalSec(), paperLocal(full).totalSec());
+}
+
+TEST(CostModelTest, LocalMirrorTilesCostsOnlyWhereTheMirrorShows) {
+    ModelInputs in = paperInputs(0.5);
+    EXPECT_NEAR(paperLocalMirrorTiles(in).computeSec, paperLocal(in).computeSec, kExact);
+    in.showsMirror = false;
+    EXPECT_EQ(paperLocalMirrorTiles(in).totalSec(), 0.0);
+    // The paper's local counts every node, mirror or not.
+    EXPECT_NEAR(paperLocal(in).computeSec, 0.06291456, kExact);
+}
+
+TEST(CostModelTest, ContractViolations) {
+    ModelInputs in = paperInputs(0.5);
+    EXPECT_THROW(paperCost(EnvStrategy::Auto, in), ContractViolation);
+    in.linkRate = 0.0;
+    EXPECT_THROW(paperBroadcast(in), ContractViolation);
+    in = paperInputs(1.5);
+    EXPECT_THROW(paperRegion(in), ContractViolation);
+}
+
+TEST(CostModelTest, PaperFormulasDoNotDependOnNodeCount) {
+    // As printed: the cluster prediction is the slowest node's per-node cost, whatever M.
+    std::vector<ModelInputs> two(2, paperInputs(0.5)), nine(9, paperInputs(0.5));
+    for (auto* nodes : {&two, &nine}) {
+        for (ModelInputs& in : *nodes) {
+            in.nodes = static_cast<int>(nodes->size());
+        }
+        const Prediction p = predictPaper(EnvStrategy::Split, *nodes);
+        EXPECT_NEAR(p.clusterSec(), 0.25165824 + 0.01048576, kExact);
+    }
+    // Work: every node under local, only six face owners under split.
+    EXPECT_NEAR(predictPaper(EnvStrategy::Local, nine).workSec, 9 * 0.06291456, kExact);
+    EXPECT_NEAR(predictPaper(EnvStrategy::Split, nine).workSec, 6 * 0.01048576, kExact);
+}
+
+TEST(CostModelTest, SplitFacesPerNode) {
+    EXPECT_EQ(splitFaces(0, 2), 3);
+    EXPECT_EQ(splitFaces(0, 4), 2);
+    EXPECT_EQ(splitFaces(3, 4), 1);
+    EXPECT_EQ(splitFaces(5, 6), 1);
+    EXPECT_EQ(splitFaces(6, 8), 0);
+    EXPECT_EQ(splitFaces(0, 1), 6);
+    EXPECT_THROW(splitFaces(8, 8), ContractViolation);
+}
+
+TEST(CostModelTest, RefinedRelayFollowsTheTopology) {
+    const ModelInputs in = paperInputs(0.5);
+    const double face = in.faceBytes / in.linkRate;
+    RefinedTerms t;
+    t.texelSec = 1e-8;
+    std::vector<ModelInputs> six(6, in);
+    // Per link, split at M = 6: the first face one hop, then five more on each downlink = 6E/N,
+    // the paper's term.
+    EXPECT_NEAR(predictRefined(EnvStrategy::Split, six, t, 8.0).commSec, 6 * face, kExact);
+    // Broadcast: all six up through one link, the last one a face time later at the others.
+    EXPECT_NEAR(predictRefined(EnvStrategy::Broadcast, six, t, 8.0).commSec, 7 * face, kExact);
+    // Nine nodes, split: three own no face and receive all six.
+    std::vector<ModelInputs> nine(9, in);
+    EXPECT_NEAR(predictRefined(EnvStrategy::Split, nine, t, 8.0).commSec, 7 * face, kExact);
+    // One shared master egress: 6 (M-1) face copies one after another.
+    t.relay = RelayTopology::SharedEgress;
+    EXPECT_NEAR(predictRefined(EnvStrategy::Broadcast, six, t, 8.0).commSec, 31 * face, kExact);
+    EXPECT_NEAR(predictRefined(EnvStrategy::Split, nine, t, 8.0).commSec, 49 * face, kExact);
+    // Strategies that exchange nothing.
+    EXPECT_EQ(predictRefined(EnvStrategy::Local, six, t, 8.0).commSec, 0.0);
+    EXPECT_EQ(predictRefined(EnvStrategy::Region, six, t, 8.0).commSec, 0.0);
+}
+
+TEST(CostModelTest, RefinedComputeWithNodeCount) {
+    ModelInputs in = paperInputs(0.5);
+    RefinedTerms t;
+    t.faceSec = 1e-3;
+    t.texelSec = 2e-8;
+    const double texels = 256.0 * 256.0;
+    const double oneFace = t.faceSec + t.texelSec * texels;
+    for (int m : {2, 4, 6, 8}) {
+        std::vector<ModelInputs> nodes(static_cast<size_t>(m), in);
+        const Prediction split = predictRefined(EnvStrategy::Split, nodes, t, 8.0);
+        const int maxFaces = (6 + m - 1) / m; // ceil(6 / M), 1 beyond six nodes
+        EXPECT_NEAR(split.computeMaxSec, maxFaces * oneFace, kExact) << m << " nodes";
+        EXPECT_NEAR(split.workSec, 6 * oneFace, kExact) << m << " nodes";
+        const Prediction local = predictRefined(EnvStrategy::Local, nodes, t, 8.0);
+        EXPECT_NEAR(local.computeMaxSec, 6 * oneFace, kExact);
+        EXPECT_NEAR(local.workSec, m * 6 * oneFace, kExact);
+    }
+    // Region: a + b pixels + faces + e 6 res² texels, on mirror tiles only.
+    t.regionA = 2e-3;
+    t.regionB = 5e-8;
+    t.regionFitted = true;
+    in.mirrorPixels = 1e5;
+    in.regionFaces = 3;
+    std::vector<ModelInputs> nodes{in, in};
+    nodes[1].showsMirror = false;
+    const Prediction region = predictRefined(EnvStrategy::Region, nodes, t, 8.0);
+    const double expected = 2e-3 + 5e-8 * 1e5 + 3 * 1e-3 + 2e-8 * 0.5 * 6 * texels;
+    EXPECT_NEAR(region.computeMaxSec, expected, kExact);
+    EXPECT_NEAR(region.workSec, expected, kExact);
+}
+
+TEST(CostModelTest, RegionFitRecoversKnownTermsFromNoisyPoints) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> pixels(1e4, 2e5);
+    std::normal_distribution<double> noise(0.0, 50e-6);
+    FitSamples samples;
+    for (int i = 0; i < 200; ++i) {
+        const double px = pixels(rng);
+        samples.mirrorPixels.push_back(px);
+        samples.regionSec.push_back(2e-3 + 5e-8 * px + noise(rng));
+    }
+    auto fit = fitLine(samples.mirrorPixels, samples.regionSec);
+    ASSERT_TRUE(fit) << fit.error().message;
+    EXPECT_NEAR(fit->b, 5e-8, 5e-10);
+    EXPECT_NEAR(fit->a, 2e-3, 50e-6);
+    EXPECT_NEAR(fit->rmsResidual, 50e-6, 10e-6);
+    const RefinedTerms t = fitRefinedTerms(samples, paperInputs(0.5), 8.0);
+    EXPECT_TRUE(t.regionFitted);
+    EXPECT_NEAR(t.regionB, 5e-8, 5e-10);
+}
+
+TEST(CostModelTest, GenerationFitSeparatesPerFaceFromPerTexelCost) {
+    std::mt19937 rng(11);
+    std::uniform_int_distribution<int> faces(1, 6);
+    std::uniform_real_distribution<double> fill(0.05, 1.0);
+    std::normal_distribution<double> noise(0.0, 50e-6);
+    FitSamples samples;
+    for (int i = 0; i < 200; ++i) {
+        const double f = faces(rng);
+        const double texels = f * 65536.0 * fill(rng);
+        samples.faces.push_back(f);
+        samples.texels.push_back(texels);
+        samples.genSec.push_back(1e-3 * f + 2e-8 * texels + noise(rng));
+    }
+    const RefinedTerms t = fitRefinedTerms(samples, paperInputs(0.5), 8.0);
+    ASSERT_TRUE(t.genFitted) << t.genNote;
+    // Per-face: standard error ~ sigma / sqrt(200 * var(faces)) ~ 2 µs; 30 µs is ~15 sigma.
+    EXPECT_NEAR(t.faceSec, 1e-3, 30e-6);
+    // Per-texel: ~ sigma / (texel spread ~2e4 * sqrt(200)) ~ 2e-10; 2e-9 is 10 % of 2e-8.
+    EXPECT_NEAR(t.texelSec, 2e-8, 2e-9);
+}
+
+TEST(CostModelTest, GenerationWithOneFaceCountFitsTheInterceptAsPerFaceCost) {
+    // Every node-frame rendered six faces (the usual region run): faces and texels cannot be
+    // fitted apart, but a + b texels can, and a is six faces' fixed cost.
+    FitSamples samples;
+    for (int i = 0; i < 20; ++i) {
+        const double texels = 5e3 + 2e4 * i;
+        samples.faces.push_back(6.0);
+        samples.texels.push_back(texels);
+        samples.genSec.push_back(6 * 1e-3 + 2e-8 * texels);
+    }
+    const RefinedTerms t = fitRefinedTerms(samples, paperInputs(0.5), 8.0);
+    ASSERT_TRUE(t.genFitted) << t.genNote;
+    EXPECT_NEAR(t.faceSec, 1e-3, 1e-9); // noise-free: exact to rounding
+    EXPECT_NEAR(t.texelSec, 2e-8, 1e-14);
+}
+
+TEST(CostModelTest, UnfittedRegionPassUsesTheNodesMeasuredMedian) {
+    ModelInputs in = paperInputs(0.5);
+    RefinedTerms t; // regionFitted false
+    t.texelSec = 1e-8;
+    in.regionFaces = 6;
+    std::vector<ModelInputs> nodes{in};
+    const double gen = t.texelSec * 0.5 * 6 * 65536.0;
+    // Nothing measured: the paper's stencil term 6E/s/P e.
+    EXPECT_NEAR(predictRefined(EnvStrategy::Region, nodes, t, 8.0).computeMaxSec,
+                6 * in.faceBytes / 8.0 / 50e6 * 0.5 + gen, kExact);
+    nodes[0].regionSec = 4e-3;
+    EXPECT_NEAR(predictRefined(EnvStrategy::Region, nodes, t, 8.0).computeMaxSec, 4e-3 + gen,
+                kExact);
+}
+
+TEST(CostModelTest, FitsFallBackToThePaperWithTooFewOrDegeneratePoints) {
+    FitSamples two;
+    two.mirrorPixels = {1e4, 2e4};
+    two.regionSec = {1e-3, 2e-3};
+    two.faces = {6, 6};
+    two.texels = {3e5, 3e5};
+    two.genSec = {0.01, 0.01};
+    auto line = fitLine(two.mirrorPixels, two.regionSec);
+    ASSERT_FALSE(line);
+    EXPECT_NE(line.error().message.find("CostModel::fitLine"), std::string::npos);
+    const ModelInputs in = paperInputs(0.5);
+    const RefinedTerms t = fitRefinedTerms(two, in, 8.0);
+    EXPECT_FALSE(t.regionFitted);
+    EXPECT_FALSE(t.genFitted);
+    EXPECT_NE(t.regionNote.find("paper"), std::string::npos) << t.regionNote;
+    EXPECT_NE(t.genNote.find("paper"), std::string::npos) << t.genNote;
+    // Paper fallback: 1/P per texel byte, no per-face cost.
+    EXPECT_NEAR(t.texelSec, 8.0 / 50e6, kExact);
+    EXPECT_EQ(t.faceSec, 0.0);
+    // The fallback's region prediction is the paper's: (6E/s + 6E)/P e.
+    std::vector<ModelInputs> one{in};
+    EXPECT_NEAR(predictRefined(EnvStrategy::Region, one, t, 8.0).clusterSec(),
+                paperRegion(in).totalSec(), kExact);
+
+    // Many points but all at one x, or faces proportional to texels: nothing to separate.
+    std::vector<double> x(10, 5e4), y(10, 3e-3), u(10), v(10), g(10, 0.01);
+    for (int i = 0; i < 10; ++i) {
+        u[static_cast<size_t>(i)] = 1 + i % 6;
+        v[static_cast<size_t>(i)] = 65536.0 * (1 + i % 6);
+    }
+    EXPECT_FALSE(fitLine(x, y));
+    auto degenerate = fitTwo(u, v, g);
+    ASSERT_FALSE(degenerate);
+    EXPECT_NE(degenerate.error().message.find("CostModel::fitTwo"), std::string::npos);
+}
+
+TEST(CostModelTest, ChooserPicksTheObviousWinner) {
+    RefinedTerms t;
+    t.faceSec = 1e-3;
+    t.texelSec = 1e-7; // expensive environment: 6.5 ms a face
+    t.regionFitted = true;
+    t.regionA = 1e-3;
+    t.regionB = 1e-8;
+    // A thin disk: e 0.005 on one tile of six.
+    std::vector<ModelInputs> nodes(6, paperInputs(0.0));
+    for (ModelInputs& in : nodes) {
+        in.showsMirror = false;
+    }
+    nodes[1].showsMirror = true;
+    nodes[1].efficiency = 0.005;
+    nodes[1].mirrorPixels = 2e4;
+    nodes[1].regionFaces = 2;
+    StrategyChooser chooser;
+    EXPECT_EQ(chooser.choose(allRefined(nodes, t)), EnvStrategy::Region);
+
+    // A mirror on every tile at e = 1 with an unlimited network: the six-way split wins.
+    for (ModelInputs& in : nodes) {
+        in.showsMirror = true;
+        in.efficiency = 1.0;
+        in.mirrorPixels = 3e5;
+        in.regionFaces = 6;
+        in.linkRate = 1e13;
+    }
+    EXPECT_EQ(cheapest(allRefined(nodes, t)), EnvStrategy::Split);
+}
+
+TEST(CostModelTest, ChooserDoesNotFlipUnderOnePercentNoise) {
+    // Region and local within 0.5 % of each other: the first decision stands under 1 % noise.
+    std::vector<Prediction> base;
+    for (EnvStrategy s : kCostedStrategies) {
+        Prediction p;
+        p.strategy = s;
+        p.computeMaxSec = s == EnvStrategy::Region  ? 0.0300
+                          : s == EnvStrategy::Local ? 0.0301
+                                                    : 0.2;
+        base.push_back(p);
+    }
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> jitter(-0.01, 0.01);
+    StrategyChooser chooser;
+    const EnvStrategy first = chooser.choose(base);
+    for (int frame = 0; frame < 500; ++frame) {
+        std::vector<Prediction> noisy = base;
+        for (Prediction& p : noisy) {
+            p.computeMaxSec *= 1.0 + jitter(rng);
+        }
+        EXPECT_EQ(chooser.choose(noisy), first) << "frame " << frame;
+    }
+    EXPECT_EQ(chooser.decisions(), 1);
+
+    // A real change (region doubles) re-decides at once.
+    std::vector<Prediction> changed = base;
+    for (Prediction& p : changed) {
+        if (p.strategy == EnvStrategy::Region) {
+            p.computeMaxSec = 0.06;
+        }
+    }
+    EXPECT_EQ(chooser.choose(changed), EnvStrategy::Local);
+    EXPECT_EQ(chooser.decisions(), 2);
+    EXPECT_THROW(chooser.choose({}), ContractViolation);
+}
+
+TEST(CostModelTest, ExtrapolationSpreadsTheMirrorOverMoreTiles) {
+    std::vector<ModelInputs> six(6, paperInputs(0.0));
+    for (ModelInputs& in : six) {
+        in.showsMirror = false;
+    }
+    six[1].showsMirror = six[4].showsMirror = true;
+    six[1].efficiency = 0.6;
+    six[4].efficiency = 0.3;
+    six[1].mirrorPixels = 2e5;
+    six[4].mirrorPixels = 1e5;
+    const auto big = extrapolateNodes(six, 24);
+    ASSERT_EQ(big.size(), 24u);
+    int mirrorTiles = 0;
+    for (const ModelInputs& in : big) {
+        mirrorTiles += in.showsMirror ? 1 : 0;
+        EXPECT_EQ(in.nodes, 24);
+        EXPECT_LE(in.mirrorPixels, 2e5 / 4 + 1e-9);
+        EXPECT_GE(in.efficiency, in.showsMirror ? 0.3 : 0.0); // floored at the least measured e
+    }
+    EXPECT_EQ(mirrorTiles, 8); // a third of the tiles, as measured
+}
+
+namespace {
+
+NodeFrameStats nodeFrame(double e, double pixels, double regionMs, double texels, double genMs,
+                         bool withFaceBytes) {
+    NodeFrameStats n;
+    n.metrics = {{metric::kEnvE, e},
+                 {metric::kEnvFacesSkipped, 2.0},
+                 {metric::kEnvMirrors, 1.0},
+                 {metric::kRegionMirrorPixels, pixels},
+                 {metric::kRegionCpuMs, regionMs},
+                 {metric::kEnvRenderedTexels, texels},
+                 {metric::kEnvCpuMs, genMs}};
+    if (withFaceBytes) {
+        n.metrics.emplace_back(metric::kEnvFaceBytes, 256.0 * 256.0 * 8.0);
+    }
+    return n;
+}
+
+} // namespace
+
+TEST(CostModelTest, MeasuresInputsFromFrameDoneMetrics) {
+    RunStats stats;
+    stats.nodeCount = 2;
+    for (int f = 0; f < 4; ++f) {
+        FrameStats fs;
+        fs.frame = static_cast<std::uint64_t>(f);
+        // Frame 0 is ten times slower (first map, compiles): left out of the medians.
+        const double k = f == 0 ? 10.0 : 1.0;
+        fs.nodes.push_back(nodeFrame(0.4, 1e5 + f * 1e4, k * (3.0 + f * 0.5), 1e5, k * 8.0, true));
+        NodeFrameStats none; // a tile without mirror: no env metric at all
+        none.passMs = {{"region", 0.0}, {"env", 0.0}};
+        none.notes = {{"region", "no mirror in this tile"}};
+        fs.nodes.push_back(none);
+        stats.frames.push_back(fs);
+    }
+    const RunMeasurement m = measureModelInputs(stats, EnvStrategy::Region, 256);
+    EXPECT_EQ(m.framesUsed, 3);
+    ASSERT_EQ(m.nodes.size(), 2u);
+    const NodeMeasurement& a = m.nodes[0];
+    EXPECT_TRUE(a.showsMirror);
+    EXPECT_DOUBLE_EQ(*a.efficiency.value, 0.4);
+    EXPECT_DOUBLE_EQ(*a.regionMs.value, 4.0); // 3.5, 4.0, 4.5
+    EXPECT_DOUBLE_EQ(*a.genMs.value, 8.0);
+    EXPECT_DOUBLE_EQ(*a.regionFaces.value, 4.0);
+    // P = 1e5 texels * 8 B / 8 ms = 1e8 B/s.
+    EXPECT_NEAR(*a.genRate.value, 1e8, 1e-3);
+    EXPECT_FALSE(a.linkRate.value) << "no exchange metric: not measured, not 0";
+    EXPECT_FALSE(a.exchangeMs.value);
+    EXPECT_FALSE(a.stencilRatio.value);
+    const NodeMeasurement& b = m.nodes[1];
+    EXPECT_FALSE(b.showsMirror);
+    EXPECT_FALSE(b.efficiency.value);
+    EXPECT_FALSE(b.mirrorPixels.value);
+    EXPECT_DOUBLE_EQ(*b.regionMs.value, 0.0); // skipped pass: measured as costing nothing
+    // Fallbacks are stated, not hidden.
+    bool saysN = false;
+    for (const std::string& s : m.assumptions) {
+        saysN |= s.find("N not measured") != std::string::npos;
+    }
+    EXPECT_TRUE(saysN);
+    EXPECT_EQ(m.samples.regionSec.size(), 3u);
+    ASSERT_EQ(m.frameComputeMaxMs.size(), 3u);
+    EXPECT_DOUBLE_EQ(m.frameComputeMaxMs[0], 3.5 + 8.0);
+
+    std::ostringstream md, csv;
+    writeModelReport(m, md);
+    writeModelCsv(m, csv);
+    EXPECT_NE(md.str().find("not measured"), std::string::npos);
+    EXPECT_NE(md.str().find("| 96 | region |"), std::string::npos) << md.str();
+    EXPECT_NE(csv.str().find("measured,region,2,0,0,"), std::string::npos) << csv.str();
+    EXPECT_NE(csv.str().find("refined,split,24,"), std::string::npos);
+}
