@@ -24,4 +24,7 @@ if [ "$INSTALL" = 1 ]; then
 fi
 cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
 cmake --build "$BUILD" --target speculum-master speculum-node
-SPECULUM_BUILD_DIR="$BUILD" exec python3 "$ROOT/deploy/bench/strategies.py" --build "$BUILD" "${ARGS[@]}"
+# Debian's python3-matplotlib belongs to the system interpreter, not to a pyenv or venv one.
+PY=python3
+[ -x /usr/bin/python3 ] && PY=/usr/bin/python3
+SPECULUM_BUILD_DIR="$BUILD" exec "$PY" "$ROOT/deploy/bench/strategies.py" --build "$BUILD" "${ARGS[@]}"

@@ -108,6 +108,13 @@ TEST(ClusterGLTest, DomeJobWritesTheEyeViewOfTheScene) {
     test::expectNodesExitZero(nodes, dir, 30s);
     EXPECT_FALSE(std::filesystem::exists(dir / "out" / "wall.png"))
         << "a dome has no planar stitch";
+    // The cost model's report of the run sits next to stats.txt: measured (the default region
+    // strategy on six nodes) and predicted for every strategy.
+    const std::string model = test::slurp(dir / "out" / "model.csv");
+    EXPECT_NE(model.find("\nmeasured,region,6,"), std::string::npos) << model;
+    EXPECT_NE(model.find("\nrefined,local,6,"), std::string::npos) << model;
+    EXPECT_NE(test::slurp(dir / "out" / "model.md").find("Strategy that ran: **region**"),
+              std::string::npos);
     auto view = readImageRGBA8(dir / "out" / "eye-view.png");
     ASSERT_TRUE(view) << view.error().message;
     // 128x96 tiles: the master's eye camera is 256x256 (clamped up), 150 deg, elevation 40.

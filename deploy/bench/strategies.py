@@ -24,7 +24,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 STRATEGIES = ["broadcast", "split", "local", "local_mirror_tiles", "region"]
-BASE = {"scene": "default", "env_res": 256, "link": "100M", "env": "own", "nodes": 6}
+BASE = {"scene": "default", "env_res": 256, "link": "100M", "env": "own", "nodes": 6,
+        "wall": "dome"}
 SCENES = {
     "default": None,  # the built-in default scene (mirror ball)
     "thin-disk": ROOT / "deploy/scenes/thin-disk.toml",
@@ -37,7 +38,7 @@ SWEEPS = [
     ("res", "env_res", [128, 256, 512, 1024], "cube face resolution (texels)"),
     ("link", "link", ["100M", "1G", "0"], "link rate (0 = unlimited)"),
     ("env", "env", ["own", "heavy"], "environment cost"),
-    ("nodes", "nodes", [2, 4, 6, 8], "nodes M"),
+    ("nodes", "nodes", [2, 4, 6, 8], "nodes M (planar wall, one 1024x768 tile each)"),
 ]
 QUICK_SWEEPS = {"e": ["default", "thin-disk"], "res": [128, 256], "nodes": [2, 6]}
 # (columns, rows) of the dome wall for each node count.
@@ -54,22 +55,31 @@ def master_accepts(master, flags):
     return r.returncode == 0
 
 
-def wall_for(nodes, walls_dir):
-    """A copy of the shipped dome with a columns x rows grid of `nodes` projectors."""
-    if nodes == 6:
+def wall_for(cfg, walls_dir):
+    """The wall of a configuration: the shipped dome (M = 6), or for the node-count sweep a planar
+    wall of columns x rows paper tiles (1024x768, the paper's overlaps) at 1 mm per pixel, so each
+    projector adds its own patch of wall. The dome's nominal layout cannot take every grid (a 2x1
+    dome's cells are 90 degrees wide, more than a pinhole projector can throw), a planar wall can.
+    """
+    if cfg["wall"] == "dome":
         return ROOT / "deploy/config/paper-dome.toml"
+    nodes = cfg["nodes"]
     if nodes not in GRIDS:
         raise SystemExit(f"bench-strategies: no grid for {nodes} nodes (have {sorted(GRIDS)})")
     cols, rows = GRIDS[nodes]
-    text = (ROOT / "deploy/config/paper-dome.toml").read_text()
+    text = (ROOT / "deploy/config/paper-wall.toml").read_text()
+    width = (cols * 1024 - (cols - 1) * 102) / 1000.0
+    height = (rows * 768 - (rows - 1) * 76) / 1000.0
     text = re.sub(r"(?m)^columns = \d+", f"columns = {cols}", text)
     text = re.sub(r"(?m)^rows = \d+", f"rows = {rows}", text)
-    head = text[: text.index("[[projector]]")]
+    text = re.sub(r"(?m)^width = [0-9.]+", f"width = {width}", text)
+    text = re.sub(r"(?m)^height = [0-9.]+", f"height = {height}", text)
+    head = text[: re.search(r"(?m)^\[\[projector\]\]", text).start()]
     projectors = "".join(
         f'[[projector]]\nid = {i}\nhost = "127.0.0.1"\ncalibration = ""\n\n' for i in range(nodes)
     )
     walls_dir.mkdir(parents=True, exist_ok=True)
-    path = walls_dir / f"dome-{nodes}.toml"
+    path = walls_dir / f"planar-{nodes}.toml"
     path.write_text(head + projectors)
     return path
 
@@ -112,6 +122,13 @@ class Bench:
         log(msg)
         self.messages.append(msg)
 
+    def config(self, factor, value):
+        cfg = dict(BASE)
+        cfg[factor] = value
+        if factor == "nodes":
+            cfg["wall"] = "planar"
+        return cfg
+
     def config_key(self, cfg):
         return tuple(sorted(cfg.items()))
 
@@ -125,7 +142,7 @@ class Bench:
             "bash", str(ROOT / "deploy/simulate.sh"), "--no-install",
             "--frames", str(self.args.frames), "--scale", str(self.args.scale),
             "--out", str(run_dir), "--env-res", str(cfg["env_res"]),
-            "--wall", str(wall_for(cfg["nodes"], self.out / "walls")),
+            "--wall", str(wall_for(cfg, self.out / "walls")),
             "--threads-per-node", str(self.args.threads_per_node),
             "--master-arg", "--no-capture",
             "--master-arg", "--force-env-update",
@@ -198,8 +215,7 @@ class Bench:
         configs = []
         for name, factor, values, _ in sweeps:
             for v in values:
-                cfg = dict(BASE)
-                cfg[factor] = v
+                cfg = self.config(factor, v)
                 if self.config_key(cfg) not in [self.config_key(c) for c in configs]:
                     configs.append(cfg)
         total = len(configs) * len(STRATEGIES) * self.args.repeats
@@ -215,6 +231,12 @@ class Bench:
                     res = self.run_one(cfg, s, r)
                     if res:
                         self.runs.setdefault(self.config_key(cfg), []).append(res)
+        silent = sorted({x["strategy"] for rs in self.runs.values() for x in rs
+                         if x["strategy"] in ("broadcast", "split") and x["comm_ms"] is None})
+        if silent:
+            self.note(f"{', '.join(silent)} ran without any exchange.* metric: the nodes of this "
+                      "build exchange no faces, so those rows' measured compute is whatever the "
+                      "nodes rendered, and comm is not measured")
         return sweeps, configs
 
     # ---- aggregation --------------------------------------------------------------------
@@ -254,8 +276,7 @@ class Bench:
         table = []
         for name, factor, values, _ in sweeps:
             for v in values:
-                cfg = dict(BASE)
-                cfg[factor] = v
+                cfg = self.config(factor, v)
                 for r in self.cell_rows(cfg):
                     m = r["measured_ms"]
                     r["paper_over_measured"] = r["paper_ms"] / m if m and r["paper_ms"] else None
@@ -319,7 +340,7 @@ class Bench:
         colors = dict(zip(STRATEGIES, ["tab:blue", "tab:orange", "tab:green", "tab:purple",
                                        "tab:red"]))
         for name, factor, values, label in sweeps:
-            fig, ax = plt.subplots(figsize=(9, 5.5))
+            fig, ax = plt.subplots(figsize=(12, 6))
             xs = list(range(len(values)))
             for s in STRATEGIES:
                 rows = {str(r["value"]): r for r in table if r["sweep"] == name
@@ -341,10 +362,12 @@ class Bench:
             ax.set_xlabel(label)
             ax.set_ylabel("time per frame (ms): comm + slowest node's compute")
             ax.set_yscale("log")
-            ax.set_title(f"Environment-map strategies, {label} sweep: measured (solid) vs "
-                         "refined (dashed) vs paper (dotted)", fontsize=10)
+            ax.set_title(f"Environment-map strategies across {label}\n"
+                         "measured (solid, o) vs refined model (dashed, s) vs paper §5.2 "
+                         "(dotted, ^)", fontsize=10)
             ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize=7, ncol=3, loc="best")
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                      borderaxespad=0.0)
             fig.tight_layout()
             path = self.out / f"sweep-{name}.png"
             fig.savefig(path, dpi=110)
@@ -354,21 +377,23 @@ class Bench:
     def plot_extrapolation(self, ax, values):
         """The M sweep on a log node axis, with the base run's model extrapolated to 96 nodes."""
         ax.set_xscale("log")
-        base = self.runs.get(self.config_key(BASE), [])
+        # Each strategy's line comes from its own M = 6 run (its measured inputs).
+        base = self.runs.get(self.config_key(self.config("nodes", 6)), [])
         colors = dict(zip(STRATEGIES, ["tab:blue", "tab:orange", "tab:green", "tab:purple",
                                        "tab:red"]))
         # Measured points were plotted at indices; redraw them at their node counts.
         for line in list(ax.get_lines()):
             xdata = [values[int(i)] for i in line.get_xdata()]
             line.set_xdata(xdata)
-        if base:
-            rows = base[0]["rows"]
-            for s in STRATEGIES:
-                pts = sorted((int(r["nodes"]), float(r["cluster_ms"])) for r in rows
+        for s in STRATEGIES:
+            own = [x for x in base if x["strategy"] == s]
+            if own:
+                pts = sorted((int(r["nodes"]), float(r["cluster_ms"])) for r in own[0]["rows"]
                              if r["kind"] == "refined" and r["strategy"] == s)
                 if pts:
                     ax.plot([p[0] for p in pts], [p[1] for p in pts], linestyle="-.",
-                            color=colors[s], alpha=0.5, label=f"{s} refined from M=6 run")
+                            color=colors[s], alpha=0.5,
+                            label=f"{s} refined, extrapolated from the M=6 run")
         ax.set_xticks([2, 4, 6, 8, 24, 96])
         ax.set_xticklabels(["2", "4", "6", "8", "24", "96"])
         ax.text(0.01, 0.01,

@@ -678,6 +678,20 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
     } else if (allP.size() < nodeCount) {
         m.assumptions.push_back("P on nodes that generated nothing: the median of the others");
     }
+    double maxE = 0.0;
+    for (const NodeMeasurement& n : m.nodes) {
+        maxE = std::max(maxE, n.efficiency.value.value_or(0.0));
+    }
+    // Below this the run rendered mostly partial faces: its P includes per-face and stencil
+    // costs spread over few texels, and whole-face strategies are extrapolated far from it.
+    constexpr double kPartialFaces = 0.5;
+    if (!allP.empty() && maxE > 0.0 && maxE < kPartialFaces) {
+        std::ostringstream a;
+        a << "P measured on partial faces (e <= " << maxE
+          << "): predictions for whole-face strategies extrapolate P from region texels and "
+             "include their fixed costs per texel; a run of that strategy measures them";
+        m.assumptions.push_back(a.str());
+    }
     if (std::none_of(m.nodes.begin(), m.nodes.end(),
                      [](const NodeMeasurement& n) { return n.faceBytes.value.has_value(); })) {
         m.assumptions.push_back("E not reported (env.face_bytes): res^2 * 8 B (RGBA16F) from "
