@@ -436,3 +436,20 @@ TEST(CostModelTest, MeasuresInputsFromFrameDoneMetrics) {
     EXPECT_NE(csv.str().find("measured,region,2,0,0,"), std::string::npos) << csv.str();
     EXPECT_NE(csv.str().find("refined,split,24,"), std::string::npos);
 }
+
+TEST(CostModelTest, StrategyForFrameFollowsTheRunningMedians) {
+    StrategyChooser chooser;
+    RunStats stats;
+    stats.nodeCount = 2;
+    EXPECT_EQ(strategyForFrame(stats, 256, chooser), EnvStrategy::Region) << "nothing measured";
+    // A thin-disk-like run: one mirror tile, e 0.005, the region pass and generation cheap.
+    for (int f = 0; f < 40; ++f) {
+        FrameStats fs;
+        fs.frame = static_cast<std::uint64_t>(f);
+        fs.nodes.push_back(nodeFrame(0.005, 2e4 + 100.0 * f, 2.0 + 0.01 * f, 2e3, 1.5, true));
+        fs.nodes.push_back(NodeFrameStats{});
+        stats.frames.push_back(fs);
+        EXPECT_EQ(strategyForFrame(stats, 256, chooser), EnvStrategy::Region) << "frame " << f;
+    }
+    EXPECT_EQ(chooser.decisions(), 1) << "steady inputs: decided once";
+}

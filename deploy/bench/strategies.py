@@ -180,6 +180,7 @@ class Bench:
             "paper_ms": predicted("paper"),
             "refined_ms": predicted("refined"),
             "auto_pick": measured["auto_pick"],
+            "e_max": num(measured.get("e_max")),
             "frame_ms": frame_ms_median(run_dir / "stats.csv"),
             "rows": rows,
         }
@@ -358,7 +359,7 @@ class Bench:
                 xs = ax.get_xticks()
             else:
                 ax.set_xticks(xs)
-                ax.set_xticklabels([str(v) for v in values])
+                ax.set_xticklabels([self.tick_label(factor, v) for v in values])
             ax.set_xlabel(label)
             ax.set_ylabel("time per frame (ms): comm + slowest node's compute")
             ax.set_yscale("log")
@@ -373,6 +374,14 @@ class Bench:
             fig.savefig(path, dpi=110)
             plt.close(fig)
             log(f"wrote {path}")
+
+    def tick_label(self, factor, value):
+        """The sweep value; for scenes also the largest e a node measured (the factor varied)."""
+        if factor != "scene":
+            return str(value)
+        es = [x["e_max"] for x in self.runs.get(self.config_key(self.config(factor, value)), [])
+              if x["e_max"] is not None]
+        return f"{value}\ne max {statistics.median(es):.4f}" if es else str(value)
 
     def plot_extrapolation(self, ax, values):
         """The M sweep on a log node axis, with the base run's model extrapolated to 96 nodes."""

@@ -532,7 +532,8 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
     m.envResolution = envResolution;
     m.strategy = strategy;
     const double res2 = static_cast<double>(envResolution) * envResolution;
-    const size_t first = stats.frames.size() > 1 ? 1 : 0;
+    // Only the run's very first frame is left out (a window of later frames keeps all of its).
+    const size_t first = stats.frames.size() > 1 && stats.frames.front().frame == 0 ? 1 : 0;
     m.framesUsed = static_cast<int>(stats.frames.size() - first);
     const auto nodeCount = static_cast<size_t>(std::max(stats.nodeCount, 0));
     struct NodeSeries {
@@ -722,7 +723,12 @@ EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyC
     if (soFar.frames.empty()) {
         return chooser.current().value_or(EnvStrategy::Region);
     }
-    const RunMeasurement m = measureModelInputs(soFar, EnvStrategy::Auto, envResolution);
+    RunStats window = soFar;
+    if (window.frames.size() > kAutoWindowFrames) {
+        window.frames.erase(window.frames.begin(),
+                            window.frames.end() - static_cast<std::ptrdiff_t>(kAutoWindowFrames));
+    }
+    const RunMeasurement m = measureModelInputs(window, EnvStrategy::Auto, envResolution);
     if (!canPredict(m)) {
         return chooser.current().value_or(EnvStrategy::Region);
     }
@@ -914,7 +920,7 @@ void writeModelReport(const RunMeasurement& m, std::ostream& out) {
 
 void writeModelCsv(const RunMeasurement& m, std::ostream& out) {
     out << "kind,strategy,nodes,comm_ms,comm_p95_ms,compute_ms,compute_p95_ms,cluster_ms,"
-           "work_ms,ran,auto_pick,fitted\n";
+           "work_ms,ran,auto_pick,fitted,e_max\n";
     const Summary s = summarise(m);
     const auto opt = [](std::optional<double> v) {
         if (!v) {
@@ -931,6 +937,12 @@ void writeModelCsv(const RunMeasurement& m, std::ostream& out) {
         terms = fitRefinedTerms(m.samples, m.inputs.front(), bytesPerTexelOf(m));
         autoPick = name(cheapest(predictAll(m, m.inputs, *terms).refined));
     }
+    std::optional<double> eMax; // the largest e any node measured: what the e sweep varies
+    for (const NodeMeasurement& n : m.nodes) {
+        if (n.efficiency.value) {
+            eMax = std::max(eMax.value_or(0.0), *n.efficiency.value);
+        }
+    }
     std::optional<double> cluster;
     if (s.computeMedianMs) {
         cluster = *s.computeMedianMs + s.exchangeMedianMs.value_or(0.0);
@@ -938,7 +950,7 @@ void writeModelCsv(const RunMeasurement& m, std::ostream& out) {
     out << "measured," << ran << "," << m.nodeCount << "," << opt(s.exchangeMedianMs) << ","
         << opt(s.exchangeP95Ms) << "," << opt(s.computeMedianMs) << "," << opt(s.computeP95Ms)
         << "," << opt(cluster) << "," << opt(s.workMedianMs) << "," << ran << "," << autoPick
-        << ",\n";
+        << ",," << opt(eMax) << "\n";
     if (!terms) {
         return;
     }
@@ -954,7 +966,7 @@ void writeModelCsv(const RunMeasurement& m, std::ostream& out) {
                     << opt(p->commSec * 1e3) << ",," << opt(p->computeMaxSec * 1e3) << ",,"
                     << opt(p->clusterSec() * 1e3) << "," << opt(p->workSec * 1e3) << "," << ran
                     << "," << autoPick << "," << (std::string(kind) == "paper" ? "" : fitted)
-                    << "\n";
+                    << ",\n";
             }
         }
     }

@@ -216,12 +216,16 @@ constexpr double kEnvBytesPerTexel = 8.0;
 // benchmark's sweep and the order of the paper's network.
 constexpr double kAssumedLinkRate = 12.5e6;
 
-// Medians over the run's frames after the first (the first carries uploads, compiles and the
-// first full map), or over the one frame there is.
+// Medians over the run's frames after frame 0 (it carries uploads, compiles and the first full
+// map), or over the one frame there is.
 RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, int envResolution);
 
-// The strategy `auto` runs next, from the measurement of the frames so far (running medians).
-// Paper predictions until the refined fits have enough points.
+// The strategy `auto` runs next, from the running medians of the last kAutoWindowFrames frames
+// (a window, so a change of view or scene shows in the medians within half a window instead of
+// being outvoted by the whole history; 30 frames is a second at the default 30 fps). Refined
+// predictions, whose terms fall back to the paper's until the fits have enough points; Region
+// before anything is measured.
+constexpr size_t kAutoWindowFrames = 30;
 EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyChooser& chooser);
 
 // model.md: inputs per node (measured or not), the fits, measured vs predicted for what ran,
