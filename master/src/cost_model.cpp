@@ -598,9 +598,15 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
                 m.samples.mirrorPixels.push_back(*pixels);
                 m.samples.regionSec.push_back(*regionMs / 1e3);
             }
-            const double compute = regionMs.value_or(0.0) + genMs.value_or(0.0);
-            if (regionMs || genMs) {
-                s.computeMs.add(compute, "region + env");
+            // Reading faces back for sending and uploading received ones is CPU the exchange
+            // costs each node: part of keeping its map current, measured here although the
+            // refined model does not price it yet.
+            const auto readbackMs = metricOf(n, metric::kExchangeReadbackMs);
+            const auto uploadMs = metricOf(n, metric::kExchangeUploadMs);
+            const double compute = regionMs.value_or(0.0) + genMs.value_or(0.0) +
+                                   readbackMs.value_or(0.0) + uploadMs.value_or(0.0);
+            if (regionMs || genMs || readbackMs || uploadMs) {
+                s.computeMs.add(compute, "region + env + exchange readback/upload");
             }
             computeMax = std::max(computeMax, compute);
             work += compute;
@@ -763,6 +769,7 @@ std::string ms(double sec) {
 struct AllPredictions {
     int nodes = 0;
     std::vector<Prediction> paper, refined;
+    std::vector<Prediction> sharedEgress; // refined, one shared master egress instead of links
 };
 
 AllPredictions predictAll(const RunMeasurement& m, const std::vector<ModelInputs>& inputs,
@@ -772,6 +779,9 @@ AllPredictions predictAll(const RunMeasurement& m, const std::vector<ModelInputs
     for (EnvStrategy s : kCostedStrategies) {
         a.paper.push_back(predictPaper(s, inputs));
         a.refined.push_back(predictRefined(s, inputs, terms, bytesPerTexelOf(m)));
+        RefinedTerms shared = terms;
+        shared.relay = RelayTopology::SharedEgress;
+        a.sharedEgress.push_back(predictRefined(s, inputs, shared, bytesPerTexelOf(m)));
     }
     return a;
 }
@@ -818,9 +828,10 @@ void writeModelReport(const RunMeasurement& m, std::ostream& out) {
     out << "# Cost model (Koike §5.2) for this run\n\n"
         << "Strategy that ran: **" << name(m.strategy) << "**, " << m.nodeCount
         << " nodes, cube faces " << m.envResolution << "², medians over " << m.framesUsed
-        << " frames (the first frame left out when there are more). Times are the CPU times "
-           "the nodes report (region pass + generation), communication the exchange's wall "
-           "time.\n\n";
+        << " frames (frame 0 left out when there are more). Times are the CPU times "
+           "the nodes report (region pass + generation, + face readback / upload when the "
+           "exchange reports them: the refined model does not price those yet), communication "
+           "the exchange's wall time.\n\n";
     out << "## Inputs per node\n\n"
         << "| node | mirror | N B/s | P B/s | E B | s | e | mirror px | region faces | region "
            "ms | gen ms | exchange ms |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
@@ -960,8 +971,11 @@ void writeModelCsv(const RunMeasurement& m, std::ostream& out) {
         const auto inputs = count == m.nodeCount ? m.inputs : extrapolateNodes(m.inputs, count);
         const AllPredictions a = predictAll(m, inputs, *terms);
         for (size_t k = 0; k < kCostedStrategies.size(); ++k) {
-            for (const auto& [kind, p] :
-                 {std::pair{"paper", &a.paper[k]}, {"refined", &a.refined[k]}}) {
+            // refined_shared_egress: the same model with one shared master NIC, for the
+            // extrapolation plots (what the relay would cost on such a master).
+            for (const auto& [kind, p] : {std::pair{"paper", &a.paper[k]},
+                                          {"refined", &a.refined[k]},
+                                          {"refined_shared_egress", &a.sharedEgress[k]}}) {
                 out << kind << "," << name(kCostedStrategies[k]) << "," << count << ","
                     << opt(p->commSec * 1e3) << ",," << opt(p->computeMaxSec * 1e3) << ",,"
                     << opt(p->clusterSec() * 1e3) << "," << opt(p->workSec * 1e3) << "," << ran
