@@ -293,7 +293,7 @@ TEST(CostModelTest, ChooserPicksTheObviousWinner) {
     nodes[1].mirrorPixels = 2e4;
     nodes[1].regionFaces = 2;
     StrategyChooser chooser;
-    EXPECT_EQ(chooser.choose(allRefined(nodes, t)), EnvStrategy::Region);
+    EXPECT_EQ(chooseStrategy(nodes, t, kEnvBytesPerTexel, chooser), EnvStrategy::Region);
 
     // A mirror on every tile at e = 1 with an unlimited network: the six-way split wins.
     for (ModelInputs& in : nodes) {
@@ -452,4 +452,37 @@ TEST(CostModelTest, StrategyForFrameFollowsTheRunningMedians) {
         EXPECT_EQ(strategyForFrame(stats, 256, chooser), EnvStrategy::Region) << "frame " << f;
     }
     EXPECT_EQ(chooser.decisions(), 1) << "steady inputs: decided once";
+}
+
+TEST(CostModelTest, MeasuresTheExchangeWhenNodesReportIt) {
+    RunStats stats;
+    stats.nodeCount = 2;
+    for (int f = 0; f < 3; ++f) {
+        FrameStats fs;
+        fs.frame = static_cast<std::uint64_t>(f);
+        for (int n = 0; n < 2; ++n) {
+            NodeFrameStats s = nodeFrame(1.0, 1e5, 3.0, 6 * 65536.0, 12.0, true);
+            // 3 MB in 250 ms: N = 12.5e6 B/s; 250 + 50 ms exchange; 2 + 1 ms readback/upload.
+            s.metrics.push_back({metric::kExchangeBytesSent, 3.125e6});
+            s.metrics.push_back({metric::kExchangeSendMs, 250.0});
+            s.metrics.push_back({metric::kExchangeWaitMs, 50.0});
+            s.metrics.push_back({metric::kExchangeReadbackMs, 2.0});
+            s.metrics.push_back({metric::kExchangeUploadMs, 1.0});
+            fs.nodes.push_back(s);
+        }
+        stats.frames.push_back(fs);
+    }
+    const RunMeasurement m = measureModelInputs(stats, EnvStrategy::Broadcast, 256);
+    ASSERT_EQ(m.nodes.size(), 2u);
+    EXPECT_NEAR(*m.nodes[0].linkRate.value, 12.5e6, 1e-3);
+    EXPECT_DOUBLE_EQ(*m.nodes[0].exchangeMs.value, 300.0);
+    EXPECT_DOUBLE_EQ(*m.nodes[0].computeMsMedian, 3.0 + 12.0 + 2.0 + 1.0);
+    EXPECT_DOUBLE_EQ(m.inputs[0].linkRate, 12.5e6);
+    for (const std::string& a : m.assumptions) {
+        EXPECT_EQ(a.find("N not measured"), std::string::npos) << a;
+    }
+    std::ostringstream csv;
+    writeModelCsv(m, csv);
+    EXPECT_NE(csv.str().find("measured,broadcast,2,300,300,18,18,318,36,"), std::string::npos)
+        << csv.str();
 }

@@ -465,6 +465,15 @@ EnvStrategy StrategyChooser::choose(const std::vector<Prediction>& predictions) 
     return best;
 }
 
+EnvStrategy chooseStrategy(const std::vector<ModelInputs>& nodes, const RefinedTerms& terms,
+                           double bytesPerTexel, StrategyChooser& chooser) {
+    std::vector<Prediction> ps;
+    for (EnvStrategy s : kCostedStrategies) {
+        ps.push_back(predictRefined(s, nodes, terms, bytesPerTexel));
+    }
+    return chooser.choose(ps);
+}
+
 // ---- Measuring a run ------------------------------------------------------------------------
 
 namespace {
@@ -739,12 +748,8 @@ EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyC
         return chooser.current().value_or(EnvStrategy::Region);
     }
     const double bpt = bytesPerTexelOf(m);
-    const RefinedTerms terms = fitRefinedTerms(m.samples, m.inputs.front(), bpt);
-    std::vector<Prediction> ps;
-    for (EnvStrategy s : kCostedStrategies) {
-        ps.push_back(predictRefined(s, m.inputs, terms, bpt));
-    }
-    return chooser.choose(ps);
+    return chooseStrategy(m.inputs, fitRefinedTerms(m.samples, m.inputs.front(), bpt), bpt,
+                          chooser);
 }
 
 // ---- Reports --------------------------------------------------------------------------------

@@ -170,6 +170,9 @@ private:
 };
 // The cheapest of `predictions` by cluster time, no hysteresis.
 EnvStrategy cheapest(const std::vector<Prediction>& predictions);
+// `auto`'s choice from the nodes' inputs: every strategy's refined prediction through `chooser`.
+EnvStrategy chooseStrategy(const std::vector<ModelInputs>& nodes, const RefinedTerms& terms,
+                           double bytesPerTexel, StrategyChooser& chooser);
 
 // ---- Measured inputs from a run -----------------------------------------------------------------
 // A per-node median over frames, or nothing when no frame reported it (never a 0 that pretends).
