@@ -150,3 +150,26 @@ TEST(SceneTest, SharedAssetMeshesLoad) {
     ASSERT_TRUE(scene) << scene.error().message;
     EXPECT_GE(scene->files.size(), 2u);
 }
+
+// The benchmark's scene files: thin-disk.toml is common's thinDiskSceneToml() as a file (the
+// region tests' disk), the partly-in-view and heavy scenes the default with one change each.
+TEST(SceneTest, BenchmarkSceneFilesLoadAndMatchTheBuiltInVariants) {
+    const std::filesystem::path dir = std::filesystem::path(SPECULUM_SOURCE_DIR) / "deploy/scenes";
+    auto disk = loadScene(dir / "thin-disk.toml");
+    ASSERT_TRUE(disk) << disk.error().message;
+    auto builtIn = parseScene(thinDiskSceneToml(), "thinDiskSceneToml", ".");
+    ASSERT_TRUE(builtIn) << builtIn.error().message;
+    ASSERT_EQ(disk->objects.size(), builtIn->objects.size());
+    for (size_t i = 0; i < disk->objects.size(); ++i) {
+        EXPECT_EQ(disk->objects[i].name, builtIn->objects[i].name);
+        EXPECT_EQ(disk->objects[i].material, builtIn->objects[i].material);
+        EXPECT_EQ(disk->objects[i].modelAt(1.0), builtIn->objects[i].modelAt(1.0))
+            << disk->objects[i].name;
+    }
+    auto partly = loadScene(dir / "mirror-partly-in-view.toml");
+    ASSERT_TRUE(partly) << partly.error().message;
+    EXPECT_EQ(partly->objects.size(), defaultScene().objects.size());
+    auto heavy = loadScene(dir / "heavy.toml");
+    ASSERT_TRUE(heavy) << heavy.error().message;
+    EXPECT_GE(heavy->objects.size(), defaultScene().objects.size() + 200);
+}
