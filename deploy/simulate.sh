@@ -8,6 +8,7 @@
 #   deploy/simulate.sh [--frames N] [--scale S] [--scene FILE] [--wall FILE] [--out DIR]
 #                      [--region MODE] [--env-res N] [--env-strategy S] [--link-rate R]
 #                      [--link-latency-ms X] [--no-install] [--threads-per-node T]
+#                      [--master-arg ARG]... (passed to speculum-master as is; benchmarks use it)
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -35,9 +36,10 @@ while [ $# -gt 0 ]; do
         --env-strategy) MASTER_ARGS+=(--env-strategy "$2"); shift 2 ;;
         --link-rate) MASTER_ARGS+=(--link-rate "$2"); shift 2 ;;
         --link-latency-ms) MASTER_ARGS+=(--link-latency-ms "$2"); shift 2 ;;
+        --master-arg) MASTER_ARGS+=("$2"); shift 2 ;;
         --no-install) INSTALL=0; shift ;;
         --threads-per-node) THREADS="$2"; shift 2 ;;
-        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
         *) echo "simulate.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
     esac
 done

@@ -38,7 +38,8 @@ int main(int argc, char** argv) {
     app.add_option(
         "--env-strategy", strategy,
         "Who keeps the mirrors' maps current (Koike 5.2): " + speculum::display::envStrategyList() +
-            " (broadcast/split exchange faces through the master)");
+            " (broadcast/split exchange faces through the master; auto: the cost model picks from "
+            "measured inputs)");
     std::vector<std::string> cycle;
     // Hidden (empty group): a test hook, not a way to run a wall.
     app.add_option("--env-strategy-cycle", cycle,

@@ -3,7 +3,10 @@
 #include "speculum/protocol/auth.h"
 #include "speculum/protocol/frame_packing.h"
 
+#include <spdlog/spdlog.h>
+
 #include <string>
+#include <utility>
 
 namespace speculum::master {
 
@@ -27,9 +30,23 @@ FrameLoop::FrameLoop(Cluster& cluster, const Scene& scene, const display::Render
 display::EnvStrategy FrameLoop::strategyForFrame(std::uint64_t number) const {
     const display::EnvStrategy chosen =
         mCycle.empty() ? mRender.envStrategy : mCycle[number % mCycle.size()];
-    // Auto: the cost model (Koike §5.2) will choose here, per frame, from the measured inputs;
-    // until it exists auto is the region method.
-    return chosen == display::EnvStrategy::Auto ? display::EnvStrategy::Region : chosen;
+    if (chosen != display::EnvStrategy::Auto) {
+        return chosen;
+    }
+    // Auto: the cost model's pick (Koike §5.2), made before this frame from the running medians
+    // by the overload below; the region method until a frame has been measured.
+    return mNextStrategy.value_or(display::EnvStrategy::Region);
+}
+
+display::EnvStrategy FrameLoop::strategyForFrame(const RunStats& soFar, int envResolution) {
+    const auto before = mChooser.current();
+    const display::EnvStrategy next = master::strategyForFrame(soFar, envResolution, mChooser);
+    if (before != next) {
+        spdlog::info("master: auto picks {} from frame {} on (cost model, {} frames measured)",
+                     display::envStrategyName(next), soFar.frames.size(), soFar.frames.size());
+    }
+    mNextStrategy = next;
+    return next;
 }
 
 FrameMsg FrameLoop::frameMessage(std::uint64_t number, bool capture) const {
@@ -66,6 +83,7 @@ Expected<FrameStats> FrameLoop::frame(std::uint64_t number, bool capture) {
         }
     }
     round.stats.frame = number;
+    round.stats.autoStrategy = std::exchange(mNextStrategy, std::nullopt);
     round.stats.nodes.resize(count);
     round.doneAt.resize(count);
     round.done.assign(count, false);

@@ -11,9 +11,11 @@
 #include "speculum/common/image.h"
 #include "speculum/common/scene.h"
 #include "speculum/display/render_settings.h"
+#include "speculum/master/cost_model.h"
 #include "speculum/master/stats.h"
 
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 namespace speculum::master {
@@ -25,8 +27,8 @@ public:
     FrameLoop(Cluster& cluster, const Scene& scene, const display::RenderSettings& render = {});
 
     // The one place the master decides who keeps the mirrors' maps current in frame `number`
-    // (it goes out in that FRAME, and the nodes obey it). Never Auto: auto resolves to region
-    // until the cost model decides.
+    // (it goes out in that FRAME, and the nodes obey it). Never Auto: auto resolves to the cost
+    // model's pick for the frame (the overload below), the region method before any.
     display::EnvStrategy strategyForFrame(std::uint64_t number) const;
     // Test hook: frame k runs cycle[k mod size] (MasterOptions::strategyCycle); empty: off.
     void setStrategyCycle(std::vector<display::EnvStrategy> cycle) { mCycle = std::move(cycle); }
@@ -35,6 +37,11 @@ public:
     // failed (its reason), out of turn, a tile of the wrong size, timed out (naming the late
     // nodes), or a stop request.
     Expected<FrameStats> frame(std::uint64_t number, bool capture);
+
+    // `auto`: the strategy the next frame runs, chosen by the cost model from the running
+    // medians of the frames so far (with hysteresis: StrategyChooser). It is logged when it
+    // changes, recorded in that frame's stats and sent to the nodes in FRAME.
+    display::EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution);
 
     // The tiles of the last frame captured (empty before one; a failed capture leaves the
     // tiles that had come in and empty images for the rest).
@@ -57,6 +64,8 @@ private:
     display::RenderSettings mRender;
     std::vector<display::EnvStrategy> mCycle;
     std::vector<ImageRGBA8> mTiles;
+    StrategyChooser mChooser;
+    std::optional<display::EnvStrategy> mNextStrategy; // set by strategyForFrame
 };
 
 } // namespace speculum::master
