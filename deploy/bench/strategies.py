@@ -145,7 +145,6 @@ class Bench:
             "--wall", str(wall_for(cfg, self.out / "walls")),
             "--threads-per-node", str(self.args.threads_per_node),
             "--master-arg", "--no-capture",
-            "--master-arg", "--force-env-update",
             "--master-arg", "--env-strategy", "--master-arg", strategy,
         ]
         scene = SCENES["heavy"] if cfg["env"] == "heavy" else SCENES[cfg["scene"]]

@@ -101,8 +101,8 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
     md << "| scene | shader | res | walk | region: region + env ms/frame | of which mirror depth | "
           "mirror tiles, full map: env ms/frame | literal strategy 3: 6 x full gen ms/frame | "
           "region / mirror tiles | (region - depth) / mirror tiles | region / literal | "
-          "env / full regen |\n"
-       << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+          "env / full regen | repairs / mirror tile-frames |\n"
+       << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     csv << "scene,shader,res,walk,region_ms,mirror_depth_ms,mirror_tiles_ms,literal_ms,"
            "env_ms,full_gen_ms\n";
     const char* walks[] = {"animated", "camera only", "static"};
@@ -116,11 +116,16 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
                         full.push_back(makeRenderer(scene, RegionMode::Full, res, cost, false));
                     }
                     std::vector<double> regionMs, depthMs, fullMs, envMs, genMs;
+                    int misses = 0, shownIn = 0; // repairs over frames 1.., tile-frames shown
                     for (int k = 0; k <= frames; ++k) {
                         const double time = w == 0 ? k / scene.fps : 0.0;
                         CameraPose camera = scene.cameraAt(w == 2 ? 0.0 : k / scene.fps);
                         camera.yawDeg += w == 2 ? 0.0 : yawPerFrame * k;
                         double r = 0, d = 0, fm = 0, env = 0, gen = 0;
+                        if (k == 1) {
+                            misses = 0;
+                            shownIn = 0;
+                        }
                         int genTiles = 0;
                         for (std::size_t t = 0; t < tiles.size(); ++t) {
                             Frustum f = tiles[t].frustum(camera);
@@ -132,6 +137,10 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
                             auto s = region[t]->render(f, wall.tileWidth, wall.tileHeight);
                             auto sf = full[t]->render(f, wall.tileWidth, wall.tileHeight);
                             r += passMs(s, "region") + passMs(s, "env");
+                            for (const auto& probe : s.env) {
+                                misses += probe.regionMissed;
+                                shownIn += 1;
+                            }
                             env += passMs(s, "env");
                             if (!s.env.empty()) {
                                 d += std::max(0.0, passMs(sf, "opaque") - passMs(s, "opaque"));
@@ -166,7 +175,7 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
                        << ratio(rs.median, fs.median) << " | "
                        << ratio(rs.median - depth, fs.median) << " | "
                        << ratio(rs.median, 6.0 * fullGen) << " | " << ratio(median(envMs), fullGen)
-                       << " |\n";
+                       << " | " << misses << " / " << shownIn << " |\n";
                     csv << sceneName << "," << cost << "," << res << "," << walks[w] << ","
                         << rs.median << "," << depth << "," << fs.median << "," << 6.0 * fullGen
                         << "," << median(envMs) << "," << fullGen << "\n";

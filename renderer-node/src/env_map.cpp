@@ -205,6 +205,7 @@ void EnvProbe::clearRect(std::vector<std::uint64_t>& bits, int face, const glm::
 }
 
 void EnvProbe::markRegion(const DirectionView& view, std::uint64_t regionKey, EnvStats& stats) {
+    mGuessing = false;
     for (int f = 0; f < 6; ++f) {
         clearRect(mMarks, f, mMarkRect[static_cast<std::size_t>(f)]);
         clearRect(mNeeded, f, mNeedRect[static_cast<std::size_t>(f)]);
@@ -456,9 +457,169 @@ void EnvProbe::computePending() {
     }
 }
 
+// The next view's region is guessed as this one's grown by a cell all round: the cells of that
+// margin that are not wholly valid are rendered now, so a region edge that moves a few texels
+// by the next frame finds its texels valid instead of costing a repair.
+void EnvProbe::guessAhead() {
+    const int c = mCell;
+    const int n = (mRes + c - 1) / c; // cells per face side
+    auto at = [n](int f, int cx, int cy) {
+        return (static_cast<std::size_t>(f) * n + cy) * n + cx;
+    };
+    std::vector<std::uint8_t> need(static_cast<std::size_t>(6) * n * n, 0);
+    std::vector<std::uint8_t> want(need.size(), 0);
+    for (int f = 0; f < 6; ++f) {
+        const glm::ivec4 r = mNeedRect[static_cast<std::size_t>(f)];
+        for (int y = r.y; !empty(r) && y <= r.w; ++y) {
+            const std::uint64_t* bits = row(mNeeded, f, y);
+            for (int x = r.x; x <= r.z; ++x) {
+                if (bit(bits, x)) {
+                    need[at(f, x / c, y / c)] = 1;
+                    x = std::min(r.z, (x / c + 1) * c - 1); // the rest of this cell is decided
+                }
+            }
+        }
+    }
+    // The margin: a cell's 8 neighbours in its face, and across an edge the neighbour face's
+    // cells along that edge (found by stepping the edge's middle texel across it).
+    for (int f = 0; f < 6; ++f) {
+        for (int cy = 0; cy < n; ++cy) {
+            for (int cx = 0; cx < n; ++cx) {
+                if (!need[at(f, cx, cy)]) {
+                    continue;
+                }
+                for (int dy = -1; dy <= 1; ++dy) {
+                    for (int dx = -1; dx <= 1; ++dx) {
+                        const int nx = cx + dx, ny = cy + dy;
+                        if (nx >= 0 && ny >= 0 && nx < n && ny < n) {
+                            want[at(f, nx, ny)] = 1;
+                        }
+                    }
+                }
+                const int midX = std::min(mRes - 1, cx * c + c / 2);
+                const int midY = std::min(mRes - 1, cy * c + c / 2);
+                const glm::ivec2 beyond[4] = {{-1, midY}, {mRes, midY}, {midX, -1}, {midX, mRes}};
+                const bool atEdge[4] = {cx == 0, cx == n - 1, cy == 0, cy == n - 1};
+                for (int e = 0; e < 4; ++e) {
+                    if (!atEdge[e]) {
+                        continue;
+                    }
+                    const CubeTexel t =
+                        wrapTexel(static_cast<CubeFace>(f), beyond[e].x, beyond[e].y, mRes);
+                    const int tf = static_cast<int>(t.face);
+                    for (int d = -1; d <= 1; ++d) {
+                        // Along the neighbour's edge: whichever of x, y is not at its border.
+                        const bool alongX = t.y == 0 || t.y == mRes - 1;
+                        const int ax = t.x / c + (alongX ? d : 0);
+                        const int ay = t.y / c + (alongX ? 0 : d);
+                        if (ax >= 0 && ay >= 0 && ax < n && ay < n) {
+                            want[at(tf, ax, ay)] = 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    for (int f = 0; f < 6; ++f) {
+        std::vector<glm::ivec4>& out = mGuessRects[static_cast<std::size_t>(f)];
+        out.clear();
+        for (int cy = 0; cy < n; ++cy) {
+            int run = -1;
+            for (int cx = 0; cx <= n; ++cx) {
+                bool stale = false;
+                if (cx < n && want[at(f, cx, cy)]) {
+                    // Wanted and not wholly valid.
+                    const int x1 = std::min(mRes - 1, cx * c + c - 1);
+                    for (int y = cy * c; y <= std::min(mRes - 1, cy * c + c - 1) && !stale; ++y) {
+                        const std::uint64_t* v = row(mValid, f, y);
+                        for (int x = cx * c; x <= x1 && !stale; ++x) {
+                            stale = !bit(v, x);
+                        }
+                    }
+                }
+                if (stale && run < 0) {
+                    run = cx;
+                } else if (!stale && run >= 0) {
+                    out.emplace_back(run * c, cy * c, std::min(mRes - 1, cx * c - 1),
+                                     std::min(mRes - 1, cy * c + c - 1));
+                    run = -1;
+                }
+            }
+        }
+        if (out.size() > kMaxRectsPerFace) {
+            glm::ivec4 all = kEmptyRect;
+            for (const glm::ivec4& q : out) {
+                grow(all, q.x, q.y);
+                grow(all, q.z, q.w);
+            }
+            out.assign(1, all);
+        }
+    }
+    mGuessing = true;
+}
+
+glm::ivec4 EnvProbe::pixelsReadingPending(const DirectionView& view) const {
+    // Cells holding a pending texel, grown by a cell: a lookup's footprint reaches one texel past
+    // its nearest, so into the next cell at most. A lookup on a face's edge can read the
+    // neighbour face: it counts if any other face has pending texels.
+    const int c = mCell;
+    const int n = (mRes + c - 1) / c;
+    std::vector<std::uint8_t> hot(static_cast<std::size_t>(6) * n * n, 0);
+    std::array<bool, 6> facePending{};
+    for (int f = 0; f < 6; ++f) {
+        const glm::ivec4 r = mPendingRect[static_cast<std::size_t>(f)];
+        facePending[static_cast<std::size_t>(f)] = mPendingCount[static_cast<std::size_t>(f)] > 0;
+        for (int y = r.y; !empty(r) && y <= r.w; ++y) {
+            const std::uint64_t* need = row(mNeeded, f, y);
+            const std::uint64_t* valid = row(mValid, f, y);
+            for (int x = r.x; x <= r.z; ++x) {
+                if (bit(need, x) && !bit(valid, x)) {
+                    for (int dy = -1; dy <= 1; ++dy) {
+                        for (int dx = -1; dx <= 1; ++dx) {
+                            const int cx = x / c + dx, cy = y / c + dy;
+                            if (cx >= 0 && cy >= 0 && cx < n && cy < n) {
+                                hot[(static_cast<std::size_t>(f) * n + cy) * n + cx] = 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    glm::ivec4 out = kEmptyRect;
+    for (int py = 0; py < view.height; ++py) {
+        const std::uint32_t* p = view.pixels + 2 * static_cast<std::size_t>(py) * view.stride;
+        for (int px = 0; px < view.width; ++px, p += 2) {
+            if (p[1] != view.slot) {
+                continue;
+            }
+            const int x = static_cast<int>(p[0] & 0x1FFFu);
+            const int y = static_cast<int>((p[0] >> 13) & 0x1FFFu);
+            const int f = static_cast<int>(p[0] >> 26);
+            if (x >= mRes || y >= mRes || f >= 6) {
+                continue;
+            }
+            bool reads = hot[(static_cast<std::size_t>(f) * n + y / c) * n + x / c] != 0;
+            if (!reads && (x == 0 || y == 0 || x == mRes - 1 || y == mRes - 1)) {
+                for (int g = 0; g < 6 && !reads; ++g) {
+                    reads = g != f && facePending[static_cast<std::size_t>(g)];
+                }
+            }
+            if (reads) {
+                grow(out, px, py);
+            }
+        }
+    }
+    return out;
+}
+
 bool EnvProbe::mapWanted() const {
     if (!mHaveMap) {
         return true;
+    }
+    if (mGuessing) {
+        return std::any_of(mGuessRects.begin(), mGuessRects.end(),
+                           [](const std::vector<glm::ivec4>& r) { return !r.empty(); });
     }
     return std::any_of(mPendingCount.begin(), mPendingCount.end(),
                        [](std::uint64_t n) { return n > 0; });
@@ -541,10 +702,16 @@ void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPl
     std::vector<glm::ivec4> rects;
     for (int f = 0; f < 6; ++f) {
         const auto fi = static_cast<std::size_t>(f);
-        if (mPendingCount[fi] == 0) {
+        if (mGuessing) {
+            rects = mGuessRects[fi];
+        } else if (mPendingCount[fi] > 0) {
+            pendingRects(f, rects);
+        } else {
+            rects.clear();
+        }
+        if (rects.empty()) {
             continue; // step 3: nothing to render here (culled, or still valid)
         }
-        pendingRects(f, rects);
         glNamedFramebufferTextureLayer(mFbo.get(), GL_COLOR_ATTACHMENT0, mCube.get(), 0, f);
         const Frustum face = cubeFaceFrustum(f, center, nearPlane, farPlane);
         for (const glm::ivec4& r : rects) {
@@ -575,6 +742,10 @@ void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPl
     }
     glDisable(GL_SCISSOR_TEST);
     glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT);
+    if (mGuessing) {
+        mGuessing = false;
+        computePending();
+    }
     mHaveMap = true;
     stats.mapUpdated = true;
 }

@@ -90,7 +90,13 @@ public:
     // `occupants` lists every object in scene order (this mirror's own entry is ignored).
     void invalidate(const glm::dvec3& center, const std::vector<EnvOccupant>& occupants,
                     bool force);
-    // Some texel of the region is not valid.
+    // After markRegion(view) found texels missing: the rectangle (x0, y0, x1, y1 in the view's
+    // pixels) of the pixels whose lookups may read one of them, which must be shaded again.
+    glm::ivec4 pixelsReadingPending(const DirectionView& view) const;
+    // Before a frame whose region is verified after shading: make the map ready for this region
+    // grown by one cell (see env_map.cpp); generate() then renders those cells.
+    void guessAhead();
+    // Some texel of the region (or of the guess) is not valid.
     bool mapWanted() const;
     // Renders the environment into the region's invalid texels (step 4). `drawEnvironment`
     // draws everything but this mirror, plus the sky, in linear radiance, for the given face
@@ -157,6 +163,8 @@ private:
     std::array<std::uint64_t, 6> mNeedCount{}; // region texels per face
     std::array<glm::ivec4, 6> mPendingRect{};  // bounds of region texels not valid
     std::array<std::uint64_t, 6> mPendingCount{};
+    std::array<std::vector<glm::ivec4>, 6> mGuessRects; // guessAhead()'s cells, merged per row
+    bool mGuessing = false;
 
     bool mHaveRegion = false;
     bool mHaveMap = false;

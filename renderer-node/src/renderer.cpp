@@ -454,9 +454,9 @@ struct Renderer::Impl {
         int width;
         int height;
         RenderStats& stats;
-        std::uint64_t envKey = 0;       // every object's transform: what a map depends on
-        std::uint64_t regionKey = 0;    // plus the view: what a region depends on
-        std::vector<EnvProbe*> visible; // mirrors whose bounds reach into the view
+        std::uint64_t envKey = 0;            // every object's transform: what a map depends on
+        std::uint64_t regionKey = 0;         // plus the view: what a region depends on
+        std::vector<EnvProbe*> visible;      // mirrors whose bounds reach into the view
         std::vector<EnvProbe*> regionNeeded; // identified before the map (no usable region yet)
         std::vector<EnvProbe*> verify;       // last region used as the guess, verified after
         std::uint64_t verifyMicros = 0;      // CPU of the verification (region work)
@@ -960,8 +960,12 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
         if (probe->regionWanted(frame.regionKey, settings.forceEnvUpdate)) {
             // A known region is a good guess for the next view: the map is brought up to date
             // for it, and the mirror pass checks every lookup against what is valid.
-            (probe->hasRegion() && !settings.forceEnvUpdate ? frame.verify : frame.regionNeeded)
-                .push_back(probe.get());
+            if (probe->hasRegion() && !settings.forceEnvUpdate) {
+                frame.verify.push_back(probe.get());
+                probe->guessAhead();
+            } else {
+                frame.regionNeeded.push_back(probe.get());
+            }
         }
     }
     stats.env.resize(frame.visible.size());
@@ -1147,9 +1151,9 @@ void Renderer::Impl::runMirror(FrameState& frame) {
         const GpuObject& o = objects[p->object()];
         rects.push_back(screenRect(frame.frustum, worldBoundsCenter(o) - frame.frustum.eyeWorld,
                                    worldBoundsRadius(o), frame.width, frame.height));
-        all = glm::ivec4(glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
-                         glm::max(glm::ivec2(all.z, all.w),
-                                  glm::ivec2(rects.back().z, rects.back().w)));
+        all = glm::ivec4(
+            glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
+            glm::max(glm::ivec2(all.z, all.w), glm::ivec2(rects.back().z, rects.back().w)));
     }
     const int w = all.z - all.x + 1, h = all.w - all.y + 1;
     const bool verify = w > 0 && h > 0;
@@ -1181,6 +1185,7 @@ void Renderer::Impl::runMirror(FrameState& frame) {
         glReadPixels(all.x, all.y, w, h, GL_RG_INTEGER, GL_UNSIGNED_INT, directionPixels.data());
         glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT0);
         std::vector<EnvProbe*> missed;
+        std::vector<glm::ivec4> again; // tile pixels to shade again, per missed mirror
         for (std::size_t k = 0; k < frame.verify.size(); ++k) {
             EnvProbe* p = frame.verify[k];
             const glm::ivec4 r = rects[k];
@@ -1196,6 +1201,8 @@ void Renderer::Impl::runMirror(FrameState& frame) {
             EnvStats& stats = frame.stats.env[frame.indexOf(p)];
             p->markRegion(view, frame.regionKey, stats);
             if (p->mapWanted()) {
+                const glm::ivec4 px = p->pixelsReadingPending(view);
+                again.push_back(glm::ivec4(px.x + r.x, px.y + r.y, px.z + r.x, px.w + r.y));
                 missed.push_back(p);
                 stats.regionMissed = true;
             }
@@ -1210,13 +1217,20 @@ void Renderer::Impl::runMirror(FrameState& frame) {
             glEnable(GL_DEPTH_TEST);
             glDepthFunc(GL_LEQUAL);
             glDepthMask(GL_TRUE);
-            for (EnvProbe* p : missed) {
-                DrawOptions again;
-                again.filter = DrawFilter::Mirrors;
-                again.envMaps = true;
-                again.only = p->object();
-                drawObjects(frame.frustum, frame.stats, again);
+            glEnable(GL_SCISSOR_TEST);
+            for (std::size_t k = 0; k < missed.size(); ++k) {
+                const glm::ivec4 q = again[k];
+                if (q.z < q.x || q.w < q.y) {
+                    continue; // no pixel reads a missing texel (only the widening reached it)
+                }
+                glScissor(q.x, q.y, q.z - q.x + 1, q.w - q.y + 1);
+                DrawOptions shade;
+                shade.filter = DrawFilter::Mirrors;
+                shade.envMaps = true;
+                shade.only = missed[k]->object();
+                drawObjects(frame.frustum, frame.stats, shade);
             }
+            glDisable(GL_SCISSOR_TEST);
             glFinish();
             frame.repairMicros += processCpuMicros() - t1;
         }
