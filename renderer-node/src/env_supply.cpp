@@ -37,11 +37,11 @@ double msSince(Clock::time_point t0) {
 // not apply), so the master's per-node medians line up frame by frame.
 void normaliseMetrics(std::vector<MetricMsg>& metrics) {
     namespace mn = protocol::metric;
-    static const char* const kOrder[] = {mn::kEnvFaceBytes,          mn::kEnvCpuMs,
-                                         mn::kEnvFacesRendered,      mn::kExchangeBytesSent,
-                                         mn::kExchangeBytesReceived, mn::kExchangeSendMs,
-                                         mn::kExchangeWaitMs,        mn::kExchangeReadbackMs,
-                                         mn::kExchangeUploadMs};
+    static const char* const kOrder[] = {mn::kEnvFaceBytes,       mn::kEnvCpuMs,
+                                         mn::kEnvFacesRendered,   mn::kEnvRenderedTexels,
+                                         mn::kExchangeBytesSent,  mn::kExchangeBytesReceived,
+                                         mn::kExchangeSendMs,     mn::kExchangeWaitMs,
+                                         mn::kExchangeReadbackMs, mn::kExchangeUploadMs};
     std::vector<MetricMsg> ordered;
     for (const char* name : kOrder) {
         double value = 0.0;
@@ -140,6 +140,9 @@ Expected<EnvSupplyResult> EnvSupply::prepare(const FrameMsg& frame, const Frustu
         }
         result.metrics.push_back({mn::kEnvCpuMs, static_cast<double>(stats.cpuMicros) / 1e3});
         result.metrics.push_back({mn::kEnvFacesRendered, static_cast<double>(stats.facesRendered)});
+        result.metrics.push_back({mn::kEnvRenderedTexels, static_cast<double>(stats.facesRendered) *
+                                                              mRenderer.envResolution() *
+                                                              mRenderer.envResolution()});
         result.env = {"env", stats.cpuMicros,
                       redo.empty() ? "maps complete, environment unchanged" : ""};
         mRenderer.setEnvMapsSupplied(note);
@@ -200,6 +203,9 @@ Status EnvSupply::exchange(const FrameMsg& frame, const Frustum& tileFrustum,
         mRenderer.renderEnvFaces(ownMask, tileFrustum.nearPlane, tileFrustum.farPlane, mirrors);
     result.metrics.push_back({mn::kEnvCpuMs, static_cast<double>(stats.cpuMicros) / 1e3});
     result.metrics.push_back({mn::kEnvFacesRendered, static_cast<double>(stats.facesRendered)});
+    result.metrics.push_back({mn::kEnvRenderedTexels, static_cast<double>(stats.facesRendered) *
+                                                          mRenderer.envResolution() *
+                                                          mRenderer.envResolution()});
     result.env = {"env", stats.cpuMicros, ownMask ? "" : "no face of this node"};
 
     double readbackMs = 0.0;

@@ -8,6 +8,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 
 namespace speculum::node {
@@ -138,9 +139,18 @@ Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
         }
         reply.done.passes.push_back({p.name, p.ran ? p.cpuMicros : 0, p.note});
     }
+    // One value per name: where another strategy made the maps, its figures (faces rendered
+    // here, their CPU time, E) stand instead of the region method's.
     reply.done.metrics = envMetrics(stats);
-    reply.done.metrics.insert(reply.done.metrics.end(), supply.metrics.begin(),
-                              supply.metrics.end());
+    for (const MetricMsg& m : supply.metrics) {
+        auto same = std::find_if(reply.done.metrics.begin(), reply.done.metrics.end(),
+                                 [&](const MetricMsg& x) { return x.name == m.name; });
+        if (same == reply.done.metrics.end()) {
+            reply.done.metrics.push_back(m);
+        } else if (supply.supplied) {
+            same->value = m.value;
+        }
+    }
     if (frame.captureTile) {
         auto r0 = Clock::now();
         // The master stitches the nominal tiles; what the projector shows (warped) is local.
