@@ -260,16 +260,27 @@ Status EnvSupply::awaitFaces(const FrameMsg& frame, const std::vector<std::size_
     }
     const std::uint64_t receivedBefore = mChannel.bytesReceived();
     const auto t0 = Clock::now();
-    const auto deadline = t0 + mOptions.timeout;
+    const auto res = static_cast<std::uint32_t>(mRenderer.envResolution());
+    // The timeout guards against a stalled peer, not a slow link: on a shaped link the relay
+    // of every face of the frame (through the master to every other node, one after another)
+    // is allowed for on top, twice over.
+    std::chrono::milliseconds timeout = mOptions.timeout;
+    if (mOptions.linkRateBitsPerSec > 0) {
+        const double bytes = static_cast<double>(mirrors.size()) * 6.0 * static_cast<double>(res) *
+                             res * envFaceBytesPerTexel(EnvFaceFormat::Rgba16F) *
+                             std::max(1, mOptions.nodeCount - 1);
+        timeout += std::chrono::milliseconds(static_cast<std::int64_t>(
+            2.0 * bytes * 8.0 / static_cast<double>(mOptions.linkRateBitsPerSec) * 1000.0));
+    }
+    const auto deadline = t0 + timeout;
     double uploadMs = 0.0;
     const std::string at = where(frame.frameNumber);
-    const auto res = static_cast<std::uint32_t>(mRenderer.envResolution());
     while (!missing.empty()) {
         const auto left =
             std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
         if (left.count() <= 0) {
             const auto [m, f] = *missing.begin();
-            return makeError(at + ": timed out after " + std::to_string(mOptions.timeout.count()) +
+            return makeError(at + ": timed out after " + std::to_string(timeout.count()) +
                              " ms waiting for mirror " + std::to_string(m) + " face " +
                              std::to_string(f) + " from node " +
                              std::to_string(producerOf(frame.envStrategy, f, mOptions.nodeCount)) +

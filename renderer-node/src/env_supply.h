@@ -53,6 +53,7 @@ public:
         int nodeCount = 1;
         std::string sessionKey; // protocol::sessionKey of the run
         std::chrono::milliseconds timeout{5000};
+        std::uint64_t linkRateBitsPerSec = 0; // shaped links: the relay's time is allowed for
         bool forceUpdate = false; // RenderSettings::forceEnvUpdate: redo (and send) every frame
     };
     // Keeps references: the renderer and the channel outlive it.

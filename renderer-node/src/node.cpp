@@ -78,8 +78,10 @@ private:
             return frames.error();
         }
         mFrames = std::move(frames.value());
-        mFrames->enableEnvSupply(mChannel, mJoined.wall.nodeCount(), mJoined.sessionKey,
-                                 std::chrono::milliseconds(mJoined.wall.cluster.exchangeTimeoutMs));
+        mFrames->enableEnvSupply(
+            mChannel, mJoined.wall.nodeCount(), mJoined.sessionKey,
+            std::chrono::milliseconds(mJoined.wall.cluster.exchangeTimeoutMs),
+            static_cast<std::uint64_t>(mJoined.wall.cluster.linkRateBitsPerSec));
         mPatterns.emplace(mGl, mOptions.nodeId, mJoined.wall.tileWidth, mJoined.wall.tileHeight);
         const Scene& scene = mFrames->scene();
         SceneReadyMsg ready;

@@ -171,12 +171,14 @@ Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
 }
 
 void TileFrames::enableEnvSupply(Channel& channel, int nodeCount, const std::string& sessionKey,
-                                 std::chrono::milliseconds timeout) {
+                                 std::chrono::milliseconds timeout,
+                                 std::uint64_t linkRateBitsPerSec) {
     EnvSupply::Options options;
     options.nodeId = mNodeId;
     options.nodeCount = nodeCount;
     options.sessionKey = sessionKey;
     options.timeout = timeout;
+    options.linkRateBitsPerSec = linkRateBitsPerSec;
     options.forceUpdate = mRenderer->settings().forceEnvUpdate;
     mSupply = std::make_unique<EnvSupply>(*mRenderer, channel, options);
 }

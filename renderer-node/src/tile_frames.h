@@ -47,7 +47,7 @@ public:
     // received over `channel` (which outlives this) for the strategies that exchange faces.
     // Without it (offline renders) every frame runs the region method.
     void enableEnvSupply(protocol::Channel& channel, int nodeCount, const std::string& sessionKey,
-                         std::chrono::milliseconds timeout);
+                         std::chrono::milliseconds timeout, std::uint64_t linkRateBitsPerSec);
     // The last rendered frame to the window (1:1 from the top-left).
     void present();
 
