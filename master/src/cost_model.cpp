@@ -194,7 +194,13 @@ RefinedTerms fitRefinedTerms(const FitSamples& samples, const ModelInputs& fallb
     SPECULUM_CHECK(bytesPerTexel > 0.0) << "fitRefinedTerms: bytes per texel " << bytesPerTexel;
     RefinedTerms terms;
     std::ostringstream note;
-    if (auto line = fitLine(samples.mirrorPixels, samples.regionSec)) {
+    // A fit with a negative term is an artefact of few, clustered points (one mirror tile):
+    // the measured medians then stand in.
+    auto regionLine = fitLine(samples.mirrorPixels, samples.regionSec);
+    if (regionLine && (regionLine->a < 0.0 || regionLine->b <= 0.0)) {
+        regionLine = makeError("CostModel::fitRefinedTerms: region fit has a negative term");
+    }
+    if (auto& line = regionLine) {
         terms.regionA = line->a;
         terms.regionB = line->b;
         terms.regionFitted = true;
@@ -207,7 +213,11 @@ RefinedTerms fitRefinedTerms(const FitSamples& samples, const ModelInputs& fallb
     }
     terms.regionNote = note.str();
     note.str("");
-    if (auto two = fitTwo(samples.faces, samples.texels, samples.genSec)) {
+    auto twoFit = fitTwo(samples.faces, samples.texels, samples.genSec);
+    if (twoFit && (twoFit->f < 0.0 || twoFit->t <= 0.0)) {
+        twoFit = makeError("CostModel::fitRefinedTerms: generation fit has a negative term");
+    }
+    if (auto& two = twoFit) {
         terms.faceSec = two->f;
         terms.texelSec = two->t;
         terms.genFitted = true;
@@ -349,8 +359,11 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
             } else if (in.regionSec) {
                 pass = *in.regionSec;
             }
+            // Texels stay valid from frame to frame: a frame renders the measured share of its
+            // region (cells newly reached or covered by something that moved).
             compute = std::max(0.0, pass) +
-                      genSec(terms, in.regionFaces, in.efficiency * kFaces * texelsPerFace);
+                      genSec(terms, in.regionFaces,
+                             in.efficiency * kFaces * texelsPerFace * in.renewedFraction);
             break;
         }
         case EnvStrategy::Auto:
@@ -546,7 +559,8 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
     m.framesUsed = static_cast<int>(stats.frames.size() - first);
     const auto nodeCount = static_cast<size_t>(std::max(stats.nodeCount, 0));
     struct NodeSeries {
-        Series n, p, e, s, eff, pixels, faces, regionMs, genMs, exchangeMs, mirrors, computeMs;
+        Series n, p, e, s, eff, pixels, faces, regionMs, genMs, exchangeMs, mirrors, computeMs,
+            renewed;
     };
     std::vector<NodeSeries> series(nodeCount);
     for (size_t f = first; f < stats.frames.size(); ++f) {
@@ -567,6 +581,13 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
             s.mirrors.add(mirrors, metric::kEnvMirrors);
             if (skipped) {
                 s.faces.add(kFaces - *skipped, std::string("6 - ") + metric::kEnvFacesSkipped);
+            }
+            // The incremental update's share, where the region method made the map.
+            const auto marked = metricOf(n, metric::kEnvMarkedTexels);
+            const auto rendered = metricOf(n, metric::kEnvRenderedTexels);
+            if (strategy == EnvStrategy::Region && marked && rendered && *marked > 0.0) {
+                s.renewed.add(std::min(1.0, *rendered / *marked),
+                              "env.rendered_texels / env.marked_texels");
             }
             const auto regionMs = firstOf(metricOf(n, metric::kRegionCpuMs), passOf(n, "region"));
             s.regionMs.add(regionMs, metricOf(n, metric::kRegionCpuMs) ? metric::kRegionCpuMs
@@ -674,6 +695,7 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
             nm.stencilRatio.value.value_or(allS.empty() ? kEnvBytesPerTexel : median(allS));
         in.efficiency = std::clamp(nm.efficiency.value.value_or(0.0), 0.0, 1.0);
         in.mirrorPixels = nm.mirrorPixels.value.value_or(0.0);
+        in.renewedFraction = s.renewed.measured().value.value_or(1.0);
         in.regionFaces = static_cast<int>(std::lround(nm.regionFaces.value.value_or(kFaces)));
         in.showsMirror = nm.showsMirror;
         if (nm.showsMirror && nm.regionMs.value && *nm.regionMs.value > 0.0) {

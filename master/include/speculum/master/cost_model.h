@@ -47,6 +47,9 @@ struct ModelInputs {
     // The region pass's measured median on this node, when measured: the refined model's
     // stand-in when the a + b * pixels fit has too few distinct points.
     std::optional<double> regionSec;
+    // Share of the region's texels the region method renders in a frame (1: all of it, as the
+    // paper's model assumes; measured: env.rendered_texels / env.marked_texels).
+    double renewedFraction = 1.0;
 };
 
 // Seconds per frame for one node or the cluster: communication and computation apart, as the
