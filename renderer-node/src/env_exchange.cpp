@@ -4,6 +4,7 @@
 // itself stays in env_map.cpp and renderer.cpp; this file only adds to them.
 #include <epoxy/gl.h>
 
+#include "cpu_clock.h"
 #include "env_map.h"
 
 #include "speculum/common/check.h"
@@ -13,13 +14,6 @@
 namespace speculum::node {
 
 namespace {
-
-std::uint64_t processCpuMicros() {
-    timespec ts{};
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return static_cast<std::uint64_t>(ts.tv_sec) * 1000000u +
-           static_cast<std::uint64_t>(ts.tv_nsec) / 1000u;
-}
 
 constexpr std::size_t kBytesPerTexel = 8; // RGBA16F
 

@@ -80,6 +80,20 @@ bool capRange(const glm::dvec3& dir, const glm::dvec3& forward, const glm::dvec3
     return true;
 }
 
+// Scattered cells: past kMaxRects one draw over their bounds costs less than many small ones.
+constexpr std::size_t kMaxRects = 48;
+void limitRects(std::vector<glm::ivec4>& rects) {
+    if (rects.size() <= kMaxRects) {
+        return;
+    }
+    glm::ivec4 all = kEmptyRect;
+    for (const glm::ivec4& q : rects) {
+        grow(all, q.x, q.y);
+        grow(all, q.z, q.w);
+    }
+    rects.assign(1, all);
+}
+
 int texelOf(double u, int res) {
     // Face-plane coordinate u in [-1, 1] to texel column; one texel of padding on either side
     // (the caller) absorbs the rounding of both this and the rasteriser.
@@ -546,14 +560,7 @@ void EnvProbe::guessAhead() {
                 }
             }
         }
-        if (out.size() > kMaxRectsPerFace) {
-            glm::ivec4 all = kEmptyRect;
-            for (const glm::ivec4& q : out) {
-                grow(all, q.x, q.y);
-                grow(all, q.z, q.w);
-            }
-            out.assign(1, all);
-        }
+        limitRects(out);
     }
     mGuessing = true;
 }
@@ -679,15 +686,7 @@ void EnvProbe::pendingRects(int face, std::vector<glm::ivec4>& rects) const {
         }
         open = std::move(next);
     }
-    if (rects.size() > kMaxRectsPerFace) {
-        // Scattered cells: one draw over their bounds costs less than many small ones.
-        glm::ivec4 all = kEmptyRect;
-        for (const glm::ivec4& q : rects) {
-            grow(all, q.x, q.y);
-            grow(all, q.z, q.w);
-        }
-        rects.assign(1, all);
-    }
+    limitRects(rects);
 }
 
 void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPlane,

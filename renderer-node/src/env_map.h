@@ -144,7 +144,6 @@ private:
     int mRes;
     int mBlock; // 0: texel granularity
     int mCell;  // generation renders whole cells of mCell x mCell texels
-    static constexpr std::size_t kMaxRectsPerFace = 48;
 
     gl::Texture mCube;
     gl::Renderbuffer mDepth;

@@ -6,6 +6,7 @@
 #include "speculum/common/check.h"
 #include "speculum/common/mesh.h"
 
+#include "cpu_clock.h"
 #include "env_map.h"
 #include "gl_handle.h"
 #include "gl_program.h"
@@ -28,13 +29,6 @@
 namespace speculum::node {
 
 namespace {
-
-std::uint64_t processCpuMicros() {
-    timespec ts{};
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return static_cast<std::uint64_t>(ts.tv_sec) * 1000000u +
-           static_cast<std::uint64_t>(ts.tv_nsec) / 1000u;
-}
 
 // std140 image of the `Frame` block in shaders/glsl/frame.glsl.
 struct FrameBlock {
@@ -593,6 +587,8 @@ struct Renderer::Impl {
     void drawSky(RenderStats& stats, bool linear);
     void drawEnvironment(const EnvProbe& p, const Frustum& face, const Frustum& cull);
     std::vector<EnvOccupant> occupants() const;
+    glm::ivec4 mirrorRects(const FrameState& frame, const std::vector<EnvProbe*>& which,
+                           std::vector<glm::ivec4>& rects) const;
     std::uint64_t environmentKey() const;
 
     // The passes, in kPasses order, each with its run condition.
@@ -1014,15 +1010,12 @@ std::string Renderer::Impl::regionSkipReason(const FrameState& frame) const {
     return {};
 }
 
-// Region pass (paper steps 1-3), in one draw of the mirrors: their depth (depth test LESS, as
-// the mirror-depth step would) and, in attachment 1, each fragment's reflection vector with the
-// mirror's slot, so the front-most fragment's vector is what stays. The mirrors' screen
-// rectangles are read back and the CPU marks the texels (EnvProbe::markRegion). The pass
-// therefore also carries the mirrors' depth, which without a region is part of "opaque".
-void Renderer::Impl::runRegion(FrameState& frame) {
+// Screen rectangles of the mirrors' bounds (one per probe, in order) and their union.
+glm::ivec4 Renderer::Impl::mirrorRects(const FrameState& frame, const std::vector<EnvProbe*>& which,
+                                       std::vector<glm::ivec4>& rects) const {
     glm::ivec4 all(frame.width, frame.height, -1, -1);
-    std::vector<glm::ivec4> rects;
-    for (EnvProbe* p : frame.visible) {
+    rects.clear();
+    for (const EnvProbe* p : which) {
         const GpuObject& o = objects[p->object()];
         rects.push_back(screenRect(frame.frustum, worldBoundsCenter(o) - frame.frustum.eyeWorld,
                                    worldBoundsRadius(o), frame.width, frame.height));
@@ -1030,6 +1023,17 @@ void Renderer::Impl::runRegion(FrameState& frame) {
             glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
             glm::max(glm::ivec2(all.z, all.w), glm::ivec2(rects.back().z, rects.back().w)));
     }
+    return all;
+}
+
+// Region pass (paper steps 1-3), in one draw of the mirrors: their depth (depth test LESS, as
+// the mirror-depth step would) and, in attachment 1, each fragment's reflection vector with the
+// mirror's slot, so the front-most fragment's vector is what stays. The mirrors' screen
+// rectangles are read back and the CPU marks the texels (EnvProbe::markRegion). The pass
+// therefore also carries the mirrors' depth, which without a region is part of "opaque".
+void Renderer::Impl::runRegion(FrameState& frame) {
+    std::vector<glm::ivec4> rects;
+    const glm::ivec4 all = mirrorRects(frame, frame.visible, rects);
     const int w = all.z - all.x + 1, h = all.w - all.y + 1;
     const GLenum directionsOnly[2] = {GL_NONE, GL_COLOR_ATTACHMENT1};
     glNamedFramebufferDrawBuffers(tile.fbo.get(), 2, directionsOnly);
@@ -1146,15 +1150,7 @@ void Renderer::Impl::runEnv(FrameState& frame) {
 void Renderer::Impl::runMirror(FrameState& frame) {
     bindTile(frame);
     std::vector<glm::ivec4> rects;
-    glm::ivec4 all(frame.width, frame.height, -1, -1);
-    for (EnvProbe* p : frame.verify) {
-        const GpuObject& o = objects[p->object()];
-        rects.push_back(screenRect(frame.frustum, worldBoundsCenter(o) - frame.frustum.eyeWorld,
-                                   worldBoundsRadius(o), frame.width, frame.height));
-        all = glm::ivec4(
-            glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
-            glm::max(glm::ivec2(all.z, all.w), glm::ivec2(rects.back().z, rects.back().w)));
-    }
+    const glm::ivec4 all = mirrorRects(frame, frame.verify, rects);
     const int w = all.z - all.x + 1, h = all.w - all.y + 1;
     const bool verify = w > 0 && h > 0;
     if (verify) {
