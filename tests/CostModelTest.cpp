@@ -119,6 +119,7 @@ TEST(CostModelTest, RefinedRelayFollowsTheTopology) {
     const double face = in.faceBytes / in.linkRate;
     RefinedTerms t;
     t.texelSec = 1e-8;
+    t.relay = RelayTopology::PerLink;
     std::vector<ModelInputs> six(6, in);
     // Per link, split at M = 6: the first face one hop, then five more on each downlink = 6E/N,
     // the paper's term.
@@ -128,8 +129,10 @@ TEST(CostModelTest, RefinedRelayFollowsTheTopology) {
     // Nine nodes, split: three own no face and receive all six.
     std::vector<ModelInputs> nine(9, in);
     EXPECT_NEAR(predictRefined(EnvStrategy::Split, nine, t, 8.0).commSec, 7 * face, kExact);
-    // One shared master egress: 6 (M-1) face copies one after another.
-    t.relay = RelayTopology::SharedEgress;
+    // One shared master egress (the default: the relay forwards one node after another):
+    // 6 (M-1) face copies one after another.
+    t.relay = RefinedTerms{}.relay;
+    EXPECT_EQ(t.relay, RelayTopology::SharedEgress);
     EXPECT_NEAR(predictRefined(EnvStrategy::Broadcast, six, t, 8.0).commSec, 31 * face, kExact);
     EXPECT_NEAR(predictRefined(EnvStrategy::Split, nine, t, 8.0).commSec, 49 * face, kExact);
     // Strategies that exchange nothing.

@@ -402,16 +402,17 @@ class Bench:
                     ax.plot([p[0] for p in pts], [p[1] for p in pts], linestyle="-.",
                             color=colors[s], alpha=0.5,
                             label=f"{s} refined, extrapolated from the M=6 run")
-        # The relay on one shared master NIC: broadcast's and split's comm grow with M - 1.
+        # The relay's copies in parallel (direct links or a threaded relay), against the
+        # implemented one-after-another relay whose comm grows with M - 1.
         for s in ("broadcast", "split"):
             own = [x for x in base if x["strategy"] == s]
             if own:
                 pts = sorted((int(r["nodes"]), float(r["cluster_ms"])) for r in own[0]["rows"]
-                             if r["kind"] == "refined_shared_egress" and r["strategy"] == s)
+                             if r["kind"] == "refined_parallel_links" and r["strategy"] == s)
                 if pts:
                     ax.plot([p[0] for p in pts], [p[1] for p in pts], linestyle=(0, (1, 3)),
                             color=colors[s], alpha=0.6,
-                            label=f"{s} refined, one shared master egress")
+                            label=f"{s} refined, relay copies in parallel")
         ax.set_xticks([2, 4, 6, 8, 24, 96])
         ax.set_xticklabels(["2", "4", "6", "8", "24", "96"])
         ax.text(0.01, 0.01,

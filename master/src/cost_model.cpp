@@ -613,11 +613,17 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
                 firstOf(metricOf(n, metric::kEnvFacesRendered),
                         skipped ? std::optional<double>(kFaces - *skipped) : std::nullopt);
             const double bytesPerTexel = faceBytes ? *faceBytes / res2 : kEnvBytesPerTexel;
+            const auto wholeRate = metricOf(n, metric::kEnvWholeFaceRate);
+            if (wholeRate && *wholeRate > 0.0) {
+                s.p.add(wholeRate, metric::kEnvWholeFaceRate);
+            }
             if (texels && genMs && *texels > 0.0 && *genMs > 0.0) {
-                s.p.add(*texels * bytesPerTexel / (*genMs / 1e3),
-                        metricOf(n, metric::kEnvRenderedTexels)
-                            ? "env.rendered_texels * E/res^2 / env time"
-                            : "env.shaded_texels * E/res^2 / env time");
+                if (!wholeRate) {
+                    s.p.add(*texels * bytesPerTexel / (*genMs / 1e3),
+                            metricOf(n, metric::kEnvRenderedTexels)
+                                ? "env.rendered_texels * E/res^2 / env time"
+                                : "env.shaded_texels * E/res^2 / env time");
+                }
                 if (faces && *faces > 0.0) {
                     m.samples.faces.push_back(*faces);
                     m.samples.texels.push_back(*texels);
@@ -723,7 +729,10 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
     // Below this the run rendered mostly partial faces: its P includes per-face and stencil
     // costs spread over few texels, and whole-face strategies are extrapolated far from it.
     constexpr double kPartialFaces = 0.5;
-    if (!allP.empty() && maxE > 0.0 && maxE < kPartialFaces) {
+    const bool wholeFaceP = std::any_of(series.begin(), series.end(), [](const NodeSeries& s) {
+        return s.p.source == metric::kEnvWholeFaceRate;
+    });
+    if (!allP.empty() && !wholeFaceP && maxE > 0.0 && maxE < kPartialFaces) {
         std::ostringstream a;
         a << "P measured on partial faces (e <= " << maxE
           << "): predictions for whole-face strategies extrapolate P from region texels and "
@@ -796,7 +805,7 @@ std::string ms(double sec) {
 struct AllPredictions {
     int nodes = 0;
     std::vector<Prediction> paper, refined;
-    std::vector<Prediction> sharedEgress; // refined, one shared master egress instead of links
+    std::vector<Prediction> parallelLinks; // refined, the relay's copies in parallel
 };
 
 AllPredictions predictAll(const RunMeasurement& m, const std::vector<ModelInputs>& inputs,
@@ -806,9 +815,9 @@ AllPredictions predictAll(const RunMeasurement& m, const std::vector<ModelInputs
     for (EnvStrategy s : kCostedStrategies) {
         a.paper.push_back(predictPaper(s, inputs));
         a.refined.push_back(predictRefined(s, inputs, terms, bytesPerTexelOf(m)));
-        RefinedTerms shared = terms;
-        shared.relay = RelayTopology::SharedEgress;
-        a.sharedEgress.push_back(predictRefined(s, inputs, shared, bytesPerTexelOf(m)));
+        RefinedTerms parallel = terms;
+        parallel.relay = RelayTopology::PerLink;
+        a.parallelLinks.push_back(predictRefined(s, inputs, parallel, bytesPerTexelOf(m)));
     }
     return a;
 }
@@ -998,11 +1007,11 @@ void writeModelCsv(const RunMeasurement& m, std::ostream& out) {
         const auto inputs = count == m.nodeCount ? m.inputs : extrapolateNodes(m.inputs, count);
         const AllPredictions a = predictAll(m, inputs, *terms);
         for (size_t k = 0; k < kCostedStrategies.size(); ++k) {
-            // refined_shared_egress: the same model with one shared master NIC, for the
-            // extrapolation plots (what the relay would cost on such a master).
+            // refined_parallel_links: the same model with the relay's copies in parallel, for
+            // the extrapolation plots (what direct links or a threaded relay would cost).
             for (const auto& [kind, p] : {std::pair{"paper", &a.paper[k]},
                                           {"refined", &a.refined[k]},
-                                          {"refined_shared_egress", &a.sharedEgress[k]}}) {
+                                          {"refined_parallel_links", &a.parallelLinks[k]}}) {
                 out << kind << "," << name(kCostedStrategies[k]) << "," << count << ","
                     << opt(p->commSec * 1e3) << ",," << opt(p->computeMaxSec * 1e3) << ",,"
                     << opt(p->clusterSec() * 1e3) << "," << opt(p->workSec * 1e3) << "," << ran

@@ -91,7 +91,26 @@ TileFrames::create(Scene scene, const display::RenderSettings& settings, const W
                           : frames->mRenderer->warpActive() ? ": applied"
                                                             : " is the identity: not applied";
     spdlog::info("node {}: {}{}", nodeId, p.description(), applied);
+    frames->measureWholeFaceRate();
     return frames;
+}
+
+// The paper's P is the rate at which a node generates whole environment images. A region
+// frame renders parts of faces, where fixed costs weigh more, so P is timed once at scene load:
+// the six faces of every mirror, whole, as strategies 1-3 render them. (Written into the maps
+// but not marked valid: the region method renders its own texels as usual.)
+void TileFrames::measureWholeFaceRate() {
+    if (mRenderer->mirrorCount() == 0) {
+        return;
+    }
+    const Frustum f = mProjection->frustum(mScene.cameraAt(0.0));
+    (void)mRenderer->renderEnvFaces(0x3Fu, f.nearPlane, f.farPlane); // shaders compile here
+    const EnvFaceRenderStats stats = mRenderer->renderEnvFaces(0x3Fu, f.nearPlane, f.farPlane);
+    const double bytes = static_cast<double>(stats.facesRendered) * mRenderer->envResolution() *
+                         mRenderer->envResolution() * kEnvTexelBytes;
+    if (stats.cpuMicros > 0) {
+        mWholeFaceRate = bytes / (static_cast<double>(stats.cpuMicros) / 1e6);
+    }
 }
 
 Status TileFrames::applyTransforms(const FrameMsg& frame) {
@@ -142,6 +161,9 @@ Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
     // One value per name: where another strategy made the maps, its figures (faces rendered
     // here, their CPU time, E) stand instead of the region method's.
     reply.done.metrics = envMetrics(stats);
+    if (mWholeFaceRate > 0.0) {
+        reply.done.metrics.push_back({protocol::metric::kEnvWholeFaceRate, mWholeFaceRate});
+    }
     for (const MetricMsg& m : supply.metrics) {
         auto same = std::find_if(reply.done.metrics.begin(), reply.done.metrics.end(),
                                  [&](const MetricMsg& x) { return x.name == m.name; });

@@ -58,11 +58,13 @@ public:
 private:
     TileFrames(Scene scene, const WallConfig& wall, int nodeId);
     Status applyTransforms(const protocol::FrameMsg& frame);
+    void measureWholeFaceRate();
 
     Scene mScene;
     WallConfig mWall;
     int mNodeId;
     std::unique_ptr<Renderer> mRenderer;
+    double mWholeFaceRate = 0.0;        // P: bytes/s of whole-face generation, timed at scene load
     std::unique_ptr<EnvSupply> mSupply; // after mRenderer, which it references
     std::optional<display::TileProjection> mProjection;
     std::uint64_t mLastRendered = ~0ull;

@@ -91,9 +91,10 @@ struct TwoFit {
 Expected<TwoFit> fitTwo(const std::vector<double>& u, const std::vector<double>& v,
                         const std::vector<double>& y);
 
-// How the master's relay is shaped. The implementation shapes each link with its own token
-// bucket per direction (PerLink): the master forwards to the M-1 others in parallel, each at N.
-// SharedEgress models one physical NIC on the master: its M-1 copies go out one after another.
+// How the master's relay is shaped. Each link has its own token bucket per direction, but the
+// master forwards on one thread, one node after another, so its M-1 copies of a face go out one
+// after another at N (SharedEgress: as through one NIC; what the implementation does, and the
+// default). PerLink: the M-1 copies in parallel, each at N (direct links, a threaded relay).
 enum class RelayTopology { PerLink, SharedEgress };
 
 // The refined model's fitted terms. Each says whether it came from a fit or fell back.
@@ -108,7 +109,7 @@ struct RefinedTerms {
     double texelSec = 0.0;
     bool genFitted = false;
     std::string genNote;
-    RelayTopology relay = RelayTopology::PerLink;
+    RelayTopology relay = RelayTopology::SharedEgress;
 };
 
 // Samples the fits run over: one per node and frame in which the pass ran.

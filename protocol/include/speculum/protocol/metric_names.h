@@ -16,6 +16,8 @@ inline constexpr const char* kEnvRenderedTexels = "env.rendered_texels";
 inline constexpr const char* kEnvFacesRendered = "env.faces_rendered"; // face renders this frame
 inline constexpr const char* kEnvFaceBytes = "env.face_bytes";         // E: bytes of one face
 inline constexpr const char* kEnvStencilRatio = "env.s";               // s: pixel / stencil bits
+// P: bytes/s of whole-face generation, timed once at scene load (six whole faces).
+inline constexpr const char* kEnvWholeFaceRate = "env.p_whole_faces";
 // Mirror pixels the region pass examined (the refined model's per-pixel term).
 inline constexpr const char* kRegionMirrorPixels = "region.mirror_pixels";
 inline constexpr const char* kRegionCpuMs = "region.cpu_ms"; // whole region pass
