@@ -361,9 +361,14 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
             }
             // Texels stay valid from frame to frame: a frame renders the measured share of its
             // region (cells newly reached or covered by something that moved).
-            compute = std::max(0.0, pass) +
-                      genSec(terms, in.regionFaces,
+            // Without a fit (one mirror tile gives few, clustered points) the node's measured
+            // generation stands in: it holds the per-cell draws and repairs no term prices.
+            const double gen =
+                !terms.genFitted && in.regionGenSec
+                    ? *in.regionGenSec
+                    : genSec(terms, in.regionFaces,
                              in.efficiency * kFaces * texelsPerFace * in.renewedFraction);
+            compute = std::max(0.0, pass) + gen;
             break;
         }
         case EnvStrategy::Auto:
@@ -707,6 +712,9 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
         if (nm.showsMirror && nm.regionMs.value && *nm.regionMs.value > 0.0) {
             in.regionSec = *nm.regionMs.value / 1e3;
         }
+        if (strategy == EnvStrategy::Region && nm.showsMirror && nm.genMs.value) {
+            in.regionGenSec = *nm.genMs.value / 1e3;
+        }
         m.inputs.push_back(in);
         m.nodes.push_back(std::move(nm));
     }
@@ -916,7 +924,9 @@ void writeModelReport(const RunMeasurement& m, std::ostream& out) {
         << "- generation = " << ms(terms.faceSec) << " ms per face + " << terms.texelSec * 1e9
         << " ns per texel: " << terms.genNote << "\n"
         << "- exchange: faces relayed through the master over unicast TCP, store-and-forward "
-           "per face, one token bucket per link and direction at N (links in parallel)\n\n";
+           "per face, one token bucket per link and direction at N; the master's copies go out "
+           "one after another (its relay runs on one thread); `refined_parallel_links` in "
+           "model.csv: the copies in parallel\n\n";
     const Summary s = summarise(m);
     const AllPredictions at = predictAll(m, m.inputs, terms);
     const auto pick = cheapest(at.refined);

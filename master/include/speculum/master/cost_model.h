@@ -50,6 +50,9 @@ struct ModelInputs {
     // Share of the region's texels the region method renders in a frame (1: all of it, as the
     // paper's model assumes; measured: env.rendered_texels / env.marked_texels).
     double renewedFraction = 1.0;
+    // The region method's measured generation median on this node (region runs only): the
+    // stand-in when the generation fit has too few distinct points.
+    std::optional<double> regionGenSec;
 };
 
 // Seconds per frame for one node or the cluster: communication and computation apart, as the
