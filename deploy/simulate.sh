@@ -6,7 +6,7 @@
 # Debian 12 machine (packages, build, cluster secret) first.
 #
 #   deploy/simulate.sh [--frames N] [--scale S] [--scene FILE] [--wall FILE] [--out DIR]
-#                      [--region MODE] [--env-res N] [--env-strategy S] [--link-rate R]
+#                      [--region MODE] [--env-res N] [--env-strategy S] [--render RUN.toml] [--link-rate R]
 #                      [--link-latency-ms X] [--no-install] [--threads-per-node T]
 #                      [--master-arg ARG]... (passed to speculum-master as is; benchmarks use it)
 set -euo pipefail
@@ -34,6 +34,7 @@ while [ $# -gt 0 ]; do
         --region) MASTER_ARGS+=(--region "$2"); shift 2 ;;
         --env-res) MASTER_ARGS+=(--env-res "$2"); shift 2 ;;
         --env-strategy) MASTER_ARGS+=(--env-strategy "$2"); shift 2 ;;
+        --render) MASTER_ARGS+=(--render "$(realpath "$2")"); shift 2 ;;
         --link-rate) MASTER_ARGS+=(--link-rate "$2"); shift 2 ;;
         --link-latency-ms) MASTER_ARGS+=(--link-latency-ms "$2"); shift 2 ;;
         --master-arg) MASTER_ARGS+=("$2"); shift 2 ;;

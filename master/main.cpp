@@ -7,6 +7,7 @@
 #include "speculum/protocol/link_shaper.h"
 
 #include <csignal>
+#include <fstream>
 #include <iostream>
 
 int main(int argc, char** argv) {
@@ -24,6 +25,10 @@ int main(int argc, char** argv) {
     app.add_option("--port", opt.portOverride, "Listen on this port (0: any free port)")
         ->check(CLI::Range(0, 65535));
     app.add_option("--port-file", opt.portFile, "Write the listening port to this file");
+    std::string renderFile;
+    app.add_option("--render", renderFile,
+                   "Run config: a TOML file with a [render] table (env_strategy, region, "
+                   "env_resolution, force_env_update, env_shader_cost); flags given override it");
     std::string region = speculum::display::regionModeName(opt.render.region);
     app.add_option("--region", region,
                    "Environment-map region granularity: " + speculum::display::regionModeList() +
@@ -77,18 +82,52 @@ int main(int argc, char** argv) {
         return speculum::exitStatus(speculum::ExitCode::Done);
     }
     opt.captureLastFrame = !noCapture;
-    auto mode = speculum::display::parseRegionMode(region);
-    if (!mode) {
-        std::cerr << "--region: " << mode.error().message << "\n";
-        return speculum::exitStatus(speculum::ExitCode::BadInput);
+    speculum::display::RenderSettings render;
+    if (!renderFile.empty()) {
+        // A run config is a few lines; a bound keeps a wrong path (a video, /dev/zero) harmless.
+        constexpr std::streamsize kMaxRenderFileBytes = 64 << 10;
+        std::ifstream in(renderFile, std::ios::binary);
+        std::string text(static_cast<std::size_t>(kMaxRenderFileBytes) + 1, '\0');
+        in.read(text.data(), kMaxRenderFileBytes + 1);
+        if (!in && !in.eof()) {
+            std::cerr << "--render: cannot read '" << renderFile << "'\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        if (in.gcount() > kMaxRenderFileBytes) {
+            std::cerr << "--render: '" << renderFile << "' is larger than 64 KiB\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        text.resize(static_cast<std::size_t>(in.gcount()));
+        auto parsed = speculum::display::parseRenderSettings(text);
+        if (!parsed) {
+            std::cerr << "--render " << renderFile << ": " << parsed.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        render = *parsed;
     }
-    opt.render.region = *mode;
-    auto envStrategy = speculum::display::parseEnvStrategy(strategy);
-    if (!envStrategy) {
-        std::cerr << "--env-strategy: " << envStrategy.error().message << "\n";
-        return speculum::exitStatus(speculum::ExitCode::BadInput);
+    if (app.count("--env-res") > 0) {
+        render.envResolution = opt.render.envResolution;
     }
-    opt.render.envStrategy = *envStrategy;
+    if (app.count("--force-env-update") > 0) {
+        render.forceEnvUpdate = true;
+    }
+    if (app.count("--region") > 0) {
+        auto mode = speculum::display::parseRegionMode(region);
+        if (!mode) {
+            std::cerr << "--region: " << mode.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        render.region = *mode;
+    }
+    if (app.count("--env-strategy") > 0) {
+        auto envStrategy = speculum::display::parseEnvStrategy(strategy);
+        if (!envStrategy) {
+            std::cerr << "--env-strategy: " << envStrategy.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        render.envStrategy = *envStrategy;
+    }
+    opt.render = render;
     for (const std::string& name : cycle) {
         auto s = speculum::display::parseEnvStrategy(name);
         if (!s) {
