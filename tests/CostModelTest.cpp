@@ -309,6 +309,32 @@ TEST(CostModelTest, ChooserPicksTheObviousWinner) {
     EXPECT_EQ(cheapest(allRefined(nodes, t)), EnvStrategy::Split);
 }
 
+// A strategy measured while it ran is priced at its measurement: the region method measured at
+// 5 ms beats local predicted at 9 ms although the model, from inputs that cannot show its
+// incremental savings, predicts region at 50 ms; and a measured loser loses.
+TEST(CostModelTest, ChooserPrefersWhatItMeasuredToWhatItPredicts) {
+    auto predictions = [](double regionSec, double localSec) {
+        std::vector<Prediction> ps;
+        for (EnvStrategy s : kCostedStrategies) {
+            Prediction p;
+            p.strategy = s;
+            p.computeMaxSec = s == EnvStrategy::Region  ? regionSec
+                              : s == EnvStrategy::Local ? localSec
+                                                        : 1.0;
+            ps.push_back(p);
+        }
+        return ps;
+    };
+    StrategyChooser predicted;
+    EXPECT_EQ(predicted.choose(predictions(0.050, 0.009)), EnvStrategy::Local);
+    StrategyChooser measured;
+    measured.remember(EnvStrategy::Region, 0.0, 0.005);
+    EXPECT_EQ(measured.choose(predictions(0.050, 0.009)), EnvStrategy::Region);
+    StrategyChooser slow;
+    slow.remember(EnvStrategy::Region, 0.0, 0.020);
+    EXPECT_EQ(slow.choose(predictions(0.004, 0.009)), EnvStrategy::Local);
+}
+
 TEST(CostModelTest, ChooserDoesNotFlipUnderOnePercentNoise) {
     // Region and local within 0.5 % of each other: the first decision stands under 1 % noise.
     std::vector<Prediction> base;

@@ -450,12 +450,34 @@ const Prediction& find(const std::vector<Prediction>& ps, EnvStrategy s) {
 
 } // namespace
 
-EnvStrategy StrategyChooser::choose(const std::vector<Prediction>& predictions) {
+void StrategyChooser::remember(EnvStrategy strategy, double commSec, double computeMaxSec) {
+    auto it = std::find_if(mMeasured.begin(), mMeasured.end(),
+                           [&](const Prediction& p) { return p.strategy == strategy; });
+    Prediction m;
+    m.strategy = strategy;
+    m.commSec = commSec;
+    m.computeMaxSec = computeMaxSec;
+    if (it == mMeasured.end()) {
+        mMeasured.push_back(m);
+    } else {
+        *it = m;
+    }
+}
+
+EnvStrategy StrategyChooser::choose(std::vector<Prediction> predictions) {
     SPECULUM_CHECK(predictions.size() == kCostedStrategies.size())
         << "StrategyChooser::choose: " << predictions.size() << " predictions, expected "
         << kCostedStrategies.size();
     for (EnvStrategy s : kCostedStrategies) {
         (void)find(predictions, s);
+    }
+    for (Prediction& p : predictions) {
+        for (const Prediction& m : mMeasured) {
+            if (m.strategy == p.strategy) {
+                p.commSec = m.commSec;
+                p.computeMaxSec = m.computeMaxSec;
+            }
+        }
     }
     if (mCurrent) {
         double change = 0.0;
@@ -774,17 +796,36 @@ double bytesPerTexelOf(const RunMeasurement& m) {
 } // namespace
 
 EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyChooser& chooser) {
-    if (soFar.frames.empty()) {
-        return chooser.current().value_or(EnvStrategy::Region);
-    }
+    const EnvStrategy current = chooser.current().value_or(EnvStrategy::Region);
+    // Only frames that ran the current strategy, past its first (shader compilation, first
+    // maps): inputs measured under one strategy are what the model can trust.
     RunStats window = soFar;
+    window.frames.clear();
+    for (std::size_t k = 0; k < soFar.frames.size(); ++k) {
+        const FrameStats& f = soFar.frames[k];
+        const bool ranCurrent = f.autoStrategy.value_or(EnvStrategy::Region) == current;
+        const bool afterSwitch =
+            k > 0 && soFar.frames[k - 1].autoStrategy.value_or(EnvStrategy::Region) == current;
+        if (ranCurrent && afterSwitch) {
+            window.frames.push_back(f);
+        }
+    }
     if (window.frames.size() > kAutoWindowFrames) {
         window.frames.erase(window.frames.begin(),
                             window.frames.end() - static_cast<std::ptrdiff_t>(kAutoWindowFrames));
     }
-    const RunMeasurement m = measureModelInputs(window, EnvStrategy::Auto, envResolution);
+    if (window.frames.size() < kAutoSettleFrames) {
+        return current;
+    }
+    // measureModelInputs leaves the first frame out only when it is frame 0.
+    const RunMeasurement m = measureModelInputs(window, current, envResolution);
     if (!canPredict(m)) {
-        return chooser.current().value_or(EnvStrategy::Region);
+        return current;
+    }
+    if (!m.frameComputeMaxMs.empty()) {
+        chooser.remember(current,
+                         m.frameExchangeMaxMs.empty() ? 0.0 : median(m.frameExchangeMaxMs) / 1e3,
+                         median(m.frameComputeMaxMs) / 1e3);
     }
     const double bpt = bytesPerTexelOf(m);
     return chooseStrategy(m.inputs, fitRefinedTerms(m.samples, m.inputs.front(), bpt), bpt,

@@ -39,9 +39,9 @@ display::EnvStrategy FrameLoop::strategyForFrame(std::uint64_t number) const {
 }
 
 display::EnvStrategy FrameLoop::strategyForFrame(const RunStats& soFar, int envResolution) {
-    const auto before = mChooser.current();
     const display::EnvStrategy next = master::strategyForFrame(soFar, envResolution, mChooser);
-    if (before != next) {
+    if (mLastAuto != next) {
+        mLastAuto = next;
         spdlog::info("master: auto picks {} from frame {} on (cost model, {} frames measured)",
                      display::envStrategyName(next), soFar.frames.size(), soFar.frames.size());
     }

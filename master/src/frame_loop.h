@@ -66,6 +66,7 @@ private:
     std::vector<ImageRGBA8> mTiles;
     StrategyChooser mChooser;
     std::optional<display::EnvStrategy> mNextStrategy; // set by strategyForFrame
+    std::optional<display::EnvStrategy> mLastAuto;     // the last pick logged
 };
 
 } // namespace speculum::master

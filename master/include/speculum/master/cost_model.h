@@ -165,14 +165,19 @@ constexpr double kRedecideFraction = 0.10;
 constexpr double kSwitchMargin = 0.05;
 class StrategyChooser {
 public:
-    // `predictions` must hold every strategy of kCostedStrategies once (contract).
-    EnvStrategy choose(const std::vector<Prediction>& predictions);
+    // `predictions` must hold every strategy of kCostedStrategies once (contract). A strategy
+    // measured while it ran (remember()) is priced at that measurement instead: inputs taken
+    // under one strategy cannot show another's savings (e.g. the region method's texels kept
+    // from frame to frame), and a measurement beats a prediction.
+    EnvStrategy choose(std::vector<Prediction> predictions);
+    void remember(EnvStrategy strategy, double commSec, double computeMaxSec);
     std::optional<EnvStrategy> current() const { return mCurrent; }
     int decisions() const { return mDecisions; }
 
 private:
     std::optional<EnvStrategy> mCurrent;
     std::vector<Prediction> mAtDecision;
+    std::vector<Prediction> mMeasured; // the last measurement of each strategy that ran
     int mDecisions = 0;
 };
 // The cheapest of `predictions` by cluster time, no hysteresis.
@@ -236,6 +241,9 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
 // predictions, whose terms fall back to the paper's until the fits have enough points; Region
 // before anything is measured.
 constexpr size_t kAutoWindowFrames = 30;
+// Frames of a strategy (after its first) measured before auto decides again: a single frame's
+// medians are noise.
+constexpr size_t kAutoSettleFrames = 3;
 EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyChooser& chooser);
 
 // model.md: inputs per node (measured or not), the fits, measured vs predicted for what ran,
