@@ -462,11 +462,9 @@ struct Renderer::Impl {
     };
 
     // A named step of render(): `skipReason` says why it does not run this frame (empty: it
-    // runs). `timedAs` folds a step into the previous pass's timing: the stats (the master's
-    // table, the tests) know six passes, and the mirrors' depth is part of "opaque".
+    // runs). Each is a stats entry of its own (the master's table and the tests know six).
     struct Pass {
         const char* name;
-        const char* timedAs; // nullptr: a stats entry of its own
         std::string (Impl::*skipReason)(const FrameState&) const;
         void (Impl::*run)(FrameState&);
     };
@@ -589,6 +587,8 @@ struct Renderer::Impl {
     std::vector<EnvOccupant> occupants() const;
     glm::ivec4 mirrorRects(const FrameState& frame, const std::vector<EnvProbe*>& which,
                            std::vector<glm::ivec4>& rects) const;
+    void readTexels(const glm::ivec4& all);
+    DirectionView texelView(const EnvProbe& p, const glm::ivec4& r, const glm::ivec4& all) const;
     std::uint64_t environmentKey() const;
 
     // The passes, in kPasses order, each with its run condition.
@@ -616,12 +616,12 @@ struct Renderer::Impl {
 };
 
 const std::array<Renderer::Impl::Pass, 6> Renderer::Impl::kPasses = {{
-    {"opaque", nullptr, &Impl::always, &Impl::runOpaque},
-    {"region", nullptr, &Impl::regionSkipReason, &Impl::runRegion},
-    {"env", nullptr, &Impl::envSkipReason, &Impl::runEnv},
-    {"mirror", nullptr, &Impl::noMirrorHere, &Impl::runMirror},
-    {"sky", nullptr, &Impl::always, &Impl::runSky},
-    {"warp", nullptr, &Impl::warpSkipReason, &Impl::runWarp},
+    {"opaque", &Impl::always, &Impl::runOpaque},
+    {"region", &Impl::regionSkipReason, &Impl::runRegion},
+    {"env", &Impl::envSkipReason, &Impl::runEnv},
+    {"mirror", &Impl::noMirrorHere, &Impl::runMirror},
+    {"sky", &Impl::always, &Impl::runSky},
+    {"warp", &Impl::warpSkipReason, &Impl::runWarp},
 }};
 
 void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
@@ -1026,6 +1026,31 @@ glm::ivec4 Renderer::Impl::mirrorRects(const FrameState& frame, const std::vecto
     return all;
 }
 
+// The region's texels of the tile pixels in `all` (attachment 1, bound for reading), into
+// directionPixels.
+void Renderer::Impl::readTexels(const glm::ivec4& all) {
+    const int w = all.z - all.x + 1, h = all.w - all.y + 1;
+    directionPixels.resize(static_cast<std::size_t>(w) * h * 2);
+    glPixelStorei(GL_PACK_ALIGNMENT, 4);
+    glReadPixels(all.x, all.y, w, h, GL_RG_INTEGER, GL_UNSIGNED_INT, directionPixels.data());
+}
+
+// Probe p's rectangle `r` of what readTexels(all) read (empty when r is).
+DirectionView Renderer::Impl::texelView(const EnvProbe& p, const glm::ivec4& r,
+                                        const glm::ivec4& all) const {
+    DirectionView view;
+    const int w = all.z - all.x + 1;
+    if (r.z >= r.x && r.w >= r.y && w > 0) {
+        view.pixels = directionPixels.data() +
+                      2 * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
+        view.width = r.z - r.x + 1;
+        view.height = r.w - r.y + 1;
+        view.stride = w;
+    }
+    view.slot = static_cast<std::uint32_t>(p.slot());
+    return view;
+}
+
 // Region pass (paper steps 1-3), in one draw of the mirrors: their depth (depth test LESS, as
 // the mirror-depth step would) and, in attachment 1, each fragment's reflection vector with the
 // mirror's slot, so the front-most fragment's vector is what stays. The mirrors' screen
@@ -1052,24 +1077,12 @@ void Renderer::Impl::runRegion(FrameState& frame) {
         mark.filter = DrawFilter::Mirrors;
         drawObjects(frame.frustum, frame.stats, mark);
         glDisable(GL_SCISSOR_TEST);
-        directionPixels.resize(static_cast<std::size_t>(w) * h * 2);
-        glPixelStorei(GL_PACK_ALIGNMENT, 4);
-        glReadPixels(all.x, all.y, w, h, GL_RG_INTEGER, GL_UNSIGNED_INT, directionPixels.data());
+        readTexels(all);
     }
     for (EnvProbe* p : frame.regionNeeded) {
         const glm::ivec4 r = rects[static_cast<std::size_t>(
             std::find(frame.visible.begin(), frame.visible.end(), p) - frame.visible.begin())];
-        EnvStats& stats = frame.stats.env[frame.indexOf(p)];
-        DirectionView view;
-        if (r.z >= r.x && r.w >= r.y && w > 0) {
-            view.pixels = directionPixels.data() +
-                          2 * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
-            view.width = r.z - r.x + 1;
-            view.height = r.w - r.y + 1;
-            view.stride = w;
-        }
-        view.slot = static_cast<std::uint32_t>(p->slot());
-        p->markRegion(view, frame.regionKey, stats);
+        p->markRegion(texelView(*p, r, all), frame.regionKey, frame.stats.env[frame.indexOf(p)]);
     }
     const GLenum color[1] = {GL_COLOR_ATTACHMENT0};
     glNamedFramebufferDrawBuffers(tile.fbo.get(), 1, color);
@@ -1176,24 +1189,14 @@ void Renderer::Impl::runMirror(FrameState& frame) {
         glFinish(); // the shading is mirror work; what follows is the region's
         const std::uint64_t t0 = processCpuMicros();
         glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT1);
-        directionPixels.resize(static_cast<std::size_t>(w) * h * 2);
-        glPixelStorei(GL_PACK_ALIGNMENT, 4);
-        glReadPixels(all.x, all.y, w, h, GL_RG_INTEGER, GL_UNSIGNED_INT, directionPixels.data());
+        readTexels(all);
         glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT0);
         std::vector<EnvProbe*> missed;
         std::vector<glm::ivec4> again; // tile pixels to shade again, per missed mirror
         for (std::size_t k = 0; k < frame.verify.size(); ++k) {
             EnvProbe* p = frame.verify[k];
             const glm::ivec4 r = rects[k];
-            DirectionView view;
-            if (r.z >= r.x && r.w >= r.y) {
-                view.pixels = directionPixels.data() +
-                              2 * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
-                view.width = r.z - r.x + 1;
-                view.height = r.w - r.y + 1;
-                view.stride = w;
-            }
-            view.slot = static_cast<std::uint32_t>(p->slot());
+            const DirectionView view = texelView(*p, r, all);
             EnvStats& stats = frame.stats.env[frame.indexOf(p)];
             p->markRegion(view, frame.regionKey, stats);
             if (p->mapWanted()) {
@@ -1268,32 +1271,17 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
     d.ensureFramebuffer(width, height);
     Impl::FrameState frame = d.beginFrame(frustum, width, height, stats);
 
-    // Each pass either runs (timed to glFinish, so the times are final) or says why not; a
-    // folded step runs inside its parent's timing and reports nothing when skipped.
-    std::optional<PassClock> open;
-    auto close = [&] {
-        if (open) {
-            stats.passes.push_back(open->finish());
-            open.reset();
-        }
-    };
+    // Each pass either runs (timed to glFinish, so the times are final) or says why not.
     for (const Impl::Pass& pass : Impl::kPasses) {
         const std::string why = (d.*pass.skipReason)(frame);
-        if (pass.timedAs == nullptr) {
-            close();
-            if (!why.empty()) {
-                stats.passes.push_back(skipped(pass.name, why));
-                continue;
-            }
-            open.emplace(pass.name, d.timerQuery.get());
-        } else if (!why.empty()) {
+        if (!why.empty()) {
+            stats.passes.push_back(skipped(pass.name, why));
             continue;
-        } else if (!open) {
-            open.emplace(pass.timedAs, d.timerQuery.get());
         }
+        PassClock clock(pass.name, d.timerQuery.get());
         (d.*pass.run)(frame);
+        stats.passes.push_back(clock.finish());
     }
-    close();
     // Verification runs inside the mirror pass but is region work, and a repair is environment
     // work: the times move to the passes they belong to.
     auto passNamed = [&](const char* name) -> PassTiming* {
