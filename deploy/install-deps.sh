@@ -22,7 +22,7 @@ PACKAGES=(
     clang-format clang-tidy
     clang libclang-rt-14-dev
     procps openssl
-    xvfb x11-apps util-linux iproute2
+    xvfb x11-apps util-linux iproute2 openssh-server openssh-client systemd
     xserver-xorg-core xserver-xorg-video-dummy x11-xserver-utils
     python3 python3-matplotlib
 )

@@ -5,12 +5,17 @@
 // (size, scale, transforms). The "huge" files are sparse: they cost the disk nothing, and a
 // reader that read or allocated what they claim would show in resident memory.
 
+#include "speculum/calibration/camera_source.h"
+#include "speculum/calibration/wall_sim.h"
+#include "speculum/common/dome.h"
 #include "speculum/common/image.h"
 #include "speculum/common/mesh.h"
 #include "speculum/common/pfm.h"
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
+#include "speculum/display/colour_correction.h"
 #include "speculum/display/warp_lut.h"
+#include "speculum/protocol/auth.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -75,6 +80,19 @@ TEST(FileLimitsTest, ObjValidFileLoads) {
         loadObj(writeText("ok.obj", std::string(kTriangle) + "vn 0 0 1\nf 1//1 2//1 -1//1\n"));
     ASSERT_TRUE(mesh) << mesh.error().message;
     EXPECT_EQ(mesh->indices.size(), 3u);
+}
+
+TEST(FileLimitsTest, ObjMaterialLibrariesAreNeverOpened) {
+    // The scene sets every material; an mtllib naming a device or a huge file beside the mesh
+    // must cost nothing (tinyobjloader would read either unbounded).
+    const auto huge = writeSparse("huge.mtl", "newmtl a\n", std::uintmax_t{2} << 30);
+    expectNoBigAllocation([&] {
+        auto mesh = loadObj(writeText("mtllib.obj", "mtllib /dev/zero\nmtllib huge.mtl\n" +
+                                                        std::string(kTriangle) + "f 1 2 3\n"));
+        ASSERT_TRUE(mesh) << mesh.error().message;
+        EXPECT_EQ(mesh->indices.size(), 3u);
+    });
+    std::filesystem::remove(huge);
 }
 
 TEST(FileLimitsTest, ObjNonFiniteAndAbsurdVerticesAreRejectedWithFileAndLine) {
@@ -274,6 +292,23 @@ TEST(FileLimitsTest, TomlFilesOverTheirLimitAreRefusedBeforeReading) {
         EXPECT_ERROR_HAS(w.error().message, "loadWallConfig: wall config file");
         EXPECT_ERROR_HAS(w.error().message, "more than the 1 MiB limit");
     });
+    // The calibration and colour files, and the shared secret: small by nature, bounded too.
+    const auto big = writeSparse("big.toml", "[rig]\n", std::uintmax_t{2} << 30);
+    expectNoBigAllocation([&] {
+        auto rig = calibration::loadRig(big, defaultWall());
+        ASSERT_FALSE(rig);
+        EXPECT_ERROR_HAS(rig.error().message, "SimRig::load: rig file '" + big.string() + "'");
+        auto camera = calibration::loadCameraModel(big, makeDomeModel(defaultWall().dome));
+        ASSERT_FALSE(camera);
+        EXPECT_ERROR_HAS(camera.error().message, "CameraModel::load: camera model file");
+        auto colour = display::readColourCorrection(big, 64, 48);
+        ASSERT_FALSE(colour);
+        EXPECT_ERROR_HAS(colour.error().message, "readColourCorrection: colour file");
+        auto secret = protocol::readSecretFile(big);
+        ASSERT_FALSE(secret);
+        EXPECT_ERROR_HAS(secret.error().message, "readSecretFile: secret file");
+    });
+    std::filesystem::remove(big);
     auto notFile = loadScene(dir());
     ASSERT_FALSE(notFile);
     EXPECT_ERROR_HAS(notFile.error().message, "is not a regular file");

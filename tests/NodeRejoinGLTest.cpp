@@ -4,7 +4,8 @@
 // restarted node rejoins (scene from its cache, not re-sent) and its tile of the last frame
 // equals a reference render of that tile. A duplicate id while the original is alive is refused
 // at once. A frame damaged on the wire (--fault corrupt) is refused by the master's checks and the
-// node rejoins by itself.
+// node rejoins by itself. A node restarted without a cache fetches a bundle of several MB while
+// the others go on rendering: the upload goes out between frames, not in one block.
 #include "speculum/common/image.h"
 #include "speculum/common/wall.h"
 #include "test_support.h"
@@ -250,4 +251,93 @@ TEST(NodeRejoinGLTest, CorruptedFrameDropsTheNodeWhichReconnectsAndRejoins) {
     const long back = framesIn(stats, kCorrupted);
     EXPECT_GE(back, kCorruptFrame) << stats;
     EXPECT_LT(back, kRunFrames) << stats;
+}
+
+TEST(NodeRejoinGLTest, RestartedNodeWithoutCacheFetchesTheSceneBetweenFrames) {
+    WallConfig wall = planarWall();
+    wall.cluster.joinTimeoutMs = 60000;
+    wall.cluster.frameTimeoutMs = 60000;
+    wall.cluster.nodeTimeoutMs = 8000;
+    const auto [dir, wallFile, secretFile] =
+        test::writeClusterFolder("NodeRejoinGLTest-upload", wall);
+    std::filesystem::remove_all(dir / "out");
+    for (int id = 0; id < kNodes; ++id) {
+        std::filesystem::remove_all(dir / ("cache" + std::to_string(id)));
+    }
+    // A scene whose bundle is ~4 MB: a mesh of 100,000 small triangles far behind the viewer
+    // (culled from the tiles, so it costs the renders little), beside the usual floor.
+    {
+        std::ofstream obj(dir / "cloud.obj");
+        constexpr int kTriangles = 100000;
+        for (int i = 0; i < kTriangles; ++i) {
+            const double x = (i % 317) * 0.01;
+            const double y = (i / 317) * 0.01;
+            obj << "v " << x << " " << y << " 0\nv " << x + 0.005 << " " << y << " 0\nv " << x
+                << " " << y + 0.005 << " 0\n";
+        }
+        for (int i = 0; i < kTriangles; ++i) {
+            obj << "f " << 3 * i + 1 << " " << 3 * i + 2 << " " << 3 * i + 3 << "\n";
+        }
+    }
+    std::ofstream(dir / "scene.toml")
+        << "[scene]\nname = \"upload\"\nfps = 30\n[sky]\ntype = \"procedural\"\n"
+           "[[material]]\nname = \"floor\"\ntype = \"checker\"\ncolor = [0.8, 0.8, 0.8]\n"
+           "color2 = [0.2, 0.2, 0.3]\n[[material]]\nname = \"grey\"\ncolor = [0.5, 0.5, 0.5]\n"
+           "[[object]]\nname = \"floor\"\nmesh = \"checker_floor\"\nsize = [20.0, 0.0, 20.0]\n"
+           "material = \"floor\"\n[[object]]\nname = \"cloud\"\nmesh = \"file\"\n"
+           "file = \"cloud.obj\"\nmaterial = \"grey\"\nposition = [0.0, 0.0, 80.0]\n"
+           "[[camera]]\ntime = 0.0\nposition = [0.0, 1.3, 4.5]\n";
+    constexpr int kUploadFrames = 250;
+    pid_t master = test::spawnListening({SPECULUM_MASTER_EXE, "--wall", wallFile.string(),
+                                         "--scene", (dir / "scene.toml").string(), "--frames",
+                                         std::to_string(kUploadFrames), "--scale", "8", "--out",
+                                         (dir / "out").string(), "--link-latency-ms", "10"},
+                                        dir, dir / "master.log");
+    ASSERT_GT(master, 0);
+    const int port = test::waitForPortFile(test::portFile(dir), 10s);
+    ASSERT_GT(port, 0) << test::slurp(dir / "master.log");
+    std::vector<pid_t> nodes;
+    for (int id = 0; id < kNodes; ++id) {
+        std::vector<std::string> extra;
+        if (id == kKilled) {
+            extra = {"--fault", "kill@" + std::to_string(kKillFrame)};
+        }
+        nodes.push_back(
+            startNode(dir, wallFile, port, id, extra, "node" + std::to_string(id) + ".log"));
+    }
+    EXPECT_EQ(test::waitFor(nodes[kKilled], 120s), 128 + SIGKILL) << test::slurp(dir / "node2.log");
+    ASSERT_TRUE(test::waitForText(dir / "master.log", "node 2", 10s));
+    // Its cache gone: the restarted node must fetch the whole bundle again.
+    std::filesystem::remove_all(dir / ("cache" + std::to_string(kKilled)));
+    pid_t restarted = startNode(dir, wallFile, port, kKilled, {}, "node2-restarted.log");
+    ASSERT_GT(restarted, 0);
+
+    const int masterRc = test::waitFor(master, 240s);
+    const std::string log = test::slurp(dir / "master.log");
+    EXPECT_EQ(masterRc, 0) << log;
+    for (int id = 0; id < kNodes; ++id) {
+        const pid_t pid = id == kKilled ? restarted : nodes[static_cast<size_t>(id)];
+        EXPECT_EQ(test::waitFor(pid, 30s), 0) << "node " << id;
+    }
+    EXPECT_NE(log.find("node 2 rejoined"), std::string::npos) << log;
+    // "node 2: scene upload done in T ms, while frames A..B ran": frames went on meanwhile.
+    const std::string key = "node 2: scene upload done in ";
+    const auto at = log.find(key);
+    ASSERT_NE(at, std::string::npos) << log;
+    const auto frames = log.find("while frames ", at);
+    ASSERT_NE(frames, std::string::npos) << log;
+    const std::string range = log.substr(frames + 13, 32);
+    const long first = std::stol(range);
+    const long last = std::stol(range.substr(range.find("..") + 2));
+    std::cout << log.substr(at, log.find('\n', at) - at) << "\n";
+    // 16 pieces of 256 KiB, one per admission slot (20 ms) at most: frames ran between them. A
+    // bundle sent in one block (as at the join) would show first == last.
+    EXPECT_GE(last - first, 2) << log;
+    const std::string stats = test::slurp(dir / "out" / "stats.txt");
+    for (int id = 0; id < kNodes; ++id) {
+        if (id != kKilled) {
+            EXPECT_EQ(framesIn(stats, id), kUploadFrames) << stats;
+        }
+    }
+    EXPECT_GT(framesIn(stats, kKilled), kKillFrame) << stats;
 }

@@ -1,3 +1,4 @@
+#include "speculum/common/bounded_read.h"
 #include "speculum/calibration/camera_source.h"
 
 #include "speculum/common/toml_reader.h"
@@ -392,13 +393,11 @@ Expected<ProjectorModel> parseCameraModel(const std::string& tomlText, const std
 }
 
 Expected<ProjectorModel> loadCameraModel(const std::filesystem::path& file, const DomeModel& dome) {
-    std::ifstream in(file, std::ios::binary);
-    if (!in) {
-        return makeError("CameraModel::load: cannot open '" + file.string() + "'");
-    }
-    std::ostringstream text;
-    text << in.rdbuf();
-    return parseCameraModel(text.str(), file.string(), dome);
+    // A camera model is a few lines of TOML.
+    Expected<std::string> text =
+        readFileBounded(file, kMiB, "CameraModel::load", "camera model file");
+    SPECULUM_TRY(text);
+    return parseCameraModel(*text, file.string(), dome);
 }
 
 std::vector<glm::dvec3> cameraDomePoints(const ProjectorModel& camera, const DomeModel& dome) {

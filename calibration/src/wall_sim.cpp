@@ -1,3 +1,4 @@
+#include "speculum/common/bounded_read.h"
 #include "speculum/calibration/wall_sim.h"
 
 #include "speculum/common/check.h"
@@ -359,13 +360,10 @@ Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin
 }
 
 Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall) {
-    std::ifstream in(file, std::ios::binary);
-    if (!in) {
-        return makeError("SimRig::load: cannot open '" + file.string() + "'");
-    }
-    std::ostringstream text;
-    text << in.rdbuf();
-    return parseRig(text.str(), file.string(), wall);
+    // A rig file is a few dozen lines of TOML.
+    Expected<std::string> text = readFileBounded(file, kMiB, "SimRig::load", "rig file");
+    SPECULUM_TRY(text);
+    return parseRig(*text, file.string(), wall);
 }
 
 SimMapping buildSimMapping(const SimRig& rig) {

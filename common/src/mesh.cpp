@@ -353,7 +353,10 @@ Expected<Mesh> loadObj(const std::filesystem::path& file) {
     tinyobj::ObjReaderConfig config;
     config.triangulate = true; // quads and n-gons become fans
     config.vertex_color = false;
-    config.mtl_search_path = file.parent_path().string();
+    // Speculum's scene file sets every material, so a mesh's mtllib is never needed; and an
+    // mtllib naming "/dev/zero" or a huge file would be read unbounded, outside the OBJ's size
+    // check. Under the OBJ itself (a regular file) no path resolves: no .mtl is ever opened.
+    config.mtl_search_path = file.string();
     tinyobj::ObjReader reader;
     if (!reader.ParseFromFile(file.string(), config)) {
         return makeError("loadObj: cannot parse '" + file.string() + "': " + reader.Error());

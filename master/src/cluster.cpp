@@ -104,7 +104,48 @@ Status Cluster::join(int portOverride, const std::filesystem::path& portFile) {
 void Cluster::serviceAdmission(std::chrono::milliseconds wait) {
     mLastAdmission = Clock::now();
     acceptPending(wait);
+    pumpUploads();
     dropSilentConnections();
+}
+
+void Cluster::pumpUploads() {
+    // Admission runs every 20 ms while the frame loop waits. Each call sends pieces of 256 KiB
+    // to each uploading node for up to 4 ms (at least one piece): on localhost that is several
+    // MB a second per node, and on a shaped 100 Mbit/s link one piece blocks the master ~21 ms,
+    // so the wall's frames are delayed by a piece, never by the whole bundle.
+    constexpr std::size_t kPieceBytes = 256u << 10;
+    constexpr auto kBudget = std::chrono::milliseconds(4);
+    const std::vector<std::uint8_t>& bundle = mInputs.bundle;
+    for (Connection& c : mConnections) {
+        if (!c.inUse || !c.uploading || c.state != ConnState::AwaitSceneReady) {
+            c.uploading = false;
+            continue;
+        }
+        const auto start = Clock::now();
+        do {
+            const std::size_t n = std::min(kPieceBytes, bundle.size() - c.uploadOffset);
+            SceneChunkMsg chunk{
+                mInputs.sceneHash, c.uploadOffset, bundle.size(),
+                std::vector<std::uint8_t>(
+                    bundle.begin() + static_cast<std::ptrdiff_t>(c.uploadOffset),
+                    bundle.begin() + static_cast<std::ptrdiff_t>(c.uploadOffset + n))};
+            if (auto s = c.channel->send(chunk); !s) {
+                spdlog::warn("master: node {}: scene upload failed at byte {}: {}", c.nodeId,
+                             c.uploadOffset, s.error().message);
+                closeConnection(c);
+                break;
+            }
+            c.uploadOffset += n;
+        } while (c.uploadOffset < bundle.size() && Clock::now() - start < kBudget);
+        if (c.uploading && c.uploadOffset == bundle.size()) {
+            c.uploading = false;
+            const double ms =
+                std::chrono::duration<double, std::milli>(Clock::now() - c.uploadStarted).count();
+            spdlog::info("master: node {}: scene upload done in {:.0f} ms, while frames {}..{} "
+                         "ran",
+                         c.nodeId, ms, c.uploadStartFrame, mCurrentFrame);
+        }
+    }
 }
 
 void Cluster::acceptPending(std::chrono::milliseconds wait) {
@@ -427,6 +468,19 @@ void Cluster::sendConfig(Connection& c, const HelloMsg& hello) {
 
 void Cluster::onSceneRequest(Connection& c, const SceneRequestMsg& request) {
     const std::vector<std::uint8_t>& bundle = mInputs.bundle;
+    if (request.needScene && mJoinDone && !bundle.empty()) {
+        // Mid-show: in pieces between frames (pumpUploads), not all at once on this thread.
+        c.uploading = true;
+        c.uploadOffset = 0;
+        c.uploadStarted = Clock::now();
+        c.uploadStartFrame = mCurrentFrame;
+        c.state = ConnState::AwaitSceneReady;
+        spdlog::info("master: node {} receives the scene ({} bytes) between frames, from frame "
+                     "{} on",
+                     c.nodeId, bundle.size(), mCurrentFrame);
+        pumpUploads();
+        return;
+    }
     if (request.needScene) {
         for (size_t off = 0; off < bundle.size(); off += kSceneChunkBytes) {
             size_t n = std::min(kSceneChunkBytes, bundle.size() - off);

@@ -113,6 +113,13 @@ private:
         int nodeId = -1;
         Clock::time_point acceptedAt;
         std::string peer;
+        // A scene upload to a node that rejoins mid-show goes out in pieces between frames
+        // (pumpUploads), so the rest of the wall keeps its rate while a node without a cache
+        // fetches a bundle of many MB.
+        bool uploading = false;
+        std::size_t uploadOffset = 0;
+        Clock::time_point uploadStarted;
+        std::uint64_t uploadStartFrame = 0;
     };
 
     Status listen(int portOverride, const std::filesystem::path& portFile);
@@ -125,6 +132,8 @@ private:
     // silent connections. Never throws.
     void serviceAdmission(std::chrono::milliseconds wait);
     void acceptPending(std::chrono::milliseconds wait);
+    // Sends the next pieces of every background scene upload, a bounded amount per call.
+    void pumpUploads();
     // A reader's last event handled: join it and free the slot.
     void retire(Connection& c);
     // Routes one event: admission's own, or (a joined node's) handed back.

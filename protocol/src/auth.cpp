@@ -1,3 +1,4 @@
+#include "speculum/common/bounded_read.h"
 #include "speculum/protocol/auth.h"
 
 #include <openssl/core_names.h>
@@ -66,14 +67,10 @@ Expected<std::string> readSecretFile(const std::filesystem::path& path) {
         return makeError("readSecretFile: secret file " + path.string() +
                          " does not exist or is not a regular file");
     }
-    std::ifstream in(path, std::ios::binary);
-    if (!in) {
-        return makeError("readSecretFile: cannot open secret file " + path.string());
-    }
-    std::string secret((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (in.bad()) {
-        return makeError("readSecretFile: error reading secret file " + path.string());
-    }
+    // A secret is a line of text; a wrong path (a log, /dev/zero) must not be read whole.
+    Expected<std::string> read = readFileBounded(path, 64 << 10, "readSecretFile", "secret file");
+    SPECULUM_TRY(read);
+    std::string secret = std::move(*read);
     while (!secret.empty() &&
            (secret.back() == '\n' || secret.back() == '\r' || secret.back() == ' ' ||
             secret.back() == '\t' || secret.back() == '\v' || secret.back() == '\f')) {

@@ -1,3 +1,4 @@
+#include "speculum/common/bounded_read.h"
 #include "speculum/display/colour_correction.h"
 
 #include "speculum/common/check.h"
@@ -155,14 +156,11 @@ Status writeColourCorrection(const ColourCorrection& c, const std::filesystem::p
 
 Expected<ColourCorrection> readColourCorrection(const std::filesystem::path& tomlFile, int width,
                                                 int height) {
-    std::ifstream in(tomlFile, std::ios::binary);
-    if (!in) {
-        return makeError("readColourCorrection: cannot open '" + tomlFile.string() + "'");
-    }
-    std::ostringstream text;
-    text << in.rdbuf();
-    Expected<TomlTable> root =
-        TomlTable::parse(text.str(), "readColourCorrection", tomlFile.string());
+    // A colour file is a few dozen lines; its maps live in files of their own.
+    Expected<std::string> text =
+        readFileBounded(tomlFile, kMiB, "readColourCorrection", "colour file");
+    SPECULUM_TRY(text);
+    Expected<TomlTable> root = TomlTable::parse(*text, "readColourCorrection", tomlFile.string());
     SPECULUM_TRY(root);
     SPECULUM_TRY(root->allowOnly({"colour"}));
     Expected<TomlTable> t = root->table("colour", TomlNeed::Required);

@@ -1,0 +1,114 @@
+// The systemd user units speculum-wall generates from an inventory, and the unit templates
+// cmake --install ships, are what systemd itself accepts: `systemd-analyze --user verify` on
+// each (syntax, every key known, ExecStart executable) reports nothing. Skipped with the reason
+// where systemd-analyze is not installed; needs no running systemd.
+#include "test_support.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <regex>
+#include <string>
+#include <vector>
+
+namespace speculum {
+namespace {
+
+namespace fs = std::filesystem;
+
+const fs::path kLauncher = test::sourceDir() / "deploy" / "speculum-wall";
+const fs::path kAnalyze = "/usr/bin/systemd-analyze";
+
+struct ToolRun {
+    int exitCode = -1;
+    std::string output;
+};
+
+ToolRun run(const std::vector<std::string>& argv, const fs::path& log,
+            const std::vector<std::string>& env = {}) {
+    pid_t pid = test::spawn(argv, log, env);
+    ToolRun r;
+    r.exitCode = pid > 0 ? test::waitFor(pid, std::chrono::seconds(60)) : -1;
+    r.output = test::slurp(log);
+    return r;
+}
+
+class LauncherUnitsTest : public ::testing::Test {
+protected:
+    void SetUp() override {
+        if (!fs::exists(kAnalyze)) {
+            GTEST_SKIP() << "systemd-analyze not installed (package systemd)";
+        }
+        fs::remove_all(mDir);
+        fs::create_directories(mDir / "runtime");
+        // systemd-analyze --user wants a runtime directory; a private one, mode 0700.
+        fs::permissions(mDir / "runtime", fs::perms::owner_all);
+        fs::create_directories(mPrefix / "bin");
+        fs::create_symlink(SPECULUM_NODE_EXE, mPrefix / "bin" / "speculum-node");
+        fs::create_symlink(SPECULUM_MASTER_EXE, mPrefix / "bin" / "speculum-master");
+    }
+
+    // systemd-analyze prints nothing for a unit it accepts; anything else is a finding.
+    void expectVerified(const fs::path& unit) {
+        ToolRun v = run({kAnalyze.string(), "--user", "verify", unit.string()},
+                        mDir / (unit.filename().string() + ".verify.log"),
+                        {"XDG_RUNTIME_DIR=" + (mDir / "runtime").string()});
+        EXPECT_EQ(v.exitCode, 0) << unit << ":\n" << v.output;
+        EXPECT_EQ(v.output, "") << unit << ":\n" << v.output;
+    }
+
+    fs::path mDir = test::outputDir("LauncherUnitsTest") / "work";
+    fs::path mPrefix = mDir / "prefix";
+};
+
+TEST_F(LauncherUnitsTest, GeneratedNodeUnitsVerify) {
+    if (std::system("python3 -c 'import tomllib' >/dev/null 2>&1") != 0) {
+        GTEST_SKIP() << "python3 >= 3.11 (tomllib) not found";
+    }
+    const fs::path wall = test::sourceDir() / "deploy" / "config" / "paper-dome.toml";
+    std::ofstream(mDir / "inventory.toml")
+        << "[inventory]\nname = \"units-test\"\nwall = \"" << wall.string()
+        << "\"\n[master]\naddress = \"10.0.0.1\"\n[defaults]\nprefix = \"" << mPrefix.string()
+        << "\"\nlaunch = \"systemd\"\nenv = { SPDLOG_LEVEL = \"info\" }\n"
+        << "[[host]]\nname = \"left\"\naddress = \"10.0.0.11\"\n"
+        << "[[host]]\nname = \"right\"\naddress = \"10.0.0.12\"\n";
+    for (int id = 0; id < 6; ++id) {
+        std::ofstream(mDir / "inventory.toml", std::ios::app)
+            << "[[node]]\nid = " << id << "\nhost = \"" << (id < 3 ? "left" : "right") << "\"\n"
+            << (id == 0 ? "display = \":0\"\nmonitor = 1\ncache_dir = \"/var/tmp/speculum\"\n"
+                        : "");
+    }
+    ToolRun units = run({kLauncher.string(), (mDir / "inventory.toml").string(), "units", "--out",
+                         (mDir / "units").string()},
+                        mDir / "units.log");
+    ASSERT_EQ(units.exitCode, 0) << units.output;
+    int verified = 0;
+    for (const auto& host : {"left", "right"}) {
+        for (const auto& e : fs::directory_iterator(mDir / "units" / host)) {
+            expectVerified(e.path());
+            ++verified;
+        }
+    }
+    EXPECT_EQ(verified, 6);
+}
+
+TEST_F(LauncherUnitsTest, InstalledUnitTemplatesVerify) {
+    // What cmake --install makes of the templates: @CMAKE_INSTALL_FULL_BINDIR@ is the only
+    // substitution (deploy/CMakeLists.txt, configure_file @ONLY).
+    for (const std::string name : {"speculum-node@.service", "speculum-master.service"}) {
+        std::string text = test::slurp(test::sourceDir() / "deploy" / "systemd" / (name + ".in"));
+        ASSERT_FALSE(text.empty()) << name;
+        text = std::regex_replace(text, std::regex("@CMAKE_INSTALL_FULL_BINDIR@"),
+                                  (mPrefix / "bin").string());
+        EXPECT_FALSE(std::regex_search(text, std::regex("@[A-Z_]+@")))
+            << name << " has another @VAR@";
+        // A template is verified as one of its instances.
+        const std::string instance =
+            name == "speculum-node@.service" ? "speculum-node@3.service" : name;
+        std::ofstream(mDir / instance) << text;
+        expectVerified(mDir / instance);
+    }
+}
+
+} // namespace
+} // namespace speculum
