@@ -88,6 +88,25 @@ int main(int argc, char** argv) {
                  "curves, gamut matrix) beside the tables");
     app.add_option("--phase-period", opt.phasePeriod, "Phase-shift period, projector px");
     app.add_option("--phase-steps", opt.phaseSteps, "Phase-shift steps (>= 4)");
+    std::string cameraPose = "rig";
+    app.add_option("--camera-pose", cameraPose,
+                   "Simulated rig: 'rig' takes the rig's camera pose as measured; 'estimate' "
+                   "recovers it (bundle adjustment over camera and projectors) from a rough "
+                   "guess, the rig's camera moved and turned by --camera-guess-error")
+        ->check(CLI::IsMember({"rig", "estimate"}));
+    std::vector<double> guessError;
+    app.add_option("--camera-guess-error", guessError,
+                   "With --camera-pose estimate: how far the guess is off, metres and degrees "
+                   "(default 0.05 3)")
+        ->expected(2);
+    app.add_option("--fiducials", opt.fiducials,
+                   "With --camera-pose estimate: marked dome points the camera finds (0-4: the "
+                   "zenith, then points near the rim at azimuth 0, -60, +60); 0 leaves the "
+                   "dome's rotational symmetry to the projectors' mounting prior")
+        ->check(CLI::Range(0, 4));
+    app.add_option("--fiducial-error", opt.fiducialErrorPx,
+                   "With --camera-pose estimate: how far off each fiducial is found, camera px")
+        ->check(CLI::Range(0.0, 10.0));
     int settleMs = 200;
     app.add_option("--settle-ms", settleMs,
                    "Real camera: wait after the nodes show a pattern before capturing (camera "
@@ -109,6 +128,16 @@ int main(int argc, char** argv) {
         return 1;
     }
     opt.photometric = !noPhotometric;
+    opt.estimateCameraPose = cameraPose == "estimate";
+    if (guessError.size() == 2) {
+        opt.cameraGuessOffsetM = guessError[0];
+        opt.cameraGuessRotationDeg = guessError[1];
+    }
+    if (opt.estimateCameraPose && (throughNodes || !camera->empty())) {
+        std::cerr << "speculum-calibrate: --camera-pose estimate runs on the simulated rig "
+                     "(--rig without --through-nodes)\n";
+        return 1;
+    }
     opt.progress = [](const std::string& line) { std::cerr << "calibrate: " << line << "\n"; };
     auto printReport = [](const speculum::calibration::CalibrationReport& report) {
         std::cout << report.table() << "calibrated wall: " << report.wallFile.string() << "\n";

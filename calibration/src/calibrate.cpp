@@ -8,6 +8,7 @@
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/display/warp_lut.h"
 
+#include "speculum/common/check.h"
 #include "speculum/common/image.h"
 
 #include <algorithm>
@@ -203,9 +204,8 @@ std::vector<DomeCorrespondence> domeCorrespondences(const CorrespondenceMap& dec
     return corrs;
 }
 
-// Projector `id` shown, captured, decoded and fitted; its table in the nominal frustum.
-Expected<ProjectorMeasurement> measureProjector(const MeasureContext& ctx, int id,
-                                                const ProjectorModel& initialGuess) {
+// Projector `id` shown, captured and decoded.
+Expected<CorrespondenceMap> decodeProjector(const MeasureContext& ctx, int id) {
     const std::string who =
         "projector " + std::to_string(id + 1) + "/" + std::to_string(ctx.wall.nodeCount());
     auto captures = captureSequence(ctx, id, who);
@@ -216,16 +216,42 @@ Expected<ProjectorMeasurement> measureProjector(const MeasureContext& ctx, int i
     if (!decoded) {
         return makeError("measureProjectors: " + who + ": " + decoded.error().message);
     }
-    captures->clear();
-    const std::vector<DomeCorrespondence> corrs =
-        domeCorrespondences(decoded.value(), ctx.cameraDomePoints);
-    ctx.say(who + ": " + std::to_string(corrs.size()) + " correspondences, fitting");
-    auto fit = fitDomeWarp(ctx.wall, id, corrs, initialGuess);
+    return decoded;
+}
+
+// Pixels of `fitted` (the table in the fitted model's own frustum) that land on the dome, and
+// those of them `table` (the same in the node's frustum) leaves black.
+void countLost(const display::WarpLut& fitted, const display::WarpLut& table, long& lit,
+               long& lost) {
+    lit = lost = 0;
+    for (int y = 0; y < fitted.height; ++y) {
+        for (int x = 0; x < fitted.width; ++x) {
+            if (fitted.at(x, y)[2] > 0.0f) {
+                ++lit;
+                lost += !(table.at(x, y)[2] > 0.0f);
+            }
+        }
+    }
+}
+
+// Projector `id`'s decoded map fitted; its table in the nominal frustum.
+Expected<ProjectorMeasurement> fitProjector(const WallConfig& wall, int id,
+                                            const CorrespondenceMap& decoded,
+                                            const std::vector<glm::dvec3>& cameraDomePoints,
+                                            const ProjectorModel& initialGuess,
+                                            const MeasureOptions& options) {
+    const std::string who =
+        "projector " + std::to_string(id + 1) + "/" + std::to_string(wall.nodeCount());
+    const std::vector<DomeCorrespondence> corrs = domeCorrespondences(decoded, cameraDomePoints);
+    if (options.progress) {
+        options.progress(who + ": " + std::to_string(corrs.size()) + " correspondences, fitting");
+    }
+    auto fit = fitDomeWarp(wall, id, corrs, initialGuess);
     if (!fit) {
         return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
                          fit.error().message);
     }
-    auto nominal = display::nominalDomeProjection(ctx.wall, id);
+    auto nominal = display::nominalDomeProjection(wall, id);
     if (!nominal) {
         return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
                          nominal.error().message);
@@ -239,7 +265,32 @@ Expected<ProjectorMeasurement> measureProjector(const MeasureContext& ctx, int i
     // The node renders with the nominal frustum: express the table in it.
     m.table = inFrustum(fit->warp, fit->rigFrustum, nominal->rigFrustum);
     m.nominalFrustum = nominal->rigFrustum;
+    countLost(fit->warp, m.table, m.litPixels, m.lostPixels);
+    if (m.lostFraction() > kLostFractionWarning && options.progress) {
+        std::ostringstream w;
+        w << std::fixed << std::setprecision(2) << "warning: " << who << ": " << m.lostPixels
+          << " of its " << m.litPixels << " lit pixels (" << 100.0 * m.lostFraction()
+          << " %) fall outside the node's render frustum and stay black";
+        options.progress(w.str());
+    }
     return m;
+}
+
+// What measureProjectors checks before it shows anything.
+Status checkMeasureInputs(const WallConfig& wall, size_t guesses, size_t domePoints,
+                          int cameraWidth, int cameraHeight) {
+    const int n = wall.nodeCount();
+    if (static_cast<int>(guesses) != n) {
+        return makeError("measureProjectors: " + std::to_string(guesses) +
+                         " initial projector models for " + std::to_string(n) + " projectors");
+    }
+    if (cameraWidth < 1 || cameraHeight < 1 ||
+        domePoints != static_cast<size_t>(cameraWidth) * static_cast<size_t>(cameraHeight)) {
+        return makeError("measureProjectors: " + std::to_string(domePoints) +
+                         " camera dome points for a " + std::to_string(cameraWidth) + "x" +
+                         std::to_string(cameraHeight) + " camera");
+    }
+    return {};
 }
 
 } // namespace
@@ -248,17 +299,8 @@ Expected<std::vector<ProjectorMeasurement>> measureProjectors(
     const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints, int cameraWidth,
     int cameraHeight, const std::vector<ProjectorModel>& initialGuesses,
     display::PatternDisplay& display, CameraSource& camera, const MeasureOptions& options) {
-    const int n = wall.nodeCount();
-    if (static_cast<int>(initialGuesses.size()) != n) {
-        return makeError("measureProjectors: " + std::to_string(initialGuesses.size()) +
-                         " initial projector models for " + std::to_string(n) + " projectors");
-    }
-    if (cameraWidth < 1 || cameraHeight < 1 ||
-        cameraDomePoints.size() != static_cast<size_t>(cameraWidth) * cameraHeight) {
-        return makeError("measureProjectors: " + std::to_string(cameraDomePoints.size()) +
-                         " camera dome points for a " + std::to_string(cameraWidth) + "x" +
-                         std::to_string(cameraHeight) + " camera");
-    }
+    SPECULUM_TRY(checkMeasureInputs(wall, initialGuesses.size(), cameraDomePoints.size(),
+                                    cameraWidth, cameraHeight));
     const display::PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
                                           options.phaseSteps};
     auto layout = display::patternLayout(patterns);
@@ -268,14 +310,120 @@ Expected<std::vector<ProjectorMeasurement>> measureProjectors(
     const MeasureContext ctx{wall,    cameraDomePoints, cameraWidth, cameraHeight, patterns,
                              *layout, display,          camera,      options};
     std::vector<ProjectorMeasurement> out;
-    for (int id = 0; id < n; ++id) {
-        auto m = measureProjector(ctx, id, initialGuesses[static_cast<size_t>(id)]);
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        // One projector's captures and decode at a time: the next one's replace them.
+        auto decoded = decodeProjector(ctx, id);
+        if (!decoded) {
+            return decoded.error();
+        }
+        auto m = fitProjector(wall, id, decoded.value(), cameraDomePoints,
+                              initialGuesses[static_cast<size_t>(id)], options);
         if (!m) {
             return m.error();
         }
         out.push_back(std::move(m).value());
     }
     return out;
+}
+
+Expected<std::vector<CorrespondenceMap>> decodeProjectors(const WallConfig& wall, int cameraWidth,
+                                                          int cameraHeight,
+                                                          display::PatternDisplay& display,
+                                                          CameraSource& camera,
+                                                          const MeasureOptions& options) {
+    const std::vector<glm::dvec3> noPoints;
+    const display::PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
+                                          options.phaseSteps};
+    auto layout = display::patternLayout(patterns);
+    if (!layout) {
+        return makeError("measureProjectors: " + layout.error().message);
+    }
+    const MeasureContext ctx{wall,    noPoints, cameraWidth, cameraHeight, patterns,
+                             *layout, display,  camera,      options};
+    std::vector<CorrespondenceMap> out;
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        auto decoded = decodeProjector(ctx, id);
+        if (!decoded) {
+            return decoded.error();
+        }
+        out.push_back(std::move(decoded).value());
+    }
+    return out;
+}
+
+Expected<std::vector<ProjectorMeasurement>>
+fitProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
+              const std::vector<CorrespondenceMap>& decoded,
+              const std::vector<ProjectorModel>& initialGuesses, const MeasureOptions& options) {
+    if (decoded.size() != static_cast<size_t>(wall.nodeCount())) {
+        return makeError("fitProjectors: " + std::to_string(decoded.size()) + " decoded maps for " +
+                         std::to_string(wall.nodeCount()) + " projectors");
+    }
+    std::vector<ProjectorMeasurement> out;
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        const CorrespondenceMap& map = decoded[static_cast<size_t>(id)];
+        SPECULUM_TRY(checkMeasureInputs(wall, initialGuesses.size(), cameraDomePoints.size(),
+                                        map.width, map.height));
+        auto m = fitProjector(wall, id, map, cameraDomePoints,
+                              initialGuesses[static_cast<size_t>(id)], options);
+        if (!m) {
+            return m.error();
+        }
+        out.push_back(std::move(m).value());
+    }
+    return out;
+}
+
+std::vector<CameraObservation> cameraObservations(const std::vector<CorrespondenceMap>& decoded) {
+    std::vector<CameraObservation> out;
+    for (size_t j = 0; j < decoded.size(); ++j) {
+        const CorrespondenceMap& map = decoded[j];
+        const auto w = static_cast<size_t>(std::max(1, map.width));
+        for (size_t c = 0; c < map.pixels.size(); ++c) {
+            const Correspondence& d = map.pixels[c];
+            if (d.flag != CorrespondenceFlag::Valid || !(d.confidence > 0.0f)) {
+                continue;
+            }
+            // The decoder's pixel i spans [i, i + 1); the models put pixel centres at integers.
+            out.push_back({static_cast<int>(j),
+                           glm::dvec2(static_cast<double>(c % w), static_cast<double>(c / w)),
+                           d.projector - glm::dvec2(0.5), static_cast<double>(d.confidence)});
+        }
+    }
+    return out;
+}
+
+std::vector<DomeFiducial> simulatedFiducials(const DomeModel& dome, const ProjectorModel& camera,
+                                             int count, double errorPx) {
+    constexpr double kDeg = M_PI / 180.0;
+    const DomeCoord where[] = {{0.0, 90.0 * kDeg},
+                               {0.0, 10.0 * kDeg},
+                               {-60.0 * kDeg, 15.0 * kDeg},
+                               {60.0 * kDeg, 15.0 * kDeg}};
+    // About unit length each, in different directions: a finder's errors, not a shift.
+    const glm::dvec2 error[] = {{0.8, -0.5}, {-0.6, 0.9}, {0.4, 0.7}, {-0.9, -0.3}};
+    std::vector<DomeFiducial> out;
+    for (int k = 0; k < std::clamp(count, 0, 4); ++k) {
+        const glm::dvec3 p = dome.pointAt(where[k]);
+        auto px = camera.project(p);
+        if (px && camera.contains(*px)) {
+            out.push_back({p, *px + errorPx * error[k]});
+        }
+    }
+    return out;
+}
+
+ProjectorModel perturbedCameraGuess(const ProjectorModel& camera, double offsetM,
+                                    double rotationDeg) {
+    // Oblique, so the guess is off along and about every axis at once.
+    const glm::dvec3 offsetDir = glm::normalize(glm::dvec3(1.0, -0.6, 0.8));
+    const glm::dvec3 axis = glm::normalize(glm::dvec3(0.4, 1.0, -0.7));
+    const double a = rotationDeg * M_PI / 180.0;
+    const glm::dmat3 k(0.0, axis.z, -axis.y, -axis.z, 0.0, axis.x, axis.y, -axis.x, 0.0);
+    const glm::dmat3 turn = glm::dmat3(1.0) + std::sin(a) * k + (1.0 - std::cos(a)) * (k * k);
+    return ProjectorModel(
+        camera.intrinsics(), camera.distortion(),
+        Pose{turn * camera.pose().rotation, camera.pose().position + offsetM * offsetDir});
 }
 
 Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
@@ -391,6 +539,28 @@ std::string CalibrationReport::table() const {
         << " camera pixels): calibrated RMS " << misregistrationRmsPx << " / max "
         << misregistrationMaxPx << " px, nominal RMS " << nominalMisregistrationRmsPx << " / max "
         << nominalMisregistrationMaxPx << " px\n";
+    bool anyLost = false;
+    for (const ProjectorReport& p : projectors) {
+        const double f = p.litPixels > 0 ? double(p.lostPixels) / double(p.litPixels) : 0.0;
+        if (f > kLostFractionWarning) {
+            anyLost = true;
+            out << std::setprecision(2) << "warning: projector " << p.id << ": " << p.lostPixels
+                << " of " << p.litPixels << " lit pixels (" << 100.0 * f
+                << " %) outside the node's render frustum, black\n";
+        }
+    }
+    if (!anyLost) {
+        out << "lit pixels outside the nodes' render frusta: none above " << std::setprecision(1)
+            << 100.0 * kLostFractionWarning << " %\n";
+    }
+    if (cameraPoseEstimated) {
+        out << std::setprecision(3) << "camera pose estimated (" << cameraPoseObservations
+            << " observations, " << cameraPoseIterations << " iterations, RMS "
+            << cameraPoseInitialRmsPx << " -> " << cameraPoseRmsPx << " px): vs the rig's camera "
+            << std::setprecision(2) << cameraPositionErrorMm << " mm, " << std::setprecision(3)
+            << cameraRotationErrorDeg << " deg (guess " << std::setprecision(1)
+            << guessPositionErrorMm << " mm, " << guessRotationErrorDeg << " deg)\n";
+    }
     if (viewPixels > 0) {
         out << "eye view of a 5-degree grid vs reference (" << viewPixels
             << " camera pixels lit by one projector): mean |error| nominal " << viewErrorNominalDn
@@ -469,6 +639,46 @@ static Status calibrateSimulatedPhotometry(const SimRig& rig, const SimMapping& 
     return {};
 }
 
+// Pose-unknown measurement: every projector decoded, the camera's pose adjusted from the
+// perturbed guess together with the projectors (estimateCameraPose), then every projector
+// fitted against the dome points of the estimated camera, from its adjusted model.
+static Expected<std::vector<ProjectorMeasurement>>
+measureWithEstimatedPose(const WallConfig& wall, const SimRig& rig, const SimMapping& mapping,
+                         display::PatternDisplay& display, CameraSource& camera,
+                         const MeasureOptions& measure, const CalibrateOptions& options,
+                         std::optional<CameraPoseEstimate>& pose) {
+    auto decoded =
+        decodeProjectors(wall, mapping.cameraWidth, mapping.cameraHeight, display, camera, measure);
+    if (!decoded) {
+        return decoded.error();
+    }
+    const ProjectorModel guess = perturbedCameraGuess(rig.camera, options.cameraGuessOffsetM,
+                                                      options.cameraGuessRotationDeg);
+    if (options.progress) {
+        options.progress("estimating the camera pose (bundle adjustment over camera and "
+                         "projectors)");
+    }
+    CameraPoseOptions poseOptions = options.cameraPose;
+    poseOptions.fiducials =
+        simulatedFiducials(rig.dome, rig.camera, options.fiducials, options.fiducialErrorPx);
+    poseOptions.fiducialSigmaPx = options.fiducialErrorPx;
+    auto estimate = estimateCameraPose(rig.dome, guess, rig.nominalProjectors,
+                                       cameraObservations(decoded.value()), poseOptions);
+    if (!estimate) {
+        return estimate.error();
+    }
+    pose = estimate.value();
+    if (options.progress) {
+        std::ostringstream s;
+        s << std::fixed << std::setprecision(3) << "camera pose: RMS " << pose->initialRmsPx
+          << " px at the guess, " << pose->rmsPx << " px after " << pose->iterations
+          << " iterations (" << pose->observations << " observations)";
+        options.progress(s.str());
+    }
+    return fitProjectors(wall, cameraDomePoints(pose->camera, rig.dome), decoded.value(),
+                         pose->projectors, measure);
+}
+
 Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& options) {
     auto say = [&](const std::string& s) {
         if (options.progress) {
@@ -523,9 +733,13 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     LinearisedCameraSource linearCamera(camera, cameraGamma);
     CameraSource& source = options.photometric ? static_cast<CameraSource&>(linearCamera)
                                                : static_cast<CameraSource&>(camera);
+    std::optional<CameraPoseEstimate> pose;
     auto measured =
-        measureProjectors(wall, mapping.domePoints, mapping.cameraWidth, mapping.cameraHeight,
-                          rig->nominalProjectors, *display.value(), source, measure);
+        options.estimateCameraPose
+            ? measureWithEstimatedPose(wall, rig.value(), mapping, *display.value(), source,
+                                       measure, options, pose)
+            : measureProjectors(wall, mapping.domePoints, mapping.cameraWidth, mapping.cameraHeight,
+                                rig->nominalProjectors, *display.value(), source, measure);
     if (!measured) {
         return makeError("calibrateSimulatedRig: " + measured.error().message);
     }
@@ -533,6 +747,25 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
                                              measured.value(), options);
     if (!report) {
         return makeError("calibrateSimulatedRig: " + report.error().message);
+    }
+    if (pose) {
+        const ProjectorModel guess = perturbedCameraGuess(rig->camera, options.cameraGuessOffsetM,
+                                                          options.cameraGuessRotationDeg);
+        CalibrationReport& r = report.value();
+        r.cameraPoseEstimated = true;
+        r.guessPositionErrorMm =
+            1e3 * glm::length(guess.pose().position - rig->camera.pose().position);
+        r.guessRotationErrorDeg =
+            rotationAngleDeg(guess.pose().rotation, rig->camera.pose().rotation);
+        r.cameraPositionErrorMm =
+            1e3 * glm::length(pose->camera.pose().position - rig->camera.pose().position);
+        r.cameraRotationErrorDeg =
+            rotationAngleDeg(pose->camera.pose().rotation, rig->camera.pose().rotation);
+        r.cameraPoseInitialRmsPx = pose->initialRmsPx;
+        r.cameraPoseRmsPx = pose->rmsPx;
+        r.cameraPoseIterations = pose->iterations;
+        r.cameraPoseObservations = pose->observations;
+        std::ofstream(options.outDir / "report.txt") << r.table();
     }
     if (options.photometric) {
         SPECULUM_TRY(calibrateSimulatedPhotometry(rig.value(), mapping, measured.value(), options,
@@ -574,6 +807,8 @@ Status reportProjectors(const WallConfig& wall, const SimRig& rig,
         r.correspondences = m.correspondences;
         r.fitRmsPx = m.fitRmsPx;
         r.extrapolatedPixels = m.extrapolatedPixels;
+        r.litPixels = m.litPixels;
+        r.lostPixels = m.lostPixels;
         if (auto st = compareWithTruth(wall, rig, m.id, m.table, r); !st) {
             return makeError("reportSimulatedCalibration: " + st.error().message);
         }

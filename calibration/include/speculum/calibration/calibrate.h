@@ -11,6 +11,7 @@
 // the simulator (calibrateSimulatedRig), or the real nodes and a real camera (speculum-calibrate
 // --camera, whose display glue lives in speculum::master because it needs the cluster).
 
+#include "speculum/calibration/camera_pose.h"
 #include "speculum/calibration/camera_source.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/display/warp_lut.h"
@@ -48,7 +49,21 @@ struct ProjectorMeasurement {
     display::WarpLut table;              // expressed in nominalFrustum: what the node applies
     std::optional<ProjectorModel> model; // the fitted model (without the per-pixel residual)
     Frustum nominalFrustum; // the frustum the node renders with (display::nominalDomeProjection)
+    // Projector pixels the fitted projector throws onto the dome (inside its own render
+    // frustum), and of those the ones the table leaves black because their line of sight is
+    // outside nominalFrustum (the node has no content there): the loss of rendering with the
+    // nominal frustum, which measureProjectors warns about above kLostFractionWarning.
+    long litPixels = 0;
+    long lostPixels = 0;
+    double lostFraction() const {
+        return litPixels > 0 ? static_cast<double>(lostPixels) / static_cast<double>(litPixels)
+                             : 0.0;
+    }
 };
+
+// Above this fraction of its lit pixels a projector's lost (black) pixels are worth a warning:
+// 0.1 % of a 1024x768 projector is ~800 pixels, a visible sliver at its edge.
+constexpr double kLostFractionWarning = 1e-3;
 
 // For each projector of the dome `wall` (at the resolution it is calibrated at): every frame of
 // the sequence through `display`, a capture from `camera` after each, decoded; each valid camera
@@ -61,6 +76,22 @@ Expected<std::vector<ProjectorMeasurement>> measureProjectors(
     const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints, int cameraWidth,
     int cameraHeight, const std::vector<ProjectorModel>& initialGuesses,
     display::PatternDisplay& display, CameraSource& camera, const MeasureOptions& options);
+
+// measureProjectors in two steps, for when the dome points are not known before the decode
+// (the camera's pose is estimated from the decoded correspondences, camera_pose.h):
+// every projector shown, captured and decoded (errors as measureProjectors'), ...
+Expected<std::vector<CorrespondenceMap>> decodeProjectors(const WallConfig& wall, int cameraWidth,
+                                                          int cameraHeight,
+                                                          display::PatternDisplay& display,
+                                                          CameraSource& camera,
+                                                          const MeasureOptions& options);
+// ... then fitted against `cameraDomePoints` as measureProjectors fits (one map per projector).
+Expected<std::vector<ProjectorMeasurement>>
+fitProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
+              const std::vector<CorrespondenceMap>& decoded,
+              const std::vector<ProjectorModel>& initialGuesses, const MeasureOptions& options);
+// The valid decoded pixels of every projector as bundle-adjustment observations.
+std::vector<CameraObservation> cameraObservations(const std::vector<CorrespondenceMap>& decoded);
 
 // Writes node<i>.pfm per measurement and calibrated-wall.toml naming them (a copy of `wall`
 // with the secret file made absolute from `sourceWall`'s location) into outDir; returns the
@@ -90,7 +121,31 @@ struct CalibrateOptions : CalibrationRunOptions {
     // (node<i>-colour.toml and its maps: calibration/photometric.h). speculum-calibrate turns
     // it on unless --no-photometric.
     bool photometric = false;
+    // Pose-unknown calibration (speculum-calibrate --camera-pose estimate): the camera's pose is
+    // not taken from the rig but estimated (estimateCameraPose) from a rough guess, the rig's
+    // camera moved by cameraGuessOffsetM and turned by cameraGuessRotationDeg (fixed, oblique
+    // directions, so every axis is off); the report compares the estimate with the rig's camera.
+    bool estimateCameraPose = false;
+    double cameraGuessOffsetM = 0.05;
+    double cameraGuessRotationDeg = 3.0;
+    // Marked dome points the simulated user's camera finds (simulatedFiducials): this many of
+    // the zenith and three points 10-15 degrees above the rim, found with this error (camera
+    // px, a fixed pattern of that size). 0: the gauge comes from the mounting prior alone.
+    int fiducials = 4;
+    double fiducialErrorPx = 0.1;
+    CameraPoseOptions cameraPose;
 };
+
+// The first `count` (0..4) of the zenith and the points at elevation 10 degrees azimuth 0 and
+// 15 degrees azimuth -60 and +60, as `camera` sees them, each moved by about errorPx (a fixed
+// pattern); points the camera does not see are left out.
+std::vector<DomeFiducial> simulatedFiducials(const DomeModel& dome, const ProjectorModel& camera,
+                                             int count, double errorPx);
+
+// The simulated user's rough camera guess: `camera` moved by offsetM along a fixed oblique
+// direction and turned by rotationDeg about a fixed oblique axis.
+ProjectorModel perturbedCameraGuess(const ProjectorModel& camera, double offsetM,
+                                    double rotationDeg);
 
 struct ProjectorReport {
     int id = 0;
@@ -102,6 +157,8 @@ struct ProjectorReport {
     double warpMaxPx = 0.0;
     double nominalRmsPx = 0.0; // uncalibrated (nominal) table vs ground truth
     double nominalMaxPx = 0.0;
+    long litPixels = 0;  // ProjectorMeasurement's
+    long lostPixels = 0; // lit but black in the table (outside the node's render frustum)
     std::filesystem::path table;
 };
 
@@ -132,6 +189,14 @@ struct CalibrationReport {
     // The light on the dome at mid grey (measureSeams), without and with the corrections.
     std::string seamsBefore, seamsAfter;
     double seamStepP99 = 0.0, seamStepMax = 0.0, blackDifference = 0.0;
+    // Pose-unknown calibration (CalibrateOptions::estimateCameraPose): the guess's and the
+    // estimate's errors against the rig's camera, and the adjustment's RMS and iterations.
+    bool cameraPoseEstimated = false;
+    double guessPositionErrorMm = 0.0, guessRotationErrorDeg = 0.0;
+    double cameraPositionErrorMm = 0.0, cameraRotationErrorDeg = 0.0;
+    double cameraPoseInitialRmsPx = 0.0, cameraPoseRmsPx = 0.0;
+    int cameraPoseIterations = 0;
+    long cameraPoseObservations = 0;
     std::string table() const; // human-readable summary
 };
 

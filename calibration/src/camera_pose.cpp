@@ -1,0 +1,391 @@
+#include "speculum/calibration/camera_pose.h"
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <string>
+
+namespace speculum::calibration {
+
+namespace {
+
+constexpr double kDegToRad = std::numbers::pi / 180.0;
+
+// Row-major copy of a rotation (rows = the frame's axes in world coordinates), for the
+// templated cost functions.
+struct Mat3 {
+    double m[3][3];
+    explicit Mat3(const glm::dmat3& r) {
+        for (int i = 0; i < 3; ++i) {
+            for (int j = 0; j < 3; ++j) {
+                m[i][j] = r[j][i]; // glm is column-major: r[column][row]
+            }
+        }
+    }
+    template <typename T> void apply(const T* v, T* out) const {
+        for (int i = 0; i < 3; ++i) {
+            out[i] = T(m[i][0]) * v[0] + T(m[i][1]) * v[1] + T(m[i][2]) * v[2];
+        }
+    }
+    template <typename T> void applyTransposed(const T* v, T* out) const {
+        for (int i = 0; i < 3; ++i) {
+            out[i] = T(m[0][i]) * v[0] + T(m[1][i]) * v[1] + T(m[2][i]) * v[2];
+        }
+    }
+};
+
+// Rotation by the axis-angle vector `w` (Rodrigues), acting on column vectors: the same
+// convention as ceres::AngleAxisRotatePoint.
+glm::dmat3 rotationFromVector(const glm::dvec3& w) {
+    glm::dmat3 r(1.0);
+    for (int i = 0; i < 3; ++i) {
+        double e[3] = {0.0, 0.0, 0.0};
+        e[i] = 1.0;
+        double out[3];
+        const double wv[3] = {w.x, w.y, w.z};
+        ceres::AngleAxisRotatePoint(wv, e, out);
+        r[i] = glm::dvec3(out[0], out[1], out[2]);
+    }
+    return r;
+}
+
+// One observation: camera ray -> where it leaves the sphere -> projected into the projector.
+// Parameters: camera [rotation vector (3), position (3)], applied as R = rot(w) R0; projector
+// pose likewise; projector intrinsics [fx, fy, cx, cy, k1, k2] (p1, p2 kept).
+struct ReprojectionCost {
+    double ray[3]; // unit ray in the guessed camera's frame
+    Mat3 cameraR0;
+    Mat3 projectorR0;
+    double p1, p2;
+    double observed[2];
+    double sqrtWeight;
+    double centre[3];
+    double radius;
+
+    template <typename T>
+    bool operator()(const T* camera, const T* pose, const T* in, T* residual) const {
+        const T minusW[3] = {-camera[0], -camera[1], -camera[2]};
+        const T rayT[3] = {T(ray[0]), T(ray[1]), T(ray[2])};
+        T r0[3];
+        ceres::AngleAxisRotatePoint(minusW, rayT, r0);
+        T d[3];
+        cameraR0.applyTransposed(r0, d); // world direction: R0^T rot(-w) ray
+        T o[3];
+        for (int i = 0; i < 3; ++i) {
+            o[i] = camera[3 + i] - T(centre[i]);
+        }
+        // |o + t d| = radius with |d| = 1: the larger root, the camera being inside.
+        const T b = o[0] * d[0] + o[1] * d[1] + o[2] * d[2];
+        const T c = o[0] * o[0] + o[1] * o[1] + o[2] * o[2] - T(radius * radius);
+        const T disc = b * b - c;
+        if (!(disc > T(0.0))) {
+            return false; // the camera has left the sphere
+        }
+        const T t = -b + sqrt(disc);
+        T rel[3];
+        for (int i = 0; i < 3; ++i) {
+            rel[i] = camera[3 + i] + t * d[i] - pose[3 + i];
+        }
+        T y[3];
+        projectorR0.apply(rel, y);
+        T xc[3];
+        ceres::AngleAxisRotatePoint(pose, y, xc);
+        if (!(xc[2] > T(0.0))) {
+            return false;
+        }
+        const T x = xc[0] / xc[2];
+        const T yy = xc[1] / xc[2];
+        const T r2 = x * x + yy * yy;
+        const T radial = T(1.0) + in[4] * r2 + in[5] * r2 * r2;
+        const T xd = x * radial + T(2.0 * p1) * x * yy + T(p2) * (r2 + T(2.0) * x * x);
+        const T yd = yy * radial + T(p1) * (r2 + T(2.0) * yy * yy) + T(2.0 * p2) * x * yy;
+        residual[0] = T(sqrtWeight) * (in[0] * xd + in[2] - T(observed[0]));
+        residual[1] = T(sqrtWeight) * (in[1] * yd + in[3] - T(observed[1]));
+        return true;
+    }
+};
+
+// A fiducial: its known dome point through the camera (pose adjusted, intrinsics known).
+struct FiducialCost {
+    double point[3];
+    Mat3 cameraR0;
+    Intrinsics in;
+    Distortion d;
+    double observed[2];
+    double invSigma;
+
+    template <typename T> bool operator()(const T* camera, T* residual) const {
+        T rel[3];
+        for (int i = 0; i < 3; ++i) {
+            rel[i] = T(point[i]) - camera[3 + i];
+        }
+        T y[3];
+        cameraR0.apply(rel, y);
+        T xc[3];
+        ceres::AngleAxisRotatePoint(camera, y, xc);
+        if (!(xc[2] > T(0.0))) {
+            return false;
+        }
+        const T x = xc[0] / xc[2];
+        const T yy = xc[1] / xc[2];
+        const T r2 = x * x + yy * yy;
+        const T radial = T(1.0) + T(d.k1) * r2 + T(d.k2) * r2 * r2;
+        const T xd = x * radial + T(2.0 * d.p1) * x * yy + T(d.p2) * (r2 + T(2.0) * x * x);
+        const T yd = yy * radial + T(d.p1) * (r2 + T(2.0) * yy * yy) + T(2.0 * d.p2) * x * yy;
+        residual[0] = T(invSigma) * (T(in.fx) * xd + T(in.cx) - T(observed[0]));
+        residual[1] = T(invSigma) * (T(in.fy) * yd + T(in.cy) - T(observed[1]));
+        return true;
+    }
+};
+
+// The gauge prior: a projector's pose near its nominal mount (see camera_pose.h).
+struct MountPrior {
+    double position0[3];
+    double invRotationSigma;
+    double invPositionSigma;
+
+    template <typename T> bool operator()(const T* pose, T* residual) const {
+        for (int i = 0; i < 3; ++i) {
+            residual[i] = pose[i] * T(invRotationSigma);
+            residual[3 + i] = (pose[3 + i] - T(position0[i])) * T(invPositionSigma);
+        }
+        return true;
+    }
+};
+
+struct Unknowns {
+    double camera[6];
+    std::vector<std::array<double, 6>> poses;
+    std::vector<std::array<double, 6>> intrinsics;
+};
+
+// Weighted RMS (projector px, no robust loss) of the observations at `u`; infinite when one
+// does not project.
+double weightedRms(const std::vector<ReprojectionCost>& costs, const std::vector<int>& projector,
+                   const Unknowns& u) {
+    double sum = 0.0, weights = 0.0;
+    for (size_t i = 0; i < costs.size(); ++i) {
+        const auto j = static_cast<size_t>(projector[i]);
+        double r[2];
+        if (!costs[i](u.camera, u.poses[j].data(), u.intrinsics[j].data(), r)) {
+            return std::numeric_limits<double>::infinity();
+        }
+        const double w = costs[i].sqrtWeight * costs[i].sqrtWeight;
+        sum += r[0] * r[0] + r[1] * r[1];
+        weights += w;
+    }
+    return weights > 0.0 ? std::sqrt(sum / weights) : 0.0;
+}
+
+std::string str(double v) {
+    return std::to_string(v);
+}
+
+} // namespace
+
+double rotationAngleDeg(const glm::dmat3& a, const glm::dmat3& b) {
+    const glm::dmat3 r = b * glm::transpose(a);
+    const double c = std::clamp((r[0][0] + r[1][1] + r[2][2] - 1.0) * 0.5, -1.0, 1.0);
+    return std::acos(c) / kDegToRad;
+}
+
+Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
+                                                const ProjectorModel& cameraGuess,
+                                                const std::vector<ProjectorModel>& projectorGuesses,
+                                                const std::vector<CameraObservation>& observations,
+                                                const CameraPoseOptions& options) {
+    const std::string fn = "estimateCameraPose: ";
+    const int n = static_cast<int>(projectorGuesses.size());
+    if (n == 0 || observations.empty()) {
+        return makeError(fn + "no projectors or no observations");
+    }
+    const glm::dvec3 camPos = cameraGuess.pose().position;
+    if (!(glm::length(camPos - dome.center) < dome.radius)) {
+        return makeError(fn + "the camera guess at (" + str(camPos.x) + ", " + str(camPos.y) +
+                         ", " + str(camPos.z) + ") is not inside the dome");
+    }
+    // An even subsample per projector (see maxObservationsPerProjector).
+    std::vector<long> perProjector(static_cast<size_t>(n), 0);
+    for (const CameraObservation& o : observations) {
+        if (o.projector < 0 || o.projector >= n) {
+            return makeError(fn + "observation of projector " + std::to_string(o.projector) +
+                             " outside 0.." + std::to_string(n - 1));
+        }
+        if (!std::isfinite(o.cameraPixel.x) || !std::isfinite(o.cameraPixel.y) ||
+            !std::isfinite(o.projectorPixel.x) || !std::isfinite(o.projectorPixel.y) ||
+            !(o.weight > 0.0) || !std::isfinite(o.weight)) {
+            return makeError(fn + "an observation of projector " + std::to_string(o.projector) +
+                             " is not finite or has no positive weight");
+        }
+        ++perProjector[static_cast<size_t>(o.projector)];
+    }
+    const long cap = std::max(1, options.maxObservationsPerProjector);
+    std::vector<long> seen(static_cast<size_t>(n), 0);
+    const Mat3 cameraR0(cameraGuess.pose().rotation);
+    std::vector<ReprojectionCost> costs;
+    std::vector<int> costProjector;
+    for (const CameraObservation& o : observations) {
+        const auto j = static_cast<size_t>(o.projector);
+        const long stride = (perProjector[j] + cap - 1) / cap;
+        if (seen[j]++ % stride != 0) {
+            continue;
+        }
+        Expected<Ray> ray = cameraGuess.pixelRay(o.cameraPixel);
+        if (!ray) {
+            continue; // the camera's lens has no ray there: nothing to adjust with
+        }
+        const glm::dvec3 local = cameraGuess.pose().rotation * ray->direction;
+        const ProjectorModel& p = projectorGuesses[j];
+        ReprojectionCost c{{local.x, local.y, local.z},
+                           cameraR0,
+                           Mat3(p.pose().rotation),
+                           p.distortion().p1,
+                           p.distortion().p2,
+                           {o.projectorPixel.x, o.projectorPixel.y},
+                           std::sqrt(o.weight),
+                           {dome.center.x, dome.center.y, dome.center.z},
+                           dome.radius};
+        costs.push_back(c);
+        costProjector.push_back(o.projector);
+    }
+    for (int j = 0; j < n; ++j) {
+        // 12 unknowns per projector; far fewer observations cannot pin them.
+        constexpr long kMinPerProjector = 50;
+        if (perProjector[static_cast<size_t>(j)] < kMinPerProjector) {
+            return makeError(fn + "projector " + std::to_string(j) + " has " +
+                             std::to_string(perProjector[static_cast<size_t>(j)]) +
+                             " observations, need at least " + std::to_string(kMinPerProjector));
+        }
+    }
+
+    Unknowns u;
+    u.camera[0] = u.camera[1] = u.camera[2] = 0.0;
+    u.camera[3] = camPos.x;
+    u.camera[4] = camPos.y;
+    u.camera[5] = camPos.z;
+    for (const ProjectorModel& p : projectorGuesses) {
+        const glm::dvec3 pos = p.pose().position;
+        u.poses.push_back({0.0, 0.0, 0.0, pos.x, pos.y, pos.z});
+        const Intrinsics& in = p.intrinsics();
+        u.intrinsics.push_back({in.fx, in.fy, in.cx, in.cy, p.distortion().k1, p.distortion().k2});
+    }
+    CameraPoseEstimate out{cameraGuess, projectorGuesses, 0.0, 0.0, 0.0, 0, 0};
+    out.observations = static_cast<long>(costs.size());
+    out.initialRmsPx = weightedRms(costs, costProjector, u);
+    if (!std::isfinite(out.initialRmsPx)) {
+        return makeError(fn + "at the camera guess some dome points fall behind their projector: "
+                              "the guess is too far off (or the projector guesses are)");
+    }
+
+    ceres::Problem problem;
+    for (size_t i = 0; i < costs.size(); ++i) {
+        const auto j = static_cast<size_t>(costProjector[i]);
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 6, 6, 6>(
+                                     new ReprojectionCost(costs[i])),
+                                 new ceres::HuberLoss(options.robustScalePx), u.camera,
+                                 u.poses[j].data(), u.intrinsics[j].data());
+    }
+    for (int j = 0; j < n; ++j) {
+        const glm::dvec3 pos = projectorGuesses[static_cast<size_t>(j)].pose().position;
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<MountPrior, 6, 6>(new MountPrior{
+                                     {pos.x, pos.y, pos.z},
+                                     1.0 / (options.projectorRotationSigmaDeg * kDegToRad),
+                                     1.0 / options.projectorPositionSigmaM}),
+                                 nullptr, u.poses[static_cast<size_t>(j)].data());
+    }
+    // Fiducials: known points through the camera. Checked at the guess so a wrong one is named.
+    constexpr double kMinFiducialSigmaPx = 0.01;
+    const double invSigma = 1.0 / std::max(options.fiducialSigmaPx, kMinFiducialSigmaPx);
+    std::vector<FiducialCost> fiducials;
+    for (size_t k = 0; k < options.fiducials.size(); ++k) {
+        const DomeFiducial& f = options.fiducials[k];
+        // 5 % of the radius: a units or frame mistake, as fitProjectorModel's test.
+        constexpr double kOffSphere = 0.05;
+        if (std::abs(glm::length(f.domePoint - dome.center) - dome.radius) >
+            kOffSphere * dome.radius) {
+            return makeError(fn + "fiducial " + std::to_string(k) + " is not on the dome");
+        }
+        if (!cameraGuess.project(f.domePoint)) {
+            return makeError(fn + "fiducial " + std::to_string(k) +
+                             " is behind the camera guess (the guess is too far off)");
+        }
+        fiducials.push_back(FiducialCost{{f.domePoint.x, f.domePoint.y, f.domePoint.z},
+                                         cameraR0,
+                                         cameraGuess.intrinsics(),
+                                         cameraGuess.distortion(),
+                                         {f.cameraPixel.x, f.cameraPixel.y},
+                                         invSigma});
+        problem.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<FiducialCost, 2, 6>(new FiducialCost(fiducials.back())),
+            nullptr, u.camera);
+    }
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    so.max_num_iterations = options.maxIterations;
+    // Relative cost change 1e-12: far below what moves a warp (the RMS changes by 5e-13 of
+    // itself); parameters are of order 1e-3..1e3, 1e-10 relative is below rounding of a pixel.
+    so.function_tolerance = 1e-12;
+    so.parameter_tolerance = 1e-10;
+    so.gradient_tolerance = 1e-14;
+    so.num_threads = 2;
+    so.logging_type = ceres::SILENT;
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, &problem, &summary);
+    out.iterations = static_cast<int>(summary.iterations.size());
+    if (summary.termination_type != ceres::CONVERGENCE) {
+        return makeError(fn + "no convergence after " + std::to_string(out.iterations) +
+                         " iterations (" + summary.message + "); RMS " + str(out.initialRmsPx) +
+                         " px at the guess");
+    }
+    out.rmsPx = weightedRms(costs, costProjector, u);
+    if (!fiducials.empty()) {
+        double sum = 0.0;
+        for (const FiducialCost& f : fiducials) {
+            double r[2] = {0.0, 0.0};
+            f(u.camera, r);
+            sum += (r[0] * r[0] + r[1] * r[1]) / (invSigma * invSigma);
+        }
+        out.fiducialRmsPx = std::sqrt(sum / static_cast<double>(fiducials.size()));
+    }
+    if (!(out.rmsPx <= options.maxRmsPx)) {
+        return makeError(fn + "converged to an inconsistent rig: RMS " + str(out.rmsPx) +
+                         " px (at most " + str(options.maxRmsPx) + " px expected; " +
+                         str(out.initialRmsPx) +
+                         " px at the guess): the camera guess is too far off");
+    }
+    out.camera =
+        ProjectorModel(cameraGuess.intrinsics(), cameraGuess.distortion(),
+                       Pose{rotationFromVector(glm::dvec3(u.camera[0], u.camera[1], u.camera[2])) *
+                                cameraGuess.pose().rotation,
+                            glm::dvec3(u.camera[3], u.camera[4], u.camera[5])});
+    for (int j = 0; j < n; ++j) {
+        const auto k = static_cast<size_t>(j);
+        const ProjectorModel& g = projectorGuesses[k];
+        const auto& q = u.poses[k];
+        const auto& in = u.intrinsics[k];
+        Intrinsics intr = g.intrinsics();
+        intr.fx = in[0];
+        intr.fy = in[1];
+        intr.cx = in[2];
+        intr.cy = in[3];
+        if (!(intr.fx > 0.0) || !(intr.fy > 0.0)) {
+            return makeError(fn + "projector " + std::to_string(j) +
+                             ": adjusted focal length not positive");
+        }
+        Distortion dist = g.distortion();
+        dist.k1 = in[4];
+        dist.k2 = in[5];
+        out.projectors[k] = ProjectorModel(
+            intr, dist,
+            Pose{rotationFromVector(glm::dvec3(q[0], q[1], q[2])) * g.pose().rotation,
+                 glm::dvec3(q[3], q[4], q[5])});
+    }
+    return out;
+}
+
+} // namespace speculum::calibration
