@@ -109,7 +109,9 @@ TEST(WallSimTest, RigErrorsNameTheKey) {
             << "for\n"
             << text << "got: " << rig.error().message;
     }
-    Expected<SimRig> planar = parseRig("", "case.toml", planarWall().scaledDown(8));
+    // A planar wall has no integrating-sphere bounce.
+    Expected<SimRig> planar = parseRig("[effects.interreflection]\nfactor = 0.05\n", "case.toml",
+                                       planarWall().scaledDown(8));
     ASSERT_FALSE(planar.ok());
     EXPECT_NE(planar.error().message.find("screen.type"), std::string::npos);
     Expected<SimRig> missing = loadRig("/nonexistent/rig.toml", test::domeWall());

@@ -3,6 +3,7 @@
 #include "speculum/display/colour_correction.h"
 
 #include "speculum/calibration/dome_fit.h"
+#include "speculum/calibration/planar_fit.h"
 #include "speculum/display/dome_projection.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/calibration/wall_sim.h"
@@ -535,10 +536,12 @@ std::string CalibrationReport::table() const {
             << p.nominalRmsPx << " / " << std::setw(8) << p.nominalMaxPx << "     | "
             << std::setw(11) << p.comparedPixels << " | " << p.extrapolatedPixels << "\n";
     }
-    out << std::setprecision(3) << "misregistration where projectors overlap (" << overlapSamples
-        << " camera pixels): calibrated RMS " << misregistrationRmsPx << " / max "
-        << misregistrationMaxPx << " px, nominal RMS " << nominalMisregistrationRmsPx << " / max "
-        << nominalMisregistrationMaxPx << " px\n";
+    if (overlapSamples > 0) {
+        out << std::setprecision(3) << "misregistration where projectors overlap ("
+            << overlapSamples << " camera pixels): calibrated RMS " << misregistrationRmsPx
+            << " / max " << misregistrationMaxPx << " px, nominal RMS "
+            << nominalMisregistrationRmsPx << " / max " << nominalMisregistrationMaxPx << " px\n";
+    }
     bool anyLost = false;
     for (const ProjectorReport& p : projectors) {
         const double f = p.litPixels > 0 ? double(p.lostPixels) / double(p.litPixels) : 0.0;
@@ -639,6 +642,114 @@ static Status calibrateSimulatedPhotometry(const SimRig& rig, const SimMapping& 
     return {};
 }
 
+// Planar walls: every projector decoded, each decoded camera pixel's wall point from the known
+// camera and screen, a homography plus residual fitted per projector (planar_fit.h), the
+// tables written and compared with the rig's truth. No eye view or misregistration: those
+// measure sight lines on a dome.
+static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
+                                                      const WallConfig& sourceWall,
+                                                      const CalibrateOptions& options) {
+    auto say = [&](const std::string& s) {
+        if (options.progress) {
+            options.progress(s);
+        }
+    };
+    if (options.estimateCameraPose) {
+        return makeError("calibrateSimulatedRig: --camera-pose estimate needs a dome wall (a "
+                         "plane's camera pose is the homography's job)");
+    }
+    auto rig = loadRig(options.rigFile, wall);
+    if (!rig) {
+        return rig.error();
+    }
+    say("building the simulated rig's camera mapping (planar screen)");
+    const SimMapping mapping = buildSimMapping(rig.value());
+    const display::PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
+                                          options.phaseSteps};
+    SimulatedCameraSource camera(rig.value(), mapping);
+    auto display = SimulatedPatternDisplay::create(wall, patterns, camera);
+    if (!display) {
+        return display.error();
+    }
+    MeasureOptions measure;
+    measure.phasePeriod = options.phasePeriod;
+    measure.phaseSteps = options.phaseSteps;
+    measure.progress = options.progress;
+    if (options.photometric) {
+        say("photometry: dome walls only, skipped on the planar wall");
+    }
+    auto decoded = decodeProjectors(wall, mapping.cameraWidth, mapping.cameraHeight,
+                                    *display.value(), camera, measure);
+    if (!decoded) {
+        return makeError("calibrateSimulatedRig: " + decoded.error().message);
+    }
+    CalibrationReport report;
+    report.effects = rig->effects.enabled();
+    std::vector<ProjectorMeasurement> measured;
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        const CorrespondenceMap& map = decoded.value()[static_cast<size_t>(id)];
+        std::vector<PlanarCorrespondence> corrs;
+        for (size_t c = 0; c < map.pixels.size(); ++c) {
+            const Correspondence& d = map.pixels[c];
+            const glm::dvec3& p = mapping.domePoints[c];
+            if (d.flag != CorrespondenceFlag::Valid || !std::isfinite(p.x)) {
+                continue;
+            }
+            corrs.push_back({d.projector - glm::dvec2(0.5), planarWallPixel(wall, p),
+                             static_cast<double>(d.confidence)});
+        }
+        say("projector " + std::to_string(id + 1) + "/" + std::to_string(wall.nodeCount()) + ": " +
+            std::to_string(corrs.size()) + " correspondences, fitting");
+        auto fit = fitPlanarWarp(wall, id, corrs);
+        if (!fit) {
+            return makeError("calibrateSimulatedRig: " + fit.error().message);
+        }
+        ProjectorMeasurement m;
+        m.id = id;
+        m.correspondences = static_cast<long>(corrs.size());
+        m.fitRmsPx = fit->rmsPx;
+        m.table = fit->warp;
+        m.nominalFrustum = tileFrustum(wall, id, CameraPose{});
+        m.litPixels = fit->litPixels;
+        m.lostPixels = fit->lostPixels;
+        // Against the truth: the true projector's pixel through its lens onto the screen.
+        const ProjectorModel& truth = rig->trueProjectors[static_cast<size_t>(id)];
+        const display::WarpLut trueTable =
+            planarWarpFrom(wall, id, [&](const glm::dvec2& px) -> std::optional<glm::dvec2> {
+                Expected<Ray> ray = truth.pixelRay(px);
+                if (!ray) {
+                    return std::nullopt;
+                }
+                auto p = planarScreenPoint(*rig->planar, *ray);
+                return p ? std::optional<glm::dvec2>(planarWallPixel(wall, *p)) : std::nullopt;
+            });
+        ProjectorReport r;
+        r.id = id;
+        r.correspondences = m.correspondences;
+        r.fitRmsPx = m.fitRmsPx;
+        r.litPixels = m.litPixels;
+        r.lostPixels = m.lostPixels;
+        compare(m.table, trueTable, r.comparedPixels, r.warpRmsPx, r.warpMaxPx);
+        long nominalCompared = 0;
+        compare(display::WarpLut::identity(wall.tileWidth, wall.tileHeight), trueTable,
+                nominalCompared, r.nominalRmsPx, r.nominalMaxPx);
+        r.table = options.outDir / ("node" + std::to_string(id) + ".pfm");
+        say("projector " + std::to_string(id) + ": homography RMS " +
+            std::to_string(fit->homographyRmsPx) + " wall px, with residual " +
+            std::to_string(fit->rmsPx) + "; warp error " + std::to_string(r.warpRmsPx) +
+            " px RMS (nominal " + std::to_string(r.nominalRmsPx) + ")");
+        report.projectors.push_back(r);
+        measured.push_back(std::move(m));
+    }
+    auto wallFile = writeCalibratedWall(wall, sourceWall, measured, options.outDir);
+    if (!wallFile) {
+        return makeError("calibrateSimulatedRig: " + wallFile.error().message);
+    }
+    report.wallFile = wallFile.value();
+    std::ofstream(options.outDir / "report.txt") << report.table();
+    return report;
+}
+
 // Pose-unknown measurement: every projector decoded, the camera's pose adjusted from the
 // perturbed guess together with the projectors (estimateCameraPose), then every projector
 // fitted against the dome points of the estimated camera, from its adjusted model.
@@ -691,9 +802,8 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     }
     WallConfig wall =
         options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
-    if (wall.screenType != ScreenType::Dome) {
-        return makeError("calibrateSimulatedRig: wall '" + options.wallFile.string() +
-                         "' is not a dome (screen.type)");
+    if (wall.screenType == ScreenType::Planar) {
+        return calibratePlanarRig(wall, loaded.value(), options);
     }
     auto rig = loadRig(options.rigFile, wall);
     if (!rig) {

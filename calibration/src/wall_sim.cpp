@@ -113,9 +113,7 @@ struct CameraSettings {
 };
 
 Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
-    if (wall.screenType != ScreenType::Dome) {
-        return root.error("the wall's screen.type must be \"dome\" for a dome rig");
-    }
+    const bool planar = wall.screenType == ScreenType::Planar;
     SPECULUM_TRY(root.allowOnly({"rig", "camera", "effects"}));
 
     std::int64_t seedValue = 1;
@@ -165,6 +163,10 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
     // Below 1: a bounce that returns all the light would never converge.
     SPECULUM_TRY(oneKeyEffect(e, "interreflection", "factor", TomlRange::aboveTo(0.0, 0.99),
                               &RigEffects::Interreflection::factor, fx.interreflection));
+    if (planar && fx.interreflection) {
+        // The integrating-sphere bounce is the dome's; a flat screen sends its light away.
+        return root.error("effects.interreflection needs a dome wall (screen.type = \"dome\")");
+    }
     SPECULUM_TRY(oneKeyEffect(e, "vignetting", "strength", TomlRange::aboveTo(0.0, 1.0),
                               &RigEffects::Vignetting::strength, fx.vignetting));
     // The kernel is 8 sigma wide; more than 50 px is a lens cap, not a defocus.
@@ -213,7 +215,8 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
     std::vector<ProjectorModel> nominal;
     std::vector<ProjectorModel> truth;
     for (int id = 0; id < wall.nodeCount(); ++id) {
-        const ProjectorModel n = nominalDomeProjector(wall, dome, id);
+        const ProjectorModel n =
+            planar ? nominalPlanarProjector(wall, id) : nominalDomeProjector(wall, dome, id);
         nominal.push_back(n);
         Pose pose = n.pose();
         Distortion dist = n.distortion();
@@ -227,7 +230,7 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
             const double t = fx.poseError->translationM;
             pose.position += glm::dvec3(t * rng.normal(), t * rng.normal(), t * rng.normal());
             // Projection from outside the sphere breaks the dome model's ray intersection.
-            if (glm::length(pose.position - dome.center) >= 0.95 * dome.radius) {
+            if (!planar && glm::length(pose.position - dome.center) >= 0.95 * dome.radius) {
                 return root.error("effects.pose_error.translation_m = " + formatShortest(t) +
                                   " moves projector " + std::to_string(id) +
                                   " (nearly) out of the dome");
@@ -292,10 +295,12 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
     return SimRig{dome,
                   std::move(truth),
                   std::move(nominal),
-                  makeSimCamera(dome, cam.width, cam.height, cam.fovDeg),
+                  planar ? makePlanarSimCamera(wall, cam.width, cam.height, cam.fovDeg)
+                         : makeSimCamera(dome, cam.width, cam.height, cam.fovDeg),
                   fx,
                   seed,
-                  std::move(photometry)};
+                  std::move(photometry),
+                  planar ? std::optional<PlanarScreen>(wall.planar) : std::nullopt};
 }
 
 } // namespace
@@ -344,6 +349,98 @@ std::vector<std::string> RigEffects::enabled() const {
     return names;
 }
 
+namespace {
+
+// The planar screen's frame: right, up (orthonormal, in the plane) and the normal.
+struct PlaneFrame {
+    glm::dvec3 right, up, normal, topLeft;
+};
+
+PlaneFrame planeFrame(const PlanarScreen& s) {
+    PlaneFrame f;
+    f.normal = glm::normalize(s.normal);
+    // As planarPixelRect: `up` projected onto the plane.
+    f.right = glm::normalize(glm::cross(s.up, f.normal));
+    f.up = glm::cross(f.normal, f.right);
+    f.topLeft = s.center - 0.5 * s.width * f.right + 0.5 * s.height * f.up;
+    return f;
+}
+
+// Camera-style pose at `position` looking along `forward`, image up along `up`.
+glm::dmat3 lookRotation(const glm::dvec3& forward, const glm::dvec3& up) {
+    const glm::dvec3 z = glm::normalize(forward);
+    const glm::dvec3 x = glm::normalize(glm::cross(z, up));
+    const glm::dvec3 y = glm::cross(z, x);
+    return glm::transpose(glm::dmat3(x, y, z)); // rows x, y, z
+}
+
+} // namespace
+
+std::optional<glm::dvec3> planarScreenPoint(const PlanarScreen& screen, const Ray& ray) {
+    const PlaneFrame f = planeFrame(screen);
+    const double denom = glm::dot(ray.direction, f.normal);
+    // A ray grazing the plane closer than 1e-12 has no useful intersection.
+    constexpr double kParallel = 1e-12;
+    if (std::abs(denom) < kParallel) {
+        return std::nullopt;
+    }
+    const double t = glm::dot(screen.center - ray.origin, f.normal) / denom;
+    if (!(t > 0.0)) {
+        return std::nullopt;
+    }
+    const glm::dvec3 p = ray.origin + t * ray.direction;
+    const glm::dvec3 d = p - screen.center;
+    if (std::abs(glm::dot(d, f.right)) > 0.5 * screen.width ||
+        std::abs(glm::dot(d, f.up)) > 0.5 * screen.height) {
+        return std::nullopt;
+    }
+    return p;
+}
+
+glm::dvec2 planarWallPixel(const WallConfig& wall, const glm::dvec3& point) {
+    const PlaneFrame f = planeFrame(wall.planar);
+    const glm::dvec3 d = point - f.topLeft;
+    return glm::dvec2(glm::dot(d, f.right) * wall.totalWidth() / wall.planar.width,
+                      -glm::dot(d, f.up) * wall.totalHeight() / wall.planar.height);
+}
+
+ProjectorModel nominalPlanarProjector(const WallConfig& wall, int tileId) {
+    SPECULUM_CHECK(wall.screenType == ScreenType::Planar && tileId >= 0 &&
+                   tileId < wall.nodeCount())
+        << "nominalPlanarProjector: tile " << tileId << " of a " << wall.nodeCount()
+        << "-tile wall (planar walls only)";
+    const PlaneFrame f = planeFrame(wall.planar);
+    const PixelRect r = wall.tileRect(tileId);
+    const double mx = wall.planar.width / wall.totalWidth();
+    const double my = wall.planar.height / wall.totalHeight();
+    const glm::dvec3 centre =
+        f.topLeft + (r.x + 0.5 * r.width) * mx * f.right - (r.y + 0.5 * r.height) * my * f.up;
+    // A 1.5 throw ratio: an ordinary short-throw-free projector lens.
+    constexpr double kThrowRatio = 1.5;
+    const double distance = kThrowRatio * r.width * mx;
+    Intrinsics in;
+    in.width = wall.tileWidth;
+    in.height = wall.tileHeight;
+    in.fx = wall.tileWidth * distance / (r.width * mx);
+    in.fy = wall.tileHeight * distance / (r.height * my);
+    in.cx = 0.5 * (wall.tileWidth - 1);
+    in.cy = 0.5 * (wall.tileHeight - 1);
+    return ProjectorModel(in, Distortion{},
+                          Pose{lookRotation(-f.normal, f.up), centre + distance * f.normal});
+}
+
+ProjectorModel makePlanarSimCamera(const WallConfig& wall, int width, int height, double fovDeg) {
+    Intrinsics in;
+    in.width = width;
+    in.height = height;
+    in.fx = in.fy = 0.5 * width / std::tan(0.5 * fovDeg * std::numbers::pi / 180.0);
+    in.cx = 0.5 * (width - 1);
+    in.cy = 0.5 * (height - 1);
+    const PlaneFrame f = planeFrame(wall.planar);
+    return ProjectorModel(in, Distortion{},
+                          Pose{lookRotation(wall.planar.center - wall.eye, f.up), wall.eye});
+}
+
 ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, double fovDeg) {
     return display::makeWideCamera(dome, dome.center, width, height, fovDeg, 0.0,
                                    0.25 * std::numbers::pi);
@@ -368,10 +465,64 @@ Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wa
     return parseRig(text.str(), file.string(), wall);
 }
 
+namespace {
+
+// display::buildDomeViewMapping for the planar screen.
+display::DomeViewMapping buildPlanarViewMapping(const SimRig& rig) {
+    const Intrinsics& ci = rig.camera.intrinsics();
+    display::DomeViewMapping m;
+    m.cameraWidth = ci.width;
+    m.cameraHeight = ci.height;
+    m.projectorCount = static_cast<int>(rig.trueProjectors.size());
+    const size_t n = static_cast<size_t>(ci.width) * static_cast<size_t>(ci.height);
+    m.domePoints.assign(n, glm::dvec3(std::numeric_limits<double>::quiet_NaN()));
+    m.tapStart.reserve(n + 1);
+    m.tapStart.push_back(0);
+    for (int v = 0; v < ci.height; ++v) {
+        for (int u = 0; u < ci.width; ++u) {
+            const size_t i =
+                static_cast<size_t>(v) * static_cast<size_t>(ci.width) + static_cast<size_t>(u);
+            Expected<Ray> ray = rig.camera.pixelRay(glm::dvec2(u, v));
+            std::optional<glm::dvec3> point;
+            if (ray) {
+                point = planarScreenPoint(*rig.planar, *ray);
+            }
+            if (point) {
+                m.domePoints[i] = *point;
+                for (int j = 0; j < m.projectorCount; ++j) {
+                    const ProjectorModel& proj = rig.trueProjectors[static_cast<size_t>(j)];
+                    auto px = proj.project(*point);
+                    if (px && proj.contains(*px)) {
+                        m.taps.push_back({j, *px});
+                    }
+                }
+            }
+            m.tapStart.push_back(static_cast<std::uint32_t>(m.taps.size()));
+        }
+    }
+    return m;
+}
+
+// Where the camera's or a projector's pixel meets the rig's screen.
+std::optional<glm::dvec3> rigScreenPoint(const SimRig& rig, const ProjectorModel& model,
+                                         const glm::dvec2& pixel) {
+    if (!rig.planar) {
+        return model.screenPoint(rig.dome, pixel);
+    }
+    Expected<Ray> ray = model.pixelRay(pixel);
+    if (!ray) {
+        return std::nullopt;
+    }
+    return planarScreenPoint(*rig.planar, *ray);
+}
+
+} // namespace
+
 SimMapping buildSimMapping(const SimRig& rig) {
     SimMapping m;
     static_cast<display::DomeViewMapping&>(m) =
-        display::buildDomeViewMapping(rig.dome, rig.camera, rig.trueProjectors);
+        rig.planar ? buildPlanarViewMapping(rig)
+                   : display::buildDomeViewMapping(rig.dome, rig.camera, rig.trueProjectors);
     if (rig.effects.vignetting) {
         const Intrinsics& ci = rig.camera.intrinsics();
         m.vignetting.assign(m.domePoints.size(), 1.0);
@@ -607,7 +758,7 @@ std::optional<glm::dvec2> trueProjectorPixelOfCameraPixel(const SimRig& rig, int
                                                           const glm::dvec2& cameraPixel) {
     SPECULUM_CHECK(projector >= 0 && projector < static_cast<int>(rig.trueProjectors.size()))
         << "trueProjectorPixelOfCameraPixel: projector " << projector << " out of range";
-    auto point = rig.camera.screenPoint(rig.dome, cameraPixel);
+    auto point = rigScreenPoint(rig, rig.camera, cameraPixel);
     if (!point) {
         return std::nullopt;
     }
@@ -624,7 +775,7 @@ std::optional<glm::dvec3> domePointOfProjectorPixel(const SimRig& rig, int proje
     const auto& models = trueModel ? rig.trueProjectors : rig.nominalProjectors;
     SPECULUM_CHECK(projector >= 0 && projector < static_cast<int>(models.size()))
         << "domePointOfProjectorPixel: projector " << projector << " out of range";
-    return models[static_cast<size_t>(projector)].screenPoint(rig.dome, pixel);
+    return rigScreenPoint(rig, models[static_cast<size_t>(projector)], pixel);
 }
 
 } // namespace speculum::calibration

@@ -119,7 +119,7 @@ struct ProjectorPhotometry {
 };
 
 struct SimRig {
-    DomeModel dome;
+    DomeModel dome; // dome walls (for a planar wall the unused default of its [screen.dome])
     std::vector<ProjectorModel> trueProjectors;    // what the simulation renders with
     std::vector<ProjectorModel> nominalProjectors; // nominalDomeProjector, what a tool assumes
     // At the dome centre, aimed at azimuth 0, elevation 45 deg (the middle of the projected
@@ -129,16 +129,35 @@ struct SimRig {
     std::uint64_t seed = 1;
     // One per true projector when effects.projectorPhotometry(); empty otherwise.
     std::vector<ProjectorPhotometry> photometry;
+    // Planar walls: the screen the light lands on (a rectangle; light beyond it is lost), the
+    // projectors nominalPlanarProjector's and the camera makePlanarSimCamera's.
+    std::optional<PlanarScreen> planar;
 };
+
+// Where `ray` meets the planar screen inside its rectangle; nullopt when it misses (parallel,
+// behind the origin, or beyond the edges).
+std::optional<glm::dvec3> planarScreenPoint(const PlanarScreen& screen, const Ray& ray);
+// Wall pixel coordinates (x right from the wall's left edge, y down from its top, continuous,
+// the wall's tileRect units) of a point on the planar screen.
+glm::dvec2 planarWallPixel(const WallConfig& wall, const glm::dvec3& point);
+
+// The planar wall's projector for tile `tileId`, nominally: on the tile's axis 1.5 tile widths
+// in front of it, facing it square, no lens shift or distortion, its image exactly the tile's
+// rectangle on the screen. Contract: a planar wall, tileId in range.
+ProjectorModel nominalPlanarProjector(const WallConfig& wall, int tileId);
+// The planar rig's camera: a pinhole at the viewer's eye aimed at the screen centre, `fovDeg`
+// across the width, square pixels.
+ProjectorModel makePlanarSimCamera(const WallConfig& wall, int width, int height, double fovDeg);
 
 // Camera with `fovDeg` across the image width, at the dome centre, aimed at azimuth 0,
 // elevation 45 deg (see SimRig::camera): display::makeWideCamera's lens. Contract: as
 // makeWideCamera.
 ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, double fovDeg);
 
-// Parse a rig file (deploy/config/sim-rig.toml documents it) against a dome `wall`: one
-// projector per tile. Errors ("SimRig::parse (origin): ...") name the offending key; unknown
-// keys are errors; an effect whose table is absent is off; a present effect needs all its keys.
+// Parse a rig file (deploy/config/sim-rig.toml documents it) against a dome or planar `wall`:
+// one projector per tile (interreflection is a dome effect: an error on a planar wall). Errors
+// ("SimRig::parse (origin): ...") name the offending key; unknown keys are errors; an effect whose
+// table is absent is off; a present effect needs all its keys.
 Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin,
                           const WallConfig& wall);
 Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall);

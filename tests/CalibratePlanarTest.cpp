@@ -1,0 +1,95 @@
+// speculum-calibrate on a planar wall (deploy/config/paper-wall.toml) through the simulator's
+// planar screen, against its ground truth, at 1/8 resolution (128x96 projectors).
+#include "speculum/calibration/calibrate.h"
+#include "speculum/calibration/planar_fit.h"
+#include "speculum/calibration/wall_sim.h"
+#include "speculum/common/wall.h"
+#include "test_support.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <iostream>
+
+using namespace speculum;
+
+namespace {
+
+std::filesystem::path paperWallFile() {
+    return std::filesystem::path(SPECULUM_SOURCE_DIR) / "deploy/config/paper-wall.toml";
+}
+
+calibration::CalibrationReport run(const std::string& name, const std::string& effects) {
+    auto dir = test::outputDir("CalibratePlanarTest-" + name);
+    // 64 degrees: the 2.868 m wall from the eye 2.5 m in front of it, with a margin.
+    std::ofstream(dir / "rig.toml") << "[rig]\nseed = 7\n[camera]\nwidth = 512\nheight = 512\n"
+                                       "fov_deg = 64.0\n"
+                                    << effects;
+    calibration::CalibrateOptions opt;
+    opt.wallFile = paperWallFile();
+    opt.rigFile = dir / "rig.toml";
+    opt.outDir = dir / "out";
+    opt.scaleDivisor = 8;
+    opt.photometric = true; // skipped on a planar wall, with a note, not an error
+    auto report = calibration::calibrateSimulatedRig(opt);
+    SPECULUM_CHECK(report.ok()) << report.error().message;
+    std::cout << name << ":\n" << report->table();
+    return report.value();
+}
+
+} // namespace
+
+TEST(CalibratePlanarTest, HomographyDltRecoversAKnownHomography) {
+    glm::dmat3 h(1.0);
+    h[0][0] = 0.93, h[1][0] = -0.12, h[2][0] = 35.0;
+    h[0][1] = 0.08, h[1][1] = 1.07, h[2][1] = -20.0;
+    h[0][2] = 2.1e-4, h[1][2] = -1.3e-4;
+    std::vector<glm::dvec2> src, dst;
+    std::vector<double> w;
+    for (int y = 0; y < 10; ++y) {
+        for (int x = 0; x < 10; ++x) {
+            src.emplace_back(1000.0 + 10.0 * x, 800.0 + 8.0 * y); // a patch far from the origin
+            dst.push_back(calibration::applyHomography(h, src.back()));
+            w.push_back(1.0);
+        }
+    }
+    auto fit = calibration::fitHomographyDlt(src, dst, w);
+    ASSERT_TRUE(fit) << fit.error().message;
+    for (size_t i = 0; i < src.size(); ++i) {
+        EXPECT_LT(glm::length(calibration::applyHomography(*fit, src[i]) - dst[i]), 1e-8);
+    }
+    // Collinear points fix no homography.
+    std::vector<glm::dvec2> line = {{0, 0}, {1, 1}, {2, 2}, {3, 3}, {4, 4}};
+    auto bad = calibration::fitHomographyDlt(line, line, std::vector<double>(5, 1.0));
+    ASSERT_FALSE(bad);
+    EXPECT_NE(bad.error().message.find("fitHomographyDlt"), std::string::npos);
+}
+
+TEST(CalibratePlanarTest, NoiseFreeMisalignedPlanarWallIsMeasuredToATenthOfAPixel) {
+    auto report = run("clean", "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
+                               "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n");
+    ASSERT_EQ(report.projectors.size(), 6u);
+    for (const auto& p : report.projectors) {
+        EXPECT_LE(p.warpRmsPx, 0.1) << "projector " << p.id;
+        EXPECT_GT(p.nominalRmsPx, 1.0) << "projector " << p.id;
+        EXPECT_GT(p.comparedPixels, 128 * 96 / 2) << "projector " << p.id;
+        EXPECT_TRUE(std::filesystem::exists(p.table));
+    }
+    auto wall = loadWallConfig(report.wallFile);
+    ASSERT_TRUE(wall) << wall.error().message;
+    EXPECT_EQ(wall->screenType, ScreenType::Planar);
+    EXPECT_EQ(wall->projectors.at(2).calibration, "node2.pfm");
+}
+
+TEST(CalibratePlanarTest, NoisyPlanarWallStaysBelowAQuarterPixel) {
+    auto report = run("noisy", "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
+                               "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n"
+                               "[effects.vignetting]\nstrength = 0.3\n"
+                               "[effects.defocus]\nsigma_px = 1.0\n"
+                               "[effects.camera_noise]\nsigma_dn = 1.0\n"
+                               "[effects.exposure]\ngain = 0.9\n");
+    for (const auto& p : report.projectors) {
+        EXPECT_LE(p.warpRmsPx, 0.25) << "projector " << p.id;
+        EXPECT_LT(p.warpRmsPx, 0.1 * p.nominalRmsPx) << "projector " << p.id;
+    }
+}
