@@ -56,6 +56,9 @@ int main(int argc, char** argv) {
         "                           the same wall), captured by R's simulated camera from the\n"
         "                           pixels each node reports; report against R's truth\n"
         "  --camera C --camera-model M  patterns shown by the nodes, a real camera\n"
+        "  ... --camera-pose estimate   the camera's pose (the rig's, or camera.toml's) is only\n"
+        "                           a rough guess: estimated from the correspondences, its\n"
+        "                           rotation about the dome centre fixed by fiducials\n"
         "Exit codes (as speculum-master's): 0 done; 1 bad wall, rig, camera model, camera or\n"
         "secret, or the decode / fit failed; 2 the nodes did not join in time (the message\n"
         "names which); 3 a node was lost, refused a pattern or timed out during calibration\n"
@@ -90,23 +93,33 @@ int main(int argc, char** argv) {
     app.add_option("--phase-steps", opt.phaseSteps, "Phase-shift steps (>= 4)");
     std::string cameraPose = "rig";
     app.add_option("--camera-pose", cameraPose,
-                   "Simulated rig: 'rig' takes the rig's camera pose as measured; 'estimate' "
-                   "recovers it (bundle adjustment over camera and projectors) from a rough "
-                   "guess, the rig's camera moved and turned by --camera-guess-error")
+                   "'rig' takes the camera's pose as measured (the rig's, or camera.toml's); "
+                   "'estimate' recovers it (bundle adjustment over camera and projectors) from "
+                   "a rough guess: the rig's camera moved and turned by --camera-guess-error, "
+                   "or camera.toml's pose")
         ->check(CLI::IsMember({"rig", "estimate"}));
     std::vector<double> guessError;
     app.add_option("--camera-guess-error", guessError,
-                   "With --camera-pose estimate: how far the guess is off, metres and degrees "
-                   "(default 0.05 3)")
+                   "Simulated rig with --camera-pose estimate: how far the guess is off, metres "
+                   "and degrees (default 0.05 3)")
         ->expected(2);
     app.add_option("--fiducials", opt.fiducials,
-                   "With --camera-pose estimate: marked dome points the camera finds (0-4: the "
+                   "Simulated rig with --camera-pose estimate: marked dome points the camera "
+                   "finds (0-4, default 4: the "
                    "zenith, then points near the rim at azimuth 0, -60, +60); 0 leaves the "
                    "dome's rotational symmetry to the projectors' mounting prior")
         ->check(CLI::Range(0, 4));
     app.add_option("--fiducial-error", opt.fiducialErrorPx,
-                   "With --camera-pose estimate: how far off each fiducial is found, camera px")
+                   "With --camera-pose estimate: how far off each fiducial is found, camera px "
+                   "(default 0.1)")
         ->check(CLI::Range(0.0, 10.0));
+    std::vector<double> fiducialValues;
+    app.add_option("--fiducial", fiducialValues,
+                   "Real camera with --camera-pose estimate: a marked dome point, AZIMUTH "
+                   "ELEVATION (degrees, dome frame) and where the camera sees it, U V (camera "
+                   "px); repeat for each (three or more fix the camera in the dome's frame)")
+        ->expected(4)
+        ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
     int settleMs = 200;
     app.add_option("--settle-ms", settleMs,
                    "Real camera: wait after the nodes show a pattern before capturing (camera "
@@ -133,10 +146,20 @@ int main(int argc, char** argv) {
         opt.cameraGuessOffsetM = guessError[0];
         opt.cameraGuessRotationDeg = guessError[1];
     }
-    if (opt.estimateCameraPose && (throughNodes || !camera->empty())) {
+    if (opt.estimateCameraPose && throughNodes) {
         std::cerr << "speculum-calibrate: --camera-pose estimate runs on the simulated rig "
-                     "(--rig without --through-nodes)\n";
+                     "(--rig without --through-nodes) or a real camera (--camera)\n";
         return 1;
+    }
+    if (fiducialValues.size() % 4 != 0) {
+        std::cerr << "speculum-calibrate: --fiducial takes AZIMUTH ELEVATION U V\n";
+        return 1;
+    }
+    real.estimateCameraPose = opt.estimateCameraPose;
+    real.fiducialSigmaPx = opt.fiducialErrorPx;
+    for (size_t k = 0; k + 3 < fiducialValues.size(); k += 4) {
+        real.fiducials.push_back({fiducialValues[k], fiducialValues[k + 1],
+                                  glm::dvec2(fiducialValues[k + 2], fiducialValues[k + 3])});
     }
     opt.progress = [](const std::string& line) { std::cerr << "calibrate: " << line << "\n"; };
     auto printReport = [](const speculum::calibration::CalibrationReport& report) {
@@ -160,6 +183,11 @@ int main(int argc, char** argv) {
             for (const auto& p : result.projectors) {
                 std::cout << p.id << " | " << p.correspondences << " | " << p.fitRmsPx << " | node"
                           << p.id << ".pfm\n";
+            }
+            if (result.cameraPose) {
+                const auto& p = result.cameraPose->camera.pose().position;
+                std::cout << "camera pose estimated: position (" << p.x << ", " << p.y << ", "
+                          << p.z << ") m, RMS " << result.cameraPose->rmsPx << " px\n";
             }
             std::cout << "calibrated wall: " << result.wallFile.string() << "\n";
         });

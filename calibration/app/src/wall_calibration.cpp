@@ -6,6 +6,7 @@
 
 #include "speculum/master/calibration_session.h"
 
+#include "speculum/calibration/camera_pose.h"
 #include "speculum/calibration/camera_source.h"
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/common/dome.h"
@@ -120,6 +121,55 @@ public:
         session.close(measured ? "calibration complete" : "calibration failed");
         if (!measured) {
             return fail(measureFailure(display.failed()), measured.error().message);
+        }
+        return measured;
+    }
+
+    // Pose-unknown: every projector decoded through `display`, the session closed, the camera
+    // pose adjusted from `cameraGuess` with the projectors, every projector fitted against the
+    // estimated camera's dome points.
+    template <class Display>
+    Expected<std::vector<calibration::ProjectorMeasurement>>
+    measureEstimatingPose(CalibrationSession& session, const ProjectorModel& cameraGuess,
+                          const calibration::CameraPoseOptions& poseOptions,
+                          const std::vector<ProjectorModel>& initialGuesses, Display& display,
+                          calibration::CameraSource& camera, int progressEvery,
+                          std::optional<calibration::CameraPoseEstimate>& pose) const {
+        calibration::MeasureOptions mo;
+        mo.phasePeriod = mRun.phasePeriod;
+        mo.phaseSteps = mRun.phaseSteps;
+        mo.progress = mRun.progress;
+        mo.progressEvery = progressEvery;
+        const Intrinsics& ci = cameraGuess.intrinsics();
+        auto decoded =
+            calibration::decodeProjectors(mWall, ci.width, ci.height, display, camera, mo);
+        session.close(decoded ? "patterns captured" : "calibration failed");
+        if (!decoded) {
+            return fail(measureFailure(display.failed()), decoded.error().message);
+        }
+        say("estimating the camera pose (bundle adjustment over camera and projectors)");
+        const DomeModel dome = makeDomeModel(mWall);
+        auto estimate =
+            calibration::estimateCameraPose(dome, cameraGuess, initialGuesses,
+                                            calibration::cameraObservations(*decoded), poseOptions);
+        if (!estimate) {
+            return fail(estimate.error().message);
+        }
+        pose = estimate.value();
+        say("camera pose: RMS " + std::to_string(pose->initialRmsPx) + " px at the guess, " +
+            std::to_string(pose->rmsPx) + " px after " + std::to_string(pose->iterations) +
+            " iterations; moved " +
+            std::to_string(
+                1e3 * glm::length(pose->camera.pose().position - cameraGuess.pose().position)) +
+            " mm and " +
+            std::to_string(calibration::rotationAngleDeg(cameraGuess.pose().rotation,
+                                                         pose->camera.pose().rotation)) +
+            " deg from the guess");
+        auto measured =
+            calibration::fitProjectors(mWall, calibration::cameraDomePoints(pose->camera, dome),
+                                       *decoded, pose->projectors, mo);
+        if (!measured) {
+            return fail(measured.error().message);
         }
         return measured;
     }
@@ -252,8 +302,20 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     for (int id = 0; id < wall.nodeCount(); ++id) {
         guesses.push_back(nominalDomeProjector(wall, dome, id));
     }
-    auto measured = path.measure(*session.value(), points, camera->intrinsics().width,
-                                 camera->intrinsics().height, guesses, display, *source.value(), 1);
+    std::optional<calibration::CameraPoseEstimate> pose;
+    calibration::CameraPoseOptions poseOptions;
+    for (const auto& f : options.fiducials) {
+        constexpr double kDeg = 3.14159265358979323846 / 180.0;
+        poseOptions.fiducials.push_back(
+            {dome.pointAt({f.azimuthDeg * kDeg, f.elevationDeg * kDeg}), f.cameraPixel});
+    }
+    poseOptions.fiducialSigmaPx = options.fiducialSigmaPx;
+    auto measured =
+        options.estimateCameraPose
+            ? path.measureEstimatingPose(*session.value(), camera.value(), poseOptions, guesses,
+                                         display, *source.value(), 1, pose)
+            : path.measure(*session.value(), points, camera->intrinsics().width,
+                           camera->intrinsics().height, guesses, display, *source.value(), 1);
     if (!measured) {
         return measured.error();
     }
@@ -267,7 +329,7 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
         path.say("projector " + std::to_string(m.id) + ": " + std::to_string(m.correspondences) +
                  " correspondences, fit RMS " + std::to_string(m.fitRmsPx) + " px");
     }
-    return RealWallCalibration{std::move(measured.value()), file.value()};
+    return RealWallCalibration{std::move(measured.value()), file.value(), pose};
 }
 
 Expected<calibration::CalibrationReport>

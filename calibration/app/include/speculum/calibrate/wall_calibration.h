@@ -11,6 +11,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -25,11 +26,23 @@ struct RealWallCalibrationOptions : calibration::CalibrationRunOptions {
     int dropFrames = 3;
     int portOverride = -1;
     std::filesystem::path portFile;
+    // --camera-pose estimate: the camera model's pose is only a rough guess; the pose is
+    // estimated from the correspondences (calibration::estimateCameraPose), its gauge fixed by
+    // these marked dome points where the camera sees them (none: the mounting prior alone).
+    bool estimateCameraPose = false;
+    struct Fiducial {
+        double azimuthDeg = 0.0;   // dome frame, as camera.toml's yaw
+        double elevationDeg = 0.0; // above the rim plane
+        glm::dvec2 cameraPixel{0.0};
+    };
+    std::vector<Fiducial> fiducials;
+    double fiducialSigmaPx = 0.5; // how well they were found in the image
 };
 
 struct RealWallCalibration {
     std::vector<calibration::ProjectorMeasurement> projectors;
-    std::filesystem::path wallFile; // calibrated-wall.toml
+    std::filesystem::path wallFile;                            // calibrated-wall.toml
+    std::optional<calibration::CameraPoseEstimate> cameraPose; // --camera-pose estimate
 };
 
 // Loads wall and camera model, opens the camera (before waiting for any node, so a missing
