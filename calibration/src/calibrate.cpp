@@ -580,7 +580,12 @@ std::string CalibrationReport::table() const {
     return out.str();
 }
 
+// `camera` is the camera as calibrated (the rig's, or the estimated one with its dome points
+// `cameraDomePoints`): the photometry sees the dome through the same camera model as the
+// geometry.
 static Status calibrateSimulatedPhotometry(const SimRig& rig, const SimMapping& mapping,
+                                           const ProjectorModel& camera,
+                                           const std::vector<glm::dvec3>& cameraDomePoints,
                                            const std::vector<ProjectorMeasurement>& measured,
                                            const CalibrateOptions& options, double cameraGamma,
                                            CalibrationReport& report) {
@@ -597,7 +602,7 @@ static Status calibrateSimulatedPhotometry(const SimRig& rig, const SimMapping& 
     // The simulated camera's known fall-off, as a real camera's flat-field calibration gives.
     po.cameraFlatField = mapping.vignetting;
     auto result =
-        calibratePhotometry(models, rig.dome, rig.camera, mapping.domePoints, photometricRig, po);
+        calibratePhotometry(models, rig.dome, camera, cameraDomePoints, photometricRig, po);
     if (!result) {
         return makeError("calibrateSimulatedRig: " + result.error().message);
     }
@@ -878,8 +883,10 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         std::ofstream(options.outDir / "report.txt") << r.table();
     }
     if (options.photometric) {
-        SPECULUM_TRY(calibrateSimulatedPhotometry(rig.value(), mapping, measured.value(), options,
-                                                  cameraGamma, report.value()));
+        const ProjectorModel& cam = pose ? pose->camera : rig->camera;
+        SPECULUM_TRY(calibrateSimulatedPhotometry(
+            rig.value(), mapping, cam, pose ? cameraDomePoints(cam, rig->dome) : mapping.domePoints,
+            measured.value(), options, cameraGamma, report.value()));
     }
     return report;
 }

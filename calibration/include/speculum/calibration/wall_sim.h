@@ -2,6 +2,7 @@
 // Simulated projector-camera rig for a dome: what a calibration camera at the dome centre sees
 // of the projectors' images, with optional, individually switched physical effects. It is the
 // ground truth the structured-light decoder and the future calibrate tool are tested against.
+// A planar wall gets the same simulation on a flat rectangular screen (SimRig::planar).
 //
 // Conventions: all pixel coordinates here are ProjectorModel's (pixel centres at integers, an
 // image spans [-0.5, width - 0.5]); the structured-light decoder's continuous projector
