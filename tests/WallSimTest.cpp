@@ -369,3 +369,47 @@ TEST(WallSimTest, PhotometricEffectsActAsDocumented) {
     }
     EXPECT_GT(unlitScreen, 100);
 }
+
+TEST(WallSimTest, PlanarRigNominalProjectorsThrowExactlyTheirTiles) {
+    const WallConfig wall = planarWall().scaledDown(8);
+    auto rig = parseRig("[camera]\nwidth = 256\nheight = 256\nfov_deg = 64\n", "planar.toml", wall);
+    ASSERT_TRUE(rig.ok()) << rig.error().message;
+    ASSERT_TRUE(rig->planar.has_value());
+    for (int id = 0; id < wall.nodeCount(); ++id) {
+        const PixelRect r = wall.tileRect(id);
+        // The image's outer corners land on the tile rectangle's corners (wall px).
+        const double w = wall.tileWidth, h = wall.tileHeight;
+        const std::pair<glm::dvec2, glm::dvec2> corners[] = {
+            {{-0.5, -0.5}, {r.x, r.y}},
+            {{w - 0.5, -0.5}, {r.x + r.width, r.y}},
+            {{-0.5, h - 0.5}, {r.x, r.y + r.height}},
+            {{w - 0.5, h - 0.5}, {r.x + r.width, r.y + r.height}}};
+        for (const auto& [pixel, expected] : corners) {
+            auto p = domePointOfProjectorPixel(rig.value(), id, pixel, false);
+            ASSERT_TRUE(p.has_value()) << "tile " << id;
+            const glm::dvec2 got = planarWallPixel(wall, *p);
+            EXPECT_NEAR(got.x, expected.x, 1e-9) << "tile " << id;
+            EXPECT_NEAR(got.y, expected.y, 1e-9) << "tile " << id;
+        }
+    }
+    // Camera pixel -> screen -> projector pixel -> screen again lands on the same point.
+    const ProjectorModel& cam = rig->camera;
+    int hits = 0;
+    for (int v = 0; v < 256; v += 16) {
+        for (int u = 0; u < 256; u += 16) {
+            auto px = trueProjectorPixelOfCameraPixel(rig.value(), 4, glm::dvec2(u, v));
+            if (!px) {
+                continue;
+            }
+            auto p = domePointOfProjectorPixel(rig.value(), 4, *px, true);
+            ASSERT_TRUE(p.has_value());
+            auto back = cam.project(*p);
+            ASSERT_TRUE(back.has_value());
+            EXPECT_LT(glm::length(*back - glm::dvec2(u, v)), 1e-6);
+            ++hits;
+        }
+    }
+    EXPECT_GT(hits, 10);
+    // Interreflection is the dome's integrating-sphere bounce.
+    EXPECT_FALSE(parseRig("[effects.interreflection]\nfactor = 0.1\n", "p.toml", wall).ok());
+}

@@ -390,8 +390,10 @@ std::optional<glm::dvec3> planarScreenPoint(const PlanarScreen& screen, const Ra
     }
     const glm::dvec3 p = ray.origin + t * ray.direction;
     const glm::dvec3 d = p - screen.center;
-    if (std::abs(glm::dot(d, f.right)) > 0.5 * screen.width ||
-        std::abs(glm::dot(d, f.up)) > 0.5 * screen.height) {
+    // 1e-9 of the size, as DomeModel::onScreen's rim: points computed on the edge itself count.
+    constexpr double kEdge = 1e-9;
+    if (std::abs(glm::dot(d, f.right)) > 0.5 * screen.width * (1.0 + kEdge) ||
+        std::abs(glm::dot(d, f.up)) > 0.5 * screen.height * (1.0 + kEdge)) {
         return std::nullopt;
     }
     return p;
