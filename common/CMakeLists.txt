@@ -12,3 +12,4 @@ speculum_module(common
     PRIVATE_DEPS tomlplusplus::tomlplusplus tinyobjloader::tinyobjloader PNG::PNG JPEG::JPEG
                  OpenEXR::OpenEXR spdlog::spdlog)
 add_subdirectory(display)
+add_subdirectory(warpboard)

@@ -2,10 +2,10 @@ file(GLOB SPECULUM_NODE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/sr
 speculum_module(node
     SOURCES ${SPECULUM_NODE_SOURCES}
     PUBLIC_DEPS speculum::common speculum::protocol speculum::display
-    PRIVATE_DEPS speculum::shaders PkgConfig::EPOXY OpenGL::EGL glfw spdlog::spdlog)
+    PRIVATE_DEPS speculum::shaders speculum::warpboard PkgConfig::EPOXY OpenGL::EGL glfw spdlog::spdlog)
 
 add_executable(speculum-node main.cpp)
-target_link_libraries(speculum-node PRIVATE speculum::node speculum::cli CLI11::CLI11 spdlog::spdlog)
+target_link_libraries(speculum-node PRIVATE speculum::node speculum::warpboard speculum::cli CLI11::CLI11 spdlog::spdlog)
 speculum_warnings(speculum-node)
 install(TARGETS speculum-node RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 

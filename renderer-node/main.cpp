@@ -2,9 +2,12 @@
 #include "speculum/cli/program_options.h"
 #include "speculum/common/wall.h"
 #include "speculum/node/node.h"
+#include "speculum/warpboard/board_tool.h"
+#include "speculum/warpboard/wire_format.h"
 
 #include <CLI/CLI.hpp>
 #include <csignal>
+#include <iostream>
 #include <spdlog/spdlog.h>
 
 int main(int argc, char** argv) {
@@ -71,10 +74,70 @@ int main(int argc, char** argv) {
                    "With --render-reference: cube face size")
         ->check(
             CLI::Range(speculum::display::kMinEnvResolution, speculum::display::kMaxEnvResolution));
+    bool boardInfo = false;
+    std::filesystem::path boardUpload;
+    std::string boardSpec;
+    bool boardForce = false;
+    bool boardTopDown = false;
+    int boardWaitMs = 1000;
+    app.add_flag("--board-info", boardInfo,
+                 "Print identify, firmware, capabilities and stored table hashes of the USB warp "
+                 "board(s) --board names (default: this --id's warp_output in --wall, else every "
+                 "board with the reference ids) and exit");
+    app.add_option("--board-upload", boardUpload,
+                   "Upload a warp table (PFM) and the colour files beside it to the board and "
+                   "exit, without a show")
+        ->check(CLI::ExistingFile);
+    app.add_option("--board", boardSpec,
+                   "With --board-info / --board-upload: usb:VVVV:PPPP[:serial=S][:port=B-P.P]");
+    app.add_flag("--board-force", boardForce,
+                 "With --board-upload: send the tables even if the board already holds them");
+    app.add_flag("--board-top-down", boardTopDown,
+                 "With --board-upload: the PFM stores its top row first (calibration_rows)");
+    app.add_option("--board-wait-ms", boardWaitMs, "How long to wait for a board to enumerate")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 60000));
     SPECULUM_PARSE_COMMAND_LINE(app, argc, argv);
     if (auto s = programOptions.applyLogLevel(); !s) {
         spdlog::error("{}", s.error().message);
         return 1;
+    }
+
+    if (boardInfo || !boardUpload.empty()) {
+        // 10: the board command failed (no board, USB error, refused upload).
+        constexpr int kBoardFailed = 10;
+        speculum::WarpOutput selector{speculum::WarpOutput::Kind::Usb,
+                                      speculum::warpboard::kDefaultVendorId,
+                                      speculum::warpboard::kDefaultProductId};
+        if (!boardSpec.empty()) {
+            auto parsed = speculum::parseWarpOutput(boardSpec, "--board");
+            if (!parsed || parsed->kind != speculum::WarpOutput::Kind::Usb) {
+                spdlog::error("{}", parsed ? "--board must name a USB board (usb:VVVV:PPPP...)"
+                                           : parsed.error().message);
+                return 1;
+            }
+            selector = *parsed;
+        } else if (!wallFile.empty()) {
+            auto wall = speculum::loadWallConfig(wallFile);
+            if (!wall) {
+                spdlog::error("{}", wall.error().message);
+                return 1;
+            }
+            for (const speculum::ProjectorConfig& p : wall->projectors) {
+                if (p.id == opt.nodeId && p.warpOutput.kind == speculum::WarpOutput::Kind::Usb) {
+                    selector = p.warpOutput;
+                }
+            }
+        }
+        const auto wait = std::chrono::milliseconds(boardWaitMs);
+        auto s = boardInfo ? speculum::warpboard::printBoardInfo(selector, wait, std::cout)
+                           : speculum::warpboard::uploadBoardTables(
+                                 selector, boardUpload, boardTopDown, boardForce, wait, std::cout);
+        if (!s) {
+            spdlog::error("{}", s.error().message);
+            return kBoardFailed;
+        }
+        return 0;
     }
 
     if (reference) {

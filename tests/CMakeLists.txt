@@ -13,7 +13,7 @@ add_library(speculum_testsupport STATIC ${SPECULUM_TEST_SUPPORT_SOURCES})
 target_include_directories(speculum_testsupport PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
 target_include_directories(speculum_testsupport SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(speculum_testsupport PUBLIC speculum::common speculum::calibration
-    speculum::node GTest::gtest PRIVATE ${OpenCV_LIBS})
+    speculum::node speculum::warpboard GTest::gtest PRIVATE ${OpenCV_LIBS})
 speculum_warnings(speculum_testsupport)
 target_compile_definitions(speculum_testsupport PUBLIC
     SPECULUM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -27,7 +27,7 @@ foreach(src ${SPECULUM_TEST_SOURCES})
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE speculum_testsupport speculum::common speculum::protocol
         speculum::display speculum::calibration speculum::calibrate speculum::eval speculum::node speculum::master
-        GTest::gtest_main Threads::Threads)
+        speculum::warpboard GTest::gtest_main Threads::Threads)
     speculum_warnings(${name})
     if(name MATCHES "Cluster|Window|Launcher|Install|Rejoin|Restart|ExitCode|MasterTest|ScaleTest")
         # Spawns the real executables.
@@ -37,6 +37,15 @@ foreach(src ${SPECULUM_TEST_SOURCES})
         set(labels gl)
     else()
         set(labels cpu)
+    endif()
+    if(name STREQUAL "WarpBoardUsbTest")
+        # The emulated board lives in umockdev's testbed, which only a process started with its
+        # preload library sees: the tests run (and are listed) through umockdev-wrapper.
+        pkg_check_modules(UMOCKDEV REQUIRED IMPORTED_TARGET umockdev-1.0)
+        pkg_check_modules(LIBUSB_TEST REQUIRED IMPORTED_TARGET libusb-1.0)
+        find_program(UMOCKDEV_WRAPPER umockdev-wrapper REQUIRED)
+        target_link_libraries(${name} PRIVATE PkgConfig::UMOCKDEV PkgConfig::LIBUSB_TEST)
+        set_target_properties(${name} PROPERTIES CROSSCOMPILING_EMULATOR ${UMOCKDEV_WRAPPER})
     endif()
     gtest_discover_tests(${name}
         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}

@@ -218,6 +218,11 @@ bool TomlTable::has(std::string_view key) const {
     return mImpl->table && mImpl->table->contains(key);
 }
 
+bool TomlTable::isTable(std::string_view key) const {
+    const toml::node* node = mImpl->lookup(key);
+    return node && node->is_table();
+}
+
 std::string TomlTable::keyName(std::string_view key) const {
     return mImpl->name(mImpl->dotted(key));
 }

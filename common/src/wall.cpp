@@ -60,6 +60,10 @@
 //   host        = "127.0.0.1"         # optional
 //   calibration = ""                  # optional, relative to the wall file; "" = nominal
 //   calibration_rows = "bottom_up"    # optional: "top_down" for warp files stored top row first
+//   warp_output = "gpu"               # optional: "gpu" (the node's warp pass) or a USB warp
+//                                     # board, "usb:1d50:6099[:serial=ABC123][:port=1-4.2]", or
+//                                     # the table [projector.warp_output] kind = "usb",
+//                                     # vid = 0x1d50, pid = 0x6099, serial = "...", port = "..."
 //
 // Integers are TOML integers (1024.0 is a type error); floating-point keys also accept TOML
 // integers. nan and inf are TOML literals, so finiteness is checked explicitly.
@@ -364,7 +368,8 @@ private:
         const int n = wall.nodeCount();
         std::vector<bool> seen(static_cast<size_t>(n), false);
         for (TomlTable& t : entries) {
-            SPECULUM_TRY(t.allowOnly({"id", "host", "calibration", "calibration_rows"}));
+            SPECULUM_TRY(
+                t.allowOnly({"id", "host", "calibration", "calibration_rows", "warp_output"}));
             ProjectorConfig p;
             SPECULUM_TRY(t.getInt("id", p.id, 0, n - 1, TomlNeed::Required));
             if (seen[static_cast<size_t>(p.id)]) {
@@ -381,6 +386,7 @@ private:
                                "\" is neither \"bottom_up\" (the PFM format) nor \"top_down\"");
             }
             p.calibrationTopDown = rows == "top_down";
+            SPECULUM_TRY(parseWarpOutputKey(t, p.warpOutput));
             p.column = p.id % wall.columns;
             p.row = p.id / wall.columns;
             wall.projectors.push_back(std::move(p));
@@ -396,10 +402,199 @@ private:
         return {};
     }
 
+    // A string (parseWarpOutput) or a table with the same fields.
+    static Status parseWarpOutputKey(TomlTable& t, WarpOutput& out) {
+        if (!t.has("warp_output")) {
+            return {};
+        }
+        const std::string key = t.keyName("warp_output");
+        if (!t.isTable("warp_output")) {
+            std::string text;
+            SPECULUM_TRY(t.getString("warp_output", text));
+            auto parsed = parseWarpOutput(text, key);
+            if (!parsed) {
+                return t.error(parsed.error().message);
+            }
+            out = *parsed;
+            return {};
+        }
+        auto table = t.table("warp_output");
+        SPECULUM_TRY(table);
+        TomlTable& w = table.value();
+        SPECULUM_TRY(w.allowOnly({"kind", "vid", "pid", "serial", "port"}));
+        std::string kind;
+        SPECULUM_TRY(w.getString("kind", kind, TomlNeed::Required));
+        WarpOutput o;
+        if (kind == "gpu") {
+            if (w.has("vid") || w.has("pid") || w.has("serial") || w.has("port")) {
+                return w.error(key + ": kind = \"gpu\" takes no vid, pid, serial or port");
+            }
+            out = o;
+            return {};
+        }
+        if (kind != "usb") {
+            return w.error(w.keyName("kind") + " = " + quoteToml(kind) +
+                           " must be \"gpu\" or \"usb\"");
+        }
+        o.kind = WarpOutput::Kind::Usb;
+        int vid = 0;
+        int pid = 0;
+        SPECULUM_TRY(w.getInt("vid", vid, 0, 0xffff, TomlNeed::Required));
+        SPECULUM_TRY(w.getInt("pid", pid, 0, 0xffff, TomlNeed::Required));
+        o.vendorId = static_cast<std::uint16_t>(vid);
+        o.productId = static_cast<std::uint16_t>(pid);
+        SPECULUM_TRY(w.getNonEmptyString("serial", o.serial));
+        SPECULUM_TRY(w.getNonEmptyString("port", o.port));
+        // Round-trip through the string form: the same rules for both spellings.
+        auto checked = parseWarpOutput(formatWarpOutput(o), key);
+        if (!checked) {
+            return w.error(checked.error().message);
+        }
+        out = o;
+        return {};
+    }
+
     TomlTable mRoot;
 };
 
+bool parseHexId(const std::string& text, std::uint16_t& out) {
+    if (text.size() != 4) {
+        return false;
+    }
+    unsigned value = 0;
+    for (char c : text) {
+        int digit = 0;
+        if (c >= '0' && c <= '9') {
+            digit = c - '0';
+        } else if (c >= 'a' && c <= 'f') {
+            digit = c - 'a' + 10;
+        } else if (c >= 'A' && c <= 'F') {
+            digit = c - 'A' + 10;
+        } else {
+            return false;
+        }
+        value = value * 16 + static_cast<unsigned>(digit);
+    }
+    out = static_cast<std::uint16_t>(value);
+    return true;
+}
+
+// A sysfs port path: bus number, '-', port numbers joined by '.' ("1-4.2").
+bool validPort(const std::string& port) {
+    const auto dash = port.find('-');
+    if (dash == std::string::npos || dash == 0 || dash + 1 == port.size()) {
+        return false;
+    }
+    bool digitBefore = false;
+    for (size_t i = 0; i < port.size(); ++i) {
+        const char c = port[i];
+        if (i == dash) {
+            continue;
+        }
+        if (c >= '0' && c <= '9') {
+            digitBefore = true;
+        } else if (c == '.' && i > dash && digitBefore && i + 1 < port.size()) {
+            digitBefore = false;
+        } else {
+            return false;
+        }
+    }
+    return port.find('-', dash + 1) == std::string::npos;
+}
+
+// A serial is matched against the device's string descriptor and written into the config's
+// string form, where ':' separates fields.
+bool validSerial(const std::string& serial) {
+    if (serial.empty() || serial.size() > 126) {
+        return false;
+    }
+    for (char c : serial) {
+        auto uc = static_cast<unsigned char>(c);
+        if (uc <= 0x20 || uc >= 0x7f || c == ':' || c == '"' || c == '\\') {
+            return false;
+        }
+    }
+    return true;
+}
+
 } // namespace
+
+Expected<WarpOutput> parseWarpOutput(const std::string& text, const std::string& key) {
+    auto bad = [&](const std::string& why) {
+        return makeError(key + " = " + quoteToml(text) + ": " + why +
+                         " (expected \"gpu\" or \"usb:VVVV:PPPP[:serial=S][:port=B-P.P]\")");
+    };
+    WarpOutput out;
+    if (text == "gpu") {
+        return out;
+    }
+    std::vector<std::string> fields;
+    size_t start = 0;
+    while (true) {
+        const size_t colon = text.find(':', start);
+        fields.push_back(text.substr(start, colon - start));
+        if (colon == std::string::npos) {
+            break;
+        }
+        start = colon + 1;
+    }
+    if (fields[0] != "usb") {
+        return bad("unknown output \"" + fields[0] + "\"");
+    }
+    if (fields.size() < 3) {
+        return bad("a USB board needs a vendor and a product id");
+    }
+    out.kind = WarpOutput::Kind::Usb;
+    if (!parseHexId(fields[1], out.vendorId)) {
+        return bad("vendor id \"" + fields[1] + "\" is not 4 hex digits");
+    }
+    if (!parseHexId(fields[2], out.productId)) {
+        return bad("product id \"" + fields[2] + "\" is not 4 hex digits");
+    }
+    for (size_t i = 3; i < fields.size(); ++i) {
+        const std::string& f = fields[i];
+        const auto eq = f.find('=');
+        const std::string name = f.substr(0, eq);
+        const std::string value = eq == std::string::npos ? "" : f.substr(eq + 1);
+        if (name == "serial" && eq != std::string::npos) {
+            if (!out.serial.empty()) {
+                return bad("serial given twice");
+            }
+            if (!validSerial(value)) {
+                return bad("serial \"" + value +
+                           "\" must be 1..126 printable characters without ':', '\"' or '\\'");
+            }
+            out.serial = value;
+        } else if (name == "port" && eq != std::string::npos) {
+            if (!out.port.empty()) {
+                return bad("port given twice");
+            }
+            if (!validPort(value)) {
+                return bad("port \"" + value + "\" is not a bus-port path like 1-4.2");
+            }
+            out.port = value;
+        } else {
+            return bad("unknown field \"" + f + "\" (serial=... or port=...)");
+        }
+    }
+    return out;
+}
+
+std::string formatWarpOutput(const WarpOutput& output) {
+    if (output.kind == WarpOutput::Kind::Gpu) {
+        return "gpu";
+    }
+    char ids[16];
+    std::snprintf(ids, sizeof(ids), "%04x:%04x", output.vendorId, output.productId);
+    std::string s = std::string("usb:") + ids;
+    if (!output.serial.empty()) {
+        s += ":serial=" + output.serial;
+    }
+    if (!output.port.empty()) {
+        s += ":port=" + output.port;
+    }
+    return s;
+}
 
 PixelRect WallConfig::tileRect(int id) const {
     SPECULUM_CHECK(id >= 0 && id < nodeCount())
@@ -531,6 +726,9 @@ std::string wallConfigToToml(const WallConfig& wall) {
         out << "calibration = " << quoteToml(p.calibration) << "\n";
         if (p.calibrationTopDown) {
             out << "calibration_rows = \"top_down\"\n";
+        }
+        if (p.warpOutput.kind != WarpOutput::Kind::Gpu) {
+            out << "warp_output = " << quoteToml(formatWarpOutput(p.warpOutput)) << "\n";
         }
     }
     return out.str();

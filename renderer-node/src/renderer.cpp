@@ -455,6 +455,8 @@ struct Renderer::Impl {
     // Set by Renderer::setEnvMapsSupplied (env_exchange.cpp): the maps are complete for this
     // frame, made outside render(); the region and env passes do not run, and say why.
     std::string envSupplied;
+    // Non-empty: a board after the graphics card applies warp and colour; the note says which.
+    std::string warpElsewhere;
 
     // One frame's inputs and what the passes hand on to each other.
     struct FrameState {
@@ -619,6 +621,9 @@ struct Renderer::Impl {
     std::string regionSkipReason(const FrameState& frame) const;
     std::string envSkipReason(const FrameState& frame) const;
     std::string warpSkipReason(const FrameState&) const {
+        if (!warpElsewhere.empty()) {
+            return warpElsewhere;
+        }
         return warp.fbo ? "" : "identity: planar wall, ideal projector";
     }
     void runOpaque(FrameState& frame);
@@ -1307,7 +1312,9 @@ RenderStats Renderer::render(const Frustum& frustum, int width, int height) {
         stats.passes.push_back(clock.finish());
     }
     // Colour runs inside the warp pass (one GPU pass): its time is the warp's.
-    if (!d.colour) {
+    if (!d.warpElsewhere.empty()) {
+        stats.passes.push_back(skipped("colour", d.warpElsewhere));
+    } else if (!d.colour) {
         stats.passes.push_back(skipped("colour", "identity colour correction"));
     } else if (!d.warp.fbo) {
         stats.passes.push_back(skipped("colour", "no warp pass to run in"));
@@ -1439,6 +1446,10 @@ void Renderer::setWarp(const display::WarpLut& lut) {
 
 void Renderer::clearWarp() {
     mImpl->releaseWarp();
+}
+
+void Renderer::setWarpElsewhere(const std::string& why) {
+    mImpl->warpElsewhere = why;
 }
 
 Status Renderer::setColourCorrection(const display::ColourCorrection& c) {

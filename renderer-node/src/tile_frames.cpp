@@ -5,6 +5,7 @@
 #include "speculum/common/image.h"
 #include "speculum/protocol/frame_packing.h"
 #include "speculum/protocol/metric_names.h"
+#include "speculum/warpboard/board_output.h"
 
 #include <spdlog/spdlog.h>
 
@@ -17,6 +18,10 @@ namespace {
 
 using namespace speculum::protocol;
 using Clock = std::chrono::steady_clock;
+
+// How long a node waits at start-up for its warp board to enumerate: a board powered up with
+// the node's PC takes about a second; past this the node warps on the GPU.
+constexpr std::chrono::milliseconds kBoardWait{3000};
 
 std::uint64_t microsSince(Clock::time_point t0) {
     return static_cast<std::uint64_t>(
@@ -98,8 +103,55 @@ TileFrames::create(Scene scene, const display::RenderSettings& settings, const W
     spdlog::info("node {}: {}{}; colour correction {}", nodeId, p.description(), applied,
                  frames->mRenderer->colourActive() ? "applied in the warp pass"
                                                    : "identity: not run");
+    for (const ProjectorConfig& projector : wall.projectors) {
+        if (projector.id == nodeId && projector.warpOutput.kind == WarpOutput::Kind::Usb) {
+            frames->attachBoard(projector.warpOutput);
+        }
+    }
     frames->measureWholeFaceRate();
     return frames;
+}
+
+void TileFrames::attachBoard(const WarpOutput& output) {
+    const display::TileProjection& p = *mProjection;
+    // A tile without a table (planar, nominal) still needs one on the board: the identity.
+    const display::WarpLut warp =
+        p.warp() ? *p.warp() : display::WarpLut::identity(mWall.tileWidth, mWall.tileHeight);
+    auto tables = warpboard::makeBoardTables(warp, p.colour() ? &*p.colour() : nullptr);
+    if (!tables) {
+        spdlog::error("node {}: {}; falling back to the GPU warp", mNodeId, tables.error().message);
+        return;
+    }
+    auto board = warpboard::BoardOutput::attach(output, *tables, kBoardWait);
+    if (!board) {
+        spdlog::error("node {}: warp_output {}: {}; falling back to the GPU warp", mNodeId,
+                      formatWarpOutput(output), board.error().message);
+        return;
+    }
+    mBoard = std::move(board.value());
+    mRenderer->clearWarp();
+    mRenderer->clearColourCorrection();
+    mRenderer->setWarpElsewhere(mBoard->note());
+    const warpboard::UploadReport& r = mBoard->report();
+    spdlog::info("node {}: {} ({}): {}", mNodeId, mBoard->note(), mBoard->board().summary(),
+                 r.unchanged ? "it already holds these tables"
+                             : "uploaded " + std::to_string(r.bytes) + " bytes in " +
+                                   std::to_string(r.chunks) + " chunks, verified");
+}
+
+void TileFrames::fallBackToGpu(const std::string& why) {
+    spdlog::error("node {}: {}: falling back to the GPU warp", mNodeId, why);
+    mBoard.reset();
+    mRenderer->setWarpElsewhere("");
+    const display::TileProjection& p = *mProjection;
+    if (p.warp()) {
+        mRenderer->setWarp(*p.warp());
+    }
+    if (p.colour()) {
+        if (auto s = mRenderer->setColourCorrection(*p.colour()); !s) {
+            spdlog::error("node {}: {}", mNodeId, s.error().message);
+        }
+    }
 }
 
 // The paper's P is the rate at which a node generates whole environment images. A region
@@ -147,6 +199,9 @@ Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
     };
     if (auto s = applyTransforms(frame); !s) {
         return s.error();
+    }
+    if (mBoard && mBoard->lost()) {
+        fallBackToGpu(mBoard->note() + " was unplugged");
     }
     const Frustum frustum = mProjection->frustum(cameraPoseOf(frame.camera));
     EnvSupplyResult supply;

@@ -20,6 +20,10 @@
 #include <memory>
 #include <optional>
 
+namespace speculum::warpboard {
+class BoardOutput;
+}
+
 namespace speculum::node {
 
 class EnvSupply;
@@ -59,6 +63,11 @@ public:
 private:
     TileFrames(Scene scene, const WallConfig& wall, int nodeId);
     Status applyTransforms(const protocol::FrameMsg& frame);
+    // warp_output = "usb:...": upload to the board and stop running warp and colour here; on
+    // any failure log it and keep the GPU warp.
+    void attachBoard(const WarpOutput& output);
+    // The board was unplugged during the show: warp on the GPU again.
+    void fallBackToGpu(const std::string& why);
     void measureWholeFaceRate();
 
     Scene mScene;
@@ -68,6 +77,7 @@ private:
     double mWholeFaceRate = 0.0;        // P: bytes/s of whole-face generation, timed at scene load
     std::unique_ptr<EnvSupply> mSupply; // after mRenderer, which it references
     std::optional<display::TileProjection> mProjection;
+    std::unique_ptr<warpboard::BoardOutput> mBoard; // set while the board applies the warp
     std::uint64_t mLastRendered = ~0ull;
 };
 

@@ -55,6 +55,8 @@ public:
     // default, every required one fails.
     bool present() const;
     bool has(std::string_view key) const;
+    // The key holds a table: for keys that take either a short string or a table.
+    bool isTable(std::string_view key) const;
     // The full dotted name as messages spell it ("screen.planar.width", "projector[2].id").
     std::string keyName(std::string_view key) const;
     // An error with this document's "<who> (<origin>): " prefix.

@@ -44,6 +44,23 @@ struct PixelRect {
     friend bool operator==(const PixelRect&, const PixelRect&) = default;
 };
 
+// Where a projector's warp and colour correction run: the node's GPU pass, or a USB warp board
+// between the graphics card and the projector (docs/usb-warp-board.md). A board is picked by
+// vendor/product id and, where several are plugged in, its serial or its bus/port path.
+struct WarpOutput {
+    enum class Kind { Gpu, Usb };
+    Kind kind = Kind::Gpu;
+    std::uint16_t vendorId = 0;
+    std::uint16_t productId = 0;
+    std::string serial; // empty: any serial
+    std::string port;   // "BUS-P1.P2..." as in /sys/bus/usb/devices; empty: any port
+    friend bool operator==(const WarpOutput&, const WarpOutput&) = default;
+};
+// "gpu" or "usb:VVVV:PPPP[:serial=S][:port=B-P.P]" (ids hex); errors name `key`.
+Expected<WarpOutput> parseWarpOutput(const std::string& text, const std::string& key);
+// The string form parseWarpOutput reads back.
+std::string formatWarpOutput(const WarpOutput& output);
+
 struct ProjectorConfig {
     int id = 0;
     int column = 0;
@@ -54,6 +71,7 @@ struct ProjectorConfig {
     // wrote before it followed the PFM format, or tools that follow the MPCDI spec's words);
     // the default, "bottom_up", is the PFM format's order.
     bool calibrationTopDown = false;
+    WarpOutput warpOutput; // warp_output
     friend bool operator==(const ProjectorConfig&, const ProjectorConfig&) = default;
 };
 

@@ -119,6 +119,10 @@ public:
     Status setColourCorrection(const display::ColourCorrection& correction);
     void clearColourCorrection();
     bool colourActive() const;
+    // Non-empty: warp and colour run after the graphics card (a USB warp board), so neither
+    // pass runs here and both report `why` ("warp on USB board ABC123"). The caller clears the
+    // warp and colour; empty: they run here again once set.
+    void setWarpElsewhere(const std::string& why);
 
     // Pixels of the last render as the projector shows them (warped if a warp is set), rows
     // top to bottom.
