@@ -10,6 +10,8 @@ install(FILES ${SPECULUM_SCENES} DESTINATION ${SPECULUM_DATADIR}/scenes)
 install(FILES inventory/README.md inventory/paper-dome.toml
         DESTINATION ${SPECULUM_DATADIR}/inventory)
 install(PROGRAMS netns-cluster.sh DESTINATION ${SPECULUM_DATADIR})
+# The USB warp board's permissions (README "USB warp board"): udev's own path, never multiarch.
+install(FILES udev/70-speculum-warp-board.rules DESTINATION lib/udev/rules.d)
 install(FILES lib/cluster.sh DESTINATION ${SPECULUM_DATADIR}/lib)
 
 # The units name the programs by their installed path, which is known only at install time

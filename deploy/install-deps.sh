@@ -13,7 +13,7 @@ PACKAGES=(
     libglfw3-dev libglm-dev libegl-dev libegl-mesa0 libgl1-mesa-dri libgbm1 libepoxy-dev mesa-utils
     libopencv-dev libopencv-contrib-dev
     libpng-dev libjpeg62-turbo-dev libopenexr-dev
-    libusb-1.0-0-dev
+    libusb-1.0-0-dev umockdev libumockdev-dev
     libasio-dev
     libflatbuffers-dev flatbuffers-compiler
     libtomlplusplus-dev libcli11-dev libspdlog-dev libtinyobjloader-dev

@@ -51,7 +51,8 @@ TEST_F(InstallGLTest, InstalledNodeRendersFromThePrefixAlone) {
           "share/speculum/config/paper-wall.toml", "share/speculum/scenes/assets.toml",
           "share/speculum/inventory/paper-dome.toml", "share/speculum/netns-cluster.sh",
           "share/speculum/lib/cluster.sh", "lib/systemd/user/speculum-node@.service",
-          "lib/systemd/user/speculum-master.service", "share/doc/speculum/README.md"}) {
+          "lib/systemd/user/speculum-master.service", "share/doc/speculum/README.md",
+          "lib/udev/rules.d/70-speculum-warp-board.rules"}) {
         EXPECT_TRUE(fs::exists(mPrefix / file)) << file << " not installed";
     }
     for (const char* exe : {"bin/speculum-master", "bin/speculum-node", "bin/speculum-wall"}) {

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <sstream>
 #include <string>
 
 namespace speculum::test {
@@ -106,6 +107,42 @@ TEST(WarpBoardWireTest, LayoutsAreLittleEndianAtTheDocumentedOffsets) {
     ASSERT_TRUE(h.ok());
     EXPECT_TRUE(crcOk);
     EXPECT_EQ(back.size(), 36u);
+}
+
+std::vector<std::uint8_t> hexBytes(const std::string& text) {
+    std::vector<std::uint8_t> out;
+    std::istringstream in(text);
+    std::string b;
+    while (in >> b) {
+        out.push_back(static_cast<std::uint8_t>(std::stoul(b, nullptr, 16)));
+    }
+    return out;
+}
+
+// docs/usb-warp-board.md section 9, byte for byte.
+TEST(WarpBoardWireTest, WorkedExampleOfTheDocument) {
+    const display::WarpLut warp = display::WarpLut::identity(2, 2);
+    auto tables = makeBoardTables(warp, nullptr);
+    ASSERT_TRUE(tables.ok());
+    const BoardTable& matrix = tables->back();
+    ASSERT_EQ(matrix.kind, TableKind::Matrix);
+    EXPECT_EQ(matrix.bytes, hexBytes("00 00 80 3f 00 00 00 00 00 00 00 00 00 00 00 00 00 00 80 3f "
+                                     "00 00 00 00 00 00 00 00 00 00 00 00 00 00 80 3f"));
+    EXPECT_EQ(hexOf(matrix.sha256()),
+              "64eec129c8d3f58ee6b7ca145b25e312fa82d3d276db5adaedb59aaebb824885");
+    TableHeader h{TableKind::Matrix, 1, 3, 3, 1, 36, 36, 1, matrix.sha256()};
+    EXPECT_EQ(encode(h),
+              hexBytes("05 01 00 00 03 00 03 00 01 00 00 00 24 00 00 00 24 00 00 00 01 00 00 00 "
+                       "64 ee c1 29 c8 d3 f5 8e e6 b7 ca 14 5b 25 e3 12 fa 82 d3 d2 76 db 5a da "
+                       "ed b5 9a ae bb 82 48 85"));
+    const std::vector<std::uint8_t> chunk = encodeChunk({TableKind::Matrix, 0, 36}, matrix.bytes);
+    EXPECT_EQ(chunk,
+              hexBytes("53 50 43 4b 05 00 00 00 00 00 00 00 24 00 00 00 00 00 80 3f 00 00 00 00 "
+                       "00 00 00 00 00 00 00 00 00 00 80 3f 00 00 00 00 00 00 00 00 00 00 00 00 "
+                       "00 00 80 3f af 44 2a e2"));
+    BoardStatus staged{StatusCode::Ok, BoardState::Staged, 5, 1, 0, 0};
+    EXPECT_EQ(encode(staged), hexBytes("00 02 05 00 01 00 00 00 00 00 00 00 00 00 00 00"));
+    EXPECT_EQ(encode(FirmwareVersion{1, 2, 0, 1}), hexBytes("01 00 02 00 00 00 01 00"));
 }
 
 TEST(WarpBoardWireTest, ShortRepliesAreRefusedBeforeUse) {

@@ -6,6 +6,8 @@
 #include "warp_board_model.h"
 
 #include "speculum/warpboard/board_output.h"
+#include "speculum/warpboard/board_tool.h"
+#include "test_support.h"
 #include "speculum/warpboard/usb_boards.h"
 #include "speculum/warpboard/warp_board.h"
 
@@ -23,6 +25,7 @@
 #include <deque>
 #include <fstream>
 #include <mutex>
+#include <sstream>
 
 namespace speculum::test {
 namespace {
@@ -380,6 +383,50 @@ TEST_F(WarpBoardUsbTest, TableLargerThanTheBoardsCapability) {
     EXPECT_NE(out.error().message.find("more than the board can hold"), std::string::npos)
         << out.error().message;
     EXPECT_EQ(emulated.model->chunksAccepted(), 0);
+}
+
+TEST_F(WarpBoardUsbTest, BoardInfoPrintsIdentityFirmwareCapabilitiesAndHashes) {
+    EmulatedBoard emulated;
+    ASSERT_TRUE(emulated.attached && emulated.added) << emulated.attachError;
+    std::ostringstream out;
+    auto s = printBoardInfo(referenceBoard(), 1s, out);
+    ASSERT_TRUE(s.ok()) << s.error().message;
+    const std::string text = out.str();
+    for (const char* want : {"bus 1 port 1-3 (1d50:6099, serial ABC123)", "model PA99",
+                             "firmware 1.2.0 (wire 1)", "max 2048x2048", "LUT depth 4096",
+                             "tables warp,alpha,beta,transfer,matrix", "warp: none"}) {
+        EXPECT_NE(text.find(want), std::string::npos) << want << " in\n" << text;
+    }
+}
+
+TEST_F(WarpBoardUsbTest, BoardUploadSendsTheFilesAsRead) {
+    EmulatedBoard emulated;
+    ASSERT_TRUE(emulated.attached && emulated.added) << emulated.attachError;
+    const std::filesystem::path dir = outputDir("BoardUploadSendsTheFilesAsRead");
+    const std::filesystem::path warpFile = dir / "node0.pfm";
+    display::WarpLut warp = display::WarpLut::identity(40, 30);
+    warp.at(3, 4)[1] = 0.25f;
+    ASSERT_TRUE(display::writePfm(warp, warpFile).ok());
+    display::ColourCorrection colour;
+    colour.width = 40;
+    colour.height = 30;
+    colour.beta.assign(40 * 30, 0.125f);
+    ASSERT_TRUE(display::writeColourCorrection(colour, display::colourFileFor(warpFile)).ok());
+
+    std::ostringstream out;
+    auto s = uploadBoardTables(referenceBoard("ABC123"), warpFile, false, false, 1s, out);
+    ASSERT_TRUE(s.ok()) << s.error().message;
+    EXPECT_NE(out.str().find("committed and verified"), std::string::npos) << out.str();
+    auto expected = makeBoardTables(warp, &colour);
+    ASSERT_TRUE(expected.ok());
+    expectActive(*emulated.model, *expected);
+}
+
+TEST(WarpBoardUsbErrorsTest, PermissionDeniedNamesTheUdevRule) {
+    const std::string text = describeUsbError(LIBUSB_ERROR_ACCESS);
+    EXPECT_NE(text.find("permission denied"), std::string::npos);
+    EXPECT_NE(text.find("70-speculum-warp-board.rules"), std::string::npos);
+    EXPECT_NE(text.find("udevadm"), std::string::npos);
 }
 
 } // namespace

@@ -60,6 +60,29 @@ TEST_F(WarpGLTest, IdentityWarpIsNotRun) {
     EXPECT_FALSE(warpPass(stats)->ran);
 }
 
+// warp_output = "usb:...": the board after the graphics card warps, so the node sends the
+// unwarped tile and both passes say where they went; back on the GPU when the board is lost.
+TEST_F(WarpGLTest, WarpOnUsbBoardIsNotRunHereAndTheStatsSaySo) {
+    display::WarpLut lut = display::WarpLut::identity(mWall.tileWidth, mWall.tileHeight);
+    lut.at(0, 0)[0] = 0.5f;
+    mRenderer->setWarp(lut);
+    mRenderer->clearWarp();
+    mRenderer->setWarpElsewhere("warp on USB board ABC123");
+    auto stats = mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
+    ASSERT_NE(warpPass(stats), nullptr);
+    EXPECT_FALSE(warpPass(stats)->ran);
+    EXPECT_EQ(warpPass(stats)->note, "warp on USB board ABC123");
+    EXPECT_EQ(stats.passes.back().name, "colour");
+    EXPECT_EQ(stats.passes.back().note, "warp on USB board ABC123");
+    EXPECT_EQ(mRenderer->readback().pixels, mRenderer->readbackTile().pixels);
+
+    mRenderer->setWarpElsewhere("");
+    mRenderer->setWarp(lut);
+    stats = mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
+    EXPECT_TRUE(warpPass(stats)->ran);
+    EXPECT_EQ(warpPass(stats)->note, "");
+}
+
 TEST_F(WarpGLTest, ShiftedTableMovesPixelsExactlyAndMasksOffScreen) {
     (void)mRenderer->render(mFrustum, mWall.tileWidth, mWall.tileHeight);
     ImageRGBA8 tile = mRenderer->readback();

@@ -225,7 +225,9 @@ Status WarpBoard::sendTable(const BoardTable& table, UploadReport& report) {
     h.chunkCount = static_cast<std::uint32_t>((table.bytes.size() + chunk - 1) / chunk);
     h.sha256 = table.sha256();
     if (auto s = mTransport->controlOut(req(Request::BeginTable), 0, encode(h)); !s) {
-        return makeError(who + ": BEGIN_TABLE " + name + ": " + s.error().message);
+        auto st = mTransport->disconnected() ? Expected<BoardStatus>(s.error()) : status(who);
+        return makeError(who + ": BEGIN_TABLE " + name + ": " + s.error().message +
+                         (st ? "; board status " + statusName(st->code) : std::string()));
     }
     const std::span<const std::uint8_t> all(table.bytes);
     for (std::uint32_t i = 0; i < h.chunkCount; ++i) {
