@@ -38,7 +38,7 @@ foreach(src ${SPECULUM_TEST_SOURCES})
     else()
         set(labels cpu)
     endif()
-    if(name STREQUAL "WarpBoardUsbTest")
+    if(name MATCHES "^WarpBoard(Usb|Node)")
         # The emulated board lives in umockdev's testbed, which only a process started with its
         # preload library sees: the tests run (and are listed) through umockdev-wrapper.
         pkg_check_modules(UMOCKDEV REQUIRED IMPORTED_TARGET umockdev-1.0)
@@ -62,6 +62,9 @@ target_link_libraries(GlHandleGLTest PRIVATE PkgConfig::EPOXY)
 find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)
 target_link_libraries(ImageIoTest PRIVATE PNG::PNG JPEG::JPEG)
+
+# WarpBoardNodeGLTest makes the node's private TileFrames with a (emulated) USB warp board.
+target_include_directories(WarpBoardNodeGLTest PRIVATE ${PROJECT_SOURCE_DIR}/renderer-node/src)
 
 # EnvSupplyTest checks the face assignment of the node's private env_supply.h.
 target_include_directories(EnvSupplyTest PRIVATE ${PROJECT_SOURCE_DIR}/renderer-node/src)
