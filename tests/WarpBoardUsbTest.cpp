@@ -17,6 +17,7 @@
 
 #include <cmath>
 #include <sstream>
+#include <thread>
 
 namespace speculum::test {
 namespace {
@@ -146,6 +147,31 @@ TEST_F(WarpBoardUsbTest, UnplugMidUploadIsReportedAndTheBoardKeepsItsTables) {
     // What makes the node warp on the GPU again.
     EXPECT_TRUE((*out)->lost());
     expectActive(*emulated.model, before);
+}
+
+// After a good upload the node shows frames; pulling the board out must be noticed (by the
+// hotplug callback, or the polled device list) so the node warps on the GPU again.
+TEST_F(WarpBoardUsbTest, UnplugDuringTheShowIsNoticed) {
+    for (Discovery mode : {Discovery::Auto, Discovery::Poll}) {
+        EmulatedBoard emulated;
+        ASSERT_TRUE(emulated.attached && emulated.added) << emulated.attachError;
+        auto out = BoardOutput::attach(referenceBoard(), sampleTables(0.01f), 2s, mode);
+        ASSERT_TRUE(out.ok()) << out.error().message;
+        EXPECT_FALSE((*out)->lost());
+        emulated.unplugAfterBulk(0);
+        // The event first, while its properties (BUSNUM, DEVNUM) can still be read, as the
+        // kernel's remove uevent carries them.
+        umockdev_testbed_uevent(emulated.testbed, kBoardSysfsPath, "remove");
+        umockdev_testbed_remove_device(emulated.testbed, kBoardSysfsPath);
+        // Up to 3 s: the polled list is read once a second, the hotplug event arrives through
+        // libusb's event thread.
+        bool lost = false;
+        for (int i = 0; i < 300 && !lost; ++i) {
+            lost = (*out)->lost();
+            std::this_thread::sleep_for(10ms);
+        }
+        EXPECT_TRUE(lost) << (mode == Discovery::Poll ? "polling" : "hotplug");
+    }
 }
 
 TEST_F(WarpBoardUsbTest, WrongFirmwareVersionOverUsb) {

@@ -31,6 +31,8 @@ inline constexpr const char* kDescriptors = "12010002ff00004050"
                                             "0902190001010080320904000001ff000000"
                                             "07050102000200";
 
+inline constexpr const char* kBoardSysfsPath = "/sys/devices/pci0000:00/0000:00:14.0/usb1/1-3";
+
 class EmulatedBoard {
 public:
     EmulatedBoard() : EmulatedBoard(WarpBoardModelConfig{}) {}

@@ -19,6 +19,9 @@ using Clock = std::chrono::steady_clock;
 // Polling interval without hotplug: a board plugged in is seen within a tenth of a second,
 // and listing devices that often costs nothing measurable.
 constexpr std::chrono::milliseconds kPollInterval{100};
+// Without hotplug, how often a node in a show checks that its board is still listed: the list
+// is read from sysfs (a few hundred microseconds), too much for every frame at 60 Hz.
+constexpr std::chrono::milliseconds kDeparturePoll{1000};
 
 std::string hex4(std::uint16_t v) {
     char s[8];
@@ -170,6 +173,7 @@ struct UsbBoards::Impl {
     // Hotplug arrivals since the last find(), referenced until handled.
     std::vector<libusb_device*> arrived;
     std::vector<std::shared_ptr<Departure>> opened;
+    Clock::time_point lastPoll{};
     libusb_hotplug_callback_handle leftHandle = 0;
     bool leftRegistered = false;
 
@@ -405,12 +409,27 @@ Expected<std::unique_ptr<BoardTransport>> UsbBoards::openOne(const WarpOutput& s
 }
 
 bool UsbBoards::departed() {
-    if (mImpl->discovery != Discovery::Hotplug) {
-        return false;
+    Impl& d = *mImpl;
+    if (d.discovery == Discovery::Hotplug) {
+        d.handleEvents(std::chrono::milliseconds(0));
+    } else if (Clock::now() - d.lastPoll >= kDeparturePoll) {
+        // Without hotplug events: the opened boards must still be in the device list.
+        d.lastPoll = Clock::now();
+        libusb_device** list = nullptr;
+        const ssize_t n = libusb_get_device_list(d.context->ctx, &list);
+        if (n >= 0) {
+            for (auto& board : d.opened) {
+                bool present = false;
+                for (ssize_t i = 0; i < n; ++i) {
+                    present = present || (libusb_get_bus_number(list[i]) == board->bus &&
+                                          libusb_get_device_address(list[i]) == board->address);
+                }
+                board->left = board->left || !present;
+            }
+            libusb_free_device_list(list, 1);
+        }
     }
-    mImpl->handleEvents(std::chrono::milliseconds(0));
-    return std::any_of(mImpl->opened.begin(), mImpl->opened.end(),
-                       [](const auto& d) { return d->left; });
+    return std::any_of(d.opened.begin(), d.opened.end(), [](const auto& b) { return b->left; });
 }
 
 } // namespace speculum::warpboard

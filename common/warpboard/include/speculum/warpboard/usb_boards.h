@@ -66,7 +66,8 @@ public:
                                                       std::chrono::milliseconds wait);
 
     // Handles pending USB events without blocking; returns true once a board this object
-    // opened has been unplugged since (hotplug only; polling reports it at the next transfer).
+    // opened has been unplugged since (hotplug: at once; polling: the device list, read at most
+    // once a second).
     bool departed();
 
 private:
