@@ -174,6 +174,41 @@ TEST_F(WarpBoardUsbTest, UnplugDuringTheShowIsNoticed) {
     }
 }
 
+TEST_F(WarpBoardUsbTest, ShortControlTransferIsRefused) {
+    WarpBoardModelConfig config;
+    config.capabilitiesReplyBytes = 10;
+    EmulatedBoard emulated(config);
+    ASSERT_TRUE(emulated.attached && emulated.added) << emulated.attachError;
+    auto out = BoardOutput::attach(referenceBoard(), sampleTables(0.0f), 2s);
+    ASSERT_FALSE(out.ok());
+    EXPECT_NE(out.error().message.find("CAPABILITIES is 10 bytes, the wire format's is 16"),
+              std::string::npos)
+        << out.error().message;
+}
+
+TEST_F(WarpBoardUsbTest, HungBoardTimesOut) {
+    EmulatedBoard emulated;
+    ASSERT_TRUE(emulated.attached && emulated.added) << emulated.attachError;
+    // Short timeouts: the test waits for them.
+    auto boards = UsbBoards::create(Discovery::Auto, UsbTimeouts{200ms, 200ms});
+    ASSERT_TRUE(boards.ok());
+    auto transport = (*boards)->openOne(referenceBoard(), 2s);
+    ASSERT_TRUE(transport.ok()) << transport.error().message;
+    auto board = WarpBoard::connect(std::move(transport.value()));
+    ASSERT_TRUE(board.ok()) << board.error().message;
+    emulated.hangBulk();
+    const auto start = std::chrono::steady_clock::now();
+    auto report = board->upload(sampleTables(0.0f));
+    ASSERT_FALSE(report.ok());
+    EXPECT_NE(report.error().message.find("warp table chunk 0"), std::string::npos)
+        << report.error().message;
+    EXPECT_NE(report.error().message.find("timed out"), std::string::npos)
+        << report.error().message;
+    // One chunk's timeout, then the ABORT: well under the 2 s default.
+    EXPECT_LT(std::chrono::steady_clock::now() - start, 1500ms);
+    EXPECT_FALSE(emulated.model->active(TableKind::Warp).has_value());
+}
+
 TEST_F(WarpBoardUsbTest, WrongFirmwareVersionOverUsb) {
     WarpBoardModel::Config config;
     config.firmware = {0, 9, 0, 0};

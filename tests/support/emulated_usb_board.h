@@ -75,6 +75,15 @@ public:
         for (Pending& p : completed) {
             umockdev_ioctl_data_unref(p.urb);
         }
+        for (Pending& p : held) {
+            umockdev_ioctl_data_unref(p.urb);
+        }
+    }
+
+    // From now the board accepts bulk URBs but never completes them (a hung board).
+    void hangBulk() {
+        std::lock_guard lock(mutex);
+        holdBulk = true;
     }
 
     // From now, after `n` more bulk transfers, every URB fails with ENODEV (the kernel's answer
@@ -147,10 +156,23 @@ private:
             umockdev_ioctl_client_complete(client, 0, 0);
             return TRUE;
         }
-        case USBDEVFS_DISCARDURB:
-            // Every URB completes at submit: there is never one in flight to discard.
+        case USBDEVFS_DISCARDURB: {
+            // libusb cancels a URB that timed out; only held ones are still in flight. A
+            // discarded URB is reaped with -ENOENT, as the kernel does.
+            const auto address = reinterpret_cast<gulong>(*reinterpret_cast<void**>(arg->data));
+            for (auto it = held.begin(); it != held.end(); ++it) {
+                if (it->urb->client_addr == address) {
+                    it->status = -ENOENT;
+                    it->actualLength = 0;
+                    completed.push_back(std::move(*it));
+                    held.erase(it);
+                    umockdev_ioctl_client_complete(client, 0, 0);
+                    return TRUE;
+                }
+            }
             umockdev_ioctl_client_complete(client, -1, EINVAL);
             return TRUE;
+        }
         default:
             return FALSE;
         }
@@ -198,6 +220,14 @@ private:
             if (unplugAfter > 0) {
                 --unplugAfter;
             }
+            if (holdBulk) {
+                // Never answered: the host's timeout must end the transfer.
+                p.actualLength = 0;
+                umockdev_ioctl_data_unref(buffer);
+                held.push_back(std::move(p));
+                umockdev_ioctl_client_complete(client, 0, 0);
+                return TRUE;
+            }
             if (model->bulkOut(bytes)) {
                 p.actualLength = urb->buffer_length;
             } else {
@@ -214,6 +244,8 @@ private:
 
     std::mutex mutex;
     std::deque<Pending> completed;
+    std::deque<Pending> held;
+    bool holdBulk = false;
     int unplugAfter = -1;
     bool gone = false;
 };

@@ -1,5 +1,7 @@
 #include "warp_board_model.h"
 
+#include <algorithm>
+
 namespace speculum::test {
 
 using namespace speculum::warpboard;
@@ -84,8 +86,11 @@ WarpBoardModel::ControlReply WarpBoardModel::control(std::span<const std::uint8_
         return in(encode(mConfig.identify));
     case Request::FirmwareVersion:
         return in(encode(mConfig.firmware));
-    case Request::Capabilities:
-        return in(encode(mConfig.caps));
+    case Request::Capabilities: {
+        std::vector<std::uint8_t> caps = encode(mConfig.caps);
+        caps.resize(std::min(caps.size(), mConfig.capabilitiesReplyBytes));
+        return in(std::move(caps));
+    }
     case Request::GetStatus:
         return in(encode(statusLocked()));
     case Request::ReadHash: {

@@ -27,6 +27,8 @@ struct WarpBoardModelConfig {
     warpboard::Identify identify{warpboard::kWireVersion, "ABC123", "PA99"};
     warpboard::FirmwareVersion firmware{1, 2, 0, warpboard::kWireVersion};
     warpboard::Capabilities caps{2048, 2048, 64u << 20, 4096, 0x1F, 4096};
+    // A broken firmware that answers CAPABILITIES with fewer bytes (a short transfer).
+    std::size_t capabilitiesReplyBytes = warpboard::Capabilities::kSize;
 };
 
 class WarpBoardModel {
