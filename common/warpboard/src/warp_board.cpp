@@ -73,7 +73,7 @@ Expected<std::vector<BoardTable>> makeBoardTables(const display::WarpLut& warp,
     // The board always gets a LUT: where the node would use the sRGB encode, its samples.
     constexpr int n = display::ColourCorrection::kTransferSize;
     std::vector<float> lut;
-    lut.reserve(3 * n);
+    lut.reserve(static_cast<size_t>(3) * n);
     for (int ch = 0; ch < 3; ++ch) {
         for (int i = 0; i < n; ++i) {
             lut.push_back(c.inverseTransfer[static_cast<size_t>(ch)].empty()
