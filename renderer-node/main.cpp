@@ -3,7 +3,6 @@
 #include "speculum/common/wall.h"
 #include "speculum/node/node.h"
 #include "speculum/warpboard/board_tool.h"
-#include "speculum/warpboard/wire_format.h"
 
 #include <CLI/CLI.hpp>
 #include <csignal>
@@ -106,33 +105,15 @@ int main(int argc, char** argv) {
     if (boardInfo || !boardUpload.empty()) {
         // 10: the board command failed (no board, USB error, refused upload).
         constexpr int kBoardFailed = 10;
-        speculum::WarpOutput selector{speculum::WarpOutput::Kind::Usb,
-                                      speculum::warpboard::kDefaultVendorId,
-                                      speculum::warpboard::kDefaultProductId};
-        if (!boardSpec.empty()) {
-            auto parsed = speculum::parseWarpOutput(boardSpec, "--board");
-            if (!parsed || parsed->kind != speculum::WarpOutput::Kind::Usb) {
-                spdlog::error("{}", parsed ? "--board must name a USB board (usb:VVVV:PPPP...)"
-                                           : parsed.error().message);
-                return 1;
-            }
-            selector = *parsed;
-        } else if (!wallFile.empty()) {
-            auto wall = speculum::loadWallConfig(wallFile);
-            if (!wall) {
-                spdlog::error("{}", wall.error().message);
-                return 1;
-            }
-            for (const speculum::ProjectorConfig& p : wall->projectors) {
-                if (p.id == opt.nodeId && p.warpOutput.kind == speculum::WarpOutput::Kind::Usb) {
-                    selector = p.warpOutput;
-                }
-            }
+        auto selector = speculum::warpboard::selectBoard(boardSpec, wallFile, opt.nodeId);
+        if (!selector) {
+            spdlog::error("{}", selector.error().message);
+            return 1;
         }
         const auto wait = std::chrono::milliseconds(boardWaitMs);
-        auto s = boardInfo ? speculum::warpboard::printBoardInfo(selector, wait, std::cout)
+        auto s = boardInfo ? speculum::warpboard::printBoardInfo(*selector, wait, std::cout)
                            : speculum::warpboard::uploadBoardTables(
-                                 selector, boardUpload, boardTopDown, boardForce, wait, std::cout);
+                                 *selector, boardUpload, boardTopDown, boardForce, wait, std::cout);
         if (!s) {
             spdlog::error("{}", s.error().message);
             return kBoardFailed;

@@ -22,6 +22,19 @@ target_compile_definitions(speculum_testsupport PUBLIC
     SPECULUM_MASTER_EXE="$<TARGET_FILE:speculum-master>"
     SPECULUM_CALIBRATE_EXE="$<TARGET_FILE:speculum-calibrate>")
 
+# The USB warp board's libusb tests emulate the board in umockdev's testbed, which needs its
+# preload library in the test process (umockdev-wrapper). Without umockdev they are not built;
+# under the sanitizers (whose runtime must be the first library loaded) they run unwrapped and
+# skip, saying why.
+pkg_check_modules(UMOCKDEV QUIET IMPORTED_TARGET umockdev-1.0)
+find_program(UMOCKDEV_WRAPPER umockdev-wrapper)
+if(NOT UMOCKDEV_FOUND OR NOT UMOCKDEV_WRAPPER)
+    message(WARNING "umockdev not found (deploy/install-deps.sh installs it): the USB warp "
+                    "board's libusb tests (WarpBoardUsbTest, WarpBoardNodeGLTest) are not built")
+    list(FILTER SPECULUM_TEST_SOURCES EXCLUDE REGEX "/WarpBoard(Usb|Node)[A-Za-z]*Test\\.cpp$")
+endif()
+pkg_check_modules(LIBUSB_TEST REQUIRED IMPORTED_TARGET libusb-1.0)
+
 foreach(src ${SPECULUM_TEST_SOURCES})
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
@@ -39,13 +52,11 @@ foreach(src ${SPECULUM_TEST_SOURCES})
         set(labels cpu)
     endif()
     if(name MATCHES "^WarpBoard(Usb|Node)")
-        # The emulated board lives in umockdev's testbed, which only a process started with its
-        # preload library sees: the tests run (and are listed) through umockdev-wrapper.
-        pkg_check_modules(UMOCKDEV REQUIRED IMPORTED_TARGET umockdev-1.0)
-        pkg_check_modules(LIBUSB_TEST REQUIRED IMPORTED_TARGET libusb-1.0)
-        find_program(UMOCKDEV_WRAPPER umockdev-wrapper REQUIRED)
+        # Run (and listed) through umockdev-wrapper: see above.
         target_link_libraries(${name} PRIVATE PkgConfig::UMOCKDEV PkgConfig::LIBUSB_TEST)
-        set_target_properties(${name} PROPERTIES CROSSCOMPILING_EMULATOR ${UMOCKDEV_WRAPPER})
+        if(NOT SPECULUM_WITH_SANITIZERS)
+            set_target_properties(${name} PROPERTIES CROSSCOMPILING_EMULATOR ${UMOCKDEV_WRAPPER})
+        endif()
     endif()
     gtest_discover_tests(${name}
         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
@@ -64,7 +75,9 @@ find_package(JPEG REQUIRED)
 target_link_libraries(ImageIoTest PRIVATE PNG::PNG JPEG::JPEG)
 
 # WarpBoardNodeGLTest makes the node's private TileFrames with a (emulated) USB warp board.
-target_include_directories(WarpBoardNodeGLTest PRIVATE ${PROJECT_SOURCE_DIR}/renderer-node/src)
+if(TARGET WarpBoardNodeGLTest)
+    target_include_directories(WarpBoardNodeGLTest PRIVATE ${PROJECT_SOURCE_DIR}/renderer-node/src)
+endif()
 
 # EnvSupplyTest checks the face assignment of the node's private env_supply.h.
 target_include_directories(EnvSupplyTest PRIVATE ${PROJECT_SOURCE_DIR}/renderer-node/src)

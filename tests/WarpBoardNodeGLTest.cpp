@@ -22,7 +22,8 @@ protected:
     void SetUp() override {
         if (!preloadActive()) {
             GTEST_SKIP() << "umockdev's preload library is not active: run this test through "
-                            "umockdev-wrapper (ctest does) to emulate the USB board";
+                            "umockdev-wrapper (ctest does, except in sanitizer builds) to emulate "
+                            "the USB board";
         }
         GlTest::SetUp();
         if (HasFatalFailure()) {

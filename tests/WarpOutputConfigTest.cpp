@@ -1,9 +1,13 @@
 // The per-projector warp_output key: the GPU pass or a USB board, string or table form, parsed
 // strictly, written back by the canonical TOML.
 #include "speculum/common/wall.h"
+#include "speculum/warpboard/board_tool.h"
+#include "speculum/warpboard/wire_format.h"
+#include "test_support.h"
 
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <string>
 
 namespace speculum {
@@ -75,6 +79,26 @@ TEST(WallConfigWarpOutputTest, MistakesNameTheKey) {
         EXPECT_NE(wall.error().message.find(c.expect), std::string::npos)
             << c.text << " -> " << wall.error().message;
     }
+}
+
+// speculum-node --board-info / --board-upload: --board, else the wall's board for --id, else
+// any board with the reference ids.
+TEST(WallConfigWarpOutputTest, BoardCommandsFindTheirBoard) {
+    const auto file = test::outputDir("BoardCommandsFindTheirBoard") / "wall.toml";
+    std::ofstream(file) << wallWith("warp_output = \"usb:1d50:6099:serial=N0\"");
+    auto fromWall = warpboard::selectBoard("", file, 0);
+    ASSERT_TRUE(fromWall.ok()) << fromWall.error().message;
+    EXPECT_EQ(fromWall->serial, "N0");
+    auto gpuProjector = warpboard::selectBoard("", file, 1);
+    ASSERT_TRUE(gpuProjector.ok());
+    EXPECT_EQ(gpuProjector->vendorId, warpboard::kDefaultVendorId);
+    EXPECT_EQ(gpuProjector->serial, "");
+    auto given = warpboard::selectBoard("usb:1234:abcd:port=2-1", file, 0);
+    ASSERT_TRUE(given.ok());
+    EXPECT_EQ(given->productId, 0xabcd);
+    auto gpu = warpboard::selectBoard("gpu", {}, 0);
+    ASSERT_FALSE(gpu.ok());
+    EXPECT_NE(gpu.error().message.find("names no board"), std::string::npos);
 }
 
 } // namespace

@@ -46,13 +46,14 @@ Status BoardOutput::update(const std::vector<BoardTable>& tables) {
     auto report = mBoard.upload(tables);
     if (!report) {
         const bool gone = mBoard.transport().disconnected();
-        return makeError("BoardOutput::attach: " + report.error().message +
+        return makeError("BoardOutput::update: " + report.error().message +
                          (gone ? "; the board was unplugged during the upload and keeps its "
                                  "previous tables"
                                : "; the board keeps its previous tables"));
     }
     mReport = *report;
-    mNote = "warp on USB board " + mBoard.identity().serial;
+    const std::string& serial = mBoard.identity().serial;
+    mNote = "warp on USB board " + (serial.empty() ? mBoard.transport().describe() : serial);
     return {};
 }
 

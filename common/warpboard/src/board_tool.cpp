@@ -4,6 +4,7 @@
 #include "speculum/display/warp_lut.h"
 #include "speculum/warpboard/usb_boards.h"
 #include "speculum/warpboard/warp_board.h"
+#include "speculum/warpboard/wire_format.h"
 
 #include <optional>
 
@@ -15,6 +16,34 @@ constexpr TableKind kAllKinds[] = {TableKind::Warp, TableKind::Alpha, TableKind:
                                    TableKind::Transfer, TableKind::Matrix};
 
 } // namespace
+
+Expected<WarpOutput> selectBoard(const std::string& spec, const std::filesystem::path& wallFile,
+                                 int nodeId) {
+    WarpOutput selector{WarpOutput::Kind::Usb, kDefaultVendorId, kDefaultProductId, "", ""};
+    if (!spec.empty()) {
+        auto parsed = parseWarpOutput(spec, "--board");
+        if (!parsed) {
+            return makeError("selectBoard: " + parsed.error().message);
+        }
+        if (parsed->kind != WarpOutput::Kind::Usb) {
+            return makeError("selectBoard: --board = \"" + spec +
+                             "\" names no board (usb:VVVV:PPPP[:serial=S][:port=B-P.P])");
+        }
+        return parsed;
+    }
+    if (!wallFile.empty()) {
+        auto wall = loadWallConfig(wallFile);
+        if (!wall) {
+            return makeError("selectBoard: " + wall.error().message);
+        }
+        for (const ProjectorConfig& p : wall->projectors) {
+            if (p.id == nodeId && p.warpOutput.kind == WarpOutput::Kind::Usb) {
+                selector = p.warpOutput;
+            }
+        }
+    }
+    return selector;
+}
 
 Status printBoardInfo(const WarpOutput& selector, std::chrono::milliseconds wait,
                       std::ostream& out) {

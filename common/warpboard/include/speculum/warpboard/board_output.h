@@ -20,7 +20,8 @@ namespace speculum::warpboard {
 class BoardOutput {
 public:
     // Finds the board `selector` names (waiting up to `wait` for it), connects, uploads.
-    // Errors name BoardOutput::attach and carry the reason from below.
+    // Errors name BoardOutput::attach (finding, connecting) or ::update (the upload) and carry
+    // the reason from below.
     static Expected<std::unique_ptr<BoardOutput>> attach(const WarpOutput& selector,
                                                          const std::vector<BoardTable>& tables,
                                                          std::chrono::milliseconds wait,

@@ -9,8 +9,15 @@
 #include <chrono>
 #include <filesystem>
 #include <ostream>
+#include <string>
 
 namespace speculum::warpboard {
+
+// Which board the commands talk to: `spec` (--board, "usb:VVVV:PPPP..."), else the
+// warp_output of projector `nodeId` in `wallFile` when it names a board, else any board with the
+// reference ids. Errors name selectBoard: a bad spec or wall file.
+Expected<WarpOutput> selectBoard(const std::string& spec, const std::filesystem::path& wallFile,
+                                 int nodeId);
 
 // Every board matching `selector` (serial and port optional): identify, firmware,
 // capabilities and the SHA-256 of each table it holds. No board is an error naming
