@@ -14,7 +14,7 @@ PACKAGES=(
     libopencv-dev libopencv-contrib-dev
     libceres-dev libeigen3-dev
     libpng-dev libjpeg62-turbo-dev libopenexr-dev
-    libusb-1.0-0-dev
+    libusb-1.0-0-dev umockdev libumockdev-dev
     libasio-dev
     libflatbuffers-dev flatbuffers-compiler
     libtomlplusplus-dev libcli11-dev libspdlog-dev libtinyobjloader-dev
