@@ -7,7 +7,6 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
-#include <regex>
 #include <string>
 #include <vector>
 
@@ -98,10 +97,16 @@ TEST_F(LauncherUnitsTest, InstalledUnitTemplatesVerify) {
     for (const std::string name : {"speculum-node@.service", "speculum-master.service"}) {
         std::string text = test::slurp(test::sourceDir() / "deploy" / "systemd" / (name + ".in"));
         ASSERT_FALSE(text.empty()) << name;
-        text = std::regex_replace(text, std::regex("@CMAKE_INSTALL_FULL_BINDIR@"),
-                                  (mPrefix / "bin").string());
-        EXPECT_FALSE(std::regex_search(text, std::regex("@[A-Z_]+@")))
-            << name << " has another @VAR@";
+        const std::string var = "@CMAKE_INSTALL_FULL_BINDIR@";
+        for (auto at = text.find(var); at != std::string::npos; at = text.find(var, at)) {
+            text.replace(at, var.size(), (mPrefix / "bin").string());
+        }
+        // No other @VAR@ (an @ followed by capitals and another @; "node@%i" is systemd's).
+        for (auto at = text.find('@'); at != std::string::npos; at = text.find('@', at + 1)) {
+            const auto end = text.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZ_", at + 1);
+            EXPECT_FALSE(end != std::string::npos && end > at + 1 && text[end] == '@')
+                << name << " has another @VAR@ at " << at;
+        }
         // A template is verified as one of its instances.
         const std::string instance =
             name == "speculum-node@.service" ? "speculum-node@3.service" : name;
