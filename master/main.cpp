@@ -33,7 +33,8 @@ int main(int argc, char** argv) {
     std::string renderFile;
     app.add_option("--render", renderFile,
                    "Run config: a TOML file with a [render] table (env_strategy, region, "
-                   "env_resolution, force_env_update, env_shader_cost); flags given override it");
+                   "env_resolution, force_env_update, env_shader_cost, region_sample_step); flags "
+                   "given override it");
     std::string region = speculum::display::regionModeName(opt.render.region);
     app.add_option("--region", region,
                    "Environment-map region granularity: " + speculum::display::regionModeList() +

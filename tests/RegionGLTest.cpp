@@ -55,11 +55,15 @@ protected:
         node::RenderStats stats;
     };
 
+    // sampleStep 0: the settings' default (the reduced-rate guess).
     Result render(const Scene& scene, RegionMode mode, int tile, const CameraPose& camera,
-                  int res = 128) {
+                  int res = 128, int sampleStep = 0) {
         display::RenderSettings settings;
         settings.region = mode;
         settings.envResolution = res;
+        if (sampleStep > 0) {
+            settings.regionSampleStep = sampleStep;
+        }
         auto r = node::Renderer::create(scene, settings);
         SPECULUM_CHECK(r.ok()) << r.error().message;
         WallConfig wall = planarWall().scaledDown(4);
@@ -112,10 +116,14 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalToFullMapTiles) {
             Result full = render(scene, RegionMode::Full, tile, c.camera);
             bool mirrorInTile = !full.stats.env.empty();
             tilesWithMirror += mirrorInTile;
-            for (RegionMode mode : modes) {
-                Result region = render(scene, mode, tile, c.camera);
-                std::string name =
-                    c.name + "-tile" + std::to_string(tile) + "-" + display::regionModeName(mode);
+            // Every granularity with the default (guessed, verified) region, and the texel
+            // granularity identified first at the full rate.
+            for (int k = 0; k < 5; ++k) {
+                const RegionMode mode = k < 4 ? modes[k] : RegionMode::Texel;
+                const int step = k < 4 ? 0 : 1;
+                Result region = render(scene, mode, tile, c.camera, 128, step);
+                std::string name = c.name + "-tile" + std::to_string(tile) + "-" +
+                                   display::regionModeName(mode) + (step == 1 ? "-fullrate" : "");
                 // Exact: every texel the shading pass reads with a non-zero weight was
                 // generated, so not a single pixel may differ.
                 EXPECT_TRUE(test::imagesMatch(region.image, full.image, {0, 0, 0.0}, name));
@@ -139,6 +147,61 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalToFullMapTiles) {
         }
     }
     EXPECT_GT(tilesWithMirror, 8) << "the cases must put mirrors in many tiles";
+}
+
+// The reduced-rate guess at every sample step: whatever it misses, the mirror's shading finds and
+// repairs, so the tile equals the one shaded from a full map pixel for pixel, in every scene and
+// tile; at 512 texels a face (the texels finer than the samples) as well as at 128.
+TEST_F(RegionGLTest, ReducedRateGuessTilesAreIdenticalToFullMapTiles) {
+    CameraPose front;
+    front.position = {0.0, 1.6, 5.5};
+    front.pitchDeg = -8.0;
+    CameraPose side;
+    side.position = {2.5, 2.8, 3.0};
+    side.yawDeg = 30.0;
+    side.pitchDeg = -25.0;
+    const std::vector<std::pair<std::string, std::pair<std::string, CameraPose>>> cases = {
+        {"sphere", {kSphere, front}},
+        {"sphere-side", {kSphere, side}},
+        {"disk", {"", front}},
+        {"grazing", {kGrazing, front}}};
+    for (const auto& [caseName, c] : cases) {
+        Scene scene =
+            parse(c.first.empty() ? thinDiskSceneToml() : defaultSceneWithMirror(c.first));
+        for (int res : {128, 512}) {
+            for (int tile = 0; tile < 6; ++tile) {
+                Result full = render(scene, RegionMode::Full, tile, c.second, res);
+                for (int step : {2, 4, 8, 16}) {
+                    if (res == 512 && step != 8) {
+                        continue; // the default step only: a 512 map is the dear part
+                    }
+                    Result guessed = render(scene, RegionMode::Texel, tile, c.second, res, step);
+                    const std::string name = caseName + "-tile" + std::to_string(tile) + "-res" +
+                                             std::to_string(res) + "-step" + std::to_string(step);
+                    EXPECT_TRUE(test::imagesMatch(guessed.image, full.image, {0, 0, 0.0}, name));
+                }
+            }
+        }
+    }
+}
+
+// The thin disk's rim is thinner than a block of 8 x 8 pixels: only its hard edges, drawn as
+// lines, put it in the guess. With them the guess holds every texel the shading reads, so no
+// tile needs a repair.
+TEST_F(RegionGLTest, HardEdgesPutTheThinDiskRimInTheGuess) {
+    CameraPose front;
+    front.position = {0.0, 1.6, 5.5};
+    front.pitchDeg = -8.0;
+    Scene disk = parse(thinDiskSceneToml());
+    int shown = 0;
+    for (int tile = 0; tile < 6; ++tile) {
+        Result r = render(disk, RegionMode::Texel, tile, front, 256, 8);
+        for (const auto& env : r.stats.env) {
+            shown += env.mirrorPixels > 0;
+            EXPECT_FALSE(env.regionMissed) << "tile " << tile;
+        }
+    }
+    EXPECT_GT(shown, 0);
 }
 
 TEST_F(RegionGLTest, MirrorPixelsShowTheEnvironmentNotBlack) {

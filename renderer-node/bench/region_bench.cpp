@@ -84,6 +84,10 @@ struct Row {
     int tile = 0;
     std::string shader;
     double e = 0, facesSkipped = 0, mirrorDepthMs = 0;
+    // The mirrors' shading with its lookups' texels written (the guess's verification) minus
+    // the same shading for the full map: region work done inside the mirror pass.
+    double mirrorExtraMs = 0;
+    int repairs = 0; // runs whose guess missed texels
     Stat region, genRegion, genFull;
 };
 
@@ -100,10 +104,11 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
             const std::string& out, MakeRenderer makeRenderer) {
     std::ostringstream md, csv;
     md << "| scene | shader | res | walk | region: region + env ms/frame | of which mirror depth | "
-          "mirror tiles, full map: env ms/frame | literal strategy 3: 6 x full gen ms/frame | "
-          "region / mirror tiles | (region - depth) / mirror tiles | region / literal | "
-          "env / full regen | repairs / mirror tile-frames |\n"
-       << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+          "shading extra ms/frame | mirror tiles, full map: env ms/frame | literal strategy 3: 6 x "
+          "full gen ms/frame | region / mirror tiles | (region - depth) / mirror tiles | region / "
+          "literal | (region + extra) / literal | env / full regen | repairs / mirror "
+          "tile-frames |\n"
+       << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     csv << "scene,shader,res,walk,region_ms,mirror_depth_ms,mirror_tiles_ms,literal_ms,"
            "env_ms,full_gen_ms\n";
     const char* walks[] = {"animated", "camera only", "static"};
@@ -116,13 +121,13 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
                         region.push_back(makeRenderer(scene, RegionMode::Texel, res, cost, false));
                         full.push_back(makeRenderer(scene, RegionMode::Full, res, cost, false));
                     }
-                    std::vector<double> regionMs, depthMs, fullMs, envMs, genMs;
+                    std::vector<double> regionMs, depthMs, fullMs, envMs, genMs, extraMs;
                     int misses = 0, shownIn = 0; // repairs over frames 1.., tile-frames shown
                     for (int k = 0; k <= frames; ++k) {
                         const double time = w == 0 ? k / scene.fps : 0.0;
                         CameraPose camera = scene.cameraAt(w == 2 ? 0.0 : k / scene.fps);
                         camera.yawDeg += w == 2 ? 0.0 : yawPerFrame * k;
-                        double r = 0, d = 0, fm = 0, env = 0, gen = 0;
+                        double r = 0, d = 0, fm = 0, env = 0, gen = 0, extra = 0;
                         if (k == 1) {
                             misses = 0;
                             shownIn = 0;
@@ -145,6 +150,7 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
                             env += passMs(s, "env");
                             if (!s.env.empty()) {
                                 d += std::max(0.0, passMs(sf, "opaque") - passMs(s, "opaque"));
+                                extra += passMs(s, "mirror") - passMs(sf, "mirror");
                             }
                             fm += passMs(sf, "env");
                             if (passMs(sf, "env") > 0) {
@@ -159,6 +165,7 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
                         depthMs.push_back(d);
                         fullMs.push_back(fm);
                         envMs.push_back(env);
+                        extraMs.push_back(extra);
                         if (genTiles > 0) {
                             genMs.push_back(gen / genTiles);
                         }
@@ -172,11 +179,13 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
                     md << std::fixed << std::setprecision(2) << "| " << sceneName << " | "
                        << (cost == 0 ? "cheap" : "x" + std::to_string(cost)) << " | " << res
                        << " | " << walks[w] << " | " << rs.text() << " | " << depth << " | "
-                       << fs.text() << " | " << 6.0 * fullGen << " | "
+                       << median(extraMs) << " | " << fs.text() << " | " << 6.0 * fullGen << " | "
                        << ratio(rs.median, fs.median) << " | "
                        << ratio(rs.median - depth, fs.median) << " | "
-                       << ratio(rs.median, 6.0 * fullGen) << " | " << ratio(median(envMs), fullGen)
-                       << " | " << misses << " / " << shownIn << " |\n";
+                       << ratio(rs.median, 6.0 * fullGen) << " | "
+                       << ratio(rs.median + median(extraMs), 6.0 * fullGen) << " | "
+                       << ratio(median(envMs), fullGen) << " | " << misses << " / " << shownIn
+                       << " |\n";
                     csv << sceneName << "," << cost << "," << res << "," << walks[w] << ","
                         << rs.median << "," << depth << "," << fs.median << "," << 6.0 * fullGen
                         << "," << median(envMs) << "," << fullGen << "\n";
@@ -214,6 +223,11 @@ int main(int argc, char** argv) {
                    "Environment shader cost(s): 0 = the scene's own (cheap) shader, N = N extra "
                    "loop iterations per environment fragment (an expensive shader)");
     app.add_option("--out", out, "Write <out>.md and <out>.csv");
+    int sampleStep = display::RenderSettings{}.regionSampleStep;
+    app.add_option("--sample-step", sampleStep,
+                   "Region sample step: 1 = identify at the full rate, 2..16 = guess from one "
+                   "sample per step x step pixels, verified in the mirrors' shading")
+        ->check(CLI::IsMember({1, 2, 4, 8, 16}));
     int walk = 0;
     app.add_option("--walk", walk,
                    "Instead: the cluster's environment work over this many frames of a walk "
@@ -319,6 +333,7 @@ int main(int argc, char** argv) {
         settings.envResolution = res;
         settings.forceEnvUpdate = force;
         settings.envShaderCost = cost;
+        settings.regionSampleStep = sampleStep;
         auto r = node::Renderer::create(scene, settings);
         SPECULUM_CHECK(r.ok()) << r.error().message;
         return std::move(r.value());
@@ -343,7 +358,9 @@ int main(int argc, char** argv) {
                     Frustum f = tiles[static_cast<std::size_t>(tile)].frustum(camera);
                     (void)texel->render(f, wall.tileWidth, wall.tileHeight); // warm-up: JIT
                     (void)full->render(f, wall.tileWidth, wall.tileHeight);
-                    std::vector<double> region, gen, fullGen, opaqueT, opaqueF, e, skipped;
+                    std::vector<double> region, gen, fullGen, opaqueT, opaqueF, e, skipped, mirrorT,
+                        mirrorF;
+                    int repairs = 0;
                     for (int i = 0; i < runs; ++i) {
                         auto s = texel->render(f, wall.tileWidth, wall.tileHeight);
                         auto sf = full->render(f, wall.tileWidth, wall.tileHeight);
@@ -352,7 +369,10 @@ int main(int argc, char** argv) {
                         opaqueT.push_back(passMs(s, "opaque"));
                         fullGen.push_back(passMs(sf, "env"));
                         opaqueF.push_back(passMs(sf, "opaque"));
+                        mirrorT.push_back(passMs(s, "mirror"));
+                        mirrorF.push_back(passMs(sf, "mirror"));
                         e.push_back(s.env.empty() ? 0.0 : s.env[0].e);
+                        repairs += !s.env.empty() && s.env[0].regionMissed;
                         skipped.push_back(s.env.empty() ? 6.0 : s.env[0].facesSkipped);
                     }
                     row.e = median(e);
@@ -363,6 +383,8 @@ int main(int argc, char** argv) {
                     // The region pass draws the mirrors' depth, which the full-map variant
                     // draws in its opaque pass: the difference is that depth's cost.
                     row.mirrorDepthMs = std::max(0.0, median(opaqueF) - median(opaqueT));
+                    row.mirrorExtraMs = median(mirrorT) - median(mirrorF);
+                    row.repairs = repairs;
                     rows.push_back(row);
                     std::cerr << "." << std::flush;
                 }
@@ -373,24 +395,29 @@ int main(int argc, char** argv) {
 
     std::ostringstream md;
     md << "| scene | shader | res | tile | e | faces skipped | region pass ms | of which "
-          "mirror depth | region gen ms | full gen ms | gen / (e x full) | (region - depth) / "
-          "full | (region + gen) / full |\n"
-       << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+          "mirror depth | shading extra ms | region gen ms | full gen ms | gen / (e x full) | "
+          "(region - depth) / full | (region + extra) / full | (region + extra + gen) / full | "
+          "repairs |\n"
+       << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     std::ostringstream csv;
     csv << "scene,shader,res,tile,e,faces_skipped,region_ms,region_p25,region_p75,mirror_depth_ms,"
-           "region_gen_ms,region_gen_p25,region_gen_p75,full_gen_ms,full_gen_p25,full_gen_p75\n";
+           "shading_extra_ms,region_gen_ms,region_gen_p25,region_gen_p75,full_gen_ms,full_gen_p25,"
+           "full_gen_p75,repairs\n";
     for (const Row& r : rows) {
         auto ratio = [](double a, double b) { return b > 0 ? a / b : 0.0; };
         md << std::fixed << "| " << r.scene << " | " << r.shader << " | " << r.res << " | "
            << r.tile << " | " << std::setprecision(4) << r.e << " | " << std::setprecision(0)
            << r.facesSkipped << " | " << std::setprecision(2) << r.region.text() << " | "
-           << r.mirrorDepthMs << " | " << r.genRegion.text() << " | " << r.genFull.text() << " | "
-           << ratio(r.genRegion.median, r.e * r.genFull.median) << " | "
-           << ratio(r.region.median - r.mirrorDepthMs, r.genFull.median) << " | "
-           << ratio(r.region.median + r.genRegion.median, r.genFull.median) << " |\n";
+           << r.mirrorDepthMs << " | " << r.mirrorExtraMs << " | " << r.genRegion.text() << " | "
+           << r.genFull.text() << " | " << ratio(r.genRegion.median, r.e * r.genFull.median)
+           << " | " << ratio(r.region.median - r.mirrorDepthMs, r.genFull.median) << " | "
+           << ratio(r.region.median + r.mirrorExtraMs, r.genFull.median) << " | "
+           << ratio(r.region.median + r.mirrorExtraMs + r.genRegion.median, r.genFull.median)
+           << " | " << r.repairs << " / " << runs << " |\n";
         csv << r.scene << "," << r.shader << "," << r.res << "," << r.tile << "," << r.e << ","
             << r.facesSkipped << "," << r.region.csv() << "," << r.mirrorDepthMs << ","
-            << r.genRegion.csv() << "," << r.genFull.csv() << "\n";
+            << r.mirrorExtraMs << "," << r.genRegion.csv() << "," << r.genFull.csv() << ","
+            << r.repairs << "\n";
     }
     std::cout << "tiles " << wall.tileWidth << "x" << wall.tileHeight << " (" << wallName
               << "), process CPU ms per pass to glFinish, median [p25-p75] of " << runs

@@ -218,7 +218,7 @@ void EnvProbe::clearRect(std::vector<std::uint64_t>& bits, int face, const glm::
     }
 }
 
-void EnvProbe::markRegion(const DirectionView& view, std::uint64_t regionKey, EnvStats& stats) {
+void EnvProbe::clearRegion() {
     mGuessing = false;
     for (int f = 0; f < 6; ++f) {
         clearRect(mMarks, f, mMarkRect[static_cast<std::size_t>(f)]);
@@ -228,46 +228,130 @@ void EnvProbe::markRegion(const DirectionView& view, std::uint64_t regionKey, En
         mNeedCount[static_cast<std::size_t>(f)] = 0;
     }
     mBorderMarks.clear();
-    // One bit per lookup: its nearest texel. Neighbouring pixels mostly reflect into the same.
-    std::uint32_t last = ~0u;
-    std::uint64_t mirrorPixels = 0;
-    for (int py = 0; py < view.height; ++py) {
-        const std::uint32_t* p = view.pixels + 2 * static_cast<std::size_t>(py) * view.stride;
-        for (int px = 0; px < view.width; ++px, p += 2) {
-            if (p[1] != view.slot) {
-                continue; // background or another mirror
-            }
-            ++mirrorPixels;
-            const std::uint32_t t = p[0];
-            if (t == last) {
-                continue;
-            }
-            last = t;
-            const int x = static_cast<int>(t & 0x1FFFu);
-            const int y = static_cast<int>((t >> 13) & 0x1FFFu);
-            const int f = static_cast<int>(t >> 26);
-            if (x >= mRes || y >= mRes || f >= 6) {
-                continue; // cannot come from region_texel.frag's clamp
-            }
-            std::uint64_t* r = row(mMarks, f, y);
-            if (bit(r, x)) {
-                continue;
-            }
-            setBit(r, x);
-            grow(mMarkRect[static_cast<std::size_t>(f)], x, y);
-            if (x == 0 || y == 0 || x == mRes - 1 || y == mRes - 1) {
-                mBorderMarks.emplace_back(x, y, f);
-            }
-        }
-    }
-    stats.mirrorPixels = mirrorPixels;
+}
+
+void EnvProbe::finishRegion() {
     dilateMarks();
     coarsen();
     countRegion();
     mHaveRegion = true;
+    computePending();
+}
+
+void EnvProbe::setBits(std::uint64_t* r, int x0, int x1) {
+    for (int k = x0 >> 6; k <= (x1 >> 6); ++k) {
+        const int lo = std::max(x0 - 64 * k, 0), hi = std::min(x1 - 64 * k, 63);
+        r[k] |= (hi == 63 ? ~std::uint64_t{0} : ((std::uint64_t{1} << (hi + 1)) - 1)) &
+                ~((std::uint64_t{1} << lo) - 1);
+    }
+}
+
+void EnvProbe::beginSamples() {
+    clearRegion();
+}
+
+void EnvProbe::finishSamples() {
+    boundMarks();
+    finishRegion();
+}
+
+void EnvProbe::addSamples(const DirectionView& samples) {
+    std::uint32_t lastTexel = ~0u, lastRadius = ~0u;
+    for (int py = 0; py < samples.height; ++py) {
+        const std::uint32_t* p = samples.pixels + 2 * static_cast<std::size_t>(py) * samples.stride;
+        for (int px = 0; px < samples.width; ++px, p += 2) {
+            if ((p[1] & 0xFFu) != samples.slot) {
+                continue;
+            }
+            const std::uint32_t t = p[0], radius = p[1] >> 8;
+            if (t == lastTexel && radius == lastRadius) {
+                continue; // neighbouring samples mostly repeat
+            }
+            lastTexel = t;
+            lastRadius = radius;
+            const int x = static_cast<int>(t & 0x1FFFu);
+            const int y = static_cast<int>((t >> 13) & 0x1FFFu);
+            const int f = static_cast<int>(t >> 26);
+            if (x >= mRes || y >= mRes || f >= 6) {
+                continue;
+            }
+            // The box stops at the face's edge: the widening adds a texel across it, and a
+            // lookup that reads further beyond is a miss the verification repairs. (Caps on the
+            // other faces cost more trigonometry per sample than the repairs they saved.)
+            const int rr = static_cast<int>(radius);
+            const glm::ivec4 box(std::max(0, x - rr), std::max(0, y - rr),
+                                 std::min(mRes - 1, x + rr), std::min(mRes - 1, y + rr));
+            for (int yy = box.y; yy <= box.w; ++yy) {
+                setBits(row(mMarks, f, yy), box.x, box.z);
+            }
+        }
+    }
+}
+
+// mMarkRect and mBorderMarks from mMarks.
+void EnvProbe::boundMarks() {
+    for (int f = 0; f < 6; ++f) {
+        glm::ivec4& rect = mMarkRect[static_cast<std::size_t>(f)];
+        rect = kEmptyRect;
+        for (int y = 0; y < mRes; ++y) {
+            const std::uint64_t* r = row(mMarks, f, y);
+            for (int k = 0; k < mWords; ++k) {
+                if (r[k] != 0) {
+                    grow(rect, 64 * k + std::countr_zero(r[k]), y);
+                    grow(rect, 64 * k + 63 - std::countl_zero(r[k]), y);
+                }
+            }
+        }
+        if (empty(rect)) {
+            continue;
+        }
+        for (int y = rect.y; y <= rect.w; ++y) {
+            const std::uint64_t* r = row(mMarks, f, y);
+            if (y == 0 || y == mRes - 1) {
+                for (int x = rect.x; x <= rect.z; ++x) {
+                    if (bit(r, x)) {
+                        mBorderMarks.emplace_back(x, y, f);
+                    }
+                }
+                continue;
+            }
+            if (rect.x == 0 && bit(r, 0)) {
+                mBorderMarks.emplace_back(0, y, f);
+            }
+            if (rect.z == mRes - 1 && bit(r, mRes - 1)) {
+                mBorderMarks.emplace_back(mRes - 1, y, f);
+            }
+        }
+    }
+}
+
+void EnvProbe::markRegion(const DirectionView& view, std::uint64_t regionKey, EnvStats& stats) {
+    clearRegion();
+    // One bit per lookup: its nearest texel. Without branches (a pixel of another mirror or of
+    // the background ORs a zero bit into word 0): at the silhouettes and wherever neighbouring
+    // lookups change texel, branches mispredict; the bounds and edge texels are found after.
+    std::uint64_t mirrorPixels = 0;
+    const auto res = static_cast<std::uint32_t>(mRes);
+    const auto words = static_cast<std::uint32_t>(mWords);
+    std::uint64_t* bits = mMarks.data();
+    for (int py = 0; py < view.height; ++py) {
+        const std::uint32_t* p = view.pixels + 2 * static_cast<std::size_t>(py) * view.stride;
+        for (int px = 0; px < view.width; ++px, p += 2) {
+            const std::uint32_t t = p[0];
+            const std::uint32_t x = t & 0x1FFFu, y = (t >> 13) & 0x1FFFu, f = t >> 26;
+            // x, y, f out of range cannot come from region_texel.frag's clamp; never trusted.
+            const bool on = (p[1] == view.slot) & (x < res) & (y < res) & (f < 6u);
+            const std::size_t word =
+                on ? (static_cast<std::size_t>(f) * res + y) * words + (x >> 6) : 0;
+            bits[word] |= static_cast<std::uint64_t>(on) << (x & 63u);
+            mirrorPixels += on;
+        }
+    }
+    boundMarks();
+    stats.mirrorPixels = mirrorPixels;
+    finishRegion();
     mRegionKey = regionKey;
     stats.regionUpdated = true;
-    computePending();
 }
 
 // A GL_LINEAR seamless lookup reads within one texel of the nearest one, and across an edge the
@@ -730,9 +814,7 @@ void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPl
             glViewport(0, 0, mRes, mRes);
             // Every texel of the rectangle now holds the current environment.
             for (int y = r.y; y <= r.w; ++y) {
-                for (int x = r.x; x <= r.z; ++x) {
-                    setBit(row(mValid, f, y), x);
-                }
+                setBits(row(mValid, f, y), r.x, r.z);
             }
         }
         ++mFacesRendered;

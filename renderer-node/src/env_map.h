@@ -12,6 +12,15 @@
 //                read), and keeps per-face bounds; faces with no mark are culled (steps 1-3).
 //                On a CPU rasteriser this costs a cheap colour pass plus a few ns per mirror
 //                pixel, where marking with image stores cost more than a small map.
+//   guess        with a region sample step s > 1 (RenderSettings::regionSampleStep) the region
+//                is guessed instead, every time it is due: the mirrors drawn into a frame 1/s of
+//                the tile each way, each sample with its texel and the radius its block's
+//                lookups may reach, plus the meshes' hard edges as lines (a band thinner than a
+//                block, a disk's rim, would fall between samples); addSamples() marks a box of
+//                that radius per sample. The map is made for the guess, and the mirrors' shading
+//                writes its lookups' texels: markRegion() on them is the exact region, and a
+//                lookup that reaches a texel the map does not hold renders it and shades the
+//                mirror's pixels that read it again. Exact whatever the guess missed.
 //   validity     a texel stays valid from frame to frame until something that can change it
 //                moves: invalidate() compares every environment object's transform with the
 //                one the texels were rendered with and drops only the texels its old and new
@@ -86,6 +95,12 @@ public:
     // Region pass, CPU half (steps 2-3): marks what this mirror's pixels in `view` look up.
     // Replaces the region.
     void markRegion(const DirectionView& view, std::uint64_t regionKey, EnvStats& stats);
+    // The reduced-rate guess (region_texel.frag, SAMPLE_RADIUS): each sample's nearest texel
+    // grown by the radius it carries above the slot's 8 bits, then widened like markRegion().
+    // Replaces the region until the mirror's shading verifies it (markRegion on its lookups).
+    void beginSamples();
+    void addSamples(const DirectionView& samples); // any number of frames of samples
+    void finishSamples();
     // Drops the texels that may have changed since they were rendered: see the header comment.
     // `occupants` lists every object in scene order (this mirror's own entry is ignored).
     void invalidate(const glm::dvec3& center, const std::vector<EnvOccupant>& occupants,
@@ -129,6 +144,10 @@ private:
     }
     static bool bit(const std::uint64_t* r, int x) { return (r[x >> 6] >> (x & 63)) & 1u; }
     static void setBit(std::uint64_t* r, int x) { r[x >> 6] |= std::uint64_t{1} << (x & 63); }
+    static void setBits(std::uint64_t* r, int x0, int x1); // x0..x1 inclusive
+    void clearRegion();
+    void finishRegion(); // marks -> widened region, counts, pending
+    void boundMarks();   // mMarkRect, mBorderMarks from mMarks
     void clearRect(std::vector<std::uint64_t>& bits, int face, const glm::ivec4& rect);
     void dilateMarks(); // marks -> region: 3x3, wrapped across face edges
     void coarsen();     // block / face-box / whole-face granularities from the texel marks

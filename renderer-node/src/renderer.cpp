@@ -24,6 +24,7 @@
 #include <cstdio>
 #include <cstring>
 #include <numbers>
+#include <map>
 #include <optional>
 
 namespace speculum::node {
@@ -74,6 +75,12 @@ struct GpuMesh {
     gl::Buffer vbo;
     gl::Buffer ibo;
     GLsizei indexCount = 0;
+    // Hard edges (the normals of the two sides differ) and open borders, as lines with each
+    // side's own vertices: the reduced-rate region guess draws them so that a band thinner
+    // than its samples (a disk's rim) is seen at all.
+    gl::VertexArray creaseVao;
+    gl::Buffer creaseIbo;
+    GLsizei creaseCount = 0;
 };
 
 struct GpuMaterial {
@@ -117,7 +124,7 @@ double worldBoundsRadius(const GpuObject& o) {
 
 // What a draw writes: the display colour (tiles), linear radiance (environment maps), depth
 // only (the mirrors' depth before the region pass) or reflection vectors (region_texel.frag).
-enum class Shading { Display, Linear, DepthOnly, RegionDirections };
+enum class Shading { Display, Linear, DepthOnly, RegionDirections, RegionSamples };
 
 // Which objects a draw includes.
 enum class DrawFilter { All, Mirrors, NonMirrors };
@@ -135,6 +142,7 @@ struct DrawOptions {
     // Objects whose bounding sphere lies outside this frustum are not drawn (null: the draw's
     // own frustum). Culling by bounds changes no pixel; it saves the vertex and binning work.
     const Frustum* cull = nullptr;
+    bool creases = false; // draw the meshes' hard edges as lines, not their triangles
 };
 
 // One mesh.frag program per combination a scene can draw (see mesh.frag's defines).
@@ -215,6 +223,52 @@ std::string glslVec3(const glm::vec3& v) {
     return "vec3(" + glslFloat(v.x) + ", " + glslFloat(v.y) + ", " + glslFloat(v.z) + ")";
 }
 
+// Triangle edges whose two sides' vertices differ in normal, or that have not exactly two sides,
+// each side's edge with its own vertex indices (line pairs). Edges are matched by the bits of
+// their end positions.
+std::vector<std::uint32_t> creaseEdges(const Mesh& mesh) {
+    struct Side {
+        std::uint32_t a, b; // vertex indices, in the order of the edge's key
+    };
+    auto key = [&](std::uint32_t i) {
+        const glm::vec3& p = mesh.vertices[i].position;
+        std::array<std::uint32_t, 3> k{};
+        std::memcpy(k.data(), &p, sizeof(k));
+        return k;
+    };
+    std::map<std::pair<std::array<std::uint32_t, 3>, std::array<std::uint32_t, 3>>,
+             std::vector<Side>>
+        edges;
+    for (std::size_t t = 0; t + 2 < mesh.indices.size(); t += 3) {
+        for (int e = 0; e < 3; ++e) {
+            std::uint32_t a = mesh.indices[t + e], b = mesh.indices[t + (e + 1) % 3];
+            auto ka = key(a), kb = key(b);
+            if (kb < ka) {
+                std::swap(a, b);
+                std::swap(ka, kb);
+            }
+            edges[{ka, kb}].push_back({a, b});
+        }
+    }
+    std::vector<std::uint32_t> lines;
+    for (const auto& [k, sides] : edges) {
+        bool crease = sides.size() != 2;
+        if (!crease) {
+            const Vertex& a0 = mesh.vertices[sides[0].a];
+            const Vertex& a1 = mesh.vertices[sides[1].a];
+            const Vertex& b0 = mesh.vertices[sides[0].b];
+            const Vertex& b1 = mesh.vertices[sides[1].b];
+            crease = a0.normal != a1.normal || b0.normal != b1.normal;
+        }
+        if (crease) {
+            for (const Side& side : sides) {
+                lines.insert(lines.end(), {side.a, side.b});
+            }
+        }
+    }
+    return lines;
+}
+
 GpuMesh uploadMesh(const Mesh& mesh) {
     GpuMesh g;
     g.indexCount = static_cast<GLsizei>(mesh.indices.size());
@@ -240,6 +294,23 @@ GpuMesh uploadMesh(const Mesh& mesh) {
         glEnableVertexArrayAttrib(vao, a);
         glVertexArrayAttribFormat(vao, a, sizes[a], GL_FLOAT, GL_FALSE, offsets[a]);
         glVertexArrayAttribBinding(vao, a, 0);
+    }
+    const std::vector<std::uint32_t> creases = creaseEdges(mesh);
+    g.creaseCount = static_cast<GLsizei>(creases.size());
+    if (!creases.empty()) {
+        g.creaseIbo = gl::createBuffer();
+        glNamedBufferStorage(g.creaseIbo.get(),
+                             static_cast<GLsizeiptr>(creases.size() * sizeof(std::uint32_t)),
+                             creases.data(), 0);
+        g.creaseVao = gl::createVertexArray();
+        const GLuint lines = g.creaseVao.get();
+        glVertexArrayVertexBuffer(lines, 0, g.vbo.get(), 0, sizeof(Vertex));
+        glVertexArrayElementBuffer(lines, g.creaseIbo.get());
+        for (GLuint a = 0; a < 3; ++a) {
+            glEnableVertexArrayAttrib(lines, a);
+            glVertexArrayAttribFormat(lines, a, sizes[a], GL_FLOAT, GL_FALSE, offsets[a]);
+            glVertexArrayAttribBinding(lines, a, 0);
+        }
     }
     return g;
 }
@@ -438,6 +509,7 @@ struct Renderer::Impl {
     std::array<gl::Program, 2> skyPrograms; // [linear]
     gl::Program depthProgram;
     gl::Program directionProgram; // mesh.vert + region_texel.frag
+    gl::Program sampleProgram;    // the same with SAMPLE_RADIUS: the reduced-rate guess
     gl::Program warpProgram;
     gl::Query timerQuery;                       // pass timings, where timer queries time a real GPU
     std::vector<std::uint32_t> directionPixels; // the region pass's read-back
@@ -449,6 +521,14 @@ struct Renderer::Impl {
     gl::Sampler linearSampler;
 
     TileTarget tile;
+    // The reduced-rate guess's frame: 1/step of the tile each way, its own depth (mirrors only).
+    struct SampleTarget {
+        gl::Framebuffer fbo;
+        gl::Texture texels;
+        gl::Renderbuffer depth;
+        int width = 0;
+        int height = 0;
+    } samples;
     WarpTarget warp;
     std::optional<ColourTarget> colour;
     bool rendered = false;
@@ -623,6 +703,33 @@ struct Renderer::Impl {
     }
     void runOpaque(FrameState& frame);
     void runRegion(FrameState& frame);
+    void runRegionSamples(FrameState& frame, int step);
+    // The guess packs the mirror's slot in 8 bits (region_texel.frag): past 255 mirrors the
+    // region is identified at the full rate.
+    int sampleStep() const { return probes.size() <= 255 ? settings.regionSampleStep : 1; }
+    void ensureSampleTarget(int width, int height) {
+        if (samples.fbo && samples.width == width && samples.height == height) {
+            return;
+        }
+        samples = SampleTarget{};
+        samples.texels = gl::createTexture(GL_TEXTURE_2D);
+        glTextureStorage2D(samples.texels.get(), 1, GL_RG32UI, width, height);
+        samples.depth = gl::createRenderbuffer();
+        glNamedRenderbufferStorage(samples.depth.get(), GL_DEPTH_COMPONENT24, width, height);
+        samples.fbo = gl::createFramebuffer();
+        glNamedFramebufferTexture(samples.fbo.get(), GL_COLOR_ATTACHMENT1, samples.texels.get(), 0);
+        glNamedFramebufferRenderbuffer(samples.fbo.get(), GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER,
+                                       samples.depth.get());
+        const GLenum buffers[2] = {GL_NONE, GL_COLOR_ATTACHMENT1};
+        glNamedFramebufferDrawBuffers(samples.fbo.get(), 2, buffers);
+        glNamedFramebufferReadBuffer(samples.fbo.get(), GL_COLOR_ATTACHMENT1);
+        const GLenum status = glCheckNamedFramebufferStatus(samples.fbo.get(), GL_FRAMEBUFFER);
+        SPECULUM_CHECK(status == GL_FRAMEBUFFER_COMPLETE)
+            << "Renderer::render: sample framebuffer " << width << "x" << height
+            << " incomplete, status 0x" << std::hex << status;
+        samples.width = width;
+        samples.height = height;
+    }
     void runEnv(FrameState& frame);
     void runMirror(FrameState& frame);
     void runSky(FrameState& frame);
@@ -672,6 +779,8 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
         } else if (opt.shading == Shading::RegionDirections) {
             // region_texel.frag shares only mesh.vert's uniforms (locations 0-3).
             use(directionProgram.get());
+        } else if (opt.shading == Shading::RegionSamples) {
+            use(sampleProgram.get());
         } else {
             MeshVariant v{mat.type, static_cast<bool>(mat.texture), false,
                           opt.shading == Shading::Linear, false};
@@ -710,7 +819,8 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
         glUniformMatrix4fv(kUniformModelRelative, 1, GL_FALSE, glm::value_ptr(relF));
         glUniformMatrix3fv(kUniformNormalMatrix, 1, GL_FALSE, glm::value_ptr(normalF));
         glUniform3fv(kUniformCheckerOffset, 1, glm::value_ptr(checkerOffset));
-        if (opt.shading == Shading::RegionDirections || (opt.regionTexels && o.mirrorSlot > 0)) {
+        if (opt.shading == Shading::RegionDirections || opt.shading == Shading::RegionSamples ||
+            (opt.regionTexels && o.mirrorSlot > 0)) {
             glUniform1ui(kUniformMirrorSlot, static_cast<GLuint>(o.mirrorSlot));
             glUniform1i(kUniformEnvSize, settings.envResolution);
         }
@@ -721,6 +831,14 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
             if (mat.texture) {
                 glBindTextureUnit(kDiffuseUnit, mat.texture.get());
             }
+        }
+        if (opt.creases) {
+            if (o.mesh.creaseCount > 0) {
+                glBindVertexArray(o.mesh.creaseVao.get());
+                glDrawElements(GL_LINES, o.mesh.creaseCount, GL_UNSIGNED_INT, nullptr);
+                ++stats.drawCalls;
+            }
+            continue;
         }
         glBindVertexArray(o.mesh.vao.get());
         glDrawElements(GL_TRIANGLES, o.mesh.indexCount, GL_UNSIGNED_INT, nullptr);
@@ -802,6 +920,7 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
         const char* frag;
     };
     const Fixed fixed[] = {{&depthProgram, "mesh.vert", "depth_only.frag"},
+
                            {&directionProgram, "mesh.vert", "region_texel.frag"},
                            {&warpProgram, "fullscreen.vert", "warp.frag"}};
     for (const Fixed& f : fixed) {
@@ -810,6 +929,14 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
             return program.error();
         }
         *f.target = std::move(program.value());
+    }
+    if (anyMirror) {
+        auto program =
+            linkProgram(who, {"mesh.vert", {}}, {"region_texel.frag", {"SAMPLE_RADIUS"}});
+        if (!program) {
+            return program.error();
+        }
+        sampleProgram = std::move(program.value());
     }
     return {};
 }
@@ -968,9 +1095,13 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
         // Validity first: what moved since the map was made, whatever the region turns out to be.
         probe->invalidate(worldBoundsCenter(o), objectStates, settings.forceEnvUpdate);
         if (probe->regionWanted(frame.regionKey, settings.forceEnvUpdate)) {
-            // A known region is a good guess for the next view: the map is brought up to date
-            // for it, and the mirror pass checks every lookup against what is valid.
-            if (probe->hasRegion() && !settings.forceEnvUpdate) {
+            if (sampleStep() > 1) {
+                // Guessed from a reduced-rate pass (runRegionSamples), verified after shading.
+                frame.regionNeeded.push_back(probe.get());
+                frame.verify.push_back(probe.get());
+            } else if (probe->hasRegion() && !settings.forceEnvUpdate) {
+                // A known region is a good guess for the next view: the map is brought up to
+                // date for it, and the mirror pass checks every lookup against what is valid.
                 frame.verify.push_back(probe.get());
                 probe->guessAhead();
             } else {
@@ -1005,6 +1136,17 @@ void Renderer::Impl::runOpaque(FrameState& frame) {
     DrawOptions nonMirrors;
     nonMirrors.filter = DrawFilter::NonMirrors;
     drawObjects(frame.frustum, frame.stats, nonMirrors);
+    // The mirrors' depth, unless the full-rate region pass draws it: their shading (and its
+    // lookups' texels) then runs once per pixel, not once per overlapping fragment.
+    const bool regionDrawsDepth = !frame.regionNeeded.empty() && sampleStep() == 1;
+    if (!frame.visible.empty() && !regionDrawsDepth) {
+        glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+        DrawOptions depth;
+        depth.shading = Shading::DepthOnly;
+        depth.filter = DrawFilter::Mirrors;
+        drawObjects(frame.frustum, frame.stats, depth);
+        glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+    }
 }
 
 std::string Renderer::Impl::regionSkipReason(const FrameState& frame) const {
@@ -1071,6 +1213,10 @@ DirectionView Renderer::Impl::texelView(const EnvProbe& p, const glm::ivec4& r,
 // rectangles are read back and the CPU marks the texels (EnvProbe::markRegion). The pass
 // therefore also carries the mirrors' depth, which without a region is part of "opaque".
 void Renderer::Impl::runRegion(FrameState& frame) {
+    if (const int step = sampleStep(); step > 1) {
+        runRegionSamples(frame, step);
+        return;
+    }
     std::vector<glm::ivec4> rects;
     const glm::ivec4 all = mirrorRects(frame, frame.visible, rects);
     const int w = all.z - all.x + 1, h = all.w - all.y + 1;
@@ -1101,6 +1247,84 @@ void Renderer::Impl::runRegion(FrameState& frame) {
     const GLenum color[1] = {GL_COLOR_ATTACHMENT0};
     glNamedFramebufferDrawBuffers(tile.fbo.get(), 1, color);
     glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT0);
+}
+
+// The reduced-rate guess: the mirrors alone (their own depth, LESS) drawn into a frame 1/step of
+// the tile each way, every fragment a block of step x step tile pixels with its lookup's texel and
+// the radius its block's lookups may reach (region_texel.frag, SAMPLE_RADIUS). Occluders are
+// left out: they would hide a block's sample but not all of its pixels. What it misses, the
+// mirror's shading finds and repairs (runMirror).
+void Renderer::Impl::runRegionSamples(FrameState& frame, int step) {
+    std::vector<glm::ivec4> rects;
+    const glm::ivec4 all = mirrorRects(frame, frame.visible, rects);
+    const int sw = (frame.width + step - 1) / step, sh = (frame.height + step - 1) / step;
+    ensureSampleTarget(sw, sh);
+    auto down = [&](const glm::ivec4& r) {
+        if (r.z < r.x || r.w < r.y) {
+            return r;
+        }
+        return glm::ivec4(r.x / step, r.y / step, std::min(sw - 1, r.z / step),
+                          std::min(sh - 1, r.w / step));
+    };
+    const glm::ivec4 low = down(all);
+    auto rectOf = [&](const EnvProbe* p) {
+        return rects[static_cast<std::size_t>(
+            std::find(frame.visible.begin(), frame.visible.end(), p) - frame.visible.begin())];
+    };
+    const int w = low.z - low.x + 1, h = low.w - low.y + 1;
+    if (w > 0 && h > 0) {
+        glBindFramebuffer(GL_FRAMEBUFFER, samples.fbo.get());
+        // A float viewport keeps sample (i, j) at the centre of tile pixels step i .. step i +
+        // step - 1 whatever the tile's size.
+        glViewportIndexedf(0, 0.0f, 0.0f, static_cast<float>(frame.width) / step,
+                           static_cast<float>(frame.height) / step);
+        glEnable(GL_SCISSOR_TEST);
+        glScissor(low.x, low.y, w, h);
+        const GLuint none[4] = {0, 0, 0, 0};
+        glClearBufferuiv(GL_COLOR, 1, none);
+        glDepthMask(GL_TRUE);
+        const GLfloat far = 1.0f;
+        glClearBufferfv(GL_DEPTH, 0, &far);
+        glEnable(GL_DEPTH_TEST);
+        glDepthFunc(GL_LESS);
+        DrawOptions mark;
+        mark.shading = Shading::RegionSamples;
+        mark.filter = DrawFilter::Mirrors;
+        drawObjects(frame.frustum, frame.stats, mark);
+        glDisable(GL_SCISSOR_TEST);
+        readTexels(low);
+    }
+    for (EnvProbe* p : frame.regionNeeded) {
+        p->beginSamples();
+        p->addSamples(texelView(*p, down(rectOf(p)), low));
+    }
+    bool anyCrease = false;
+    for (EnvProbe* p : frame.regionNeeded) {
+        anyCrease = anyCrease || objects[p->object()].mesh.creaseCount > 0;
+    }
+    if (anyCrease && w > 0 && h > 0) {
+        // The hard edges, unoccluded (a line's pixel may be hidden at the sample but not all of
+        // its block): a second, sparse frame of samples.
+        glEnable(GL_SCISSOR_TEST);
+        const GLuint none[4] = {0, 0, 0, 0};
+        glClearBufferuiv(GL_COLOR, 1, none);
+        glDisable(GL_DEPTH_TEST);
+        DrawOptions lines;
+        lines.shading = Shading::RegionSamples;
+        lines.filter = DrawFilter::Mirrors;
+        lines.creases = true;
+        drawObjects(frame.frustum, frame.stats, lines);
+        glEnable(GL_DEPTH_TEST);
+        glDisable(GL_SCISSOR_TEST);
+        readTexels(low);
+        for (EnvProbe* p : frame.regionNeeded) {
+            p->addSamples(texelView(*p, down(rectOf(p)), low));
+        }
+    }
+    for (EnvProbe* p : frame.regionNeeded) {
+        p->finishSamples();
+    }
+    bindTile(frame);
 }
 
 std::string Renderer::Impl::envSkipReason(const FrameState& frame) const {

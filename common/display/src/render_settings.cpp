@@ -91,8 +91,8 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     Expected<TomlTable> render = root->table("render");
     SPECULUM_TRY(render);
     TomlTable& t = render.value();
-    SPECULUM_TRY(t.allowOnly(
-        {"env_strategy", "region", "env_resolution", "force_env_update", "env_shader_cost"}));
+    SPECULUM_TRY(t.allowOnly({"env_strategy", "region", "env_resolution", "force_env_update",
+                              "env_shader_cost", "region_sample_step"}));
     RenderSettings s;
     std::string strategy = envStrategyName(s.envStrategy);
     SPECULUM_TRY(t.getString("env_strategy", strategy));
@@ -111,6 +111,11 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     SPECULUM_TRY(t.getInt("env_resolution", s.envResolution, kMinEnvResolution, kMaxEnvResolution));
     SPECULUM_TRY(t.getBool("force_env_update", s.forceEnvUpdate));
     SPECULUM_TRY(t.getInt("env_shader_cost", s.envShaderCost, 0, kMaxEnvShaderCost));
+    SPECULUM_TRY(t.getInt("region_sample_step", s.regionSampleStep, 1, kMaxRegionSampleStep));
+    if ((s.regionSampleStep & (s.regionSampleStep - 1)) != 0) {
+        return t.error(t.keyName("region_sample_step") + ": " + std::to_string(s.regionSampleStep) +
+                       " is not a power of two");
+    }
     return s;
 }
 
@@ -120,7 +125,8 @@ std::string renderSettingsToToml(const RenderSettings& settings) {
         << "region = \"" << regionModeName(settings.region) << "\"\n"
         << "env_resolution = " << settings.envResolution << "\n"
         << "force_env_update = " << (settings.forceEnvUpdate ? "true" : "false") << "\n"
-        << "env_shader_cost = " << settings.envShaderCost << "\n";
+        << "env_shader_cost = " << settings.envShaderCost << "\n"
+        << "region_sample_step = " << settings.regionSampleStep << "\n";
     return out.str();
 }
 

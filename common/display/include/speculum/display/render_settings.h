@@ -23,6 +23,10 @@ std::string regionModeList(const char* separator = "|");
 constexpr int kMinEnvResolution = 16;
 constexpr int kMaxEnvResolution = 4096;
 constexpr int kMaxEnvShaderCost = 100000;
+// The region guess's sample step (a power of two): 1 identifies the region at the tile's full
+// rate before the map is made; 2..16 guess it from one sample per step x step block of the tile
+// and verify it in the mirrors' shading (renderer-node/src/env_map.h).
+constexpr int kMaxRegionSampleStep = 16;
 
 // Who keeps each mirror's cube map current across the cluster: the paper's four strategies
 // (Koike §5.2) plus the variant of strategy 3 most engines use, and a model-driven choice.
@@ -49,13 +53,16 @@ struct RenderSettings {
     // Extra work per environment-map fragment (loop iterations), standing in for an expensive
     // environment shader (the paper's setting); 0 = the scene's own shading.
     int envShaderCost = 0;
+    // 8: on llvmpipe the guess (one sample per 8 x 8 pixels, plus the hard edges) costs a
+    // fraction of a full-rate pass, and its misses are rare and repaired (README, region method).
+    int regionSampleStep = 8;
 
     friend bool operator==(const RenderSettings&, const RenderSettings&) = default;
 };
 // Parses a [render] TOML table: env_strategy = "broadcast" | "split" | "local" |
 // "local_mirror_tiles" | "region" | "auto", region = "texel" | "block8" | "block16" | "block64" |
 // "face_box" | "whole_face" | "full", env_resolution = 16..4096, force_env_update,
-// env_shader_cost = 0..100000. Unknown keys are errors.
+// env_shader_cost = 0..100000, region_sample_step = 1 | 2 | 4 | 8 | 16. Unknown keys are errors.
 Expected<RenderSettings> parseRenderSettings(const std::string& toml);
 // The [render] table parseRenderSettings reads back to the same settings.
 std::string renderSettingsToToml(const RenderSettings& settings);
