@@ -381,10 +381,11 @@ TEST_F(RendererGLTest, ReportsPassTimings) {
                     static_cast<unsigned long long>(p.cpuMicros));
     }
     EXPECT_GE(stats.totalCpuMicros, stats.passes[0].cpuMicros + stats.passes[4].cpuMicros);
-    // At most one draw per object, plus the mirror's depth, direction and shading draws, plus
-    // the sky triangle (environment-map draws are not counted in the tile's stats); objects
-    // whose bounds lie outside the tile are culled (tile 1 misses two of the seven).
-    EXPECT_LT(stats.drawCalls, scene.objects.size() + 3);
+    // At most one draw per object (the mirror's is its shading), plus the mirror's depth, its
+    // reduced-rate region guess and the guess's hard-edge lines, plus the sky triangle
+    // (environment-map draws are not counted in the tile's stats); objects whose bounds lie
+    // outside the tile are culled (tile 1 misses two of the seven).
+    EXPECT_LE(stats.drawCalls, scene.objects.size() + 4);
     EXPECT_GE(stats.drawCalls, 6u);
     EXPECT_GT(stats.triangles, 1000u);
 }
