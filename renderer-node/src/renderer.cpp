@@ -1290,7 +1290,12 @@ void Renderer::Impl::runRegionSamples(FrameState& frame, int step) {
         DrawOptions mark;
         mark.shading = Shading::RegionSamples;
         mark.filter = DrawFilter::Mirrors;
+        // Back faces culled: they lie behind front faces of the same closed mesh, and their
+        // set-up is most of this draw. A mesh wound the other way loses its samples here and
+        // costs repairs, never a pixel.
+        glEnable(GL_CULL_FACE);
         drawObjects(frame.frustum, frame.stats, mark);
+        glDisable(GL_CULL_FACE);
         glDisable(GL_SCISSOR_TEST);
         readTexels(low);
     }
