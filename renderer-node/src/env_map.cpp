@@ -263,7 +263,7 @@ void EnvProbe::addSamples(const DirectionView& samples) {
             if ((p[1] & 0xFFu) != samples.slot) {
                 continue;
             }
-            const std::uint32_t t = p[0], radius = p[1] >> 8;
+            const std::uint32_t t = p[0], radius = p[1] >> 8; // s | t << 8
             if (t == lastTexel && radius == lastRadius) {
                 continue; // neighbouring samples mostly repeat
             }
@@ -278,9 +278,9 @@ void EnvProbe::addSamples(const DirectionView& samples) {
             // The box stops at the face's edge: the widening adds a texel across it, and a
             // lookup that reads further beyond is a miss the verification repairs. (Caps on the
             // other faces cost more trigonometry per sample than the repairs they saved.)
-            const int rr = static_cast<int>(radius);
-            const glm::ivec4 box(std::max(0, x - rr), std::max(0, y - rr),
-                                 std::min(mRes - 1, x + rr), std::min(mRes - 1, y + rr));
+            const int rx = static_cast<int>(radius & 0xFFu), ry = static_cast<int>(radius >> 8);
+            const glm::ivec4 box(std::max(0, x - rx), std::max(0, y - ry),
+                                 std::min(mRes - 1, x + rx), std::min(mRes - 1, y + ry));
             for (int yy = box.y; yy <= box.w; ++yy) {
                 setBits(row(mMarks, f, yy), box.x, box.z);
             }

@@ -14,10 +14,10 @@
 //                pixel, where marking with image stores cost more than a small map.
 //   guess        with a region sample step s > 1 (RenderSettings::regionSampleStep) the region
 //                is guessed instead, every time it is due: the mirrors drawn into a frame 1/s of
-//                the tile each way, each sample with its texel and the radius its block's
-//                lookups may reach, plus the meshes' hard edges as lines (a band thinner than a
+//                the tile each way, each sample with its texel and how far (texels along s
+//                and t) its block's lookups may reach, plus the meshes' hard edges as lines (a band thinner than a
 //                block, a disk's rim, would fall between samples); addSamples() marks a box of
-//                that radius per sample. The map is made for the guess, and the mirrors' shading
+//                that reach per sample. The map is made for the guess, and the mirrors' shading
 //                writes its lookups' texels: markRegion() on them is the exact region, and a
 //                lookup that reaches a texel the map does not hold renders it and shades the
 //                mirror's pixels that read it again. Exact whatever the guess missed.
@@ -96,7 +96,7 @@ public:
     // Replaces the region.
     void markRegion(const DirectionView& view, std::uint64_t regionKey, EnvStats& stats);
     // The reduced-rate guess (region_texel.frag, SAMPLE_RADIUS): each sample's nearest texel
-    // grown by the radius it carries above the slot's 8 bits, then widened like markRegion().
+    // grown by the reach it carries above the slot's 8 bits, then widened like markRegion().
     // Replaces the region until the mirror's shading verifies it (markRegion on its lookups).
     void beginSamples();
     void addSamples(const DirectionView& samples); // any number of frames of samples

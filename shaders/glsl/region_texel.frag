@@ -7,9 +7,10 @@
 //                   widened to the bilinear footprint, on the CPU (env_map.cpp).
 //   SAMPLE_RADIUS   the reduced-rate guess: drawn into a framebuffer 1/step of the tile's size
 //                   each way, every fragment stands for a step x step block of tile pixels and
-//                   adds, above the slot's 8 bits, how many texels the lookups of that block
-//                   may lie from its own (see below). The guess needs no proof: the mirror's
-//                   shading checks every lookup and repairs a miss.
+//                   adds, above the slot's 8 bits, how many texels (8 bits along s, 8
+//                   along t) the lookups of that block may lie from its own (see below).
+//                   The guess needs no proof: the mirror's shading checks every lookup and
+//                   repairs a miss.
 // A plain colour write of two integers is the cheapest thing a CPU rasteriser can do per
 // fragment: the image load/store marking it replaces cost more than generating a small map.
 #include "region.glsl"
@@ -31,17 +32,26 @@ void main() {
     outTexel = regionTexel(r);
 #if defined(SAMPLE_RADIUS)
     // The lookup's change to the next sample in x and y (quad differences, one pixel of the
-    // low-rate frame apart): the block's own lookups lie within about half of each of the
-    // sample's (no proof: curvature and silhouettes may reach further, and the shading's
-    // verification repairs what they miss). Texels per radian at face
-    // coordinates (u, v) are at most (1 + u^2 + v^2) res / 2 (the gnomonic map's radial
-    // stretch).
-    vec3 a = abs(r);
-    float ma = max(a.x, max(a.y, a.z));
-    float stretch = dot(a, a) / (ma * ma);
-    float spread = 0.5 * (length(dFdx(r)) + length(dFdy(r)));
-    // NaN or huge (a helper pixel past a silhouette): the largest radius.
-    float texels = spread < 1e3 ? min(spread * stretch * 0.5 * float(uEnvSize), 255.0) : 255.0;
-    outTexel.y |= uint(ceil(texels)) << 8;
+    // low-rate frame apart), in the face's texels: the block's own lookups lie within about
+    // half of each of the sample's (no proof: curvature and silhouettes may reach further, and
+    // the shading's verification repairs what they miss): the reach along the face's s and t.
+    int face;
+    vec2 st;
+    cubeSelect(r, face, st);
+    vec2 reach = 0.5 * (abs(dFdx(st)) + abs(dFdy(st))) * float(uEnvSize);
+    float faceChange = abs(dFdx(float(face))) + abs(dFdy(float(face)));
+    if (faceChange > 0.0 || !all(lessThan(reach, vec2(255.0)))) {
+        // The quad spans a face edge (its differences mean nothing), NaN or huge (a helper
+        // pixel past a silhouette): the angle's bound, at most (1 + u^2 + v^2) res / 2 texels
+        // per radian (the gnomonic map's radial stretch).
+        vec3 a = abs(r);
+        float ma = max(a.x, max(a.y, a.z));
+        float spread = 0.5 * (length(dFdx(r)) + length(dFdy(r)));
+        float texels = spread < 1e3 ? spread * dot(a, a) / (ma * ma) * 0.5 * float(uEnvSize)
+                                    : 255.0;
+        reach = vec2(min(texels, 255.0));
+    }
+    uvec2 box = uvec2(ceil(reach));
+    outTexel.y |= (box.x << 8) | (box.y << 16);
 #endif
 }
