@@ -15,9 +15,9 @@
 //   guess        with a region sample step s > 1 (RenderSettings::regionSampleStep) the region
 //                is guessed instead, every time it is due: the mirrors drawn into a frame 1/s of
 //                the tile each way, each sample with its texel and how far (texels along s
-//                and t) its block's lookups may reach, plus the meshes' hard edges as lines (a band thinner than a
-//                block, a disk's rim, would fall between samples); addSamples() marks a box of
-//                that reach per sample. The map is made for the guess, and the mirrors' shading
+//                and t) its block's lookups may reach, plus the meshes' hard edges as lines
+//                (a band thinner than a block, a disk's rim, would fall between samples);
+//                addSamples() marks a box of that reach per sample. The map is made for the guess, and the mirrors' shading
 //                writes its lookups' texels: markRegion() on them is the exact region, and a
 //                lookup that reaches a texel the map does not hold renders it and shades the
 //                mirror's pixels that read it again. Exact whatever the guess missed.
