@@ -17,10 +17,11 @@
 //                the tile each way, each sample with its texel and how far (texels along s
 //                and t) its block's lookups may reach, plus the meshes' hard edges as lines
 //                (a band thinner than a block, a disk's rim, would fall between samples);
-//                addSamples() marks a box of that reach per sample. The map is made for the guess, and the mirrors' shading
-//                writes its lookups' texels: markRegion() on them is the exact region, and a
-//                lookup that reaches a texel the map does not hold renders it and shades the
-//                mirror's pixels that read it again. Exact whatever the guess missed.
+//                addSamples() marks a box of that reach per sample. The map is made for the guess,
+//                and the mirrors' shading writes its lookups' texels: markRegion() on them is the
+//                exact region, and a lookup that reaches a texel the map does not hold renders it
+//                and shades the mirror's pixels that read it again. Exact whatever the guess
+//                missed.
 //   validity     a texel stays valid from frame to frame until something that can change it
 //                moves: invalidate() compares every environment object's transform with the
 //                one the texels were rendered with and drops only the texels its old and new
