@@ -15,7 +15,9 @@
 # colour correction (blend, black lift, gamut matrix, transfer curves) beside each table;
 # --rig deploy/config/sim-rig-photometric.toml gives projectors that differ in gamma, black,
 # white and colour. The luminance across a seam: deploy/plot-seam-profile.py DIR/seam-profile.csv
-# Then: deploy/simulate.sh --wall out/calib/calibrated-wall.toml --scale S
+# The output folder is portable (paths relative to calibrated-wall.toml, tables at the
+# projectors' native size whatever --scale measured them); it ends by printing the command that
+# runs the cluster on it: deploy/simulate.sh --wall DIR/calibrated-wall.toml [--scale S]
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 # shellcheck source=SCRIPTDIR/lib/cluster.sh
@@ -81,3 +83,5 @@ echo "calibrate-sim.sh: tables, report.txt and view/error images in $OUT"
     --rig "$RIG" --scale "$SCALE" --calibrated "$OUT/calibrated-wall.toml" \
     --frame "$FRAME" "${SCENE[@]}" --out "$OUT/scene"
 echo "calibrate-sim.sh: the rendered scene's eye view (reference, nominal, calibrated) in $OUT/scene"
+echo "calibrate-sim.sh: run the cluster with the calibration:" \
+    "deploy/simulate.sh --wall $OUT/calibrated-wall.toml --scale $SCALE"

@@ -18,6 +18,7 @@ PACKAGES=(
     libflatbuffers-dev flatbuffers-compiler
     libtomlplusplus-dev libcli11-dev libspdlog-dev libtinyobjloader-dev
     libssl-dev zlib1g-dev
+    libzip-dev libpugixml-dev
     libgtest-dev libgmock-dev libbenchmark-dev
     clang-format clang-tidy
     clang libclang-rt-14-dev

@@ -2,6 +2,8 @@
 
 #include "image_codecs.h"
 
+#include "speculum/common/check.h"
+
 #include <algorithm>
 #include <bit>
 #include <cmath>
@@ -9,6 +11,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <string>
 
 namespace speculum {
@@ -74,22 +77,20 @@ PfmRead fail(PfmFailure failure, std::string reason) {
 
 } // namespace
 
-PfmRead readPfmFile(const std::filesystem::path& file, int requiredChannels, int requiredWidth,
-                    int requiredHeight) {
-    std::ifstream in(file, std::ios::binary);
-    if (!in) {
-        return fail(PfmFailure::Open, "cannot be opened");
-    }
-    std::error_code ec;
-    const std::uintmax_t fileSize = std::filesystem::file_size(file, ec);
-    if (ec) {
-        return fail(PfmFailure::Open, "has no readable size: " + ec.message());
-    }
-    std::string head(kMaxHeaderBytes, '\0');
-    in.read(head.data(), static_cast<std::streamsize>(head.size()));
-    head.resize(static_cast<std::size_t>(in.gcount()));
+namespace {
 
-    HeaderScanner scan(head);
+// The raster's source: a file (read after its header is checked) or bytes already in memory
+// (a zip entry whose size was checked before it was extracted).
+struct PfmSource {
+    std::string head;             // the first kMaxHeaderBytes bytes (fewer if the data is shorter)
+    std::uintmax_t totalSize = 0; // bytes in all
+    // Reads `n` bytes at `offset` into `dst`; false when fewer are there.
+    std::function<bool(std::uintmax_t offset, char* dst, std::size_t n)> read;
+};
+
+PfmRead parsePfm(const PfmSource& src, int requiredChannels, int requiredWidth, int requiredHeight,
+                 bool headerOnly) {
+    HeaderScanner scan(src.head);
     const std::string magic = scan.next();
     int channels = 0;
     if (magic == "PF") {
@@ -144,7 +145,8 @@ PfmRead readPfmFile(const std::filesystem::path& file, int requiredChannels, int
     const std::size_t rowValues = static_cast<std::size_t>(width) * channels;
     const std::uintmax_t rasterBytes =
         static_cast<std::uintmax_t>(rowValues) * static_cast<std::uintmax_t>(height) * 4u;
-    const std::uintmax_t available = fileSize - std::min<std::uintmax_t>(fileSize, scan.pos());
+    const std::uintmax_t available =
+        src.totalSize - std::min<std::uintmax_t>(src.totalSize, scan.pos());
     if (available < rasterBytes) {
         return fail(PfmFailure::Truncated,
                     "raster of " + std::to_string(width) + "x" + std::to_string(height) + "x" +
@@ -156,18 +158,20 @@ PfmRead readPfmFile(const std::filesystem::path& file, int requiredChannels, int
     r.image.width = width;
     r.image.height = height;
     r.image.channels = channels;
+    if (headerOnly) {
+        return r;
+    }
     r.image.data.resize(rowValues * static_cast<std::size_t>(height));
-    in.clear();
-    in.seekg(static_cast<std::streamoff>(scan.pos()));
     const bool swap = littleEndian != (std::endian::native == std::endian::little);
     // The format stores the bottom row first; memory holds rows top first.
+    std::uintmax_t offset = scan.pos();
     for (int y = height - 1; y >= 0; --y) {
         float* row = r.image.data.data() + static_cast<std::size_t>(y) * rowValues;
-        in.read(reinterpret_cast<char*>(row), static_cast<std::streamsize>(rowValues * 4));
-        if (static_cast<std::size_t>(in.gcount()) != rowValues * 4) {
+        if (!src.read(offset, reinterpret_cast<char*>(row), rowValues * 4)) {
             // The size said it was all there; a file that shrank while being read lands here.
             return fail(PfmFailure::Truncated, "raster ends early at row " + std::to_string(y));
         }
+        offset += rowValues * 4;
         if (swap) {
             for (std::size_t i = 0; i < rowValues; ++i) {
                 std::uint32_t bits;
@@ -178,6 +182,77 @@ PfmRead readPfmFile(const std::filesystem::path& file, int requiredChannels, int
         }
     }
     return r;
+}
+
+PfmRead readPfm(const std::filesystem::path& file, int requiredChannels, int requiredWidth,
+                int requiredHeight, bool headerOnly) {
+    std::ifstream in(file, std::ios::binary);
+    if (!in) {
+        return fail(PfmFailure::Open, "cannot be opened");
+    }
+    std::error_code ec;
+    const std::uintmax_t fileSize = std::filesystem::file_size(file, ec);
+    if (ec) {
+        return fail(PfmFailure::Open, "has no readable size: " + ec.message());
+    }
+    PfmSource src;
+    src.head.assign(kMaxHeaderBytes, '\0');
+    in.read(src.head.data(), static_cast<std::streamsize>(src.head.size()));
+    src.head.resize(static_cast<std::size_t>(in.gcount()));
+    src.totalSize = fileSize;
+    src.read = [&in](std::uintmax_t offset, char* dst, std::size_t n) {
+        in.clear();
+        in.seekg(static_cast<std::streamoff>(offset));
+        in.read(dst, static_cast<std::streamsize>(n));
+        return static_cast<std::size_t>(in.gcount()) == n;
+    };
+    return parsePfm(src, requiredChannels, requiredWidth, requiredHeight, headerOnly);
+}
+
+} // namespace
+
+PfmRead readPfmFile(const std::filesystem::path& file, int requiredChannels, int requiredWidth,
+                    int requiredHeight) {
+    return readPfm(file, requiredChannels, requiredWidth, requiredHeight, false);
+}
+
+PfmRead readPfmHeader(const std::filesystem::path& file) {
+    return readPfm(file, 0, 0, 0, true);
+}
+
+PfmRead readPfmBytes(std::string_view bytes, int requiredChannels, int requiredWidth,
+                     int requiredHeight) {
+    PfmSource src;
+    src.head = std::string(bytes.substr(0, kMaxHeaderBytes));
+    src.totalSize = bytes.size();
+    src.read = [bytes](std::uintmax_t offset, char* dst, std::size_t n) {
+        if (offset > bytes.size() || bytes.size() - offset < n) {
+            return false;
+        }
+        std::memcpy(dst, bytes.data() + offset, n);
+        return true;
+    };
+    return parsePfm(src, requiredChannels, requiredWidth, requiredHeight, false);
+}
+
+std::string encodePfm(const PfmImage& image) {
+    SPECULUM_CHECK(
+        (image.channels == 1 || image.channels == 3) && image.width > 0 && image.height > 0 &&
+        image.data.size() == static_cast<std::size_t>(image.width) * image.height * image.channels)
+        << "encodePfm: " << image.width << "x" << image.height << "x" << image.channels << " with "
+        << image.data.size() << " values";
+    static_assert(std::endian::native == std::endian::little,
+                  "encodePfm writes the host's floats as little-endian PFM");
+    std::string out = std::string(image.channels == 3 ? "PF" : "Pf") + "\n" +
+                      std::to_string(image.width) + " " + std::to_string(image.height) + "\n-1.0\n";
+    const std::size_t row = static_cast<std::size_t>(image.width) * image.channels;
+    out.reserve(out.size() + image.data.size() * 4);
+    for (int y = image.height - 1; y >= 0; --y) {
+        out.append(
+            reinterpret_cast<const char*>(image.data.data() + static_cast<std::size_t>(y) * row),
+            row * sizeof(float));
+    }
+    return out;
 }
 
 } // namespace speculum

@@ -2,7 +2,7 @@
 
 #include "speculum/common/image.h"
 #include "speculum/common/mesh.h"
-#include "speculum/display/warp_lut.h"
+#include "speculum/display/projector_calibration.h"
 #include "speculum/protocol/auth.h"
 #include "speculum/protocol/scene_bundle.h"
 
@@ -41,19 +41,9 @@ Status validateNodeAssets(const Scene& scene, const WallConfig& wall,
         }
     }
     for (const ProjectorConfig& p : wall.projectors) {
-        if (p.calibration.empty()) {
-            continue;
-        }
-        std::filesystem::path path(p.calibration);
-        if (path.is_relative()) {
-            path = wallDir / path;
-        }
-        auto lut = display::readPfm(
-            path, p.calibrationTopDown ? display::RowOrder::TopDown : display::RowOrder::BottomUp,
-            wall.tileWidth, wall.tileHeight);
-        if (!lut) {
-            return makeError("TileProjection::create: projector " + std::to_string(p.id) + ": " +
-                             lut.error().message);
+        // Tables, colour files and MPCDI regions, resampled for a --scale run as on the node.
+        if (auto cal = display::loadProjectorCalibration(wall, p.id, wallDir); !cal) {
+            return cal.error();
         }
     }
     return {};

@@ -3,6 +3,7 @@
 #include "speculum/display/dome_projection.h"
 #include "speculum/calibration/eye_view.h"
 #include "speculum/calibration/wall_sim.h"
+#include "speculum/display/projector_calibration.h"
 #include "speculum/display/warp_lut.h"
 #include "speculum/common/check.h"
 #include "speculum/common/color.h"
@@ -276,29 +277,20 @@ loadCalibratedTables(const EyeViewOptions& options, const WallConfig& wall,
             return fail("calibrated wall '" + options.calibratedWallFile.string() +
                         "' names no table for projector " + std::to_string(id));
         }
-        const std::filesystem::path file = cal->resolve(p->calibration);
-        auto lut = display::readPfm(file, p->calibrationTopDown ? display::RowOrder::TopDown
-                                                                : display::RowOrder::BottomUp);
-        if (!lut) {
-            return fail(lut.error().message);
+        // The calibrated wall at the projectors' native size, its tables resampled to this
+        // run's scale as a node does (display::loadProjectorCalibration).
+        WallConfig scaled = wall;
+        scaled.projectors = cal->projectors;
+        auto loaded = display::loadProjectorCalibration(
+            scaled, id, std::filesystem::absolute(options.calibratedWallFile).parent_path());
+        if (!loaded) {
+            return fail(loaded.error().message);
         }
-        if (lut->width != wall.tileWidth || lut->height != wall.tileHeight) {
-            return fail("table '" + file.string() + "' is " + std::to_string(lut->width) + "x" +
-                        std::to_string(lut->height) + ", the projectors at scale 1/" +
-                        std::to_string(options.scaleDivisor) + " are " +
-                        std::to_string(wall.tileWidth) + "x" + std::to_string(wall.tileHeight) +
-                        " (pass the calibration's --scale)");
-        }
-        tables.push_back(std::move(lut.value()));
-        const auto colourFile = display::colourFileFor(file);
-        if (colours != nullptr && std::filesystem::exists(colourFile)) {
-            auto c = display::readColourCorrection(colourFile, wall.tileWidth, wall.tileHeight);
-            if (!c) {
-                return fail(c.error().message);
-            }
-            colours->push_back(std::move(c.value()));
-        } else if (colours != nullptr) {
-            colours->push_back(display::ColourCorrection{wall.tileWidth, wall.tileHeight});
+        tables.push_back(std::move((*loaded)->warp));
+        if (colours != nullptr) {
+            colours->push_back((*loaded)->colour
+                                   ? std::move(*(*loaded)->colour)
+                                   : display::ColourCorrection{wall.tileWidth, wall.tileHeight});
         }
     }
     return tables;

@@ -258,4 +258,45 @@ std::array<double, 3> correctedDrive(const ColourCorrection& c, size_t index,
     return out;
 }
 
+namespace {
+
+std::vector<float> resampleMap(const std::vector<float>& map, int w, int h, int width, int height) {
+    if (map.empty()) {
+        return {};
+    }
+    std::vector<float> out(static_cast<size_t>(width) * height);
+    const double sx = static_cast<double>(w) / width, sy = static_cast<double>(h) / height;
+    for (int y = 0; y < height; ++y) {
+        const double fy = std::clamp((y + 0.5) * sy - 0.5, 0.0, static_cast<double>(h - 1));
+        const int y0 = std::min(static_cast<int>(fy), h - 1), y1 = std::min(y0 + 1, h - 1);
+        for (int x = 0; x < width; ++x) {
+            const double fx = std::clamp((x + 0.5) * sx - 0.5, 0.0, static_cast<double>(w - 1));
+            const int x0 = std::min(static_cast<int>(fx), w - 1), x1 = std::min(x0 + 1, w - 1);
+            auto at = [&](int px, int py) {
+                return static_cast<double>(map[static_cast<size_t>(py) * w + px]);
+            };
+            const double ax = fx - x0, ay = fy - y0;
+            const double top = at(x0, y0) * (1 - ax) + at(x1, y0) * ax;
+            const double bottom = at(x0, y1) * (1 - ax) + at(x1, y1) * ax;
+            out[static_cast<size_t>(y) * width + x] =
+                static_cast<float>(top * (1 - ay) + bottom * ay);
+        }
+    }
+    return out;
+}
+
+} // namespace
+
+ColourCorrection resampleColourCorrection(const ColourCorrection& c, int width, int height) {
+    c.checkValid();
+    SPECULUM_CHECK(width > 0 && height > 0)
+        << "resampleColourCorrection: " << width << "x" << height;
+    ColourCorrection out = c;
+    out.width = width;
+    out.height = height;
+    out.alpha = resampleMap(c.alpha, c.width, c.height, width, height);
+    out.beta = resampleMap(c.beta, c.width, c.height, width, height);
+    return out;
+}
+
 } // namespace speculum::display

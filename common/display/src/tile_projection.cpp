@@ -2,6 +2,7 @@
 
 #include "speculum/common/check.h"
 #include "speculum/display/dome_projection.h"
+#include "speculum/display/projector_calibration.h"
 
 namespace speculum::display {
 
@@ -14,12 +15,6 @@ Expected<TileProjection> TileProjection::create(const WallConfig& wall, int tile
     out.mWall = wall;
     out.mTileId = tileId;
     out.mDescription = "planar tile, no warp";
-    const ProjectorConfig* config = nullptr;
-    for (const ProjectorConfig& p : wall.projectors) {
-        if (p.id == tileId) {
-            config = &p;
-        }
-    }
     if (wall.screenType == ScreenType::Dome) {
         auto dome = nominalDomeProjection(wall, tileId);
         if (!dome) {
@@ -31,36 +26,17 @@ Expected<TileProjection> TileProjection::create(const WallConfig& wall, int tile
                            " projector pixels on the tile)";
         out.mWarp = std::move(dome->warp);
     }
-    if (config == nullptr || config->calibration.empty()) {
+    const Frustum* rigFrustum = out.mDomeRigFrustum ? &*out.mDomeRigFrustum : nullptr;
+    auto calibration = loadProjectorCalibration(wall, tileId, wallDir, rigFrustum);
+    if (!calibration) {
+        return calibration.error();
+    }
+    if (!calibration->has_value()) {
         return out;
     }
-    std::filesystem::path path(config->calibration);
-    if (path.is_relative()) {
-        path = wallDir / path;
-    }
-    // The projector's size goes in, so a header claiming any other is refused before its
-    // raster is allocated.
-    auto lut = readPfm(path, config->calibrationTopDown ? RowOrder::TopDown : RowOrder::BottomUp,
-                       wall.tileWidth, wall.tileHeight);
-    if (!lut) {
-        return makeError(who + ": " + lut.error().message);
-    }
-    if (lut->width != wall.tileWidth || lut->height != wall.tileHeight) {
-        return makeError(who + ": warp '" + path.string() + "' is " + std::to_string(lut->width) +
-                         "x" + std::to_string(lut->height) + ", the projector is " +
-                         std::to_string(wall.tileWidth) + "x" + std::to_string(wall.tileHeight));
-    }
-    out.mWarp = std::move(lut.value());
-    out.mDescription = "warp '" + path.string() + "'";
-    const std::filesystem::path colourFile = colourFileFor(path);
-    if (std::filesystem::exists(colourFile)) {
-        auto colour = readColourCorrection(colourFile, wall.tileWidth, wall.tileHeight);
-        if (!colour) {
-            return makeError(who + ": " + colour.error().message);
-        }
-        out.mColour = std::move(colour.value());
-        out.mDescription += ", colour '" + colourFile.string() + "'";
-    }
+    out.mWarp = std::move((*calibration)->warp);
+    out.mColour = std::move((*calibration)->colour);
+    out.mDescription = (*calibration)->description;
     return out;
 }
 

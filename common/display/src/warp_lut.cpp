@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 namespace speculum::display {
@@ -121,6 +122,107 @@ Expected<WarpLut> readPfm(const std::filesystem::path& file, RowOrder order, int
         }
     }
     return lut;
+}
+
+namespace {
+
+bool knownEntry(const float* e) {
+    return !std::isnan(e[0]) && !std::isnan(e[1]) && e[2] > 0.0f;
+}
+
+} // namespace
+
+void sampleWarp(const WarpLut& lut, double x, double y, float* out) {
+    SPECULUM_CHECK(lut.width > 0 && lut.height > 0) << "sampleWarp: empty table";
+    x = std::clamp(x, 0.0, static_cast<double>(lut.width - 1));
+    y = std::clamp(y, 0.0, static_cast<double>(lut.height - 1));
+    const int x0 = std::min(static_cast<int>(x), lut.width - 1);
+    const int y0 = std::min(static_cast<int>(y), lut.height - 1);
+    const int x1 = std::min(x0 + 1, lut.width - 1);
+    const int y1 = std::min(y0 + 1, lut.height - 1);
+    const double fx = x - x0, fy = y - y0;
+    const int xs[2] = {x0, x1};
+    const int ys[2] = {y0, y1};
+    double known = 0.0, u = 0.0, v = 0.0, confidence = 0.0;
+    for (int j = 0; j < 2; ++j) {
+        for (int i = 0; i < 2; ++i) {
+            const double w = (i ? fx : 1.0 - fx) * (j ? fy : 1.0 - fy);
+            const float* e = lut.at(xs[i], ys[j]);
+            if (w <= 0.0 || !knownEntry(e)) {
+                continue;
+            }
+            known += w;
+            u += w * e[0];
+            v += w * e[1];
+            confidence += w * e[2];
+        }
+    }
+    // Half the weight: the sample is nearer known entries than unknown ones.
+    constexpr double kMinKnownWeight = 0.5;
+    if (known < kMinKnownWeight) {
+        out[0] = out[1] = std::numeric_limits<float>::quiet_NaN();
+        out[2] = 0.0f;
+        return;
+    }
+    out[0] = static_cast<float>(u / known);
+    out[1] = static_cast<float>(v / known);
+    out[2] = static_cast<float>(std::clamp(confidence, 0.0, 1.0));
+}
+
+WarpLut resampleWarp(const WarpLut& lut, int width, int height) {
+    SPECULUM_CHECK(width > 0 && height > 0) << "resampleWarp: " << width << "x" << height;
+    if (lut.width == width && lut.height == height) {
+        return lut;
+    }
+    WarpLut out{width, height, std::vector<float>(static_cast<size_t>(width) * height * 3)};
+    const double sx = static_cast<double>(lut.width) / width;
+    const double sy = static_cast<double>(lut.height) / height;
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            sampleWarp(lut, (x + 0.5) * sx - 0.5, (y + 0.5) * sy - 0.5, out.at(x, y));
+        }
+    }
+    return out;
+}
+
+bool isScaledSide(int nativeSide, int side, int divisor) {
+    return divisor >= 1 && side == std::max(1, (nativeSide + divisor / 2) / divisor);
+}
+
+int scaleDivisorBetween(int nativeWidth, int nativeHeight, int scaledWidth, int scaledHeight) {
+    // --scale's range (speculum-master, speculum-calibrate).
+    constexpr int kMaxDivisor = 64;
+    for (int d = 1; d <= kMaxDivisor; ++d) {
+        if (isScaledSide(nativeWidth, scaledWidth, d) &&
+            isScaledSide(nativeHeight, scaledHeight, d)) {
+            return d;
+        }
+    }
+    return 0;
+}
+
+Expected<WarpLut> readPfmForProjector(const std::filesystem::path& file, RowOrder order, int width,
+                                      int height) {
+    PfmRead header = readPfmHeader(file);
+    if (header.failure != PfmFailure::None ||
+        (header.image.width == width && header.image.height == height)) {
+        // readPfm words every failure (and reads the projector-sized table).
+        return readPfm(file, order, width, height);
+    }
+    const int w = header.image.width, h = header.image.height;
+    if (scaleDivisorBetween(w, h, width, height) == 0 &&
+        scaleDivisorBetween(width, height, w, h) == 0) {
+        return makeError("readPfm: warp '" + file.string() + "' has the wrong size " +
+                         std::to_string(w) + "x" + std::to_string(h) + ", " +
+                         std::to_string(width) + "x" + std::to_string(height) +
+                         " needed (the projector's resolution, or the resolution a --scale run "
+                         "divides it from)");
+    }
+    auto lut = readPfm(file, order, w, h);
+    if (!lut) {
+        return lut.error();
+    }
+    return resampleWarp(lut.value(), width, height);
 }
 
 } // namespace speculum::display

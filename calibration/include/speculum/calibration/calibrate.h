@@ -13,6 +13,7 @@
 
 #include "speculum/calibration/camera_source.h"
 #include "speculum/calibration/structured_light.h"
+#include "speculum/display/colour_correction.h"
 #include "speculum/display/warp_lut.h"
 #include "speculum/common/expected.h"
 #include "speculum/common/frustum.h"
@@ -25,6 +26,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace speculum::calibration {
@@ -62,13 +64,25 @@ Expected<std::vector<ProjectorMeasurement>> measureProjectors(
     int cameraHeight, const std::vector<ProjectorModel>& initialGuesses,
     display::PatternDisplay& display, CameraSource& camera, const MeasureOptions& options);
 
-// Writes node<i>.pfm per measurement and calibrated-wall.toml naming them (a copy of `wall`
-// with the secret file made absolute from `sourceWall`'s location) into outDir; returns the
-// wall file. Errors name writeCalibratedWall and the file.
+// Writes node<i>.pfm per measurement and calibrated-wall.toml naming them into outDir; returns
+// the wall file. Portable: the wall is `sourceWall` (the projectors' native size, whatever
+// --scale `wall` was measured at: the tables are resampled to it, display::resampleWarp),
+// every path in it is relative to it, and its secret_file is "cluster.secret" beside it (a
+// copy of sourceWall's secret, owner-only, when that exists). Errors name writeCalibratedWall
+// and the file.
 Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
                                                     const WallConfig& sourceWall,
                                                     const std::vector<ProjectorMeasurement>& m,
                                                     const std::filesystem::path& outDir);
+// The same from tables (projector id, table at any scale of the projector) and colour
+// corrections (written as node<i>-colour.toml beside the table, resampled likewise), with
+// `note` as a comment on the wall file's first line (empty: none). What the MPCDI and Bourke
+// imports write.
+Expected<std::filesystem::path>
+writeCalibratedTables(const WallConfig& sourceWall,
+                      const std::vector<std::pair<int, display::WarpLut>>& tables,
+                      const std::vector<std::pair<int, display::ColourCorrection>>& colours,
+                      const std::filesystem::path& outDir, const std::string& note = {});
 
 // What every speculum-calibrate path takes (the simulator's, and speculum::master's through the
 // nodes): one set, so the command line fills it once for whichever path runs.

@@ -6,6 +6,8 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <string>
+#include <string_view>
 #include <vector>
 
 namespace speculum {
@@ -43,6 +45,20 @@ struct GreyImage {
 // values per pixel, channel `c` sampled. Contract: pixels.size() == w * h * channels.
 double bilinearBlackOutside(const std::vector<float>& pixels, int width, int height, int channels,
                             int c, double x, double y);
+
+// 16-bit grey maps (MPCDI alpha and beta maps), rows top to bottom.
+struct GreyImage16 {
+    int width = 0;
+    int height = 0;
+    std::vector<std::uint16_t> pixels; // width*height
+};
+// The bytes of a 16-bit grey PNG of `image`. Contract: pixels.size() == width * height > 0.
+Expected<std::string> encodePngGrey16(const GreyImage16& image);
+// A grey PNG from memory (1..16 bits per sample; fewer than 16 widened so that the format's
+// maximum stays the maximum, 255 -> 65535); colour, palette and alpha PNGs, sides beyond 16384
+// and corrupt or truncated data are refused, the error naming `function` and `name`.
+Expected<GreyImage16> decodePngGrey16(std::string_view bytes, const std::string& name,
+                                      const char* function);
 
 Status writeImage(const ImageRGBA8& image, const std::filesystem::path& file); // .png/.exr
 Expected<ImageRGBA8> readImageRGBA8(const std::filesystem::path& file);

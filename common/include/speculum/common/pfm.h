@@ -7,6 +7,8 @@
 #include "speculum/common/expected.h"
 
 #include <filesystem>
+#include <string>
+#include <string_view>
 #include <vector>
 
 namespace speculum {
@@ -34,5 +36,15 @@ struct PfmRead {
 // decide what a non-finite value means.
 PfmRead readPfmFile(const std::filesystem::path& file, int requiredChannels = 0,
                     int requiredWidth = 0, int requiredHeight = 0);
+// The header's size and channels (image.data empty), with the same checks, the raster's
+// presence included: what a caller needs to decide which size it accepts before anything is
+// allocated.
+PfmRead readPfmHeader(const std::filesystem::path& file);
+// readPfmFile on bytes in memory (a zip entry that was size-checked before extraction).
+PfmRead readPfmBytes(std::string_view bytes, int requiredChannels = 0, int requiredWidth = 0,
+                     int requiredHeight = 0);
+// The format's bytes for `image` (rows top first in memory): little-endian (negative scale),
+// bottom row first. Contract: 1 or 3 channels, data of width*height*channels values.
+std::string encodePfm(const PfmImage& image);
 
 } // namespace speculum

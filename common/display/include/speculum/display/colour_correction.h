@@ -50,6 +50,10 @@ struct ColourCorrection {
     void checkValid() const;
 };
 
+// The same correction for a projector of width x height (resampleWarp's pixel-centre mapping,
+// bilinear, clamped to the edge; matrix, gamma and transfer unchanged). Contract: checkValid.
+ColourCorrection resampleColourCorrection(const ColourCorrection& c, int width, int height);
+
 // The colour file beside a warp table: "dir/node0.pfm" -> "dir/node0-colour.toml".
 std::filesystem::path colourFileFor(const std::filesystem::path& warpTable);
 

@@ -49,6 +49,33 @@ constexpr float kMaxWarpCoordinate = 1000.0f;
 // header, before anything is allocated), a truncated raster, a confidence outside [0, 1], a
 // coordinate that is infinite or beyond kMaxWarpCoordinate (with the pixel).
 Status writePfm(const WarpLut& lut, const std::filesystem::path& file);
+
+// Resampling a table to another projector resolution (a table measured at --scale S used at
+// the native size, or the other way round). A table entry belongs to its pixel's centre:
+// pixel x of `width` covers [x, x + 1) of the width, so the same fraction of the projector
+// maps between sizes. Bilinear over the four nearest entries (clamped to the edge); entries
+// that are unknown (NaN or confidence 0) drop out and the rest are renormalised when they
+// carry at least half the weight, otherwise the result is unknown (NaN, confidence 0). The
+// confidence itself is interpolated with unknown entries as 0, so at the rim of the screen a
+// resampled table fades instead of repeating its last known entry at full brightness (there
+// a renormalised entry may be up to half a source pixel off: it is dim and at the edge).
+WarpLut resampleWarp(const WarpLut& lut, int width, int height);
+// The bilinear rule above at a continuous source position (entry centres at integers), into
+// out[0..2]. Contract: a non-empty table.
+void sampleWarp(const WarpLut& lut, double x, double y, float* out);
+
+// Whether `side` is what WallConfig::scaledDown(divisor) makes of `nativeSide`.
+bool isScaledSide(int nativeSide, int side, int divisor);
+// The divisor in 1..64 for which a native width x height projector is scaled to
+// scaledWidth x scaledHeight, or 0 when there is none (a table for another projector).
+int scaleDivisorBetween(int nativeWidth, int nativeHeight, int scaledWidth, int scaledHeight);
+
+// The table a wall config names for a projector of width x height: a file of that size, or
+// of the size that projector has before WallConfig::scaledDown (calibrated walls keep their
+// tables at the projectors' native size; a run at --scale S resamples them). The header is
+// checked before the raster is read. Errors: readPfm's, and a size that is neither.
+Expected<WarpLut> readPfmForProjector(const std::filesystem::path& file, RowOrder order, int width,
+                                      int height);
 Expected<WarpLut> readPfm(const std::filesystem::path& file, RowOrder order = RowOrder::BottomUp,
                           int expectedWidth = 0, int expectedHeight = 0);
 
