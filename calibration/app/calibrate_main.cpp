@@ -5,6 +5,7 @@
 // through the nodes, a real camera).
 #include "speculum/cli/program_options.h"
 #include "speculum/calibration/calibrate.h"
+#include "speculum/calibration/interchange.h"
 #include "speculum/calibrate/wall_calibration.h"
 #include "speculum/master/calibration_session.h"
 #include "speculum/master/master.h"
@@ -56,6 +57,8 @@ int main(int argc, char** argv) {
         "                           the same wall), captured by R's simulated camera from the\n"
         "                           pixels each node reports; report against R's truth\n"
         "  --camera C --camera-model M  patterns shown by the nodes, a real camera\n"
+        "Exchange (no measurement): --export-mpcdi F [--mpcdi-profile 2d|3d], --import-mpcdi F\n"
+        "  --out DIR, --export-bourke DIR [--bourke-step N], --import-bourke DIR --out DIR\n"
         "Exit codes (as speculum-master's): 0 done; 1 bad wall, rig, camera model, camera or\n"
         "secret, or the decode / fit failed; 2 the nodes did not join in time (the message\n"
         "names which); 3 a node was lost, refused a pattern or timed out during calibration\n"
@@ -80,7 +83,42 @@ int main(int argc, char** argv) {
     through->excludes(camera);
     camera->needs(model);
     model->needs(camera);
-    app.add_option("--out", opt.outDir, "Output folder for tables and report")->required();
+    app.add_option("--out", opt.outDir,
+                   "Output folder for tables and report (the imports: tables and wall config)");
+    std::filesystem::path exportMpcdi, importMpcdi, exportBourke, importBourke;
+    std::string mpcdiProfile = "2d";
+    int bourkeStep = 1;
+    bool topDown = false;
+    auto* exportMpcdiOpt =
+        app.add_option("--export-mpcdi", exportMpcdi,
+                       "Write --wall's warps (a calibrated-wall.toml; nominal where it names "
+                       "none) and blend maps as a VESA MPCDI file, one region per projector");
+    app.add_option("--mpcdi-profile", mpcdiProfile, "--export-mpcdi: profile 2d or 3d")
+        ->check(CLI::IsMember({"2d", "3d"}));
+    auto* importMpcdiOpt =
+        app.add_option("--import-mpcdi", importMpcdi,
+                       "Read an MPCDI file's regions as tables of --wall's projectors into --out "
+                       "(node<i>.pfm, colour files, calibrated-wall.toml)");
+    app.add_flag("--mpcdi-top-down", topDown,
+                 "--import-mpcdi: the file's PFMs store their top row first");
+    auto* exportBourkeOpt =
+        app.add_option("--export-bourke", exportBourke,
+                       "Write --wall's warps as Paul Bourke warp meshes DIR/projector-<id>.txt");
+    app.add_option("--bourke-step", bourkeStep, "--export-bourke: a node every N pixels")
+        ->check(CLI::Range(1, 1024));
+    auto* importBourkeOpt =
+        app.add_option("--import-bourke", importBourke,
+                       "Read DIR/projector-<id>.txt meshes as tables of --wall's projectors into "
+                       "--out");
+    for (auto* a : {exportMpcdiOpt, importMpcdiOpt, exportBourkeOpt, importBourkeOpt}) {
+        for (auto* b : {exportMpcdiOpt, importMpcdiOpt, exportBourkeOpt, importBourkeOpt}) {
+            if (a != b) {
+                a->excludes(b);
+            }
+        }
+        a->excludes(rig);
+        a->excludes(camera);
+    }
     app.add_option("--scale", opt.scaleDivisor, "Divide pixel sizes")->check(CLI::Range(1, 64));
     bool noPhotometric = false;
     app.add_flag("--no-photometric", noPhotometric,
@@ -107,6 +145,37 @@ int main(int argc, char** argv) {
     if (auto s = programOptions.applyLogLevel(); !s) {
         std::cerr << s.error().message << "\n";
         return 1;
+    }
+    // The exchange formats: no measurement, one file or folder in, one out.
+    auto interchangeDone = [](auto result) {
+        if (!result) {
+            std::cerr << result.error().message << "\n";
+            return 1;
+        }
+        std::cout << result.value() << "\n";
+        return 0;
+    };
+    if (!exportMpcdi.empty()) {
+        return interchangeDone(speculum::calibration::exportMpcdi(
+            opt.wallFile, exportMpcdi,
+            mpcdiProfile == "3d" ? speculum::display::MpcdiProfile::ThreeD
+                                 : speculum::display::MpcdiProfile::TwoD));
+    }
+    if (!exportBourke.empty()) {
+        return interchangeDone(
+            speculum::calibration::exportBourke(opt.wallFile, exportBourke, bourkeStep));
+    }
+    if (opt.outDir.empty()) {
+        std::cerr << "speculum-calibrate: --out DIR is required\n";
+        return 1;
+    }
+    if (!importMpcdi.empty()) {
+        return interchangeDone(
+            speculum::calibration::importMpcdi(importMpcdi, opt.wallFile, opt.outDir, topDown));
+    }
+    if (!importBourke.empty()) {
+        return interchangeDone(
+            speculum::calibration::importBourke(importBourke, opt.wallFile, opt.outDir));
     }
     opt.photometric = !noPhotometric;
     opt.progress = [](const std::string& line) { std::cerr << "calibrate: " << line << "\n"; };

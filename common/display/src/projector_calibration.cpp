@@ -78,7 +78,10 @@ Expected<Frustum> tileRigFrustum(const WallConfig& wall, int tileId) {
         }
         return dome->rigFrustum;
     }
-    return tileFrustum(wall, tileId, CameraPose{});
+    // The rig's own frame: the eye where the wall puts it (a pose places the eye in the world).
+    CameraPose atRig;
+    atRig.position = wall.eye;
+    return tileFrustum(wall, tileId, atRig);
 }
 
 std::string mpcdiRegionId(int id) {
