@@ -64,3 +64,7 @@ add_dependencies(InstallGLTest speculum-node speculum-master speculum-calibrate 
 
 # TraceWriterTest places node events through the master's private trace_writer.h.
 target_include_directories(TraceWriterTest PRIVATE ${PROJECT_SOURCE_DIR}/master/src)
+
+# MpcdiTest writes zips by hand (any size a hostile file could claim) with zlib's deflate.
+find_package(ZLIB REQUIRED)
+target_link_libraries(MpcdiTest PRIVATE ZLIB::ZLIB)

@@ -113,12 +113,15 @@ void expectTablesMatchTruth(const TestWall& s, const calibration::SimRig& rig,
     auto calibrated = loadWallConfig(out / "calibrated-wall.toml");
     ASSERT_TRUE(calibrated) << calibrated.error().message;
     ASSERT_EQ(calibrated->nodeCount(), 6);
-    EXPECT_EQ(calibrated->tileWidth, 128);
+    // The projectors' native size (portable results), the tables resampled to it.
+    EXPECT_EQ(calibrated->tileWidth, 1024);
     std::cout << path << ": projector | warp RMS / max px | nominal RMS px | compared px\n";
     for (int id = 0; id < 6; ++id) {
         const auto& pc = calibrated->projectors.at(static_cast<size_t>(id));
         EXPECT_EQ(pc.calibration, "node" + std::to_string(id) + ".pfm");
-        auto table = display::readPfm(calibrated->resolve(pc.calibration));
+        // As a node of this 1/8-scale run reads it: resampled back to 128x96.
+        auto table = display::readPfmForProjector(calibrated->resolve(pc.calibration),
+                                                  display::RowOrder::BottomUp, 128, 96);
         ASSERT_TRUE(table) << table.error().message;
         ASSERT_EQ(table->width, 128);
         ASSERT_EQ(table->height, 96);

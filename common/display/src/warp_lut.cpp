@@ -134,21 +134,32 @@ bool knownEntry(const float* e) {
 
 void sampleWarp(const WarpLut& lut, double x, double y, float* out) {
     SPECULUM_CHECK(lut.width > 0 && lut.height > 0) << "sampleWarp: empty table";
-    x = std::clamp(x, 0.0, static_cast<double>(lut.width - 1));
-    y = std::clamp(y, 0.0, static_cast<double>(lut.height - 1));
-    const int x0 = std::min(static_cast<int>(x), lut.width - 1);
-    const int y0 = std::min(static_cast<int>(y), lut.height - 1);
+    // The cell's corners; within half a pixel beyond the outer entry centres (the outer half
+    // of the border pixels) the cell's bilinear form is extrapolated when its four entries are
+    // known, so a table resampled to a finer grid keeps its slope to the edge instead of
+    // repeating the border entry.
+    const int x0 = std::clamp(static_cast<int>(std::floor(x)), 0, std::max(0, lut.width - 2));
+    const int y0 = std::clamp(static_cast<int>(std::floor(y)), 0, std::max(0, lut.height - 2));
     const int x1 = std::min(x0 + 1, lut.width - 1);
     const int y1 = std::min(y0 + 1, lut.height - 1);
-    const double fx = x - x0, fy = y - y0;
+    const double fx = x1 > x0 ? x - x0 : 0.0, fy = y1 > y0 ? y - y0 : 0.0;
     const int xs[2] = {x0, x1};
     const int ys[2] = {y0, y1};
+    bool allKnown = true;
+    for (int j = 0; j < 2; ++j) {
+        for (int i = 0; i < 2; ++i) {
+            allKnown = allKnown && knownEntry(lut.at(xs[i], ys[j]));
+        }
+    }
+    // Extrapolated weights where all are known, clamped ones (no extrapolation) otherwise.
+    const double ex = allKnown ? fx : std::clamp(fx, 0.0, 1.0);
+    const double ey = allKnown ? fy : std::clamp(fy, 0.0, 1.0);
     double known = 0.0, u = 0.0, v = 0.0, confidence = 0.0;
     for (int j = 0; j < 2; ++j) {
         for (int i = 0; i < 2; ++i) {
-            const double w = (i ? fx : 1.0 - fx) * (j ? fy : 1.0 - fy);
+            const double w = (i ? ex : 1.0 - ex) * (j ? ey : 1.0 - ey);
             const float* e = lut.at(xs[i], ys[j]);
-            if (w <= 0.0 || !knownEntry(e)) {
+            if (w == 0.0 || !knownEntry(e)) {
                 continue;
             }
             known += w;

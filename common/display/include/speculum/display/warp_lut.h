@@ -53,15 +53,16 @@ Status writePfm(const WarpLut& lut, const std::filesystem::path& file);
 // Resampling a table to another projector resolution (a table measured at --scale S used at
 // the native size, or the other way round). A table entry belongs to its pixel's centre:
 // pixel x of `width` covers [x, x + 1) of the width, so the same fraction of the projector
-// maps between sizes. Bilinear over the four nearest entries (clamped to the edge); entries
+// maps between sizes. Bilinear over the four nearest entries (within the outer half pixel the
+// border cell's bilinear form is extrapolated where its entries are known); entries
 // that are unknown (NaN or confidence 0) drop out and the rest are renormalised when they
 // carry at least half the weight, otherwise the result is unknown (NaN, confidence 0). The
 // confidence itself is interpolated with unknown entries as 0, so at the rim of the screen a
 // resampled table fades instead of repeating its last known entry at full brightness (there
 // a renormalised entry may be up to half a source pixel off: it is dim and at the edge).
 WarpLut resampleWarp(const WarpLut& lut, int width, int height);
-// The bilinear rule above at a continuous source position (entry centres at integers), into
-// out[0..2]. Contract: a non-empty table.
+// The bilinear rule above at a continuous source position (entry centres at integers; callers
+// stay within half an entry of the outer ones), into out[0..2]. Contract: a non-empty table.
 void sampleWarp(const WarpLut& lut, double x, double y, float* out);
 
 // Whether `side` is what WallConfig::scaledDown(divisor) makes of `nativeSide`.
