@@ -22,7 +22,7 @@ while [ $# -gt 0 ]; do
     *) echo "fuzz.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
-TARGETS="fuzz_wire fuzz_toml fuzz_pfm fuzz_obj fuzz_hdr fuzz_bundle"
+TARGETS="fuzz_wire fuzz_toml fuzz_pfm fuzz_obj fuzz_hdr fuzz_bundle fuzz_mpcdi"
 
 # Only the libraries the targets link are built: no tests, benchmarks or GL programs.
 CC=clang CXX=clang++ cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \

@@ -59,6 +59,8 @@
 //                                     # id = row * columns + column, row 0 at the top
 //   host        = "127.0.0.1"         # optional
 //   calibration = ""                  # optional, relative to the wall file; "" = nominal
+//                                     # a warp table "node0.pfm" or an MPCDI region
+//                                     # "wall.mpcdi#projector-0"
 //   calibration_rows = "bottom_up"    # optional: "top_down" for warp files stored top row first
 //
 // Integers are TOML integers (1024.0 is a type error); floating-point keys also accept TOML

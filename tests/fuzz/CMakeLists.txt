@@ -1,7 +1,7 @@
 # libFuzzer targets, one per decoder (SPECULUM_FUZZ=ON with clang; deploy/fuzz.sh builds and
 # runs them). The libraries are instrumented for coverage by the top-level options; only these
 # executables link libFuzzer's main.
-set(SPECULUM_FUZZ_TARGETS fuzz_wire fuzz_toml fuzz_pfm fuzz_obj fuzz_hdr fuzz_bundle)
+set(SPECULUM_FUZZ_TARGETS fuzz_wire fuzz_toml fuzz_pfm fuzz_obj fuzz_hdr fuzz_bundle fuzz_mpcdi)
 foreach(target ${SPECULUM_FUZZ_TARGETS})
     add_executable(${target} ${target}.cpp)
     target_link_libraries(${target} PRIVATE speculum::common speculum::display

@@ -95,25 +95,35 @@ public:
             return fail("entry '" + name +
                         "' cannot be opened: " + zip_error_strerror(zip_get_error(mZip.get())));
         }
-        std::string bytes(static_cast<size_t>(st.size), '\0');
-        zip_uint64_t got = 0;
+        // Grown as the data arrives, not allocated at the stated size: a directory may claim
+        // what the entry does not hold.
+        std::string bytes;
+        std::string chunk(std::size_t{1} << 20, '\0');
         bool ok = true;
-        while (got < st.size) {
-            const zip_int64_t n = zip_fread(f, bytes.data() + got, st.size - got);
-            if (n <= 0) {
-                ok = n == 0 ? got == st.size : false;
+        for (;;) {
+            const zip_int64_t n = zip_fread(f, chunk.data(), chunk.size());
+            if (n < 0) {
+                ok = false;
                 break;
             }
-            got += static_cast<zip_uint64_t>(n);
+            if (n == 0) {
+                break;
+            }
+            if (bytes.size() + static_cast<std::uint64_t>(n) > st.size) {
+                zip_fclose(f);
+                return fail("entry '" + name + "' is corrupt (inflates past its stated size " +
+                            byteSizeText(st.size) + ")");
+            }
+            bytes.append(chunk.data(), static_cast<size_t>(n));
         }
-        // One byte more: an entry that inflates past its stated size is corrupt (or a bomb).
-        char extra = 0;
-        const zip_int64_t more = ok ? zip_fread(f, &extra, 1) : 0;
-        const std::string why = ok && more == 0 ? "" : zip_file_strerror(f);
+        const std::string why = ok ? "" : zip_file_strerror(f);
         zip_fclose(f);
-        if (!ok || more != 0 || got != st.size) {
+        if (!ok || bytes.size() != st.size) {
             return fail("entry '" + name + "' is corrupt (" +
-                        (more > 0 ? std::string("inflates past its stated size") : why) + ")");
+                        (ok ? "holds " + byteSizeText(bytes.size()) + " of the " +
+                                  byteSizeText(st.size) + " it states"
+                            : why) +
+                        ")");
         }
         return bytes;
     }
