@@ -20,6 +20,7 @@
 #include <zlib.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 
@@ -122,6 +123,7 @@ void expectSameTable(const display::WarpLut& a, const display::WarpLut& b, doubl
     EXPECT_EQ(mismatched, 0) << what << ": pixels known in one table only";
     EXPECT_GT(compared, a.width * a.height / 2) << what;
     EXPECT_LE(worst, tolerance) << what;
+    std::printf("%s: %ld pixels, worst difference %.3g\n", what.c_str(), compared, worst);
 }
 
 void expectSameMap(const std::vector<float>& a, const std::vector<float>& b,
@@ -505,6 +507,7 @@ TEST(MpcdiTest, BourkeMeshRoundTripAndRefusals) {
             }
         }
     }
+    std::printf("Bourke mesh every 8 px: worst u error %.3f px\n", worstPx);
     EXPECT_LT(worstPx, 0.5) << "near the rim the renormalised samples are up to half a node off";
     // Refusals name the file and the line.
     std::ofstream(dir / "polar.txt") << "1\n2 2\n";
