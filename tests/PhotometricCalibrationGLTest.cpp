@@ -76,9 +76,12 @@ const Calibrated& calibrated() {
         for (int id = 0; id < wall.nodeCount(); ++id) {
             const auto file =
                 display::colourFileFor(cal.outDir / ("node" + std::to_string(id) + ".pfm"));
-            auto cc = display::readColourCorrection(file, wall.tileWidth, wall.tileHeight);
+            // Written at the projectors' native size (portable results); read back at this
+            // run's scale as a node of it does.
+            auto cc = display::readColourCorrection(file, 1024, 768);
             SPECULUM_CHECK(cc.ok()) << cc.error().message;
-            out.corrections.push_back(std::move(cc.value()));
+            out.corrections.push_back(
+                display::resampleColourCorrection(cc.value(), wall.tileWidth, wall.tileHeight));
         }
         return out;
     }();
@@ -112,8 +115,10 @@ TEST(PhotometricCalibrationGLTest, SeamsAndBlacksOnTheDome) {
     EXPECT_GT(before.p99Step, 0.2);
     // The issue asks for a seam step of at most 1 % of the local level over every overlap
     // (the sample covers every border pixel pair, the four-projector corners included). Not
-    // reached yet: measured p99 1.26 %, max 3.1 % (uncorrected 55 % / 65 %). Asserted at what
-    // is reached plus a margin, so a regression shows.
+    // reached yet: measured p99 1.17 %, max 3.45 % (uncorrected 55 % / 65 %), with the maps
+    // stored at the native size and resampled back to this run's as a node does (at the
+    // measured size: 1.26 % / 3.15 %). Asserted at what is reached plus a margin, so a
+    // regression shows.
     EXPECT_LT(after.p99Step, 0.02);
     EXPECT_LT(after.maxStep, 0.05);
     // Black in and out of overlaps: asked within 2 %; measured 5.9 % (uncorrected 140 %).

@@ -264,22 +264,31 @@ std::vector<float> resampleMap(const std::vector<float>& map, int w, int h, int 
     if (map.empty()) {
         return {};
     }
+    // resampleWarp's mapping: pixel centres, the border cell's bilinear form extrapolated over
+    // the outer half pixel (so a map taken to a finer grid and back is the map again where it
+    // is linear, the steep ramps at a blend map's edge included), clamped to [0, 1].
+    auto cell = [](double f, int n, int& i0, int& i1, double& a) {
+        i0 = std::clamp(static_cast<int>(std::floor(f)), 0, std::max(0, n - 2));
+        i1 = std::min(i0 + 1, n - 1);
+        a = i1 > i0 ? f - i0 : 0.0;
+    };
     std::vector<float> out(static_cast<size_t>(width) * height);
     const double sx = static_cast<double>(w) / width, sy = static_cast<double>(h) / height;
+    auto at = [&](int px, int py) {
+        return static_cast<double>(map[static_cast<size_t>(py) * w + px]);
+    };
     for (int y = 0; y < height; ++y) {
-        const double fy = std::clamp((y + 0.5) * sy - 0.5, 0.0, static_cast<double>(h - 1));
-        const int y0 = std::min(static_cast<int>(fy), h - 1), y1 = std::min(y0 + 1, h - 1);
+        int y0 = 0, y1 = 0;
+        double ay = 0.0;
+        cell((y + 0.5) * sy - 0.5, h, y0, y1, ay);
         for (int x = 0; x < width; ++x) {
-            const double fx = std::clamp((x + 0.5) * sx - 0.5, 0.0, static_cast<double>(w - 1));
-            const int x0 = std::min(static_cast<int>(fx), w - 1), x1 = std::min(x0 + 1, w - 1);
-            auto at = [&](int px, int py) {
-                return static_cast<double>(map[static_cast<size_t>(py) * w + px]);
-            };
-            const double ax = fx - x0, ay = fy - y0;
+            int x0 = 0, x1 = 0;
+            double ax = 0.0;
+            cell((x + 0.5) * sx - 0.5, w, x0, x1, ax);
             const double top = at(x0, y0) * (1 - ax) + at(x1, y0) * ax;
             const double bottom = at(x0, y1) * (1 - ax) + at(x1, y1) * ax;
             out[static_cast<size_t>(y) * width + x] =
-                static_cast<float>(top * (1 - ay) + bottom * ay);
+                static_cast<float>(std::clamp(top * (1 - ay) + bottom * ay, 0.0, 1.0));
         }
     }
     return out;

@@ -51,7 +51,8 @@ struct ColourCorrection {
 };
 
 // The same correction for a projector of width x height (resampleWarp's pixel-centre mapping,
-// bilinear, clamped to the edge; matrix, gamma and transfer unchanged). Contract: checkValid.
+// bilinear, the border half pixel extrapolated, values clamped to [0, 1]; matrix, gamma and
+// transfer unchanged). Contract: checkValid.
 ColourCorrection resampleColourCorrection(const ColourCorrection& c, int width, int height);
 
 // The colour file beside a warp table: "dir/node0.pfm" -> "dir/node0-colour.toml".
