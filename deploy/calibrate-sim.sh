@@ -54,7 +54,7 @@ if [ "$THROUGH_NODES" = 1 ]; then
 else
     cmake --build "$BUILD" --target speculum-calibrate speculum-eye-view
 fi
-CALIBRATE="$BUILD/calibration/speculum-calibrate"
+CALIBRATE="$BUILD/calibration/app/speculum-calibrate"
 
 if [ "$THROUGH_NODES" = 1 ]; then
     # As deploy/simulate.sh (deploy/lib/cluster.sh): the cluster secret, the nodes, cleanup.
