@@ -22,10 +22,11 @@ namespace speculum::display {
 
 class TileProjection {
 public:
-    // `wallDir` resolves a relative [[projector]] calibration path (the wall file's folder).
-    // Errors name TileProjection::create and the projector: a dome patch that misses the dome,
-    // a warp file that cannot be read (readPfm's reason) or is not the projector's size, a
-    // colour file beside it that cannot be read (readColourCorrection's reason).
+    // `wallDir` resolves a relative [[projector]] calibration path (the wall file's folder);
+    // what it names is read by loadProjectorCalibration (projector_calibration.h: a table and
+    // its colour file, or an MPCDI region; at the projector's size or the native size it is
+    // scaled from). Errors name TileProjection::create and the projector: a dome patch that
+    // misses the dome, and that loader's errors.
     // Contract: tileId in range.
     static Expected<TileProjection> create(const WallConfig& wall, int tileId,
                                            const std::filesystem::path& wallDir = {});
@@ -38,7 +39,7 @@ public:
     // (colourFileFor), if the calibration wrote one; none for nominal warps.
     const std::optional<ColourCorrection>& colour() const { return mColour; }
     // For logs: "planar tile", "dome, nominal warp (N of M projector pixels on the tile)",
-    // "warp 'file'".
+    // "warp 'file'", "MPCDI 'file' region 'r' (3d, level 2)".
     const std::string& description() const { return mDescription; }
 
 private:
