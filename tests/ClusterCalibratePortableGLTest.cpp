@@ -78,3 +78,39 @@ TEST(ClusterCalibratePortableGLTest, CalibrateAtAScaleCopyTheFolderRunTheCluster
     }
     EXPECT_TRUE(std::filesystem::exists(copy / "run" / "eye-view.png"));
 }
+
+TEST(ClusterCalibratePortableGLTest, ExchangeFormatsFromTheCommandLine) {
+    // A 1/8-scale dome with no tables: its nominal warps go out and come back.
+    const test::ClusterFolder folder =
+        test::writeClusterFolder("ClusterCalibratePortableGLTest-cli", test::domeWall({8}));
+    const auto run = [&](std::vector<std::string> args, const std::string& log) {
+        args.insert(args.begin(), {SPECULUM_CALIBRATE_EXE, "--wall", folder.wallFile.string()});
+        const int rc = test::waitFor(test::spawn(args, folder.dir / log), 60s);
+        return std::pair{rc, test::slurp(folder.dir / log)};
+    };
+    const auto mpcdi = folder.dir / "wall.mpcdi";
+    std::filesystem::remove_all(folder.dir / "in");
+    auto [rc, log] = run({"--export-mpcdi", mpcdi.string(), "--mpcdi-profile", "3d"}, "e.log");
+    ASSERT_EQ(rc, 0) << log;
+    EXPECT_NE(log.find("6 regions, profile 3d, level 1"), std::string::npos) << log;
+    std::tie(rc, log) =
+        run({"--import-mpcdi", mpcdi.string(), "--out", (folder.dir / "in").string()}, "i.log");
+    ASSERT_EQ(rc, 0) << log;
+    EXPECT_TRUE(std::filesystem::exists(folder.dir / "in" / "node5.pfm"));
+    std::tie(rc, log) = run({"--export-bourke", (folder.dir / "meshes").string()}, "b.log");
+    ASSERT_EQ(rc, 0) << log;
+    std::tie(rc, log) = run({"--import-bourke", (folder.dir / "meshes").string(), "--out",
+                             (folder.dir / "in-bourke").string()},
+                            "bi.log");
+    ASSERT_EQ(rc, 0) << log;
+    // Bad input: exit 1 and a message naming the file and the problem.
+    std::ofstream(folder.dir / "broken.mpcdi") << "not a zip";
+    std::tie(rc, log) = run({"--import-mpcdi", (folder.dir / "broken.mpcdi").string(), "--out",
+                             (folder.dir / "in2").string()},
+                            "bad.log");
+    EXPECT_EQ(rc, 1) << log;
+    EXPECT_NE(log.find("broken.mpcdi' is not a readable zip"), std::string::npos) << log;
+    std::tie(rc, log) = run({"--import-mpcdi", mpcdi.string()}, "noout.log");
+    EXPECT_EQ(rc, 1) << log;
+    EXPECT_NE(log.find("--out DIR is required"), std::string::npos) << log;
+}
