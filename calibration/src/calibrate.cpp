@@ -427,46 +427,6 @@ ProjectorModel perturbedCameraGuess(const ProjectorModel& camera, double offsetM
         Pose{turn * camera.pose().rotation, camera.pose().position + offsetM * offsetDir});
 }
 
-Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
-                                                    const WallConfig& sourceWall,
-                                                    const std::vector<ProjectorMeasurement>& m,
-                                                    const std::filesystem::path& outDir) {
-    std::error_code ec;
-    std::filesystem::create_directories(outDir, ec);
-    if (ec) {
-        return makeError("writeCalibratedWall: cannot create '" + outDir.string() +
-                         "': " + ec.message());
-    }
-    WallConfig out = wall;
-    const auto n = static_cast<size_t>(wall.nodeCount());
-    if (out.projectors.size() != n) {
-        out.projectors.resize(n);
-        for (size_t i = 0; i < n; ++i) {
-            out.projectors[i].id = static_cast<int>(i);
-        }
-    }
-    for (const ProjectorMeasurement& p : m) {
-        const std::string name = "node" + std::to_string(p.id) + ".pfm";
-        if (auto s = display::writePfm(p.table, outDir / name); !s) {
-            return makeError("writeCalibratedWall: " + s.error().message);
-        }
-        for (ProjectorConfig& pc : out.projectors) {
-            if (pc.id == p.id) {
-                pc.calibration = name;
-            }
-        }
-    }
-    out.cluster.secretFile =
-        std::filesystem::absolute(sourceWall.resolve(sourceWall.cluster.secretFile));
-    const auto file = outDir / "calibrated-wall.toml";
-    std::ofstream f(file);
-    f << wallConfigToToml(out);
-    if (!f) {
-        return makeError("writeCalibratedWall: cannot write '" + file.string() + "'");
-    }
-    return file;
-}
-
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
                         const display::WarpLut& table, ProjectorReport& report) {
     auto nominal = display::nominalDomeProjection(wall, id);
@@ -606,10 +566,18 @@ static Status calibrateSimulatedPhotometry(const SimRig& rig, const SimMapping& 
     if (!result) {
         return makeError("calibrateSimulatedRig: " + result.error().message);
     }
+    // Beside the tables, at the calibrated wall's (native) projector size.
+    auto calibrated = loadWallConfig(report.wallFile);
+    if (!calibrated) {
+        return makeError("calibrateSimulatedRig: " + calibrated.error().message);
+    }
     for (size_t k = 0; k < measured.size(); ++k) {
         const auto file = display::colourFileFor(
             options.outDir / ("node" + std::to_string(measured[k].id) + ".pfm"));
-        SPECULUM_TRY(display::writeColourCorrection(result->corrections[k], file));
+        SPECULUM_TRY(display::writeColourCorrection(
+            display::resampleColourCorrection(result->corrections[k], calibrated->tileWidth,
+                                              calibrated->tileHeight),
+            file));
         // Ground truth: the rig's primaries (white and crosstalk), normalised as measured.
         const ProjectorPhotometry truth =
             rig.photometry.empty() ? ProjectorPhotometry{} : rig.photometry[k];

@@ -256,4 +256,54 @@ std::array<double, 3> correctedDrive(const ColourCorrection& c, size_t index,
     return out;
 }
 
+namespace {
+
+std::vector<float> resampleMap(const std::vector<float>& map, int w, int h, int width, int height) {
+    if (map.empty()) {
+        return {};
+    }
+    // resampleWarp's mapping: pixel centres, the border cell's bilinear form extrapolated over
+    // the outer half pixel (so a map taken to a finer grid and back is the map again where it
+    // is linear, the steep ramps at a blend map's edge included), clamped to [0, 1].
+    auto cell = [](double f, int n, int& i0, int& i1, double& a) {
+        i0 = std::clamp(static_cast<int>(std::floor(f)), 0, std::max(0, n - 2));
+        i1 = std::min(i0 + 1, n - 1);
+        a = i1 > i0 ? f - i0 : 0.0;
+    };
+    std::vector<float> out(static_cast<size_t>(width) * height);
+    const double sx = static_cast<double>(w) / width, sy = static_cast<double>(h) / height;
+    auto at = [&](int px, int py) {
+        return static_cast<double>(map[static_cast<size_t>(py) * w + px]);
+    };
+    for (int y = 0; y < height; ++y) {
+        int y0 = 0, y1 = 0;
+        double ay = 0.0;
+        cell((y + 0.5) * sy - 0.5, h, y0, y1, ay);
+        for (int x = 0; x < width; ++x) {
+            int x0 = 0, x1 = 0;
+            double ax = 0.0;
+            cell((x + 0.5) * sx - 0.5, w, x0, x1, ax);
+            const double top = at(x0, y0) * (1 - ax) + at(x1, y0) * ax;
+            const double bottom = at(x0, y1) * (1 - ax) + at(x1, y1) * ax;
+            out[static_cast<size_t>(y) * width + x] =
+                static_cast<float>(std::clamp(top * (1 - ay) + bottom * ay, 0.0, 1.0));
+        }
+    }
+    return out;
+}
+
+} // namespace
+
+ColourCorrection resampleColourCorrection(const ColourCorrection& c, int width, int height) {
+    c.checkValid();
+    SPECULUM_CHECK(width > 0 && height > 0)
+        << "resampleColourCorrection: " << width << "x" << height;
+    ColourCorrection out = c;
+    out.width = width;
+    out.height = height;
+    out.alpha = resampleMap(c.alpha, c.width, c.height, width, height);
+    out.beta = resampleMap(c.beta, c.width, c.height, width, height);
+    return out;
+}
+
 } // namespace speculum::display
