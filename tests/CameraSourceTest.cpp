@@ -263,5 +263,7 @@ TEST(CameraSourceTest, CameraModelFileIsStrict) {
     }
     auto missing = loadCameraModel("/nonexistent/camera.toml", dome);
     ASSERT_FALSE(missing);
-    EXPECT_ERROR_HAS(missing.error().message, "CameraModel::load: cannot open");
+    EXPECT_ERROR_HAS(
+        missing.error().message,
+        "CameraModel::load: camera model file '/nonexistent/camera.toml' does not exist");
 }
