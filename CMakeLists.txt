@@ -44,11 +44,6 @@ if(SPECULUM_WITH_SANITIZERS)
     add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
                         -fno-omit-frame-pointer)
     add_link_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined)
-    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-        # GCC 12's flow analysis under ASan reports std::regex and std::function internals as
-        # maybe-uninitialized (false positives the normal build does not see).
-        add_compile_options(-Wno-maybe-uninitialized)
-    endif()
 endif()
 if(SPECULUM_FUZZ)
     if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")

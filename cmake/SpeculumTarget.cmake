@@ -7,6 +7,11 @@ function(speculum_warnings target)
     if(NOT SPECULUM_FUZZ)
         target_compile_options(${target} PRIVATE -Werror)
     endif()
+    if(SPECULUM_WITH_SANITIZERS AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+        # GCC 12's flow analysis under ASan reports std::regex and std::function internals as
+        # maybe-uninitialized: false positives the normal build does not see.
+        target_compile_options(${target} PRIVATE -Wno-maybe-uninitialized)
+    endif()
 endfunction()
 
 # One library per module folder: public headers under <module>/include/speculum/<module>/,
