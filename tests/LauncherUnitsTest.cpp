@@ -7,6 +7,8 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <sstream>
+#include <stdlib.h>
 #include <string>
 #include <vector>
 
@@ -39,25 +41,47 @@ protected:
             GTEST_SKIP() << "systemd-analyze not installed (package systemd)";
         }
         fs::remove_all(mDir);
-        fs::create_directories(mDir / "runtime");
-        // systemd-analyze --user wants a runtime directory; a private one, mode 0700.
-        fs::permissions(mDir / "runtime", fs::perms::owner_all);
+        fs::create_directories(mDir);
+        // systemd-analyze --user wants a runtime directory: a private one (mkdtemp: mode 0700),
+        // with a short path, as the host's own user units put sockets in it.
+        std::string runtime = "/tmp/speculum-rt-XXXXXX";
+        ASSERT_NE(mkdtemp(runtime.data()), nullptr);
+        mRuntime = runtime;
         fs::create_directories(mPrefix / "bin");
         fs::create_symlink(SPECULUM_NODE_EXE, mPrefix / "bin" / "speculum-node");
         fs::create_symlink(SPECULUM_MASTER_EXE, mPrefix / "bin" / "speculum-master");
     }
 
-    // systemd-analyze prints nothing for a unit it accepts; anything else is a finding.
+    void TearDown() override {
+        if (!mRuntime.empty()) {
+            fs::remove_all(mRuntime);
+        }
+    }
+
+    // systemd-analyze prints nothing about a unit it accepts. It also loads the host's own user
+    // units (a gpg-agent socket, say) and may complain about those: only lines naming this unit
+    // are findings.
     void expectVerified(const fs::path& unit) {
         ToolRun v = run({kAnalyze.string(), "--user", "verify", unit.string()},
                         mDir / (unit.filename().string() + ".verify.log"),
-                        {"XDG_RUNTIME_DIR=" + (mDir / "runtime").string()});
-        EXPECT_EQ(v.exitCode, 0) << unit << ":\n" << v.output;
-        EXPECT_EQ(v.output, "") << unit << ":\n" << v.output;
+                        {"XDG_RUNTIME_DIR=" + mRuntime.string()});
+        std::string findings;
+        std::istringstream lines(v.output);
+        for (std::string line; std::getline(lines, line);) {
+            if (line.find(unit.filename().string()) != std::string::npos) {
+                findings += line + "\n";
+            }
+        }
+        EXPECT_EQ(findings, "") << unit << ":\n" << v.output;
+        // A failure without a word would be systemd-analyze not running at all.
+        EXPECT_TRUE(v.exitCode == 0 || !v.output.empty()) << unit << ": exit " << v.exitCode;
     }
 
-    fs::path mDir = test::outputDir("LauncherUnitsTest") / "work";
+    // One folder per test: ctest runs the two at once, and SetUp empties its folder.
+    fs::path mDir = test::outputDir("LauncherUnitsTest") /
+                    ::testing::UnitTest::GetInstance()->current_test_info()->name();
     fs::path mPrefix = mDir / "prefix";
+    fs::path mRuntime;
 };
 
 TEST_F(LauncherUnitsTest, GeneratedNodeUnitsVerify) {
