@@ -131,6 +131,17 @@ TEST(FileLimitsTest, ObjFaceIndicesOutOfRangeAreRejected) {
     }
 }
 
+TEST(FileLimitsTest, ObjHugeIndicesAreOutOfRangeNotOverflow) {
+    // strtoll saturates these at LLONG_MIN / LLONG_MAX (found by fuzz_obj).
+    for (const char* index : {"-44444444444444444444444", "99999999999999999999999"}) {
+        const auto file =
+            writeText("huge-index.obj", std::string(kTriangle) + "f 1 2 " + index + "\n");
+        auto mesh = loadObj(file);
+        ASSERT_FALSE(mesh) << index;
+        EXPECT_ERROR_HAS(mesh.error().message, "is out of range");
+    }
+}
+
 TEST(FileLimitsTest, ObjOverTheLimitIsRefusedBeforeReading) {
     const auto file = writeSparse("big.obj", kTriangle, kMaxObjFileBytes + 1);
     expectNoBigAllocation([&] {

@@ -324,7 +324,9 @@ Status checkObjText(const std::filesystem::path& file) {
                     return makeError(where + ": face corner '" + std::string(corner) + "' has a " +
                                      what + " index that is not a whole number");
                 }
-                const bool inRange = index > 0 ? index <= count : (index < 0 && -index <= count);
+                // strtoll saturates at LLONG_MIN on a huge negative index: compare against
+                // -count (count >= 0, so that negation is safe), never negate the index.
+                const bool inRange = index > 0 ? index <= count : (index < 0 && index >= -count);
                 if (!inRange) {
                     return makeError(where + ": face " + what + " index " + text +
                                      " is out of range (" + std::to_string(count) + " " + counted +
