@@ -187,16 +187,30 @@ Expected<FrameStats> FrameLoop::frame(std::uint64_t number, bool capture, double
         }
         if (*end == Cluster::WaitEnd::TimedOut) {
             const int ms = static_cast<int>(msBetween(round.start, Clock::now()));
+            const std::string why = "missed the deadline of frame " + std::to_string(number) +
+                                    " (" + std::to_string(ms) + " ms, limit " +
+                                    std::to_string(timeoutMs) + " ms)";
+            const auto late = [&](size_t id) {
+                return round.member[id] && (!round.done[id] || !round.tileIn[id]);
+            };
+            // Late producers first: the nodes late only because they wait for a lost
+            // producer's faces are told to make them, and get more time (leave), instead of
+            // being dropped with it in the same pass.
+            const int nodes = mCluster.wall().nodeCount();
             for (size_t id = 0; id < count; ++id) {
-                if (round.member[id] && (!round.done[id] || !round.tileIn[id])) {
-                    leave(round, static_cast<int>(id),
-                          "missed the deadline of frame " + std::to_string(number) + " (" +
-                              std::to_string(ms) + " ms, limit " + std::to_string(timeoutMs) +
-                              " ms)",
-                          false);
+                if (late(id) && isProducer(round.strategy, static_cast<int>(id), nodes)) {
+                    leave(round, static_cast<int>(id), why, false);
                 }
             }
-            continue; // producers lost: the others may get more time
+            if (round.deadlineMoved) {
+                continue;
+            }
+            for (size_t id = 0; id < count; ++id) {
+                if (late(id)) {
+                    leave(round, static_cast<int>(id), why, false);
+                }
+            }
+            continue;
         }
         break;
     }
