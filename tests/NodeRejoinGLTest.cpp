@@ -54,15 +54,16 @@ long framesIn(const std::string& stats, int node) {
     return std::stol(stats.substr(at + key.size()));
 }
 
-// Starts the six nodes of a run on `port`, node kKilled with a fault that SIGKILLs it at
-// kKillFrame; returns their pids in id order.
-std::vector<pid_t> startNodesWithOneKilled(const std::filesystem::path& dir,
-                                           const std::filesystem::path& wallFile, int port) {
+// Starts the six nodes of a run on `port`, node `faulty` with `--fault FAULT`; returns their pids
+// in id order.
+std::vector<pid_t> startNodesWithFault(const std::filesystem::path& dir,
+                                       const std::filesystem::path& wallFile, int port, int faulty,
+                                       const std::string& fault) {
     std::vector<pid_t> nodes;
     for (int id = 0; id < kNodes; ++id) {
         std::vector<std::string> extra;
-        if (id == kKilled) {
-            extra = {"--fault", "kill@" + std::to_string(kKillFrame)};
+        if (id == faulty) {
+            extra = {"--fault", fault};
         }
         nodes.push_back(
             startNode(dir, wallFile, port, id, extra, "node" + std::to_string(id) + ".log"));
@@ -95,7 +96,8 @@ TEST(NodeRejoinGLTest, KilledNodeRejoinsAndRendersTheLastFramesCorrectly) {
     ASSERT_GT(master, 0);
     const int port = test::waitForPortFile(test::portFile(dir), 10s);
     ASSERT_GT(port, 0) << test::slurp(dir / "master.log");
-    std::vector<pid_t> nodes = startNodesWithOneKilled(dir, wallFile, port);
+    std::vector<pid_t> nodes =
+        startNodesWithFault(dir, wallFile, port, kKilled, "kill@" + std::to_string(kKillFrame));
     // Killed by SIGKILL: 128 + 9.
     EXPECT_EQ(test::waitFor(nodes[kKilled], 120s), 128 + SIGKILL) << test::slurp(dir / "node2.log");
     ASSERT_TRUE(test::waitForText(dir / "master.log", "node 2", 10s));
@@ -231,15 +233,8 @@ TEST(NodeRejoinGLTest, CorruptedFrameDropsTheNodeWhichReconnectsAndRejoins) {
     ASSERT_GT(master, 0);
     const int port = test::waitForPortFile(test::portFile(dir), 10s);
     ASSERT_GT(port, 0) << test::slurp(dir / "master.log");
-    std::vector<pid_t> nodes;
-    for (int id = 0; id < kNodes; ++id) {
-        std::vector<std::string> extra;
-        if (id == kCorrupted) {
-            extra = {"--fault", "corrupt@" + std::to_string(kCorruptFrame)};
-        }
-        nodes.push_back(
-            startNode(dir, wallFile, port, id, extra, "node" + std::to_string(id) + ".log"));
-    }
+    std::vector<pid_t> nodes = startNodesWithFault(dir, wallFile, port, kCorrupted,
+                                                   "corrupt@" + std::to_string(kCorruptFrame));
     const int masterRc = test::waitFor(master, 240s);
     const std::string log = test::slurp(dir / "master.log");
     EXPECT_EQ(masterRc, 0) << log;
@@ -304,7 +299,8 @@ TEST(NodeRejoinGLTest, RestartedNodeWithoutCacheFetchesTheSceneBetweenFrames) {
     ASSERT_GT(master, 0);
     const int port = test::waitForPortFile(test::portFile(dir), 10s);
     ASSERT_GT(port, 0) << test::slurp(dir / "master.log");
-    std::vector<pid_t> nodes = startNodesWithOneKilled(dir, wallFile, port);
+    std::vector<pid_t> nodes =
+        startNodesWithFault(dir, wallFile, port, kKilled, "kill@" + std::to_string(kKillFrame));
     EXPECT_EQ(test::waitFor(nodes[kKilled], 120s), 128 + SIGKILL) << test::slurp(dir / "node2.log");
     ASSERT_TRUE(test::waitForText(dir / "master.log", "node 2", 10s));
     // Its cache gone: the restarted node must fetch the whole bundle again.
