@@ -273,8 +273,10 @@ std::optional<ImageRGBA8> runWindowed(const std::string& name, const XServer& x,
     fs::remove_all(dir / "out");
     std::ofstream(dir / "scene.toml") << staticScene();
     pid_t master = test::spawnListening({SPECULUM_MASTER_EXE, "--wall", wallFile.string(),
-                                         "--scene", (dir / "scene.toml").string(), "--frames", "40",
-                                         "--out", (dir / "out").string()},
+                                         "--scene", (dir / "scene.toml").string(), "--frames", "60",
+                                         // Paced: unpaced, 60 static frames can be over before
+                                         // two screenshots are taken.
+                                         "--fps", "20", "--out", (dir / "out").string()},
                                         dir, dir / "master.log");
     EXPECT_GT(master, 0);
     const int port = test::waitForPortFile(test::portFile(dir), 10s);
