@@ -13,3 +13,4 @@ speculum_module(common
                  OpenEXR::OpenEXR spdlog::spdlog)
 add_subdirectory(display)
 add_subdirectory(warpboard)
+add_subdirectory(raytrace)

@@ -12,7 +12,7 @@ PACKAGES=(
     build-essential cmake ninja-build pkg-config git
     libglfw3-dev libglm-dev libegl-dev libegl-mesa0 libgl1-mesa-dri libgbm1 libepoxy-dev mesa-utils
     libopencv-dev libopencv-contrib-dev
-    libceres-dev libeigen3-dev
+    libceres-dev libeigen3-dev libembree-dev
     libpng-dev libjpeg62-turbo-dev libopenexr-dev
     libusb-1.0-0-dev umockdev libumockdev-dev
     libasio-dev

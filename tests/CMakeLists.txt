@@ -40,7 +40,7 @@ foreach(src ${SPECULUM_TEST_SOURCES})
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE speculum_testsupport speculum::common speculum::protocol
         speculum::display speculum::calibration speculum::calibrate speculum::eval speculum::node speculum::master
-        speculum::warpboard GTest::gtest_main Threads::Threads)
+        speculum::warpboard speculum::raytrace GTest::gtest_main Threads::Threads)
     speculum_warnings(${name})
     if(name MATCHES "Cluster|Window|Launcher|Install|Rejoin|Restart|ExitCode|MasterTest|ScaleTest")
         # Spawns the real executables.
