@@ -9,6 +9,7 @@
 #include "speculum/protocol/link_shaper.h"
 
 #include <fstream>
+#include <optional>
 #include <iostream>
 
 int main(int argc, char** argv) {
@@ -32,9 +33,14 @@ int main(int argc, char** argv) {
     app.add_option("--port-file", opt.portFile, "Write the listening port to this file");
     std::string renderFile;
     app.add_option("--render", renderFile,
-                   "Run config: a TOML file with a [render] table (env_strategy, region, "
+                   "Run config: a TOML file with a [render] table (quality, env_strategy, region, "
                    "env_resolution, force_env_update, env_shader_cost, region_sample_step); flags "
                    "given override it");
+    std::string quality;
+    app.add_option("--quality", quality,
+                   "Accuracy/time preset: " + speculum::display::qualityPresetList() +
+                       " (README, \"Accuracy versus time\"): its settings, then the --render "
+                       "file's explicit keys and the flags below override them");
     std::string region = speculum::display::regionModeName(opt.render.region);
     app.add_option("--region", region,
                    "Environment-map region granularity: " + speculum::display::regionModeList() +
@@ -126,6 +132,16 @@ int main(int argc, char** argv) {
     opt.time = timeMode == "live" ? speculum::master::MasterOptions::Time::Live
                                   : speculum::master::MasterOptions::Time::Offline;
     speculum::display::RenderSettings render;
+    std::optional<speculum::display::QualityPreset> preset;
+    if (app.count("--quality") > 0) {
+        auto p = speculum::display::parseQualityPreset(quality);
+        if (!p) {
+            std::cerr << "--quality: " << p.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        preset = *p;
+        render = speculum::display::qualityPresetSettings(*p);
+    }
     if (!renderFile.empty()) {
         // A run config is a few lines; a bound keeps a wrong path (a video, /dev/zero) harmless.
         constexpr std::streamsize kMaxRenderFileBytes = 64 << 10;
@@ -141,7 +157,8 @@ int main(int argc, char** argv) {
             return speculum::exitStatus(speculum::ExitCode::BadInput);
         }
         text.resize(static_cast<std::size_t>(in.gcount()));
-        auto parsed = speculum::display::parseRenderSettings(text);
+        auto parsed = preset ? speculum::display::parseRenderSettings(text, *preset)
+                             : speculum::display::parseRenderSettings(text);
         if (!parsed) {
             std::cerr << "--render " << renderFile << ": " << parsed.error().message << "\n";
             return speculum::exitStatus(speculum::ExitCode::BadInput);

@@ -18,4 +18,12 @@ if(SPECULUM_WITH_BENCHMARKS)
     add_executable(speculum-bench-frame bench/frame_bench.cpp)
     target_link_libraries(speculum-bench-frame PRIVATE speculum::node speculum::cli CLI11::CLI11)
     speculum_warnings(speculum-bench-frame)
+    # Time versus error against the ray-traced reference; OpenCV's quality module for SSIM.
+    find_package(OpenCV REQUIRED COMPONENTS core imgproc quality)
+    add_executable(speculum-bench-accuracy bench/accuracy_bench.cpp)
+    target_link_libraries(speculum-bench-accuracy PRIVATE speculum::node speculum::raytrace
+                                                          speculum::cli CLI11::CLI11 spdlog::spdlog
+                                                          ${OpenCV_LIBS})
+    target_include_directories(speculum-bench-accuracy SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+    speculum_warnings(speculum-bench-accuracy)
 endif()

@@ -26,7 +26,66 @@ constexpr std::array<std::pair<EnvStrategy, const char*>, 6> kStrategies{{
     {EnvStrategy::Region, "region"},
     {EnvStrategy::Auto, "auto"},
 }};
+constexpr std::array<std::pair<QualityPreset, const char*>, 3> kPresetNames{{
+    {QualityPreset::Fast, "fast"},
+    {QualityPreset::Balanced, "balanced"},
+    {QualityPreset::Exact, "exact"},
+}};
 } // namespace
+
+const char* qualityPresetName(QualityPreset preset) {
+    for (const auto& [p, name] : kPresetNames) {
+        if (p == preset) {
+            return name;
+        }
+    }
+    return "?";
+}
+
+std::string qualityPresetList(const char* separator) {
+    std::string all;
+    for (const auto& [p, n] : kPresetNames) {
+        all += (all.empty() ? "" : separator) + std::string(n);
+    }
+    return all;
+}
+
+Expected<QualityPreset> parseQualityPreset(const std::string& name) {
+    for (const auto& [p, n] : kPresetNames) {
+        if (name == n) {
+            return p;
+        }
+    }
+    return makeError("parseQualityPreset: unknown quality preset '" + name + "' (expected " +
+                     qualityPresetList(", ") + ")");
+}
+
+// From speculum-bench-accuracy's sweep of the default dome scene (README, "Accuracy versus
+// time", docs/bench/accuracy.md; change them together). Only the cube size moved the mirror
+// pixels' error; region granularity and sample step change no pixel (the region equals the
+// full map), so the presets keep the region method at its cheapest measured step.
+//   fast      128: half the balanced map's region + env time, mean dE 1.11 from the ideal map;
+//   balanced  256 (the defaults): dE 0.72;
+//   exact     512: the least error measured (dE 0.70, SSIM 0.980) at twice the time; 1024 is
+//             worse again (dE 0.92): sampled without mipmaps, a finer map aliases.
+RenderSettings qualityPresetSettings(QualityPreset preset) {
+    RenderSettings s;
+    switch (preset) {
+    case QualityPreset::Fast:
+        s.envResolution = 128;
+        s.regionSampleStep = 16;
+        break;
+    case QualityPreset::Balanced:
+        s.envResolution = 256;
+        s.regionSampleStep = 8;
+        break;
+    case QualityPreset::Exact:
+        s.envResolution = 512;
+        s.regionSampleStep = 8;
+        break;
+    }
+    return s;
+}
 
 const char* envStrategyName(EnvStrategy strategy) {
     for (const auto& [m, name] : kStrategies) {
@@ -82,7 +141,10 @@ Expected<RegionMode> parseRegionMode(const std::string& name) {
                      regionModeList(", ") + ")");
 }
 
-Expected<RenderSettings> parseRenderSettings(const std::string& text) {
+namespace {
+
+Expected<RenderSettings> parseWithPreset(const std::string& text,
+                                         const QualityPreset* qualityOverride) {
     Expected<TomlTable> root = TomlTable::parse(text, "parseRenderSettings", "render settings");
     if (!root) {
         return root.error();
@@ -91,9 +153,21 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     Expected<TomlTable> render = root->table("render");
     SPECULUM_TRY(render);
     TomlTable& t = render.value();
-    SPECULUM_TRY(t.allowOnly({"env_strategy", "region", "env_resolution", "force_env_update",
-                              "env_shader_cost", "region_sample_step"}));
+    SPECULUM_TRY(t.allowOnly({"quality", "env_strategy", "region", "env_resolution",
+                              "force_env_update", "env_shader_cost", "region_sample_step"}));
     RenderSettings s;
+    if (t.has("quality")) {
+        std::string quality;
+        SPECULUM_TRY(t.getString("quality", quality));
+        auto preset = parseQualityPreset(quality);
+        if (!preset) {
+            return t.error(t.keyName("quality") + ": " + preset.error().message);
+        }
+        s = qualityPresetSettings(preset.value());
+    }
+    if (qualityOverride) {
+        s = qualityPresetSettings(*qualityOverride);
+    }
     std::string strategy = envStrategyName(s.envStrategy);
     SPECULUM_TRY(t.getString("env_strategy", strategy));
     auto parsedStrategy = parseEnvStrategy(strategy);
@@ -117,6 +191,16 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
                        " is not a power of two");
     }
     return s;
+}
+
+} // namespace
+
+Expected<RenderSettings> parseRenderSettings(const std::string& text) {
+    return parseWithPreset(text, nullptr);
+}
+
+Expected<RenderSettings> parseRenderSettings(const std::string& text, QualityPreset quality) {
+    return parseWithPreset(text, &quality);
 }
 
 std::string renderSettingsToToml(const RenderSettings& settings) {

@@ -5,6 +5,7 @@
 
 #include "speculum/common/expected.h"
 
+#include <array>
 #include <string>
 
 namespace speculum::display {
@@ -59,11 +60,30 @@ struct RenderSettings {
 
     friend bool operator==(const RenderSettings&, const RenderSettings&) = default;
 };
-// Parses a [render] TOML table: env_strategy = "broadcast" | "split" | "local" |
+// Named points of the accuracy/time trade-off, chosen from the Pareto front speculum-bench-
+// accuracy measured on the default dome scene (README, "Accuracy versus time"). Each is a
+// complete RenderSettings (qualityPresetSettings), the one definition; explicit keys and
+// command-line flags override a preset's values.
+//   fast      the cheapest setting whose mirror error stays near the best (coarse map);
+//   balanced  the default's accuracy at less cost;
+//   exact     the most accurate map the sweep found worth its cost.
+enum class QualityPreset { Fast, Balanced, Exact };
+inline constexpr std::array<QualityPreset, 3> kQualityPresets{
+    QualityPreset::Fast, QualityPreset::Balanced, QualityPreset::Exact};
+const char* qualityPresetName(QualityPreset preset);
+Expected<QualityPreset> parseQualityPreset(const std::string& name);
+std::string qualityPresetList(const char* separator = "|");
+RenderSettings qualityPresetSettings(QualityPreset preset);
+
+// Parses a [render] TOML table: quality = "fast" | "balanced" | "exact" (the preset's values,
+// then the explicit keys below override them), env_strategy = "broadcast" | "split" | "local" |
 // "local_mirror_tiles" | "region" | "auto", region = "texel" | "block8" | "block16" | "block64" |
 // "face_box" | "whole_face" | "full", env_resolution = 16..4096, force_env_update,
 // env_shader_cost = 0..100000, region_sample_step = 1 | 2 | 4 | 8 | 16. Unknown keys are errors.
 Expected<RenderSettings> parseRenderSettings(const std::string& toml);
+// The same with the preset `quality` chosen by the caller (a command-line --quality), used
+// instead of the table's own `quality` key; the explicit keys still override it.
+Expected<RenderSettings> parseRenderSettings(const std::string& toml, QualityPreset quality);
 // The [render] table parseRenderSettings reads back to the same settings.
 std::string renderSettingsToToml(const RenderSettings& settings);
 
