@@ -31,10 +31,12 @@ int main(int argc, char** argv) {
         ->default_str("the wall's [cluster] port");
     app.add_option("--port-file", opt.portFile, "Write the listening port to this file");
     std::string renderFile;
-    app.add_option("--render", renderFile,
-                   "Run config: a TOML file with a [render] table (env_strategy, region, "
-                   "env_resolution, force_env_update, env_shader_cost, region_sample_step); flags "
-                   "given override it");
+    app.add_option(
+        "--render", renderFile,
+        "Run config: a TOML file with a [render] table (env_strategy, region, "
+        "env_resolution, force_env_update, env_shader_cost, region_sample_step, env_format, "
+        "env_filter); flags "
+        "given override it");
     std::string region = speculum::display::regionModeName(opt.render.region);
     app.add_option("--region", region,
                    "Environment-map region granularity: " + speculum::display::regionModeList() +
@@ -43,6 +45,15 @@ int main(int argc, char** argv) {
                    "Cube environment map face size in texels")
         ->check(
             CLI::Range(speculum::display::kMinEnvResolution, speculum::display::kMaxEnvResolution));
+    std::string envFormat = speculum::display::envFormatName(opt.render.envFormat);
+    app.add_option("--env-format", envFormat,
+                   "Cube map texel format: " + speculum::display::envFormatList() +
+                       " (rgba8: sRGB-encoded, radiance above 1 clips, half the bytes)");
+    std::string envFilter = speculum::display::envFilterName(opt.render.envFilter);
+    app.add_option("--env-filter", envFilter,
+                   "Cube map sampling: " + speculum::display::envFilterList() +
+                       " (mipmap: full mip chain, trilinear; the region method then makes the "
+                       "whole map)");
     app.add_flag("--force-env-update", opt.render.forceEnvUpdate,
                  "Redo region and map every frame even if nothing changed (benchmarking)");
     std::string strategy = speculum::display::envStrategyName(opt.render.envStrategy);
@@ -161,6 +172,22 @@ int main(int argc, char** argv) {
             return speculum::exitStatus(speculum::ExitCode::BadInput);
         }
         render.region = *mode;
+    }
+    if (app.count("--env-format") > 0) {
+        auto format = speculum::display::parseEnvFormat(envFormat);
+        if (!format) {
+            std::cerr << "--env-format: " << format.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        render.envFormat = *format;
+    }
+    if (app.count("--env-filter") > 0) {
+        auto filter = speculum::display::parseEnvFilter(envFilter);
+        if (!filter) {
+            std::cerr << "--env-filter: " << filter.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        render.envFilter = *filter;
     }
     if (app.count("--env-strategy") > 0) {
         auto envStrategy = speculum::display::parseEnvStrategy(strategy);

@@ -57,9 +57,13 @@ protected:
 
     // sampleStep 0: the settings' default (the reduced-rate guess).
     Result render(const Scene& scene, RegionMode mode, int tile, const CameraPose& camera,
-                  int res = 128, int sampleStep = 0) {
+                  int res = 128, int sampleStep = 0,
+                  display::EnvFormat format = display::EnvFormat::Rgba16F,
+                  display::EnvFilter filter = display::EnvFilter::Linear) {
         display::RenderSettings settings;
         settings.region = mode;
+        settings.envFormat = format;
+        settings.envFilter = filter;
         settings.envResolution = res;
         if (sampleStep > 0) {
             settings.regionSampleStep = sampleStep;
@@ -147,6 +151,63 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalToFullMapTiles) {
         }
     }
     EXPECT_GT(tilesWithMirror, 8) << "the cases must put mirrors in many tiles";
+}
+
+// The map's format and filter (RenderSettings::envFormat, envFilter) at 64 texels a face: in
+// RGBA8 the region map is exact as in RGBA16F (the region does not depend on the texels'
+// encoding), at the default guessed region, at the full-rate one and in blocks; with mipmap the
+// region method makes the whole map (the pass says so) and the tile equals the full map's.
+// The variants must also differ from the half-float, level-0 tile, or the settings did nothing.
+TEST_F(RegionGLTest, RegionMapTilesAreIdenticalInEveryEnvFormatAndFilter) {
+    using display::EnvFilter;
+    using display::EnvFormat;
+    CameraPose front;
+    front.position = {0.0, 1.6, 5.5};
+    front.pitchDeg = -8.0;
+    const std::vector<std::pair<std::string, std::string>> cases = {
+        {"sphere", kSphere}, {"disk", ""}, {"grazing", kGrazing}};
+    constexpr int kRes = 64;
+    int rgba8Differs = 0, mipmapDiffers = 0;
+    for (const auto& [caseName, mirror] : cases) {
+        Scene scene = parse(mirror.empty() ? thinDiskSceneToml() : defaultSceneWithMirror(mirror));
+        for (int tile : {1, 4}) {
+            const std::string at = caseName + "-tile" + std::to_string(tile) + "-res64";
+            Result half = render(scene, RegionMode::Full, tile, front, kRes);
+            Result full8 = render(scene, RegionMode::Full, tile, front, kRes, 0, EnvFormat::Rgba8);
+            rgba8Differs += compareImages(full8.image, half.image, 0).pixelsOverThreshold > 0;
+            for (const auto& [mode, step] :
+                 {std::pair{RegionMode::Texel, 0}, std::pair{RegionMode::Texel, 1},
+                  std::pair{RegionMode::Block8, 0}}) {
+                Result region = render(scene, mode, tile, front, kRes, step, EnvFormat::Rgba8);
+                EXPECT_TRUE(test::imagesMatch(region.image, full8.image, {0, 0, 0.0},
+                                              at + "-rgba8-" + display::regionModeName(mode) +
+                                                  (step == 1 ? "-fullrate" : "")));
+            }
+            for (EnvFormat format : {EnvFormat::Rgba16F, EnvFormat::Rgba8}) {
+                const std::string name = at + "-mipmap-" + display::envFormatName(format);
+                Result fullMip = render(scene, RegionMode::Full, tile, front, kRes, 0, format,
+                                        EnvFilter::Mipmap);
+                Result regionMip = render(scene, RegionMode::Texel, tile, front, kRes, 0, format,
+                                          EnvFilter::Mipmap);
+                EXPECT_TRUE(test::imagesMatch(regionMip.image, fullMip.image, {0, 0, 0.0}, name));
+                if (!regionMip.stats.env.empty()) {
+                    const node::PassTiming* region = pass(regionMip.stats, "region");
+                    ASSERT_NE(region, nullptr);
+                    EXPECT_FALSE(region->ran) << name;
+                    EXPECT_EQ(region->note,
+                              "env_filter mipmap: region method falls back to the full map")
+                        << name;
+                    EXPECT_DOUBLE_EQ(regionMip.stats.env[0].e, 1.0) << name;
+                }
+                if (format == EnvFormat::Rgba16F) {
+                    mipmapDiffers +=
+                        compareImages(fullMip.image, half.image, 0).pixelsOverThreshold > 0;
+                }
+            }
+        }
+    }
+    EXPECT_GT(rgba8Differs, 0) << "RGBA8 maps gave the same tiles as RGBA16F ones";
+    EXPECT_GT(mipmapDiffers, 0) << "mipmapped maps gave the same tiles as level-0 ones";
 }
 
 // The reduced-rate guess at every sample step: whatever it misses, the mirror's shading finds and

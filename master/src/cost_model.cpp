@@ -574,13 +574,15 @@ struct Series {
 
 } // namespace
 
-RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, int envResolution) {
+RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, int envResolution,
+                                  display::EnvFormat format) {
     SPECULUM_CHECK(envResolution > 0) << "measureModelInputs: env resolution " << envResolution;
     RunMeasurement m;
     m.nodeCount = stats.nodeCount;
     m.envResolution = envResolution;
     m.strategy = strategy;
     const double res2 = static_cast<double>(envResolution) * envResolution;
+    const double texelBytes = display::envTexelBytes(format);
     // Only the run's very first frame is left out (a window of later frames keeps all of its).
     const size_t first = stats.frames.size() > 1 && stats.frames.front().frame == 0 ? 1 : 0;
     m.framesUsed = static_cast<int>(stats.frames.size() - first);
@@ -639,7 +641,7 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
             const auto faces =
                 firstOf(metricOf(n, metric::kEnvFacesRendered),
                         skipped ? std::optional<double>(kFaces - *skipped) : std::nullopt);
-            const double bytesPerTexel = faceBytes ? *faceBytes / res2 : kEnvBytesPerTexel;
+            const double bytesPerTexel = faceBytes ? *faceBytes / res2 : texelBytes;
             const auto wholeRate = metricOf(n, metric::kEnvWholeFaceRate);
             if (wholeRate && *wholeRate > 0.0) {
                 s.p.add(wholeRate, metric::kEnvWholeFaceRate);
@@ -693,7 +695,7 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
             allS.push_back(*v);
         }
     }
-    const double faceBytesFromSettings = res2 * kEnvBytesPerTexel;
+    const double faceBytesFromSettings = res2 * texelBytes;
     for (size_t i = 0; i < nodeCount; ++i) {
         const NodeSeries& s = series[i];
         NodeMeasurement nm;
@@ -723,9 +725,8 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
         in.linkRate = nm.linkRate.value.value_or(allN.empty() ? kAssumedLinkRate : median(allN));
         in.genRate = nm.genRate.value.value_or(allP.empty() ? 0.0 : median(allP));
         in.faceBytes = nm.faceBytes.value.value_or(faceBytesFromSettings);
-        // RGBA16F texel (64 bits) against an 8-bit stencil, when the node did not say.
-        in.stencilRatio =
-            nm.stencilRatio.value.value_or(allS.empty() ? kEnvBytesPerTexel : median(allS));
+        // The run's texel (64 or 32 bits) against an 8-bit stencil, when the node did not say.
+        in.stencilRatio = nm.stencilRatio.value.value_or(allS.empty() ? texelBytes : median(allS));
         in.efficiency = std::clamp(nm.efficiency.value.value_or(0.0), 0.0, 1.0);
         in.mirrorPixels = nm.mirrorPixels.value.value_or(0.0);
         in.renewedFraction = s.renewed.measured().value.value_or(1.0);
@@ -795,7 +796,8 @@ double bytesPerTexelOf(const RunMeasurement& m) {
 
 } // namespace
 
-EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyChooser& chooser) {
+EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyChooser& chooser,
+                             display::EnvFormat format) {
     const EnvStrategy current = chooser.current().value_or(EnvStrategy::Region);
     // Only frames that ran the current strategy, past its first (shader compilation, first
     // maps): inputs measured under one strategy are what the model can trust.
@@ -818,7 +820,7 @@ EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyC
         return current;
     }
     // measureModelInputs leaves the first frame out only when it is frame 0.
-    const RunMeasurement m = measureModelInputs(window, current, envResolution);
+    const RunMeasurement m = measureModelInputs(window, current, envResolution, format);
     if (!canPredict(m)) {
         return current;
     }

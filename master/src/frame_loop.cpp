@@ -60,8 +60,10 @@ display::EnvStrategy FrameLoop::strategyForFrame(std::uint64_t number) const {
     return mNextStrategy.value_or(display::EnvStrategy::Region);
 }
 
-display::EnvStrategy FrameLoop::strategyForFrame(const RunStats& soFar, int envResolution) {
-    const display::EnvStrategy next = master::strategyForFrame(soFar, envResolution, mChooser);
+display::EnvStrategy FrameLoop::strategyForFrame(const RunStats& soFar, int envResolution,
+                                                 display::EnvFormat format) {
+    const display::EnvStrategy next =
+        master::strategyForFrame(soFar, envResolution, mChooser, format);
     if (mLastAuto != next) {
         mLastAuto = next;
         spdlog::info("master: auto picks {} from frame {} on (cost model, {} frames measured)",

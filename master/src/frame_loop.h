@@ -63,7 +63,8 @@ public:
     // `auto`: the strategy the next frame runs, chosen by the cost model from the running
     // medians of the frames so far (with hysteresis: StrategyChooser). It is logged when it
     // changes, recorded in that frame's stats and sent to the nodes in FRAME.
-    display::EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution);
+    display::EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution,
+                                          display::EnvFormat format);
 
     // The tiles of the last frame captured (empty before one; a failed capture leaves the
     // tiles that had come in and empty images for the rest).

@@ -143,7 +143,7 @@ ExitCode runFrames(const MasterOptions& options, const Scene& scene, FrameLoop& 
                                     : static_cast<double>(f) / scene.fps;
         bool capture = options.captureLastFrame && f == options.frames - 1;
         if (options.render.envStrategy == display::EnvStrategy::Auto) {
-            loop.strategyForFrame(stats, options.render.envResolution);
+            loop.strategyForFrame(stats, options.render.envResolution, options.render.envFormat);
         }
         auto fs = loop.frame(static_cast<std::uint64_t>(f), capture, timeSec);
         if (fs) {

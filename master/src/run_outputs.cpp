@@ -57,7 +57,8 @@ Status RunOutputs::writeModel(const RunStats& stats) const {
     if (stats.frames.empty()) {
         return {}; // nothing was measured: no model to report
     }
-    const RunMeasurement m = measureModelInputs(stats, mRender.envStrategy, mRender.envResolution);
+    const RunMeasurement m =
+        measureModelInputs(stats, mRender.envStrategy, mRender.envResolution, mRender.envFormat);
     std::ofstream md(mOutDir / "model.md");
     writeModelReport(m, md);
     std::ofstream csv(mOutDir / "model.csv");

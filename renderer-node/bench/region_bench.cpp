@@ -20,6 +20,7 @@
 #include <epoxy/gl.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 #include <chrono>
@@ -206,6 +207,126 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
     return 0;
 }
 
+// The environment map's format and filter (RenderSettings::envFormat, envFilter): per variant,
+// the cluster's sums over the tiles that show a mirror, region and map redone every run, the
+// variants interleaved tile by tile and run by run. Region: texel granularity (with mipmap it
+// falls back to the full map); full: region mode full.
+template <class MakeRenderer>
+int runFormats(std::vector<std::pair<std::string, Scene>>& scenes,
+               std::vector<display::TileProjection>& tiles, const WallConfig& wall, int runs,
+               const std::vector<int>& resolutions, const std::vector<int>& costs,
+               const std::string& out, MakeRenderer makeRenderer) {
+    struct Variant {
+        display::EnvFormat format;
+        display::EnvFilter filter;
+    };
+    const Variant variants[] = {{display::EnvFormat::Rgba16F, display::EnvFilter::Linear},
+                                {display::EnvFormat::Rgba8, display::EnvFilter::Linear},
+                                {display::EnvFormat::Rgba16F, display::EnvFilter::Mipmap},
+                                {display::EnvFormat::Rgba8, display::EnvFilter::Mipmap}};
+    std::ostringstream md, csv;
+    md << "| scene | shader | res | format | filter | region: region pass ms | region: env ms | "
+          "region: mirror ms | full: env ms | full: mirror ms | region env / rgba16f-linear | "
+          "full env / rgba16f-linear |\n"
+       << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    csv << "scene,shader,res,format,filter,region_ms,region_env_ms,region_mirror_ms,full_env_ms,"
+           "full_mirror_ms\n";
+    for (int cost : costs) {
+        for (auto& [sceneName, scene] : scenes) {
+            const CameraPose camera = scene.cameraAt(0.0);
+            for (int res : resolutions) {
+                constexpr std::size_t kVariants = std::size(variants);
+                std::array<std::vector<std::unique_ptr<node::Renderer>>, kVariants> region, full;
+                std::vector<Frustum> frusta;
+                for (const display::TileProjection& t : tiles) {
+                    frusta.push_back(t.frustum(camera));
+                }
+                for (std::size_t v = 0; v < kVariants; ++v) {
+                    for (std::size_t t = 0; t < tiles.size(); ++t) {
+                        region[v].push_back(makeRenderer(scene, RegionMode::Texel, res, cost, true,
+                                                         variants[v].format, variants[v].filter));
+                        full[v].push_back(makeRenderer(scene, RegionMode::Full, res, cost, true,
+                                                       variants[v].format, variants[v].filter));
+                    }
+                }
+                // Warm-up (shader JIT) and which tiles show a mirror.
+                std::vector<std::size_t> mirrorTiles;
+                for (std::size_t t = 0; t < tiles.size(); ++t) {
+                    bool shows = false;
+                    for (std::size_t v = 0; v < kVariants; ++v) {
+                        auto s = region[v][t]->render(frusta[t], wall.tileWidth, wall.tileHeight);
+                        (void)full[v][t]->render(frusta[t], wall.tileWidth, wall.tileHeight);
+                        shows = shows || !s.env.empty();
+                    }
+                    if (shows) {
+                        mirrorTiles.push_back(t);
+                    }
+                }
+                struct Series {
+                    std::vector<double> region, env, mirror, fullEnv, fullMirror;
+                };
+                std::array<Series, kVariants> series;
+                for (int i = 0; i < runs; ++i) {
+                    std::array<double, 5> zero{};
+                    std::array<std::array<double, 5>, kVariants> sum;
+                    sum.fill(zero);
+                    for (std::size_t t : mirrorTiles) {
+                        for (std::size_t v = 0; v < kVariants; ++v) {
+                            auto s =
+                                region[v][t]->render(frusta[t], wall.tileWidth, wall.tileHeight);
+                            auto sf =
+                                full[v][t]->render(frusta[t], wall.tileWidth, wall.tileHeight);
+                            sum[v][0] += passMs(s, "region");
+                            sum[v][1] += passMs(s, "env");
+                            sum[v][2] += passMs(s, "mirror");
+                            sum[v][3] += passMs(sf, "env");
+                            sum[v][4] += passMs(sf, "mirror");
+                        }
+                    }
+                    for (std::size_t v = 0; v < kVariants; ++v) {
+                        series[v].region.push_back(sum[v][0]);
+                        series[v].env.push_back(sum[v][1]);
+                        series[v].mirror.push_back(sum[v][2]);
+                        series[v].fullEnv.push_back(sum[v][3]);
+                        series[v].fullMirror.push_back(sum[v][4]);
+                    }
+                    std::cerr << "." << std::flush;
+                }
+                const std::string shader = cost == 0 ? "cheap" : "x" + std::to_string(cost);
+                for (std::size_t v = 0; v < kVariants; ++v) {
+                    const Series& x = series[v];
+                    auto ratio = [](double a, double b) { return b > 0 ? a / b : 0.0; };
+                    md << std::fixed << std::setprecision(2) << "| " << sceneName << " | " << shader
+                       << " | " << res << " | " << display::envFormatName(variants[v].format)
+                       << " | " << display::envFilterName(variants[v].filter) << " | "
+                       << stat(x.region).text() << " | " << stat(x.env).text() << " | "
+                       << stat(x.mirror).text() << " | " << stat(x.fullEnv).text() << " | "
+                       << stat(x.fullMirror).text() << " | "
+                       << ratio(median(x.env), median(series[0].env)) << " | "
+                       << ratio(median(x.fullEnv), median(series[0].fullEnv)) << " |\n";
+                    csv << sceneName << "," << shader << "," << res << ","
+                        << display::envFormatName(variants[v].format) << ","
+                        << display::envFilterName(variants[v].filter) << "," << median(x.region)
+                        << "," << median(x.env) << "," << median(x.mirror) << ","
+                        << median(x.fullEnv) << "," << median(x.fullMirror) << "\n";
+                }
+                md << "| | | | " << mirrorTiles.size() << " mirror tiles | | | | | | | | |\n";
+            }
+        }
+    }
+    std::cerr << "\n";
+    std::cout << "tiles " << wall.tileWidth << "x" << wall.tileHeight
+              << ", cluster sums over the mirror tiles of process CPU ms per pass to glFinish, "
+                 "median [p25-p75] of "
+              << runs << " interleaved runs\n"
+              << md.str();
+    if (!out.empty()) {
+        std::ofstream(out + "-formats.md") << md.str();
+        std::ofstream(out + "-formats.csv") << csv.str();
+    }
+    return 0;
+}
+
 } // namespace
 
 int main(int argc, char** argv) {
@@ -237,6 +358,16 @@ int main(int argc, char** argv) {
     app.add_option("--yaw-per-frame", yawPerFrame, "Walk: camera turn per frame, degrees");
     std::string wallName = "dome";
     app.add_option("--wall", wallName, "dome (the paper's, default) | planar | a wall file");
+    std::string envFormat = display::envFormatName(display::RenderSettings{}.envFormat);
+    app.add_option("--env-format", envFormat,
+                   "Cube map texel format of every variant: " + display::envFormatList());
+    std::string envFilter = display::envFilterName(display::RenderSettings{}.envFilter);
+    app.add_option("--env-filter", envFilter,
+                   "Cube map sampling of every variant: " + display::envFilterList());
+    bool formats = false;
+    app.add_flag("--formats", formats,
+                 "Instead: env generation and region pass per map format and filter "
+                 "(rgba16f/rgba8 x linear/mipmap), cluster sums over the mirror tiles");
     bool warp = false;
     app.add_flag("--warp", warp,
                  "Instead: time the warp pass against a plain full-screen copy at tile size");
@@ -248,6 +379,13 @@ int main(int argc, char** argv) {
         return 1;
     }
 
+    auto parsedFormat = display::parseEnvFormat(envFormat);
+    auto parsedFilter = display::parseEnvFilter(envFilter);
+    if (!parsedFormat || !parsedFilter) {
+        std::cerr << (parsedFormat ? parsedFilter.error().message : parsedFormat.error().message)
+                  << "\n";
+        return 1;
+    }
     auto gl = node::GlContext::createHeadless();
     if (!gl) {
         std::cerr << gl.error().message << "\n";
@@ -327,17 +465,27 @@ int main(int argc, char** argv) {
         }
         tiles.push_back(std::move(p.value()));
     }
-    auto makeRenderer = [&](const Scene& scene, RegionMode mode, int res, int cost, bool force) {
+    auto makeFormatRenderer = [&](const Scene& scene, RegionMode mode, int res, int cost,
+                                  bool force, display::EnvFormat format,
+                                  display::EnvFilter filter) {
         display::RenderSettings settings;
         settings.region = mode;
         settings.envResolution = res;
         settings.forceEnvUpdate = force;
         settings.envShaderCost = cost;
         settings.regionSampleStep = sampleStep;
+        settings.envFormat = format;
+        settings.envFilter = filter;
         auto r = node::Renderer::create(scene, settings);
         SPECULUM_CHECK(r.ok()) << r.error().message;
         return std::move(r.value());
     };
+    auto makeRenderer = [&](const Scene& scene, RegionMode mode, int res, int cost, bool force) {
+        return makeFormatRenderer(scene, mode, res, cost, force, *parsedFormat, *parsedFilter);
+    };
+    if (formats) {
+        return runFormats(scenes, tiles, wall, runs, resolutions, costs, out, makeFormatRenderer);
+    }
 
     if (walk > 0) {
         return runWalk(scenes, tiles, wall, walk, resolutions, costs, yawPerFrame, out,

@@ -13,12 +13,6 @@
 
 namespace speculum::node {
 
-namespace {
-
-constexpr std::size_t kBytesPerTexel = 8; // RGBA16F
-
-} // namespace
-
 // ---- EnvProbe ----
 
 void EnvProbe::renderFullFace(int face, const glm::dvec3& center, double nearPlane, double farPlane,
@@ -36,28 +30,33 @@ void EnvProbe::renderFullFace(int face, const glm::dvec3& center, double nearPla
     glClearDepth(1.0);
     glClear(GL_DEPTH_BUFFER_BIT);
     glDisable(GL_STENCIL_TEST);
+    // drawEnvironment sets the sRGB write state this probe's format wants.
     drawEnvironment(cubeFaceFrustum(face, center, nearPlane, farPlane));
     glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
     glDisable(GL_SCISSOR_TEST);
+    setSrgbWrite(false);
     glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT |
                     GL_TEXTURE_UPDATE_BARRIER_BIT);
 }
 
 std::vector<std::uint8_t> EnvProbe::readFace(int face) const {
     SPECULUM_CHECK(face >= 0 && face < 6) << "EnvProbe::readFace: face " << face;
-    std::vector<std::uint8_t> texels(static_cast<std::size_t>(mRes) * mRes * kBytesPerTexel);
+    std::vector<std::uint8_t> texels(static_cast<std::size_t>(mRes) * mRes * texelBytes());
     glPixelStorei(GL_PACK_ALIGNMENT, 1);
-    glGetTextureSubImage(mCube.get(), 0, 0, 0, face, mRes, mRes, 1, GL_RGBA, GL_HALF_FLOAT,
+    // An sRGB texture's bytes come back as stored (no decode on a texture read-back), so the
+    // receiver's upload reproduces them bit for bit.
+    glGetTextureSubImage(mCube.get(), 0, 0, 0, face, mRes, mRes, 1, GL_RGBA, texelType(),
                          static_cast<GLsizei>(texels.size()), texels.data());
     return texels;
 }
 
 void EnvProbe::uploadFace(int face, std::span<const std::uint8_t> texels) {
     SPECULUM_CHECK(face >= 0 && face < 6) << "EnvProbe::uploadFace: face " << face;
-    SPECULUM_CHECK(texels.size() == static_cast<std::size_t>(mRes) * mRes * kBytesPerTexel)
-        << "EnvProbe::uploadFace: " << texels.size() << " bytes for a " << mRes << "^2 face";
+    SPECULUM_CHECK(texels.size() == static_cast<std::size_t>(mRes) * mRes * texelBytes())
+        << "EnvProbe::uploadFace: " << texels.size() << " bytes for a " << mRes << "^2 face of "
+        << display::envFormatName(mSettings.envFormat);
     glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-    glTextureSubImage3D(mCube.get(), 0, 0, 0, face, mRes, mRes, 1, GL_RGBA, GL_HALF_FLOAT,
+    glTextureSubImage3D(mCube.get(), 0, 0, 0, face, mRes, mRes, 1, GL_RGBA, texelType(),
                         texels.data());
 }
 
@@ -68,6 +67,7 @@ void EnvProbe::markComplete(const glm::dvec3& center, const std::vector<EnvOccup
     mValidCenter = center;
     mValidFor = occupants;
     mHaveMap = true;
+    makeMips();
     computePending();
 }
 
@@ -79,6 +79,10 @@ std::size_t Renderer::mirrorCount() const {
 
 int Renderer::envResolution() const {
     return settings().envResolution;
+}
+
+int Renderer::envTexelBytes() const {
+    return display::envTexelBytes(settings().envFormat);
 }
 
 std::uint64_t Renderer::envKey() {

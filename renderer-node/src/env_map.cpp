@@ -150,9 +150,14 @@ EnvProbe::EnvProbe(std::size_t object, int slot, std::string name, const RenderS
     SPECULUM_CHECK(mRes >= 1 && mRes <= 8192) << "EnvProbe: resolution " << mRes;
     mCube = gl::createTexture(GL_TEXTURE_CUBE_MAP);
     const GLuint cube = mCube.get();
-    // Half float: radiance above 1 (the sun) survives to the mirror's tone mapping.
-    glTextureStorage2D(cube, 1, GL_RGBA16F, mRes, mRes);
-    glTextureParameteri(cube, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    // Half float: radiance above 1 (the sun) survives to the mirror's tone mapping. RGBA8 is
+    // sRGB-encoded (GL_FRAMEBUFFER_SRGB while rendering, decoded by the sampler before
+    // filtering): 8 bits keep their precision near black; radiance above 1 clips.
+    mLevels =
+        mSettings.envFilter == EnvFilter::Mipmap ? std::bit_width(static_cast<unsigned>(mRes)) : 1;
+    glTextureStorage2D(cube, mLevels, srgbTarget() ? GL_SRGB8_ALPHA8 : GL_RGBA16F, mRes, mRes);
+    glTextureParameteri(cube, GL_TEXTURE_MIN_FILTER,
+                        mLevels > 1 ? GL_LINEAR_MIPMAP_LINEAR : GL_LINEAR);
     glTextureParameteri(cube, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
     glTextureParameteri(cube, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
     glTextureParameteri(cube, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
@@ -160,7 +165,9 @@ EnvProbe::EnvProbe(std::size_t object, int slot, std::string name, const RenderS
     // could be NaN and poison a 0-weight tap) keeps that harmless. Later, stale texels of an
     // older environment stay there: finite, so just as harmless.
     const float zero[4] = {0, 0, 0, 0};
-    glClearTexImage(cube, 0, GL_RGBA, GL_FLOAT, zero);
+    for (int level = 0; level < mLevels; ++level) {
+        glClearTexImage(cube, level, GL_RGBA, GL_FLOAT, zero);
+    }
     mDepth = gl::createRenderbuffer();
     glNamedRenderbufferStorage(mDepth.get(), GL_DEPTH_COMPONENT24, mRes, mRes);
     mFbo = gl::createFramebuffer();
@@ -782,7 +789,9 @@ void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPl
     glNamedFramebufferDrawBuffers(mFbo.get(), 1, drawBuffers);
     glDisable(GL_STENCIL_TEST);
     glEnable(GL_SCISSOR_TEST);
+    setSrgbWrite(srgbTarget());
     std::vector<glm::ivec4> rects;
+    int facesDrawn = 0;
     for (int f = 0; f < 6; ++f) {
         const auto fi = static_cast<std::size_t>(f);
         if (mGuessing) {
@@ -818,17 +827,39 @@ void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPl
             }
         }
         ++mFacesRendered;
+        ++facesDrawn;
         mPendingCount[fi] = 0;
         mPendingRect[fi] = kEmptyRect;
     }
     glDisable(GL_SCISSOR_TEST);
+    setSrgbWrite(false);
     glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT);
+    if (facesDrawn > 0) {
+        makeMips();
+    }
     if (mGuessing) {
         mGuessing = false;
         computePending();
     }
     mHaveMap = true;
     stats.mapUpdated = true;
+}
+
+void EnvProbe::setSrgbWrite(bool on) {
+    if (on) {
+        glEnable(GL_FRAMEBUFFER_SRGB);
+    } else {
+        glDisable(GL_FRAMEBUFFER_SRGB);
+    }
+}
+
+void EnvProbe::makeMips() {
+    if (mLevels > 1) {
+        // Every level from level 0 as it now is; seamless filtering (on for every pass that
+        // samples the map) blends across face edges at each level.
+        glGenerateTextureMipmap(mCube.get());
+        glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT);
+    }
 }
 
 void EnvProbe::fillStats(EnvStats& stats) const {

@@ -89,6 +89,16 @@ public:
     int slot() const { return mSlot; }
     int resolution() const { return mRes; }
     GLuint cubeTexture() const { return mCube.get(); }
+    // The cube is GL_SRGB8_ALPHA8 (RenderSettings::envFormat rgba8): passes that render into it
+    // enable GL_FRAMEBUFFER_SRGB so linear radiance is encoded on write.
+    bool srgbTarget() const { return mSettings.envFormat == EnvFormat::Rgba8; }
+    static void setSrgbWrite(bool on);
+    int levels() const { return mLevels; }
+    // Bytes of one texel as readFace() returns it (envTexelBytes of the format).
+    std::size_t texelBytes() const {
+        return static_cast<std::size_t>(display::envTexelBytes(mSettings.envFormat));
+    }
+    GLenum texelType() const { return srgbTarget() ? GL_UNSIGNED_BYTE : GL_HALF_FLOAT; }
     bool hasMap() const { return mHaveMap; }
     bool hasRegion() const { return mHaveRegion; }
 
@@ -127,7 +137,8 @@ public:
     // full, and leaves the framebuffer bound.
     void renderFullFace(int face, const glm::dvec3& center, double nearPlane, double farPlane,
                         const std::function<void(const Frustum&)>& drawEnvironment);
-    // RGBA16F texels of one face, res^2 * 8 bytes, rows bottom to top.
+    // Level-0 texels of one face in the cube's format, res^2 * texelBytes() bytes (RGBA16F as
+    // half floats, RGBA8 as its sRGB-encoded bytes), rows bottom to top; lossless both ways.
     std::vector<std::uint8_t> readFace(int face) const;
     void uploadFace(int face, std::span<const std::uint8_t> texels);
     // The map is complete for `envKey` (every face made by the two above): it is sampled, and
@@ -146,6 +157,7 @@ private:
     static bool bit(const std::uint64_t* r, int x) { return (r[x >> 6] >> (x & 63)) & 1u; }
     static void setBit(std::uint64_t* r, int x) { r[x >> 6] |= std::uint64_t{1} << (x & 63); }
     static void setBits(std::uint64_t* r, int x0, int x1); // x0..x1 inclusive
+    void makeMips(); // the mip chain from level 0 (RenderSettings::envFilter mipmap)
     void clearRegion();
     void finishRegion(); // marks -> widened region, counts, pending
     void boundMarks();   // mMarkRect, mBorderMarks from mMarks
@@ -164,6 +176,7 @@ private:
     int mRes;
     int mBlock; // 0: texel granularity
     int mCell;  // generation renders whole cells of mCell x mCell texels
+    int mLevels = 1;
 
     gl::Texture mCube;
     gl::Renderbuffer mDepth;

@@ -104,7 +104,7 @@ Expected<EnvSupplyResult> EnvSupply::prepare(const FrameMsg& frame, const Frustu
     result.supplied = true;
     result.metrics.push_back({mn::kEnvFaceBytes, static_cast<double>(mRenderer.envResolution()) *
                                                      mRenderer.envResolution() *
-                                                     envFaceBytesPerTexel(EnvFaceFormat::Rgba16F)});
+                                                     envFaceBytesPerTexel(faceFormat())});
 
     if (strategy == EnvStrategy::Local || strategy == EnvStrategy::LocalMirrorTiles) {
         std::vector<std::size_t> which;
@@ -227,7 +227,7 @@ Status EnvSupply::exchange(const FrameMsg& frame, const Frustum& tileFrustum,
             face.mirror = static_cast<std::uint32_t>(m);
             face.face = static_cast<std::uint32_t>(f);
             face.resolution = res;
-            face.format = EnvFaceFormat::Rgba16F;
+            face.format = faceFormat();
             face.producer = mOptions.nodeId;
             face.texels = mRenderer.readEnvFace(m, f);
             face.mac = envFaceMac(mOptions.sessionKey, face);
@@ -246,6 +246,15 @@ Status EnvSupply::exchange(const FrameMsg& frame, const Frustum& tileFrustum,
     result.metrics.push_back({mn::kExchangeSendMs, sendMs});
     result.metrics.push_back({mn::kExchangeReadbackMs, readbackMs});
     return awaitFaces(frame, tileFrustum, mirrors, ownMask, result);
+}
+
+EnvFaceFormat EnvSupply::faceFormat() const {
+    const EnvFaceFormat format =
+        mRenderer.envTexelBytes() == 4 ? EnvFaceFormat::Rgba8 : EnvFaceFormat::Rgba16F;
+    SPECULUM_CHECK(envFaceBytesPerTexel(format) ==
+                   static_cast<std::size_t>(mRenderer.envTexelBytes()))
+        << "EnvSupply::faceFormat: " << mRenderer.envTexelBytes() << " bytes a texel";
+    return format;
 }
 
 void EnvSupply::renderMissingHere(const std::set<std::pair<std::size_t, int>>& missing,
@@ -289,7 +298,7 @@ Status EnvSupply::awaitFaces(const FrameMsg& frame, const Frustum& tileFrustum,
     std::chrono::milliseconds timeout = mOptions.timeout;
     if (mOptions.linkRateBitsPerSec > 0) {
         const double bytes = static_cast<double>(mirrors.size()) * 6.0 * static_cast<double>(res) *
-                             res * envFaceBytesPerTexel(EnvFaceFormat::Rgba16F) *
+                             res * envFaceBytesPerTexel(faceFormat()) *
                              std::max(1, mOptions.nodeCount - 1);
         timeout += std::chrono::milliseconds(static_cast<std::int64_t>(
             2.0 * bytes * 8.0 / static_cast<double>(mOptions.linkRateBitsPerSec) * 1000.0));
@@ -354,14 +363,14 @@ Status EnvSupply::awaitFaces(const FrameMsg& frame, const Frustum& tileFrustum,
             face->producer ==
                 producerOf(frame.envStrategy, static_cast<int>(face->face), mOptions.nodeCount);
         if (face->frameNumber != frame.frameNumber || !missing.count(key) || !fromProducer ||
-            face->resolution != res || face->format != EnvFaceFormat::Rgba16F) {
-            return makeError(at + ": unexpected ENV_FACE: frame " +
-                             std::to_string(face->frameNumber) + " mirror " +
-                             std::to_string(face->mirror) + " face " + std::to_string(face->face) +
-                             " from node " + std::to_string(face->producer) + ", " +
-                             std::to_string(face->resolution) + "^2 " +
-                             envFaceFormatName(face->format) + " (this node wants " +
-                             std::to_string(res) + "^2 RGBA16F faces it has not got yet)");
+            face->resolution != res || face->format != faceFormat()) {
+            return makeError(
+                at + ": unexpected ENV_FACE: frame " + std::to_string(face->frameNumber) +
+                " mirror " + std::to_string(face->mirror) + " face " + std::to_string(face->face) +
+                " from node " + std::to_string(face->producer) + ", " +
+                std::to_string(face->resolution) + "^2 " + envFaceFormatName(face->format) +
+                " (this node wants " + std::to_string(res) + "^2 " +
+                envFaceFormatName(faceFormat()) + " faces it has not got yet)");
         }
         const double c0 = cpuMs();
         mRenderer.uploadEnvFace(key.first, key.second, face->texels);

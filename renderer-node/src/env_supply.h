@@ -81,6 +81,9 @@ private:
     void renderMissingHere(const std::set<std::pair<std::size_t, int>>& missing,
                            const Frustum& tileFrustum, EnvSupplyResult& result);
     void stallIfAsked(std::uint64_t frame) const;
+    // The ENV_FACE format of this node's cubes (RenderSettings::envFormat): the same on every
+    // node, since CONFIG carries the settings; a face in another format is refused.
+    protocol::EnvFaceFormat faceFormat() const;
 
     Renderer& mRenderer;
     protocol::Channel& mChannel;

@@ -160,7 +160,8 @@ struct MeshVariant {
 };
 constexpr std::size_t kMeshVariantCount = 3 * 2 * 2 * 2 * 2;
 
-std::vector<std::string> meshDefines(const MeshVariant& v, bool probeSky, bool envCost) {
+std::vector<std::string> meshDefines(const MeshVariant& v, bool probeSky, bool envCost,
+                                     bool envMipmap) {
     std::vector<std::string> d;
     switch (v.material) {
     case MaterialType::Diffuse:
@@ -178,6 +179,9 @@ std::vector<std::string> meshDefines(const MeshVariant& v, bool probeSky, bool e
     }
     if (v.envMap) {
         d.emplace_back("MIRROR_ENV_MAP");
+        if (envMipmap) {
+            d.emplace_back("ENV_MIPMAP");
+        }
     }
     if (v.texels) {
         d.emplace_back("REGION_TEXELS");
@@ -497,7 +501,9 @@ struct ColourTarget {
 
 struct Renderer::Impl {
     Sky sky;
-    RenderSettings settings;
+    RenderSettings settings; // as run: region full where mipmapFallback
+    // env_filter mipmap asked for with a region: the whole map is made instead.
+    bool mipmapFallback = false;
     std::vector<GpuMaterial> materials;
     std::vector<GpuObject> objects;
     std::vector<std::unique_ptr<EnvProbe>> probes; // one per mirror object
@@ -897,7 +903,8 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
         if (meshPrograms[v.index()]) {
             continue;
         }
-        std::vector<std::string> defines = meshDefines(v, probeSky, envCost);
+        std::vector<std::string> defines =
+            meshDefines(v, probeSky, envCost, settings.envFilter == EnvFilter::Mipmap);
         const std::vector<std::string> constants = skyConstantDefines();
         defines.insert(defines.end(), constants.begin(), constants.end());
         auto program = linkProgram(who, {"mesh.vert", {}}, {"mesh.frag", std::move(defines)});
@@ -960,6 +967,16 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
     Impl& d = *r->mImpl;
     d.sky = scene.sky;
     d.settings = settings;
+    if (settings.envFilter == EnvFilter::Mipmap && settings.region != RegionMode::Full) {
+        // A level above 0 averages level-0 texels far beyond a lookup's bilinear footprint;
+        // marking that footprint per LOD is not done, and a region short of it would be wrong,
+        // so the region method makes the whole map (strategy 3) and says so.
+        d.settings.region = RegionMode::Full;
+        d.mipmapFallback = true;
+        spdlog::warn("Renderer: env_filter mipmap: the region method (region {}) falls back to "
+                     "the full map",
+                     display::regionModeName(settings.region));
+    }
     GLint maxCube = 0;
     glGetIntegerv(GL_MAX_CUBE_MAP_TEXTURE_SIZE, &maxCube);
     if (settings.envResolution < 1 || settings.envResolution > maxCube) {
@@ -1035,7 +1052,7 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
         if (d.materials[material].type == MaterialType::Mirror) {
             g.mirrorSlot = static_cast<int>(d.probes.size()) + 1;
             d.probes.push_back(
-                std::make_unique<EnvProbe>(d.objects.size(), g.mirrorSlot, obj.name, settings));
+                std::make_unique<EnvProbe>(d.objects.size(), g.mirrorSlot, obj.name, d.settings));
             d.probeBySlot.push_back(d.probes.back().get());
         }
         d.objects.push_back(std::move(g));
@@ -1164,6 +1181,9 @@ std::string Renderer::Impl::regionSkipReason(const FrameState& frame) const {
     if (frame.regionNeeded.empty()) {
         if (!frame.verify.empty()) {
             return "verified after shading"; // its time is added to this pass (render())
+        }
+        if (mipmapFallback) {
+            return "env_filter mipmap: region method falls back to the full map";
         }
         return settings.region == RegionMode::Full ? "region mode full: whole map"
                                                    : "view and objects unchanged";
@@ -1611,7 +1631,7 @@ Renderer::EnvBridge Renderer::envBridge() {
         glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS);
         glDisable(GL_BLEND);
         glDisable(GL_CULL_FACE);
-        glDisable(GL_FRAMEBUFFER_SRGB);
+        EnvProbe::setSrgbWrite(p.srgbTarget()); // linear radiance, encoded into an RGBA8 cube
         glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
         glDepthMask(GL_TRUE);
         glBindTextureUnit(kProbeUnit, d.probeTexture ? d.probeTexture.get() : d.blackTexture.get());

@@ -29,7 +29,7 @@ std::uint64_t microsSince(Clock::time_point t0) {
 }
 
 // Environment-map figures, summed over the mirrors this tile shows.
-std::vector<MetricMsg> envMetrics(const RenderStats& stats) {
+std::vector<MetricMsg> envMetrics(const RenderStats& stats, int texelBytes) {
     double e = 0.0;
     double skipped = 0.0, marked = 0.0, shaded = 0.0, rendered = 0.0, faces = 0.0, pixels = 0.0;
     double faceBytes = 0.0;
@@ -41,7 +41,7 @@ std::vector<MetricMsg> envMetrics(const RenderStats& stats) {
         rendered += static_cast<double>(env.renderedTexels);
         faces += env.facesRendered;
         pixels += static_cast<double>(env.mirrorPixels);
-        faceBytes = static_cast<double>(env.resolution) * env.resolution * kEnvTexelBytes;
+        faceBytes = static_cast<double>(env.resolution) * env.resolution * texelBytes;
     }
     auto passMs = [&](const char* name) {
         for (const PassTiming& p : stats.passes) {
@@ -64,7 +64,7 @@ std::vector<MetricMsg> envMetrics(const RenderStats& stats) {
                                   {m::kEnvCpuMs, passMs("env")}};
     if (faceBytes > 0.0) {
         out.push_back({m::kEnvFaceBytes, faceBytes});
-        out.push_back({m::kEnvStencilRatio, kEnvTexelBytes * 8.0 / kStencilBits});
+        out.push_back({m::kEnvStencilRatio, texelBytes * 8.0 / kStencilBits});
     }
     return out;
 }
@@ -166,7 +166,7 @@ void TileFrames::measureWholeFaceRate() {
     (void)mRenderer->renderEnvFaces(0x3Fu, f.nearPlane, f.farPlane); // shaders compile here
     const EnvFaceRenderStats stats = mRenderer->renderEnvFaces(0x3Fu, f.nearPlane, f.farPlane);
     const double bytes = static_cast<double>(stats.facesRendered) * mRenderer->envResolution() *
-                         mRenderer->envResolution() * kEnvTexelBytes;
+                         mRenderer->envResolution() * mRenderer->envTexelBytes();
     if (stats.cpuMicros > 0) {
         mWholeFaceRate = bytes / (static_cast<double>(stats.cpuMicros) / 1e6);
     }
@@ -238,7 +238,7 @@ Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
     }
     // One value per name: where another strategy made the maps, its figures (faces rendered
     // here, their CPU time, E) stand instead of the region method's.
-    reply.done.metrics = envMetrics(stats);
+    reply.done.metrics = envMetrics(stats, mRenderer->envTexelBytes());
     if (mWholeFaceRate > 0.0) {
         reply.done.metrics.push_back({protocol::metric::kEnvWholeFaceRate, mWholeFaceRate});
     }

@@ -9,6 +9,9 @@
 //   OUTPUT_LINEAR   linear radiance (rendering an environment map), else the display colour
 //   ENV_COST        benchmarks' extra work per environment fragment (OUTPUT_LINEAR only)
 //   SKY_PROBE       the sky kind skyRadiance evaluates (sky.glsl)
+//   ENV_MIPMAP      (with MIRROR_ENV_MAP) the map has a mip chain: sampled trilinearly at the
+//                   LOD of the reflection vector's screen derivatives (the 2x2 quad's
+//                   differences), not at level 0
 //   REGION_TEXELS   (with MIRROR_ENV_MAP) also write the lookup's nearest cube texel and the
 //                   mirror's slot to attachment 1: the region is verified after shading
 #include "sky.glsl"
@@ -53,7 +56,14 @@ void main() {
 #if defined(MATERIAL_MIRROR)
     vec3 r = mirrorReflection(v, n);
 #if defined(MIRROR_ENV_MAP)
+#if defined(ENV_MIPMAP)
+    // Implicit derivatives: a tile and the whole-wall render take the same LOD where their quads
+    // align (tile origins at even pixels, as every wall's are); the region method makes the
+    // whole map for mipmap (RenderSettings::envFilter), so no region depends on the LOD.
+    color = uColor * texture(uEnvMap, r).rgb;
+#else
     color = uColor * textureLod(uEnvMap, r, 0.0).rgb;
+#endif
 #if defined(REGION_TEXELS)
     outTexel = regionTexel(r);
 #endif

@@ -26,60 +26,93 @@ constexpr std::array<std::pair<EnvStrategy, const char*>, 6> kStrategies{{
     {EnvStrategy::Region, "region"},
     {EnvStrategy::Auto, "auto"},
 }};
-} // namespace
+constexpr std::array<std::pair<EnvFormat, const char*>, 2> kFormats{{
+    {EnvFormat::Rgba16F, "rgba16f"},
+    {EnvFormat::Rgba8, "rgba8"},
+}};
+constexpr std::array<std::pair<EnvFilter, const char*>, 2> kFilters{{
+    {EnvFilter::Linear, "linear"},
+    {EnvFilter::Mipmap, "mipmap"},
+}};
 
-const char* envStrategyName(EnvStrategy strategy) {
-    for (const auto& [m, name] : kStrategies) {
-        if (m == strategy) {
+template <typename E, std::size_t N>
+const char* nameOf(const std::array<std::pair<E, const char*>, N>& table, E value) {
+    for (const auto& [v, name] : table) {
+        if (v == value) {
             return name;
         }
     }
     return "?";
+}
+
+template <typename E, std::size_t N>
+std::string listOf(const std::array<std::pair<E, const char*>, N>& table, const char* separator) {
+    std::string all;
+    for (const auto& [v, n] : table) {
+        all += (all.empty() ? "" : separator) + std::string(n);
+    }
+    return all;
+}
+
+template <typename E, std::size_t N>
+Expected<E> parseOf(const std::array<std::pair<E, const char*>, N>& table, const std::string& name,
+                    const char* who, const char* what) {
+    for (const auto& [v, n] : table) {
+        if (name == n) {
+            return v;
+        }
+    }
+    return makeError(std::string(who) + ": unknown " + what + " '" + name + "' (expected " +
+                     listOf(table, ", ") + ")");
+}
+} // namespace
+
+const char* envFormatName(EnvFormat format) {
+    return nameOf(kFormats, format);
+}
+
+std::string envFormatList(const char* separator) {
+    return listOf(kFormats, separator);
+}
+
+Expected<EnvFormat> parseEnvFormat(const std::string& name) {
+    return parseOf(kFormats, name, "parseEnvFormat", "environment-map format");
+}
+
+const char* envFilterName(EnvFilter filter) {
+    return nameOf(kFilters, filter);
+}
+
+std::string envFilterList(const char* separator) {
+    return listOf(kFilters, separator);
+}
+
+Expected<EnvFilter> parseEnvFilter(const std::string& name) {
+    return parseOf(kFilters, name, "parseEnvFilter", "environment-map filter");
+}
+
+const char* envStrategyName(EnvStrategy strategy) {
+    return nameOf(kStrategies, strategy);
 }
 
 std::string envStrategyList(const char* separator) {
-    std::string all;
-    for (const auto& [m, n] : kStrategies) {
-        all += (all.empty() ? "" : separator) + std::string(n);
-    }
-    return all;
+    return listOf(kStrategies, separator);
 }
 
 Expected<EnvStrategy> parseEnvStrategy(const std::string& name) {
-    for (const auto& [m, n] : kStrategies) {
-        if (name == n) {
-            return m;
-        }
-    }
-    return makeError("parseEnvStrategy: unknown environment strategy '" + name + "' (expected " +
-                     envStrategyList(", ") + ")");
+    return parseOf(kStrategies, name, "parseEnvStrategy", "environment strategy");
 }
 
 const char* regionModeName(RegionMode mode) {
-    for (const auto& [m, name] : kModes) {
-        if (m == mode) {
-            return name;
-        }
-    }
-    return "?";
+    return nameOf(kModes, mode);
 }
 
 std::string regionModeList(const char* separator) {
-    std::string all;
-    for (const auto& [m, n] : kModes) {
-        all += (all.empty() ? "" : separator) + std::string(n);
-    }
-    return all;
+    return listOf(kModes, separator);
 }
 
 Expected<RegionMode> parseRegionMode(const std::string& name) {
-    for (const auto& [m, n] : kModes) {
-        if (name == n) {
-            return m;
-        }
-    }
-    return makeError("parseRegionMode: unknown region mode '" + name + "' (expected " +
-                     regionModeList(", ") + ")");
+    return parseOf(kModes, name, "parseRegionMode", "region mode");
 }
 
 Expected<RenderSettings> parseRenderSettings(const std::string& text) {
@@ -91,8 +124,9 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     Expected<TomlTable> render = root->table("render");
     SPECULUM_TRY(render);
     TomlTable& t = render.value();
-    SPECULUM_TRY(t.allowOnly({"env_strategy", "region", "env_resolution", "force_env_update",
-                              "env_shader_cost", "region_sample_step"}));
+    SPECULUM_TRY(
+        t.allowOnly({"env_strategy", "region", "env_resolution", "force_env_update",
+                     "env_shader_cost", "region_sample_step", "env_format", "env_filter"}));
     RenderSettings s;
     std::string strategy = envStrategyName(s.envStrategy);
     SPECULUM_TRY(t.getString("env_strategy", strategy));
@@ -116,6 +150,20 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
         return t.error(t.keyName("region_sample_step") + ": " + std::to_string(s.regionSampleStep) +
                        " is not a power of two");
     }
+    std::string format = envFormatName(s.envFormat);
+    SPECULUM_TRY(t.getString("env_format", format));
+    auto parsedFormat = parseEnvFormat(format);
+    if (!parsedFormat) {
+        return t.error(t.keyName("env_format") + ": " + parsedFormat.error().message);
+    }
+    s.envFormat = parsedFormat.value();
+    std::string filter = envFilterName(s.envFilter);
+    SPECULUM_TRY(t.getString("env_filter", filter));
+    auto parsedFilter = parseEnvFilter(filter);
+    if (!parsedFilter) {
+        return t.error(t.keyName("env_filter") + ": " + parsedFilter.error().message);
+    }
+    s.envFilter = parsedFilter.value();
     return s;
 }
 
@@ -126,7 +174,9 @@ std::string renderSettingsToToml(const RenderSettings& settings) {
         << "env_resolution = " << settings.envResolution << "\n"
         << "force_env_update = " << (settings.forceEnvUpdate ? "true" : "false") << "\n"
         << "env_shader_cost = " << settings.envShaderCost << "\n"
-        << "region_sample_step = " << settings.regionSampleStep << "\n";
+        << "region_sample_step = " << settings.regionSampleStep << "\n"
+        << "env_format = \"" << envFormatName(settings.envFormat) << "\"\n"
+        << "env_filter = \"" << envFilterName(settings.envFilter) << "\"\n";
     return out.str();
 }
 

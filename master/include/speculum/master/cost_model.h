@@ -225,15 +225,17 @@ struct RunMeasurement {
     std::vector<double> frameComputeMaxMs, frameExchangeMaxMs, frameWorkMs;
 };
 
-// Bytes of one RGBA16F cube texel: the format every environment map is rendered in.
-constexpr double kEnvBytesPerTexel = 8.0;
+// Bytes of one cube texel in the default format (RGBA16F), where a run's format is not known.
+constexpr double kEnvBytesPerTexel = display::envTexelBytes(display::RenderSettings{}.envFormat);
 // Assumed link rate when no exchange ran (nothing measured it): 100 Mbit/s, the base of the
 // benchmark's sweep and the order of the paper's network.
 constexpr double kAssumedLinkRate = 12.5e6;
 
 // Medians over the run's frames after frame 0 (it carries uploads, compiles and the first full
-// map), or over the one frame there is.
-RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, int envResolution);
+// map), or over the one frame there is. `format`: the run's cube format, for E and s where no
+// node reported them.
+RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, int envResolution,
+                                  display::EnvFormat format = display::EnvFormat::Rgba16F);
 
 // The strategy `auto` runs next, from the running medians of the last kAutoWindowFrames frames
 // (a window, so a change of view or scene shows in the medians within half a window instead of
@@ -244,7 +246,8 @@ constexpr size_t kAutoWindowFrames = 30;
 // Frames of a strategy (after its first) measured before auto decides again: a single frame's
 // medians are noise.
 constexpr size_t kAutoSettleFrames = 3;
-EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyChooser& chooser);
+EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyChooser& chooser,
+                             display::EnvFormat format = display::EnvFormat::Rgba16F);
 
 // model.md: inputs per node (measured or not), the fits, measured vs predicted for what ran,
 // predictions for every strategy at the measured M and extrapolated to 24 and 96 nodes.

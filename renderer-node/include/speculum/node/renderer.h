@@ -24,12 +24,13 @@
 
 namespace speculum::node {
 
+using display::EnvFilter;
+using display::EnvFormat;
 using display::RegionMode;
 using display::RenderSettings;
 
-// A cube-map texel is RGBA16F (radiance above 1 survives); the region's stencil has 8 bits.
-// Their ratio is the paper's s (pixel size / stencil size).
-inline constexpr int kEnvTexelBytes = 8;
+// A cube-map texel is display::envTexelBytes(RenderSettings::envFormat) bytes; the region's
+// stencil has 8 bits. Their ratio is the paper's s (pixel size / stencil size).
 inline constexpr int kStencilBits = 8;
 
 struct EnvStats {
@@ -138,6 +139,8 @@ public:
     // every node of a cluster.
     std::size_t mirrorCount() const;
     int envResolution() const;
+    // Bytes of one texel of readEnvFace (display::envTexelBytes of the settings' format).
+    int envTexelBytes() const;
     // Hash of every object's current transform: what every map depends on. Nodes given the
     // same transforms compute the same key, so they agree without talking whether a map must
     // be redone.
@@ -150,10 +153,13 @@ public:
     // full. `nearPlane`/`farPlane`: the tile frustum's, as render() uses.
     EnvFaceRenderStats renderEnvFaces(std::uint32_t faceMask, double nearPlane, double farPlane,
                                       const std::vector<std::size_t>& mirrors = {});
-    // Face `face` of mirror `mirror`'s map, RGBA16F (GL_HALF_FLOAT, the cube's own format, so
-    // lossless): envResolution()^2 * 8 bytes, rows bottom to top.
+    // Face `face` of mirror `mirror`'s map (level 0) in the cube's own format, so lossless:
+    // RGBA16F as GL_HALF_FLOAT, RGBA8 as its sRGB-encoded bytes; envResolution()^2 *
+    // envTexelBytes() bytes, rows bottom to top.
     std::vector<std::uint8_t> readEnvFace(std::size_t mirror, int face);
-    // The reverse of readEnvFace. Contract: texels.size() == envResolution()^2 * 8.
+    // The reverse of readEnvFace. Contract: texels.size() == envResolution()^2 *
+    // envTexelBytes(). With env_filter mipmap the levels above 0 are made by
+    // markEnvMapComplete.
     void uploadEnvFace(std::size_t mirror, int face, std::span<const std::uint8_t> texels);
     // Mirror `mirror`'s map is complete for the current transforms (renderEnvFaces and
     // uploadEnvFace made all six faces): it is sampled, and the region method's update keys

@@ -43,6 +43,31 @@ const char* envStrategyName(EnvStrategy strategy);
 Expected<EnvStrategy> parseEnvStrategy(const std::string& name);
 std::string envStrategyList(const char* separator = "|");
 
+// How each mirror's cube map stores radiance: what the accuracy study trades against time.
+//   Rgba16F  half float, 8 bytes a texel: radiance above 1 (the sun) survives to the tone mapping;
+//   Rgba8    GL_SRGB8_ALPHA8, 4 bytes a texel: linear radiance sRGB-encoded on write (the
+//            precision stays near black, where 8 linear bits band) and decoded by the sampler;
+//            radiance above 1 clips to 1.
+enum class EnvFormat { Rgba16F, Rgba8 };
+const char* envFormatName(EnvFormat format);
+Expected<EnvFormat> parseEnvFormat(const std::string& name);
+std::string envFormatList(const char* separator = "|");
+// Bytes of one cube-map texel in `format`: the face exchange's payload and the paper's s
+// (pixel size / stencil size) follow it.
+constexpr int envTexelBytes(EnvFormat format) {
+    return format == EnvFormat::Rgba8 ? 4 : 8;
+}
+
+// How the mirrors sample their maps.
+//   Linear  level 0 only, bilinear (GL_LINEAR);
+//   Mipmap  a full mip chain, made after the faces are rendered, sampled trilinearly at the LOD
+//           the reflection vector's screen derivatives give. The region method falls back to
+//           the whole map (README, region method).
+enum class EnvFilter { Linear, Mipmap };
+const char* envFilterName(EnvFilter filter);
+Expected<EnvFilter> parseEnvFilter(const std::string& name);
+std::string envFilterList(const char* separator = "|");
+
 struct RenderSettings {
     EnvStrategy envStrategy = EnvStrategy::Region;
     RegionMode region = RegionMode::Texel;
@@ -56,13 +81,16 @@ struct RenderSettings {
     // 8: on llvmpipe the guess (one sample per 8 x 8 pixels, plus the hard edges) costs a
     // fraction of a full-rate pass, and its misses are rare and repaired (README, region method).
     int regionSampleStep = 8;
+    EnvFormat envFormat = EnvFormat::Rgba16F;
+    EnvFilter envFilter = EnvFilter::Linear;
 
     friend bool operator==(const RenderSettings&, const RenderSettings&) = default;
 };
 // Parses a [render] TOML table: env_strategy = "broadcast" | "split" | "local" |
 // "local_mirror_tiles" | "region" | "auto", region = "texel" | "block8" | "block16" | "block64" |
 // "face_box" | "whole_face" | "full", env_resolution = 16..4096, force_env_update,
-// env_shader_cost = 0..100000, region_sample_step = 1 | 2 | 4 | 8 | 16. Unknown keys are errors.
+// env_shader_cost = 0..100000, region_sample_step = 1 | 2 | 4 | 8 | 16, env_format = "rgba16f" |
+// "rgba8", env_filter = "linear" | "mipmap". Unknown keys are errors.
 Expected<RenderSettings> parseRenderSettings(const std::string& toml);
 // The [render] table parseRenderSettings reads back to the same settings.
 std::string renderSettingsToToml(const RenderSettings& settings);
