@@ -108,17 +108,17 @@ std::map<int, double> lastFrameMetric(const std::filesystem::path& csv, const st
     return values;
 }
 
-} // namespace
-
-TEST(EnvStrategyClusterGLTest, AllStrategiesGiveTheSameImage) {
+// Every strategy in `strategies` (the first is the reference, "region") with the cube maps in
+// `format`: the same tiles, and the exchanged faces carry the format's bytes.
+void expectStrategiesAgree(const std::vector<std::string>& strategies, display::EnvFormat format) {
     const WallConfig wall = testWall();
-    const std::vector<std::string> strategies = {"region", "broadcast", "split", "local",
-                                                 "local_mirror_tiles"};
+    const std::string formatName = display::envFormatName(format);
+    const double texelBytes = display::envTexelBytes(format);
     std::map<std::string, std::vector<ImageRGBA8>> tiles;
     for (const std::string& strategy : strategies) {
         SCOPED_TRACE(strategy);
-        ClusterRun run =
-            runCluster("EnvStrategyClusterGLTest-" + strategy, wall, {"--env-strategy", strategy});
+        ClusterRun run = runCluster("EnvStrategyClusterGLTest-" + strategy + "-" + formatName, wall,
+                                    {"--env-strategy", strategy, "--env-format", formatName});
         ASSERT_EQ(run.masterRc, 0) << run.log;
         for (int id = 0; id < kNodes; ++id) {
             EXPECT_EQ(run.nodeRcs[static_cast<size_t>(id)], 0) << "node " << id << "\n" << run.log;
@@ -137,9 +137,15 @@ TEST(EnvStrategyClusterGLTest, AllStrategiesGiveTheSameImage) {
             for (const auto& [node, bytes] : received) {
                 total += bytes;
             }
-            // Six faces of 64^2 RGBA16F for each of the five receivers (broadcast) or five of
-            // six for each node (split), headers and tables besides.
-            EXPECT_GE(total, 5.0 * 6 * kEnvRes * kEnvRes * 8) << test::slurp(csv);
+            // Six faces of 64^2 texels for each of the five receivers (broadcast) or five of
+            // six for each node (split), headers and tables besides (a few hundred bytes a
+            // face, far less than the difference between the formats).
+            EXPECT_GE(total, 5.0 * 6 * kEnvRes * kEnvRes * texelBytes) << test::slurp(csv);
+            EXPECT_LT(total, 5.0 * 6 * kEnvRes * kEnvRes * (texelBytes + 1)) << test::slurp(csv);
+            const auto faceBytes = lastFrameMetric(csv, "env.face_bytes");
+            for (const auto& [node, bytes] : faceBytes) {
+                EXPECT_EQ(bytes, kEnvRes * kEnvRes * texelBytes) << "node " << node;
+            }
         }
         const auto mirrors = lastFrameMetric(csv, "env.mirrors");
         std::vector<int> mirrorTiles;
@@ -181,13 +187,28 @@ TEST(EnvStrategyClusterGLTest, AllStrategiesGiveTheSameImage) {
         }
         for (int id = 0; id < kNodes; ++id) {
             // The same renderer, the same inputs, the same llvmpipe: a map made elsewhere and
-            // sent as RGBA16F (lossless) must shade to the same bytes. 0 differing pixels.
-            EXPECT_TRUE(test::imagesMatch(tiles[strategy][static_cast<size_t>(id)],
-                                          tiles["region"][static_cast<size_t>(id)], {0, 0, 0.0},
-                                          "env-" + strategy + "-node" + std::to_string(id)))
+            // sent in the cube's own format (lossless) must shade to the same bytes. 0
+            // differing pixels.
+            EXPECT_TRUE(test::imagesMatch(
+                tiles[strategy][static_cast<size_t>(id)], tiles["region"][static_cast<size_t>(id)],
+                {0, 0, 0.0}, "env-" + strategy + "-" + formatName + "-node" + std::to_string(id)))
                 << strategy << " vs region, tile " << id;
         }
     }
+}
+
+} // namespace
+
+TEST(EnvStrategyClusterGLTest, AllStrategiesGiveTheSameImage) {
+    expectStrategiesAgree({"region", "broadcast", "split", "local", "local_mirror_tiles"},
+                          display::EnvFormat::Rgba16F);
+}
+
+// RGBA8 (sRGB8) cubes: the faces travel as their 4 stored bytes a texel and the tiles still
+// equal the region method's. The strategies that exchange faces; local makes them as region
+// full does.
+TEST(EnvStrategyClusterGLTest, AllStrategiesGiveTheSameImageInRgba8) {
+    expectStrategiesAgree({"region", "broadcast", "split"}, display::EnvFormat::Rgba8);
 }
 
 TEST(EnvStrategyClusterGLTest, SwitchingStrategyPerFrameGivesTheSameImage) {
