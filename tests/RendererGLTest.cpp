@@ -7,8 +7,8 @@
 #include "speculum/common/scene.h"
 #include "speculum/common/wall.h"
 #include "speculum/node/renderer.h"
-#include "speculum/raytrace/sky.h"
 #include "gl_test.h"
+#include "sky_reference.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -37,18 +37,9 @@ protected:
     }
 };
 
-// The one CPU port of sky.glsl and output.glsl (the ray-traced reference uses it too).
-using raytrace::displayByte;
-using raytrace::proceduralSky;
-
-// World direction through the centre of pixel (x, y), y counted from the top.
-glm::dvec3 pixelDirection(const Frustum& f, int x, int y, int width, int height) {
-    glm::dmat4 inv = glm::inverse(f.projection * f.viewRotation);
-    double ndcX = (x + 0.5) / width * 2.0 - 1.0;
-    double ndcY = (height - 1 - y + 0.5) / height * 2.0 - 1.0;
-    glm::dvec4 p = inv * glm::dvec4(ndcX, ndcY, 1.0, 1.0);
-    return glm::normalize(glm::dvec3(p) / p.w);
-}
+using test::displayByte;
+using test::pixelDirection;
+using test::proceduralSky;
 
 // Pixel (column, row from the top) where a world point lands.
 glm::ivec2 projectToPixel(const Frustum& f, const glm::dvec3& world, int width, int height) {
