@@ -31,10 +31,12 @@ int main(int argc, char** argv) {
         ->default_str("the wall's [cluster] port");
     app.add_option("--port-file", opt.portFile, "Write the listening port to this file");
     std::string renderFile;
-    app.add_option("--render", renderFile,
-                   "Run config: a TOML file with a [render] table (env_strategy, region, "
-                   "env_resolution, force_env_update, env_shader_cost, region_sample_step); flags "
-                   "given override it");
+    app.add_option(
+        "--render", renderFile,
+        "Run config: a TOML file with a [render] table (env_strategy, region, "
+        "env_resolution, force_env_update, env_shader_cost, region_sample_step, warp_mesh); "
+        "flags "
+        "given override it");
     std::string region = speculum::display::regionModeName(opt.render.region);
     app.add_option("--region", region,
                    "Environment-map region granularity: " + speculum::display::regionModeList() +
@@ -45,6 +47,10 @@ int main(int argc, char** argv) {
             CLI::Range(speculum::display::kMinEnvResolution, speculum::display::kMaxEnvResolution));
     app.add_flag("--force-env-update", opt.render.forceEnvUpdate,
                  "Redo region and map every frame even if nothing changed (benchmarking)");
+    app.add_option("--warp-mesh", opt.render.warpMesh,
+                   "Warp pass: 0 applies the table per projector pixel; 8, 16, 32 or 64 draws it "
+                   "as a mesh with a vertex every N pixels (cheaper, adds the error README "
+                   "'Calibration accuracy versus time' measures)");
     std::string strategy = speculum::display::envStrategyName(opt.render.envStrategy);
     app.add_option(
         "--env-strategy", strategy,
@@ -153,6 +159,13 @@ int main(int argc, char** argv) {
     }
     if (app.count("--force-env-update") > 0) {
         render.forceEnvUpdate = true;
+    }
+    if (app.count("--warp-mesh") > 0) {
+        if (auto st = speculum::display::checkWarpMesh(opt.render.warpMesh); !st) {
+            std::cerr << "--warp-mesh: " << st.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        render.warpMesh = opt.render.warpMesh;
     }
     if (app.count("--region") > 0) {
         auto mode = speculum::display::parseRegionMode(region);

@@ -476,7 +476,12 @@ struct TileTarget {
 
 // The warp stage's table and output framebuffer (projector resolution).
 struct WarpTarget {
-    gl::Texture lut;
+    gl::Texture lut; // per-pixel table (warp_mesh = 0)
+    // warp_mesh = N: the table's mesh (display::warpMesh) instead of `lut`.
+    gl::VertexArray meshVao;
+    gl::Buffer meshVbo;
+    gl::Buffer meshIbo;
+    GLsizei meshIndexCount = 0;
     gl::Texture color;
     gl::Framebuffer fbo;
     int width = 0;
@@ -511,6 +516,7 @@ struct Renderer::Impl {
     gl::Program directionProgram; // mesh.vert + region_texel.frag
     gl::Program sampleProgram;    // the same with SAMPLE_RADIUS: the reduced-rate guess
     gl::Program warpProgram;
+    gl::Program warpMeshProgram;                // warp_mesh.vert + warp.frag's MESH variant
     gl::Query timerQuery;                       // pass timings, where timer queries time a real GPU
     std::vector<std::uint32_t> directionPixels; // the region pass's read-back
 
@@ -739,6 +745,8 @@ struct Renderer::Impl {
     void runMirror(FrameState& frame);
     void runSky(FrameState& frame);
     void runWarp(FrameState& frame);
+    void uploadWarpMesh(const display::WarpLut& lut);
+    void createWarpOutput(int width, int height);
 };
 
 const std::array<Renderer::Impl::Pass, 6> Renderer::Impl::kPasses = {{
@@ -935,6 +943,13 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
         }
         *f.target = std::move(program.value());
     }
+    if (settings.warpMesh > 0) {
+        auto program = linkProgram(who, {"warp_mesh.vert", {}}, {"warp.frag", {"MESH"}});
+        if (!program) {
+            return program.error();
+        }
+        warpMeshProgram = std::move(program.value());
+    }
     if (anyMirror) {
         auto program =
             linkProgram(who, {"mesh.vert", {}}, {"region_texel.frag", {"SAMPLE_RADIUS"}});
@@ -966,6 +981,9 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
         return makeError("Renderer::create: env_resolution " +
                          std::to_string(settings.envResolution) + " outside 1.." +
                          std::to_string(maxCube) + " (GL_MAX_CUBE_MAP_TEXTURE_SIZE)");
+    }
+    if (auto st = display::checkWarpMesh(settings.warpMesh); !st) {
+        return makeError("Renderer::create: " + st.error().message);
     }
     d.linearSampler = gl::createSampler();
     glSamplerParameteri(d.linearSampler.get(), GL_TEXTURE_MIN_FILTER, GL_LINEAR);
@@ -1511,10 +1529,16 @@ void Renderer::Impl::runWarp(FrameState&) {
         // GLSL matrices are column-major; ours row-major: transpose on upload.
         glUniformMatrix3fv(0, 1, GL_TRUE, colour->matrix.data());
     } else {
-        glUseProgram(warpProgram.get());
+        glUseProgram(warp.meshIndexCount > 0 ? warpMeshProgram.get() : warpProgram.get());
     }
-    glBindVertexArray(emptyVao.get());
-    glDrawArrays(GL_TRIANGLES, 0, 3);
+    if (warp.meshIndexCount > 0) {
+        // The mesh covers the whole viewport (its outer vertices on the edges): no clear.
+        glBindVertexArray(warp.meshVao.get());
+        glDrawElements(GL_TRIANGLES, warp.meshIndexCount, GL_UNSIGNED_INT, nullptr);
+    } else {
+        glBindVertexArray(emptyVao.get());
+        glDrawArrays(GL_TRIANGLES, 0, 3);
+    }
     glBindVertexArray(0);
     glBindSampler(0, 0);
     glEnable(GL_DEPTH_TEST);
@@ -1651,13 +1675,17 @@ void Renderer::setWarp(const display::WarpLut& lut) {
     if (lut.isIdentity()) {
         return; // nothing to do: the pass is skipped
     }
+    WarpTarget& w = d.warp;
+    if (d.settings.warpMesh > 0) {
+        d.uploadWarpMesh(lut);
+        return;
+    }
     // RGBA32F, not RGB32F: llvmpipe fetches a 16-byte texel faster than a 12-byte one, and the
     // table is fetched once per projector pixel per frame.
     std::vector<float> rgba(static_cast<std::size_t>(lut.width) * lut.height * 4, 0.0f);
     for (std::size_t i = 0; i < rgba.size() / 4; ++i) {
         std::memcpy(&rgba[i * 4], &lut.data[i * 3], 3 * sizeof(float));
     }
-    WarpTarget& w = d.warp;
     w.lut = gl::createTexture(GL_TEXTURE_2D);
     glTextureStorage2D(w.lut.get(), 1, GL_RGBA32F, lut.width, lut.height);
     glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
@@ -1665,12 +1693,66 @@ void Renderer::setWarp(const display::WarpLut& lut) {
                         rgba.data());
     glTextureParameteri(w.lut.get(), GL_TEXTURE_MIN_FILTER, GL_NEAREST);
     glTextureParameteri(w.lut.get(), GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-    w.color = gl::createTexture(GL_TEXTURE_2D);
-    glTextureStorage2D(w.color.get(), 1, GL_RGBA8, lut.width, lut.height);
-    w.fbo = gl::createFramebuffer();
-    glNamedFramebufferTexture(w.fbo.get(), GL_COLOR_ATTACHMENT0, w.color.get(), 0);
-    w.width = lut.width;
-    w.height = lut.height;
+    d.createWarpOutput(lut.width, lut.height);
+}
+
+void Renderer::Impl::createWarpOutput(int width, int height) {
+    warp.color = gl::createTexture(GL_TEXTURE_2D);
+    glTextureStorage2D(warp.color.get(), 1, GL_RGBA8, width, height);
+    warp.fbo = gl::createFramebuffer();
+    glNamedFramebufferTexture(warp.fbo.get(), GL_COLOR_ATTACHMENT0, warp.color.get(), 0);
+    warp.width = width;
+    warp.height = height;
+}
+
+// The table as a triangle mesh (display::warpMesh: two triangles per cell, split from the
+// top-left to the bottom-right vertex, as display::rasteriseWarpMesh evaluates it on the CPU).
+void Renderer::Impl::uploadWarpMesh(const display::WarpLut& lut) {
+    const display::WarpMesh mesh = display::warpMesh(lut, settings.warpMesh);
+    const int nx = mesh.columns(), ny = mesh.rows();
+    std::vector<float> vertices;
+    vertices.reserve(static_cast<std::size_t>(nx) * ny * 5);
+    for (int j = 0; j < ny; ++j) {
+        const float y = 1.0f - 2.0f * display::warpMeshVertexY(mesh, j, lut.height) /
+                                   static_cast<float>(lut.height);
+        for (int i = 0; i < nx; ++i) {
+            const float x = 2.0f * display::warpMeshVertexX(mesh, i, lut.width) /
+                                static_cast<float>(lut.width) -
+                            1.0f;
+            const float* e = mesh.at(i, j);
+            vertices.insert(vertices.end(), {x, y, e[0], e[1], e[2]});
+        }
+    }
+    std::vector<std::uint32_t> indices;
+    indices.reserve(static_cast<std::size_t>(nx - 1) * (ny - 1) * 6);
+    for (int j = 0; j + 1 < ny; ++j) {
+        for (int i = 0; i + 1 < nx; ++i) {
+            const auto a = static_cast<std::uint32_t>(j * nx + i);
+            const std::uint32_t b = a + 1, c = a + static_cast<std::uint32_t>(nx), dd = c + 1;
+            indices.insert(indices.end(), {a, b, dd, a, dd, c});
+        }
+    }
+    WarpTarget& w = warp;
+    w.meshVbo = gl::createBuffer();
+    glNamedBufferStorage(w.meshVbo.get(), static_cast<GLsizeiptr>(vertices.size() * sizeof(float)),
+                         vertices.data(), 0);
+    w.meshIbo = gl::createBuffer();
+    glNamedBufferStorage(w.meshIbo.get(),
+                         static_cast<GLsizeiptr>(indices.size() * sizeof(std::uint32_t)),
+                         indices.data(), 0);
+    w.meshVao = gl::createVertexArray();
+    const GLuint vao = w.meshVao.get();
+    glVertexArrayVertexBuffer(vao, 0, w.meshVbo.get(), 0, 5 * sizeof(float));
+    glVertexArrayElementBuffer(vao, w.meshIbo.get());
+    const GLint sizes[2] = {2, 3};
+    const GLuint offsets[2] = {0, 2 * sizeof(float)};
+    for (GLuint a = 0; a < 2; ++a) {
+        glEnableVertexArrayAttrib(vao, a);
+        glVertexArrayAttribFormat(vao, a, sizes[a], GL_FLOAT, GL_FALSE, offsets[a]);
+        glVertexArrayAttribBinding(vao, a, 0);
+    }
+    w.meshIndexCount = static_cast<GLsizei>(indices.size());
+    createWarpOutput(lut.width, lut.height);
 }
 
 void Renderer::clearWarp() {
@@ -1694,7 +1776,12 @@ Status Renderer::setColourCorrection(const display::ColourCorrection& c) {
     if (transfer) {
         defines.emplace_back("TRANSFER");
     }
-    auto program = linkProgram("Renderer::setColourCorrection", {"fullscreen.vert", {}},
+    const bool mesh = d.settings.warpMesh > 0;
+    if (mesh) {
+        defines.emplace_back("MESH");
+    }
+    auto program = linkProgram("Renderer::setColourCorrection",
+                               {mesh ? "warp_mesh.vert" : "fullscreen.vert", {}},
                                {"warp.frag", std::move(defines)});
     if (!program) {
         return program.error();

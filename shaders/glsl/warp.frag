@@ -10,10 +10,17 @@
 // linear colour goes through the projector's gamut matrix, its blend (alpha) and black lift
 // (beta) maps, then its inverse transfer curve (TRANSFER; else the sRGB encode), and is
 // dithered before the 8-bit framebuffer rounds it, so that the blend ramps show no 8-bit steps.
+//
+// MESH (warp_mesh = N): the entry comes interpolated from warp_mesh.vert's vertices instead of
+// the per-pixel table; the colour maps stay per pixel.
 #include "output.glsl"
 
 layout(binding = 0) uniform sampler2D uTile; // the rendered tile through an SRGB8_ALPHA8 view
-layout(binding = 1) uniform sampler2D uLut;  // rgba32f: u, v (top-left origin), confidence
+#ifdef MESH
+layout(location = 0) in vec3 vWarp;
+#else
+layout(binding = 1) uniform sampler2D uLut; // rgba32f: u, v (top-left origin), confidence
+#endif
 #ifdef COLOUR
 layout(binding = 2) uniform sampler2D uBlend; // rg32f: alpha, beta; rows as uLut's
 layout(location = 0) uniform mat3 uMatrix;    // target gamut -> this projector's primaries
@@ -48,16 +55,23 @@ float bayer4(ivec2 p) {
 
 void main() {
     // gl_FragCoord's rows run bottom-up; the table's top-down, like the tile image.
-    ivec2 size = textureSize(uLut, 0);
     ivec2 p = ivec2(gl_FragCoord.xy);
+#ifdef MESH
+    vec3 w = vWarp;
+#else
+    ivec2 size = textureSize(uLut, 0);
     ivec2 q = ivec2(p.x, size.y - 1 - p.y);
     vec3 w = texelFetch(uLut, q, 0).rgb;
+#endif
     if (any(isnan(w.xy)) || any(isinf(w.xy)) || !(w.z > 0.0)) {
         outColor = vec4(0.0, 0.0, 0.0, 1.0);
         return;
     }
     vec3 linear = texture(uTile, vec2(w.x, 1.0 - w.y)).rgb * clamp(w.z, 0.0, 1.0);
 #ifdef COLOUR
+#ifdef MESH
+    ivec2 q = ivec2(p.x, textureSize(uBlend, 0).y - 1 - p.y);
+#endif
     vec2 ab = texelFetch(uBlend, q, 0).rg;
     vec3 l = clamp(uMatrix * linear, 0.0, 1.0) * ab.x * (1.0 - ab.y) + ab.y;
 #ifdef TRANSFER

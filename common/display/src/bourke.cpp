@@ -142,17 +142,8 @@ BourkeMesh bourkeFromTable(const WarpLut& table, const ColourCorrection* colour,
     SPECULUM_CHECK(colour == nullptr ||
                    (colour->width == table.width && colour->height == table.height))
         << "bourkeFromTable: colour correction of another size";
-    auto positions = [step](int size) {
-        std::vector<int> v;
-        for (int p = 0; p < size; p += step) {
-            v.push_back(p);
-        }
-        if (v.back() != size - 1) {
-            v.push_back(size - 1);
-        }
-        return v;
-    };
-    const std::vector<int> xs = positions(table.width), ys = positions(table.height);
+    const std::vector<int> xs = warpMeshPositions(table.width, step),
+                           ys = warpMeshPositions(table.height, step);
     const double aspect = double(table.width) / table.height;
     BourkeMesh mesh;
     mesh.nx = static_cast<int>(xs.size());

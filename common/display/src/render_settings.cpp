@@ -82,6 +82,15 @@ Expected<RegionMode> parseRegionMode(const std::string& name) {
                      regionModeList(", ") + ")");
 }
 
+Status checkWarpMesh(int spacing) {
+    // Below 8 a mesh has nearly as many vertices as a small tile has pixels and saves nothing.
+    if (spacing == 0 || spacing == 8 || spacing == 16 || spacing == 32 || spacing == 64) {
+        return {};
+    }
+    return makeError("warp mesh spacing " + std::to_string(spacing) +
+                     " is not one of 0 (per pixel), 8, 16, 32, 64");
+}
+
 Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     Expected<TomlTable> root = TomlTable::parse(text, "parseRenderSettings", "render settings");
     if (!root) {
@@ -92,7 +101,7 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
     SPECULUM_TRY(render);
     TomlTable& t = render.value();
     SPECULUM_TRY(t.allowOnly({"env_strategy", "region", "env_resolution", "force_env_update",
-                              "env_shader_cost", "region_sample_step"}));
+                              "env_shader_cost", "region_sample_step", "warp_mesh"}));
     RenderSettings s;
     std::string strategy = envStrategyName(s.envStrategy);
     SPECULUM_TRY(t.getString("env_strategy", strategy));
@@ -116,6 +125,10 @@ Expected<RenderSettings> parseRenderSettings(const std::string& text) {
         return t.error(t.keyName("region_sample_step") + ": " + std::to_string(s.regionSampleStep) +
                        " is not a power of two");
     }
+    SPECULUM_TRY(t.getInt("warp_mesh", s.warpMesh, 0, kMaxWarpMesh));
+    if (auto st = checkWarpMesh(s.warpMesh); !st) {
+        return t.error(t.keyName("warp_mesh") + ": " + st.error().message);
+    }
     return s;
 }
 
@@ -126,7 +139,8 @@ std::string renderSettingsToToml(const RenderSettings& settings) {
         << "env_resolution = " << settings.envResolution << "\n"
         << "force_env_update = " << (settings.forceEnvUpdate ? "true" : "false") << "\n"
         << "env_shader_cost = " << settings.envShaderCost << "\n"
-        << "region_sample_step = " << settings.regionSampleStep << "\n";
+        << "region_sample_step = " << settings.regionSampleStep << "\n"
+        << "warp_mesh = " << settings.warpMesh << "\n";
     return out.str();
 }
 

@@ -1,8 +1,11 @@
 #include "speculum/display/warp_lut.h"
 
+#include "speculum/common/check.h"
 #include "speculum/common/pfm.h"
 
 #include <algorithm>
+#include <array>
+#include <cstdint>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -234,6 +237,218 @@ Expected<WarpLut> readPfmForProjector(const std::filesystem::path& file, RowOrde
         return lut.error();
     }
     return resampleWarp(lut.value(), width, height);
+}
+
+} // namespace speculum::display
+
+namespace speculum::display {
+
+std::vector<int> warpMeshPositions(int size, int step) {
+    SPECULUM_CHECK(size >= 1 && step >= 1)
+        << "warpMeshPositions: size " << size << ", step " << step;
+    std::vector<int> v;
+    for (int p = 0; p < size; p += step) {
+        v.push_back(p);
+    }
+    if (v.back() != size - 1) {
+        v.push_back(size - 1);
+    }
+    return v;
+}
+
+namespace {
+
+// Known and usable as a vertex: infinite coordinates (never in a file readPfm accepted) would
+// poison the interpolation as NaN does.
+bool knownVertex(const float* e) {
+    return knownEntry(e) && std::isfinite(e[0]) && std::isfinite(e[1]);
+}
+
+// Unknown vertices take tile coordinates extrapolated, ring by ring, from the vertices already
+// filled around them (linearly where two filled vertices line up towards it, else the nearest
+// one's), and keep confidence 0. One ring per pass, decided from the previous ring only, so the
+// result does not depend on the scan order.
+void fillUnknownVertices(WarpMesh& mesh) {
+    const int nx = mesh.columns(), ny = mesh.rows();
+    std::vector<std::uint8_t> filled(static_cast<size_t>(nx) * ny);
+    for (int j = 0; j < ny; ++j) {
+        for (int i = 0; i < nx; ++i) {
+            filled[static_cast<size_t>(j) * nx + i] = knownVertex(mesh.at(i, j));
+        }
+    }
+    auto isFilled = [&](int i, int j) {
+        return i >= 0 && j >= 0 && i < nx && j < ny && filled[static_cast<size_t>(j) * nx + i];
+    };
+    auto entry = [&](int i, int j) { return &mesh.entries[(static_cast<size_t>(j) * nx + i) * 3]; };
+    for (bool changed = true; changed;) {
+        changed = false;
+        std::vector<std::pair<size_t, std::array<double, 2>>> ring;
+        for (int j = 0; j < ny; ++j) {
+            for (int i = 0; i < nx; ++i) {
+                if (isFilled(i, j)) {
+                    continue;
+                }
+                std::array<double, 2> sum{0.0, 0.0};
+                int n = 0;
+                for (int dj = -1; dj <= 1; ++dj) {
+                    for (int di = -1; di <= 1; ++di) {
+                        if ((di == 0 && dj == 0) || !isFilled(i + di, j + dj)) {
+                            continue;
+                        }
+                        const float* a = entry(i + di, j + dj);
+                        const bool line = isFilled(i + 2 * di, j + 2 * dj);
+                        const float* b = line ? entry(i + 2 * di, j + 2 * dj) : a;
+                        for (int c = 0; c < 2; ++c) {
+                            sum[static_cast<size_t>(c)] += 2.0 * a[c] - b[c];
+                        }
+                        ++n;
+                    }
+                }
+                if (n > 0) {
+                    ring.push_back({static_cast<size_t>(j) * nx + i, {sum[0] / n, sum[1] / n}});
+                }
+            }
+        }
+        for (const auto& [k, uv] : ring) {
+            float* e = &mesh.entries[k * 3];
+            e[0] = static_cast<float>(uv[0]);
+            e[1] = static_cast<float>(uv[1]);
+            e[2] = 0.0f;
+            filled[k] = 1;
+            changed = true;
+        }
+    }
+    // Nothing known at all: every vertex black, at a finite place.
+    for (int j = 0; j < ny; ++j) {
+        for (int i = 0; i < nx; ++i) {
+            if (!isFilled(i, j)) {
+                float* e = entry(i, j);
+                e[0] = e[1] = e[2] = 0.0f;
+            }
+        }
+    }
+}
+
+// Pixel-centre position of mesh coordinate k along an axis whose vertices sit at `at`, with the
+// outermost at the image's edges (0 and size).
+float vertexPosition(const std::vector<int>& at, int k, int size) {
+    if (k == 0) {
+        return 0.0f;
+    }
+    if (k + 1 == static_cast<int>(at.size())) {
+        return static_cast<float>(size);
+    }
+    return static_cast<float>(at[static_cast<size_t>(k)]) + 0.5f;
+}
+
+} // namespace
+
+float warpMeshVertexX(const WarpMesh& mesh, int i, int width) {
+    return vertexPosition(mesh.xs, i, width);
+}
+
+float warpMeshVertexY(const WarpMesh& mesh, int j, int height) {
+    return vertexPosition(mesh.ys, j, height);
+}
+
+WarpMesh warpMesh(const WarpLut& lut, int step) {
+    SPECULUM_CHECK(lut.width >= 2 && lut.height >= 2 && step >= 1)
+        << "warpMesh: table " << lut.width << "x" << lut.height << ", step " << step;
+    WarpMesh mesh;
+    mesh.step = step;
+    mesh.xs = warpMeshPositions(lut.width, step);
+    mesh.ys = warpMeshPositions(lut.height, step);
+    const int nx = mesh.columns(), ny = mesh.rows();
+    mesh.entries.resize(static_cast<size_t>(nx) * ny * 3);
+    for (int j = 0; j < ny; ++j) {
+        for (int i = 0; i < nx; ++i) {
+            const float* e =
+                lut.at(mesh.xs[static_cast<size_t>(i)], mesh.ys[static_cast<size_t>(j)]);
+            float* v = &mesh.entries[(static_cast<size_t>(j) * nx + i) * 3];
+            std::memcpy(v, e, 3 * sizeof(float));
+            if (!knownVertex(e)) {
+                v[0] = v[1] = std::numeric_limits<float>::quiet_NaN();
+                v[2] = 0.0f;
+            }
+        }
+    }
+    fillUnknownVertices(mesh);
+    // The outermost vertices move from their pixel's centre to the image's edge, half a pixel
+    // out: their tile coordinates follow the cell's linear form that far, so the border cells
+    // interpolate as if the vertex had stayed at the centre.
+    auto extrapolate = [&](int i, int j, int ni, int nj, double t) {
+        float* e = &mesh.entries[(static_cast<size_t>(j) * nx + i) * 3];
+        const float* n = &mesh.entries[(static_cast<size_t>(nj) * nx + ni) * 3];
+        for (int c = 0; c < 2; ++c) {
+            e[c] = static_cast<float>(e[c] + t * (double(e[c]) - n[c]));
+        }
+    };
+    const double outX = 0.5 / (mesh.xs[1] - mesh.xs[0]);
+    const double outXEnd =
+        0.5 / (mesh.xs[static_cast<size_t>(nx - 1)] - mesh.xs[static_cast<size_t>(nx - 2)]);
+    const double outY = 0.5 / (mesh.ys[1] - mesh.ys[0]);
+    const double outYEnd =
+        0.5 / (mesh.ys[static_cast<size_t>(ny - 1)] - mesh.ys[static_cast<size_t>(ny - 2)]);
+    for (int j = 0; j < ny; ++j) {
+        extrapolate(0, j, 1, j, outX);
+        extrapolate(nx - 1, j, nx - 2, j, outXEnd);
+    }
+    for (int i = 0; i < nx; ++i) {
+        extrapolate(i, 0, i, 1, outY);
+        extrapolate(i, ny - 1, i, ny - 2, outYEnd);
+    }
+    return mesh;
+}
+
+WarpLut rasteriseWarpMesh(const WarpMesh& mesh, int width, int height) {
+    SPECULUM_CHECK(mesh.columns() >= 2 && mesh.rows() >= 2 && mesh.xs.back() == width - 1 &&
+                   mesh.ys.back() == height - 1)
+        << "rasteriseWarpMesh: a " << mesh.columns() << "x" << mesh.rows() << " mesh for a "
+        << width << "x" << height << " projector";
+    std::vector<float> vx, vy;
+    for (int i = 0; i < mesh.columns(); ++i) {
+        vx.push_back(warpMeshVertexX(mesh, i, width));
+    }
+    for (int j = 0; j < mesh.rows(); ++j) {
+        vy.push_back(warpMeshVertexY(mesh, j, height));
+    }
+    // The cell whose [from, to) holds centre c.
+    auto cellOf = [](const std::vector<float>& at, double c) {
+        auto it = std::upper_bound(at.begin(), at.end(), static_cast<float>(c));
+        return std::clamp(static_cast<int>(it - at.begin()) - 1, 0,
+                          static_cast<int>(at.size()) - 2);
+    };
+    WarpLut out{width, height, std::vector<float>(static_cast<size_t>(width) * height * 3)};
+    for (int y = 0; y < height; ++y) {
+        const double cy = y + 0.5;
+        const int j = cellOf(vy, cy);
+        const double t = (cy - vy[static_cast<size_t>(j)]) /
+                         (double(vy[static_cast<size_t>(j) + 1]) - vy[static_cast<size_t>(j)]);
+        for (int x = 0; x < width; ++x) {
+            const double cx = x + 0.5;
+            const int i = cellOf(vx, cx);
+            const double s = (cx - vx[static_cast<size_t>(i)]) /
+                             (double(vx[static_cast<size_t>(i) + 1]) - vx[static_cast<size_t>(i)]);
+            const float* a = mesh.at(i, j);
+            const float* b = mesh.at(i + 1, j);
+            const float* c = mesh.at(i, j + 1);
+            const float* d = mesh.at(i + 1, j + 1);
+            float* o = out.at(x, y);
+            for (int k = 0; k < 3; ++k) {
+                // Upper-right triangle (a, b, d) where s >= t, lower-left (a, d, c) below.
+                const double v = s >= t
+                                     ? a[k] + s * (double(b[k]) - a[k]) + t * (double(d[k]) - b[k])
+                                     : a[k] + t * (double(c[k]) - a[k]) + s * (double(d[k]) - c[k]);
+                o[k] = static_cast<float>(v);
+            }
+            if (!(o[2] > 0.0f)) {
+                o[0] = o[1] = std::numeric_limits<float>::quiet_NaN();
+                o[2] = 0.0f;
+            }
+            o[2] = std::min(o[2], 1.0f);
+        }
+    }
+    return out;
 }
 
 } // namespace speculum::display

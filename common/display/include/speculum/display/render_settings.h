@@ -27,6 +27,9 @@ constexpr int kMaxEnvShaderCost = 100000;
 // rate before the map is made; 2..16 guess it from one sample per step x step block of the tile
 // and verify it in the mirrors' shading (renderer-node/src/env_map.h).
 constexpr int kMaxRegionSampleStep = 16;
+// The warp pass's mesh spacing (projector px): 0 applies the table per pixel; 8..64 sample it
+// every N pixels and let the GPU interpolate between the samples (display::warpMesh).
+constexpr int kMaxWarpMesh = 64;
 
 // Who keeps each mirror's cube map current across the cluster: the paper's four strategies
 // (Koike §5.2) plus the variant of strategy 3 most engines use, and a model-driven choice.
@@ -56,14 +59,20 @@ struct RenderSettings {
     // 8: on llvmpipe the guess (one sample per 8 x 8 pixels, plus the hard edges) costs a
     // fraction of a full-rate pass, and its misses are rare and repaired (README, region method).
     int regionSampleStep = 8;
+    // 0 = the warp table per pixel. N = 8 | 16 | 32 | 64: one mesh vertex every N projector
+    // pixels, drawn as a triangle mesh (README "Warp mesh": the error it adds and its cost).
+    int warpMesh = 0;
 
     friend bool operator==(const RenderSettings&, const RenderSettings&) = default;
 };
 // Parses a [render] TOML table: env_strategy = "broadcast" | "split" | "local" |
 // "local_mirror_tiles" | "region" | "auto", region = "texel" | "block8" | "block16" | "block64" |
 // "face_box" | "whole_face" | "full", env_resolution = 16..4096, force_env_update,
-// env_shader_cost = 0..100000, region_sample_step = 1 | 2 | 4 | 8 | 16. Unknown keys are errors.
+// env_shader_cost = 0..100000, region_sample_step = 1 | 2 | 4 | 8 | 16,
+// warp_mesh = 0 | 8 | 16 | 32 | 64. Unknown keys are errors.
 Expected<RenderSettings> parseRenderSettings(const std::string& toml);
+// Whether `spacing` is a warp_mesh value (0, 8, 16, 32, 64); the error says which are.
+Status checkWarpMesh(int spacing);
 // The [render] table parseRenderSettings reads back to the same settings.
 std::string renderSettingsToToml(const RenderSettings& settings);
 

@@ -65,6 +65,41 @@ WarpLut resampleWarp(const WarpLut& lut, int width, int height);
 // stay within half an entry of the outer ones), into out[0..2]. Contract: a non-empty table.
 void sampleWarp(const WarpLut& lut, double x, double y, float* out);
 
+// The table sampled on a coarse grid, as the node's warp pass draws it with warp_mesh = N
+// (RenderSettings::warpMesh): a vertex at pixels 0, N, 2N, ... and the last pixel of each axis
+// (warpMeshPositions), the GPU interpolating linearly over two triangles per cell, split along
+// the diagonal from the cell's top-left to its bottom-right vertex. A vertex whose entry is
+// unknown (NaN, or confidence 0) gets tile coordinates extrapolated from its known neighbours
+// and confidence 0: triangles between known and unknown vertices fade out over one cell instead
+// of sampling a NaN or (0, 0); those between unknown vertices are black.
+struct WarpMesh {
+    int step = 0;
+    std::vector<int> xs, ys;    // the vertices' projector pixel columns and rows
+    std::vector<float> entries; // xs.size() * ys.size() * 3: u, v, confidence, rows top down
+
+    int columns() const { return static_cast<int>(xs.size()); }
+    int rows() const { return static_cast<int>(ys.size()); }
+    const float* at(int i, int j) const {
+        return &entries[(static_cast<size_t>(j) * xs.size() + static_cast<size_t>(i)) * 3];
+    }
+};
+// 0, step, 2 step, ... below size, then size - 1 (once): where a mesh of that spacing has
+// vertices (the warp mesh's and the Bourke export's). Contract: size >= 1, step >= 1.
+std::vector<int> warpMeshPositions(int size, int step);
+// Contract: a non-empty table, step >= 1.
+WarpMesh warpMesh(const WarpLut& lut, int step);
+// Every pixel of a width x height projector as the warp pass draws `mesh` there (the pixel's
+// centre interpolated in its triangle; the outermost vertices stand at the image's edges so
+// the border pixels are covered): the table the mesh amounts to, to compare with the one it
+// came from. Confidence 0 marks unknown pixels (tile coordinates NaN). Contract: the mesh was
+// made for this size.
+WarpLut rasteriseWarpMesh(const WarpMesh& mesh, int width, int height);
+// Where the warp pass puts mesh vertex (i, j), in projector pixels (x right, y down, the
+// image spanning [0, width] x [0, height]): the vertex's pixel centre, except the outermost
+// ones, which stand on the image's edge.
+float warpMeshVertexX(const WarpMesh& mesh, int i, int width);
+float warpMeshVertexY(const WarpMesh& mesh, int j, int height);
+
 // Whether `side` is what WallConfig::scaledDown(divisor) makes of `nativeSide`.
 bool isScaledSide(int nativeSide, int side, int divisor);
 // The divisor in 1..64 for which a native width x height projector is scaled to
