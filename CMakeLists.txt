@@ -62,6 +62,7 @@ add_subdirectory(renderer-node)
 add_subdirectory(master)
 add_subdirectory(calibration/app)
 add_subdirectory(calibration/eval)
+add_subdirectory(calibration/bench)
 add_subdirectory(deploy)
 
 if(SPECULUM_WITH_TESTS)

@@ -186,6 +186,31 @@ TEST(StructuredLightTest, RejectsBadConfigAndCaptures) {
     EXPECT_FALSE(decodeStructuredLight(config(), caps).ok());
 }
 
+// The finest Gray planes left out (speculum-bench-calibration's gray sweep): the planes below
+// period / 4 carry nothing the phase lacks, so dropping them changes no pixel; more than
+// log2(period) would leave periods unnumbered and is refused.
+TEST(StructuredLightTest, DroppedFinestGrayPlanes) {
+    Scene s = render(camera(10.0, 240.0, 0.0, 0.0));
+    const CorrespondenceMap full = decode(s.captures);
+    DecodeOptions two;
+    two.droppedGrayPlanes = 2; // period 16: bits 0 and 1
+    auto dropped = decodeStructuredLight(config(), s.captures, two);
+    ASSERT_TRUE(dropped.ok()) << dropped.error().message;
+    ASSERT_EQ(dropped->pixels.size(), full.pixels.size());
+    for (size_t i = 0; i < full.pixels.size(); ++i) {
+        ASSERT_EQ(dropped->pixels[i].flag, full.pixels[i].flag) << i;
+        if (full.pixels[i].flag == CorrespondenceFlag::Valid) {
+            ASSERT_EQ(dropped->pixels[i].projector, full.pixels[i].projector) << i;
+        }
+    }
+    DecodeOptions tooMany;
+    tooMany.droppedGrayPlanes = 5;
+    auto refused = decodeStructuredLight(config(), s.captures, tooMany);
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().message.find("dropped Gray planes"), std::string::npos)
+        << refused.error().message;
+}
+
 TEST(StructuredLightTest, CleanCaptureIsSubPixel) {
     Scene s = render(camera(10.0, 240.0, 0.0, 0.0));
     CorrespondenceMap map = decode(s.captures);

@@ -53,10 +53,11 @@ display::WarpLut inFrustum(const display::WarpLut& lut, const Frustum& from, con
 }
 
 void compare(const display::WarpLut& a, const display::WarpLut& truth, long& n, double& rms,
-             double& maxErr) {
+             double& maxErr, double* p99 = nullptr) {
     double sum = 0.0;
     n = 0;
     maxErr = 0.0;
+    std::vector<double> errors;
     for (int y = 0; y < a.height; ++y) {
         for (int x = 0; x < a.width; ++x) {
             const float* p = a.at(x, y);
@@ -70,9 +71,21 @@ void compare(const display::WarpLut& a, const display::WarpLut& truth, long& n, 
             sum += e * e;
             maxErr = std::max(maxErr, e);
             ++n;
+            if (p99) {
+                errors.push_back(e);
+            }
         }
     }
     rms = n ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
+    if (p99) {
+        *p99 = 0.0;
+        if (!errors.empty()) {
+            const auto k =
+                static_cast<std::ptrdiff_t>(0.99 * static_cast<double>(errors.size() - 1));
+            std::nth_element(errors.begin(), errors.begin() + k, errors.end());
+            *p99 = errors[static_cast<size_t>(k)];
+        }
+    }
 }
 
 // Bilinear lookup of a table at a (true) projector pixel; false where any tap is unconfident.
@@ -435,7 +448,8 @@ Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
         return makeError("compareWithTruth: projector " + std::to_string(id) + " misses the dome");
     }
     display::WarpLut trueTable = inFrustum(truth->warp, truth->rigFrustum, nominal->rigFrustum);
-    compare(table, trueTable, report.comparedPixels, report.warpRmsPx, report.warpMaxPx);
+    compare(table, trueTable, report.comparedPixels, report.warpRmsPx, report.warpMaxPx,
+            &report.warpP99Px);
     long nominalCompared = 0;
     compare(nominal->warp, trueTable, nominalCompared, report.nominalRmsPx, report.nominalMaxPx);
     return {};

@@ -284,7 +284,7 @@ GrayVotes grayVotes(const Captures& cap, const AxisSetup& axis, double scale, si
     out.used.assign(static_cast<size_t>(axis.bits), 0);
     for (int plane = 0; plane < axis.bits; ++plane) {
         int k = axis.bits - 1 - plane;
-        if (k < axis.lowestBit) {
+        if (k < std::max(axis.lowestBit, options.droppedGrayPlanes)) {
             continue;
         }
         double stripeCamera = std::ldexp(2.0, k) / scale;
@@ -527,6 +527,13 @@ Expected<CorrespondenceMap> decodeStructuredLight(const display::PatternConfig& 
     }
     if (Status s = validateCaptures(*layout, captures, "decodeStructuredLight"); !s) {
         return s.error();
+    }
+    if (options.droppedGrayPlanes < 0 ||
+        options.droppedGrayPlanes > log2Exact(config.phasePeriod)) {
+        return Error{"decodeStructuredLight: " + std::to_string(options.droppedGrayPlanes) +
+                     " dropped Gray planes outside 0.." +
+                     std::to_string(log2Exact(config.phasePeriod)) +
+                     " (log2 of the phase period: the coarser planes number the periods)"};
     }
     Captures cap{*layout, captures};
     int width = captures.front().width;

@@ -113,7 +113,7 @@ struct CameraSettings {
     double fovDeg = 150.0;
 };
 
-Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
+Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall, double cameraScale) {
     const bool planar = wall.screenType == ScreenType::Planar;
     SPECULUM_TRY(root.allowOnly({"rig", "camera", "effects"}));
 
@@ -133,6 +133,13 @@ Expected<SimRig> parseRoot(TomlTable& root, const WallConfig& wall) {
     SPECULUM_TRY(camTable->getInt("height", cam.height, 1, kMaxCameraSize));
     // Beyond ~170 deg a pinhole's tan() makes the model useless at the border.
     SPECULUM_TRY(camTable->getNumber("fov_deg", cam.fovDeg, TomlRange::closed(1.0, 170.0)));
+    SPECULUM_CHECK(cameraScale > 0.0) << "SimRig::parse: camera scale " << cameraScale;
+    if (cameraScale != 1.0) {
+        cam.width =
+            std::clamp(static_cast<int>(std::lround(cam.width * cameraScale)), 1, kMaxCameraSize);
+        cam.height =
+            std::clamp(static_cast<int>(std::lround(cam.height * cameraScale)), 1, kMaxCameraSize);
+    }
 
     RigEffects fx;
     Expected<TomlTable> effects = root.table("effects");
@@ -450,19 +457,20 @@ ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, doubl
 }
 
 Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin,
-                          const WallConfig& wall) {
+                          const WallConfig& wall, double cameraScale) {
     Expected<TomlTable> root = TomlTable::parse(tomlText, "SimRig::parse", origin);
     if (!root) {
         return root.error();
     }
-    return parseRoot(root.value(), wall);
+    return parseRoot(root.value(), wall, cameraScale);
 }
 
-Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall) {
+Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall,
+                         double cameraScale) {
     // A rig file is a few dozen lines of TOML.
     Expected<std::string> text = readFileBounded(file, kMiB, "SimRig::load", "rig file");
     SPECULUM_TRY(text);
-    return parseRig(*text, file.string(), wall);
+    return parseRig(*text, file.string(), wall, cameraScale);
 }
 
 namespace {

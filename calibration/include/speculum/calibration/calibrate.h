@@ -169,6 +169,7 @@ struct ProjectorReport {
     long comparedPixels = 0;     // projector pixels confident in both the table and the truth
     double warpRmsPx = 0.0;      // calibrated table vs ground truth, projector px
     double warpMaxPx = 0.0;
+    double warpP99Px = 0.0;    // 99th percentile of the same errors
     double nominalRmsPx = 0.0; // uncalibrated (nominal) table vs ground truth
     double nominalMaxPx = 0.0;
     long litPixels = 0;  // ProjectorMeasurement's
@@ -230,7 +231,7 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
                            const CalibrateOptions& options);
 
 // A measured table against the simulator's ground truth for projector `id` (fills
-// comparedPixels, warpRms/MaxPx, nominalRms/MaxPx of `report`). Errors when the true or
+// comparedPixels, warpRms/Max/P99Px, nominalRms/MaxPx of `report`). Errors when the true or
 // nominal projector misses the dome.
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
                         const display::WarpLut& table, ProjectorReport& report);

@@ -55,6 +55,11 @@ struct DecodeOptions {
     double partialLitFraction = 0.9;
     // Should cover ~2 defocus sigmas plus a projector pixel's footprint.
     int partialLitRadius = 5;
+    // The finest Gray planes of each axis that were not shown (0..log2(phase period)): the
+    // decoder ignores them, as if their captures were absent. Planes below period / 4 add
+    // nothing the phase lacks and are ignored anyway; the two above resolve period borders.
+    // speculum-bench-calibration measures what dropping them costs.
+    int droppedGrayPlanes = 0;
 };
 
 enum class CorrespondenceFlag : std::uint8_t {

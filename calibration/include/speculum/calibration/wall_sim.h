@@ -159,9 +159,12 @@ ProjectorModel makeSimCamera(const DomeModel& dome, int width, int height, doubl
 // one projector per tile (interreflection is a dome effect: an error on a planar wall). Errors
 // ("SimRig::parse (origin): ...") name the offending key; unknown keys are errors; an effect whose
 // table is absent is off; a present effect needs all its keys.
+// `cameraScale` (> 0, contract) multiplies the camera's width and height, its field of view
+// kept: speculum-bench-calibration's camera-resolution sweep.
 Expected<SimRig> parseRig(const std::string& tomlText, const std::string& origin,
-                          const WallConfig& wall);
-Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall);
+                          const WallConfig& wall, double cameraScale = 1.0);
+Expected<SimRig> loadRig(const std::filesystem::path& file, const WallConfig& wall,
+                         double cameraScale = 1.0);
 
 // Camera-pixel -> (dome point, projector pixels) under the true models (display's geometry),
 // plus what the switched-on effects need, computed once per rig: calibration renders ~100
