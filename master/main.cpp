@@ -35,7 +35,7 @@ int main(int argc, char** argv) {
     app.add_option("--render", renderFile,
                    "Run config: a TOML file with a [render] table (quality, env_strategy, region, "
                    "env_resolution, force_env_update, env_shader_cost, region_sample_step, "
-                   "env_format, env_filter); flags given override it");
+                   "env_format, env_filter, warp_mesh); flags given override it");
     std::string quality;
     app.add_option("--quality", quality,
                    "Accuracy/time preset: " + speculum::display::qualityPresetList() +
@@ -60,6 +60,10 @@ int main(int argc, char** argv) {
                        "whole map)");
     app.add_flag("--force-env-update", opt.render.forceEnvUpdate,
                  "Redo region and map every frame even if nothing changed (benchmarking)");
+    app.add_option("--warp-mesh", opt.render.warpMesh,
+                   "Warp pass: 0 applies the table per projector pixel; 8, 16, 32 or 64 draws it "
+                   "as a mesh with a vertex every N pixels (cheaper, adds the error README "
+                   "'Calibration accuracy versus time' measures)");
     std::string strategy = speculum::display::envStrategyName(opt.render.envStrategy);
     app.add_option(
         "--env-strategy", strategy,
@@ -179,6 +183,13 @@ int main(int argc, char** argv) {
     }
     if (app.count("--force-env-update") > 0) {
         render.forceEnvUpdate = true;
+    }
+    if (app.count("--warp-mesh") > 0) {
+        if (auto st = speculum::display::checkWarpMesh(opt.render.warpMesh); !st) {
+            std::cerr << "--warp-mesh: " << st.error().message << "\n";
+            return speculum::exitStatus(speculum::ExitCode::BadInput);
+        }
+        render.warpMesh = opt.render.warpMesh;
     }
     if (app.count("--region") > 0) {
         auto mode = speculum::display::parseRegionMode(region);

@@ -159,6 +159,15 @@ Expected<RegionMode> parseRegionMode(const std::string& name) {
     return parseOf(kModes, name, "parseRegionMode", "region mode");
 }
 
+Status checkWarpMesh(int spacing) {
+    // Below 8 a mesh has nearly as many vertices as a small tile has pixels and saves nothing.
+    if (spacing == 0 || spacing == 8 || spacing == 16 || spacing == 32 || spacing == 64) {
+        return {};
+    }
+    return makeError("warp mesh spacing " + std::to_string(spacing) +
+                     " is not one of 0 (per pixel), 8, 16, 32, 64");
+}
+
 namespace {
 
 Expected<RenderSettings> parseWithPreset(const std::string& text,
@@ -173,7 +182,7 @@ Expected<RenderSettings> parseWithPreset(const std::string& text,
     TomlTable& t = render.value();
     SPECULUM_TRY(t.allowOnly({"quality", "env_strategy", "region", "env_resolution",
                               "force_env_update", "env_shader_cost", "region_sample_step",
-                              "env_format", "env_filter"}));
+                              "env_format", "env_filter", "warp_mesh"}));
     RenderSettings s;
     if (t.has("quality")) {
         std::string quality;
@@ -223,6 +232,10 @@ Expected<RenderSettings> parseWithPreset(const std::string& text,
         return t.error(t.keyName("env_filter") + ": " + parsedFilter.error().message);
     }
     s.envFilter = parsedFilter.value();
+    SPECULUM_TRY(t.getInt("warp_mesh", s.warpMesh, 0, kMaxWarpMesh));
+    if (auto st = checkWarpMesh(s.warpMesh); !st) {
+        return t.error(t.keyName("warp_mesh") + ": " + st.error().message);
+    }
     return s;
 }
 
@@ -245,7 +258,8 @@ std::string renderSettingsToToml(const RenderSettings& settings) {
         << "env_shader_cost = " << settings.envShaderCost << "\n"
         << "region_sample_step = " << settings.regionSampleStep << "\n"
         << "env_format = \"" << envFormatName(settings.envFormat) << "\"\n"
-        << "env_filter = \"" << envFilterName(settings.envFilter) << "\"\n";
+        << "env_filter = \"" << envFilterName(settings.envFilter) << "\"\n"
+        << "warp_mesh = " << settings.warpMesh << "\n";
     return out.str();
 }
 

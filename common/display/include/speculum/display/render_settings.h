@@ -28,6 +28,9 @@ constexpr int kMaxEnvShaderCost = 100000;
 // rate before the map is made; 2..16 guess it from one sample per step x step block of the tile
 // and verify it in the mirrors' shading (renderer-node/src/env_map.h).
 constexpr int kMaxRegionSampleStep = 16;
+// The warp pass's mesh spacing (projector px): 0 applies the table per pixel; 8..64 sample it
+// every N pixels and let the GPU interpolate between the samples (display::warpMesh).
+constexpr int kMaxWarpMesh = 64;
 
 // Who keeps each mirror's cube map current across the cluster: the paper's four strategies
 // (Koike §5.2) plus the variant of strategy 3 most engines use, and a model-driven choice.
@@ -84,6 +87,9 @@ struct RenderSettings {
     int regionSampleStep = 8;
     EnvFormat envFormat = EnvFormat::Rgba16F;
     EnvFilter envFilter = EnvFilter::Linear;
+    // 0 = the warp table per pixel. N = 8 | 16 | 32 | 64: one mesh vertex every N projector
+    // pixels, drawn as a triangle mesh (README "Warp mesh": the error it adds and its cost).
+    int warpMesh = 0;
 
     friend bool operator==(const RenderSettings&, const RenderSettings&) = default;
 };
@@ -107,11 +113,14 @@ RenderSettings qualityPresetSettings(QualityPreset preset);
 // "local_mirror_tiles" | "region" | "auto", region = "texel" | "block8" | "block16" | "block64" |
 // "face_box" | "whole_face" | "full", env_resolution = 16..4096, force_env_update,
 // env_shader_cost = 0..100000, region_sample_step = 1 | 2 | 4 | 8 | 16, env_format = "rgba16f" |
-// "rgba8", env_filter = "linear" | "mipmap". Unknown keys are errors.
+// "rgba8", env_filter = "linear" | "mipmap", warp_mesh = 0 | 8 | 16 | 32 | 64. Unknown keys are
+// errors.
 Expected<RenderSettings> parseRenderSettings(const std::string& toml);
 // The same with the preset `quality` chosen by the caller (a command-line --quality), used
 // instead of the table's own `quality` key; the explicit keys still override it.
 Expected<RenderSettings> parseRenderSettings(const std::string& toml, QualityPreset quality);
+// Whether `spacing` is a warp_mesh value (0, 8, 16, 32, 64); the error says which are.
+Status checkWarpMesh(int spacing);
 // The [render] table parseRenderSettings reads back to the same settings.
 std::string renderSettingsToToml(const RenderSettings& settings);
 
