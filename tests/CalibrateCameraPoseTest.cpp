@@ -1,10 +1,13 @@
 // Calibration without a measured camera pose (calibration/camera_pose.h) on the simulated rig,
 // against its ground truth, at 1/8 resolution (128x96 projectors, a 512x512 camera); and what
-// a calibrated table loses outside the node's render frustum on a rig with strong pose errors.
+// a calibrated table loses outside the node's render frustum on a rig with strong pose errors,
+// before and after the frustum is re-fitted.
 #include "speculum/calibration/calibrate.h"
 #include "speculum/calibration/camera_pose.h"
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/common/wall.h"
+#include "speculum/display/projector_calibration.h"
+#include "speculum/display/tile_projection.h"
 #include "test_support.h"
 #include "test_walls.h"
 
@@ -164,25 +167,65 @@ TEST(CalibrateCameraPoseTest, PoseUnknownNoisyRig) {
     EXPECT_LT(report->viewErrorCalibratedDn, report->viewErrorNominalDn);
 }
 
-// Pose errors of 1 degree and 2 cm: the true projectors throw light past the nominal render
-// frustum's margin; the report says how much of it the node cannot fill.
-TEST(CalibrateCameraPoseTest, StrongPoseErrorsReportTheLitPixelsOutsideTheFrustum) {
+// Pose errors of 1 degree and 2 cm: the true projectors throw light up to 2.8 % of their pixels
+// past the nominal render frustum's margin. The calibration re-fits each node's frustum to what
+// its projector lights and stores it with the table: after it, at most 0.1 % of any
+// projector's lit pixels stay black, and the calibrated wall's node (TileProjection) renders
+// with that frustum and shows the table as measured.
+TEST(CalibrateCameraPoseTest, StrongPoseErrorsLoseNoLitPixelsAfterTheFrustumRefit) {
     auto report = run("strong",
                       "[effects.pose_error]\nrotation_deg = 1.0\ntranslation_m = 0.02\n"
                       "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n",
                       true, 0.05, 3.0);
     ASSERT_TRUE(report) << report.error().message;
-    long lit = 0, lost = 0;
+    long lit = 0, lost = 0, nominalLost = 0;
     for (const auto& p : report->projectors) {
         EXPECT_GT(p.litPixels, 128 * 96 / 2) << "projector " << p.id;
+        EXPECT_LE(p.lostPixels, calibration::kLostFractionWarning * p.litPixels)
+            << "projector " << p.id;
         lit += p.litPixels;
         lost += p.lostPixels;
+        nominalLost += p.nominalLostPixels;
     }
-    std::cout << "lit-but-black: " << lost << " of " << lit << "\n";
+    std::cout << "lit-but-black: nominal frustum " << nominalLost << ", re-fitted " << lost
+              << " of " << lit << "\n";
+    // The rig does push light past the nominal frustum: the re-fit has something to do.
+    EXPECT_GT(nominalLost, calibration::kLostFractionWarning * lit);
     EXPECT_LT(report->viewErrorCalibratedDn, report->viewErrorNominalDn);
     std::ifstream in(report->wallFile.parent_path() / "report.txt");
     std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    EXPECT_NE(text.find(lost > 0 ? "outside the node's render frustum" : "none above"),
-              std::string::npos)
-        << text;
+    EXPECT_NE(text.find("none above"), std::string::npos) << text;
+    EXPECT_NE(text.find("nominal frustum -> re-fitted"), std::string::npos) << text;
+
+    // The round trip: calibrated-wall.toml stores each frustum, the node takes table and
+    // frustum from it, and the two together are the measurement.
+    auto calibrated = loadWallConfig(report->wallFile);
+    ASSERT_TRUE(calibrated) << calibrated.error().message;
+    const WallConfig node = calibrated->scaledDown(8);
+    auto rig =
+        calibration::loadRig(report->wallFile.parent_path().parent_path() / "rig.toml", node);
+    ASSERT_TRUE(rig) << rig.error().message;
+    for (int id = 0; id < node.nodeCount(); ++id) {
+        const ProjectorConfig& pc = node.projectors.at(static_cast<size_t>(id));
+        ASSERT_TRUE(pc.renderFrustum.has_value()) << "projector " << id;
+        auto projection = display::TileProjection::create(node, id, report->wallFile.parent_path());
+        ASSERT_TRUE(projection) << projection.error().message;
+        EXPECT_NE(projection->description().find("render frustum re-fitted"), std::string::npos)
+            << projection->description();
+        CameraPose atEye;
+        atEye.position = node.eye;
+        const Frustum f = projection->frustum(atEye);
+        EXPECT_NEAR(f.left / f.nearPlane, pc.renderFrustum->left, 1e-12) << "projector " << id;
+        EXPECT_NEAR(f.top / f.nearPlane, pc.renderFrustum->top, 1e-12) << "projector " << id;
+        auto rigFrustum = display::tileRigFrustum(node, id);
+        ASSERT_TRUE(rigFrustum) << rigFrustum.error().message;
+        calibration::ProjectorReport r;
+        ASSERT_TRUE(calibration::compareWithTruth(node, rig.value(), id, *projection->warp(),
+                                                  *rigFrustum, r));
+        const auto& measured = report->projectors.at(static_cast<size_t>(id));
+        // Resampled to the native 1024x768 and back: a little interpolation error on top.
+        EXPECT_LE(r.warpRmsPx, measured.warpRmsPx + 0.05) << "projector " << id;
+        EXPECT_GE(r.comparedPixels, measured.comparedPixels - measured.comparedPixels / 100)
+            << "projector " << id;
+    }
 }

@@ -10,6 +10,7 @@
 #include "speculum/calibration/camera_source.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/calibration/wall_sim.h"
+#include "speculum/display/projector_calibration.h"
 #include "speculum/display/warp_lut.h"
 #include "speculum/common/wall.h"
 #include "test_support.h"
@@ -125,8 +126,12 @@ void expectTablesMatchTruth(const TestWall& s, const calibration::SimRig& rig,
         ASSERT_TRUE(table) << table.error().message;
         ASSERT_EQ(table->width, 128);
         ASSERT_EQ(table->height, 96);
+        // The table is expressed in the render frustum the calibrated wall stores.
+        ASSERT_TRUE(pc.renderFrustum.has_value()) << path << ", projector " << id;
+        auto frustum = display::tileRigFrustum(calibrated->scaledDown(8), id);
+        ASSERT_TRUE(frustum) << frustum.error().message;
         calibration::ProjectorReport r;
-        ASSERT_TRUE(calibration::compareWithTruth(s.scaled, rig, id, table.value(), r));
+        ASSERT_TRUE(calibration::compareWithTruth(s.scaled, rig, id, table.value(), *frustum, r));
         std::cout << path << ": " << id << " | " << r.warpRmsPx << " / " << r.warpMaxPx << " | "
                   << r.nominalRmsPx << " | " << r.comparedPixels << "\n";
         EXPECT_LE(r.warpRmsPx, kMaxWarpRmsPx) << path << ", projector " << id;

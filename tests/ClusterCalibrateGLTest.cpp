@@ -236,7 +236,8 @@ TEST_F(ClusterCalibrateGLTest, CalibrationFromWhatTheNodesShowedMatchesTheSimula
                  "RMS px\n";
     for (const auto& m : measured.value()) {
         calibration::ProjectorReport r;
-        ASSERT_TRUE(calibration::compareWithTruth(wall, rig.value(), m.id, m.table, r));
+        ASSERT_TRUE(
+            calibration::compareWithTruth(wall, rig.value(), m.id, m.table, m.renderFrustum, r));
         const auto& ref = reference->projectors.at(static_cast<size_t>(m.id));
         std::cout << m.id << " | " << r.warpRmsPx << " / " << r.warpMaxPx << " | " << ref.warpRmsPx
                   << " / " << ref.warpMaxPx << " | " << r.nominalRmsPx << "\n";

@@ -378,6 +378,62 @@ TEST(WallConfigTest, ScaledDownKeepsPixelsSquareAndScreenPhysical) {
     EXPECT_THROW((void)w.scaledDown(0), ContractViolation);
 }
 
+// render_frustum: the frustum a calibration table is expressed in (RenderFrustum), written
+// and read back bit-exactly, refused naming the key when malformed.
+TEST(WallConfigTest, RenderFrustumIsReadWrittenAndChecked) {
+    WallConfig wall = defaultWall();
+    wall.projectors[3].calibration = "node3.pfm";
+    wall.projectors[3].renderFrustum = RenderFrustum{-0.6123456789012345, 0.63, -0.47, 0.4900001};
+    const std::string text = wallConfigToToml(wall);
+    EXPECT_NE(text.find("render_frustum = { left = -0.6123456789012345"), std::string::npos)
+        << text;
+    auto back = parseWallConfig(text, "frustum.toml");
+    ASSERT_TRUE(back) << back.error().message;
+    EXPECT_EQ(back->projectors[3].renderFrustum, wall.projectors[3].renderFrustum);
+    EXPECT_FALSE(back->projectors[2].renderFrustum.has_value());
+    // The tangents are independent of the pixel count: a --scale run keeps them.
+    EXPECT_EQ(back->scaledDown(8).projectors[3].renderFrustum, wall.projectors[3].renderFrustum);
+    const std::string good = "left = -0.6123456789012345, right = 0.63, bottom = -0.47, "
+                             "top = 0.4900001";
+    const std::pair<std::string, std::string> bad[] = {
+        {"left = -0.6, right = 0.63, bottom = -0.47", "projector[3].render_frustum.top"},
+        {"left = 0.7, right = 0.63, bottom = -0.47, top = 0.49",
+         "projector[3].render_frustum.left"},
+        {"left = -0.6, right = 0.63, bottom = 0.5, top = 0.49",
+         "projector[3].render_frustum.bottom"},
+        {"left = nan, right = 0.63, bottom = -0.47, top = 0.49",
+         "projector[3].render_frustum.left"},
+        {"left = -0.6, right = 1e3, bottom = -0.47, top = 0.49",
+         "projector[3].render_frustum.right"},
+        {"left = -0.6, right = \"wide\", bottom = -0.47, top = 0.49",
+         "projector[3].render_frustum.right"},
+        {"left = -0.6, right = 0.63, bottom = -0.47, top = 0.49, near = 1.0",
+         "projector[3].render_frustum"},
+    };
+    for (const auto& [inner, key] : bad) {
+        std::string t = text;
+        t.replace(t.find(good), good.size(), inner);
+        auto refused = parseWallConfig(t, "frustum.toml");
+        ASSERT_FALSE(refused) << inner;
+        EXPECT_NE(refused.error().message.find(key), std::string::npos)
+            << inner << ": " << refused.error().message;
+    }
+    // Not a table, and a frustum without the table it belongs to.
+    std::string notTable = text;
+    notTable.replace(notTable.find("{ " + good + " }"), good.size() + 4, "0.5");
+    auto refused = parseWallConfig(notTable, "frustum.toml");
+    ASSERT_FALSE(refused);
+    EXPECT_NE(refused.error().message.find("projector[3].render_frustum"), std::string::npos)
+        << refused.error().message;
+    std::string noTable = text;
+    noTable.replace(noTable.find("calibration = \"node3.pfm\""), 25, "calibration = \"\"");
+    refused = parseWallConfig(noTable, "frustum.toml");
+    ASSERT_FALSE(refused);
+    EXPECT_NE(refused.error().message.find("projector[3].render_frustum needs a calibration"),
+              std::string::npos)
+        << refused.error().message;
+}
+
 } // namespace
 } // namespace speculum
 

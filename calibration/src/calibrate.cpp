@@ -22,36 +22,6 @@ namespace speculum::calibration {
 
 namespace {
 
-// Table entry (tile uv of frustum `from`) -> the same line of sight in frustum `to`'s uv.
-// Both frusta share the eye, so this is exact up to rounding.
-bool reproject(const Frustum& from, const Frustum& to, const float* in, float* out) {
-    const glm::dmat4 unproject = glm::inverse(from.projection * from.view);
-    glm::dvec4 far = unproject * glm::dvec4(2.0 * in[0] - 1.0, 1.0 - 2.0 * in[1], 1.0, 1.0);
-    glm::dvec4 clip = to.projection * to.view * glm::dvec4(glm::dvec3(far) / far.w, 1.0);
-    if (!(clip.w > 0.0)) {
-        return false;
-    }
-    out[0] = static_cast<float>(0.5 * (clip.x / clip.w + 1.0));
-    out[1] = static_cast<float>(0.5 * (1.0 - clip.y / clip.w));
-    return out[0] >= 0.0f && out[0] <= 1.0f && out[1] >= 0.0f && out[1] <= 1.0f;
-}
-
-display::WarpLut inFrustum(const display::WarpLut& lut, const Frustum& from, const Frustum& to) {
-    display::WarpLut out = lut;
-    for (int y = 0; y < lut.height; ++y) {
-        for (int x = 0; x < lut.width; ++x) {
-            const float* in = lut.at(x, y);
-            float* o = out.at(x, y);
-            if (!(in[2] > 0.0f) || std::isnan(in[0]) || std::isnan(in[1]) ||
-                !reproject(from, to, in, o)) {
-                o[0] = o[1] = std::nanf("");
-                o[2] = 0.0f;
-            }
-        }
-    }
-    return out;
-}
-
 void compare(const display::WarpLut& a, const display::WarpLut& truth, long& n, double& rms,
              double& maxErr) {
     double sum = 0.0;
@@ -263,10 +233,26 @@ Expected<ProjectorMeasurement> fitProjector(const WallConfig& wall, int id,
     m.fitRmsPx = fit->rmsPx;
     m.model = fit->model;
     m.extrapolatedPixels = fit->extrapolatedPixels;
-    // The node renders with the nominal frustum: express the table in it.
-    m.table = inFrustum(fit->warp, fit->rigFrustum, nominal->rigFrustum);
     m.nominalFrustum = nominal->rigFrustum;
+    countLost(fit->warp, display::warpInFrustum(fit->warp, fit->rigFrustum, m.nominalFrustum),
+              m.litPixels, m.nominalLostPixels);
+    // The node renders with the frustum re-fitted to what the projector lights: the table is
+    // expressed in it, and the wall file stores it beside the table.
+    auto refit = display::boundingRenderFrustum(fit->warp, fit->rigFrustum, m.nominalFrustum,
+                                                kRenderFrustumMarginPx);
+    m.renderFrustum = refit ? *refit : m.nominalFrustum;
+    if (refit) {
+        m.renderExtents = extentsOf(*refit);
+    }
+    m.table = display::warpInFrustum(fit->warp, fit->rigFrustum, m.renderFrustum);
     countLost(fit->warp, m.table, m.litPixels, m.lostPixels);
+    if (options.progress) {
+        std::ostringstream w;
+        w << std::fixed << std::setprecision(2) << who << ": render frustum re-fitted ("
+          << m.nominalLostPixels << " of " << m.litPixels << " lit pixels, "
+          << 100.0 * m.nominalLostFraction() << " %, outside the nominal one)";
+        options.progress(w.str());
+    }
     if (m.lostFraction() > kLostFractionWarning && options.progress) {
         std::ostringstream w;
         w << std::fixed << std::setprecision(2) << "warning: " << who << ": " << m.lostPixels
@@ -428,14 +414,18 @@ ProjectorModel perturbedCameraGuess(const ProjectorModel& camera, double offsetM
 }
 
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
-                        const display::WarpLut& table, ProjectorReport& report) {
+                        const display::WarpLut& table, const Frustum& tableFrustum,
+                        ProjectorReport& report) {
     auto nominal = display::nominalDomeProjection(wall, id);
     auto truth = display::domeProjection(wall, id, rig.trueProjectors.at(static_cast<size_t>(id)));
     if (!nominal || !truth) {
         return makeError("compareWithTruth: projector " + std::to_string(id) + " misses the dome");
     }
-    display::WarpLut trueTable = inFrustum(truth->warp, truth->rigFrustum, nominal->rigFrustum);
-    compare(table, trueTable, report.comparedPixels, report.warpRmsPx, report.warpMaxPx);
+    const Frustum& f = nominal->rigFrustum;
+    const display::WarpLut trueTable =
+        display::warpInFrustum(truth->warp, truth->rigFrustum, f, display::FrustumEdge::Keep);
+    compare(display::warpInFrustum(table, tableFrustum, f, display::FrustumEdge::Keep), trueTable,
+            report.comparedPixels, report.warpRmsPx, report.warpMaxPx);
     long nominalCompared = 0;
     compare(nominal->warp, trueTable, nominalCompared, report.nominalRmsPx, report.nominalMaxPx);
     return {};
@@ -503,8 +493,13 @@ std::string CalibrationReport::table() const {
             << nominalMisregistrationRmsPx << " / max " << nominalMisregistrationMaxPx << " px\n";
     }
     bool anyLost = false;
+    double worst = 0.0, worstNominal = 0.0;
     for (const ProjectorReport& p : projectors) {
         const double f = p.litPixels > 0 ? double(p.lostPixels) / double(p.litPixels) : 0.0;
+        worst = std::max(worst, f);
+        if (p.litPixels > 0) {
+            worstNominal = std::max(worstNominal, double(p.nominalLostPixels) / p.litPixels);
+        }
         if (f > kLostFractionWarning) {
             anyLost = true;
             out << std::setprecision(2) << "warning: projector " << p.id << ": " << p.lostPixels
@@ -516,6 +511,14 @@ std::string CalibrationReport::table() const {
         out << "lit pixels outside the nodes' render frusta: none above " << std::setprecision(1)
             << 100.0 * kLostFractionWarning << " %\n";
     }
+    out << "lit pixels outside the render frustum per projector (nominal frustum -> re-fitted):";
+    for (const ProjectorReport& p : projectors) {
+        const double lit = p.litPixels > 0 ? double(p.litPixels) : 1.0;
+        out << std::setprecision(3) << " " << p.id << ": " << 100.0 * p.nominalLostPixels / lit
+            << " -> " << 100.0 * p.lostPixels / lit << " %";
+    }
+    out << std::setprecision(3) << " (worst " << 100.0 * worstNominal << " -> " << 100.0 * worst
+        << " %)\n";
     if (cameraPoseEstimated) {
         out << std::setprecision(3) << "camera pose estimated (" << cameraPoseObservations
             << " observations, " << cameraPoseIterations << " iterations, RMS "
@@ -683,8 +686,10 @@ static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
         m.fitRmsPx = fit->rmsPx;
         m.table = fit->warp;
         m.nominalFrustum = tileFrustum(wall, id, CameraPose{});
+        m.renderFrustum = m.nominalFrustum; // planar tables stay in the tile's own frustum
         m.litPixels = fit->litPixels;
         m.lostPixels = fit->lostPixels;
+        m.nominalLostPixels = fit->lostPixels;
         // Against the truth: the true projector's pixel through its lens onto the screen.
         const ProjectorModel& truth = rig->trueProjectors[static_cast<size_t>(id)];
         const display::WarpLut trueTable =
@@ -702,6 +707,7 @@ static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
         r.fitRmsPx = m.fitRmsPx;
         r.litPixels = m.litPixels;
         r.lostPixels = m.lostPixels;
+        r.nominalLostPixels = m.nominalLostPixels;
         compare(m.table, trueTable, r.comparedPixels, r.warpRmsPx, r.warpMaxPx);
         long nominalCompared = 0;
         compare(display::WarpLut::identity(wall.tileWidth, wall.tileHeight), trueTable,
@@ -867,12 +873,13 @@ void sayProgress(const CalibrateOptions& options, const std::string& s) {
     }
 }
 
-// Per projector, what the report compares: the measured and the nominal table, both in the
-// nominal frustum the node renders with.
+// Per projector, what the report compares: the measured table in the frustum the calibrated
+// node renders with, and the nominal table in the nominal frustum.
 struct ReportTables {
     std::vector<display::WarpLut> calibrated;
     std::vector<display::WarpLut> nominal;
     std::vector<Frustum> nominalFrusta;
+    std::vector<Frustum> calibratedFrusta;
 };
 
 // One ProjectorReport per measurement, against the rig's truth; fills `tables`.
@@ -894,7 +901,8 @@ Status reportProjectors(const WallConfig& wall, const SimRig& rig,
         r.extrapolatedPixels = m.extrapolatedPixels;
         r.litPixels = m.litPixels;
         r.lostPixels = m.lostPixels;
-        if (auto st = compareWithTruth(wall, rig, m.id, m.table, r); !st) {
+        r.nominalLostPixels = m.nominalLostPixels;
+        if (auto st = compareWithTruth(wall, rig, m.id, m.table, m.renderFrustum, r); !st) {
             return makeError("reportSimulatedCalibration: " + st.error().message);
         }
         auto nominal = display::nominalDomeProjection(wall, m.id);
@@ -904,6 +912,7 @@ Status reportProjectors(const WallConfig& wall, const SimRig& rig,
         tables.calibrated[id] = m.table;
         tables.nominal[id] = nominal->warp;
         tables.nominalFrusta[id] = m.nominalFrustum;
+        tables.calibratedFrusta[id] = m.renderFrustum;
         r.table = options.outDir / ("node" + std::to_string(m.id) + ".pfm");
         sayProgress(options, "projector " + std::to_string(m.id) + ": warp error " +
                                  std::to_string(r.warpRmsPx) + " px RMS (nominal " +
@@ -939,9 +948,11 @@ void measureMisregistration(const SimRig& rig, const SimMapping& mapping,
                     !sampleTable(tables.nominal[ib], tb.pixel, nub)) {
                     continue;
                 }
+                const Frustum& ca = tables.calibratedFrusta[ia];
+                const Frustum& cb = tables.calibratedFrusta[ib];
                 const Frustum& fa = tables.nominalFrusta[ia];
                 const Frustum& fb = tables.nominalFrusta[ib];
-                double e = angle(sightOf(fa, uva), sightOf(fb, uvb)) / pixelAngle;
+                double e = angle(sightOf(ca, uva), sightOf(cb, uvb)) / pixelAngle;
                 double en = angle(sightOf(fa, nua), sightOf(fb, nub)) / pixelAngle;
                 sum += e * e;
                 sumNominal += en * en;
@@ -995,7 +1006,7 @@ Status writeEyeViews(const WallConfig& wall, const SimRig& rig, const SimMapping
     GreyImage nominalView = renderCameraView(
         rig, mapping, gridProjectorImages(wall, tables.nominal, tables.nominalFrusta));
     GreyImage calibratedView = renderCameraView(
-        rig, mapping, gridProjectorImages(wall, tables.calibrated, tables.nominalFrusta));
+        rig, mapping, gridProjectorImages(wall, tables.calibrated, tables.calibratedFrusta));
     GreyImage reference = nominalView, errNominal = nominalView, errCalibrated = nominalView;
     double sumN = 0.0, sumC = 0.0;
     for (size_t c = 0; c < reference.pixels.size(); ++c) {
@@ -1055,6 +1066,7 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
     report.effects = rig.effects.enabled();
     ReportTables tables{std::vector<display::WarpLut>(static_cast<size_t>(n)),
                         std::vector<display::WarpLut>(static_cast<size_t>(n)),
+                        std::vector<Frustum>(static_cast<size_t>(n)),
                         std::vector<Frustum>(static_cast<size_t>(n))};
     auto wallFile = writeCalibratedWall(wall, sourceWall, measured, options.outDir);
     if (!wallFile) {

@@ -14,8 +14,10 @@ Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
                                                     const std::vector<ProjectorMeasurement>& m,
                                                     const std::filesystem::path& outDir) {
     std::vector<std::pair<int, display::WarpLut>> tables;
+    std::vector<std::pair<int, std::optional<RenderFrustum>>> frusta;
     for (const ProjectorMeasurement& p : m) {
         tables.emplace_back(p.id, p.table);
+        frusta.emplace_back(p.id, p.renderExtents);
     }
     const std::string note =
         wall.tileWidth == sourceWall.tileWidth && wall.tileHeight == sourceWall.tileHeight
@@ -26,14 +28,15 @@ Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
                   "to the native " +
                   std::to_string(sourceWall.tileWidth) + "x" +
                   std::to_string(sourceWall.tileHeight) + " (display::resampleWarp)";
-    return writeCalibratedTables(sourceWall, tables, {}, outDir, note);
+    return writeCalibratedTables(sourceWall, tables, {}, outDir, note, frusta);
 }
 
 Expected<std::filesystem::path>
 writeCalibratedTables(const WallConfig& sourceWall,
                       const std::vector<std::pair<int, display::WarpLut>>& tables,
                       const std::vector<std::pair<int, display::ColourCorrection>>& colours,
-                      const std::filesystem::path& outDir, const std::string& note) {
+                      const std::filesystem::path& outDir, const std::string& note,
+                      const std::vector<std::pair<int, std::optional<RenderFrustum>>>& frusta) {
     std::error_code ec;
     std::filesystem::create_directories(outDir, ec);
     if (ec) {
@@ -66,6 +69,12 @@ writeCalibratedTables(const WallConfig& sourceWall,
         if (ProjectorConfig* pc = projector(id)) {
             pc->calibration = name;
             pc->calibrationTopDown = false; // written in the format's order
+        }
+    }
+    // Tangents, so the same extents hold at the native size the tables are resampled to.
+    for (const auto& [id, extents] : frusta) {
+        if (ProjectorConfig* pc = projector(id)) {
+            pc->renderFrustum = extents;
         }
     }
     for (const auto& [id, colour] : colours) {

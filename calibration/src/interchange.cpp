@@ -2,6 +2,7 @@
 
 #include "speculum/calibration/calibrate.h"
 #include "speculum/display/bourke.h"
+#include "speculum/display/dome_projection.h"
 #include "speculum/display/projector_calibration.h"
 #include "speculum/display/tile_projection.h"
 
@@ -18,6 +19,14 @@ struct ProjectorState {
     std::optional<display::ColourCorrection> colour;
     Frustum rigFrustum;
 };
+
+// The tile's nominal frustum, whatever render_frustum the wall stores for it.
+Expected<Frustum> nominalRigFrustum(WallConfig wall, int id) {
+    for (ProjectorConfig& p : wall.projectors) {
+        p.renderFrustum.reset();
+    }
+    return display::tileRigFrustum(wall, id);
+}
 
 Expected<ProjectorState> projectorState(const WallConfig& wall, int id,
                                         const std::filesystem::path& wallDir) {
@@ -60,6 +69,18 @@ Expected<std::string> exportMpcdi(const std::filesystem::path& wallFile,
         if (!s) {
             return makeError("exportMpcdi: " + s.error().message);
         }
+        if (profile == display::MpcdiProfile::TwoD) {
+            // Buffer coordinates place the tile's nominal frustum on the region's rectangle:
+            // a table in a re-fitted frustum goes back to the nominal one's uv, keeping what
+            // lies beyond its edge (it names buffer pixels of the neighbouring regions).
+            auto nominal = nominalRigFrustum(*wall, id);
+            if (!nominal) {
+                return makeError("exportMpcdi: " + nominal.error().message);
+            }
+            s->table = display::warpInFrustum(s->table, s->rigFrustum, *nominal,
+                                              display::FrustumEdge::Keep);
+            s->rigFrustum = *nominal;
+        }
         out.regions.push_back(
             display::mpcdiFromCalibration(s->table, s->colour ? &*s->colour : nullptr, profile,
                                           *wall, id, s->rigFrustum, display::mpcdiRegionId(id)));
@@ -101,6 +122,7 @@ Expected<std::filesystem::path> importMpcdi(const std::filesystem::path& mpcdiFi
     });
     std::vector<std::pair<int, display::WarpLut>> tables;
     std::vector<std::pair<int, display::ColourCorrection>> colours;
+    std::vector<std::pair<int, std::optional<RenderFrustum>>> frusta;
     // Tables stay native-size; the frusta are those the native wall renders with.
     for (int id = 0; id < n; ++id) {
         const display::MpcdiRegion* region = &file->regions[static_cast<size_t>(id)];
@@ -111,7 +133,7 @@ Expected<std::filesystem::path> importMpcdi(const std::filesystem::path& mpcdiFi
                 }
             }
         }
-        auto frustum = display::tileRigFrustum(*wall, id);
+        auto frustum = nominalRigFrustum(*wall, id);
         if (!frustum) {
             return makeError("importMpcdi: " + frustum.error().message);
         }
@@ -119,6 +141,18 @@ Expected<std::filesystem::path> importMpcdi(const std::filesystem::path& mpcdiFi
         if (!cal) {
             return makeError("importMpcdi: '" + mpcdiFile.string() + "' " + cal.error().message);
         }
+        // A 3d region's screen points hold whatever frustum renders them: the one that bounds
+        // them all, as speculum-calibrate fits it. A 2d region's buffer coordinates are the
+        // nominal frustum's.
+        std::optional<RenderFrustum> extents;
+        if (file->profile == display::MpcdiProfile::ThreeD) {
+            if (auto refit = display::boundingRenderFrustum(cal->warp, *frustum, *frustum,
+                                                            kRenderFrustumMarginPx)) {
+                cal->warp = display::warpInFrustum(cal->warp, *frustum, *refit);
+                extents = extentsOf(*refit);
+            }
+        }
+        frusta.emplace_back(id, extents);
         tables.emplace_back(id, std::move(cal->warp));
         if (cal->colour) {
             colours.emplace_back(id, std::move(*cal->colour));
@@ -128,7 +162,8 @@ Expected<std::filesystem::path> importMpcdi(const std::filesystem::path& mpcdiFi
         writeCalibratedTables(*wall, tables, colours, outDir,
                               "imported from MPCDI '" + mpcdiFile.filename().string() +
                                   "' (profile " + display::mpcdiProfileName(file->profile) +
-                                  ", level " + std::to_string(file->level) + ")");
+                                  ", level " + std::to_string(file->level) + ")",
+                              frusta);
     if (!written) {
         return makeError("importMpcdi: " + written.error().message);
     }

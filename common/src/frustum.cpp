@@ -135,4 +135,23 @@ Frustum wallFrustum(const WallConfig& wall, const CameraPose& camera) {
     return tileFrustum(wall, PixelRect{0, 0, wall.totalWidth(), wall.totalHeight()}, camera);
 }
 
+Frustum withExtents(const Frustum& f, const RenderFrustum& e) {
+    SPECULUM_CHECK(e.left < e.right && e.bottom < e.top)
+        << "withExtents: extents [" << e.left << ", " << e.right << "] x [" << e.bottom << ", "
+        << e.top << "]";
+    Frustum out = f;
+    out.left = e.left * f.nearPlane;
+    out.right = e.right * f.nearPlane;
+    out.bottom = e.bottom * f.nearPlane;
+    out.top = e.top * f.nearPlane;
+    out.projection =
+        glm::frustumRH_NO(out.left, out.right, out.bottom, out.top, out.nearPlane, out.farPlane);
+    return out;
+}
+
+RenderFrustum extentsOf(const Frustum& f) {
+    return {f.left / f.nearPlane, f.right / f.nearPlane, f.bottom / f.nearPlane,
+            f.top / f.nearPlane};
+}
+
 } // namespace speculum

@@ -66,6 +66,12 @@
 //                                     # board, "usb:1d50:6099[:serial=ABC123][:port=1-4.2]", or
 //                                     # the table [projector.warp_output] kind = "usb",
 //                                     # vid = 0x1d50, pid = 0x6099, serial = "...", port = "..."
+//   render_frustum = { left = -0.61, right = 0.63, bottom = -0.47, top = 0.49 }
+//                                     # optional, written by speculum-calibrate: the frustum the
+//                                     # calibration table is expressed in, as tangents in the
+//                                     # eye frame of the tile's nominal frustum (RenderFrustum);
+//                                     # all four keys, finite, |x| <= 100, left < right,
+//                                     # bottom < top; needs a calibration
 //
 // Integers are TOML integers (1024.0 is a type error); floating-point keys also accept TOML
 // integers. nan and inf are TOML literals, so finiteness is checked explicitly.
@@ -107,6 +113,9 @@ constexpr double kMinCrossLength = 1e-6;
 // The eye must be measurably in front of the plane; 1 micrometre is far below any physical
 // viewing distance and far above double rounding of rig coordinates.
 constexpr double kMinEyeDistance = 1e-6;
+// render_frustum tangents beyond this are edges within 0.6 degrees of 90 from the view axis: no
+// projector's table is that wide, and the projection would lose all precision there.
+constexpr double kMaxRenderTangent = 100.0;
 // The paper's dome (the default wall): the viewer a little above the dome's centre, where the
 // projectors below the centre do not block the view.
 constexpr const char* kDomeName = "paper-3x2-dome";
@@ -370,8 +379,8 @@ private:
         const int n = wall.nodeCount();
         std::vector<bool> seen(static_cast<size_t>(n), false);
         for (TomlTable& t : entries) {
-            SPECULUM_TRY(
-                t.allowOnly({"id", "host", "calibration", "calibration_rows", "warp_output"}));
+            SPECULUM_TRY(t.allowOnly({"id", "host", "calibration", "calibration_rows",
+                                      "warp_output", "render_frustum"}));
             ProjectorConfig p;
             SPECULUM_TRY(t.getInt("id", p.id, 0, n - 1, TomlNeed::Required));
             if (seen[static_cast<size_t>(p.id)]) {
@@ -389,6 +398,7 @@ private:
             }
             p.calibrationTopDown = rows == "top_down";
             SPECULUM_TRY(parseWarpOutputKey(t, p.warpOutput));
+            SPECULUM_TRY(parseRenderFrustum(t, p));
             p.column = p.id % wall.columns;
             p.row = p.id / wall.columns;
             wall.projectors.push_back(std::move(p));
@@ -401,6 +411,40 @@ private:
         }
         std::sort(wall.projectors.begin(), wall.projectors.end(),
                   [](const ProjectorConfig& a, const ProjectorConfig& b) { return a.id < b.id; });
+        return {};
+    }
+
+    static Status parseRenderFrustum(TomlTable& t, ProjectorConfig& p) {
+        if (!t.has("render_frustum")) {
+            return {};
+        }
+        const std::string key = t.keyName("render_frustum");
+        if (!t.isTable("render_frustum")) {
+            return t.error(key + " must be a table { left, right, bottom, top }");
+        }
+        if (p.calibration.empty()) {
+            return t.error(key + " needs a calibration: it is the frustum the calibration "
+                                 "table is expressed in");
+        }
+        auto table = t.table("render_frustum");
+        SPECULUM_TRY(table);
+        TomlTable& f = table.value();
+        SPECULUM_TRY(f.allowOnly({"left", "right", "bottom", "top"}));
+        const TomlRange range = TomlRange::closed(-kMaxRenderTangent, kMaxRenderTangent);
+        RenderFrustum r;
+        SPECULUM_TRY(f.getNumber("left", r.left, range, TomlNeed::Required));
+        SPECULUM_TRY(f.getNumber("right", r.right, range, TomlNeed::Required));
+        SPECULUM_TRY(f.getNumber("bottom", r.bottom, range, TomlNeed::Required));
+        SPECULUM_TRY(f.getNumber("top", r.top, range, TomlNeed::Required));
+        if (!(r.left < r.right)) {
+            return f.error(f.keyName("left") + " = " + formatDouble(r.left) + " must be below " +
+                           f.keyName("right") + " = " + formatDouble(r.right));
+        }
+        if (!(r.bottom < r.top)) {
+            return f.error(f.keyName("bottom") + " = " + formatDouble(r.bottom) +
+                           " must be below " + f.keyName("top") + " = " + formatDouble(r.top));
+        }
+        p.renderFrustum = r;
         return {};
     }
 
@@ -731,6 +775,12 @@ std::string wallConfigToToml(const WallConfig& wall) {
         }
         if (p.warpOutput.kind != WarpOutput::Kind::Gpu) {
             out << "warp_output = " << quoteToml(formatWarpOutput(p.warpOutput)) << "\n";
+        }
+        if (p.renderFrustum) {
+            const RenderFrustum& r = *p.renderFrustum;
+            out << "render_frustum = { left = " << formatDouble(r.left)
+                << ", right = " << formatDouble(r.right) << ", bottom = " << formatDouble(r.bottom)
+                << ", top = " << formatDouble(r.top) << " }\n";
         }
     }
     return out.str();

@@ -257,7 +257,8 @@ Expected<calibration::SimRig> loadEyeRig(const EyeViewOptions& options, const Wa
 // without a calibrated wall.
 Expected<std::vector<display::WarpLut>>
 loadCalibratedTables(const EyeViewOptions& options, const WallConfig& wall,
-                     std::vector<display::ColourCorrection>* colours) {
+                     std::vector<display::ColourCorrection>* colours,
+                     std::vector<Frustum>* frusta) {
     std::vector<display::WarpLut> tables;
     if (options.calibratedWallFile.empty()) {
         return tables;
@@ -287,6 +288,12 @@ loadCalibratedTables(const EyeViewOptions& options, const WallConfig& wall,
             return fail(loaded.error().message);
         }
         tables.push_back(std::move((*loaded)->warp));
+        // The frustum the table is expressed in: the render_frustum the calibration stored.
+        auto frustum = display::tileRigFrustum(scaled, id);
+        if (!frustum) {
+            return fail(frustum.error().message);
+        }
+        frusta->push_back(*frustum);
         if (colours != nullptr) {
             colours->push_back((*loaded)->colour
                                    ? std::move(*(*loaded)->colour)
@@ -352,11 +359,13 @@ struct ProjectorImages {
     std::vector<ImageRGBF> calibrated; // empty without calibrated tables
 };
 
-// Every node's tile exactly as speculum-node renders it: nominal dome frustum moved by the
-// frame's camera pose, then the warp pass with the nominal and the calibrated table.
+// Every node's tile exactly as speculum-node renders it: the dome frustum moved by the frame's
+// camera pose, then the warp pass; the nominal frustum and table, and the calibrated table in
+// the frustum the calibration stored with it.
 ProjectorImages renderProjectorImages(node::Renderer& renderer, const WallConfig& wall,
                                       const std::vector<display::DomeProjection>& nominal,
                                       const std::vector<display::WarpLut>& calibrated,
+                                      const std::vector<Frustum>& calibratedFrusta,
                                       const std::vector<display::ColourCorrection>& colours,
                                       const CameraPose& pose,
                                       const std::function<void(const std::string&)>& say) {
@@ -373,7 +382,8 @@ ProjectorImages renderProjectorImages(node::Renderer& renderer, const WallConfig
                 const Status s = renderer.setColourCorrection(colours[id]);
                 SPECULUM_CHECK(s.ok()) << s.error().message;
             }
-            (void)renderer.render(frustum, wall.tileWidth, wall.tileHeight);
+            (void)renderer.render(display::rigFrustumToWorld(calibratedFrusta[id], pose),
+                                  wall.tileWidth, wall.tileHeight);
             images.calibrated.push_back(linearImageFromSrgb8(renderer.readback()));
             renderer.clearColourCorrection();
         }
@@ -569,7 +579,8 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
         return rig.error();
     }
     std::vector<display::ColourCorrection> colours;
-    auto calibratedTables = loadCalibratedTables(options, *wall, &colours);
+    std::vector<Frustum> calibratedFrusta;
+    auto calibratedTables = loadCalibratedTables(options, *wall, &colours, &calibratedFrusta);
     if (!calibratedTables) {
         return calibratedTables.error();
     }
@@ -614,8 +625,8 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     const CameraPose pose = scene->cameraAt(t);
 
     t0 = Clock::now();
-    const ProjectorImages images =
-        renderProjectorImages(renderer, *wall, nominal, *calibratedTables, colours, pose, say);
+    const ProjectorImages images = renderProjectorImages(
+        renderer, *wall, nominal, *calibratedTables, calibratedFrusta, colours, pose, say);
     for (const auto& c : colours) {
         result.colourCorrected = result.colourCorrected || !c.isIdentity();
     }

@@ -235,7 +235,14 @@ Expected<DomeEyeView> domeEyeView(const WallConfig& wall, const std::vector<Imag
         if (!projection) {
             return makeError("domeEyeView: " + projection.error().message);
         }
-        projectorImages.push_back(warpOnCpu(projection->warp, linearImageFromSrgb8(tile)));
+        // The node rendered its tile with the frustum the calibration stored, if any: the
+        // nominal table follows it there.
+        const Frustum rendered = renderFrustum(wall, id, projection->rigFrustum);
+        const WarpLut warp =
+            extentsOf(rendered) == extentsOf(projection->rigFrustum)
+                ? std::move(projection->warp)
+                : warpInFrustum(projection->warp, projection->rigFrustum, rendered);
+        projectorImages.push_back(warpOnCpu(warp, linearImageFromSrgb8(tile)));
     }
     ImageRGBF view = composite(mapping, projectorImages);
     const std::vector<std::uint8_t> count = coverage(mapping);

@@ -76,12 +76,12 @@ Expected<Frustum> tileRigFrustum(const WallConfig& wall, int tileId) {
         if (!dome) {
             return dome.error();
         }
-        return dome->rigFrustum;
+        return renderFrustum(wall, tileId, dome->rigFrustum);
     }
     // The rig's own frame: the eye where the wall puts it (a pose places the eye in the world).
     CameraPose atRig;
     atRig.position = wall.eye;
-    return tileFrustum(wall, tileId, atRig);
+    return renderFrustum(wall, tileId, tileFrustum(wall, tileId, atRig));
 }
 
 std::string mpcdiRegionId(int id) {

@@ -6,6 +6,19 @@
 
 namespace speculum::display {
 
+namespace {
+
+std::optional<RenderFrustum> storedExtents(const WallConfig& wall, int tileId) {
+    for (const ProjectorConfig& p : wall.projectors) {
+        if (p.id == tileId) {
+            return p.renderFrustum;
+        }
+    }
+    return std::nullopt;
+}
+
+} // namespace
+
 Expected<TileProjection> TileProjection::create(const WallConfig& wall, int tileId,
                                                 const std::filesystem::path& wallDir) {
     SPECULUM_CHECK(tileId >= 0 && tileId < wall.nodeCount())
@@ -20,11 +33,17 @@ Expected<TileProjection> TileProjection::create(const WallConfig& wall, int tile
         if (!dome) {
             return makeError(who + ": " + dome.error().message);
         }
-        out.mDomeRigFrustum = dome->rigFrustum;
+        out.mDomeRigFrustum = renderFrustum(wall, tileId, dome->rigFrustum);
         out.mDescription = "dome, nominal warp (" + std::to_string(dome->confidentPixels) + " of " +
                            std::to_string(wall.tileWidth * wall.tileHeight) +
                            " projector pixels on the tile)";
-        out.mWarp = std::move(dome->warp);
+        // The config refuses a render_frustum without a calibration; a wall built in code may
+        // still have one, and the nominal table must then follow the frustum.
+        out.mWarp = storedExtents(wall, tileId)
+                        ? warpInFrustum(dome->warp, dome->rigFrustum, *out.mDomeRigFrustum)
+                        : std::move(dome->warp);
+    } else {
+        out.mExtents = storedExtents(wall, tileId);
     }
     const Frustum* rigFrustum = out.mDomeRigFrustum ? &*out.mDomeRigFrustum : nullptr;
     auto calibration = loadProjectorCalibration(wall, tileId, wallDir, rigFrustum);
@@ -37,12 +56,18 @@ Expected<TileProjection> TileProjection::create(const WallConfig& wall, int tile
     out.mWarp = std::move((*calibration)->warp);
     out.mColour = std::move((*calibration)->colour);
     out.mDescription = (*calibration)->description;
+    if (storedExtents(wall, tileId)) {
+        out.mDescription += ", render frustum re-fitted by the calibration";
+    }
     return out;
 }
 
 Frustum TileProjection::frustum(const CameraPose& pose) const {
-    return mDomeRigFrustum ? rigFrustumToWorld(*mDomeRigFrustum, pose)
-                           : tileFrustum(mWall, mTileId, pose);
+    if (mDomeRigFrustum) {
+        return rigFrustumToWorld(*mDomeRigFrustum, pose);
+    }
+    const Frustum f = tileFrustum(mWall, mTileId, pose);
+    return mExtents ? withExtents(f, *mExtents) : f;
 }
 
 } // namespace speculum::display

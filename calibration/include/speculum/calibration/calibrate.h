@@ -48,20 +48,38 @@ struct ProjectorMeasurement {
     long correspondences = 0; // decoded camera pixels used for the fit
     double fitRmsPx = 0.0;
     long extrapolatedPixels = 0;         // table pixels the camera did not see (model only)
-    display::WarpLut table;              // expressed in nominalFrustum: what the node applies
+    display::WarpLut table;              // expressed in renderFrustum: what the node applies
     std::optional<ProjectorModel> model; // the fitted model (without the per-pixel residual)
-    Frustum nominalFrustum; // the frustum the node renders with (display::nominalDomeProjection)
-    // Projector pixels the fitted projector throws onto the dome (inside its own render
+    Frustum nominalFrustum; // the tile's nominal frustum (display::nominalDomeProjection)
+    // The frustum the node renders with: on a dome, nominalFrustum's eye and axis with its
+    // extents re-fitted (display::boundingRenderFrustum) to hold the line of sight of every
+    // pixel the fitted projector lights, kRenderFrustumMarginPx wider on each side; stored in
+    // the wall file as the projector's render_frustum (renderExtents). A planar tile keeps
+    // its nominal frustum (renderExtents empty).
+    Frustum renderFrustum;
+    std::optional<RenderFrustum> renderExtents;
+    // Projector pixels the fitted projector throws onto the dome (inside its own fitted
     // frustum), and of those the ones the table leaves black because their line of sight is
-    // outside nominalFrustum (the node has no content there): the loss of rendering with the
-    // nominal frustum, which measureProjectors warns about above kLostFractionWarning.
+    // outside renderFrustum (the node has no content there), which measureProjectors warns about
+    // above kLostFractionWarning; and the same had the node kept nominalFrustum.
     long litPixels = 0;
     long lostPixels = 0;
+    long nominalLostPixels = 0;
     double lostFraction() const {
         return litPixels > 0 ? static_cast<double>(lostPixels) / static_cast<double>(litPixels)
                              : 0.0;
     }
+    double nominalLostFraction() const {
+        return litPixels > 0
+                   ? static_cast<double>(nominalLostPixels) / static_cast<double>(litPixels)
+                   : 0.0;
+    }
 };
+
+// The re-fitted render frustum's margin beyond the outermost lit line of sight, in render
+// pixels: the warp's bilinear fetch of a rim pixel reads up to one pixel outward; a second one
+// absorbs the rounding of float table coordinates.
+constexpr double kRenderFrustumMarginPx = 2.0;
 
 // Above this fraction of its lit pixels a projector's lost (black) pixels are worth a warning:
 // 0.1 % of a 1024x768 projector is ~800 pixels, a visible sliver at its edge.
@@ -95,7 +113,8 @@ fitProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomeP
 // The valid decoded pixels of every projector as bundle-adjustment observations.
 std::vector<CameraObservation> cameraObservations(const std::vector<CorrespondenceMap>& decoded);
 
-// Writes node<i>.pfm per measurement and calibrated-wall.toml naming them into outDir; returns
+// Writes node<i>.pfm per measurement and calibrated-wall.toml naming them (and each
+// measurement's renderExtents as its render_frustum) into outDir; returns
 // the wall file. Portable: the wall is `sourceWall` (the projectors' native size, whatever
 // --scale `wall` was measured at: the tables are resampled to it, display::resampleWarp),
 // every path in it is relative to it, and its secret_file is "cluster.secret" beside it (a
@@ -107,13 +126,16 @@ Expected<std::filesystem::path> writeCalibratedWall(const WallConfig& wall,
                                                     const std::filesystem::path& outDir);
 // The same from tables (projector id, table at any scale of the projector) and colour
 // corrections (written as node<i>-colour.toml beside the table, resampled likewise), with
-// `note` as a comment on the wall file's first line (empty: none). What the MPCDI and Bourke
-// imports write.
+// `note` as a comment on the wall file's first line (empty: none), and `frusta` as the
+// render_frustum of those projectors (nullopt: none, the nominal frustum; a projector not
+// listed keeps sourceWall's, the frustum its table was expressed in). What the MPCDI and
+// Bourke imports write.
 Expected<std::filesystem::path>
 writeCalibratedTables(const WallConfig& sourceWall,
                       const std::vector<std::pair<int, display::WarpLut>>& tables,
                       const std::vector<std::pair<int, display::ColourCorrection>>& colours,
-                      const std::filesystem::path& outDir, const std::string& note = {});
+                      const std::filesystem::path& outDir, const std::string& note = {},
+                      const std::vector<std::pair<int, std::optional<RenderFrustum>>>& frusta = {});
 
 // What every speculum-calibrate path takes (the simulator's, and speculum::master's through the
 // nodes): one set, so the command line fills it once for whichever path runs.
@@ -171,8 +193,9 @@ struct ProjectorReport {
     double warpMaxPx = 0.0;
     double nominalRmsPx = 0.0; // uncalibrated (nominal) table vs ground truth
     double nominalMaxPx = 0.0;
-    long litPixels = 0;  // ProjectorMeasurement's
-    long lostPixels = 0; // lit but black in the table (outside the node's render frustum)
+    long litPixels = 0;         // ProjectorMeasurement's
+    long lostPixels = 0;        // lit but black in the table (outside the node's render frustum)
+    long nominalLostPixels = 0; // the same, had the node kept its nominal frustum
     std::filesystem::path table;
 };
 
@@ -229,11 +252,14 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
                            const std::vector<ProjectorMeasurement>& measured,
                            const CalibrateOptions& options);
 
-// A measured table against the simulator's ground truth for projector `id` (fills
-// comparedPixels, warpRms/MaxPx, nominalRms/MaxPx of `report`). Errors when the true or
+// A measured table (tile uv of `tableFrustum`) against the simulator's ground truth for
+// projector `id` (fills comparedPixels, warpRms/MaxPx, nominalRms/MaxPx of `report`). Both are
+// compared in the nominal frustum's uv, beyond its edge included, so the errors are in the
+// nominal tile's pixels whatever frustum the table was written for. Errors when the true or
 // nominal projector misses the dome.
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
-                        const display::WarpLut& table, ProjectorReport& report);
+                        const display::WarpLut& table, const Frustum& tableFrustum,
+                        ProjectorReport& report);
 
 // The simulator as the display: generates each frame of the pattern sequence when it is shown
 // (display::generatePattern), at the 80 % level the simulated rig calibrates with, and puts it

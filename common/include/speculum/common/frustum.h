@@ -26,6 +26,12 @@ struct Frustum {
     double left, right, bottom, top, nearPlane, farPlane; // at the near plane
 };
 
+// `f` with its near-plane extents set from `extents` (RenderFrustum: tangents in f's eye frame);
+// eye, view and depth range kept, projection rebuilt. Contract: left < right, bottom < top.
+Frustum withExtents(const Frustum& f, const RenderFrustum& extents);
+// The other way: f's extents as tangents (left / near, ...).
+RenderFrustum extentsOf(const Frustum& f);
+
 // Frustum through `rect` from `eye`; both in the same frame. Fails (contract) on a degenerate
 // rectangle or an eye on the screen plane.
 Frustum offAxisFrustum(const ScreenRect& rect, const glm::dvec3& eye, double nearPlane,

@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -61,6 +62,16 @@ Expected<WarpOutput> parseWarpOutput(const std::string& text, const std::string&
 // The string form parseWarpOutput reads back.
 std::string formatWarpOutput(const WarpOutput& output);
 
+// A tile's render frustum re-fitted by calibration (render_frustum): the extents of its near
+// plane divided by the near distance (tangents of the edge angles), in the eye frame of the
+// tile's nominal frustum (a dome tile's nominalDomeProjection, a planar tile's Kooima frustum).
+// Only the extents change, never the eye or the view axis, so the tile's render stays
+// tileWidth x tileHeight and a wider extent only makes its pixels a little non-square.
+struct RenderFrustum {
+    double left = -1.0, right = 1.0, bottom = -1.0, top = 1.0;
+    friend bool operator==(const RenderFrustum&, const RenderFrustum&) = default;
+};
+
 struct ProjectorConfig {
     int id = 0;
     int column = 0;
@@ -72,6 +83,9 @@ struct ProjectorConfig {
     // the default, "bottom_up", is the PFM format's order.
     bool calibrationTopDown = false;
     WarpOutput warpOutput; // warp_output
+    // render_frustum: the frustum the calibration table is expressed in (needs `calibration`);
+    // none = the tile's nominal frustum.
+    std::optional<RenderFrustum> renderFrustum;
     friend bool operator==(const ProjectorConfig&, const ProjectorConfig&) = default;
 };
 

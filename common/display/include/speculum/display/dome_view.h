@@ -85,8 +85,9 @@ void averageOverlaps(ImageRGBF& view, const std::vector<std::uint8_t>& coverage)
 ImageRGBF warpOnCpu(const WarpLut& table, const ImageRGBF& tile);
 
 // The dome job's view from the viewer's eye: the nodes' rendered tiles (sRGB 8-bit, as they
-// send them) through their nominal warps, thrown by the nominal projectors onto the dome and
-// seen by the viewer camera at wall.eye, with overlaps averaged (the ideal blend). What a
+// send them) through their nominal warps (re-expressed in the frustum a node rendered with where
+// the wall stores a render_frustum: renderFrustum), thrown by the nominal projectors onto the dome
+// and seen by the viewer camera at wall.eye, with overlaps averaged (the ideal blend). What a
 // perfectly installed wall would show. Errors (naming domeEyeView) where the wall is not a dome
 // or a tile is missing or of the wrong size.
 struct DomeEyeView {

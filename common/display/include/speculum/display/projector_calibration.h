@@ -36,7 +36,9 @@ struct ProjectorCalibration {
 };
 
 // The rig-space frustum tile `tileId` renders with: a dome's nominalDomeProjection frustum, a
-// planar tile's Kooima frustum at the rig's own pose. Errors: a dome tile that misses the dome.
+// planar tile's Kooima frustum at the rig's own pose, either with the extents of its
+// [[projector]] render_frustum where the wall has one (renderFrustum). Errors: a dome tile that
+// misses the dome.
 Expected<Frustum> tileRigFrustum(const WallConfig& wall, int tileId);
 
 // "dir/wall.mpcdi#projector-2" -> {dir/wall.mpcdi, projector-2}; nullopt when `calibration`

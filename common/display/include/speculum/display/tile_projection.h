@@ -7,6 +7,8 @@
 // a measured table for the projector. Domes: the frustum bounding the projector's dome patch
 // seen from the eye (nominalDomeProjection, computed once: it builds a whole table) and the
 // nominal warp, or the measured table the wall config names (expressed in the same frustum).
+// A [[projector]] render_frustum (written by the calibration, so that every dome point the
+// projector lights has content) replaces the nominal frustum's extents (renderFrustum).
 
 #include "speculum/common/expected.h"
 #include "speculum/common/frustum.h"
@@ -46,6 +48,7 @@ private:
     WallConfig mWall;
     int mTileId = 0;
     std::optional<Frustum> mDomeRigFrustum; // domes: the rig-space frustum, moved per pose
+    std::optional<RenderFrustum> mExtents;  // planar: the stored render_frustum, if any
     std::optional<WarpLut> mWarp;
     std::optional<ColourCorrection> mColour;
     std::string mDescription;
