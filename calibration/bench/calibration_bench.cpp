@@ -202,7 +202,7 @@ Expected<Run> runSetting(const WallConfig& wall, const calibration::SimRig& rig,
     for (const auto& m : run.measured) {
         calibration::ProjectorReport report;
         report.id = m.id;
-        SPECULUM_TRY(calibration::compareWithTruth(wall, rig, m.id, m.table, report));
+        SPECULUM_TRY(calibration::compareWithTruth(wall, rig, m.id, m.table, m.renderFrustum, report));
         run.reports.push_back(report);
     }
     return run;
