@@ -783,6 +783,10 @@ void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPl
     glDisable(GL_STENCIL_TEST);
     glEnable(GL_SCISSOR_TEST);
     std::vector<glm::ivec4> rects;
+    // One query over the whole generation: waiting for a result per rectangle ends llvmpipe's
+    // scene there, and the draws after it start a new one (the thin disk's tile 1: 1.41 ms of
+    // generation with a query per rectangle, 0.76 ms with one).
+    glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery.get());
     for (int f = 0; f < 6; ++f) {
         const auto fi = static_cast<std::size_t>(f);
         if (mGuessing) {
@@ -803,12 +807,7 @@ void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPl
             glDepthMask(GL_TRUE);
             glClearDepth(1.0);
             glClear(GL_DEPTH_BUFFER_BIT);
-            glBeginQuery(GL_SAMPLES_PASSED, mSamplesQuery.get());
             draw(face, cubeFaceSubFrustum(f, center, nearPlane, farPlane, mRes, r));
-            glEndQuery(GL_SAMPLES_PASSED);
-            GLuint64 samples = 0;
-            glGetQueryObjectui64v(mSamplesQuery.get(), GL_QUERY_RESULT, &samples);
-            mShadedTexels += samples;
             mRenderedTexels += static_cast<std::uint64_t>(w) * h;
             glBindFramebuffer(GL_FRAMEBUFFER, mFbo.get());
             glViewport(0, 0, mRes, mRes);
@@ -821,6 +820,10 @@ void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPl
         mPendingCount[fi] = 0;
         mPendingRect[fi] = kEmptyRect;
     }
+    glEndQuery(GL_SAMPLES_PASSED);
+    GLuint64 samples = 0;
+    glGetQueryObjectui64v(mSamplesQuery.get(), GL_QUERY_RESULT, &samples);
+    mShadedTexels += samples;
     glDisable(GL_SCISSOR_TEST);
     glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT);
     if (mGuessing) {
