@@ -40,6 +40,22 @@ vec3 cubeDirection(int face, vec2 st) {
     return vec3(-c.x, -c.y, -1.0);
 }
 
+// Inverse of cubeDirection: where the ray along `r` meets `face`'s plane, in face coordinates
+// (outside [0, 1] past the face's edges). False where the ray runs parallel to or away from
+// the plane (no point on that side).
+bool cubeFacePlane(int face, vec3 r, out vec2 st) {
+    float m;
+    vec2 c;
+    if (face == 0) { m = r.x; c = vec2(-r.z, -r.y); }
+    else if (face == 1) { m = -r.x; c = vec2(r.z, -r.y); }
+    else if (face == 2) { m = r.y; c = vec2(r.x, r.z); }
+    else if (face == 3) { m = -r.y; c = vec2(r.x, -r.z); }
+    else if (face == 4) { m = r.z; c = vec2(r.x, -r.y); }
+    else { m = -r.z; c = vec2(-r.x, -r.y); }
+    st = m > 0.0 ? 0.5 * (c / m + 1.0) : vec2(0.5);
+    return m > 0.0;
+}
+
 // Texel (x, y) of `face`, where x or y may be one past an edge: the texel it stands for.
 ivec3 cubeWrapTexel(int face, ivec2 xy, int size) {
     if (all(greaterThanEqual(xy, ivec2(0))) && all(lessThan(xy, ivec2(size)))) {

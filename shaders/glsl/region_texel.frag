@@ -40,7 +40,13 @@ void main() {
     cubeSelect(r, face, st);
     vec2 reach = 0.5 * (abs(dFdx(st)) + abs(dFdy(st))) * float(uEnvSize);
     float faceChange = abs(dFdx(float(face))) + abs(dFdy(float(face)));
-    if (faceChange > 0.0 || !all(lessThan(reach, vec2(255.0)))) {
+    // Where the view ray meets this face's plane, and its spread over the block, for a
+    // silhouette (below); outside the branch, where the quad's differences are defined.
+    vec2 viewSt;
+    bool viewOnPlane = cubeFacePlane(face, -v, viewSt);
+    vec2 viewSpread = 0.5 * (abs(dFdx(viewSt)) + abs(dFdy(viewSt))) * float(uEnvSize);
+    bool wild = !all(lessThan(reach, vec2(255.0)));
+    if (faceChange > 0.0 || wild) {
         // The quad spans a face edge (its differences mean nothing), NaN or huge (a helper
         // pixel past a silhouette): the angle's bound, at most (1 + u^2 + v^2) res / 2 texels
         // per radian (the gnomonic map's radial stretch).
@@ -50,6 +56,17 @@ void main() {
         float texels = spread < 1e3 ? spread * dot(a, a) / (ma * ma) * 0.5 * float(uEnvSize)
                                     : 255.0;
         reach = vec2(min(texels, 255.0));
+        // Past a silhouette the block's lookups run from this one towards the grazing ray's,
+        // the view ray itself (r = -v where n is perpendicular to v), along a great circle,
+        // which a gnomonic face maps to a straight segment: on this face it ends at the view
+        // ray's point or where it leaves the face. The block's inner half may reach as far
+        // again, and the view ray moves over the block: twice the segment plus that spread,
+        // instead of a bound that covers most of the face (no proof; misses are repaired).
+        if ((wild || texels >= 255.0) && viewOnPlane) {
+            vec2 rim = 2.0 * abs(clamp(viewSt, 0.0, 1.0) - st) * float(uEnvSize) +
+                       min(viewSpread, vec2(255.0)) + 1.0;
+            reach = min(reach, rim);
+        }
     }
     uvec2 box = uvec2(ceil(reach));
     outTexel.y |= (box.x << 8) | (box.y << 16);
