@@ -97,13 +97,16 @@ struct GpuObject {
     std::uint64_t meshVersion = 0; // bumped by setMesh: environment maps it shows in go stale
     std::size_t material = 0;
     glm::dmat4 model{1.0};
-    glm::dvec3 boundsCenter{0.0}; // object space
-    double boundsRadius = 0.0;    // object space
-    int mirrorSlot = 0;           // 1-based index of its environment map; 0: none
+    glm::dvec3 boundsCenter{0.0};              // object space
+    double boundsRadius = 0.0;                 // object space
+    glm::dvec3 boundsMin{0.0}, boundsMax{0.0}; // object space box
+    int mirrorSlot = 0;                        // 1-based index of its environment map; 0: none
 };
 
 void setBounds(GpuObject& g, const Mesh& mesh) {
     g.boundsCenter = 0.5 * (glm::dvec3(mesh.boundsMin) + glm::dvec3(mesh.boundsMax));
+    g.boundsMin = glm::dvec3(mesh.boundsMin);
+    g.boundsMax = glm::dvec3(mesh.boundsMax);
     g.boundsRadius = 0.0;
     for (const Vertex& v : mesh.vertices) {
         g.boundsRadius =
@@ -426,21 +429,13 @@ bool timerQueriesTimeTheGpu() {
            name.find("softpipe") == std::string::npos && name.find("swrast") == std::string::npos;
 }
 
-// Conservative pixel rectangle (x0, y0, x1, y1 inclusive, GL's bottom-up rows) of a bounding
-// sphere in a width x height view: the projected corners of its bounding cube, or the whole
-// view when the sphere reaches the near plane.
-glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, double radius, int width,
-                      int height) {
-    const glm::ivec4 whole(0, 0, width - 1, height - 1);
-    const glm::dvec3 c = glm::dvec3(frustum.viewRotation * glm::dvec4(centerRel, 0.0));
-    if (!std::isfinite(c.x + c.y + c.z + radius) || c.z + radius > -frustum.nearPlane) {
-        return whole;
-    }
+// Pixel rectangle (a pixel of margin) holding the projections of view-space points that all lie
+// in front of the near plane.
+glm::ivec4 projectedRect(const Frustum& frustum, const glm::dvec3* viewPoints, int count, int width,
+                         int height) {
     glm::dvec2 lo(1e300), hi(-1e300);
-    for (int k = 0; k < 8; ++k) {
-        const glm::dvec3 p =
-            c + radius * glm::dvec3(k & 1 ? 1 : -1, k & 2 ? 1 : -1, k & 4 ? 1 : -1);
-        const glm::dvec4 clip = frustum.projection * glm::dvec4(p, 1.0);
+    for (int k = 0; k < count; ++k) {
+        const glm::dvec4 clip = frustum.projection * glm::dvec4(viewPoints[k], 1.0);
         const glm::dvec2 ndc = glm::dvec2(clip) / clip.w;
         lo = glm::min(lo, ndc);
         hi = glm::max(hi, ndc);
@@ -452,6 +447,46 @@ glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, doubl
                  std::min(width - 1, px(hi.x, width) + 1),
                  std::min(height - 1, px(hi.y, height) + 1));
     return r;
+}
+
+// Conservative pixel rectangle (x0, y0, x1, y1 inclusive, GL's bottom-up rows) of a bounding
+// sphere in a width x height view: the projected corners of its bounding cube, or the whole
+// view when the sphere reaches the near plane.
+glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, double radius, int width,
+                      int height) {
+    const glm::ivec4 whole(0, 0, width - 1, height - 1);
+    const glm::dvec3 c = glm::dvec3(frustum.viewRotation * glm::dvec4(centerRel, 0.0));
+    if (!std::isfinite(c.x + c.y + c.z + radius) || c.z + radius > -frustum.nearPlane) {
+        return whole;
+    }
+    glm::dvec3 corners[8];
+    for (int k = 0; k < 8; ++k) {
+        corners[k] = c + radius * glm::dvec3(k & 1 ? 1 : -1, k & 2 ? 1 : -1, k & 4 ? 1 : -1);
+    }
+    return projectedRect(frustum, corners, 8, width, height);
+}
+
+// The same for an object: its bounding sphere's rectangle cut down to its box's projected
+// corners (a thin disk seen aslant covers far less of the screen than its sphere). The box's
+// corners, not the sphere's cube, where all of them lie in front of the near plane.
+glm::ivec4 objectScreenRect(const Frustum& frustum, const GpuObject& o, int width, int height) {
+    const glm::ivec4 sphere = screenRect(frustum, worldBoundsCenter(o) - frustum.eyeWorld,
+                                         worldBoundsRadius(o), width, height);
+    glm::dvec3 corners[8];
+    for (int k = 0; k < 8; ++k) {
+        const glm::dvec3 p(k & 1 ? o.boundsMax.x : o.boundsMin.x,
+                           k & 2 ? o.boundsMax.y : o.boundsMin.y,
+                           k & 4 ? o.boundsMax.z : o.boundsMin.z);
+        const glm::dvec3 rel = glm::dvec3(o.model * glm::dvec4(p, 1.0)) - frustum.eyeWorld;
+        corners[k] = glm::dvec3(frustum.viewRotation * glm::dvec4(rel, 0.0));
+        if (!std::isfinite(corners[k].x + corners[k].y + corners[k].z) ||
+            corners[k].z > -frustum.nearPlane) {
+            return sphere;
+        }
+    }
+    const glm::ivec4 box = projectedRect(frustum, corners, 8, width, height);
+    return glm::ivec4(std::max(sphere.x, box.x), std::max(sphere.y, box.y),
+                      std::min(sphere.z, box.z), std::min(sphere.w, box.w));
 }
 
 PassTiming skipped(const std::string& name, const std::string& why) {
@@ -1178,8 +1213,7 @@ glm::ivec4 Renderer::Impl::mirrorRects(const FrameState& frame, const std::vecto
     rects.clear();
     for (const EnvProbe* p : which) {
         const GpuObject& o = objects[p->object()];
-        rects.push_back(screenRect(frame.frustum, worldBoundsCenter(o) - frame.frustum.eyeWorld,
-                                   worldBoundsRadius(o), frame.width, frame.height));
+        rects.push_back(objectScreenRect(frame.frustum, o, frame.width, frame.height));
         all = glm::ivec4(
             glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
             glm::max(glm::ivec2(all.z, all.w), glm::ivec2(rects.back().z, rects.back().w)));
