@@ -446,6 +446,32 @@ TEST_F(RendererGLTest, ProbeSkyAndObjMesh) {
         << failed.error().message;
 }
 
+// The region pass packs a lookup's texel and its mirror's slot into one 32-bit integer: at
+// 8192 texels a face 26 + 3 bits name the texel, so 3 bits (7 mirrors) are left. An eighth
+// mirror is refused at creation with the reason, before any map is allocated.
+TEST_F(RendererGLTest, MoreMirrorsThanTheRegionPassCanTellApartAreRefused) {
+    Scene scene = defaultScene();
+    const auto ball = std::find_if(scene.objects.begin(), scene.objects.end(),
+                                   [](const SceneObject& o) { return o.material == "chrome"; });
+    ASSERT_NE(ball, scene.objects.end());
+    const SceneObject mirror = *ball;
+    for (int k = 1; k < 8; ++k) {
+        scene.objects.push_back(mirror);
+        scene.objects.back().name += "_" + std::to_string(k);
+    }
+    display::RenderSettings settings;
+    settings.envResolution = 8192;
+    auto refused = Renderer::create(scene, settings);
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().message.find("8 mirrors"), std::string::npos)
+        << refused.error().message;
+    EXPECT_NE(refused.error().message.find("at most 7"), std::string::npos)
+        << refused.error().message;
+    settings.envResolution = 64; // 12 + 3 bits: 131,071 mirrors
+    auto accepted = Renderer::create(scene, settings);
+    EXPECT_TRUE(accepted.ok()) << (accepted.ok() ? "" : accepted.error().message);
+}
+
 // Not a pass/fail check: the number quoted for a full-size tile. Enable with
 // SPECULUM_TIMING=1 (LP_NUM_THREADS picks the rasteriser thread count).
 TEST_F(RendererGLTest, FullTileTiming) {

@@ -333,14 +333,16 @@ void EnvProbe::markRegion(const DirectionView& view, std::uint64_t regionKey, En
     std::uint64_t mirrorPixels = 0;
     const auto res = static_cast<std::uint32_t>(mRes);
     const auto words = static_cast<std::uint32_t>(mWords);
+    const auto b = static_cast<std::uint32_t>(texelBits());
+    const std::uint32_t coord = (1u << b) - 1u;
     std::uint64_t* bits = mMarks.data();
     for (int py = 0; py < view.height; ++py) {
-        const std::uint32_t* p = view.pixels + 2 * static_cast<std::size_t>(py) * view.stride;
-        for (int px = 0; px < view.width; ++px, p += 2) {
+        const std::uint32_t* p = view.pixels + static_cast<std::size_t>(py) * view.stride;
+        for (int px = 0; px < view.width; ++px, ++p) {
             const std::uint32_t t = p[0];
-            const std::uint32_t x = t & 0x1FFFu, y = (t >> 13) & 0x1FFFu, f = t >> 26;
-            // x, y, f out of range cannot come from region_texel.frag's clamp; never trusted.
-            const bool on = (p[1] == view.slot) & (x < res) & (y < res) & (f < 6u);
+            const std::uint32_t x = t & coord, y = (t >> b) & coord, f = (t >> (2 * b)) & 7u;
+            // x, y, f out of range cannot come from region.glsl's clamp; never trusted.
+            const bool on = ((t >> (2 * b + 3)) == view.slot) & (x < res) & (y < res) & (f < 6u);
             const std::size_t word =
                 on ? (static_cast<std::size_t>(f) * res + y) * words + (x >> 6) : 0;
             bits[word] |= static_cast<std::uint64_t>(on) << (x & 63u);
@@ -678,15 +680,17 @@ glm::ivec4 EnvProbe::pixelsReadingPending(const DirectionView& view) const {
         }
     }
     glm::ivec4 out = kEmptyRect;
+    const auto b = static_cast<std::uint32_t>(texelBits());
+    const std::uint32_t coord = (1u << b) - 1u;
     for (int py = 0; py < view.height; ++py) {
-        const std::uint32_t* p = view.pixels + 2 * static_cast<std::size_t>(py) * view.stride;
-        for (int px = 0; px < view.width; ++px, p += 2) {
-            if (p[1] != view.slot) {
+        const std::uint32_t* p = view.pixels + static_cast<std::size_t>(py) * view.stride;
+        for (int px = 0; px < view.width; ++px, ++p) {
+            if ((p[0] >> (2 * b + 3)) != view.slot) {
                 continue;
             }
-            const int x = static_cast<int>(p[0] & 0x1FFFu);
-            const int y = static_cast<int>((p[0] >> 13) & 0x1FFFu);
-            const int f = static_cast<int>(p[0] >> 26);
+            const int x = static_cast<int>(p[0] & coord);
+            const int y = static_cast<int>((p[0] >> b) & coord);
+            const int f = static_cast<int>((p[0] >> (2 * b)) & 7u);
             if (x >= mRes || y >= mRes || f >= 6) {
                 continue;
             }

@@ -49,6 +49,7 @@
 #include "speculum/node/renderer.h"
 
 #include <array>
+#include <bit>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -68,9 +69,11 @@ struct EnvOccupant {
     bool drawn = true; // an empty mesh draws nothing
 };
 
-// The region pass's read-back (region_texel.frag): two integers per pixel, rows `stride`
-// pixels apart: the nearest cube texel of the pixel's lookup, x | y << 13 | face << 26, and the
-// slot of the mirror the pixel shows (0: none).
+// The region pass's read-back (region.glsl), rows `stride` pixels apart. For markRegion() and
+// pixelsReadingPending() one integer per pixel: the nearest cube texel of the pixel's lookup and
+// the slot of the mirror the pixel shows (0: none), x | y << b | face << 2b | slot << 2b + 3
+// with b = EnvProbe::texelBits(). For addSamples() (the guess) two: x | y << 13 | face << 26,
+// and slot | reach << 8.
 struct DirectionView {
     const std::uint32_t* pixels = nullptr;
     int width = 0;
@@ -88,6 +91,9 @@ public:
     std::size_t object() const { return mObject; }
     int slot() const { return mSlot; }
     int resolution() const { return mRes; }
+    // Bits of one texel coordinate in the packed read-back (DirectionView): 2b + 3 bits name
+    // a texel, the 32 - 2b - 3 above them the mirror's slot.
+    int texelBits() const { return std::bit_width(static_cast<unsigned>(mRes - 1)); }
     GLuint cubeTexture() const { return mCube.get(); }
     bool hasMap() const { return mHaveMap; }
     bool hasRegion() const { return mHaveRegion; }

@@ -17,6 +17,7 @@
 #include <glm/gtc/type_ptr.hpp>
 
 #include <array>
+#include <bit>
 #include <cmath>
 #include <ctime>
 #include <cmath>
@@ -627,7 +628,8 @@ struct Renderer::Impl {
                                        tile.depthStencil.get());
         if (!probes.empty()) {
             tile.directions = gl::createTexture(GL_TEXTURE_2D);
-            glTextureStorage2D(tile.directions.get(), 1, GL_RG32UI, width, height);
+            // One integer per pixel: texel and slot packed (region.glsl).
+            glTextureStorage2D(tile.directions.get(), 1, GL_R32UI, width, height);
             glNamedFramebufferTexture(tile.fbo.get(), GL_COLOR_ATTACHMENT1, tile.directions.get(),
                                       0);
         }
@@ -718,8 +720,10 @@ struct Renderer::Impl {
     std::vector<EnvOccupant> occupants() const;
     glm::ivec4 mirrorRects(const FrameState& frame, const std::vector<EnvProbe*>& which,
                            std::vector<glm::ivec4>& rects) const;
-    void readTexels(const glm::ivec4& all);
-    DirectionView texelView(const EnvProbe& p, const glm::ivec4& r, const glm::ivec4& all) const;
+    // components: 1 for the tile's packed texels, 2 for the guess's (DirectionView).
+    void readTexels(const glm::ivec4& all, int components);
+    DirectionView texelView(const EnvProbe& p, const glm::ivec4& r, const glm::ivec4& all,
+                            int components) const;
     std::uint64_t environmentKey() const;
 
     // The passes, in kPasses order, each with its run condition.
@@ -1044,6 +1048,25 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
         d.materials.push_back(std::move(g));
     }
 
+    {
+        // The verification packs texel and slot in one 32-bit integer (region.glsl): 2b + 3 bits
+        // name a texel of a face of 2^b texels, the rest the mirror.
+        std::size_t mirrors = 0;
+        for (const SceneObject& obj : scene.objects) {
+            for (const auto& m : scene.materials) {
+                mirrors += m.name == obj.material && m.type == MaterialType::Mirror;
+            }
+        }
+        const int b =
+            std::bit_width(static_cast<unsigned>(std::max(1, settings.envResolution) - 1));
+        const std::size_t slots = (std::size_t{1} << std::max(0, 32 - 2 * b - 3)) - 1;
+        if (mirrors > slots) {
+            return makeError(
+                "Renderer::create: " + std::to_string(mirrors) + " mirrors, but with env-res " +
+                std::to_string(settings.envResolution) + " the region pass tells at most " +
+                std::to_string(slots) + " apart (fewer mirrors or a smaller env-res)");
+        }
+    }
     for (const SceneObject& obj : scene.objects) {
         std::size_t material = d.materials.size();
         for (std::size_t i = 0; i < scene.materials.size(); ++i) {
@@ -1223,21 +1246,22 @@ glm::ivec4 Renderer::Impl::mirrorRects(const FrameState& frame, const std::vecto
 
 // The region's texels of the tile pixels in `all` (attachment 1, bound for reading), into
 // directionPixels.
-void Renderer::Impl::readTexels(const glm::ivec4& all) {
+void Renderer::Impl::readTexels(const glm::ivec4& all, int components) {
     const int w = all.z - all.x + 1, h = all.w - all.y + 1;
-    directionPixels.resize(static_cast<std::size_t>(w) * h * 2);
+    directionPixels.resize(static_cast<std::size_t>(w) * h * components);
     glPixelStorei(GL_PACK_ALIGNMENT, 4);
-    glReadPixels(all.x, all.y, w, h, GL_RG_INTEGER, GL_UNSIGNED_INT, directionPixels.data());
+    glReadPixels(all.x, all.y, w, h, components == 1 ? GL_RED_INTEGER : GL_RG_INTEGER,
+                 GL_UNSIGNED_INT, directionPixels.data());
 }
 
-// Probe p's rectangle `r` of what readTexels(all) read (empty when r is).
+// Probe p's rectangle `r` of what readTexels(all, components) read (empty when r is).
 DirectionView Renderer::Impl::texelView(const EnvProbe& p, const glm::ivec4& r,
-                                        const glm::ivec4& all) const {
+                                        const glm::ivec4& all, int components) const {
     DirectionView view;
     const int w = all.z - all.x + 1;
     if (r.z >= r.x && r.w >= r.y && w > 0) {
         view.pixels = directionPixels.data() +
-                      2 * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
+                      components * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
         view.width = r.z - r.x + 1;
         view.height = r.w - r.y + 1;
         view.stride = w;
@@ -1276,12 +1300,12 @@ void Renderer::Impl::runRegion(FrameState& frame) {
         mark.filter = DrawFilter::Mirrors;
         drawObjects(frame.frustum, frame.stats, mark);
         glDisable(GL_SCISSOR_TEST);
-        readTexels(all);
+        readTexels(all, 1);
     }
     for (EnvProbe* p : frame.regionNeeded) {
         const glm::ivec4 r = rects[static_cast<std::size_t>(
             std::find(frame.visible.begin(), frame.visible.end(), p) - frame.visible.begin())];
-        p->markRegion(texelView(*p, r, all), frame.regionKey, frame.stats.env[frame.indexOf(p)]);
+        p->markRegion(texelView(*p, r, all, 1), frame.regionKey, frame.stats.env[frame.indexOf(p)]);
     }
     const GLenum color[1] = {GL_COLOR_ATTACHMENT0};
     glNamedFramebufferDrawBuffers(tile.fbo.get(), 1, color);
@@ -1336,11 +1360,11 @@ void Renderer::Impl::runRegionSamples(FrameState& frame, int step) {
         drawObjects(frame.frustum, frame.stats, mark);
         glDisable(GL_CULL_FACE);
         glDisable(GL_SCISSOR_TEST);
-        readTexels(low);
+        readTexels(low, 2);
     }
     for (EnvProbe* p : frame.regionNeeded) {
         p->beginSamples();
-        p->addSamples(texelView(*p, down(rectOf(p)), low));
+        p->addSamples(texelView(*p, down(rectOf(p)), low, 2));
     }
     bool anyCrease = false;
     for (EnvProbe* p : frame.regionNeeded) {
@@ -1360,9 +1384,9 @@ void Renderer::Impl::runRegionSamples(FrameState& frame, int step) {
         drawObjects(frame.frustum, frame.stats, lines);
         glEnable(GL_DEPTH_TEST);
         glDisable(GL_SCISSOR_TEST);
-        readTexels(low);
+        readTexels(low, 2);
         for (EnvProbe* p : frame.regionNeeded) {
-            p->addSamples(texelView(*p, down(rectOf(p)), low));
+            p->addSamples(texelView(*p, down(rectOf(p)), low, 2));
         }
     }
     for (EnvProbe* p : frame.regionNeeded) {
@@ -1471,14 +1495,14 @@ void Renderer::Impl::runMirror(FrameState& frame) {
         glFinish(); // the shading is mirror work; what follows is the region's
         const std::uint64_t t0 = processCpuMicros();
         glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT1);
-        readTexels(all);
+        readTexels(all, 1);
         glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT0);
         std::vector<EnvProbe*> missed;
         std::vector<glm::ivec4> again; // tile pixels to shade again, per missed mirror
         for (std::size_t k = 0; k < frame.verify.size(); ++k) {
             EnvProbe* p = frame.verify[k];
             const glm::ivec4 r = rects[k];
-            const DirectionView view = texelView(*p, r, all);
+            const DirectionView view = texelView(*p, r, all, 1);
             EnvStats& stats = frame.stats.env[frame.indexOf(p)];
             p->markRegion(view, frame.regionKey, stats);
             if (p->mapWanted()) {

@@ -31,7 +31,7 @@ layout(location = 11) uniform int uEnvCost;        // extra work per fragment (E
 layout(location = 0) out vec4 outColor;
 #if defined(REGION_TEXELS)
 #include "region.glsl"
-layout(location = 1) out uvec2 outTexel;
+layout(location = 1) out uint outTexel; // R32UI
 #endif
 
 // Fraction of colour 2 in a box-filtered checker (squares of size 1 in `p`) over a footprint
@@ -55,7 +55,7 @@ void main() {
 #if defined(MIRROR_ENV_MAP)
     color = uColor * textureLod(uEnvMap, r, 0.0).rgb;
 #if defined(REGION_TEXELS)
-    outTexel = regionTexel(r);
+    outTexel = regionTexelPacked(r);
 #endif
 #else
     color = uColor * skyRadiance(r);

@@ -2,7 +2,8 @@
 // Region identification (paper steps 1-2), GPU half. Two variants:
 //   (default)       identify first, at the tile's full rate: the mirrors' depth pass, drawn
 //                   after the opaque objects with depth test LESS, also writes each fragment's
-//                   nearest cube texel and mirror slot (region.glsl); the front-most fragment's
+//                   nearest cube texel and mirror slot (region.glsl, packed in one integer);
+//                   the front-most fragment's
 //                   values are what stay. The node reads them back and marks the texels,
 //                   widened to the bilinear footprint, on the CPU (env_map.cpp).
 //   SAMPLE_RADIUS   the reduced-rate guess: drawn into a framebuffer 1/step of the tile's size
@@ -11,7 +12,7 @@
 //                   along t) the lookups of that block may lie from its own (see below).
 //                   The guess needs no proof: the mirror's shading checks every lookup and
 //                   repairs a miss.
-// A plain colour write of two integers is the cheapest thing a CPU rasteriser can do per
+// A plain colour write of one or two integers is the cheapest thing a CPU rasteriser can do per
 // fragment: the image load/store marking it replaces cost more than generating a small map.
 #include "region.glsl"
 #include "mirror.glsl"
@@ -22,15 +23,21 @@ in vec3 vNormal;
 in vec2 vUv;
 in vec3 vCheckerPos;
 
+#if defined(SAMPLE_RADIUS)
 layout(location = 1) out uvec2 outTexel; // RG32UI
+#else
+layout(location = 1) out uint outTexel; // R32UI
+#endif
 
 void main() {
     vec3 v, n;
     float dist;
     surfaceFrame(vRelPos, vNormal, v, n, dist);
     vec3 r = mirrorReflection(v, n);
+#if !defined(SAMPLE_RADIUS)
+    outTexel = regionTexelPacked(r);
+#else
     outTexel = regionTexel(r);
-#if defined(SAMPLE_RADIUS)
     // The lookup's change to the next sample in x and y (quad differences, one pixel of the
     // low-rate frame apart), in the face's texels: the block's own lookups lie within about
     // half of each of the sample's (no proof: curvature and silhouettes may reach further, and
