@@ -17,6 +17,7 @@
 #include <glm/gtc/type_ptr.hpp>
 
 #include <array>
+#include <bit>
 #include <cmath>
 #include <ctime>
 #include <cmath>
@@ -97,13 +98,16 @@ struct GpuObject {
     std::uint64_t meshVersion = 0; // bumped by setMesh: environment maps it shows in go stale
     std::size_t material = 0;
     glm::dmat4 model{1.0};
-    glm::dvec3 boundsCenter{0.0}; // object space
-    double boundsRadius = 0.0;    // object space
-    int mirrorSlot = 0;           // 1-based index of its environment map; 0: none
+    glm::dvec3 boundsCenter{0.0};              // object space
+    double boundsRadius = 0.0;                 // object space
+    glm::dvec3 boundsMin{0.0}, boundsMax{0.0}; // object space box
+    int mirrorSlot = 0;                        // 1-based index of its environment map; 0: none
 };
 
 void setBounds(GpuObject& g, const Mesh& mesh) {
     g.boundsCenter = 0.5 * (glm::dvec3(mesh.boundsMin) + glm::dvec3(mesh.boundsMax));
+    g.boundsMin = glm::dvec3(mesh.boundsMin);
+    g.boundsMax = glm::dvec3(mesh.boundsMax);
     g.boundsRadius = 0.0;
     for (const Vertex& v : mesh.vertices) {
         g.boundsRadius =
@@ -430,21 +434,13 @@ bool timerQueriesTimeTheGpu() {
            name.find("softpipe") == std::string::npos && name.find("swrast") == std::string::npos;
 }
 
-// Conservative pixel rectangle (x0, y0, x1, y1 inclusive, GL's bottom-up rows) of a bounding
-// sphere in a width x height view: the projected corners of its bounding cube, or the whole
-// view when the sphere reaches the near plane.
-glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, double radius, int width,
-                      int height) {
-    const glm::ivec4 whole(0, 0, width - 1, height - 1);
-    const glm::dvec3 c = glm::dvec3(frustum.viewRotation * glm::dvec4(centerRel, 0.0));
-    if (!std::isfinite(c.x + c.y + c.z + radius) || c.z + radius > -frustum.nearPlane) {
-        return whole;
-    }
+// Pixel rectangle (a pixel of margin) holding the projections of view-space points that all lie
+// in front of the near plane.
+glm::ivec4 projectedRect(const Frustum& frustum, const glm::dvec3* viewPoints, int count, int width,
+                         int height) {
     glm::dvec2 lo(1e300), hi(-1e300);
-    for (int k = 0; k < 8; ++k) {
-        const glm::dvec3 p =
-            c + radius * glm::dvec3(k & 1 ? 1 : -1, k & 2 ? 1 : -1, k & 4 ? 1 : -1);
-        const glm::dvec4 clip = frustum.projection * glm::dvec4(p, 1.0);
+    for (int k = 0; k < count; ++k) {
+        const glm::dvec4 clip = frustum.projection * glm::dvec4(viewPoints[k], 1.0);
         const glm::dvec2 ndc = glm::dvec2(clip) / clip.w;
         lo = glm::min(lo, ndc);
         hi = glm::max(hi, ndc);
@@ -456,6 +452,46 @@ glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, doubl
                  std::min(width - 1, px(hi.x, width) + 1),
                  std::min(height - 1, px(hi.y, height) + 1));
     return r;
+}
+
+// Conservative pixel rectangle (x0, y0, x1, y1 inclusive, GL's bottom-up rows) of a bounding
+// sphere in a width x height view: the projected corners of its bounding cube, or the whole
+// view when the sphere reaches the near plane.
+glm::ivec4 screenRect(const Frustum& frustum, const glm::dvec3& centerRel, double radius, int width,
+                      int height) {
+    const glm::ivec4 whole(0, 0, width - 1, height - 1);
+    const glm::dvec3 c = glm::dvec3(frustum.viewRotation * glm::dvec4(centerRel, 0.0));
+    if (!std::isfinite(c.x + c.y + c.z + radius) || c.z + radius > -frustum.nearPlane) {
+        return whole;
+    }
+    glm::dvec3 corners[8];
+    for (int k = 0; k < 8; ++k) {
+        corners[k] = c + radius * glm::dvec3(k & 1 ? 1 : -1, k & 2 ? 1 : -1, k & 4 ? 1 : -1);
+    }
+    return projectedRect(frustum, corners, 8, width, height);
+}
+
+// The same for an object: its bounding sphere's rectangle cut down to its box's projected
+// corners (a thin disk seen aslant covers far less of the screen than its sphere). The box's
+// corners, not the sphere's cube, where all of them lie in front of the near plane.
+glm::ivec4 objectScreenRect(const Frustum& frustum, const GpuObject& o, int width, int height) {
+    const glm::ivec4 sphere = screenRect(frustum, worldBoundsCenter(o) - frustum.eyeWorld,
+                                         worldBoundsRadius(o), width, height);
+    glm::dvec3 corners[8];
+    for (int k = 0; k < 8; ++k) {
+        const glm::dvec3 p(k & 1 ? o.boundsMax.x : o.boundsMin.x,
+                           k & 2 ? o.boundsMax.y : o.boundsMin.y,
+                           k & 4 ? o.boundsMax.z : o.boundsMin.z);
+        const glm::dvec3 rel = glm::dvec3(o.model * glm::dvec4(p, 1.0)) - frustum.eyeWorld;
+        corners[k] = glm::dvec3(frustum.viewRotation * glm::dvec4(rel, 0.0));
+        if (!std::isfinite(corners[k].x + corners[k].y + corners[k].z) ||
+            corners[k].z > -frustum.nearPlane) {
+            return sphere;
+        }
+    }
+    const glm::ivec4 box = projectedRect(frustum, corners, 8, width, height);
+    return glm::ivec4(std::max(sphere.x, box.x), std::max(sphere.y, box.y),
+                      std::min(sphere.z, box.z), std::min(sphere.w, box.w));
 }
 
 PassTiming skipped(const std::string& name, const std::string& why) {
@@ -604,7 +640,8 @@ struct Renderer::Impl {
                                        tile.depthStencil.get());
         if (!probes.empty()) {
             tile.directions = gl::createTexture(GL_TEXTURE_2D);
-            glTextureStorage2D(tile.directions.get(), 1, GL_RG32UI, width, height);
+            // One integer per pixel: texel and slot packed (region.glsl).
+            glTextureStorage2D(tile.directions.get(), 1, GL_R32UI, width, height);
             glNamedFramebufferTexture(tile.fbo.get(), GL_COLOR_ATTACHMENT1, tile.directions.get(),
                                       0);
         }
@@ -695,8 +732,10 @@ struct Renderer::Impl {
     std::vector<EnvOccupant> occupants() const;
     glm::ivec4 mirrorRects(const FrameState& frame, const std::vector<EnvProbe*>& which,
                            std::vector<glm::ivec4>& rects) const;
-    void readTexels(const glm::ivec4& all);
-    DirectionView texelView(const EnvProbe& p, const glm::ivec4& r, const glm::ivec4& all) const;
+    // components: 1 for the tile's packed texels, 2 for the guess's (DirectionView).
+    void readTexels(const glm::ivec4& all, int components);
+    DirectionView texelView(const EnvProbe& p, const glm::ivec4& r, const glm::ivec4& all,
+                            int components) const;
     std::uint64_t environmentKey() const;
 
     // The passes, in kPasses order, each with its run condition.
@@ -1044,6 +1083,25 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
         d.materials.push_back(std::move(g));
     }
 
+    {
+        // The verification packs texel and slot in one 32-bit integer (region.glsl): 2b + 3 bits
+        // name a texel of a face of 2^b texels, the rest the mirror.
+        std::size_t mirrors = 0;
+        for (const SceneObject& obj : scene.objects) {
+            for (const auto& m : scene.materials) {
+                mirrors += m.name == obj.material && m.type == MaterialType::Mirror;
+            }
+        }
+        const int b =
+            std::bit_width(static_cast<unsigned>(std::max(1, settings.envResolution) - 1));
+        const std::size_t slots = (std::size_t{1} << std::max(0, 32 - 2 * b - 3)) - 1;
+        if (mirrors > slots) {
+            return makeError(
+                "Renderer::create: " + std::to_string(mirrors) + " mirrors, but with env-res " +
+                std::to_string(settings.envResolution) + " the region pass tells at most " +
+                std::to_string(slots) + " apart (fewer mirrors or a smaller env-res)");
+        }
+    }
     for (const SceneObject& obj : scene.objects) {
         std::size_t material = d.materials.size();
         for (std::size_t i = 0; i < scene.materials.size(); ++i) {
@@ -1216,8 +1274,7 @@ glm::ivec4 Renderer::Impl::mirrorRects(const FrameState& frame, const std::vecto
     rects.clear();
     for (const EnvProbe* p : which) {
         const GpuObject& o = objects[p->object()];
-        rects.push_back(screenRect(frame.frustum, worldBoundsCenter(o) - frame.frustum.eyeWorld,
-                                   worldBoundsRadius(o), frame.width, frame.height));
+        rects.push_back(objectScreenRect(frame.frustum, o, frame.width, frame.height));
         all = glm::ivec4(
             glm::min(glm::ivec2(all), glm::ivec2(rects.back())),
             glm::max(glm::ivec2(all.z, all.w), glm::ivec2(rects.back().z, rects.back().w)));
@@ -1227,21 +1284,22 @@ glm::ivec4 Renderer::Impl::mirrorRects(const FrameState& frame, const std::vecto
 
 // The region's texels of the tile pixels in `all` (attachment 1, bound for reading), into
 // directionPixels.
-void Renderer::Impl::readTexels(const glm::ivec4& all) {
+void Renderer::Impl::readTexels(const glm::ivec4& all, int components) {
     const int w = all.z - all.x + 1, h = all.w - all.y + 1;
-    directionPixels.resize(static_cast<std::size_t>(w) * h * 2);
+    directionPixels.resize(static_cast<std::size_t>(w) * h * components);
     glPixelStorei(GL_PACK_ALIGNMENT, 4);
-    glReadPixels(all.x, all.y, w, h, GL_RG_INTEGER, GL_UNSIGNED_INT, directionPixels.data());
+    glReadPixels(all.x, all.y, w, h, components == 1 ? GL_RED_INTEGER : GL_RG_INTEGER,
+                 GL_UNSIGNED_INT, directionPixels.data());
 }
 
-// Probe p's rectangle `r` of what readTexels(all) read (empty when r is).
+// Probe p's rectangle `r` of what readTexels(all, components) read (empty when r is).
 DirectionView Renderer::Impl::texelView(const EnvProbe& p, const glm::ivec4& r,
-                                        const glm::ivec4& all) const {
+                                        const glm::ivec4& all, int components) const {
     DirectionView view;
     const int w = all.z - all.x + 1;
     if (r.z >= r.x && r.w >= r.y && w > 0) {
         view.pixels = directionPixels.data() +
-                      2 * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
+                      components * (static_cast<std::size_t>(r.y - all.y) * w + (r.x - all.x));
         view.width = r.z - r.x + 1;
         view.height = r.w - r.y + 1;
         view.stride = w;
@@ -1280,12 +1338,12 @@ void Renderer::Impl::runRegion(FrameState& frame) {
         mark.filter = DrawFilter::Mirrors;
         drawObjects(frame.frustum, frame.stats, mark);
         glDisable(GL_SCISSOR_TEST);
-        readTexels(all);
+        readTexels(all, 1);
     }
     for (EnvProbe* p : frame.regionNeeded) {
         const glm::ivec4 r = rects[static_cast<std::size_t>(
             std::find(frame.visible.begin(), frame.visible.end(), p) - frame.visible.begin())];
-        p->markRegion(texelView(*p, r, all), frame.regionKey, frame.stats.env[frame.indexOf(p)]);
+        p->markRegion(texelView(*p, r, all, 1), frame.regionKey, frame.stats.env[frame.indexOf(p)]);
     }
     const GLenum color[1] = {GL_COLOR_ATTACHMENT0};
     glNamedFramebufferDrawBuffers(tile.fbo.get(), 1, color);
@@ -1340,11 +1398,11 @@ void Renderer::Impl::runRegionSamples(FrameState& frame, int step) {
         drawObjects(frame.frustum, frame.stats, mark);
         glDisable(GL_CULL_FACE);
         glDisable(GL_SCISSOR_TEST);
-        readTexels(low);
+        readTexels(low, 2);
     }
     for (EnvProbe* p : frame.regionNeeded) {
         p->beginSamples();
-        p->addSamples(texelView(*p, down(rectOf(p)), low));
+        p->addSamples(texelView(*p, down(rectOf(p)), low, 2));
     }
     bool anyCrease = false;
     for (EnvProbe* p : frame.regionNeeded) {
@@ -1364,9 +1422,9 @@ void Renderer::Impl::runRegionSamples(FrameState& frame, int step) {
         drawObjects(frame.frustum, frame.stats, lines);
         glEnable(GL_DEPTH_TEST);
         glDisable(GL_SCISSOR_TEST);
-        readTexels(low);
+        readTexels(low, 2);
         for (EnvProbe* p : frame.regionNeeded) {
-            p->addSamples(texelView(*p, down(rectOf(p)), low));
+            p->addSamples(texelView(*p, down(rectOf(p)), low, 2));
         }
     }
     for (EnvProbe* p : frame.regionNeeded) {
@@ -1475,14 +1533,14 @@ void Renderer::Impl::runMirror(FrameState& frame) {
         glFinish(); // the shading is mirror work; what follows is the region's
         const std::uint64_t t0 = processCpuMicros();
         glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT1);
-        readTexels(all);
+        readTexels(all, 1);
         glNamedFramebufferReadBuffer(tile.fbo.get(), GL_COLOR_ATTACHMENT0);
         std::vector<EnvProbe*> missed;
         std::vector<glm::ivec4> again; // tile pixels to shade again, per missed mirror
         for (std::size_t k = 0; k < frame.verify.size(); ++k) {
             EnvProbe* p = frame.verify[k];
             const glm::ivec4 r = rects[k];
-            const DirectionView view = texelView(*p, r, all);
+            const DirectionView view = texelView(*p, r, all, 1);
             EnvStats& stats = frame.stats.env[frame.indexOf(p)];
             p->markRegion(view, frame.regionKey, stats);
             if (p->mapWanted()) {

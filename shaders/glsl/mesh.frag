@@ -34,7 +34,7 @@ layout(location = 11) uniform int uEnvCost;        // extra work per fragment (E
 layout(location = 0) out vec4 outColor;
 #if defined(REGION_TEXELS)
 #include "region.glsl"
-layout(location = 1) out uvec2 outTexel;
+layout(location = 1) out uint outTexel; // R32UI
 #endif
 
 // Fraction of colour 2 in a box-filtered checker (squares of size 1 in `p`) over a footprint
@@ -65,7 +65,7 @@ void main() {
     color = uColor * textureLod(uEnvMap, r, 0.0).rgb;
 #endif
 #if defined(REGION_TEXELS)
-    outTexel = regionTexel(r);
+    outTexel = regionTexelPacked(r);
 #endif
 #else
     color = uColor * skyRadiance(r);

@@ -2,7 +2,8 @@
 // Region identification (paper steps 1-2), GPU half. Two variants:
 //   (default)       identify first, at the tile's full rate: the mirrors' depth pass, drawn
 //                   after the opaque objects with depth test LESS, also writes each fragment's
-//                   nearest cube texel and mirror slot (region.glsl); the front-most fragment's
+//                   nearest cube texel and mirror slot (region.glsl, packed in one integer);
+//                   the front-most fragment's
 //                   values are what stay. The node reads them back and marks the texels,
 //                   widened to the bilinear footprint, on the CPU (env_map.cpp).
 //   SAMPLE_RADIUS   the reduced-rate guess: drawn into a framebuffer 1/step of the tile's size
@@ -11,7 +12,7 @@
 //                   along t) the lookups of that block may lie from its own (see below).
 //                   The guess needs no proof: the mirror's shading checks every lookup and
 //                   repairs a miss.
-// A plain colour write of two integers is the cheapest thing a CPU rasteriser can do per
+// A plain colour write of one or two integers is the cheapest thing a CPU rasteriser can do per
 // fragment: the image load/store marking it replaces cost more than generating a small map.
 #include "region.glsl"
 #include "mirror.glsl"
@@ -22,15 +23,21 @@ in vec3 vNormal;
 in vec2 vUv;
 in vec3 vCheckerPos;
 
+#if defined(SAMPLE_RADIUS)
 layout(location = 1) out uvec2 outTexel; // RG32UI
+#else
+layout(location = 1) out uint outTexel; // R32UI
+#endif
 
 void main() {
     vec3 v, n;
     float dist;
     surfaceFrame(vRelPos, vNormal, v, n, dist);
     vec3 r = mirrorReflection(v, n);
+#if !defined(SAMPLE_RADIUS)
+    outTexel = regionTexelPacked(r);
+#else
     outTexel = regionTexel(r);
-#if defined(SAMPLE_RADIUS)
     // The lookup's change to the next sample in x and y (quad differences, one pixel of the
     // low-rate frame apart), in the face's texels: the block's own lookups lie within about
     // half of each of the sample's (no proof: curvature and silhouettes may reach further, and
@@ -40,7 +47,13 @@ void main() {
     cubeSelect(r, face, st);
     vec2 reach = 0.5 * (abs(dFdx(st)) + abs(dFdy(st))) * float(uEnvSize);
     float faceChange = abs(dFdx(float(face))) + abs(dFdy(float(face)));
-    if (faceChange > 0.0 || !all(lessThan(reach, vec2(255.0)))) {
+    // Where the view ray meets this face's plane, and its spread over the block, for a
+    // silhouette (below); outside the branch, where the quad's differences are defined.
+    vec2 viewSt;
+    bool viewOnPlane = cubeFacePlane(face, -v, viewSt);
+    vec2 viewSpread = 0.5 * (abs(dFdx(viewSt)) + abs(dFdy(viewSt))) * float(uEnvSize);
+    bool wild = !all(lessThan(reach, vec2(255.0)));
+    if (faceChange > 0.0 || wild) {
         // The quad spans a face edge (its differences mean nothing), NaN or huge (a helper
         // pixel past a silhouette): the angle's bound, at most (1 + u^2 + v^2) res / 2 texels
         // per radian (the gnomonic map's radial stretch).
@@ -50,6 +63,17 @@ void main() {
         float texels = spread < 1e3 ? spread * dot(a, a) / (ma * ma) * 0.5 * float(uEnvSize)
                                     : 255.0;
         reach = vec2(min(texels, 255.0));
+        // Past a silhouette the block's lookups run from this one towards the grazing ray's,
+        // the view ray itself (r = -v where n is perpendicular to v), along a great circle,
+        // which a gnomonic face maps to a straight segment: on this face it ends at the view
+        // ray's point or where it leaves the face. The block's inner half may reach as far
+        // again, and the view ray moves over the block: twice the segment plus that spread,
+        // instead of a bound that covers most of the face (no proof; misses are repaired).
+        if ((wild || texels >= 255.0) && viewOnPlane) {
+            vec2 rim = 2.0 * abs(clamp(viewSt, 0.0, 1.0) - st) * float(uEnvSize) +
+                       min(viewSpread, vec2(255.0)) + 1.0;
+            reach = min(reach, rim);
+        }
     }
     uvec2 box = uvec2(ceil(reach));
     outTexel.y |= (box.x << 8) | (box.y << 16);
