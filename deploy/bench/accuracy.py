@@ -74,9 +74,14 @@ def plot(rows, ideal, out_png, title):
                         xerr=[[r["region_env_ms"] - r["region_env_p25"]],
                               [r["region_env_p75"] - r["region_env_ms"]]],
                         fmt="none", ecolor=colour, alpha=0.5, zorder=2)
-            ax.annotate(r["setting"], (r["region_env_ms"], r[err]), textcoords="offset points",
-                        xytext=(5, 4), fontsize=7)
         front = pareto(rows, "region_env_ms", err)
+        for r in rows:
+            # Region granularity and sample step change no pixel: their points stack at one
+            # error, so only the front, the map sizes and the presets are named.
+            if r in front or r["knob"] in ("resolution", "preset"):
+                ax.annotate(r["setting"], (r["region_env_ms"], r[err]),
+                            textcoords="offset points", xytext=(5, 4 if r["knob"] != "preset"
+                                                                else -10), fontsize=7)
         ax.plot([r["region_env_ms"] for r in front], [r[err] for r in front], "k--", lw=1,
                 label="Pareto front", zorder=1)
         if floor is not None:
