@@ -126,6 +126,7 @@ def plot(rows, out):
     ax.set_xlabel("calibration time, s (capture at the stated ms/pattern + decode + fit CPU)")
     ax.set_ylabel("warp error vs truth, RMS native projector px")
     ax.set_title("Structured light: time vs accuracy")
+    ax.set_yscale("log")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
 
@@ -144,6 +145,7 @@ def plot(rows, out):
         bx.set_xlabel("node warp pass, ms process CPU per frame (llvmpipe, 1024x768)")
         bx.set_ylabel("warp error, RMS native projector px (calibration + mesh)")
         bx.set_title("Warp mesh: pass time vs accuracy")
+        bx.set_yscale("log")
         bx.grid(True, alpha=0.3)
         bx.legend(fontsize=8)
     fig.tight_layout()
