@@ -1,6 +1,7 @@
 // The warp pass drawn from a coarse mesh (warp_mesh = N) against the per-pixel table: the GPU
 // draws what display::rasteriseWarpMesh computes, that differs from the table by no more than
 // the table's curvature allows, and unknown entries at the coverage edge stay black.
+#include "speculum/display/colour_correction.h"
 #include "speculum/display/dome_projection.h"
 #include "speculum/display/render_settings.h"
 #include "speculum/display/warp_lut.h"
@@ -269,4 +270,40 @@ TEST_F(WarpMeshGLTest, WarpTableWithNaNCellsAtCoverageEdge) {
     }
     EXPECT_EQ(nonBlackFar, 0) << "lit pixels beyond one mesh cell of the known region";
     EXPECT_GT(nonBlackInside, 0) << "the known region is drawn";
+}
+
+// The colour correction runs in the mesh's pass too (warp.frag's COLOUR + MESH variant), its
+// maps still per pixel: a left-to-right alpha ramp through mesh 16 gives what it gives through
+// the per-pixel pass of the mesh's CPU rasterisation.
+TEST_F(WarpMeshGLTest, ColourCorrectionRunsInTheMeshPass) {
+    display::ColourCorrection ramp{mWall.tileWidth, mWall.tileHeight};
+    ramp.alpha.resize(static_cast<size_t>(mWall.tileWidth) * mWall.tileHeight);
+    for (int y = 0; y < mWall.tileHeight; ++y) {
+        for (int x = 0; x < mWall.tileWidth; ++x) {
+            ramp.alpha[static_cast<size_t>(y) * mWall.tileWidth + x] =
+                static_cast<float>(x + 1) / static_cast<float>(mWall.tileWidth);
+        }
+    }
+    auto perPixel = renderer(0);
+    auto mesh16 = renderer(kStep);
+    ASSERT_TRUE(perPixel && mesh16);
+    ASSERT_TRUE(perPixel->setColourCorrection(ramp));
+    ASSERT_TRUE(mesh16->setColourCorrection(ramp));
+    ASSERT_TRUE(mesh16->colourActive());
+    const display::WarpLut meshed =
+        display::rasteriseWarpMesh(display::warpMesh(mTable, kStep), mTable.width, mTable.height);
+    const ImageRGBA8 expected = warped(*perPixel, meshed);
+    const ImageRGBA8 actual = warped(*mesh16, mTable);
+    // As in the test above (2 DN, 0.5 % of the pixels), the dither adding up to 1 DN more.
+    const long allowed = static_cast<long>(expected.width) * expected.height / 200;
+    EXPECT_TRUE(test::imagesMatch(actual, expected, {3, allowed, 0.1}, "warp-mesh-16-colour"));
+    // The ramp darkens the left: the left quarter's lit pixels are dimmer than the right's.
+    double left = 0.0, right = 0.0;
+    for (int y = 0; y < actual.height; ++y) {
+        for (int x = 0; x < actual.width / 4; ++x) {
+            left += actual.at(x, y)[1];
+            right += actual.at(actual.width - 1 - x, y)[1];
+        }
+    }
+    EXPECT_LT(left, 0.5 * right);
 }
