@@ -49,8 +49,8 @@ int main(int argc, char** argv) {
                  "Redo region and map every frame even if nothing changed (benchmarking)");
     app.add_option("--warp-mesh", opt.render.warpMesh,
                    "Warp pass: 0 applies the table per projector pixel; 8, 16, 32 or 64 draws it "
-                   "as a mesh with a vertex every N pixels (cheaper, adds the error README "
-                   "'Calibration accuracy versus time' measures)");
+                   "as a mesh with a vertex every N pixels (on llvmpipe at most ~18 % cheaper; "
+                   "adds the error README 'Calibration accuracy versus time' measures)");
     std::string strategy = speculum::display::envStrategyName(opt.render.envStrategy);
     app.add_option(
         "--env-strategy", strategy,
