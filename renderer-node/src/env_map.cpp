@@ -80,18 +80,87 @@ bool capRange(const glm::dvec3& dir, const glm::dvec3& forward, const glm::dvec3
     return true;
 }
 
-// Scattered cells: past kMaxRects one draw over their bounds costs less than many small ones.
+// What a rectangle of generate() costs beyond its texels, in texels of this scene's environment
+// on llvmpipe (measured at 512 texels a face: a face drawn as four 256 x 256 rectangles cost
+// 1.3x one 512 x 512 draw, as 64 tiles of 64 x 64 1.9x): per draw, the environment's transform
+// and set-up, taken as 1/32 of the face's texels (its primitives cover the face: the floor and
+// sky span it), and per 64 x 64 bin the draw touches, its binning and the partial blocks at the
+// scissor's edges, kBinTexels. Rectangles are merged into their bounds (with every rectangle
+// those bounds then touch: they stay disjoint) wherever the texels that adds cost less than
+// what it saves, cheapest merge first: a disc of cells is one draw, not one per cell row
+// (sphere tile 1 at 512: 1.31 -> 1.19 x e x full).
+constexpr std::int64_t kBinTexels = 1024;
+constexpr int kBinSize = 64;
+std::int64_t rectCost(const glm::ivec4& r, std::int64_t drawTexels) {
+    const std::int64_t bins = static_cast<std::int64_t>(r.z / kBinSize - r.x / kBinSize + 1) *
+                              (r.w / kBinSize - r.y / kBinSize + 1);
+    return static_cast<std::int64_t>(r.z - r.x + 1) * (r.w - r.y + 1) + kBinTexels * bins +
+           drawTexels;
+}
+bool overlaps(const glm::ivec4& a, const glm::ivec4& b) {
+    return a.x <= b.z && b.x <= a.z && a.y <= b.w && b.y <= a.w;
+}
+glm::ivec4 bounds(const glm::ivec4& a, const glm::ivec4& b) {
+    return {std::min(a.x, b.x), std::min(a.y, b.y), std::max(a.z, b.z), std::max(a.w, b.w)};
+}
+// The search is cubic in the rectangles: past kMergeRects they are left as they are, and past
+// kMaxRects (scattered cells) one draw over their bounds costs less than many small ones.
+constexpr std::size_t kMergeRects = 24;
 constexpr std::size_t kMaxRects = 48;
-void limitRects(std::vector<glm::ivec4>& rects) {
-    if (rects.size() <= kMaxRects) {
+void limitRects(std::vector<glm::ivec4>& rects, int res) {
+    const std::int64_t draw = static_cast<std::int64_t>(res) * res / 32;
+    if (rects.size() > kMaxRects) {
+        glm::ivec4 all = kEmptyRect;
+        for (const glm::ivec4& q : rects) {
+            grow(all, q.x, q.y);
+            grow(all, q.z, q.w);
+        }
+        rects.assign(1, all);
         return;
     }
-    glm::ivec4 all = kEmptyRect;
-    for (const glm::ivec4& q : rects) {
-        grow(all, q.x, q.y);
-        grow(all, q.z, q.w);
+    if (rects.size() > kMergeRects) {
+        return;
     }
-    rects.assign(1, all);
+    std::vector<char> taken(rects.size()), bestTaken;
+    for (;;) {
+        std::int64_t bestGain = 0;
+        glm::ivec4 bestRect{};
+        for (std::size_t i = 0; i < rects.size(); ++i) {
+            for (std::size_t j = i + 1; j < rects.size(); ++j) {
+                std::fill(taken.begin(), taken.end(), 0);
+                taken[i] = taken[j] = 1;
+                glm::ivec4 u = bounds(rects[i], rects[j]);
+                std::int64_t before = rectCost(rects[i], draw) + rectCost(rects[j], draw);
+                for (bool grew = true; grew;) {
+                    grew = false;
+                    for (std::size_t k = 0; k < rects.size(); ++k) {
+                        if (!taken[k] && overlaps(u, rects[k])) {
+                            taken[k] = 1;
+                            u = bounds(u, rects[k]);
+                            before += rectCost(rects[k], draw);
+                            grew = true;
+                        }
+                    }
+                }
+                if (const std::int64_t gain = before - rectCost(u, draw); gain > bestGain) {
+                    bestGain = gain;
+                    bestRect = u;
+                    bestTaken = taken;
+                }
+            }
+        }
+        if (bestGain <= 0) {
+            return;
+        }
+        std::vector<glm::ivec4> kept{bestRect};
+        for (std::size_t k = 0; k < rects.size(); ++k) {
+            if (!bestTaken[k]) {
+                kept.push_back(rects[k]);
+            }
+        }
+        rects = std::move(kept);
+        taken.resize(rects.size());
+    }
 }
 
 int texelOf(double u, int res) {
@@ -646,7 +715,7 @@ void EnvProbe::guessAhead() {
                 }
             }
         }
-        limitRects(out);
+        limitRects(out, mRes);
     }
     mGuessing = true;
 }
@@ -774,7 +843,7 @@ void EnvProbe::pendingRects(int face, std::vector<glm::ivec4>& rects) const {
         }
         open = std::move(next);
     }
-    limitRects(rects);
+    limitRects(rects, mRes);
 }
 
 void EnvProbe::generate(const glm::dvec3& center, double nearPlane, double farPlane,
