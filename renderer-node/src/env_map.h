@@ -33,7 +33,10 @@
 //                whole: scissor, depth clear, objects outside the rectangle's sub-frustum culled.
 //                Whole cells cost about what a stencil would on llvmpipe, which rejects a
 //                stencil-failed pixel at about half the cost of shading it, and they leave a
-//                margin a moving region edge does not leave at once (step 4).
+//                margin a moving region edge does not leave at once (step 4). Rectangles are
+//                merged further where a draw's fixed cost exceeds the texels merging adds.
+//                The verification's read-back packs texel and slot in one integer per pixel
+//                (DirectionView).
 //   shading      the renderer samples the map as usual (step 5).
 // Update policy (step 6): the region is re-identified when its key (view, every object's
 // transform, settings) changes; a camera move therefore renders only the newly needed texels,
