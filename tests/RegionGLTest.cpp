@@ -265,6 +265,37 @@ TEST_F(RegionGLTest, HardEdgesPutTheThinDiskRimInTheGuess) {
     EXPECT_GT(shown, 0);
 }
 
+// Where the thin disk's two faces meet at its rim, a pixel holds fragments of both at the same
+// depth, reflecting different directions. The full-rate region pass must keep the fragment the
+// shading keeps (the last drawn, LEQUAL): found on full-size tiles, where rim pixels are exact
+// ties; the reduced tiles above have none.
+TEST_F(RegionGLTest, FullRateRegionKeepsTheFragmentTheShadingKeepsAtTheThinDisksRim) {
+    Scene disk = parse(thinDiskSceneToml());
+    const CameraPose camera = disk.cameraAt(0.0);
+    const WallConfig wall = planarWall();
+    int mirrorPixels = 0;
+    for (int tile : {1, 4}) {
+        ImageRGBA8 images[2];
+        for (int k = 0; k < 2; ++k) {
+            display::RenderSettings settings;
+            settings.envResolution = 256;
+            settings.region = k == 0 ? RegionMode::Full : RegionMode::Texel;
+            settings.regionSampleStep = 1;
+            auto r = node::Renderer::create(disk, settings);
+            ASSERT_TRUE(r.ok()) << r.error().message;
+            auto stats =
+                r.value()->render(tileFrustum(wall, tile, camera), wall.tileWidth, wall.tileHeight);
+            for (const auto& env : stats.env) {
+                mirrorPixels += k == 1 ? static_cast<int>(env.mirrorPixels) : 0;
+            }
+            images[k] = r.value()->readback();
+        }
+        EXPECT_TRUE(test::imagesMatch(images[1], images[0], {0, 0, 0.0},
+                                      "disk-rim-fullrate-tile" + std::to_string(tile)));
+    }
+    EXPECT_GT(mirrorPixels, 100000) << "the disk must fill much of tiles 1 and 4";
+}
+
 TEST_F(RegionGLTest, MirrorPixelsShowTheEnvironmentNotBlack) {
     CameraPose camera;
     camera.position = {0.0, 1.6, 5.5};

@@ -1308,10 +1308,10 @@ DirectionView Renderer::Impl::texelView(const EnvProbe& p, const glm::ivec4& r,
     return view;
 }
 
-// Region pass (paper steps 1-3), in one draw of the mirrors: their depth (depth test LESS, as
-// the mirror-depth step would) and, in attachment 1, each fragment's reflection vector with the
-// mirror's slot, so the front-most fragment's vector is what stays. The mirrors' screen
-// rectangles are read back and the CPU marks the texels (EnvProbe::markRegion). The pass
+// Region pass (paper steps 1-3), in one draw of the mirrors: their depth (depth test LEQUAL, as
+// the mirrors' shading tests) and, in attachment 1, each fragment's lookup texel with the
+// mirror's slot, so the fragment the shading will keep is the one whose texel stays. The mirrors'
+// screen rectangles are read back and the CPU marks the texels (EnvProbe::markRegion). The pass
 // therefore also carries the mirrors' depth, which without a region is part of "opaque".
 void Renderer::Impl::runRegion(FrameState& frame) {
     if (const int step = sampleStep(); step > 1) {
@@ -1331,7 +1331,10 @@ void Renderer::Impl::runRegion(FrameState& frame) {
         const GLuint none[4] = {0, 0, 0, 0};
         glClearBufferuiv(GL_COLOR, 1, none);
         glEnable(GL_DEPTH_TEST);
-        glDepthFunc(GL_LESS);
+        // LEQUAL, as the shading (runMirror): of fragments at the same depth (a thin disk's two
+        // faces where they meet at its rim) both passes keep the last drawn, so the texel
+        // marked here is the one the shading reads. With LESS this pass kept the first.
+        glDepthFunc(GL_LEQUAL);
         glDepthMask(GL_TRUE);
         DrawOptions mark;
         mark.shading = Shading::RegionDirections;
