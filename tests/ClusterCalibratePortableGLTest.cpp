@@ -2,7 +2,8 @@
 // the shipped dome at 1/8 scale on a simulated rig, the folder is copied elsewhere (the
 // original removed), and a master and six nodes run a frame from the copy at that scale. The
 // wall file names nothing outside its folder, its tables are at the projectors' native size
-// (resampled for the run), and the nodes warp with them.
+// (resampled for the run), and the nodes warp with them, each rendering with the frustum the
+// calibration re-fitted and stored beside its table.
 #include "speculum/common/pfm.h"
 #include "speculum/common/wall.h"
 #include "test_support.h"
@@ -48,6 +49,13 @@ TEST(ClusterCalibratePortableGLTest, CalibrateAtAScaleCopyTheFolderRunTheCluster
     EXPECT_NE(text.find("secret_file = \"cluster.secret\""), std::string::npos) << text;
     EXPECT_NE(text.find("tile_width = 1024"), std::string::npos) << text;
     EXPECT_NE(text.find("calibration = \"node5.pfm\""), std::string::npos) << text;
+    // Each table travels with the render frustum it is expressed in.
+    size_t frusta = 0;
+    for (size_t at = text.find("render_frustum = {"); at != std::string::npos;
+         at = text.find("render_frustum = {", at + 1)) {
+        ++frusta;
+    }
+    EXPECT_EQ(frusta, 6u) << text;
     EXPECT_EQ(test::slurp(out / "cluster.secret"), test::slurp(folder.secretFile));
     const PfmRead header = readPfmHeader(out / "node0.pfm");
     ASSERT_EQ(header.failure, PfmFailure::None) << header.reason;
@@ -75,6 +83,9 @@ TEST(ClusterCalibratePortableGLTest, CalibrateAtAScaleCopyTheFolderRunTheCluster
         const std::string table = (copy / ("node" + std::to_string(id) + ".pfm")).string();
         EXPECT_NE(log.find("warp '" + table + "'"), std::string::npos) << log;
         EXPECT_NE(log.find("-colour.toml'"), std::string::npos) << log;
+        // The node renders with the frustum stored beside its table (TileProjection).
+        EXPECT_NE(log.find("render frustum re-fitted by the calibration"), std::string::npos)
+            << log;
     }
     EXPECT_TRUE(std::filesystem::exists(copy / "run" / "eye-view.png"));
 }

@@ -8,12 +8,16 @@
 #include "speculum/common/color.h"
 #include "speculum/common/image.h"
 #include "speculum/common/wall.h"
+#include "speculum/display/dome_projection.h"
+#include "speculum/display/projector_calibration.h"
+#include "speculum/display/tile_projection.h"
 #include "speculum/eval/eye_view.h"
 #include "test_support.h"
 #include "test_walls.h"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -149,6 +153,84 @@ TEST(EyeViewGLTest, CalibratedTablesUndoAMisalignedRig) {
     if (HasFailure()) {
         writeFailureImages("eyeview-nominal", r.nominalView, r);
         writeFailureImages("eyeview-calibrated", *r.calibratedView, r);
+    }
+}
+
+// Eye-view pixels the nominal view lights (max channel above 8 DN: the scene has no content that
+// dark) where `view` is black (max channel at most 1 DN): a projector pixel its table leaves
+// without content.
+long blackInsideLit(const ImageRGBA8& view, const ImageRGBA8& nominal, long& lit) {
+    long black = 0;
+    lit = 0;
+    for (size_t i = 0; i < view.pixels.size(); i += 4) {
+        auto peak = [&](const ImageRGBA8& im) {
+            return std::max({im.pixels[i], im.pixels[i + 1], im.pixels[i + 2]});
+        };
+        if (peak(nominal) > 8) {
+            ++lit;
+            black += peak(view) <= 1;
+        }
+    }
+    return black;
+}
+
+// Pose errors of 1 degree and 2 cm push the true projectors' light past the nominal render
+// frustum. The node renders (GL, as speculum-node) with the frustum the calibration re-fitted
+// and stored beside each table, so nothing the projectors light is black; the same tables
+// squeezed into the nominal frusta (what the wall did before) leave black slivers at the rims.
+TEST(EyeViewGLTest, RefittedFrustaLeaveNoBlackInsideTheLitDome) {
+    auto dir = test::outputDir("EyeViewGLTest-strong");
+    std::ofstream(dir / "rig.toml") << "[rig]\nseed = 7\n"
+                                       "[camera]\nwidth = 512\nheight = 512\nfov_deg = 150.0\n"
+                                       "[effects.pose_error]\nrotation_deg = 1.0\n"
+                                       "translation_m = 0.02\n";
+    calibration::CalibrateOptions cal;
+    cal.wallFile = test::paperDomeFile();
+    cal.rigFile = dir / "rig.toml";
+    cal.outDir = dir / "calib";
+    cal.scaleDivisor = kScale;
+    cal.writeViews = false;
+    auto calibrated = calibration::calibrateSimulatedRig(cal);
+    ASSERT_TRUE(calibrated.ok()) << calibrated.error().message;
+
+    // The old wall: the tables in the nominal frusta, no render_frustum.
+    auto refitted = loadWallConfig(calibrated->wallFile);
+    ASSERT_TRUE(refitted) << refitted.error().message;
+    std::vector<std::pair<int, display::WarpLut>> squeezed;
+    std::vector<std::pair<int, std::optional<RenderFrustum>>> none;
+    for (int id = 0; id < refitted->nodeCount(); ++id) {
+        auto projection = display::TileProjection::create(*refitted, id, cal.outDir);
+        ASSERT_TRUE(projection) << projection.error().message;
+        auto stored = display::tileRigFrustum(*refitted, id);
+        auto nominal = display::nominalDomeProjection(*refitted, id);
+        ASSERT_TRUE(stored && nominal);
+        squeezed.emplace_back(
+            id, display::warpInFrustum(*projection->warp(), *stored, nominal->rigFrustum));
+        none.emplace_back(id, std::nullopt);
+    }
+    auto old = calibration::writeCalibratedTables(*refitted, squeezed, {}, dir / "nominal-frusta",
+                                                  "", none);
+    ASSERT_TRUE(old) << old.error().message;
+
+    eval::EyeViewOptions opt = baseOptions("strong");
+    opt.rigFile = dir / "rig.toml";
+    opt.calibratedWallFile = calibrated->wallFile;
+    const eval::EyeViewResult r = run(opt);
+    opt.calibratedWallFile = *old;
+    opt.outDir = test::outputDir("EyeViewGLTest-strong-nominal-frusta");
+    const eval::EyeViewResult before = run(opt);
+    ASSERT_TRUE(r.calibratedView && before.calibratedView);
+    long lit = 0, litBefore = 0;
+    const long black = blackInsideLit(*r.calibratedView, r.nominalView, lit);
+    const long blackBefore = blackInsideLit(*before.calibratedView, before.nominalView, litBefore);
+    std::cout << "black inside the lit dome: nominal frusta " << blackBefore << ", re-fitted "
+              << black << " of " << lit << " eye pixels\n";
+    // Measured 0 re-fitted; a few pixels allowed where a projector's rim meets the dome's.
+    EXPECT_LE(black, lit / 1000);
+    EXPECT_GT(blackBefore, lit / 1000);
+    EXPECT_LE(r.calibrated->meanDn, before.calibrated->meanDn);
+    if (HasFailure()) {
+        writeFailureImages("eyeview-strong-calibrated", *r.calibratedView, r);
     }
 }
 

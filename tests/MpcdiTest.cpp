@@ -262,12 +262,76 @@ TEST(MpcdiTest, RoundTripBothProfilesGivesTheSameWarpAndMaps) {
             const auto table = dir / "imported" / ("node" + std::to_string(id) + ".pfm");
             auto lut = display::readPfm(table);
             ASSERT_TRUE(lut) << lut.error().message;
+            const auto& pc = wall->projectors.at(static_cast<size_t>(id));
+            if (profile == display::MpcdiProfile::ThreeD) {
+                // Screen points: the import re-fits the frustum to them, as the calibration
+                // does, and the table is expressed in it; back in the exported table's frustum
+                // it is the same table.
+                ASSERT_TRUE(pc.renderFrustum.has_value()) << "projector " << id;
+                auto from = display::tileRigFrustum(*wall, id);
+                auto to = display::tileRigFrustum(t.wall, id);
+                ASSERT_TRUE(from && to);
+                *lut = display::warpInFrustum(*lut, *from, *to, display::FrustumEdge::Keep);
+            } else {
+                EXPECT_FALSE(pc.renderFrustum.has_value()) << "projector " << id;
+            }
             expectSameTable(*lut, t.tables[static_cast<size_t>(id)], kWarpTolerance,
                             name + " projector " + std::to_string(id));
             auto c = display::readColourCorrection(display::colourFileFor(table), 128, 96);
             ASSERT_TRUE(c) << c.error().message;
             expectSameMap(c->alpha, t.colours[static_cast<size_t>(id)].alpha, name + " alpha");
             expectSameMap(c->beta, t.colours[static_cast<size_t>(id)].beta, name + " beta");
+        }
+    }
+}
+
+// A wall whose tables are expressed in re-fitted frusta (render_frustum, as speculum-calibrate
+// writes them) exports the same regions as the same tables in the nominal frusta: 2d buffer
+// coordinates are the nominal tile's, 3d screen points are frustum-free.
+TEST(MpcdiTest, ExportOfRefittedFrustaWritesTheSameRegions) {
+    const auto dir = dirFor("refitted");
+    const TestCalibration t = writeTestCalibration(dir / "nominal", false);
+    std::vector<std::pair<int, display::WarpLut>> tables;
+    std::vector<std::pair<int, std::optional<RenderFrustum>>> frusta;
+    for (int id = 0; id < t.wall.nodeCount(); ++id) {
+        auto f = display::tileRigFrustum(t.wall, id);
+        ASSERT_TRUE(f) << f.error().message;
+        RenderFrustum e = extentsOf(*f);
+        e.left -= 0.05;
+        e.right += 0.03;
+        e.bottom -= 0.04;
+        e.top += 0.02;
+        tables.emplace_back(
+            id, display::warpInFrustum(t.tables[static_cast<size_t>(id)], *f, withExtents(*f, e)));
+        frusta.emplace_back(id, e);
+    }
+    auto wide = calibration::writeCalibratedTables(t.wall, tables, {}, dir / "wide", "", frusta);
+    ASSERT_TRUE(wide) << wide.error().message;
+    for (auto profile : {display::MpcdiProfile::TwoD, display::MpcdiProfile::ThreeD}) {
+        const std::string name = display::mpcdiProfileName(profile);
+        ASSERT_TRUE(calibration::exportMpcdi(t.wallFile, dir / (name + "-nominal.mpcdi"), profile));
+        ASSERT_TRUE(calibration::exportMpcdi(*wide, dir / (name + "-wide.mpcdi"), profile));
+        auto a = display::readMpcdi(dir / (name + "-nominal.mpcdi"));
+        auto b = display::readMpcdi(dir / (name + "-wide.mpcdi"));
+        ASSERT_TRUE(a && b);
+        for (size_t r = 0; r < a->regions.size(); ++r) {
+            const PfmImage& wa = a->regions[r].warp;
+            const PfmImage& wb = b->regions[r].warp;
+            ASSERT_EQ(wa.data.size(), wb.data.size());
+            long differ = 0;
+            double worst = 0.0;
+            for (size_t i = 0; i < wa.data.size(); ++i) {
+                if (std::isnan(wa.data[i]) != std::isnan(wb.data[i])) {
+                    ++differ;
+                } else if (!std::isnan(wa.data[i])) {
+                    worst = std::max(worst, std::abs(double(wa.data[i]) - wb.data[i]));
+                }
+            }
+            std::cout << name << " region " << r << ": worst difference " << worst << "\n";
+            EXPECT_EQ(differ, 0) << name << " region " << r;
+            // Two float roundings of tile coordinates (2d), or of metres on a 2 m dome (3d).
+            EXPECT_LE(worst, profile == display::MpcdiProfile::TwoD ? 1e-6 : 4e-6)
+                << name << " region " << r;
         }
     }
 }
