@@ -334,6 +334,19 @@ TEST(MpcdiTest, ExportOfRefittedFrustaWritesTheSameRegions) {
                 << name << " region " << r;
         }
     }
+    // A wall naming a 2d region directly, with a render_frustum: the node's table follows the
+    // stored frustum (buffer coordinates are the nominal tile's).
+    auto wall = loadWallConfig(*wide);
+    ASSERT_TRUE(wall) << wall.error().message;
+    for (ProjectorConfig& p : wall->projectors) {
+        p.calibration = (dir / "2d-nominal.mpcdi").string() + "#projector-" + std::to_string(p.id);
+    }
+    for (int id = 0; id < wall->nodeCount(); ++id) {
+        auto loaded = display::loadProjectorCalibration(*wall, id, dir);
+        ASSERT_TRUE(loaded && loaded->has_value());
+        expectSameTable((*loaded)->warp, tables[static_cast<size_t>(id)].second, kWarpTolerance,
+                        "2d region in a render_frustum, projector " + std::to_string(id));
+    }
 }
 
 TEST(MpcdiTest, LevelsFollowTheContentAndOptionalMapsMayBeMissing) {

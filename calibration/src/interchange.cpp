@@ -20,14 +20,6 @@ struct ProjectorState {
     Frustum rigFrustum;
 };
 
-// The tile's nominal frustum, whatever render_frustum the wall stores for it.
-Expected<Frustum> nominalRigFrustum(WallConfig wall, int id) {
-    for (ProjectorConfig& p : wall.projectors) {
-        p.renderFrustum.reset();
-    }
-    return display::tileRigFrustum(wall, id);
-}
-
 Expected<ProjectorState> projectorState(const WallConfig& wall, int id,
                                         const std::filesystem::path& wallDir) {
     auto projection = display::TileProjection::create(wall, id, wallDir);
@@ -73,7 +65,7 @@ Expected<std::string> exportMpcdi(const std::filesystem::path& wallFile,
             // Buffer coordinates place the tile's nominal frustum on the region's rectangle:
             // a table in a re-fitted frustum goes back to the nominal one's uv, keeping what
             // lies beyond its edge (it names buffer pixels of the neighbouring regions).
-            auto nominal = nominalRigFrustum(*wall, id);
+            auto nominal = display::nominalTileRigFrustum(*wall, id);
             if (!nominal) {
                 return makeError("exportMpcdi: " + nominal.error().message);
             }
@@ -133,7 +125,7 @@ Expected<std::filesystem::path> importMpcdi(const std::filesystem::path& mpcdiFi
                 }
             }
         }
-        auto frustum = nominalRigFrustum(*wall, id);
+        auto frustum = display::nominalTileRigFrustum(*wall, id);
         if (!frustum) {
             return makeError("importMpcdi: " + frustum.error().message);
         }

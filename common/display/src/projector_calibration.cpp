@@ -70,18 +70,26 @@ std::vector<float> mapAtProjector(const MpcdiMap& m, int width, int height) {
 
 } // namespace
 
-Expected<Frustum> tileRigFrustum(const WallConfig& wall, int tileId) {
+Expected<Frustum> nominalTileRigFrustum(const WallConfig& wall, int tileId) {
     if (wall.screenType == ScreenType::Dome) {
         auto dome = nominalDomeProjection(wall, tileId);
         if (!dome) {
             return dome.error();
         }
-        return renderFrustum(wall, tileId, dome->rigFrustum);
+        return dome->rigFrustum;
     }
     // The rig's own frame: the eye where the wall puts it (a pose places the eye in the world).
     CameraPose atRig;
     atRig.position = wall.eye;
-    return renderFrustum(wall, tileId, tileFrustum(wall, tileId, atRig));
+    return tileFrustum(wall, tileId, atRig);
+}
+
+Expected<Frustum> tileRigFrustum(const WallConfig& wall, int tileId) {
+    auto nominal = nominalTileRigFrustum(wall, tileId);
+    if (!nominal) {
+        return nominal.error();
+    }
+    return renderFrustum(wall, tileId, *nominal);
 }
 
 std::string mpcdiRegionId(int id) {
@@ -317,6 +325,15 @@ loadProjectorCalibration(const WallConfig& wall, int tileId, const std::filesyst
             return makeError(who + ": MPCDI '" + file.string() + "' " + cal.error().message);
         }
         out = std::move(cal.value());
+        if (mpcdi->profile == MpcdiProfile::TwoD && config->renderFrustum) {
+            // Buffer coordinates are the nominal tile's; the node renders the stored frustum.
+            auto nominal = nominalTileRigFrustum(wall, tileId);
+            if (!nominal) {
+                return makeError(who + ": " + nominal.error().message);
+            }
+            out.warp = warpInFrustum(out.warp, *nominal, renderFrustum(wall, tileId, *nominal),
+                                     FrustumEdge::Keep);
+        }
         out.description = "MPCDI '" + file.string() + "' region '" + region + "' (" +
                           mpcdiProfileName(mpcdi->profile) + ", level " +
                           std::to_string(mpcdi->level) + ")";

@@ -3,8 +3,9 @@
 // patterns go through the wall simulator (light from every projector summed on the dome, the
 // rig's listed effects applied), the captures are decoded into camera-pixel -> projector-pixel
 // correspondences, each decoded camera pixel's dome point comes from the known camera and dome,
-// a projector model plus per-pixel residual is fitted, and a warp table is written that the
-// node applies on top of its nominal render frustum. Accuracy is reported against the
+// a projector model plus per-pixel residual is fitted, the node's render frustum is re-fitted
+// to hold everything the projector lights, and a warp table expressed in that frustum is
+// written with it. Accuracy is reported against the
 // simulator's ground truth (the warp the true projector model gives).
 //
 // The same decode -> fit -> tables core (measureProjectors) runs on any display and camera:

@@ -10,8 +10,10 @@
 //                                      beta maps as a colour correction (identity gamut matrix,
 //                                      sRGB output). A 2d region's warp is in buffer
 //                                      coordinates, the tile's rectangle being the region's
-//                                      x, y, xsize, ysize; a 3d region's warp is screen points
-//                                      (rig space), projected through the tile's frustum.
+//                                      x, y, xsize, ysize (the nominal frustum's tile, the
+//                                      table re-expressed in a stored render_frustum); a 3d
+//                                      region's warp is screen points (rig space), projected
+//                                      through the tile's frustum (tileRigFrustum).
 // Paths are relative to the wall file's folder. Tables, maps and regions at the size the
 // projector has before WallConfig::scaledDown (a calibrated wall keeps its projectors' native
 // size) are resampled to the tile (resampleWarp), so a wall runs at any --scale.
@@ -40,6 +42,9 @@ struct ProjectorCalibration {
 // [[projector]] render_frustum where the wall has one (renderFrustum). Errors: a dome tile that
 // misses the dome.
 Expected<Frustum> tileRigFrustum(const WallConfig& wall, int tileId);
+// The same without the render_frustum: the tile's nominal frustum, the one 2d MPCDI buffer
+// coordinates refer to.
+Expected<Frustum> nominalTileRigFrustum(const WallConfig& wall, int tileId);
 
 // "dir/wall.mpcdi#projector-2" -> {dir/wall.mpcdi, projector-2}; nullopt when `calibration`
 // does not name an MPCDI file (no ".mpcdi" before a '#' or at the end). Without a '#' the
