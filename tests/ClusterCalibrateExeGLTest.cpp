@@ -166,6 +166,35 @@ std::string cameraToml(const ProjectorModel& c) {
 
 } // namespace
 
+// --through-nodes with --camera-pose estimate: the nodes show the patterns, the simulated camera
+// captures them, and its pose comes from the bundle adjustment (from the simulator path's guess,
+// 5 cm and 3 degrees off) instead of the rig file.
+TEST(ClusterCalibrateExeGLTest, ThroughNodesWithAnEstimatedCameraPose) {
+    const TestWall s = makeSetup("ClusterCalibrateExeGLTest-through-pose", 60000);
+    const RunResult run = runWithNodes(
+        s,
+        {"--wall", s.wallFile.string(), "--through-nodes", "--rig", s.rigFile.string(), "--out",
+         (s.dir / "out").string(), "--scale", std::to_string(kScale), "--camera-pose", "estimate"},
+        6);
+    std::cout << "--through-nodes --camera-pose estimate: exit " << run.rc << " after "
+              << run.seconds << " s\n";
+    ASSERT_EQ(run.rc, 0) << run.log;
+    EXPECT_NE(run.log.find("estimating the camera pose"), std::string::npos) << run.log;
+    const std::string report = test::slurp(s.dir / "out" / "report.txt");
+    std::cout << report;
+    const size_t at = report.find("vs the rig's camera ");
+    ASSERT_NE(at, std::string::npos) << report;
+    // "vs the rig's camera 0.46 mm, 0.010 deg (guess 50.0 mm, 3.0 deg)"
+    std::istringstream pose(report.substr(at + 20));
+    double mm = 0.0, deg = 0.0;
+    std::string unit;
+    pose >> mm >> unit >> deg;
+    std::cout << "camera pose recovered to " << mm << " mm, " << deg << " deg\n";
+    EXPECT_LT(mm, 2.0) << report;
+    EXPECT_LT(deg, 0.5) << report;
+    expectTablesMatchTruth(s, loadTestRig(s), "through nodes, pose estimated");
+}
+
 TEST(ClusterCalibrateExeGLTest, ThroughNodesWithTheSimulatedCamera) {
     const TestWall s = makeSetup("ClusterCalibrateExeGLTest-through", 60000);
     const RunResult run = runThroughNodes(s, s.rigFile, 6);

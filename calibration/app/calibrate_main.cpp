@@ -215,11 +215,6 @@ int main(int argc, char** argv) {
         opt.cameraGuessOffsetM = guessError[0];
         opt.cameraGuessRotationDeg = guessError[1];
     }
-    if (opt.estimateCameraPose && throughNodes) {
-        std::cerr << "speculum-calibrate: --camera-pose estimate runs on the simulated rig "
-                     "(--rig without --through-nodes) or a real camera (--camera)\n";
-        return 1;
-    }
     if (fiducialValues.size() % 4 != 0) {
         std::cerr << "speculum-calibrate: --fiducial takes AZIMUTH ELEVATION U V\n";
         return 1;

@@ -729,6 +729,14 @@ static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
     return report;
 }
 
+CameraPoseOptions simulatedCameraPoseOptions(const SimRig& rig, const CalibrateOptions& options) {
+    CameraPoseOptions poseOptions = options.cameraPose;
+    poseOptions.fiducials =
+        simulatedFiducials(rig.dome, rig.camera, options.fiducials, options.fiducialErrorPx);
+    poseOptions.fiducialSigmaPx = options.fiducialErrorPx;
+    return poseOptions;
+}
+
 // Pose-unknown measurement: every projector decoded, the camera's pose adjusted from the
 // perturbed guess together with the projectors (estimateCameraPose), then every projector
 // fitted against the dome points of the estimated camera, from its adjusted model.
@@ -748,10 +756,7 @@ measureWithEstimatedPose(const WallConfig& wall, const SimRig& rig, const SimMap
         options.progress("estimating the camera pose (bundle adjustment over camera and "
                          "projectors)");
     }
-    CameraPoseOptions poseOptions = options.cameraPose;
-    poseOptions.fiducials =
-        simulatedFiducials(rig.dome, rig.camera, options.fiducials, options.fiducialErrorPx);
-    poseOptions.fiducialSigmaPx = options.fiducialErrorPx;
+    const CameraPoseOptions poseOptions = simulatedCameraPoseOptions(rig, options);
     auto estimate = estimateCameraPose(rig.dome, guess, rig.nominalProjectors,
                                        cameraObservations(decoded.value()), poseOptions);
     if (!estimate) {
@@ -767,6 +772,24 @@ measureWithEstimatedPose(const WallConfig& wall, const SimRig& rig, const SimMap
     }
     return fitProjectors(wall, cameraDomePoints(pose->camera, rig.dome), decoded.value(),
                          pose->projectors, measure);
+}
+
+void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,
+                      const CameraPoseEstimate& pose, CalibrationReport& r) {
+    const ProjectorModel guess = perturbedCameraGuess(rig.camera, options.cameraGuessOffsetM,
+                                                      options.cameraGuessRotationDeg);
+    r.cameraPoseEstimated = true;
+    r.guessPositionErrorMm = 1e3 * glm::length(guess.pose().position - rig.camera.pose().position);
+    r.guessRotationErrorDeg = rotationAngleDeg(guess.pose().rotation, rig.camera.pose().rotation);
+    r.cameraPositionErrorMm =
+        1e3 * glm::length(pose.camera.pose().position - rig.camera.pose().position);
+    r.cameraRotationErrorDeg =
+        rotationAngleDeg(pose.camera.pose().rotation, rig.camera.pose().rotation);
+    r.cameraPoseInitialRmsPx = pose.initialRmsPx;
+    r.cameraPoseRmsPx = pose.rmsPx;
+    r.cameraPoseIterations = pose.iterations;
+    r.cameraPoseObservations = pose.observations;
+    std::ofstream(options.outDir / "report.txt") << r.table();
 }
 
 Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& options) {
@@ -838,23 +861,7 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         return makeError("calibrateSimulatedRig: " + report.error().message);
     }
     if (pose) {
-        const ProjectorModel guess = perturbedCameraGuess(rig->camera, options.cameraGuessOffsetM,
-                                                          options.cameraGuessRotationDeg);
-        CalibrationReport& r = report.value();
-        r.cameraPoseEstimated = true;
-        r.guessPositionErrorMm =
-            1e3 * glm::length(guess.pose().position - rig->camera.pose().position);
-        r.guessRotationErrorDeg =
-            rotationAngleDeg(guess.pose().rotation, rig->camera.pose().rotation);
-        r.cameraPositionErrorMm =
-            1e3 * glm::length(pose->camera.pose().position - rig->camera.pose().position);
-        r.cameraRotationErrorDeg =
-            rotationAngleDeg(pose->camera.pose().rotation, rig->camera.pose().rotation);
-        r.cameraPoseInitialRmsPx = pose->initialRmsPx;
-        r.cameraPoseRmsPx = pose->rmsPx;
-        r.cameraPoseIterations = pose->iterations;
-        r.cameraPoseObservations = pose->observations;
-        std::ofstream(options.outDir / "report.txt") << r.table();
+        reportCameraPose(rig.value(), options, *pose, report.value());
     }
     if (options.photometric) {
         const ProjectorModel& cam = pose ? pose->camera : rig->camera;

@@ -364,10 +364,20 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
     NodePatternDisplay nodes(*session.value(), options.phasePeriod, options.phaseSteps,
                              options.level);
     ReadbackCameraDisplay display(nodes, camera, rig.value(), layout.value());
-    // The same starting models as the simulator path, so the two paths are comparable.
-    auto measured = path.measure(*session.value(), mapping.domePoints, mapping.cameraWidth,
-                                 mapping.cameraHeight, rig->nominalProjectors, display, camera,
-                                 calibration::MeasureOptions{}.progressEvery);
+    // The same starting models and camera guess as the simulator path, so the two paths are
+    // comparable.
+    std::optional<calibration::CameraPoseEstimate> pose;
+    const int every = calibration::MeasureOptions{}.progressEvery;
+    auto measured =
+        options.estimateCameraPose
+            ? path.measureEstimatingPose(
+                  *session.value(),
+                  calibration::perturbedCameraGuess(rig->camera, options.cameraGuessOffsetM,
+                                                    options.cameraGuessRotationDeg),
+                  calibration::simulatedCameraPoseOptions(rig.value(), options),
+                  rig->nominalProjectors, display, camera, every, pose)
+            : path.measure(*session.value(), mapping.domePoints, mapping.cameraWidth,
+                           mapping.cameraHeight, rig->nominalProjectors, display, camera, every);
     if (!measured) {
         return measured.error();
     }
@@ -375,6 +385,9 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
                                                           mapping, measured.value(), options);
     if (!report) {
         return path.fail(ExitCode::OutputFailed, report.error().message);
+    }
+    if (pose) {
+        calibration::reportCameraPose(rig.value(), options, *pose, report.value());
     }
     path.done();
     return report;

@@ -253,6 +253,15 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
                            const std::vector<ProjectorMeasurement>& measured,
                            const CalibrateOptions& options);
 
+// Pose-unknown calibration on a simulated rig (CalibrateOptions::estimateCameraPose): the
+// adjustment's options, options.cameraPose with the simulated fiducials (simulatedFiducials of
+// the rig's camera, options.fiducials of them found options.fiducialErrorPx off) ...
+CameraPoseOptions simulatedCameraPoseOptions(const SimRig& rig, const CalibrateOptions& options);
+// ... and the estimate against the rig's camera (and the guess's error) into `report`, whose
+// report.txt in options.outDir is written again with it.
+void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,
+                      const CameraPoseEstimate& pose, CalibrationReport& report);
+
 // A measured table (tile uv of `tableFrustum`) against the simulator's ground truth for
 // projector `id` (fills comparedPixels, warpRms/MaxPx, nominalRms/MaxPx of `report`). Both are
 // compared in the nominal frustum's uv, beyond its edge included, so the errors are in the
