@@ -205,7 +205,7 @@ void countLost(const display::WarpLut& fitted, const display::WarpLut& table, lo
     }
 }
 
-// Projector `id`'s decoded map fitted; its table in the nominal frustum.
+// Projector `id`'s decoded map fitted; its table in the render frustum re-fitted to its light.
 Expected<ProjectorMeasurement> fitProjector(const WallConfig& wall, int id,
                                             const CorrespondenceMap& decoded,
                                             const std::vector<glm::dvec3>& cameraDomePoints,

@@ -39,7 +39,8 @@ Expected<DomeProjection> domeProjection(const WallConfig& wall, int tileId,
     out.rigFrustum = domeTileFrustum(wall, dome, patch, wall.eye);
     // A real projector sits a little off its nominal pose; its true patch must still fall
     // inside the frustum the node renders, or a calibrated table has nothing to fetch at the
-    // patch's rim. 4 % on each side covers the rig's pose errors (0.5 deg ~ 1.5 % of the field).
+    // patch's rim. 4 % on each side covers the rig's pose errors (0.5 deg ~ 1.5 % of the field);
+    // larger ones are what the calibration's re-fitted render_frustum is for.
     constexpr double kMargin = 0.04;
     const RenderFrustum e = extentsOf(out.rigFrustum);
     const double cx = 0.5 * (e.left + e.right), cy = 0.5 * (e.bottom + e.top);

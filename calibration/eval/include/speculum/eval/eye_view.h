@@ -1,8 +1,9 @@
 #pragma once
 // The viewer's eye view of the RENDERED SCENE on a simulated dome, against a reference render
-// of the same view (speculum-eye-view). Every node's tile is rendered with its nominal dome
-// frustum and camera pose exactly as speculum-node does, warped by the GL warp pass with the
-// nominal table and, if given, the calibrated tables, and composited through the rig's TRUE
+// of the same view (speculum-eye-view). Every node's tile is rendered with its dome frustum and
+// camera pose exactly as speculum-node does, warped by the GL warp pass: with the nominal frustum
+// and table and, if given, the calibrated tables in the render_frustum stored beside them
+// (display::tileRigFrustum), and composited through the rig's TRUE
 // projectors into a camera at the viewer's eye (calibration/eye_view.h). The reference renders
 // the same scene and frame from the eye into six 90-degree cube faces with the same Renderer
 // and samples them along each camera pixel's line of sight to its dome point.
