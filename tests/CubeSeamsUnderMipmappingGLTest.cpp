@@ -116,6 +116,32 @@ TEST_F(CubeSeamsUnderMipmappingGLTest, MirrorBallAtCoarseLodsShowsNoSeamsOrCrack
         ASSERT_EQ(mip.stats.env.size(), 1u);
         // The region method falls back to the whole map under mipmap: the same pixels.
         EXPECT_TRUE(test::imagesMatch(region.image, mip.image, {0, 0, 0.0}, "region-" + name));
+        // The ball cut in half by the frame's edge, its quads there and at the silhouette
+        // partly helper lanes: the region must still shade every pixel as the full map does.
+        {
+            CameraPose turned = camera;
+            Frustum cut = f;
+            for (double yaw = 0.0; yaw < 90.0; yaw += 0.25) {
+                turned.yawDeg = yaw;
+                cut = wallFrustum(wall, turned);
+                const glm::dvec4 clip = cut.projection * cut.view * glm::dvec4(kCenter, 1.0);
+                if (clip.x / clip.w >= 1.0) {
+                    break;
+                }
+            }
+            Frame halfFull =
+                renderBall(scene, cut, w, h, RegionMode::Full, format, EnvFilter::Mipmap);
+            Frame halfRegion =
+                renderBall(scene, cut, w, h, RegionMode::Texel, format, EnvFilter::Mipmap);
+            EXPECT_TRUE(test::imagesMatch(halfRegion.image, halfFull.image, {0, 0, 0.0},
+                                          "half-ball-region-" + name));
+            ASSERT_EQ(halfRegion.stats.env.size(), 1u);
+            std::printf("%s: half ball: region e %.3f, %d faces skipped\n", name.c_str(),
+                        halfRegion.stats.env[0].e, halfRegion.stats.env[0].facesSkipped);
+            // Its silhouette's and the frame edge's quads take their LOD from helper lanes
+            // (llvmpipe: one LOD per quad), up to the coarsest levels: the region then holds
+            // most of the map. Without the quad's largest LOD 39-42 pixels differed here.
+        }
 
         ImageRGBA8 expected = mip.image;
         long compared = 0, bad = 0, coarse = 0, nearEdge = 0, nearCorner = 0;

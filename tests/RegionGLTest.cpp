@@ -156,8 +156,10 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalToFullMapTiles) {
 // The map's format and filter (RenderSettings::envFormat, envFilter) at 64 texels a face: in
 // RGBA8 the region map is exact as in RGBA16F (the region does not depend on the texels'
 // encoding), at the default guessed region, at the full-rate one and in blocks; with mipmap the
-// region method makes the whole map (the pass says so) and the tile equals the full map's.
-// The variants must also differ from the half-float, level-0 tile, or the settings did nothing.
+// region covers every lookup's LOD footprint, and the tile equals the one shaded from a full
+// mipmapped map, in texels and in blocks; at a face size that is not a power of two the region
+// method makes the whole map (the pass says so). The variants must also differ from the
+// half-float, level-0 tile, or the settings did nothing.
 TEST_F(RegionGLTest, RegionMapTilesAreIdenticalInEveryEnvFormatAndFilter) {
     using display::EnvFilter;
     using display::EnvFormat;
@@ -167,7 +169,7 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalInEveryEnvFormatAndFilter) {
     const std::vector<std::pair<std::string, std::string>> cases = {
         {"sphere", kSphere}, {"disk", ""}, {"grazing", kGrazing}};
     constexpr int kRes = 64;
-    int rgba8Differs = 0, mipmapDiffers = 0;
+    int rgba8Differs = 0, mipmapDiffers = 0, mipmapRegionSmaller = 0;
     for (const auto& [caseName, mirror] : cases) {
         Scene scene = parse(mirror.empty() ? thinDiskSceneToml() : defaultSceneWithMirror(mirror));
         for (int tile : {1, 4}) {
@@ -184,20 +186,22 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalInEveryEnvFormatAndFilter) {
                                                   (step == 1 ? "-fullrate" : "")));
             }
             for (EnvFormat format : {EnvFormat::Rgba16F, EnvFormat::Rgba8}) {
-                const std::string name = at + "-mipmap-" + display::envFormatName(format);
                 Result fullMip = render(scene, RegionMode::Full, tile, front, kRes, 0, format,
                                         EnvFilter::Mipmap);
-                Result regionMip = render(scene, RegionMode::Texel, tile, front, kRes, 0, format,
-                                          EnvFilter::Mipmap);
-                EXPECT_TRUE(test::imagesMatch(regionMip.image, fullMip.image, {0, 0, 0.0}, name));
-                if (!regionMip.stats.env.empty()) {
-                    const node::PassTiming* region = pass(regionMip.stats, "region");
-                    ASSERT_NE(region, nullptr);
-                    EXPECT_FALSE(region->ran) << name;
-                    EXPECT_EQ(region->note,
-                              "env_filter mipmap: region method falls back to the full map")
-                        << name;
-                    EXPECT_DOUBLE_EQ(regionMip.stats.env[0].e, 1.0) << name;
+                for (RegionMode mode : {RegionMode::Texel, RegionMode::Block8}) {
+                    const std::string name = at + "-mipmap-" + display::envFormatName(format) +
+                                             "-" + display::regionModeName(mode);
+                    Result regionMip =
+                        render(scene, mode, tile, front, kRes, 0, format, EnvFilter::Mipmap);
+                    EXPECT_TRUE(
+                        test::imagesMatch(regionMip.image, fullMip.image, {0, 0, 0.0}, name));
+                    ASSERT_EQ(regionMip.stats.env.size(), fullMip.stats.env.size()) << name;
+                    if (!regionMip.stats.env.empty()) {
+                        const auto& env = regionMip.stats.env[0];
+                        EXPECT_TRUE(pass(regionMip.stats, "region")->ran) << name;
+                        EXPECT_LE(env.shadedTexels, fullMip.stats.env[0].shadedTexels) << name;
+                        mipmapRegionSmaller += mode == RegionMode::Texel && env.e < 0.9;
+                    }
                 }
                 if (format == EnvFormat::Rgba16F) {
                     mipmapDiffers +=
@@ -208,6 +212,20 @@ TEST_F(RegionGLTest, RegionMapTilesAreIdenticalInEveryEnvFormatAndFilter) {
     }
     EXPECT_GT(rgba8Differs, 0) << "RGBA8 maps gave the same tiles as RGBA16F ones";
     EXPECT_GT(mipmapDiffers, 0) << "mipmapped maps gave the same tiles as level-0 ones";
+    EXPECT_GT(mipmapRegionSmaller, 0) << "the mipmapped region was never smaller than the map";
+
+    // 48 texels a face: no power of two, so the region method makes the whole map.
+    Scene scene = parse(defaultSceneWithMirror(kSphere));
+    Result fullMip =
+        render(scene, RegionMode::Full, 1, front, 48, 0, EnvFormat::Rgba16F, EnvFilter::Mipmap);
+    Result regionMip =
+        render(scene, RegionMode::Texel, 1, front, 48, 0, EnvFormat::Rgba16F, EnvFilter::Mipmap);
+    EXPECT_TRUE(test::imagesMatch(regionMip.image, fullMip.image, {0, 0, 0.0}, "mipmap-res48"));
+    ASSERT_EQ(regionMip.stats.env.size(), 1u);
+    EXPECT_FALSE(pass(regionMip.stats, "region")->ran);
+    EXPECT_EQ(pass(regionMip.stats, "region")->note,
+              "env_filter mipmap: region method falls back to the full map");
+    EXPECT_DOUBLE_EQ(regionMip.stats.env[0].e, 1.0);
 }
 
 // The reduced-rate guess at every sample step: whatever it misses, the mirror's shading finds and

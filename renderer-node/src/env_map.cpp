@@ -334,6 +334,12 @@ void EnvProbe::boundMarks() {
 
 void EnvProbe::markRegion(const DirectionView& view, std::uint64_t regionKey, EnvStats& stats) {
     clearRegion();
+    if (mLevels > 1) {
+        markMipRegion(view, stats);
+        mRegionKey = regionKey;
+        stats.regionUpdated = true;
+        return;
+    }
     // One bit per lookup: its nearest texel. Without branches (a pixel of another mirror or of
     // the background ORs a zero bit into word 0): at the silhouettes and wherever neighbouring
     // lookups change texel, branches mispredict; the bounds and edge texels are found after.
@@ -413,6 +419,80 @@ void EnvProbe::dilateMarks() {
             }
         }
     }
+}
+
+// Under mipmap (region_texel.frag, ENV_MIPMAP) a lookup reads levels floor(lod) and +1, each
+// its 2x2 bilinear footprint, and across face edges (seamless) the neighbour face's texels of
+// that level. The 3x3 texels of the coarser level L around the lookup's nearest hold both
+// footprints (level L-1's reaches at most 2^L level-0 texels from the lookup, level L's 3x3 at
+// least that far), and across an edge one texel of level L holds level L-1's half of one. A
+// level-L texel averages its 2^L x 2^L level-0 block (box filter, power-of-two faces: the
+// Renderer falls back to the full map otherwise): the region is every such block, so every
+// coarse texel a lookup reads is made from texels that are rendered and valid.
+void EnvProbe::markMipRegion(const DirectionView& view, EnvStats& stats) {
+    std::uint64_t mirrorPixels = 0;
+    // Per level, one byte per texel: the nearest texels of the lookups whose coarser level it is.
+    std::vector<std::vector<std::uint8_t>> hit(static_cast<std::size_t>(mLevels));
+    for (int l = 0; l < mLevels; ++l) {
+        const std::size_t n = static_cast<std::size_t>(mRes >> l);
+        hit[static_cast<std::size_t>(l)].assign(6 * n * n, 0);
+    }
+    const auto res = static_cast<std::uint32_t>(mRes);
+    for (int py = 0; py < view.height; ++py) {
+        const std::uint32_t* p = view.pixels + 2 * static_cast<std::size_t>(py) * view.stride;
+        for (int px = 0; px < view.width; ++px, p += 2) {
+            const std::uint32_t t = p[0];
+            const std::uint32_t x = t & 0x1FFFu, y = (t >> 13) & 0x1FFFu, f = t >> 26;
+            if ((p[1] & 0x07FFFFFFu) != view.slot || x >= res || y >= res || f >= 6u) {
+                continue;
+            }
+            const int l = std::min(static_cast<int>(p[1] >> 27), mLevels - 1);
+            const std::size_t n = static_cast<std::size_t>(mRes >> l);
+            hit[static_cast<std::size_t>(l)][(f * n + (y >> l)) * n + (x >> l)] = 1;
+            ++mirrorPixels;
+        }
+    }
+    auto markBlock = [&](int face, int l, int lx, int ly) {
+        const int x0 = lx << l, y0 = ly << l, x1 = x0 + (1 << l) - 1, y1 = y0 + (1 << l) - 1;
+        for (int y = y0; y <= y1; ++y) {
+            setBits(row(mNeeded, face, y), x0, x1);
+        }
+        glm::ivec4& need = mNeedRect[static_cast<std::size_t>(face)];
+        grow(need, x0, y0);
+        grow(need, x1, y1);
+    };
+    for (int l = 0; l < mLevels; ++l) {
+        const int n = mRes >> l;
+        const std::vector<std::uint8_t>& h = hit[static_cast<std::size_t>(l)];
+        for (int f = 0; f < 6; ++f) {
+            for (int ly = 0; ly < n; ++ly) {
+                for (int lx = 0; lx < n; ++lx) {
+                    if (!h[(static_cast<std::size_t>(f) * n + ly) * n + lx]) {
+                        continue;
+                    }
+                    for (int dy = -1; dy <= 1; ++dy) {
+                        for (int dx = -1; dx <= 1; ++dx) {
+                            const int nx = lx + dx, ny = ly + dy;
+                            const bool outX = nx < 0 || nx >= n, outY = ny < 0 || ny >= n;
+                            if (!outX && !outY) {
+                                markBlock(f, l, nx, ny);
+                            } else if (outX != outY) {
+                                // Across an edge: the neighbour face's texel of this level. (A
+                                // corner's missing diagonal: its two edge neighbours stand in.)
+                                const CubeTexel c = wrapTexel(static_cast<CubeFace>(f), nx, ny, n);
+                                markBlock(static_cast<int>(c.face), l, c.x, c.y);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    stats.mirrorPixels = mirrorPixels;
+    coarsen();
+    countRegion();
+    mHaveRegion = true;
+    computePending();
 }
 
 void EnvProbe::countRegion() {

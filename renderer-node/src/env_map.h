@@ -163,7 +163,9 @@ private:
     void boundMarks();   // mMarkRect, mBorderMarks from mMarks
     void clearRect(std::vector<std::uint64_t>& bits, int face, const glm::ivec4& rect);
     void dilateMarks(); // marks -> region: 3x3, wrapped across face edges
-    void coarsen();     // block / face-box / whole-face granularities from the texel marks
+    // markRegion() under mipmap: each lookup's LOD footprint (see env_map.cpp).
+    void markMipRegion(const DirectionView& view, EnvStats& stats);
+    void coarsen(); // block / face-box / whole-face granularities from the texel marks
     void countRegion();
     void invalidateCap(const glm::dvec3& center, const glm::dvec3& sphereCenter, double radius);
     void computePending();

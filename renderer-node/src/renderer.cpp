@@ -502,7 +502,10 @@ struct ColourTarget {
 struct Renderer::Impl {
     Sky sky;
     RenderSettings settings; // as run: region full where mipmapFallback
-    // env_filter mipmap asked for with a region: the whole map is made instead.
+    // env_filter mipmap with a region: the region covers each lookup's LOD footprint, found
+    // by the full-rate region pass (mipRegion); or, at a face size that is not a power of two,
+    // the whole map is made instead (mipmapFallback).
+    bool mipRegion = false;
     bool mipmapFallback = false;
     std::vector<GpuMaterial> materials;
     std::vector<GpuObject> objects;
@@ -717,7 +720,10 @@ struct Renderer::Impl {
     void runRegionSamples(FrameState& frame, int step);
     // The guess packs the mirror's slot in 8 bits (region_texel.frag): past 255 mirrors the
     // region is identified at the full rate.
-    int sampleStep() const { return probes.size() <= 255 ? settings.regionSampleStep : 1; }
+    // Under mipmap only the full-rate pass knows each lookup's LOD (region_texel.frag).
+    int sampleStep() const {
+        return probes.size() <= 255 && !mipRegion ? settings.regionSampleStep : 1;
+    }
     void ensureSampleTarget(int width, int height) {
         if (samples.fbo && samples.width == width && samples.height == height) {
             return;
@@ -790,6 +796,11 @@ void Renderer::Impl::drawObjects(const Frustum& frustum, RenderStats& stats,
         } else if (opt.shading == Shading::RegionDirections) {
             // region_texel.frag shares only mesh.vert's uniforms (locations 0-3).
             use(directionProgram.get());
+            if (mipRegion && o.mirrorSlot > 0) {
+                // Its LOD query reads the map's size and levels (not its texels).
+                EnvProbe* p = probeBySlot[static_cast<std::size_t>(o.mirrorSlot - 1)];
+                glBindTextureUnit(kEnvUnit, p->cubeTexture());
+            }
         } else if (opt.shading == Shading::RegionSamples) {
             use(sampleProgram.get());
         } else {
@@ -936,7 +947,11 @@ Expected<void> Renderer::Impl::compilePrograms(const Scene& scene) {
                            {&directionProgram, "mesh.vert", "region_texel.frag"},
                            {&warpProgram, "fullscreen.vert", "warp.frag"}};
     for (const Fixed& f : fixed) {
-        auto program = linkProgram(who, {f.vert, {}}, {f.frag, {}});
+        std::vector<std::string> defines;
+        if (f.target == &directionProgram && mipRegion) {
+            defines.emplace_back("ENV_MIPMAP");
+        }
+        auto program = linkProgram(who, {f.vert, {}}, {f.frag, std::move(defines)});
         if (!program) {
             return program.error();
         }
@@ -968,14 +983,21 @@ Expected<std::unique_ptr<Renderer>> Renderer::create(const Scene& scene,
     d.sky = scene.sky;
     d.settings = settings;
     if (settings.envFilter == EnvFilter::Mipmap && settings.region != RegionMode::Full) {
-        // A level above 0 averages level-0 texels far beyond a lookup's bilinear footprint;
-        // marking that footprint per LOD is not done, and a region short of it would be wrong,
-        // so the region method makes the whole map (strategy 3) and says so.
-        d.settings.region = RegionMode::Full;
-        d.mipmapFallback = true;
-        spdlog::warn("Renderer: env_filter mipmap: the region method (region {}) falls back to "
-                     "the full map",
-                     display::regionModeName(settings.region));
+        const int res = settings.envResolution;
+        if ((res & (res - 1)) == 0) {
+            // Each lookup's LOD footprint is marked (EnvProbe::markRegion): identified first,
+            // at the full rate, where the shading's LOD is known (region_texel.frag).
+            d.mipRegion = true;
+        } else {
+            // A level of a face whose size is not a power of two filters level-0 texels in a
+            // driver's own pattern: no footprint to mark, so the region method makes the whole
+            // map (strategy 3) and says so.
+            d.settings.region = RegionMode::Full;
+            d.mipmapFallback = true;
+            spdlog::warn("Renderer: env_filter mipmap at env_resolution {} (not a power of two): "
+                         "the region method (region {}) falls back to the full map",
+                         res, display::regionModeName(settings.region));
+        }
     }
     GLint maxCube = 0;
     glGetIntegerv(GL_MAX_CUBE_MAP_TEXTURE_SIZE, &maxCube);
@@ -1121,7 +1143,7 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
                 // Guessed from a reduced-rate pass (runRegionSamples), verified after shading.
                 frame.regionNeeded.push_back(probe.get());
                 frame.verify.push_back(probe.get());
-            } else if (probe->hasRegion() && !settings.forceEnvUpdate) {
+            } else if (probe->hasRegion() && !settings.forceEnvUpdate && !mipRegion) {
                 // A known region is a good guess for the next view: the map is brought up to
                 // date for it, and the mirror pass checks every lookup against what is valid.
                 frame.verify.push_back(probe.get());

@@ -11,6 +11,12 @@
 //                   along t) the lookups of that block may lie from its own (see below).
 //                   The guess needs no proof: the mirror's shading checks every lookup and
 //                   repairs a miss.
+//   ENV_MIPMAP      (default variant only) the map has a mip chain: each fragment also writes,
+//                   in bits 27-31 of the slot word, the coarsest level its trilinear lookup
+//                   may read: from the sampler's own LOD (textureQueryLod on the mirror's map,
+//                   the same quads and derivatives as the shading's texture()), the largest of
+//                   its 2x2 quad's lanes; the CPU marks that level's 3x3 texels, which hold both
+//                   levels' 2x2 footprints (env_map.cpp, markMipRegion).
 // A plain colour write of two integers is the cheapest thing a CPU rasteriser can do per
 // fragment: the image load/store marking it replaces cost more than generating a small map.
 #include "region.glsl"
@@ -23,6 +29,13 @@ in vec2 vUv;
 in vec3 vCheckerPos;
 
 layout(location = 1) out uvec2 outTexel; // RG32UI
+#if defined(ENV_MIPMAP)
+layout(binding = 3) uniform samplerCube uEnvMap; // the mirror's map: its size and levels
+// Margin on the LOD: the query and the lookup may round it differently (llvmpipe computes both
+// in the same code, so this only guards a driver that does not); a level too coarse only marks
+// more texels.
+const float kLodMargin = 1.0 / 64.0;
+#endif
 
 void main() {
     vec3 v, n;
@@ -30,6 +43,19 @@ void main() {
     surfaceFrame(vRelPos, vNormal, v, n, dist);
     vec3 r = mirrorReflection(v, n);
     outTexel = regionTexel(r);
+#if defined(ENV_MIPMAP) && !defined(SAMPLE_RADIUS)
+    // Magnified (LOD <= 0): level 0 alone; else levels floor(lod) and floor(lod) + 1, clamped
+    // to the chain on the CPU.
+    float lod = textureQueryLod(uEnvMap, r).y;
+    // The quad's largest: the lookup may take one LOD per 2x2 quad, from any of its lanes
+    // (llvmpipe does, helper lanes past a silhouette or the frame's edge included).
+    lod = max(lod, lod - dFdxFine(lod));
+    lod = max(lod, lod + dFdxFine(lod));
+    lod = max(lod, lod - dFdyFine(lod));
+    lod = max(lod, lod + dFdyFine(lod));
+    uint level = lod <= -kLodMargin ? 0u : uint(clamp(floor(lod + kLodMargin) + 1.0, 1.0, 31.0));
+    outTexel.y |= level << 27;
+#endif
 #if defined(SAMPLE_RADIUS)
     // The lookup's change to the next sample in x and y (quad differences, one pixel of the
     // low-rate frame apart), in the face's texels: the block's own lookups lie within about
