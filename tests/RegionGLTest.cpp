@@ -392,6 +392,43 @@ TEST_F(RegionGLTest, IncrementalUpdateEqualsAFullMapEveryFrame) {
     }
 }
 
+// The same walk with mipmapped maps (64 texels a face, one tile, four frames): texels kept from
+// frame to frame and the mip chain made again from level 0 must still equal a fresh full map.
+TEST_F(RegionGLTest, IncrementalMipmappedUpdateEqualsAFullMapEveryFrame) {
+    Scene scene = parse(defaultSceneWithMirror(kSphere));
+    WallConfig wall = planarWall().scaledDown(4);
+    display::RenderSettings settings;
+    settings.envResolution = 64;
+    settings.envFilter = display::EnvFilter::Mipmap;
+    auto incremental = node::Renderer::create(scene, settings);
+    ASSERT_TRUE(incremental.ok()) << incremental.error().message;
+    std::uint64_t later = 0, firstFrame = 0;
+    const int frames = 4;
+    for (int k = 0; k < frames; ++k) {
+        const double t = 0.6 * k;
+        CameraPose camera = scene.cameraAt(t);
+        camera.yawDeg += 1.0 * k;
+        Frustum f = tileFrustum(wall, 1, camera);
+        for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+            incremental.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
+        }
+        auto stats = incremental.value()->render(f, wall.tileWidth, wall.tileHeight);
+        display::RenderSettings fullSettings = settings;
+        fullSettings.region = RegionMode::Full;
+        auto fresh = node::Renderer::create(scene, fullSettings);
+        ASSERT_TRUE(fresh.ok());
+        for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+            fresh.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
+        }
+        fresh.value()->render(f, wall.tileWidth, wall.tileHeight);
+        EXPECT_TRUE(test::imagesMatch(incremental.value()->readback(), fresh.value()->readback(),
+                                      {0, 0, 0.0}, "mipmap-incremental-frame" + std::to_string(k)));
+        ASSERT_EQ(stats.env.size(), 1u);
+        (k == 0 ? firstFrame : later) += stats.env[0].renderedTexels;
+    }
+    EXPECT_LT(later / (frames - 1), firstFrame) << "texels are kept from frame to frame";
+}
+
 TEST_F(RegionGLTest, ThinDiskAndOneTileNeedLessThanSphereAndWholeView) {
     CameraPose camera;
     camera.position = {0.0, 1.6, 5.5};
