@@ -431,11 +431,15 @@ void EnvProbe::dilateMarks() {
 // coarse texel a lookup reads is made from texels that are rendered and valid.
 void EnvProbe::markMipRegion(const DirectionView& view, EnvStats& stats) {
     std::uint64_t mirrorPixels = 0;
-    // Per level, one byte per texel: the nearest texels of the lookups whose coarser level it is.
-    std::vector<std::vector<std::uint8_t>> hit(static_cast<std::size_t>(mLevels));
-    for (int l = 0; l < mLevels; ++l) {
-        const std::size_t n = static_cast<std::size_t>(mRes >> l);
-        hit[static_cast<std::size_t>(l)].assign(6 * n * n, 0);
+    // Per level, one byte per texel: the nearest texels of the lookups whose coarser level it
+    // is. Kept between calls (fresh pages cost more than the marking) and left zero below.
+    std::vector<std::vector<std::uint8_t>>& hit = mLevelHits;
+    if (hit.size() != static_cast<std::size_t>(mLevels)) {
+        hit.resize(static_cast<std::size_t>(mLevels));
+        for (int l = 0; l < mLevels; ++l) {
+            const std::size_t n = static_cast<std::size_t>(mRes >> l);
+            hit[static_cast<std::size_t>(l)].assign(6 * n * n, 0);
+        }
     }
     const auto res = static_cast<std::uint32_t>(mRes);
     for (int py = 0; py < view.height; ++py) {
@@ -463,13 +467,15 @@ void EnvProbe::markMipRegion(const DirectionView& view, EnvStats& stats) {
     };
     for (int l = 0; l < mLevels; ++l) {
         const int n = mRes >> l;
-        const std::vector<std::uint8_t>& h = hit[static_cast<std::size_t>(l)];
+        std::vector<std::uint8_t>& h = hit[static_cast<std::size_t>(l)];
         for (int f = 0; f < 6; ++f) {
             for (int ly = 0; ly < n; ++ly) {
                 for (int lx = 0; lx < n; ++lx) {
-                    if (!h[(static_cast<std::size_t>(f) * n + ly) * n + lx]) {
+                    std::uint8_t& at = h[(static_cast<std::size_t>(f) * n + ly) * n + lx];
+                    if (!at) {
                         continue;
                     }
+                    at = 0;
                     for (int dy = -1; dy <= 1; ++dy) {
                         for (int dx = -1; dx <= 1; ++dx) {
                             const int nx = lx + dx, ny = ly + dy;

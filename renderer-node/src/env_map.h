@@ -198,6 +198,7 @@ private:
     std::array<glm::ivec4, 6> mPendingRect{};  // bounds of region texels not valid
     std::array<std::uint64_t, 6> mPendingCount{};
     std::array<std::vector<glm::ivec4>, 6> mGuessRects; // guessAhead()'s cells, merged per row
+    std::vector<std::vector<std::uint8_t>> mLevelHits;  // markMipRegion()'s, per level
     bool mGuessing = false;
 
     bool mHaveRegion = false;
