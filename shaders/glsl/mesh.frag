@@ -58,8 +58,8 @@ void main() {
 #if defined(MIRROR_ENV_MAP)
 #if defined(ENV_MIPMAP)
     // Implicit derivatives: a tile and the whole-wall render take the same LOD where their quads
-    // align (tile origins at even pixels, as every wall's are); the region method makes the
-    // whole map for mipmap (RenderSettings::envFilter), so no region depends on the LOD.
+    // align (tile origins at even pixels). The region pass queries the same LOD
+    // (region_texel.frag, ENV_MIPMAP) and marks its footprint.
     color = uColor * texture(uEnvMap, r).rgb;
 #else
     color = uColor * textureLod(uEnvMap, r, 0.0).rgb;

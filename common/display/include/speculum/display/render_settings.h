@@ -61,8 +61,9 @@ constexpr int envTexelBytes(EnvFormat format) {
 // How the mirrors sample their maps.
 //   Linear  level 0 only, bilinear (GL_LINEAR);
 //   Mipmap  a full mip chain, made after the faces are rendered, sampled trilinearly at the LOD
-//           the reflection vector's screen derivatives give. The region method falls back to
-//           the whole map (README, region method).
+//           the reflection vector's screen derivatives give. The region method marks each
+//           lookup's LOD footprint (identified at the full rate), or makes the whole map where
+//           the face size is not a power of two (README, environment-map format and filter).
 enum class EnvFilter { Linear, Mipmap };
 const char* envFilterName(EnvFilter filter);
 Expected<EnvFilter> parseEnvFilter(const std::string& name);
