@@ -52,8 +52,8 @@ int main(int argc, char** argv) {
     std::string envFilter = speculum::display::envFilterName(opt.render.envFilter);
     app.add_option("--env-filter", envFilter,
                    "Cube map sampling: " + speculum::display::envFilterList() +
-                       " (mipmap: full mip chain, trilinear; the region method then makes the "
-                       "whole map)");
+                       " (mipmap: full mip chain, trilinear; the region method then marks each "
+                       "lookup's LOD footprint, identified at the full rate)");
     app.add_flag("--force-env-update", opt.render.forceEnvUpdate,
                  "Redo region and map every frame even if nothing changed (benchmarking)");
     std::string strategy = speculum::display::envStrategyName(opt.render.envStrategy);
