@@ -122,10 +122,28 @@ std::vector<NamedSetting> sweep(bool quick) {
         r.regionSampleStep = step;
         s.push_back({"step " + std::to_string(step), "sample step", r});
     }
-    // ---- Environment-map format and filter (RenderSettings::envFormat, envFilter): when
-    // render_settings.h has them, add one row per value here, e.g.
-    //   r.envFormat = display::EnvFormat::Rgba8;  s.push_back({"format rgba8", "format", r});
-    //   r.envFilter = display::EnvFilter::Mipmap; s.push_back({"filter mipmap", "filter", r});
+    // The map's texel format and filtering: RGBA8 (sRGB-encoded, radiance above 1 clips) and
+    // the mip chain sampled trilinearly, whose region covers each lookup's LOD footprint.
+    {
+        RenderSettings r = base();
+        r.envFormat = display::EnvFormat::Rgba8;
+        s.push_back({"format rgba8", "format", r});
+    }
+    const std::vector<int> mipSizes =
+        quick ? std::vector<int>{256} : std::vector<int>{128, 256, 512, 1024};
+    for (int res : mipSizes) {
+        RenderSettings r = base();
+        r.envResolution = res;
+        r.envFilter = display::EnvFilter::Mipmap;
+        s.push_back({"mipmap " + std::to_string(res), "filter", r});
+    }
+    if (!quick) {
+        RenderSettings r = base();
+        r.envResolution = 512;
+        r.envFilter = display::EnvFilter::Mipmap;
+        r.region = RegionMode::Full;
+        s.push_back({"full mipmap 512", "full map", r});
+    }
     // The env strategies (broadcast, split, local, local_mirror_tiles) all sample the whole
     // map, which is "region full" here pixel for pixel; their cost is the cluster's
     // (speculum-bench-strategies), not this process's.
