@@ -1,6 +1,7 @@
 // The sky, seen along a world-space direction: one function for the sky pass and for mirrors,
 // so a mirror shows exactly the sky behind it. Linear radiance, before tone mapping.
-// The procedural branch is ported to C++ in tests/RendererGLTest.cpp; change both together.
+// The procedural branch and the probe lookup are ported to C++ in common/raytrace (sky.h, the
+// one CPU copy: the ray-traced reference and the tests use it); change both together.
 #include "frame.glsl"
 
 layout(binding = 1) uniform sampler2D uProbeMap; // lat-long, row 0 = zenith

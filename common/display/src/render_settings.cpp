@@ -85,27 +85,32 @@ Expected<QualityPreset> parseQualityPreset(const std::string& name) {
 }
 
 // From speculum-bench-accuracy's sweep of the default dome scene (README, "Accuracy versus
-// time", docs/bench/accuracy.md; change them together). Only the cube size moved the mirror
-// pixels' error; region granularity and sample step change no pixel (the region equals the
-// full map), so the presets keep the region method at its cheapest measured step.
-//   fast      128: half the balanced map's region + env time, mean dE 1.11 from the ideal map;
-//   balanced  256 (the defaults): dE 0.72;
-//   exact     512: the least error measured (dE 0.70, SSIM 0.980) at twice the time; 1024 is
-//             worse again (dE 0.92): sampled without mipmaps, a finer map aliases.
+// time", docs/bench/accuracy.md; change them together). The cube size and the mip chain move the
+// mirror pixels' error; region granularity and sample step change no pixel (the region equals
+// the full map) and only time, so each preset takes the cheaper of region and whole map at its
+// size, as measured:
+//   fast      128, whole map: at 128^2 the whole map costs less than identifying a region (in
+//             the accuracy sweep and in the cluster's incremental runs); mean dE 1.11 from the
+//             ideal map;
+//   balanced  256, the region method (the defaults): dE 0.72; in a moving show the region's
+//             incremental update is the cheapest way to keep it (deploy/bench-strategies.sh);
+//   exact     512 with a mip chain, whole map: the least error measured (PSNR 35.4 dB, p99 dE
+//             8.8 against 33.1 / 12.5 unfiltered); under mipmap the region pass costs more than
+//             the whole map on the sphere. 1024 is no better (the mirror's pixels cannot show it).
 RenderSettings qualityPresetSettings(QualityPreset preset) {
     RenderSettings s;
     switch (preset) {
     case QualityPreset::Fast:
         s.envResolution = 128;
-        s.regionSampleStep = 16;
+        s.region = RegionMode::Full;
         break;
     case QualityPreset::Balanced:
         s.envResolution = 256;
-        s.regionSampleStep = 8;
         break;
     case QualityPreset::Exact:
         s.envResolution = 512;
-        s.regionSampleStep = 8;
+        s.envFilter = EnvFilter::Mipmap;
+        s.region = RegionMode::Full;
         break;
     }
     return s;

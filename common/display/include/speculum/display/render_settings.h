@@ -98,9 +98,9 @@ struct RenderSettings {
 // accuracy measured on the default dome scene (README, "Accuracy versus time"). Each is a
 // complete RenderSettings (qualityPresetSettings), the one definition; explicit keys and
 // command-line flags override a preset's values.
-//   fast      the cheapest setting whose mirror error stays near the best (coarse map);
-//   balanced  the default's accuracy at less cost;
-//   exact     the most accurate map the sweep found worth its cost.
+//   fast      a coarse map (128), whole: the least time for an error near the front's knee;
+//   balanced  the defaults (256, the region method);
+//   exact     the most accurate map measured (512 with a mip chain, whole).
 enum class QualityPreset { Fast, Balanced, Exact };
 inline constexpr std::array<QualityPreset, 3> kQualityPresets{
     QualityPreset::Fast, QualityPreset::Balanced, QualityPreset::Exact};
