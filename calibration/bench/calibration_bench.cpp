@@ -20,6 +20,7 @@
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/cli/program_options.h"
 #include "speculum/common/scene.h"
+#include "speculum/common/statistics.h"
 #include "speculum/common/wall.h"
 #include "speculum/display/dome_projection.h"
 #include "speculum/display/pattern.h"
@@ -47,12 +48,6 @@ double processCpuMs() {
     timespec ts{};
     clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
     return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
-}
-
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    const size_t n = v.size();
-    return n == 0 ? 0.0 : (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]));
 }
 
 struct Setting {
@@ -202,7 +197,8 @@ Expected<Run> runSetting(const WallConfig& wall, const calibration::SimRig& rig,
     for (const auto& m : run.measured) {
         calibration::ProjectorReport report;
         report.id = m.id;
-        SPECULUM_TRY(calibration::compareWithTruth(wall, rig, m.id, m.table, m.renderFrustum, report));
+        SPECULUM_TRY(
+            calibration::compareWithTruth(wall, rig, m.id, m.table, m.renderFrustum, report));
         run.reports.push_back(report);
     }
     return run;

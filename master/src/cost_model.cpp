@@ -1,6 +1,7 @@
 #include "speculum/master/cost_model.h"
 
 #include "speculum/common/check.h"
+#include "speculum/common/statistics.h"
 #include "speculum/protocol/metric_names.h"
 
 #include <algorithm>
@@ -542,17 +543,6 @@ std::optional<double> firstOf(std::optional<double> a, std::optional<double> b) 
     return a ? a : b;
 }
 
-double percentile(std::vector<double> v, double q) {
-    if (v.empty()) {
-        return 0.0;
-    }
-    std::sort(v.begin(), v.end());
-    const double pos = q * static_cast<double>(v.size() - 1);
-    const auto lo = static_cast<size_t>(std::floor(pos));
-    const auto hi = std::min(lo + 1, v.size() - 1);
-    return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
-
 struct Series {
     std::vector<double> values;
     std::string source;
@@ -715,10 +705,10 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
                     : nm.efficiency.value.value_or(0.0) > 0.0 || nm.genMs.value.value_or(0.0) > 0.0;
         if (!s.computeMs.values.empty()) {
             nm.computeMsMedian = median(s.computeMs.values);
-            nm.computeMsP95 = percentile(s.computeMs.values, 0.95);
+            nm.computeMsP95 = quantile(s.computeMs.values, 0.95);
         }
         if (!s.exchangeMs.values.empty()) {
-            nm.exchangeMsP95 = percentile(s.exchangeMs.values, 0.95);
+            nm.exchangeMsP95 = quantile(s.exchangeMs.values, 0.95);
         }
         ModelInputs in;
         in.nodes = stats.nodeCount;
@@ -893,12 +883,12 @@ Summary summarise(const RunMeasurement& m) {
     Summary s;
     if (!m.frameComputeMaxMs.empty()) {
         s.computeMedianMs = median(m.frameComputeMaxMs);
-        s.computeP95Ms = percentile(m.frameComputeMaxMs, 0.95);
+        s.computeP95Ms = quantile(m.frameComputeMaxMs, 0.95);
         s.workMedianMs = median(m.frameWorkMs);
     }
     if (!m.frameExchangeMaxMs.empty()) {
         s.exchangeMedianMs = median(m.frameExchangeMaxMs);
-        s.exchangeP95Ms = percentile(m.frameExchangeMaxMs, 0.95);
+        s.exchangeP95Ms = quantile(m.frameExchangeMaxMs, 0.95);
     } else if (m.strategy != EnvStrategy::Broadcast && m.strategy != EnvStrategy::Split) {
         s.exchangeMedianMs = s.exchangeP95Ms = 0.0; // nothing is exchanged by construction
     }

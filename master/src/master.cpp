@@ -2,6 +2,8 @@
 // outputs (RunOutputs).
 #include "speculum/master/master.h"
 
+#include "speculum/common/statistics.h"
+
 #include "cluster.h"
 #include "cluster_inputs.h"
 #include "frame_loop.h"

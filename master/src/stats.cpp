@@ -1,30 +1,12 @@
 #include "speculum/master/stats.h"
 
+#include "speculum/common/statistics.h"
+
 #include <algorithm>
 #include <cmath>
 #include <iomanip>
 
 namespace speculum::master {
-
-double median(std::vector<double> values) {
-    if (values.empty()) {
-        return 0.0;
-    }
-    std::sort(values.begin(), values.end());
-    size_t n = values.size();
-    return n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
-}
-
-double percentileNearestRank(std::vector<double> values, double p) {
-    if (values.empty()) {
-        return 0.0;
-    }
-    std::sort(values.begin(), values.end());
-    // Nearest rank: a value that occurred, not an interpolation between two.
-    const double rank = std::ceil(p / 100.0 * static_cast<double>(values.size()));
-    const auto k = static_cast<size_t>(std::clamp(rank, 1.0, static_cast<double>(values.size())));
-    return values[k - 1];
-}
 
 MasterLoad masterLoad(const RunStats& stats) {
     MasterLoad load;

@@ -18,6 +18,7 @@
 #include "speculum/common/check.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
+#include "speculum/common/statistics.h"
 #include "speculum/common/wall.h"
 #include "speculum/display/render_settings.h"
 #include "speculum/display/tile_projection.h"
@@ -55,17 +56,6 @@ double passMs(const node::RenderStats& s, const std::string& name) {
         }
     }
     return 0.0;
-}
-
-double quantile(std::vector<double> v, double q) {
-    if (v.empty()) {
-        return 0.0;
-    }
-    std::sort(v.begin(), v.end());
-    const double at = q * static_cast<double>(v.size() - 1);
-    const auto lo = static_cast<std::size_t>(std::floor(at));
-    const std::size_t hi = std::min(lo + 1, v.size() - 1);
-    return v[lo] + (at - static_cast<double>(lo)) * (v[hi] - v[lo]);
 }
 
 struct Stat {

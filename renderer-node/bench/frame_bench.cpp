@@ -9,6 +9,7 @@
 #include "speculum/cli/program_options.h"
 #include "speculum/common/frustum.h"
 #include "speculum/common/scene.h"
+#include "speculum/common/statistics.h"
 #include "speculum/common/wall.h"
 #include "speculum/display/tile_projection.h"
 #include "speculum/node/gl_context.h"
@@ -31,12 +32,6 @@ double threadCpuMs() {
     timespec ts{};
     clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
-}
-
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    const size_t n = v.size();
-    return n == 0 ? 0.0 : (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]));
 }
 
 } // namespace

@@ -5,6 +5,7 @@
 // per tile the region and map are forced to be redone each run, and --walk measures the
 // incremental update over a walk through the scene.
 #include "speculum/cli/program_options.h"
+#include "speculum/common/statistics.h"
 #include "speculum/display/tile_projection.h"
 #include "speculum/display/warp_lut.h"
 #include "speculum/common/check.h"
@@ -34,12 +35,6 @@ using display::RegionMode;
 
 namespace {
 
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    size_t n = v.size();
-    return n == 0 ? 0.0 : (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]));
-}
-
 double passMs(const node::RenderStats& s, const std::string& name) {
     for (const auto& p : s.passes) {
         if (p.name == name) {
@@ -63,17 +58,6 @@ struct Stat {
         return o.str();
     }
 };
-
-double quantile(std::vector<double> v, double q) {
-    if (v.empty()) {
-        return 0.0;
-    }
-    std::sort(v.begin(), v.end());
-    const double at = q * static_cast<double>(v.size() - 1);
-    const auto lo = static_cast<std::size_t>(std::floor(at));
-    const std::size_t hi = std::min(lo + 1, v.size() - 1);
-    return v[lo] + (at - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
 
 Stat stat(const std::vector<double>& v) {
     return {quantile(v, 0.5), quantile(v, 0.25), quantile(v, 0.75)};

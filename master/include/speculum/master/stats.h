@@ -69,7 +69,6 @@ struct RunStats {
     std::vector<FrameStats> frames;
 };
 
-double median(std::vector<double> values);
 // Per-frame table (per node render/wait ms, frame ms, cluster fps) and a median summary.
 void printTable(const RunStats& stats, std::ostream& out);
 // What driving the frames cost the master, and whether it held the pacing rate.
@@ -82,7 +81,6 @@ struct MasterLoad {
     int lateFrames = 0;       // paced runs: released after their slot (start + (k+1) / fps)
 };
 MasterLoad masterLoad(const RunStats& stats);
-double percentileNearestRank(std::vector<double> values, double p);
 // One row per frame, node and pass, for plotting.
 void writeCsv(const RunStats& stats, std::ostream& out);
 
