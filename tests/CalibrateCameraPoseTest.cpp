@@ -34,7 +34,8 @@ std::filesystem::path writeRig(const std::string& name, const std::string& effec
 }
 
 Expected<calibration::CalibrationReport> run(const std::string& name, const std::string& effects,
-                                             bool estimate, double offsetM, double rotationDeg) {
+                                             bool estimate, double offsetM, double rotationDeg,
+                                             double intrinsicsError = -1.0) {
     const auto dir = writeRig(name, effects);
     calibration::CalibrateOptions opt;
     opt.wallFile = test::paperDomeFile();
@@ -44,6 +45,9 @@ Expected<calibration::CalibrationReport> run(const std::string& name, const std:
     opt.estimateCameraPose = estimate;
     opt.cameraGuessOffsetM = offsetM;
     opt.cameraGuessRotationDeg = rotationDeg;
+    // Negative: the camera's intrinsics known.
+    opt.estimateCameraIntrinsics = intrinsicsError >= 0.0;
+    opt.cameraIntrinsicsGuessError = std::max(0.0, intrinsicsError);
     auto report = calibration::calibrateSimulatedRig(opt);
     if (report) {
         std::cout << name << ":\n" << report->table();
@@ -109,6 +113,95 @@ TEST(CalibrateCameraPoseTest, BundleAdjustmentRecoversTheCameraFromFiveCentimetr
     EXPECT_LT(rotDeg, 0.01);
 }
 
+// Exact correspondences of every 2nd camera pixel of the rig's truth.
+std::vector<calibration::CameraObservation> exactObservations(const calibration::SimRig& rig,
+                                                              int projectors, int step) {
+    std::vector<calibration::CameraObservation> obs;
+    const Intrinsics& ci = rig.camera.intrinsics();
+    for (int v = 0; v < ci.height; v += step) {
+        for (int u = 0; u < ci.width; u += step) {
+            for (int j = 0; j < projectors; ++j) {
+                if (auto px =
+                        calibration::trueProjectorPixelOfCameraPixel(rig, j, glm::dvec2(u, v))) {
+                    obs.push_back({j, glm::dvec2(u, v), *px, 1.0});
+                }
+            }
+        }
+    }
+    return obs;
+}
+
+// The camera's lens unknown too: focal length 5 % off and no distortion in the guess (the
+// simulator's camera has k1 ~ -0.067, k2 ~ 0.0022, a wide barrel lens). On exact
+// correspondences the adjustment recovers f, k1, k2 and the pose.
+TEST(CalibrateCameraPoseTest, BundleAdjustmentRecoversFocalLengthAndDistortion) {
+    const WallConfig wall = test::domeWall();
+    const auto dir = writeRig("intrinsics", kGeometric);
+    auto rig = calibration::loadRig(dir / "rig.toml", wall);
+    ASSERT_TRUE(rig) << rig.error().message;
+    const auto obs = exactObservations(rig.value(), wall.nodeCount(), 2);
+    calibration::CalibrateOptions co;
+    co.estimateCameraIntrinsics = true;
+    co.cameraIntrinsicsGuessError = 0.05;
+    const ProjectorModel guess = calibration::simulatedCameraGuess(rig->camera, co);
+    ASSERT_NEAR(guess.intrinsics().fx / rig->camera.intrinsics().fx, 1.05, 1e-12);
+    ASSERT_EQ(guess.distortion().k1, 0.0);
+    calibration::CameraPoseOptions po;
+    po.fiducials = calibration::simulatedFiducials(rig->dome, rig->camera, 4, 0.0);
+    po.fiducialSigmaPx = 0.0;
+    po.estimateIntrinsics = true;
+    auto est = calibration::estimateCameraPose(rig->dome, guess, rig->nominalProjectors, obs, po);
+    ASSERT_TRUE(est) << est.error().message;
+    const double fTrue = rig->camera.intrinsics().fx;
+    const double fError = est->camera.intrinsics().fx / fTrue - 1.0;
+    const double posMm =
+        1e3 * glm::length(est->camera.pose().position - rig->camera.pose().position);
+    const double rotDeg =
+        calibration::rotationAngleDeg(est->camera.pose().rotation, rig->camera.pose().rotation);
+    std::cout << "intrinsics: RMS " << est->initialRmsPx << " -> " << est->rmsPx << " px, f "
+              << est->camera.intrinsics().fx << " vs " << fTrue << " (" << 100.0 * fError
+              << " %), k1 " << est->camera.distortion().k1 << " vs " << rig->camera.distortion().k1
+              << ", k2 " << est->camera.distortion().k2 << " vs " << rig->camera.distortion().k2
+              << ", camera " << posMm << " mm, " << rotDeg << " deg off, " << est->iterations
+              << " iterations\n";
+    EXPECT_LT(est->rmsPx, 0.05);
+    EXPECT_LT(std::abs(fError), 0.005);
+    EXPECT_NEAR(est->camera.distortion().k1, rig->camera.distortion().k1,
+                0.02 * std::abs(rig->camera.distortion().k1));
+    EXPECT_LT(posMm, 2.0);
+    EXPECT_LT(rotDeg, 0.05);
+    // The principal point and aspect stay the guess's.
+    EXPECT_EQ(est->camera.intrinsics().cx, guess.intrinsics().cx);
+    EXPECT_DOUBLE_EQ(est->camera.intrinsics().fy / est->camera.intrinsics().fx,
+                     guess.intrinsics().fy / guess.intrinsics().fx);
+}
+
+// A focal length guess ten times too short: the lens the data give (the first lens fitted from
+// the correspondences starts the adjustment, so even a guess 4 times too long converges) is
+// not the lens the guess described, and the adjustment says so, naming the stage, instead of
+// returning it.
+TEST(CalibrateCameraPoseTest, GarbageIntrinsicsGuessIsReportedAsAFailure) {
+    const WallConfig wall = test::domeWall();
+    const auto dir = writeRig("garbage-intrinsics", kGeometric);
+    auto rig = calibration::loadRig(dir / "rig.toml", wall);
+    ASSERT_TRUE(rig) << rig.error().message;
+    const auto obs = exactObservations(rig.value(), wall.nodeCount(), 4);
+    calibration::CalibrateOptions co;
+    co.estimateCameraIntrinsics = true;
+    co.cameraIntrinsicsGuessError = -0.9;
+    calibration::CameraPoseOptions po;
+    po.fiducials = calibration::simulatedFiducials(rig->dome, rig->camera, 4, 0.1);
+    po.estimateIntrinsics = true;
+    auto est = calibration::estimateCameraPose(rig->dome,
+                                               calibration::simulatedCameraGuess(rig->camera, co),
+                                               rig->nominalProjectors, obs, po);
+    ASSERT_FALSE(est) << "f " << est->camera.intrinsics().fx << " RMS " << est->rmsPx;
+    EXPECT_NE(est.error().message.find("estimateCameraPose"), std::string::npos)
+        << est.error().message;
+    EXPECT_NE(est.error().message.find("focal length"), std::string::npos) << est.error().message;
+    std::cout << est.error().message << "\n";
+}
+
 TEST(CalibrateCameraPoseTest, HopelessGuessIsReportedAsAFailure) {
     const WallConfig wall = test::domeWall();
     const auto dir = writeRig("hopeless", kGeometric);
@@ -165,6 +258,35 @@ TEST(CalibrateCameraPoseTest, PoseUnknownNoisyRig) {
     }
     EXPECT_LE(report->misregistrationRmsPx, 0.3);
     EXPECT_LT(report->viewErrorCalibratedDn, report->viewErrorNominalDn);
+}
+
+// The whole pose-and-intrinsics-unknown calibration: f 5 % off and no distortion in the guess.
+TEST(CalibrateCameraPoseTest, IntrinsicsUnknownNoiseFreeRig) {
+    auto report = run("intrinsics-clean", kGeometric, true, 0.05, 3.0, 0.05);
+    ASSERT_TRUE(report) << report.error().message;
+    ASSERT_TRUE(report->cameraIntrinsicsEstimated);
+    EXPECT_NEAR(report->cameraGuessF / report->cameraTrueF, 1.05, 1e-9);
+    EXPECT_LT(std::abs(report->cameraEstimatedF / report->cameraTrueF - 1.0), 0.005);
+    EXPECT_LT(report->cameraPositionErrorMm, 3.0);
+    EXPECT_LT(report->cameraRotationErrorDeg, 0.5);
+    for (const auto& p : report->projectors) {
+        EXPECT_LE(p.warpRmsPx, 0.15) << "projector " << p.id;
+    }
+    std::ifstream in(report->wallFile.parent_path() / "report.txt");
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_NE(text.find("camera intrinsics estimated"), std::string::npos) << text;
+}
+
+TEST(CalibrateCameraPoseTest, IntrinsicsUnknownNoisyRig) {
+    auto report = run("intrinsics-noisy", std::string(kGeometric) + kNoisy, true, 0.05, 3.0, 0.05);
+    ASSERT_TRUE(report) << report.error().message;
+    EXPECT_LT(std::abs(report->cameraEstimatedF / report->cameraTrueF - 1.0), 0.005);
+    EXPECT_LT(report->cameraPositionErrorMm, 5.0);
+    EXPECT_LT(report->cameraRotationErrorDeg, 0.5);
+    for (const auto& p : report->projectors) {
+        EXPECT_LE(p.warpRmsPx, 0.3) << "projector " << p.id;
+    }
+    EXPECT_LE(report->misregistrationRmsPx, 0.3);
 }
 
 // Pose errors of 1 degree and 2 cm: the true projectors throw light up to 2.8 % of their pixels

@@ -136,6 +136,17 @@ int main(int argc, char** argv) {
                    "a rough guess: the rig's camera moved and turned by --camera-guess-error, "
                    "or camera.toml's pose")
         ->check(CLI::IsMember({"rig", "estimate"}));
+    std::string cameraIntrinsics = "known";
+    app.add_option("--camera-intrinsics", cameraIntrinsics,
+                   "With --camera-pose estimate: 'known' takes the camera's focal length and "
+                   "distortion as given (the rig's, or camera.toml's); 'estimate' adjusts the "
+                   "focal length and k1, k2 too, from a guess: the rig's focal length off by "
+                   "--camera-intrinsics-guess-error and no distortion, or camera.toml's values")
+        ->check(CLI::IsMember({"known", "estimate"}));
+    app.add_option("--camera-intrinsics-guess-error", opt.cameraIntrinsicsGuessError,
+                   "Simulated rig with --camera-intrinsics estimate: the guess's focal length "
+                   "is the rig's times 1 + F (default 0.05)")
+        ->check(CLI::Range(-0.5, 1.0));
     std::vector<double> guessError;
     app.add_option("--camera-guess-error", guessError,
                    "Simulated rig with --camera-pose estimate: how far the guess is off, metres "
@@ -211,6 +222,12 @@ int main(int argc, char** argv) {
     }
     opt.photometric = !noPhotometric;
     opt.estimateCameraPose = cameraPose == "estimate";
+    opt.estimateCameraIntrinsics = cameraIntrinsics == "estimate";
+    if (opt.estimateCameraIntrinsics && !opt.estimateCameraPose) {
+        std::cerr << "speculum-calibrate: --camera-intrinsics estimate needs --camera-pose "
+                     "estimate (the intrinsics are adjusted in the pose's bundle adjustment)\n";
+        return 1;
+    }
     if (guessError.size() == 2) {
         opt.cameraGuessOffsetM = guessError[0];
         opt.cameraGuessRotationDeg = guessError[1];
@@ -220,6 +237,7 @@ int main(int argc, char** argv) {
         return 1;
     }
     real.estimateCameraPose = opt.estimateCameraPose;
+    real.estimateCameraIntrinsics = opt.estimateCameraIntrinsics;
     real.fiducialSigmaPx = opt.fiducialErrorPx;
     for (size_t k = 0; k + 3 < fiducialValues.size(); k += 4) {
         real.fiducials.push_back({fiducialValues[k], fiducialValues[k + 1],

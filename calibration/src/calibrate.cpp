@@ -426,6 +426,18 @@ ProjectorModel perturbedCameraGuess(const ProjectorModel& camera, double offsetM
         Pose{turn * camera.pose().rotation, camera.pose().position + offsetM * offsetDir});
 }
 
+ProjectorModel simulatedCameraGuess(const ProjectorModel& camera, const CalibrateOptions& options) {
+    const ProjectorModel posed =
+        perturbedCameraGuess(camera, options.cameraGuessOffsetM, options.cameraGuessRotationDeg);
+    if (!options.estimateCameraIntrinsics) {
+        return posed;
+    }
+    Intrinsics in = camera.intrinsics();
+    in.fx *= 1.0 + options.cameraIntrinsicsGuessError;
+    in.fy *= 1.0 + options.cameraIntrinsicsGuessError;
+    return ProjectorModel(in, Distortion{}, posed.pose());
+}
+
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
                         const display::WarpLut& table, const Frustum& tableFrustum,
                         ProjectorReport& report) {
@@ -539,6 +551,14 @@ std::string CalibrationReport::table() const {
             << std::setprecision(2) << cameraPositionErrorMm << " mm, " << std::setprecision(3)
             << cameraRotationErrorDeg << " deg (guess " << std::setprecision(1)
             << guessPositionErrorMm << " mm, " << guessRotationErrorDeg << " deg)\n";
+    }
+    if (cameraIntrinsicsEstimated) {
+        out << std::setprecision(6) << "camera intrinsics estimated: f " << cameraEstimatedF
+            << " px vs the rig's " << cameraTrueF << " (" << std::setprecision(3)
+            << 100.0 * (cameraEstimatedF / cameraTrueF - 1.0) << " %; guess "
+            << std::setprecision(6) << cameraGuessF << "), k1 " << std::setprecision(5)
+            << cameraEstimatedK1 << " vs " << cameraTrueK1 << ", k2 " << cameraEstimatedK2 << " vs "
+            << cameraTrueK2 << "\n";
     }
     if (viewPixels > 0) {
         out << "eye view of a 5-degree grid vs reference (" << viewPixels
@@ -747,6 +767,7 @@ CameraPoseOptions simulatedCameraPoseOptions(const SimRig& rig, const CalibrateO
     poseOptions.fiducials =
         simulatedFiducials(rig.dome, rig.camera, options.fiducials, options.fiducialErrorPx);
     poseOptions.fiducialSigmaPx = options.fiducialErrorPx;
+    poseOptions.estimateIntrinsics = options.estimateCameraIntrinsics;
     return poseOptions;
 }
 
@@ -763,8 +784,7 @@ measureWithEstimatedPose(const WallConfig& wall, const SimRig& rig, const SimMap
     if (!decoded) {
         return decoded.error();
     }
-    const ProjectorModel guess = perturbedCameraGuess(rig.camera, options.cameraGuessOffsetM,
-                                                      options.cameraGuessRotationDeg);
+    const ProjectorModel guess = simulatedCameraGuess(rig.camera, options);
     if (options.progress) {
         options.progress("estimating the camera pose (bundle adjustment over camera and "
                          "projectors)");
@@ -781,6 +801,13 @@ measureWithEstimatedPose(const WallConfig& wall, const SimRig& rig, const SimMap
         s << std::fixed << std::setprecision(3) << "camera pose: RMS " << pose->initialRmsPx
           << " px at the guess, " << pose->rmsPx << " px after " << pose->iterations
           << " iterations (" << pose->observations << " observations)";
+        if (options.estimateCameraIntrinsics) {
+            s << std::setprecision(6) << "; camera f " << pose->camera.intrinsics().fx
+              << " px (guess " << guess.intrinsics().fx << ", rig " << rig.camera.intrinsics().fx
+              << "), k1 " << pose->camera.distortion().k1 << " (rig " << rig.camera.distortion().k1
+              << "), k2 " << pose->camera.distortion().k2 << " (rig " << rig.camera.distortion().k2
+              << ")";
+        }
         options.progress(s.str());
     }
     return fitProjectors(wall, cameraDomePoints(pose->camera, rig.dome), decoded.value(),
@@ -789,8 +816,7 @@ measureWithEstimatedPose(const WallConfig& wall, const SimRig& rig, const SimMap
 
 void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,
                       const CameraPoseEstimate& pose, CalibrationReport& r) {
-    const ProjectorModel guess = perturbedCameraGuess(rig.camera, options.cameraGuessOffsetM,
-                                                      options.cameraGuessRotationDeg);
+    const ProjectorModel guess = simulatedCameraGuess(rig.camera, options);
     r.cameraPoseEstimated = true;
     r.guessPositionErrorMm = 1e3 * glm::length(guess.pose().position - rig.camera.pose().position);
     r.guessRotationErrorDeg = rotationAngleDeg(guess.pose().rotation, rig.camera.pose().rotation);
@@ -802,6 +828,14 @@ void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,
     r.cameraPoseRmsPx = pose.rmsPx;
     r.cameraPoseIterations = pose.iterations;
     r.cameraPoseObservations = pose.observations;
+    r.cameraIntrinsicsEstimated = options.estimateCameraIntrinsics;
+    r.cameraTrueF = rig.camera.intrinsics().fx;
+    r.cameraGuessF = guess.intrinsics().fx;
+    r.cameraEstimatedF = pose.camera.intrinsics().fx;
+    r.cameraTrueK1 = rig.camera.distortion().k1;
+    r.cameraEstimatedK1 = pose.camera.distortion().k1;
+    r.cameraTrueK2 = rig.camera.distortion().k2;
+    r.cameraEstimatedK2 = pose.camera.distortion().k2;
     std::ofstream(options.outDir / "report.txt") << r.table();
 }
 

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <string>
 
 namespace speculum::calibration {
@@ -54,11 +55,72 @@ glm::dmat3 rotationFromVector(const glm::dvec3& w) {
     return r;
 }
 
-// One observation: camera ray -> where it leaves the sphere -> projected into the projector.
-// Parameters: camera [rotation vector (3), position (3)], applied as R = rot(w) R0; projector
-// pose likewise; projector intrinsics [fx, fy, cx, cy, k1, k2] (p1, p2 kept).
+// The camera's lens as the adjustment sees it: one parameter block [f, k1, k2] (fx = f,
+// fy = f * aspect), the rest fixed at the guess (camera_pose.h).
+struct CameraLens {
+    double aspect; // fy / fx
+    double cx, cy;
+    double p1, p2;
+};
+
+double valueOf(double v) {
+    return v;
+}
+template <typename T, int N> double valueOf(const ceres::Jet<T, N>& v) {
+    return v.a;
+}
+
+// The lens model's forward map (speculum::distort) and its Jacobian d xd / d xn.
+template <typename T>
+void distortWithJacobian(const T& x, const T& y, const T& k1, const T& k2, double p1, double p2,
+                         T xd[2], T j[4]) {
+    const T r2 = x * x + y * y;
+    const T radial = T(1.0) + k1 * r2 + k2 * r2 * r2;
+    const T g = T(2.0) * k1 + T(4.0) * k2 * r2; // d radial / d(x, y) = g (x, y)
+    xd[0] = x * radial + T(2.0 * p1) * x * y + T(p2) * (r2 + T(2.0) * x * x);
+    xd[1] = y * radial + T(p1) * (r2 + T(2.0) * y * y) + T(2.0 * p2) * x * y;
+    j[0] = radial + g * x * x + T(2.0 * p1) * y + T(6.0 * p2) * x; // d xd / d x
+    j[1] = g * x * y + T(2.0 * p1) * x + T(2.0 * p2) * y;          // d xd / d y
+    j[2] = g * x * y + T(2.0 * p1) * x + T(2.0 * p2) * y;          // d yd / d x
+    j[3] = radial + g * y * y + T(6.0 * p1) * y + T(2.0 * p2) * x; // d yd / d y
+}
+
+// Undistorted normalised coordinates of `xd` with a free k1, k2: solved in double
+// (speculum::undistort, which refuses past the valid radius), then one Newton step in T from
+// that solution. From a converged point the step changes the value by rounding only and gives
+// the implicit function's exact derivative, -J^-1 d(distort)/d(parameters).
+template <typename T>
+bool undistortT(const T xd[2], const T& k1, const T& k2, double p1, double p2, T xn[2]) {
+    Distortion d;
+    d.k1 = valueOf(k1);
+    d.k2 = valueOf(k2);
+    d.p1 = p1;
+    d.p2 = p2;
+    Expected<glm::dvec2> x0 = undistort(glm::dvec2(valueOf(xd[0]), valueOf(xd[1])), d);
+    if (!x0) {
+        return false;
+    }
+    const T x(x0->x), y(x0->y);
+    T f[2], j[4];
+    distortWithJacobian(x, y, k1, k2, p1, p2, f, j);
+    const T det = j[0] * j[3] - j[1] * j[2];
+    if (!(valueOf(det) > 0.0)) {
+        return false; // folded: undistort would have refused
+    }
+    const T e0 = f[0] - xd[0], e1 = f[1] - xd[1];
+    xn[0] = x - (j[3] * e0 - j[1] * e1) / det;
+    xn[1] = y - (j[0] * e1 - j[2] * e0) / det;
+    return true;
+}
+
+// One observation: camera pixel -> ray through the camera's lens -> where it leaves the
+// sphere -> projected into the projector. Parameters: camera [rotation vector (3), position
+// (3)], applied as R = rot(w) R0; the camera's lens [f, k1, k2] (constant unless the
+// intrinsics are estimated); projector pose likewise; projector intrinsics
+// [fx, fy, cx, cy, k1, k2] (p1, p2 kept).
 struct ReprojectionCost {
-    double ray[3]; // unit ray in the guessed camera's frame
+    double pixel[2]; // camera pixel
+    CameraLens lens;
     Mat3 cameraR0;
     Mat3 projectorR0;
     double p1, p2;
@@ -68,9 +130,16 @@ struct ReprojectionCost {
     double radius;
 
     template <typename T>
-    bool operator()(const T* camera, const T* pose, const T* in, T* residual) const {
+    bool operator()(const T* camera, const T* cam, const T* pose, const T* in, T* residual) const {
+        const T xd[2] = {(T(pixel[0]) - T(lens.cx)) / cam[0],
+                         (T(pixel[1]) - T(lens.cy)) / (cam[0] * T(lens.aspect))};
+        T xn[2];
+        if (!undistortT(xd, cam[1], cam[2], lens.p1, lens.p2, xn)) {
+            return false; // the lens has no ray there
+        }
+        const T norm = sqrt(xn[0] * xn[0] + xn[1] * xn[1] + T(1.0));
+        const T rayT[3] = {xn[0] / norm, xn[1] / norm, T(1.0) / norm};
         const T minusW[3] = {-camera[0], -camera[1], -camera[2]};
-        const T rayT[3] = {T(ray[0]), T(ray[1]), T(ray[2])};
         T r0[3];
         ceres::AngleAxisRotatePoint(minusW, rayT, r0);
         T d[3];
@@ -102,24 +171,23 @@ struct ReprojectionCost {
         const T yy = xc[1] / xc[2];
         const T r2 = x * x + yy * yy;
         const T radial = T(1.0) + in[4] * r2 + in[5] * r2 * r2;
-        const T xd = x * radial + T(2.0 * p1) * x * yy + T(p2) * (r2 + T(2.0) * x * x);
-        const T yd = yy * radial + T(p1) * (r2 + T(2.0) * yy * yy) + T(2.0 * p2) * x * yy;
-        residual[0] = T(sqrtWeight) * (in[0] * xd + in[2] - T(observed[0]));
-        residual[1] = T(sqrtWeight) * (in[1] * yd + in[3] - T(observed[1]));
+        const T xdp = x * radial + T(2.0 * p1) * x * yy + T(p2) * (r2 + T(2.0) * x * x);
+        const T ydp = yy * radial + T(p1) * (r2 + T(2.0) * yy * yy) + T(2.0 * p2) * x * yy;
+        residual[0] = T(sqrtWeight) * (in[0] * xdp + in[2] - T(observed[0]));
+        residual[1] = T(sqrtWeight) * (in[1] * ydp + in[3] - T(observed[1]));
         return true;
     }
 };
 
-// A fiducial: its known dome point through the camera (pose adjusted, intrinsics known).
+// A fiducial: its known dome point through the camera (pose and lens as adjusted).
 struct FiducialCost {
     double point[3];
     Mat3 cameraR0;
-    Intrinsics in;
-    Distortion d;
+    CameraLens lens;
     double observed[2];
     double invSigma;
 
-    template <typename T> bool operator()(const T* camera, T* residual) const {
+    template <typename T> bool operator()(const T* camera, const T* cam, T* residual) const {
         T rel[3];
         for (int i = 0; i < 3; ++i) {
             rel[i] = T(point[i]) - camera[3 + i];
@@ -131,14 +199,10 @@ struct FiducialCost {
         if (!(xc[2] > T(0.0))) {
             return false;
         }
-        const T x = xc[0] / xc[2];
-        const T yy = xc[1] / xc[2];
-        const T r2 = x * x + yy * yy;
-        const T radial = T(1.0) + T(d.k1) * r2 + T(d.k2) * r2 * r2;
-        const T xd = x * radial + T(2.0 * d.p1) * x * yy + T(d.p2) * (r2 + T(2.0) * x * x);
-        const T yd = yy * radial + T(d.p1) * (r2 + T(2.0) * yy * yy) + T(2.0 * d.p2) * x * yy;
-        residual[0] = T(invSigma) * (T(in.fx) * xd + T(in.cx) - T(observed[0]));
-        residual[1] = T(invSigma) * (T(in.fy) * yd + T(in.cy) - T(observed[1]));
+        T xd[2], j[4];
+        distortWithJacobian(xc[0] / xc[2], xc[1] / xc[2], cam[1], cam[2], lens.p1, lens.p2, xd, j);
+        residual[0] = T(invSigma) * (cam[0] * xd[0] + T(lens.cx) - T(observed[0]));
+        residual[1] = T(invSigma) * (cam[0] * T(lens.aspect) * xd[1] + T(lens.cy) - T(observed[1]));
         return true;
     }
 };
@@ -160,6 +224,8 @@ struct MountPrior {
 
 struct Unknowns {
     double camera[6];
+    double lens[3]; // f, k1, k2
+
     std::vector<std::array<double, 6>> poses;
     std::vector<std::array<double, 6>> intrinsics;
 };
@@ -172,7 +238,7 @@ double weightedRms(const std::vector<ReprojectionCost>& costs, const std::vector
     for (size_t i = 0; i < costs.size(); ++i) {
         const auto j = static_cast<size_t>(projector[i]);
         double r[2];
-        if (!costs[i](u.camera, u.poses[j].data(), u.intrinsics[j].data(), r)) {
+        if (!costs[i](u.camera, u.lens, u.poses[j].data(), u.intrinsics[j].data(), r)) {
             return std::numeric_limits<double>::infinity();
         }
         const double w = costs[i].sqrtWeight * costs[i].sqrtWeight;
@@ -180,6 +246,67 @@ double weightedRms(const std::vector<ReprojectionCost>& costs, const std::vector
         weights += w;
     }
     return weights > 0.0 ? std::sqrt(sum / weights) : 0.0;
+}
+
+// A first lens for estimateIntrinsics, from the correspondences: each observation's dome point
+// as its projector guess sees it, in the camera guess's frame, gives the undistorted radius r
+// of its camera pixel, whose distance from the principal point is rho = f r (1 + k1 r^2 +
+// k2 r^4), linear in (f, f k1, f k2). Least squares over the observations. The guesses' pose
+// errors scatter it, but it starts a wide lens near the right shape: from no distortion the
+// adjustment would have to pass through lenses that fold inside the image, where it stops.
+// nullopt where the fit is degenerate or gives no positive focal length.
+std::optional<std::array<double, 3>> radialLensFromProjectors(
+    const DomeModel& dome, const ProjectorModel& cameraGuess, const CameraLens& lens,
+    const std::vector<ProjectorModel>& projectorGuesses, const std::vector<ReprojectionCost>& costs,
+    const std::vector<int>& costProjector) {
+    double ata[3][3] = {}, atb[3] = {};
+    for (size_t i = 0; i < costs.size(); ++i) {
+        const ProjectorModel& p = projectorGuesses[static_cast<size_t>(costProjector[i])];
+        const auto point =
+            p.spherePoint(dome, glm::dvec2(costs[i].observed[0], costs[i].observed[1]));
+        if (!point) {
+            continue;
+        }
+        const glm::dvec3 xc = cameraGuess.pose().rotation * (*point - cameraGuess.pose().position);
+        if (!(xc.z > 0.0)) {
+            continue;
+        }
+        const double r = std::hypot(xc.x, xc.y) / xc.z;
+        const double rho =
+            std::hypot(costs[i].pixel[0] - lens.cx, (costs[i].pixel[1] - lens.cy) / lens.aspect);
+        const double a[3] = {r, r * r * r, r * r * r * r * r};
+        for (int j = 0; j < 3; ++j) {
+            for (int k = 0; k < 3; ++k) {
+                ata[j][k] += a[j] * a[k];
+            }
+            atb[j] += a[j] * rho;
+        }
+    }
+    // Cramer's rule; a relative determinant this small means the radii do not span the model.
+    auto det3 = [](const double m[3][3]) {
+        return m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) -
+               m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
+               m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    };
+    const double det = det3(ata);
+    constexpr double kMinRelativeDet = 1e-15;
+    if (!(std::abs(det) > kMinRelativeDet * ata[0][0] * ata[1][1] * ata[2][2])) {
+        return std::nullopt;
+    }
+    std::array<double, 3> x{};
+    for (int c = 0; c < 3; ++c) {
+        double m[3][3];
+        for (int j = 0; j < 3; ++j) {
+            for (int k = 0; k < 3; ++k) {
+                m[j][k] = k == c ? atb[j] : ata[j][k];
+            }
+        }
+        x[static_cast<size_t>(c)] = det3(m) / det;
+    }
+    if (!(x[0] > 0.0)) {
+        return std::nullopt;
+    }
+    return std::array<double, 3>{x[0], x[1] / x[0], x[2] / x[0]};
 }
 
 std::string str(double v) {
@@ -227,6 +354,9 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
     const long cap = std::max(1, options.maxObservationsPerProjector);
     std::vector<long> seen(static_cast<size_t>(n), 0);
     const Mat3 cameraR0(cameraGuess.pose().rotation);
+    const Intrinsics& ci = cameraGuess.intrinsics();
+    const CameraLens lens{ci.fy / ci.fx, ci.cx, ci.cy, cameraGuess.distortion().p1,
+                          cameraGuess.distortion().p2};
     std::vector<ReprojectionCost> costs;
     std::vector<int> costProjector;
     for (const CameraObservation& o : observations) {
@@ -239,9 +369,9 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
         if (!ray) {
             continue; // the camera's lens has no ray there: nothing to adjust with
         }
-        const glm::dvec3 local = cameraGuess.pose().rotation * ray->direction;
         const ProjectorModel& p = projectorGuesses[j];
-        ReprojectionCost c{{local.x, local.y, local.z},
+        ReprojectionCost c{{o.cameraPixel.x, o.cameraPixel.y},
+                           lens,
                            cameraR0,
                            Mat3(p.pose().rotation),
                            p.distortion().p1,
@@ -268,6 +398,9 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
     u.camera[3] = camPos.x;
     u.camera[4] = camPos.y;
     u.camera[5] = camPos.z;
+    u.lens[0] = ci.fx;
+    u.lens[1] = cameraGuess.distortion().k1;
+    u.lens[2] = cameraGuess.distortion().k2;
     for (const ProjectorModel& p : projectorGuesses) {
         const glm::dvec3 pos = p.pose().position;
         u.poses.push_back({0.0, 0.0, 0.0, pos.x, pos.y, pos.z});
@@ -277,6 +410,21 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
     CameraPoseEstimate out{cameraGuess, projectorGuesses, 0.0, 0.0, 0.0, 0, 0};
     out.observations = static_cast<long>(costs.size());
     out.initialRmsPx = weightedRms(costs, costProjector, u);
+    if (options.estimateIntrinsics) {
+        // Start from the fitted lens where it explains the data better than the guess's.
+        if (auto first = radialLensFromProjectors(dome, cameraGuess, lens, projectorGuesses, costs,
+                                                  costProjector)) {
+            Unknowns fitted = u;
+            fitted.lens[0] = (*first)[0];
+            fitted.lens[1] = (*first)[1];
+            fitted.lens[2] = options.estimateK2 ? (*first)[2] : u.lens[2];
+            const double rms = weightedRms(costs, costProjector, fitted);
+            if (rms < out.initialRmsPx) {
+                u = fitted;
+                out.initialRmsPx = rms;
+            }
+        }
+    }
     if (!std::isfinite(out.initialRmsPx)) {
         return makeError(fn + "at the camera guess some dome points fall behind their projector: "
                               "the guess is too far off (or the projector guesses are)");
@@ -285,9 +433,9 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
     ceres::Problem problem;
     for (size_t i = 0; i < costs.size(); ++i) {
         const auto j = static_cast<size_t>(costProjector[i]);
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 6, 6, 6>(
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 6, 3, 6, 6>(
                                      new ReprojectionCost(costs[i])),
-                                 new ceres::HuberLoss(options.robustScalePx), u.camera,
+                                 new ceres::HuberLoss(options.robustScalePx), u.camera, u.lens,
                                  u.poses[j].data(), u.intrinsics[j].data());
     }
     for (int j = 0; j < n; ++j) {
@@ -316,13 +464,17 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
         }
         fiducials.push_back(FiducialCost{{f.domePoint.x, f.domePoint.y, f.domePoint.z},
                                          cameraR0,
-                                         cameraGuess.intrinsics(),
-                                         cameraGuess.distortion(),
+                                         lens,
                                          {f.cameraPixel.x, f.cameraPixel.y},
                                          invSigma});
-        problem.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<FiducialCost, 2, 6>(new FiducialCost(fiducials.back())),
-            nullptr, u.camera);
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FiducialCost, 2, 6, 3>(
+                                     new FiducialCost(fiducials.back())),
+                                 nullptr, u.camera, u.lens);
+    }
+    if (!options.estimateIntrinsics) {
+        problem.SetParameterBlockConstant(u.lens);
+    } else if (!options.estimateK2) {
+        problem.SetManifold(u.lens, new ceres::SubsetManifold(3, {2}));
     }
     ceres::Solver::Options so;
     so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
@@ -347,7 +499,7 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
         double sum = 0.0;
         for (const FiducialCost& f : fiducials) {
             double r[2] = {0.0, 0.0};
-            f(u.camera, r);
+            f(u.camera, u.lens, r);
             sum += (r[0] * r[0] + r[1] * r[1]) / (invSigma * invSigma);
         }
         out.fiducialRmsPx = std::sqrt(sum / static_cast<double>(fiducials.size()));
@@ -358,8 +510,36 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
                          str(out.initialRmsPx) +
                          " px at the guess): the camera guess is too far off");
     }
+    Intrinsics cameraIn = ci;
+    Distortion cameraDist = cameraGuess.distortion();
+    if (options.estimateIntrinsics) {
+        const double ratio = std::max(1.0, options.maxFocalRatio);
+        if (!(u.lens[0] >= ci.fx / ratio && u.lens[0] <= ci.fx * ratio)) {
+            return makeError(fn + "adjusted camera focal length " + str(u.lens[0]) +
+                             " px is outside " + str(ci.fx / ratio) + ".." + str(ci.fx * ratio) +
+                             " (the guess's " + str(ci.fx) + " px / x " + str(ratio) +
+                             "): the intrinsics guess is too far off");
+        }
+        cameraIn.fx = u.lens[0];
+        cameraIn.fy = u.lens[0] * lens.aspect;
+        cameraDist.k1 = u.lens[1];
+        cameraDist.k2 = u.lens[2];
+        // Every image corner must still have a ray, or the adjusted lens folds inside the
+        // image: no physical lens.
+        for (const glm::dvec2 c :
+             {glm::dvec2(-0.5, -0.5), glm::dvec2(ci.width - 0.5, -0.5),
+              glm::dvec2(-0.5, ci.height - 0.5), glm::dvec2(ci.width - 0.5, ci.height - 0.5)}) {
+            const glm::dvec2 xd((c.x - cameraIn.cx) / cameraIn.fx,
+                                (c.y - cameraIn.cy) / cameraIn.fy);
+            if (!undistort(xd, cameraDist)) {
+                return makeError(fn + "adjusted camera lens k1 " + str(cameraDist.k1) + ", k2 " +
+                                 str(cameraDist.k2) +
+                                 " folds inside the image: the intrinsics guess is too far off");
+            }
+        }
+    }
     out.camera =
-        ProjectorModel(cameraGuess.intrinsics(), cameraGuess.distortion(),
+        ProjectorModel(cameraIn, cameraDist,
                        Pose{rotationFromVector(glm::dvec3(u.camera[0], u.camera[1], u.camera[2])) *
                                 cameraGuess.pose().rotation,
                             glm::dvec3(u.camera[3], u.camera[4], u.camera[5])});

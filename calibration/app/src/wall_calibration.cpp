@@ -310,6 +310,7 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
             {dome.pointAt({f.azimuthDeg * kDeg, f.elevationDeg * kDeg}), f.cameraPixel});
     }
     poseOptions.fiducialSigmaPx = options.fiducialSigmaPx;
+    poseOptions.estimateIntrinsics = options.estimateCameraIntrinsics;
     auto measured =
         options.estimateCameraPose
             ? path.measureEstimatingPose(*session.value(), camera.value(), poseOptions, guesses,
@@ -371,9 +372,7 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
     auto measured =
         options.estimateCameraPose
             ? path.measureEstimatingPose(
-                  *session.value(),
-                  calibration::perturbedCameraGuess(rig->camera, options.cameraGuessOffsetM,
-                                                    options.cameraGuessRotationDeg),
+                  *session.value(), calibration::simulatedCameraGuess(rig->camera, options),
                   calibration::simulatedCameraPoseOptions(rig.value(), options),
                   rig->nominalProjectors, display, camera, every, pose)
             : path.measure(*session.value(), mapping.domePoints, mapping.cameraWidth,

@@ -165,6 +165,11 @@ struct CalibrateOptions : CalibrationRunOptions {
     bool estimateCameraPose = false;
     double cameraGuessOffsetM = 0.05;
     double cameraGuessRotationDeg = 3.0;
+    // With estimateCameraPose (speculum-calibrate --camera-intrinsics estimate): the camera's
+    // focal length and k1, k2 are adjusted too (CameraPoseOptions::estimateIntrinsics), from a
+    // guess with the rig's focal length off by this fraction and no distortion.
+    bool estimateCameraIntrinsics = false;
+    double cameraIntrinsicsGuessError = 0.05;
     // Marked dome points the simulated user's camera finds (simulatedFiducials): this many of
     // the zenith and three points 10-15 degrees above the rim, found with this error (camera
     // px, a fixed pattern of that size). 0: the gauge comes from the mounting prior alone.
@@ -183,6 +188,10 @@ std::vector<DomeFiducial> simulatedFiducials(const DomeModel& dome, const Projec
 // direction and turned by rotationDeg about a fixed oblique axis.
 ProjectorModel perturbedCameraGuess(const ProjectorModel& camera, double offsetM,
                                     double rotationDeg);
+// The simulated user's whole camera guess: perturbedCameraGuess with options' errors, and with
+// estimateCameraIntrinsics the focal lengths scaled by 1 + cameraIntrinsicsGuessError and the
+// distortion dropped (an uncalibrated lens).
+ProjectorModel simulatedCameraGuess(const ProjectorModel& camera, const CalibrateOptions& options);
 
 struct ProjectorReport {
     int id = 0;
@@ -236,6 +245,12 @@ struct CalibrationReport {
     double cameraPoseInitialRmsPx = 0.0, cameraPoseRmsPx = 0.0;
     int cameraPoseIterations = 0;
     long cameraPoseObservations = 0;
+    // With estimateCameraIntrinsics: focal length (fx, camera px) and k1, k2 of the rig's camera,
+    // the guess and the estimate.
+    bool cameraIntrinsicsEstimated = false;
+    double cameraTrueF = 0.0, cameraGuessF = 0.0, cameraEstimatedF = 0.0;
+    double cameraTrueK1 = 0.0, cameraEstimatedK1 = 0.0;
+    double cameraTrueK2 = 0.0, cameraEstimatedK2 = 0.0;
     std::string table() const; // human-readable summary
 };
 

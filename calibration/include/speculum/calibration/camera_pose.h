@@ -23,6 +23,17 @@
 // rim at known azimuths, as a dome's installer marks them) found in the camera image. Each ties
 // a camera ray to a known point, so three or more pin the camera's pose in the dome's own frame
 // and the symmetry is gone; the mounting prior then only breaks ties the data leave.
+//
+// Intrinsics (CameraPoseOptions::estimateIntrinsics). When the camera's lens is not calibrated
+// the adjustment also frees one focal length (fy / fx kept at the guess's: a camera's pixels
+// are square to far better than the data could tell, and a free aspect only adds a direction
+// the dome's symmetry nearly leaves open) and the radial terms k1, k2 (a wide lens needs both:
+// the simulator's camera bends its edge by half with k1 r^2 ~ -0.9, k2 r^4 ~ +0.4). The
+// principal point and the tangential terms stay at the guess: a shift of the principal point
+// is nearly a rotation of the camera, which the fiducials fix only to their own accuracy. Focal
+// length and the camera's distance to the dome trade off only weakly here: the dome's radius is
+// known, and the camera sits near its centre, so a ray's angle, not its length, is what the
+// projectors see; the fiducials, known points at known angles, pin the scale of the angles.
 
 #include "speculum/common/dome.h"
 #include "speculum/common/expected.h"
@@ -70,10 +81,18 @@ struct CameraPoseOptions {
     // A converged adjustment with a weighted RMS above this did not find a consistent rig (a
     // guess in the wrong basin): reported as a failure, not returned as a pose.
     double maxRmsPx = 1.0;
+    // Also adjust the camera's focal length and k1, k2 (see above), from the guess's values.
+    bool estimateIntrinsics = false;
+    // With estimateIntrinsics: k2 stays at the guess's when false (a narrow lens, where r^4 is
+    // too small for the data to tell k2 from k1).
+    bool estimateK2 = true;
+    // An adjusted focal length outside [guess / ratio, guess * ratio] is not a lens the guess
+    // described (a wrong basin, or data that do not constrain it): reported as a failure.
+    double maxFocalRatio = 5.0;
 };
 
 struct CameraPoseEstimate {
-    ProjectorModel camera;                  // the adjusted pose, the guess's intrinsics
+    ProjectorModel camera; // the adjusted pose (and intrinsics, with estimateIntrinsics)
     std::vector<ProjectorModel> projectors; // the adjusted projector models
     double initialRmsPx = 0.0;              // weighted RMS at the guess
     double rmsPx = 0.0;                     // weighted RMS after the adjustment
@@ -87,8 +106,10 @@ struct CameraPoseEstimate {
 // `projectorGuesses` (the nominal projectors). Errors (naming estimateCameraPose): no or bad
 // observations (projector out of range, non-finite, weight not positive), a guessed camera outside
 // the dome, a camera ray its lens model cannot give, a guess where dome points fall behind a
-// projector, no convergence within maxIterations, or a converged RMS above maxRmsPx (the message
-// gives the RMS and says the guess is too far off).
+// projector, no convergence within maxIterations, a converged RMS above maxRmsPx (the message
+// gives the RMS and says the guess is too far off), or with estimateIntrinsics an adjusted lens
+// out of physical range (focal length beyond maxFocalRatio of the guess's, a radial model that
+// folds inside the image).
 Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
                                                 const ProjectorModel& cameraGuess,
                                                 const std::vector<ProjectorModel>& projectorGuesses,

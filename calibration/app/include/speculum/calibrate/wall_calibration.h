@@ -30,6 +30,9 @@ struct RealWallCalibrationOptions : calibration::CalibrationRunOptions {
     // estimated from the correspondences (calibration::estimateCameraPose), its gauge fixed by
     // these marked dome points where the camera sees them (none: the mounting prior alone).
     bool estimateCameraPose = false;
+    // --camera-intrinsics estimate: camera.toml's focal length and k1, k2 are only a guess too,
+    // adjusted with the pose (calibration::CameraPoseOptions::estimateIntrinsics).
+    bool estimateCameraIntrinsics = false;
     struct Fiducial {
         double azimuthDeg = 0.0;   // dome frame, as camera.toml's yaw
         double elevationDeg = 0.0; // above the rim plane
