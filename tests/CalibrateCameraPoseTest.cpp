@@ -170,10 +170,58 @@ TEST(CalibrateCameraPoseTest, BundleAdjustmentRecoversFocalLengthAndDistortion) 
                 0.02 * std::abs(rig->camera.distortion().k1));
     EXPECT_LT(posMm, 2.0);
     EXPECT_LT(rotDeg, 0.05);
-    // The principal point and aspect stay the guess's.
-    EXPECT_EQ(est->camera.intrinsics().cx, guess.intrinsics().cx);
+    // The principal point comes back where it was; the aspect stays the guess's.
+    EXPECT_NEAR(est->camera.intrinsics().cx, rig->camera.intrinsics().cx, 0.1);
+    EXPECT_NEAR(est->camera.intrinsics().cy, rig->camera.intrinsics().cy, 0.1);
     EXPECT_DOUBLE_EQ(est->camera.intrinsics().fy / est->camera.intrinsics().fx,
                      guess.intrinsics().fy / guess.intrinsics().fx);
+}
+
+// What the data say about the principal point (CameraPoseOptions::estimatePrincipalPoint): the
+// guess's principal point moved by (3, -2) px, freed with f, k1, k2. On exact correspondences
+// and on ones with a 0.1 px (uniform) decoder error added.
+TEST(CalibrateCameraPoseTest, PrincipalPointFreedComesBackFromThreePixelsOff) {
+    const WallConfig wall = test::domeWall();
+    const auto dir = writeRig("principal-point", kGeometric);
+    auto rig = calibration::loadRig(dir / "rig.toml", wall);
+    ASSERT_TRUE(rig) << rig.error().message;
+    auto obs = exactObservations(rig.value(), wall.nodeCount(), 2);
+    calibration::CalibrateOptions co;
+    co.estimateCameraIntrinsics = true;
+    const ProjectorModel g = calibration::simulatedCameraGuess(rig->camera, co);
+    Intrinsics in = g.intrinsics();
+    in.cx += 3.0;
+    in.cy -= 2.0;
+    const ProjectorModel guess(in, g.distortion(), g.pose());
+    calibration::CameraPoseOptions po;
+    po.fiducials = calibration::simulatedFiducials(rig->dome, rig->camera, 4, 0.1);
+    po.fiducialSigmaPx = 0.1;
+    po.estimateIntrinsics = true;
+    const Intrinsics& truth = rig->camera.intrinsics();
+    for (const double noise : {0.0, 0.1}) {
+        std::uint32_t state = 12345;
+        auto uniform = [&] { // [-1, 1): a fixed stream, so the figure is reproducible
+            state = state * 1664525u + 1013904223u;
+            return 2.0 * (state >> 8) / double(1u << 24) - 1.0;
+        };
+        auto noisy = obs;
+        for (auto& o : noisy) {
+            o.projectorPixel += noise * glm::dvec2(uniform(), uniform());
+        }
+        auto est =
+            calibration::estimateCameraPose(rig->dome, guess, rig->nominalProjectors, noisy, po);
+        ASSERT_TRUE(est) << est.error().message;
+        const Intrinsics& e = est->camera.intrinsics();
+        const double ppError = std::hypot(e.cx - truth.cx, e.cy - truth.cy);
+        const double posMm =
+            1e3 * glm::length(est->camera.pose().position - rig->camera.pose().position);
+        std::cout << "noise " << noise << " px: principal point (" << e.cx << ", " << e.cy
+                  << ") vs (" << truth.cx << ", " << truth.cy << "), " << ppError << " px off; f "
+                  << 100.0 * (e.fx / truth.fx - 1.0) << " %, camera " << posMm << " mm, RMS "
+                  << est->rmsPx << " px\n";
+        EXPECT_LT(ppError, 0.5);
+        EXPECT_LT(std::abs(e.fx / truth.fx - 1.0), 0.005);
+    }
 }
 
 // A focal length guess ten times too short: the lens the data give (the first lens fitted from

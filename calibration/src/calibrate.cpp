@@ -558,7 +558,10 @@ std::string CalibrationReport::table() const {
             << 100.0 * (cameraEstimatedF / cameraTrueF - 1.0) << " %; guess "
             << std::setprecision(6) << cameraGuessF << "), k1 " << std::setprecision(5)
             << cameraEstimatedK1 << " vs " << cameraTrueK1 << ", k2 " << cameraEstimatedK2 << " vs "
-            << cameraTrueK2 << "\n";
+            << cameraTrueK2 << std::setprecision(4) << ", principal point ("
+            << cameraEstimatedPrincipalPoint.x << ", " << cameraEstimatedPrincipalPoint.y
+            << ") vs (" << cameraTruePrincipalPoint.x << ", " << cameraTruePrincipalPoint.y
+            << ") px\n";
     }
     if (viewPixels > 0) {
         out << "eye view of a 5-degree grid vs reference (" << viewPixels
@@ -836,6 +839,8 @@ void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,
     r.cameraEstimatedK1 = pose.camera.distortion().k1;
     r.cameraTrueK2 = rig.camera.distortion().k2;
     r.cameraEstimatedK2 = pose.camera.distortion().k2;
+    r.cameraTruePrincipalPoint = {rig.camera.intrinsics().cx, rig.camera.intrinsics().cy};
+    r.cameraEstimatedPrincipalPoint = {pose.camera.intrinsics().cx, pose.camera.intrinsics().cy};
     std::ofstream(options.outDir / "report.txt") << r.table();
 }
 

@@ -55,11 +55,11 @@ glm::dmat3 rotationFromVector(const glm::dvec3& w) {
     return r;
 }
 
-// The camera's lens as the adjustment sees it: one parameter block [f, k1, k2] (fx = f,
-// fy = f * aspect), the rest fixed at the guess (camera_pose.h).
+// The camera's lens as the adjustment sees it: one parameter block [f, k1, k2, cx, cy]
+// (fx = f, fy = f * aspect), the rest fixed at the guess (camera_pose.h).
 struct CameraLens {
     double aspect; // fy / fx
-    double cx, cy;
+    double cx, cy; // the guess's (the first lens is fitted about it)
     double p1, p2;
 };
 
@@ -131,8 +131,8 @@ struct ReprojectionCost {
 
     template <typename T>
     bool operator()(const T* camera, const T* cam, const T* pose, const T* in, T* residual) const {
-        const T xd[2] = {(T(pixel[0]) - T(lens.cx)) / cam[0],
-                         (T(pixel[1]) - T(lens.cy)) / (cam[0] * T(lens.aspect))};
+        const T xd[2] = {(T(pixel[0]) - cam[3]) / cam[0],
+                         (T(pixel[1]) - cam[4]) / (cam[0] * T(lens.aspect))};
         T xn[2];
         if (!undistortT(xd, cam[1], cam[2], lens.p1, lens.p2, xn)) {
             return false; // the lens has no ray there
@@ -201,8 +201,8 @@ struct FiducialCost {
         }
         T xd[2], j[4];
         distortWithJacobian(xc[0] / xc[2], xc[1] / xc[2], cam[1], cam[2], lens.p1, lens.p2, xd, j);
-        residual[0] = T(invSigma) * (cam[0] * xd[0] + T(lens.cx) - T(observed[0]));
-        residual[1] = T(invSigma) * (cam[0] * T(lens.aspect) * xd[1] + T(lens.cy) - T(observed[1]));
+        residual[0] = T(invSigma) * (cam[0] * xd[0] + cam[3] - T(observed[0]));
+        residual[1] = T(invSigma) * (cam[0] * T(lens.aspect) * xd[1] + cam[4] - T(observed[1]));
         return true;
     }
 };
@@ -224,7 +224,7 @@ struct MountPrior {
 
 struct Unknowns {
     double camera[6];
-    double lens[3]; // f, k1, k2
+    double lens[5]; // f, k1, k2, cx, cy
 
     std::vector<std::array<double, 6>> poses;
     std::vector<std::array<double, 6>> intrinsics;
@@ -401,6 +401,8 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
     u.lens[0] = ci.fx;
     u.lens[1] = cameraGuess.distortion().k1;
     u.lens[2] = cameraGuess.distortion().k2;
+    u.lens[3] = ci.cx;
+    u.lens[4] = ci.cy;
     for (const ProjectorModel& p : projectorGuesses) {
         const glm::dvec3 pos = p.pose().position;
         u.poses.push_back({0.0, 0.0, 0.0, pos.x, pos.y, pos.z});
@@ -433,7 +435,7 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
     ceres::Problem problem;
     for (size_t i = 0; i < costs.size(); ++i) {
         const auto j = static_cast<size_t>(costProjector[i]);
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 6, 3, 6, 6>(
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 6, 5, 6, 6>(
                                      new ReprojectionCost(costs[i])),
                                  new ceres::HuberLoss(options.robustScalePx), u.camera, u.lens,
                                  u.poses[j].data(), u.intrinsics[j].data());
@@ -467,14 +469,24 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
                                          lens,
                                          {f.cameraPixel.x, f.cameraPixel.y},
                                          invSigma});
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FiducialCost, 2, 6, 3>(
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FiducialCost, 2, 6, 5>(
                                      new FiducialCost(fiducials.back())),
                                  nullptr, u.camera, u.lens);
     }
     if (!options.estimateIntrinsics) {
         problem.SetParameterBlockConstant(u.lens);
-    } else if (!options.estimateK2) {
-        problem.SetManifold(u.lens, new ceres::SubsetManifold(3, {2}));
+    } else {
+        std::vector<int> fixed;
+        if (!options.estimateK2) {
+            fixed.push_back(2);
+        }
+        if (!options.estimatePrincipalPoint) {
+            fixed.push_back(3);
+            fixed.push_back(4);
+        }
+        if (!fixed.empty()) {
+            problem.SetManifold(u.lens, new ceres::SubsetManifold(5, fixed));
+        }
     }
     ceres::Solver::Options so;
     so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
@@ -522,6 +534,13 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
         }
         cameraIn.fx = u.lens[0];
         cameraIn.fy = u.lens[0] * lens.aspect;
+        cameraIn.cx = u.lens[3];
+        cameraIn.cy = u.lens[4];
+        if (!(cameraIn.cx > 0.0 && cameraIn.cx < ci.width && cameraIn.cy > 0.0 &&
+              cameraIn.cy < ci.height)) {
+            return makeError(fn + "adjusted camera principal point (" + str(cameraIn.cx) + ", " +
+                             str(cameraIn.cy) + ") is outside the image");
+        }
         cameraDist.k1 = u.lens[1];
         cameraDist.k2 = u.lens[2];
         // Every image corner must still have a ray, or the adjusted lens folds inside the

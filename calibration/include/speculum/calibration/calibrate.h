@@ -245,12 +245,13 @@ struct CalibrationReport {
     double cameraPoseInitialRmsPx = 0.0, cameraPoseRmsPx = 0.0;
     int cameraPoseIterations = 0;
     long cameraPoseObservations = 0;
-    // With estimateCameraIntrinsics: focal length (fx, camera px) and k1, k2 of the rig's camera,
-    // the guess and the estimate.
+    // With estimateCameraIntrinsics: focal length (fx, camera px), k1, k2 and the principal
+    // point of the rig's camera, the guess and the estimate.
     bool cameraIntrinsicsEstimated = false;
     double cameraTrueF = 0.0, cameraGuessF = 0.0, cameraEstimatedF = 0.0;
     double cameraTrueK1 = 0.0, cameraEstimatedK1 = 0.0;
     double cameraTrueK2 = 0.0, cameraEstimatedK2 = 0.0;
+    glm::dvec2 cameraTruePrincipalPoint{0.0}, cameraEstimatedPrincipalPoint{0.0};
     std::string table() const; // human-readable summary
 };
 

@@ -28,9 +28,11 @@
 // the adjustment also frees one focal length (fy / fx kept at the guess's: a camera's pixels
 // are square to far better than the data could tell, and a free aspect only adds a direction
 // the dome's symmetry nearly leaves open) and the radial terms k1, k2 (a wide lens needs both:
-// the simulator's camera bends its edge by half with k1 r^2 ~ -0.9, k2 r^4 ~ +0.4). The
-// principal point and the tangential terms stay at the guess: a shift of the principal point
-// is nearly a rotation of the camera, which the fiducials fix only to their own accuracy. Focal
+// the simulator's camera bends its edge by half with k1 r^2 ~ -0.9, k2 r^4 ~ +0.4), and the
+// principal point: a shift of it is nearly a rotation of the camera, but the fiducials fix the
+// rotation and the radial model's centre is seen across the whole wide image, so the data pin
+// it (measured: from 3.6 px off back to 0.03 px with 0.1 px decoder noise). The tangential
+// terms stay at the guess. Focal
 // length and the camera's distance to the dome trade off only weakly here: the dome's radius is
 // known, and the camera sits near its centre, so a ray's angle, not its length, is what the
 // projectors see; the fiducials, known points at known angles, pin the scale of the angles.
@@ -86,6 +88,8 @@ struct CameraPoseOptions {
     // With estimateIntrinsics: k2 stays at the guess's when false (a narrow lens, where r^4 is
     // too small for the data to tell k2 from k1).
     bool estimateK2 = true;
+    // With estimateIntrinsics: the principal point too (see above). False keeps the guess's.
+    bool estimatePrincipalPoint = true;
     // An adjusted focal length outside [guess / ratio, guess * ratio] is not a lens the guess
     // described (a wrong basin, or data that do not constrain it): reported as a failure.
     double maxFocalRatio = 5.0;
@@ -94,9 +98,11 @@ struct CameraPoseOptions {
 struct CameraPoseEstimate {
     ProjectorModel camera; // the adjusted pose (and intrinsics, with estimateIntrinsics)
     std::vector<ProjectorModel> projectors; // the adjusted projector models
-    double initialRmsPx = 0.0;              // weighted RMS at the guess
-    double rmsPx = 0.0;                     // weighted RMS after the adjustment
-    double fiducialRmsPx = 0.0;             // camera px; 0 without fiducials
+    // Weighted RMS at the start: the guess, or with estimateIntrinsics the first lens fitted
+    // from the correspondences where it fits better (camera_pose.cpp).
+    double initialRmsPx = 0.0;
+    double rmsPx = 0.0;         // weighted RMS after the adjustment
+    double fiducialRmsPx = 0.0; // camera px; 0 without fiducials
     int iterations = 0;
     long observations = 0; // used by the adjustment
 };
