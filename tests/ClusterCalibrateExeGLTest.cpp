@@ -195,6 +195,30 @@ TEST(ClusterCalibrateExeGLTest, ThroughNodesWithAnEstimatedCameraPose) {
     expectTablesMatchTruth(s, loadTestRig(s), "through nodes, pose estimated");
 }
 
+// The same with --camera-intrinsics estimate: the camera's focal length (guess 5 % off) and
+// distortion (guess none) come from the adjustment too.
+TEST(ClusterCalibrateExeGLTest, ThroughNodesWithEstimatedCameraIntrinsics) {
+    const TestWall s = makeSetup("ClusterCalibrateExeGLTest-through-intrinsics", 60000);
+    const RunResult run =
+        runWithNodes(s,
+                     {"--wall", s.wallFile.string(), "--through-nodes", "--rig", s.rigFile.string(),
+                      "--out", (s.dir / "out").string(), "--scale", std::to_string(kScale),
+                      "--camera-pose", "estimate", "--camera-intrinsics", "estimate"},
+                     6);
+    ASSERT_EQ(run.rc, 0) << run.log;
+    const std::string report = test::slurp(s.dir / "out" / "report.txt");
+    std::cout << report;
+    // "camera intrinsics estimated: f 136.647 px vs the rig's 136.577 (0.051 %; guess ..."
+    const size_t at = report.find("camera intrinsics estimated: f ");
+    ASSERT_NE(at, std::string::npos) << report;
+    const size_t open = report.find('(', at);
+    ASSERT_NE(open, std::string::npos) << report;
+    const double percent = std::stod(report.substr(open + 1));
+    std::cout << "focal length recovered to " << percent << " %\n";
+    EXPECT_LT(std::abs(percent), 0.5) << report;
+    expectTablesMatchTruth(s, loadTestRig(s), "through nodes, pose and intrinsics estimated");
+}
+
 TEST(ClusterCalibrateExeGLTest, ThroughNodesWithTheSimulatedCamera) {
     const TestWall s = makeSetup("ClusterCalibrateExeGLTest-through", 60000);
     const RunResult run = runThroughNodes(s, s.rigFile, 6);
