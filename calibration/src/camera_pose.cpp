@@ -115,7 +115,7 @@ bool undistortT(const T xd[2], const T& k1, const T& k2, double p1, double p2, T
 
 // One observation: camera pixel -> ray through the camera's lens -> where it leaves the
 // sphere -> projected into the projector. Parameters: camera [rotation vector (3), position
-// (3)], applied as R = rot(w) R0; the camera's lens [f, k1, k2] (constant unless the
+// (3)], applied as R = rot(w) R0; the camera's lens [f, k1, k2, cx, cy] (constant unless the
 // intrinsics are estimated); projector pose likewise; projector intrinsics
 // [fx, fy, cx, cy, k1, k2] (p1, p2 kept).
 struct ReprojectionCost {

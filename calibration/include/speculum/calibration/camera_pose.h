@@ -32,10 +32,13 @@
 // principal point: a shift of it is nearly a rotation of the camera, but the fiducials fix the
 // rotation and the radial model's centre is seen across the whole wide image, so the data pin
 // it (measured: from 3.6 px off back to 0.03 px with 0.1 px decoder noise). The tangential
-// terms stay at the guess. Focal
-// length and the camera's distance to the dome trade off only weakly here: the dome's radius is
-// known, and the camera sits near its centre, so a ray's angle, not its length, is what the
-// projectors see; the fiducials, known points at known angles, pin the scale of the angles.
+// terms stay at the guess. Focal length and the camera's distance to the dome trade off only
+// weakly here: the dome's radius is known, and the camera sits near its centre, so a ray's
+// angle, not its length, is what the projectors see; the fiducials, known points at known
+// angles, pin the scale of the angles. From a guess without distortion the adjustment cannot
+// reach a lens that wide (it would pass through lenses that fold inside the image), so it
+// starts from a radial lens fitted linearly to the correspondences through the nominal
+// projectors, where that fits better than the guess.
 
 #include "speculum/common/dome.h"
 #include "speculum/common/expected.h"
@@ -83,7 +86,7 @@ struct CameraPoseOptions {
     // A converged adjustment with a weighted RMS above this did not find a consistent rig (a
     // guess in the wrong basin): reported as a failure, not returned as a pose.
     double maxRmsPx = 1.0;
-    // Also adjust the camera's focal length and k1, k2 (see above), from the guess's values.
+    // Also adjust the camera's focal length, k1, k2 and principal point (see above).
     bool estimateIntrinsics = false;
     // With estimateIntrinsics: k2 stays at the guess's when false (a narrow lens, where r^4 is
     // too small for the data to tell k2 from k1).
@@ -108,7 +111,8 @@ struct CameraPoseEstimate {
 };
 
 // Bundle adjustment from `cameraGuess` (its pose a rough guess, its intrinsics known: the camera's
-// lens is calibrated once, on a checkerboard, where its pose in the dome cannot be) and
+// lens is calibrated once, on a checkerboard, where its pose in the dome cannot be; or, with
+// options.estimateIntrinsics, only a guess too) and
 // `projectorGuesses` (the nominal projectors). Errors (naming estimateCameraPose): no or bad
 // observations (projector out of range, non-finite, weight not positive), a guessed camera outside
 // the dome, a camera ray its lens model cannot give, a guess where dome points fall behind a
