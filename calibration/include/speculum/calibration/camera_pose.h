@@ -23,6 +23,22 @@
 // rim at known azimuths, as a dome's installer marks them) found in the camera image. Each ties
 // a camera ray to a known point, so three or more pin the camera's pose in the dome's own frame
 // and the symmetry is gone; the mounting prior then only breaks ties the data leave.
+//
+// Intrinsics (CameraPoseOptions::estimateIntrinsics). When the camera's lens is not calibrated
+// the adjustment also frees one focal length (fy / fx kept at the guess's: a camera's pixels
+// are square to far better than the data could tell, and a free aspect only adds a direction
+// the dome's symmetry nearly leaves open) and the radial terms k1, k2 (a wide lens needs both:
+// the simulator's camera bends its edge by half with k1 r^2 ~ -0.9, k2 r^4 ~ +0.4), and the
+// principal point: a shift of it is nearly a rotation of the camera, but the fiducials fix the
+// rotation and the radial model's centre is seen across the whole wide image, so the data pin
+// it (measured: from 3.6 px off back to 0.03 px with 0.1 px decoder noise). The tangential
+// terms stay at the guess. Focal length and the camera's distance to the dome trade off only
+// weakly here: the dome's radius is known, and the camera sits near its centre, so a ray's
+// angle, not its length, is what the projectors see; the fiducials, known points at known
+// angles, pin the scale of the angles. From a guess without distortion the adjustment cannot
+// reach a lens that wide (it would pass through lenses that fold inside the image), so it
+// starts from a radial lens fitted linearly to the correspondences through the nominal
+// projectors, where that fits better than the guess.
 
 #include "speculum/common/dome.h"
 #include "speculum/common/expected.h"
@@ -70,25 +86,40 @@ struct CameraPoseOptions {
     // A converged adjustment with a weighted RMS above this did not find a consistent rig (a
     // guess in the wrong basin): reported as a failure, not returned as a pose.
     double maxRmsPx = 1.0;
+    // Also adjust the camera's focal length, k1, k2 and principal point (see above).
+    bool estimateIntrinsics = false;
+    // With estimateIntrinsics: k2 stays at the guess's when false (a narrow lens, where r^4 is
+    // too small for the data to tell k2 from k1).
+    bool estimateK2 = true;
+    // With estimateIntrinsics: the principal point too (see above). False keeps the guess's.
+    bool estimatePrincipalPoint = true;
+    // An adjusted focal length outside [guess / ratio, guess * ratio] is not a lens the guess
+    // described (a wrong basin, or data that do not constrain it): reported as a failure.
+    double maxFocalRatio = 5.0;
 };
 
 struct CameraPoseEstimate {
-    ProjectorModel camera;                  // the adjusted pose, the guess's intrinsics
+    ProjectorModel camera; // the adjusted pose (and intrinsics, with estimateIntrinsics)
     std::vector<ProjectorModel> projectors; // the adjusted projector models
-    double initialRmsPx = 0.0;              // weighted RMS at the guess
-    double rmsPx = 0.0;                     // weighted RMS after the adjustment
-    double fiducialRmsPx = 0.0;             // camera px; 0 without fiducials
+    // Weighted RMS at the start: the guess, or with estimateIntrinsics the first lens fitted
+    // from the correspondences where it fits better (camera_pose.cpp).
+    double initialRmsPx = 0.0;
+    double rmsPx = 0.0;         // weighted RMS after the adjustment
+    double fiducialRmsPx = 0.0; // camera px; 0 without fiducials
     int iterations = 0;
     long observations = 0; // used by the adjustment
 };
 
 // Bundle adjustment from `cameraGuess` (its pose a rough guess, its intrinsics known: the camera's
-// lens is calibrated once, on a checkerboard, where its pose in the dome cannot be) and
+// lens is calibrated once, on a checkerboard, where its pose in the dome cannot be; or, with
+// options.estimateIntrinsics, only a guess too) and
 // `projectorGuesses` (the nominal projectors). Errors (naming estimateCameraPose): no or bad
 // observations (projector out of range, non-finite, weight not positive), a guessed camera outside
 // the dome, a camera ray its lens model cannot give, a guess where dome points fall behind a
-// projector, no convergence within maxIterations, or a converged RMS above maxRmsPx (the message
-// gives the RMS and says the guess is too far off).
+// projector, no convergence within maxIterations, a converged RMS above maxRmsPx (the message
+// gives the RMS and says the guess is too far off), or with estimateIntrinsics an adjusted lens
+// out of physical range (focal length beyond maxFocalRatio of the guess's, a radial model that
+// folds inside the image).
 Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
                                                 const ProjectorModel& cameraGuess,
                                                 const std::vector<ProjectorModel>& projectorGuesses,
