@@ -405,6 +405,93 @@ void boxSmooth(std::vector<double>& f, const std::vector<char>& valid, int w, in
     }
 }
 
+// The cells of `mask` whose whole (2r+1)^2 box is in it (cells beyond the grid are not).
+std::vector<char> erode(const std::vector<char>& mask, int w, int h, int r) {
+    std::vector<char> out(mask.size(), 0);
+    for (int y = r; y < h - r; ++y) {
+        for (int x = r; x < w - r; ++x) {
+            bool all = true;
+            for (int v = y - r; v <= y + r && all; ++v) {
+                for (int u = x - r; u <= x + r && all; ++u) {
+                    all = mask[static_cast<size_t>(v) * w + u] != 0;
+                }
+            }
+            out[static_cast<size_t>(y) * w + x] = all;
+        }
+    }
+    return out;
+}
+
+// Extends f beyond `mask` by `passes` rings: each cell next to the mask takes the mean of its
+// masked 8-neighbours and joins the mask.
+void extend(std::vector<double>& f, std::vector<char>& mask, int w, int h, int passes) {
+    for (int pass = 0; pass < passes; ++pass) {
+        std::vector<char> next = mask;
+        for (int y = 0; y < h; ++y) {
+            for (int x = 0; x < w; ++x) {
+                const size_t i = static_cast<size_t>(y) * w + x;
+                if (mask[i]) {
+                    continue;
+                }
+                double s = 0.0;
+                int count = 0;
+                for (int v = std::max(0, y - 1); v <= std::min(h - 1, y + 1); ++v) {
+                    for (int u = std::max(0, x - 1); u <= std::min(w - 1, x + 1); ++u) {
+                        const size_t o = static_cast<size_t>(v) * w + u;
+                        if (mask[o]) {
+                            s += f[o];
+                            ++count;
+                        }
+                    }
+                }
+                if (count > 0) {
+                    f[i] = s / count;
+                    next[i] = 1;
+                }
+            }
+        }
+        mask.swap(next);
+    }
+}
+
+// Solves a x = b (a row-major, square) by Gaussian elimination with partial pivoting; empty
+// when a is singular to working precision.
+std::optional<std::vector<double>> solveLinear(std::vector<double> a, std::vector<double> b) {
+    const size_t n = b.size();
+    for (size_t col = 0; col < n; ++col) {
+        size_t pivot = col;
+        for (size_t r = col + 1; r < n; ++r) {
+            if (std::abs(a[r * n + col]) > std::abs(a[pivot * n + col])) {
+                pivot = r;
+            }
+        }
+        // Relative to the diagonal's scale: below it the column is a combination of others.
+        if (!(std::abs(a[pivot * n + col]) > 1e-12 * std::abs(a[col * n + col]) + 1e-300)) {
+            return std::nullopt;
+        }
+        for (size_t k = 0; k < n; ++k) {
+            std::swap(a[col * n + k], a[pivot * n + k]);
+        }
+        std::swap(b[col], b[pivot]);
+        for (size_t r = col + 1; r < n; ++r) {
+            const double f = a[r * n + col] / a[col * n + col];
+            for (size_t k = col; k < n; ++k) {
+                a[r * n + k] -= f * a[col * n + k];
+            }
+            b[r] -= f * b[col];
+        }
+    }
+    std::vector<double> x(n);
+    for (size_t r = n; r-- > 0;) {
+        double s = b[r];
+        for (size_t k = r + 1; k < n; ++k) {
+            s -= a[r * n + k] * x[k];
+        }
+        x[r] = s / a[r * n + r];
+    }
+    return x;
+}
+
 double luminance(const glm::dvec3& c) {
     return c.r + c.g + c.b; // camera RGB sum: the matrix makes the projectors' colours agree
 }
@@ -480,9 +567,14 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
     say("photometry: black level");
     SPECULUM_TRY(rig.showFlat(std::vector<glm::dvec3>(n, glm::dvec3(0.0))));
     constexpr int kBlackFrames = 4;
+    // At 16x the base exposure: black is well under 1 % of white, so nothing saturates, and
+    // the black sits well above the sensor's noise, which at the base exposure is of the
+    // black's own size and, clipped at 0, lifts a dark pixel more than a less dark one (the
+    // overlaps' extra black came out at half its size).
+    constexpr double kBlackExposure = 16.0;
     std::vector<glm::dvec3> black(cells, glm::dvec3(0.0));
     for (int f = 0; f < kBlackFrames; ++f) {
-        auto b = captureLinear(rig, result.cameraGamma);
+        auto b = captureLinear(rig, result.cameraGamma, kBlackExposure);
         SPECULUM_TRY(b);
         for (size_t c = 0; c < cells; ++c) {
             black[c] += cell(*b, c) / double(kBlackFrames);
@@ -516,7 +608,13 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
                 std::vector<glm::dvec3> show(n, glm::dvec3(0.0));
                 show[k][ch] = d;
                 SPECULUM_TRY(rig.showFlat(show));
-                auto img = captureLinear(rig, result.cameraGamma);
+                // Longer exposures for the dark levels, for the reason the black has one: at
+                // the base exposure the lowest level's few DN carry the noise floor's lift,
+                // which the inverse transfer would take as light (the black lift came out
+                // 15 % short). 0.25 / d^2 keeps every level below saturation for gammas from
+                // 1.8 (the saturated channels are taken again, see captureLinear).
+                const double exposure = std::clamp(0.25 / (d * d), 1.0, kBlackExposure);
+                auto img = captureLinear(rig, result.cameraGamma, exposure);
                 SPECULUM_TRY(img);
                 glm::dvec3 mean(0.0);
                 for (size_t c : mine) {
@@ -558,16 +656,19 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
             std::to_string(pm.gamma.g) + " " + std::to_string(pm.gamma.b));
     }
 
-    // 4. A common gamut: the projectors' mean primaries, scaled so that no projector's drive
-    // leaves [0, 1] for any input in [0, 1].
+    // 4. A common gamut: the projectors' mean primaries. Each projector's matrix is scaled so
+    // that its own drive stays in [0, 1] for any input in [0, 1]: a projector dimmer than the
+    // mean in a channel reaches less of the target white, which the luminance target (5) takes
+    // as a lower ceiling where that projector lights the dome, instead of every projector
+    // being scaled down to the dimmest one.
     glm::dmat3 target(0.0);
     for (const auto& p : result.projectors) {
         target += p.primaries / static_cast<double>(n);
     }
     std::vector<glm::dmat3> m(n);
-    double scale = 1.0;
     for (size_t k = 0; k < n; ++k) {
         m[k] = glm::inverse(result.projectors[k].primaries) * target;
+        double scale = 0.0;
         for (int r = 0; r < 3; ++r) {
             double positive = 0.0;
             for (int c = 0; c < 3; ++c) {
@@ -575,35 +676,97 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
             }
             scale = std::max(scale, positive);
         }
-    }
-    for (auto& mk : m) {
-        mk /= scale;
+        SPECULUM_CHECK(scale > 0.0) << "calibratePhotometry: projector " << k << " matrix";
+        m[k] /= scale;
     }
 
-    // 5. The blended white each cell can reach after the matrices, and the luminance target:
-    // the largest function below it whose relative fall is at most gradientPerM per metre
-    // (forward and backward chamfer sweeps over the grid, repeated until nothing changes).
+    // Per projector and cell: the luminance of the target white at full alpha (its reach,
+    // rangeWhite) and of all channels at full drive (rangeAll, the unit of beta), smoothed
+    // against the camera's noise over the cells well inside its image only, then extended
+    // outwards to its border: a camera cell on the border is partly lit by it, and smoothing
+    // across the border would blur its sharp edge into the neighbour's overlap.
+    std::vector<std::vector<double>> rangeWhite(n), rangeAll(n);
+    std::vector<std::vector<char>> reach(n); // cells where rangeWhite/rangeAll are defined
+    std::vector<std::vector<char>> covers(n, std::vector<char>(cells, 0));
+    constexpr int kSmoothCells = 2;
+    // A margin of the smoothing box plus one cell: no cell inside it reaches a border cell.
+    constexpr int kInteriorCells = kSmoothCells + 1;
+    // How far the maps reach beyond the cells they were measured on: past the interior
+    // margin and across the camera's undecoded holes (the unlit notches where the images of
+    // two projectors part, a few cells wide), so that no projector pixel falls back to an
+    // unattenuated blend there.
+    constexpr int kExtendCells = 16;
+    for (size_t k = 0; k < n; ++k) {
+        rangeWhite[k].assign(cells, 0.0);
+        rangeAll[k].assign(cells, 0.0);
+        const glm::dvec3 drive = m[k] * glm::dvec3(1.0);
+        for (size_t c = 0; c < cells; ++c) {
+            covers[k][c] = !std::isnan(grid.points[c].x) &&
+                           edgeDistanceM(projectors[k], dome, grid.points[c]).has_value();
+            for (int ch = 0; ch < 3; ++ch) {
+                const double r = range[k][static_cast<size_t>(ch)][c];
+                rangeWhite[k][c] += drive[ch] * r;
+                rangeAll[k][c] += r;
+            }
+        }
+        std::vector<char> interior = erode(covers[k], grid.width, grid.height, kInteriorCells);
+        boxSmooth(rangeWhite[k], interior, grid.width, grid.height, kSmoothCells);
+        boxSmooth(rangeAll[k], interior, grid.width, grid.height, kSmoothCells);
+        reach[k] = interior;
+        // Extended a few cells beyond the border, so that a projector pixel whose dome point
+        // the camera model puts just outside still finds its neighbours' values.
+        extend(rangeWhite[k], reach[k], grid.width, grid.height, kExtendCells);
+        std::vector<char> reachAll = interior; // the same cells as reach[k]
+        extend(rangeAll[k], reachAll, grid.width, grid.height, kExtendCells);
+    }
+
+    // 5. The brightest white each cell can reach with the blend's shares w_k fixed: the
+    // blended white W = sum w_k R_k at alphas att*w_k, each alpha at most 1, so att at most
+    // 1 / max w_k: in an overlap both projectors have headroom (the blend divides their light,
+    // it need not be the lesser projector's). The luminance target is the largest function
+    // below that whose relative fall is at most gradientPerM per metre (forward and backward
+    // chamfer sweeps over the grid, repeated until nothing changes).
+    auto blendedWhite = [&](const std::vector<double>& w, auto&& rangeOf) {
+        double sum = 0.0, top = 0.0;
+        for (size_t k = 0; k < n; ++k) {
+            if (w[k] > 0.0) {
+                const auto r = rangeOf(k);
+                if (!r) {
+                    return std::pair<double, double>{0.0, 0.0};
+                }
+                sum += w[k] * *r;
+                top = std::max(top, w[k]);
+            }
+        }
+        return std::pair<double, double>{sum, top > 0.0 ? sum / top : 0.0};
+    };
     std::vector<double> white(cells, 0.0), target2(cells, 0.0);
     std::vector<char> valid(cells, 0);
     for (size_t c = 0; c < cells; ++c) {
-        double l = 0.0;
-        for (size_t k = 0; k < n; ++k) {
-            if (weight[k][c] > 0.0) {
-                const glm::dvec3 drive = m[k] * glm::dvec3(1.0);
-                for (int ch = 0; ch < 3; ++ch) {
-                    l += weight[k][c] * drive[ch] * range[k][static_cast<size_t>(ch)][c];
-                }
-            }
+        if (std::isnan(grid.points[c].x)) {
+            continue;
         }
-        if (l > 0.0) {
-            white[c] = target2[c] = l;
+        std::vector<double> w(n);
+        for (size_t k = 0; k < n; ++k) {
+            w[k] = weight[k][c];
+        }
+        const auto [blended, reachable] = blendedWhite(w, [&](size_t k) {
+            return reach[k][c] ? std::optional<double>(rangeWhite[k][c]) : std::nullopt;
+        });
+        if (blended > 0.0) {
+            white[c] = target2[c] = reachable;
             valid[c] = 1;
         }
     }
-    const std::vector<char> litCell = valid; // beta lifts every lit cell
+    std::vector<char> litCell(cells, 0); // beta lifts every lit cell
+    for (size_t c = 0; c < cells; ++c) {
+        for (size_t k = 0; k < n; ++k) {
+            litCell[c] = litCell[c] || covers[k][c];
+        }
+    }
     // Cells far below the typical level are partly lit (the rim, where the light leaves the
     // dome, the camera's edge): they would pull the target of the whole wall down to them.
-    // They do not constrain it; their pixels take the attenuation of their neighbours.
+    // They do not constrain it; their pixels take the target of their neighbours.
     {
         std::vector<double> levels;
         for (size_t c = 0; c < cells; ++c) {
@@ -624,11 +787,6 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
             }
         }
     }
-    // 2 cells a side (5 x 5): enough against the noise (to ~0.1 %), and small against the
-    // curvature of the blended white across a 25 cm ramp (a wider box left 1 % seams).
-    constexpr int kSmoothCells = 2;
-    boxSmooth(white, valid, grid.width, grid.height, kSmoothCells);
-    target2 = white;
     constexpr int kMaxSweeps = 50;
     for (int sweep = 0; sweep < kMaxSweeps; ++sweep) {
         bool changed = false;
@@ -670,25 +828,107 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
             break;
         }
     }
-    // 6. Black target: the brightest black (where most projectors overlap), robust to noise.
-    std::vector<double> blacks;
+    // 6. Black. Every projector's black is a fraction of its own range (its light at drive 0
+    // over that at full drive: the same lamp through the same optics, so the same fall-off),
+    // that fraction from the cells it alone lights (median, robust to noise). The black of the
+    // wall is then the sum over the projectors that cover a point, with each image's border
+    // exactly where the geometry puts it; the measured black, smoothed, would blur those steps
+    // over the smoothing box and lift the overlaps' edges too much and their outsides too
+    // little. The black target is the brightest black (where most projectors overlap), robust
+    // to noise.
+    std::vector<double> blackLum(cells, 0.0);
+    for (size_t c = 0; c < cells; ++c) {
+        blackLum[c] = luminance(black[c]);
+    }
+    // Least squares over the lit cells: black = c0 + sum over covering k of ratio_k * range_k.
+    // c0 is the camera's own floor (its noise's offset after linearisation, its flare): a
+    // ratio from cells one projector lights alone would count it once per overlapping
+    // projector.
+    std::vector<double> blackRatio(n, 0.0);
+    double cameraBlack = 0.0;
     {
-        std::vector<double> smoothBlack(cells, 0.0);
+        const size_t u = n + 1;
+        std::vector<double> ata(u * u, 0.0), atb(u, 0.0), row(u);
+        long rows = 0;
         for (size_t c = 0; c < cells; ++c) {
-            smoothBlack[c] = luminance(black[c]);
+            if (!valid[c]) {
+                continue;
+            }
+            bool known = true;
+            row[n] = 1.0;
+            for (size_t k = 0; k < n; ++k) {
+                row[k] = covers[k][c] ? rangeAll[k][c] : 0.0;
+                known = known && (!covers[k][c] || reach[k][c]);
+            }
+            if (!known) {
+                continue;
+            }
+            ++rows;
+            for (size_t a = 0; a < u; ++a) {
+                atb[a] += row[a] * blackLum[c];
+                for (size_t b = 0; b < u; ++b) {
+                    ata[a * u + b] += row[a] * row[b];
+                }
+            }
         }
-        boxSmooth(smoothBlack, valid, grid.width, grid.height, kSmoothCells);
-        for (size_t c = 0; c < cells; ++c) {
-            if (valid[c]) {
-                blacks.push_back(smoothBlack[c]);
+        const std::optional<std::vector<double>> x = solveLinear(std::move(ata), std::move(atb));
+        if (!x || rows < static_cast<long>(16 * u)) {
+            return makeError("calibratePhotometry: the black levels do not separate by projector "
+                             "(" +
+                             std::to_string(rows) + " usable cells)");
+        }
+        for (size_t k = 0; k < n; ++k) {
+            blackRatio[k] = std::max(0.0, (*x)[k]);
+        }
+        cameraBlack = (*x)[n];
+    }
+    // What the fit leaves (measured minus camera floor minus model), smoothed: a smooth
+    // correction to the model where the projectors' blacks are not exact fractions of their
+    // ranges; small, so the blur of its own steps is well below the steps the model keeps.
+    std::vector<double> residual(cells, 0.0);
+    std::vector<char> residualKnown(cells, 0);
+    auto modelBlack = [&](const glm::dvec3& pt, auto&& rangeAllOf) -> std::optional<double> {
+        double b = 0.0;
+        for (size_t k = 0; k < n; ++k) {
+            if (edgeDistanceM(projectors[k], dome, pt)) {
+                const auto r = rangeAllOf(k);
+                if (!r) {
+                    return std::nullopt;
+                }
+                b += blackRatio[k] * *r;
+            }
+        }
+        return b;
+    };
+    auto cellRangeAll = [&](size_t c) {
+        return [&, c](size_t k) {
+            return reach[k][c] ? std::optional<double>(rangeAll[k][c]) : std::nullopt;
+        };
+    };
+    for (size_t c = 0; c < cells; ++c) {
+        if (valid[c]) {
+            if (auto b = modelBlack(grid.points[c], cellRangeAll(c))) {
+                residual[c] = blackLum[c] - cameraBlack - *b;
+                residualKnown[c] = 1;
             }
         }
     }
+    boxSmooth(residual, residualKnown, grid.width, grid.height, kSmoothCells);
+    std::vector<double> blacks;
+    for (size_t c = 0; c < cells; ++c) {
+        if (residualKnown[c]) {
+            blacks.push_back(*modelBlack(grid.points[c], cellRangeAll(c)) + residual[c]);
+        }
+    }
+    extend(residual, residualKnown, grid.width, grid.height, kExtendCells);
     std::sort(blacks.begin(), blacks.end());
     result.targetBlack = blacks.empty() ? 0.0 : blacks[(blacks.size() * 999) / 1000];
+    extend(target2, valid, grid.width, grid.height, kExtendCells);
 
-    // 7. Per projector pixel: its alpha (blend x attenuation to the target) and beta, from the
-    // cell its dome point falls in (bilinear over valid cells).
+    // 7. Per projector pixel, at its own dome point: the blend's shares w, the reach of every
+    // projector there (R_j, bilinear over its cells), the target T; alpha = w_k T / sum w_j R_j,
+    // so the blended light is T wherever the models hold, with no smoothing across a border.
+    // Beta: the lift from the model's black to the target, shared by w like the light.
     auto sampleCell = [&](const std::vector<double>& f, const glm::dvec3& pt,
                           const std::vector<char>& mask) -> std::optional<double> {
         const auto q = camera.project(pt);
@@ -718,25 +958,15 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
         constexpr double kMinWeight = 1e-2;
         return wsum > kMinWeight ? std::optional<double>(sum / wsum) : std::nullopt;
     };
-    std::vector<double> blackLum(cells, 0.0);
-    for (size_t c = 0; c < cells; ++c) {
-        blackLum[c] = luminance(black[c]);
-    }
-    boxSmooth(blackLum, litCell, grid.width, grid.height, kSmoothCells);
-    std::vector<double> attenuation(cells, 1.0), lift(cells, 0.0);
-    double meanAttenuation = 0.0;
+    double meanTarget = 0.0;
     long validCells = 0;
     for (size_t c = 0; c < cells; ++c) {
-        if (litCell[c]) {
-            lift[c] = std::max(0.0, result.targetBlack - blackLum[c]);
-        }
         if (valid[c]) {
-            attenuation[c] = target2[c] / white[c];
-            meanAttenuation += attenuation[c];
+            meanTarget += target2[c];
             ++validCells;
         }
     }
-    meanAttenuation = validCells ? meanAttenuation / validCells : 1.0;
+    meanTarget = validCells ? meanTarget / validCells : 0.0;
     for (size_t k = 0; k < n; ++k) {
         const Intrinsics& in = projectors[k].intrinsics();
         display::ColourCorrection cc;
@@ -755,33 +985,33 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
             cc.gamma[static_cast<size_t>(ch)] = static_cast<float>(result.projectors[k].gamma[ch]);
             cc.inverseTransfer[static_cast<size_t>(ch)] = inverse[k][static_cast<size_t>(ch)];
         }
-        // Beta adds to every channel after the matrix: its unit is this projector's own
-        // full range, all channels.
-        std::vector<double> myRange(cells, 0.0);
-        for (size_t c = 0; c < cells; ++c) {
-            for (int ch = 0; ch < 3; ++ch) {
-                myRange[c] += range[k][static_cast<size_t>(ch)][c];
-            }
-        }
         for (int y = 0; y < in.height; ++y) {
             for (int x = 0; x < in.width; ++x) {
                 const auto pt = projectors[k].screenPoint(dome, glm::dvec2(x, y));
                 if (!pt) {
                     continue;
                 }
-                const double a = blendWeights(projectors, dome, *pt, options.blend)[k];
-                if (a <= 0.0) {
+                const std::vector<double> w = blendWeights(projectors, dome, *pt, options.blend);
+                if (w[k] <= 0.0) {
                     continue;
                 }
                 const size_t i = static_cast<size_t>(y) * in.width + x;
-                const double att = sampleCell(attenuation, *pt, valid).value_or(meanAttenuation);
-                cc.alpha[i] = static_cast<float>(std::clamp(a * att, 0.0, 1.0));
+                const auto [blended, reachable] = blendedWhite(
+                    w, [&](size_t j) { return sampleCell(rangeWhite[j], *pt, reach[j]); });
+                const double t = sampleCell(target2, *pt, valid).value_or(meanTarget);
+                // Where a reach is unknown (a point the camera did not see) the plain blend.
+                const double a = blended > 0.0 ? w[k] * std::min(t, reachable) / blended : w[k];
+                cc.alpha[i] = static_cast<float>(std::clamp(a, 0.0, 1.0));
                 if (options.beta) {
-                    const auto l = sampleCell(lift, *pt, litCell);
-                    const auto rr = sampleCell(myRange, *pt, litCell);
-                    if (l && rr && *rr > 0.0) {
+                    const auto rr = sampleCell(rangeAll[k], *pt, reach[k]);
+                    const auto b = modelBlack(
+                        *pt, [&](size_t j) { return sampleCell(rangeAll[j], *pt, reach[j]); });
+                    const auto res = sampleCell(residual, *pt, residualKnown);
+                    if (b && rr && *rr > 0.0) {
+                        const double lift =
+                            std::max(0.0, result.targetBlack - *b - res.value_or(0.0));
                         // Half the range: more is no black level but a grey veil (a bug).
-                        cc.beta[i] = static_cast<float>(std::clamp(a * *l / *rr, 0.0, 0.5));
+                        cc.beta[i] = static_cast<float>(std::clamp(w[k] * lift / *rr, 0.0, 0.5));
                     }
                 }
             }
