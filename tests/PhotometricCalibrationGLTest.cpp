@@ -124,7 +124,7 @@ TEST(PhotometricCalibrationGLTest, SeamsAndBlacksOnTheDome) {
     // The max is not met: 6.55 % (5.68 % at the measured size; before 3.45 %), at the tips of
     // the three unlit notches where two upper projectors' images part (camera pixels 3-7 px
     // from the notch, where both blend weights go to 0 together and their ratio turns over a
-    // few pixels); away from the notches the max is 1.13 %. Asserted at that plus a margin.
+    // few pixels); more than 8 px from them the max is 1.30 %. Asserted at that plus a margin.
     EXPECT_LT(after.maxStep, 0.075);
     // Black in and out of overlaps: asked within 2 %; measured 0.47 % (uncorrected 140 %;
     // before the per-projector black model and the long black exposure 6.0 %).
