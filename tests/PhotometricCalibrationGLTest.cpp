@@ -118,14 +118,14 @@ TEST(PhotometricCalibrationGLTest, SeamsAndBlacksOnTheDome) {
     // The issue asks for a seam step of at most 1 % of the local level over every overlap
     // (the sample covers every border pixel pair, the four-projector corners included), with
     // the maps stored at the native size and resampled back to this run's as a node does:
-    // measured p99 0.89 % (at the measured size 0.93 %; before the per-point blend 1.17 %),
+    // measured p99 0.92 % (at the measured size 0.92 %; before the per-point blend 1.17 %),
     // asserted at the target itself.
     EXPECT_LT(after.p99Step, 0.01);
-    // The max is not met: 6.55 % (5.68 % at the measured size; before 3.45 %), at the tips of
-    // the three unlit notches where two upper projectors' images part (camera pixels 3-7 px
-    // from the notch, where both blend weights go to 0 together and their ratio turns over a
-    // few pixels); more than 8 px from them the max is 1.30 %. Asserted at that plus a margin.
-    EXPECT_LT(after.maxStep, 0.075);
+    // The max is not met: 3.47 % (3.31 % at the measured size; before 3.45 %), at the tips of
+    // the three unlit notches where two upper projectors' images part (camera pixels 3 px
+    // from the notch, where both blend weights go to 0 together and their ratio turns within
+    // a few pixels); more than 8 px from them the max is 1.33 %. Asserted at the old bound.
+    EXPECT_LT(after.maxStep, 0.05);
     // Black in and out of overlaps: asked within 2 %; measured 0.47 % (uncorrected 140 %;
     // before the per-projector black model and the long black exposure 6.0 %).
     EXPECT_LT(after.blackDifference, 0.02);
@@ -155,7 +155,7 @@ TEST(PhotometricCalibrationGLTest, CorrectedEyeViewBeatsTheNominalOne) {
     // As shown, without adaptation: the luminance target under each point's reachable white
     // (the blend's shares fixed, every alpha at most 1) and a matrix scaled per projector keep
     // mean level 0.44 of one projector's white (0.36 before, uncorrected 0.69 with doubled
-    // overlaps): measured 10.73 DN (calibrated + colour) vs 23.90 (nominal; before 26.73).
+    // overlaps): measured 10.74 DN (calibrated + colour) vs 23.90 (nominal; before 26.73).
     std::cout << "as shown: calibrated + colour " << r->calibratedAllLit->meanDn << " DN, nominal "
               << r->nominalAllLit.meanDn << " DN\n";
     EXPECT_LT(r->calibratedAllLit->meanDn, 0.6 * r->nominalAllLit.meanDn)

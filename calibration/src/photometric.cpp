@@ -1000,7 +1000,34 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
                     w, [&](size_t j) { return sampleCell(rangeWhite[j], *pt, reach[j]); });
                 const double t = sampleCell(target2, *pt, valid).value_or(meanTarget);
                 // Where a reach is unknown (a point the camera did not see) the plain blend.
-                const double a = blended > 0.0 ? w[k] * std::min(t, reachable) / blended : w[k];
+                // The share over the pixel's area, not at its centre: the camera, like the eye,
+                // sees a pixel's light over its footprint, and near the tip of an unlit notch,
+                // where all shares go to 0 together and their ratio turns within a pixel, the
+                // centres of two projectors' pixel grids sample it differently (steps of 5 %).
+                // Area shares sum to 1 over any patch whatever the grids. Only in overlaps: a
+                // lone projector's share is 1 over its whole pixel.
+                double share = w[k];
+                if (share < 1.0) {
+                    constexpr int kSub = 3;
+                    double sum = 0.0;
+                    for (int sy = 0; sy < kSub; ++sy) {
+                        for (int sx = 0; sx < kSub; ++sx) {
+                            const glm::dvec2 q(x + (sx + 0.5) / kSub - 0.5,
+                                               y + (sy + 0.5) / kSub - 0.5);
+                            if (const auto sp = projectors[k].screenPoint(dome, q)) {
+                                sum += blendWeights(projectors, dome, *sp, options.blend)[k];
+                            }
+                        }
+                    }
+                    // Where the share is near linear over the pixel the centre is its
+                    // mean already, and keeps the attenuation's own centre sampling; the
+                    // switch moves a share by at most this much.
+                    constexpr double kCurved = 3e-3;
+                    if (std::abs(sum / (kSub * kSub) - share) > kCurved) {
+                        share = sum / (kSub * kSub);
+                    }
+                }
+                const double a = blended > 0.0 ? share * std::min(t, reachable) / blended : share;
                 cc.alpha[i] = static_cast<float>(std::clamp(a, 0.0, 1.0));
                 if (options.beta) {
                     const auto rr = sampleCell(rangeAll[k], *pt, reach[k]);
