@@ -7,7 +7,10 @@
 //
 // Blend weights are computed from the fitted projector models on the dome itself: at a dome
 // point x each projector k that lights it gets w_k = smoothstep(distance on the dome from x to
-// k's image border / ramp width), and alpha_k = w_k / sum w. smoothstep is C1, so is the ratio
+// k's image border / ramp width), and alpha_k = w_k / sum w. Where another projector covers x,
+// the border is taken half a pixel inside (k's outermost pixel centres, where its bilinear image
+// starts fading to black), fading back to the image's edge where the others are near their own
+// borders too (the tips of unlit notches). smoothstep is C1, so is the ratio
 // where the sum is positive; where every covering projector is at its border (sum 0: the 0/0
 // of coverage edges) the covering projectors share equally.
 //
