@@ -32,4 +32,8 @@ double percentileNearestRank(std::vector<double> values, double p) {
     return values[k - 1];
 }
 
+Quartiles quartiles(const std::vector<double>& values) {
+    return {quantile(values, 0.5), quantile(values, 0.25), quantile(values, 0.75)};
+}
+
 } // namespace speculum

@@ -49,22 +49,6 @@ using display::RenderSettings;
 
 namespace {
 
-double passMs(const node::RenderStats& s, const std::string& name) {
-    for (const auto& p : s.passes) {
-        if (p.name == name) {
-            return p.ran ? static_cast<double>(p.cpuMicros) / 1000.0 : 0.0;
-        }
-    }
-    return 0.0;
-}
-
-struct Stat {
-    double median = 0, p25 = 0, p75 = 0;
-};
-Stat stat(const std::vector<double>& v) {
-    return {quantile(v, 0.5), quantile(v, 0.25), quantile(v, 0.75)};
-}
-
 // One row of the sweep: a name, the knob it varies and the settings it renders with.
 struct NamedSetting {
     std::string name;
@@ -184,7 +168,7 @@ double maskedSsim(const ImageRGBA8& a, const ImageRGBA8& b, const raytrace::Pixe
 
 struct Row {
     NamedSetting setting;
-    Stat regionEnv, total;
+    Quartiles regionEnv, total;
     raytrace::MaskedDiff err; // against the truth (true reflections)
     raytrace::MaskedDiff map; // against the ideal cube map (the centre's view): what the
                               // knobs control, parallax left out
@@ -333,7 +317,7 @@ int main(int argc, char** argv) {
             double re = 0.0, tot = 0.0;
             for (std::size_t t = 0; t < frusta.size(); ++t) {
                 auto st = renderers[s][t]->render(frusta[t], w, h);
-                re += passMs(st, "region") + passMs(st, "env");
+                re += st.passCpuMs("region") + st.passCpuMs("env");
                 tot += static_cast<double>(st.totalCpuMicros) / 1000.0;
             }
             regionEnv[s].push_back(re);
@@ -345,8 +329,8 @@ int main(int argc, char** argv) {
 
     for (std::size_t s = 0; s < settings.size(); ++s) {
         Row& row = rows[s];
-        row.regionEnv = stat(regionEnv[s]);
-        row.total = stat(total[s]);
+        row.regionEnv = quartiles(regionEnv[s]);
+        row.total = quartiles(total[s]);
         std::vector<ImageRGBA8> tiles;
         for (auto& r : renderers[s]) {
             tiles.push_back(r->readbackTile());

@@ -35,18 +35,8 @@ using display::RegionMode;
 
 namespace {
 
-double passMs(const node::RenderStats& s, const std::string& name) {
-    for (const auto& p : s.passes) {
-        if (p.name == name) {
-            return p.ran ? static_cast<double>(p.cpuMicros) / 1000.0 : 0.0;
-        }
-    }
-    return 0.0;
-}
-
-// Median with the quartiles: the spread a reader needs to trust a ratio.
-struct Stat {
-    double median = 0, p25 = 0, p75 = 0;
+// Quartiles as the tables print them.
+struct Stat : Quartiles {
     std::string text() const {
         std::ostringstream o;
         o << std::fixed << std::setprecision(2) << median << " [" << p25 << "-" << p75 << "]";
@@ -60,7 +50,7 @@ struct Stat {
 };
 
 Stat stat(const std::vector<double>& v) {
-    return {quantile(v, 0.5), quantile(v, 0.25), quantile(v, 0.75)};
+    return {quartiles(v)};
 }
 
 struct Row {
@@ -127,19 +117,19 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
                             }
                             auto s = region[t]->render(f, wall.tileWidth, wall.tileHeight);
                             auto sf = full[t]->render(f, wall.tileWidth, wall.tileHeight);
-                            r += passMs(s, "region") + passMs(s, "env");
+                            r += s.passCpuMs("region") + s.passCpuMs("env");
                             for (const auto& probe : s.env) {
                                 misses += probe.regionMissed;
                                 shownIn += 1;
                             }
-                            env += passMs(s, "env");
+                            env += s.passCpuMs("env");
                             if (!s.env.empty()) {
-                                d += std::max(0.0, passMs(sf, "opaque") - passMs(s, "opaque"));
-                                extra += passMs(s, "mirror") - passMs(sf, "mirror");
+                                d += std::max(0.0, sf.passCpuMs("opaque") - s.passCpuMs("opaque"));
+                                extra += s.passCpuMs("mirror") - sf.passCpuMs("mirror");
                             }
-                            fm += passMs(sf, "env");
-                            if (passMs(sf, "env") > 0) {
-                                gen += passMs(sf, "env");
+                            fm += sf.passCpuMs("env");
+                            if (sf.passCpuMs("env") > 0) {
+                                gen += sf.passCpuMs("env");
                                 ++genTiles;
                             }
                         }
@@ -260,11 +250,11 @@ int runFormats(std::vector<std::pair<std::string, Scene>>& scenes,
                                 region[v][t]->render(frusta[t], wall.tileWidth, wall.tileHeight);
                             auto sf =
                                 full[v][t]->render(frusta[t], wall.tileWidth, wall.tileHeight);
-                            sum[v][0] += passMs(s, "region");
-                            sum[v][1] += passMs(s, "env");
-                            sum[v][2] += passMs(s, "mirror");
-                            sum[v][3] += passMs(sf, "env");
-                            sum[v][4] += passMs(sf, "mirror");
+                            sum[v][0] += s.passCpuMs("region");
+                            sum[v][1] += s.passCpuMs("env");
+                            sum[v][2] += s.passCpuMs("mirror");
+                            sum[v][3] += sf.passCpuMs("env");
+                            sum[v][4] += sf.passCpuMs("mirror");
                         }
                     }
                     for (std::size_t v = 0; v < kVariants; ++v) {
@@ -426,7 +416,7 @@ int main(int argc, char** argv) {
                 std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
                     .count();
             if (i > 0) { // the first run compiles shaders
-                warpMs.push_back(passMs(s, "warp"));
+                warpMs.push_back(s.passCpuMs("warp"));
                 copyMs.push_back(copy);
             }
         }
@@ -496,13 +486,13 @@ int main(int argc, char** argv) {
                     for (int i = 0; i < runs; ++i) {
                         auto s = texel->render(f, wall.tileWidth, wall.tileHeight);
                         auto sf = full->render(f, wall.tileWidth, wall.tileHeight);
-                        region.push_back(passMs(s, "region"));
-                        gen.push_back(passMs(s, "env"));
-                        opaqueT.push_back(passMs(s, "opaque"));
-                        fullGen.push_back(passMs(sf, "env"));
-                        opaqueF.push_back(passMs(sf, "opaque"));
-                        mirrorT.push_back(passMs(s, "mirror"));
-                        mirrorF.push_back(passMs(sf, "mirror"));
+                        region.push_back(s.passCpuMs("region"));
+                        gen.push_back(s.passCpuMs("env"));
+                        opaqueT.push_back(s.passCpuMs("opaque"));
+                        fullGen.push_back(sf.passCpuMs("env"));
+                        opaqueF.push_back(sf.passCpuMs("opaque"));
+                        mirrorT.push_back(s.passCpuMs("mirror"));
+                        mirrorF.push_back(sf.passCpuMs("mirror"));
                         e.push_back(s.env.empty() ? 0.0 : s.env[0].e);
                         repairs += !s.env.empty() && s.env[0].regionMissed;
                         skipped.push_back(s.env.empty() ? 6.0 : s.env[0].facesSkipped);

@@ -16,4 +16,10 @@ double quantile(std::vector<double> values, double q);
 // between two (a p95 frame time is a frame that happened); 0 for no samples.
 double percentileNearestRank(std::vector<double> values, double p);
 
+// The median with the quartiles (interpolated): the spread a reader needs to trust a ratio.
+struct Quartiles {
+    double median = 0.0, p25 = 0.0, p75 = 0.0;
+};
+Quartiles quartiles(const std::vector<double>& values);
+
 } // namespace speculum

@@ -73,6 +73,16 @@ struct RenderStats {
     std::uint64_t triangles = 0;
     // Process CPU time of the whole render() call, glFinish included.
     std::uint64_t totalCpuMicros = 0;
+
+    // Process CPU ms of the pass `name`; 0 when it did not run or is not in this render.
+    double passCpuMs(const std::string& name) const {
+        for (const PassTiming& p : passes) {
+            if (p.name == name) {
+                return p.ran ? static_cast<double>(p.cpuMicros) / 1000.0 : 0.0;
+            }
+        }
+        return 0.0;
+    }
 };
 
 // Cost of Renderer::renderEnvFaces: process CPU time (CLOCK_PROCESS_CPUTIME_ID, glFinish
