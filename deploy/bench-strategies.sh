@@ -8,23 +8,6 @@
 #                              [--sweeps e res link env nodes] [--out DIR] [--no-install]
 set -euo pipefail
 
-ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-BUILD="${SPECULUM_BUILD_DIR:-$ROOT/build}"
-ARGS=()
-INSTALL=1
-for a in "$@"; do
-    case "$a" in
-        --no-install) INSTALL=0 ;;
-        -h|--help) awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "$0"; exec python3 "$ROOT/deploy/bench/strategies.py" --help ;;
-        *) ARGS+=("$a") ;;
-    esac
-done
-if [ "$INSTALL" = 1 ]; then
-    bash "$ROOT/deploy/install-deps.sh"
-fi
-cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
-cmake --build "$BUILD" --target speculum-master speculum-node
-# Debian's python3-matplotlib belongs to the system interpreter, not to a pyenv or venv one.
-PY=python3
-[ -x /usr/bin/python3 ] && PY=/usr/bin/python3
-SPECULUM_BUILD_DIR="$BUILD" exec "$PY" "$ROOT/deploy/bench/strategies.py" --build "$BUILD" "${ARGS[@]}"
+# shellcheck source=lib/bench.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/bench.sh"
+bench_main "${BASH_SOURCE[0]}" strategies.py 1 speculum-master speculum-node -- "$@"

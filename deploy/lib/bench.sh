@@ -1,0 +1,39 @@
+# shellcheck shell=bash
+# What the bench-*.sh wrappers share: the --help text from the calling script's header, the
+# optional dependency install, the build of the bench's targets and the interpreter Debian's
+# matplotlib belongs to. Sourced (never run) by a script with `set -euo pipefail`.
+
+# bench_main SCRIPT PYTHON_BENCH INSTALL_DEFAULT TARGETS... -- ARGS...: handles --help and
+# --no-install (when INSTALL_DEFAULT is 1, the deps script runs unless --no-install is given),
+# builds TARGETS, then execs the Python bench with --build and the remaining ARGS.
+bench_main() {
+    local script="$1" bench="$2" install="$3"
+    shift 3
+    local targets=()
+    while [ $# -gt 0 ] && [ "$1" != "--" ]; do
+        targets+=("$1")
+        shift
+    done
+    [ $# -gt 0 ] && shift
+    local root build args=()
+    root=$(cd "$(dirname "$script")/.." && pwd)
+    build="${SPECULUM_BUILD_DIR:-$root/build}"
+    # Debian's python3-matplotlib belongs to the system interpreter, not to a pyenv or venv one.
+    local py=python3
+    [ -x /usr/bin/python3 ] && py=/usr/bin/python3
+    for a in "$@"; do
+        case "$a" in
+            --no-install) install=0 ;;
+            -h|--help)
+                awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "$script"
+                exec "$py" "$root/deploy/bench/$bench" --help ;;
+            *) args+=("$a") ;;
+        esac
+    done
+    if [ "$install" = 1 ]; then
+        bash "$root/deploy/install-deps.sh"
+    fi
+    cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
+    cmake --build "$build" --target "${targets[@]}"
+    SPECULUM_BUILD_DIR="$build" exec "$py" "$root/deploy/bench/$bench" --build "$build" "${args[@]}"
+}
