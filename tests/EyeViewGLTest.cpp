@@ -66,6 +66,21 @@ const eval::EyeViewResult& idealRoundTrip() {
     return result;
 }
 
+// The rig `toml` written as `dir`/rig.toml and calibrated on the simulator at kScale (no views).
+calibration::CalibrationReport calibrateRig(const std::filesystem::path& dir,
+                                            const std::string& toml) {
+    std::ofstream(dir / "rig.toml") << toml;
+    calibration::CalibrateOptions cal;
+    cal.wallFile = test::paperDomeFile();
+    cal.rigFile = dir / "rig.toml";
+    cal.outDir = dir / "calib";
+    cal.scaleDivisor = kScale;
+    cal.writeViews = false;
+    auto calibrated = calibration::calibrateSimulatedRig(cal);
+    SPECULUM_CHECK(calibrated.ok()) << "calibrateRig: " << calibrated.error().message;
+    return *calibrated;
+}
+
 } // namespace
 
 TEST(EyeViewGLTest, IdealRigRoundTripReproducesTheReferenceView) {
@@ -109,23 +124,16 @@ TEST(EyeViewGLTest, CalibratedTablesUndoAMisalignedRig) {
     const eval::EyeViewResult& ideal = idealRoundTrip();
     auto dir = test::outputDir("EyeViewGLTest-misaligned");
     // Geometric errors only (pose 0.5 deg, 1 cm, lens), as CalibrateTest's noise-free rig.
-    std::ofstream(dir / "rig.toml") << "[rig]\nseed = 7\n"
-                                       "[camera]\nwidth = 768\nheight = 768\nfov_deg = 150.0\n"
-                                       "[effects.pose_error]\nrotation_deg = 0.5\n"
-                                       "translation_m = 0.01\n"
-                                       "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n";
-    calibration::CalibrateOptions cal;
-    cal.wallFile = test::paperDomeFile();
-    cal.rigFile = dir / "rig.toml";
-    cal.outDir = dir / "calib";
-    cal.scaleDivisor = kScale;
-    cal.writeViews = false;
-    auto calibrated = calibration::calibrateSimulatedRig(cal);
-    ASSERT_TRUE(calibrated.ok()) << calibrated.error().message;
+    const auto calibrated =
+        calibrateRig(dir, "[rig]\nseed = 7\n"
+                          "[camera]\nwidth = 768\nheight = 768\nfov_deg = 150.0\n"
+                          "[effects.pose_error]\nrotation_deg = 0.5\n"
+                          "translation_m = 0.01\n"
+                          "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n");
 
     eval::EyeViewOptions opt = baseOptions("misaligned");
     opt.rigFile = dir / "rig.toml";
-    opt.calibratedWallFile = calibrated->wallFile;
+    opt.calibratedWallFile = calibrated.wallFile;
     const eval::EyeViewResult r = run(opt);
     ASSERT_TRUE(r.calibrated.has_value());
     ASSERT_TRUE(r.calibratedView.has_value());
@@ -180,26 +188,20 @@ long blackInsideLit(const ImageRGBA8& view, const ImageRGBA8& nominal, long& lit
 // squeezed into the nominal frusta (what the wall did before) leave black slivers at the rims.
 TEST(EyeViewGLTest, RefittedFrustaLeaveNoBlackInsideTheLitDome) {
     auto dir = test::outputDir("EyeViewGLTest-strong");
-    std::ofstream(dir / "rig.toml") << "[rig]\nseed = 7\n"
-                                       "[camera]\nwidth = 512\nheight = 512\nfov_deg = 150.0\n"
-                                       "[effects.pose_error]\nrotation_deg = 1.0\n"
-                                       "translation_m = 0.02\n";
-    calibration::CalibrateOptions cal;
-    cal.wallFile = test::paperDomeFile();
-    cal.rigFile = dir / "rig.toml";
-    cal.outDir = dir / "calib";
-    cal.scaleDivisor = kScale;
-    cal.writeViews = false;
-    auto calibrated = calibration::calibrateSimulatedRig(cal);
-    ASSERT_TRUE(calibrated.ok()) << calibrated.error().message;
+    const auto calibrated =
+        calibrateRig(dir, "[rig]\nseed = 7\n"
+                          "[camera]\nwidth = 512\nheight = 512\nfov_deg = 150.0\n"
+                          "[effects.pose_error]\nrotation_deg = 1.0\n"
+                          "translation_m = 0.02\n");
+    const std::filesystem::path calibDir = dir / "calib";
 
     // The old wall: the tables in the nominal frusta, no render_frustum.
-    auto refitted = loadWallConfig(calibrated->wallFile);
+    auto refitted = loadWallConfig(calibrated.wallFile);
     ASSERT_TRUE(refitted) << refitted.error().message;
     std::vector<std::pair<int, display::WarpLut>> squeezed;
     std::vector<std::pair<int, std::optional<RenderFrustum>>> none;
     for (int id = 0; id < refitted->nodeCount(); ++id) {
-        auto projection = display::TileProjection::create(*refitted, id, cal.outDir);
+        auto projection = display::TileProjection::create(*refitted, id, calibDir);
         ASSERT_TRUE(projection) << projection.error().message;
         auto stored = display::tileRigFrustum(*refitted, id);
         auto nominal = display::nominalDomeProjection(*refitted, id);
@@ -214,7 +216,7 @@ TEST(EyeViewGLTest, RefittedFrustaLeaveNoBlackInsideTheLitDome) {
 
     eval::EyeViewOptions opt = baseOptions("strong");
     opt.rigFile = dir / "rig.toml";
-    opt.calibratedWallFile = calibrated->wallFile;
+    opt.calibratedWallFile = calibrated.wallFile;
     const eval::EyeViewResult r = run(opt);
     opt.calibratedWallFile = *old;
     opt.outDir = test::outputDir("EyeViewGLTest-strong-nominal-frusta");
