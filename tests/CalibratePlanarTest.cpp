@@ -31,7 +31,7 @@ calibration::CalibrationReport run(const std::string& name, const std::string& e
     opt.rigFile = dir / "rig.toml";
     opt.outDir = dir / "out";
     opt.scaleDivisor = 8;
-    opt.photometric = true; // skipped on a planar wall, with a note, not an error
+    opt.photometric = false; // the geometry alone (PlanarPhotometryTest measures the colour)
     auto report = calibration::calibrateSimulatedRig(opt);
     SPECULUM_CHECK(report.ok()) << report.error().message;
     std::cout << name << ":\n" << report->table();

@@ -616,6 +616,19 @@ Status writeColourCorrections(const std::vector<display::ColourCorrection>& corr
     return {};
 }
 
+Expected<PhotometricResult>
+measureRigPhotometry(const SimMapping& mapping, const ProjectorModel& camera,
+                     const std::vector<glm::dvec3>& cameraDomePoints, const ScreenImages& fitted,
+                     const CalibrateOptions& options, double cameraGamma,
+                     PhotometricRig& photometricRig) {
+    PhotometricOptions po;
+    po.progress = options.progress;
+    po.cameraGamma = cameraGamma;
+    // The simulated camera's known fall-off, as a real camera's flat-field calibration gives.
+    po.cameraFlatField = mapping.vignetting;
+    return calibratePhotometry(fitted, camera, cameraDomePoints, photometricRig, po);
+}
+
 Expected<PhotometricResult> measureRigPhotometry(const SimRig& rig, const SimMapping& mapping,
                                                  const ProjectorModel& camera,
                                                  const std::vector<glm::dvec3>& cameraDomePoints,
@@ -629,12 +642,9 @@ Expected<PhotometricResult> measureRigPhotometry(const SimRig& rig, const SimMap
             << "measureRigPhotometry: projector " << m.id << " has no fitted model";
         models.push_back(*m.model);
     }
-    PhotometricOptions po;
-    po.progress = options.progress;
-    po.cameraGamma = cameraGamma;
-    // The simulated camera's known fall-off, as a real camera's flat-field calibration gives.
-    po.cameraFlatField = mapping.vignetting;
-    return calibratePhotometry(models, rig.dome, camera, cameraDomePoints, photometricRig, po);
+    return measureRigPhotometry(mapping, camera, cameraDomePoints,
+                                domeScreenImages(models, rig.dome), options, cameraGamma,
+                                photometricRig);
 }
 
 Status reportRigPhotometry(const SimRig& rig, const SimMapping& mapping,
@@ -686,8 +696,10 @@ Status reportRigPhotometry(const SimRig& rig, const SimMapping& mapping,
 
 // Planar walls: every projector decoded, each decoded camera pixel's wall point from the known
 // camera and screen, a homography plus residual fitted per projector (planar_fit.h), the
-// tables written and compared with the rig's truth. No eye view or misregistration: those
-// measure sight lines on a dome.
+// tables written and compared with the rig's truth; with photometry, the camera's response
+// measured before the structured light (as on the dome) and the colour corrections measured
+// through the fitted models on the wall (PlanarScreenImage). No eye view or misregistration:
+// those measure sight lines on a dome.
 static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
                                                       const WallConfig& sourceWall,
                                                       const CalibrateOptions& options) {
@@ -717,17 +729,29 @@ static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
     measure.phasePeriod = options.phasePeriod;
     measure.phaseSteps = options.phaseSteps;
     measure.progress = options.progress;
+    // The decoder assumes a linear camera, as on the dome.
+    double cameraGamma = 1.0;
     if (options.photometric) {
-        say("photometry: dome walls only, skipped on the planar wall");
+        SimulatedPhotometricRig photometricRig(rig.value(), mapping);
+        say("photometry: camera response (two exposures), before the structured light");
+        auto g = measureCameraResponse(photometricRig, wall.nodeCount());
+        if (!g) {
+            return makeError("calibrateSimulatedRig: " + g.error().message);
+        }
+        cameraGamma = *g;
     }
+    LinearisedCameraSource linearCamera(camera, cameraGamma);
+    CameraSource& source = options.photometric ? static_cast<CameraSource&>(linearCamera)
+                                               : static_cast<CameraSource&>(camera);
     auto decoded = decodeProjectors(wall, mapping.cameraWidth, mapping.cameraHeight,
-                                    *display.value(), camera, measure);
+                                    *display.value(), source, measure);
     if (!decoded) {
         return makeError("calibrateSimulatedRig: " + decoded.error().message);
     }
     CalibrationReport report;
     report.effects = rig->effects.enabled();
     std::vector<ProjectorMeasurement> measured;
+    ScreenImages fitted; // the photometry's view of the wall: the fitted models, not the truth
     for (int id = 0; id < wall.nodeCount(); ++id) {
         const CorrespondenceMap& map = decoded.value()[static_cast<size_t>(id)];
         std::vector<PlanarCorrespondence> corrs;
@@ -746,6 +770,7 @@ static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
         if (!fit) {
             return makeError("calibrateSimulatedRig: " + fit.error().message);
         }
+        fitted.push_back(std::make_shared<PlanarScreenImage>(wall, fit->model));
         ProjectorMeasurement m;
         m.id = id;
         m.correspondences = static_cast<long>(corrs.size());
@@ -797,6 +822,17 @@ static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
         return makeError("calibrateSimulatedRig: " + wallFile.error().message);
     }
     report.wallFile = wallFile.value();
+    if (options.photometric) {
+        // The camera pixel -> wall point map the geometry used: the rig's known camera.
+        SimulatedPhotometricRig photometricRig(rig.value(), mapping);
+        auto photometry = measureRigPhotometry(mapping, rig->camera, mapping.domePoints, fitted,
+                                               options, cameraGamma, photometricRig);
+        if (!photometry) {
+            return makeError("calibrateSimulatedRig: " + photometry.error().message);
+        }
+        SPECULUM_TRY(reportRigPhotometry(rig.value(), mapping, measured, options, *photometry,
+                                         "calibrateSimulatedRig", report));
+    }
     std::ofstream(options.outDir / "report.txt") << report.table();
     return report;
 }

@@ -20,26 +20,26 @@ double smoothstep01(double t) {
     return t * t * (3.0 - 2.0 * t);
 }
 
-// Distance on the dome from `x` to the border of projector k's image less `insetPx` pixels,
+// Distance on the screen from `x` to the border of projector k's image less `insetPx` pixels,
 // metres, to first order: the pixel distance to the nearest border times the pixel's footprint
 // along that axis. Empty when k does not light x.
-std::optional<double> edgeDistanceM(const ProjectorModel& k, const DomeModel& dome,
-                                    const glm::dvec3& x, double insetPx = 0.0) {
-    const auto p = k.project(x);
+std::optional<double> edgeDistanceM(const ScreenImage& k, const glm::dvec3& x,
+                                    double insetPx = 0.0) {
+    const auto p = k.pixelOf(x);
     if (!p || !k.contains(*p)) {
         return std::nullopt;
     }
-    const Intrinsics& in = k.intrinsics();
-    const double ex = std::max(0.0, std::min(p->x + 0.5, in.width - 0.5 - p->x) - insetPx);
-    const double ey = std::max(0.0, std::min(p->y + 0.5, in.height - 0.5 - p->y) - insetPx);
+    const double w = k.width(), h = k.height();
+    const double ex = std::max(0.0, std::min(p->x + 0.5, w - 0.5 - p->x) - insetPx);
+    const double ey = std::max(0.0, std::min(p->y + 0.5, h - 0.5 - p->y) - insetPx);
     // Footprint by a one-pixel step towards the image's interior, where the lens has rays.
     auto footprint = [&](const glm::dvec2& step) {
-        const auto a = k.screenPoint(dome, *p);
-        const auto b = k.screenPoint(dome, *p + step);
+        const auto a = k.screenPoint(*p);
+        const auto b = k.screenPoint(*p + step);
         return a && b ? glm::length(*b - *a) : 0.0;
     };
-    const double sx = footprint(glm::dvec2(p->x < 0.5 * in.width ? 1.0 : -1.0, 0.0));
-    const double sy = footprint(glm::dvec2(0.0, p->y < 0.5 * in.height ? 1.0 : -1.0));
+    const double sx = footprint(glm::dvec2(p->x < 0.5 * w ? 1.0 : -1.0, 0.0));
+    const double sy = footprint(glm::dvec2(0.0, p->y < 0.5 * h ? 1.0 : -1.0));
     return std::min(ex * sx, ey * sy);
 }
 
@@ -49,8 +49,7 @@ glm::dvec3 pixelOf(const ImageRGBF& img, size_t i) {
 
 } // namespace
 
-std::vector<double> blendWeights(const std::vector<ProjectorModel>& projectors,
-                                 const DomeModel& dome, const glm::dvec3& x,
+std::vector<double> blendWeights(const ScreenImages& projectors, const glm::dvec3& x,
                                  const BlendOptions& options) {
     SPECULUM_CHECK(options.rampWidthM > 0.0) << "blendWeights: ramp width " << options.rampWidthM;
     std::vector<double> w(projectors.size(), 0.0);
@@ -58,7 +57,7 @@ std::vector<double> blendWeights(const std::vector<ProjectorModel>& projectors,
     std::vector<char> covers(projectors.size(), 0);
     int covering = 0;
     for (size_t k = 0; k < projectors.size(); ++k) {
-        if (auto d = edgeDistanceM(projectors[k], dome, x)) {
+        if (auto d = edgeDistanceM(*projectors[k], x)) {
             covers[k] = 1;
             ++covering;
             dist[k] = *d;
@@ -86,7 +85,7 @@ std::vector<double> blendWeights(const std::vector<ProjectorModel>& projectors,
                 }
             }
             const double g = smoothstep01(other / (kInsetFade * options.rampWidthM));
-            const double inset = edgeDistanceM(projectors[k], dome, x, kInsetPx).value_or(0.0);
+            const double inset = edgeDistanceM(*projectors[k], x, kInsetPx).value_or(0.0);
             d -= g * (d - inset);
         }
         w[k] = smoothstep01(d / options.rampWidthM);
@@ -106,22 +105,32 @@ std::vector<double> blendWeights(const std::vector<ProjectorModel>& projectors,
     return w;
 }
 
-std::vector<float> alphaMap(const std::vector<ProjectorModel>& projectors, const DomeModel& dome,
-                            int j, const BlendOptions& options) {
+std::vector<double> blendWeights(const std::vector<ProjectorModel>& projectors,
+                                 const DomeModel& dome, const glm::dvec3& x,
+                                 const BlendOptions& options) {
+    return blendWeights(domeScreenImages(projectors, dome), x, options);
+}
+
+std::vector<float> alphaMap(const ScreenImages& projectors, int j, const BlendOptions& options) {
     SPECULUM_CHECK(j >= 0 && j < static_cast<int>(projectors.size()))
         << "alphaMap: projector " << j;
-    const ProjectorModel& p = projectors[static_cast<size_t>(j)];
-    const Intrinsics& in = p.intrinsics();
-    std::vector<float> alpha(static_cast<size_t>(in.width) * static_cast<size_t>(in.height), 0.0f);
-    for (int y = 0; y < in.height; ++y) {
-        for (int x = 0; x < in.width; ++x) {
-            if (auto pt = p.screenPoint(dome, glm::dvec2(x, y))) {
-                alpha[static_cast<size_t>(y) * in.width + x] = static_cast<float>(
-                    blendWeights(projectors, dome, *pt, options)[static_cast<size_t>(j)]);
+    const ScreenImage& p = *projectors[static_cast<size_t>(j)];
+    const int width = p.width(), height = p.height();
+    std::vector<float> alpha(static_cast<size_t>(width) * static_cast<size_t>(height), 0.0f);
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            if (auto pt = p.screenPoint(glm::dvec2(x, y))) {
+                alpha[static_cast<size_t>(y) * width + x] = static_cast<float>(
+                    blendWeights(projectors, *pt, options)[static_cast<size_t>(j)]);
             }
         }
     }
     return alpha;
+}
+
+std::vector<float> alphaMap(const std::vector<ProjectorModel>& projectors, const DomeModel& dome,
+                            int j, const BlendOptions& options) {
+    return alphaMap(domeScreenImages(projectors, dome), j, options);
 }
 
 Expected<GammaFit> fitGamma(const std::vector<double>& drive, const std::vector<double>& response) {
@@ -530,6 +539,15 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
                                                 const std::vector<glm::dvec3>& cameraDomePoints,
                                                 PhotometricRig& rig,
                                                 const PhotometricOptions& options) {
+    return calibratePhotometry(domeScreenImages(projectors, dome), camera, cameraDomePoints, rig,
+                               options);
+}
+
+Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
+                                                const ProjectorModel& camera,
+                                                const std::vector<glm::dvec3>& cameraDomePoints,
+                                                PhotometricRig& rig,
+                                                const PhotometricOptions& options) {
     SPECULUM_CHECK(options.cameraFlatField.empty() ||
                    options.cameraFlatField.size() == cameraDomePoints.size())
         << "calibratePhotometry: flat field of " << options.cameraFlatField.size() << " pixels";
@@ -582,7 +600,7 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
                 static_cast<size_t>(gy * grid.stride) * ci.width + gx * grid.stride;
             grid.points[c] = cameraDomePoints[grid.cameraIndex[c]];
             if (!std::isnan(grid.points[c].x)) {
-                const auto w = blendWeights(projectors, dome, grid.points[c], options.blend);
+                const auto w = blendWeights(projectors, grid.points[c], options.blend);
                 for (size_t k = 0; k < n; ++k) {
                     weight[k][c] = w[k];
                 }
@@ -616,8 +634,8 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
     for (size_t k = 0; k < n; ++k) {
         std::vector<size_t> mine;
         for (size_t c = 0; c < cells; ++c) {
-            if (weight[k][c] > 0.0 || (!std::isnan(grid.points[c].x) &&
-                                       edgeDistanceM(projectors[k], dome, grid.points[c]))) {
+            if (weight[k][c] > 0.0 ||
+                (!std::isnan(grid.points[c].x) && edgeDistanceM(*projectors[k], grid.points[c]))) {
                 mine.push_back(c);
             }
         }
@@ -729,7 +747,7 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
         const glm::dvec3 drive = m[k] * glm::dvec3(1.0);
         for (size_t c = 0; c < cells; ++c) {
             covers[k][c] = !std::isnan(grid.points[c].x) &&
-                           edgeDistanceM(projectors[k], dome, grid.points[c]).has_value();
+                           edgeDistanceM(*projectors[k], grid.points[c]).has_value();
             for (int ch = 0; ch < 3; ++ch) {
                 const double r = range[k][static_cast<size_t>(ch)][c];
                 rangeWhite[k][c] += drive[ch] * r;
@@ -917,7 +935,7 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
     auto modelBlack = [&](const glm::dvec3& pt, auto&& rangeAllOf) -> std::optional<double> {
         double b = 0.0;
         for (size_t k = 0; k < n; ++k) {
-            if (edgeDistanceM(projectors[k], dome, pt)) {
+            if (edgeDistanceM(*projectors[k], pt)) {
                 const auto r = rangeAllOf(k);
                 if (!r) {
                     return std::nullopt;
@@ -995,11 +1013,11 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
     }
     meanTarget = validCells ? meanTarget / validCells : 0.0;
     for (size_t k = 0; k < n; ++k) {
-        const Intrinsics& in = projectors[k].intrinsics();
+        const int width = projectors[k]->width(), height = projectors[k]->height();
         display::ColourCorrection cc;
-        cc.width = in.width;
-        cc.height = in.height;
-        cc.alpha.assign(static_cast<size_t>(in.width) * in.height, 0.0f);
+        cc.width = width;
+        cc.height = height;
+        cc.alpha.assign(static_cast<size_t>(width) * height, 0.0f);
         if (options.beta) {
             cc.beta.assign(cc.alpha.size(), 0.0f);
         }
@@ -1012,17 +1030,17 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
             cc.gamma[static_cast<size_t>(ch)] = static_cast<float>(result.projectors[k].gamma[ch]);
             cc.inverseTransfer[static_cast<size_t>(ch)] = inverse[k][static_cast<size_t>(ch)];
         }
-        for (int y = 0; y < in.height; ++y) {
-            for (int x = 0; x < in.width; ++x) {
-                const auto pt = projectors[k].screenPoint(dome, glm::dvec2(x, y));
+        for (int y = 0; y < height; ++y) {
+            for (int x = 0; x < width; ++x) {
+                const auto pt = projectors[k]->screenPoint(glm::dvec2(x, y));
                 if (!pt) {
                     continue;
                 }
-                const std::vector<double> w = blendWeights(projectors, dome, *pt, options.blend);
+                const std::vector<double> w = blendWeights(projectors, *pt, options.blend);
                 if (w[k] <= 0.0) {
                     continue;
                 }
-                const size_t i = static_cast<size_t>(y) * in.width + x;
+                const size_t i = static_cast<size_t>(y) * width + x;
                 const auto [blended, reachable] = blendedWhite(
                     w, [&](size_t j) { return sampleCell(rangeWhite[j], *pt, reach[j]); });
                 const double t = sampleCell(target2, *pt, valid).value_or(meanTarget);
@@ -1041,8 +1059,8 @@ Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel
                         for (int sx = 0; sx < kSub; ++sx) {
                             const glm::dvec2 q(x + (sx + 0.5) / kSub - 0.5,
                                                y + (sy + 0.5) / kSub - 0.5);
-                            if (const auto sp = projectors[k].screenPoint(dome, q)) {
-                                sum += blendWeights(projectors, dome, *sp, options.blend)[k];
+                            if (const auto sp = projectors[k]->screenPoint(q)) {
+                                sum += blendWeights(projectors, *sp, options.blend)[k];
                             }
                         }
                     }

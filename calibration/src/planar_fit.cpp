@@ -1,5 +1,6 @@
 #include "speculum/calibration/planar_fit.h"
 
+#include "speculum/calibration/wall_sim.h"
 #include "speculum/common/check.h"
 
 #include <Eigen/Dense>
@@ -40,17 +41,26 @@ glm::dmat3 hartley(const std::vector<glm::dvec2>& pts, const std::vector<double>
 // Degree of the residual polynomial and its term count ((deg + 1)(deg + 2) / 2).
 constexpr int kDegree = 4;
 constexpr int kTerms = (kDegree + 1) * (kDegree + 2) / 2;
+static_assert(kTerms == kPlanarResidualTerms);
 
 // Monomials x^i y^j (i + j <= kDegree) of the projector pixel normalised to about [-1, 1], so
-// the normal equations stay well conditioned.
+// the normal equations stay well conditioned. Powers by products: the inverse (Newton) and the
+// photometry evaluate this millions of times.
 std::array<double, kTerms> monomials(const glm::dvec2& p, int width, int height) {
     const double x = (2.0 * p.x + 1.0) / width - 1.0;
     const double y = (2.0 * p.y + 1.0) / height - 1.0;
+    std::array<double, kDegree + 1> xp{}, yp{};
+    xp[0] = yp[0] = 1.0;
+    for (int d = 1; d <= kDegree; ++d) {
+        xp[static_cast<size_t>(d)] = xp[static_cast<size_t>(d - 1)] * x;
+        yp[static_cast<size_t>(d)] = yp[static_cast<size_t>(d - 1)] * y;
+    }
     std::array<double, kTerms> m{};
     int k = 0;
     for (int d = 0; d <= kDegree; ++d) {
         for (int j = 0; j <= d; ++j) {
-            m[static_cast<size_t>(k++)] = std::pow(x, d - j) * std::pow(y, j);
+            m[static_cast<size_t>(k++)] =
+                xp[static_cast<size_t>(d - j)] * yp[static_cast<size_t>(j)];
         }
     }
     return m;
@@ -73,6 +83,65 @@ struct TransferCost {
 glm::dvec2 applyHomography(const glm::dmat3& h, const glm::dvec2& p) {
     const glm::dvec3 q = h * glm::dvec3(p, 1.0);
     return glm::dvec2(q) / q.z;
+}
+
+glm::dvec2 PlanarModel::wallPixel(const glm::dvec2& projectorPixel) const {
+    const auto m = monomials(projectorPixel, width, height);
+    glm::dvec2 q = applyHomography(homography, projectorPixel);
+    for (size_t k = 0; k < m.size(); ++k) {
+        q += m[k] * residual[k];
+    }
+    return q;
+}
+
+std::optional<glm::dvec2> PlanarModel::projectorPixel(const glm::dvec2& wall) const {
+    const glm::dvec3 h0 = glm::inverse(homography) * glm::dvec3(wall, 1.0);
+    if (!(std::abs(h0.z) > 0.0)) {
+        return std::nullopt;
+    }
+    glm::dvec2 p = glm::dvec2(h0) / h0.z;
+    // A thousandth of a pixel: the map is smooth at that scale, and the difference quotient's
+    // error is far below what Newton's quadratic steps need.
+    constexpr double kStep = 1e-3;
+    // 1e-9 wall px: far below any pixel-scale use, well above double rounding at 10^4 px.
+    constexpr double kTolerance = 1e-9;
+    constexpr int kMaxSteps = 30;
+    for (int i = 0; i < kMaxSteps; ++i) {
+        const glm::dvec2 f = wallPixel(p) - wall;
+        if (!std::isfinite(f.x) || !std::isfinite(f.y)) {
+            return std::nullopt;
+        }
+        if (glm::length(f) < kTolerance) {
+            return p;
+        }
+        const glm::dvec2 fx = (wallPixel(p + glm::dvec2(kStep, 0.0)) - wall - f) / kStep;
+        const glm::dvec2 fy = (wallPixel(p + glm::dvec2(0.0, kStep)) - wall - f) / kStep;
+        const glm::dmat2 j(fx, fy);
+        const double det = glm::determinant(j);
+        // Folded or degenerate: the model has no single preimage here.
+        if (!(std::abs(det) > 1e-12)) {
+            return std::nullopt;
+        }
+        p -= glm::inverse(j) * f;
+    }
+    return std::nullopt;
+}
+
+PlanarScreenImage::PlanarScreenImage(const WallConfig& wall, PlanarModel model)
+    : mWall(wall), mModel(model) {
+    SPECULUM_CHECK(wall.screenType == ScreenType::Planar) << "PlanarScreenImage: planar walls only";
+}
+
+std::optional<glm::dvec3> PlanarScreenImage::screenPoint(const glm::dvec2& pixel) const {
+    const glm::dvec2 q = mModel.wallPixel(pixel);
+    if (!(q.x >= 0.0 && q.y >= 0.0 && q.x <= mWall.totalWidth() && q.y <= mWall.totalHeight())) {
+        return std::nullopt; // off the screen
+    }
+    return planarWallPoint(mWall, q);
+}
+
+std::optional<glm::dvec2> PlanarScreenImage::pixelOf(const glm::dvec3& point) const {
+    return mModel.projectorPixel(planarWallPixel(mWall, point));
 }
 
 Expected<glm::dmat3> fitHomographyDlt(const std::vector<glm::dvec2>& src,
@@ -181,7 +250,9 @@ Expected<PlanarFit> fitPlanarWarp(const WallConfig& wall, int tileId,
                          summary.message + ")");
     }
     PlanarFit out;
-    glm::dmat3& H = out.homography;
+    out.model.width = wall.tileWidth;
+    out.model.height = wall.tileHeight;
+    glm::dmat3& H = out.model.homography;
     H[0][0] = h[0], H[1][0] = h[1], H[2][0] = h[2];
     H[0][1] = h[3], H[1][1] = h[4], H[2][1] = h[5];
     H[0][2] = h[6], H[1][2] = h[7], H[2][2] = 1.0;
@@ -206,19 +277,12 @@ Expected<PlanarFit> fitPlanarWarp(const WallConfig& wall, int tileId,
                                "singular)");
     }
     const Eigen::Matrix<double, kTerms, 2> coeff = ldlt.solve(atb);
-    auto residualAt = [&](const glm::dvec2& p) {
-        const auto m = monomials(p, wall.tileWidth, wall.tileHeight);
-        glm::dvec2 r(0.0);
-        for (int k = 0; k < kTerms; ++k) {
-            r.x += coeff(k, 0) * m[static_cast<size_t>(k)];
-            r.y += coeff(k, 1) * m[static_cast<size_t>(k)];
-        }
-        return r;
-    };
+    for (int k = 0; k < kTerms; ++k) {
+        out.model.residual[static_cast<size_t>(k)] = glm::dvec2(coeff(k, 0), coeff(k, 1));
+    }
     double sum = 0.0;
     for (const PlanarCorrespondence& c : correspondences) {
-        const glm::dvec2 d =
-            c.wallPixel - applyHomography(H, c.projectorPixel) - residualAt(c.projectorPixel);
+        const glm::dvec2 d = c.wallPixel - out.model.wallPixel(c.projectorPixel);
         sum += c.weight * glm::dot(d, d);
     }
     out.homographyRmsPx = std::sqrt(sumH / sw);
@@ -227,7 +291,7 @@ Expected<PlanarFit> fitPlanarWarp(const WallConfig& wall, int tileId,
     out.warp = planarWarpFrom(
         wall, tileId,
         [&](const glm::dvec2& p) -> std::optional<glm::dvec2> {
-            const glm::dvec2 q = applyHomography(H, p) + residualAt(p);
+            const glm::dvec2 q = out.model.wallPixel(p);
             if (q.x < 0.0 || q.y < 0.0 || q.x > wallW || q.y > wallH) {
                 return std::nullopt; // off the screen
             }

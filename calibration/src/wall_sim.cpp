@@ -414,6 +414,12 @@ glm::dvec2 planarWallPixel(const WallConfig& wall, const glm::dvec3& point) {
                       -glm::dot(d, f.up) * wall.totalHeight() / wall.planar.height);
 }
 
+glm::dvec3 planarWallPoint(const WallConfig& wall, const glm::dvec2& wallPixel) {
+    const PlaneFrame f = planeFrame(wall.planar);
+    return f.topLeft + wallPixel.x * wall.planar.width / wall.totalWidth() * f.right -
+           wallPixel.y * wall.planar.height / wall.totalHeight() * f.up;
+}
+
 ProjectorModel nominalPlanarProjector(const WallConfig& wall, int tileId) {
     SPECULUM_CHECK(wall.screenType == ScreenType::Planar && tileId >= 0 &&
                    tileId < wall.nodeCount())

@@ -36,12 +36,13 @@ private:
     OnCapture mOnCapture;
 };
 
-// deploy/config/sim-rig-photometric.toml with a cameraSize^2 camera (the tests' time), and
+// deploy/config/sim-rig-photometric.toml (or another rig file of deploy/config, `rigFile`, with
+// its camera's width and height 1024) with a cameraSize^2 camera (the tests' time), and
 // without the camera's own vignetting when `cameraVignetting` is false (a real camera's path
 // measures no flat field).
-inline std::string photometricRigToml(int cameraSize, bool cameraVignetting = true) {
-    std::ifstream in(std::filesystem::path(SPECULUM_SOURCE_DIR) /
-                     "deploy/config/sim-rig-photometric.toml");
+inline std::string photometricRigToml(int cameraSize, bool cameraVignetting = true,
+                                      const std::string& rigFile = "sim-rig-photometric.toml") {
+    std::ifstream in(std::filesystem::path(SPECULUM_SOURCE_DIR) / "deploy/config" / rigFile);
     std::stringstream text;
     text << in.rdbuf();
     std::string s = text.str();

@@ -14,6 +14,7 @@
 
 #include "speculum/calibration/camera_pose.h"
 #include "speculum/calibration/camera_source.h"
+#include "speculum/calibration/screen_image.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/display/colour_correction.h"
 #include "speculum/display/warp_lut.h"
@@ -286,8 +287,14 @@ Status writeColourCorrections(const std::vector<display::ColourCorrection>& corr
 // from their readback: --through-nodes) with the fitted models of `measured` (each must have
 // one: contract), `camera` (the rig's or the estimated one, its dome points `cameraDomePoints`)
 // and the rig's known camera flat field; `cameraGamma`: the response already measured
-// (measureCameraResponse) or 0. Errors are calibratePhotometry's.
+// (measureCameraResponse) or 0. Errors are calibratePhotometry's. The first form takes the
+// fitted images on any screen (a planar wall's PlanarScreenImage), the second the dome models.
 struct PhotometricResult;
+Expected<PhotometricResult>
+measureRigPhotometry(const SimMapping& mapping, const ProjectorModel& camera,
+                     const std::vector<glm::dvec3>& cameraDomePoints, const ScreenImages& fitted,
+                     const CalibrateOptions& options, double cameraGamma,
+                     PhotometricRig& photometricRig);
 Expected<PhotometricResult> measureRigPhotometry(const SimRig& rig, const SimMapping& mapping,
                                                  const ProjectorModel& camera,
                                                  const std::vector<glm::dvec3>& cameraDomePoints,

@@ -1,13 +1,15 @@
 #pragma once
-// Photometric calibration of a dome: after the geometric one, per projector a colour correction
-// (display::ColourCorrection) the warp stage applies: blend (alpha) maps that sum to 1 in linear
-// light where projectors overlap, black-lift (beta) maps, a gamut matrix and inverse transfer
-// curves. What it measures goes through one small interface (PhotometricRig: flat drives shown,
-// colour frames captured at an exposure), so the simulator and a real wall share the pipeline.
+// Photometric calibration of a dome or a planar wall: after the geometric one, per projector a
+// colour correction (display::ColourCorrection) the warp stage applies: blend (alpha) maps that sum
+// to 1 in linear light where projectors overlap, black-lift (beta) maps, a gamut matrix and inverse
+// transfer curves. What it measures goes through one small interface (PhotometricRig: flat drives
+// shown, colour frames captured at an exposure), so the simulator and a real wall share the
+// pipeline.
 //
-// Blend weights are computed from the fitted projector models on the dome itself: at a dome
-// point x each projector k that lights it gets w_k = smoothstep(distance on the dome from x to
-// k's image border / ramp width), and alpha_k = w_k / sum w. Where another projector covers x,
+// Blend weights are computed from the fitted projector models on the screen itself (ScreenImage:
+// the dome's projector models, a planar wall's homographies plus residuals): at a screen point
+// x each projector k that lights it gets w_k = smoothstep(distance on the screen from x to k's
+// image border / ramp width), and alpha_k = w_k / sum w. Where another projector covers x,
 // the border is taken half a pixel inside (k's outermost pixel centres, where its bilinear image
 // starts fading to black), fading back to the image's edge where the others are near their own
 // borders too (the tips of unlit notches). smoothstep is C1, so is the ratio
@@ -17,6 +19,7 @@
 // Thread use: pure functions; PhotometricRig implementations belong to one thread.
 
 #include "speculum/calibration/camera_source.h"
+#include "speculum/calibration/screen_image.h"
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/common/dome.h"
 #include "speculum/common/expected.h"
@@ -35,19 +38,26 @@
 namespace speculum::calibration {
 
 struct BlendOptions {
-    // Width of the C1 ramp on the dome, metres: 1/8 of the paper dome's radius is about half a
-    // nominal seam's overlap at the rim, wide enough that a 1-pixel misregistration moves the
-    // weights by well under 1 %.
+    // Width of the C1 ramp on the screen, metres: 1/8 of the paper dome's radius is about half
+    // a nominal seam's overlap at the rim, wide enough that a 1-pixel misregistration moves the
+    // weights by well under 1 %. The planar paper wall's overlaps (0.102 and 0.076 m) are
+    // narrower than it: there the weights are ratios of the ramps' low ends, C1 across the
+    // whole overlap.
     double rampWidthM = 0.25;
 };
 
-// Weight of every projector at dome point `x` (one per projector, in order): each in [0, 1],
-// summing to 1 where any projector lights x, all 0 where none does; never NaN.
+// Weight of every projector at screen point `x` (one per projector, in order): each in
+// [0, 1], summing to 1 where any projector lights x, all 0 where none does; never NaN.
+std::vector<double> blendWeights(const ScreenImages& projectors, const glm::dvec3& x,
+                                 const BlendOptions& options = {});
+// Projector `j`'s alpha map (width*height of its image, rows top to bottom): blendWeights at
+// the screen point each pixel lights, 0 where its light misses the screen.
+std::vector<float> alphaMap(const ScreenImages& projectors, int j,
+                            const BlendOptions& options = {});
+// The same for projector models on a dome (domeScreenImages).
 std::vector<double> blendWeights(const std::vector<ProjectorModel>& projectors,
                                  const DomeModel& dome, const glm::dvec3& x,
                                  const BlendOptions& options = {});
-// Projector `j`'s alpha map (width*height of its image, rows top to bottom): blendWeights at
-// the dome point each pixel lights, 0 where its ray misses the dome.
 std::vector<float> alphaMap(const std::vector<ProjectorModel>& projectors, const DomeModel& dome,
                             int j, const BlendOptions& options = {});
 
@@ -158,9 +168,15 @@ struct PhotometricResult {
 };
 
 // Measures every projector through `rig` and builds the corrections. `projectors` are the
-// fitted models (geometric calibration), `camera` the calibration camera's model,
-// `cameraDomePoints` its dome point per pixel (NaN: none). Errors name
+// fitted images on the screen (geometric calibration), `camera` the calibration camera's
+// model, `cameraDomePoints` its screen point per pixel (NaN: none). Errors name
 // calibratePhotometry: a capture failed, a projector the camera does not see, a fit failed.
+Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
+                                                const ProjectorModel& camera,
+                                                const std::vector<glm::dvec3>& cameraDomePoints,
+                                                PhotometricRig& rig,
+                                                const PhotometricOptions& options);
+// The same for projector models on a dome (domeScreenImages).
 Expected<PhotometricResult> calibratePhotometry(const std::vector<ProjectorModel>& projectors,
                                                 const DomeModel& dome, const ProjectorModel& camera,
                                                 const std::vector<glm::dvec3>& cameraDomePoints,

@@ -8,6 +8,7 @@
 // a screen that is not quite flat) is a smooth residual on top: a least-squares polynomial of
 // degree 4 in the projector pixel, which bends like a lens, and never jumps pixel to pixel.
 
+#include "speculum/calibration/screen_image.h"
 #include "speculum/display/dome_projection.h"
 #include "speculum/display/warp_lut.h"
 #include "speculum/common/expected.h"
@@ -15,6 +16,7 @@
 
 #include <glm/glm.hpp>
 
+#include <array>
 #include <limits>
 #include <optional>
 #include <vector>
@@ -39,8 +41,41 @@ Expected<glm::dmat3> fitHomographyDlt(const std::vector<glm::dvec2>& src,
                                       const std::vector<glm::dvec2>& dst,
                                       const std::vector<double>& weights);
 
+// Terms of the residual polynomial: x^i y^j with i + j <= 4.
+constexpr int kPlanarResidualTerms = 15;
+
+// A projector's fitted image on a planar wall: wall pixel = homography(p) + residual(p) for
+// projector pixel p.
+struct PlanarModel {
+    glm::dmat3 homography{1.0}; // projector pixel -> wall pixel
+    // Coefficients per monomial of the projector pixel normalised to [-1, 1] over the image.
+    std::array<glm::dvec2, kPlanarResidualTerms> residual{};
+    int width = 1, height = 1; // the projector's image
+
+    glm::dvec2 wallPixel(const glm::dvec2& projectorPixel) const;
+    // The inverse, by Newton from the inverse homography's answer (|error| < 1e-9 wall px in
+    // at most 30 steps); nullopt where that does not converge (far outside the image, where
+    // the polynomial may fold).
+    std::optional<glm::dvec2> projectorPixel(const glm::dvec2& wallPixel) const;
+};
+
+// A PlanarModel on its wall's screen (ScreenImage): screen points are the wall's points in rig
+// space (planarWallPoint), light beyond the wall's rectangle is lost. Contract: a planar wall.
+class PlanarScreenImage : public ScreenImage {
+public:
+    PlanarScreenImage(const WallConfig& wall, PlanarModel model);
+    int width() const override { return mModel.width; }
+    int height() const override { return mModel.height; }
+    std::optional<glm::dvec3> screenPoint(const glm::dvec2& pixel) const override;
+    std::optional<glm::dvec2> pixelOf(const glm::dvec3& point) const override;
+
+private:
+    WallConfig mWall;
+    PlanarModel mModel;
+};
+
 struct PlanarFit {
-    glm::dmat3 homography{1.0};   // projector pixel -> wall pixel
+    PlanarModel model;
     double homographyRmsPx = 0.0; // weighted transfer RMS of the homography alone (wall px)
     double rmsPx = 0.0;           // with the residual polynomial
     // Projector resolution, uv in the tile (tileFrustum's) frame, confidence 1 wherever the

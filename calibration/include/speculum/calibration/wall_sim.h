@@ -141,6 +141,8 @@ std::optional<glm::dvec3> planarScreenPoint(const PlanarScreen& screen, const Ra
 // Wall pixel coordinates (x right from the wall's left edge, y down from its top, continuous,
 // the wall's tileRect units) of a point on the planar screen.
 glm::dvec2 planarWallPixel(const WallConfig& wall, const glm::dvec3& point);
+// Its inverse: the point on the planar screen at wall pixel coordinates `wallPixel`.
+glm::dvec3 planarWallPoint(const WallConfig& wall, const glm::dvec2& wallPixel);
 
 // The planar wall's projector for tile `tileId`, nominally: on the tile's axis 1.5 tile widths
 // in front of it, facing it square, no lens shift or distortion, its image exactly the tile's
