@@ -462,6 +462,63 @@ TEST_F(RegionGLTest, IncrementalUpdateEqualsAFullMapEveryFrame) {
     }
 }
 
+// The reduced-rate guess sees the mirrors alone, from the view: it is kept while only other
+// objects move, kept and checked by the shading while the camera turns a little and its eye
+// barely moves (EnvProbe::guessDue), and drawn again once the eye has moved. Every frame's tile
+// equals the tile shaded from a freshly generated full map, with 0 differing pixels.
+TEST_F(RegionGLTest, GuessIsKeptWhileOnlyTheViewBarelyMoves) {
+    Scene scene = parse(defaultSceneWithMirror(kSphere));
+    WallConfig wall = planarWall().scaledDown(4);
+    display::RenderSettings settings;
+    settings.envResolution = 128;
+    auto incremental = node::Renderer::create(scene, settings);
+    ASSERT_TRUE(incremental.ok()) << incremental.error().message;
+    struct Step {
+        double yawDeg;   // turn since frame 0
+        double moveX;    // eye moved since frame 0
+        bool guessDrawn; // expected
+        const char* what;
+    };
+    // At 128 texels a face the eye may move half a texel (1/128 rad) as seen from the mirror,
+    // ~4 cm at its ~5 m; the scene's objects move between all frames (1/30 s apart).
+    const Step steps[] = {{0.0, 0.0, true, "first"},       {0.0, 0.0, false, "objects moved"},
+                          {0.3, 0.0, false, "turned 0.3"}, {0.6, 0.001, false, "turned 0.6"},
+                          {0.6, 0.2, true, "eye moved"},   {0.9, 0.2, false, "turned again"}};
+    int checked = 0;
+    for (std::size_t k = 0; k < std::size(steps); ++k) {
+        const double t = static_cast<double>(k) / scene.fps;
+        CameraPose camera = scene.cameraAt(0.0);
+        camera.yawDeg += steps[k].yawDeg;
+        camera.position.x += steps[k].moveX;
+        Frustum f = tileFrustum(wall, 1, camera);
+        for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+            incremental.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
+        }
+        auto stats = incremental.value()->render(f, wall.tileWidth, wall.tileHeight);
+        ASSERT_EQ(stats.env.size(), 1u) << steps[k].what;
+        EXPECT_EQ(stats.env[0].guessDrawn, steps[k].guessDrawn) << steps[k].what;
+        if (k == 1) {
+            EXPECT_FALSE(pass(stats, "region")->ran) << steps[k].what;
+            EXPECT_EQ(pass(stats, "region")->note,
+                      "view and mirrors unchanged (the guess leaves the rest out)");
+            EXPECT_TRUE(pass(stats, "env")->ran) << "the moving objects' texels are redone";
+        }
+        checked += !steps[k].guessDrawn && k > 1;
+        display::RenderSettings fullSettings = settings;
+        fullSettings.region = RegionMode::Full;
+        auto fresh = node::Renderer::create(scene, fullSettings);
+        ASSERT_TRUE(fresh.ok());
+        for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+            fresh.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
+        }
+        fresh.value()->render(f, wall.tileWidth, wall.tileHeight);
+        EXPECT_TRUE(test::imagesMatch(incremental.value()->readback(), fresh.value()->readback(),
+                                      {0, 0, 0.0}, std::string("guess-kept-") + std::to_string(k)))
+            << steps[k].what;
+    }
+    EXPECT_EQ(checked, 3);
+}
+
 // The same walk with mipmapped maps (64 texels a face, one tile, four frames): texels kept from
 // frame to frame and the mip chain made again from level 0 must still equal a fresh full map.
 TEST_F(RegionGLTest, IncrementalMipmappedUpdateEqualsAFullMapEveryFrame) {

@@ -80,10 +80,12 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
             const std::vector<int>& resolutions, const std::vector<int>& costs, double yawPerFrame,
             const std::string& out, MakeRenderer makeRenderer) {
     std::ostringstream md, csv;
-    md << "| scene | shader | res | walk | region: region + env ms/frame | of which region pass | "
-          "of which mirror depth | "
-          "shading extra ms/frame | mirror tiles, full map: env ms/frame | literal strategy 3: 6 x "
-          "full gen ms/frame | region / mirror tiles | (region - depth) / mirror tiles | region / "
+    md << "| scene | shader | res | walk | region: region + env ms/frame, mean (median "
+          "[p25-p75]) | of which region pass | of which mirror depth | "
+          "shading extra ms/frame | mirror tiles, full map: env ms/frame, mean (median [p25-p75]) "
+          "| literal strategy 3: 6 x "
+          "full gen (the animated walk's) ms/frame | region / mirror tiles | (region - depth) / "
+          "mirror tiles | region / "
           "literal | (region + extra) / literal | env / full regen | repairs / mirror "
           "tile-frames |\n"
        << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
@@ -93,6 +95,7 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
     for (int cost : costs) {
         for (auto& [sceneName, scene] : scenes) {
             for (int res : resolutions) {
+                double animatedFullGen = 0.0; // ms of one full generation, animated walk
                 for (int w = 0; w < 3; ++w) {
                     std::vector<std::unique_ptr<node::Renderer>> region, full;
                     for (std::size_t t = 0; t < tiles.size(); ++t) {
@@ -150,26 +153,43 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
                             genMs.push_back(gen / genTiles);
                         }
                     }
-                    // A full regeneration, whether or not the walk made one this frame.
-                    const double fullGen = genMs.empty() ? 0.0 : median(genMs);
-                    std::vector<double> literal(regionMs.size(), 6.0 * fullGen);
+                    // Literal strategy 3 regenerates all six maps every frame whatever moved;
+                    // the full-map renderer of a walk where nothing in the environment moves
+                    // makes its map once, so every walk of a scene and resolution takes the
+                    // full generation the animated walk (w == 0, run first) measured.
+                    if (w == 0) {
+                        animatedFullGen = genMs.empty() ? 0.0 : median(genMs);
+                    }
+                    const double fullGen = animatedFullGen;
+                    // Per-frame work comes in frames that guess and frames that keep the
+                    // guess (EnvProbe::guessDue): the walk's cost is the mean over its frames.
+                    auto mean = [](const std::vector<double>& v) {
+                        double sum = 0.0;
+                        for (double x : v) {
+                            sum += x;
+                        }
+                        return v.empty() ? 0.0 : sum / static_cast<double>(v.size());
+                    };
                     const Stat rs = stat(regionMs), fs = stat(fullMs);
+                    const double regionMean = mean(regionMs), mirrorTiles = mean(fullMs);
+                    const double extra = mean(extraMs);
                     auto ratio = [](double a, double b) { return b > 0 ? a / b : 0.0; };
-                    const double depth = median(depthMs);
+                    const double depth = mean(depthMs);
                     md << std::fixed << std::setprecision(2) << "| " << sceneName << " | "
                        << (cost == 0 ? "cheap" : "x" + std::to_string(cost)) << " | " << res
-                       << " | " << walks[w] << " | " << rs.text() << " | " << median(passMs)
-                       << " | " << depth << " | " << median(extraMs) << " | " << fs.text() << " | "
-                       << 6.0 * fullGen << " | " << ratio(rs.median, fs.median) << " | "
-                       << ratio(rs.median - depth, fs.median) << " | "
-                       << ratio(rs.median, 6.0 * fullGen) << " | "
-                       << ratio(rs.median + median(extraMs), 6.0 * fullGen) << " | "
-                       << ratio(median(envMs), fullGen) << " | " << misses << " / " << shownIn
+                       << " | " << walks[w] << " | " << regionMean << " (" << rs.text() << ") | "
+                       << mean(passMs) << " | " << depth << " | " << extra << " | " << mirrorTiles
+                       << " (" << fs.text() << ") | " << 6.0 * fullGen << " | "
+                       << ratio(regionMean, mirrorTiles) << " | "
+                       << ratio(regionMean - depth, mirrorTiles) << " | "
+                       << ratio(regionMean, 6.0 * fullGen) << " | "
+                       << ratio(regionMean + extra, 6.0 * fullGen) << " | "
+                       << ratio(mean(envMs), fullGen) << " | " << misses << " / " << shownIn
                        << " |\n";
                     csv << sceneName << "," << cost << "," << res << "," << walks[w] << ","
-                        << rs.median << "," << depth << "," << fs.median << "," << 6.0 * fullGen
-                        << "," << median(envMs) << "," << fullGen << "," << median(passMs) << ","
-                        << median(extraMs) << "\n";
+                        << regionMean << "," << depth << "," << mirrorTiles << "," << 6.0 * fullGen
+                        << "," << mean(envMs) << "," << fullGen << "," << mean(passMs) << ","
+                        << extra << "\n";
                     std::cerr << "." << std::flush;
                 }
             }
@@ -178,7 +198,8 @@ int runWalk(std::vector<std::pair<std::string, Scene>>& scenes,
     std::cerr << "\n";
     std::cout << "walk of " << frames << " frames per row, " << tiles.size() << " tiles "
               << wall.tileWidth << "x" << wall.tileHeight
-              << ", cluster sums of process CPU ms per frame, median [p25-p75] over frames\n"
+              << ", cluster sums of process CPU ms per frame, mean over frames (median [p25-p75]); "
+                 "ratios of the means\n"
               << md.str();
     if (!out.empty()) {
         std::ofstream(out + "-walk.md") << md.str();

@@ -368,7 +368,34 @@ void EnvProbe::finishSamples() {
     coarsen();
     countRegion();
     mHaveRegion = true;
+    mRegionGuessed = true;
     computePending();
+}
+
+GuessDue EnvProbe::guessDue(const GuessView& now, double maxDrift) const {
+    if (!mHaveRegion) {
+        return GuessDue::Draw;
+    }
+    if (now.key == mRegionViewKey) {
+        return GuessDue::Keep;
+    }
+    // The eye's move seen from the mirror: a point of it at least d from both eyes changes its
+    // view (and so its reflected) direction by at most |move| / d.
+    const double moved = glm::length(now.eye - mGuessView.eye);
+    const double d = std::min(now.distance, mGuessView.distance);
+    if (!mRegionGuessed || now.base != mGuessView.base || !(d > 0.0) || moved > maxDrift * d) {
+        return GuessDue::Draw;
+    }
+    if (now.mirrorInside && mGuessView.mirrorInside) {
+        return GuessDue::Check;
+    }
+    for (const glm::dvec3& ray : now.corners) {
+        const glm::dvec4 p = mGuessView.wideViewProjRot * glm::dvec4(ray, 1.0);
+        if (!(p.w > 0.0) || std::abs(p.x) > p.w || std::abs(p.y) > p.w) {
+            return GuessDue::Draw;
+        }
+    }
+    return GuessDue::Check;
 }
 
 void EnvProbe::addSamples(const DirectionView& samples) {
@@ -513,6 +540,7 @@ void EnvProbe::markRegion(const DirectionView& view, std::uint64_t regionKey, En
     boundMarks();
     stats.mirrorPixels = mirrorPixels;
     finishRegion();
+    mRegionGuessed = false;
     mRegionKey = regionKey;
     stats.regionUpdated = true;
 }

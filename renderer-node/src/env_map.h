@@ -87,6 +87,30 @@ struct DirectionView {
     std::uint32_t slot = 0;
 };
 
+// What a reduced-rate guess (RenderSettings::regionSampleStep > 1) depends on: the mirrors
+// alone (occluders are left out of it) seen from the view. `base` hashes the mirrors' transforms
+// and meshes, `key` adds the projection and view; `eye` is the view's position,
+// `distance` the eye's to this mirror's bounding sphere (<= 0: inside it) and `mirrorInside`
+// whether that sphere lies wholly inside the view's frustum.
+struct GuessView {
+    std::uint64_t base = 0;
+    std::uint64_t key = 0;
+    glm::dvec3 eye{0.0};
+    double distance = 0.0;
+    bool mirrorInside = false;
+    // The view's four corner rays (camera-relative), and the clip transform (camera-relative,
+    // rotation only) of its frustum grown by the turn a guess for it allows.
+    std::array<glm::dvec3, 4> corners{};
+    glm::dmat4 wideViewProjRot{1.0};
+};
+
+// What a frame must do about a mirror's guessed region (EnvProbe::guessDue).
+enum class GuessDue {
+    Keep,  // the guess was made (and checked) for this very view: it stands, unchecked
+    Check, // the last guess still fits this view: the shading checks it (no new guess)
+    Draw,  // a new guess
+};
+
 class EnvProbe {
 public:
     EnvProbe(std::size_t object, int slot, std::string name, const RenderSettings& settings);
@@ -129,6 +153,25 @@ public:
     // The shading checked every lookup of this view against the valid texels and none missed:
     // the guess stands as the region of `regionKey`. `mirrorPixels`: the fragments it shaded.
     void acceptGuess(std::uint64_t regionKey, std::uint64_t mirrorPixels, EnvStats& stats);
+    // Whether the region must be guessed again for `now` (see GuessDue). A guess drawn from an
+    // eye is kept, checked by the shading, while the mirrors are unchanged, the
+    // eye has moved less than `maxDrift` radians as seen from the mirror's points, and either
+    // the mirror lies wholly inside both views' frusta (a turn of the camera then changes which
+    // pixels show it, not which of its points are seen, so not the directions they reflect) or
+    // the view has turned less than the guess allows: its corner rays lie inside the guess's
+    // frustum grown by that turn (GuessView::wideViewProjRot).
+    GuessDue guessDue(const GuessView& now, double maxDrift) const;
+    // This frame's region is for `view`: a guess about to be drawn for it (beginSamples ..
+    // finishSamples; `drawn`), or the last guess, checked by its shading (GuessDue::Check).
+    // Either way, checked or repaired, the region then holds every lookup of that view.
+    void setGuessView(const GuessView& view, bool drawn) {
+        if (drawn) {
+            mGuessView = view;
+        }
+        mRegionViewKey = view.key;
+    }
+    // The region stands for `regionKey` (GuessDue::Keep).
+    void keepRegion(std::uint64_t regionKey) { mRegionKey = regionKey; }
     // Drops the texels that may have changed since they were rendered: see the header comment.
     // `occupants` lists every object in scene order (this mirror's own entry is ignored).
     void invalidate(const glm::dvec3& center, const std::vector<EnvOccupant>& occupants,
@@ -217,6 +260,11 @@ private:
     std::array<std::vector<glm::ivec4>, 6> mGuessRects; // guessAhead()'s cells, merged per row
     std::vector<std::vector<std::uint8_t>> mLevelHits;  // markMipRegion()'s, per level
     bool mGuessing = false;
+    // The region is a guess's boxes (finishSamples), not the exact lookups of one view
+    // (markRegion): only a guess covers the gaps between lookups that a moved view fills.
+    bool mRegionGuessed = false;
+    GuessView mGuessView;             // what the current region was guessed for
+    std::uint64_t mRegionViewKey = 0; // the last view the region was checked for
 
     bool mHaveRegion = false;
     bool mHaveMap = false;

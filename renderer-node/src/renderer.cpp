@@ -65,6 +65,19 @@ constexpr GLuint kFrameBinding = 0;
 constexpr GLuint kProbeUnit = 1;
 constexpr GLuint kDiffuseUnit = 2;
 constexpr std::size_t kNone = static_cast<std::size_t>(-1);
+// How far the eye may move, as seen from a mirror, before its reduced-rate guess is drawn
+// again (EnvProbe::guessDue): half a texel at a face's centre (2 / res radians a texel there).
+// The guess needs no bound (the shading checks every lookup); this only keeps the repairs a
+// moving eye costs rare.
+constexpr double kGuessDriftTexels = 0.5;
+// How far the camera may turn before a mirror that crosses the tile's edge is guessed again
+// (EnvProbe::guessDue): while the view's corners stay within the guess's tile grown by this
+// many sample blocks on every side. The mirror's points the turn brings into view were not
+// sampled; their lookups mostly fall in what the guess's boxes hold (on the dome's sphere none
+// missed in 32 walk frames, at 256 and 512), and the shading's check repairs any that do not.
+// Drawing the guess over that band instead grew the region wherever a mirror crosses a tile's
+// edge, and saved no repair.
+constexpr int kGuessTurnBlocks = 8;
 
 // Positive remainder: the checker's phase for an object origin anywhere, even at -1e5.
 double positiveMod(double x, double period) {
@@ -405,18 +418,45 @@ struct KeyHasher {
     void add(const glm::dmat4& m) { add(&m[0][0], sizeof(m)); }
 };
 
-// Bounding sphere against the six planes of a (camera-relative) clip transform.
-bool sphereVisible(const glm::dmat4& viewProjRot, const glm::dvec3& centerRel, double radius) {
+// The least distance of a (camera-relative) point inside the six planes of a clip transform
+// (negative: outside one of them), in the point's units.
+double planeClearance(const glm::dmat4& viewProjRot, const glm::dvec3& centerRel) {
     const glm::dmat4 t = glm::transpose(viewProjRot);
     const glm::dvec4 planes[6] = {t[3] + t[0], t[3] - t[0], t[3] + t[1],
                                   t[3] - t[1], t[3] + t[2], t[3] - t[2]};
+    double least = std::numeric_limits<double>::infinity();
     for (const glm::dvec4& p : planes) {
-        double len = glm::length(glm::dvec3(p));
-        if (glm::dot(glm::dvec3(p), centerRel) + p.w < -radius * len) {
-            return false;
-        }
+        least = std::min(least,
+                         (glm::dot(glm::dvec3(p), centerRel) + p.w) / glm::length(glm::dvec3(p)));
     }
-    return true;
+    return least;
+}
+
+// Bounding sphere against the six planes: some of it inside.
+bool sphereVisible(const glm::dmat4& viewProjRot, const glm::dvec3& centerRel, double radius) {
+    return planeClearance(viewProjRot, centerRel) >= -radius;
+}
+
+// `frustum` (drawn at width x height) grown by `margin` pixels on every side, the pixels the same
+// (EnvProbe::guessDue's allowance for a turning camera).
+Frustum guessFrustum(const Frustum& frustum, int width, int height, int margin) {
+    Frustum wide = frustum;
+    glm::dmat4 shrink(1.0);
+    shrink[0][0] = static_cast<double>(width) / (width + 2 * margin);
+    shrink[1][1] = static_cast<double>(height) / (height + 2 * margin);
+    wide.projection = shrink * frustum.projection;
+    return wide;
+}
+
+// The directions (camera-relative, not normalised) of the four corner rays of a frustum.
+std::array<glm::dvec3, 4> cornerRays(const Frustum& frustum) {
+    const glm::dmat4 inv = glm::inverse(frustum.projection * frustum.viewRotation);
+    std::array<glm::dvec3, 4> out;
+    for (int k = 0; k < 4; ++k) {
+        const glm::dvec4 p = inv * glm::dvec4(k & 1 ? 1.0 : -1.0, k & 2 ? 1.0 : -1.0, 1.0, 1.0);
+        out[static_cast<std::size_t>(k)] = glm::dvec3(p) / p.w;
+    }
+    return out;
 }
 
 // Per-pass time (see PassTiming): process CPU time up to glFinish, and GL_TIME_ELAPSED where
@@ -636,6 +676,7 @@ struct Renderer::Impl {
         std::vector<EnvProbe*> verify;       // last region used as the guess, verified after
         std::uint64_t verifyMicros = 0;      // CPU of the verification (region work)
         std::uint64_t repairMicros = 0;      // CPU of maps and mirrors redone after a miss
+        bool guessKept = false; // a mirror's guess stood: only objects it leaves out moved
         std::size_t indexOf(const EnvProbe* p) const {
             return static_cast<std::size_t>(std::find(visible.begin(), visible.end(), p) -
                                             visible.begin());
@@ -1269,6 +1310,28 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
     viewKey.add(frustum.projection);
     viewKey.add(frustum.view);
     frame.regionKey = viewKey.h;
+    GuessView guess; // the reduced-rate guess sees the mirrors alone (runRegionSamples)
+    {
+        KeyHasher base;
+        for (const GpuObject& o : objects) {
+            if (o.mirrorSlot > 0) {
+                base.add(o.model);
+                base.add(&o.meshVersion, sizeof(o.meshVersion));
+            }
+        }
+        KeyHasher key = base;
+        key.add(frustum.projection);
+        key.add(frustum.view);
+        guess.base = base.h;
+        guess.key = key.h;
+        guess.eye = frustum.eyeWorld;
+        guess.corners = cornerRays(frustum);
+        if (sampleStep() > 1) {
+            const Frustum wide =
+                guessFrustum(frustum, width, height, kGuessTurnBlocks * sampleStep());
+            guess.wideViewProjRot = wide.projection * wide.viewRotation;
+        }
+    }
     const std::vector<EnvOccupant> objectStates = occupants();
     for (const auto& probe : probes) {
         const GpuObject& o = objects[probe->object()];
@@ -1284,8 +1347,24 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
         probe->invalidate(worldBoundsCenter(o), objectStates, settings.forceEnvUpdate);
         if (probe->regionWanted(frame.regionKey, settings.forceEnvUpdate)) {
             if (sampleStep() > 1) {
-                // Guessed from a reduced-rate pass (runRegionSamples), verified after shading.
-                frame.regionNeeded.push_back(probe.get());
+                guess.distance = glm::length(c) - worldBoundsRadius(o);
+                guess.mirrorInside = planeClearance(viewProjRot, c) >= worldBoundsRadius(o);
+                const GuessDue due =
+                    settings.forceEnvUpdate
+                        ? GuessDue::Draw
+                        : probe->guessDue(guess, kGuessDriftTexels * 2.0 / settings.envResolution);
+                if (due == GuessDue::Keep) {
+                    // Only objects the guess leaves out moved: validity redoes their texels.
+                    probe->keepRegion(frame.regionKey);
+                    frame.guessKept = true;
+                    continue;
+                }
+                // Guessed from a reduced-rate pass (runRegionSamples), or the last guess kept;
+                // either verified after shading.
+                probe->setGuessView(guess, due == GuessDue::Draw);
+                if (due == GuessDue::Draw) {
+                    frame.regionNeeded.push_back(probe.get());
+                }
                 frame.verify.push_back(probe.get());
             } else if (probe->hasRegion() && !settings.forceEnvUpdate && !mipRegion) {
                 // A known region is a good guess for the next view: the map is brought up to
@@ -1351,8 +1430,11 @@ std::string Renderer::Impl::regionSkipReason(const FrameState& frame) const {
         if (mipmapFallback) {
             return "env_filter mipmap: region method falls back to the full map";
         }
-        return settings.region == RegionMode::Full ? "region mode full: whole map"
-                                                   : "view and objects unchanged";
+        if (settings.region == RegionMode::Full) {
+            return "region mode full: whole map";
+        }
+        return frame.guessKept ? "view and mirrors unchanged (the guess leaves the rest out)"
+                               : "view and objects unchanged";
     }
     return {};
 }
@@ -1495,6 +1577,7 @@ void Renderer::Impl::runRegionSamples(FrameState& frame, int step) {
         readTexels(low, 2);
     }
     for (EnvProbe* p : frame.regionNeeded) {
+        frame.stats.env[frame.indexOf(p)].guessDrawn = true;
         p->beginSamples();
         p->addSamples(texelView(*p, down(rectOf(p)), low, 2));
     }

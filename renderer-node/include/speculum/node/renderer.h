@@ -44,6 +44,9 @@ struct EnvStats {
     int facesRendered = 0;            // faces drawn into this frame
     std::uint64_t mirrorPixels = 0;   // mirror pixels the region pass examined this frame
     bool regionUpdated = false;
+    // The reduced-rate guess was drawn this frame; false where the last one was kept for this
+    // view (only objects it leaves out moved) or checked (the view barely moved).
+    bool guessDrawn = false;
     // The region was guessed from the last view and this view reached texels the map did not
     // hold: they were rendered and the mirror shaded again.
     bool regionMissed = false;
