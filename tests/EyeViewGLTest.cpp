@@ -12,6 +12,7 @@
 #include "speculum/display/projector_calibration.h"
 #include "speculum/display/tile_projection.h"
 #include "speculum/eval/eye_view.h"
+#include "sim_calibration.h"
 #include "test_support.h"
 #include "test_walls.h"
 
@@ -66,19 +67,12 @@ const eval::EyeViewResult& idealRoundTrip() {
     return result;
 }
 
-// The rig `toml` written as `dir`/rig.toml and calibrated on the simulator at kScale (no views).
+// The rig `toml` written as `dir`/rig.toml and calibrated on the simulator at kScale.
 calibration::CalibrationReport calibrateRig(const std::filesystem::path& dir,
                                             const std::string& toml) {
     std::ofstream(dir / "rig.toml") << toml;
-    calibration::CalibrateOptions cal;
-    cal.wallFile = test::paperDomeFile();
-    cal.rigFile = dir / "rig.toml";
-    cal.outDir = dir / "calib";
-    cal.scaleDivisor = kScale;
-    cal.writeViews = false;
-    auto calibrated = calibration::calibrateSimulatedRig(cal);
-    SPECULUM_CHECK(calibrated.ok()) << "calibrateRig: " << calibrated.error().message;
-    return *calibrated;
+    return test::calibrateOnSimulator(test::paperDomeFile(), dir / "rig.toml", dir / "calib",
+                                      kScale, false);
 }
 
 } // namespace

@@ -9,6 +9,7 @@
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/common/wall.h"
 #include "photometry_capture.h"
+#include "sim_calibration.h"
 #include "test_support.h"
 
 #include <gtest/gtest.h>
@@ -83,17 +84,9 @@ const Calibrated& calibrated() {
         Calibrated out;
         out.dir = test::outputDir("PlanarPhotometryTest");
         out.rigFile = writeRig(out.dir);
-        calibration::CalibrateOptions cal;
-        cal.wallFile = paperWallFile();
-        cal.rigFile = out.rigFile;
-        cal.outDir = out.dir / "calib";
-        cal.scaleDivisor = kScale;
-        cal.writeViews = false;
-        cal.photometric = true;
-        auto r = calibration::calibrateSimulatedRig(cal);
-        SPECULUM_CHECK(r.ok()) << r.error().message;
-        std::cout << r->table();
-        out.report = r.value();
+        out.report = test::calibrateOnSimulator(paperWallFile(), out.rigFile, out.dir / "calib",
+                                                kScale, true);
+        std::cout << out.report.table();
         return out;
     }();
     return c;

@@ -301,6 +301,25 @@ Status checkMeasureInputs(const WallConfig& wall, size_t guesses, size_t domePoi
     return {};
 }
 
+// The simulated camera's response, which the structured light's decoder needs first (it assumes
+// a linear camera: with photometry every capture is linearised); 1 without photometry.
+Expected<double> simulatedCameraGamma(const CalibrateOptions& options, const SimRig& rig,
+                                      const SimMapping& mapping, int nodes) {
+    if (!options.photometric) {
+        return 1.0;
+    }
+    if (options.progress) {
+        options.progress(
+            "photometry: camera response (two exposures), before the structured light");
+    }
+    SimulatedPhotometricRig photometricRig(rig, mapping);
+    auto g = measureCameraResponse(photometricRig, nodes);
+    if (!g) {
+        return makeError("calibrateSimulatedRig: " + g.error().message);
+    }
+    return *g;
+}
+
 } // namespace
 
 Expected<std::vector<ProjectorMeasurement>> measureProjectors(
@@ -729,18 +748,11 @@ static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
     measure.phasePeriod = options.phasePeriod;
     measure.phaseSteps = options.phaseSteps;
     measure.progress = options.progress;
-    // The decoder assumes a linear camera, as on the dome.
-    double cameraGamma = 1.0;
-    if (options.photometric) {
-        SimulatedPhotometricRig photometricRig(rig.value(), mapping);
-        say("photometry: camera response (two exposures), before the structured light");
-        auto g = measureCameraResponse(photometricRig, wall.nodeCount());
-        if (!g) {
-            return makeError("calibrateSimulatedRig: " + g.error().message);
-        }
-        cameraGamma = *g;
+    auto cameraGamma = simulatedCameraGamma(options, rig.value(), mapping, wall.nodeCount());
+    if (!cameraGamma) {
+        return cameraGamma.error();
     }
-    LinearisedCameraSource linearCamera(camera, cameraGamma);
+    LinearisedCameraSource linearCamera(camera, *cameraGamma);
     CameraSource& source = options.photometric ? static_cast<CameraSource&>(linearCamera)
                                                : static_cast<CameraSource&>(camera);
     auto decoded = decodeProjectors(wall, mapping.cameraWidth, mapping.cameraHeight,
@@ -826,7 +838,7 @@ static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
         // The camera pixel -> wall point map the geometry used: the rig's known camera.
         SimulatedPhotometricRig photometricRig(rig.value(), mapping);
         auto photometry = measureRigPhotometry(mapping, rig->camera, mapping.domePoints, fitted,
-                                               options, cameraGamma, photometricRig);
+                                               options, *cameraGamma, photometricRig);
         if (!photometry) {
             return makeError("calibrateSimulatedRig: " + photometry.error().message);
         }
@@ -954,19 +966,11 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     measure.phasePeriod = options.phasePeriod;
     measure.phaseSteps = options.phaseSteps;
     measure.progress = options.progress;
-    // The decoder assumes a linear camera: with photometry, the camera's response is measured
-    // first and every capture linearised.
-    double cameraGamma = 1.0;
-    if (options.photometric) {
-        SimulatedPhotometricRig photometricRig(rig.value(), mapping);
-        say("photometry: camera response (two exposures), before the structured light");
-        auto g = measureCameraResponse(photometricRig, wall.nodeCount());
-        if (!g) {
-            return makeError("calibrateSimulatedRig: " + g.error().message);
-        }
-        cameraGamma = *g;
+    auto cameraGamma = simulatedCameraGamma(options, rig.value(), mapping, wall.nodeCount());
+    if (!cameraGamma) {
+        return cameraGamma.error();
     }
-    LinearisedCameraSource linearCamera(camera, cameraGamma);
+    LinearisedCameraSource linearCamera(camera, *cameraGamma);
     CameraSource& source = options.photometric ? static_cast<CameraSource&>(linearCamera)
                                                : static_cast<CameraSource&>(camera);
     std::optional<CameraPoseEstimate> pose;
@@ -992,7 +996,7 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         SimulatedPhotometricRig photometricRig(rig.value(), mapping);
         auto photometry = measureRigPhotometry(
             rig.value(), mapping, cam, pose ? cameraDomePoints(cam, rig->dome) : mapping.domePoints,
-            measured.value(), options, cameraGamma, photometricRig);
+            measured.value(), options, *cameraGamma, photometricRig);
         if (!photometry) {
             return makeError("calibrateSimulatedRig: " + photometry.error().message);
         }
