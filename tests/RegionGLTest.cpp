@@ -82,6 +82,20 @@ protected:
         return out;
     }
 
+    // The tile a fresh renderer with a full map draws for the same settings, objects at time t
+    // and frustum: what an incremental region map must equal, pixel for pixel.
+    ImageRGBA8 freshFullMap(const Scene& scene, display::RenderSettings settings, double t,
+                            const Frustum& f, const WallConfig& wall) {
+        settings.region = RegionMode::Full;
+        auto fresh = node::Renderer::create(scene, settings);
+        SPECULUM_CHECK(fresh.ok()) << fresh.error().message;
+        for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+            fresh.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
+        }
+        fresh.value()->render(f, wall.tileWidth, wall.tileHeight);
+        return fresh.value()->readback();
+    }
+
     const node::PassTiming* pass(const node::RenderStats& s, const std::string& name) {
         for (const auto& p : s.passes) {
             if (p.name == name) {
@@ -440,18 +454,10 @@ TEST_F(RegionGLTest, IncrementalUpdateEqualsAFullMapEveryFrame) {
                 auto stats = incremental.value()->render(f, wall.tileWidth, wall.tileHeight);
                 ImageRGBA8 image = incremental.value()->readback();
 
-                display::RenderSettings fullSettings = settings;
-                fullSettings.region = RegionMode::Full;
-                auto fresh = node::Renderer::create(scene, fullSettings);
-                ASSERT_TRUE(fresh.ok());
-                for (std::size_t i = 0; i < scene.objects.size(); ++i) {
-                    fresh.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
-                }
-                fresh.value()->render(f, wall.tileWidth, wall.tileHeight);
+                const ImageRGBA8 full = freshFullMap(scene, settings, t, f, wall);
                 const std::string label = name + "-incremental-tile" + std::to_string(tile) +
                                           "-frame" + std::to_string(k);
-                EXPECT_TRUE(
-                    test::imagesMatch(image, fresh.value()->readback(), {0, 0, 0.0}, label));
+                EXPECT_TRUE(test::imagesMatch(image, full, {0, 0, 0.0}, label));
                 ASSERT_EQ(stats.env.size(), 1u) << label;
                 (k == 0 ? firstFrame : later) += stats.env[0].renderedTexels;
             }
@@ -504,16 +510,9 @@ TEST_F(RegionGLTest, GuessIsKeptWhileOnlyTheViewBarelyMoves) {
             EXPECT_TRUE(pass(stats, "env")->ran) << "the moving objects' texels are redone";
         }
         checked += !steps[k].guessDrawn && k > 1;
-        display::RenderSettings fullSettings = settings;
-        fullSettings.region = RegionMode::Full;
-        auto fresh = node::Renderer::create(scene, fullSettings);
-        ASSERT_TRUE(fresh.ok());
-        for (std::size_t i = 0; i < scene.objects.size(); ++i) {
-            fresh.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
-        }
-        fresh.value()->render(f, wall.tileWidth, wall.tileHeight);
-        EXPECT_TRUE(test::imagesMatch(incremental.value()->readback(), fresh.value()->readback(),
-                                      {0, 0, 0.0}, std::string("guess-kept-") + std::to_string(k)))
+        const ImageRGBA8 full = freshFullMap(scene, settings, t, f, wall);
+        EXPECT_TRUE(test::imagesMatch(incremental.value()->readback(), full, {0, 0, 0.0},
+                                      std::string("guess-kept-") + std::to_string(k)))
             << steps[k].what;
     }
     EXPECT_EQ(checked, 3);
@@ -540,16 +539,9 @@ TEST_F(RegionGLTest, IncrementalMipmappedUpdateEqualsAFullMapEveryFrame) {
             incremental.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
         }
         auto stats = incremental.value()->render(f, wall.tileWidth, wall.tileHeight);
-        display::RenderSettings fullSettings = settings;
-        fullSettings.region = RegionMode::Full;
-        auto fresh = node::Renderer::create(scene, fullSettings);
-        ASSERT_TRUE(fresh.ok());
-        for (std::size_t i = 0; i < scene.objects.size(); ++i) {
-            fresh.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
-        }
-        fresh.value()->render(f, wall.tileWidth, wall.tileHeight);
-        EXPECT_TRUE(test::imagesMatch(incremental.value()->readback(), fresh.value()->readback(),
-                                      {0, 0, 0.0}, "mipmap-incremental-frame" + std::to_string(k)));
+        const ImageRGBA8 full = freshFullMap(scene, settings, t, f, wall);
+        EXPECT_TRUE(test::imagesMatch(incremental.value()->readback(), full, {0, 0, 0.0},
+                                      "mipmap-incremental-frame" + std::to_string(k)));
         ASSERT_EQ(stats.env.size(), 1u);
         (k == 0 ? firstFrame : later) += stats.env[0].renderedTexels;
     }
