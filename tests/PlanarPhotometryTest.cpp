@@ -202,11 +202,11 @@ TEST(PlanarPhotometryTest, SeamsAndBlacksOnTheWall) {
     // The issue's bounds: seam step p99 at most 1 % of the local level over every border
     // pixel pair (2 px from the lit area's outer edge excluded), black in and out of overlaps
     // within 2 %.
-    // Measured p99 0.68 %, black 0.13 %.
+    // Measured p99 0.65 %, black 0.14 %.
     EXPECT_LE(c.report.seamStepP99, 0.01);
     EXPECT_LT(c.report.blackDifference, 0.02);
-    // The max is not met (asked 1 %): 1.83 %, at the overlaps' ends on the wall's top and
-    // bottom edges, where both projectors' images end at the screen's edge and their shares
-    // turn within a pixel (README "Planar photometry"). Asserted at 3 %: a regression guard.
+    // The max is not met (asked 1 %): 1.61 %, 1-3 projector px from the wall's top and bottom
+    // edges at the overlaps' ends, where two projectors' last rows fade (README "Planar
+    // photometry"). Asserted at 3 %: a regression guard.
     EXPECT_LT(c.report.seamStepMax, 0.03);
 }

@@ -600,7 +600,7 @@ std::string CalibrationReport::table() const {
             << photometry << std::setprecision(4) << "against the rig's truth: gamma max |error| "
             << gammaErrorMax << ", primaries max |error| " << matrixErrorMax
             << ", camera response gamma |error| " << cameraGammaError << "\n"
-            << "light on the dome at mid grey (no camera effects), uncorrected: " << seamsBefore
+            << "light on the screen at mid grey (no camera effects), uncorrected: " << seamsBefore
             << "\ncorrected: " << seamsAfter << "\n";
     }
     return out.str();

@@ -20,27 +20,66 @@ double smoothstep01(double t) {
     return t * t * (3.0 - 2.0 * t);
 }
 
-// Distance on the screen from `x` to the border of projector k's image less `insetPx` pixels,
-// metres, to first order: the pixel distance to the nearest border times the pixel's footprint
-// along that axis. Empty when k does not light x.
-std::optional<double> edgeDistanceM(const ScreenImage& k, const glm::dvec3& x,
-                                    double insetPx = 0.0) {
+// Whether projector k lights screen point x.
+bool lights(const ScreenImage& k, const glm::dvec3& x) {
     const auto p = k.pixelOf(x);
-    if (!p || !k.contains(*p)) {
-        return std::nullopt;
+    return p && k.contains(*p);
+}
+
+// Which sides of projector k's image (left, right, top, bottom) hand its light over to
+// another projector: just beyond that side, on x's row or column, another projector lights the
+// screen. A side beyond which nothing lights the screen (the lit area's outer edge: a planar
+// wall's top and bottom, where every overlap ends) needs no ramp, and counting it made every
+// overlap's weights go to 0 together there, a 0/0 whose ratio turned within a projector pixel
+// (seam steps of 15 % at the planar wall's edges with a 1024² camera).
+struct HandOver {
+    bool side[4] = {true, true, true, true};
+};
+
+HandOver handOver(const ScreenImages& projectors, size_t k, const glm::dvec2& p) {
+    const ScreenImage& img = *projectors[k];
+    const double w = img.width(), h = img.height();
+    // Half a pixel beyond the image's edge (its edge is at -0.5 and size - 0.5).
+    const glm::dvec2 beyond[4] = {{-1.0, p.y}, {w, p.y}, {p.x, -1.0}, {p.x, h}};
+    HandOver out;
+    for (int s = 0; s < 4; ++s) {
+        const auto q = img.screenPoint(beyond[s]);
+        bool lit = false;
+        for (size_t j = 0; q && j < projectors.size() && !lit; ++j) {
+            if (j != k) {
+                const auto pj = projectors[j]->pixelOf(*q);
+                lit = pj && projectors[j]->contains(*pj);
+            }
+        }
+        out.side[s] = lit;
     }
+    return out;
+}
+
+// Distance on the screen from `x` (projector pixel `p` of k) to the nearest side of k's image
+// that hands over (`sides`), less `insetPx` pixels, metres, to first order: the pixel distance
+// times the pixel's footprint along that axis; infinite when no side hands over.
+double edgeDistanceM(const ScreenImage& k, const glm::dvec2& p, const HandOver& sides,
+                     double insetPx = 0.0) {
     const double w = k.width(), h = k.height();
-    const double ex = std::max(0.0, std::min(p->x + 0.5, w - 0.5 - p->x) - insetPx);
-    const double ey = std::max(0.0, std::min(p->y + 0.5, h - 0.5 - p->y) - insetPx);
+    constexpr double kNone = std::numeric_limits<double>::infinity();
+    auto axis = [&](bool lo, bool hi, double c, double size) {
+        const double d = std::min(lo ? c + 0.5 : kNone, hi ? size - 0.5 - c : kNone);
+        return d == kNone ? kNone : std::max(0.0, d - insetPx);
+    };
+    const double ex = axis(sides.side[0], sides.side[1], p.x, w);
+    const double ey = axis(sides.side[2], sides.side[3], p.y, h);
     // Footprint by a one-pixel step towards the image's interior, where the lens has rays.
     auto footprint = [&](const glm::dvec2& step) {
-        const auto a = k.screenPoint(*p);
-        const auto b = k.screenPoint(*p + step);
+        const auto a = k.screenPoint(p);
+        const auto b = k.screenPoint(p + step);
         return a && b ? glm::length(*b - *a) : 0.0;
     };
-    const double sx = footprint(glm::dvec2(p->x < 0.5 * w ? 1.0 : -1.0, 0.0));
-    const double sy = footprint(glm::dvec2(0.0, p->y < 0.5 * h ? 1.0 : -1.0));
-    return std::min(ex * sx, ey * sy);
+    const double dx =
+        ex == kNone ? kNone : ex * footprint(glm::dvec2(p.x < 0.5 * w ? 1.0 : -1.0, 0.0));
+    const double dy =
+        ey == kNone ? kNone : ey * footprint(glm::dvec2(0.0, p.y < 0.5 * h ? 1.0 : -1.0));
+    return std::min(dx, dy);
 }
 
 glm::dvec3 pixelOf(const ImageRGBF& img, size_t i) {
@@ -55,12 +94,22 @@ std::vector<double> blendWeights(const ScreenImages& projectors, const glm::dvec
     std::vector<double> w(projectors.size(), 0.0);
     std::vector<double> dist(projectors.size(), 0.0);
     std::vector<char> covers(projectors.size(), 0);
+    std::vector<glm::dvec2> pixel(projectors.size());
+    std::vector<HandOver> sides(projectors.size());
     int covering = 0;
     for (size_t k = 0; k < projectors.size(); ++k) {
-        if (auto d = edgeDistanceM(*projectors[k], x)) {
+        const auto p = projectors[k]->pixelOf(x);
+        if (p && projectors[k]->contains(*p)) {
             covers[k] = 1;
             ++covering;
-            dist[k] = *d;
+            pixel[k] = *p;
+        }
+    }
+    for (size_t k = 0; k < projectors.size(); ++k) {
+        if (covers[k]) {
+            // Alone, k takes all the light whatever its distances.
+            sides[k] = covering > 1 ? handOver(projectors, k, pixel[k]) : HandOver{};
+            dist[k] = edgeDistanceM(*projectors[k], pixel[k], sides[k]);
         }
     }
     // A projector's light fades to black over its outermost half pixel (the image reconstructs
@@ -77,7 +126,7 @@ std::vector<double> blendWeights(const ScreenImages& projectors, const glm::dvec
             continue;
         }
         double d = dist[k];
-        if (covering > 1) {
+        if (covering > 1 && std::isfinite(d)) {
             double other = 0.0;
             for (size_t j = 0; j < projectors.size(); ++j) {
                 if (j != k && covers[j]) {
@@ -85,7 +134,7 @@ std::vector<double> blendWeights(const ScreenImages& projectors, const glm::dvec
                 }
             }
             const double g = smoothstep01(other / (kInsetFade * options.rampWidthM));
-            const double inset = edgeDistanceM(*projectors[k], x, kInsetPx).value_or(0.0);
+            const double inset = edgeDistanceM(*projectors[k], pixel[k], sides[k], kInsetPx);
             d -= g * (d - inset);
         }
         w[k] = smoothstep01(d / options.rampWidthM);
@@ -635,7 +684,7 @@ Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
         std::vector<size_t> mine;
         for (size_t c = 0; c < cells; ++c) {
             if (weight[k][c] > 0.0 ||
-                (!std::isnan(grid.points[c].x) && edgeDistanceM(*projectors[k], grid.points[c]))) {
+                (!std::isnan(grid.points[c].x) && lights(*projectors[k], grid.points[c]))) {
                 mine.push_back(c);
             }
         }
@@ -746,8 +795,7 @@ Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
         rangeAll[k].assign(cells, 0.0);
         const glm::dvec3 drive = m[k] * glm::dvec3(1.0);
         for (size_t c = 0; c < cells; ++c) {
-            covers[k][c] = !std::isnan(grid.points[c].x) &&
-                           edgeDistanceM(*projectors[k], grid.points[c]).has_value();
+            covers[k][c] = !std::isnan(grid.points[c].x) && lights(*projectors[k], grid.points[c]);
             for (int ch = 0; ch < 3; ++ch) {
                 const double r = range[k][static_cast<size_t>(ch)][c];
                 rangeWhite[k][c] += drive[ch] * r;
@@ -935,7 +983,7 @@ Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
     auto modelBlack = [&](const glm::dvec3& pt, auto&& rangeAllOf) -> std::optional<double> {
         double b = 0.0;
         for (size_t k = 0; k < n; ++k) {
-            if (edgeDistanceM(*projectors[k], pt)) {
+            if (lights(*projectors[k], pt)) {
                 const auto r = rangeAllOf(k);
                 if (!r) {
                     return std::nullopt;
