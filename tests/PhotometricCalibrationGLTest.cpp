@@ -17,6 +17,7 @@
 #include "speculum/node/gl_context.h"
 #include "speculum/node/renderer.h"
 #include "photometry_capture.h"
+#include "sim_calibration.h"
 #include "test_support.h"
 #include "test_walls.h"
 
@@ -50,21 +51,13 @@ const Calibrated& calibrated() {
         Calibrated out;
         out.dir = test::outputDir("PhotometricCalibrationGLTest");
         out.rigFile = writeRig(out.dir);
-        calibration::CalibrateOptions cal;
-        cal.wallFile = test::paperDomeFile();
-        cal.rigFile = out.rigFile;
-        cal.outDir = out.dir / "calib";
-        cal.scaleDivisor = kScale;
-        cal.writeViews = false;
-        cal.photometric = true;
-        auto r = calibration::calibrateSimulatedRig(cal);
-        SPECULUM_CHECK(r.ok()) << r.error().message;
-        std::cout << r->table();
-        out.report = r.value();
+        out.report = test::calibrateOnSimulator(test::paperDomeFile(), out.rigFile,
+                                                out.dir / "calib", kScale, true);
+        std::cout << out.report.table();
         const WallConfig wall = test::domeWall({kScale});
         for (int id = 0; id < wall.nodeCount(); ++id) {
-            const auto file =
-                display::colourFileFor(cal.outDir / ("node" + std::to_string(id) + ".pfm"));
+            const auto file = display::colourFileFor((out.dir / "calib") /
+                                                     ("node" + std::to_string(id) + ".pfm"));
             // Written at the projectors' native size (portable results); read back at this
             // run's scale as a node of it does.
             auto cc = display::readColourCorrection(file, 1024, 768);
