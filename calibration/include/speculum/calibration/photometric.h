@@ -11,12 +11,12 @@
 // x each projector k that lights it gets w_k = smoothstep(distance on the screen from x to k's
 // image border / ramp width), and alpha_k = w_k / sum w. Only sides that hand over count: a
 // side beyond which no other projector lights the screen (the lit area's outer edge) has no
-// ramp, so overlaps that end at a wall's edge do not turn into a 0/0 there. Where another projector covers x,
-// the border is taken half a pixel inside (k's outermost pixel centres, where its bilinear image
-// starts fading to black), fading back to the image's edge where the others are near their own
-// borders too (the tips of unlit notches). smoothstep is C1, so is the ratio
-// where the sum is positive; where every covering projector is at its border (sum 0: the 0/0
-// of coverage edges) the covering projectors share equally.
+// ramp, so overlaps that end at a wall's edge do not turn into a 0/0 there. Where another projector
+// covers x, the border is taken half a pixel inside (k's outermost pixel centres, where its
+// bilinear image starts fading to black), fading back to the image's edge where the others are near
+// their own borders too (the tips of unlit notches). smoothstep is C1, so is the ratio where the
+// sum is positive; where every covering projector is at its border (sum 0: the 0/0 of coverage
+// edges) the covering projectors share equally.
 //
 // Thread use: pure functions; PhotometricRig implementations belong to one thread.
 
