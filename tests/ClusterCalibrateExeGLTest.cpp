@@ -202,6 +202,19 @@ void captureStructuredLight(const TestWall& s, const calibration::SimRig& rig,
         }
     }
 }
+// speculum-calibrate with six nodes, its camera the captured sequence caps/cap_%04d.png taken
+// by `camera` (written as the run's camera.toml).
+RunResult runFromSequence(const TestWall& s, const ProjectorModel& camera,
+                          const std::filesystem::path& caps) {
+    std::ofstream(s.dir / "camera.toml") << cameraToml(camera);
+    return runWithNodes(
+        s,
+        {"--wall", s.wallFile.string(), "--camera", (caps / "cap_%04d.png").string(),
+         "--camera-model", (s.dir / "camera.toml").string(), "--out", (s.dir / "out").string(),
+         "--scale", std::to_string(kScale), "--settle-ms", "0", "--drop-frames", "0"},
+        6);
+}
+
 } // namespace
 
 // --through-nodes with --camera-pose estimate: the nodes show the patterns, the simulated camera
@@ -314,13 +327,7 @@ TEST(ClusterCalibrateExeGLTest, RealCameraPathFromAPngSequence) {
         std::filesystem::rename(caps / "one_0000.png", caps / name);
     });
     ASSERT_FALSE(testing::Test::HasFatalFailure());
-    std::ofstream(s.dir / "camera.toml") << cameraToml(rig.camera);
-    const RunResult run = runWithNodes(
-        s,
-        {"--wall", s.wallFile.string(), "--camera", (caps / "cap_%04d.png").string(),
-         "--camera-model", (s.dir / "camera.toml").string(), "--out", (s.dir / "out").string(),
-         "--scale", std::to_string(kScale), "--settle-ms", "0", "--drop-frames", "0"},
-        6);
+    const RunResult run = runFromSequence(s, rig.camera, caps);
     std::cout << "--camera (PNG sequence of " << frame << " frames): exit " << run.rc << " after "
               << run.seconds << " s\n";
     ASSERT_EQ(run.rc, 0) << run.log;
@@ -377,13 +384,7 @@ TEST(ClusterCalibrateExeGLTest, RealCameraPhotometryFromAnImageSequence) {
     ASSERT_TRUE(reference) << reference.error().message;
     ASSERT_TRUE(
         calibration::writeCaptureManifest(records, caps / calibration::kCaptureManifestName));
-    std::ofstream(s.dir / "camera.toml") << cameraToml(rig.camera);
-    const RunResult run = runWithNodes(
-        s,
-        {"--wall", s.wallFile.string(), "--camera", (caps / "cap_%04d.png").string(),
-         "--camera-model", (s.dir / "camera.toml").string(), "--out", (s.dir / "out").string(),
-         "--scale", std::to_string(kScale), "--settle-ms", "0", "--drop-frames", "0"},
-        6);
+    const RunResult run = runFromSequence(s, rig.camera, caps);
     std::cout << "--camera with photometry (" << records.size() << " files): exit " << run.rc
               << " after " << run.seconds << " s\n";
     ASSERT_EQ(run.rc, 0) << run.log;

@@ -301,6 +301,15 @@ Status checkMeasureInputs(const WallConfig& wall, size_t guesses, size_t domePoi
     return {};
 }
 
+// The structured light's decoding settings of a calibration run.
+MeasureOptions measureOptionsOf(const CalibrateOptions& options) {
+    MeasureOptions measure;
+    measure.phasePeriod = options.phasePeriod;
+    measure.phaseSteps = options.phaseSteps;
+    measure.progress = options.progress;
+    return measure;
+}
+
 // The simulated camera's response, which the structured light's decoder needs first (it assumes
 // a linear camera: with photometry every capture is linearised); 1 without photometry.
 Expected<double> simulatedCameraGamma(const CalibrateOptions& options, const SimRig& rig,
@@ -744,10 +753,7 @@ static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
     if (!display) {
         return display.error();
     }
-    MeasureOptions measure;
-    measure.phasePeriod = options.phasePeriod;
-    measure.phaseSteps = options.phaseSteps;
-    measure.progress = options.progress;
+    const MeasureOptions measure = measureOptionsOf(options);
     auto cameraGamma = simulatedCameraGamma(options, rig.value(), mapping, wall.nodeCount());
     if (!cameraGamma) {
         return cameraGamma.error();
@@ -962,10 +968,7 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     if (!display) {
         return display.error();
     }
-    MeasureOptions measure;
-    measure.phasePeriod = options.phasePeriod;
-    measure.phaseSteps = options.phaseSteps;
-    measure.progress = options.progress;
+    const MeasureOptions measure = measureOptionsOf(options);
     auto cameraGamma = simulatedCameraGamma(options, rig.value(), mapping, wall.nodeCount());
     if (!cameraGamma) {
         return cameraGamma.error();
