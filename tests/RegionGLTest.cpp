@@ -518,6 +518,50 @@ TEST_F(RegionGLTest, GuessIsKeptWhileOnlyTheViewBarelyMoves) {
     EXPECT_EQ(checked, 3);
 }
 
+// A mirror crossing a tile's edge: the camera turning 1 degree a frame brings points of it into
+// view that the last guess never sampled. A turned check that misses is repaired (the tile still
+// equals a fresh full map) and ends the turn allowance for that mirror: from then on every frame
+// that turns beyond the last guess draws a new one. (Tiles 2 and 5 of the half-size planar wall,
+// where the sphere enters at the edge: before the allowance ended they missed every other frame.)
+TEST_F(RegionGLTest, AMissAfterATurnEndsTheTurnAllowance) {
+    Scene scene = defaultScene();
+    WallConfig wall = planarWall().scaledDown(2);
+    display::RenderSettings settings;
+    settings.envResolution = 256;
+    int turnedMisses = 0, drawnAfter = 0, framesAfter = 0;
+    for (int tile = 0; tile < wall.nodeCount(); ++tile) {
+        auto incremental = node::Renderer::create(scene, settings);
+        ASSERT_TRUE(incremental.ok()) << incremental.error().message;
+        bool missed = false;
+        for (int k = 0; k < 8; ++k) {
+            const double t = k / scene.fps;
+            CameraPose camera = scene.cameraAt(t);
+            camera.yawDeg += 1.0 * k;
+            Frustum f = tileFrustum(wall, tile, camera);
+            for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+                incremental.value()->setModelMatrix(i, scene.objects[i].modelAt(t));
+            }
+            auto stats = incremental.value()->render(f, wall.tileWidth, wall.tileHeight);
+            for (const auto& env : stats.env) {
+                if (missed) {
+                    ++framesAfter;
+                    drawnAfter += env.guessDrawn;
+                } else if (env.regionMissed && !env.guessDrawn) {
+                    missed = true;
+                    ++turnedMisses;
+                }
+            }
+            const ImageRGBA8 full = freshFullMap(scene, settings, t, f, wall);
+            EXPECT_TRUE(test::imagesMatch(incremental.value()->readback(), full, {0, 0, 0.0},
+                                          "turn-allowance-" + std::to_string(tile) + "-" +
+                                              std::to_string(k)))
+                << "tile " << tile << " frame " << k;
+        }
+    }
+    ASSERT_GE(turnedMisses, 1) << "no turned check missed: the case this test is for did not arise";
+    EXPECT_EQ(drawnAfter, framesAfter) << "every turned frame after the miss draws its guess";
+}
+
 // The same walk with mipmapped maps (64 texels a face, one tile, four frames): texels kept from
 // frame to frame and the mip chain made again from level 0 must still equal a fresh full map.
 TEST_F(RegionGLTest, IncrementalMipmappedUpdateEqualsAFullMapEveryFrame) {

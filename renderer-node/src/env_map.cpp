@@ -372,6 +372,24 @@ void EnvProbe::finishSamples() {
     computePending();
 }
 
+namespace {
+// The same view's corner rays land on its own frustum's edges up to rounding of the clip
+// transform (~1e-15 relative in double): this slack keeps an unturned view inside.
+constexpr double kSameViewSlack = 1e-9;
+
+bool cornersInside(const std::array<glm::dvec3, 4>& corners, const glm::dmat4& viewProjRot,
+                   double slack) {
+    for (const glm::dvec3& ray : corners) {
+        const glm::dvec4 p = viewProjRot * glm::dvec4(ray, 1.0);
+        const double w = p.w * (1.0 + slack);
+        if (!(p.w > 0.0) || std::abs(p.x) > w || std::abs(p.y) > w) {
+            return false;
+        }
+    }
+    return true;
+}
+} // namespace
+
 GuessDue EnvProbe::guessDue(const GuessView& now, double maxDrift) const {
     if (!mHaveRegion) {
         return GuessDue::Draw;
@@ -389,13 +407,19 @@ GuessDue EnvProbe::guessDue(const GuessView& now, double maxDrift) const {
     if (now.mirrorInside && mGuessView.mirrorInside) {
         return GuessDue::Check;
     }
-    for (const glm::dvec3& ray : now.corners) {
-        const glm::dvec4 p = mGuessView.wideViewProjRot * glm::dvec4(ray, 1.0);
-        if (!(p.w > 0.0) || std::abs(p.x) > p.w || std::abs(p.y) > p.w) {
-            return GuessDue::Draw;
-        }
+    if (!turnedBeyondGuess(now)) {
+        return GuessDue::Check;
     }
-    return GuessDue::Check;
+    if (!mTurnAllowed) {
+        return GuessDue::Draw;
+    }
+    return cornersInside(now.corners, mGuessView.wideViewProjRot, 0.0) ? GuessDue::Check
+                                                                       : GuessDue::Draw;
+}
+
+bool EnvProbe::turnedBeyondGuess(const GuessView& now) const {
+    return !(now.mirrorInside && mGuessView.mirrorInside) &&
+           !cornersInside(now.corners, mGuessView.viewProjRot, kSameViewSlack);
 }
 
 void EnvProbe::addSamples(const DirectionView& samples) {

@@ -101,6 +101,7 @@ struct GuessView {
     // The view's four corner rays (camera-relative), and the clip transform (camera-relative,
     // rotation only) of its frustum grown by the turn a guess for it allows.
     std::array<glm::dvec3, 4> corners{};
+    glm::dmat4 viewProjRot{1.0};
     glm::dmat4 wideViewProjRot{1.0};
 };
 
@@ -159,17 +160,27 @@ public:
     // the mirror lies wholly inside both views' frusta (a turn of the camera then changes which
     // pixels show it, not which of its points are seen, so not the directions they reflect) or
     // the view has turned less than the guess allows: its corner rays lie inside the guess's
-    // frustum grown by that turn (GuessView::wideViewProjRot).
+    // frustum grown by that turn (GuessView::wideViewProjRot). A mirror whose check missed
+    // after such a turn (noteMiss) is not allowed the turn again: its guess is drawn anew for
+    // every view that has turned beyond the guess's own.
     GuessDue guessDue(const GuessView& now, double maxDrift) const;
     // This frame's region is for `view`: a guess about to be drawn for it (beginSamples ..
     // finishSamples; `drawn`), or the last guess, checked by its shading (GuessDue::Check).
     // Either way, checked or repaired, the region then holds every lookup of that view.
     void setGuessView(const GuessView& view, bool drawn) {
+        mTurnUsed = !drawn && turnedBeyondGuess(view);
         if (drawn) {
             mGuessView = view;
         }
         mRegionViewKey = view.key;
     }
+    // The shading's check found lookups outside the region this frame.
+    void noteMiss() {
+        if (mTurnUsed) {
+            mTurnAllowed = false;
+        }
+    }
+    bool turnAllowed() const { return mTurnAllowed; }
     // The region stands for `regionKey` (GuessDue::Keep).
     void keepRegion(std::uint64_t regionKey) { mRegionKey = regionKey; }
     // Drops the texels that may have changed since they were rendered: see the header comment.
@@ -263,7 +274,12 @@ private:
     // The region is a guess's boxes (finishSamples), not the exact lookups of one view
     // (markRegion): only a guess covers the gaps between lookups that a moved view fills.
     bool mRegionGuessed = false;
-    GuessView mGuessView;             // what the current region was guessed for
+    GuessView mGuessView; // what the current region was guessed for
+    // Whether this frame's region is the last guess checked for a view turned beyond it, and
+    // whether such a turn is still allowed (not once it has missed).
+    bool mTurnUsed = false;
+    bool mTurnAllowed = true;
+    bool turnedBeyondGuess(const GuessView& now) const;
     std::uint64_t mRegionViewKey = 0; // the last view the region was checked for
 
     bool mHaveRegion = false;

@@ -76,7 +76,9 @@ constexpr double kGuessDriftTexels = 0.5;
 // sampled; their lookups mostly fall in what the guess's boxes hold (on the dome's sphere none
 // missed in 32 walk frames, at 256 and 512), and the shading's check repairs any that do not.
 // Drawing the guess over that band instead grew the region wherever a mirror crosses a tile's
-// edge, and saved no repair.
+// edge, and saved no repair. On the planar wall's edge tiles, where the sphere enters at the
+// tile's edge, such a turn missed every other frame: a mirror whose turned check has missed
+// is not allowed the turn again (EnvProbe::noteMiss).
 constexpr int kGuessTurnBlocks = 8;
 
 // Positive remainder: the checker's phase for an object origin anywhere, even at -1e5.
@@ -1326,6 +1328,7 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
         guess.key = key.h;
         guess.eye = frustum.eyeWorld;
         guess.corners = cornerRays(frustum);
+        guess.viewProjRot = viewProjRot;
         if (sampleStep() > 1) {
             const Frustum wide =
                 guessFrustum(frustum, width, height, kGuessTurnBlocks * sampleStep());
@@ -1780,6 +1783,7 @@ void Renderer::Impl::runMirror(FrameState& frame) {
             EnvStats& stats = frame.stats.env[frame.indexOf(p)];
             p->markRegion(view, frame.regionKey, stats);
             if (p->mapWanted()) {
+                p->noteMiss();
                 const glm::ivec4 px = p->pixelsReadingPending(view);
                 again.push_back(glm::ivec4(px.x + r.x, px.y + r.y, px.z + r.x, px.w + r.y));
                 missed.push_back(p);
