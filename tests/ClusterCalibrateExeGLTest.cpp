@@ -205,14 +205,18 @@ void captureStructuredLight(const TestWall& s, const calibration::SimRig& rig,
 // speculum-calibrate with six nodes, its camera the captured sequence caps/cap_%04d.png taken
 // by `camera` (written as the run's camera.toml).
 RunResult runFromSequence(const TestWall& s, const ProjectorModel& camera,
-                          const std::filesystem::path& caps) {
+                          const std::filesystem::path& caps,
+                          const std::vector<std::string>& extra = {}) {
     std::ofstream(s.dir / "camera.toml") << cameraToml(camera);
-    return runWithNodes(
-        s,
-        {"--wall", s.wallFile.string(), "--camera", (caps / "cap_%04d.png").string(),
-         "--camera-model", (s.dir / "camera.toml").string(), "--out", (s.dir / "out").string(),
-         "--scale", std::to_string(kScale), "--settle-ms", "0", "--drop-frames", "0"},
-        6);
+    std::vector<std::string> args = {"--wall",         s.wallFile.string(),
+                                     "--camera",       (caps / "cap_%04d.png").string(),
+                                     "--camera-model", (s.dir / "camera.toml").string(),
+                                     "--out",          (s.dir / "out").string(),
+                                     "--scale",        std::to_string(kScale),
+                                     "--settle-ms",    "0",
+                                     "--drop-frames",  "0"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return runWithNodes(s, args, 6);
 }
 
 } // namespace
@@ -339,12 +343,13 @@ TEST(ClusterCalibrateExeGLTest, RealCameraPathFromAPngSequence) {
 // (camera response flats, the structured light, the photometry's flats; 16-bit colour PNGs for
 // the flats) with its exposures.txt, pre-rendered by the simulator; the executable shows every
 // pattern and flat on the nodes, reads the files in order, checks each against the manifest and
-// writes the colour correction beside the tables. The camera's own vignetting is off: the real
-// path measures no camera flat field.
+// writes the colour correction beside the tables. The camera has its own vignetting, which
+// the executable divides out with the flat field fitted to a diffuser shot (--camera-flat-field);
+// the reference calibration in process uses the rig's true fall-off.
 TEST(ClusterCalibrateExeGLTest, RealCameraPhotometryFromAnImageSequence) {
     const TestWall s = makeSetup("ClusterCalibrateExeGLTest-camera-photometry", 60000);
     const auto rigFile = s.dir / "photometric-rig.toml";
-    std::ofstream(rigFile) << test::photometricRigToml(256, false);
+    std::ofstream(rigFile) << test::photometricRigToml(256);
     auto loaded = calibration::loadRig(rigFile, s.scaled);
     ASSERT_TRUE(loaded) << loaded.error().message;
     const calibration::SimRig& rig = loaded.value();
@@ -379,16 +384,21 @@ TEST(ClusterCalibrateExeGLTest, RealCameraPhotometryFromAnImageSequence) {
     // on the fitted models: the rig's true ones record the same sequence).
     calibration::PhotometricOptions po;
     po.cameraGamma = *gamma;
+    po.cameraFlatField = mapping.vignetting;
     auto reference = calibration::calibratePhotometry(rig.trueProjectors, rig.dome, rig.camera,
                                                       mapping.domePoints, recording, po);
     ASSERT_TRUE(reference) << reference.error().message;
     ASSERT_TRUE(
         calibration::writeCaptureManifest(records, caps / calibration::kCaptureManifestName));
-    const RunResult run = runFromSequence(s, rig.camera, caps);
+    const auto flatShot = s.dir / "flat-field.png";
+    ASSERT_TRUE(test::writeFlatFieldShot(rig, mapping, 0.6, 4, flatShot));
+    const RunResult run =
+        runFromSequence(s, rig.camera, caps, {"--camera-flat-field", flatShot.string()});
     std::cout << "--camera with photometry (" << records.size() << " files): exit " << run.rc
               << " after " << run.seconds << " s\n";
     ASSERT_EQ(run.rc, 0) << run.log;
     EXPECT_NE(run.log.find("photometry: flats through the nodes"), std::string::npos) << run.log;
+    EXPECT_NE(run.log.find("camera flat field '"), std::string::npos) << run.log;
     std::vector<display::ColourCorrection> corrections;
     const WallConfig native = test::domeWall({.scaleDivisor = 1, .fromShippedFile = true});
     for (int id = 0; id < 6; ++id) {

@@ -180,6 +180,14 @@ int main(int argc, char** argv) {
                    "V4L2: 100 us steps); with it the photometry runs too, the multipliers set "
                    "as base x multiplier (an image sequence needs exposures.txt instead)")
         ->check(CLI::PositiveNumber);
+    auto* flatField =
+        app.add_option("--camera-flat-field", real.cameraFlatFieldFile,
+                       "Real camera: an image (8- or 16-bit PNG/TIFF, the camera's size) of a "
+                       "uniformly lit target filling the view (a diffuser over the lens), taken "
+                       "with the calibration's lens and aperture: the camera's own fall-off is "
+                       "divided out of the photometry's captures")
+            ->check(CLI::ExistingFile);
+    flatField->needs(camera);
     app.add_option("--drop-frames", real.dropFrames,
                    "Real camera: camera frames thrown away after each pattern change")
         ->check(CLI::Range(0, 100));

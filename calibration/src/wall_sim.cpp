@@ -599,6 +599,11 @@ GreyImage renderCameraView(const SimRig& rig, const SimMapping& mapping,
     return renderCameraView(rig, mapping, projectorImages, frameIndex, 1.0, true);
 }
 
+namespace {
+GreyImage cameraCapture(const SimRig& rig, const SimMapping& mapping, std::vector<double> light,
+                        int frameIndex, double exposureScale);
+} // namespace
+
 GreyImage renderCameraView(const SimRig& rig, const SimMapping& mapping,
                            const std::vector<GreyImage>& projectorImagesIn, int frameIndex,
                            double exposureScale, bool applyProjectorPhotometry) {
@@ -673,6 +678,32 @@ GreyImage renderCameraView(const SimRig& rig, const SimMapping& mapping,
             }
         }
     }
+    return cameraCapture(rig, mapping, std::move(light), frameIndex, exposureScale);
+}
+
+GreyImage renderFlatFieldCapture(const SimRig& rig, const SimMapping& mapping, double level,
+                                 int frameIndex, double exposureScale) {
+    SPECULUM_CHECK(level >= 0.0 && std::isfinite(level))
+        << "renderFlatFieldCapture: level " << level;
+    SPECULUM_CHECK(exposureScale > 0.0 && std::isfinite(exposureScale))
+        << "renderFlatFieldCapture: exposure scale " << exposureScale;
+    const Intrinsics& ci = rig.camera.intrinsics();
+    SPECULUM_CHECK(mapping.cameraWidth == ci.width && mapping.cameraHeight == ci.height)
+        << "renderFlatFieldCapture: the mapping was built for another rig";
+    SPECULUM_CHECK(frameIndex >= 0) << "renderFlatFieldCapture: frame index " << frameIndex;
+    std::vector<double> light(static_cast<size_t>(ci.width) * static_cast<size_t>(ci.height),
+                              level);
+    return cameraCapture(rig, mapping, std::move(light), frameIndex, exposureScale);
+}
+
+namespace {
+
+// The camera's own effects on the light reaching each of its pixels (1 = one projector's full
+// white): lens fall-off, defocus, exposure, sensor noise, response, 8-bit quantisation.
+GreyImage cameraCapture(const SimRig& rig, const SimMapping& mapping, std::vector<double> light,
+                        int frameIndex, double exposureScale) {
+    const Intrinsics& ci = rig.camera.intrinsics();
+    const size_t n = light.size();
     if (rig.effects.vignetting) {
         for (size_t i = 0; i < n; ++i) {
             light[i] *= mapping.vignetting[i];
@@ -712,6 +743,8 @@ GreyImage renderCameraView(const SimRig& rig, const SimMapping& mapping,
     }
     return out;
 }
+
+} // namespace
 
 glm::dvec3 projectorResponse(const ProjectorPhotometry& p, const glm::dvec3& drive) {
     glm::dvec3 l;

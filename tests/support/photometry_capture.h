@@ -1,10 +1,12 @@
 #pragma once
 // Photometric captures as a user with a real camera records them: a PhotometricRig that passes
 // every capture of an inner rig (the simulator) to `onCapture` with its exposure (tests write
-// them as a camera's image sequence with its exposures.txt), and the photometric rig file with a
-// smaller camera.
+// them as a camera's image sequence with its exposures.txt), the photometric rig file with a
+// smaller camera, and the camera's flat-field shot as a file.
 
+#include "speculum/calibration/camera_source.h"
 #include "speculum/calibration/photometric.h"
+#include "speculum/calibration/wall_sim.h"
 #include "speculum/common/check.h"
 
 #include <filesystem>
@@ -57,6 +59,25 @@ inline std::string photometricRigToml(int cameraSize, bool cameraVignetting = tr
         replace("[effects.vignetting]\nstrength = 0.3", "");
     }
     return s;
+}
+
+// `frames` shots of a uniformly lit target by the rig's camera (renderFlatFieldCapture at
+// `level` of one projector's white, noise frames of their own), averaged, written as a 16-bit
+// PNG the way a user would hand speculum-calibrate --camera-flat-field their diffuser shot.
+inline Status writeFlatFieldShot(const calibration::SimRig& rig,
+                                 const calibration::SimMapping& mapping, double level, int frames,
+                                 const std::filesystem::path& file) {
+    const size_t n = static_cast<size_t>(mapping.cameraWidth) * mapping.cameraHeight;
+    ImageRGBF mean{mapping.cameraWidth, mapping.cameraHeight, std::vector<float>(n * 3, 0.0f)};
+    for (int f = 0; f < frames; ++f) {
+        const GreyImage shot = calibration::renderFlatFieldCapture(rig, mapping, level, 700000 + f);
+        for (size_t i = 0; i < n; ++i) {
+            for (int c = 0; c < 3; ++c) {
+                mean.pixels[i * 3 + c] += shot.pixels[i] / static_cast<float>(frames);
+            }
+        }
+    }
+    return calibration::writeColourCapture(mean, file);
 }
 
 } // namespace speculum::test

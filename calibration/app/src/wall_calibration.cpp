@@ -10,6 +10,7 @@
 
 #include "speculum/calibration/camera_pose.h"
 #include "speculum/calibration/camera_source.h"
+#include "speculum/calibration/flat_field.h"
 #include "speculum/calibration/photometric.h"
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/common/color.h"
@@ -291,6 +292,15 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     path.say("camera: " + source.value()->describe() + ", model " +
              std::to_string(camera->intrinsics().width) + "x" +
              std::to_string(camera->intrinsics().height));
+    // A bad flat-field file fails here, not after the structured light; it is fitted again
+    // once the camera's response is known.
+    const int camW = camera->intrinsics().width, camH = camera->intrinsics().height;
+    if (!options.cameraFlatFieldFile.empty()) {
+        auto flat = calibration::loadCameraFlatField(options.cameraFlatFieldFile, camW, camH, 1.0);
+        if (!flat) {
+            return path.fail(flat.error().message);
+        }
+    }
     const std::vector<glm::dvec3> points = calibration::cameraDomePoints(camera.value(), dome);
     long seeing = 0;
     for (const glm::dvec3& p : points) {
@@ -377,8 +387,21 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
         calibration::PhotometricOptions po;
         po.progress = options.progress;
         po.cameraGamma = cameraGamma;
-        // No flat field: a real camera's lens fall-off is not measured here (see README), so
-        // it is taken for the dome's.
+        if (!options.cameraFlatFieldFile.empty()) {
+            auto flat = calibration::loadCameraFlatField(options.cameraFlatFieldFile, camW, camH,
+                                                         cameraGamma);
+            if (!flat) {
+                return path.fail(flat.error().message);
+            }
+            path.say("camera flat field '" + options.cameraFlatFieldFile.string() +
+                     "': darkest gain " + std::to_string(flat->minGain) + ", rms residual " +
+                     std::to_string(flat->rmsResidual));
+            po.cameraFlatField = std::move(flat->gain);
+        } else {
+            // The camera's fall-off is then taken for the dome's.
+            path.say("no camera flat field (--camera-flat-field): the camera's own fall-off is "
+                     "taken for the wall's");
+        }
         auto result = calibration::calibratePhotometry(
             models, dome, cam, pose ? calibration::cameraDomePoints(cam, dome) : points, *flats,
             po);

@@ -192,6 +192,14 @@ GreyImage renderCameraView(const SimRig& rig, const SimMapping& mapping,
                            const std::vector<GreyImage>& projectorImages, int frameIndex,
                            double exposureScale, bool applyProjectorPhotometry);
 
+// The camera's capture of a uniformly lit target filling its view (a diffuser over the lens:
+// how a camera's flat field is measured, calibration/flat_field.h): `level` of one projector's
+// full white at every camera pixel, through the camera's own effects only (vignetting,
+// defocus, exposure, noise, response, 8 bits). Contract: level >= 0, exposureScale > 0,
+// mapping from this rig.
+GreyImage renderFlatFieldCapture(const SimRig& rig, const SimMapping& mapping, double level,
+                                 int frameIndex, double exposureScale = 1.0);
+
 // What projector `projector` emits for `image` (0..255 per channel, see ProjectorPhotometry),
 // in the same units; the image itself where the rig has no projector photometry. Contract:
 // projector in range, image of its size.

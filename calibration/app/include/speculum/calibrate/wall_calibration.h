@@ -30,6 +30,9 @@ struct RealWallCalibrationOptions : calibration::CalibrationRunOptions {
     // sequence with its exposures.txt; skipped (and said) otherwise.
     bool photometric = true;
     double cameraExposure = 0.0;
+    // The camera's flat field (calibration/flat_field.h): an image of a uniformly lit target
+    // taken with this camera and lens; empty: none, the camera's fall-off taken for the wall's.
+    std::filesystem::path cameraFlatFieldFile;
     int portOverride = -1;
     std::filesystem::path portFile;
     // --camera-pose estimate: the camera model's pose is only a rough guess; the pose is
