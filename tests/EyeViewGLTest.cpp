@@ -233,13 +233,6 @@ TEST(EyeViewGLTest, RefittedFrustaLeaveNoBlackInsideTheLitDome) {
 TEST(EyeViewGLTest, ErrorsNameTheFunctionAndTheInput) {
     eval::EyeViewOptions opt = baseOptions("errors");
     opt.outDir.clear();
-    opt.wallFile = test::sourceDir() / "deploy" / "config" / "paper-wall.toml";
-    auto planar = eval::renderEyeView(opt);
-    ASSERT_FALSE(planar.ok());
-    EXPECT_NE(planar.error().message.find("renderEyeView: "), std::string::npos);
-    EXPECT_NE(planar.error().message.find("not a dome"), std::string::npos);
-
-    opt.wallFile = test::paperDomeFile();
     opt.calibratedWallFile = "/nonexistent/calibrated-wall.toml";
     auto missing = eval::renderEyeView(opt);
     ASSERT_FALSE(missing.ok());

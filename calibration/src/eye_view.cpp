@@ -14,18 +14,31 @@
 
 namespace speculum::calibration {
 
-SimRig viewerRig(const SimRig& rig, const glm::dvec3& eye, const display::ViewerCamera& camera) {
+SimRig viewerRig(const SimRig& rig, const WallConfig& wall, const display::ViewerCamera& camera) {
     SimRig out = rig;
-    out.camera = display::makeViewerCamera(rig.dome, eye, camera);
+    out.camera = rig.planar ? makePlanarSimCamera(wall, camera.width, camera.height, camera.fovDeg)
+                            : display::makeViewerCamera(rig.dome, wall.eye, camera);
     return out;
 }
 
 SimRig idealRig(const WallConfig& wall, const display::ViewerCamera& camera) {
-    SPECULUM_CHECK(wall.screenType == ScreenType::Dome) << "idealRig: not a dome wall";
-    const DomeModel dome = makeDomeModel(wall);
-    const std::vector<ProjectorModel> nominal = nominalDomeProjectors(wall, dome);
-    const ProjectorModel cam = display::makeViewerCamera(dome, wall.eye, camera);
-    return SimRig{dome, nominal, nominal, cam, RigEffects{}, 1};
+    const bool planar = wall.screenType == ScreenType::Planar;
+    const DomeModel dome =
+        makeDomeModel(wall); // a planar wall: its unused [screen.dome], as parseRig
+    std::vector<ProjectorModel> nominal;
+    if (planar) {
+        for (int id = 0; id < wall.nodeCount(); ++id) {
+            nominal.push_back(nominalPlanarProjector(wall, id));
+        }
+    } else {
+        nominal = nominalDomeProjectors(wall, dome);
+    }
+    // The camera is replaced at once; nominal[0] only fills the slot.
+    SimRig rig{dome, nominal, nominal, nominal.front(), RigEffects{}, 1, {}, std::nullopt};
+    if (planar) {
+        rig.planar = wall.planar;
+    }
+    return viewerRig(rig, wall, camera);
 }
 
 RigEffects geometricEffects(const RigEffects& effects) {

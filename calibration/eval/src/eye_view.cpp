@@ -1,5 +1,7 @@
 #include "speculum/eval/eye_view.h"
 
+#include "eye_screen.h"
+
 #include "speculum/display/dome_projection.h"
 #include "speculum/calibration/eye_view.h"
 #include "speculum/calibration/wall_sim.h"
@@ -34,26 +36,6 @@ double msSince(Clock::time_point t0) {
 // Gain of the error images: a 16 DN error shows as 64, visible without saturating the common
 // small ones.
 constexpr int kErrorGain = 4;
-
-// Bilinear in linear light between pixel centres, clamped to the edge (the faces are rendered
-// a little wider than 90 degrees, so the clamp never reaches content that matters).
-glm::dvec3 sampleLinear(const ImageRGBF& img, double x, double y) {
-    x = std::clamp(x, 0.0, static_cast<double>(img.width - 1));
-    y = std::clamp(y, 0.0, static_cast<double>(img.height - 1));
-    const int x0 = std::min(static_cast<int>(x), img.width - 1);
-    const int y0 = std::min(static_cast<int>(y), img.height - 1);
-    const int x1 = std::min(x0 + 1, img.width - 1);
-    const int y1 = std::min(y0 + 1, img.height - 1);
-    const double tx = x - x0, ty = y - y0;
-    auto at = [&img](int px, int py) {
-        const float* p = &img.pixels[(static_cast<size_t>(py) * static_cast<size_t>(img.width) +
-                                      static_cast<size_t>(px)) *
-                                     3];
-        return glm::dvec3(p[0], p[1], p[2]);
-    };
-    return (1.0 - ty) * ((1.0 - tx) * at(x0, y0) + tx * at(x1, y0)) +
-           ty * ((1.0 - tx) * at(x0, y1) + tx * at(x1, y1));
-}
 
 std::vector<std::uint8_t> maskOf(const std::vector<std::uint8_t>& coverage) {
     std::vector<std::uint8_t> mask(coverage.size());
@@ -149,8 +131,7 @@ std::string EyeViewResult::report() const {
         << "; lit by two or more: " << overlapPixels
         << " (excluded: overlaps are not blended yet, so doubly lit pixels are brighter by "
            "design)\n";
-    out << "reference: six " << cubeResolution << "x" << cubeResolution
-        << " cube faces rendered from the eye; non-uniform fraction " << referenceNonUniform
+    out << "reference: " << referenceDescription << "; non-uniform fraction " << referenceNonUniform
         << "\n";
     out << "simulated effects in the composite: ";
     for (size_t i = 0; i < effects.size(); ++i) {
@@ -212,25 +193,23 @@ Status checkOptions(const EyeViewOptions& options) {
     if (options.scaleDivisor < 1) {
         return fail("scale divisor " + std::to_string(options.scaleDivisor) + " must be >= 1");
     }
-    if (options.cameraWidth < 1 || options.cameraHeight < 1 || !(options.cameraFovDeg > 0.0) ||
+    if (options.cameraWidth < 1 || options.cameraHeight < 0 || !(options.cameraFovDeg >= 0.0) ||
         !(options.cameraFovDeg < 180.0) || !(std::abs(options.cameraElevationDeg) < 89.0)) {
         return fail("eye camera " + std::to_string(options.cameraWidth) + "x" +
                     std::to_string(options.cameraHeight) + ", fov " +
                     std::to_string(options.cameraFovDeg) + " deg, elevation " +
                     std::to_string(options.cameraElevationDeg) +
-                    " deg: needs sizes >= 1, 0 < fov < 180, |elevation| < 89");
+                    " deg: needs width >= 1, height >= 0 (0: the screen's default), 0 <= fov < "
+                    "180 (0: the screen's default), |elevation| < 89");
     }
     return {};
 }
 
-// The dome wall at the requested scale.
-Expected<WallConfig> loadDomeWall(const EyeViewOptions& options) {
+// The wall (a dome or a planar wall) at the requested scale.
+Expected<WallConfig> loadWall(const EyeViewOptions& options) {
     auto loaded = loadWallConfig(options.wallFile);
     if (!loaded) {
         return fail(loaded.error().message);
-    }
-    if (loaded->screenType != ScreenType::Dome) {
-        return fail("wall '" + options.wallFile.string() + "' is not a dome (screen.type)");
     }
     return options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
 }
@@ -246,7 +225,7 @@ Expected<calibration::SimRig> loadEyeRig(const EyeViewOptions& options, const Wa
     if (!parsed) {
         return fail(parsed.error().message);
     }
-    calibration::SimRig rig = calibration::viewerRig(parsed.value(), wall.eye, cam);
+    calibration::SimRig rig = calibration::viewerRig(parsed.value(), wall, cam);
     if (!options.photometricEffects) {
         rig.effects = calibration::geometricEffects(rig.effects);
     }
@@ -304,9 +283,11 @@ loadCalibratedTables(const EyeViewOptions& options, const WallConfig& wall,
 }
 
 // report()'s head: what was rendered.
-std::string describeRun(const EyeViewOptions& options, const WallConfig& wall, const Scene& scene) {
+std::string describeRun(const EyeViewOptions& options, const WallConfig& wall, const Scene& scene,
+                        const display::ViewerCamera& cam, const detail::EyeScreen& screen) {
     std::ostringstream ctx;
-    ctx << "eye view of wall '" << wall.name << "' ("
+    ctx << "eye view of " << (wall.screenType == ScreenType::Planar ? "planar" : "dome")
+        << " wall '" << wall.name << "' ("
         << (options.wallFile.empty() ? "" : options.wallFile.string()) << ", scale 1/"
         << options.scaleDivisor << ": " << wall.nodeCount() << " projectors of " << wall.tileWidth
         << "x" << wall.tileHeight << "), scene '" << scene.name << "', frame " << options.frame
@@ -316,10 +297,9 @@ std::string describeRun(const EyeViewOptions& options, const WallConfig& wall, c
         << "; calibrated tables: "
         << (options.calibratedWallFile.empty() ? std::string("none")
                                                : options.calibratedWallFile.string())
-        << "\neye camera: " << options.cameraWidth << "x" << options.cameraHeight << ", "
-        << options.cameraFovDeg << " deg across, at the eye (" << wall.eye.x << ", " << wall.eye.y
-        << ", " << wall.eye.z << "), aimed at azimuth 0, elevation " << options.cameraElevationDeg
-        << " deg\n";
+        << "\neye camera: " << cam.width << "x" << cam.height << ", " << cam.fovDeg
+        << " deg across, at the eye (" << wall.eye.x << ", " << wall.eye.y << ", " << wall.eye.z
+        << "), " << screen.aim(cam) << "\n";
     return ctx.str();
 }
 
@@ -359,11 +339,11 @@ struct ProjectorImages {
     std::vector<ImageRGBF> calibrated; // empty without calibrated tables
 };
 
-// Every node's tile exactly as speculum-node renders it: the dome frustum moved by the frame's
-// camera pose, then the warp pass; the nominal frustum and table, and the calibrated table in
-// the frustum the calibration stored with it.
+// Every node's tile exactly as speculum-node renders it: the tile's rig frustum moved by the
+// frame's camera pose, then the warp pass; the nominal frustum and table, and the calibrated
+// table in the frustum the calibration stored with it.
 ProjectorImages renderProjectorImages(node::Renderer& renderer, const WallConfig& wall,
-                                      const std::vector<display::DomeProjection>& nominal,
+                                      const std::vector<detail::NominalTile>& nominal,
                                       const std::vector<display::WarpLut>& calibrated,
                                       const std::vector<Frustum>& calibratedFrusta,
                                       const std::vector<display::ColourCorrection>& colours,
@@ -410,63 +390,6 @@ void compositeViews(const calibration::SimRig& rig, const CameraMapping& m,
         result.calibratedBlendedView.emplace();
         result.calibratedView = composite(images.calibrated, *result.calibratedBlendedView);
     }
-}
-
-// Reference face size: the tiles' finest angular pixel at their centre, so the reference is
-// at least as sharp as what a projector can show.
-int referenceFaceResolution(const EyeViewOptions& options, const WallConfig& wall,
-                            const std::vector<display::DomeProjection>& nominal) {
-    if (options.cubeResolution > 0) {
-        return options.cubeResolution;
-    }
-    double pixel = 1e30;
-    for (const auto& p : nominal) {
-        const Frustum& f = p.rigFrustum;
-        pixel = std::min({pixel, (f.right - f.left) / f.nearPlane / wall.tileWidth,
-                          (f.top - f.bottom) / f.nearPlane / wall.tileHeight});
-    }
-    // 2 = the face's extent in tangent units; +2 for the widening. 8192: GL limits.
-    return std::clamp(static_cast<int>(std::ceil(2.0 / pixel)) + 2, 16, 8192);
-}
-
-// The reference: the scene from the eye into six cube faces (oriented by cubeFaceBasis,
-// right = s axis, up = t axis; image row 0 is +up, column 0 is -right, the readback order),
-// sampled along each camera pixel's line of sight. `extent` is half a face in tangent units,
-// widened by one texel each side so bilinear taps at the face's border read rendered content
-// instead of clamping.
-ImageRGBF renderReference(node::Renderer& renderer, const WallConfig& wall, const CameraPose& pose,
-                          const std::vector<glm::dvec3>& dirs, int faceRes, int width, int height) {
-    const double extent = static_cast<double>(faceRes) / (faceRes - 2);
-    std::array<ImageRGBF, kCubeFaceCount> faces;
-    for (int k = 0; k < kCubeFaceCount; ++k) {
-        const CubeFaceBasis face = cubeFaceBasis(static_cast<CubeFace>(k));
-        ScreenRect rect;
-        rect.lowerLeft = wall.eye + face.forward - extent * face.sAxis - extent * face.tAxis;
-        rect.lowerRight = wall.eye + face.forward + extent * face.sAxis - extent * face.tAxis;
-        rect.upperLeft = wall.eye + face.forward - extent * face.sAxis + extent * face.tAxis;
-        const Frustum rigFace = offAxisFrustum(rect, wall.eye, wall.nearPlane, wall.farPlane);
-        (void)renderer.render(display::rigFrustumToWorld(rigFace, pose), faceRes, faceRes);
-        faces[static_cast<size_t>(k)] = linearImageFromSrgb8(renderer.readback());
-    }
-    ImageRGBF reference{width, height, std::vector<float>(dirs.size() * 3, 0.0f)};
-    for (size_t i = 0; i < dirs.size(); ++i) {
-        const glm::dvec3& d = dirs[i];
-        if (!std::isfinite(d.x)) {
-            continue;
-        }
-        const CubeFace k = majorFace(d);
-        const CubeFaceBasis face = cubeFaceBasis(k);
-        const glm::dvec3 q = d / glm::dot(d, face.forward);
-        const double s = glm::dot(q, face.sAxis) / extent;
-        const double u = glm::dot(q, face.tAxis) / extent;
-        const glm::dvec3 c =
-            sampleLinear(faces[static_cast<size_t>(k)], 0.5 * (s + 1.0) * faceRes - 0.5,
-                         0.5 * (1.0 - u) * faceRes - 0.5);
-        for (int ch = 0; ch < 3; ++ch) {
-            reference.pixels[i * 3 + static_cast<size_t>(ch)] = static_cast<float>(c[ch]);
-        }
-    }
-    return reference;
 }
 
 // |view - reference| after one gain on the view's linear light (least squares over the lit
@@ -568,12 +491,12 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
         }
     };
     SPECULUM_TRY(checkOptions(options));
-    auto wall = loadDomeWall(options);
+    auto wall = loadWall(options);
     if (!wall) {
         return wall.error();
     }
-    const display::ViewerCamera cam{options.cameraWidth, options.cameraHeight, options.cameraFovDeg,
-                                    0.0, options.cameraElevationDeg};
+    const std::unique_ptr<detail::EyeScreen> screen = detail::makeEyeScreen(*wall);
+    const display::ViewerCamera cam = screen->camera(options);
     auto rig = loadEyeRig(options, *wall, cam);
     if (!rig) {
         return rig.error();
@@ -592,17 +515,17 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
 
     EyeViewResult result;
     result.effects = rig->effects.enabled();
-    result.context = describeRun(options, *wall, *scene);
+    result.context = describeRun(options, *wall, *scene, cam, *screen);
 
-    say("building the eye camera's mapping (" + std::to_string(options.cameraWidth) + "x" +
-        std::to_string(options.cameraHeight) + ")");
+    say("building the eye camera's mapping (" + std::to_string(cam.width) + "x" +
+        std::to_string(cam.height) + ")");
     auto t0 = Clock::now();
     const CameraMapping mapping = buildCameraMapping(*rig, *wall, result);
     result.mappingMs = msSince(t0);
 
-    std::vector<display::DomeProjection> nominal;
+    std::vector<detail::NominalTile> nominal;
     for (int id = 0; id < wall->nodeCount(); ++id) {
-        auto p = display::nominalDomeProjection(*wall, id);
+        auto p = screen->nominalTile(id);
         if (!p) {
             return fail(p.error().message);
         }
@@ -638,13 +561,11 @@ Expected<EyeViewResult> renderEyeView(const EyeViewOptions& options) {
     result.compositeMs = msSince(t0);
 
     t0 = Clock::now();
-    result.cubeResolution = referenceFaceResolution(options, *wall, nominal);
-    const ImageRGBF reference =
-        renderReference(renderer, *wall, pose, mapping.dirs, result.cubeResolution,
-                        options.cameraWidth, options.cameraHeight);
-    say("reference: six " + std::to_string(result.cubeResolution) + "x" +
-        std::to_string(result.cubeResolution) + " cube faces rendered from the eye");
-    result.reference = srgb8ImageFromLinear(reference);
+    const detail::Reference reference =
+        screen->reference(renderer, pose, *rig, mapping.dirs, nominal, options);
+    result.referenceDescription = reference.description;
+    say("reference: " + reference.description);
+    result.reference = srgb8ImageFromLinear(reference.image);
     result.referenceNonUniform = nonUniformFraction(result.reference);
     result.referenceMs = msSince(t0);
 

@@ -27,14 +27,16 @@
 
 namespace speculum::calibration {
 
-// `rig` with its camera replaced by the viewer camera at `eye` (normally wall.eye; not the
-// dome centre the calibration camera uses). Projectors, effects and seed are kept.
-// Contract: as display::makeWideCamera.
-SimRig viewerRig(const SimRig& rig, const glm::dvec3& eye,
+// `rig` with its camera replaced by the viewer camera at `wall.eye` (not the dome centre the
+// calibration camera uses; the planar rig's camera is already there, aimed at the screen
+// centre). Projectors, effects and seed are kept. A dome gets display::makeViewerCamera (its
+// contract); a planar wall makePlanarSimCamera, `camera`'s width, height and fovDeg (azimuth
+// and elevation unused: it looks at the wall's centre).
+SimRig viewerRig(const SimRig& rig, const WallConfig& wall,
                  const display::ViewerCamera& camera = {});
 
-// The rig a perfect installation would be: true projectors = nominal (nominalDomeProjector),
-// no effects, viewer camera at wall.eye. Contract: a dome wall.
+// The rig a perfect installation would be: true projectors = nominal (nominalDomeProjector or
+// nominalPlanarProjector), no effects, the viewer camera of viewerRig.
 SimRig idealRig(const WallConfig& wall, const display::ViewerCamera& camera = {});
 
 // `effects` without the ones that belong to the calibration camera (interreflection,

@@ -1,16 +1,20 @@
 #pragma once
-// The viewer's eye view of the RENDERED SCENE on a simulated dome, against a reference render
-// of the same view (speculum-eye-view). Every node's tile is rendered with its dome frustum and
-// camera pose exactly as speculum-node does, warped by the GL warp pass: with the nominal frustum
-// and table and, if given, the calibrated tables in the render_frustum stored beside them
-// (display::tileRigFrustum), and composited through the rig's TRUE
-// projectors into a camera at the viewer's eye (calibration/eye_view.h). The reference renders
-// the same scene and frame from the eye into six 90-degree cube faces with the same Renderer
-// and samples them along each camera pixel's line of sight to its dome point.
+// The viewer's eye view of the RENDERED SCENE on a simulated dome or planar wall, against a
+// reference render of the same view (speculum-eye-view). Every node's tile is rendered with its
+// frustum (a dome's patch frustum, a planar tile's Kooima frustum) and camera pose exactly as
+// speculum-node does, warped by the GL warp pass: with the nominal frustum and table (a planar
+// tile's is the identity) and, if given, the calibrated tables in the render_frustum stored
+// beside them (display::tileRigFrustum), and composited through the rig's TRUE projectors onto
+// the rig's screen into a camera at the viewer's eye (calibration/eye_view.h). The reference
+// renders the same scene and frame from the eye with the same Renderer: on a dome into six
+// 90-degree cube faces sampled along each camera pixel's line of sight; on a planar wall, whose
+// eye camera is a pinhole (the planar rig's camera, makePlanarSimCamera), once through that
+// pinhole at the camera's size.
 //
 // Figures are |view - reference| in DN of the 8-bit sRGB-encoded images, over every channel of
-// the camera pixels lit by exactly one projector: overlaps are not blended (no blend maps exist
-// yet), so doubly lit pixels are brighter by design; they are counted and excluded.
+// the camera pixels lit by exactly one projector (overlapping light adds up without blend
+// maps, so doubly lit pixels are counted and excluded there), and over every lit pixel as
+// shown, after one gain, and with overlaps averaged.
 //
 // Creates its own headless GL context on the calling thread (like renderOffline); call it
 // from a thread with no other current context.
@@ -28,7 +32,7 @@
 namespace speculum::eval {
 
 struct EyeViewOptions {
-    std::filesystem::path wallFile;           // a dome wall (required)
+    std::filesystem::path wallFile;           // a dome or planar wall (required)
     std::filesystem::path rigFile;            // simulated rig; empty = the ideal rig
     std::filesystem::path sceneFile;          // empty = built-in scene
     std::filesystem::path calibratedWallFile; // speculum-calibrate's calibrated-wall.toml
@@ -36,13 +40,16 @@ struct EyeViewOptions {
     int scaleDivisor = 1;                     // applied to wallFile (the calibrated wall's
                                               // tables must have the scaled projector size)
     int frame = 0;                            // time = frame / scene fps, as the master counts
-    // The eye camera: fisheye-like, at wall.eye; the rig file's [camera] (the calibration
-    // camera at the dome centre) is not used.
+    // The eye camera, at wall.eye; the rig file's [camera] (the calibration camera) is not
+    // used. A dome's is fisheye-like, aimed at azimuth 0 and cameraElevationDeg; a planar
+    // wall's a pinhole aimed at the wall's centre (elevation unused). 0 = the screen's
+    // default: height = width on a dome, the wall's framing on a planar wall; fov 150 degrees
+    // on a dome, the wall plus 5 % on a planar wall.
     int cameraWidth = 512;
-    int cameraHeight = 512;
-    double cameraFovDeg = 150.0;
+    int cameraHeight = 0;
+    double cameraFovDeg = 0.0;
     double cameraElevationDeg = 40.0;
-    int cubeResolution = 0; // reference face size; 0 = the tiles' angular pixel size
+    int cubeResolution = 0; // dome reference face size; 0 = the tiles' angular pixel size
     // Keep the rig's photometric and camera effects (interreflection, vignetting, defocus,
     // noise, exposure). Off by default: the eye is not the calibration camera, and a geometric
     // warp cannot correct photometry, so the figures would measure something else.
@@ -63,7 +70,7 @@ struct EyeViewResult {
     long singlePixels = 0;  // lit by exactly one: where the error is measured
     long overlapPixels = 0; // lit by two or more: excluded (no blending yet)
     double litFraction = 0.0;
-    int cubeResolution = 0;
+    std::string referenceDescription; // how the reference was rendered
     std::vector<std::string> effects; // effects the composite ran
     EyeViewError nominal;
     std::optional<EyeViewError> calibrated;

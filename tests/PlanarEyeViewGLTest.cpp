@@ -1,0 +1,165 @@
+// The eye's view of the rendered scene on the simulated planar wall (speculum-eye-view on
+// deploy/config/paper-wall.toml), at 1/8 scale (128x96 projectors) with a 256-pixel-wide eye
+// camera (the planar rig's pinhole at the eye, framing the wall: 256x130): tiles rendered with
+// their Kooima frusta and warped by the GL renderer as a node does, thrown by the rig's true
+// projectors onto the planar screen, against one perspective render from the eye through the
+// same pinhole.
+#include "speculum/calibration/eye_view.h"
+#include "speculum/calibration/wall_sim.h"
+#include "speculum/common/image.h"
+#include "speculum/common/wall.h"
+#include "speculum/eval/eye_view.h"
+#include "photometry_capture.h"
+#include "sim_calibration.h"
+#include "test_support.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+using namespace speculum;
+
+namespace {
+
+constexpr int kScale = 8;
+constexpr int kCameraWidth = 256;
+// Half-way along the default scene's camera path: yaw, pitch and animated objects all differ
+// from the rig frame, so the tiles and the reference must both follow the camera pose.
+constexpr int kFrame = 150;
+
+std::filesystem::path paperWallFile() {
+    return test::sourceDir() / "deploy" / "config" / "paper-wall.toml";
+}
+
+eval::EyeViewOptions baseOptions(const std::string& name) {
+    eval::EyeViewOptions opt;
+    opt.wallFile = paperWallFile();
+    opt.scaleDivisor = kScale;
+    opt.cameraWidth = kCameraWidth;
+    opt.frame = kFrame;
+    // Written every run (cheap), so the images can be looked at after a pass too.
+    opt.outDir = test::outputDir("PlanarEyeViewGLTest-" + name);
+    return opt;
+}
+
+eval::EyeViewResult run(const eval::EyeViewOptions& opt) {
+    auto result = eval::renderEyeView(opt);
+    SPECULUM_CHECK(result.ok()) << result.error().message;
+    std::cout << result->report();
+    return std::move(result.value());
+}
+
+// On failure: <name>-actual.png, -reference.png, -diff.png in the test's working directory.
+void writeFailureImages(const std::string& name, const ImageRGBA8& actual,
+                        const eval::EyeViewResult& r) {
+    (void)writeImage(actual, name + "-actual.png");
+    (void)writeImage(r.reference, name + "-reference.png");
+    (void)writeImage(compareImages(actual, r.reference, 0).diffImage, name + "-diff.png");
+    std::cout << name << ": images written to " << std::filesystem::current_path().string() << "\n";
+}
+
+// The rig `effects` (a 512-pixel calibration camera at the eye, fov 64 degrees as
+// sim-rig-planar.toml) calibrated geometrically on the simulator, then its eye view.
+eval::EyeViewResult calibratedView(const std::string& name, const std::string& effects) {
+    const auto dir = test::outputDir("PlanarEyeViewGLTest-" + name);
+    std::ofstream(dir / "rig.toml") << "[rig]\nseed = 7\n[camera]\nwidth = 512\nheight = 512\n"
+                                       "fov_deg = 64.0\n"
+                                    << effects;
+    const auto calibrated =
+        test::calibrateOnSimulator(paperWallFile(), dir / "rig.toml", dir / "calib", kScale, false);
+    eval::EyeViewOptions opt = baseOptions(name);
+    opt.rigFile = dir / "rig.toml";
+    opt.calibratedWallFile = calibrated.wallFile;
+    return run(opt);
+}
+
+} // namespace
+
+TEST(PlanarEyeViewGLTest, IdealRigRoundTripReproducesTheReferenceView) {
+    const eval::EyeViewResult r = run(baseOptions("ideal"));
+    // The pinhole frames the wall with 5 % to spare across, its height following the wall's
+    // aspect (2868 x 1460 wall pixels: 256 x 130 camera pixels).
+    EXPECT_EQ(r.reference.width, kCameraWidth);
+    EXPECT_EQ(r.reference.height, 130);
+    // So the wall fills most of it: 1 / 1.05^2 = 0.91 (measured 0.909).
+    EXPECT_GT(r.litFraction, 0.85);
+    EXPECT_GT(r.overlapPixels, 0);
+    EXPECT_EQ(r.litPixels, r.singlePixels + r.overlapPixels);
+    // Not blank: sky gradient, floor checker, objects (what "not uniform" means in image.h).
+    EXPECT_GT(r.referenceNonUniform, 0.3);
+    EXPECT_GT(nonUniformFraction(r.nominalView), 0.3);
+    // Round trip: ideal projectors, the tiles' Kooima frusta, identity tables, simulated eye
+    // camera. What is left is resampling: the 128x96 tile render (~0.7 camera px per tile
+    // pixel) bilinearly spread onto the camera against a reference rendered at the camera's own
+    // pixels, aliased edges (objects, checker) differing most; and the black outside each
+    // projector's image, which darkens its outermost pixel row. Measured 1.75 DN mean, 10 DN
+    // p95; the bounds leave ~1.7x and 1.5x for other Mesa versions.
+    constexpr double kRoundTripMeanDn = 3.0;
+    constexpr double kRoundTripP95Dn = 15.0;
+    EXPECT_LE(r.nominal.meanDn, kRoundTripMeanDn);
+    EXPECT_LE(r.nominal.p95Dn, kRoundTripP95Dn);
+    // Overlaps averaged: the two projectors resample the same scene on different grids.
+    // Measured 1.98 DN.
+    EXPECT_LE(r.nominalBlended.meanDn, kRoundTripMeanDn);
+    if (HasFailure()) {
+        writeFailureImages("planar-eyeview-ideal", r.nominalView, r);
+    }
+}
+
+// CalibratePlanarTest's noise-free rig: pose 0.5 deg / 1 cm and lens distortion. The nominal
+// (identity) tables are off by 1-5 projector px there (CalibratePlanarTest), the calibrated
+// ones by ~0.001 px.
+TEST(PlanarEyeViewGLTest, CalibratedViewBeatsTheNominalOneOnAMisalignedRig) {
+    const eval::EyeViewResult r =
+        calibratedView("misaligned", "[effects.pose_error]\nrotation_deg = 0.5\n"
+                                     "translation_m = 0.01\n"
+                                     "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n");
+    ASSERT_TRUE(r.calibrated && r.calibratedView);
+    EXPECT_EQ(r.effects, (std::vector<std::string>{"pose_error", "lens_distortion"}));
+    EXPECT_GT(nonUniformFraction(*r.calibratedView), 0.3);
+    std::cout << "single-lit mean: nominal " << r.nominal.meanDn << " DN, calibrated "
+              << r.calibrated->meanDn << " DN\n";
+    // Measured 11.08 -> 2.50 DN (the ideal round trip: 1.75): asserted at half, and within
+    // 1 DN of the round trip's bound.
+    EXPECT_LT(r.calibrated->meanDn, 0.5 * r.nominal.meanDn);
+    EXPECT_LT(r.calibrated->meanDn, 4.0);
+    // Every lit pixel as the projectors add them up (no colour correction: overlaps doubled
+    // in both): measured 16.52 -> ~ 9 DN.
+    ASSERT_TRUE(r.calibratedAllLit);
+    EXPECT_LT(r.calibratedAllLit->meanDn, r.nominalAllLit.meanDn);
+    if (HasFailure()) {
+        writeFailureImages("planar-eyeview-misaligned", *r.calibratedView, r);
+    }
+}
+
+// A strong pose error (1 deg, 2 cm): the true projectors' light reaches up to ~10 tile px past
+// the tiles, which the re-fitted render frusta give content (README "Planar walls").
+TEST(PlanarEyeViewGLTest, CalibratedViewBeatsTheNominalOneUnderAStrongPoseError) {
+    const eval::EyeViewResult r = calibratedView(
+        "strong", "[effects.pose_error]\nrotation_deg = 1.0\ntranslation_m = 0.02\n");
+    ASSERT_TRUE(r.calibrated && r.calibratedView);
+    std::cout << "single-lit mean: nominal " << r.nominal.meanDn << " DN, calibrated "
+              << r.calibrated->meanDn << " DN\n";
+    // Measured 17.76 -> 2.62 DN.
+    EXPECT_LT(r.calibrated->meanDn, 0.3 * r.nominal.meanDn);
+    EXPECT_LT(r.calibrated->meanDn, 4.0);
+    ASSERT_TRUE(r.calibratedAllLit);
+    EXPECT_LT(r.calibratedAllLit->meanDn, r.nominalAllLit.meanDn);
+    if (HasFailure()) {
+        writeFailureImages("planar-eyeview-strong", *r.calibratedView, r);
+    }
+}
+
+TEST(PlanarEyeViewGLTest, ErrorsNameTheFunctionAndTheInput) {
+    eval::EyeViewOptions opt = baseOptions("errors");
+    opt.outDir.clear();
+    const auto dir = test::outputDir("PlanarEyeViewGLTest-errors");
+    std::ofstream(dir / "rig.toml") << "[effects.interreflection]\nfactor = 0.1\n";
+    opt.rigFile = dir / "rig.toml";
+    auto r = eval::renderEyeView(opt);
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.error().message.find("renderEyeView: "), std::string::npos) << r.error().message;
+    EXPECT_NE(r.error().message.find("interreflection"), std::string::npos) << r.error().message;
+}
