@@ -121,12 +121,12 @@ TEST(PlanarEyeViewGLTest, CalibratedViewBeatsTheNominalOneOnAMisalignedRig) {
     EXPECT_GT(nonUniformFraction(*r.calibratedView), 0.3);
     std::cout << "single-lit mean: nominal " << r.nominal.meanDn << " DN, calibrated "
               << r.calibrated->meanDn << " DN\n";
-    // Measured 11.08 -> 2.50 DN (the ideal round trip: 1.75): asserted at half, and within
+    // Measured 11.08 -> 2.43 DN (the ideal round trip: 1.75): asserted at half, and within
     // 1 DN of the round trip's bound.
     EXPECT_LT(r.calibrated->meanDn, 0.5 * r.nominal.meanDn);
     EXPECT_LT(r.calibrated->meanDn, 4.0);
     // Every lit pixel as the projectors add them up (no colour correction: overlaps doubled
-    // in both): measured 16.52 -> ~ 9 DN.
+    // in both): measured 16.52 -> 8.35 DN.
     ASSERT_TRUE(r.calibratedAllLit);
     EXPECT_LT(r.calibratedAllLit->meanDn, r.nominalAllLit.meanDn);
     if (HasFailure()) {
@@ -142,13 +142,72 @@ TEST(PlanarEyeViewGLTest, CalibratedViewBeatsTheNominalOneUnderAStrongPoseError)
     ASSERT_TRUE(r.calibrated && r.calibratedView);
     std::cout << "single-lit mean: nominal " << r.nominal.meanDn << " DN, calibrated "
               << r.calibrated->meanDn << " DN\n";
-    // Measured 17.76 -> 2.62 DN.
+    // Measured 17.76 -> 2.54 DN.
     EXPECT_LT(r.calibrated->meanDn, 0.3 * r.nominal.meanDn);
     EXPECT_LT(r.calibrated->meanDn, 4.0);
     ASSERT_TRUE(r.calibratedAllLit);
     EXPECT_LT(r.calibratedAllLit->meanDn, r.nominalAllLit.meanDn);
     if (HasFailure()) {
         writeFailureImages("planar-eyeview-strong", *r.calibratedView, r);
+    }
+}
+
+// deploy/config/sim-rig-planar-photometric.toml (pose error, lens, per-projector gamma, black,
+// white, crosstalk, vignetting) with a 192-pixel calibration camera (for the test's time: the
+// figures below moved by under 0.2 DN between 1024, 352, 256 and 192 pixels), calibrated with
+// its colour correction. The eye sees the projectors' photometry, not the calibration camera's
+// effects (the eye is not that camera). "Without" is the same calibrated tables with the
+// colour files taken away, and the nominal view.
+TEST(PlanarEyeViewGLTest, ColourCorrectionLowersTheErrorOnThePhotometricRig) {
+    const auto dir = test::outputDir("PlanarEyeViewGLTest-photometric");
+    std::ofstream(dir / "rig.toml")
+        << test::photometricRigToml(192, true, "sim-rig-planar-photometric.toml");
+    const auto calibrated =
+        test::calibrateOnSimulator(paperWallFile(), dir / "rig.toml", dir / "calib", kScale, true);
+    // The geometry alone: the same folder without the colour files (the loader then finds
+    // none beside the tables).
+    const auto geometryOnly = dir / "calib-geometry";
+    std::filesystem::remove_all(geometryOnly);
+    std::filesystem::create_directories(geometryOnly);
+    for (const auto& e : std::filesystem::directory_iterator(dir / "calib")) {
+        const std::string name = e.path().filename().string();
+        if (name.find("-colour") == std::string::npos && name.find("-alpha") == std::string::npos &&
+            name.find("-beta") == std::string::npos &&
+            name.find("-transfer") == std::string::npos) {
+            std::filesystem::copy(e.path(), geometryOnly / name);
+        }
+    }
+
+    eval::EyeViewOptions opt = baseOptions("photometric");
+    opt.rigFile = dir / "rig.toml";
+    opt.calibratedWallFile = calibrated.wallFile;
+    const eval::EyeViewResult r = run(opt);
+    opt.calibratedWallFile = geometryOnly / calibrated.wallFile.filename();
+    opt.outDir = test::outputDir("PlanarEyeViewGLTest-photometric-geometry");
+    const eval::EyeViewResult g = run(opt);
+    ASSERT_TRUE(r.colourCorrected);
+    ASSERT_FALSE(g.colourCorrected);
+    ASSERT_TRUE(r.calibratedAllLit && g.calibratedAllLit && r.calibratedMatched &&
+                g.calibratedMatched && r.calibratedView);
+    EXPECT_GT(nonUniformFraction(*r.calibratedView), 0.3) << "the corrected view shows the scene";
+    std::cout << "all lit, as shown: nominal " << r.nominalAllLit.meanDn << ", calibrated "
+              << g.calibratedAllLit->meanDn << ", calibrated + colour "
+              << r.calibratedAllLit->meanDn << " DN; after one gain: nominal "
+              << r.nominalMatched.meanDn << ", calibrated " << g.calibratedMatched->meanDn
+              << ", calibrated + colour " << r.calibratedMatched->meanDn << " DN\n";
+    // As shown, overlaps doubled and each projector's own gamma, white and vignetting without
+    // the correction. Measured nominal 20.55, calibrated 15.76, calibrated + colour 11.59 DN
+    // (11.66 with speculum-calibrate's default 1024-px camera); asserted below the
+    // geometry-only view and at 0.8x the nominal.
+    EXPECT_LT(r.calibratedAllLit->meanDn, g.calibratedAllLit->meanDn);
+    EXPECT_LT(r.calibratedAllLit->meanDn, 0.8 * r.nominalAllLit.meanDn);
+    // After one fitted gain per view (the viewer's adaptation to the wall's level): measured
+    // nominal 21.49, calibrated 15.82, calibrated + colour 5.40 DN; asserted at half of either
+    // uncorrected view.
+    EXPECT_LT(r.calibratedMatched->meanDn, 0.5 * g.calibratedMatched->meanDn);
+    EXPECT_LT(r.calibratedMatched->meanDn, 0.5 * r.nominalMatched.meanDn);
+    if (HasFailure()) {
+        writeFailureImages("planar-eyeview-photometric", *r.calibratedView, r);
     }
 }
 
@@ -162,4 +221,33 @@ TEST(PlanarEyeViewGLTest, ErrorsNameTheFunctionAndTheInput) {
     ASSERT_FALSE(r.ok());
     EXPECT_NE(r.error().message.find("renderEyeView: "), std::string::npos) << r.error().message;
     EXPECT_NE(r.error().message.find("interreflection"), std::string::npos) << r.error().message;
+}
+
+TEST(PlanarEyeViewTest, ViewerCameraIsThePlanarRigsPinholeAtTheEye) {
+    auto wall = loadWallConfig(paperWallFile());
+    ASSERT_TRUE(wall.ok()) << wall.error().message;
+    const WallConfig w = wall->scaledDown(kScale);
+    const calibration::SimRig rig = calibration::idealRig(w, {65, 33, 62.0, 0.0, 0.0});
+    EXPECT_EQ(rig.camera.pose().position, w.eye);
+    ASSERT_TRUE(rig.planar.has_value());
+    EXPECT_FALSE(rig.effects.poseError.has_value());
+    ASSERT_EQ(rig.trueProjectors.size(), static_cast<size_t>(w.nodeCount()));
+    const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
+    // The centre pixel (32, 16 of 65 x 33) is on the optical axis, aimed at the wall's centre;
+    // 1e-9 m is rounding through the ray and the plane.
+    const glm::dvec3 centre = mapping.domePoints[16 * 65 + 32];
+    ASSERT_TRUE(std::isfinite(centre.x));
+    EXPECT_LT(glm::length(centre - w.planar.center), 1e-9);
+    // The true projectors are the nominal ones: each tile's centre pixel lights its own
+    // rectangle's centre on the wall.
+    for (int id = 0; id < w.nodeCount(); ++id) {
+        const PixelRect r = w.tileRect(id);
+        const glm::dvec2 mid(r.x + 0.5 * r.width, r.y + 0.5 * r.height);
+        const glm::dvec2 px(0.5 * (w.tileWidth - 1), 0.5 * (w.tileHeight - 1));
+        auto ray = rig.trueProjectors[static_cast<size_t>(id)].pixelRay(px);
+        ASSERT_TRUE(ray.ok());
+        auto p = calibration::planarScreenPoint(*rig.planar, *ray);
+        ASSERT_TRUE(p.has_value());
+        EXPECT_LT(glm::length(calibration::planarWallPixel(w, *p) - mid), 1e-6) << "tile " << id;
+    }
 }
