@@ -10,7 +10,10 @@
 # real-wall flow: speculum-calibrate listens like the master), the rig's simulated camera sees
 # what each node reports it showed; same outputs.
 #   deploy/calibrate-sim.sh [--scale S] [--rig FILE] [--out DIR] [--scene FILE] [--frame N]
-#                           [--through-nodes] [--threads-per-node T] [--no-install]
+#                           [--wall FILE] [--through-nodes] [--threads-per-node T] [--no-install]
+# --wall: the wall to calibrate (default deploy/config/paper-dome.toml); a planar wall
+# (deploy/config/paper-wall.toml) wants a planar rig, e.g. --rig deploy/config/sim-rig-planar.toml,
+# and gets the planar eye view (a pinhole at the eye, README "Planar eye view").
 # On the simulated rig speculum-calibrate also measures the projectors' photometry and writes a
 # colour correction (blend, black lift, gamut matrix, transfer curves) beside each table;
 # --rig deploy/config/sim-rig-photometric.toml gives projectors that differ in gamma, black,
@@ -35,6 +38,7 @@ while [ $# -gt 0 ]; do
     case "$1" in
         --scale) SCALE="$2"; shift 2 ;;
         --rig) RIG="$(realpath "$2")"; shift 2 ;;
+        --wall) WALL="$(realpath "$2")"; shift 2 ;;
         --out) OUT="$(realpath -m "$2")"; shift 2 ;;
         --scene) SCENE=(--scene "$(realpath "$2")"); shift 2 ;;
         --frame) FRAME="$2"; shift 2 ;;
