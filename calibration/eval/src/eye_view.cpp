@@ -129,8 +129,8 @@ std::string EyeViewResult::report() const {
     out << "camera pixels: " << cameraPixels << "; lit by a projector: " << litPixels
         << " (fraction " << litFraction << "); lit by exactly one: " << singlePixels
         << "; lit by two or more: " << overlapPixels
-        << " (excluded: overlaps are not blended yet, so doubly lit pixels are brighter by "
-           "design)\n";
+        << " (excluded from the first table: without a colour correction doubly lit pixels "
+           "are brighter by design; the tables after it include them)\n";
     out << "reference: " << referenceDescription << "; non-uniform fraction " << referenceNonUniform
         << "\n";
     out << "simulated effects in the composite: ";
@@ -173,7 +173,9 @@ std::string EyeViewResult::report() const {
     out << "warp       |  mean  |  p95   |  max\n";
     out << "nominal    | " << formatError(nominalBlended) << "\n";
     if (calibratedBlended) {
-        out << "calibrated | " << formatError(*calibratedBlended) << "\n";
+        out << (colourCorrected ? "calib+col  | " : "calibrated | ")
+            << formatError(*calibratedBlended)
+            << (colourCorrected ? "  (its own blend maps: the view as shown)" : "") << "\n";
     }
     out << "legend: error-*.png = |view - reference| x" << kErrorGain
         << " per channel on single-lit pixels; dark blue = lit by two or more projectors "
@@ -375,20 +377,25 @@ ProjectorImages renderProjectorImages(node::Renderer& renderer, const WallConfig
 }
 
 // The views through the rig's true projectors: as the camera sees them (overlaps add up) and
-// with overlaps averaged.
+// with overlaps averaged. A colour-corrected view's overlaps are already weighted by its blend
+// maps: averaging them again would halve them, so its "blended" view is the view as shown.
 void compositeViews(const calibration::SimRig& rig, const CameraMapping& m,
                     const ProjectorImages& images, int frame, EyeViewResult& result) {
-    auto composite = [&](const std::vector<ImageRGBF>& projected, ImageRGBA8& blended) {
+    auto composite = [&](const std::vector<ImageRGBF>& projected, ImageRGBA8& blended,
+                         bool average) {
         ImageRGBF view = calibration::renderCameraViewRgb(rig, m.mapping, projected, frame);
         ImageRGBA8 summed = srgb8ImageFromLinear(view);
-        display::averageOverlaps(view, m.coverage);
+        if (average) {
+            display::averageOverlaps(view, m.coverage);
+        }
         blended = srgb8ImageFromLinear(view);
         return summed;
     };
-    result.nominalView = composite(images.nominal, result.nominalBlendedView);
+    result.nominalView = composite(images.nominal, result.nominalBlendedView, true);
     if (!images.calibrated.empty()) {
         result.calibratedBlendedView.emplace();
-        result.calibratedView = composite(images.calibrated, *result.calibratedBlendedView);
+        result.calibratedView =
+            composite(images.calibrated, *result.calibratedBlendedView, !result.colourCorrected);
     }
 }
 

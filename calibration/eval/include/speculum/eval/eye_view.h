@@ -68,7 +68,7 @@ struct EyeViewResult {
     long cameraPixels = 0;
     long litPixels = 0;     // camera pixels whose dome point at least one projector lights
     long singlePixels = 0;  // lit by exactly one: where the error is measured
-    long overlapPixels = 0; // lit by two or more: excluded (no blending yet)
+    long overlapPixels = 0; // lit by two or more: excluded from `nominal` / `calibrated`
     double litFraction = 0.0;
     std::string referenceDescription; // how the reference was rendered
     std::vector<std::string> effects; // effects the composite ran
@@ -88,6 +88,8 @@ struct EyeViewResult {
     EyeViewError nominalMatched;
     std::optional<EyeViewError> calibratedMatched;
     double nominalGain = 1.0, calibratedGain = 1.0;
+    // With a colour correction, the calibrated view as shown: its blend maps already weight the
+    // overlaps, and averaging them again would halve them.
     std::optional<EyeViewError> calibratedBlended;
     double referenceNonUniform = 0.0; // nonUniformFraction of the reference view
     std::string context; // what was rendered (wall, scene, frame, rig, camera): report()'s head
