@@ -198,6 +198,63 @@ TEST(CameraSourceTest, CameraModelFileGivesTheSimulatedCamerasDomePoints) {
     }
 }
 
+// A planar wall's camera model: yaw / pitch / roll relative to the screen, the position in front
+// of it; its screen points are the simulated planar rig's camera's.
+TEST(CameraSourceTest, PlanarCameraModelFileGivesTheSimulatedCamerasWallPoints) {
+    auto wall = loadWallConfig(test::sourceDir() / "deploy" / "config" / "paper-wall.toml");
+    ASSERT_TRUE(wall) << wall.error().message;
+    auto parsed = parseRig("[rig]\nseed = 3\n[camera]\nwidth = 256\nheight = 256\nfov_deg = "
+                           "64.0\n",
+                           "CameraSourceTest planar rig", wall.value());
+    ASSERT_TRUE(parsed) << parsed.error().message;
+    const SimMapping mapping = buildSimMapping(parsed.value());
+    // Square into the screen from the eye, which is what makePlanarSimCamera aims at.
+    auto camera = parseCameraModel(
+        cameraToml(parsed->camera, "yaw_deg = 0.0\npitch_deg = 0.0\nroll_deg = 0.0\n"),
+        "test camera", wall.value());
+    ASSERT_TRUE(camera) << camera.error().message;
+    const auto points = cameraScreenPoints(camera.value(), wall.value());
+    ASSERT_EQ(points.size(), mapping.domePoints.size());
+    long seen = 0;
+    double worst = 0.0;
+    for (size_t i = 0; i < points.size(); ++i) {
+        const bool a = std::isfinite(points[i].x);
+        ASSERT_EQ(a, std::isfinite(mapping.domePoints[i].x)) << "pixel " << i;
+        if (a) {
+            ++seen;
+            worst = std::max(worst, glm::length(points[i] - mapping.domePoints[i]));
+        }
+    }
+    // The wall is about half as tall as wide in the square view: ~43 % of the pixels see it.
+    EXPECT_GT(seen, 256 * 256 / 3);
+    // The same frame to rounding (~1e-16 rad, ~1e-15 m at 2.5 m; 1e-9 leaves margin).
+    EXPECT_LT(worst, 1e-9);
+
+    // The shipped planar model is the 1024x1024 planar rig camera.
+    auto shipped =
+        loadCameraModel(test::sourceDir() / "deploy" / "config" / "camera-planar.toml", *wall);
+    ASSERT_TRUE(shipped) << shipped.error().message;
+    const ProjectorModel sim = makePlanarSimCamera(*wall, 1024, 1024, 64.0);
+    EXPECT_NEAR(shipped->intrinsics().fx, sim.intrinsics().fx, 1e-9);
+    for (int i = 0; i < 3; ++i) {
+        EXPECT_NEAR(shipped->pose().position[i], sim.pose().position[i], 1e-12);
+        for (int j = 0; j < 3; ++j) {
+            EXPECT_NEAR(shipped->pose().rotation[i][j], sim.pose().rotation[i][j], 1e-12);
+        }
+    }
+
+    // Behind the screen is refused, naming the key and the screen.
+    std::string behind = cameraToml(parsed->camera, "yaw_deg = 0.0\npitch_deg = 0.0\n"
+                                                    "roll_deg = 0.0\n");
+    const std::string eye = "position = [0, 0, 2.5]";
+    ASSERT_NE(behind.find(eye), std::string::npos) << behind;
+    behind.replace(behind.find(eye), eye.size(), "position = [0.0, 0.0, -1.0]");
+    auto refused = parseCameraModel(behind, "cam.toml", wall.value());
+    ASSERT_FALSE(refused);
+    EXPECT_ERROR_HAS(refused.error().message,
+                     "'camera.position' is not in front of the planar screen");
+}
+
 TEST(CameraSourceTest, CameraModelFileIsStrict) {
     const WallConfig wall = test::domeWall({.fromShippedFile = true});
     const DomeModel dome = makeDomeModel(wall);

@@ -15,6 +15,7 @@
 #include "speculum/display/projector_calibration.h"
 #include "speculum/display/warp_lut.h"
 #include "speculum/common/wall.h"
+#include "calibrate_exe.h"
 #include "photometry_capture.h"
 #include "test_support.h"
 #include "test_walls.h"
@@ -66,33 +67,10 @@ TestWall makeSetup(const std::string& name, int joinTimeoutMs) {
     return s;
 }
 
-struct RunResult {
-    int rc = -1;
-    std::string log;
-    double seconds = 0.0;
-};
+using RunResult = test::CalibrateRun;
 
-// The executable with `args` (it listens on an ephemeral port), then `nodes` node processes
-// joining it; waits for all of them. Every node must exit 0 (the executable says BYE).
 RunResult runWithNodes(const TestWall& s, std::vector<std::string> args, int nodes) {
-    args.insert(args.begin(), SPECULUM_CALIBRATE_EXE);
-    const auto t0 = std::chrono::steady_clock::now();
-    const pid_t exe = test::spawnListening(args, s.dir, s.dir / "calibrate.log");
-    EXPECT_GT(exe, 0);
-    std::vector<pid_t> pids;
-    if (nodes > 0) {
-        const int port = test::waitForPortFile(test::portFile(s.dir), 60s);
-        EXPECT_GT(port, 0) << "the executable wrote no port";
-        if (port > 0) {
-            pids = test::startNodes(s.wallFile, port, s.dir, nodes);
-        }
-    }
-    RunResult r;
-    r.rc = test::waitFor(exe, 180s);
-    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    r.log = test::slurp(s.dir / "calibrate.log");
-    test::expectNodesExitZero(pids, s.dir, 30s);
-    return r;
+    return test::runCalibrateWithNodes(s.dir, s.wallFile, std::move(args), nodes);
 }
 
 // speculum-calibrate --through-nodes on this test's wall with `rigFile`, writing into dir/out.
@@ -149,64 +127,11 @@ void expectTablesMatchTruth(const TestWall& s, const calibration::SimRig& rig,
     }
 }
 
-std::string cameraToml(const ProjectorModel& c) {
-    std::ostringstream s;
-    s.precision(17);
-    const Intrinsics& in = c.intrinsics();
-    const Distortion& d = c.distortion();
-    const glm::dmat3& r = c.pose().rotation;
-    s << "[camera]\nwidth = " << in.width << "\nheight = " << in.height << "\nfx = " << in.fx
-      << "\nfy = " << in.fy << "\ncx = " << in.cx << "\ncy = " << in.cy << "\nk1 = " << d.k1
-      << "\nk2 = " << d.k2 << "\np1 = " << d.p1 << "\np2 = " << d.p2 << "\nposition = ["
-      << c.pose().position.x << ", " << c.pose().position.y << ", " << c.pose().position.z
-      << "]\nrotation = [";
-    // Rows of the world -> camera rotation: the camera's x, y, z in rig space.
-    for (int i = 0; i < 3; ++i) {
-        s << (i ? ", " : "") << "[" << r[0][i] << ", " << r[1][i] << ", " << r[2][i] << "]";
-    }
-    s << "]\n";
-    return s.str();
-}
-
-// Every projector in turn showing every structured-light frame exactly as a node shows it at
-// the executable's default level (round(0.8 * value), 8 bits), every other projector black, in
-// the order measureProjectors asks for them: `sink` gets each capture. With `noisePerFrame` each
-// capture's noise stream is fixed by projector and frame, else it counts on from the last.
-void captureStructuredLight(const TestWall& s, const calibration::SimRig& rig,
-                            const calibration::SimMapping& mapping, bool noisePerFrame,
-                            const std::function<void(const GreyImage&)>& sink) {
-    const display::PatternConfig config{s.scaled.tileWidth, s.scaled.tileHeight, 16, 4};
-    auto layout = display::patternLayout(config);
-    ASSERT_TRUE(layout);
-    calibration::SimulatedCameraSource camera(rig, mapping);
-    const GreyImage black{
-        config.projectorWidth, config.projectorHeight,
-        std::vector<float>(static_cast<size_t>(config.projectorWidth * config.projectorHeight))};
-    for (int id = 0; id < 6; ++id) {
-        if (id > 0) {
-            camera.setProjectorImage(id - 1, black);
-        }
-        for (int k = 0; k < layout->count(); ++k) {
-            auto pattern = display::generatePattern(config, k);
-            ASSERT_TRUE(pattern) << pattern.error().message;
-            for (float& v : pattern->pixels) {
-                v = static_cast<float>(std::lround(calibration::kSimulatedPatternLevel * v));
-            }
-            camera.setProjectorImage(id, std::move(pattern.value()));
-            if (noisePerFrame) {
-                camera.setNoiseFrame(id * 1000 + k);
-            }
-            auto capture = camera.capture();
-            ASSERT_TRUE(capture) << capture.error().message;
-            sink(capture.value());
-        }
-    }
-}
 // speculum-calibrate with six nodes, its camera the captured sequence caps/cap_%04d.png taken
 // by `camera` (written as the run's camera.toml).
 RunResult runFromSequence(const TestWall& s, const ProjectorModel& camera,
                           const std::filesystem::path& caps) {
-    std::ofstream(s.dir / "camera.toml") << cameraToml(camera);
+    std::ofstream(s.dir / "camera.toml") << test::cameraToml(camera);
     return runWithNodes(
         s,
         {"--wall", s.wallFile.string(), "--camera", (caps / "cap_%04d.png").string(),
@@ -298,7 +223,8 @@ TEST(ClusterCalibrateExeGLTest, ThroughNodesWithTheSimulatedCamera) {
             cells.push_back(c);
         }
         // id | correspondences | fit | calibrated | nominal | compared | extrapolated
-        if (cells.size() != 7 || cells[0].find("projector") != std::string::npos) {
+        // (The photometry's lines below the table may hold seven '|'-cells too: "|error|".)
+        if (cells.size() != 7 || cells[0].find_first_not_of(" 0123456789") != std::string::npos) {
             continue;
         }
         const double rms = std::stod(cells[3].substr(0, cells[3].find('/')));
@@ -317,15 +243,7 @@ TEST(ClusterCalibrateExeGLTest, RealCameraPathFromAPngSequence) {
     const auto caps = s.dir / "caps";
     std::filesystem::remove_all(caps);
     std::filesystem::create_directories(caps);
-    int frame = 0;
-    captureStructuredLight(s, rig, mapping, false, [&](const GreyImage& capture) {
-        // One file at a time (writeCaptureSequence numbers from 0), renamed into place: the
-        // whole sequence never sits in memory.
-        ASSERT_TRUE(calibration::writeCaptureSequence({capture}, caps / "one_%04d.png"));
-        char name[32];
-        std::snprintf(name, sizeof name, "cap_%04d.png", frame++);
-        std::filesystem::rename(caps / "one_0000.png", caps / name);
-    });
+    const int frame = test::writeStructuredLightSequence(s.scaled, rig, mapping, caps);
     ASSERT_FALSE(testing::Test::HasFatalFailure());
     const RunResult run = runFromSequence(s, rig.camera, caps);
     std::cout << "--camera (PNG sequence of " << frame << " frames): exit " << run.rc << " after "
@@ -369,7 +287,7 @@ TEST(ClusterCalibrateExeGLTest, RealCameraPhotometryFromAnImageSequence) {
     auto gamma = calibration::measureCameraResponse(recording, 6);
     ASSERT_TRUE(gamma) << gamma.error().message;
     // 2. the structured light at the executable's level, 8-bit grey as the camera gives it.
-    captureStructuredLight(s, rig, mapping, true, [&](const GreyImage& capture) {
+    test::captureStructuredLight(s.scaled, rig, mapping, true, [&](const GreyImage& capture) {
         ASSERT_TRUE(calibration::writeCaptureSequence({capture}, caps / "one_%04d.png"));
         std::filesystem::rename(caps / "one_0000.png", name());
         records.push_back({1.0, false});

@@ -68,7 +68,7 @@ int main(int argc, char** argv) {
         "(it names which); 4 tables, wall config or report could not be written; 130 stopped.");
     speculum::calibration::CalibrateOptions opt;
     speculum::calibrate::RealWallCalibrationOptions real;
-    app.add_option("--wall", opt.wallFile, "Dome wall config")->required();
+    app.add_option("--wall", opt.wallFile, "Wall config (a dome or a planar wall)")->required();
     auto* rig = app.add_option("--rig", opt.rigFile,
                                "Simulated rig (projectors, camera, effects): the simulator path, "
                                "or the camera of --through-nodes");

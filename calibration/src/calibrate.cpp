@@ -5,6 +5,7 @@
 #include "speculum/calibration/dome_fit.h"
 #include "speculum/calibration/planar_fit.h"
 #include "speculum/display/dome_projection.h"
+#include "speculum/display/projector_calibration.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/display/warp_lut.h"
@@ -237,14 +238,33 @@ void refitRenderFrustum(const display::WarpLut& fitted, const Frustum& fittedFru
     countLost(fitted, m.table, m.litPixels, m.lostPixels);
 }
 
-// Projector `id`'s decoded map fitted; its table in the render frustum re-fitted to its light.
-Expected<ProjectorMeasurement> fitProjector(const WallConfig& wall, int id,
-                                            const CorrespondenceMap& decoded,
-                                            const std::vector<glm::dvec3>& cameraDomePoints,
-                                            const ProjectorModel& initialGuess,
-                                            const MeasureOptions& options) {
-    const std::string who =
-        "projector " + std::to_string(id + 1) + "/" + std::to_string(wall.nodeCount());
+// Projector pixel -> wall pixel (planarWallPixel) of every valid decoded camera pixel that sees
+// the planar screen, weighted by the decoder's confidence.
+std::vector<PlanarCorrespondence> planarCorrespondences(const WallConfig& wall,
+                                                        const CorrespondenceMap& decoded,
+                                                        const std::vector<glm::dvec3>& points) {
+    std::vector<PlanarCorrespondence> corrs;
+    for (size_t c = 0; c < decoded.pixels.size(); ++c) {
+        const Correspondence& d = decoded.pixels[c];
+        const glm::dvec3& p = points[c];
+        if (d.flag != CorrespondenceFlag::Valid || !std::isfinite(p.x)) {
+            continue;
+        }
+        // As domeCorrespondences: decoder pixel i spans [i, i + 1), model centres at integers.
+        corrs.push_back({d.projector - glm::dvec2(0.5), planarWallPixel(wall, p),
+                         static_cast<double>(d.confidence)});
+    }
+    return corrs;
+}
+
+// A dome projector's fit: its model from `initialGuess` plus the per-pixel residual; the
+// table in the nominal dome frustum's frame re-fitted.
+Expected<ProjectorMeasurement> fitDomeProjector(const WallConfig& wall, int id,
+                                                const CorrespondenceMap& decoded,
+                                                const std::vector<glm::dvec3>& cameraDomePoints,
+                                                const ProjectorModel& initialGuess,
+                                                const MeasureOptions& options,
+                                                const std::string& who) {
     const std::vector<DomeCorrespondence> corrs = domeCorrespondences(decoded, cameraDomePoints);
     if (options.progress) {
         options.progress(who + ": " + std::to_string(corrs.size()) + " correspondences, fitting");
@@ -264,9 +284,69 @@ Expected<ProjectorMeasurement> fitProjector(const WallConfig& wall, int id,
     m.correspondences = static_cast<long>(corrs.size());
     m.fitRmsPx = fit->rmsPx;
     m.model = fit->model;
+    m.screenImage = std::make_shared<DomeScreenImage>(fit->model, makeDomeModel(wall));
     m.extrapolatedPixels = fit->extrapolatedPixels;
     m.nominalFrustum = nominal->rigFrustum;
     refitRenderFrustum(fit->warp, fit->rigFrustum, m);
+    return m;
+}
+
+// A planar projector's fit: homography plus residual from the wall pixels the camera pixels
+// see; the fitted table is in the tile's own frustum with the light beyond the tile kept, so
+// the same re-fit as a dome's gives the frustum that holds it all.
+Expected<ProjectorMeasurement> fitPlanarProjector(const WallConfig& wall, int id,
+                                                  const CorrespondenceMap& decoded,
+                                                  const std::vector<glm::dvec3>& cameraWallPoints,
+                                                  const MeasureOptions& options,
+                                                  const std::string& who) {
+    const std::vector<PlanarCorrespondence> corrs =
+        planarCorrespondences(wall, decoded, cameraWallPoints);
+    if (options.progress) {
+        options.progress(who + ": " + std::to_string(corrs.size()) + " correspondences, fitting");
+    }
+    auto fit = fitPlanarWarp(wall, id, corrs);
+    if (!fit) {
+        return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
+                         fit.error().message);
+    }
+    // The node's own frame for the tile (eye where the wall puts it), so the table, its
+    // render_frustum and the node agree; the fitted uv are the tile rectangle's, whatever eye.
+    auto nominal = display::nominalTileRigFrustum(wall, id);
+    if (!nominal) {
+        return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
+                         nominal.error().message);
+    }
+    ProjectorMeasurement m;
+    m.id = id;
+    m.correspondences = static_cast<long>(corrs.size());
+    m.fitRmsPx = fit->rmsPx;
+    m.screenImage = std::make_shared<PlanarScreenImage>(wall, fit->model);
+    m.nominalFrustum = *nominal;
+    refitRenderFrustum(fit->warp, m.nominalFrustum, m);
+    if (options.progress) {
+        options.progress(who + ": homography RMS " + std::to_string(fit->homographyRmsPx) +
+                         " wall px, with residual " + std::to_string(fit->rmsPx));
+    }
+    return m;
+}
+
+// Projector `id`'s decoded map fitted (dome or planar); its table in the render frustum
+// re-fitted to its light.
+Expected<ProjectorMeasurement> fitProjector(const WallConfig& wall, int id,
+                                            const CorrespondenceMap& decoded,
+                                            const std::vector<glm::dvec3>& cameraDomePoints,
+                                            const ProjectorModel& initialGuess,
+                                            const MeasureOptions& options) {
+    const std::string who =
+        "projector " + std::to_string(id + 1) + "/" + std::to_string(wall.nodeCount());
+    auto fitted =
+        wall.screenType == ScreenType::Planar
+            ? fitPlanarProjector(wall, id, decoded, cameraDomePoints, options, who)
+            : fitDomeProjector(wall, id, decoded, cameraDomePoints, initialGuess, options, who);
+    if (!fitted) {
+        return fitted.error();
+    }
+    ProjectorMeasurement& m = fitted.value();
     if (options.progress) {
         std::ostringstream w;
         w << std::fixed << std::setprecision(2) << who << ": render frustum re-fitted ("
@@ -281,7 +361,7 @@ Expected<ProjectorMeasurement> fitProjector(const WallConfig& wall, int id,
           << " %) fall outside the node's render frustum and stay black";
         options.progress(w.str());
     }
-    return m;
+    return fitted;
 }
 
 // What measureProjectors checks before it shows anything.
@@ -429,6 +509,22 @@ std::vector<CameraObservation> cameraObservations(const std::vector<Corresponden
     return out;
 }
 
+ScreenImages fittedScreenImages(const std::vector<ProjectorMeasurement>& measured) {
+    ScreenImages out;
+    for (const ProjectorMeasurement& m : measured) {
+        SPECULUM_CHECK(m.screenImage != nullptr)
+            << "fittedScreenImages: projector " << m.id << " has no fitted screen image";
+        out.push_back(m.screenImage);
+    }
+    return out;
+}
+
+ProjectorModel nominalProjector(const WallConfig& wall, int id) {
+    return wall.screenType == ScreenType::Planar
+               ? nominalPlanarProjector(wall, id)
+               : nominalDomeProjector(wall, makeDomeModel(wall), id);
+}
+
 std::vector<DomeFiducial> simulatedFiducials(const DomeModel& dome, const ProjectorModel& camera,
                                              int count, double errorPx) {
     constexpr double kDeg = M_PI / 180.0;
@@ -474,9 +570,55 @@ ProjectorModel simulatedCameraGuess(const ProjectorModel& camera, const Calibrat
     return ProjectorModel(in, Distortion{}, posed.pose());
 }
 
+namespace {
+
+// compareWithTruth on a planar wall: the true projector's pixel through its lens onto the
+// screen, in the tile's pixels (beyond its edge included, as on the dome: the errors keep their
+// units); the uncalibrated node's identity table only within the tile.
+Status comparePlanarWithTruth(const WallConfig& wall, const SimRig& rig, int id,
+                              const display::WarpLut& table, const Frustum& tableFrustum,
+                              ProjectorReport& report) {
+    if (!rig.planar) {
+        return makeError("compareWithTruth: projector " + std::to_string(id) +
+                         ": a planar wall's rig without a planar screen");
+    }
+    const ProjectorModel& truth = rig.trueProjectors.at(static_cast<size_t>(id));
+    auto nominal = display::nominalTileRigFrustum(wall, id);
+    if (!nominal) {
+        return makeError("compareWithTruth: projector " + std::to_string(id) + ": " +
+                         nominal.error().message);
+    }
+    const Frustum& nominalFrustum = *nominal;
+    const display::WarpLut trueOnScreen = planarWarpFrom(
+        wall, id,
+        [&](const glm::dvec2& px) -> std::optional<glm::dvec2> {
+            Expected<Ray> ray = truth.pixelRay(px);
+            if (!ray) {
+                return std::nullopt;
+            }
+            auto p = planarScreenPoint(*rig.planar, *ray);
+            return p ? std::optional<glm::dvec2>(planarWallPixel(wall, *p)) : std::nullopt;
+        },
+        display::FrustumEdge::Keep);
+    const display::WarpLut trueNominal =
+        display::warpInFrustum(trueOnScreen, nominalFrustum, nominalFrustum);
+    compare(display::warpInFrustum(table, tableFrustum, nominalFrustum, display::FrustumEdge::Keep),
+            trueOnScreen, report.comparedPixels, report.warpRmsPx, report.warpMaxPx,
+            &report.warpP99Px);
+    long nominalCompared = 0;
+    compare(display::WarpLut::identity(wall.tileWidth, wall.tileHeight), trueNominal,
+            nominalCompared, report.nominalRmsPx, report.nominalMaxPx);
+    return {};
+}
+
+} // namespace
+
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
                         const display::WarpLut& table, const Frustum& tableFrustum,
                         ProjectorReport& report) {
+    if (wall.screenType == ScreenType::Planar) {
+        return comparePlanarWithTruth(wall, rig, id, table, tableFrustum, report);
+    }
     auto nominal = display::nominalDomeProjection(wall, id);
     auto truth = display::domeProjection(wall, id, rig.trueProjectors.at(static_cast<size_t>(id)));
     if (!nominal || !truth) {
@@ -664,15 +806,9 @@ Expected<PhotometricResult> measureRigPhotometry(const SimRig& rig, const SimMap
                                                  const CalibrateOptions& options,
                                                  double cameraGamma,
                                                  PhotometricRig& photometricRig) {
-    std::vector<ProjectorModel> models;
-    for (const ProjectorMeasurement& m : measured) {
-        SPECULUM_CHECK(m.model.has_value())
-            << "measureRigPhotometry: projector " << m.id << " has no fitted model";
-        models.push_back(*m.model);
-    }
-    return measureRigPhotometry(mapping, camera, cameraDomePoints,
-                                domeScreenImages(models, rig.dome), options, cameraGamma,
-                                photometricRig);
+    (void)rig; // the fitted images carry their screen (the rig's dome or plane)
+    return measureRigPhotometry(mapping, camera, cameraDomePoints, fittedScreenImages(measured),
+                                options, cameraGamma, photometricRig);
 }
 
 Status reportRigPhotometry(const SimRig& rig, const SimMapping& mapping,
@@ -719,140 +855,9 @@ Status reportRigPhotometry(const SimRig& rig, const SimMapping& mapping,
     std::ofstream(options.outDir / "photometry.txt")
         << report.photometry << "uncorrected: " << report.seamsBefore
         << "\ncorrected:   " << report.seamsAfter << "\n";
-    return {};
-}
-
-// Planar walls: every projector decoded, each decoded camera pixel's wall point from the known
-// camera and screen, a homography plus residual fitted per projector (planar_fit.h), the
-// tables written and compared with the rig's truth; with photometry, the camera's response
-// measured before the structured light (as on the dome) and the colour corrections measured
-// through the fitted models on the wall (PlanarScreenImage). No eye view or misregistration:
-// those measure sight lines on a dome.
-static Expected<CalibrationReport> calibratePlanarRig(const WallConfig& wall,
-                                                      const WallConfig& sourceWall,
-                                                      const CalibrateOptions& options) {
-    auto say = [&](const std::string& s) {
-        if (options.progress) {
-            options.progress(s);
-        }
-    };
-    if (options.estimateCameraPose) {
-        return makeError("calibrateSimulatedRig: --camera-pose estimate needs a dome wall (a "
-                         "plane's camera pose is the homography's job)");
-    }
-    auto rig = loadRig(options.rigFile, wall);
-    if (!rig) {
-        return rig.error();
-    }
-    say("building the simulated rig's camera mapping (planar screen)");
-    const SimMapping mapping = buildSimMapping(rig.value());
-    const display::PatternConfig patterns{wall.tileWidth, wall.tileHeight, options.phasePeriod,
-                                          options.phaseSteps};
-    SimulatedCameraSource camera(rig.value(), mapping);
-    auto display = SimulatedPatternDisplay::create(wall, patterns, camera);
-    if (!display) {
-        return display.error();
-    }
-    const MeasureOptions measure = measureOptionsOf(options);
-    auto cameraGamma = simulatedCameraGamma(options, rig.value(), mapping, wall.nodeCount());
-    if (!cameraGamma) {
-        return cameraGamma.error();
-    }
-    LinearisedCameraSource linearCamera(camera, *cameraGamma);
-    CameraSource& source = options.photometric ? static_cast<CameraSource&>(linearCamera)
-                                               : static_cast<CameraSource&>(camera);
-    auto decoded = decodeProjectors(wall, mapping.cameraWidth, mapping.cameraHeight,
-                                    *display.value(), source, measure);
-    if (!decoded) {
-        return makeError("calibrateSimulatedRig: " + decoded.error().message);
-    }
-    CalibrationReport report;
-    report.effects = rig->effects.enabled();
-    std::vector<ProjectorMeasurement> measured;
-    ScreenImages fitted; // the photometry's view of the wall: the fitted models, not the truth
-    for (int id = 0; id < wall.nodeCount(); ++id) {
-        const CorrespondenceMap& map = decoded.value()[static_cast<size_t>(id)];
-        std::vector<PlanarCorrespondence> corrs;
-        for (size_t c = 0; c < map.pixels.size(); ++c) {
-            const Correspondence& d = map.pixels[c];
-            const glm::dvec3& p = mapping.domePoints[c];
-            if (d.flag != CorrespondenceFlag::Valid || !std::isfinite(p.x)) {
-                continue;
-            }
-            corrs.push_back({d.projector - glm::dvec2(0.5), planarWallPixel(wall, p),
-                             static_cast<double>(d.confidence)});
-        }
-        say("projector " + std::to_string(id + 1) + "/" + std::to_string(wall.nodeCount()) + ": " +
-            std::to_string(corrs.size()) + " correspondences, fitting");
-        auto fit = fitPlanarWarp(wall, id, corrs);
-        if (!fit) {
-            return makeError("calibrateSimulatedRig: " + fit.error().message);
-        }
-        fitted.push_back(std::make_shared<PlanarScreenImage>(wall, fit->model));
-        ProjectorMeasurement m;
-        m.id = id;
-        m.correspondences = static_cast<long>(corrs.size());
-        m.fitRmsPx = fit->rmsPx;
-        // The fitted table is in the tile's own frustum, light beyond the tile kept: the same
-        // re-fit as a dome's gives the frustum that holds it all.
-        m.nominalFrustum = tileFrustum(wall, id, CameraPose{});
-        refitRenderFrustum(fit->warp, m.nominalFrustum, m);
-        // Against the truth: the true projector's pixel through its lens onto the screen, in
-        // the tile's pixels (beyond its edge included, as on the dome: the errors keep their
-        // units); the uncalibrated node's identity table only within the tile.
-        const ProjectorModel& truth = rig->trueProjectors[static_cast<size_t>(id)];
-        const display::WarpLut trueOnScreen = planarWarpFrom(
-            wall, id,
-            [&](const glm::dvec2& px) -> std::optional<glm::dvec2> {
-                Expected<Ray> ray = truth.pixelRay(px);
-                if (!ray) {
-                    return std::nullopt;
-                }
-                auto p = planarScreenPoint(*rig->planar, *ray);
-                return p ? std::optional<glm::dvec2>(planarWallPixel(wall, *p)) : std::nullopt;
-            },
-            display::FrustumEdge::Keep);
-        const display::WarpLut trueNominal =
-            display::warpInFrustum(trueOnScreen, m.nominalFrustum, m.nominalFrustum);
-        ProjectorReport r;
-        r.id = id;
-        r.correspondences = m.correspondences;
-        r.fitRmsPx = m.fitRmsPx;
-        r.litPixels = m.litPixels;
-        r.lostPixels = m.lostPixels;
-        r.nominalLostPixels = m.nominalLostPixels;
-        compare(display::warpInFrustum(m.table, m.renderFrustum, m.nominalFrustum,
-                                       display::FrustumEdge::Keep),
-                trueOnScreen, r.comparedPixels, r.warpRmsPx, r.warpMaxPx);
-        long nominalCompared = 0;
-        compare(display::WarpLut::identity(wall.tileWidth, wall.tileHeight), trueNominal,
-                nominalCompared, r.nominalRmsPx, r.nominalMaxPx);
-        r.table = options.outDir / ("node" + std::to_string(id) + ".pfm");
-        say("projector " + std::to_string(id) + ": homography RMS " +
-            std::to_string(fit->homographyRmsPx) + " wall px, with residual " +
-            std::to_string(fit->rmsPx) + "; warp error " + std::to_string(r.warpRmsPx) +
-            " px RMS (nominal " + std::to_string(r.nominalRmsPx) + ")");
-        report.projectors.push_back(r);
-        measured.push_back(std::move(m));
-    }
-    auto wallFile = writeCalibratedWall(wall, sourceWall, measured, options.outDir);
-    if (!wallFile) {
-        return makeError("calibrateSimulatedRig: " + wallFile.error().message);
-    }
-    report.wallFile = wallFile.value();
-    if (options.photometric) {
-        // The camera pixel -> wall point map the geometry used: the rig's known camera.
-        SimulatedPhotometricRig photometricRig(rig.value(), mapping);
-        auto photometry = measureRigPhotometry(mapping, rig->camera, mapping.domePoints, fitted,
-                                               options, *cameraGamma, photometricRig);
-        if (!photometry) {
-            return makeError("calibrateSimulatedRig: " + photometry.error().message);
-        }
-        SPECULUM_TRY(reportRigPhotometry(rig.value(), mapping, measured, options, *photometry,
-                                         "calibrateSimulatedRig", report));
-    }
+    // report.txt again, with the photometry.
     std::ofstream(options.outDir / "report.txt") << report.table();
-    return report;
+    return {};
 }
 
 CameraPoseOptions simulatedCameraPoseOptions(const SimRig& rig, const CalibrateOptions& options) {
@@ -946,8 +951,11 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     }
     WallConfig wall =
         options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
-    if (wall.screenType == ScreenType::Planar) {
-        return calibratePlanarRig(wall, loaded.value(), options);
+    if (wall.screenType == ScreenType::Planar && options.estimateCameraPose) {
+        return makeError("calibrateSimulatedRig: --camera-pose estimate needs a dome wall; '" +
+                         options.wallFile.string() +
+                         "' is planar (screen.type), whose camera is taken as measured (the "
+                         "rig's camera)");
     }
     auto rig = loadRig(options.rigFile, wall);
     if (!rig) {
@@ -1049,14 +1057,16 @@ Status reportProjectors(const WallConfig& wall, const SimRig& rig,
         if (auto st = compareWithTruth(wall, rig, m.id, m.table, m.renderFrustum, r); !st) {
             return makeError("reportSimulatedCalibration: " + st.error().message);
         }
-        auto nominal = display::nominalDomeProjection(wall, m.id);
-        if (!nominal) {
-            return makeError("reportSimulatedCalibration: " + nominal.error().message);
+        if (wall.screenType == ScreenType::Dome) {
+            auto nominal = display::nominalDomeProjection(wall, m.id);
+            if (!nominal) {
+                return makeError("reportSimulatedCalibration: " + nominal.error().message);
+            }
+            tables.calibrated[id] = m.table;
+            tables.nominal[id] = nominal->warp;
+            tables.nominalFrusta[id] = m.nominalFrustum;
+            tables.calibratedFrusta[id] = m.renderFrustum;
         }
-        tables.calibrated[id] = m.table;
-        tables.nominal[id] = nominal->warp;
-        tables.nominalFrusta[id] = m.nominalFrustum;
-        tables.calibratedFrusta[id] = m.renderFrustum;
         r.table = options.outDir / ("node" + std::to_string(m.id) + ".pfm");
         sayProgress(options, "projector " + std::to_string(m.id) + ": warp error " +
                                  std::to_string(r.warpRmsPx) + " px RMS (nominal " +
@@ -1219,8 +1229,12 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
     if (Status st = reportProjectors(wall, rig, measured, options, report, tables); !st) {
         return st.error();
     }
-    measureMisregistration(rig, mapping, tables, report);
-    if (options.writeViews) {
+    // Sight lines on a dome: a planar wall's tables are compared with the truth only.
+    const bool dome = wall.screenType == ScreenType::Dome;
+    if (dome) {
+        measureMisregistration(rig, mapping, tables, report);
+    }
+    if (dome && options.writeViews) {
         if (Status st = writeEyeViews(wall, rig, mapping, tables, options, report); !st) {
             return st.error();
         }

@@ -599,7 +599,10 @@ constexpr double kBig = 1e9;
 // Larger sensors are typos: the per-pixel dome points alone would take gigabytes.
 constexpr int kMaxCameraSize = 16384;
 
-Expected<ProjectorModel> parseCamera(TomlTable& root, const DomeModel& dome) {
+// `dome`'s zenith and forward are the frame of yaw / pitch / roll; with `planar` the camera
+// must be in front of that screen instead of inside the dome.
+Expected<ProjectorModel> parseCamera(TomlTable& root, const DomeModel& dome,
+                                     const std::optional<PlanarScreen>& planar = std::nullopt) {
     constexpr TomlNeed kNeed = TomlNeed::Required;
     SPECULUM_TRY(root.allowOnly({"camera"}));
     Expected<TomlTable> camera = root.table("camera", kNeed);
@@ -634,7 +637,12 @@ Expected<ProjectorModel> parseCamera(TomlTable& root, const DomeModel& dome) {
     SPECULUM_TRY(t.getNumber("p2", d.p2, coefficient, kNeed));
     Pose pose;
     SPECULUM_TRY(t.getVec3("position", pose.position, TomlRange::any(), kNeed));
-    if (glm::length(pose.position - dome.center) >= dome.radius) {
+    if (planar) {
+        if (!(glm::dot(pose.position - planar->center, glm::normalize(planar->normal)) > 0.0)) {
+            return t.error("'camera.position' is not in front of the planar screen (on the "
+                           "side screen.planar.normal points to)");
+        }
+    } else if (glm::length(pose.position - dome.center) >= dome.radius) {
         return t.error("'camera.position' is not inside the dome (radius " +
                        std::to_string(dome.radius) + " m about its centre)");
     }
@@ -697,6 +705,64 @@ Expected<ProjectorModel> loadCameraModel(const std::filesystem::path& file, cons
         readFileBounded(file, kMiB, "CameraModel::load", "camera model file");
     SPECULUM_TRY(text);
     return parseCameraModel(*text, file.string(), dome);
+}
+
+namespace {
+
+// A planar wall's frame for a camera's yaw / pitch / roll: forward into the screen (against its
+// normal), zenith its up direction made perpendicular to the normal.
+DomeModel planarCameraFrame(const PlanarScreen& screen) {
+    DomeModel frame;
+    frame.center = screen.center;
+    const glm::dvec3 n = glm::normalize(screen.normal);
+    frame.forward = -n;
+    frame.zenith = glm::normalize(screen.up - glm::dot(screen.up, n) * n);
+    return frame;
+}
+
+} // namespace
+
+Expected<ProjectorModel> parseCameraModel(const std::string& tomlText, const std::string& origin,
+                                          const WallConfig& wall) {
+    if (wall.screenType == ScreenType::Dome) {
+        return parseCameraModel(tomlText, origin, makeDomeModel(wall));
+    }
+    Expected<TomlTable> root =
+        TomlTable::parse(tomlText, "CameraModel::parse", origin, TomlWording::Quoted);
+    if (!root) {
+        return root.error();
+    }
+    return parseCamera(root.value(), planarCameraFrame(wall.planar), wall.planar);
+}
+
+Expected<ProjectorModel> loadCameraModel(const std::filesystem::path& file,
+                                         const WallConfig& wall) {
+    Expected<std::string> text =
+        readFileBounded(file, kMiB, "CameraModel::load", "camera model file");
+    SPECULUM_TRY(text);
+    return parseCameraModel(*text, file.string(), wall);
+}
+
+std::vector<glm::dvec3> cameraScreenPoints(const ProjectorModel& camera, const WallConfig& wall) {
+    if (wall.screenType == ScreenType::Dome) {
+        return cameraDomePoints(camera, makeDomeModel(wall));
+    }
+    const Intrinsics& ci = camera.intrinsics();
+    std::vector<glm::dvec3> out(static_cast<size_t>(ci.width) * static_cast<size_t>(ci.height),
+                                glm::dvec3(std::numeric_limits<double>::quiet_NaN()));
+    for (int v = 0; v < ci.height; ++v) {
+        for (int u = 0; u < ci.width; ++u) {
+            Expected<Ray> ray = camera.pixelRay(glm::dvec2(u, v));
+            if (!ray) {
+                continue;
+            }
+            if (auto point = planarScreenPoint(wall.planar, *ray)) {
+                out[static_cast<size_t>(v) * static_cast<size_t>(ci.width) +
+                    static_cast<size_t>(u)] = *point;
+            }
+        }
+    }
+    return out;
 }
 
 std::vector<glm::dvec3> cameraDomePoints(const ProjectorModel& camera, const DomeModel& dome) {

@@ -66,17 +66,20 @@ public:
     }
     void done() const { setFailure(mFailure, ExitCode::Done); }
 
-    // The run's wall, as loaded (sourceWall) and as calibrated (wall: scaled); it must be a dome
-    // and the nodes' pattern level in (0, 1].
-    Status loadWall(double level) {
+    // The run's wall, as loaded (sourceWall) and as calibrated (wall: scaled), a dome or a
+    // planar wall (whose camera is taken as measured: `estimateCameraPose` needs a dome), and
+    // the nodes' pattern level in (0, 1].
+    Status loadWall(double level, bool estimateCameraPose) {
         auto loaded = loadWallConfig(mRun.wallFile);
         if (!loaded) {
             return fail(loaded.error().message);
         }
         mSourceWall = loaded.value();
         mWall = mRun.scaleDivisor > 1 ? loaded->scaledDown(mRun.scaleDivisor) : loaded.value();
-        if (mWall.screenType != ScreenType::Dome) {
-            return fail("wall '" + mRun.wallFile.string() + "' is not a dome (screen.type)");
+        if (mWall.screenType == ScreenType::Planar && estimateCameraPose) {
+            return fail("--camera-pose estimate needs a dome wall; '" + mRun.wallFile.string() +
+                        "' is planar (screen.type), whose camera pose must be measured (the "
+                        "camera model's, or the rig's camera)");
         }
         if (!(level > 0.0 && level <= 1.0)) {
             return fail("pattern level " + std::to_string(level) + " outside (0, 1]");
@@ -270,12 +273,12 @@ private:
 Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions& options,
                                                 ExitCode* failure) {
     NodePath path("calibrateRealWall", options, failure);
-    if (auto st = path.loadWall(options.level); !st) {
+    if (auto st = path.loadWall(options.level, options.estimateCameraPose); !st) {
         return st.error();
     }
     const WallConfig& wall = path.wall();
-    const DomeModel dome = makeDomeModel(wall);
-    auto camera = calibration::loadCameraModel(options.cameraModelFile, dome);
+    const DomeModel dome = makeDomeModel(wall); // a dome's; the pose estimate's screen
+    auto camera = calibration::loadCameraModel(options.cameraModelFile, wall);
     if (!camera) {
         return path.fail(camera.error().message);
     }
@@ -291,14 +294,14 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     path.say("camera: " + source.value()->describe() + ", model " +
              std::to_string(camera->intrinsics().width) + "x" +
              std::to_string(camera->intrinsics().height));
-    const std::vector<glm::dvec3> points = calibration::cameraDomePoints(camera.value(), dome);
+    const std::vector<glm::dvec3> points = calibration::cameraScreenPoints(camera.value(), wall);
     long seeing = 0;
     for (const glm::dvec3& p : points) {
         seeing += std::isfinite(p.x);
     }
     if (seeing == 0) {
         return path.fail("camera model '" + options.cameraModelFile.string() +
-                         "' sees no point of the dome (check position and rotation)");
+                         "' sees no point of the screen (check position and rotation)");
     }
     CalibrationSessionOptions so;
     so.settle = options.settle;
@@ -336,7 +339,7 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     std::vector<ProjectorModel> guesses;
     guesses.reserve(static_cast<size_t>(wall.nodeCount()));
     for (int id = 0; id < wall.nodeCount(); ++id) {
-        guesses.push_back(nominalDomeProjector(wall, dome, id));
+        guesses.push_back(calibration::nominalProjector(wall, id));
     }
     std::optional<calibration::CameraPoseEstimate> pose;
     calibration::CameraPoseOptions poseOptions;
@@ -365,14 +368,6 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     std::string photometry;
     if (flats) {
         path.say("photometry: flats through the nodes, all projectors at once");
-        std::vector<ProjectorModel> models;
-        for (const auto& m : measured.value()) {
-            if (!m.model) {
-                return path.fail("photometry: projector " + std::to_string(m.id) +
-                                 " has no fitted model");
-            }
-            models.push_back(*m.model);
-        }
         const ProjectorModel& cam = pose ? pose->camera : camera.value();
         calibration::PhotometricOptions po;
         po.progress = options.progress;
@@ -380,8 +375,8 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
         // No flat field: a real camera's lens fall-off is not measured here (see README), so
         // it is taken for the dome's.
         auto result = calibration::calibratePhotometry(
-            models, dome, cam, pose ? calibration::cameraDomePoints(cam, dome) : points, *flats,
-            po);
+            calibration::fittedScreenImages(measured.value()), cam,
+            pose ? calibration::cameraDomePoints(cam, dome) : points, *flats, po);
         session.value()->close(result ? "calibration complete" : "calibration failed");
         if (!result) {
             return path.fail(measureFailure(flats->failed()), result.error().message);
@@ -406,7 +401,7 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
 Expected<calibration::CalibrationReport>
 calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* failure) {
     NodePath path("calibrateThroughNodes", options, failure);
-    if (auto st = path.loadWall(options.level); !st) {
+    if (auto st = path.loadWall(options.level, options.estimateCameraPose); !st) {
         return st.error();
     }
     const WallConfig& wall = path.wall();

@@ -51,7 +51,11 @@ struct ProjectorMeasurement {
     double fitRmsPx = 0.0;
     long extrapolatedPixels = 0;         // table pixels the camera did not see (model only)
     display::WarpLut table;              // expressed in renderFrustum: what the node applies
-    std::optional<ProjectorModel> model; // the fitted model (without the per-pixel residual)
+    std::optional<ProjectorModel> model; // the fitted dome model (without the per-pixel residual)
+    // The fitted image on the wall's screen: the dome model on the dome (DomeScreenImage) or a
+    // planar wall's homography plus residual (PlanarScreenImage); what the photometry measures
+    // through (fittedScreenImages).
+    std::shared_ptr<const ScreenImage> screenImage;
     Frustum nominalFrustum; // the tile's nominal frustum (display::nominalDomeProjection)
     // The frustum the node renders with: on a dome, nominalFrustum's eye and axis with its
     // extents re-fitted (display::boundingRenderFrustum) to hold the line of sight of every
@@ -88,11 +92,14 @@ constexpr double kRenderFrustumMarginPx = 2.0;
 // 0.1 % of a 1024x768 projector is ~800 pixels, a visible sliver at its edge.
 constexpr double kLostFractionWarning = 1e-3;
 
-// For each projector of the dome `wall` (at the resolution it is calibrated at): every frame of
+// For each projector of `wall` (at the resolution it is calibrated at): every frame of
 // the sequence through `display`, a capture from `camera` after each, decoded; each valid camera
-// pixel's dome point is `cameraDomePoints[pixel]` (NaN = sees no screen); the projector model is
-// fitted from `initialGuesses[id]` (nominalDomeProjector for a real rig) plus the per-pixel
-// residual. Errors name measureProjectors and the projector: display / capture failures, a
+// pixel's screen point is `cameraDomePoints[pixel]` (NaN = sees no screen: cameraScreenPoints);
+// on a dome the projector model is fitted from `initialGuesses[id]` (nominalProjector for a real
+// rig) plus the per-pixel residual, on a planar wall a homography plus residual polynomial
+// (fitPlanarWarp; the guesses are not used there but still one per projector). Either way the
+// render frustum is re-fitted to the light. Errors name measureProjectors and the projector:
+// display / capture failures, a
 // capture whose size is not the camera's (cameraDomePoints.size() pixels), decode and fit
 // failures. Progress lines read "projector 2/6: pattern 17/52".
 Expected<std::vector<ProjectorMeasurement>> measureProjectors(
@@ -113,6 +120,11 @@ Expected<std::vector<ProjectorMeasurement>>
 fitProjectors(const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints,
               const std::vector<CorrespondenceMap>& decoded,
               const std::vector<ProjectorModel>& initialGuesses, const MeasureOptions& options);
+// The fitted screen images of every measurement, in order (each must have one: contract).
+ScreenImages fittedScreenImages(const std::vector<ProjectorMeasurement>& measured);
+// Projector `id`'s nominal model, the starting guess of a real rig's fit: nominalDomeProjector
+// on a dome, nominalPlanarProjector on a planar wall.
+ProjectorModel nominalProjector(const WallConfig& wall, int id);
 // The valid decoded pixels of every projector as bundle-adjustment observations.
 std::vector<CameraObservation> cameraObservations(const std::vector<CorrespondenceMap>& decoded);
 
@@ -257,6 +269,8 @@ struct CalibrationReport {
     std::string table() const; // human-readable summary
 };
 
+// The whole simulator path, dome or planar wall. Errors name calibrateSimulatedRig; a planar
+// wall with estimateCameraPose is refused (its camera must be known: see README "Planar walls").
 Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& options);
 
 // The report calibrateSimulatedRig gives, for tables measured on `rig` through any display (the
@@ -264,8 +278,9 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
 // --through-nodes): writes node<i>.pfm + calibrated-wall.toml (writeCalibratedWall, `wall` as
 // calibrated, `sourceWall` as loaded), compares every table with the rig's truth, measures the
 // misregistration in the overlaps, renders the eye views (options.writeViews) and writes
-// report.txt into options.outDir. `mapping` comes from `rig`. Errors name
-// reportSimulatedCalibration and the file or projector.
+// report.txt into options.outDir. A planar wall gets the tables and their comparison only: the
+// misregistration and the eye views measure sight lines on a dome. `mapping` comes from `rig`.
+// Errors name reportSimulatedCalibration and the file or projector.
 Expected<CalibrationReport>
 reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall, const SimRig& rig,
                            const SimMapping& mapping,
@@ -304,8 +319,8 @@ Expected<PhotometricResult> measureRigPhotometry(const SimRig& rig, const SimMap
                                                  PhotometricRig& photometricRig);
 // reportRigPhotometry: node<i>-colour.toml and its maps beside each table of report.wallFile's
 // folder (writeColourCorrections); the figures against the rig's truth (gammas, primaries,
-// seams and blacks at mid grey) into `report`, photometry.txt and seam-profile.csv. Errors start
-// with `who`.
+// seams and blacks at mid grey) into `report`, photometry.txt, seam-profile.csv and report.txt.
+// Errors start with `who`.
 Status reportRigPhotometry(const SimRig& rig, const SimMapping& mapping,
                            const std::vector<ProjectorMeasurement>& measured,
                            const CalibrateOptions& options, const PhotometricResult& result,
@@ -323,8 +338,9 @@ void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,
 // A measured table (tile uv of `tableFrustum`) against the simulator's ground truth for
 // projector `id` (fills comparedPixels, warpRms/Max/P99Px, nominalRms/MaxPx of `report`). Both are
 // compared in the nominal frustum's uv, beyond its edge included, so the errors are in the
-// nominal tile's pixels whatever frustum the table was written for. Errors when the true or
-// nominal projector misses the dome.
+// nominal tile's pixels whatever frustum the table was written for. On a planar wall the truth
+// is the true projector's light on the screen, the nominal table the tile's identity. Errors
+// when the true or nominal projector misses the dome.
 Status compareWithTruth(const WallConfig& wall, const SimRig& rig, int id,
                         const display::WarpLut& table, const Frustum& tableFrustum,
                         ProjectorReport& report);

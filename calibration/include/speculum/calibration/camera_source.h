@@ -198,8 +198,21 @@ Expected<ProjectorModel> parseCameraModel(const std::string& tomlText, const std
                                           const DomeModel& dome);
 Expected<ProjectorModel> loadCameraModel(const std::filesystem::path& file, const DomeModel& dome);
 
+// The same for either kind of `wall`: a dome's as above (its dome's frame), a planar wall's
+// with yaw / pitch / roll relative to the screen (yaw = azimuth about screen.planar.up of the
+// optical axis, 0 = square into the screen, against its normal, +90 = its right; pitch =
+// elevation above the plane perpendicular to up; yaw 0, pitch 0, roll 0 faces the screen
+// square, image up along its up) and the position strictly in front of the screen (on its
+// normal's side) instead of inside the dome.
+Expected<ProjectorModel> parseCameraModel(const std::string& tomlText, const std::string& origin,
+                                          const WallConfig& wall);
+Expected<ProjectorModel> loadCameraModel(const std::filesystem::path& file, const WallConfig& wall);
+
 // Dome point seen by each camera pixel (pixel centres at integers, row-major); NaN where the
 // pixel's ray misses the screen or the lens model has no ray for it.
 std::vector<glm::dvec3> cameraDomePoints(const ProjectorModel& camera, const DomeModel& dome);
+// The screen point of each camera pixel on `wall`, dome or planar (planarScreenPoint: NaN
+// beyond the screen's rectangle), as cameraDomePoints: what measureProjectors takes.
+std::vector<glm::dvec3> cameraScreenPoints(const ProjectorModel& camera, const WallConfig& wall);
 
 } // namespace speculum::calibration

@@ -1,0 +1,267 @@
+// speculum-calibrate on the planar paper wall (deploy/config/paper-wall.toml) through the real
+// nodes, as a user runs it: the executable is the master side, six speculum-node processes
+// (headless, 1/8 scale) join it on an ephemeral port, and
+//   a. --through-nodes --rig: the nodes show the patterns, the rig's simulated camera sees what
+//      they report they showed; checked against the rig's truth and against the simulator path
+//      (no nodes) on the same rig,
+//   b. --camera <PNG sequence> --camera-model: the captures the rig's camera would take of the
+//      nodes' patterns, pre-rendered by the simulator, the camera model as camera.toml,
+//   c. a dome-only option (--camera-pose estimate) on the planar wall: exit 1 naming it, before
+//      any node is waited for.
+#include "speculum/calibration/calibrate.h"
+#include "speculum/calibration/wall_sim.h"
+#include "speculum/display/dome_projection.h"
+#include "speculum/display/projector_calibration.h"
+#include "speculum/display/warp_lut.h"
+#include "speculum/common/frustum.h"
+#include "speculum/common/wall.h"
+#include "calibrate_exe.h"
+#include "test_support.h"
+#include "test_walls.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+
+using namespace speculum;
+
+namespace {
+
+// Noise-free planar rig: pose error and lens distortion only, so nothing but the decoder and
+// the fit limits the accuracy (the planar target applies). A 512^2 camera sees the
+// 1/8-scale wall's pixels at ~1.3 camera px each.
+const char* kRig = "[rig]\nseed = 11\n[camera]\nwidth = 512\nheight = 512\nfov_deg = 64.0\n"
+                   "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = 0.01\n"
+                   "[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n";
+constexpr int kScale = 8;
+// The target for a planar wall, noise-free: warp RMS <= 0.1 px.
+constexpr double kMaxWarpRmsPx = 0.1;
+// The node path and the simulator path see the same rig; they differ only in the patterns'
+// 8-bit rounding on the nodes (round(0.8 v) vs 0.8 v), which moves the decoded phase by a few
+// thousandths of a pixel. Measured here: max 0.035 px, RMS 0.00034 px over the 72,820 pixels
+// both light; bounded at 0.05 px (a tenth of the decoder's worst pixel, half the target).
+constexpr double kMaxPathDifferencePx = 0.05;
+
+struct PlanarSetup {
+    std::filesystem::path dir;
+    std::filesystem::path wallFile; // the shipped paper wall with this test's secret
+    std::filesystem::path rigFile;
+    WallConfig scaled; // as the nodes get it (--scale 8)
+};
+
+PlanarSetup makeSetup(const std::string& name) {
+    auto wall = loadWallConfig(test::sourceDir() / "deploy/config/paper-wall.toml");
+    SPECULUM_CHECK(wall.ok()) << wall.error().message;
+    wall->cluster.joinTimeoutMs = 60000;
+    wall->cluster.frameTimeoutMs = 30000;
+    const test::ClusterFolder folder = test::writeClusterFolder(name, wall.value());
+    PlanarSetup s;
+    s.dir = folder.dir;
+    s.wallFile = folder.wallFile;
+    std::filesystem::remove_all(s.dir / "out");
+    s.rigFile = s.dir / "rig.toml";
+    std::ofstream(s.rigFile) << kRig;
+    s.scaled = wall->scaledDown(kScale);
+    return s;
+}
+
+calibration::SimRig loadTestRig(const PlanarSetup& s) {
+    auto rig = calibration::loadRig(s.rigFile, s.scaled);
+    SPECULUM_CHECK(rig.ok()) << rig.error().message;
+    return rig.value();
+}
+
+// Projector `id`'s table of the calibrated wall in `out`, as a node of this 1/8-scale run reads
+// it, and the render frustum the wall stores for it.
+struct LoadedTable {
+    display::WarpLut table;
+    Frustum frustum;
+};
+
+LoadedTable loadTable(const std::filesystem::path& out, int id) {
+    auto calibrated = loadWallConfig(out / "calibrated-wall.toml");
+    SPECULUM_CHECK(calibrated.ok()) << calibrated.error().message;
+    const auto& pc = calibrated->projectors.at(static_cast<size_t>(id));
+    auto table = display::readPfmForProjector(calibrated->resolve(pc.calibration),
+                                              display::RowOrder::BottomUp, 128, 96);
+    SPECULUM_CHECK(table.ok()) << table.error().message;
+    auto frustum = display::tileRigFrustum(calibrated->scaledDown(kScale), id);
+    SPECULUM_CHECK(frustum.ok()) << frustum.error().message;
+    return {table.value(), frustum.value()};
+}
+
+// The calibrated wall in `out` (default dir/out) loads as a planar wall at the projectors'
+// native size, names a table and a render frustum per projector, and every table, as a node
+// reads it, is within the target against the rig's truth. Returns the worst warp RMS.
+double expectTablesMatchTruth(const PlanarSetup& s, const calibration::SimRig& rig,
+                              const std::string& path, std::filesystem::path out = {}) {
+    if (out.empty()) {
+        out = s.dir / "out";
+    }
+    auto calibrated = loadWallConfig(out / "calibrated-wall.toml");
+    EXPECT_TRUE(calibrated) << calibrated.error().message;
+    if (!calibrated) {
+        return 1e9;
+    }
+    EXPECT_EQ(calibrated->screenType, ScreenType::Planar);
+    EXPECT_EQ(calibrated->nodeCount(), 6);
+    EXPECT_EQ(calibrated->tileWidth, 1024); // portable: the native size, whatever --scale
+    double worst = 0.0;
+    std::cout << path << ": projector | warp RMS / max px | nominal RMS px | compared px\n";
+    for (int id = 0; id < 6; ++id) {
+        const auto& pc = calibrated->projectors.at(static_cast<size_t>(id));
+        EXPECT_EQ(pc.calibration, "node" + std::to_string(id) + ".pfm");
+        EXPECT_TRUE(pc.renderFrustum.has_value()) << path << ", projector " << id;
+        const LoadedTable t = loadTable(out, id);
+        calibration::ProjectorReport r;
+        EXPECT_TRUE(calibration::compareWithTruth(s.scaled, rig, id, t.table, t.frustum, r));
+        std::cout << path << ": " << id << " | " << r.warpRmsPx << " / " << r.warpMaxPx << " | "
+                  << r.nominalRmsPx << " | " << r.comparedPixels << "\n";
+        worst = std::max(worst, r.warpRmsPx);
+        EXPECT_LE(r.warpRmsPx, kMaxWarpRmsPx) << path << ", projector " << id;
+        // Half a projector pixel: the worst pixel of a noise-free decode (CalibrateTest).
+        EXPECT_LE(r.warpMaxPx, 0.5) << path << ", projector " << id;
+        EXPECT_GT(r.comparedPixels, 128 * 96 / 2) << path << ", projector " << id;
+        // The rig really is off nominal, so a table that merely reproduced the identity would
+        // fail above.
+        EXPECT_GT(r.nominalRmsPx, 0.5) << path << ", projector " << id;
+    }
+    return worst;
+}
+
+std::vector<std::string> throughNodesArgs(const PlanarSetup& s) {
+    return {"--wall",
+            s.wallFile.string(),
+            "--through-nodes",
+            "--rig",
+            s.rigFile.string(),
+            "--out",
+            (s.dir / "out").string(),
+            "--scale",
+            std::to_string(kScale),
+            "--no-photometric"};
+}
+
+} // namespace
+
+TEST(ClusterCalibratePlanarExeGLTest, ThroughNodesMatchesTheTruthAndTheSimulatorPath) {
+    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-through");
+    const test::CalibrateRun run =
+        test::runCalibrateWithNodes(s.dir, s.wallFile, throughNodesArgs(s), 6);
+    std::cout << "planar --through-nodes: exit " << run.rc << " after " << run.seconds << " s\n";
+    ASSERT_EQ(run.rc, 0) << run.log;
+    EXPECT_NE(run.log.find("all nodes joined"), std::string::npos) << run.log;
+    std::cout << test::slurp(s.dir / "out" / "report.txt");
+    const calibration::SimRig rig = loadTestRig(s);
+    const double nodeWorst = expectTablesMatchTruth(s, rig, "planar through-nodes");
+
+    // The simulator path on the same rig, in this process: the same tables within the
+    // patterns' rounding.
+    calibration::CalibrateOptions sim;
+    sim.wallFile = s.wallFile;
+    sim.rigFile = s.rigFile;
+    sim.outDir = s.dir / "sim";
+    sim.scaleDivisor = kScale;
+    sim.writeViews = false;
+    auto simReport = calibration::calibrateSimulatedRig(sim);
+    ASSERT_TRUE(simReport) << simReport.error().message;
+    const double simWorst = expectTablesMatchTruth(s, rig, "planar simulator", sim.outDir);
+    double maxDiff = 0.0, sumSq = 0.0;
+    long n = 0, litOnOne = 0;
+    for (int id = 0; id < 6; ++id) {
+        const LoadedTable a = loadTable(s.dir / "out", id);
+        const LoadedTable b = loadTable(sim.outDir, id);
+        // Both in the tile's nominal frustum (light beyond it kept), in its pixels.
+        auto nominal = display::nominalTileRigFrustum(s.scaled, id);
+        ASSERT_TRUE(nominal) << nominal.error().message;
+        const Frustum& tile = *nominal;
+        const display::WarpLut ta =
+            display::warpInFrustum(a.table, a.frustum, tile, display::FrustumEdge::Keep);
+        const display::WarpLut tb =
+            display::warpInFrustum(b.table, b.frustum, tile, display::FrustumEdge::Keep);
+        for (int y = 0; y < ta.height; ++y) {
+            for (int x = 0; x < ta.width; ++x) {
+                const float* p = ta.at(x, y);
+                const float* q = tb.at(x, y);
+                litOnOne += (p[2] > 0.0f) != (q[2] > 0.0f);
+                if (!(p[2] > 0.0f && q[2] > 0.0f)) {
+                    continue;
+                }
+                const double dx = (double(p[0]) - q[0]) * ta.width;
+                const double dy = (double(p[1]) - q[1]) * ta.height;
+                const double e = std::sqrt(dx * dx + dy * dy);
+                maxDiff = std::max(maxDiff, e);
+                sumSq += e * e;
+                ++n;
+            }
+        }
+    }
+    ASSERT_GT(n, 0);
+    std::cout << "planar: worst warp RMS vs truth, through the nodes " << nodeWorst
+              << " px, simulator path " << simWorst << " px; node vs simulator tables max "
+              << maxDiff << " px, RMS " << std::sqrt(sumSq / double(n)) << " px over " << n
+              << " pixels, " << litOnOne << " lit on one path only\n";
+    EXPECT_LE(maxDiff, kMaxPathDifferencePx);
+    // Pixels whose light grazes the screen's edge may decode on one path only: measured 1 of
+    // 72,820; bounded at a row of a tile.
+    EXPECT_LE(litOnOne, 128);
+    // Both paths within the target and within the rounding of each other.
+    EXPECT_NEAR(nodeWorst, simWorst, kMaxPathDifferencePx);
+}
+
+TEST(ClusterCalibratePlanarExeGLTest, RealCameraPathFromAPngSequence) {
+    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-camera");
+    const calibration::SimRig rig = loadTestRig(s);
+    const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
+    const auto caps = s.dir / "caps";
+    std::filesystem::remove_all(caps);
+    std::filesystem::create_directories(caps);
+    const int frames = test::writeStructuredLightSequence(s.scaled, rig, mapping, caps);
+    ASSERT_FALSE(testing::Test::HasFatalFailure());
+    // The camera measured as the rig has it: a planar wall's camera pose is not estimated.
+    std::ofstream(s.dir / "camera.toml") << test::cameraToml(rig.camera);
+    const test::CalibrateRun run = test::runCalibrateWithNodes(
+        s.dir, s.wallFile,
+        {"--wall", s.wallFile.string(), "--camera", (caps / "cap_%04d.png").string(),
+         "--camera-model", (s.dir / "camera.toml").string(), "--out", (s.dir / "out").string(),
+         "--scale", std::to_string(kScale), "--settle-ms", "0", "--drop-frames", "0"},
+        6);
+    std::cout << "planar --camera (PNG sequence of " << frames << " frames): exit " << run.rc
+              << " after " << run.seconds << " s\n";
+    ASSERT_EQ(run.rc, 0) << run.log;
+    EXPECT_NE(run.log.find("image sequence"), std::string::npos) << run.log;
+    expectTablesMatchTruth(s, rig, "planar camera");
+}
+
+TEST(ClusterCalibratePlanarExeGLTest, ADomeOnlyOptionIsRefusedBeforeWaiting) {
+    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-dome-only");
+    std::vector<std::string> args = throughNodesArgs(s);
+    args.insert(args.end(), {"--camera-pose", "estimate"});
+    const test::CalibrateRun run = test::runCalibrateWithNodes(s.dir, s.wallFile, args, 0);
+    EXPECT_EQ(run.rc, 1) << run.log;
+    EXPECT_NE(run.log.find("calibrateThroughNodes: --camera-pose estimate needs a dome wall"),
+              std::string::npos)
+        << run.log;
+    EXPECT_NE(run.log.find("is planar (screen.type)"), std::string::npos) << run.log;
+    EXPECT_EQ(run.log.find("waiting for"), std::string::npos)
+        << "waited for nodes before checking the options:\n"
+        << run.log;
+    EXPECT_FALSE(std::filesystem::exists(s.dir / "out" / "calibrated-wall.toml"));
+
+    // The simulator path says the same.
+    calibration::CalibrateOptions sim;
+    sim.wallFile = s.wallFile;
+    sim.rigFile = s.rigFile;
+    sim.outDir = s.dir / "sim";
+    sim.scaleDivisor = kScale;
+    sim.estimateCameraPose = true;
+    auto refused = calibration::calibrateSimulatedRig(sim);
+    ASSERT_FALSE(refused);
+    EXPECT_NE(refused.error().message.find(
+                  "calibrateSimulatedRig: --camera-pose estimate needs a dome wall"),
+              std::string::npos)
+        << refused.error().message;
+}
