@@ -212,17 +212,19 @@ TEST(ClusterCalibratePlanarExeGLTest, ThroughNodesMatchesTheTruthAndTheSimulator
     EXPECT_NEAR(nodeWorst, simWorst, kMaxPathDifferencePx);
 }
 
-TEST(ClusterCalibratePlanarExeGLTest, RealCameraPathFromAPngSequence) {
-    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-camera");
-    const calibration::SimRig rig = loadTestRig(s);
+// The rig camera's captures of the nodes' structured light as dir/caps/cap_%04d.png, then
+// speculum-calibrate --camera on them with `camera` as the run's camera.toml and six nodes.
+test::CalibrateRun runFromSequence(const PlanarSetup& s, const calibration::SimRig& rig,
+                                   const ProjectorModel& camera) {
     const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
     const auto caps = s.dir / "caps";
     std::filesystem::remove_all(caps);
     std::filesystem::create_directories(caps);
     const int frames = test::writeStructuredLightSequence(s.scaled, rig, mapping, caps);
-    ASSERT_FALSE(testing::Test::HasFatalFailure());
-    // The camera measured as the rig has it: a planar wall's camera pose is not estimated.
-    std::ofstream(s.dir / "camera.toml") << test::cameraToml(rig.camera);
+    if (testing::Test::HasFatalFailure()) {
+        return {};
+    }
+    std::ofstream(s.dir / "camera.toml") << test::cameraToml(camera);
     const test::CalibrateRun run = test::runCalibrateWithNodes(
         s.dir, s.wallFile,
         {"--wall", s.wallFile.string(), "--camera", (caps / "cap_%04d.png").string(),
@@ -231,9 +233,41 @@ TEST(ClusterCalibratePlanarExeGLTest, RealCameraPathFromAPngSequence) {
         6);
     std::cout << "planar --camera (PNG sequence of " << frames << " frames): exit " << run.rc
               << " after " << run.seconds << " s\n";
+    return run;
+}
+
+TEST(ClusterCalibratePlanarExeGLTest, RealCameraPathFromAPngSequence) {
+    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-camera");
+    const calibration::SimRig rig = loadTestRig(s);
+    // The camera measured as the rig has it: a planar wall's camera pose is not estimated.
+    const test::CalibrateRun run = runFromSequence(s, rig, rig.camera);
     ASSERT_EQ(run.rc, 0) << run.log;
     EXPECT_NE(run.log.find("image sequence"), std::string::npos) << run.log;
     expectTablesMatchTruth(s, rig, "planar camera");
+}
+
+// What the planar tables rest on: each camera pixel's wall point comes from camera.toml's pose,
+// so a pose measured 2 mm and 0.05 degrees off (oblique, every axis) moves every table by about
+// that much on the wall. Measured: 0.15-0.26 px RMS (max 0.30) at this 1/8 scale, whose wall
+// pixels are 8 mm: the same 1.2-2.1 mm are ~1.2-2.1 px at the native 1 mm pixels. The target
+// (0.1 px) is missed, which is why a planar wall needs its camera pose measured (README "Planar
+// walls through the nodes and with a real camera").
+TEST(ClusterCalibratePlanarExeGLTest, APlanarWallsTablesInheritTheCameraPoseError) {
+    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-camera-pose-error");
+    const calibration::SimRig rig = loadTestRig(s);
+    const test::CalibrateRun run =
+        runFromSequence(s, rig, calibration::perturbedCameraGuess(rig.camera, 0.002, 0.05));
+    ASSERT_EQ(run.rc, 0) << run.log;
+    double worst = 0.0;
+    for (int id = 0; id < 6; ++id) {
+        const LoadedTable t = loadTable(s.dir / "out", id);
+        calibration::ProjectorReport r;
+        ASSERT_TRUE(calibration::compareWithTruth(s.scaled, rig, id, t.table, t.frustum, r));
+        std::cout << "planar camera 2 mm, 0.05 deg off: projector " << id << " warp RMS "
+                  << r.warpRmsPx << " / max " << r.warpMaxPx << " px\n";
+        worst = std::max(worst, r.warpRmsPx);
+    }
+    EXPECT_GT(worst, kMaxWarpRmsPx);
 }
 
 TEST(ClusterCalibratePlanarExeGLTest, ADomeOnlyOptionIsRefusedBeforeWaiting) {
