@@ -9,6 +9,7 @@
 //   c. a dome-only option (--camera-pose estimate) on the planar wall: exit 1 naming it, before
 //      any node is waited for.
 #include "speculum/calibration/calibrate.h"
+#include "speculum/calibration/photometric.h"
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/display/dome_projection.h"
 #include "speculum/display/projector_calibration.h"
@@ -16,6 +17,7 @@
 #include "speculum/common/frustum.h"
 #include "speculum/common/wall.h"
 #include "calibrate_exe.h"
+#include "photometry_capture.h"
 #include "test_support.h"
 #include "test_walls.h"
 
@@ -49,6 +51,7 @@ struct PlanarSetup {
     std::filesystem::path dir;
     std::filesystem::path wallFile; // the shipped paper wall with this test's secret
     std::filesystem::path rigFile;
+    WallConfig native; // as loaded
     WallConfig scaled; // as the nodes get it (--scale 8)
 };
 
@@ -64,6 +67,7 @@ PlanarSetup makeSetup(const std::string& name) {
     std::filesystem::remove_all(s.dir / "out");
     s.rigFile = s.dir / "rig.toml";
     std::ofstream(s.rigFile) << kRig;
+    s.native = wall.value();
     s.scaled = wall->scaledDown(kScale);
     return s;
 }
@@ -234,6 +238,44 @@ test::CalibrateRun runFromSequence(const PlanarSetup& s, const calibration::SimR
     std::cout << "planar --camera (PNG sequence of " << frames << " frames): exit " << run.rc
               << " after " << run.seconds << " s\n";
     return run;
+}
+
+// The photometric planar rig through the nodes: the camera response and the flats shown by the
+// nodes, the colour corrections written beside the tables meet the targets on the
+// simulated wall. (The simulator path on this rig, measured by hand with the same 256^2 camera:
+// gamma 0.0099, primaries 0.0007, seam p99 0.67 %, black 0.56 %; through the nodes here 0.0057,
+// 0.0007, 0.63 %, 0.24 %; README has the 1024^2 pair.) ~28 s on two loaded cores.
+TEST(ClusterCalibratePlanarExeGLTest, PhotometryThroughTheNodes) {
+    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-photometry");
+    const auto rigFile = s.dir / "photometric-rig.toml";
+    std::ofstream(rigFile) << test::photometricRigToml(256, true,
+                                                       "sim-rig-planar-photometric.toml");
+    const test::CalibrateRun run = test::runCalibrateWithNodes(
+        s.dir, s.wallFile,
+        {"--wall", s.wallFile.string(), "--through-nodes", "--rig", rigFile.string(), "--out",
+         (s.dir / "out").string(), "--scale", std::to_string(kScale)},
+        6);
+    std::cout << "planar --through-nodes with photometry: exit " << run.rc << " after "
+              << run.seconds << " s\n";
+    ASSERT_EQ(run.rc, 0) << run.log;
+    EXPECT_NE(run.log.find("photometry: flats through the nodes"), std::string::npos) << run.log;
+    auto rig = calibration::loadRig(rigFile, s.scaled);
+    ASSERT_TRUE(rig) << rig.error().message;
+    const calibration::SimMapping mapping = calibration::buildSimMapping(*rig);
+    const auto corrections = test::readColourCorrections(s.dir / "out", s.native, s.scaled);
+    ASSERT_EQ(corrections.size(), 6u);
+    const calibration::SeamStats seams = calibration::measureSeams(*rig, mapping, corrections, 0.5);
+    const std::string report = test::slurp(s.dir / "out" / "report.txt");
+    const double gamma = test::figureAfter(report, "gamma max |error| ");
+    const double matrix = test::figureAfter(report, "primaries max |error| ");
+    std::cout << "planar through the nodes: " << seams.describe() << "\ngamma max |error| " << gamma
+              << ", primaries " << matrix << "\n";
+    // The targets: seam step p99 1 %, black in and out of overlaps within 2 %, gamma
+    // within 0.02, colour-matrix entries within 0.01.
+    EXPECT_LT(seams.p99Step, 0.01);
+    EXPECT_LT(seams.blackDifference, 0.02);
+    EXPECT_LT(gamma, 0.02);
+    EXPECT_LT(matrix, 0.01);
 }
 
 TEST(ClusterCalibratePlanarExeGLTest, RealCameraPathFromAPngSequence) {

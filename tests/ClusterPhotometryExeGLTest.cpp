@@ -10,6 +10,7 @@
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/common/wall.h"
 #include "speculum/display/colour_correction.h"
+#include "calibrate_exe.h"
 #include "photometry_capture.h"
 #include "test_support.h"
 #include "test_walls.h"
@@ -33,34 +34,6 @@ std::filesystem::path writeRig(const std::filesystem::path& dir) {
     const auto file = dir / "rig.toml";
     std::ofstream(file) << test::photometricRigToml(256);
     return file;
-}
-
-// The colour files of `dir`, read back at the scaled wall's size as a node of this run does.
-std::vector<display::ColourCorrection> readCorrections(const std::filesystem::path& dir,
-                                                       const WallConfig& native,
-                                                       const WallConfig& scaled) {
-    std::vector<display::ColourCorrection> out;
-    for (int id = 0; id < scaled.nodeCount(); ++id) {
-        const auto file = display::colourFileFor(dir / ("node" + std::to_string(id) + ".pfm"));
-        auto cc = display::readColourCorrection(file, native.tileWidth, native.tileHeight);
-        EXPECT_TRUE(cc.ok()) << cc.error().message;
-        if (!cc) {
-            return {};
-        }
-        out.push_back(
-            display::resampleColourCorrection(cc.value(), scaled.tileWidth, scaled.tileHeight));
-    }
-    return out;
-}
-
-// "gamma max |error| 0.0094" in the executable's report: the number after `key`.
-double figureAfter(const std::string& log, const std::string& key) {
-    const size_t at = log.find(key);
-    if (at == std::string::npos) {
-        ADD_FAILURE() << "no '" << key << "' in\n" << log;
-        return -1.0;
-    }
-    return std::stod(log.substr(at + key.size()));
 }
 
 } // namespace
@@ -118,8 +91,8 @@ TEST(ClusterPhotometryExeGLTest, ThroughNodesMatchesTheInProcessCalibration) {
     auto rig = calibration::loadRig(rigFile, scaled);
     ASSERT_TRUE(rig) << rig.error().message;
     const calibration::SimMapping mapping = calibration::buildSimMapping(*rig);
-    const auto simCorrections = readCorrections(folder.dir / "sim", wall, scaled);
-    const auto nodeCorrections = readCorrections(folder.dir / "nodes", wall, scaled);
+    const auto simCorrections = test::readColourCorrections(folder.dir / "sim", wall, scaled);
+    const auto nodeCorrections = test::readColourCorrections(folder.dir / "nodes", wall, scaled);
     ASSERT_EQ(simCorrections.size(), 6u);
     ASSERT_EQ(nodeCorrections.size(), 6u);
     const calibration::SeamStats a = calibration::measureSeams(*rig, mapping, simCorrections, 0.5);
@@ -141,8 +114,8 @@ TEST(ClusterPhotometryExeGLTest, ThroughNodesMatchesTheInProcessCalibration) {
     // Against the rig's truth, the executable's report: gamma (asked within 0.02) and matrix
     // entries (0.01), as the in-process run. Measured: gamma 0.0055 through the nodes vs 0.0096,
     // primaries 0.0009 vs 0.0009.
-    const double gamma = figureAfter(log, "gamma max |error| ");
-    const double matrix = figureAfter(log, "primaries max |error| ");
+    const double gamma = test::figureAfter(log, "gamma max |error| ");
+    const double matrix = test::figureAfter(log, "primaries max |error| ");
     std::cout << "gamma max |error| in-process " << sim->gammaErrorMax << ", nodes " << gamma
               << "; primaries " << sim->matrixErrorMax << ", nodes " << matrix << "\n";
     EXPECT_LT(gamma, 0.02);

@@ -104,4 +104,30 @@ int writeStructuredLightSequence(const WallConfig& wall, const calibration::SimR
     return frame;
 }
 
+std::vector<display::ColourCorrection> readColourCorrections(const std::filesystem::path& dir,
+                                                             const WallConfig& native,
+                                                             const WallConfig& scaled) {
+    std::vector<display::ColourCorrection> out;
+    for (int id = 0; id < scaled.nodeCount(); ++id) {
+        const auto file = display::colourFileFor(dir / ("node" + std::to_string(id) + ".pfm"));
+        auto cc = display::readColourCorrection(file, native.tileWidth, native.tileHeight);
+        EXPECT_TRUE(cc.ok()) << cc.error().message;
+        if (!cc) {
+            return {};
+        }
+        out.push_back(
+            display::resampleColourCorrection(cc.value(), scaled.tileWidth, scaled.tileHeight));
+    }
+    return out;
+}
+
+double figureAfter(const std::string& log, const std::string& key) {
+    const size_t at = log.find(key);
+    if (at == std::string::npos) {
+        ADD_FAILURE() << "no '" << key << "' in\n" << log;
+        return -1.0;
+    }
+    return std::stod(log.substr(at + key.size()));
+}
+
 } // namespace speculum::test

@@ -5,6 +5,7 @@
 // the simulator for the --camera image-sequence path.
 
 #include "speculum/calibration/wall_sim.h"
+#include "speculum/display/colour_correction.h"
 #include "speculum/common/image.h"
 #include "speculum/common/projector.h"
 #include "speculum/common/wall.h"
@@ -47,5 +48,16 @@ void captureStructuredLight(const WallConfig& wall, const calibration::SimRig& r
 int writeStructuredLightSequence(const WallConfig& wall, const calibration::SimRig& rig,
                                  const calibration::SimMapping& mapping,
                                  const std::filesystem::path& dir);
+
+// The colour files dir/node<i>-colour.toml of a calibrated wall at `native` size, read back at
+// the `scaled` wall's size as a node of a --scale run does; empty (and a gtest failure) when one
+// cannot be read.
+std::vector<display::ColourCorrection> readColourCorrections(const std::filesystem::path& dir,
+                                                             const WallConfig& native,
+                                                             const WallConfig& scaled);
+
+// "gamma max |error| 0.0094" in an executable's report: the number after `key` (a gtest failure
+// and -1 when `key` is missing).
+double figureAfter(const std::string& log, const std::string& key);
 
 } // namespace speculum::test
