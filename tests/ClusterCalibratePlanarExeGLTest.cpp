@@ -6,8 +6,8 @@
 //      (no nodes) on the same rig,
 //   b. --camera <PNG sequence> --camera-model: the captures the rig's camera would take of the
 //      nodes' patterns, pre-rendered by the simulator, the camera model as camera.toml,
-//   c. a dome-only option (--camera-pose estimate) on the planar wall: exit 1 naming it, before
-//      any node is waited for.
+//   c. a dome-only option (--camera-pose estimate, --fiducial) on the planar wall: exit 1 naming
+//      it, before any node is waited for.
 #include "speculum/calibration/calibrate.h"
 #include "speculum/calibration/photometric.h"
 #include "speculum/calibration/wall_sim.h"
@@ -326,6 +326,23 @@ TEST(ClusterCalibratePlanarExeGLTest, ADomeOnlyOptionIsRefusedBeforeWaiting) {
         << "waited for nodes before checking the options:\n"
         << run.log;
     EXPECT_FALSE(std::filesystem::exists(s.dir / "out" / "calibrated-wall.toml"));
+
+    // The real-camera path the same, and its fiducials (dome azimuth and elevation) too.
+    for (const std::vector<std::string>& option :
+         {std::vector<std::string>{"--camera-pose", "estimate"},
+          std::vector<std::string>{"--fiducial", "0", "90", "256", "256"}}) {
+        std::vector<std::string> real = {
+            "--wall",         s.wallFile.string(),
+            "--camera",       (s.dir / "caps" / "cap_%04d.png").string(),
+            "--camera-model", (test::sourceDir() / "deploy/config/camera-planar.toml").string(),
+            "--out",          (s.dir / "out").string()};
+        real.insert(real.end(), option.begin(), option.end());
+        const test::CalibrateRun r = test::runCalibrateWithNodes(s.dir, s.wallFile, real, 0);
+        EXPECT_EQ(r.rc, 1) << r.log;
+        EXPECT_NE(r.log.find("calibrateRealWall: " + option.front()), std::string::npos) << r.log;
+        EXPECT_NE(r.log.find("is planar (screen.type)"), std::string::npos) << r.log;
+        EXPECT_EQ(r.log.find("waiting for"), std::string::npos) << r.log;
+    }
 
     // The simulator path says the same.
     calibration::CalibrateOptions sim;

@@ -277,6 +277,10 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
         return st.error();
     }
     const WallConfig& wall = path.wall();
+    if (wall.screenType == ScreenType::Planar && !options.fiducials.empty()) {
+        return path.fail("--fiducial marks a dome point (azimuth, elevation); '" +
+                         options.wallFile.string() + "' is planar (screen.type)");
+    }
     const DomeModel dome = makeDomeModel(wall); // a dome's; the pose estimate's screen
     auto camera = calibration::loadCameraModel(options.cameraModelFile, wall);
     if (!camera) {
