@@ -244,7 +244,8 @@ test::CalibrateRun runFromSequence(const PlanarSetup& s, const calibration::SimR
 // nodes, the colour corrections written beside the tables meet the targets on the
 // simulated wall. (The simulator path on this rig, measured by hand with the same 256^2 camera:
 // gamma 0.0099, primaries 0.0007, seam p99 0.67 %, black 0.56 %; through the nodes here 0.0057,
-// 0.0007, 0.63 %, 0.24 %; README has the 1024^2 pair.) ~28 s on two loaded cores.
+// 0.0007, 0.63 %, 0.24 %; README has the 1024^2 pair.) 28 s alone, 48 s inside the full
+// suite (the dome's ClusterPhotometryExeGLTest: 42 s); a smaller camera does not shorten it.
 TEST(ClusterCalibratePlanarExeGLTest, PhotometryThroughTheNodes) {
     const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-photometry");
     const auto rigFile = s.dir / "photometric-rig.toml";
