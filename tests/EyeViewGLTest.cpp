@@ -13,6 +13,7 @@
 #include "speculum/display/tile_projection.h"
 #include "speculum/eval/eye_view.h"
 #include "sim_calibration.h"
+#include "eye_view_run.h"
 #include "test_support.h"
 #include "test_walls.h"
 
@@ -46,19 +47,11 @@ eval::EyeViewOptions baseOptions(const std::string& name) {
 }
 
 eval::EyeViewResult run(const eval::EyeViewOptions& opt) {
-    auto result = eval::renderEyeView(opt);
-    SPECULUM_CHECK(result.ok()) << result.error().message;
-    std::cout << result->report();
-    return std::move(result.value());
+    return test::runEyeView(opt);
 }
-
-// On failure: <name>-actual.png, -reference.png, -diff.png in the test's working directory.
 void writeFailureImages(const std::string& name, const ImageRGBA8& actual,
                         const eval::EyeViewResult& r) {
-    (void)writeImage(actual, name + "-actual.png");
-    (void)writeImage(r.reference, name + "-reference.png");
-    (void)writeImage(compareImages(actual, r.reference, 0).diffImage, name + "-diff.png");
-    std::cout << name << ": images written to " << std::filesystem::current_path().string() << "\n";
+    test::writeEyeViewFailureImages(name, actual, r);
 }
 
 // The ideal rig's round trip, shared by both tests (it is the yardstick of the second).
