@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iostream>
 #include <numbers>
 
 using namespace speculum;
@@ -144,4 +145,70 @@ TEST(BlendWeightsTest, AlphaMapIsTheWeightAtEachPixelsDomePoint) {
     }
     // The top-centre projector shares most of its image (the zenith, both side seams).
     EXPECT_GT(partial, 50);
+}
+
+TEST(BlendWeightsTest, EdgePixelsLeakLittleLightWhereAnotherImageContinues) {
+    Dome d;
+    // A projector's image reconstructs bilinearly between its pixel centres and ends at its
+    // edge, half a pixel beyond the outermost centres, at half the edge pixel's light: where
+    // another image continues beyond that edge, the edge pixel's alpha is a step in the light.
+    // The ramp ends at the outermost centres for that reason; near the tips of the unlit
+    // notches (where two images part) that inset fades out so that both weights cannot vanish
+    // together, and where it fades out over half a ramp (0.125 m) the edge pixels 2-4 px from a
+    // tip kept up to 0.17 of their share: seam steps of 6 % with a camera fine enough to see
+    // them (1024^2 at this scale), seam p99 1.12 %. Counted: edge pixels whose edge another
+    // image continues past by at least one of its own pixels (not the tip itself, where
+    // neither can take the light alone), and those whose alpha is above kLeak (a step of 1 %).
+    constexpr double kLeak = 0.02;
+    double worst = 0.0;
+    long edges = 0, leaking = 0;
+    for (size_t k = 0; k < d.projectors.size(); ++k) {
+        const auto alpha = calibration::alphaMap(d.projectors, d.dome, static_cast<int>(k));
+        const Intrinsics& in = d.projectors[k].intrinsics();
+        for (int y = 0; y < in.height; ++y) {
+            for (int x = 0; x < in.width; ++x) {
+                glm::dvec2 out(0.0);
+                if (x == 0 || x == in.width - 1) {
+                    out.x = x == 0 ? -1.0 : 1.0;
+                } else if (y == 0 || y == in.height - 1) {
+                    out.y = y == 0 ? -1.0 : 1.0;
+                } else {
+                    continue;
+                }
+                // Half a pixel beyond the edge: whoever lights the screen there.
+                const auto beyond =
+                    d.projectors[k].screenPoint(d.dome, glm::dvec2(x, y) + out * 1.0);
+                if (!beyond) {
+                    continue;
+                }
+                bool continued = false;
+                for (size_t j = 0; j < d.projectors.size() && !continued; ++j) {
+                    if (j == k) {
+                        continue;
+                    }
+                    const auto pj = d.projectors[j].project(*beyond);
+                    if (!pj) {
+                        continue;
+                    }
+                    const Intrinsics& ij = d.projectors[j].intrinsics();
+                    const double inside = std::min({pj->x + 0.5, ij.width - 0.5 - pj->x,
+                                                    pj->y + 0.5, ij.height - 0.5 - pj->y});
+                    continued = inside >= 1.0;
+                }
+                if (continued) {
+                    ++edges;
+                    leaking += alpha[static_cast<size_t>(y) * in.width + x] > kLeak;
+                    worst = std::max(
+                        worst, static_cast<double>(alpha[static_cast<size_t>(y) * in.width + x]));
+                }
+            }
+        }
+    }
+    std::cout << edges << " edge pixels continued by another image, largest alpha " << worst << ", "
+              << leaking << " above " << kLeak << "\n";
+    EXPECT_GT(edges, 200);
+    // Measured with the nominal projectors: largest 0.130, 6 above 0.02 (with the fade over
+    // half a ramp 0.166 and 10). Asserted between the two.
+    EXPECT_LT(worst, 0.15);
+    EXPECT_LE(leaking, 8);
 }

@@ -116,10 +116,14 @@ std::vector<double> blendWeights(const ScreenImages& projectors, const glm::dvec
     // bilinearly between pixel centres, black beyond), so where another projector covers, k's
     // ramp ends at its outermost pixel centres: its last pixels then carry no share they cannot
     // show. Near a notch tip the other projector is near its own border too, and insetting both
-    // would leave a dark 0/0 patch; the inset fades in with the others' distance over half a
-    // ramp (measured: max seam step 3.09 % against 3.31 % without, p99 0.81 % against 0.92 %).
+    // would leave a dark 0/0 patch; the inset fades in with the others' distance over a quarter
+    // of a ramp. Over half a ramp (the first version) the edge pixels kept up to 0.17 of their
+    // share 2-4 px from the tips, and half of that is a step where the image ends inside the
+    // other's (at the rig's 1024^2 camera, 3 camera px per projector px, seam p99 1.12 %; now
+    // 0.72 %). Shorter fades leave more of the tip itself to the 0/0 (max at a 384^2 camera:
+    // half a ramp 3.09 %, a quarter 3.33 %, an eighth 3.75 %).
     constexpr double kInsetPx = 0.5;
-    constexpr double kInsetFade = 0.5;
+    constexpr double kInsetFade = 0.25;
     double sum = 0.0;
     for (size_t k = 0; k < projectors.size(); ++k) {
         if (!covers[k]) {
