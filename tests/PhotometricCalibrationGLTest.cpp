@@ -100,14 +100,14 @@ TEST(PhotometricCalibrationGLTest, SeamsAndBlacksOnTheDome) {
     // The issue asks for a seam step of at most 1 % of the local level over every overlap
     // (the sample covers every border pixel pair, the four-projector corners included), with
     // the maps stored at the native size and resampled back to this run's as a node does:
-    // measured p99 0.80 % (at the measured size 0.81 %; before the inset ramp ends 0.92 %),
-    // asserted at the target itself.
+    // measured p99 0.76 % (at the measured size 0.77 %; with the inset fading out over half a
+    // ramp 0.80 % and 0.81 %; before the inset ramp ends 0.92 %), asserted at the target itself.
     EXPECT_LT(after.p99Step, 0.01);
-    // The max is not met: 3.54 % (3.09 % at the measured size; before the inset ramp ends
-    // 3.47 % and 3.31 %), at the tips of the three unlit notches where two upper projectors'
-    // images part (camera pixels 3 px from the notch, where both blend weights go to 0
-    // together and their ratio turns within a few pixels). Asserted at 4 %: the run is
-    // deterministic, but the figure moved by 0.2 % over this round's blend variants (3.09-3.54 %).
+    // The max is not met: 3.89 % (3.33 % at the measured size; with the inset fading out over
+    // half a ramp 3.54 % and 3.09 %, before the inset ramp ends 3.47 % and 3.31 %), at the tips
+    // of the three unlit notches where two upper projectors' images part (camera pixels 3 px
+    // from the notch, where both blend weights go to 0 together and their ratio turns within a
+    // few pixels). Asserted at 4 %: the run is deterministic; a regression guard.
     EXPECT_LT(after.maxStep, 0.04);
     // Black in and out of overlaps: asked within 2 %; measured 0.42 % (uncorrected 140 %;
     // before the per-projector black model and the long black exposure 6.0 %).

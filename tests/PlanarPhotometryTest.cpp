@@ -202,11 +202,12 @@ TEST(PlanarPhotometryTest, SeamsAndBlacksOnTheWall) {
     // The issue's bounds: seam step p99 at most 1 % of the local level over every border
     // pixel pair (2 px from the lit area's outer edge excluded), black in and out of overlaps
     // within 2 %.
-    // Measured p99 0.65 %, black 0.14 %.
+    // Measured p99 0.64 %, black 0.13 % (0.65 % and 0.14 % before the ramp's inset faded out
+    // over a quarter ramp near the tips instead of half).
     EXPECT_LE(c.report.seamStepP99, 0.01);
     EXPECT_LT(c.report.blackDifference, 0.02);
-    // The max is not met (asked 1 %): 1.61 %, 1-3 projector px from the wall's top and bottom
-    // edges at the overlaps' ends, where two projectors' last rows fade (README "Planar
+    // The max is not met (asked 1 %): 1.53 % (1.61 % before), 1-3 projector px from the wall's top
+    // and bottom edges at the overlaps' ends, where two projectors' last rows fade (README "Planar
     // photometry"). Asserted at 3 %: a regression guard.
     EXPECT_LT(c.report.seamStepMax, 0.03);
 }
