@@ -49,7 +49,8 @@ struct Calibrated {
 const Calibrated& calibrated() {
     static const Calibrated c = [] {
         Calibrated out;
-        out.dir = test::outputDir("PhotometricCalibrationGLTest");
+        // One folder per case: ctest runs the cases side by side, each calibrating anew.
+        out.dir = test::caseOutputDir("PhotometricCalibrationGLTest");
         out.rigFile = writeRig(out.dir);
         out.report = test::calibrateOnSimulator(test::paperDomeFile(), out.rigFile,
                                                 out.dir / "calib", kScale, true);

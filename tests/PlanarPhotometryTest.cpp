@@ -82,7 +82,8 @@ struct Calibrated {
 const Calibrated& calibrated() {
     static const Calibrated c = [] {
         Calibrated out;
-        out.dir = test::outputDir("PlanarPhotometryTest");
+        // One folder per case: ctest runs the cases side by side, each calibrating anew.
+        out.dir = test::caseOutputDir("PlanarPhotometryTest");
         out.rigFile = writeRig(out.dir);
         out.report = test::calibrateOnSimulator(paperWallFile(), out.rigFile, out.dir / "calib",
                                                 kScale, true);

@@ -1,5 +1,7 @@
 #include "test_support.h"
 
+#include <gtest/gtest.h>
+
 #include <csignal>
 #include <cstdlib>
 #include <fcntl.h>
@@ -30,6 +32,11 @@ std::filesystem::path outputDir(const std::string& testName) {
     auto p = std::filesystem::path(SPECULUM_BINARY_DIR) / "test-output" / testName;
     std::filesystem::create_directories(p);
     return p;
+}
+
+std::filesystem::path caseOutputDir(const std::string& prefix) {
+    const ::testing::TestInfo* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    return outputDir(info ? prefix + "-" + info->name() : prefix);
 }
 
 ::testing::AssertionResult imagesMatch(const ImageRGBA8& actual, const ImageRGBA8& expected,

@@ -21,6 +21,9 @@ std::filesystem::path sourceDir();
 std::filesystem::path sharedAssets();
 // Per-test output folder under the build tree (created).
 std::filesystem::path outputDir(const std::string& testName);
+// outputDir(prefix + "-" + the running test's name): a folder no other test case writes, for a
+// case's files when ctest runs the cases of one program side by side (one process each).
+std::filesystem::path caseOutputDir(const std::string& prefix);
 
 // Compares and, if `ok` is false for the given limits, writes <name>-actual.png,
 // <name>-expected.png and <name>-diff.png into outputDir and returns a description.
