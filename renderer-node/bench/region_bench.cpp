@@ -568,9 +568,9 @@ int main(int argc, char** argv) {
     md << "| scene | shader | res | tile | e | e of the guess | faces skipped | region pass ms | "
           "of which "
           "mirror depth | shading extra ms | region gen ms | full gen ms | gen / (e x full) | "
-          "(region - depth) / full | (region + extra) / full | (region + extra + gen) / full | "
-          "repairs |\n"
-       << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+          "gen / (e of the guess x full) | (region - depth) / full | (region + extra) / full | "
+          "(region + extra + gen) / full | repairs |\n"
+       << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     std::ostringstream csv;
     csv << "scene,shader,res,tile,e,e_guess,faces_skipped,region_ms,region_p25,region_p75,mirror_"
            "depth_ms,"
@@ -584,6 +584,7 @@ int main(int argc, char** argv) {
            << r.region.text() << " | " << r.mirrorDepthMs << " | " << r.mirrorExtraMs << " | "
            << r.genRegion.text() << " | " << r.genFull.text() << " | "
            << ratio(r.genRegion.median, r.e * r.genFull.median) << " | "
+           << ratio(r.genRegion.median, r.eGuess * r.genFull.median) << " | "
            << ratio(r.region.median - r.mirrorDepthMs, r.genFull.median) << " | "
            << ratio(r.region.median + r.mirrorExtraMs, r.genFull.median) << " | "
            << ratio(r.region.median + r.mirrorExtraMs + r.genRegion.median, r.genFull.median)
