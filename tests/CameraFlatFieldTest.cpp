@@ -22,9 +22,6 @@ using namespace speculum::calibration;
 
 namespace {
 
-#define EXPECT_ERROR_HAS(text, needle)                                                             \
-    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
-
 constexpr int kScale = 8;
 constexpr int kCamera = 160;
 

@@ -24,9 +24,6 @@ using namespace speculum::display;
 
 namespace {
 
-#define EXPECT_ERROR_HAS(text, needle)                                                             \
-    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
-
 SimRig rig(const WallConfig& wall, const std::string& effects) {
     auto r = parseRig("[rig]\nseed = 3\n[camera]\nwidth = 256\nheight = 256\nfov_deg = 150.0\n" +
                           effects,

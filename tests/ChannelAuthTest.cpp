@@ -8,6 +8,7 @@
 #include "speculum/protocol/channel.h"
 #include "speculum/protocol/wire.h"
 #include "wire_bytes.h"
+#include "test_support.h"
 
 #include <asio.hpp>
 #include <gtest/gtest.h>
@@ -26,9 +27,6 @@ namespace {
 
 using namespace std::chrono_literals;
 using test::Bytes;
-
-#define EXPECT_ERROR_HAS(text, needle)                                                             \
-    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
 
 const std::string kSecret = "channel-auth-test-secret-0123456789";
 const Nonce kServerNonce{7, 7, 7};

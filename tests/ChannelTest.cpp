@@ -4,6 +4,7 @@
 #include "speculum/protocol/channel.h"
 #include "speculum/protocol/wire.h"
 #include "wire_bytes.h"
+#include "test_support.h"
 
 #include <asio.hpp>
 #include <gtest/gtest.h>
@@ -20,9 +21,6 @@ namespace {
 
 using namespace std::chrono_literals;
 using test::Bytes;
-
-#define EXPECT_ERROR_HAS(text, needle)                                                             \
-    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
 
 std::vector<Message> someMessages() {
     FrameMsg frame;

@@ -33,9 +33,6 @@
 namespace speculum {
 namespace {
 
-#define EXPECT_ERROR_HAS(text, needle)                                                             \
-    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
-
 std::filesystem::path dir() {
     static const std::filesystem::path d = test::outputDir("FileLimitsTest");
     return d;

@@ -6,6 +6,7 @@
 #include "speculum/protocol/wire.h"
 #include "opencv_gray_code.h"
 #include "wire_bytes.h"
+#include "test_support.h"
 
 #include <gtest/gtest.h>
 
@@ -22,9 +23,6 @@ using test::Bytes;
 using test::doubleBytes;
 using test::fixCrc;
 using test::le32;
-
-#define EXPECT_ERROR_HAS(text, needle)                                                             \
-    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
 
 std::string decodeError(const Bytes& frame) {
     auto result = decodeMessage(frame);

@@ -24,9 +24,6 @@ using namespace speculum::calibration;
 
 namespace {
 
-#define EXPECT_ERROR_HAS(text, needle)                                                             \
-    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
-
 constexpr int kScale = 8;
 
 SimRig photometricRig(const WallConfig& wall) {

@@ -3,6 +3,7 @@
 
 #include "speculum/protocol/wire.h"
 #include "wire_bytes.h"
+#include "test_support.h"
 
 #include <gtest/gtest.h>
 
@@ -125,9 +126,6 @@ std::string decodeError(const Bytes& frame) {
     }
     return result.error().message;
 }
-
-#define EXPECT_ERROR_HAS(text, needle)                                                             \
-    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
 
 TEST(ProtocolWire, Crc32KnownAnswer) {
     const std::string s = "123456789";

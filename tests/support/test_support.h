@@ -14,6 +14,10 @@
 #include <string>
 #include <vector>
 
+// An error message (or any text) that must name `needle`; on failure the whole text is shown.
+#define EXPECT_ERROR_HAS(text, needle)                                                             \
+    EXPECT_NE(std::string(text).find(needle), std::string::npos) << "error was: " << (text)
+
 namespace speculum::test {
 
 std::filesystem::path sourceDir();
