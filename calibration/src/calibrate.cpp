@@ -525,6 +525,19 @@ ProjectorModel nominalProjector(const WallConfig& wall, int id) {
                : nominalDomeProjector(wall, makeDomeModel(wall), id);
 }
 
+// Fiducial `k` (0..3) at `point` as `camera` finds it: its projection moved by errorPx times
+// the k-th of a fixed pattern; nullopt where the camera does not see it.
+static std::optional<DomeFiducial> seenFiducial(const ProjectorModel& camera,
+                                                const glm::dvec3& point, int k, double errorPx) {
+    // About unit length each, in different directions: a finder's errors, not a shift.
+    const glm::dvec2 error[] = {{0.8, -0.5}, {-0.6, 0.9}, {0.4, 0.7}, {-0.9, -0.3}};
+    auto px = camera.project(point);
+    if (!px || !camera.contains(*px)) {
+        return std::nullopt;
+    }
+    return DomeFiducial{point, *px + errorPx * error[static_cast<size_t>(k) % 4]};
+}
+
 std::vector<DomeFiducial> simulatedFiducials(const DomeModel& dome, const ProjectorModel& camera,
                                              int count, double errorPx) {
     constexpr double kDeg = M_PI / 180.0;
@@ -532,14 +545,31 @@ std::vector<DomeFiducial> simulatedFiducials(const DomeModel& dome, const Projec
                                {0.0, 10.0 * kDeg},
                                {-60.0 * kDeg, 15.0 * kDeg},
                                {60.0 * kDeg, 15.0 * kDeg}};
-    // About unit length each, in different directions: a finder's errors, not a shift.
-    const glm::dvec2 error[] = {{0.8, -0.5}, {-0.6, 0.9}, {0.4, 0.7}, {-0.9, -0.3}};
     std::vector<DomeFiducial> out;
     for (int k = 0; k < std::clamp(count, 0, 4); ++k) {
-        const glm::dvec3 p = dome.pointAt(where[k]);
-        auto px = camera.project(p);
-        if (px && camera.contains(*px)) {
-            out.push_back({p, *px + errorPx * error[k]});
+        if (auto f = seenFiducial(camera, dome.pointAt(where[k]), k, errorPx)) {
+            out.push_back(*f);
+        }
+    }
+    return out;
+}
+
+std::vector<DomeFiducial> simulatedPlanarFiducials(const WallConfig& wall,
+                                                   const ProjectorModel& camera, int count,
+                                                   double errorPx) {
+    SPECULUM_CHECK(wall.screenType == ScreenType::Planar)
+        << "simulatedPlanarFiducials: a planar wall's fiducials";
+    // 5 %: marks a user can stick on the screen inside its frame, and spread as far as that.
+    constexpr double kInset = 0.05;
+    const double w = wall.totalWidth(), h = wall.totalHeight();
+    const glm::dvec2 where[] = {{kInset * w, kInset * h},
+                                {(1.0 - kInset) * w, kInset * h},
+                                {(1.0 - kInset) * w, (1.0 - kInset) * h},
+                                {kInset * w, (1.0 - kInset) * h}};
+    std::vector<DomeFiducial> out;
+    for (int k = 0; k < std::clamp(count, 0, 4); ++k) {
+        if (auto f = seenFiducial(camera, planarWallPoint(wall, where[k]), k, errorPx)) {
+            out.push_back(*f);
         }
     }
     return out;
@@ -724,7 +754,9 @@ std::string CalibrationReport::table() const {
         << " %)\n";
     if (cameraPoseEstimated) {
         out << std::setprecision(3) << "camera pose estimated (" << cameraPoseObservations
-            << " observations, " << cameraPoseIterations << " iterations, RMS "
+            << (cameraPoseFromFiducials ? " fiducials, " : " observations, ")
+            << cameraPoseIterations
+            << (cameraPoseFromFiducials ? " iterations, fiducial RMS " : " iterations, RMS ")
             << cameraPoseInitialRmsPx << " -> " << cameraPoseRmsPx << " px): vs the rig's camera "
             << std::setprecision(2) << cameraPositionErrorMm << " mm, " << std::setprecision(3)
             << cameraRotationErrorDeg << " deg (guess " << std::setprecision(1)
@@ -912,6 +944,35 @@ measureWithEstimatedPose(const WallConfig& wall, const SimRig& rig, const SimMap
                          pose->projectors, measure);
 }
 
+// A planar wall's camera pose from the simulated user's fiducials alone (the inset corners
+// seen by the rig's true camera, options.fiducialErrorPx off), from the perturbed guess.
+static Status estimateSimulatedPlanarPose(const WallConfig& wall, const SimRig& rig,
+                                          const CalibrateOptions& options,
+                                          std::optional<CameraPoseEstimate>& pose) {
+    const ProjectorModel guess = simulatedCameraGuess(rig.camera, options);
+    CameraPoseOptions poseOptions = options.cameraPose;
+    poseOptions.fiducialSigmaPx = options.fiducialErrorPx;
+    const std::vector<DomeFiducial> fiducials =
+        simulatedPlanarFiducials(wall, rig.camera, options.fiducials, options.fiducialErrorPx);
+    if (options.progress) {
+        options.progress("estimating the camera pose from " + std::to_string(fiducials.size()) +
+                         " fiducials (the wall's corners inset by 5 %)");
+    }
+    auto estimate = estimatePlanarCameraPose(guess, fiducials, poseOptions);
+    if (!estimate) {
+        return makeError("calibrateSimulatedRig: " + estimate.error().message);
+    }
+    pose = estimate.value();
+    if (options.progress) {
+        std::ostringstream s;
+        s << std::fixed << std::setprecision(3) << "camera pose: fiducial RMS "
+          << pose->initialRmsPx << " px at the guess, " << pose->rmsPx << " px after "
+          << pose->iterations << " iterations";
+        options.progress(s.str());
+    }
+    return {};
+}
+
 void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,
                       const CameraPoseEstimate& pose, CalibrationReport& r) {
     const ProjectorModel guess = simulatedCameraGuess(rig.camera, options);
@@ -926,6 +987,7 @@ void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,
     r.cameraPoseRmsPx = pose.rmsPx;
     r.cameraPoseIterations = pose.iterations;
     r.cameraPoseObservations = pose.observations;
+    r.cameraPoseFromFiducials = pose.projectors.empty();
     r.cameraIntrinsicsEstimated = options.estimateCameraIntrinsics;
     r.cameraTrueF = rig.camera.intrinsics().fx;
     r.cameraGuessF = guess.intrinsics().fx;
@@ -951,11 +1013,13 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     }
     WallConfig wall =
         options.scaleDivisor > 1 ? loaded->scaledDown(options.scaleDivisor) : loaded.value();
-    if (wall.screenType == ScreenType::Planar && options.estimateCameraPose) {
-        return makeError("calibrateSimulatedRig: --camera-pose estimate needs a dome wall; '" +
-                         options.wallFile.string() +
-                         "' is planar (screen.type), whose camera is taken as measured (the "
-                         "rig's camera)");
+    const bool planar = wall.screenType == ScreenType::Planar;
+    if (planar && options.estimateCameraIntrinsics) {
+        return makeError(
+            "calibrateSimulatedRig: --camera-intrinsics estimate needs a dome wall; '" +
+            options.wallFile.string() +
+            "' is planar (screen.type), whose few fiducials fix the camera's pose, "
+            "not its lens (calibrate the lens on a checkerboard)");
     }
     auto rig = loadRig(options.rigFile, wall);
     if (!rig) {
@@ -985,8 +1049,15 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
     CameraSource& source = options.photometric ? static_cast<CameraSource&>(linearCamera)
                                                : static_cast<CameraSource&>(camera);
     std::optional<CameraPoseEstimate> pose;
+    if (planar && options.estimateCameraPose) {
+        SPECULUM_TRY(estimateSimulatedPlanarPose(wall, rig.value(), options, pose));
+    }
     auto measured =
-        options.estimateCameraPose
+        planar && pose
+            ? measureProjectors(wall, cameraScreenPoints(pose->camera, wall), mapping.cameraWidth,
+                                mapping.cameraHeight, rig->nominalProjectors, *display.value(),
+                                source, measure)
+        : options.estimateCameraPose
             ? measureWithEstimatedPose(wall, rig.value(), mapping, *display.value(), source,
                                        measure, options, pose)
             : measureProjectors(wall, mapping.domePoints, mapping.cameraWidth, mapping.cameraHeight,
@@ -1006,7 +1077,7 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         const ProjectorModel& cam = pose ? pose->camera : rig->camera;
         SimulatedPhotometricRig photometricRig(rig.value(), mapping);
         auto photometry = measureRigPhotometry(
-            rig.value(), mapping, cam, pose ? cameraDomePoints(cam, rig->dome) : mapping.domePoints,
+            rig.value(), mapping, cam, pose ? cameraScreenPoints(cam, wall) : mapping.domePoints,
             measured.value(), options, *cameraGamma, photometricRig);
         if (!photometry) {
             return makeError("calibrateSimulatedRig: " + photometry.error().message);

@@ -587,4 +587,117 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
     return out;
 }
 
+Expected<CameraPoseEstimate> estimatePlanarCameraPose(const ProjectorModel& cameraGuess,
+                                                      const std::vector<DomeFiducial>& fiducials,
+                                                      const CameraPoseOptions& options) {
+    const std::string fn = "estimatePlanarCameraPose: ";
+    if (static_cast<int>(fiducials.size()) < kMinPlanarFiducials) {
+        return makeError(fn + std::to_string(fiducials.size()) +
+                         " fiducial(s); a planar wall's "
+                         "camera pose needs at least " +
+                         std::to_string(kMinPlanarFiducials) +
+                         " marked wall points seen by the camera (e.g. the screen's corners)");
+    }
+    for (size_t k = 0; k < fiducials.size(); ++k) {
+        const DomeFiducial& f = fiducials[k];
+        if (!std::isfinite(f.domePoint.x) || !std::isfinite(f.domePoint.y) ||
+            !std::isfinite(f.domePoint.z) || !std::isfinite(f.cameraPixel.x) ||
+            !std::isfinite(f.cameraPixel.y)) {
+            return makeError(fn + "fiducial " + std::to_string(k) + " is not finite");
+        }
+        if (!cameraGuess.project(f.domePoint)) {
+            return makeError(fn + "fiducial " + std::to_string(k) +
+                             " is behind the camera guess (the guess is too far off)");
+        }
+    }
+    // Three points (nearly) on one line leave the pose a rotation about that line short: the
+    // largest triangle must span more than 1e-4 of the squared spread (a marked rectangle's is
+    // ~0.5 of it; rounding of a metre-scale wall is ~1e-16).
+    double spread = 0.0, largest = 0.0;
+    for (size_t a = 0; a < fiducials.size(); ++a) {
+        for (size_t b = a + 1; b < fiducials.size(); ++b) {
+            const glm::dvec3 ab = fiducials[b].domePoint - fiducials[a].domePoint;
+            spread = std::max(spread, glm::dot(ab, ab));
+            for (size_t c = b + 1; c < fiducials.size(); ++c) {
+                const glm::dvec3 ac = fiducials[c].domePoint - fiducials[a].domePoint;
+                largest = std::max(largest, glm::length(glm::cross(ab, ac)));
+            }
+        }
+    }
+    constexpr double kMinTriangle = 1e-4;
+    if (!(largest > kMinTriangle * spread)) {
+        return makeError(fn + "the fiducials lie (nearly) on one line: mark points that span "
+                              "the wall in both directions");
+    }
+    const Intrinsics& ci = cameraGuess.intrinsics();
+    const Mat3 cameraR0(cameraGuess.pose().rotation);
+    const CameraLens lens{ci.fy / ci.fx, ci.cx, ci.cy, cameraGuess.distortion().p1,
+                          cameraGuess.distortion().p2};
+    double camera[6] = {0.0,
+                        0.0,
+                        0.0,
+                        cameraGuess.pose().position.x,
+                        cameraGuess.pose().position.y,
+                        cameraGuess.pose().position.z};
+    double cam[5] = {ci.fx, cameraGuess.distortion().k1, cameraGuess.distortion().k2, ci.cx, ci.cy};
+    // As estimateCameraPose's: a noise-free simulation would otherwise give infinite weight.
+    constexpr double kMinFiducialSigmaPx = 0.01;
+    const double invSigma = 1.0 / std::max(options.fiducialSigmaPx, kMinFiducialSigmaPx);
+    std::vector<FiducialCost> costs;
+    ceres::Problem problem;
+    for (const DomeFiducial& f : fiducials) {
+        costs.push_back(FiducialCost{{f.domePoint.x, f.domePoint.y, f.domePoint.z},
+                                     cameraR0,
+                                     lens,
+                                     {f.cameraPixel.x, f.cameraPixel.y},
+                                     invSigma});
+        problem.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<FiducialCost, 2, 6, 5>(new FiducialCost(costs.back())),
+            nullptr, camera, cam);
+    }
+    problem.SetParameterBlockConstant(cam);
+    auto rms = [&] {
+        double sum = 0.0;
+        for (const FiducialCost& c : costs) {
+            double r[2] = {0.0, 0.0};
+            if (!c(camera, cam, r)) {
+                return std::numeric_limits<double>::infinity();
+            }
+            sum += (r[0] * r[0] + r[1] * r[1]) / (invSigma * invSigma);
+        }
+        return std::sqrt(sum / static_cast<double>(costs.size()));
+    };
+    CameraPoseEstimate out{
+        cameraGuess, {}, rms(), 0.0, 0.0, 0, static_cast<long>(fiducials.size())};
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_QR;
+    so.max_num_iterations = options.maxIterations;
+    // As estimateCameraPose's tolerances: far below what moves a warp.
+    so.function_tolerance = 1e-12;
+    so.parameter_tolerance = 1e-10;
+    so.gradient_tolerance = 1e-14;
+    so.logging_type = ceres::SILENT;
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, &problem, &summary);
+    out.iterations = static_cast<int>(summary.iterations.size());
+    if (summary.termination_type != ceres::CONVERGENCE) {
+        return makeError(fn + "no convergence after " + std::to_string(out.iterations) +
+                         " iterations (" + summary.message + "); fiducial RMS " +
+                         str(out.initialRmsPx) + " px at the guess");
+    }
+    out.rmsPx = out.fiducialRmsPx = rms();
+    if (!(out.rmsPx <= options.maxRmsPx)) {
+        return makeError(fn + "converged with the fiducials " + str(out.rmsPx) +
+                         " px RMS off (at most " + str(options.maxRmsPx) + " px expected; " +
+                         str(out.initialRmsPx) +
+                         " px at the guess): a fiducial is misplaced, or the guess too far off");
+    }
+    out.camera =
+        ProjectorModel(ci, cameraGuess.distortion(),
+                       Pose{rotationFromVector(glm::dvec3(camera[0], camera[1], camera[2])) *
+                                cameraGuess.pose().rotation,
+                            glm::dvec3(camera[3], camera[4], camera[5])});
+    return out;
+}
+
 } // namespace speculum::calibration

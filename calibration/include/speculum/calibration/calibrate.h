@@ -186,7 +186,9 @@ struct CalibrateOptions : CalibrationRunOptions {
     double cameraIntrinsicsGuessError = 0.05;
     // Marked dome points the simulated user's camera finds (simulatedFiducials): this many of
     // the zenith and three points 10-15 degrees above the rim, found with this error (camera
-    // px, a fixed pattern of that size). 0: the gauge comes from the mounting prior alone.
+    // px, a fixed pattern of that size). 0: the gauge comes from the mounting prior alone. On a
+    // planar wall the inset corners instead (simulatedPlanarFiducials), at least 4 of them:
+    // there they are the whole gauge (estimatePlanarCameraPose).
     int fiducials = 4;
     double fiducialErrorPx = 0.1;
     CameraPoseOptions cameraPose;
@@ -197,6 +199,13 @@ struct CalibrateOptions : CalibrationRunOptions {
 // pattern); points the camera does not see are left out.
 std::vector<DomeFiducial> simulatedFiducials(const DomeModel& dome, const ProjectorModel& camera,
                                              int count, double errorPx);
+// A planar wall's (estimatePlanarCameraPose): the first `count` (0..4) of the wall's corners
+// inset by 5 % of its size (top left, top right, bottom right, bottom left), as `camera` sees
+// them, each moved by errorPx times the same fixed pattern as simulatedFiducials'. Contract: a
+// planar wall.
+std::vector<DomeFiducial> simulatedPlanarFiducials(const WallConfig& wall,
+                                                   const ProjectorModel& camera, int count,
+                                                   double errorPx);
 
 // The simulated user's rough camera guess: `camera` moved by offsetM along a fixed oblique
 // direction and turned by rotationDeg about a fixed oblique axis.
@@ -259,6 +268,8 @@ struct CalibrationReport {
     double cameraPoseInitialRmsPx = 0.0, cameraPoseRmsPx = 0.0;
     int cameraPoseIterations = 0;
     long cameraPoseObservations = 0;
+    // A planar wall's: from the fiducials alone (observations = fiducials, RMS camera px).
+    bool cameraPoseFromFiducials = false;
     // With estimateCameraIntrinsics: focal length (fx, camera px), k1, k2 and the principal
     // point of the rig's camera, the guess and the estimate.
     bool cameraIntrinsicsEstimated = false;
@@ -269,8 +280,10 @@ struct CalibrationReport {
     std::string table() const; // human-readable summary
 };
 
-// The whole simulator path, dome or planar wall. Errors name calibrateSimulatedRig; a planar
-// wall with estimateCameraPose is refused (its camera must be known: see README "Planar walls").
+// The whole simulator path, dome or planar wall. Errors name calibrateSimulatedRig. A planar
+// wall with estimateCameraPose has its camera's pose from the simulated fiducials alone
+// (estimatePlanarCameraPose), its lens the rig camera's; estimateCameraIntrinsics is refused
+// there (the fiducials are too few for a lens).
 Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& options);
 
 // The report calibrateSimulatedRig gives, for tables measured on `rig` through any display (the

@@ -58,7 +58,8 @@ struct CameraObservation {
     double weight = 1.0;       // > 0, the decoder's confidence
 };
 
-// A marked point of the dome (rig space, on the sphere) and where the camera sees it.
+// A marked point of the dome (rig space, on the sphere), or of a planar wall (rig space, on the
+// plane: estimatePlanarCameraPose), and where the camera sees it.
 struct DomeFiducial {
     glm::dvec3 domePoint;
     glm::dvec2 cameraPixel; // ProjectorModel convention
@@ -125,6 +126,29 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
                                                 const std::vector<ProjectorModel>& projectorGuesses,
                                                 const std::vector<CameraObservation>& observations,
                                                 const CameraPoseOptions& options = {});
+
+// A planar wall's camera pose from marked wall points alone (a planar PnP). The structured light
+// cannot tell it: every projector's image on a plane is a homography, and any change of the
+// camera -> wall homography is absorbed by the projectors' own, so the gauge is all the
+// fiducials' (`fiducials`' domePoint = the marked point on the wall, rig space, e.g.
+// planarWallPoint of its wall pixel). With the lens known (camera.toml's focal length, k1, k2:
+// a checkerboard measures them, the pose it cannot) the 6 pose parameters are what the
+// fiducials' reprojection error is minimised over, by Levenberg-Marquardt (Ceres) from
+// `cameraGuess`'s pose to convergence. Four points give 8 residuals for 6 unknowns; the result
+// is as good as the points are found and spread (measured on the simulator: README "Planar
+// walls"). The estimate's rmsPx / fiducialRmsPx are the fiducials' RMS (camera px) after,
+// initialRmsPx before; observations = the fiducials; projectors empty. Errors (naming
+// estimatePlanarCameraPose): fewer than 4 fiducials, a non-finite one, one behind the guess,
+// three of them (nearly) on one line, no convergence within options.maxIterations, a fiducial
+// RMS above options.maxRmsPx (a fiducial misplaced or the guess in the wrong basin).
+// options: fiducialSigmaPx, maxIterations, maxRmsPx (the rest are the dome adjustment's).
+Expected<CameraPoseEstimate> estimatePlanarCameraPose(const ProjectorModel& cameraGuess,
+                                                      const std::vector<DomeFiducial>& fiducials,
+                                                      const CameraPoseOptions& options = {});
+
+// Fewest fiducials estimatePlanarCameraPose accepts: a plane's four points fix a homography,
+// three leave the pose's solutions finite but ambiguous (P3P has up to four).
+constexpr int kMinPlanarFiducials = 4;
 
 // Angle of the rotation taking `a` to `b` (degrees).
 double rotationAngleDeg(const glm::dmat3& a, const glm::dmat3& b);
