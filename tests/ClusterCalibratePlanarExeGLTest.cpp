@@ -6,8 +6,9 @@
 //      (no nodes) on the same rig,
 //   b. --camera <PNG sequence> --camera-model: the captures the rig's camera would take of the
 //      nodes' patterns, pre-rendered by the simulator, the camera model as camera.toml,
-//   c. a dome-only option (--camera-pose estimate, --fiducial) on the planar wall: exit 1 naming
-//      it, before any node is waited for.
+//   c. --camera-pose estimate on the planar wall: camera.toml's pose 5 cm / 3 degrees off, the
+//      pose from four --fiducial wall points; too few fiducials, or the dome-only
+//      --camera-intrinsics estimate, refused (exit 1 naming it) before any node is waited for.
 #include "speculum/calibration/calibrate.h"
 #include "speculum/calibration/photometric.h"
 #include "speculum/calibration/wall_sim.h"
@@ -219,7 +220,8 @@ TEST(ClusterCalibratePlanarExeGLTest, ThroughNodesMatchesTheTruthAndTheSimulator
 // The rig camera's captures of the nodes' structured light as dir/caps/cap_%04d.png, then
 // speculum-calibrate --camera on them with `camera` as the run's camera.toml and six nodes.
 test::CalibrateRun runFromSequence(const PlanarSetup& s, const calibration::SimRig& rig,
-                                   const ProjectorModel& camera) {
+                                   const ProjectorModel& camera,
+                                   const std::vector<std::string>& extraArgs = {}) {
     const calibration::SimMapping mapping = calibration::buildSimMapping(rig);
     const auto caps = s.dir / "caps";
     std::filesystem::remove_all(caps);
@@ -229,12 +231,15 @@ test::CalibrateRun runFromSequence(const PlanarSetup& s, const calibration::SimR
         return {};
     }
     std::ofstream(s.dir / "camera.toml") << test::cameraToml(camera);
-    const test::CalibrateRun run = test::runCalibrateWithNodes(
-        s.dir, s.wallFile,
-        {"--wall", s.wallFile.string(), "--camera", (caps / "cap_%04d.png").string(),
-         "--camera-model", (s.dir / "camera.toml").string(), "--out", (s.dir / "out").string(),
-         "--scale", std::to_string(kScale), "--settle-ms", "0", "--drop-frames", "0"},
-        6);
+    std::vector<std::string> args = {"--wall",         s.wallFile.string(),
+                                     "--camera",       (caps / "cap_%04d.png").string(),
+                                     "--camera-model", (s.dir / "camera.toml").string(),
+                                     "--out",          (s.dir / "out").string(),
+                                     "--scale",        std::to_string(kScale),
+                                     "--settle-ms",    "0",
+                                     "--drop-frames",  "0"};
+    args.insert(args.end(), extraArgs.begin(), extraArgs.end());
+    const test::CalibrateRun run = test::runCalibrateWithNodes(s.dir, s.wallFile, args, 6);
     std::cout << "planar --camera (PNG sequence of " << frames << " frames): exit " << run.rc
               << " after " << run.seconds << " s\n";
     return run;
@@ -282,7 +287,7 @@ TEST(ClusterCalibratePlanarExeGLTest, PhotometryThroughTheNodes) {
 TEST(ClusterCalibratePlanarExeGLTest, RealCameraPathFromAPngSequence) {
     const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-camera");
     const calibration::SimRig rig = loadTestRig(s);
-    // The camera measured as the rig has it: a planar wall's camera pose is not estimated.
+    // The camera measured as the rig has it.
     const test::CalibrateRun run = runFromSequence(s, rig, rig.camera);
     ASSERT_EQ(run.rc, 0) << run.log;
     EXPECT_NE(run.log.find("image sequence"), std::string::npos) << run.log;
@@ -313,49 +318,87 @@ TEST(ClusterCalibratePlanarExeGLTest, APlanarWallsTablesInheritTheCameraPoseErro
     EXPECT_GT(worst, kMaxWarpRmsPx);
 }
 
-TEST(ClusterCalibratePlanarExeGLTest, ADomeOnlyOptionIsRefusedBeforeWaiting) {
-    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-dome-only");
-    std::vector<std::string> args = throughNodesArgs(s);
-    args.insert(args.end(), {"--camera-pose", "estimate"});
-    const test::CalibrateRun run = test::runCalibrateWithNodes(s.dir, s.wallFile, args, 0);
-    EXPECT_EQ(run.rc, 1) << run.log;
-    EXPECT_NE(run.log.find("calibrateThroughNodes: --camera-pose estimate needs a dome wall"),
-              std::string::npos)
-        << run.log;
-    EXPECT_NE(run.log.find("is planar (screen.type)"), std::string::npos) << run.log;
-    EXPECT_EQ(run.log.find("waiting for"), std::string::npos)
-        << "waited for nodes before checking the options:\n"
-        << run.log;
-    EXPECT_FALSE(std::filesystem::exists(s.dir / "out" / "calibrated-wall.toml"));
+// camera.toml's pose only a guess 5 cm and 3 degrees off (oblique), the pose from four marked
+// wall points (the inset corners, found 0.1 camera px off in a fixed pattern), given as a user
+// gives them: --fiducial X Y U V with X Y in the wall's native pixels. The tables meet the
+// planar target (expectTablesMatchTruth: 0.1 px RMS); measured 0.02-0.05 px, where the same
+// camera.toml 2 mm / 0.05 degrees off without fiducials gave 0.15-0.26 px (above).
+TEST(ClusterCalibratePlanarExeGLTest, RealCameraPoseFromFourFiducials) {
+    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-camera-fiducials");
+    const calibration::SimRig rig = loadTestRig(s);
+    std::vector<std::string> args = {"--camera-pose", "estimate", "--fiducial-error", "0.1"};
+    for (const calibration::DomeFiducial& f :
+         calibration::simulatedPlanarFiducials(s.scaled, rig.camera, 4, 0.1)) {
+        const glm::dvec2 where = calibration::planarWallPixel(s.native, f.domePoint);
+        args.insert(args.end(), {"--fiducial", std::to_string(where.x), std::to_string(where.y),
+                                 std::to_string(f.cameraPixel.x), std::to_string(f.cameraPixel.y)});
+    }
+    ASSERT_EQ(args.size(), 4u + 4u * 5u) << "the rig's camera no longer sees the four corners";
+    const test::CalibrateRun run =
+        runFromSequence(s, rig, calibration::perturbedCameraGuess(rig.camera, 0.05, 3.0), args);
+    ASSERT_EQ(run.rc, 0) << run.log;
+    EXPECT_NE(run.log.find("camera pose from 4 fiducials"), std::string::npos) << run.log;
+    EXPECT_NE(run.log.find("camera pose estimated: position"), std::string::npos) << run.log;
+    const double worst = expectTablesMatchTruth(s, rig, "planar camera, pose from fiducials");
+    std::cout << "planar camera pose from 4 fiducials: worst warp RMS " << worst << " px\n";
+}
 
-    // The real-camera path the same, and its fiducials (dome azimuth and elevation) too.
-    for (const std::vector<std::string>& option :
-         {std::vector<std::string>{"--camera-pose", "estimate"},
-          std::vector<std::string>{"--fiducial", "0", "90", "256", "256"}}) {
+// What a planar wall's pose estimate cannot do is refused before any node is waited for: fewer
+// than four fiducials (they alone fix the pose), --fiducial without --camera-pose estimate, and
+// the dome-only --camera-intrinsics estimate.
+TEST(ClusterCalibratePlanarExeGLTest, APlanarPoseWithoutFourFiducialsIsRefusedBeforeWaiting) {
+    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-refused");
+    for (const auto& [option, message] :
+         {std::pair<std::vector<std::string>, std::string>{
+              {"--camera-pose", "estimate", "--fiducials", "3"},
+              "calibrateThroughNodes: estimatePlanarCameraPose: 3 fiducial(s)"},
+          {{"--camera-pose", "estimate", "--camera-intrinsics", "estimate"},
+           "calibrateThroughNodes: --camera-intrinsics estimate needs a dome wall"}}) {
+        std::vector<std::string> args = throughNodesArgs(s);
+        args.insert(args.end(), option.begin(), option.end());
+        const test::CalibrateRun run = test::runCalibrateWithNodes(s.dir, s.wallFile, args, 0);
+        EXPECT_EQ(run.rc, 1) << run.log;
+        EXPECT_NE(run.log.find(message), std::string::npos) << run.log;
+        EXPECT_EQ(run.log.find("waiting for"), std::string::npos)
+            << "waited for nodes before checking the options:\n"
+            << run.log;
+        EXPECT_FALSE(std::filesystem::exists(s.dir / "out" / "calibrated-wall.toml"));
+    }
+
+    // The real-camera path: three fiducials, and fiducials without the estimate.
+    const std::vector<std::string> three = {"--fiducial", "100",  "100",  "60",  "120",
+                                            "--fiducial", "3000", "100",  "450", "120",
+                                            "--fiducial", "3000", "1400", "450", "400"};
+    for (const auto& [option, message] :
+         {std::pair<std::vector<std::string>, std::string>{
+              {"--camera-pose", "estimate"},
+              "calibrateRealWall: estimatePlanarCameraPose: 3 fiducial(s)"},
+          {{}, "calibrateRealWall: --fiducial on the planar wall"}}) {
         std::vector<std::string> real = {
             "--wall",         s.wallFile.string(),
             "--camera",       (s.dir / "caps" / "cap_%04d.png").string(),
             "--camera-model", (test::sourceDir() / "deploy/config/camera-planar.toml").string(),
             "--out",          (s.dir / "out").string()};
         real.insert(real.end(), option.begin(), option.end());
+        real.insert(real.end(), three.begin(), three.end());
         const test::CalibrateRun r = test::runCalibrateWithNodes(s.dir, s.wallFile, real, 0);
         EXPECT_EQ(r.rc, 1) << r.log;
-        EXPECT_NE(r.log.find("calibrateRealWall: " + option.front()), std::string::npos) << r.log;
-        EXPECT_NE(r.log.find("is planar (screen.type)"), std::string::npos) << r.log;
+        EXPECT_NE(r.log.find(message), std::string::npos) << r.log;
         EXPECT_EQ(r.log.find("waiting for"), std::string::npos) << r.log;
     }
 
-    // The simulator path says the same.
+    // The simulator path refuses the intrinsics the same.
     calibration::CalibrateOptions sim;
     sim.wallFile = s.wallFile;
     sim.rigFile = s.rigFile;
     sim.outDir = s.dir / "sim";
     sim.scaleDivisor = kScale;
     sim.estimateCameraPose = true;
+    sim.estimateCameraIntrinsics = true;
     auto refused = calibration::calibrateSimulatedRig(sim);
     ASSERT_FALSE(refused);
     EXPECT_NE(refused.error().message.find(
-                  "calibrateSimulatedRig: --camera-pose estimate needs a dome wall"),
+                  "calibrateSimulatedRig: --camera-intrinsics estimate needs a dome wall"),
               std::string::npos)
         << refused.error().message;
 }

@@ -59,7 +59,8 @@ int main(int argc, char** argv) {
         "  --camera C --camera-model M  patterns shown by the nodes, a real camera\n"
         "  ... --camera-pose estimate   the camera's pose (the rig's, or camera.toml's) is only\n"
         "                           a rough guess: estimated from the correspondences, its\n"
-        "                           rotation about the dome centre fixed by fiducials\n"
+        "                           rotation about the dome centre fixed by fiducials; on a\n"
+        "                           planar wall from >= 4 marked wall points (fiducials) alone\n"
         "Exchange (no measurement): --export-mpcdi F [--mpcdi-profile 2d|3d], --import-mpcdi F\n"
         "  --out DIR, --export-bourke DIR [--bourke-step N], --import-bourke DIR --out DIR\n"
         "Exit codes (as speculum-master's): 0 done; 1 bad wall, rig, camera model, camera or\n"
@@ -135,7 +136,8 @@ int main(int argc, char** argv) {
                    "'rig' takes the camera's pose as measured (the rig's, or camera.toml's); "
                    "'estimate' recovers it (bundle adjustment over camera and projectors) from "
                    "a rough guess: the rig's camera moved and turned by --camera-guess-error, "
-                   "or camera.toml's pose")
+                   "or camera.toml's pose; on a planar wall from the fiducials alone (a planar "
+                   "PnP with camera.toml's lens)")
         ->check(CLI::IsMember({"rig", "estimate"}));
     std::string cameraIntrinsics = "known";
     app.add_option("--camera-intrinsics", cameraIntrinsics,
@@ -157,7 +159,9 @@ int main(int argc, char** argv) {
                    "Simulated rig with --camera-pose estimate: marked dome points the camera "
                    "finds (0-4, default 4: the "
                    "zenith, then points near the rim at azimuth 0, -60, +60); 0 leaves the "
-                   "dome's rotational symmetry to the projectors' mounting prior")
+                   "dome's rotational symmetry to the projectors' mounting prior. A planar "
+                   "wall's: its corners inset by 5 % (top left, top right, bottom right, bottom "
+                   "left), and all 4 are needed: they alone fix its camera's pose")
         ->check(CLI::Range(0, 4));
     app.add_option("--fiducial-error", opt.fiducialErrorPx,
                    "With --camera-pose estimate: how far off each fiducial is found, camera px "
@@ -167,7 +171,11 @@ int main(int argc, char** argv) {
     app.add_option("--fiducial", fiducialValues,
                    "Real camera with --camera-pose estimate: a marked dome point, AZIMUTH "
                    "ELEVATION (degrees, dome frame) and where the camera sees it, U V (camera "
-                   "px); repeat for each (three or more fix the camera in the dome's frame)")
+                   "px); repeat for each (three or more fix the camera in the dome's frame). "
+                   "On a planar wall X Y U V: the marked wall point in wall pixels (x right, y "
+                   "down from the wall's top-left corner, the wall file's tile units at native "
+                   "size whatever --scale; e.g. a screen corner) and its camera pixel; at least "
+                   "4, which alone fix the camera's pose (camera.toml's pose only the guess)")
         ->expected(4)
         ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
     int settleMs = 200;
@@ -247,14 +255,15 @@ int main(int argc, char** argv) {
         opt.cameraGuessRotationDeg = guessError[1];
     }
     if (fiducialValues.size() % 4 != 0) {
-        std::cerr << "speculum-calibrate: --fiducial takes AZIMUTH ELEVATION U V\n";
+        std::cerr << "speculum-calibrate: --fiducial takes AZIMUTH ELEVATION U V (dome) or X Y "
+                     "U V (planar wall)\n";
         return 1;
     }
     real.estimateCameraPose = opt.estimateCameraPose;
     real.estimateCameraIntrinsics = opt.estimateCameraIntrinsics;
     real.fiducialSigmaPx = opt.fiducialErrorPx;
     for (size_t k = 0; k + 3 < fiducialValues.size(); k += 4) {
-        real.fiducials.push_back({fiducialValues[k], fiducialValues[k + 1],
+        real.fiducials.push_back({glm::dvec2(fiducialValues[k], fiducialValues[k + 1]),
                                   glm::dvec2(fiducialValues[k + 2], fiducialValues[k + 3])});
     }
     opt.progress = [](const std::string& line) { std::cerr << "calibrate: " << line << "\n"; };

@@ -944,11 +944,8 @@ measureWithEstimatedPose(const WallConfig& wall, const SimRig& rig, const SimMap
                          pose->projectors, measure);
 }
 
-// A planar wall's camera pose from the simulated user's fiducials alone (the inset corners
-// seen by the rig's true camera, options.fiducialErrorPx off), from the perturbed guess.
-static Status estimateSimulatedPlanarPose(const WallConfig& wall, const SimRig& rig,
-                                          const CalibrateOptions& options,
-                                          std::optional<CameraPoseEstimate>& pose) {
+Expected<CameraPoseEstimate> estimateSimulatedPlanarPose(const WallConfig& wall, const SimRig& rig,
+                                                         const CalibrateOptions& options) {
     const ProjectorModel guess = simulatedCameraGuess(rig.camera, options);
     CameraPoseOptions poseOptions = options.cameraPose;
     poseOptions.fiducialSigmaPx = options.fiducialErrorPx;
@@ -958,19 +955,15 @@ static Status estimateSimulatedPlanarPose(const WallConfig& wall, const SimRig& 
         options.progress("estimating the camera pose from " + std::to_string(fiducials.size()) +
                          " fiducials (the wall's corners inset by 5 %)");
     }
-    auto estimate = estimatePlanarCameraPose(guess, fiducials, poseOptions);
-    if (!estimate) {
-        return makeError("calibrateSimulatedRig: " + estimate.error().message);
-    }
-    pose = estimate.value();
-    if (options.progress) {
+    auto pose = estimatePlanarCameraPose(guess, fiducials, poseOptions);
+    if (pose && options.progress) {
         std::ostringstream s;
         s << std::fixed << std::setprecision(3) << "camera pose: fiducial RMS "
           << pose->initialRmsPx << " px at the guess, " << pose->rmsPx << " px after "
           << pose->iterations << " iterations";
         options.progress(s.str());
     }
-    return {};
+    return pose;
 }
 
 void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,
@@ -1050,7 +1043,11 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
                                                : static_cast<CameraSource&>(camera);
     std::optional<CameraPoseEstimate> pose;
     if (planar && options.estimateCameraPose) {
-        SPECULUM_TRY(estimateSimulatedPlanarPose(wall, rig.value(), options, pose));
+        auto estimate = estimateSimulatedPlanarPose(wall, rig.value(), options);
+        if (!estimate) {
+            return makeError("calibrateSimulatedRig: " + estimate.error().message);
+        }
+        pose = estimate.value();
     }
     auto measured =
         planar && pose

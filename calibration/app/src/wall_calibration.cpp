@@ -68,19 +68,20 @@ public:
     void done() const { setFailure(mFailure, ExitCode::Done); }
 
     // The run's wall, as loaded (sourceWall) and as calibrated (wall: scaled), a dome or a
-    // planar wall (whose camera is taken as measured: `estimateCameraPose` needs a dome), and
-    // the nodes' pattern level in (0, 1].
-    Status loadWall(double level, bool estimateCameraPose) {
+    // planar wall (whose few fiducials fix the camera's pose, not its lens:
+    // `estimateCameraIntrinsics` needs a dome), and the nodes' pattern level in (0, 1].
+    Status loadWall(double level, bool estimateCameraIntrinsics) {
         auto loaded = loadWallConfig(mRun.wallFile);
         if (!loaded) {
             return fail(loaded.error().message);
         }
         mSourceWall = loaded.value();
         mWall = mRun.scaleDivisor > 1 ? loaded->scaledDown(mRun.scaleDivisor) : loaded.value();
-        if (mWall.screenType == ScreenType::Planar && estimateCameraPose) {
-            return fail("--camera-pose estimate needs a dome wall; '" + mRun.wallFile.string() +
-                        "' is planar (screen.type), whose camera pose must be measured (the "
-                        "camera model's, or the rig's camera)");
+        if (mWall.screenType == ScreenType::Planar && estimateCameraIntrinsics) {
+            return fail("--camera-intrinsics estimate needs a dome wall; '" +
+                        mRun.wallFile.string() +
+                        "' is planar (screen.type), whose few fiducials fix the camera's pose, "
+                        "not its lens (calibrate the lens on a checkerboard)");
         }
         if (!(level > 0.0 && level <= 1.0)) {
             return fail("pattern level " + std::to_string(level) + " outside (0, 1]");
@@ -274,18 +275,47 @@ private:
 Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions& options,
                                                 ExitCode* failure) {
     NodePath path("calibrateRealWall", options, failure);
-    if (auto st = path.loadWall(options.level, options.estimateCameraPose); !st) {
+    if (auto st = path.loadWall(options.level, options.estimateCameraIntrinsics); !st) {
         return st.error();
     }
     const WallConfig& wall = path.wall();
-    if (wall.screenType == ScreenType::Planar && !options.fiducials.empty()) {
-        return path.fail("--fiducial marks a dome point (azimuth, elevation); '" +
-                         options.wallFile.string() + "' is planar (screen.type)");
+    const bool planar = wall.screenType == ScreenType::Planar;
+    if (planar && !options.fiducials.empty() && !options.estimateCameraPose) {
+        return path.fail("--fiducial on the planar wall '" + options.wallFile.string() +
+                         "' fixes the camera's pose: it needs --camera-pose estimate");
     }
     const DomeModel dome = makeDomeModel(wall); // a dome's; the pose estimate's screen
     auto camera = calibration::loadCameraModel(options.cameraModelFile, wall);
     if (!camera) {
         return path.fail(camera.error().message);
+    }
+    // A planar wall's pose from its fiducials alone, before the nodes are waited for (the
+    // structured light cannot tell it: estimatePlanarCameraPose); from here on the camera is
+    // the estimated one.
+    std::optional<calibration::CameraPoseEstimate> pose;
+    if (planar && options.estimateCameraPose) {
+        std::vector<calibration::DomeFiducial> marks;
+        for (const auto& f : options.fiducials) {
+            marks.push_back(
+                {calibration::planarWallPoint(path.sourceWall(), f.where), f.cameraPixel});
+        }
+        calibration::CameraPoseOptions po;
+        po.fiducialSigmaPx = options.fiducialSigmaPx;
+        auto estimate = calibration::estimatePlanarCameraPose(camera.value(), marks, po);
+        if (!estimate) {
+            return path.fail(estimate.error().message);
+        }
+        pose = estimate.value();
+        path.say("camera pose from " + std::to_string(marks.size()) + " fiducials: RMS " +
+                 std::to_string(pose->initialRmsPx) + " px at camera.toml's pose, " +
+                 std::to_string(pose->rmsPx) + " px after; moved " +
+                 std::to_string(
+                     1e3 * glm::length(pose->camera.pose().position - camera->pose().position)) +
+                 " mm and " +
+                 std::to_string(calibration::rotationAngleDeg(camera->pose().rotation,
+                                                              pose->camera.pose().rotation)) +
+                 " deg from it");
+        camera = pose->camera;
     }
     // The camera first: a missing camera must not wait out the nodes' join first.
     calibration::VideoCaptureOptions vc;
@@ -355,17 +385,20 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     for (int id = 0; id < wall.nodeCount(); ++id) {
         guesses.push_back(calibration::nominalProjector(wall, id));
     }
-    std::optional<calibration::CameraPoseEstimate> pose;
     calibration::CameraPoseOptions poseOptions;
+    // A dome's fiducials (a planar wall's fixed the pose above).
     for (const auto& f : options.fiducials) {
+        if (planar) {
+            break;
+        }
         constexpr double kDeg = 3.14159265358979323846 / 180.0;
         poseOptions.fiducials.push_back(
-            {dome.pointAt({f.azimuthDeg * kDeg, f.elevationDeg * kDeg}), f.cameraPixel});
+            {dome.pointAt({f.where.x * kDeg, f.where.y * kDeg}), f.cameraPixel});
     }
     poseOptions.fiducialSigmaPx = options.fiducialSigmaPx;
     poseOptions.estimateIntrinsics = options.estimateCameraIntrinsics;
     auto measured =
-        options.estimateCameraPose
+        options.estimateCameraPose && !planar
             ? path.measureEstimatingPose(*session.value(), camera.value(), poseOptions, guesses,
                                          display, captures, 1, pose, !photometric)
             : path.measure(*session.value(), points, camera->intrinsics().width,
@@ -403,7 +436,7 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
         }
         auto result = calibration::calibratePhotometry(
             calibration::fittedScreenImages(measured.value()), cam,
-            pose ? calibration::cameraDomePoints(cam, dome) : points, *flats, po);
+            pose && !planar ? calibration::cameraDomePoints(cam, dome) : points, *flats, po);
         session.value()->close(result ? "calibration complete" : "calibration failed");
         if (!result) {
             return path.fail(measureFailure(flats->failed()), result.error().message);
@@ -428,7 +461,7 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
 Expected<calibration::CalibrationReport>
 calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* failure) {
     NodePath path("calibrateThroughNodes", options, failure);
-    if (auto st = path.loadWall(options.level, options.estimateCameraPose); !st) {
+    if (auto st = path.loadWall(options.level, options.estimateCameraIntrinsics); !st) {
         return st.error();
     }
     const WallConfig& wall = path.wall();
@@ -445,6 +478,15 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
     path.say("building the simulated rig's camera mapping (" +
              std::to_string(rig->camera.intrinsics().width) + "x" +
              std::to_string(rig->camera.intrinsics().height) + " camera)");
+    // A planar wall's pose from the fiducials alone, before the nodes are waited for.
+    std::optional<calibration::CameraPoseEstimate> planarPose;
+    if (wall.screenType == ScreenType::Planar && options.estimateCameraPose) {
+        auto estimate = calibration::estimateSimulatedPlanarPose(wall, rig.value(), options);
+        if (!estimate) {
+            return path.fail(estimate.error().message);
+        }
+        planarPose = estimate.value();
+    }
     const calibration::SimMapping mapping = calibration::buildSimMapping(rig.value());
     calibration::SimulatedCameraSource camera(rig.value(), mapping);
     calibration::SimulatedColourCameraSource colourCamera(rig.value(), mapping);
@@ -496,7 +538,11 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
     const int every = calibration::MeasureOptions{}.progressEvery;
     const bool closeAfter = !options.photometric;
     auto measured =
-        options.estimateCameraPose
+        planarPose ? path.measure(*session.value(),
+                                  calibration::cameraScreenPoints(planarPose->camera, wall),
+                                  mapping.cameraWidth, mapping.cameraHeight, rig->nominalProjectors,
+                                  display, source, every, closeAfter)
+        : options.estimateCameraPose
             ? path.measureEstimatingPose(
                   *session.value(), calibration::simulatedCameraGuess(rig->camera, options),
                   calibration::simulatedCameraPoseOptions(rig.value(), options),
@@ -506,6 +552,9 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
                            closeAfter);
     if (!measured) {
         return measured.error();
+    }
+    if (planarPose) {
+        pose = planarPose;
     }
     // The flats while the nodes are still joined, the session closed as soon as they are taken
     // (the report below renders views for a while and needs no node).
@@ -517,7 +566,7 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
         colourCamera.setNoiseFrame(calibration::SimulatedColourCameraSource::kFirstNoiseFrame);
         auto result = calibration::measureRigPhotometry(
             rig.value(), mapping, cam,
-            pose ? calibration::cameraDomePoints(cam, rig->dome) : mapping.domePoints,
+            pose ? calibration::cameraScreenPoints(cam, wall) : mapping.domePoints,
             measured.value(), options, cameraGamma, *photometric);
         session.value()->close(result ? "calibration complete" : "calibration failed");
         if (!result) {

@@ -343,6 +343,12 @@ Status reportRigPhotometry(const SimRig& rig, const SimMapping& mapping,
 // adjustment's options, options.cameraPose with the simulated fiducials (simulatedFiducials of
 // the rig's camera, options.fiducials of them found options.fiducialErrorPx off) ...
 CameraPoseOptions simulatedCameraPoseOptions(const SimRig& rig, const CalibrateOptions& options);
+// A planar wall's (`wall` as calibrated: scaled) camera pose from the simulated user's
+// fiducials alone (simulatedPlanarFiducials of the rig's true camera, options.fiducials of them
+// options.fiducialErrorPx off) from the perturbed guess (simulatedCameraGuess):
+// estimatePlanarCameraPose, whose errors it passes on.
+Expected<CameraPoseEstimate> estimateSimulatedPlanarPose(const WallConfig& wall, const SimRig& rig,
+                                                         const CalibrateOptions& options);
 // ... and the estimate against the rig's camera (and the guess's error) into `report`, whose
 // report.txt in options.outDir is written again with it.
 void reportCameraPose(const SimRig& rig, const CalibrateOptions& options,

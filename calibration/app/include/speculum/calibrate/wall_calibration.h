@@ -35,16 +35,21 @@ struct RealWallCalibrationOptions : calibration::CalibrationRunOptions {
     std::filesystem::path cameraFlatFieldFile;
     int portOverride = -1;
     std::filesystem::path portFile;
-    // --camera-pose estimate: the camera model's pose is only a rough guess; the pose is
-    // estimated from the correspondences (calibration::estimateCameraPose), its gauge fixed by
-    // these marked dome points where the camera sees them (none: the mounting prior alone).
+    // --camera-pose estimate: the camera model's pose is only a rough guess; on a dome the pose
+    // is estimated from the correspondences (calibration::estimateCameraPose), its gauge fixed
+    // by these marked dome points where the camera sees them (none: the mounting prior alone);
+    // on a planar wall from these marked wall points alone (estimatePlanarCameraPose, at least
+    // calibration::kMinPlanarFiducials of them), before any node is waited for.
     bool estimateCameraPose = false;
     // --camera-intrinsics estimate: camera.toml's focal length and k1, k2 are only a guess too,
     // adjusted with the pose (calibration::CameraPoseOptions::estimateIntrinsics).
     bool estimateCameraIntrinsics = false;
     struct Fiducial {
-        double azimuthDeg = 0.0;   // dome frame, as camera.toml's yaw
-        double elevationDeg = 0.0; // above the rim plane
+        // A dome's: azimuth (dome frame, as camera.toml's yaw) and elevation above the rim
+        // plane, degrees. A planar wall's: the wall pixel x, y (planarWallPixel: x right, y
+        // down from the wall's top-left corner, in the wall file's tileRect units at its native
+        // size, whatever --scale).
+        glm::dvec2 where{0.0};
         glm::dvec2 cameraPixel{0.0};
     };
     std::vector<Fiducial> fiducials;
