@@ -343,6 +343,22 @@ TEST(ClusterCalibratePlanarExeGLTest, RealCameraPoseFromFourFiducials) {
     std::cout << "planar camera pose from 4 fiducials: worst warp RMS " << worst << " px\n";
 }
 
+// --through-nodes with the pose unknown: the simulator path's guess (5 cm, 3 degrees off) and
+// fiducials (the inset corners, 0.1 px off), estimated before the nodes join.
+TEST(ClusterCalibratePlanarExeGLTest, ThroughNodesWithThePoseFromFiducials) {
+    const PlanarSetup s = makeSetup("ClusterCalibratePlanarExeGLTest-through-pose");
+    std::vector<std::string> args = throughNodesArgs(s);
+    args.insert(args.end(), {"--camera-pose", "estimate"});
+    const test::CalibrateRun run = test::runCalibrateWithNodes(s.dir, s.wallFile, args, 6);
+    std::cout << "planar --through-nodes --camera-pose estimate: exit " << run.rc << " after "
+              << run.seconds << " s\n";
+    ASSERT_EQ(run.rc, 0) << run.log;
+    const std::string report = test::slurp(s.dir / "out" / "report.txt");
+    std::cout << report;
+    EXPECT_NE(report.find("camera pose estimated (4 fiducials"), std::string::npos) << report;
+    expectTablesMatchTruth(s, loadTestRig(s), "planar through-nodes, pose from fiducials");
+}
+
 // What a planar wall's pose estimate cannot do is refused before any node is waited for: fewer
 // than four fiducials (they alone fix the pose), --fiducial without --camera-pose estimate, and
 // the dome-only --camera-intrinsics estimate.
