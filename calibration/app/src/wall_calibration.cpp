@@ -387,13 +387,12 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
     }
     calibration::CameraPoseOptions poseOptions;
     // A dome's fiducials (a planar wall's fixed the pose above).
-    for (const auto& f : options.fiducials) {
-        if (planar) {
-            break;
+    if (!planar) {
+        for (const auto& f : options.fiducials) {
+            constexpr double kDeg = 3.14159265358979323846 / 180.0;
+            poseOptions.fiducials.push_back(
+                {dome.pointAt({f.where.x * kDeg, f.where.y * kDeg}), f.cameraPixel});
         }
-        constexpr double kDeg = 3.14159265358979323846 / 180.0;
-        poseOptions.fiducials.push_back(
-            {dome.pointAt({f.where.x * kDeg, f.where.y * kDeg}), f.cameraPixel});
     }
     poseOptions.fiducialSigmaPx = options.fiducialSigmaPx;
     poseOptions.estimateIntrinsics = options.estimateCameraIntrinsics;
