@@ -132,14 +132,8 @@ void expectTablesMatchTruth(const TestWall& s, const calibration::SimRig& rig,
 RunResult runFromSequence(const TestWall& s, const ProjectorModel& camera,
                           const std::filesystem::path& caps,
                           const std::vector<std::string>& extra = {}) {
-    std::ofstream(s.dir / "camera.toml") << test::cameraToml(camera);
-    std::vector<std::string> args = {"--wall",         s.wallFile.string(),
-                                     "--camera",       (caps / "cap_%04d.png").string(),
-                                     "--camera-model", (s.dir / "camera.toml").string(),
-                                     "--out",          (s.dir / "out").string(),
-                                     "--scale",        std::to_string(kScale),
-                                     "--settle-ms",    "0",
-                                     "--drop-frames",  "0"};
+    std::vector<std::string> args =
+        test::sequenceCameraArgs(s.dir, s.wallFile, camera, caps, kScale);
     args.insert(args.end(), extra.begin(), extra.end());
     return runWithNodes(s, args, 6);
 }

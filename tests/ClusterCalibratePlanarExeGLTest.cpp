@@ -230,14 +230,8 @@ test::CalibrateRun runFromSequence(const PlanarSetup& s, const calibration::SimR
     if (testing::Test::HasFatalFailure()) {
         return {};
     }
-    std::ofstream(s.dir / "camera.toml") << test::cameraToml(camera);
-    std::vector<std::string> args = {"--wall",         s.wallFile.string(),
-                                     "--camera",       (caps / "cap_%04d.png").string(),
-                                     "--camera-model", (s.dir / "camera.toml").string(),
-                                     "--out",          (s.dir / "out").string(),
-                                     "--scale",        std::to_string(kScale),
-                                     "--settle-ms",    "0",
-                                     "--drop-frames",  "0"};
+    std::vector<std::string> args =
+        test::sequenceCameraArgs(s.dir, s.wallFile, camera, caps, kScale);
     args.insert(args.end(), extraArgs.begin(), extraArgs.end());
     const test::CalibrateRun run = test::runCalibrateWithNodes(s.dir, s.wallFile, args, 6);
     std::cout << "planar --camera (PNG sequence of " << frames << " frames): exit " << run.rc

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <sstream>
 
 namespace speculum::test {
@@ -57,6 +58,20 @@ std::string cameraToml(const ProjectorModel& c) {
     }
     s << "]\n";
     return s.str();
+}
+
+std::vector<std::string> sequenceCameraArgs(const std::filesystem::path& dir,
+                                            const std::filesystem::path& wallFile,
+                                            const ProjectorModel& camera,
+                                            const std::filesystem::path& caps, int scale) {
+    std::ofstream(dir / "camera.toml") << cameraToml(camera);
+    return {"--wall",         wallFile.string(),
+            "--camera",       (caps / "cap_%04d.png").string(),
+            "--camera-model", (dir / "camera.toml").string(),
+            "--out",          (dir / "out").string(),
+            "--scale",        std::to_string(scale),
+            "--settle-ms",    "0",
+            "--drop-frames",  "0"};
 }
 
 void captureStructuredLight(const WallConfig& wall, const calibration::SimRig& rig,

@@ -33,6 +33,14 @@ CalibrateRun runCalibrateWithNodes(const std::filesystem::path& dir,
 // A camera.toml (calibration::loadCameraModel) describing `camera`, its pose as a rotation.
 std::string cameraToml(const ProjectorModel& camera);
 
+// speculum-calibrate's arguments for a real-camera run from the image sequence
+// caps/cap_%04d.png taken by `camera`, whose camera.toml this writes into `dir`; the tables go
+// to dir/out, at pixel sizes divided by `scale`; no settle delay and no dropped frames.
+std::vector<std::string> sequenceCameraArgs(const std::filesystem::path& dir,
+                                            const std::filesystem::path& wallFile,
+                                            const ProjectorModel& camera,
+                                            const std::filesystem::path& caps, int scale);
+
 // Every projector of `wall` (as calibrated: the run's scale) in turn showing every
 // structured-light frame exactly as a node shows it at the executable's default level
 // (round(0.8 * value), 8 bits), every other projector black, in the order measureProjectors
