@@ -257,6 +257,17 @@ std::vector<PlanarCorrespondence> planarCorrespondences(const WallConfig& wall,
     return corrs;
 }
 
+// What both screens' fits say while fitting and when a step fails, in the same words.
+void sayFitting(const MeasureOptions& options, const std::string& who, size_t correspondences) {
+    if (options.progress) {
+        options.progress(who + ": " + std::to_string(correspondences) +
+                         " correspondences, fitting");
+    }
+}
+Error projectorFailure(int id, const Error& e) {
+    return makeError("measureProjectors: projector " + std::to_string(id) + ": " + e.message);
+}
+
 // A dome projector's fit: its model from `initialGuess` plus the per-pixel residual; the
 // table in the nominal dome frustum's frame re-fitted.
 Expected<ProjectorMeasurement> fitDomeProjector(const WallConfig& wall, int id,
@@ -266,18 +277,14 @@ Expected<ProjectorMeasurement> fitDomeProjector(const WallConfig& wall, int id,
                                                 const MeasureOptions& options,
                                                 const std::string& who) {
     const std::vector<DomeCorrespondence> corrs = domeCorrespondences(decoded, cameraDomePoints);
-    if (options.progress) {
-        options.progress(who + ": " + std::to_string(corrs.size()) + " correspondences, fitting");
-    }
+    sayFitting(options, who, corrs.size());
     auto fit = fitDomeWarp(wall, id, corrs, initialGuess);
     if (!fit) {
-        return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
-                         fit.error().message);
+        return projectorFailure(id, fit.error());
     }
     auto nominal = display::nominalDomeProjection(wall, id);
     if (!nominal) {
-        return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
-                         nominal.error().message);
+        return projectorFailure(id, nominal.error());
     }
     ProjectorMeasurement m;
     m.id = id;
@@ -301,20 +308,16 @@ Expected<ProjectorMeasurement> fitPlanarProjector(const WallConfig& wall, int id
                                                   const std::string& who) {
     const std::vector<PlanarCorrespondence> corrs =
         planarCorrespondences(wall, decoded, cameraWallPoints);
-    if (options.progress) {
-        options.progress(who + ": " + std::to_string(corrs.size()) + " correspondences, fitting");
-    }
+    sayFitting(options, who, corrs.size());
     auto fit = fitPlanarWarp(wall, id, corrs);
     if (!fit) {
-        return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
-                         fit.error().message);
+        return projectorFailure(id, fit.error());
     }
     // The node's own frame for the tile (eye where the wall puts it), so the table, its
     // render_frustum and the node agree; the fitted uv are the tile rectangle's, whatever eye.
     auto nominal = display::nominalTileRigFrustum(wall, id);
     if (!nominal) {
-        return makeError("measureProjectors: projector " + std::to_string(id) + ": " +
-                         nominal.error().message);
+        return projectorFailure(id, nominal.error());
     }
     ProjectorMeasurement m;
     m.id = id;

@@ -15,6 +15,20 @@ namespace speculum::calibration {
 
 namespace {
 
+// Both pose solves run to convergence: relative cost change 1e-12 is far below what moves a warp
+// (the RMS changes by 5e-13 of itself); parameters are of order 1e-3..1e3, so 1e-10 relative is
+// below the rounding of a pixel.
+ceres::Solver::Options poseSolverOptions(ceres::LinearSolverType solver, int maxIterations) {
+    ceres::Solver::Options so;
+    so.linear_solver_type = solver;
+    so.max_num_iterations = maxIterations;
+    so.function_tolerance = 1e-12;
+    so.parameter_tolerance = 1e-10;
+    so.gradient_tolerance = 1e-14;
+    so.logging_type = ceres::SILENT;
+    return so;
+}
+
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 
 // Row-major copy of a rotation (rows = the frame's axes in world coordinates), for the
@@ -488,16 +502,9 @@ Expected<CameraPoseEstimate> estimateCameraPose(const DomeModel& dome,
             problem.SetManifold(u.lens, new ceres::SubsetManifold(5, fixed));
         }
     }
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
-    so.max_num_iterations = options.maxIterations;
-    // Relative cost change 1e-12: far below what moves a warp (the RMS changes by 5e-13 of
-    // itself); parameters are of order 1e-3..1e3, 1e-10 relative is below rounding of a pixel.
-    so.function_tolerance = 1e-12;
-    so.parameter_tolerance = 1e-10;
-    so.gradient_tolerance = 1e-14;
+    ceres::Solver::Options so =
+        poseSolverOptions(ceres::DENSE_NORMAL_CHOLESKY, options.maxIterations);
     so.num_threads = 2;
-    so.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
     ceres::Solve(so, &problem, &summary);
     out.iterations = static_cast<int>(summary.iterations.size());
@@ -669,14 +676,7 @@ Expected<CameraPoseEstimate> estimatePlanarCameraPose(const ProjectorModel& came
     };
     CameraPoseEstimate out{
         cameraGuess, {}, rms(), 0.0, 0.0, 0, static_cast<long>(fiducials.size())};
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::DENSE_QR;
-    so.max_num_iterations = options.maxIterations;
-    // As estimateCameraPose's tolerances: far below what moves a warp.
-    so.function_tolerance = 1e-12;
-    so.parameter_tolerance = 1e-10;
-    so.gradient_tolerance = 1e-14;
-    so.logging_type = ceres::SILENT;
+    const ceres::Solver::Options so = poseSolverOptions(ceres::DENSE_QR, options.maxIterations);
     ceres::Solver::Summary summary;
     ceres::Solve(so, &problem, &summary);
     out.iterations = static_cast<int>(summary.iterations.size());
