@@ -393,6 +393,39 @@ TEST(CostModelTest, ExtrapolationSpreadsTheMirrorOverMoreTiles) {
     EXPECT_EQ(mirrorTiles, 8); // a third of the tiles, as measured
 }
 
+TEST(CostModelTest, ExtrapolationKeepsTheMirrorTilesOwnRegionMeasurements) {
+    // Tile 4 shows the mirror and renews a tenth of its region a frame; tile 0, whose rates the
+    // first extrapolated tile borrows, measured no region work at all.
+    std::vector<ModelInputs> six(6, paperInputs(0.0));
+    for (ModelInputs& in : six) {
+        in.showsMirror = false;
+    }
+    ModelInputs& mirror = six[4];
+    mirror.showsMirror = true;
+    mirror.efficiency = 0.4;
+    mirror.mirrorPixels = 3e5;
+    mirror.renewedFraction = 0.1;
+    mirror.regionSec = 0.002;
+    mirror.regionGenSec = 0.001;
+    for (int count : {2, 4, 12}) {
+        const auto out = extrapolateNodes(six, count);
+        ASSERT_FALSE(out.empty());
+        const ModelInputs& first = out.front();
+        ASSERT_TRUE(first.showsMirror) << count;
+        EXPECT_DOUBLE_EQ(first.renewedFraction, 0.1) << count;
+        ASSERT_TRUE(first.regionSec && first.regionGenSec) << count;
+        const double shrink = std::min(1.0, 6.0 / count);
+        EXPECT_NEAR(*first.regionSec, 0.002 * shrink, 1e-12) << count;
+        EXPECT_NEAR(*first.regionGenSec, 0.001 * first.efficiency / 0.4, 1e-12) << count;
+        for (size_t i = 1; i < out.size(); ++i) {
+            if (!out[i].showsMirror) {
+                EXPECT_FALSE(out[i].regionGenSec) << count;
+                EXPECT_DOUBLE_EQ(out[i].renewedFraction, 1.0) << count;
+            }
+        }
+    }
+}
+
 namespace {
 
 NodeFrameStats nodeFrame(double e, double pixels, double regionMs, double texels, double genMs,

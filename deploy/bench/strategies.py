@@ -24,6 +24,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 STRATEGIES = ["broadcast", "split", "local", "local_mirror_tiles", "region"]
+# Run in each cell beside the fixed strategies: the master's own pick (--env-strategy auto),
+# judged against the fastest fixed strategy the same cell measured.
+AUTO = "auto"
+RUNS = STRATEGIES + [AUTO]
+AUTO_PICK = re.compile(r"auto picks (\w+) from frame (\d+) on")
 BASE = {"scene": "default", "env_res": 256, "link": "100M", "env": "own", "nodes": 6,
         "wall": "dome"}
 SCENES = {
@@ -55,19 +60,37 @@ def master_accepts(master, flags):
     return r.returncode == 0
 
 
+# A show drops a node later than node_timeout_ms (2 s) in a frame; relaying 256² faces or more
+# through the master at 100 Mbit/s takes longer than that every frame (1024² broadcast: ~23 s),
+# which is the cost being measured, not a fault, and a node waiting at the barrier meanwhile
+# hears nothing from its master. The bench's walls wait that long.
+BENCH_TIMEOUT_MS = 180000
+WAITS = ("frame_timeout_ms", "node_timeout_ms", "node_idle_timeout_ms", "exchange_timeout_ms")
+
+
+def patient(wall_text):
+    """The wall file's text with the cluster's waits (WAITS) at BENCH_TIMEOUT_MS."""
+    text = re.sub(r"(?m)^(" + "|".join(WAITS) + r") = .*\n", "", wall_text)
+    waits = "".join(f"{k} = {BENCH_TIMEOUT_MS}\n" for k in WAITS)
+    return re.sub(r"(?m)^\[cluster\]\n", "[cluster]\n" + waits, text, count=1)
+
+
 def wall_for(cfg, walls_dir):
     """The wall of a configuration: the shipped dome (M = 6), or for the node-count sweep a planar
     wall of columns x rows paper tiles (1024x768, the paper's overlaps) at 1 mm per pixel, so each
     projector adds its own patch of wall. The dome's nominal layout cannot take every grid (a 2x1
     dome's cells are 90 degrees wide, more than a pinhole projector can throw), a planar wall can.
     """
+    walls_dir.mkdir(parents=True, exist_ok=True)
     if cfg["wall"] == "dome":
-        return ROOT / "deploy/config/paper-dome.toml"
+        path = walls_dir / "dome.toml"
+        path.write_text(patient((ROOT / "deploy/config/paper-dome.toml").read_text()))
+        return path
     nodes = cfg["nodes"]
     if nodes not in GRIDS:
         raise SystemExit(f"bench-strategies: no grid for {nodes} nodes (have {sorted(GRIDS)})")
     cols, rows = GRIDS[nodes]
-    text = (ROOT / "deploy/config/paper-wall.toml").read_text()
+    text = patient((ROOT / "deploy/config/paper-wall.toml").read_text())
     width = (cols * 1024 - (cols - 1) * 102) / 1000.0
     height = (rows * 768 - (rows - 1) * 76) / 1000.0
     text = re.sub(r"(?m)^columns = \d+", f"columns = {cols}", text)
@@ -78,7 +101,6 @@ def wall_for(cfg, walls_dir):
     projectors = "".join(
         f'[[projector]]\nid = {i}\nhost = "127.0.0.1"\ncalibration = ""\n\n' for i in range(nodes)
     )
-    walls_dir.mkdir(parents=True, exist_ok=True)
     path = walls_dir / f"planar-{nodes}.toml"
     path.write_text(head + projectors)
     return path
@@ -160,8 +182,21 @@ class Bench:
         if rc != 0 or not model.exists():
             self.note(f"run failed (exit {rc}): {run_dir}/run.log")
             return None
+        # A run that lost a node measured a smaller cluster (and strategies that need every
+        # node ran as local): not this cell's strategy.
+        drops = re.search(r"membership: (\d+) drops", (run_dir / "stats.txt").read_text())
+        if drops and int(drops.group(1)) > 0:
+            self.note(f"run left out: {drops.group(1)} node(s) dropped ({run_dir}/stats.txt)")
+            return None
         rows = read_model_csv(model)
         measured = next(r for r in rows if r["kind"] == "measured")
+        # What auto ran: the region method until its first decision, then each pick the master
+        # logged, in order.
+        picks = AUTO_PICK.findall((run_dir / "run.log").read_text(errors="replace"))
+        auto_ran = []
+        for p in (["region"] + [p for p, _ in picks]) if strategy == AUTO else []:
+            if not auto_ran or auto_ran[-1] != p:
+                auto_ran.append(p)
 
         def predicted(kind):
             for r in rows:
@@ -178,7 +213,8 @@ class Bench:
             "measured_ms": num(measured["cluster_ms"]) if measured["comm_ms"] != "" else None,
             "paper_ms": predicted("paper"),
             "refined_ms": predicted("refined"),
-            "auto_pick": measured["auto_pick"],
+            "model_pick": measured["auto_pick"],
+            "auto_ran": auto_ran,
             "e_max": num(measured.get("e_max")),
             "frame_ms": frame_ms_median(run_dir / "stats.csv"),
             "rows": rows,
@@ -218,15 +254,15 @@ class Bench:
                 cfg = self.config(factor, v)
                 if self.config_key(cfg) not in [self.config_key(c) for c in configs]:
                     configs.append(cfg)
-        total = len(configs) * len(STRATEGIES) * self.args.repeats
-        log(f"{len(configs)} configurations x {len(STRATEGIES)} strategies x "
+        total = len(configs) * len(RUNS) * self.args.repeats
+        log(f"{len(configs)} configurations x {len(RUNS)} strategies (auto included) x "
             f"{self.args.repeats} repeats = {total} runs, {self.args.frames} frames each, "
             f"scale {self.args.scale}")
         # Interleaved: every repeat runs every configuration's strategies in turn, the order
         # rotated per repeat, so drift on a shared machine spreads over all strategies alike.
         for r in range(self.args.repeats):
             for cfg in configs:
-                order = STRATEGIES[r % len(STRATEGIES):] + STRATEGIES[: r % len(STRATEGIES)]
+                order = RUNS[r % len(RUNS):] + RUNS[: r % len(RUNS)]
                 for s in order:
                     res = self.run_one(cfg, s, r)
                     if res:
@@ -242,10 +278,12 @@ class Bench:
     # ---- aggregation --------------------------------------------------------------------
 
     def cell_rows(self, cfg):
-        """One row per strategy: medians over repeats; auto's pick and whether it was fastest."""
+        """One row per strategy and one for auto: medians over repeats; what auto ran in its own
+        runs (its last pick, the most common over repeats) and whether that was the fastest fixed
+        strategy this cell measured."""
         results = self.runs.get(self.config_key(cfg), [])
         rows = []
-        for s in STRATEGIES:
+        for s in RUNS:
             rs = [x for x in results if x["strategy"] == s]
             if not rs:
                 continue
@@ -258,21 +296,28 @@ class Bench:
                                              "compute_p95_ms", "measured_ms", "paper_ms",
                                              "refined_ms", "frame_ms"]} | {"strategy": s,
                                                                           "repeats": len(rs)})
-        picks = collections.Counter(x["auto_pick"] for x in results if x["auto_pick"])
+        picks = collections.Counter(x["auto_ran"][-1] for x in results if x["auto_ran"])
         auto = picks.most_common(1)[0][0] if picks else ""
-        measured = [r for r in rows if r["measured_ms"] is not None]
-        fastest = min(measured, key=lambda r: r["measured_ms"])["strategy"] if measured else ""
+        switches = sorted({" > ".join(x["auto_ran"]) for x in results if x["auto_ran"]})
+        fixed = [r for r in rows if r["strategy"] != AUTO and r["measured_ms"] is not None]
+        best = min(fixed, key=lambda r: r["measured_ms"]) if fixed else None
+        fastest = best["strategy"] if best else ""
+        auto_row = next((r for r in rows if r["strategy"] == AUTO), None)
+        auto_ms = auto_row["measured_ms"] if auto_row else None
         for r in rows:
             r["auto_pick"] = auto
+            r["auto_ran"] = "; ".join(switches)
             r["measured_fastest"] = fastest
             r["auto_was_fastest"] = (auto == fastest) if fastest and auto else None
+            r["auto_over_fastest"] = (auto_ms / best["measured_ms"]
+                                      if auto_ms and best and best["measured_ms"] else None)
         return rows
 
     def write(self, sweeps, configs):
         fields = ["sweep", "value", "strategy", "repeats", "paper_ms", "refined_ms", "comm_ms",
                   "comm_p95_ms", "compute_ms", "compute_p95_ms", "measured_ms", "frame_ms",
-                  "paper_over_measured", "refined_over_measured", "auto_pick",
-                  "measured_fastest", "auto_was_fastest"]
+                  "paper_over_measured", "refined_over_measured", "auto_pick", "auto_ran",
+                  "measured_fastest", "auto_was_fastest", "auto_over_fastest"]
         table = []
         for name, factor, values, _ in sweeps:
             for v in values:
@@ -312,8 +357,8 @@ class Bench:
                 f.write(f"- {msg}\n")
             f.write("\n| sweep | value | strategy | paper ms | refined ms | comm ms (p95) | "
                     "compute ms (p95) | measured ms | frame ms | paper/meas | refined/meas | "
-                    "auto pick | fastest | auto right |\n")
-            f.write("|" + "---|" * 14 + "\n")
+                    "auto's pick | fastest | auto right | auto / fastest |\n")
+            f.write("|" + "---|" * 15 + "\n")
             for r in table:
                 f.write(f"| {r['sweep']} | {r['value']} | {r['strategy']} | "
                         f"{fmt(r['paper_ms'])} | {fmt(r['refined_ms'])} | "
@@ -322,7 +367,13 @@ class Bench:
                         f"{fmt(r['measured_ms'])} | {fmt(r['frame_ms'])} | "
                         f"{fmt(r['paper_over_measured'])} | {fmt(r['refined_over_measured'])} | "
                         f"{r['auto_pick']} | {r['measured_fastest']} | "
-                        f"{fmt(r['auto_was_fastest'])} |\n")
+                        f"{fmt(r['auto_was_fastest'])} | {fmt(r['auto_over_fastest'])} |\n")
+            f.write("\nauto's pick: the strategy `--env-strategy auto` ran last in its own run "
+                    "of the cell (the most common over repeats); what it ran in order, per cell: "
+                    + "; ".join(sorted({f"{r['sweep']} {r['value']}: {r['auto_ran']}"
+                                        for r in table if r["auto_ran"]})) + ". auto right: "
+                    "that pick is the fixed strategy the cell measured fastest; auto / fastest: "
+                    "auto's measured time over the fastest fixed strategy's.\n")
             f.write("\nPlots: " + ", ".join(f"`sweep-{s[0]}.png`" for s in sweeps) + "\n")
         log(f"wrote {self.out / 'strategies.md'} and {self.out / 'strategies.csv'}")
         return table
@@ -337,12 +388,12 @@ class Bench:
         except ImportError:
             self.note("no plots: python3-matplotlib is not installed (deploy/install-deps.sh)")
             return
-        colors = dict(zip(STRATEGIES, ["tab:blue", "tab:orange", "tab:green", "tab:purple",
-                                       "tab:red"]))
+        colors = dict(zip(RUNS, ["tab:blue", "tab:orange", "tab:green", "tab:purple",
+                                 "tab:red", "black"]))
         for name, factor, values, label in sweeps:
             fig, ax = plt.subplots(figsize=(12, 6))
             xs = list(range(len(values)))
-            for s in STRATEGIES:
+            for s in RUNS:
                 rows = {str(r["value"]): r for r in table if r["sweep"] == name
                         and r["strategy"] == s}
                 for key, style, marker, what in [("measured_ms", "-", "o", "measured"),

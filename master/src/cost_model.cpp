@@ -414,15 +414,26 @@ std::vector<ModelInputs> extrapolateNodes(const std::vector<ModelInputs>& measur
             in.mirrorPixels = src.mirrorPixels * std::min(1.0, shrink);
             in.efficiency = std::clamp(src.efficiency * std::min(1.0, shrink), minE, 1.0);
             in.regionFaces = src.regionFaces;
-            // A measured region pass without a fit: it scales with the mirror's pixels.
-            if (src.regionSec) {
-                in.regionSec = *src.regionSec * std::min(1.0, shrink);
+            // The mirror tile's own region-method measurements, not those of the tile whose
+            // link and generation rates this one borrows (a tile without a mirror has none, and
+            // the region would be priced as renewed whole every frame). A measured pass without
+            // a fit scales with the mirror's pixels, a measured generation with e.
+            in.renewedFraction = src.renewedFraction;
+            in.regionSec = src.regionSec;
+            in.regionGenSec = src.regionGenSec;
+            if (in.regionSec) {
+                *in.regionSec *= std::min(1.0, shrink);
+            }
+            if (in.regionGenSec && src.efficiency > 0.0) {
+                *in.regionGenSec *= in.efficiency / src.efficiency;
             }
         } else {
             in.mirrorPixels = 0.0;
             in.efficiency = 0.0;
             in.regionFaces = 0;
             in.regionSec.reset();
+            in.regionGenSec.reset();
+            in.renewedFraction = 1.0;
         }
         out.push_back(in);
     }
