@@ -393,6 +393,23 @@ TEST(CostModelTest, ExtrapolationSpreadsTheMirrorOverMoreTiles) {
     EXPECT_EQ(mirrorTiles, 8); // a third of the tiles, as measured
 }
 
+TEST(CostModelTest, RegionPaysThePerFaceCostOnlyForTheFacesAFrameDraws) {
+    // A region of 5 faces of which a frame redraws one (the others' texels still valid): a
+    // fitted 1 ms per face and nothing per texel must price 1 ms of generation, not 5.
+    ModelInputs in = paperInputs(0.3);
+    in.regionFaces = 5;
+    in.renewedFaceShare = 0.2;
+    in.regionSec = 0.0;
+    RefinedTerms terms;
+    terms.faceSec = 1e-3;
+    terms.texelSec = 0.0;
+    terms.genFitted = true;
+    const Prediction p = predictRefined(EnvStrategy::Region, {in}, terms, 8.0);
+    EXPECT_NEAR(p.computeMaxSec, 1e-3, 1e-12);
+    in.renewedFaceShare = 1.0; // a whole regeneration draws every region face
+    EXPECT_NEAR(predictRefined(EnvStrategy::Region, {in}, terms, 8.0).computeMaxSec, 5e-3, 1e-12);
+}
+
 TEST(CostModelTest, ExtrapolationKeepsTheMirrorTilesOwnRegionMeasurements) {
     // Tile 4 shows the mirror and renews a tenth of its region a frame; tile 0, whose rates the
     // first extrapolated tile borrows, measured no region work at all.
@@ -405,6 +422,7 @@ TEST(CostModelTest, ExtrapolationKeepsTheMirrorTilesOwnRegionMeasurements) {
     mirror.efficiency = 0.4;
     mirror.mirrorPixels = 3e5;
     mirror.renewedFraction = 0.1;
+    mirror.renewedFaceShare = 0.4;
     mirror.regionSec = 0.002;
     mirror.regionGenSec = 0.001;
     for (int count : {2, 4, 12}) {
@@ -413,6 +431,7 @@ TEST(CostModelTest, ExtrapolationKeepsTheMirrorTilesOwnRegionMeasurements) {
         const ModelInputs& first = out.front();
         ASSERT_TRUE(first.showsMirror) << count;
         EXPECT_DOUBLE_EQ(first.renewedFraction, 0.1) << count;
+        EXPECT_DOUBLE_EQ(first.renewedFaceShare, 0.4) << count;
         ASSERT_TRUE(first.regionSec && first.regionGenSec) << count;
         const double shrink = std::min(1.0, 6.0 / count);
         EXPECT_NEAR(*first.regionSec, 0.002 * shrink, 1e-12) << count;

@@ -361,13 +361,14 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
                 pass = *in.regionSec;
             }
             // Texels stay valid from frame to frame: a frame renders the measured share of its
-            // region (cells newly reached or covered by something that moved).
+            // region (cells newly reached or covered by something that moved), in the measured
+            // share of its faces.
             // Without a fit (one mirror tile gives few, clustered points) the node's measured
             // generation stands in: it holds the per-cell draws and repairs no term prices.
             const double gen =
                 !terms.genFitted && in.regionGenSec
                     ? *in.regionGenSec
-                    : genSec(terms, in.regionFaces,
+                    : genSec(terms, in.regionFaces * in.renewedFaceShare,
                              in.efficiency * kFaces * texelsPerFace * in.renewedFraction);
             compute = std::max(0.0, pass) + gen;
             break;
@@ -419,6 +420,7 @@ std::vector<ModelInputs> extrapolateNodes(const std::vector<ModelInputs>& measur
             // the region would be priced as renewed whole every frame). A measured pass without
             // a fit scales with the mirror's pixels, a measured generation with e.
             in.renewedFraction = src.renewedFraction;
+            in.renewedFaceShare = src.renewedFaceShare;
             in.regionSec = src.regionSec;
             in.regionGenSec = src.regionGenSec;
             if (in.regionSec) {
@@ -434,6 +436,7 @@ std::vector<ModelInputs> extrapolateNodes(const std::vector<ModelInputs>& measur
             in.regionSec.reset();
             in.regionGenSec.reset();
             in.renewedFraction = 1.0;
+            in.renewedFaceShare = 1.0;
         }
         out.push_back(in);
     }
@@ -590,7 +593,7 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
     const auto nodeCount = static_cast<size_t>(std::max(stats.nodeCount, 0));
     struct NodeSeries {
         Series n, p, e, s, eff, pixels, faces, regionMs, genMs, exchangeMs, mirrors, computeMs,
-            renewed;
+            renewed, renewedFaces;
     };
     std::vector<NodeSeries> series(nodeCount);
     for (size_t f = first; f < stats.frames.size(); ++f) {
@@ -618,6 +621,11 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
             if (strategy == EnvStrategy::Region && marked && rendered && *marked > 0.0) {
                 s.renewed.add(std::min(1.0, *rendered / *marked),
                               "env.rendered_texels / env.marked_texels");
+            }
+            const auto facesRendered = metricOf(n, metric::kEnvFacesRendered);
+            if (strategy == EnvStrategy::Region && facesRendered && skipped && *skipped < kFaces) {
+                s.renewedFaces.add(std::min(1.0, *facesRendered / (kFaces - *skipped)),
+                                   "env.faces_rendered / (6 - env.faces_skipped)");
             }
             const auto regionMs = firstOf(metricOf(n, metric::kRegionCpuMs), passOf(n, "region"));
             s.regionMs.add(regionMs, metricOf(n, metric::kRegionCpuMs) ? metric::kRegionCpuMs
@@ -731,6 +739,7 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
         in.efficiency = std::clamp(nm.efficiency.value.value_or(0.0), 0.0, 1.0);
         in.mirrorPixels = nm.mirrorPixels.value.value_or(0.0);
         in.renewedFraction = s.renewed.measured().value.value_or(1.0);
+        in.renewedFaceShare = s.renewedFaces.measured().value.value_or(1.0);
         in.regionFaces = static_cast<int>(std::lround(nm.regionFaces.value.value_or(kFaces)));
         in.showsMirror = nm.showsMirror;
         if (nm.showsMirror && nm.regionMs.value && *nm.regionMs.value > 0.0) {

@@ -50,6 +50,10 @@ struct ModelInputs {
     // Share of the region's texels the region method renders in a frame (1: all of it, as the
     // paper's model assumes; measured: env.rendered_texels / env.marked_texels).
     double renewedFraction = 1.0;
+    // Share of the region's faces drawn in a frame (1: every one, as a whole regeneration
+    // draws them; measured: env.faces_rendered / (6 - env.faces_skipped)). A frame that renews a
+    // few cells draws only their faces, and pays the per-face cost only for those.
+    double renewedFaceShare = 1.0;
     // The region method's measured generation median on this node (region runs only): the
     // stand-in when the generation fit has too few distinct points.
     std::optional<double> regionGenSec;
