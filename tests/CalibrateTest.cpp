@@ -81,3 +81,19 @@ TEST(CalibrateTest, NoisyDefocusedEightBitCaptureStaysBelowAQuarterPixel) {
     // Overlapping projectors' images stay within 0.5 px of each other, as on the clean rig.
     EXPECT_LE(report.misregistrationMaxPx, 0.5);
 }
+
+TEST(CalibrateTest, ANonLinearCameraIsLinearisedWithoutPhotometry) {
+    // --no-photometric skips the colour correction, not the camera: a held-out rig with an
+    // sRGB-like camera response and no photometry decoded nothing ("0 correspondences")
+    // because only the photometric run linearised the captures.
+    auto report = run("response", "[effects.pose_error]\nrotation_deg = 0.5\ntranslation_m = "
+                                  "0.01\n[effects.lens_distortion]\nk1 = -0.05\nk2 = 0.01\n"
+                                  "[effects.camera_response]\ngamma = 2.0\n");
+    ASSERT_EQ(report.projectors.size(), 6u);
+    for (const auto& p : report.projectors) {
+        // The noise-free rig's bound (above): linearised by the measured response, the decode
+        // is as good as with a linear camera.
+        EXPECT_LE(p.warpRmsPx, 0.1) << "projector " << p.id;
+        EXPECT_GT(p.comparedPixels, 128 * 96 / 2);
+    }
+}

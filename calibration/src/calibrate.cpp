@@ -394,15 +394,15 @@ MeasureOptions measureOptionsOf(const CalibrateOptions& options) {
 }
 
 // The simulated camera's response, which the structured light's decoder needs first (it assumes
-// a linear camera: with photometry every capture is linearised); 1 without photometry.
+// a linear camera: every capture is linearised); 1 where measuresCameraResponse says no.
 Expected<double> simulatedCameraGamma(const CalibrateOptions& options, const SimRig& rig,
                                       const SimMapping& mapping, int nodes) {
-    if (!options.photometric) {
+    if (!measuresCameraResponse(options, rig)) {
         return 1.0;
     }
     if (options.progress) {
-        options.progress(
-            "photometry: camera response (two exposures), before the structured light");
+        options.progress(std::string(options.photometric ? "photometry: " : "") +
+                         "camera response (two exposures), before the structured light");
     }
     SimulatedPhotometricRig photometricRig(rig, mapping);
     auto g = measureCameraResponse(photometricRig, nodes);
@@ -413,6 +413,10 @@ Expected<double> simulatedCameraGamma(const CalibrateOptions& options, const Sim
 }
 
 } // namespace
+
+bool measuresCameraResponse(const CalibrateOptions& options, const SimRig& rig) {
+    return options.photometric || rig.effects.cameraResponse.has_value();
+}
 
 Expected<std::vector<ProjectorMeasurement>> measureProjectors(
     const WallConfig& wall, const std::vector<glm::dvec3>& cameraDomePoints, int cameraWidth,
@@ -1042,8 +1046,9 @@ Expected<CalibrationReport> calibrateSimulatedRig(const CalibrateOptions& option
         return cameraGamma.error();
     }
     LinearisedCameraSource linearCamera(camera, *cameraGamma);
-    CameraSource& source = options.photometric ? static_cast<CameraSource&>(linearCamera)
-                                               : static_cast<CameraSource&>(camera);
+    CameraSource& source = measuresCameraResponse(options, rig.value())
+                               ? static_cast<CameraSource&>(linearCamera)
+                               : static_cast<CameraSource&>(camera);
     std::optional<CameraPoseEstimate> pose;
     if (planar && options.estimateCameraPose) {
         auto estimate = estimateSimulatedPlanarPose(wall, rig.value(), options);

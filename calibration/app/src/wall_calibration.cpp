@@ -502,7 +502,8 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
     // emits for the bytes each node reports, the rig's projector photometry applied on capture.
     std::optional<NodePhotometricRig> photometric;
     double cameraGamma = 1.0;
-    if (options.photometric) {
+    const bool linearise = calibration::measuresCameraResponse(options, rig.value());
+    if (linearise) {
         photometric.emplace(*session.value(), colourCamera);
         photometric->onReadback = [&](int node, const ImageRGBA8& shown) -> Status {
             const Intrinsics& in = rig->trueProjectors.at(static_cast<size_t>(node)).intrinsics();
@@ -525,7 +526,7 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
         cameraGamma = *g;
     }
     calibration::LinearisedCameraSource linearCamera(camera, cameraGamma);
-    calibration::CameraSource& source = options.photometric
+    calibration::CameraSource& source = linearise
                                             ? static_cast<calibration::CameraSource&>(linearCamera)
                                             : static_cast<calibration::CameraSource&>(camera);
     NodePatternDisplay nodes(*session.value(), options.phasePeriod, options.phaseSteps,
@@ -558,7 +559,7 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
     // The flats while the nodes are still joined, the session closed as soon as they are taken
     // (the report below renders views for a while and needs no node).
     std::optional<calibration::PhotometricResult> photometry;
-    if (photometric) {
+    if (options.photometric) {
         path.say("photometry: flats through the nodes, all projectors at once");
         const ProjectorModel& cam = pose ? pose->camera : rig->camera;
         // The simulator path's photometry starts a fresh rig, its noise frames from the first.

@@ -300,6 +300,12 @@ reportSimulatedCalibration(const WallConfig& wall, const WallConfig& sourceWall,
                            const std::vector<ProjectorMeasurement>& measured,
                            const CalibrateOptions& options);
 
+// Whether a simulated run (on the simulator or through the nodes) measures the camera's response
+// first and linearises every capture: always with photometry, and without it where the rig's
+// camera has a response, since the structured light's decoder assumes a linear camera (a 2.0
+// camera decodes nothing) and --no-photometric skips the colour correction, not the camera.
+bool measuresCameraResponse(const CalibrateOptions& options, const SimRig& rig);
+
 class PhotometricRig;
 // `corrections[k]` (measured at `measured[k]`'s projector, any scale) as node<id>-colour.toml and
 // its maps beside each table, resampled to the projector size of the calibrated wall
