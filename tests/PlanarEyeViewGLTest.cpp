@@ -199,6 +199,14 @@ TEST(PlanarEyeViewGLTest, ColourCorrectionLowersTheErrorOnThePhotometricRig) {
     // uncorrected view.
     EXPECT_LT(r.calibratedMatched->meanDn, 0.5 * g.calibratedMatched->meanDn);
     EXPECT_LT(r.calibratedMatched->meanDn, 0.5 * r.nominalMatched.meanDn);
+    // The single-lit pixels after one gain fitted over them: the corrected wall is dimmer than
+    // one projector's white by design, which the single-lit figure as shown counts as error
+    // (on held-out dome rigs it lost by 0.3-0.5 DN as shown and won 2x after the gain). Measured
+    // nominal 17.20, calibrated + colour 5.12 DN; asserted at half the nominal.
+    ASSERT_TRUE(r.calibratedSingleMatched.has_value());
+    std::cout << "single lit after one gain: nominal " << r.nominalSingleMatched.meanDn
+              << ", calibrated + colour " << r.calibratedSingleMatched->meanDn << " DN\n";
+    EXPECT_LT(r.calibratedSingleMatched->meanDn, 0.5 * r.nominalSingleMatched.meanDn);
     if (HasFailure()) {
         writeFailureImages("planar-eyeview-photometric", *r.calibratedView, r);
     }

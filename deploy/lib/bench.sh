@@ -1,7 +1,25 @@
 # shellcheck shell=bash
-# What the bench-*.sh wrappers share: the --help text from the calling script's header, the
-# optional dependency install, the build of the bench's targets and the interpreter Debian's
-# matplotlib belongs to. Sourced (never run) by a script with `set -euo pipefail`.
+# What the bench-*.sh wrappers and check-heldout-rigs.sh share: the --help text from the calling
+# script's header, the optional dependency install, the build of the bench's targets and the
+# interpreter Debian's matplotlib belongs to. Sourced (never run) by a script with
+# `set -euo pipefail`.
+
+# script_help SCRIPT: prints SCRIPT's header comment (after the #! line) as its --help text.
+script_help() {
+    awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "$1"
+}
+
+# build_targets ROOT BUILD INSTALL TARGETS...: the dependency install when INSTALL is 1, then
+# configures BUILD and builds only TARGETS.
+build_targets() {
+    local root="$1" build="$2" install="$3"
+    shift 3
+    if [ "$install" = 1 ]; then
+        bash "$root/deploy/install-deps.sh"
+    fi
+    cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
+    cmake --build "$build" --target "$@"
+}
 
 # bench_main SCRIPT PYTHON_BENCH INSTALL_DEFAULT TARGETS... -- ARGS...: handles --help and
 # --no-install (when INSTALL_DEFAULT is 1, the deps script runs unless --no-install is given),
@@ -25,15 +43,11 @@ bench_main() {
         case "$a" in
             --no-install) install=0 ;;
             -h|--help)
-                awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "$script"
+                script_help "$script"
                 exec "$py" "$root/deploy/bench/$bench" --help ;;
             *) args+=("$a") ;;
         esac
     done
-    if [ "$install" = 1 ]; then
-        bash "$root/deploy/install-deps.sh"
-    fi
-    cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
-    cmake --build "$build" --target "${targets[@]}"
+    build_targets "$root" "$build" "$install" "${targets[@]}"
     SPECULUM_BUILD_DIR="$build" exec "$py" "$root/deploy/bench/$bench" --build "$build" "${args[@]}"
 }

@@ -177,6 +177,20 @@ std::string EyeViewResult::report() const {
             << formatError(*calibratedBlended)
             << (colourCorrected ? "  (its own blend maps: the view as shown)" : "") << "\n";
     }
+    out << "the " << singlePixels
+        << " pixels lit by exactly one projector after one gain per view fitted over them "
+           "(nominal gain "
+        << std::setprecision(3) << nominalSingleGain;
+    if (calibratedSingleMatched) {
+        out << ", calibrated " << calibratedSingleGain;
+    }
+    out << std::setprecision(4) << "):\n";
+    out << "warp       |  mean  |  p95   |  max\n";
+    out << "nominal    | " << formatError(nominalSingleMatched) << "\n";
+    if (calibratedSingleMatched) {
+        out << (colourCorrected ? "calib+col  | " : "calibrated | ")
+            << formatError(*calibratedSingleMatched) << "\n";
+    }
     out << "legend: error-*.png = |view - reference| x" << kErrorGain
         << " per channel on single-lit pixels; dark blue = lit by two or more projectors "
            "(excluded; error-*-blended.png includes them); black = unlit or no screen\n";
@@ -434,6 +448,12 @@ void measureErrors(const CameraMapping& m, EyeViewResult& result) {
         result.calibratedMatched =
             exposureMatchedError(*result.calibratedView, result.reference, m.litMask, gain);
         result.calibratedGain = gain;
+    }
+    result.nominalSingleMatched = exposureMatchedError(result.nominalView, result.reference, m.mask,
+                                                       result.nominalSingleGain);
+    if (result.calibratedView) {
+        result.calibratedSingleMatched = exposureMatchedError(
+            *result.calibratedView, result.reference, m.mask, result.calibratedSingleGain);
     }
     result.nominal = eyeViewError(result.nominalView, result.reference, m.mask);
     result.nominalAllLit = eyeViewError(result.nominalView, result.reference, m.litMask);

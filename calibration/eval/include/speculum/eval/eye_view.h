@@ -88,6 +88,12 @@ struct EyeViewResult {
     EyeViewError nominalMatched;
     std::optional<EyeViewError> calibratedMatched;
     double nominalGain = 1.0, calibratedGain = 1.0;
+    // The single-lit pixels after one gain per view fitted over them: on a photometric rig the
+    // corrected wall is dimmer than one projector's white by design, which the single-lit figure
+    // as shown counts as error; this one keeps the geometry and drops the level.
+    EyeViewError nominalSingleMatched;
+    std::optional<EyeViewError> calibratedSingleMatched;
+    double nominalSingleGain = 1.0, calibratedSingleGain = 1.0;
     // With a colour correction, the calibrated view as shown: its blend maps already weight the
     // overlaps, and averaging them again would halve them.
     std::optional<EyeViewError> calibratedBlended;

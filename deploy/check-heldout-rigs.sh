@@ -1,0 +1,314 @@
+#!/usr/bin/env bash
+# The calibration's accuracy claims (README "Held-out rigs") checked on simulated rigs nobody
+# tuned to: each held-out rig is a shipped rig file (deploy/config/sim-rig*.toml) with what a
+# different real rig would change drawn afresh: the seed (none used elsewhere in the repo), the
+# camera's size and field of view, the projectors' lens distortion and pose error, and on the
+# photometric rigs the projectors' gamma, black, white, crosstalk and vignetting ranges, the
+# camera's response and exposure. Rig 1 of each kind has the strong pose error (1 deg, 2 cm).
+# Per dome rig: the photometric rig calibrated with the rig's camera (gamma, matrix, seam, black),
+# the noise-free and the noisy rig with the camera pose estimated (warp RMS, pose against truth);
+# per planar rig: the noise-free rig with the pose estimated from fiducials found exactly and
+# 0.1 px off; the eye view (speculum-eye-view) nominal against calibrated after each. Writes the
+# rig files, logs and DIR/heldout.md (one table: rig, figure, value, target, met / not met) into
+# the output folder, never into the repo. Builds first.
+#
+#   deploy/check-heldout-rigs.sh [--rigs N] [--scale S] [--out DIR] [--kinds dome,planar]
+#                                [--no-install]
+# --rigs: held-out rigs per wall kind (default 3; about 4 min per dome rig, 20 s per planar rig
+#   at --scale 8 on a loaded 2-core machine). --scale: the calibration's pixel divisor (default 8).
+# Exit status 0 whatever the figures (the table says which targets are not met); 1 when a run
+# itself fails (its log is named).
+set -euo pipefail
+ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+# shellcheck source=lib/bench.sh
+source "$ROOT/deploy/lib/bench.sh"
+RIGS=3
+SCALE=8
+OUT="$ROOT/out/heldout"
+KINDS="dome,planar"
+INSTALL=1
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --rigs) RIGS="$2"; shift 2 ;;
+        --scale) SCALE="$2"; shift 2 ;;
+        --out) OUT="$(realpath -m "$2")"; shift 2 ;;
+        --kinds) KINDS="$2"; shift 2 ;;
+        --no-install) INSTALL=0; shift ;;
+        -h|--help) script_help "$0"; exit 0 ;;
+        *) echo "check-heldout-rigs.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
+    esac
+done
+for v in "--rigs:$RIGS" "--scale:$SCALE"; do
+    case "${v#*:}" in
+        '' | *[!0-9]* | 0)
+            echo "check-heldout-rigs.sh: ${v%%:*} wants an integer >= 1, not '${v#*:}'" >&2
+            exit 2 ;;
+    esac
+done
+BUILD="${SPECULUM_BUILD_DIR:-$ROOT/build}"
+build_targets "$ROOT" "$BUILD" "$INSTALL" speculum-calibrate speculum-eye-view
+CALIBRATE="$BUILD/calibration/app/speculum-calibrate"
+EYE_VIEW="$BUILD/calibration/eval/speculum-eye-view"
+CONFIG="$ROOT/deploy/config"
+DOME="$CONFIG/paper-dome.toml"
+PLANAR="$CONFIG/paper-wall.toml"
+mkdir -p "$OUT"
+TABLE="$OUT/heldout.md"
+ROWS="$OUT/rows.md"
+: >"$ROWS"
+RIGLIST="$OUT/rigs.md"
+: >"$RIGLIST"
+
+# Seeds no test, rig file or document in the repo uses (1, 3, 7, 8, 11 and 1..20 are taken).
+SEEDS=(23 29 41 53 61 67 71 83 89 97)
+seed_of() { # rig index (1-based) -> seed
+    local i="$1"
+    if [ "$i" -le "${#SEEDS[@]}" ]; then
+        echo "${SEEDS[$((i - 1))]}"
+    else
+        echo $((100 + 13 * i))
+    fi
+}
+
+# draw SEED STRONG: shell assignments of one held-out rig's parameters, uniform in the ranges the
+# issue names (gamma 1.8-2.6, black 0.1-0.5 %, white +-20 %) and the brief's (camera 768-1280 px,
+# fov 140-160 deg, k1 -0.02..-0.08, pose 0.3-1 deg, 0.5-2 cm); STRONG=1 gives 1 deg, 2 cm.
+draw() {
+    awk -v seed="$1" -v strong="$2" 'BEGIN {
+        srand(seed); sizes[0] = 768; sizes[1] = 1024; sizes[2] = 1280
+        printf "CAM=%d\n", sizes[int(rand() * 3)]
+        printf "FOV=%.1f\n", 140 + 20 * rand()
+        printf "PFOV=%.1f\n", 62 + 8 * rand()
+        printf "K1=%.4f\n", -0.02 - 0.06 * rand()
+        if (strong) { printf "ROT=1.0\nTRANS=0.02\n" }
+        else { printf "ROT=%.2f\nTRANS=%.4f\n", 0.3 + 0.7 * rand(), 0.005 + 0.015 * rand() }
+        printf "GMIN=%.3f\nGMAX=%.3f\n", 1.8 + 0.2 * rand(), 2.6 - 0.2 * rand()
+        printf "BMIN=%.4f\nBMAX=%.4f\n", 0.001 + 0.001 * rand(), 0.003 + 0.002 * rand()
+        printf "WHITE=%.3f\n", 0.1 + 0.1 * rand()
+        printf "XTALK=%.3f\n", 0.02 + 0.04 * rand()
+        printf "PVIG=%.3f\n", 0.15 + 0.25 * rand()
+        printf "CRESP=%.3f\n", 1.8 + 0.6 * rand()
+        printf "GAIN=%.3f\n", 0.7 + 0.3 * rand()
+    }'
+}
+
+# rig_from SHIPPED OUTFILE EDIT...: SHIPPED with each EDIT applied: "section.key=value" sets the
+# key inside [section] (its comment kept; added at the section's end, or a new section, when
+# missing); "-section" drops the whole table.
+rig_from() {
+    local shipped="$1" out="$2"
+    shift 2
+    awk -v edits="$*" '
+        function flush(   k) {
+            for (k in want) if (index(k, cur ".") == 1 && !(k in done)) {
+                print substr(k, length(cur) + 2) " = " want[k]; done[k] = 1 }
+        }
+        BEGIN {
+            n = split(edits, e, " ")
+            for (i = 1; i <= n; ++i) {
+                if (substr(e[i], 1, 1) == "-") drop[substr(e[i], 2)] = 1
+                else { p = index(e[i], "="); want[substr(e[i], 1, p - 1)] = substr(e[i], p + 1) }
+            }
+        }
+        /^\[/ { flush(); cur = $0; gsub(/[][ ]/, "", cur); skip = (cur in drop); seen[cur] = 1
+                if (!skip) print; next }
+        skip { next }
+        /^[a-z_0-9]+ *=/ { key = $0; sub(/ *=.*/, "", key); k = cur "." key
+                        if (k in want) { c = index($0, "#"); rest = c ? "  " substr($0, c) : ""
+                                         print key " = " want[k] rest; done[k] = 1; next } }
+        { print }
+        END {
+            flush()
+            for (k in want) if (!(k in done)) {
+                s = k; sub(/\.[^.]*$/, "", s)
+                if (!(s in printed)) { print "[" s "]"; printed[s] = 1 }
+                print substr(k, length(s) + 2) " = " want[k] }
+        }' "$shipped" >"$out"
+}
+
+row() { # rig figure value target verdict
+    printf '| %s | %s | %s | %s | %s |\n' "$1" "$2" "$3" "$4" "$5" >>"$ROWS"
+}
+verdict() { # value op bound -> "met" / "**not met**" (an empty value: the log lacks it)
+    if [ -n "$1" ] && awk -v v="$1" -v b="$3" -v op="$2" \
+        'BEGIN { exit !((op == "<=") ? v + 0 <= b + 0 : v + 0 < b + 0) }'; then
+        echo met
+    else
+        echo "**not met**"
+    fi
+}
+check() { # rig figure value op bound: a row with its target and verdict
+    row "$1" "$2" "${3:-missing}" "$([ "$4" = "<=" ] && echo "≤" || echo "<") $5" \
+        "$(verdict "$3" "$4" "$5")"
+}
+
+# run NAME LOG COMMAND...: runs a calibration or eye view, its output in LOG; a failure ends
+# the check naming the log (a held-out rig that cannot be calibrated is a finding, not noise).
+run() {
+    local name="$1" log="$2"
+    shift 2
+    local t0=$SECONDS
+    local rc=0
+    "$@" >"$log" 2>&1 || rc=$?
+    if [ "$rc" != 0 ]; then
+        echo "check-heldout-rigs.sh: $name failed (exit $rc, $log): $(tail -1 "$log")" >&2
+        row "$name" "run" "failed: $(tail -1 "$log" | tr '|' '/')" "runs" "**not met**"
+        return 1
+    fi
+    echo "check-heldout-rigs.sh: $name: $((SECONDS - t0)) s" >&2
+}
+
+# Figures of a speculum-calibrate log: the worst projector's warp RMS and max against the truth.
+warp_worst() { # LOG 1|2: the largest RMS (1) or max (2) over the report's projector rows
+    awk -F'|' -v f="$2" '/^ +[0-9]+ \| +[0-9]+ \|/ { split($4, a, "/"); if (a[f] + 0 > m) m = a[f] + 0 }
+        END { printf "%.3f", m }' "$1"
+}
+warp_rms() { warp_worst "$1" 1; }
+warp_max() { warp_worst "$1" 2; }
+pose_error() {
+    sed -n 's/^camera pose estimated .*vs the rig.s camera \([0-9.]*\) mm, \([0-9.]*\) deg.*/\1 mm, \2°/p' \
+        "$1"
+}
+gamma_error() { sed -n 's/^against the rig.s truth: gamma max |error| \([0-9.]*\).*/\1/p' "$1"; }
+matrix_error() {
+    sed -n 's/^against the rig.s truth: .*primaries max |error| \([0-9.]*\).*/\1/p' "$1"
+}
+seam() { # log max|p99|black
+    sed -n 's/^corrected: .* max \([0-9.]*\) %, p99 \([0-9.]*\) %.*(difference \([0-9.]*\) %).*/\1 \2 \3/p' "$1" |
+        awk -v f="$2" '{ print (f == "max") ? $1 : (f == "p99") ? $2 : $3 }'
+}
+# eye_mean REPORT SECTION LINE: the mean of |view - reference| in the eye view's report; SECTION 1
+# = pixels lit by one projector, 2 = all lit as shown, 3 = all lit after one gain per view, 4 =
+# overlaps averaged, 5 = pixels lit by one projector after one gain; LINE 1 = nominal, 2 =
+# calibrated.
+eye_mean() {
+    awk -F'|' -v s="$2" -v l="$3" '/^warp +\|/ { ++sec; n = 0; next }
+        sec == s && n < 2 { ++n; if (n == l) { gsub(/ /, "", $2); print $2; exit } }' "$1"
+}
+
+# eye_rows NAME RIG WALL CALIBRATED_WALL: speculum-eye-view nominal against calibrated.
+eye_rows() {
+    local name="$1" rig="$2" wall="$3" calibrated="$4" dir="$OUT/$1-eye"
+    run "$name eye view" "$OUT/$name-eye.log" "$EYE_VIEW" --wall "$wall" --rig "$rig" \
+        --scale "$SCALE" --calibrated "$calibrated" --frame 150 --camera-size 256 --out "$dir" ||
+        return 0
+    local s label nominal calibrated_mean
+    for s in 1 5 2 3; do
+        case $s in
+            1) label="eye view DN, pixels lit by one projector, as shown" ;;
+            5) label="eye view DN, pixels lit by one projector, after one gain" ;;
+            2) label="eye view DN, all lit as shown" ;;
+            3) label="eye view DN, all lit after one gain" ;;
+        esac
+        nominal=$(eye_mean "$dir/report.txt" $s 1)
+        calibrated_mean=$(eye_mean "$dir/report.txt" $s 2)
+        row "$name" "$label" "$nominal → $calibrated_mean" "calibrated < nominal" \
+            "$(verdict "$calibrated_mean" "<" "$nominal")"
+    done
+}
+
+describe() { # WHAT FOV [photometric]: the rig's parameters, one line of rigs.md
+    printf -- '- %s: seed %s, camera %s² %s°, k1 %s, pose error %s° / %s m' "$1" "$SEED" \
+        "$CAM" "$2" "$K1" "$ROT" "$TRANS" >>"$RIGLIST"
+    if [ "${3:-}" = photometric ]; then
+        printf '; gamma %s–%s, black %s–%s, white ±%s, crosstalk %s, ' "$GMIN" "$GMAX" "$BMIN" \
+            "$BMAX" "$WHITE" "$XTALK" >>"$RIGLIST"
+        printf 'projector vignetting %s, camera response %s, exposure gain %s' "$PVIG" "$CRESP" \
+            "$GAIN" >>"$RIGLIST"
+    fi
+    echo >>"$RIGLIST"
+}
+
+FAILED=0
+for i in $(seq 1 "$RIGS"); do
+    SEED=$(seed_of "$i")
+    eval "$(draw "$SEED" "$([ "$i" = 1 ] && echo 1 || echo 0)")"
+    GEOMETRY="rig.seed=$SEED camera.width=$CAM camera.height=$CAM \
+effects.pose_error.rotation_deg=$ROT effects.pose_error.translation_m=$TRANS \
+effects.lens_distortion.k1=$K1"
+    if [[ ",$KINDS," == *",dome,"* ]]; then
+        # shellcheck disable=SC2086 # GEOMETRY is a list of edits
+        {
+            rig_from "$CONFIG/sim-rig-photometric.toml" "$OUT/dome-ph-$i.toml" $GEOMETRY \
+                camera.fov_deg="$FOV" effects.projector_gamma.min="$GMIN" \
+                effects.projector_gamma.max="$GMAX" effects.projector_black.min="$BMIN" \
+                effects.projector_black.max="$BMAX" effects.projector_white.spread="$WHITE" \
+                effects.projector_crosstalk.amount="$XTALK" \
+                effects.projector_vignetting.strength="$PVIG" \
+                effects.camera_response.gamma="$CRESP" effects.exposure.gain="$GAIN"
+            rig_from "$CONFIG/sim-rig-geometric.toml" "$OUT/dome-geo-$i.toml" $GEOMETRY \
+                camera.fov_deg="$FOV"
+            rig_from "$CONFIG/sim-rig.toml" "$OUT/dome-noisy-$i.toml" $GEOMETRY \
+                camera.fov_deg="$FOV" effects.exposure.gain="$GAIN"
+        }
+        describe "dome-ph-$i (sim-rig-photometric.toml)" "$FOV" photometric
+        describe "dome-geo-$i (sim-rig-geometric.toml, noise-free), dome-noisy-$i (sim-rig.toml,\
+ exposure gain $GAIN)" "$FOV"
+
+        n="dome-ph-$i" l="$OUT/dome-ph-$i.log"
+        if run "$n" "$l" "$CALIBRATE" --wall "$DOME" --rig "$OUT/$n.toml" --scale "$SCALE" \
+            --out "$OUT/$n"; then
+            check "$n" "gamma max abs error" "$(gamma_error "$l")" "<=" 0.02
+            check "$n" "colour-matrix max abs error" "$(matrix_error "$l")" "<=" 0.01
+            check "$n" "seam step p99 %" "$(seam "$l" p99)" "<=" 1
+            check "$n" "seam step max % (known not met at 1/8)" "$(seam "$l" max)" "<=" 1
+            check "$n" "black in/out of overlaps %" "$(seam "$l" black)" "<=" 2
+            row "$n" "warp RMS px (worst projector), camera known" "$(warp_rms "$l")" "–" reported
+            eye_rows "$n" "$OUT/$n.toml" "$DOME" "$OUT/$n/calibrated-wall.toml"
+        else
+            FAILED=1
+        fi
+        for k in geo noisy; do
+            n="dome-$k-$i" l="$OUT/dome-$k-$i.log"
+            bound=$([ $k = geo ] && echo 0.15 || echo 0.3)
+            if run "$n" "$l" "$CALIBRATE" --wall "$DOME" --rig "$OUT/$n.toml" --scale "$SCALE" \
+                --camera-pose estimate --no-photometric --out "$OUT/$n"; then
+                check "$n" "warp RMS px (worst projector), pose estimated" "$(warp_rms "$l")" \
+                    "<=" "$bound"
+                row "$n" "warp max px, pose estimated" "$(warp_max "$l")" "–" reported
+                row "$n" "camera pose vs truth (guess 5 cm, 3°)" "$(pose_error "$l")" "–" reported
+                eye_rows "$n" "$OUT/$n.toml" "$DOME" "$OUT/$n/calibrated-wall.toml"
+            else
+                FAILED=1
+            fi
+        done
+    fi
+    if [[ ",$KINDS," == *",planar,"* ]]; then
+        n="planar-$i"
+        # shellcheck disable=SC2086
+        rig_from "$CONFIG/sim-rig-planar.toml" "$OUT/$n.toml" $GEOMETRY camera.fov_deg="$PFOV" \
+            -effects.vignetting -effects.defocus -effects.camera_noise -effects.exposure
+        describe "$n (sim-rig-planar.toml, noise-free)" "$PFOV"
+        for fe in 0 0.1; do
+            m="$n-fiducials-$fe"
+            if run "$m" "$OUT/$m.log" "$CALIBRATE" --wall "$PLANAR" --rig "$OUT/$n.toml" \
+                --scale "$SCALE" --camera-pose estimate --fiducial-error "$fe" --no-photometric \
+                --out "$OUT/$m"; then
+                check "$n" "warp RMS px (worst projector), fiducials $fe px off" \
+                    "$(warp_rms "$OUT/$m.log")" "<=" 0.1
+                row "$n" "camera pose vs truth, fiducials $fe px off" \
+                    "$(pose_error "$OUT/$m.log")" "–" reported
+            else
+                FAILED=1
+            fi
+        done
+        if [ -f "$OUT/$n-fiducials-0.1/calibrated-wall.toml" ]; then
+            eye_rows "$n" "$OUT/$n.toml" "$PLANAR" "$OUT/$n-fiducials-0.1/calibrated-wall.toml"
+        fi
+    fi
+done
+
+{
+    echo "# Held-out rigs ($(date -u +%Y-%m-%d), $(nproc) cores, --scale $SCALE)"
+    echo
+    echo "\`deploy/check-heldout-rigs.sh --rigs $RIGS --scale $SCALE --kinds $KINDS\`; rig files, logs and eye views in $OUT."
+    echo
+    cat "$RIGLIST"
+    echo
+    echo "| rig | figure | value | target | |"
+    echo "|---|---|---|---|---|"
+    cat "$ROWS"
+} >"$TABLE"
+cat "$TABLE"
+echo "check-heldout-rigs.sh: $(grep -c 'not met' "$ROWS" || true) figures not met; the table is $TABLE" >&2
+exit "$FAILED"
