@@ -70,13 +70,16 @@ seed_of() { # rig index (1-based) -> seed
     fi
 }
 
-# draw SEED STRONG: shell assignments of one held-out rig's parameters, uniform in the ranges the
-# issue names (gamma 1.8-2.6, black 0.1-0.5 %, white +-20 %) and the brief's (camera 768-1280 px,
-# fov 140-160 deg, k1 -0.02..-0.08, pose 0.3-1 deg, 0.5-2 cm); STRONG=1 gives 1 deg, 2 cm.
+# draw INDEX SEED: shell assignments of one held-out rig's parameters, uniform in the ranges the
+# issue names (gamma 1.8-2.6, black 0.1-0.5 %, white +-20 %) and the brief's (fov 140-160 deg,
+# k1 -0.02..-0.08, pose 0.3-1 deg, 0.5-2 cm); rig 1 has the strong pose error (1 deg, 2 cm). The
+# camera's size goes round 768, 1024, 1280 by index: mawk's first draws after srand of nearby
+# seeds are close (all above 0.66 for 23, 29, 41, 53, 61), so a drawn size was always 1280.
 draw() {
-    awk -v seed="$1" -v strong="$2" 'BEGIN {
-        srand(seed); sizes[0] = 768; sizes[1] = 1024; sizes[2] = 1280
-        printf "CAM=%d\n", sizes[int(rand() * 3)]
+    awk -v i="$1" -v seed="$2" 'BEGIN {
+        srand(seed); rand(); sizes[0] = 768; sizes[1] = 1024; sizes[2] = 1280
+        strong = (i == 1)
+        printf "CAM=%d\n", sizes[(i - 1) % 3]
         printf "FOV=%.1f\n", 140 + 20 * rand()
         printf "PFOV=%.1f\n", 62 + 8 * rand()
         printf "K1=%.4f\n", -0.02 - 0.06 * rand()
@@ -222,7 +225,7 @@ describe() { # WHAT FOV [photometric]: the rig's parameters, one line of rigs.md
 FAILED=0
 for i in $(seq 1 "$RIGS"); do
     SEED=$(seed_of "$i")
-    eval "$(draw "$SEED" "$([ "$i" = 1 ] && echo 1 || echo 0)")"
+    eval "$(draw "$i" "$SEED")"
     GEOMETRY="rig.seed=$SEED camera.width=$CAM camera.height=$CAM \
 effects.pose_error.rotation_deg=$ROT effects.pose_error.translation_m=$TRANS \
 effects.lens_distortion.k1=$K1"
