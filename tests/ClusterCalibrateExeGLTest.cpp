@@ -234,6 +234,28 @@ TEST(ClusterCalibrateExeGLTest, ThroughNodesWithTheSimulatedCamera) {
     expectTablesMatchTruth(s, loadTestRig(s), "through-nodes");
 }
 
+// --no-photometric through the nodes on a rig whose camera has an sRGB-like response: the
+// camera's response is still measured (flats on the nodes) and the captures linearised, else the
+// decoder finds no correspondence (a held-out rig's failure). A 256^2 camera keeps it short.
+TEST(ClusterCalibrateExeGLTest, ThroughNodesLinearisesANonLinearCameraWithoutPhotometry) {
+    TestWall s = makeSetup("ClusterCalibrateExeGLTest-response", 60000);
+    std::ofstream(s.rigFile) << "[rig]\nseed = 11\n[camera]\nwidth = 256\nheight = 256\n"
+                                "fov_deg = 150.0\n[effects.pose_error]\nrotation_deg = 0.5\n"
+                                "translation_m = 0.01\n[effects.lens_distortion]\nk1 = -0.05\n"
+                                "k2 = 0.01\n[effects.camera_response]\ngamma = 2.0\n";
+    const RunResult run = runWithNodes(s,
+                                       {"--wall", s.wallFile.string(), "--through-nodes", "--rig",
+                                        s.rigFile.string(), "--out", (s.dir / "out").string(),
+                                        "--scale", std::to_string(kScale), "--no-photometric"},
+                                       6);
+    std::cout << "--through-nodes --no-photometric: exit " << run.rc << " after " << run.seconds
+              << " s\n";
+    ASSERT_EQ(run.rc, 0) << run.log;
+    EXPECT_NE(run.log.find("camera response (two exposures"), std::string::npos) << run.log;
+    EXPECT_FALSE(std::filesystem::exists(s.dir / "out" / "node0-colour.toml"));
+    expectTablesMatchTruth(s, loadTestRig(s), "through-nodes, camera response 2.0");
+}
+
 TEST(ClusterCalibrateExeGLTest, RealCameraPathFromAPngSequence) {
     const TestWall s = makeSetup("ClusterCalibrateExeGLTest-camera", 60000);
     const calibration::SimRig rig = loadTestRig(s);

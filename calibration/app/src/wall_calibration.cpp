@@ -517,8 +517,9 @@ calibrateThroughNodes(const ThroughNodesCalibrationOptions& options, ExitCode* f
             colourCamera.setProjectorImage(node, linearImageFromSrgb8(shown, 255.0f));
             return {};
         };
-        path.say("photometry: camera response (two exposures of flats on the nodes), before the "
-                 "structured light");
+        path.say(std::string(options.photometric ? "photometry: " : "") +
+                 "camera response (two exposures of flats on the nodes), before the structured "
+                 "light");
         auto g = calibration::measureCameraResponse(*photometric, wall.nodeCount());
         if (!g) {
             return path.fail(measureFailure(photometric->failed()), g.error().message);
