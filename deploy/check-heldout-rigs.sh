@@ -14,8 +14,9 @@
 #
 #   deploy/check-heldout-rigs.sh [--rigs N] [--scale S] [--out DIR] [--kinds dome,planar]
 #                                [--no-install]
-# --rigs: held-out rigs per wall kind (default 3; about 4 min per dome rig, 20 s per planar rig
-#   at --scale 8 on a loaded 2-core machine). --scale: the calibration's pixel divisor (default 8).
+# --rigs: held-out rigs per wall kind (default 3: 11 min on a loaded 2-core machine, 2-4 min per
+#   dome rig, 15-30 s per planar rig at --scale 8). --scale: the calibration's pixel divisor
+#   (default 8). --out: default out/heldout (git-ignored).
 # Exit status 0 whatever the figures (the table says which targets are not met); 1 when a run
 # itself fails (its log is named).
 set -euo pipefail
@@ -43,6 +44,13 @@ for v in "--rigs:$RIGS" "--scale:$SCALE"; do
         '' | *[!0-9]* | 0)
             echo "check-heldout-rigs.sh: ${v%%:*} wants an integer >= 1, not '${v#*:}'" >&2
             exit 2 ;;
+    esac
+done
+IFS=, read -r -a kinds <<<"$KINDS"
+for k in "${kinds[@]}"; do
+    case "$k" in
+        dome | planar) ;;
+        *) echo "check-heldout-rigs.sh: --kinds lists 'dome' and/or 'planar', not '$k'" >&2; exit 2 ;;
     esac
 done
 BUILD="${SPECULUM_BUILD_DIR:-$ROOT/build}"
