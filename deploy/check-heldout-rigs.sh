@@ -8,7 +8,7 @@
 # Per dome rig: the photometric rig calibrated with the rig's camera (gamma, matrix, seam, black),
 # the noise-free and the noisy rig with the camera pose estimated (warp RMS, pose against truth);
 # per planar rig: the noise-free rig with the pose estimated from fiducials found exactly and
-# 0.1 px off; the eye view (speculum-eye-view) nominal against calibrated after each. Writes the
+# 0.1 px off, and the planar photometric rig as the dome's; the eye view (speculum-eye-view) nominal against calibrated after each. Writes the
 # rig files, logs and DIR/heldout.md (one table: rig, figure, value, target, met / not met) into
 # the output folder, never into the repo. Builds first.
 #
@@ -218,6 +218,21 @@ eye_rows() {
     done
 }
 
+# photometric_rows NAME WALL: calibrates OUT/NAME.toml with the rig's camera and photometry;
+# gamma, matrix, seam and black against their targets, then the eye view.
+photometric_rows() {
+    local n="$1" wall="$2" l="$OUT/$1.log"
+    run "$n" "$l" "$CALIBRATE" --wall "$wall" --rig "$OUT/$n.toml" --scale "$SCALE" \
+        --out "$OUT/$n" || return 1
+    check "$n" "gamma max abs error" "$(gamma_error "$l")" "<=" 0.02
+    check "$n" "colour-matrix max abs error" "$(matrix_error "$l")" "<=" 0.01
+    check "$n" "seam step p99 %" "$(seam "$l" p99)" "<=" 1
+    check "$n" "seam step max % (known not met at 1/8)" "$(seam "$l" max)" "<=" 1
+    check "$n" "black in/out of overlaps %" "$(seam "$l" black)" "<=" 2
+    row "$n" "warp RMS px (worst projector), camera known" "$(warp_rms "$l")" "–" reported
+    eye_rows "$n" "$OUT/$n.toml" "$wall" "$OUT/$n/calibrated-wall.toml"
+}
+
 describe() { # WHAT FOV [photometric]: the rig's parameters, one line of rigs.md
     printf -- '- %s: seed %s, camera %s² %s°, k1 %s, pose error %s° / %s m' "$1" "$SEED" \
         "$CAM" "$2" "$K1" "$ROT" "$TRANS" >>"$RIGLIST"
@@ -237,16 +252,16 @@ for i in $(seq 1 "$RIGS"); do
     GEOMETRY="rig.seed=$SEED camera.width=$CAM camera.height=$CAM \
 effects.pose_error.rotation_deg=$ROT effects.pose_error.translation_m=$TRANS \
 effects.lens_distortion.k1=$K1"
+    PHOTOMETRY="effects.projector_gamma.min=$GMIN effects.projector_gamma.max=$GMAX \
+effects.projector_black.min=$BMIN effects.projector_black.max=$BMAX \
+effects.projector_white.spread=$WHITE effects.projector_crosstalk.amount=$XTALK \
+effects.projector_vignetting.strength=$PVIG effects.camera_response.gamma=$CRESP \
+effects.exposure.gain=$GAIN"
     if [[ ",$KINDS," == *",dome,"* ]]; then
         # shellcheck disable=SC2086 # GEOMETRY is a list of edits
         {
             rig_from "$CONFIG/sim-rig-photometric.toml" "$OUT/dome-ph-$i.toml" $GEOMETRY \
-                camera.fov_deg="$FOV" effects.projector_gamma.min="$GMIN" \
-                effects.projector_gamma.max="$GMAX" effects.projector_black.min="$BMIN" \
-                effects.projector_black.max="$BMAX" effects.projector_white.spread="$WHITE" \
-                effects.projector_crosstalk.amount="$XTALK" \
-                effects.projector_vignetting.strength="$PVIG" \
-                effects.camera_response.gamma="$CRESP" effects.exposure.gain="$GAIN"
+                camera.fov_deg="$FOV" $PHOTOMETRY
             rig_from "$CONFIG/sim-rig-geometric.toml" "$OUT/dome-geo-$i.toml" $GEOMETRY \
                 camera.fov_deg="$FOV"
             rig_from "$CONFIG/sim-rig.toml" "$OUT/dome-noisy-$i.toml" $GEOMETRY \
@@ -256,19 +271,7 @@ effects.lens_distortion.k1=$K1"
         describe "dome-geo-$i (sim-rig-geometric.toml, noise-free), dome-noisy-$i (sim-rig.toml,\
  exposure gain $GAIN)" "$FOV"
 
-        n="dome-ph-$i" l="$OUT/dome-ph-$i.log"
-        if run "$n" "$l" "$CALIBRATE" --wall "$DOME" --rig "$OUT/$n.toml" --scale "$SCALE" \
-            --out "$OUT/$n"; then
-            check "$n" "gamma max abs error" "$(gamma_error "$l")" "<=" 0.02
-            check "$n" "colour-matrix max abs error" "$(matrix_error "$l")" "<=" 0.01
-            check "$n" "seam step p99 %" "$(seam "$l" p99)" "<=" 1
-            check "$n" "seam step max % (known not met at 1/8)" "$(seam "$l" max)" "<=" 1
-            check "$n" "black in/out of overlaps %" "$(seam "$l" black)" "<=" 2
-            row "$n" "warp RMS px (worst projector), camera known" "$(warp_rms "$l")" "–" reported
-            eye_rows "$n" "$OUT/$n.toml" "$DOME" "$OUT/$n/calibrated-wall.toml"
-        else
-            FAILED=1
-        fi
+        photometric_rows "dome-ph-$i" "$DOME" || FAILED=1
         for k in geo noisy; do
             n="dome-$k-$i" l="$OUT/dome-$k-$i.log"
             bound=$([ $k = geo ] && echo 0.15 || echo 0.3)
@@ -306,6 +309,11 @@ effects.lens_distortion.k1=$K1"
         if [ -f "$OUT/$n-fiducials-0.1/calibrated-wall.toml" ]; then
             eye_rows "$n" "$OUT/$n.toml" "$PLANAR" "$OUT/$n-fiducials-0.1/calibrated-wall.toml"
         fi
+        # shellcheck disable=SC2086
+        rig_from "$CONFIG/sim-rig-planar-photometric.toml" "$OUT/planar-ph-$i.toml" $GEOMETRY \
+            camera.fov_deg="$PFOV" $PHOTOMETRY
+        describe "planar-ph-$i (sim-rig-planar-photometric.toml)" "$PFOV" photometric
+        photometric_rows "planar-ph-$i" "$PLANAR" || FAILED=1
     fi
 done
 
