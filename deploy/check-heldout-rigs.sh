@@ -14,8 +14,8 @@
 #
 #   deploy/check-heldout-rigs.sh [--rigs N] [--scale S] [--out DIR] [--kinds dome,planar]
 #                                [--no-install]
-# --rigs: held-out rigs per wall kind (default 3: 11 min on a loaded 2-core machine, 2-4 min per
-#   dome rig, 15-30 s per planar rig at --scale 8). --scale: the calibration's pixel divisor
+# --rigs: held-out rigs per wall kind (default 3: 10-13 min on a loaded 2-core machine, 2-4 min
+#   per dome rig, 1-3 min per planar rig at --scale 8). --scale: the calibration's pixel divisor
 #   (default 8). --out: default out/heldout (git-ignored).
 # Exit status 0 whatever the figures (the table says which targets are not met); 1 when a run
 # itself fails (its log is named).
