@@ -126,6 +126,18 @@ std::string EyeViewResult::report() const {
     std::ostringstream out;
     out << context;
     out << std::fixed << std::setprecision(4);
+    // One table: the nominal row, and the calibrated one where there is a calibration (labelled
+    // "calib+col" when its colour correction took part, as in every table but the first).
+    const auto table = [&](const EyeViewError& nominalError,
+                           const std::optional<EyeViewError>& calibratedError, bool withColour,
+                           const char* calibratedNote = "") {
+        out << "warp       |  mean  |  p95   |  max\n";
+        out << "nominal    | " << formatError(nominalError) << "\n";
+        if (calibratedError) {
+            out << (withColour ? "calib+col  | " : "calibrated | ") << formatError(*calibratedError)
+                << calibratedNote << "\n";
+        }
+    };
     out << "camera pixels: " << cameraPixels << "; lit by a projector: " << litPixels
         << " (fraction " << litFraction << "); lit by exactly one: " << singlePixels
         << "; lit by two or more: " << overlapPixels
@@ -140,21 +152,12 @@ std::string EyeViewResult::report() const {
     out << (effects.empty() ? "none" : "") << "\n";
     out << "|view - reference| in DN of the 8-bit sRGB-encoded images, all channels of the "
         << singlePixels << " pixels lit by exactly one projector:\n";
-    out << "warp       |  mean  |  p95   |  max\n";
-    out << "nominal    | " << formatError(nominal) << "\n";
-    if (calibrated) {
-        out << "calibrated | " << formatError(*calibrated) << "\n";
-    }
+    table(nominal, calibrated, false);
     out << "as shown (overlaps as the projectors add them: the blend maps' work when the "
            "calibration wrote a colour correction"
         << (colourCorrected ? ", as here" : "; none here") << "), all channels of all " << litPixels
         << " lit pixels:\n";
-    out << "warp       |  mean  |  p95   |  max\n";
-    out << "nominal    | " << formatError(nominalAllLit) << "\n";
-    if (calibratedAllLit) {
-        out << (colourCorrected ? "calib+col  | " : "calibrated | ")
-            << formatError(*calibratedAllLit) << "\n";
-    }
+    table(nominalAllLit, calibratedAllLit, colourCorrected);
     out << "the same after one exposure gain per view (fitted: a viewer adapts to the wall's "
            "level; nominal gain "
         << std::setprecision(3) << nominalGain;
@@ -162,21 +165,11 @@ std::string EyeViewResult::report() const {
         out << ", calibrated " << calibratedGain;
     }
     out << std::setprecision(4) << "):\n";
-    out << "warp       |  mean  |  p95   |  max\n";
-    out << "nominal    | " << formatError(nominalMatched) << "\n";
-    if (calibratedMatched) {
-        out << (colourCorrected ? "calib+col  | " : "calibrated | ")
-            << formatError(*calibratedMatched) << "\n";
-    }
+    table(nominalMatched, calibratedMatched, colourCorrected);
     out << "with overlaps averaged (the ideal blend; view-*-blended.png), all channels of all "
         << litPixels << " lit pixels:\n";
-    out << "warp       |  mean  |  p95   |  max\n";
-    out << "nominal    | " << formatError(nominalBlended) << "\n";
-    if (calibratedBlended) {
-        out << (colourCorrected ? "calib+col  | " : "calibrated | ")
-            << formatError(*calibratedBlended)
-            << (colourCorrected ? "  (its own blend maps: the view as shown)" : "") << "\n";
-    }
+    table(nominalBlended, calibratedBlended, colourCorrected,
+          colourCorrected ? "  (its own blend maps: the view as shown)" : "");
     out << "the " << singlePixels
         << " pixels lit by exactly one projector after one gain per view fitted over them "
            "(nominal gain "
@@ -185,12 +178,7 @@ std::string EyeViewResult::report() const {
         out << ", calibrated " << calibratedSingleGain;
     }
     out << std::setprecision(4) << "):\n";
-    out << "warp       |  mean  |  p95   |  max\n";
-    out << "nominal    | " << formatError(nominalSingleMatched) << "\n";
-    if (calibratedSingleMatched) {
-        out << (colourCorrected ? "calib+col  | " : "calibrated | ")
-            << formatError(*calibratedSingleMatched) << "\n";
-    }
+    table(nominalSingleMatched, calibratedSingleMatched, colourCorrected);
     out << "legend: error-*.png = |view - reference| x" << kErrorGain
         << " per channel on single-lit pixels; dark blue = lit by two or more projectors "
            "(excluded; error-*-blended.png includes them); black = unlit or no screen\n";
