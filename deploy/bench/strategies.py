@@ -481,7 +481,8 @@ def main():
     p.add_argument("--repeats", type=int, default=1, help="interleaved rounds of all strategies")
     p.add_argument("--quick", action="store_true",
                    help="scale 8, 2 frames, a subset of the sweeps (e, res, nodes)")
-    p.add_argument("--sweeps", nargs="*", help="only these sweeps: e res link env nodes")
+    p.add_argument("--sweeps", nargs="*", choices=[s[0] for s in SWEEPS],
+                   help="only these sweeps: e res link env nodes")
     p.add_argument("--out", default=str(ROOT / "out/bench-strategies"))
     p.add_argument("--build", default=os.environ.get("SPECULUM_BUILD_DIR", str(ROOT / "build")))
     p.add_argument("--threads-per-node", type=int, default=1)
