@@ -459,7 +459,7 @@ Expected<std::vector<CorrespondenceMap>> decodeProjectors(const WallConfig& wall
                                           options.phaseSteps};
     auto layout = display::patternLayout(patterns);
     if (!layout) {
-        return makeError("measureProjectors: " + layout.error().message);
+        return makeError("decodeProjectors: " + layout.error().message);
     }
     const MeasureContext ctx{wall,    noPoints, cameraWidth, cameraHeight, patterns,
                              *layout, display,  camera,      options};
