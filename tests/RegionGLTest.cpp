@@ -519,20 +519,21 @@ TEST_F(RegionGLTest, GuessIsKeptWhileOnlyTheViewBarelyMoves) {
 }
 
 // A mirror crossing a tile's edge: the camera turning 1 degree a frame brings points of it into
-// view that the last guess never sampled. A turned check that misses is repaired (the tile still
-// equals a fresh full map) and ends the turn allowance for that mirror: from then on every frame
-// that turns beyond the last guess draws a new one. (Tiles 2 and 5 of the half-size planar wall,
-// where the sphere enters at the edge: before the allowance ended they missed every other frame.)
-TEST_F(RegionGLTest, AMissAfterATurnEndsTheTurnAllowance) {
+// view that the last guess never sampled. On tiles 2 and 5 of the half-size planar wall the
+// sphere enters at the edge, its centre outside the view: such a guess is not allowed the turn
+// (EnvProbe::guessDue), so every turned frame draws a new one and no turned check misses (when
+// the turn was allowed there, the first turned check missed on each and was repaired; before a
+// miss ended the allowance, every other frame). Every frame equals a fresh full map, and some
+// guesses still stand through the walk's turns where the mirror lies wholly in view.
+TEST_F(RegionGLTest, AMirrorEnteringATileIsNotAllowedTheTurn) {
     Scene scene = defaultScene();
     WallConfig wall = planarWall().scaledDown(2);
     display::RenderSettings settings;
     settings.envResolution = 256;
-    int turnedMisses = 0, drawnAfter = 0, framesAfter = 0;
+    int turnedMisses = 0, kept = 0, shown = 0;
     for (int tile = 0; tile < wall.nodeCount(); ++tile) {
         auto incremental = node::Renderer::create(scene, settings);
         ASSERT_TRUE(incremental.ok()) << incremental.error().message;
-        bool missed = false;
         for (int k = 0; k < 8; ++k) {
             const double t = k / scene.fps;
             CameraPose camera = scene.cameraAt(t);
@@ -543,13 +544,9 @@ TEST_F(RegionGLTest, AMissAfterATurnEndsTheTurnAllowance) {
             }
             auto stats = incremental.value()->render(f, wall.tileWidth, wall.tileHeight);
             for (const auto& env : stats.env) {
-                if (missed) {
-                    ++framesAfter;
-                    drawnAfter += env.guessDrawn;
-                } else if (env.regionMissed && !env.guessDrawn) {
-                    missed = true;
-                    ++turnedMisses;
-                }
+                turnedMisses += env.regionMissed && !env.guessDrawn;
+                kept += k > 0 && !env.guessDrawn;
+                shown += k > 0;
             }
             const ImageRGBA8 full = freshFullMap(scene, settings, t, f, wall);
             EXPECT_TRUE(test::imagesMatch(incremental.value()->readback(), full, {0, 0, 0.0},
@@ -558,8 +555,9 @@ TEST_F(RegionGLTest, AMissAfterATurnEndsTheTurnAllowance) {
                 << "tile " << tile << " frame " << k;
         }
     }
-    ASSERT_GE(turnedMisses, 1) << "no turned check missed: the case this test is for did not arise";
-    EXPECT_EQ(drawnAfter, framesAfter) << "every turned frame after the miss draws its guess";
+    EXPECT_EQ(turnedMisses, 0) << "a guess kept through the turn missed";
+    EXPECT_GT(kept, 0) << "no guess stood through the walk: every frame guessed anew";
+    EXPECT_LT(kept, shown);
 }
 
 // The same walk with mipmapped maps (64 texels a face, one tile, four frames): texels kept from

@@ -410,7 +410,7 @@ GuessDue EnvProbe::guessDue(const GuessView& now, double maxDrift) const {
     if (!turnedBeyondGuess(now)) {
         return GuessDue::Check;
     }
-    if (!mTurnAllowed) {
+    if (!mTurnAllowed || !mGuessView.centreInside) {
         return GuessDue::Draw;
     }
     return cornersInside(now.corners, mGuessView.wideViewProjRot, 0.0) ? GuessDue::Check

@@ -90,14 +90,16 @@ struct DirectionView {
 // What a reduced-rate guess (RenderSettings::regionSampleStep > 1) depends on: the mirrors
 // alone (occluders are left out of it) seen from the view. `base` hashes the mirrors' transforms
 // and meshes, `key` adds the projection and view; `eye` is the view's position,
-// `distance` the eye's to this mirror's bounding sphere (<= 0: inside it) and `mirrorInside`
-// whether that sphere lies wholly inside the view's frustum.
+// `distance` the eye's to this mirror's bounding sphere (<= 0: inside it), `mirrorInside`
+// whether that sphere lies wholly inside the view's frustum and `centreInside` whether its
+// centre does.
 struct GuessView {
     std::uint64_t base = 0;
     std::uint64_t key = 0;
     glm::dvec3 eye{0.0};
     double distance = 0.0;
     bool mirrorInside = false;
+    bool centreInside = false;
     // The view's four corner rays (camera-relative), and the clip transform (camera-relative,
     // rotation only) of its frustum grown by the turn a guess for it allows.
     std::array<glm::dvec3, 4> corners{};
@@ -160,9 +162,11 @@ public:
     // the mirror lies wholly inside both views' frusta (a turn of the camera then changes which
     // pixels show it, not which of its points are seen, so not the directions they reflect) or
     // the view has turned less than the guess allows: its corner rays lie inside the guess's
-    // frustum grown by that turn (GuessView::wideViewProjRot). A mirror whose check missed
-    // after such a turn (noteMiss) is not allowed the turn again: its guess is drawn anew for
-    // every view that has turned beyond the guess's own.
+    // frustum grown by that turn (GuessView::wideViewProjRot). The turn is allowed only to a
+    // guess drawn with the mirror's centre in view: with most of the mirror outside (one
+    // entering a tile at its edge) the points a turn brings in reflect directions nothing
+    // sampled. A mirror whose check missed after such a turn (noteMiss) is not allowed the
+    // turn again: its guess is drawn anew for every view that has turned beyond the guess's own.
     GuessDue guessDue(const GuessView& now, double maxDrift) const;
     // This frame's region is for `view`: a guess about to be drawn for it (beginSamples ..
     // finishSamples; `drawn`), or the last guess, checked by its shading (GuessDue::Check).

@@ -77,8 +77,9 @@ constexpr double kGuessDriftTexels = 0.5;
 // missed in 32 walk frames, at 256 and 512), and the shading's check repairs any that do not.
 // Drawing the guess over that band instead grew the region wherever a mirror crosses a tile's
 // edge, and saved no repair. On the planar wall's edge tiles, where the sphere enters at the
-// tile's edge, such a turn missed every other frame: a mirror whose turned check has missed
-// is not allowed the turn again (EnvProbe::noteMiss).
+// tile's edge, such a turn missed every other frame: the turn is allowed only to a guess drawn
+// with the mirror's centre in view, and a mirror whose turned check has missed is not allowed
+// it again (EnvProbe::noteMiss).
 constexpr int kGuessTurnBlocks = 8;
 
 // Positive remainder: the checker's phase for an object origin anywhere, even at -1e5.
@@ -1351,7 +1352,9 @@ Renderer::Impl::FrameState Renderer::Impl::beginFrame(const Frustum& frustum, in
         if (probe->regionWanted(frame.regionKey, settings.forceEnvUpdate)) {
             if (sampleStep() > 1) {
                 guess.distance = glm::length(c) - worldBoundsRadius(o);
-                guess.mirrorInside = planeClearance(viewProjRot, c) >= worldBoundsRadius(o);
+                const double clearance = planeClearance(viewProjRot, c);
+                guess.mirrorInside = clearance >= worldBoundsRadius(o);
+                guess.centreInside = clearance >= 0.0;
                 const GuessDue due =
                     settings.forceEnvUpdate
                         ? GuessDue::Draw
