@@ -312,6 +312,31 @@ TEST(CostModelTest, ChooserPicksTheObviousWinner) {
 // A strategy measured while it ran is priced at its measurement: the region method measured at
 // 5 ms beats local predicted at 9 ms although the model, from inputs that cannot show its
 // incremental savings, predicts region at 50 ms; and a measured loser loses.
+TEST(CostModelTest, CheapestBreaksATieInClusterTimeByWork) {
+    // Only one tile shows the mirror: local and local_mirror_tiles wait for the same node, but
+    // local makes five more nodes render six faces each.
+    std::vector<ModelInputs> nodes(6, paperInputs(0.0));
+    for (ModelInputs& in : nodes) {
+        in.showsMirror = false;
+    }
+    nodes[4].showsMirror = true;
+    nodes[4].efficiency = 1.0;
+    RefinedTerms t;
+    t.faceSec = 1e-3;
+    t.texelSec = 2e-8;
+    const std::vector<Prediction> ps = allRefined(nodes, t);
+    auto of = [&](EnvStrategy s) {
+        return *std::find_if(ps.begin(), ps.end(), [&](const auto& p) { return p.strategy == s; });
+    };
+    ASSERT_DOUBLE_EQ(of(EnvStrategy::Local).clusterSec(),
+                     of(EnvStrategy::LocalMirrorTiles).clusterSec());
+    ASSERT_GT(of(EnvStrategy::Local).workSec, of(EnvStrategy::LocalMirrorTiles).workSec);
+    std::vector<Prediction> two{of(EnvStrategy::Local), of(EnvStrategy::LocalMirrorTiles)};
+    EXPECT_EQ(cheapest(two), EnvStrategy::LocalMirrorTiles);
+    std::swap(two[0], two[1]);
+    EXPECT_EQ(cheapest(two), EnvStrategy::LocalMirrorTiles);
+}
+
 TEST(CostModelTest, ChooserPrefersWhatItMeasuredToWhatItPredicts) {
     auto predictions = [](double regionSec, double localSec) {
         std::vector<Prediction> ps;
@@ -533,6 +558,87 @@ TEST(CostModelTest, StrategyForFrameFollowsTheRunningMedians) {
         EXPECT_EQ(strategyForFrame(stats, 256, chooser), EnvStrategy::Region) << "frame " << f;
     }
     EXPECT_EQ(chooser.decisions(), 1) << "steady inputs: decided once";
+}
+
+namespace {
+
+// Six nodes, the mirror on node 0 renewing half its map every frame (a moving mirror and a dear
+// environment): under the region method 3 faces' texels in 300 ms there, nothing elsewhere; under
+// split one face in 100 ms on each node, then an exchange of `exchangeMs` (one face of 512 KiB
+// sent); under the whole-map strategies 600 ms on the nodes that render.
+FrameStats autoFrame(std::uint64_t f, EnvStrategy ran, double exchangeMs) {
+    FrameStats fs;
+    fs.frame = f;
+    fs.autoStrategy = ran;
+    for (int n = 0; n < 6; ++n) {
+        switch (ran) {
+        case EnvStrategy::Region:
+            fs.nodes.push_back(n == 0 ? nodeFrame(0.5, 3e5, 2.0, 3 * 65536.0, 300.0, true)
+                                      : NodeFrameStats{});
+            break;
+        case EnvStrategy::Split:
+        case EnvStrategy::Broadcast: {
+            NodeFrameStats s = nodeFrame(0.5, 3e5, 0.0, 65536.0, 100.0, true);
+            s.metrics.push_back({metric::kExchangeBytesSent, 256.0 * 256.0 * 8.0});
+            s.metrics.push_back({metric::kExchangeSendMs, exchangeMs});
+            s.metrics.push_back({metric::kExchangeWaitMs, 0.0});
+            fs.nodes.push_back(s);
+            break;
+        }
+        default:
+            fs.nodes.push_back(n == 0 || ran == EnvStrategy::Local
+                                   ? nodeFrame(0.5, 3e5, 0.0, 6 * 65536.0, 600.0, true)
+                                   : NodeFrameStats{});
+        }
+    }
+    return fs;
+}
+
+// The strategies auto runs over `frames` frames when split's exchange takes `exchangeMs`.
+std::vector<EnvStrategy> autoRun(int frames, double exchangeMs, double linkRateBound) {
+    StrategyChooser chooser;
+    RunStats stats;
+    stats.nodeCount = 6;
+    std::vector<EnvStrategy> ran;
+    for (int f = 0; f < frames; ++f) {
+        const EnvStrategy s =
+            strategyForFrame(stats, 256, chooser, display::EnvFormat::Rgba16F, linkRateBound);
+        ran.push_back(s);
+        stats.frames.push_back(autoFrame(static_cast<std::uint64_t>(f), s, exchangeMs));
+    }
+    return ran;
+}
+
+} // namespace
+
+TEST(CostModelTest, AutoTriesAnUnmeasuredExchangeOnlyWhereItsComputationWouldWin) {
+    // Unshaped links, nothing exchanged yet: split's 100 ms of computation beats the region's
+    // 300, so auto tries it; a fast exchange (50 ms) keeps it.
+    const auto fast = autoRun(30, 50.0, 0.0);
+    EXPECT_EQ(fast.front(), EnvStrategy::Region);
+    const auto firstSplit = std::find(fast.begin(), fast.end(), EnvStrategy::Split);
+    ASSERT_NE(firstSplit, fast.end()) << "auto never tried split";
+    EXPECT_LE(firstSplit - fast.begin(), 5) << "tried once the region's frames settled";
+    EXPECT_TRUE(std::all_of(firstSplit, fast.end(), [](auto s) { return s == EnvStrategy::Split; }))
+        << "a measured 150 ms against 302 ms: split stays";
+
+    // A slow exchange (1 s): split is measured dearer and auto goes back, and does not try it
+    // again, its measurement standing for it.
+    const auto slow = autoRun(40, 1000.0, 0.0);
+    const auto tried = std::find(slow.begin(), slow.end(), EnvStrategy::Split);
+    ASSERT_NE(tried, slow.end());
+    const auto back = std::find(tried, slow.end(), EnvStrategy::Region);
+    ASSERT_NE(back, slow.end()) << "auto stayed on a split measured at 1.1 s";
+    EXPECT_EQ(back - tried, 2) << "split, 1.1 s against the region's measured 302 ms, is left "
+                                  "after its first measured frame (the one before is its start)";
+    EXPECT_TRUE(std::all_of(back, slow.end(), [](auto s) { return s == EnvStrategy::Region; }))
+        << "split tried again after its measurement";
+
+    // Links shaped to 10 Mbit/s: relaying five faces to each node takes >= 2 s, so split is
+    // never tried.
+    const auto shaped = autoRun(30, 2500.0, 1.25e6);
+    EXPECT_TRUE(
+        std::all_of(shaped.begin(), shaped.end(), [](auto s) { return s == EnvStrategy::Region; }));
 }
 
 TEST(CostModelTest, MeasuresTheExchangeWhenNodesReportIt) {

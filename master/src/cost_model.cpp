@@ -447,9 +447,18 @@ std::vector<ModelInputs> extrapolateNodes(const std::vector<ModelInputs>& measur
 
 EnvStrategy cheapest(const std::vector<Prediction>& predictions) {
     SPECULUM_CHECK(!predictions.empty()) << "cheapest: no predictions";
-    const auto best = std::min_element(
-        predictions.begin(), predictions.end(),
-        [](const Prediction& a, const Prediction& b) { return a.clusterSec() < b.clusterSec(); });
+    // Equal cluster times (local and local_mirror_tiles wait for the same slowest node): the
+    // one with less work, which leaves the other nodes' CPU to their own tiles.
+    const auto best = std::min_element(predictions.begin(), predictions.end(),
+                                       [](const Prediction& a, const Prediction& b) {
+                                           if (a.clusterSec() < b.clusterSec()) {
+                                               return true;
+                                           }
+                                           if (b.clusterSec() < a.clusterSec()) {
+                                               return false;
+                                           }
+                                           return a.workSec < b.workSec;
+                                       });
     return best->strategy;
 }
 
@@ -477,6 +486,16 @@ void StrategyChooser::remember(EnvStrategy strategy, double commSec, double comp
     } else {
         *it = m;
     }
+}
+
+std::optional<double> StrategyChooser::cheapestMeasuredBesides(EnvStrategy strategy) const {
+    std::optional<double> best;
+    for (const Prediction& m : mMeasured) {
+        if (m.strategy != strategy && (!best || m.clusterSec() < *best)) {
+            best = m.clusterSec();
+        }
+    }
+    return best;
 }
 
 EnvStrategy StrategyChooser::choose(std::vector<Prediction> predictions) {
@@ -807,7 +826,8 @@ double bytesPerTexelOf(const RunMeasurement& m) {
 } // namespace
 
 EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyChooser& chooser,
-                             display::EnvFormat format) {
+                             display::EnvFormat format, double linkRateBound) {
+    SPECULUM_CHECK(linkRateBound >= 0.0) << "strategyForFrame: link rate bound " << linkRateBound;
     const EnvStrategy current = chooser.current().value_or(EnvStrategy::Region);
     // Only frames that ran the current strategy, past its first (shader compilation, first
     // maps): inputs measured under one strategy are what the model can trust.
@@ -826,13 +846,31 @@ EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyC
         window.frames.erase(window.frames.begin(),
                             window.frames.end() - static_cast<std::ptrdiff_t>(kAutoWindowFrames));
     }
-    if (window.frames.size() < kAutoSettleFrames) {
+    if (window.frames.empty()) {
         return current;
     }
     // measureModelInputs leaves the first frame out only when it is frame 0.
-    const RunMeasurement m = measureModelInputs(window, current, envResolution, format);
+    RunMeasurement m = measureModelInputs(window, current, envResolution, format);
     if (!canPredict(m)) {
         return current;
+    }
+    if (window.frames.size() < kAutoSettleFrames) {
+        const auto other = chooser.cheapestMeasuredBesides(current);
+        const double now = (m.frameExchangeMaxMs.empty() ? 0.0 : median(m.frameExchangeMaxMs)) +
+                           (m.frameComputeMaxMs.empty() ? 0.0 : median(m.frameComputeMaxMs));
+        if (!other || !(now / 1e3 > kAutoAbandonRatio * *other)) {
+            return current;
+        }
+    }
+    const bool linkMeasured = std::any_of(
+        m.nodes.begin(), m.nodes.end(), [](const auto& n) { return n.linkRate.value.has_value(); });
+    if (!linkMeasured) {
+        // An unshaped link with nothing measured on it: as good as free (a face's time at
+        // this rate is below a nanosecond), so only computation decides whether to try it.
+        constexpr double kFreeLinkRate = 1e15;
+        for (ModelInputs& in : m.inputs) {
+            in.linkRate = linkRateBound > 0.0 ? linkRateBound : kFreeLinkRate;
+        }
     }
     if (!m.frameComputeMaxMs.empty()) {
         chooser.remember(current,

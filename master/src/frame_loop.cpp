@@ -62,8 +62,9 @@ display::EnvStrategy FrameLoop::strategyForFrame(std::uint64_t number) const {
 
 display::EnvStrategy FrameLoop::strategyForFrame(const RunStats& soFar, int envResolution,
                                                  display::EnvFormat format) {
-    const display::EnvStrategy next =
-        master::strategyForFrame(soFar, envResolution, mChooser, format);
+    const display::EnvStrategy next = master::strategyForFrame(
+        soFar, envResolution, mChooser, format,
+        static_cast<double>(mCluster.wall().cluster.linkRateBitsPerSec) / 8.0);
     if (mLastAuto != next) {
         mLastAuto = next;
         spdlog::info("master: auto picks {} from frame {} on (cost model, {} frames measured)",

@@ -175,6 +175,8 @@ public:
     // from frame to frame), and a measurement beats a prediction.
     EnvStrategy choose(std::vector<Prediction> predictions);
     void remember(EnvStrategy strategy, double commSec, double computeMaxSec);
+    // The cheapest cluster time measured for a strategy other than `strategy`, if any ran.
+    std::optional<double> cheapestMeasuredBesides(EnvStrategy strategy) const;
     std::optional<EnvStrategy> current() const { return mCurrent; }
     int decisions() const { return mDecisions; }
 
@@ -184,7 +186,7 @@ private:
     std::vector<Prediction> mMeasured; // the last measurement of each strategy that ran
     int mDecisions = 0;
 };
-// The cheapest of `predictions` by cluster time, no hysteresis.
+// The cheapest of `predictions` by cluster time, then by work; no hysteresis.
 EnvStrategy cheapest(const std::vector<Prediction>& predictions);
 // `auto`'s choice from the nodes' inputs: every strategy's refined prediction through `chooser`.
 EnvStrategy chooseStrategy(const std::vector<ModelInputs>& nodes, const RefinedTerms& terms,
@@ -250,8 +252,20 @@ constexpr size_t kAutoWindowFrames = 30;
 // Frames of a strategy (after its first) measured before auto decides again: a single frame's
 // medians are noise.
 constexpr size_t kAutoSettleFrames = 3;
+// A strategy whose first measured frame costs more than this many times what another strategy
+// was measured at is left at once, not after kAutoSettleFrames: no noise on llvmpipe (a few
+// percent) makes a strategy twice as dear as it is, and a trial of one that loses (an exchange
+// over a link slower than hoped) costs frames of a show.
+constexpr double kAutoAbandonRatio = 2.0;
+// What auto has not measured it does not assume against a strategy: while no frame has
+// measured N (nothing was exchanged yet), a link is priced at `linkRateBound` (bytes/s, the
+// links' configured shaping rate, which N cannot exceed) or, with none configured (0), as free.
+// So an exchanging strategy is tried where its computation alone, over the fastest the links
+// can be, would win; its own frames then measure N and its cost, and that measurement stands
+// (StrategyChooser::remember), so a strategy is tried at most once for nothing.
 EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyChooser& chooser,
-                             display::EnvFormat format = display::EnvFormat::Rgba16F);
+                             display::EnvFormat format = display::EnvFormat::Rgba16F,
+                             double linkRateBound = 0.0);
 
 // model.md: inputs per node (measured or not), the fits, measured vs predicted for what ran,
 // predictions for every strategy at the measured M and extrapolated to 24 and 96 nodes.
