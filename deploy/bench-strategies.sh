@@ -5,7 +5,7 @@
 # out/bench-strategies/strategies.md, strategies.csv and sweep-*.png. Builds first.
 #
 #   deploy/bench-strategies.sh [--quick] [--frames K] [--scale S] [--repeats R]
-#                              [--sweeps e res link env nodes] [--out DIR] [--no-install]
+#                              [--sweeps e res link env nodes gen] [--out DIR] [--no-install]
 set -euo pipefail
 
 # shellcheck source=lib/bench.sh

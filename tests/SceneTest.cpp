@@ -152,7 +152,8 @@ TEST(SceneTest, SharedAssetMeshesLoad) {
 }
 
 // The benchmark's scene files: thin-disk.toml is common's thinDiskSceneToml() as a file (the
-// region tests' disk), the partly-in-view and heavy scenes the default with one change each.
+// region tests' disk), the partly-in-view, heavy and moving-mirror scenes the default with one
+// change each.
 TEST(SceneTest, BenchmarkSceneFilesLoadAndMatchTheBuiltInVariants) {
     const std::filesystem::path dir = std::filesystem::path(SPECULUM_SOURCE_DIR) / "deploy/scenes";
     auto disk = loadScene(dir / "thin-disk.toml");
@@ -172,4 +173,17 @@ TEST(SceneTest, BenchmarkSceneFilesLoadAndMatchTheBuiltInVariants) {
     auto heavy = loadScene(dir / "heavy.toml");
     ASSERT_TRUE(heavy) << heavy.error().message;
     EXPECT_GE(heavy->objects.size(), defaultScene().objects.size() + 200);
+    // moving-mirror.toml: the default scene whose mirror ball bobs, everything else the same.
+    auto moving = loadScene(dir / "moving-mirror.toml");
+    ASSERT_TRUE(moving) << moving.error().message;
+    const Scene plain = defaultScene();
+    ASSERT_EQ(moving->objects.size(), plain.objects.size());
+    for (size_t i = 0; i < plain.objects.size(); ++i) {
+        EXPECT_EQ(moving->objects[i].name, plain.objects[i].name);
+        const bool mirror = plain.objects[i].name == "mirror_ball";
+        EXPECT_EQ(moving->objects[i].modelAt(0.0), plain.objects[i].modelAt(0.0))
+            << plain.objects[i].name;
+        EXPECT_EQ(moving->objects[i].modelAt(0.5) != plain.objects[i].modelAt(0.5), mirror)
+            << plain.objects[i].name << ": only the mirror moves differently";
+    }
 }

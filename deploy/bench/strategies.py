@@ -29,13 +29,18 @@ STRATEGIES = ["broadcast", "split", "local", "local_mirror_tiles", "region"]
 AUTO = "auto"
 RUNS = STRATEGIES + [AUTO]
 AUTO_PICK = re.compile(r"auto picks (\w+) from frame (\d+) on")
+# auto measures the region method's frames, settles, may try another strategy (kAutoSettleFrames
+# and kAutoAbandonRatio in master/include/speculum/master/cost_model.h) and then runs its pick:
+# its runs are at least this long, so its measured median is of what it settles on.
+AUTO_MIN_FRAMES = 12
 BASE = {"scene": "default", "env_res": 256, "link": "100M", "env": "own", "nodes": 6,
-        "wall": "dome"}
+        "wall": "dome", "shader": 0}
 SCENES = {
     "default": None,  # the built-in default scene (mirror ball)
     "thin-disk": ROOT / "deploy/scenes/thin-disk.toml",
     "partly-in-view": ROOT / "deploy/scenes/mirror-partly-in-view.toml",
     "heavy": ROOT / "deploy/scenes/heavy.toml",
+    "moving-mirror": ROOT / "deploy/scenes/moving-mirror.toml",
 }
 # One factor at a time around BASE: (sweep name, factor, values, x-axis label).
 SWEEPS = [
@@ -44,7 +49,16 @@ SWEEPS = [
     ("link", "link", ["100M", "1G", "0"], "link rate (0 = unlimited)"),
     ("env", "env", ["own", "heavy"], "environment cost"),
     ("nodes", "nodes", [2, 4, 6, 8], "nodes M (planar wall, one 1024x768 tile each)"),
+    ("gen", "shader", [0, 100, 300, 1000],
+     "environment shader cost (env_shader_cost: extra loop iterations per environment fragment;"
+     " mirror moving, links unlimited)"),
 ]
+# Sweeps around a base of their own: where the region method cannot keep texels (the mirror
+# moves, so its map is renewed whole every frame) and the links are fast, the generation's
+# cost decides between rendering faces locally and sharing them (the paper's trade-off); auto
+# needs frames to measure, settle (kAutoSettleFrames) and then run its pick, so those runs are
+# longer.
+SWEEP_BASE = {"gen": {"scene": "moving-mirror", "link": "0", "frames": 12}}
 QUICK_SWEEPS = {"e": ["default", "thin-disk"], "res": [128, 256], "nodes": [2, 6]}
 # (columns, rows) of the dome wall for each node count.
 GRIDS = {1: (1, 1), 2: (2, 1), 3: (3, 1), 4: (2, 2), 6: (3, 2), 8: (4, 2), 9: (3, 3), 12: (4, 3)}
@@ -144,8 +158,8 @@ class Bench:
         log(msg)
         self.messages.append(msg)
 
-    def config(self, factor, value):
-        cfg = dict(BASE)
+    def config(self, factor, value, sweep=None):
+        cfg = dict(BASE) | SWEEP_BASE.get(sweep, {})
         cfg[factor] = value
         if factor == "nodes":
             cfg["wall"] = "planar"
@@ -162,7 +176,9 @@ class Bench:
         run_dir.mkdir(parents=True, exist_ok=True)
         cmd = [
             "bash", str(ROOT / "deploy/simulate.sh"), "--no-install",
-            "--frames", str(self.args.frames), "--scale", str(self.args.scale),
+            "--frames", str(max(self.args.frames, cfg.get("frames", 0),
+                                AUTO_MIN_FRAMES if strategy == AUTO else 0)),
+            "--scale", str(self.args.scale),
             "--out", str(run_dir), "--env-res", str(cfg["env_res"]),
             "--wall", str(wall_for(cfg, self.out / "walls")),
             "--threads-per-node", str(self.args.threads_per_node),
@@ -172,6 +188,10 @@ class Bench:
         scene = SCENES["heavy"] if cfg["env"] == "heavy" else SCENES[cfg["scene"]]
         if scene is not None:
             cmd += ["--scene", str(scene)]
+        if cfg["shader"]:
+            render = self.out / "walls" / f"shader-{cfg['shader']}.toml"
+            render.write_text(f"[render]\nenv_shader_cost = {cfg['shader']}\n")
+            cmd += ["--render", str(render)]
         if self.link_ok:
             cmd += ["--master-arg", "--link-rate", "--master-arg", str(cfg["link"])]
         env = dict(os.environ, SPECULUM_BUILD_DIR=str(self.build))
@@ -251,7 +271,7 @@ class Bench:
         configs = []
         for name, factor, values, _ in sweeps:
             for v in values:
-                cfg = self.config(factor, v)
+                cfg = self.config(factor, v, name)
                 if self.config_key(cfg) not in [self.config_key(c) for c in configs]:
                     configs.append(cfg)
         total = len(configs) * len(RUNS) * self.args.repeats
@@ -321,7 +341,7 @@ class Bench:
         table = []
         for name, factor, values, _ in sweeps:
             for v in values:
-                cfg = self.config(factor, v)
+                cfg = self.config(factor, v, name)
                 for r in self.cell_rows(cfg):
                     m = r["measured_ms"]
                     r["paper_over_measured"] = r["paper_ms"] / m if m and r["paper_ms"] else None
@@ -348,7 +368,8 @@ class Bench:
             f.write(f"`deploy/bench-strategies.sh {' '.join(sys.argv[1:])}`: {self.args.frames} "
                     f"frames a run (medians over frames after the first, then over "
                     f"{self.args.repeats} interleaved repeats), scale {self.args.scale}, "
-                    f"base: default dome scene, env-res 256, 100 Mbit/s, own shading, M = 6. "
+                    f"base: default dome scene, env-res 256, 100 Mbit/s, own shading, M = 6 "
+                    "(the gen sweep: the mirror moving, links unlimited, at least 12 frames). "
                     "Predictions and measurements from each run's model.csv (the master's cost "
                     "model); times are ms per frame: compute = the slowest node's region + "
                     "generation CPU time, comm = the exchange's wall time; measured = comm + "
@@ -427,6 +448,8 @@ class Bench:
 
     def tick_label(self, factor, value):
         """The sweep value; for scenes also the largest e a node measured (the factor varied)."""
+        if factor == "shader":
+            return "scene's own" if value == 0 else f"x{value}"
         if factor != "scene":
             return str(value)
         es = [x["e_max"] for x in self.runs.get(self.config_key(self.config(factor, value)), [])
@@ -482,7 +505,7 @@ def main():
     p.add_argument("--quick", action="store_true",
                    help="scale 8, 2 frames, a subset of the sweeps (e, res, nodes)")
     p.add_argument("--sweeps", nargs="*", choices=[s[0] for s in SWEEPS],
-                   help="only these sweeps: e res link env nodes")
+                   help="only these sweeps: e res link env nodes gen")
     p.add_argument("--out", default=str(ROOT / "out/bench-strategies"))
     p.add_argument("--build", default=os.environ.get("SPECULUM_BUILD_DIR", str(ROOT / "build")))
     p.add_argument("--threads-per-node", type=int, default=1)
