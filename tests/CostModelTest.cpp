@@ -11,6 +11,7 @@
 //    off the true 5e-8. The intercept's standard error is ~7 µs; 50 µs is ~7 sigma.
 
 #include "speculum/common/check.h"
+#include "speculum/common/statistics.h"
 #include "speculum/master/cost_model.h"
 #include "speculum/protocol/metric_names.h"
 
@@ -639,6 +640,24 @@ TEST(CostModelTest, AutoTriesAnUnmeasuredExchangeOnlyWhereItsComputationWouldWin
     const auto shaped = autoRun(30, 2500.0, 1.25e6);
     EXPECT_TRUE(
         std::all_of(shaped.begin(), shaped.end(), [](auto s) { return s == EnvStrategy::Region; }));
+}
+
+TEST(CostModelTest, FramesThatExchangeNothingCostNoCommunication) {
+    // auto's run: three region frames, two of split (its trial), three of region again. The
+    // run's communication is that of its frames: 0 in six of eight, not the trial's median.
+    RunStats stats;
+    stats.nodeCount = 6;
+    const EnvStrategy ran[] = {EnvStrategy::Region, EnvStrategy::Region, EnvStrategy::Region,
+                               EnvStrategy::Split,  EnvStrategy::Split,  EnvStrategy::Region,
+                               EnvStrategy::Region, EnvStrategy::Region, EnvStrategy::Region};
+    for (std::uint64_t f = 0; f < std::size(ran); ++f) {
+        stats.frames.push_back(autoFrame(f, ran[f], 80.0));
+    }
+    const RunMeasurement m = measureModelInputs(stats, EnvStrategy::Auto, 256);
+    ASSERT_EQ(m.frameExchangeMaxMs.size(), 8u) << "one per frame after the first";
+    EXPECT_DOUBLE_EQ(median(m.frameExchangeMaxMs), 0.0);
+    EXPECT_DOUBLE_EQ(*std::max_element(m.frameExchangeMaxMs.begin(), m.frameExchangeMaxMs.end()),
+                     80.0);
 }
 
 TEST(CostModelTest, MeasuresTheExchangeWhenNodesReportIt) {

@@ -615,6 +615,7 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
             renewed, renewedFaces;
     };
     std::vector<NodeSeries> series(nodeCount);
+    std::vector<std::optional<double>> frameExchange; // per frame: none where nothing was sent
     for (size_t f = first; f < stats.frames.size(); ++f) {
         const FrameStats& frame = stats.frames[f];
         double computeMax = 0.0, work = 0.0;
@@ -706,8 +707,15 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
         }
         m.frameComputeMaxMs.push_back(computeMax);
         m.frameWorkMs.push_back(work);
-        if (exchangeMax) {
-            m.frameExchangeMaxMs.push_back(*exchangeMax);
+        frameExchange.push_back(exchangeMax);
+    }
+    // Once some frame of the run exchanged, one that did not (the environment unchanged, or
+    // auto running a strategy that exchanges nothing) spent nothing on it: its 0 counts in
+    // the medians. A run none of whose frames did keeps no exchange time (not measured).
+    if (std::any_of(frameExchange.begin(), frameExchange.end(),
+                    [](const auto& x) { return x.has_value(); })) {
+        for (const auto& x : frameExchange) {
+            m.frameExchangeMaxMs.push_back(x.value_or(0.0));
         }
     }
     // Cluster-wide fallbacks for the prediction inputs, each stated.
