@@ -6,6 +6,7 @@
 #
 #   deploy/bench-strategies.sh [--quick] [--frames K] [--scale S] [--repeats R]
 #                              [--sweeps e res link env nodes gen] [--out DIR] [--no-install]
+#                              [--replot]   (tabulate and plot the runs already in --out)
 set -euo pipefail
 
 # shellcheck source=lib/bench.sh

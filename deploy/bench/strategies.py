@@ -50,8 +50,7 @@ SWEEPS = [
     ("env", "env", ["own", "heavy"], "environment cost"),
     ("nodes", "nodes", [2, 4, 6, 8], "nodes M (planar wall, one 1024x768 tile each)"),
     ("gen", "shader", [0, 100, 300, 1000],
-     "environment shader cost (env_shader_cost: extra loop iterations per environment fragment;"
-     " mirror moving, links unlimited)"),
+     "environment shader cost (env_shader_cost; mirror moving, links unlimited)"),
 ]
 # Sweeps around a base of their own: where the region method cannot keep texels (the mirror
 # moves, so its map is renewed whole every frame) and the links are fast, the generation's
@@ -196,8 +195,13 @@ class Bench:
             cmd += ["--master-arg", "--link-rate", "--master-arg", str(cfg["link"])]
         env = dict(os.environ, SPECULUM_BUILD_DIR=str(self.build))
         t0 = time.time()
-        with open(run_dir / "run.log", "w") as logf:
-            rc = subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env).returncode
+        if self.args.replot:
+            # The run's files as an earlier bench left them under --out.
+            rc = 0 if (run_dir / "model.csv").exists() else 1
+        else:
+            with open(run_dir / "run.log", "w") as logf:
+                rc = subprocess.run(cmd, stdout=logf, stderr=subprocess.STDOUT,
+                                    env=env).returncode
         model = run_dir / "model.csv"
         if rc != 0 or not model.exists():
             self.note(f"run failed (exit {rc}): {run_dir}/run.log")
@@ -365,7 +369,15 @@ class Bench:
 
         with open(self.out / "strategies.md", "w") as f:
             f.write("# Environment-map strategies: measured vs predicted\n\n")
-            f.write(f"`deploy/bench-strategies.sh {' '.join(sys.argv[1:])}`: {self.args.frames} "
+            # The command a person runs (deploy/bench-strategies.sh adds --build itself).
+            argv, shown = sys.argv[1:], []
+            while argv:
+                a = argv.pop(0)
+                if a == "--build":
+                    argv = argv[1:]
+                elif a != "--replot":
+                    shown.append(a)
+            f.write(f"`deploy/bench-strategies.sh {' '.join(shown)}`: {self.args.frames} "
                     f"frames a run (medians over frames after the first, then over "
                     f"{self.args.repeats} interleaved repeats), scale {self.args.scale}, "
                     f"base: default dome scene, env-res 256, 100 Mbit/s, own shading, M = 6 "
@@ -489,7 +501,7 @@ class Bench:
                             label=f"{s} refined, relay copies in parallel")
         ax.set_xticks([2, 4, 6, 8, 24, 96])
         ax.set_xticklabels(["2", "4", "6", "8", "24", "96"])
-        ax.text(0.01, 0.01,
+        ax.text(0.30, 0.28,
                 "grows with M: relay egress (shared NIC: (M-1)·6E/N), local's work M·6E/P;\n"
                 "split's per-node E·ceil(6/M) shrinks to E and stays there beyond M = 6;\n"
                 "region / local_mirror_tiles: per-tile e and mirror pixels shrink with tile size",
@@ -509,6 +521,9 @@ def main():
     p.add_argument("--out", default=str(ROOT / "out/bench-strategies"))
     p.add_argument("--build", default=os.environ.get("SPECULUM_BUILD_DIR", str(ROOT / "build")))
     p.add_argument("--threads-per-node", type=int, default=1)
+    p.add_argument("--replot", action="store_true",
+                   help="run nothing: tabulate and plot the runs an earlier bench left in --out "
+                        "(the same sweeps and frames)")
     args = p.parse_args()
     if args.quick:
         args.scale, args.frames = 8, 2
