@@ -623,15 +623,15 @@ TEST(CostModelTest, AutoTriesAnUnmeasuredExchangeOnlyWhereItsComputationWouldWin
     EXPECT_TRUE(std::all_of(firstSplit, fast.end(), [](auto s) { return s == EnvStrategy::Split; }))
         << "a measured 150 ms against 302 ms: split stays";
 
-    // A slow exchange (1 s): split is measured dearer and auto goes back, and does not try it
-    // again, its measurement standing for it.
+    // A slow exchange (1 s): split is measured dearer on its first frame and auto goes back,
+    // and does not try it again, its measurement standing for it.
     const auto slow = autoRun(40, 1000.0, 0.0);
     const auto tried = std::find(slow.begin(), slow.end(), EnvStrategy::Split);
     ASSERT_NE(tried, slow.end());
     const auto back = std::find(tried, slow.end(), EnvStrategy::Region);
     ASSERT_NE(back, slow.end()) << "auto stayed on a split measured at 1.1 s";
-    EXPECT_EQ(back - tried, 2) << "split, 1.1 s against the region's measured 302 ms, is left "
-                                  "after its first measured frame (the one before is its start)";
+    EXPECT_EQ(back - tried, 1) << "split, its exchange alone 1 s against the region's measured "
+                                  "302 ms, is left after its first frame";
     EXPECT_TRUE(std::all_of(back, slow.end(), [](auto s) { return s == EnvStrategy::Region; }))
         << "split tried again after its measurement";
 

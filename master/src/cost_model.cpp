@@ -854,18 +854,30 @@ EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyC
         window.frames.erase(window.frames.begin(),
                             window.frames.end() - static_cast<std::ptrdiff_t>(kAutoWindowFrames));
     }
+    // A strategy's first frame is left out of its medians (first maps), but an exchange's
+    // communication then is what it will be every frame: on that alone, an exchange whose
+    // first frame already costs more than kAutoAbandonRatio times the best strategy measured
+    // is left at once (over a link too slow for it, each frame waits exchange_timeout_ms).
+    bool firstOnly = false;
     if (window.frames.empty()) {
-        return current;
+        const bool exchanges = current == EnvStrategy::Broadcast || current == EnvStrategy::Split;
+        if (!exchanges || soFar.frames.empty() ||
+            soFar.frames.back().autoStrategy.value_or(EnvStrategy::Region) != current) {
+            return current;
+        }
+        window.frames.push_back(soFar.frames.back());
+        firstOnly = true;
     }
     // measureModelInputs leaves the first frame out only when it is frame 0.
     RunMeasurement m = measureModelInputs(window, current, envResolution, format);
     if (!canPredict(m)) {
         return current;
     }
-    if (window.frames.size() < kAutoSettleFrames) {
+    if (firstOnly || window.frames.size() < kAutoSettleFrames) {
         const auto other = chooser.cheapestMeasuredBesides(current);
-        const double now = (m.frameExchangeMaxMs.empty() ? 0.0 : median(m.frameExchangeMaxMs)) +
-                           (m.frameComputeMaxMs.empty() ? 0.0 : median(m.frameComputeMaxMs));
+        const double comm = m.frameExchangeMaxMs.empty() ? 0.0 : median(m.frameExchangeMaxMs);
+        const double now =
+            comm + (firstOnly || m.frameComputeMaxMs.empty() ? 0.0 : median(m.frameComputeMaxMs));
         if (!other || !(now / 1e3 > kAutoAbandonRatio * *other)) {
             return current;
         }

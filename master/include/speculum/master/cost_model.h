@@ -253,9 +253,10 @@ constexpr size_t kAutoWindowFrames = 30;
 // medians are noise.
 constexpr size_t kAutoSettleFrames = 3;
 // A strategy whose first measured frame costs more than this many times what another strategy
-// was measured at is left at once, not after kAutoSettleFrames: no noise on llvmpipe (a few
-// percent) makes a strategy twice as dear as it is, and a trial of one that loses (an exchange
-// over a link slower than hoped) costs frames of a show.
+// was measured at is left at once, not after kAutoSettleFrames, and an exchange whose first
+// frame's communication alone does so after that frame: no noise on llvmpipe (a few percent)
+// makes a strategy twice as dear as it is, and a trial of one that loses (an exchange over a
+// link slower than hoped) costs frames of a show.
 constexpr double kAutoAbandonRatio = 2.0;
 // What auto has not measured it does not assume against a strategy: while no frame has
 // measured N (nothing was exchanged yet), a link is priced at `linkRateBound` (bytes/s, the
