@@ -40,6 +40,15 @@ ModelInputs paperInputs(double e) {
     return in;
 }
 
+// Six tiles of the paper's inputs, none showing the mirror (tests then put it on some).
+std::vector<ModelInputs> sixTilesWithoutMirror() {
+    std::vector<ModelInputs> six(6, paperInputs(0.0));
+    for (ModelInputs& in : six) {
+        in.showsMirror = false;
+    }
+    return six;
+}
+
 std::vector<Prediction> allRefined(const std::vector<ModelInputs>& nodes, const RefinedTerms& t) {
     std::vector<Prediction> ps;
     for (EnvStrategy s : kCostedStrategies) {
@@ -288,10 +297,7 @@ TEST(CostModelTest, ChooserPicksTheObviousWinner) {
     t.regionA = 1e-3;
     t.regionB = 1e-8;
     // A thin disk: e 0.005 on one tile of six.
-    std::vector<ModelInputs> nodes(6, paperInputs(0.0));
-    for (ModelInputs& in : nodes) {
-        in.showsMirror = false;
-    }
+    std::vector<ModelInputs> nodes = sixTilesWithoutMirror();
     nodes[1].showsMirror = true;
     nodes[1].efficiency = 0.005;
     nodes[1].mirrorPixels = 2e4;
@@ -316,10 +322,7 @@ TEST(CostModelTest, ChooserPicksTheObviousWinner) {
 TEST(CostModelTest, CheapestBreaksATieInClusterTimeByWork) {
     // Only one tile shows the mirror: local and local_mirror_tiles wait for the same node, but
     // local makes five more nodes render six faces each.
-    std::vector<ModelInputs> nodes(6, paperInputs(0.0));
-    for (ModelInputs& in : nodes) {
-        in.showsMirror = false;
-    }
+    std::vector<ModelInputs> nodes = sixTilesWithoutMirror();
     nodes[4].showsMirror = true;
     nodes[4].efficiency = 1.0;
     RefinedTerms t;
@@ -398,10 +401,7 @@ TEST(CostModelTest, ChooserDoesNotFlipUnderOnePercentNoise) {
 }
 
 TEST(CostModelTest, ExtrapolationSpreadsTheMirrorOverMoreTiles) {
-    std::vector<ModelInputs> six(6, paperInputs(0.0));
-    for (ModelInputs& in : six) {
-        in.showsMirror = false;
-    }
+    std::vector<ModelInputs> six = sixTilesWithoutMirror();
     six[1].showsMirror = six[4].showsMirror = true;
     six[1].efficiency = 0.6;
     six[4].efficiency = 0.3;
@@ -439,10 +439,7 @@ TEST(CostModelTest, RegionPaysThePerFaceCostOnlyForTheFacesAFrameDraws) {
 TEST(CostModelTest, ExtrapolationKeepsTheMirrorTilesOwnRegionMeasurements) {
     // Tile 4 shows the mirror and renews a tenth of its region a frame; tile 0, whose rates the
     // first extrapolated tile borrows, measured no region work at all.
-    std::vector<ModelInputs> six(6, paperInputs(0.0));
-    for (ModelInputs& in : six) {
-        in.showsMirror = false;
-    }
+    std::vector<ModelInputs> six = sixTilesWithoutMirror();
     ModelInputs& mirror = six[4];
     mirror.showsMirror = true;
     mirror.efficiency = 0.4;

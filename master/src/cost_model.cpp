@@ -380,7 +380,7 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
         p.computeMaxSec = std::max(p.computeMaxSec, compute);
         p.workSec += compute;
     }
-    if (strategy == EnvStrategy::Broadcast || strategy == EnvStrategy::Split) {
+    if (display::exchangesFaces(strategy)) {
         p.commSec = relaySec(upload, faceBytes, linkRate, terms.relay);
     }
     return p;
@@ -860,8 +860,7 @@ EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyC
     // is left at once (over a link too slow for it, each frame waits exchange_timeout_ms).
     bool firstOnly = false;
     if (window.frames.empty()) {
-        const bool exchanges = current == EnvStrategy::Broadcast || current == EnvStrategy::Split;
-        if (!exchanges || soFar.frames.empty() ||
+        if (!display::exchangesFaces(current) || soFar.frames.empty() ||
             soFar.frames.back().autoStrategy.value_or(EnvStrategy::Region) != current) {
             return current;
         }
@@ -873,12 +872,14 @@ EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyC
     if (!canPredict(m)) {
         return current;
     }
+    const double commSec = m.frameExchangeMaxMs.empty() ? 0.0 : median(m.frameExchangeMaxMs) / 1e3;
+    const std::optional<double> computeSec = m.frameComputeMaxMs.empty()
+                                                 ? std::nullopt
+                                                 : std::optional(median(m.frameComputeMaxMs) / 1e3);
     if (firstOnly || window.frames.size() < kAutoSettleFrames) {
         const auto other = chooser.cheapestMeasuredBesides(current);
-        const double comm = m.frameExchangeMaxMs.empty() ? 0.0 : median(m.frameExchangeMaxMs);
-        const double now =
-            comm + (firstOnly || m.frameComputeMaxMs.empty() ? 0.0 : median(m.frameComputeMaxMs));
-        if (!other || !(now / 1e3 > kAutoAbandonRatio * *other)) {
+        const double now = commSec + (firstOnly ? 0.0 : computeSec.value_or(0.0));
+        if (!other || !(now > kAutoAbandonRatio * *other)) {
             return current;
         }
     }
@@ -892,10 +893,8 @@ EnvStrategy strategyForFrame(const RunStats& soFar, int envResolution, StrategyC
             in.linkRate = linkRateBound > 0.0 ? linkRateBound : kFreeLinkRate;
         }
     }
-    if (!m.frameComputeMaxMs.empty()) {
-        chooser.remember(current,
-                         m.frameExchangeMaxMs.empty() ? 0.0 : median(m.frameExchangeMaxMs) / 1e3,
-                         median(m.frameComputeMaxMs) / 1e3);
+    if (computeSec) {
+        chooser.remember(current, commSec, *computeSec);
     }
     const double bpt = bytesPerTexelOf(m);
     return chooseStrategy(m.inputs, fitRefinedTerms(m.samples, m.inputs.front(), bpt), bpt,
@@ -967,7 +966,7 @@ Summary summarise(const RunMeasurement& m) {
     if (!m.frameExchangeMaxMs.empty()) {
         s.exchangeMedianMs = median(m.frameExchangeMaxMs);
         s.exchangeP95Ms = quantile(m.frameExchangeMaxMs, 0.95);
-    } else if (m.strategy != EnvStrategy::Broadcast && m.strategy != EnvStrategy::Split) {
+    } else if (!display::exchangesFaces(m.strategy)) {
         s.exchangeMedianMs = s.exchangeP95Ms = 0.0; // nothing is exchanged by construction
     }
     return s;

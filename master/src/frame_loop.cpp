@@ -32,9 +32,6 @@ namespace {
 std::int64_t steadyUs(Clock::time_point t) {
     return std::chrono::duration_cast<std::chrono::microseconds>(t.time_since_epoch()).count();
 }
-bool exchangesFaces(display::EnvStrategy s) {
-    return s == display::EnvStrategy::Broadcast || s == display::EnvStrategy::Split;
-}
 // Whether `node` renders faces others wait for under `s` with `n` nodes (EnvSupply::producerOf).
 bool isProducer(display::EnvStrategy s, int node, int n) {
     if (s == display::EnvStrategy::Broadcast) {
@@ -129,7 +126,7 @@ Expected<FrameStats> FrameLoop::frame(std::uint64_t number, bool capture, double
         return members.error();
     }
     const std::vector<int>& ready = members.value();
-    if (exchangesFaces(msg.envStrategy) &&
+    if (display::exchangesFaces(msg.envStrategy) &&
         (static_cast<int>(ready.size()) < n || !rejoined.empty())) {
         if (!mFellBack) {
             spdlog::warn("master: frame {}: {} needs every node as it was; running local while "
@@ -246,7 +243,7 @@ Expected<std::vector<int>> FrameLoop::membersFor(std::uint64_t number, const Fra
         for (int id : mCluster.takeRejoined()) {
             FrameMsg warmup = msg;
             warmup.captureTile = false;
-            if (exchangesFaces(warmup.envStrategy)) {
+            if (display::exchangesFaces(warmup.envStrategy)) {
                 warmup.envStrategy = display::EnvStrategy::Local;
             }
             if (auto s = mCluster.send(id, warmup); !s) {
@@ -475,8 +472,7 @@ Status FrameLoop::onEnvFace(Round& round, int node, const EnvFaceMsg& face) {
         return makeError(at + " fails its HMAC check: wrong session key or altered");
     }
     if (face.producer != node || face.frameNumber != round.number ||
-        (round.strategy != display::EnvStrategy::Broadcast &&
-         round.strategy != display::EnvStrategy::Split)) {
+        !display::exchangesFaces(round.strategy)) {
         return makeError(at + " out of turn: producer " + std::to_string(face.producer) +
                          ", this is frame " + std::to_string(round.number) + " with strategy " +
                          display::envStrategyName(round.strategy));

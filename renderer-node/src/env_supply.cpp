@@ -71,7 +71,7 @@ EnvSupply::EnvSupply(Renderer& renderer, Channel& channel, Options options)
 }
 
 int EnvSupply::producerOf(EnvStrategy strategy, int face, int nodeCount) {
-    SPECULUM_CHECK(strategy == EnvStrategy::Broadcast || strategy == EnvStrategy::Split)
+    SPECULUM_CHECK(display::exchangesFaces(strategy))
         << "EnvSupply::producerOf: strategy " << display::envStrategyName(strategy);
     // The lowest id is node 0: ids cover 0..N-1 (the master admits nothing else).
     return strategy == EnvStrategy::Broadcast ? 0 : face % nodeCount;

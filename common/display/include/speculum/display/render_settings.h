@@ -44,6 +44,11 @@ constexpr int kMaxWarpMesh = 64;
 //                        the cheapest, re-deciding when the inputs change.
 enum class EnvStrategy { Broadcast, Split, Local, LocalMirrorTiles, Region, Auto };
 const char* envStrategyName(EnvStrategy strategy);
+// Whether the strategy carries cube faces between nodes (broadcast and split); Auto is a choice,
+// not a strategy that runs, and exchanges nothing itself.
+constexpr bool exchangesFaces(EnvStrategy strategy) {
+    return strategy == EnvStrategy::Broadcast || strategy == EnvStrategy::Split;
+}
 Expected<EnvStrategy> parseEnvStrategy(const std::string& name);
 std::string envStrategyList(const char* separator = "|");
 
