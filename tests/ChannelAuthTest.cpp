@@ -13,6 +13,8 @@
 #include <asio.hpp>
 #include <gtest/gtest.h>
 
+#include <openssl/evp.h>
+
 #include <unistd.h>
 
 #include <chrono>
@@ -140,12 +142,28 @@ TEST(ChannelAuthTest, KeysAreDirectionalAndBoundToEverythingTheHandshakeExchange
     EXPECT_EQ(tag, frameTag(master.send, 0, header, payload));
     EXPECT_NE(tag, frameTag(master.send, 1, header, payload));
     EXPECT_NE(tag, frameTag(master.receive, 0, header, payload));
-    // Known answer: HMAC-SHA-256 of the sequence, header and payload, cut to 16 bytes.
-    Bytes all(8, 0);
-    all.insert(all.end(), header.begin(), header.end());
+    // Known answer, by another OpenSSL interface: AES-256-GCM of nothing, with the header and
+    // payload as additional data and the sequence (here 5) as the IV, gives the tag.
+    Bytes all = header;
     all.insert(all.end(), payload.begin(), payload.end());
-    const Digest full = hmacSha256(std::string(master.send.begin(), master.send.end()), all);
-    EXPECT_TRUE(std::equal(tag.begin(), tag.end(), full.begin()));
+    std::array<unsigned char, 12> iv{5};
+    FrameTag expected{};
+    EVP_CIPHER_CTX* ctx = EVP_CIPHER_CTX_new();
+    ASSERT_NE(ctx, nullptr);
+    int n = 0;
+    const bool ok =
+        EVP_EncryptInit_ex(ctx, EVP_aes_256_gcm(), nullptr, nullptr, nullptr) == 1 &&
+        EVP_CIPHER_CTX_ctrl(ctx, EVP_CTRL_GCM_SET_IVLEN, static_cast<int>(iv.size()), nullptr) ==
+            1 &&
+        EVP_EncryptInit_ex(ctx, nullptr, nullptr, master.send.data(), iv.data()) == 1 &&
+        EVP_EncryptUpdate(ctx, nullptr, &n, all.data(), static_cast<int>(all.size())) == 1 &&
+        EVP_EncryptFinal_ex(ctx, nullptr, &n) == 1 &&
+        EVP_CIPHER_CTX_ctrl(ctx, EVP_CTRL_GCM_GET_TAG, static_cast<int>(expected.size()),
+                            expected.data()) == 1;
+    EVP_CIPHER_CTX_free(ctx);
+    ASSERT_TRUE(ok);
+    EXPECT_EQ(frameTag(master.send, 5, header, payload), expected);
+    EXPECT_NE(tag, expected);
 }
 
 TEST(ChannelAuthTest, HonestTaggedFramesPassInOrder) {
@@ -160,6 +178,69 @@ TEST(ChannelAuthTest, HonestTaggedFramesPassInOrder) {
         ASSERT_TRUE(got) << got.error().message;
         EXPECT_TRUE(*got == m);
     }
+}
+
+// The master relays a face to several nodes from one encoding: each channel seals its own
+// header and tag (its keys, its sequence), puts on the wire what send() would, and leaves the
+// shared frame as it was.
+TEST(ChannelAuthTest, OneEncodingSentOnSeveralChannelsIsSealedByEach) {
+    EnvFaceMsg face;
+    face.frameNumber = 3;
+    face.resolution = 16;
+    face.texels.assign(16 * 16 * 8, 0); // RGBA16F
+    for (std::size_t i = 0; i < face.texels.size(); ++i) {
+        face.texels[i] = static_cast<std::uint8_t>(i * 7);
+    }
+    const Bytes encoded = encodeMessage(face);
+    const Bytes pristine = encoded;
+    // On the wire: after one send() (sequence 0), sendEncoded gives the bytes a second send()
+    // gives, sequence 1 included.
+    {
+        asio::io_context io;
+        asio::ip::tcp::acceptor acceptor(io, {asio::ip::make_address("127.0.0.1"), 0});
+        auto client = connectTcp("127.0.0.1", acceptor.local_endpoint().port(), 2s);
+        ASSERT_TRUE(client) << client.error().message;
+        asio::ip::tcp::socket raw(io);
+        acceptor.accept(raw);
+        (*client)->enableSessionAuth(keysOf(Role::Node));
+        ASSERT_TRUE((*client)->send(SwapMsg{1}));
+        ASSERT_TRUE((*client)->sendEncoded(encoded));
+        Bytes swap(encodeMessage(SwapMsg{1}).size() + kFrameTagBytes);
+        asio::read(raw, asio::buffer(swap));
+        Bytes got(encoded.size() + kFrameTagBytes);
+        asio::read(raw, asio::buffer(got));
+        const auto expected = capture(keysOf(Role::Node), {SwapMsg{1}, face});
+        ASSERT_EQ(expected.size(), 2u);
+        EXPECT_EQ(swap, expected[0]);
+        EXPECT_EQ(got, expected[1]);
+    }
+    // Received and checked on two TCP channels and a loopback pair, each with its own keys.
+    for (int id : {2, 5}) {
+        auto listener = TcpListener::listen("127.0.0.1", 0);
+        ASSERT_TRUE(listener) << listener.error().message;
+        auto client = connectTcp("127.0.0.1", listener->port(), 2s);
+        ASSERT_TRUE(client) << client.error().message;
+        auto server = listener->accept(2s);
+        ASSERT_TRUE(server) << server.error().message;
+        (*client)->enableSessionAuth(
+            deriveSessionKeys(kSecret, kServerNonce, kClientNonce, id, Role::Master));
+        (*server)->enableSessionAuth(
+            deriveSessionKeys(kSecret, kServerNonce, kClientNonce, id, Role::Node));
+        for (int k = 0; k < 2; ++k) {
+            ASSERT_TRUE((*client)->sendEncoded(encoded));
+            auto got = receiveWithin(**server, 2000ms);
+            ASSERT_TRUE(got) << got.error().message;
+            EXPECT_TRUE(*got == Message{face});
+        }
+    }
+    auto [a, b] = makeLoopbackPair();
+    a->enableSessionAuth(keysOf(Role::Master));
+    b->enableSessionAuth(keysOf(Role::Node));
+    ASSERT_TRUE(a->sendEncoded(encoded));
+    auto got = b->receive();
+    ASSERT_TRUE(got) << got.error().message;
+    EXPECT_TRUE(*got == Message{face});
+    EXPECT_EQ(encoded, pristine);
 }
 
 TEST(ChannelAuthTest, ForgedFrameWithValidCrcIsRejected) {

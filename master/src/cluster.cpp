@@ -573,6 +573,12 @@ Status Cluster::send(int nodeId, const Message& message) {
     return c->channel->send(message);
 }
 
+Status Cluster::sendEncoded(int nodeId, std::span<const std::uint8_t> frame) {
+    Connection* c = readyConnection(nodeId);
+    SPECULUM_CHECK(c) << "Cluster::sendEncoded: node " << nodeId << " has not joined";
+    return c->channel->sendEncoded(frame);
+}
+
 Expected<Cluster::WaitEnd> Cluster::awaitReplies(Clock::time_point deadline,
                                                  const std::function<bool()>& allIn,
                                                  const std::function<Status(NodeEvent&)>& onEvent) {

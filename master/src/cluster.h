@@ -32,6 +32,7 @@
 #include <functional>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <thread>
 #include <vector>
@@ -69,6 +70,8 @@ public:
     // To joined node `nodeId` (which must be joined); the channel's error when the node is
     // lost.
     Status send(int nodeId, const protocol::Message& message);
+    // The same for a frame protocol::tryEncodeMessage made once for several nodes.
+    Status sendEncoded(int nodeId, std::span<const std::uint8_t> frame);
 
     // Wire bytes both ways on node `nodeId`'s current connection (0 when it has none).
     std::uint64_t linkBytes(int nodeId) const;

@@ -2,6 +2,7 @@
 
 #include "speculum/protocol/auth.h"
 #include "speculum/protocol/frame_packing.h"
+#include "speculum/protocol/wire.h"
 
 #include <spdlog/spdlog.h>
 
@@ -478,13 +479,17 @@ Status FrameLoop::onEnvFace(Round& round, int node, const EnvFaceMsg& face) {
                          display::envStrategyName(round.strategy));
     }
     // To every node in the frame (one that made the face itself after its producer was lost
-    // ignores it).
+    // ignores it), encoded once: each channel seals its own header and tag.
+    auto frame = protocol::tryEncodeMessage(face);
+    if (!frame) {
+        return makeError(at + " cannot be relayed: " + frame.error().message);
+    }
     for (int id = 0; id < mCluster.wall().nodeCount(); ++id) {
         const auto idx = static_cast<size_t>(id);
         if (id == node || !round.member[idx]) {
             continue;
         }
-        if (auto s = mCluster.send(id, face); !s) {
+        if (auto s = mCluster.sendEncoded(id, *frame); !s) {
             leave(round, id, "lost relaying a face: " + s.error().message, false);
         }
     }

@@ -52,16 +52,21 @@ bool Channel::sessionAuthEnabled() const {
 }
 
 void Channel::sealFrame(std::vector<std::uint8_t>& frame) {
-    // After the checksums, whatever path returns below: a flipped byte the receiver must catch.
-    struct CorruptOnExit {
-        std::atomic<bool>& flag;
-        std::vector<std::uint8_t>& frame;
-        ~CorruptOnExit() {
-            if (flag.exchange(false) && frame.size() > kFrameHeaderBytes) {
-                frame[kFrameHeaderBytes + (frame.size() - kFrameHeaderBytes) / 2] ^= 0x5a;
-            }
-        }
-    } corrupt{mCorruptNext, frame};
+    SPECULUM_CHECK(frame.size() >= kFrameHeaderBytes) << "Channel::sealFrame: no header";
+    const std::span<std::uint8_t> bytes(frame);
+    const std::vector<std::uint8_t> tag =
+        sealHeader(bytes.first(kFrameHeaderBytes), bytes.subspan(kFrameHeaderBytes));
+    frame.insert(frame.end(), tag.begin(), tag.end());
+    // After the checksums: a flipped byte the receiver must catch.
+    if (takeCorruptNext() && frame.size() > kFrameHeaderBytes) {
+        frame[kFrameHeaderBytes + (frame.size() - kFrameHeaderBytes) / 2] ^= 0x5a;
+    }
+}
+
+std::vector<std::uint8_t> Channel::sealHeader(std::span<std::uint8_t> header,
+                                              std::span<const std::uint8_t> payload) {
+    SPECULUM_CHECK(header.size() == kFrameHeaderBytes)
+        << "Channel::sealHeader: a " << header.size() << "-byte header";
     Digest key{};
     std::uint64_t sequence = 0;
     {
@@ -70,19 +75,16 @@ void Channel::sealFrame(std::vector<std::uint8_t>& frame) {
         // sequence numbers in wire order.
         std::lock_guard lock(mAuthMutex);
         if (!mAuthEnabled) {
-            return;
+            return {};
         }
         key = mKeys.send;
         sequence = mSendSequence++;
     }
-    SPECULUM_CHECK(frame.size() >= kFrameHeaderBytes) << "Channel::sealFrame: no header";
     // The flag is part of the tagged header, so stripping it (to pass the frame off as a
     // pre-auth one) cannot keep the tag valid.
-    frame[7] = static_cast<std::uint8_t>(frame[7] | (kTaggedFrameFlag >> 8));
-    const std::span<const std::uint8_t> bytes(frame);
-    const FrameTag tag =
-        frameTag(key, sequence, bytes.first(kFrameHeaderBytes), bytes.subspan(kFrameHeaderBytes));
-    frame.insert(frame.end(), tag.begin(), tag.end());
+    header[7] = static_cast<std::uint8_t>(header[7] | (kTaggedFrameFlag >> 8));
+    const FrameTag tag = frameTag(key, sequence, header, payload);
+    return {tag.begin(), tag.end()};
 }
 
 Expected<std::size_t> Channel::admitFrame(const FrameHeader& header) {
@@ -186,7 +188,20 @@ public:
         if (!frame) {
             return makeError("LoopbackChannel::send to " + peer() + ": " + frame.error().message);
         }
-        const std::size_t size = frame->size();
+        return sendOwned(std::move(frame).value());
+    }
+
+    Status sendEncoded(std::span<const std::uint8_t> encoded) override {
+        SPECULUM_CHECK(encoded.size() >= kFrameHeaderBytes)
+            << "LoopbackChannel::sendEncoded: " << encoded.size() << " bytes, no header";
+        std::vector<std::uint8_t> frame;
+        frame.reserve(encoded.size() + kFrameTagBytes);
+        frame.assign(encoded.begin(), encoded.end());
+        return sendOwned(std::move(frame));
+    }
+
+    Status sendOwned(std::vector<std::uint8_t> frame) {
+        const std::size_t size = frame.size();
         if (mShaper.shape().active()) {
             mShaper.beforeMessage();
             for (std::size_t off = 0; off < size; off += LinkShaper::kChunkBytes) {
@@ -197,8 +212,8 @@ public:
         {
             // Tagging under the send lock keeps sequence numbers in the inbox's order.
             std::lock_guard sendLock(mSendMutex);
-            sealFrame(*frame);
-            sent = frame->size();
+            sealFrame(frame);
+            sent = frame.size();
             std::lock_guard lock(mShared->mutex);
             if (mShared->closed[mSide]) {
                 return makeError("LoopbackChannel::send to " + peer() + ": channel closed locally");
@@ -206,7 +221,7 @@ public:
             if (mShared->closed[1 - mSide]) {
                 return makeError("LoopbackChannel::send to " + peer() + ": closed by peer");
             }
-            mShared->inbox[1 - mSide].push_back(std::move(frame).value());
+            mShared->inbox[1 - mSide].push_back(std::move(frame));
         }
         mShared->cv.notify_all();
         mBytesSent += sent;
@@ -342,6 +357,14 @@ public:
         if (!frame) {
             return makeError("TcpChannel::send to " + mPeer + ": " + frame.error().message);
         }
+        return sendEncoded(*frame);
+    }
+
+    // The header is sealed in a copy and header, payload and tag go out in one gathered write,
+    // so the payload is never copied here, whichever buffer it lives in.
+    Status sendEncoded(std::span<const std::uint8_t> frame) override {
+        SPECULUM_CHECK(frame.size() >= kFrameHeaderBytes)
+            << "TcpChannel::sendEncoded: " << frame.size() << " bytes, no header";
         const bool shaped = mShaper.shape().active();
         if (shaped) {
             mShaper.beforeMessage();
@@ -350,17 +373,36 @@ public:
         if (mClosed) {
             return makeError("TcpChannel::send to " + mPeer + ": channel closed locally");
         }
-        sealFrame(*frame);
+        std::array<std::uint8_t, kFrameHeaderBytes> head{};
+        std::copy_n(frame.begin(), kFrameHeaderBytes, head.begin());
+        std::span<const std::uint8_t> payload = frame.subspan(kFrameHeaderBytes);
+        std::vector<std::uint8_t> tag = sealHeader(head, payload);
+        std::vector<std::uint8_t> corrupted;
+        if (takeCorruptNext()) {
+            // After the checksums: a flipped byte the receiver must catch.
+            if (payload.empty() && !tag.empty()) {
+                tag[tag.size() / 2] ^= 0x5a;
+            } else if (!payload.empty()) {
+                corrupted.assign(payload.begin(), payload.end());
+                corrupted[corrupted.size() / 2] ^= 0x5a;
+                payload = corrupted;
+            }
+        }
+        const std::array<asio::const_buffer, 3> buffers{
+            asio::buffer(head), asio::buffer(payload.data(), payload.size()), asio::buffer(tag)};
         asio::error_code ec;
         std::size_t written = 0;
         if (!shaped) {
-            written = asio::write(mSocket, asio::buffer(*frame), ec);
+            written = asio::write(mSocket, buffers, ec);
         } else {
-            for (std::size_t off = 0; off < frame->size() && !ec;) {
-                const std::size_t n = std::min(LinkShaper::kChunkBytes, frame->size() - off);
+            // A shaped link is slow by design: one contiguous copy keeps the chunking simple.
+            std::vector<std::uint8_t> whole(head.begin(), head.end());
+            whole.insert(whole.end(), payload.begin(), payload.end());
+            whole.insert(whole.end(), tag.begin(), tag.end());
+            for (std::size_t off = 0; off < whole.size() && !ec;) {
+                const std::size_t n = std::min(LinkShaper::kChunkBytes, whole.size() - off);
                 mShaper.beforeChunk(n);
-                const std::size_t w =
-                    asio::write(mSocket, asio::buffer(frame->data() + off, n), ec);
+                const std::size_t w = asio::write(mSocket, asio::buffer(whole.data() + off, n), ec);
                 written += w;
                 off += w;
             }

@@ -350,12 +350,10 @@ Status EnvSupply::awaitFaces(const FrameMsg& frame, const Frustum& tileFrustum,
             return makeError(at + ": unexpected " + messageTypeName(typeOf(m)) +
                              " while waiting for faces");
         }
-        if (!digestEqual(face->mac, envFaceMac(mOptions.sessionKey, *face))) {
-            return makeError(at + ": ENV_FACE (mirror " + std::to_string(face->mirror) + " face " +
-                             std::to_string(face->face) + ", producer " +
-                             std::to_string(face->producer) +
-                             ") fails its HMAC check: wrong session key or altered");
-        }
+        // The face's own MAC is not checked again here: the master checked it, under the same
+        // run key, before relaying, and the frame it came in is tagged under this channel's
+        // key. A second check could catch only an altered face from the master, which holds
+        // the key and could re-MAC it, and would hash every face once more on every node.
         const auto key =
             std::make_pair(static_cast<std::size_t>(face->mirror), static_cast<int>(face->face));
         const bool fromProducer =

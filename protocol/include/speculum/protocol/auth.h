@@ -66,14 +66,15 @@ struct SessionKeys {
 SessionKeys deriveSessionKeys(const std::string& secret, const Nonce& serverNonce,
                               const Nonce& clientNonce, int nodeId, Role role);
 
-// HMAC-SHA-256 truncated to 128 bits: a forger's chance per try is 2^-128, and a failed check
-// closes the channel, so there is one try per connection (NIST SP 800-107 allows truncation to
-// 64 bits and more for this use).
+// AES-256-GMAC's full 128-bit tag: a forger's chance per try is at most about (blocks of the
+// frame) / 2^128, below 2^-105 for the largest (64 MiB) frame, and a failed check closes the
+// channel, so there is one try per connection.
 constexpr std::size_t kFrameTagBytes = 16;
 using FrameTag = std::array<std::uint8_t, kFrameTagBytes>;
 
-// HMAC(key, sequence as 8 little-endian bytes | header | payload), truncated. The sequence is
-// the frame's number in its direction; it is never sent, both ends count.
+// AES-256-GMAC(key, IV = sequence as 8 little-endian bytes | 4 zero bytes, header | payload).
+// The sequence is the frame's number in its direction; it is never sent, both ends count, and
+// it never repeats under one key (keys are per connection and direction), as GMAC requires.
 FrameTag frameTag(const Digest& key, std::uint64_t sequence, std::span<const std::uint8_t> header,
                   std::span<const std::uint8_t> payload);
 // Constant time.

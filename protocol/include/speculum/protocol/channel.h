@@ -35,6 +35,10 @@ public:
     // Thread-safe against other send() calls and one concurrent receive(). Fails on a closed
     // channel, a socket error (the channel is then closed) or a message over the wire limits.
     virtual Status send(const Message& message) = 0;
+    // send() for a frame tryEncodeMessage (wire.h) already made, unsealed: a message that goes
+    // to several peers (a relayed cube face) is encoded once, and each channel seals a copy of
+    // the header and sends the payload from the caller's buffer.
+    virtual Status sendEncoded(std::span<const std::uint8_t> frame) = 0;
     // Blocks for the next message. Errors: the peer went away ("closed by peer"), close() was
     // called ("closed locally"), or a bad frame arrived, which closes the channel because the
     // stream can no longer be trusted; the message says which check failed.
@@ -78,6 +82,13 @@ protected:
     // Send path, called under the implementation's send lock so that sequence numbers follow the
     // order frames go out: with session auth on, flags the header and appends the tag.
     void sealFrame(std::vector<std::uint8_t>& frame);
+    // The same for a header sent apart from its payload: flags `header` (kFrameHeaderBytes) and
+    // returns the tag that follows the payload, empty with session auth off. Also under the
+    // send lock.
+    std::vector<std::uint8_t> sealHeader(std::span<std::uint8_t> header,
+                                         std::span<const std::uint8_t> payload);
+    // Whether fault injection asked for this frame to be corrupted (corruptNextFrame); clears it.
+    bool takeCorruptNext() { return mCorruptNext.exchange(false); }
     // Receive path, on a parsed header and before anything more is read or allocated: the
     // number of tag bytes that follow the payload, or why the frame is refused.
     Expected<std::size_t> admitFrame(const FrameHeader& header);

@@ -28,8 +28,9 @@
 // Equality is field by field (defaulted), used by tests and by callers that compare replies.
 namespace speculum::protocol {
 
-// 2: every frame after HELLO carries a session tag (wire.h).
-constexpr std::uint32_t kProtocolVersion = 2;
+// 2: every frame after HELLO carries a session tag (wire.h). 3: the tag is AES-256-GMAC, not
+// HMAC-SHA-256, so a node of another build is refused by version, not by a failed tag.
+constexpr std::uint32_t kProtocolVersion = 3;
 
 // Limits on the fields added after the first release; the others live in wire.h.
 constexpr std::size_t kMaxFrameMetrics = 64;                       // FrameDoneMsg::metrics
@@ -277,7 +278,7 @@ struct PatternDoneMsg {
 // resolution^2 * envFaceBytesPerTexel(format), checked before the texels are copied.
 enum class EnvFaceFormat : std::uint8_t {
     Rgba16F = 0, // the cube's own format: lossless (GL_HALF_FLOAT, 8 bytes a texel)
-    Rgba8 = 1,   // 4 bytes a texel (not produced today; for a lossy, cheaper link)
+    Rgba8 = 1,   // 4 bytes a texel: a cube made with env_format = "rgba8" (its sRGB bytes)
 };
 const char* envFaceFormatName(EnvFaceFormat format);
 

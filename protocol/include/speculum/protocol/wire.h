@@ -8,8 +8,8 @@
 //   offset 8  u32 length       payload bytes (the tag not counted), at most maxPayloadBytes(type)
 //   offset 12 u32 crc          CRC-32 (IEEE) of the payload
 //   offset 16 payload
-//   then      16-byte tag      only with kTaggedFrameFlag: HMAC-SHA-256(direction key, sequence
-//                              u64 LE | the 16 header bytes | payload), first 16 bytes
+//   then      16-byte tag      only with kTaggedFrameFlag: AES-256-GMAC(direction key, IV =
+//                              sequence u64 LE | 4 zero bytes, the 16 header bytes | payload)
 //
 // The sequence number counts the frames of one direction from 0 and is never sent: TCP keeps
 // order, so a frame replayed, dropped, reordered, injected or reflected from the other
