@@ -65,8 +65,10 @@ struct RawClient {
 };
 
 // Each message as the bytes a Channel with `keys` puts on the wire, in order: the channel
-// connects to a plain socket, which records what arrives.
-std::vector<Bytes> capture(const SessionKeys& keys, const std::vector<Message>& messages) {
+// connects to a plain socket, which records what arrives. Messages from `encodedFrom` on go
+// through sendEncoded, the rest through send.
+std::vector<Bytes> capture(const SessionKeys& keys, const std::vector<Message>& messages,
+                           std::size_t encodedFrom = SIZE_MAX) {
     asio::io_context io;
     asio::ip::tcp::acceptor acceptor(io, {asio::ip::make_address("127.0.0.1"), 0});
     auto client = connectTcp("127.0.0.1", acceptor.local_endpoint().port(), 2s);
@@ -75,8 +77,10 @@ std::vector<Bytes> capture(const SessionKeys& keys, const std::vector<Message>& 
     acceptor.accept(raw);
     (*client)->enableSessionAuth(keys);
     std::vector<Bytes> frames;
-    for (const Message& m : messages) {
-        EXPECT_TRUE((*client)->send(m));
+    for (std::size_t i = 0; i < messages.size(); ++i) {
+        const Message& m = messages[i];
+        EXPECT_TRUE(i < encodedFrom ? (*client)->send(m)
+                                    : (*client)->sendEncoded(encodeMessage(m)));
         Bytes frame(encodeMessage(m).size() + kFrameTagBytes);
         asio::read(raw, asio::buffer(frame));
         frames.push_back(std::move(frame));
@@ -195,25 +199,8 @@ TEST(ChannelAuthTest, OneEncodingSentOnSeveralChannelsIsSealedByEach) {
     const Bytes pristine = encoded;
     // On the wire: after one send() (sequence 0), sendEncoded gives the bytes a second send()
     // gives, sequence 1 included.
-    {
-        asio::io_context io;
-        asio::ip::tcp::acceptor acceptor(io, {asio::ip::make_address("127.0.0.1"), 0});
-        auto client = connectTcp("127.0.0.1", acceptor.local_endpoint().port(), 2s);
-        ASSERT_TRUE(client) << client.error().message;
-        asio::ip::tcp::socket raw(io);
-        acceptor.accept(raw);
-        (*client)->enableSessionAuth(keysOf(Role::Node));
-        ASSERT_TRUE((*client)->send(SwapMsg{1}));
-        ASSERT_TRUE((*client)->sendEncoded(encoded));
-        Bytes swap(encodeMessage(SwapMsg{1}).size() + kFrameTagBytes);
-        asio::read(raw, asio::buffer(swap));
-        Bytes got(encoded.size() + kFrameTagBytes);
-        asio::read(raw, asio::buffer(got));
-        const auto expected = capture(keysOf(Role::Node), {SwapMsg{1}, face});
-        ASSERT_EQ(expected.size(), 2u);
-        EXPECT_EQ(swap, expected[0]);
-        EXPECT_EQ(got, expected[1]);
-    }
+    EXPECT_EQ(capture(keysOf(Role::Node), {SwapMsg{1}, face}, 1),
+              capture(keysOf(Role::Node), {SwapMsg{1}, face}));
     // Received and checked on two TCP channels and a loopback pair, each with its own keys.
     for (int id : {2, 5}) {
         auto listener = TcpListener::listen("127.0.0.1", 0);
