@@ -183,6 +183,32 @@ TEST(ChannelTcp, LargeTileAndConcurrentSenders) {
     EXPECT_EQ(server->bytesReceived(), client->bytesSent());
 }
 
+// A peer that stops reading (a frozen node, or a hostile one) must not hold the sender: once
+// the socket buffers are full, a send that makes no progress for the stall timeout fails with
+// the reason, closes the channel, and the next send is refused at once.
+TEST(ChannelTcp, SendToAPeerThatStopsReadingFailsAfterTheStallTimeout) {
+    auto pair = connectPair();
+    ASSERT_TRUE(pair.server && pair.client);
+    pair.client->setSendStallTimeout(300ms);
+    const TileMsg tile{1, 512, 512, Bytes(512 * 512 * 4, 7)}; // 1 MiB a frame
+    const auto start = std::chrono::steady_clock::now();
+    Status failed;
+    int sent = 0;
+    // The buffers of both ends hold some MiB at most; the server never reads.
+    for (; sent < 400 && failed; ++sent) {
+        failed = pair.client->send(tile);
+    }
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    ASSERT_FALSE(failed) << "400 MiB went into a peer that reads nothing";
+    EXPECT_ERROR_HAS(failed.error().message, "took no bytes for 300 ms");
+    EXPECT_ERROR_HAS(failed.error().message, "not reading");
+    EXPECT_LT(seconds, 10.0);
+    auto again = pair.client->send(SwapMsg{1});
+    ASSERT_FALSE(again);
+    EXPECT_ERROR_HAS(again.error().message, "closed locally");
+}
+
 TEST(ChannelTcp, PeerDisconnectGivesClosedByPeer) {
     auto [server, client] = connectPair();
     ASSERT_TRUE(server && client);

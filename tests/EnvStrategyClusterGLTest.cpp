@@ -35,7 +35,8 @@ struct ClusterRun {
 
 ClusterRun runCluster(const std::string& name, const WallConfig& wall,
                       const std::vector<std::string>& masterArgs,
-                      const std::vector<std::string>& nodeEnv = {}, int frames = kFrames) {
+                      const std::vector<std::string>& nodeEnv = {}, int frames = kFrames,
+                      int envRes = kEnvRes) {
     const auto [dir, wallFile, secretFile] = test::writeClusterFolder(name, wall);
     ClusterRun run;
     run.out = dir / "out";
@@ -48,7 +49,7 @@ ClusterRun runCluster(const std::string& name, const WallConfig& wall,
                                      "--scale",
                                      "8",
                                      "--env-res",
-                                     std::to_string(kEnvRes),
+                                     std::to_string(envRes),
                                      "--out",
                                      run.out.string()};
     args.insert(args.end(), masterArgs.begin(), masterArgs.end());
@@ -261,4 +262,34 @@ TEST(EnvStrategyClusterGLTest, StalledPeerTimesOut) {
     // timeouts, not at the 120 s frame deadline.
     EXPECT_LT(elapsed, 60.0) << run.log;
     std::cout << "stalled producer: master exit " << run.masterRc << " after " << elapsed << " s\n";
+}
+
+// A node that stops reading while the master relays it faces (frozen, or hostile) must not hold
+// the master: 1024^2 RGBA16F faces are 8 MiB each, five of them far more than the sockets
+// buffer, so the master's send to the stalled node stops making progress. It drops that node
+// after the node timeout, names why, and the run completes. Before the send had its stall
+// timeout the master waited in that send for as long as the node slept.
+TEST(EnvStrategyClusterGLTest, AReceiverThatStopsReadingIsDroppedNotWaitedFor) {
+    WallConfig wall = testWall();
+    constexpr int kTimeoutMs = 2000;
+    wall.cluster.exchangeTimeoutMs = kTimeoutMs;
+    wall.cluster.nodeTimeoutMs = kTimeoutMs;
+    const auto start = std::chrono::steady_clock::now();
+    // Under split node 3 renders face 3; the hook makes it sleep instead of sending it, and it
+    // reads nothing meanwhile.
+    ClusterRun run = runCluster(
+        "EnvStrategyClusterGLTest-frozen-receiver", wall, {"--env-strategy", "split"},
+        {"SPECULUM_TEST_STALL_FACES=3:" + std::to_string(10 * kTimeoutMs)}, kFrames, 1024);
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    EXPECT_EQ(run.masterRc, 0) << run.log;
+    EXPECT_NE(run.log.find("dropping node 3"), std::string::npos) << run.log;
+    EXPECT_NE(run.log.find("the peer took no bytes for 2000 ms (not reading"), std::string::npos)
+        << run.log;
+    for (int id = 0; id < kNodes; ++id) {
+        EXPECT_GE(run.nodeRcs[static_cast<size_t>(id)], 0) << "node " << id << " hung";
+    }
+    // The sleep is 20 s; the master must be done with node 3 long before it wakes.
+    EXPECT_LT(elapsed, 60.0) << run.log;
+    std::cout << "frozen receiver: master exit " << run.masterRc << " after " << elapsed << " s\n";
 }

@@ -314,6 +314,9 @@ void Cluster::addConnection(std::unique_ptr<Channel> channel) {
     const ClusterConfig& cluster = mInputs.wall.cluster;
     c.channel->setLinkShape(LinkShape{static_cast<std::uint64_t>(cluster.linkRateBitsPerSec),
                                       std::chrono::milliseconds(cluster.linkLatencyMs)});
+    // A node that stops reading (frozen, or hostile) would otherwise hold this thread in a send
+    // (a relayed face, a frame) until it woke: it gets as long as it gets to finish a frame.
+    c.channel->setSendStallTimeout(std::chrono::milliseconds(cluster.nodeTimeoutMs));
     if (auto s = c.channel->send(ChallengeMsg{c.serverNonce, mInputs.wall.name}); !s) {
         spdlog::warn("master: {}: {}", c.peer, s.error().message);
         retire(c);

@@ -5,6 +5,8 @@
 #include <asio.hpp>
 
 #include <poll.h>
+#include <sys/socket.h>
+#include <sys/uio.h>
 
 #include <cerrno>
 #include <cstring>
@@ -44,6 +46,16 @@ void Channel::enableSessionAuth(const SessionKeys& keys) {
     SPECULUM_CHECK(!mAuthEnabled) << "Channel::enableSessionAuth: already enabled";
     mKeys = keys;
     mAuthEnabled = true;
+}
+
+void Channel::setSendStallTimeout(std::chrono::milliseconds timeout) {
+    SPECULUM_CHECK(timeout.count() > 0)
+        << "Channel::setSendStallTimeout: " << timeout.count() << " ms";
+    mSendStallMs.store(timeout.count());
+}
+
+std::chrono::milliseconds Channel::sendStallTimeout() const {
+    return std::chrono::milliseconds(mSendStallMs.load());
 }
 
 bool Channel::sessionAuthEnabled() const {
@@ -388,35 +400,48 @@ public:
                 payload = corrupted;
             }
         }
-        const std::array<asio::const_buffer, 3> buffers{
-            asio::buffer(head), asio::buffer(payload.data(), payload.size()), asio::buffer(tag)};
-        asio::error_code ec;
+        const std::size_t total = head.size() + payload.size() + tag.size();
+        const LinkShape shape = mShaper.shape();
+        double floorRate = kSendFloorBytesPerSec;
+        if (shape.rateBitsPerSec > 0) {
+            floorRate = std::min(floorRate, static_cast<double>(shape.rateBitsPerSec) / 16.0);
+        }
+        const auto stall = sendStallTimeout();
+        const auto deadline =
+            Clock::now() + stall +
+            std::chrono::duration_cast<Clock::duration>(
+                std::chrono::duration<double>(static_cast<double>(total) / floorRate));
+        Status status;
         std::size_t written = 0;
         if (!shaped) {
-            written = asio::write(mSocket, buffers, ec);
+            status = writeAll(
+                {std::span<const std::uint8_t>(head), payload, std::span<const std::uint8_t>(tag)},
+                stall, deadline, written);
         } else {
             // A shaped link is slow by design: one contiguous copy keeps the chunking simple.
             std::vector<std::uint8_t> whole(head.begin(), head.end());
             whole.insert(whole.end(), payload.begin(), payload.end());
             whole.insert(whole.end(), tag.begin(), tag.end());
-            for (std::size_t off = 0; off < whole.size() && !ec;) {
+            for (std::size_t off = 0; off < whole.size() && status;) {
                 const std::size_t n = std::min(LinkShaper::kChunkBytes, whole.size() - off);
                 mShaper.beforeChunk(n);
-                const std::size_t w = asio::write(mSocket, asio::buffer(whole.data() + off, n), ec);
+                std::size_t w = 0;
+                status = writeAll({std::span<const std::uint8_t>(whole).subspan(off, n)}, stall,
+                                  deadline, w);
                 written += w;
                 off += w;
             }
         }
         mBytesSent += written;
-        if (ec) {
+        if (!status) {
             const bool wasClosed = mClosed;
             close();
             if (wasClosed) {
                 return makeError("TcpChannel::send to " + mPeer + ": channel closed locally");
             }
-            return makeError("TcpChannel::send to " + mPeer + ": " +
-                             (isPeerGone(ec) ? "closed by peer (" + ec.message() + ")"
-                                             : "socket error: " + ec.message()));
+            return makeError("TcpChannel::send to " + mPeer + ": " + status.error().message + " (" +
+                             std::to_string(written) + " of " + std::to_string(total) +
+                             " bytes sent); closing");
         }
         return {};
     }
@@ -496,6 +521,80 @@ public:
     std::uint64_t bytesReceived() const override { return mBytesReceived; }
 
 private:
+    // Every byte of `parts`, in order, never blocking in the kernel: sendmsg with MSG_DONTWAIT
+    // (the descriptor stays blocking for the reader thread) and poll in between, so a peer that
+    // takes nothing for `stall`, or not everything by `deadline`, ends the wait.
+    Status writeAll(std::vector<std::span<const std::uint8_t>> parts,
+                    std::chrono::milliseconds stall, Clock::time_point deadline,
+                    std::size_t& written) {
+        written = 0;
+        std::size_t first = 0; // the first part with bytes left
+        while (true) {
+            while (first < parts.size() && parts[first].empty()) {
+                ++first;
+            }
+            if (first == parts.size()) {
+                return {};
+            }
+            std::array<iovec, 4> iov{};
+            std::size_t count = 0;
+            for (std::size_t i = first; i < parts.size() && count < iov.size(); ++i) {
+                iov[count].iov_base = const_cast<std::uint8_t*>(parts[i].data());
+                iov[count].iov_len = parts[i].size();
+                ++count;
+            }
+            msghdr msg{};
+            msg.msg_iov = iov.data();
+            msg.msg_iovlen = count;
+            const ssize_t n = ::sendmsg(mSocket.native_handle(), &msg, MSG_DONTWAIT | MSG_NOSIGNAL);
+            if (n > 0) {
+                written += static_cast<std::size_t>(n);
+                auto left = static_cast<std::size_t>(n);
+                for (std::size_t i = first; i < parts.size() && left > 0; ++i) {
+                    const std::size_t take = std::min(left, parts[i].size());
+                    parts[i] = parts[i].subspan(take);
+                    left -= take;
+                }
+                continue;
+            }
+            if (n < 0 && errno == EINTR) {
+                continue;
+            }
+            if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK) {
+                const int err = errno;
+                if (err == EPIPE || err == ECONNRESET) {
+                    return makeError(std::string("closed by peer (") + std::strerror(err) + ")");
+                }
+                return makeError(std::string("socket error: ") + std::strerror(err));
+            }
+            const auto now = Clock::now();
+            const std::string notReading = "(not reading: frozen or hostile)";
+            if (now >= deadline) {
+                return makeError("the peer did not take the frame in time " + notReading);
+            }
+            const bool stallFirst = deadline - now > stall;
+            const auto wait = stallFirst ? Clock::duration(stall) : deadline - now;
+            pollfd pfd{};
+            pfd.fd = mSocket.native_handle();
+            pfd.events = POLLOUT;
+            const int ms =
+                static_cast<int>(std::chrono::ceil<std::chrono::milliseconds>(wait).count());
+            const int ready = ::poll(&pfd, 1, ms);
+            if (ready < 0 && errno != EINTR) {
+                return makeError(std::string("poll failed: ") + std::strerror(errno));
+            }
+            if (ready == 0) {
+                return makeError(stallFirst
+                                     ? "the peer took no bytes for " +
+                                           std::to_string(stall.count()) + " ms " + notReading
+                                     : "the peer did not take the frame in time " + notReading);
+            }
+            if (mClosed) {
+                return makeError("channel closed locally");
+            }
+        }
+    }
+
     Status readExact(std::uint8_t* data, std::size_t size, const std::string& what,
                      bool atFrameStart) {
         if (mClosed) {

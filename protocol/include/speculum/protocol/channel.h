@@ -67,6 +67,18 @@ public:
     // would leave it, so the receiver's own checks must catch it.
     void corruptNextFrame() { mCorruptNext.store(true); }
 
+    // How long a send waits for a peer that takes no more bytes (frozen, or hostile and not
+    // reading): past it the send fails, naming the stall, and closes the channel. A send also
+    // fails when its frame is not all taken within this plus the frame's bytes at
+    // kSendFloorBytesPerSec (half the shaped rate where that is lower), so a peer that takes a
+    // byte now and then holds the sender no longer. Without it a frozen node held the master's
+    // main thread in a face relay until the node woke (TCP channels only: a loopback pair's
+    // queue never blocks).
+    static constexpr std::chrono::milliseconds kDefaultSendStallTimeout{10000};
+    static constexpr double kSendFloorBytesPerSec = 1e6;
+    void setSendStallTimeout(std::chrono::milliseconds timeout);
+    std::chrono::milliseconds sendStallTimeout() const;
+
     // Shapes this end's sends from now on (link_shaper.h); the default shapes nothing.
     void setLinkShape(const LinkShape& shape) { mShaper.set(shape); }
     LinkShape linkShape() const { return mShaper.shape(); }
@@ -108,6 +120,7 @@ private:
     std::uint64_t mReceiveSequence = 0;
     bool mReceivedTagged = false;
     std::atomic<bool> mCorruptNext{false};
+    std::atomic<std::int64_t> mSendStallMs{kDefaultSendStallTimeout.count()};
 };
 
 // Two connected ends. Messages are really encoded and decoded, so sizes and limits behave as on
