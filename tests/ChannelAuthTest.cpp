@@ -203,26 +203,18 @@ TEST(ChannelAuthTest, OneEncodingSentOnSeveralChannelsIsSealedByEach) {
               capture(keysOf(Role::Node), {SwapMsg{1}, face}));
     // Received and checked on two TCP channels and a loopback pair, each with its own keys.
     for (int id : {2, 5}) {
-        auto listener = TcpListener::listen("127.0.0.1", 0);
-        ASSERT_TRUE(listener) << listener.error().message;
-        auto client = connectTcp("127.0.0.1", listener->port(), 2s);
-        ASSERT_TRUE(client) << client.error().message;
-        auto server = listener->accept(2s);
-        ASSERT_TRUE(server) << server.error().message;
-        (*client)->enableSessionAuth(
-            deriveSessionKeys(kSecret, kServerNonce, kClientNonce, id, Role::Master));
-        (*server)->enableSessionAuth(
-            deriveSessionKeys(kSecret, kServerNonce, kClientNonce, id, Role::Node));
+        auto [server, client] = test::connectTcpPair();
+        ASSERT_TRUE(server && client);
+        test::authenticatePair(*client, *server, id);
         for (int k = 0; k < 2; ++k) {
-            ASSERT_TRUE((*client)->sendEncoded(encoded));
-            auto got = receiveWithin(**server, 2000ms);
+            ASSERT_TRUE(client->sendEncoded(encoded));
+            auto got = receiveWithin(*server, 2000ms);
             ASSERT_TRUE(got) << got.error().message;
             EXPECT_TRUE(*got == Message{face});
         }
     }
     auto [a, b] = makeLoopbackPair();
-    a->enableSessionAuth(keysOf(Role::Master));
-    b->enableSessionAuth(keysOf(Role::Node));
+    test::authenticatePair(*a, *b);
     ASSERT_TRUE(a->sendEncoded(encoded));
     auto got = b->receive();
     ASSERT_TRUE(got) << got.error().message;

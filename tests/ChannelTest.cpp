@@ -31,21 +31,6 @@ std::vector<Message> someMessages() {
             SwapMsg{3}, ByeMsg{"done"}};
 }
 
-struct TcpPair {
-    std::unique_ptr<Channel> server;
-    std::unique_ptr<Channel> client;
-};
-
-TcpPair connectPair() {
-    auto listener = TcpListener::listen("127.0.0.1", 0);
-    EXPECT_TRUE(listener) << listener.error().message;
-    auto client = connectTcp("127.0.0.1", listener->port(), 2s);
-    EXPECT_TRUE(client) << client.error().message;
-    auto server = listener->accept(2s);
-    EXPECT_TRUE(server) << server.error().message;
-    return {std::move(server).value(), std::move(client).value()};
-}
-
 // A raw socket for sending bytes no Channel would send.
 struct RawClient {
     asio::io_context io;
@@ -126,7 +111,7 @@ TEST(ChannelLoopback, SendRefusesMessagesOverTheLimits) {
 }
 
 TEST(ChannelTcp, ExchangesMessagesBothWaysWithExactByteCounts) {
-    auto [server, client] = connectPair();
+    auto [server, client] = test::connectTcpPair();
     ASSERT_TRUE(server && client);
     EXPECT_NE(server->peer().find("127.0.0.1:"), std::string::npos) << server->peer();
     test::authenticatePair(*server, *client);
@@ -149,7 +134,7 @@ TEST(ChannelTcp, ExchangesMessagesBothWaysWithExactByteCounts) {
 }
 
 TEST(ChannelTcp, LargeTileAndConcurrentSenders) {
-    auto [server, client] = connectPair();
+    auto [server, client] = test::connectTcpPair();
     ASSERT_TRUE(server && client);
     test::authenticatePair(*server, *client);
     TileMsg tile{1, 512, 512, Bytes(512 * 512 * 4)};
@@ -187,7 +172,7 @@ TEST(ChannelTcp, LargeTileAndConcurrentSenders) {
 // the socket buffers are full, a send that makes no progress for the stall timeout fails with
 // the reason, closes the channel, and the next send is refused at once.
 TEST(ChannelTcp, SendToAPeerThatStopsReadingFailsAfterTheStallTimeout) {
-    auto pair = connectPair();
+    auto pair = test::connectTcpPair();
     ASSERT_TRUE(pair.server && pair.client);
     pair.client->setSendStallTimeout(300ms);
     const TileMsg tile{1, 512, 512, Bytes(512 * 512 * 4, 7)}; // 1 MiB a frame
@@ -210,7 +195,7 @@ TEST(ChannelTcp, SendToAPeerThatStopsReadingFailsAfterTheStallTimeout) {
 }
 
 TEST(ChannelTcp, PeerDisconnectGivesClosedByPeer) {
-    auto [server, client] = connectPair();
+    auto [server, client] = test::connectTcpPair();
     ASSERT_TRUE(server && client);
     test::authenticatePair(*server, *client);
     ASSERT_TRUE(client->send(SwapMsg{1}));
@@ -298,7 +283,7 @@ TEST(ChannelTcp, BadChecksumAndVersionCloseTheChannel) {
 }
 
 TEST(ChannelTcp, CloseFromAnotherThreadUnblocksReceive) {
-    auto [server, client] = connectPair();
+    auto [server, client] = test::connectTcpPair();
     ASSERT_TRUE(server && client);
     auto future = std::async(std::launch::async, [&server] { return server->receive(); });
     std::this_thread::sleep_for(50ms);

@@ -66,17 +66,18 @@ bool Channel::sessionAuthEnabled() const {
 void Channel::sealFrame(std::vector<std::uint8_t>& frame) {
     SPECULUM_CHECK(frame.size() >= kFrameHeaderBytes) << "Channel::sealFrame: no header";
     const std::span<std::uint8_t> bytes(frame);
-    const std::vector<std::uint8_t> tag =
-        sealHeader(bytes.first(kFrameHeaderBytes), bytes.subspan(kFrameHeaderBytes));
-    frame.insert(frame.end(), tag.begin(), tag.end());
+    if (const auto tag =
+            sealHeader(bytes.first(kFrameHeaderBytes), bytes.subspan(kFrameHeaderBytes))) {
+        frame.insert(frame.end(), tag->begin(), tag->end());
+    }
     // After the checksums: a flipped byte the receiver must catch.
     if (takeCorruptNext() && frame.size() > kFrameHeaderBytes) {
         frame[kFrameHeaderBytes + (frame.size() - kFrameHeaderBytes) / 2] ^= 0x5a;
     }
 }
 
-std::vector<std::uint8_t> Channel::sealHeader(std::span<std::uint8_t> header,
-                                              std::span<const std::uint8_t> payload) {
+std::optional<FrameTag> Channel::sealHeader(std::span<std::uint8_t> header,
+                                            std::span<const std::uint8_t> payload) {
     SPECULUM_CHECK(header.size() == kFrameHeaderBytes)
         << "Channel::sealHeader: a " << header.size() << "-byte header";
     Digest key{};
@@ -87,7 +88,7 @@ std::vector<std::uint8_t> Channel::sealHeader(std::span<std::uint8_t> header,
         // sequence numbers in wire order.
         std::lock_guard lock(mAuthMutex);
         if (!mAuthEnabled) {
-            return {};
+            return std::nullopt;
         }
         key = mKeys.send;
         sequence = mSendSequence++;
@@ -95,8 +96,7 @@ std::vector<std::uint8_t> Channel::sealHeader(std::span<std::uint8_t> header,
     // The flag is part of the tagged header, so stripping it (to pass the frame off as a
     // pre-auth one) cannot keep the tag valid.
     header[7] = static_cast<std::uint8_t>(header[7] | (kTaggedFrameFlag >> 8));
-    const FrameTag tag = frameTag(key, sequence, header, payload);
-    return {tag.begin(), tag.end()};
+    return frameTag(key, sequence, header, payload);
 }
 
 Expected<std::size_t> Channel::admitFrame(const FrameHeader& header) {
@@ -388,7 +388,9 @@ public:
         std::array<std::uint8_t, kFrameHeaderBytes> head{};
         std::copy_n(frame.begin(), kFrameHeaderBytes, head.begin());
         std::span<const std::uint8_t> payload = frame.subspan(kFrameHeaderBytes);
-        std::vector<std::uint8_t> tag = sealHeader(head, payload);
+        std::optional<FrameTag> sealed = sealHeader(head, payload);
+        const std::span<std::uint8_t> tag =
+            sealed ? std::span<std::uint8_t>(*sealed) : std::span<std::uint8_t>();
         std::vector<std::uint8_t> corrupted;
         if (takeCorruptNext()) {
             // After the checksums: a flipped byte the receiver must catch.
@@ -583,11 +585,9 @@ private:
             if (ready < 0 && errno != EINTR) {
                 return makeError(std::string("poll failed: ") + std::strerror(errno));
             }
-            if (ready == 0) {
-                return makeError(stallFirst
-                                     ? "the peer took no bytes for " +
-                                           std::to_string(stall.count()) + " ms " + notReading
-                                     : "the peer did not take the frame in time " + notReading);
+            if (ready == 0 && stallFirst) {
+                return makeError("the peer took no bytes for " + std::to_string(stall.count()) +
+                                 " ms " + notReading);
             }
             if (mClosed) {
                 return makeError("channel closed locally");

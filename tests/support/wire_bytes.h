@@ -11,7 +11,9 @@
 
 #include <algorithm>
 #include <bit>
+#include <chrono>
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -40,6 +42,30 @@ inline void authenticatePair(protocol::Channel& master, protocol::Channel& node,
         protocol::deriveSessionKeys(secret, server, client, nodeId, protocol::Role::Master));
     node.enableSessionAuth(
         protocol::deriveSessionKeys(secret, server, client, nodeId, protocol::Role::Node));
+}
+
+// Two TCP channels connected on 127.0.0.1 (the test fails if they are not): `server` as the
+// master accepted it, `client` as a node dialled it.
+struct TcpPair {
+    std::unique_ptr<protocol::Channel> server;
+    std::unique_ptr<protocol::Channel> client;
+};
+
+inline TcpPair connectTcpPair() {
+    using namespace std::chrono_literals;
+    auto listener = protocol::TcpListener::listen("127.0.0.1", 0);
+    EXPECT_TRUE(listener) << listener.error().message;
+    if (!listener) {
+        return {};
+    }
+    auto client = protocol::connectTcp("127.0.0.1", listener->port(), 2s);
+    EXPECT_TRUE(client) << client.error().message;
+    auto server = listener->accept(2s);
+    EXPECT_TRUE(server) << server.error().message;
+    if (!client || !server) {
+        return {};
+    }
+    return {std::move(server).value(), std::move(client).value()};
 }
 
 inline Bytes frameOf(protocol::MessageType type, const Bytes& payload) {

@@ -95,10 +95,10 @@ protected:
     // order frames go out: with session auth on, flags the header and appends the tag.
     void sealFrame(std::vector<std::uint8_t>& frame);
     // The same for a header sent apart from its payload: flags `header` (kFrameHeaderBytes) and
-    // returns the tag that follows the payload, empty with session auth off. Also under the
+    // returns the tag that follows the payload, none with session auth off. Also under the
     // send lock.
-    std::vector<std::uint8_t> sealHeader(std::span<std::uint8_t> header,
-                                         std::span<const std::uint8_t> payload);
+    std::optional<FrameTag> sealHeader(std::span<std::uint8_t> header,
+                                       std::span<const std::uint8_t> payload);
     // Whether fault injection asked for this frame to be corrupted (corruptNextFrame); clears it.
     bool takeCorruptNext() { return mCorruptNext.exchange(false); }
     // Receive path, on a parsed header and before anything more is read or allocated: the
