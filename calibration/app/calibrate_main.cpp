@@ -12,8 +12,11 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cmath>
 #include <csignal>
 #include <iostream>
+#include <sstream>
+#include <string>
 
 namespace {
 
@@ -129,6 +132,31 @@ int main(int argc, char** argv) {
                  "Geometry only: no photometry, no colour correction (blend maps, transfer "
                  "curves, gamut matrix) beside the tables (simulated rig, --through-nodes; "
                  "a real camera's photometry needs --camera-exposure or exposures.txt)");
+    app.add_option("--luminance-gradient", opt.luminanceGradientPerM,
+                   "Photometry: the luminance target may fall by at most this fraction per "
+                   "metre of screen: 0 = as dim as the dimmest point everywhere (most uniform), "
+                   "larger = brighter and less uniform (0.15 is ~0.5 % per degree on the paper "
+                   "dome)")
+        ->capture_default_str()
+        ->check(CLI::Validator(
+            [](std::string& text) -> std::string {
+                // CLI::Range lets "nan" through (every comparison with NaN is false).
+                double v = 0.0;
+                try {
+                    v = std::stod(text);
+                } catch (const std::exception&) {
+                    return "not a number";
+                }
+                if (!std::isfinite(v) || v < 0.0 ||
+                    v > speculum::calibration::kMaxLuminanceGradientPerM) {
+                    std::ostringstream why;
+                    why << "not a number in [0, "
+                        << speculum::calibration::kMaxLuminanceGradientPerM << "]";
+                    return why.str();
+                }
+                return {};
+            },
+            "PER_METRE"));
     app.add_option("--phase-period", opt.phasePeriod, "Phase-shift period, projector px");
     app.add_option("--phase-steps", opt.phaseSteps, "Phase-shift steps (>= 4)");
     std::string cameraPose = "rig";

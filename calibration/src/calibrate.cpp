@@ -833,6 +833,7 @@ measureRigPhotometry(const SimMapping& mapping, const ProjectorModel& camera,
     PhotometricOptions po;
     po.progress = options.progress;
     po.cameraGamma = cameraGamma;
+    po.gradientPerM = options.luminanceGradientPerM;
     // The simulated camera's known fall-off, as a real camera's flat-field calibration gives.
     po.cameraFlatField = mapping.vignetting;
     return calibratePhotometry(fitted, camera, cameraDomePoints, photometricRig, po);

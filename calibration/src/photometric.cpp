@@ -410,6 +410,10 @@ std::string PhotometricResult::summary() const {
     std::ostringstream s;
     s << std::fixed << std::setprecision(4) << "camera response gamma " << cameraGamma
       << "; target black " << targetBlack << " DN (linearised)\n";
+    s << "luminance target: falls by at most " << std::setprecision(3) << gradientPerM
+      << " per metre; it keeps " << std::setprecision(1) << 100.0 * targetOverReachable
+      << " % of the reachable white (mean over the lit cells)\n"
+      << std::setprecision(4);
     s << "projector | gamma R G B | fit rms | primaries (columns R G B, green row sums to 1)\n";
     for (size_t j = 0; j < projectors.size(); ++j) {
         const auto& p = projectors[j];
@@ -616,7 +620,15 @@ Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
         << "x" << ci.height << " camera";
     SPECULUM_CHECK(options.rampLevels >= 4)
         << "calibratePhotometry: " << options.rampLevels << " levels";
+    if (!std::isfinite(options.gradientPerM) || options.gradientPerM < 0.0 ||
+        options.gradientPerM > kMaxLuminanceGradientPerM) {
+        std::ostringstream why;
+        why << "calibratePhotometry: luminance gradient " << options.gradientPerM
+            << " per metre is not a number in [0, " << kMaxLuminanceGradientPerM << "]";
+        return makeError(why.str());
+    }
     PhotometricResult result;
+    result.gradientPerM = options.gradientPerM;
 
     // 1. The camera's response from two exposures of a mid-grey wall.
     if (options.cameraGamma > 0.0) {
@@ -924,6 +936,17 @@ Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
         if (!changed) {
             break;
         }
+    }
+    {
+        // Before the target is extended past the cells that constrain it.
+        double targetSum = 0.0, reachableSum = 0.0;
+        for (size_t c = 0; c < cells; ++c) {
+            if (valid[c]) {
+                targetSum += target2[c];
+                reachableSum += white[c];
+            }
+        }
+        result.targetOverReachable = reachableSum > 0.0 ? targetSum / reachableSum : 1.0;
     }
     // 6. Black. Every projector's black is a fraction of its own range (its light at drive 0
     // over that at full drive: the same lamp through the same optics, so the same fall-off),

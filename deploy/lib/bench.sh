@@ -21,6 +21,20 @@ build_targets() {
     cmake --build "$build" --target "$@"
 }
 
+# plot_python: the interpreter for the benches' Python (tables and matplotlib plots). Debian's
+# python3-matplotlib belongs to the system interpreter, not to a pyenv or venv one.
+plot_python() {
+    if [ -x /usr/bin/python3 ]; then
+        echo /usr/bin/python3
+    else
+        echo python3
+    fi
+}
+# python_for_plots SCRIPT ARGS...: runs SCRIPT with plot_python.
+python_for_plots() {
+    "$(plot_python)" "$@"
+}
+
 # bench_main SCRIPT PYTHON_BENCH INSTALL_DEFAULT TARGETS... -- ARGS...: handles --help and
 # --no-install (when INSTALL_DEFAULT is 1, the deps script runs unless --no-install is given),
 # builds TARGETS, then execs the Python bench with --build and the remaining ARGS.
@@ -36,9 +50,8 @@ bench_main() {
     local root build args=()
     root=$(cd "$(dirname "$script")/.." && pwd)
     build="${SPECULUM_BUILD_DIR:-$root/build}"
-    # Debian's python3-matplotlib belongs to the system interpreter, not to a pyenv or venv one.
-    local py=python3
-    [ -x /usr/bin/python3 ] && py=/usr/bin/python3
+    local py
+    py=$(plot_python)
     for a in "$@"; do
         case "$a" in
             --no-install) install=0 ;;

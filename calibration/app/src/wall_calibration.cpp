@@ -418,6 +418,7 @@ Expected<RealWallCalibration> calibrateRealWall(const RealWallCalibrationOptions
         calibration::PhotometricOptions po;
         po.progress = options.progress;
         po.cameraGamma = cameraGamma;
+        po.gradientPerM = options.luminanceGradientPerM;
         if (!options.cameraFlatFieldFile.empty()) {
             auto flat = calibration::loadCameraFlatField(options.cameraFlatFieldFile, camW, camH,
                                                          cameraGamma);

@@ -14,6 +14,7 @@
 
 #include "speculum/calibration/camera_pose.h"
 #include "speculum/calibration/camera_source.h"
+#include "speculum/calibration/photometric.h"
 #include "speculum/calibration/screen_image.h"
 #include "speculum/calibration/structured_light.h"
 #include "speculum/display/colour_correction.h"
@@ -160,6 +161,9 @@ struct CalibrationRunOptions {
     int scaleDivisor = 1;           // divide pixel sizes (tests, quick runs)
     int phasePeriod = 16;
     int phaseSteps = 4;
+    // The photometric luminance target's bound on its fall per metre of screen
+    // (PhotometricOptions::gradientPerM): uniformity against brightness.
+    double luminanceGradientPerM = kDefaultLuminanceGradientPerM;
     std::function<void(const std::string&)> progress; // one line per step; may be empty
 };
 

@@ -136,16 +136,24 @@ private:
     double mGamma;
 };
 
+// The luminance target's default bound on its relative fall, per metre of screen: 0.15 / m is
+// ~0.5 % per degree on the paper dome, below what a viewer sees as a gradient
+// (PhotometricOptions::gradientPerM, speculum-calibrate --luminance-gradient).
+inline constexpr double kDefaultLuminanceGradientPerM = 0.15;
+// Above this a bound no longer constrains any screen this calibrates (a fall of 1000x per
+// metre): the target is the reachable white itself.
+inline constexpr double kMaxLuminanceGradientPerM = 1000.0;
+
 struct PhotometricOptions {
     // The camera response exponent if already measured (measureCameraResponse); 0: measure it.
     double cameraGamma = 0.0;
     BlendOptions blend;
     int rampLevels = 9; // per channel, 0 and 1 included
     // Luminance target: the achievable (blended) white may fall by at most this fraction per
-    // metre on the dome (a constrained gradient, Majumder-Stevens style): 0 = as dim as the
-    // dimmest point everywhere, large = no uniformity. 0.15 / m is ~0.5 % per degree on the
-    // paper dome, below what a viewer sees as a gradient.
-    double gradientPerM = 0.15;
+    // metre on the screen (a constrained gradient, Majumder-Stevens style): 0 = as dim as the
+    // dimmest point everywhere, large = no uniformity, each point as bright as it can be.
+    // Finite, in [0, kMaxLuminanceGradientPerM] (else calibratePhotometry errors).
+    double gradientPerM = kDefaultLuminanceGradientPerM;
     bool beta = true; // lift black outside overlaps
     // The calibration camera's flat field (per camera pixel gain, its lens fall-off), measured
     // once per camera like its geometric model; empty = flat. Without it the camera's
@@ -166,6 +174,11 @@ struct PhotometricResult {
     std::vector<ProjectorPhotometryMeasured> projectors;
     std::vector<display::ColourCorrection> corrections; // one per projector
     double targetBlack = 0.0;                           // linearised camera DN
+    // The luminance target's bound (PhotometricOptions::gradientPerM) and what it costs in
+    // light: the target's mean over the reachable white's mean, over the cells the camera saw
+    // lit (1: no light given up for uniformity).
+    double gradientPerM = kDefaultLuminanceGradientPerM;
+    double targetOverReachable = 1.0;
     std::string summary() const;
 };
 
