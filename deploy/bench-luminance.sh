@@ -42,13 +42,7 @@ while [ $# -gt 0 ]; do
         *) echo "bench-luminance.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
-for v in "--scale:$SCALE" "--jobs:$JOBS"; do
-    case "${v#*:}" in
-        '' | *[!0-9]* | 0)
-            echo "bench-luminance.sh: ${v%%:*} wants an integer >= 1, not '${v#*:}'" >&2
-            exit 2 ;;
-    esac
-done
+require_counts bench-luminance.sh "--scale:$SCALE" "--jobs:$JOBS"
 for g in $GRADIENTS; do
     if ! awk -v g="$g" 'BEGIN { exit !(g ~ /^[0-9]+(\.[0-9]+)?$/ && g + 0 <= 1000) }'; then
         echo "bench-luminance.sh: --gradients lists numbers in [0, 1000] per metre, not '$g'" >&2

@@ -41,13 +41,7 @@ while [ $# -gt 0 ]; do
         *) echo "check-heldout-rigs.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
-for v in "--rigs:$RIGS" "--scale:$SCALE"; do
-    case "${v#*:}" in
-        '' | *[!0-9]* | 0)
-            echo "check-heldout-rigs.sh: ${v%%:*} wants an integer >= 1, not '${v#*:}'" >&2
-            exit 2 ;;
-    esac
-done
+require_counts check-heldout-rigs.sh "--rigs:$RIGS" "--scale:$SCALE"
 IFS=, read -r -a kinds <<<"$KINDS"
 for k in "${kinds[@]}"; do
     case "$k" in

@@ -21,6 +21,20 @@ build_targets() {
     cmake --build "$build" --target "$@"
 }
 
+# require_counts SCRIPT FLAG:VALUE...: exits 2, naming SCRIPT and the flag, unless every VALUE is
+# an integer >= 1.
+require_counts() {
+    local script="$1" v
+    shift
+    for v in "$@"; do
+        case "${v#*:}" in
+            '' | *[!0-9]* | 0)
+                echo "$script: ${v%%:*} wants an integer >= 1, not '${v#*:}'" >&2
+                exit 2 ;;
+        esac
+    done
+}
+
 # plot_python: the interpreter for the benches' Python (tables and matplotlib plots). Debian's
 # python3-matplotlib belongs to the system interpreter, not to a pyenv or venv one.
 plot_python() {
