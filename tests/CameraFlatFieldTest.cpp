@@ -34,10 +34,7 @@ struct Rig {
 
 Rig makeRig() {
     WallConfig wall = test::domeWall({kScale});
-    auto parsed = parseRig(test::photometricRigToml(kCamera),
-                           "sim-rig-photometric.toml (160^2 camera)", wall);
-    SPECULUM_CHECK(parsed.ok()) << parsed.error().message;
-    SimRig rig = parsed.value();
+    SimRig rig = test::photometricSimRig(kCamera, wall);
     SPECULUM_CHECK(rig.effects.vignetting && rig.effects.cameraResponse)
         << "the photometric rig lists camera vignetting and response";
     SimMapping mapping = buildSimMapping(rig);

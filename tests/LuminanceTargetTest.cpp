@@ -34,12 +34,9 @@ struct Rig {
 
 const Rig& rig() {
     static const Rig r = [] {
-        const WallConfig wall = test::domeWall({kScale});
-        auto parsed = parseRig(test::photometricRigToml(kCamera),
-                               "sim-rig-photometric.toml (160^2 camera)", wall);
-        SPECULUM_CHECK(parsed.ok()) << parsed.error().message;
-        SimMapping mapping = buildSimMapping(parsed.value());
-        return Rig{parsed.value(), std::move(mapping)};
+        SimRig simRig = test::photometricSimRig(kCamera, test::domeWall({kScale}));
+        SimMapping mapping = buildSimMapping(simRig);
+        return Rig{std::move(simRig), std::move(mapping)};
     }();
     return r;
 }

@@ -27,10 +27,7 @@ namespace {
 constexpr int kScale = 8;
 
 SimRig photometricRig(const WallConfig& wall) {
-    auto rig =
-        parseRig(test::photometricRigToml(160), "sim-rig-photometric.toml (160^2 camera)", wall);
-    SPECULUM_CHECK(rig.ok()) << rig.error().message;
-    return rig.value();
+    return test::photometricSimRig(160, wall);
 }
 
 std::string captureName(const std::filesystem::path& dir, size_t i) {

@@ -2,12 +2,13 @@
 // Photometric captures as a user with a real camera records them: a PhotometricRig that passes
 // every capture of an inner rig (the simulator) to `onCapture` with its exposure (tests write
 // them as a camera's image sequence with its exposures.txt), the photometric rig file with a
-// smaller camera, and the camera's flat-field shot as a file.
+// smaller camera (as text and parsed), and the camera's flat-field shot as a file.
 
 #include "speculum/calibration/camera_source.h"
 #include "speculum/calibration/photometric.h"
 #include "speculum/calibration/wall_sim.h"
 #include "speculum/common/check.h"
+#include "speculum/common/wall.h"
 
 #include <filesystem>
 #include <fstream>
@@ -59,6 +60,16 @@ inline std::string photometricRigToml(int cameraSize, bool cameraVignetting = tr
         replace("[effects.vignetting]\nstrength = 0.3", "");
     }
     return s;
+}
+
+// photometricRigToml(cameraSize) parsed against `wall`: the shipped photometric rig as the tests
+// simulate it.
+inline calibration::SimRig photometricSimRig(int cameraSize, const WallConfig& wall) {
+    auto rig = calibration::parseRig(
+        photometricRigToml(cameraSize),
+        "sim-rig-photometric.toml (" + std::to_string(cameraSize) + "^2 camera)", wall);
+    SPECULUM_CHECK(rig.ok()) << rig.error().message;
+    return std::move(rig.value());
 }
 
 // `frames` shots of a uniformly lit target by the rig's camera (renderFlatFieldCapture at
