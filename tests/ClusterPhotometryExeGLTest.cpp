@@ -56,6 +56,8 @@ TEST(ClusterPhotometryExeGLTest, ThroughNodesMatchesTheInProcessCalibration) {
     cal.scaleDivisor = kScale;
     cal.writeViews = false;
     cal.photometric = true;
+    // Not the default, so that the through-nodes path is seen to take it from the command line.
+    cal.luminanceGradientPerM = 0.2;
     const auto t0 = std::chrono::steady_clock::now();
     auto sim = calibration::calibrateSimulatedRig(cal);
     ASSERT_TRUE(sim) << sim.error().message;
@@ -64,11 +66,11 @@ TEST(ClusterPhotometryExeGLTest, ThroughNodesMatchesTheInProcessCalibration) {
 
     // The same through the nodes.
     const auto t1 = std::chrono::steady_clock::now();
-    const pid_t exe =
-        test::spawnListening({SPECULUM_CALIBRATE_EXE, "--wall", folder.wallFile.string(),
-                              "--through-nodes", "--rig", rigFile.string(), "--out",
-                              (folder.dir / "nodes").string(), "--scale", std::to_string(kScale)},
-                             folder.dir, folder.dir / "calibrate.log");
+    const pid_t exe = test::spawnListening(
+        {SPECULUM_CALIBRATE_EXE, "--wall", folder.wallFile.string(), "--through-nodes", "--rig",
+         rigFile.string(), "--out", (folder.dir / "nodes").string(), "--scale",
+         std::to_string(kScale), "--luminance-gradient", "0.2"},
+        folder.dir, folder.dir / "calibrate.log");
     ASSERT_GT(exe, 0);
     const int port = test::waitForPortFile(test::portFile(folder.dir), 60s);
     ASSERT_GT(port, 0) << "the executable wrote no port";
@@ -82,6 +84,12 @@ TEST(ClusterPhotometryExeGLTest, ThroughNodesMatchesTheInProcessCalibration) {
               << " s (exit " << rc << ")\n";
     ASSERT_EQ(rc, 0) << log;
     EXPECT_NE(log.find("photometry: flats through the nodes"), std::string::npos) << log;
+    for (const char* path : {"sim", "nodes"}) {
+        const std::string photometry = test::slurp(folder.dir / path / "photometry.txt");
+        EXPECT_NE(photometry.find("luminance target: falls by at most 0.200 per metre"),
+                  std::string::npos)
+            << path << ": " << photometry;
+    }
     for (int id = 0; id < 6; ++id) {
         EXPECT_TRUE(std::filesystem::exists(folder.dir / "nodes" /
                                             ("node" + std::to_string(id) + "-colour.toml")));
@@ -101,9 +109,10 @@ TEST(ClusterPhotometryExeGLTest, ThroughNodesMatchesTheInProcessCalibration) {
               << "\n";
     // The only difference between the paths is the nodes' 8-bit drive (the simulator path
     // shows every flat and pattern unrounded): a ramp level d becomes round(255 d) / 255, up to
-    // 0.2 % off at the darkest level. Measured (256^2 camera, 1/8 scale): seam p99 0.81 % through
-    // the nodes vs 0.82 % in process, max 3.42 % vs 3.23 % (at the notch tips, where a few
-    // pixels decide it), black difference 0.07 % vs 0.36 % (both far inside the 2 % asked).
+    // 0.2 % off at the darkest level. Measured (256^2 camera, 1/8 scale, luminance bound 0.2 per
+    // metre): seam p99 0.89 % through the nodes vs 0.89 % in process, max 3.65 % vs 3.47 % (at
+    // the notch tips, where a few pixels decide it), black difference 0.07 % vs 0.37 % (both far
+    // inside the 2 % asked). At the default bound: 0.81 / 0.82 %, 3.42 / 3.23 %, 0.07 / 0.36 %.
     // Asserted: p99 within 0.25 %, max within 1 %, black difference within 0.5 % (absolute).
     EXPECT_NEAR(b.p99Step, a.p99Step, 0.0025);
     EXPECT_NEAR(b.maxStep, a.maxStep, 0.01);
