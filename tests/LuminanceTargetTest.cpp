@@ -63,11 +63,15 @@ TEST(LuminanceTargetTest, ALooserBoundKeepsMoreLightAndGivesUpUniformity) {
         auto result = calibrateAt(g);
         ASSERT_TRUE(result) << result.error().message;
         EXPECT_DOUBLE_EQ(result->gradientPerM, g);
+        // The relaxation converges (a handful of sweeps), the flat bound included: there the
+        // dimmest level must reach every cell, round the unlit notches.
+        EXPECT_TRUE(result->targetConverged) << result->targetSweeps << " sweeps";
         const SeamStats seams = measureSeams(r.rig, r.mapping, result->corrections, 0.5);
         points.push_back(
             {g, result->targetOverReachable, seams.meanLevel, seams.interiorP99, seams.p99Step});
         std::cout << "bound " << g << " /m: kept " << 100.0 * result->targetOverReachable
-                  << " % of the reachable white; truth: " << seams.describe() << "\n";
+                  << " % of the reachable white in " << result->targetSweeps
+                  << " sweep(s); truth: " << seams.describe() << "\n";
     }
     for (size_t i = 1; i < points.size(); ++i) {
         // The target is the largest function under the reachable white with a relative fall of

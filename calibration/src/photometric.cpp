@@ -412,8 +412,9 @@ std::string PhotometricResult::summary() const {
       << "; target black " << targetBlack << " DN (linearised)\n";
     s << "luminance target: falls by at most " << std::setprecision(3) << gradientPerM
       << " per metre; it keeps " << std::setprecision(1) << 100.0 * targetOverReachable
-      << " % of the reachable white (mean over the lit cells)\n"
-      << std::setprecision(4);
+      << " % of the reachable white (mean over the lit cells); "
+      << (targetConverged ? "converged in " : "NOT converged (the bound holds only in part) after ")
+      << targetSweeps << (targetSweeps == 1 ? " sweep\n" : " sweeps\n") << std::setprecision(4);
     s << "projector | gamma R G B | fit rms | primaries (columns R G B, green row sums to 1)\n";
     for (size_t j = 0; j < projectors.size(); ++j) {
         const auto& p = projectors[j];
@@ -896,8 +897,15 @@ Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
             }
         }
     }
-    constexpr int kMaxSweeps = 50;
-    for (int sweep = 0; sweep < kMaxSweeps; ++sweep) {
+    // Each forward + backward pair carries a bound along any path that turns at most once
+    // between the sweeps' directions; a path round the unlit notches turns a few times, so a
+    // handful of pairs converge (the shipped dome rig: 1-7 sweeps, by bound and camera size). The
+    // cap only guards against a pathological coverage; reaching it is reported
+    // (PhotometricResult::targetSweeps).
+    const int maxSweeps = 4 * (grid.width + grid.height);
+    result.targetConverged = false;
+    for (int sweep = 0; sweep < maxSweeps; ++sweep) {
+        result.targetSweeps = sweep + 1;
         bool changed = false;
         auto relax = [&](int x, int y, int nx, int ny) {
             if (nx < 0 || ny < 0 || nx >= grid.width || ny >= grid.height) {
@@ -934,6 +942,7 @@ Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
             }
         }
         if (!changed) {
+            result.targetConverged = true;
             break;
         }
     }

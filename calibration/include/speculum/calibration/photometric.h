@@ -179,6 +179,10 @@ struct PhotometricResult {
     // lit (1: no light given up for uniformity).
     double gradientPerM = kDefaultLuminanceGradientPerM;
     double targetOverReachable = 1.0;
+    // The target's relaxation: forward + backward sweeps run, and whether the last changed
+    // nothing (else the bound holds only where the sweeps reached).
+    int targetSweeps = 0;
+    bool targetConverged = true;
     std::string summary() const;
 };
 
