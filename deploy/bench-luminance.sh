@@ -78,10 +78,17 @@ rig_file() { # name -> the rig file (held-out ones written into OUT)
         echo "$OUT/$WALL_KIND-ph-$1.toml"
     fi
 }
+# The held-out rig files, and one line per rig for the table's header.
+rigs_text=""
 for r in "${rigs[@]}"; do
-    if [ "$r" != shipped ]; then
+    if [ "$r" = shipped ]; then
+        rigs_text="$rigs_text- shipped: $(basename "$SHIPPED")"$'\n'
+    else
         heldout_draw "$r"
         heldout_photometric_rig "$WALL_KIND" "$(rig_file "$r")"
+        fov=$([ "$WALL_KIND" = dome ] && echo "$FOV" || echo "$PFOV")
+        # shellcheck disable=SC2153 # ROT and the other draw variables: heldout_draw's eval
+        rigs_text="$rigs_text- $r: held-out $WALL_KIND-ph-$r, seed $SEED, camera ${CAM}² ${fov}°, pose error ${ROT}° / ${TRANS} m, white ±$WHITE, vignetting $PVIG"$'\n'
     fi
 done
 
@@ -135,17 +142,6 @@ for r in "${rigs[@]}"; do
         done
         echo "$row" >>"$CSV"
     done
-done
-rigs_text=""
-for r in "${rigs[@]}"; do
-    if [ "$r" = shipped ]; then
-        rigs_text="$rigs_text- shipped: $(basename "$SHIPPED")"$'\n'
-    else
-        heldout_draw "$r"
-        # shellcheck disable=SC2153 # ROT and the other draw variables: heldout_draw's eval
-        fov=$([ "$WALL_KIND" = dome ] && echo "$FOV" || echo "$PFOV")
-        rigs_text="$rigs_text- $r: held-out $WALL_KIND-ph-$r, seed $SEED, camera ${CAM}² ${fov}°, pose error ${ROT}° / ${TRANS} m, white ±$WHITE, vignetting $PVIG"$'\n'
-    fi
 done
 RIGS_TEXT="$rigs_text" COMMAND="deploy/bench-luminance.sh --gradients \"$GRADIENTS\" --rigs $RIGLIST --wall $WALL_KIND --scale $SCALE" \
     python_for_plots "$ROOT/deploy/bench/luminance.py" "$CSV" "$OUT/luminance.md" "$OUT/luminance.png"

@@ -34,10 +34,9 @@ struct Rig {
 
 Rig makeRig() {
     WallConfig wall = test::domeWall({kScale});
-    SimRig rig = test::photometricSimRig(kCamera, wall);
+    auto [rig, mapping] = test::photometricSim(kCamera, wall);
     SPECULUM_CHECK(rig.effects.vignetting && rig.effects.cameraResponse)
         << "the photometric rig lists camera vignetting and response";
-    SimMapping mapping = buildSimMapping(rig);
     const double gamma = rig.effects.cameraResponse->gamma;
     return Rig{wall, std::move(rig), std::move(mapping), gamma};
 }

@@ -27,22 +27,13 @@ namespace {
 constexpr int kScale = 8;
 constexpr int kCamera = 160;
 
-struct Rig {
-    SimRig rig;
-    SimMapping mapping;
-};
-
-const Rig& rig() {
-    static const Rig r = [] {
-        SimRig simRig = test::photometricSimRig(kCamera, test::domeWall({kScale}));
-        SimMapping mapping = buildSimMapping(simRig);
-        return Rig{std::move(simRig), std::move(mapping)};
-    }();
+const test::PhotometricSim& rig() {
+    static const test::PhotometricSim r = test::photometricSim(kCamera, test::domeWall({kScale}));
     return r;
 }
 
 Expected<PhotometricResult> calibrateAt(double gradientPerM) {
-    const Rig& r = rig();
+    const test::PhotometricSim& r = rig();
     PhotometricOptions po;
     po.gradientPerM = gradientPerM;
     po.cameraFlatField = r.mapping.vignetting; // as a real camera's flat field gives
@@ -54,7 +45,7 @@ Expected<PhotometricResult> calibrateAt(double gradientPerM) {
 } // namespace
 
 TEST(LuminanceTargetTest, ALooserBoundKeepsMoreLightAndGivesUpUniformity) {
-    const Rig& r = rig();
+    const test::PhotometricSim& r = rig();
     struct Point {
         double bound, kept, level, interiorP99, seamP99;
     };

@@ -26,10 +26,6 @@ namespace {
 
 constexpr int kScale = 8;
 
-SimRig photometricRig(const WallConfig& wall) {
-    return test::photometricSimRig(160, wall);
-}
-
 std::string captureName(const std::filesystem::path& dir, size_t i) {
     char name[32];
     std::snprintf(name, sizeof name, "cap_%04zu.png", i);
@@ -53,8 +49,7 @@ private:
 
 TEST(PhotometrySequenceTest, CapturedFilesGiveTheInProcessCorrection) {
     const WallConfig wall = test::domeWall({kScale});
-    const SimRig rig = photometricRig(wall);
-    const SimMapping mapping = buildSimMapping(rig);
+    const auto [rig, mapping] = test::photometricSim(160, wall);
     const std::filesystem::path dir = test::outputDir("PhotometrySequenceTest") / "caps";
     std::filesystem::remove_all(dir);
     std::filesystem::create_directories(dir);

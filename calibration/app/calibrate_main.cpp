@@ -12,10 +12,8 @@
 
 #include <CLI/CLI.hpp>
 
-#include <cmath>
 #include <csignal>
 #include <iostream>
-#include <sstream>
 #include <string>
 
 namespace {
@@ -140,21 +138,15 @@ int main(int argc, char** argv) {
         ->capture_default_str()
         ->check(CLI::Validator(
             [](std::string& text) -> std::string {
-                // CLI::Range lets "nan" through (every comparison with NaN is false).
+                // The library's rule (CLI::Range would let "nan" through: every comparison
+                // with NaN is false).
                 double v = 0.0;
                 try {
                     v = std::stod(text);
                 } catch (const std::exception&) {
                     return "not a number";
                 }
-                if (!std::isfinite(v) || v < 0.0 ||
-                    v > speculum::calibration::kMaxLuminanceGradientPerM) {
-                    std::ostringstream why;
-                    why << "not a number in [0, "
-                        << speculum::calibration::kMaxLuminanceGradientPerM << "]";
-                    return why.str();
-                }
-                return {};
+                return speculum::calibration::luminanceGradientProblem(v);
             },
             "PER_METRE"));
     app.add_option("--phase-period", opt.phasePeriod, "Phase-shift period, projector px");

@@ -406,6 +406,16 @@ Expected<ImageRGBF> SimulatedPhotometricRig::capture(double exposure) {
     return renderCameraViewRgb(mRig, mMapping, mImages, mFrame++, exposure);
 }
 
+std::string luminanceGradientProblem(double gradientPerM) {
+    if (std::isfinite(gradientPerM) && gradientPerM >= 0.0 &&
+        gradientPerM <= kMaxLuminanceGradientPerM) {
+        return {};
+    }
+    std::ostringstream why;
+    why << "not a number in [0, " << kMaxLuminanceGradientPerM << "]";
+    return why.str();
+}
+
 std::string PhotometricResult::summary() const {
     std::ostringstream s;
     s << std::fixed << std::setprecision(4) << "camera response gamma " << cameraGamma
@@ -621,12 +631,11 @@ Expected<PhotometricResult> calibratePhotometry(const ScreenImages& projectors,
         << "x" << ci.height << " camera";
     SPECULUM_CHECK(options.rampLevels >= 4)
         << "calibratePhotometry: " << options.rampLevels << " levels";
-    if (!std::isfinite(options.gradientPerM) || options.gradientPerM < 0.0 ||
-        options.gradientPerM > kMaxLuminanceGradientPerM) {
-        std::ostringstream why;
-        why << "calibratePhotometry: luminance gradient " << options.gradientPerM
-            << " per metre is not a number in [0, " << kMaxLuminanceGradientPerM << "]";
-        return makeError(why.str());
+    if (const std::string why = luminanceGradientProblem(options.gradientPerM); !why.empty()) {
+        std::ostringstream message;
+        message << "calibratePhotometry: luminance gradient " << options.gradientPerM
+                << " per metre is " << why;
+        return makeError(message.str());
     }
     PhotometricResult result;
     result.gradientPerM = options.gradientPerM;

@@ -72,6 +72,17 @@ inline calibration::SimRig photometricSimRig(int cameraSize, const WallConfig& w
     return std::move(rig.value());
 }
 
+// The same rig with its camera's mapping (what the simulated captures and measureSeams take).
+struct PhotometricSim {
+    calibration::SimRig rig;
+    calibration::SimMapping mapping;
+};
+inline PhotometricSim photometricSim(int cameraSize, const WallConfig& wall) {
+    calibration::SimRig rig = photometricSimRig(cameraSize, wall);
+    calibration::SimMapping mapping = calibration::buildSimMapping(rig);
+    return PhotometricSim{std::move(rig), std::move(mapping)};
+}
+
 // `frames` shots of a uniformly lit target by the rig's camera (renderFlatFieldCapture at
 // `level` of one projector's white, noise frames of their own), averaged, written as a 16-bit
 // PNG the way a user would hand speculum-calibrate --camera-flat-field their diffuser shot.

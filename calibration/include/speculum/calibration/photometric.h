@@ -143,6 +143,10 @@ inline constexpr double kDefaultLuminanceGradientPerM = 0.15;
 // Above this a bound no longer constrains any screen this calibrates (a fall of 1000x per
 // metre): the target is the reachable white itself.
 inline constexpr double kMaxLuminanceGradientPerM = 1000.0;
+// What is wrong with `gradientPerM` as the luminance target's bound ("not a number in [0,
+// 1000]": NaN, infinite, negative or above kMaxLuminanceGradientPerM), or empty when nothing is.
+// calibratePhotometry and speculum-calibrate's --luminance-gradient both refuse by it.
+std::string luminanceGradientProblem(double gradientPerM);
 
 struct PhotometricOptions {
     // The camera response exponent if already measured (measureCameraResponse); 0: measure it.
@@ -152,7 +156,8 @@ struct PhotometricOptions {
     // Luminance target: the achievable (blended) white may fall by at most this fraction per
     // metre on the screen (a constrained gradient, Majumder-Stevens style): 0 = as dim as the
     // dimmest point everywhere, large = no uniformity, each point as bright as it can be.
-    // Finite, in [0, kMaxLuminanceGradientPerM] (else calibratePhotometry errors).
+    // Finite, in [0, kMaxLuminanceGradientPerM] (luminanceGradientProblem; else
+    // calibratePhotometry errors).
     double gradientPerM = kDefaultLuminanceGradientPerM;
     bool beta = true; // lift black outside overlaps
     // The calibration camera's flat field (per camera pixel gain, its lens fall-off), measured
