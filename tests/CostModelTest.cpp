@@ -150,6 +150,41 @@ TEST(CostModelTest, RefinedRelayFollowsTheTopology) {
     EXPECT_EQ(predictRefined(EnvStrategy::Region, six, t, 8.0).commSec, 0.0);
 }
 
+// On unshaped links the relay thread, not a link, bounds the exchange: with its measured egress
+// the master's 6 (M-1) copies take 6 (M-1) E / R, after the first face's hop at N.
+TEST(CostModelTest, RefinedRelayAtTheMastersMeasuredEgressRate) {
+    const ModelInputs in = paperInputs(0.5); // E = 524288 B, N = 12.5 MB/s
+    const double face = in.faceBytes / in.linkRate;
+    RefinedTerms t;
+    t.texelSec = 1e-8;
+    t.relayRate = 4.0 * in.linkRate; // the relay writes four times faster than a link carries
+    std::vector<ModelInputs> six(6, in);
+    // Broadcast, shared egress: the uplink's six faces (6 face) against the hop plus 30 copies
+    // at R (1 + 30 / 4 = 8.5 face): the relay bounds it.
+    EXPECT_NEAR(predictRefined(EnvStrategy::Broadcast, six, t, 8.0).commSec, 8.5 * face, kExact);
+    // Split: one face up per node, then the 30 copies at R.
+    EXPECT_NEAR(predictRefined(EnvStrategy::Split, six, t, 8.0).commSec, 8.5 * face, kExact);
+    // A relay faster than the uplink's backlog: broadcast's six faces up set the time.
+    t.relayRate = 100.0 * in.linkRate;
+    EXPECT_NEAR(predictRefined(EnvStrategy::Broadcast, six, t, 8.0).commSec, 6.0 * face, kExact);
+    EXPECT_NEAR(predictRefined(EnvStrategy::Split, six, t, 8.0).commSec, 1.3 * face, kExact);
+    // Parallel links (a writer per link): each downlink's five faces at N, whatever the one
+    // relay thread was measured at.
+    t.relay = RelayTopology::PerLink;
+    t.relayRate = 2.0 * in.linkRate;
+    EXPECT_NEAR(predictRefined(EnvStrategy::Split, six, t, 8.0).commSec, 6.0 * face, kExact);
+    // Measured from the frames that relayed, as a median, and said so in the terms.
+    FitSamples samples;
+    samples.relayRate = {3e8, 1e8, 2e8};
+    const RefinedTerms fitted = fitRefinedTerms(samples, in, 8.0);
+    EXPECT_DOUBLE_EQ(fitted.relayRate, 2e8);
+    EXPECT_NE(fitted.relayNote.find("200 MB/s over 3 frames"), std::string::npos)
+        << fitted.relayNote;
+    const RefinedTerms unmeasured = fitRefinedTerms(FitSamples{}, in, 8.0);
+    EXPECT_EQ(unmeasured.relayRate, 0.0);
+    EXPECT_NE(unmeasured.relayNote.find("not measured"), std::string::npos);
+}
+
 TEST(CostModelTest, RefinedComputeWithNodeCount) {
     ModelInputs in = paperInputs(0.5);
     RefinedTerms t;
@@ -341,38 +376,64 @@ TEST(CostModelTest, CheapestBreaksATieInClusterTimeByWork) {
     EXPECT_EQ(cheapest(two), EnvStrategy::LocalMirrorTiles);
 }
 
+// auto measured local_mirror_tiles at 8.6 ms a frame and predicts local at 7.4 (the bench's gen
+// sweep, links unlimited): local renders on the mirror tile what local_mirror_tiles does, so the
+// prediction is noise, and local is never the pick over it.
+TEST(CostModelTest, LocalNeverBeatsLocalMirrorTiles) {
+    Prediction local, mirrorTiles, region;
+    local.strategy = EnvStrategy::Local;
+    local.computeMaxSec = 7.4e-3;
+    local.workSec = 44e-3;
+    mirrorTiles.strategy = EnvStrategy::LocalMirrorTiles;
+    mirrorTiles.computeMaxSec = 8.6e-3; // measured: no work figure
+    region.strategy = EnvStrategy::Region;
+    region.computeMaxSec = 11.2e-3;
+    EXPECT_EQ(cheapest({local, mirrorTiles, region}), EnvStrategy::LocalMirrorTiles);
+    EXPECT_EQ(cheapest({region, local, mirrorTiles}), EnvStrategy::LocalMirrorTiles);
+    // Both measured, equal to the digit: still not local.
+    local.computeMaxSec = 8.6e-3;
+    local.workSec = 0.0;
+    EXPECT_EQ(cheapest({local, mirrorTiles}), EnvStrategy::LocalMirrorTiles);
+    // Whatever else is cheaper still wins.
+    region.computeMaxSec = 3e-3;
+    EXPECT_EQ(cheapest({local, mirrorTiles, region}), EnvStrategy::Region);
+    // Without local_mirror_tiles among the candidates local is priced as it is.
+    EXPECT_EQ(cheapest({local, Prediction{EnvStrategy::Split, 0.0, 9e-3}}), EnvStrategy::Local);
+}
+
 TEST(CostModelTest, ChooserPrefersWhatItMeasuredToWhatItPredicts) {
-    auto predictions = [](double regionSec, double localSec) {
+    auto predictions = [](double regionSec, double mirrorTilesSec) {
         std::vector<Prediction> ps;
         for (EnvStrategy s : kCostedStrategies) {
             Prediction p;
             p.strategy = s;
-            p.computeMaxSec = s == EnvStrategy::Region  ? regionSec
-                              : s == EnvStrategy::Local ? localSec
-                                                        : 1.0;
+            p.computeMaxSec = s == EnvStrategy::Region             ? regionSec
+                              : s == EnvStrategy::LocalMirrorTiles ? mirrorTilesSec
+                                                                   : 1.0;
             ps.push_back(p);
         }
         return ps;
     };
     StrategyChooser predicted;
-    EXPECT_EQ(predicted.choose(predictions(0.050, 0.009)), EnvStrategy::Local);
+    EXPECT_EQ(predicted.choose(predictions(0.050, 0.009)), EnvStrategy::LocalMirrorTiles);
     StrategyChooser measured;
     measured.remember(EnvStrategy::Region, 0.0, 0.005);
     EXPECT_EQ(measured.choose(predictions(0.050, 0.009)), EnvStrategy::Region);
     StrategyChooser slow;
     slow.remember(EnvStrategy::Region, 0.0, 0.020);
-    EXPECT_EQ(slow.choose(predictions(0.004, 0.009)), EnvStrategy::Local);
+    EXPECT_EQ(slow.choose(predictions(0.004, 0.009)), EnvStrategy::LocalMirrorTiles);
 }
 
 TEST(CostModelTest, ChooserDoesNotFlipUnderOnePercentNoise) {
-    // Region and local within 0.5 % of each other: the first decision stands under 1 % noise.
+    // Region and local_mirror_tiles within 0.5 % of each other: the first decision stands under
+    // 1 % noise.
     std::vector<Prediction> base;
     for (EnvStrategy s : kCostedStrategies) {
         Prediction p;
         p.strategy = s;
-        p.computeMaxSec = s == EnvStrategy::Region  ? 0.0300
-                          : s == EnvStrategy::Local ? 0.0301
-                                                    : 0.2;
+        p.computeMaxSec = s == EnvStrategy::Region             ? 0.0300
+                          : s == EnvStrategy::LocalMirrorTiles ? 0.0301
+                                                               : 0.2;
         base.push_back(p);
     }
     std::mt19937 rng(3);
@@ -395,7 +456,7 @@ TEST(CostModelTest, ChooserDoesNotFlipUnderOnePercentNoise) {
             p.computeMaxSec = 0.06;
         }
     }
-    EXPECT_EQ(chooser.choose(changed), EnvStrategy::Local);
+    EXPECT_EQ(chooser.choose(changed), EnvStrategy::LocalMirrorTiles);
     EXPECT_EQ(chooser.decisions(), 2);
     EXPECT_THROW(chooser.choose({}), ContractViolation);
 }
@@ -673,9 +734,16 @@ TEST(CostModelTest, MeasuresTheExchangeWhenNodesReportIt) {
             s.metrics.push_back({metric::kExchangeUploadMs, 1.0});
             fs.nodes.push_back(s);
         }
+        // The master wrote 3 MB of copies in 100 ms (frame 1), 150 ms (frame 2); frame 0, left
+        // out, at another rate.
+        fs.relayBytes = 3000000;
+        fs.relayMs = f == 0 ? 1000.0 : 50.0 + 50.0 * f;
         stats.frames.push_back(fs);
     }
     const RunMeasurement m = measureModelInputs(stats, EnvStrategy::Broadcast, 256);
+    ASSERT_EQ(m.samples.relayRate.size(), 2u);
+    EXPECT_DOUBLE_EQ(m.samples.relayRate[0], 3e7);
+    EXPECT_DOUBLE_EQ(m.samples.relayRate[1], 2e7);
     ASSERT_EQ(m.nodes.size(), 2u);
     EXPECT_NEAR(*m.nodes[0].linkRate.value, 12.5e6, 1e-3);
     EXPECT_DOUBLE_EQ(*m.nodes[0].exchangeMs.value, 300.0);
@@ -688,4 +756,28 @@ TEST(CostModelTest, MeasuresTheExchangeWhenNodesReportIt) {
     writeModelCsv(m, csv);
     EXPECT_NE(csv.str().find("measured,broadcast,2,300,300,18,18,318,36,"), std::string::npos)
         << csv.str();
+}
+
+// Broadcast: node 0 generates for 15 ms and sends for 5; node 1 generates nothing and waits 40 ms
+// from the frame's start, through node 0's generation. The exchange adds 25 ms to the slowest
+// node's 15, not 40.
+TEST(CostModelTest, CommunicationIsWhatTheExchangeAddsToTheSlowestComputation) {
+    RunStats stats;
+    stats.nodeCount = 2;
+    for (int f = 0; f < 3; ++f) {
+        FrameStats fs;
+        fs.frame = static_cast<std::uint64_t>(f);
+        NodeFrameStats producer = nodeFrame(1.0, 1e5, 0.0, 6 * 65536.0, 15.0, true);
+        producer.metrics.push_back({metric::kExchangeBytesSent, 3.125e6});
+        producer.metrics.push_back({metric::kExchangeSendMs, 5.0});
+        NodeFrameStats receiver;
+        receiver.metrics.push_back({metric::kExchangeWaitMs, 40.0});
+        fs.nodes = {producer, receiver};
+        stats.frames.push_back(fs);
+    }
+    const RunMeasurement m = measureModelInputs(stats, EnvStrategy::Broadcast, 256);
+    ASSERT_EQ(m.frameExchangeMaxMs.size(), 2u);
+    EXPECT_DOUBLE_EQ(m.frameExchangeMaxMs[0], 25.0);
+    EXPECT_DOUBLE_EQ(m.frameComputeMaxMs[0], 15.0);
+    EXPECT_DOUBLE_EQ(*m.nodes[1].exchangeMs.value, 40.0); // per node: its own wall time
 }

@@ -384,8 +384,9 @@ class Bench:
                     "(the gen sweep: the mirror moving, links unlimited, at least 12 frames). "
                     "Predictions and measurements from each run's model.csv (the master's cost "
                     "model); times are ms per frame: compute = the slowest node's region + "
-                    "generation CPU time, comm = the exchange's wall time; measured = comm + "
-                    "compute; n/m = not measured.\n\n")
+                    "generation CPU time, comm = what the exchange's wall time adds to it (per "
+                    "frame, the most any node's compute + exchange took, less the slowest "
+                    "compute); measured = comm + compute; n/m = not measured.\n\n")
             for msg in self.messages:
                 f.write(f"- {msg}\n")
             f.write("\n| sweep | value | strategy | paper ms | refined ms | comm ms (p95) | "
@@ -502,7 +503,7 @@ class Bench:
         ax.set_xticks([2, 4, 6, 8, 24, 96])
         ax.set_xticklabels(["2", "4", "6", "8", "24", "96"])
         ax.text(0.30, 0.28,
-                "grows with M: relay egress (shared NIC: (M-1)·6E/N), local's work M·6E/P;\n"
+                "grows with M: relay egress ((M-1)·6E at the master's measured rate), local's work M·6E/P;\n"
                 "split's per-node E·ceil(6/M) shrinks to E and stays there beyond M = 6;\n"
                 "region / local_mirror_tiles: per-tile e and mirror pixels shrink with tile size",
                 transform=ax.transAxes, fontsize=7, va="bottom",

@@ -245,6 +245,15 @@ RefinedTerms fitRefinedTerms(const FitSamples& samples, const ModelInputs& fallb
         note << "): the paper's 1/P per texel byte, no per-face cost";
     }
     terms.genNote = note.str();
+    if (!samples.relayRate.empty()) {
+        terms.relayRate = median(samples.relayRate);
+        std::ostringstream relay;
+        relay << "the master's relay measured at " << terms.relayRate / 1e6 << " MB/s over "
+              << samples.relayRate.size() << " frames";
+        terms.relayNote = relay.str();
+    } else {
+        terms.relayNote = "the master's relay not measured (no frame relayed): its copies at N";
+    }
     return terms;
 }
 
@@ -286,8 +295,9 @@ namespace {
 // to the M-1 others go out in parallel and the last face reaches everyone one face time after
 // it reached the master. With one shared egress the master's M-1 copies queue behind each other.
 // `uploadFaces[i]` faces leave node i; every node ends up with all six.
+// `relayRate` > 0: the master's measured egress, which every copy passes through.
 double relaySec(const std::vector<int>& uploadFaces, double faceBytes, double linkRate,
-                RelayTopology relay) {
+                double relayRate, RelayTopology relay) {
     const int m = static_cast<int>(uploadFaces.size());
     if (m <= 1) {
         return 0.0;
@@ -298,10 +308,14 @@ double relaySec(const std::vector<int>& uploadFaces, double faceBytes, double li
         uplink = std::max(uplink, k * face);
     }
     if (relay == RelayTopology::SharedEgress) {
-        // Every face goes to the M-1 nodes that did not make it, all through one egress.
-        const double egress = kFaces * (m - 1) * face;
+        // Every face goes to the M-1 nodes that did not make it, all written by the one relay
+        // thread.
+        const double copiesBytes = kFaces * (m - 1) * faceBytes;
+        const double egress = relayRate > 0.0 ? copiesBytes / relayRate : copiesBytes / linkRate;
         return face + std::max(uplink - face, egress);
     }
+    // A writer per link: the measured relay rate, on shaped links their rate one after another,
+    // says nothing about this relay.
     double downlink = 0.0; // the busiest downlink: faces a node did not make
     for (int k : uploadFaces) {
         downlink = std::max(downlink, (kFaces - k) * face);
@@ -381,7 +395,7 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
         p.workSec += compute;
     }
     if (display::exchangesFaces(strategy)) {
-        p.commSec = relaySec(upload, faceBytes, linkRate, terms.relay);
+        p.commSec = relaySec(upload, faceBytes, linkRate, terms.relayRate, terms.relay);
     }
     return p;
 }
@@ -447,18 +461,34 @@ std::vector<ModelInputs> extrapolateNodes(const std::vector<ModelInputs>& measur
 
 EnvStrategy cheapest(const std::vector<Prediction>& predictions) {
     SPECULUM_CHECK(!predictions.empty()) << "cheapest: no predictions";
+    // local renders on the mirror tiles exactly what local_mirror_tiles does, and more on the
+    // others: it never waits less. Its cluster time is taken as at least local_mirror_tiles',
+    // so a measurement of one against a prediction of the other (noise of a few percent)
+    // cannot make it the pick.
+    std::optional<double> mirrorTilesSec;
+    for (const Prediction& p : predictions) {
+        if (p.strategy == EnvStrategy::LocalMirrorTiles) {
+            mirrorTilesSec = p.clusterSec();
+        }
+    }
+    const auto clusterOf = [&](const Prediction& p) {
+        return p.strategy == EnvStrategy::Local && mirrorTilesSec
+                   ? std::max(p.clusterSec(), *mirrorTilesSec)
+                   : p.clusterSec();
+    };
     // Equal cluster times (local and local_mirror_tiles wait for the same slowest node): the
-    // one with less work, which leaves the other nodes' CPU to their own tiles.
-    const auto best = std::min_element(predictions.begin(), predictions.end(),
-                                       [](const Prediction& a, const Prediction& b) {
-                                           if (a.clusterSec() < b.clusterSec()) {
-                                               return true;
-                                           }
-                                           if (b.clusterSec() < a.clusterSec()) {
-                                               return false;
-                                           }
-                                           return a.workSec < b.workSec;
-                                       });
+    // one with less work, which leaves the other nodes' CPU to their own tiles; local last.
+    const auto best = std::min_element(
+        predictions.begin(), predictions.end(), [&](const Prediction& a, const Prediction& b) {
+            const double ca = clusterOf(a), cb = clusterOf(b);
+            if (ca != cb) {
+                return ca < cb;
+            }
+            if (a.workSec != b.workSec) {
+                return a.workSec < b.workSec;
+            }
+            return a.strategy != EnvStrategy::Local && b.strategy == EnvStrategy::Local;
+        });
     return best->strategy;
 }
 
@@ -619,7 +649,9 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
     for (size_t f = first; f < stats.frames.size(); ++f) {
         const FrameStats& frame = stats.frames[f];
         double computeMax = 0.0, work = 0.0;
-        std::optional<double> exchangeMax;
+        // The frame's critical path through the exchange: a node's compute, then its exchange
+        // (a receiver's wait starts with the frame, so it holds the producers' generation).
+        std::optional<double> critical;
         for (size_t i = 0; i < std::min(nodeCount, frame.nodes.size()); ++i) {
             const NodeFrameStats& n = frame.nodes[i];
             NodeSeries& s = series[i];
@@ -654,10 +686,10 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
             s.genMs.add(genMs, metricOf(n, metric::kEnvCpuMs) ? metric::kEnvCpuMs : "pass 'env'");
             const auto sendMs = metricOf(n, metric::kExchangeSendMs);
             const auto waitMs = metricOf(n, metric::kExchangeWaitMs);
+            std::optional<double> exchanged;
             if (sendMs || waitMs) {
-                const double ex = sendMs.value_or(0.0) + waitMs.value_or(0.0);
-                s.exchangeMs.add(ex, "exchange.send_ms + exchange.wait_ms");
-                exchangeMax = std::max(exchangeMax.value_or(0.0), ex);
+                exchanged = sendMs.value_or(0.0) + waitMs.value_or(0.0);
+                s.exchangeMs.add(exchanged, "exchange.send_ms + exchange.wait_ms");
             }
             const auto sent = metricOf(n, metric::kExchangeBytesSent);
             if (sent && sendMs && *sent > 0.0 && *sendMs > 0.0) {
@@ -704,10 +736,21 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
             }
             computeMax = std::max(computeMax, compute);
             work += compute;
+            if (exchanged) {
+                critical = std::max(critical.value_or(0.0), compute + *exchanged);
+            }
+        }
+        if (frame.relayBytes > 0 && frame.relayMs > 0.0) {
+            m.samples.relayRate.push_back(static_cast<double>(frame.relayBytes) /
+                                          (frame.relayMs / 1e3));
         }
         m.frameComputeMaxMs.push_back(computeMax);
         m.frameWorkMs.push_back(work);
-        frameExchange.push_back(exchangeMax);
+        // Communication is what the exchange adds to the slowest node's computation: counting
+        // each node's exchange whole would count the producers' generation twice (broadcast's
+        // five receivers wait through node 0's six faces).
+        frameExchange.push_back(critical ? std::optional(std::max(0.0, *critical - computeMax))
+                                         : std::nullopt);
     }
     // Once some frame of the run exchanged, one that did not (the environment unchanged, or
     // auto running a strategy that exchanges nothing) spent nothing on it: its 0 counts in
@@ -985,7 +1028,8 @@ void writeModelReport(const RunMeasurement& m, std::ostream& out) {
         << " frames (frame 0 left out when there are more). Times are the CPU times "
            "the nodes report (region pass + generation, + face readback / upload when the "
            "exchange reports them: the refined model does not price those yet), communication "
-           "the exchange's wall time.\n\n";
+           "what the exchange's wall time adds to the slowest node's computation (per frame, "
+           "the most any node's compute + exchange took, less the slowest compute).\n\n";
     out << "## Inputs per node\n\n"
         << "| node | mirror | N B/s | P B/s | E B | s | e | mirror px | region faces | region "
            "ms | gen ms | exchange ms |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
@@ -1035,8 +1079,9 @@ void writeModelReport(const RunMeasurement& m, std::ostream& out) {
         << " ns per texel: " << terms.genNote << "\n"
         << "- exchange: faces relayed through the master over unicast TCP, store-and-forward "
            "per face, one token bucket per link and direction at N; the master's copies go out "
-           "one after another (its relay runs on one thread); `refined_parallel_links` in "
-           "model.csv: the copies in parallel\n\n";
+           "one after another (its relay runs on one thread) at its measured egress rate: "
+        << terms.relayNote
+        << "; `refined_parallel_links` in model.csv: the copies in parallel, each link at N\n\n";
     const Summary s = summarise(m);
     const AllPredictions at = predictAll(m, m.inputs, terms);
     const auto pick = cheapest(at.refined);

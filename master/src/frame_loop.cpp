@@ -465,6 +465,7 @@ Status FrameLoop::onTile(Round& round, int node, TileMsg& tile) {
 // the nodes already have (docs/architecture.md says why not node to node). The master checks
 // what it forwards, so one bad node cannot feed the others a face they would then refuse.
 Status FrameLoop::onEnvFace(Round& round, int node, const EnvFaceMsg& face) {
+    const auto began = Clock::now();
     const std::string at = "FrameLoop::frame: node " + std::to_string(node) + " ENV_FACE (frame " +
                            std::to_string(face.frameNumber) + ", mirror " +
                            std::to_string(face.mirror) + ", face " + std::to_string(face.face) +
@@ -491,8 +492,11 @@ Status FrameLoop::onEnvFace(Round& round, int node, const EnvFaceMsg& face) {
         }
         if (auto s = mCluster.sendEncoded(id, *frame); !s) {
             leave(round, id, "lost relaying a face: " + s.error().message, false);
+        } else {
+            round.stats.relayBytes += frame->size();
         }
     }
+    round.stats.relayMs += msBetween(began, Clock::now());
     return {};
 }
 

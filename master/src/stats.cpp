@@ -196,6 +196,26 @@ void printMasterLoad(const RunStats& stats, std::ostream& out) {
         << " s\n";
 }
 
+// The face relay, only in runs that relayed: what it moved and at what rate the master wrote.
+void printRelay(const RunStats& stats, std::ostream& out) {
+    std::vector<double> mb, ms, rate;
+    for (const FrameStats& f : stats.frames) {
+        if (f.relayBytes > 0 && f.relayMs > 0.0) {
+            mb.push_back(static_cast<double>(f.relayBytes) / 1e6);
+            ms.push_back(f.relayMs);
+            rate.push_back(mb.back() / (f.relayMs / 1e3));
+        }
+    }
+    if (rate.empty()) {
+        return;
+    }
+    out << std::fixed << std::setprecision(2) << "master relay: " << rate.size()
+        << " frames relayed faces, median " << median(mb) << " MB of copies in " << median(ms)
+        << " ms of the relay thread's wall time, " << median(rate) << " MB/s (p25 "
+        << percentileNearestRank(rate, 25.0) << ", p75 " << percentileNearestRank(rate, 75.0)
+        << ")\n";
+}
+
 // Drops and rejoins, and how many frames each node was in: what a show that lost a node did.
 void printMembership(const RunStats& stats, std::ostream& out) {
     int drops = 0;
@@ -232,6 +252,7 @@ void printTable(const RunStats& stats, std::ostream& out) {
     printEnvMedians(stats, out);
     printSkippedPasses(stats, out);
     printMasterLoad(stats, out);
+    printRelay(stats, out);
     printMembership(stats, out);
 }
 

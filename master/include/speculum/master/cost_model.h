@@ -117,19 +117,27 @@ struct RefinedTerms {
     bool genFitted = false;
     std::string genNote;
     RelayTopology relay = RelayTopology::SharedEgress;
+    // The master's measured egress, bytes/s of face copies (median over the frames that relayed):
+    // whatever bounds it, the links' shaping or the relay thread's CPU (on localhost's unshaped
+    // links the nodes' N measures the master's backlog, not a link). 0: not measured, the
+    // copies go out at N.
+    double relayRate = 0.0;
+    std::string relayNote;
 };
 
 // Samples the fits run over: one per node and frame in which the pass ran.
 struct FitSamples {
     std::vector<double> mirrorPixels, regionSec; // region pass
     std::vector<double> faces, texels, genSec;   // generation
+    std::vector<double> relayRate;               // per frame that relayed: master egress B/s
 };
 
 // Fits the terms; a fit without enough distinct points falls back and says so in the note:
 // region pass: each node's measured median (ModelInputs::regionSec), else the paper's stencil
 // term 6E/s/P * e; generation: when every frame rendered the same number of faces F (so faces
 // and texels cannot be told apart), gen = a + b texels with a / F per face; else the paper's
-// 1/P per texel byte (texelSec = bytesPerTexel / P of `fallback`, faceSec = 0).
+// 1/P per texel byte (texelSec = bytesPerTexel / P of `fallback`, faceSec = 0); relay rate:
+// the median of its samples, else 0 (the links' N).
 RefinedTerms fitRefinedTerms(const FitSamples& samples, const ModelInputs& fallback,
                              double bytesPerTexel);
 
@@ -227,7 +235,9 @@ struct RunMeasurement {
     FitSamples samples;
     std::vector<ModelInputs> inputs; // for predictions, one per node
     std::vector<std::string> assumptions;
-    // Cluster, per frame: max over nodes of region + generation ms, and of exchange ms.
+    // Cluster, per frame: max over nodes of region + generation ms; the exchange's share of the
+    // critical path, max over nodes of (compute + exchange ms) less that maximum; the sum of
+    // the nodes' compute.
     std::vector<double> frameComputeMaxMs, frameExchangeMaxMs, frameWorkMs;
 };
 

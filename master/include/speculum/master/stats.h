@@ -46,6 +46,11 @@ struct FrameStats {
     std::int64_t swappedUs = 0;
     // Under `auto`: the strategy the cost model picked for this frame.
     std::optional<display::EnvStrategy> autoStrategy;
+    // The master's face relay this frame: bytes of the copies it wrote, and the wall time its
+    // relay thread spent on them (checking each face, encoding it once, the writes and their
+    // waits for a shaped or full link): its egress rate, whatever bounds it.
+    std::uint64_t relayBytes = 0;
+    double relayMs = 0.0;
     std::vector<NodeFrameStats> nodes;
 };
 
