@@ -190,6 +190,7 @@ TEST(CostModelTest, RefinedComputeWithNodeCount) {
     RefinedTerms t;
     t.faceSec = 1e-3;
     t.texelSec = 2e-8;
+    t.genFitted = true;
     const double texels = 256.0 * 256.0;
     const double oneFace = t.faceSec + t.texelSec * texels;
     for (int m : {2, 4, 6, 8}) {
@@ -277,6 +278,7 @@ TEST(CostModelTest, UnfittedRegionPassUsesTheNodesMeasuredMedian) {
     ModelInputs in = paperInputs(0.5);
     RefinedTerms t; // regionFitted false
     t.texelSec = 1e-8;
+    t.genFitted = true;
     in.regionFaces = 6;
     std::vector<ModelInputs> nodes{in};
     const double gen = t.texelSec * 0.5 * 6 * 65536.0;
@@ -286,6 +288,26 @@ TEST(CostModelTest, UnfittedRegionPassUsesTheNodesMeasuredMedian) {
     nodes[0].regionSec = 4e-3;
     EXPECT_NEAR(predictRefined(EnvStrategy::Region, nodes, t, 8.0).computeMaxSec, 4e-3 + gen,
                 kExact);
+}
+
+// No generation fit (a local_mirror_tiles run: one tile renders the same six faces every frame):
+// each node at its own P, as the paper's formulas do, not node 0's for all.
+TEST(CostModelTest, UnfittedGenerationPricesEachNodeAtItsOwnP) {
+    std::vector<ModelInputs> nodes = sixTilesWithoutMirror();
+    nodes[0].genRate = 80e6; // the node the fallback's report rate comes from
+    nodes[4].showsMirror = true;
+    nodes[4].genRate = 40e6;
+    const RefinedTerms t = fitRefinedTerms(FitSamples{}, nodes[0], 8.0);
+    ASSERT_FALSE(t.genFitted);
+    const double sixFaces = 6 * 256.0 * 256.0 * 8.0;
+    EXPECT_NEAR(predictRefined(EnvStrategy::LocalMirrorTiles, nodes, t, 8.0).computeMaxSec,
+                sixFaces / 40e6, kExact);
+    EXPECT_NEAR(predictRefined(EnvStrategy::LocalMirrorTiles, nodes, t, 8.0).computeMaxSec,
+                predictPaper(EnvStrategy::LocalMirrorTiles, nodes).computeMaxSec, kExact);
+    // Every node renders under local: the slowest P sets the cluster, the sum the work.
+    const Prediction local = predictRefined(EnvStrategy::Local, nodes, t, 8.0);
+    EXPECT_NEAR(local.computeMaxSec, sixFaces / 40e6, kExact);
+    EXPECT_NEAR(local.workSec, sixFaces / 80e6 + sixFaces / 40e6 + 4 * sixFaces / 50e6, kExact);
 }
 
 TEST(CostModelTest, FitsFallBackToThePaperWithTooFewOrDegeneratePoints) {

@@ -242,7 +242,8 @@ RefinedTerms fitRefinedTerms(const FitSamples& samples, const ModelInputs& fallb
             note << "; a + b texels: "
                  << (line ? std::string("a negative term") : line.error().message);
         }
-        note << "): the paper's 1/P per texel byte, no per-face cost";
+        note << "): the paper's 1/P per texel byte at each node's own P (node 0's shown), no "
+                "per-face cost";
     }
     terms.genNote = note.str();
     if (!samples.relayRate.empty()) {
@@ -323,7 +324,14 @@ double relaySec(const std::vector<int>& uploadFaces, double faceBytes, double li
     return std::max(uplink, face + downlink);
 }
 
-double genSec(const RefinedTerms& t, double faces, double texels) {
+// Without a fit, each node at its own P, as the paper prices it: P is timed per node at scene
+// load, and one node's value standing for all (1.7x apart across one run's six nodes, which
+// share two cores) would price the mirror tile at another tile's rate.
+double genSec(const RefinedTerms& t, const ModelInputs& in, double bytesPerTexel, double faces,
+              double texels) {
+    if (!t.genFitted && in.genRate > 0.0) {
+        return texels * bytesPerTexel / in.genRate;
+    }
     return t.faceSec * faces + t.texelSec * texels;
 }
 
@@ -350,19 +358,22 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
         switch (strategy) {
         case EnvStrategy::Broadcast:
             upload[static_cast<size_t>(i)] = i == 0 ? kCubeFaces : 0;
-            compute = i == 0 ? genSec(terms, kFaces, kFaces * texelsPerFace) : 0.0;
+            compute =
+                i == 0 ? genSec(terms, in, bytesPerTexel, kFaces, kFaces * texelsPerFace) : 0.0;
             break;
         case EnvStrategy::Split: {
             const int k = splitFaces(i, m);
             upload[static_cast<size_t>(i)] = k;
-            compute = genSec(terms, k, k * texelsPerFace);
+            compute = genSec(terms, in, bytesPerTexel, k, k * texelsPerFace);
             break;
         }
         case EnvStrategy::Local:
-            compute = genSec(terms, kFaces, kFaces * texelsPerFace);
+            compute = genSec(terms, in, bytesPerTexel, kFaces, kFaces * texelsPerFace);
             break;
         case EnvStrategy::LocalMirrorTiles:
-            compute = in.showsMirror ? genSec(terms, kFaces, kFaces * texelsPerFace) : 0.0;
+            compute = in.showsMirror
+                          ? genSec(terms, in, bytesPerTexel, kFaces, kFaces * texelsPerFace)
+                          : 0.0;
             break;
         case EnvStrategy::Region: {
             if (!in.showsMirror) {
@@ -382,7 +393,7 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
             const double gen =
                 !terms.genFitted && in.regionGenSec
                     ? *in.regionGenSec
-                    : genSec(terms, in.regionFaces * in.renewedFaceShare,
+                    : genSec(terms, in, bytesPerTexel, in.regionFaces * in.renewedFaceShare,
                              in.efficiency * kFaces * texelsPerFace * in.renewedFraction);
             compute = std::max(0.0, pass) + gen;
             break;

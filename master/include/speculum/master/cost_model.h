@@ -136,7 +136,8 @@ struct FitSamples {
 // region pass: each node's measured median (ModelInputs::regionSec), else the paper's stencil
 // term 6E/s/P * e; generation: when every frame rendered the same number of faces F (so faces
 // and texels cannot be told apart), gen = a + b texels with a / F per face; else the paper's
-// 1/P per texel byte (texelSec = bytesPerTexel / P of `fallback`, faceSec = 0); relay rate:
+// 1/P per texel byte, each node at its own P in predictions (texelSec = bytesPerTexel / P of
+// `fallback` for the report, faceSec = 0); relay rate:
 // the median of its samples, else 0 (the links' N).
 RefinedTerms fitRefinedTerms(const FitSamples& samples, const ModelInputs& fallback,
                              double bytesPerTexel);
