@@ -583,6 +583,7 @@ EnvStrategy StrategyChooser::choose(std::vector<Prediction> predictions) {
 EnvStrategy chooseStrategy(const std::vector<ModelInputs>& nodes, const RefinedTerms& terms,
                            double bytesPerTexel, StrategyChooser& chooser) {
     std::vector<Prediction> ps;
+    ps.reserve(kCostedStrategies.size());
     for (EnvStrategy s : kCostedStrategies) {
         ps.push_back(predictRefined(s, nodes, terms, bytesPerTexel));
     }
