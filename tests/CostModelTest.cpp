@@ -803,3 +803,30 @@ TEST(CostModelTest, CommunicationIsWhatTheExchangeAddsToTheSlowestComputation) {
     EXPECT_DOUBLE_EQ(m.frameComputeMaxMs[0], 15.0);
     EXPECT_DOUBLE_EQ(*m.nodes[1].exchangeMs.value, 40.0); // per node: its own wall time
 }
+
+// The master's relay rate has one home: the stats line and the cost model read the same figure,
+// and a run that relayed nothing prints no relay line.
+TEST(CostModelTest, RelayRateIsPrintedOnlyForRunsThatRelayed) {
+    RunStats stats;
+    stats.nodeCount = 1;
+    FrameStats quiet;
+    quiet.nodes.resize(1);
+    stats.frames = {quiet};
+    EXPECT_FALSE(relayRate(quiet));
+    std::ostringstream none;
+    printTable(stats, none);
+    EXPECT_EQ(none.str().find("master relay:"), std::string::npos) << none.str();
+    FrameStats relayed = quiet;
+    relayed.frame = 1;
+    relayed.relayBytes = 2000000;
+    relayed.relayMs = 4.0;
+    ASSERT_TRUE(relayRate(relayed));
+    EXPECT_DOUBLE_EQ(*relayRate(relayed), 5e8);
+    stats.frames.push_back(relayed);
+    std::ostringstream some;
+    printTable(stats, some);
+    EXPECT_NE(some.str().find("master relay: 1 frames relayed faces, median 2.00 MB of copies in "
+                              "4.00 ms of the relay thread's wall time, 500.00 MB/s"),
+              std::string::npos)
+        << some.str();
+}

@@ -752,9 +752,8 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
                 critical = std::max(critical.value_or(0.0), compute + *exchanged);
             }
         }
-        if (frame.relayBytes > 0 && frame.relayMs > 0.0) {
-            m.samples.relayRate.push_back(static_cast<double>(frame.relayBytes) /
-                                          (frame.relayMs / 1e3));
+        if (const auto rate = relayRate(frame)) {
+            m.samples.relayRate.push_back(*rate);
         }
         m.frameComputeMaxMs.push_back(computeMax);
         m.frameWorkMs.push_back(work);

@@ -36,6 +36,13 @@ MasterLoad masterLoad(const RunStats& stats) {
     return load;
 }
 
+std::optional<double> relayRate(const FrameStats& frame) {
+    if (frame.relayBytes == 0 || frame.relayMs <= 0.0) {
+        return std::nullopt;
+    }
+    return static_cast<double>(frame.relayBytes) / (frame.relayMs / 1e3);
+}
+
 namespace {
 
 void fixed(std::ostream& out, double v, int w) {
@@ -200,10 +207,10 @@ void printMasterLoad(const RunStats& stats, std::ostream& out) {
 void printRelay(const RunStats& stats, std::ostream& out) {
     std::vector<double> mb, ms, rate;
     for (const FrameStats& f : stats.frames) {
-        if (f.relayBytes > 0 && f.relayMs > 0.0) {
+        if (const auto r = relayRate(f)) {
             mb.push_back(static_cast<double>(f.relayBytes) / 1e6);
             ms.push_back(f.relayMs);
-            rate.push_back(mb.back() / (f.relayMs / 1e3));
+            rate.push_back(*r / 1e6);
         }
     }
     if (rate.empty()) {

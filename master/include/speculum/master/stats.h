@@ -86,6 +86,8 @@ struct MasterLoad {
     int lateFrames = 0;       // paced runs: released after their slot (start + (k+1) / fps)
 };
 MasterLoad masterLoad(const RunStats& stats);
+// Bytes/s of face copies the master's relay wrote in this frame; nothing where it relayed none.
+std::optional<double> relayRate(const FrameStats& frame);
 // One row per frame, node and pass, for plotting.
 void writeCsv(const RunStats& stats, std::ostream& out);
 
