@@ -12,10 +12,11 @@
 # rig files, logs and DIR/heldout.md (one table: rig, figure, value, target, met / not met) into
 # the output folder, never into the repo. Builds first.
 #
-#   deploy/check-heldout-rigs.sh [--rigs N] [--scale S] [--out DIR] [--kinds dome,planar]
-#                                [--no-install]
-# --rigs: held-out rigs per wall kind (default 3: 10-13 min on a loaded 2-core machine, 2-4 min
-#   per dome rig, 1-3 min per planar rig at --scale 8). --scale: the calibration's pixel divisor
+#   deploy/check-heldout-rigs.sh [--rigs N | --rigs I,J,...] [--scale S] [--out DIR]
+#                                [--kinds dome,planar] [--no-install]
+# --rigs: held-out rigs per wall kind, N = rigs 1..N (default 3: 10-13 min on a loaded 2-core
+#   machine, 2-4 min per dome rig, 1-3 min per planar rig at --scale 8), or a list of rig indices
+#   (e.g. 5,6: rigs nobody has looked at yet; the seeds are deploy/lib/heldout.sh's). --scale: the calibration's pixel divisor
 #   (default 8). --out: default out/heldout (git-ignored).
 # Exit status 0 whatever the figures (the table says which targets are not met); 1 when a run
 # itself fails (its log is named).
@@ -41,7 +42,15 @@ while [ $# -gt 0 ]; do
         *) echo "check-heldout-rigs.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
-require_counts check-heldout-rigs.sh "--rigs:$RIGS" "--scale:$SCALE"
+require_counts check-heldout-rigs.sh "--scale:$SCALE"
+IFS=, read -r -a rig_indices <<<"$RIGS"
+[ "${#rig_indices[@]}" -gt 0 ] || require_counts check-heldout-rigs.sh "--rigs:"
+for r in "${rig_indices[@]}"; do
+    require_counts check-heldout-rigs.sh "--rigs:$r"
+done
+if [ "${#rig_indices[@]}" -eq 1 ]; then
+    mapfile -t rig_indices < <(seq 1 "$RIGS")
+fi
 IFS=, read -r -a kinds <<<"$KINDS"
 for k in "${kinds[@]}"; do
     case "$k" in
@@ -161,7 +170,7 @@ describe() { # WHAT FOV [photometric]: the rig's parameters, one line of rigs.md
 }
 
 FAILED=0
-for i in $(seq 1 "$RIGS"); do
+for i in "${rig_indices[@]}"; do
     heldout_draw "$i"
     if [[ ",$KINDS," == *",dome,"* ]]; then
         # shellcheck disable=SC2086 # GEOMETRY is a list of edits
