@@ -830,3 +830,27 @@ TEST(CostModelTest, RelayRateIsPrintedOnlyForRunsThatRelayed) {
               std::string::npos)
         << some.str();
 }
+
+// A region run whose pass was skipped in every frame (a static view: only a moving object's cells
+// are renewed) measured the pass at 0: the refined model prices it at 0, not at the paper's
+// stencil term; a run of another strategy, where the pass never runs, leaves it unmeasured.
+TEST(CostModelTest, ARegionPassSkippedInEveryFrameCostsNothing) {
+    RunStats stats;
+    stats.nodeCount = 1;
+    for (int f = 0; f < 4; ++f) {
+        FrameStats fs;
+        fs.frame = static_cast<std::uint64_t>(f);
+        fs.nodes.push_back(nodeFrame(1.0, 0.0, 0.0, 10752.0, 15.0, true));
+        stats.frames.push_back(fs);
+    }
+    const RunMeasurement region = measureModelInputs(stats, EnvStrategy::Region, 256);
+    ASSERT_EQ(region.inputs.size(), 1u);
+    ASSERT_TRUE(region.inputs[0].regionSec);
+    EXPECT_DOUBLE_EQ(*region.inputs[0].regionSec, 0.0);
+    const RefinedTerms terms = fitRefinedTerms(region.samples, region.inputs[0], 8.0);
+    const Prediction p = predictRefined(EnvStrategy::Region, region.inputs, terms, 8.0);
+    EXPECT_NEAR(p.computeMaxSec, 15e-3, 1e-12) << "the measured generation alone";
+    const RunMeasurement local = measureModelInputs(stats, EnvStrategy::Local, 256);
+    ASSERT_EQ(local.inputs.size(), 1u);
+    EXPECT_FALSE(local.inputs[0].regionSec);
+}

@@ -823,7 +823,11 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
         in.renewedFaceShare = s.renewedFaces.measured().value.value_or(1.0);
         in.regionFaces = static_cast<int>(std::lround(nm.regionFaces.value.value_or(kFaces)));
         in.showsMirror = nm.showsMirror;
-        if (nm.showsMirror && nm.regionMs.value && *nm.regionMs.value > 0.0) {
+        // In a region run a median of 0 is the pass's measured cost: it was skipped (view and
+        // mirrors unchanged), and the paper's stencil term would price a pass that never ran. In
+        // any other run the pass does not run at all, so its 0 says nothing about its cost.
+        if (nm.showsMirror && nm.regionMs.value &&
+            (*nm.regionMs.value > 0.0 || strategy == EnvStrategy::Region)) {
             in.regionSec = *nm.regionMs.value / 1e3;
         }
         if (strategy == EnvStrategy::Region && nm.showsMirror && nm.genMs.value) {
