@@ -854,3 +854,55 @@ TEST(CostModelTest, ARegionPassSkippedInEveryFrameCostsNothing) {
     ASSERT_EQ(local.inputs.size(), 1u);
     EXPECT_FALSE(local.inputs[0].regionSec);
 }
+
+// Faces do not cost alike (one holding a dense mesh took 0.725 of the assets scene's map): under
+// split the producer of the dearest face is the slowest node. The shares come from the nodes'
+// env.face_share.* metrics, normalised; incomplete or invalid ones leave the paper's even split.
+TEST(CostModelTest, SplitsSlowestProducerDrawsTheDearestFace) {
+    std::vector<ModelInputs> nodes(6, paperInputs(0.0));
+    const RefinedTerms t = fitRefinedTerms(FitSamples{}, nodes[0], 8.0);
+    const double wholeMap = 6 * 256.0 * 256.0 * 8.0 / 50e6;
+    const Prediction even = predictRefined(EnvStrategy::Split, nodes, t, 8.0);
+    EXPECT_NEAR(even.computeMaxSec, wholeMap / 6, kExact);
+    EXPECT_NEAR(even.computeMaxSec, predictPaper(EnvStrategy::Split, nodes).computeMaxSec, kExact);
+    for (ModelInputs& in : nodes) {
+        in.faceShare = {0.05, 0.75, 0.05, 0.05, 0.05, 0.05};
+    }
+    const Prediction uneven = predictRefined(EnvStrategy::Split, nodes, t, 8.0);
+    EXPECT_NEAR(uneven.computeMaxSec, 0.75 * wholeMap, kExact);
+    EXPECT_NEAR(uneven.workSec, wholeMap, kExact) << "the six faces are one map";
+    // Three nodes: node 1 draws faces 1 and 4.
+    nodes.resize(3);
+    EXPECT_NEAR(predictRefined(EnvStrategy::Split, nodes, t, 8.0).computeMaxSec, 0.8 * wholeMap,
+                kExact);
+    // Strategies that draw whole maps do not depend on the shares.
+    EXPECT_NEAR(predictRefined(EnvStrategy::Local, nodes, t, 8.0).computeMaxSec, wholeMap, kExact);
+
+    // From the metrics: shares summing to 2 are normalised; a NaN or a missing face leaves even.
+    const auto runWith = [](const std::vector<std::pair<int, double>>& shares) {
+        RunStats stats;
+        stats.nodeCount = 1;
+        for (int f = 0; f < 3; ++f) {
+            FrameStats fs;
+            fs.frame = static_cast<std::uint64_t>(f);
+            NodeFrameStats n = nodeFrame(0.4, 1e5, 3.0, 1e5, 8.0, true);
+            for (const auto& [face, v] : shares) {
+                n.metrics.emplace_back(metric::kEnvFaceShare[static_cast<size_t>(face)], v);
+            }
+            fs.nodes.push_back(n);
+            stats.frames.push_back(fs);
+        }
+        return measureModelInputs(stats, EnvStrategy::Split, 256).inputs.at(0).faceShare;
+    };
+    const auto measured = runWith({{0, 0.2}, {1, 1.0}, {2, 0.2}, {3, 0.2}, {4, 0.2}, {5, 0.2}});
+    EXPECT_NEAR(measured[1], 0.5, 1e-12);
+    EXPECT_NEAR(measured[0], 0.1, 1e-12);
+    for (const auto& bad :
+         {std::vector<std::pair<int, double>>{{0, 0.5}, {1, 0.5}},
+          std::vector<std::pair<int, double>>{
+              {0, std::nan("")}, {1, 0.2}, {2, 0.2}, {3, 0.2}, {4, 0.2}, {5, 0.2}}}) {
+        for (double v : runWith(bad)) {
+            EXPECT_DOUBLE_EQ(v, 1.0 / 6);
+        }
+    }
+}

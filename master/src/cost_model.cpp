@@ -364,7 +364,14 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
         case EnvStrategy::Split: {
             const int k = splitFaces(i, m);
             upload[static_cast<size_t>(i)] = k;
-            compute = genSec(terms, in, bytesPerTexel, k, k * texelsPerFace);
+            // The faces node i draws (face % M == i), at their measured shares of a whole map:
+            // with even shares this is k faces' price, as before; a face holding a dense mesh
+            // makes its producer the slowest node.
+            double share = 0.0;
+            for (int f = i; f < kCubeFaces; f += m) {
+                share += in.faceShare[static_cast<size_t>(f)];
+            }
+            compute = genSec(terms, in, bytesPerTexel, kFaces, kFaces * texelsPerFace) * share;
             break;
         }
         case EnvStrategy::Local:
@@ -655,6 +662,7 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
     struct NodeSeries {
         Series n, p, e, s, eff, pixels, faces, regionMs, genMs, exchangeMs, mirrors, computeMs,
             renewed, renewedFaces;
+        std::array<Series, kCubeFaces> faceShare;
     };
     std::vector<NodeSeries> series(nodeCount);
     std::vector<std::optional<double>> frameExchange; // per frame: none where nothing was sent
@@ -715,6 +723,10 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
                 firstOf(metricOf(n, metric::kEnvFacesRendered),
                         skipped ? std::optional<double>(kFaces - *skipped) : std::nullopt);
             const double bytesPerTexel = faceBytes ? *faceBytes / res2 : texelBytes;
+            for (size_t face = 0; face < s.faceShare.size(); ++face) {
+                s.faceShare[face].add(metricOf(n, metric::kEnvFaceShare[face]),
+                                      metric::kEnvFaceShare[face]);
+            }
             const auto wholeRate = metricOf(n, metric::kEnvWholeFaceRate);
             if (wholeRate && *wholeRate > 0.0) {
                 s.p.add(wholeRate, metric::kEnvWholeFaceRate);
@@ -832,6 +844,22 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
         }
         if (strategy == EnvStrategy::Region && nm.showsMirror && nm.genMs.value) {
             in.regionGenSec = *nm.genMs.value / 1e3;
+        }
+        // The shares as measured where all six are, finite and positive (normalised against
+        // rounding); else even, as the paper's E/P per face.
+        std::array<double, kCubeFaces> shares{};
+        double shareSum = 0.0;
+        bool sharesOk = true;
+        for (size_t face = 0; face < shares.size(); ++face) {
+            const auto v = s.faceShare[face].measured().value;
+            sharesOk = sharesOk && v && std::isfinite(*v) && *v > 0.0;
+            shares[face] = v.value_or(0.0);
+            shareSum += shares[face];
+        }
+        if (sharesOk && shareSum > 0.0) {
+            for (size_t face = 0; face < shares.size(); ++face) {
+                in.faceShare[face] = shares[face] / shareSum;
+            }
         }
         m.inputs.push_back(in);
         m.nodes.push_back(std::move(nm));
@@ -1096,7 +1124,17 @@ void writeModelReport(const RunMeasurement& m, std::ostream& out) {
            "per face, one token bucket per link and direction at N; the master's copies go out "
            "one after another (its relay runs on one thread) at its measured egress rate: "
         << terms.relayNote
-        << "; `refined_parallel_links` in model.csv: the copies in parallel, each link at N\n\n";
+        << "; `refined_parallel_links` in model.csv: the copies in parallel, each link at N\n";
+    {
+        std::ostringstream shares;
+        shares << std::fixed << std::setprecision(3);
+        for (double v : m.inputs.front().faceShare) {
+            shares << " " << v;
+        }
+        out << "- split: each producer at its faces' shares of a whole map's generation (node 0's "
+               "env.face_share.*, faces +X..-Z:"
+            << shares.str() << "; even, 0.167 each, where not measured)\n\n";
+    }
     const Summary s = summarise(m);
     const AllPredictions at = predictAll(m, m.inputs, terms);
     const auto pick = cheapest(at.refined);

@@ -170,6 +170,22 @@ void TileFrames::measureWholeFaceRate() {
     if (stats.cpuMicros > 0) {
         mWholeFaceRate = bytes / (static_cast<double>(stats.cpuMicros) / 1e6);
     }
+    // Each face alone, for the shares: a call's fixed cost (mips, finish) is in every face's
+    // time, which only evens the shares out.
+    std::array<double, 6> faceMicros{};
+    double sum = 0.0;
+    for (std::size_t face = 0; face < faceMicros.size(); ++face) {
+        faceMicros[face] = static_cast<double>(
+            mRenderer->renderEnvFaces(1u << face, f.nearPlane, f.farPlane).cpuMicros);
+        sum += faceMicros[face];
+    }
+    if (sum > 0.0) {
+        std::array<double, 6> shares{};
+        for (std::size_t face = 0; face < shares.size(); ++face) {
+            shares[face] = faceMicros[face] / sum;
+        }
+        mFaceShare = shares;
+    }
 }
 
 Status TileFrames::applyTransforms(const FrameMsg& frame) {
@@ -241,6 +257,12 @@ Expected<FrameReply> TileFrames::render(const FrameMsg& frame,
     reply.done.metrics = envMetrics(stats, mRenderer->envTexelBytes());
     if (mWholeFaceRate > 0.0) {
         reply.done.metrics.push_back({protocol::metric::kEnvWholeFaceRate, mWholeFaceRate});
+    }
+    if (mFaceShare) {
+        for (std::size_t face = 0; face < mFaceShare->size(); ++face) {
+            reply.done.metrics.push_back(
+                {protocol::metric::kEnvFaceShare[face], (*mFaceShare)[face]});
+        }
     }
     for (const MetricMsg& m : supply.metrics) {
         auto same = std::find_if(reply.done.metrics.begin(), reply.done.metrics.end(),

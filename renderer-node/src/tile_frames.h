@@ -13,6 +13,7 @@
 #include "speculum/protocol/channel.h"
 #include "speculum/protocol/messages.h"
 
+#include <array>
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
@@ -74,8 +75,9 @@ private:
     WallConfig mWall;
     int mNodeId;
     std::unique_ptr<Renderer> mRenderer;
-    double mWholeFaceRate = 0.0;        // P: bytes/s of whole-face generation, timed at scene load
-    std::unique_ptr<EnvSupply> mSupply; // after mRenderer, which it references
+    double mWholeFaceRate = 0.0; // P: bytes/s of whole-face generation, timed at scene load
+    std::optional<std::array<double, 6>> mFaceShare; // each face's share of that time
+    std::unique_ptr<EnvSupply> mSupply;              // after mRenderer, which it references
     std::optional<display::TileProjection> mProjection;
     std::unique_ptr<warpboard::BoardOutput> mBoard; // set while the board applies the warp
     std::uint64_t mLastRendered = ~0ull;

@@ -57,6 +57,9 @@ struct ModelInputs {
     // The region method's measured generation median on this node (region runs only): the
     // stand-in when the generation fit has too few distinct points.
     std::optional<double> regionGenSec;
+    // Each face's share of a whole map's generation (env.face_share.*, timed at scene load;
+    // even where not measured): split's producer of the dearest face is its slowest node.
+    std::array<double, kCubeFaces> faceShare{1.0 / 6, 1.0 / 6, 1.0 / 6, 1.0 / 6, 1.0 / 6, 1.0 / 6};
 };
 
 // Seconds per frame for one node or the cluster: communication and computation apart, as the

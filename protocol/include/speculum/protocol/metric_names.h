@@ -3,6 +3,8 @@
 // node that measures them, the master that tabulates them and the cost model that reads its
 // inputs from them (Koike §5.2: N, P, E, s, e). Times are process CPU milliseconds.
 
+#include <array>
+
 namespace speculum::protocol::metric {
 
 // Environment maps, summed over the mirrors this tile shows.
@@ -18,6 +20,12 @@ inline constexpr const char* kEnvFaceBytes = "env.face_bytes";         // E: byt
 inline constexpr const char* kEnvStencilRatio = "env.s";               // s: pixel / stencil bits
 // P: bytes/s of whole-face generation, timed once at scene load (six whole faces).
 inline constexpr const char* kEnvWholeFaceRate = "env.p_whole_faces";
+// Face f's share of one whole map's generation (the six faces timed one by one at scene load,
+// each over their sum): faces differ (one holding a dense mesh can cost most of the map), and
+// split's slowest producer is the one that draws the dearest face, which E/P per face misses.
+inline constexpr std::array<const char*, 6> kEnvFaceShare = {
+    "env.face_share.0", "env.face_share.1", "env.face_share.2",
+    "env.face_share.3", "env.face_share.4", "env.face_share.5"};
 // Mirror pixels the region pass examined (the refined model's per-pixel term).
 inline constexpr const char* kRegionMirrorPixels = "region.mirror_pixels";
 inline constexpr const char* kRegionCpuMs = "region.cpu_ms"; // whole region pass
