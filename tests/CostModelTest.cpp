@@ -17,6 +17,7 @@
 
 #include <gtest/gtest.h>
 
+#include <functional>
 #include <random>
 #include <sstream>
 
@@ -569,6 +570,20 @@ NodeFrameStats nodeFrame(double e, double pixels, double regionMs, double texels
     return n;
 }
 
+// A run of `frames` frames numbered from 0, whose nodes report what `nodesOf(frame)` returns.
+RunStats runOf(int nodeCount, int frames,
+               const std::function<std::vector<NodeFrameStats>(int)>& nodesOf) {
+    RunStats stats;
+    stats.nodeCount = nodeCount;
+    for (int f = 0; f < frames; ++f) {
+        FrameStats fs;
+        fs.frame = static_cast<std::uint64_t>(f);
+        fs.nodes = nodesOf(f);
+        stats.frames.push_back(fs);
+    }
+    return stats;
+}
+
 } // namespace
 
 TEST(CostModelTest, MeasuresInputsFromFrameDoneMetrics) {
@@ -784,19 +799,14 @@ TEST(CostModelTest, MeasuresTheExchangeWhenNodesReportIt) {
 // from the frame's start, through node 0's generation. The exchange adds 25 ms to the slowest
 // node's 15, not 40.
 TEST(CostModelTest, CommunicationIsWhatTheExchangeAddsToTheSlowestComputation) {
-    RunStats stats;
-    stats.nodeCount = 2;
-    for (int f = 0; f < 3; ++f) {
-        FrameStats fs;
-        fs.frame = static_cast<std::uint64_t>(f);
+    const RunStats stats = runOf(2, 3, [](int) {
         NodeFrameStats producer = nodeFrame(1.0, 1e5, 0.0, 6 * 65536.0, 15.0, true);
         producer.metrics.push_back({metric::kExchangeBytesSent, 3.125e6});
         producer.metrics.push_back({metric::kExchangeSendMs, 5.0});
         NodeFrameStats receiver;
         receiver.metrics.push_back({metric::kExchangeWaitMs, 40.0});
-        fs.nodes = {producer, receiver};
-        stats.frames.push_back(fs);
-    }
+        return std::vector<NodeFrameStats>{producer, receiver};
+    });
     const RunMeasurement m = measureModelInputs(stats, EnvStrategy::Broadcast, 256);
     ASSERT_EQ(m.frameExchangeMaxMs.size(), 2u);
     EXPECT_DOUBLE_EQ(m.frameExchangeMaxMs[0], 25.0);
@@ -835,14 +845,9 @@ TEST(CostModelTest, RelayRateIsPrintedOnlyForRunsThatRelayed) {
 // are renewed) measured the pass at 0: the refined model prices it at 0, not at the paper's
 // stencil term; a run of another strategy, where the pass never runs, leaves it unmeasured.
 TEST(CostModelTest, ARegionPassSkippedInEveryFrameCostsNothing) {
-    RunStats stats;
-    stats.nodeCount = 1;
-    for (int f = 0; f < 4; ++f) {
-        FrameStats fs;
-        fs.frame = static_cast<std::uint64_t>(f);
-        fs.nodes.push_back(nodeFrame(1.0, 0.0, 0.0, 10752.0, 15.0, true));
-        stats.frames.push_back(fs);
-    }
+    const RunStats stats = runOf(1, 4, [](int) {
+        return std::vector<NodeFrameStats>{nodeFrame(1.0, 0.0, 0.0, 10752.0, 15.0, true)};
+    });
     const RunMeasurement region = measureModelInputs(stats, EnvStrategy::Region, 256);
     ASSERT_EQ(region.inputs.size(), 1u);
     ASSERT_TRUE(region.inputs[0].regionSec);
@@ -880,18 +885,13 @@ TEST(CostModelTest, SplitsSlowestProducerDrawsTheDearestFace) {
 
     // From the metrics: shares summing to 2 are normalised; a NaN or a missing face leaves even.
     const auto runWith = [](const std::vector<std::pair<int, double>>& shares) {
-        RunStats stats;
-        stats.nodeCount = 1;
-        for (int f = 0; f < 3; ++f) {
-            FrameStats fs;
-            fs.frame = static_cast<std::uint64_t>(f);
+        const RunStats stats = runOf(1, 3, [&](int) {
             NodeFrameStats n = nodeFrame(0.4, 1e5, 3.0, 1e5, 8.0, true);
             for (const auto& [face, v] : shares) {
                 n.metrics.emplace_back(metric::kEnvFaceShare[static_cast<size_t>(face)], v);
             }
-            fs.nodes.push_back(n);
-            stats.frames.push_back(fs);
-        }
+            return std::vector<NodeFrameStats>{n};
+        });
         return measureModelInputs(stats, EnvStrategy::Split, 256).inputs.at(0).faceShare;
     };
     const auto measured = runWith({{0, 0.2}, {1, 1.0}, {2, 0.2}, {3, 0.2}, {4, 0.2}, {5, 0.2}});
