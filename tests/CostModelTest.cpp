@@ -906,3 +906,46 @@ TEST(CostModelTest, SplitsSlowestProducerDrawsTheDearestFace) {
         }
     }
 }
+
+// The exchange costs the nodes CPU besides the wire: a producer reads back each face it sends, a
+// receiver uploads each face it did not make. Both are measured per face
+// (exchange.readback_cpu_ms over exchange.bytes_sent / E, upload likewise) and priced for the
+// exchanging strategies only.
+TEST(CostModelTest, ExchangesPayTheNodesReadBackAndUploadPerFace) {
+    const double face = 256.0 * 256.0 * 8.0;
+    const RunStats stats = runOf(2, 3, [&](int) {
+        NodeFrameStats producer = nodeFrame(1.0, 1e5, 0.0, 6 * 65536.0, 15.0, true);
+        producer.metrics.push_back({metric::kExchangeBytesSent, 6 * face + 600.0}); // + headers
+        producer.metrics.push_back({metric::kExchangeSendMs, 5.0});
+        producer.metrics.push_back({metric::kExchangeReadbackMs, 3.0});
+        NodeFrameStats receiver = nodeFrame(1.0, 1e5, 0.0, 0.0, 0.0, true);
+        receiver.metrics.push_back({metric::kExchangeBytesReceived, 6 * face});
+        receiver.metrics.push_back({metric::kExchangeWaitMs, 40.0});
+        receiver.metrics.push_back({metric::kExchangeUploadMs, 1.2});
+        return std::vector<NodeFrameStats>{producer, receiver};
+    });
+    const RunMeasurement m = measureModelInputs(stats, EnvStrategy::Broadcast, 256);
+    const RefinedTerms t = fitRefinedTerms(m.samples, m.inputs.at(0), 8.0);
+    EXPECT_NEAR(t.readbackSecPerFace, 0.5e-3, 1e-12);
+    EXPECT_NEAR(t.uploadSecPerFace, 0.2e-3, 1e-12);
+
+    std::vector<ModelInputs> nodes(6, paperInputs(0.0));
+    RefinedTerms none = fitRefinedTerms(FitSamples{}, nodes[0], 8.0);
+    RefinedTerms with = none;
+    with.readbackSecPerFace = 0.5e-3;
+    with.uploadSecPerFace = 0.2e-3;
+    const double oneFace = face / 50e6;
+    // Split: every node sends its face and uploads the other five.
+    EXPECT_NEAR(predictRefined(EnvStrategy::Split, nodes, with, 8.0).computeMaxSec,
+                oneFace + 0.5e-3 + 5 * 0.2e-3, kExact);
+    // Broadcast: the producer reads back six; the others upload six.
+    const Prediction b = predictRefined(EnvStrategy::Broadcast, nodes, with, 8.0);
+    EXPECT_NEAR(b.computeMaxSec, 6 * oneFace + 6 * 0.5e-3, kExact);
+    EXPECT_NEAR(b.workSec - predictRefined(EnvStrategy::Broadcast, nodes, none, 8.0).workSec,
+                6 * 0.5e-3 + 5 * 6 * 0.2e-3, kExact);
+    // Nothing travels under the others.
+    for (EnvStrategy s : {EnvStrategy::Local, EnvStrategy::LocalMirrorTiles}) {
+        EXPECT_NEAR(predictRefined(s, nodes, with, 8.0).workSec,
+                    predictRefined(s, nodes, none, 8.0).workSec, kExact);
+    }
+}

@@ -255,6 +255,20 @@ RefinedTerms fitRefinedTerms(const FitSamples& samples, const ModelInputs& fallb
     } else {
         terms.relayNote = "the master's relay not measured (no frame relayed): its copies at N";
     }
+    std::ostringstream cpu;
+    if (!samples.readbackSecPerFace.empty()) {
+        terms.readbackSecPerFace = median(samples.readbackSecPerFace);
+        cpu << "read-back " << terms.readbackSecPerFace * 1e3 << " ms per face sent";
+    } else {
+        cpu << "read-back not measured (no face sent): 0";
+    }
+    if (!samples.uploadSecPerFace.empty()) {
+        terms.uploadSecPerFace = median(samples.uploadSecPerFace);
+        cpu << ", upload " << terms.uploadSecPerFace * 1e3 << " ms per face received";
+    } else {
+        cpu << ", upload not measured (no face received): 0";
+    }
+    terms.exchangeCpuNote = cpu.str();
     return terms;
 }
 
@@ -407,6 +421,12 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
         }
         case EnvStrategy::Auto:
             SPECULUM_CHECK(false) << "predictRefined: 'auto' is a choice, not a cost";
+        }
+        if (display::exchangesFaces(strategy) && m > 1) {
+            // A node reads back the faces it sends and uploads the ones it did not make.
+            const int sent = upload[static_cast<size_t>(i)];
+            compute +=
+                sent * terms.readbackSecPerFace + (kCubeFaces - sent) * terms.uploadSecPerFace;
         }
         compute = std::max(0.0, compute); // a fit's intercept may dip below 0 at tiny inputs
         p.computeMaxSec = std::max(p.computeMaxSec, compute);
@@ -753,6 +773,17 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
             // refined model does not price it yet.
             const auto readbackMs = metricOf(n, metric::kExchangeReadbackMs);
             const auto uploadMs = metricOf(n, metric::kExchangeUploadMs);
+            const auto received = metricOf(n, metric::kExchangeBytesReceived);
+            if (faceBytes && *faceBytes > 0.0) {
+                if (readbackMs && sent && *sent >= *faceBytes) {
+                    m.samples.readbackSecPerFace.push_back(*readbackMs / 1e3 /
+                                                           std::round(*sent / *faceBytes));
+                }
+                if (uploadMs && received && *received >= *faceBytes) {
+                    m.samples.uploadSecPerFace.push_back(*uploadMs / 1e3 /
+                                                         std::round(*received / *faceBytes));
+                }
+            }
             const double compute = regionMs.value_or(0.0) + genMs.value_or(0.0) +
                                    readbackMs.value_or(0.0) + uploadMs.value_or(0.0);
             if (regionMs || genMs || readbackMs || uploadMs) {
@@ -1124,7 +1155,8 @@ void writeModelReport(const RunMeasurement& m, std::ostream& out) {
            "per face, one token bucket per link and direction at N; the master's copies go out "
            "one after another (its relay runs on one thread) at its measured egress rate: "
         << terms.relayNote
-        << "; `refined_parallel_links` in model.csv: the copies in parallel, each link at N\n";
+        << "; `refined_parallel_links` in model.csv: the copies in parallel, each link at N\n"
+        << "- the exchange on the nodes' CPU: " << terms.exchangeCpuNote << "\n";
     {
         std::ostringstream shares;
         shares << std::fixed << std::setprecision(3);

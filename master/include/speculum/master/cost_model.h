@@ -126,6 +126,12 @@ struct RefinedTerms {
     // copies go out at N.
     double relayRate = 0.0;
     std::string relayNote;
+    // CPU seconds a node spends per face it reads back to send and per face it uploads from the
+    // exchange (medians over the frames and nodes that did; 0 where none did): the exchange's
+    // cost on the nodes' computation, besides the wire.
+    double readbackSecPerFace = 0.0;
+    double uploadSecPerFace = 0.0;
+    std::string exchangeCpuNote;
 };
 
 // Samples the fits run over: one per node and frame in which the pass ran.
@@ -133,6 +139,8 @@ struct FitSamples {
     std::vector<double> mirrorPixels, regionSec; // region pass
     std::vector<double> faces, texels, genSec;   // generation
     std::vector<double> relayRate;               // per frame that relayed: master egress B/s
+    // Per node and frame that sent / received faces: CPU seconds per face read back / uploaded.
+    std::vector<double> readbackSecPerFace, uploadSecPerFace;
 };
 
 // Fits the terms; a fit without enough distinct points falls back and says so in the note:
@@ -141,7 +149,8 @@ struct FitSamples {
 // and texels cannot be told apart), gen = a + b texels with a / F per face; else the paper's
 // 1/P per texel byte, each node at its own P in predictions (texelSec = bytesPerTexel / P of
 // `fallback` for the report, faceSec = 0); relay rate:
-// the median of its samples, else 0 (the links' N).
+// the median of its samples, else 0 (the links' N); read-back and upload per face: the medians
+// of theirs, else 0.
 RefinedTerms fitRefinedTerms(const FitSamples& samples, const ModelInputs& fallback,
                              double bytesPerTexel);
 
