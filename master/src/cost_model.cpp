@@ -769,8 +769,7 @@ RunMeasurement measureModelInputs(const RunStats& stats, EnvStrategy strategy, i
                 m.samples.regionSec.push_back(*regionMs / 1e3);
             }
             // Reading faces back for sending and uploading received ones is CPU the exchange
-            // costs each node: part of keeping its map current, measured here although the
-            // refined model does not price it yet.
+            // costs each node: part of keeping its map current, priced per face.
             const auto readbackMs = metricOf(n, metric::kExchangeReadbackMs);
             const auto uploadMs = metricOf(n, metric::kExchangeUploadMs);
             const auto received = metricOf(n, metric::kExchangeBytesReceived);
@@ -1101,7 +1100,7 @@ void writeModelReport(const RunMeasurement& m, std::ostream& out) {
         << " nodes, cube faces " << m.envResolution << "², medians over " << m.framesUsed
         << " frames (frame 0 left out when there are more). Times are the CPU times "
            "the nodes report (region pass + generation, + face readback / upload when the "
-           "exchange reports them: the refined model does not price those yet), communication "
+           "exchange reports them, which the refined model prices per face), communication "
            "what the exchange's wall time adds to the slowest node's computation (per frame, "
            "the most any node's compute + exchange took, less the slowest compute).\n\n";
     out << "## Inputs per node\n\n"
