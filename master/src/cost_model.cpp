@@ -279,7 +279,7 @@ int splitFaces(int node, int nodeCount) {
         << "splitFaces: node " << node << " of " << nodeCount;
     int faces = 0;
     for (int f = 0; f < kCubeFaces; ++f) {
-        faces += f % nodeCount == node ? 1 : 0;
+        faces += display::faceProducer(EnvStrategy::Split, f, nodeCount) == node ? 1 : 0;
     }
     return faces;
 }
@@ -378,12 +378,14 @@ Prediction predictRefined(EnvStrategy strategy, const std::vector<ModelInputs>& 
         case EnvStrategy::Split: {
             const int k = splitFaces(i, m);
             upload[static_cast<size_t>(i)] = k;
-            // The faces node i draws (face % M == i), at their measured shares of a whole map:
-            // with even shares this is k faces' price, as before; a face holding a dense mesh
-            // makes its producer the slowest node.
+            // The faces node i draws, at their measured shares of a whole map: with even shares
+            // this is k faces' price; a face holding a dense mesh makes its producer the slowest
+            // node.
             double share = 0.0;
-            for (int f = i; f < kCubeFaces; f += m) {
-                share += in.faceShare[static_cast<size_t>(f)];
+            for (int f = 0; f < kCubeFaces; ++f) {
+                if (display::faceProducer(EnvStrategy::Split, f, m) == i) {
+                    share += in.faceShare[static_cast<size_t>(f)];
+                }
             }
             compute = genSec(terms, in, bytesPerTexel, kFaces, kFaces * texelsPerFace) * share;
             break;

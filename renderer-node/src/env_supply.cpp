@@ -74,7 +74,7 @@ int EnvSupply::producerOf(EnvStrategy strategy, int face, int nodeCount) {
     SPECULUM_CHECK(display::exchangesFaces(strategy))
         << "EnvSupply::producerOf: strategy " << display::envStrategyName(strategy);
     // The lowest id is node 0: ids cover 0..N-1 (the master admits nothing else).
-    return strategy == EnvStrategy::Broadcast ? 0 : face % nodeCount;
+    return display::faceProducer(strategy, face, nodeCount);
 }
 
 Expected<EnvSupplyResult> EnvSupply::prepare(const FrameMsg& frame, const Frustum& tileFrustum) {

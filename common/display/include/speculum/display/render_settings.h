@@ -49,6 +49,12 @@ const char* envStrategyName(EnvStrategy strategy);
 constexpr bool exchangesFaces(EnvStrategy strategy) {
     return strategy == EnvStrategy::Broadcast || strategy == EnvStrategy::Split;
 }
+// The node that renders cube face `face` (0..5) for the others under an exchanging strategy, of
+// nodes 0..nodeCount-1: node 0 all six under broadcast, face % nodeCount under split. The nodes
+// and the cost model both follow it.
+constexpr int faceProducer(EnvStrategy strategy, int face, int nodeCount) {
+    return strategy == EnvStrategy::Broadcast ? 0 : face % nodeCount;
+}
 Expected<EnvStrategy> parseEnvStrategy(const std::string& name);
 std::string envStrategyList(const char* separator = "|");
 
